@@ -1,0 +1,165 @@
+"""Differential-drive robot: kinematics (2), errors (3)/(4), dynamics (7)/(8).
+
+State vector ``x = [x, y, theta, v, w]``: position of the axle midpoint [m],
+heading [rad], linear velocity [m/s], angular velocity [rad/s]. Input: wheel
+torques ``tau = [tau_R, tau_L]`` [N m]. Disturbance ``f = [f1, f2]``
+[m/s^2, rad/s^2] enters as in Assumption 1: ``tau_d = H f``.
+
+Dynamic model (Fierro & Lewis 1997; PAPER-NOTES section 2): centre of mass on
+the wheel axle, ``M = diag(m, m, I)``, ``V = 0``, so ``F = 0`` and::
+
+    H = [[m r / 2,  I r / (2 b)],
+         [m r / 2, -I r / (2 b)]]
+
+with ``r`` the wheel radius and ``b`` half the axle length (the paper's R).
+
+Integrator: classic fourth-order Runge-Kutta with the inputs held over the
+step (zero-order hold, as a digital controller applies them). Over one step
+``v`` and ``w`` are exactly linear in time, so the only truncation error is in
+the pose, O(dt^5) per step: for dt = 1 ms, |v| <= 6 m/s, |w| <= 10 rad/s the
+local error bound is below 1e-13 m (``test_model`` measures it against a
+step-halved integration).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import Any
+
+import numpy as np
+
+from smc_tracker.core.ops import wrap_angle
+
+__all__ = [
+    'RobotParams', 'h_matrix', 'torque_from_accel', 'accel_from_torque',
+    'dynamics', 'step', 'posture_error', 'error_rates', 'yaw_to_quat',
+    'quat_to_yaw', 'yaw_roundtrip',
+]
+
+
+@dataclass(frozen=True)
+class RobotParams:
+    """Physical parameters of the differential-drive robot (a small fast robot)."""
+
+    mass: float = 10.0            # [kg] m
+    inertia: float = 0.3          # [kg m^2] I about the vertical axis
+    wheel_radius: float = 0.05    # [m] r
+    half_axle: float = 0.2        # [m] b: half the distance between the wheels
+
+    def __post_init__(self) -> None:
+        for name in ('mass', 'inertia', 'wheel_radius', 'half_axle'):
+            val = getattr(self, name)
+            if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0.0):
+                msg = f'robot.{name} must be a finite number > 0, got {val!r}'
+                raise ValueError(msg)
+
+
+def h_matrix(p: RobotParams) -> np.ndarray:
+    """Inertia matrix H of the reduced dynamics (7): tau = H zdot + F."""
+    a = p.mass * p.wheel_radius / 2.0
+    c = p.inertia * p.wheel_radius / (2.0 * p.half_axle)
+    return np.array([[a, c], [a, -c]])
+
+
+def torque_from_accel(vdot: Any, wdot: Any, p: RobotParams) -> tuple[Any, Any]:
+    """Computed torque (9) with F = 0: [tau_R, tau_L] = H [vdot, wdot] [N m]."""
+    a = p.mass * p.wheel_radius / 2.0
+    c = p.inertia * p.wheel_radius / (2.0 * p.half_axle)
+    return a * vdot + c * wdot, a * vdot - c * wdot
+
+
+def accel_from_torque(tau_r: Any, tau_l: Any, p: RobotParams) -> tuple[Any, Any]:
+    """Inverse of (7) with F = 0: vdot = (tau_R+tau_L)/(m r), wdot = b (tau_R-tau_L)/(I r)."""
+    vdot = (tau_r + tau_l) / (p.mass * p.wheel_radius)
+    wdot = p.half_axle * (tau_r - tau_l) / (p.inertia * p.wheel_radius)
+    return vdot, wdot
+
+
+def dynamics(t: float, x: np.ndarray, u: np.ndarray, p: RobotParams,
+             f: np.ndarray | None = None) -> np.ndarray:
+    """Right-hand side of (2) and (8): ``xdot = f(t, x, u, params)``.
+
+    ``x`` has shape (5,) or (5, N); ``u = [tau_R, tau_L]`` shape (2,) or (2, N);
+    ``f`` the disturbance [m/s^2, rad/s^2], same leading shape as ``u``:
+    ``zdot = H^-1 (tau - F) - f``.
+    """
+    del t  # time-invariant
+    vdot, wdot = accel_from_torque(u[0], u[1], p)
+    if f is not None:
+        vdot = vdot - f[0]
+        wdot = wdot - f[1]
+    th, v, w = x[2], x[3], x[4]
+    return np.stack([v * np.cos(th), v * np.sin(th), w,
+                     vdot + 0.0 * v, wdot + 0.0 * v])
+
+
+def step(x: Any, accel: tuple[Any, Any], dt: float) -> Any:
+    """Advance the state by ``dt`` [s] with the accelerations held (ZOH), RK4.
+
+    ``x``: a sequence ``[x, y, theta, v, w]`` of floats or of arrays (N,);
+    ``accel = (vdot, wdot)`` [m/s^2, rad/s^2], the true accelerations (after
+    the disturbance). Returns a tuple of the same kind. The same function
+    serves the nodes (floats) and the batched simulation (arrays).
+    """
+    px, py, th, v, w = x
+    a, al = accel
+    if isinstance(th, np.ndarray) or isinstance(v, np.ndarray):
+        sin, cos = np.sin, np.cos
+    else:
+        sin, cos = math.sin, math.cos
+    h2 = 0.5 * dt
+    # stage velocities: v(t) and w(t) are linear in t
+    v1, w1, th1 = v, w, th
+    c1x, c1y = v1 * cos(th1), v1 * sin(th1)
+    v2, w2 = v + a * h2, w + al * h2
+    th2 = th + h2 * w1
+    c2x, c2y = v2 * cos(th2), v2 * sin(th2)
+    th3 = th + h2 * w2
+    c3x, c3y = v2 * cos(th3), v2 * sin(th3)
+    v4, w4 = v + a * dt, w + al * dt
+    th4 = th + dt * w2
+    c4x, c4y = v4 * cos(th4), v4 * sin(th4)
+    k = dt / 6.0
+    nx = px + k * (c1x + 2.0 * c2x + 2.0 * c3x + c4x)
+    ny = py + k * (c1y + 2.0 * c2y + 2.0 * c3y + c4y)
+    nth = th + k * (w1 + 4.0 * w2 + w4)
+    return nx, ny, nth, v4, w4
+
+
+def posture_error(ops: Any, xc: Any, yc: Any, thc: Any,
+                  xr: Any, yr: Any, thr: Any) -> tuple[Any, Any, Any]:
+    """Posture error (3) in the robot frame; theta_e wrapped to [-pi, pi)."""
+    c, s = ops.cos(thc), ops.sin(thc)
+    dx, dy = xr - xc, yr - yc
+    return c * dx + s * dy, -s * dx + c * dy, wrap_angle(ops, thr - thc)
+
+
+def error_rates(ops: Any, xe: Any, ye: Any, the: Any, v: Any, w: Any,
+                vr: Any, wr: Any) -> tuple[Any, Any, Any]:
+    """Error dynamics (4): (xe_dot, ye_dot, the_dot)."""
+    return (ye * w - v + vr * ops.cos(the),
+            -xe * w + vr * ops.sin(the),
+            wr - w)
+
+
+def yaw_to_quat(yaw: float) -> tuple[float, float, float, float]:
+    """Quaternion (x, y, z, w) of a rotation by ``yaw`` [rad] about z."""
+    return 0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw)
+
+
+def quat_to_yaw(qx: float, qy: float, qz: float, qw: float) -> float:
+    """Yaw [rad] of a quaternion (ZYX convention, as tf2 getYaw)."""
+    return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+
+
+def yaw_roundtrip(yaw: Any) -> Any:
+    """Yaw after the yaw -> quaternion -> yaw conversion a ROS message imposes.
+
+    The offline simulation of a lockstep run passes its heading through this,
+    so that it performs the same computation as the nodes (see issue 3).
+    """
+    if isinstance(yaw, np.ndarray):
+        return np.array([quat_to_yaw(*yaw_to_quat(float(a))) for a in yaw.ravel()]
+                        ).reshape(yaw.shape)
+    return quat_to_yaw(*yaw_to_quat(float(yaw)))

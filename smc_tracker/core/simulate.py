@@ -1,0 +1,223 @@
+"""Offline closed-loop simulation, batched.
+
+One call simulates many runs at once; runs may differ in initial pose, seed,
+disturbance and every numeric gain. Runs that share the controller type,
+reaching law, limits and robot form one numpy batch; a single run is a batch
+of one. ``backend='scalar'`` runs each run alone on Python floats: exactly the
+computation a ROS node does per step (it is the baseline of the batched
+benchmark, and the twin of a lockstep ROS run).
+
+Per control step k (t_k = k dt): the controller sees the robot state (heading
+optionally through the quaternion round trip of an Odometry message), the
+reference at t_k and its memory; it returns torques (9); the robot turns them
+into accelerations (7), subtracts the disturbance held at t_k (8), and
+:func:`~smc_tracker.core.model.step` integrates over dt.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+import math
+from types import SimpleNamespace
+from typing import Any, Sequence
+
+import numpy as np
+
+from smc_tracker.core.controllers import Command, ControllerParams, advance_memory, control, initial_memory
+from smc_tracker.core.disturbance import DisturbanceParams, DisturbanceSequence
+from smc_tracker.core.model import accel_from_torque, step, yaw_roundtrip
+from smc_tracker.core.ops import NUMPY, SCALAR
+from smc_tracker.core.references import Reference, Trajectory
+
+__all__ = ['RunSpec', 'SimResult', 'simulate', 'simulate_one', 'SIGNALS']
+
+SIGNALS = Command._fields
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One closed-loop run: controller parameters, initial pose, disturbance."""
+
+    params: ControllerParams = ControllerParams()
+    initial_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)   # [m, m, rad]
+    initial_velocity: tuple[float, float] = (0.0, 0.0)            # [m/s, rad/s]
+    disturbance: DisturbanceParams = DisturbanceParams()
+
+
+@dataclass
+class SimResult:
+    """Arrays of a simulation: N runs, K control steps.
+
+    ``t`` (K+1,) [s]; ``state`` (N, K+1, 5) = x, y, theta, v, w; ``ref`` (K+1, 8)
+    in :class:`Reference` field order; ``signals[name]`` (N, K) for every
+    :class:`Command` field; ``disturbance`` (N, K, 2); ``diverged_at`` (N,)
+    time [s] of the first non-finite value, nan if none. A run that diverged
+    holds nan from then on.
+    """
+
+    t: np.ndarray
+    state: np.ndarray
+    ref: np.ndarray
+    signals: dict[str, np.ndarray]
+    disturbance: np.ndarray
+    diverged_at: np.ndarray
+    runs: list[RunSpec] = field(default_factory=list)
+
+    def run(self, i: int) -> dict[str, Any]:
+        """The arrays of run ``i`` as a flat dict (used by metrics and plots)."""
+        out: dict[str, Any] = {'t': self.t, 'state': self.state[i], 'ref': self.ref,
+                               'disturbance': self.disturbance[i],
+                               'diverged_at': float(self.diverged_at[i])}
+        out.update({k: v[i] for k, v in self.signals.items()})
+        return out
+
+
+def _stack_params(group: list[ControllerParams]) -> Any:
+    """One params object whose numeric fields are arrays (N,) when they differ."""
+    first = group[0]
+    ns = SimpleNamespace()
+    for f in fields(first):
+        vals = [getattr(p, f.name) for p in group]
+        if f.name in ('controller', 'law', 'limits', 'robot') or all(v == vals[0] for v in vals):
+            setattr(ns, f.name, vals[0])
+        else:
+            setattr(ns, f.name, np.asarray(vals, dtype=float))
+    return ns
+
+
+def _group_key(p: ControllerParams) -> tuple[Any, ...]:
+    return (p.controller, p.law, p.limits, p.robot)
+
+
+def _disturbance_table(runs: Sequence[RunSpec], k_steps: int, dt: float) -> np.ndarray:
+    """(N, K, 2) disturbance in force at each control step."""
+    out = np.zeros((len(runs), k_steps, 2))
+    times = np.arange(k_steps) * dt
+    for i, r in enumerate(runs):
+        if not r.disturbance.enabled:
+            continue
+        seq = DisturbanceSequence(r.disturbance)
+        idx = np.floor(times / r.disturbance.period + 1e-9).astype(int)
+        out[i] = seq.samples(int(idx[-1]) + 1 if k_steps else 0)[idx]
+    return out
+
+
+def simulate(trajectory: Trajectory, runs: Sequence[RunSpec], duration: float,
+             dt: float = 0.001, backend: str = 'numpy', yaw_through_quaternion: bool = False,
+             record: bool = True) -> SimResult:
+    """Simulate ``runs`` against ``trajectory`` for ``duration`` [s] with step ``dt`` [s].
+
+    ``record=False`` keeps only the final state (and divergence times), for
+    throughput measurements. ``yaw_through_quaternion`` makes the controller
+    see the heading after the yaw -> quaternion -> yaw round trip, as a node
+    reading ``nav_msgs/Odometry`` does.
+    """
+    if not (math.isfinite(duration) and duration > 0.0):
+        msg = f'duration must be > 0 [s], got {duration!r}'
+        raise ValueError(msg)
+    if not (math.isfinite(dt) and dt > 0.0):
+        msg = f'dt must be > 0 [s], got {dt!r}'
+        raise ValueError(msg)
+    if backend not in ('numpy', 'scalar'):
+        msg = f'backend must be numpy or scalar, got {backend!r}'
+        raise ValueError(msg)
+    runs = list(runs)
+    n = len(runs)
+    k_steps = int(round(duration / dt))
+    t = np.arange(k_steps + 1) * dt
+    refs = np.array([tuple(trajectory.sample(float(tk))) for tk in t])
+    dist = _disturbance_table(runs, k_steps, dt)
+    kk = k_steps + 1 if record else 1
+    state = np.full((n, kk, 5), np.nan)
+    signals = {name: np.full((n, k_steps if record else 0), np.nan) for name in SIGNALS}
+    diverged = np.full(n, np.nan)
+    if backend == 'scalar':
+        groups = [[i] for i in range(n)]
+    else:
+        by: dict[tuple[Any, ...], list[int]] = {}
+        for i, r in enumerate(runs):
+            by.setdefault(_group_key(r.params), []).append(i)
+        groups = list(by.values())
+    for idx in groups:
+        _simulate_group(runs, idx, refs, dist, dt, k_steps, backend, yaw_through_quaternion,
+                        record, state, signals, diverged)
+    return SimResult(t, state, refs, signals, dist, diverged, runs)
+
+
+def _simulate_group(runs: Sequence[RunSpec], idx: list[int], refs: np.ndarray, dist: np.ndarray,
+                    dt: float, k_steps: int, backend: str, yaw_q: bool, record: bool,
+                    state: np.ndarray, signals: dict[str, np.ndarray],
+                    diverged: np.ndarray) -> None:
+    ia = np.asarray(idx)
+    scalar = backend == 'scalar'
+    if scalar:
+        ops: Any = SCALAR
+        prm: Any = runs[idx[0]].params
+        r0 = runs[idx[0]]
+        x: Any = (*map(float, r0.initial_pose), *map(float, r0.initial_velocity))
+        dist_g: Any = dist[idx[0]].tolist()
+        ref_rows = [Reference(*row) for row in refs.tolist()]
+    else:
+        ops = NUMPY
+        prm = _stack_params([runs[i].params for i in idx])
+        init = np.array([(*runs[i].initial_pose, *runs[i].initial_velocity) for i in idx], dtype=float)
+        x = tuple(init[:, j].copy() for j in range(5))
+        dist_g = dist[ia]
+        ref_rows = [Reference(*row) for row in refs]
+    robot = prm.robot
+    mem = initial_memory(ref_rows[0], prm)
+    if not scalar:
+        mem = np.full(len(idx), float(mem)) if np.ndim(mem) == 0 else np.asarray(mem, dtype=float)
+        div_t = np.full(len(idx), np.nan)
+    states: list[Any] = [x]
+    cmds: list[Command] = []
+    for k in range(k_steps):
+        meas = x if not yaw_q else (x[0], x[1], yaw_roundtrip(x[2]), x[3], x[4])
+        cmd = control(meas, ref_rows[k], mem, prm, ops)
+        vdot, wdot = accel_from_torque(cmd.tau_r, cmd.tau_l, robot)
+        if scalar:
+            f1, f2 = dist_g[k]
+        else:
+            f1, f2 = dist_g[:, k, 0], dist_g[:, k, 1]
+        x = step(x, (vdot - f1, wdot - f2), dt)
+        mem = advance_memory(mem, cmd, dt)
+        if record:
+            cmds.append(cmd)
+            states.append(x)
+        if scalar:
+            if not (math.isfinite(vdot) and math.isfinite(wdot) and all(map(math.isfinite, x))):
+                diverged[idx[0]] = k * dt
+                break
+        else:
+            bad = ~(np.isfinite(vdot) & np.isfinite(wdot) & np.isfinite(x[0]) & np.isfinite(x[1])
+                    & np.isfinite(x[2]) & np.isfinite(x[3]) & np.isfinite(x[4]))
+            if bad.any():
+                new = bad & np.isnan(div_t)
+                div_t[new] = k * dt
+                x = tuple(np.where(bad, np.nan, c) for c in x)
+                mem = np.where(bad, np.nan, mem)
+    if not scalar:
+        diverged[ia] = div_t
+    if not record:
+        state[ia, 0, :] = np.stack([np.asarray(c, dtype=float) for c in x], axis=-1)
+        return
+    st = np.asarray(states, dtype=float)  # (k+1, 5) or (k+1, 5, n)
+    if scalar:
+        state[idx[0], :len(st)] = st
+        if not math.isnan(diverged[idx[0]]):
+            state[idx[0], len(st) - 1] = np.nan
+    else:
+        state[ia, :len(st)] = np.transpose(st, (2, 0, 1))
+    if cmds:
+        arr = np.asarray([tuple(c) for c in cmds], dtype=float)  # (k, F) or (k, F, n)
+        for j, name in enumerate(SIGNALS):
+            if scalar:
+                signals[name][idx[0], :len(arr)] = arr[:, j]
+            else:
+                signals[name][ia, :len(arr)] = arr[:, j, :].T
+
+
+def simulate_one(trajectory: Trajectory, spec: RunSpec, duration: float, dt: float = 0.001,
+                 backend: str = 'numpy', yaw_through_quaternion: bool = False) -> dict[str, Any]:
+    """One run (a batch of one); returns the flat dict of :meth:`SimResult.run`."""
+    return simulate(trajectory, [spec], duration, dt, backend, yaw_through_quaternion).run(0)
