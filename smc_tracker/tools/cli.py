@@ -1,0 +1,51 @@
+"""The ``smc-tracker`` command: one subcommand per module in this package."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+# subcommand -> (module, one-line help)
+SUBCOMMANDS = {
+    'simulate': ('smc_tracker.tools.simulate_cmd', 'one offline closed-loop run; prints metrics'),
+    'experiment': ('smc_tracker.tools.experiment', "the paper's section 4 experiments as a report"),
+    'run': ('smc_tracker.tools.run_graph', 'the three nodes over DDS, recorded to a bag'),
+    'analyze': ('smc_tracker.tools.analyze', 'metrics and figures from recorded bags'),
+    'replay': ('smc_tracker.tools.replay', 'republish a bag, or re-evaluate a controller on it'),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Parser with every subcommand whose module imports."""
+    parser = argparse.ArgumentParser(prog='smc-tracker', description=__doc__)
+    sub = parser.add_subparsers(dest='command', required=True)
+    for name, (modname, help_text) in SUBCOMMANDS.items():
+        try:
+            mod = importlib.import_module(modname)
+        except ImportError as exc:
+            if exc.name and exc.name.startswith('smc_tracker.tools'):
+                continue  # not built yet
+            raise
+        p = sub.add_parser(name, help=help_text, description=(mod.__doc__ or help_text))
+        mod.add_arguments(p)
+        p.set_defaults(_main=mod.main)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``smc-tracker``; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args._main(args) or 0)
+    except KeyboardInterrupt:
+        print('interrupted', file=sys.stderr)
+        return 130
+    except ValueError as exc:  # bad input: a clear message, no traceback
+        print(f'smc-tracker {args.command}: error: {exc}', file=sys.stderr)
+        return 2
+
+
+if __name__ == '__main__':
+    sys.exit(main())
