@@ -1,0 +1,276 @@
+"""``smc-tracker simulate``: one offline closed-loop run; prints its metrics.
+
+The run is the batch of one of :func:`smc_tracker.core.simulate.simulate`.
+Options given on the command line override those of ``--config``. A run that
+diverges (the paper's literal law, ``--controller smc-paper``, can) stops at
+the first non-finite value and is reported with ``finite: false`` and the
+time it happened; that is a result, not an error (exit code 0). Bad input
+raises ValueError naming the option (exit code 2).
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass, replace
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from smc_tracker.core.controllers import CONTROLLERS, LAWS, ControllerParams, LimitParams
+from smc_tracker.core.disturbance import DisturbanceParams
+from smc_tracker.core.metrics import METRIC_KEYS, metrics_of_run
+from smc_tracker.core.references import (
+    Circle, FigureEight, Trajectory, condition1, condition2, load_waypoints_csv,
+)
+from smc_tracker.core.simulate import RunSpec, simulate
+
+__all__ = ['TRAJECTORIES', 'Setup', 'add_arguments', 'main', 'parse_pose', 'build_setup',
+           'make_trajectory', 'json_metrics', 'format_metrics']
+
+TRAJECTORIES = ('condition1', 'condition2', 'circle', 'figure8', 'waypoints')
+
+# units of the metrics, for the printed table
+_UNITS = {
+    'reaching_time_s': 's', 'settling_time_s': 's', 'rms_position_error_m': 'm',
+    'steady_rms_position_error_m': 'm', 'final_position_error_m': 'm',
+    'final_heading_error_rad': 'rad', 'chattering_index': 'm/s^3 + rad/s^3',
+    'control_effort': '(m/s^2)^2 s + (rad/s^2)^2 s', 'finite': '', 'diverged_at_s': 's',
+}
+
+
+@dataclass(frozen=True)
+class Setup:
+    """Everything one offline run needs."""
+
+    trajectory: Trajectory
+    trajectory_name: str
+    spec: RunSpec
+    duration: float   # [s]
+    dt: float         # [s]
+
+    def label(self) -> str:
+        """Short human-readable description of the run."""
+        p = self.spec.params
+        law = f' law={p.law}' if p.controller != 'kanayama' else ''
+        lim = ' limits=off' if p.limits == LimitParams.off() else ''
+        dist = f' seed={self.spec.disturbance.seed}' if self.spec.disturbance.enabled \
+            else ' no-disturbance'
+        return f'{self.trajectory_name}: {p.controller}{law}{lim}{dist}'
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``smc-tracker simulate``."""
+    parser.add_argument('--trajectory', choices=TRAJECTORIES, default=None,
+                        help='reference (required unless --config gives one)')
+    parser.add_argument('--waypoints', metavar='FILE.csv', default=None,
+                        help='waypoint CSV (header t,x,y[,theta]) for --trajectory waypoints')
+    parser.add_argument('--controller', choices=CONTROLLERS, default=None,
+                        help='controller (default smc)')
+    parser.add_argument('--law', choices=LAWS, default=None,
+                        help='reaching law: sign (18), power (20), proposed (21); default proposed')
+    parser.add_argument('--initial-pose', metavar='X,Y,THETA', default=None,
+                        help='initial robot pose [m, m, rad] (default 0,0,0)')
+    parser.add_argument('--duration', metavar='S', type=float, default=None,
+                        help='simulated time [s] (default: the trajectory duration)')
+    parser.add_argument('--dt', metavar='S', type=float, default=None,
+                        help='control and integration step [s] (default 0.001)')
+    parser.add_argument('--seed', metavar='N', type=int, default=None,
+                        help='disturbance seed (default 0)')
+    parser.add_argument('--no-disturbance', action='store_true',
+                        help='switch the disturbance f off')
+    parser.add_argument('--limits-off', action='store_true',
+                        help="no actuator limits (the paper's experiments have none)")
+    parser.add_argument('--config', metavar='FILE.yaml', default=None,
+                        help='parameter file (smc_tracker.core.config); options override it')
+    parser.add_argument('--json', metavar='OUT.json', default=None,
+                        help='write the metrics as JSON (keys of core.metrics.METRIC_KEYS)')
+    parser.add_argument('--plot', metavar='DIR', default=None,
+                        help='write PNG figures (XY, errors, surfaces, controls) into DIR')
+
+
+def parse_pose(text: str, name: str = '--initial-pose') -> tuple[float, float, float]:
+    """Parse ``X,Y,THETA`` [m, m, rad] into three finite floats."""
+    parts = [p.strip() for p in str(text).split(',')]
+    if len(parts) != 3:
+        msg = f'{name} must be X,Y,THETA (three comma-separated numbers), got {text!r}'
+        raise ValueError(msg)
+    try:
+        vals = tuple(float(p) for p in parts)
+    except ValueError:
+        msg = f'{name} must be X,Y,THETA (three comma-separated numbers), got {text!r}'
+        raise ValueError(msg) from None
+    if not all(math.isfinite(v) for v in vals):
+        msg = f'{name} values must be finite, got {text!r}'
+        raise ValueError(msg)
+    return vals[0], vals[1], vals[2]
+
+
+def make_trajectory(name: str, waypoints: str | None = None) -> Trajectory:
+    """The named reference with its default parameters."""
+    if name == 'condition1':
+        return condition1()
+    if name == 'condition2':
+        return condition2()
+    if name == 'circle':
+        return Circle()
+    if name == 'figure8':
+        return FigureEight()
+    if name == 'waypoints':
+        if not waypoints:
+            msg = '--waypoints FILE.csv is required with --trajectory waypoints'
+            raise ValueError(msg)
+        try:
+            return load_waypoints_csv(waypoints)
+        except ValueError as exc:
+            msg = f'--waypoints: {exc}'
+            raise ValueError(msg) from None
+    msg = f'--trajectory must be one of {", ".join(TRAJECTORIES)}, got {name!r}'
+    raise ValueError(msg)
+
+
+def _load_config(path: str) -> Any:
+    """``smc_tracker.core.config.load_config(path)``, with errors naming --config."""
+    if not Path(path).is_file():
+        msg = f'--config: file {path!r} does not exist'
+        raise ValueError(msg)
+    try:
+        from smc_tracker.core.config import load_config
+    except ImportError as exc:
+        if exc.name and exc.name.startswith('smc_tracker.core.config'):
+            msg = '--config: smc_tracker.core.config (load_config) is not available in this build'
+            raise ValueError(msg) from None
+        raise
+    try:
+        return load_config(path)
+    except ValueError as exc:
+        msg = f'--config {path!r}: {exc}'
+        raise ValueError(msg) from None
+
+
+def build_setup(args: argparse.Namespace) -> Setup:
+    """Merge ``--config`` (if any) and the command-line options into one run."""
+    cfg = _load_config(args.config) if args.config else None
+    params: ControllerParams = cfg.controller if cfg is not None else ControllerParams()
+    dist: DisturbanceParams = cfg.disturbance if cfg is not None else DisturbanceParams()
+    robot = getattr(cfg, 'robot', None)
+    if robot is not None and robot != params.robot:
+        params = params.with_(robot=robot)
+    if args.waypoints and args.trajectory not in (None, 'waypoints'):
+        msg = f'--waypoints is only used with --trajectory waypoints, got --trajectory {args.trajectory}'
+        raise ValueError(msg)
+    traj_name = args.trajectory or ('waypoints' if args.waypoints else None)
+    if traj_name is not None:
+        trajectory = make_trajectory(traj_name, args.waypoints)
+        default_duration = float(trajectory.duration)
+    elif cfg is not None:
+        trajectory = cfg.trajectory
+        traj_name = str(getattr(cfg, 'trajectory_name', 'config'))
+        default_duration = float(getattr(cfg, 'duration', None) or trajectory.duration)
+    else:
+        msg = '--trajectory is required (one of ' + ', '.join(TRAJECTORIES) + ') unless --config gives one'
+        raise ValueError(msg)
+    duration = args.duration if args.duration is not None else default_duration
+    if not (math.isfinite(duration) and duration > 0.0):
+        msg = f'--duration must be a finite number > 0 [s], got {duration!r}'
+        raise ValueError(msg)
+    dt = args.dt if args.dt is not None else float(getattr(cfg, 'dt', None) or 0.001)
+    if not (math.isfinite(dt) and 0.0 < dt <= 0.1):
+        msg = f'--dt must be in (0, 0.1] [s], got {dt!r}'
+        raise ValueError(msg)
+    if dt > duration:
+        msg = f'--dt ({dt} s) must not exceed --duration ({duration} s)'
+        raise ValueError(msg)
+    over: dict[str, Any] = {'dt': dt}
+    if args.controller is not None:
+        over['controller'] = args.controller
+    if args.law is not None:
+        over['law'] = args.law
+    if args.limits_off:
+        over['limits'] = LimitParams.off()
+    params = params.with_(**over)
+    if args.seed is not None:
+        if args.seed < 0:
+            msg = f'--seed must be an integer >= 0, got {args.seed}'
+            raise ValueError(msg)
+        dist = replace(dist, seed=args.seed)
+    if args.no_disturbance:
+        dist = replace(dist, enabled=False)
+    if args.initial_pose is not None:
+        pose = parse_pose(args.initial_pose)
+    else:
+        pose = tuple(getattr(cfg, 'initial_pose', None) or (0.0, 0.0, 0.0))  # type: ignore[assignment]
+    spec = RunSpec(params=params, initial_pose=pose, disturbance=dist)
+    return Setup(trajectory, traj_name, spec, float(duration), float(dt))
+
+
+def json_metrics(metrics: dict[str, Any]) -> dict[str, Any]:
+    """Exactly the keys of ``METRIC_KEYS``; non-finite floats become null."""
+    out: dict[str, Any] = {}
+    for k in METRIC_KEYS:
+        v = metrics.get(k)
+        if isinstance(v, (float, np.floating)):
+            v = float(v) if math.isfinite(v) else None
+        elif isinstance(v, np.bool_):
+            v = bool(v)
+        out[k] = v
+    return out
+
+
+def format_metrics(metrics: dict[str, Any], title: str = '') -> str:
+    """Metrics as an aligned two-column text table."""
+    lines = [title] if title else []
+    width = max(len(k) for k in METRIC_KEYS)
+    for k in METRIC_KEYS:
+        v = metrics.get(k)
+        if v is None:
+            txt = 'null'
+        elif isinstance(v, bool):
+            txt = 'true' if v else 'false'
+        else:
+            txt = f'{v:.6g}'
+        unit = _UNITS.get(k, '')
+        lines.append(f'{k:<{width}}  {txt:>12}  {unit}'.rstrip())
+    return '\n'.join(lines)
+
+
+def run_setup(setup: Setup) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Simulate one setup; returns (run dict, metrics)."""
+    with np.errstate(all='ignore'):  # a diverging run is detected and reported, not warned
+        res = simulate(setup.trajectory, [setup.spec], setup.duration, setup.dt)
+        run = res.run(0)
+        metrics = metrics_of_run(run)
+    return run, metrics
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run ``smc-tracker simulate``; returns the exit code."""
+    setup = build_setup(args)
+    for opt, val in (('--json', args.json), ('--plot', args.plot)):
+        if val is not None and not str(val).strip():
+            msg = f'{opt} needs a path, got {val!r}'
+            raise ValueError(msg)
+    run, metrics = run_setup(setup)
+    print(format_metrics(metrics, title=setup.label()))
+    if not metrics['finite']:
+        print(f'the run diverged: first non-finite value at t = {metrics["diverged_at_s"]:.4f} s'
+              ' (simulation stopped there)')
+    if args.json:
+        path = Path(args.json)
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(json.dumps(json_metrics(metrics), indent=2, allow_nan=False) + '\n')
+        except OSError as exc:
+            msg = f'--json: cannot write {str(path)!r}: {exc.strerror}'
+            raise ValueError(msg) from None
+    if args.plot:
+        from smc_tracker.tools.plotting import save_run_figures
+        try:
+            paths = save_run_figures(args.plot, run, label=setup.label())
+        except OSError as exc:
+            msg = f'--plot: cannot write into {str(args.plot)!r}: {exc.strerror}'
+            raise ValueError(msg) from None
+        print('figures: ' + ', '.join(str(p) for p in paths))
+    return 0
