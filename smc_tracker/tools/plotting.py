@@ -1,4 +1,5 @@
-"""PNG figures of offline runs and recorded runs (matplotlib, Agg backend).
+"""
+PNG figures of offline runs and recorded runs (matplotlib, Agg backend).
 
 Every function takes run dicts shaped like
 :meth:`smc_tracker.core.simulate.SimResult.run`: ``t`` (K+1,) [s], ``state``
@@ -15,10 +16,8 @@ from pathlib import Path
 from typing import Any, Sequence
 
 import matplotlib
-
 matplotlib.use('Agg')
-
-import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.pyplot as plt  # noqa: E402,I202
 import numpy as np  # noqa: E402
 
 __all__ = ['plot_xy', 'plot_errors', 'plot_surfaces', 'plot_controls', 'save_run_figures']
@@ -112,7 +111,7 @@ def plot_surfaces(path: str | Path, runs: Sequence[dict[str, Any]], labels: Sequ
 
 def plot_controls(path: str | Path, runs: Sequence[dict[str, Any]], labels: Sequence[str],
                   title: str = '', torques: bool = True) -> Path:
-    """Control input u = (u1 [m/s^2], u2 [rad/s^2]) and the wheel torques [N m]; writes ``path``."""
+    """Plot u = (u1 [m/s^2], u2 [rad/s^2]) and the wheel torques [N m]; writes ``path``."""
     keys: tuple[str, ...] = ('u1', 'u2')
     ylabels: tuple[str, ...] = ('u1 [m/s^2]', 'u2 [rad/s^2]')
     if torques:
@@ -123,7 +122,7 @@ def plot_controls(path: str | Path, runs: Sequence[dict[str, Any]], labels: Sequ
 
 def save_run_figures(out_dir: str | Path, run: dict[str, Any], label: str = '',
                      prefix: str = '') -> list[Path]:
-    """The four figures of one run: ``xy.png``, ``errors.png``, ``surfaces.png``, ``controls.png``."""
+    """Write the figures of one run: ``xy``, ``errors``, ``surfaces``, ``controls`` (PNG)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     lab = [label]

@@ -1,4 +1,5 @@
-"""``smc-tracker simulate``: one offline closed-loop run; prints its metrics.
+"""
+``smc-tracker simulate``: one offline closed-loop run; prints its metrics.
 
 The run is the batch of one of :func:`smc_tracker.core.simulate.simulate`.
 Options given on the command line override those of ``--config``. A run that
@@ -19,11 +20,11 @@ from typing import Any
 
 import numpy as np
 
-from smc_tracker.core.controllers import CONTROLLERS, LAWS, ControllerParams, LimitParams
+from smc_tracker.core.controllers import ControllerParams, CONTROLLERS, LAWS, LimitParams
 from smc_tracker.core.disturbance import DisturbanceParams
 from smc_tracker.core.metrics import METRIC_KEYS, metrics_of_run
 from smc_tracker.core.references import (
-    Circle, FigureEight, Trajectory, condition1, condition2, load_waypoints_csv,
+    Circle, condition1, condition2, FigureEight, load_waypoints_csv, Trajectory,
 )
 from smc_tracker.core.simulate import RunSpec, simulate
 
@@ -70,7 +71,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--controller', choices=CONTROLLERS, default=None,
                         help='controller (default smc)')
     parser.add_argument('--law', choices=LAWS, default=None,
-                        help='reaching law: sign (18), power (20), proposed (21); default proposed')
+                        help='reaching law: sign (18), power (20), proposed (21, default)')
     parser.add_argument('--initial-pose', metavar='X,Y,THETA', default=None,
                         help='initial robot pose [m, m, rad] (default 0,0,0)')
     parser.add_argument('--duration', metavar='S', type=float, default=None,
@@ -109,7 +110,7 @@ def parse_pose(text: str, name: str = '--initial-pose') -> tuple[float, float, f
 
 
 def make_trajectory(name: str, waypoints: str | None = None) -> Trajectory:
-    """The named reference with its default parameters."""
+    """Build the named reference with its default parameters."""
     if name == 'condition1':
         return condition1()
     if name == 'condition2':
@@ -159,7 +160,8 @@ def build_setup(args: argparse.Namespace) -> Setup:
     if robot is not None and robot != params.robot:
         params = params.with_(robot=robot)
     if args.waypoints and args.trajectory not in (None, 'waypoints'):
-        msg = f'--waypoints is only used with --trajectory waypoints, got --trajectory {args.trajectory}'
+        msg = ('--waypoints is only used with --trajectory waypoints, '
+               f'got --trajectory {args.trajectory}')
         raise ValueError(msg)
     traj_name = args.trajectory or ('waypoints' if args.waypoints else None)
     if traj_name is not None:
@@ -170,7 +172,8 @@ def build_setup(args: argparse.Namespace) -> Setup:
         traj_name = str(getattr(cfg, 'trajectory_name', 'config'))
         default_duration = float(getattr(cfg, 'duration', None) or trajectory.duration)
     else:
-        msg = '--trajectory is required (one of ' + ', '.join(TRAJECTORIES) + ') unless --config gives one'
+        msg = (f'--trajectory is required (one of {", ".join(TRAJECTORIES)}) '
+               'unless --config gives one')
         raise ValueError(msg)
     duration = args.duration if args.duration is not None else default_duration
     if not (math.isfinite(duration) and duration > 0.0):
@@ -201,7 +204,8 @@ def build_setup(args: argparse.Namespace) -> Setup:
     if args.initial_pose is not None:
         pose = parse_pose(args.initial_pose)
     else:
-        pose = tuple(getattr(cfg, 'initial_pose', None) or (0.0, 0.0, 0.0))  # type: ignore[assignment]
+        cfg_pose = getattr(cfg, 'initial_pose', None) or (0.0, 0.0, 0.0)
+        pose = (float(cfg_pose[0]), float(cfg_pose[1]), float(cfg_pose[2]))
     spec = RunSpec(params=params, initial_pose=pose, disturbance=dist)
     return Setup(trajectory, traj_name, spec, float(duration), float(dt))
 
