@@ -1,0 +1,551 @@
+"""Reading rosbag2 bags of this package's topics into numpy arrays (no rclpy).
+
+Bags are read with ``rosbags``: a bag directory (with ``metadata.yaml``), or
+a single ``.mcap`` / ``.db3`` file; the storage format (MCAP or sqlite3) is
+detected by ``rosbags``. A bag directory whose ``metadata.yaml`` is missing
+(a recorder that was killed) is opened through its single storage file.
+
+Message types come from the bag itself (the message definitions stored per
+connection); the Jazzy type store is the fallback for types a bag does not
+define. Messages are streamed: only the numbers the analysis needs are kept.
+
+Topic names given relative (``odom``) also match a bag's ``/odom`` or a
+namespaced ``/robot1/odom`` when exactly one topic ends that way.
+
+Time base: odometry and reference samples carry their ``header.stamp``
+[s]; ``controller_state`` rows their ``t`` field (the stamp of the odometry
+the step used); commands without a header the bag's receive time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+from pathlib import Path
+import sys
+from typing import Any, Callable, Iterator, Sequence
+
+import numpy as np
+
+from smc_tracker.core.controllers import (
+    Command, ControllerParams, advance_memory, control, initial_memory)
+from smc_tracker.core.metrics import compute_metrics
+from smc_tracker.core.model import posture_error, quat_to_yaw
+from smc_tracker.core.ops import NUMPY
+from smc_tracker.core.references import Reference
+
+__all__ = ['RunData', 'read_run', 'metrics_from_run', 'aligned_series', 'recompute_commands',
+           'match_topic', 'open_reader', 'bag_topics', 'iter_raw', 'make_typestore',
+           'CONTROLLER_STATE_FIELDS', 'COMMAND_TOPICS']
+
+# docs/interfaces.md: the fields of controller_state when a bag lacks the layout label
+CONTROLLER_STATE_FIELDS = ('t', 'xe', 'ye', 'the', 'theta_a', 'theta_ca', 's1', 's2', 'r1', 'r2',
+                           'u1', 'u2', 'vdot', 'wdot', 'tau_r', 'tau_l', 'det', 'saturation',
+                           'status')
+# topics tried, in order, when no command topic is given
+COMMAND_TOPICS = ('wheel_torques', 'cmd_vel')
+
+ODOM_TYPE = 'nav_msgs/msg/Odometry'
+REFERENCE_TYPE = 'trajectory_msgs/msg/MultiDOFJointTrajectory'
+ARRAY_TYPE = 'std_msgs/msg/Float64MultiArray'
+TWIST_STAMPED_TYPE = 'geometry_msgs/msg/TwistStamped'
+TWIST_TYPE = 'geometry_msgs/msg/Twist'
+
+STAMP_MATCH_TOL = 1e-6  # [s] a controller_state row belongs to the odometry of this stamp
+
+
+@dataclass
+class RunData:
+    """The numbers of one recorded run, as arrays (times in seconds).
+
+    ``odom_t`` (N,) header stamps; ``odom_pose`` (N, 3) x [m], y [m], yaw [rad];
+    ``odom_twist`` (N, 2) v [m/s], w [rad/s]. ``ref_t`` (M,) reference times;
+    ``ref_pose`` (M, 3); ``ref_vel`` (M, 2) v_r, w_r; ``ref_accel`` (M, 2)
+    dv_r/dt, dw_r/dt; ``ref_time_from_start`` (M,). ``state`` (K, F) rows of
+    ``controller_state`` with column names ``state_fields``; ``command_t`` (C,)
+    and ``command`` (C, 2): [tau_R, tau_L] [N m] (Float64MultiArray) or
+    [v, w] [m/s, rad/s] (Twist). ``t0`` is the run start (the first
+    reference stamp minus its time_from_start, else the first odometry stamp).
+    """
+
+    path: str
+    storage: str
+    topics: dict[str, str]                      # every topic of the bag -> type
+    counts: dict[str, int]                      # messages read per topic
+    odom_topic: str
+    reference_topic: str
+    state_topic: str | None = None
+    command_topic: str | None = None
+    command_type: str | None = None
+    odom_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    odom_pose: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    odom_twist: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    ref_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    ref_pose: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    ref_vel: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    ref_accel: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    ref_time_from_start: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    state_fields: tuple[str, ...] = ()
+    state: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    command_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    command: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    t0: float = 0.0
+
+    def state_field(self, name: str) -> np.ndarray:
+        """Column ``name`` of the controller_state rows."""
+        if name not in self.state_fields:
+            msg = (f'controller_state field {name!r} not in the bag '
+                   f'(fields: {", ".join(self.state_fields) or "none"})')
+            raise ValueError(msg)
+        return self.state[:, self.state_fields.index(name)]
+
+    @property
+    def has_state(self) -> bool:
+        """True when the bag holds controller_state rows."""
+        return self.state_topic is not None and len(self.state) > 0
+
+
+# ---------------------------------------------------------------- bag access
+
+def _storage_of(path: Path) -> str:
+    if path.is_file():
+        return {'.mcap': 'mcap', '.db3': 'sqlite3'}.get(path.suffix, path.suffix)
+    meta = path / 'metadata.yaml'
+    if meta.exists():
+        for line in meta.read_text(errors='replace').splitlines():
+            if 'storage_identifier' in line:
+                return line.split(':', 1)[1].strip()
+    return 'unknown'
+
+
+def _resolve(path: str | Path) -> Path:
+    """The path rosbags should open: the directory, or its single storage file."""
+    p = Path(path)
+    if not p.exists():
+        msg = f'bag {str(p)!r} does not exist'
+        raise ValueError(msg)
+    if p.is_dir() and not (p / 'metadata.yaml').exists():
+        files = sorted(p.glob('*.mcap')) + sorted(p.glob('*.db3'))
+        if len(files) == 1:
+            return files[0]
+        msg = (f'bag {str(p)!r} has no metadata.yaml and '
+               f'{len(files)} storage files (.mcap/.db3); expected exactly one')
+        raise ValueError(msg)
+    return p
+
+
+def open_reader(path: str | Path) -> Any:
+    """Open a bag with rosbags; any failure becomes a ValueError naming the bag."""
+    from rosbags.rosbag2 import Reader
+    p = _resolve(path)
+    try:
+        reader = Reader(p)
+        reader.open()
+    except Exception as exc:  # rosbags raises ReaderError, OSError, sqlite3 errors...
+        msg = (f'cannot open bag {str(path)!r} ({_storage_of(p)}): {exc}; '
+               'nothing could be read (the file is truncated or corrupt?)')
+        raise ValueError(msg) from None
+    return reader
+
+
+def make_typestore(connections: Sequence[Any]) -> Any:
+    """Jazzy type store plus the types defined in the bag's connections (the bag wins)."""
+    from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
+    base = get_typestore(Stores.ROS2_JAZZY)
+    typs: dict[str, Any] = dict(base.fielddefs)
+    for conn in connections:
+        fmt = getattr(conn.msgdef.format, 'name', '')
+        data = conn.msgdef.data
+        if not data:
+            continue
+        try:
+            if fmt == 'MSG':
+                typs.update(get_types_from_msg(data, conn.msgtype))
+            elif fmt == 'IDL':
+                sep = '=' * 80 + '\n'
+                parts = data.split(sep)[1:] if data.startswith(sep + 'IDL: ') else [data]
+                for part in parts:
+                    idl = part.split('\n', 1)[1] if part.startswith('IDL: ') else part
+                    typs.update(get_types_from_idl(idl))
+        except Exception:  # an unparsable definition: keep the Jazzy one  # noqa: B902
+            continue
+    store = get_typestore(Stores.EMPTY)
+    store.register(typs)
+    return store
+
+
+def bag_topics(reader: Any) -> dict[str, str]:
+    """Topic -> message type of every connection of an open reader."""
+    return {c.topic: c.msgtype for c in reader.connections}
+
+
+def match_topic(name: str, topics: Sequence[str]) -> str | None:
+    """The bag topic that ``name`` designates, or None.
+
+    An exact name (leading slash optional) wins; a relative name also matches
+    one topic ending in ``/name`` (a namespaced recording). Several such
+    topics are ambiguous: ValueError listing them.
+    """
+    want = name.strip()
+    norm = {t.lstrip('/'): t for t in topics}
+    if want.lstrip('/') in norm:
+        return norm[want.lstrip('/')]
+    if want.startswith('/'):
+        return None
+    cands = sorted(t for t in topics if t.endswith('/' + want))
+    if len(cands) == 1:
+        return cands[0]
+    if len(cands) > 1:
+        msg = f'topic {name!r} is ambiguous in this bag: {", ".join(cands)}; give the full name'
+        raise ValueError(msg)
+    return None
+
+
+def _describe_topics(topics: dict[str, str], counts: dict[str, int] | None = None) -> str:
+    if not topics:
+        return 'no topics'
+    items = []
+    for t in sorted(topics):
+        c = f', {counts[t]} msgs' if counts and t in counts else ''
+        items.append(f'{t} ({topics[t]}{c})')
+    return ', '.join(items)
+
+
+class Progress:
+    """A one-line progress bar on stderr (only when enabled)."""
+
+    def __init__(self, label: str, total: int, enabled: bool) -> None:
+        """Bar for ``total`` messages; silent unless ``enabled``."""
+        self.label, self.total, self.enabled = label, max(int(total), 1), enabled
+        self.n, self._shown = 0, -1
+
+    def update(self, n: int = 1) -> None:
+        """Count ``n`` more messages."""
+        self.n += n
+        if not self.enabled:
+            return
+        pct = min(100, 100 * self.n // self.total)
+        if pct != self._shown:
+            self._shown = pct
+            bar = '#' * (pct // 4)
+            sys.stderr.write(f'\r{self.label}: [{bar:<25}] {pct:3d}% ({self.n}/{self.total})')
+            sys.stderr.flush()
+
+    def close(self) -> None:
+        """End the line."""
+        if self.enabled and self._shown >= 0:
+            sys.stderr.write('\n')
+            sys.stderr.flush()
+
+
+def _progress_enabled(progress: bool | None, total: int) -> bool:
+    if progress is not None:
+        return progress
+    return total >= 20000 and sys.stderr.isatty()
+
+
+def iter_raw(reader: Any, connections: Sequence[Any], path: str,
+             on_error: Callable[[Exception], str]) -> Iterator[tuple[Any, int, bytes]]:
+    """Messages (connection, bag time [ns], raw CDR) of ``connections``.
+
+    A read failure part-way (truncated / corrupt storage) becomes a
+    ValueError whose text ``on_error`` builds (what was read until then).
+    """
+    gen = reader.messages(connections=connections)
+    while True:
+        try:
+            item = next(gen)
+        except StopIteration:
+            return
+        except Exception as exc:  # noqa: B902 - storage errors of every kind
+            raise ValueError(on_error(exc)) from None
+        yield item
+
+
+# ---------------------------------------------------------------- read_run
+
+def _stamp(h: Any) -> float:
+    return float(h.stamp.sec) + 1e-9 * float(h.stamp.nanosec)
+
+
+def _dur(d: Any) -> float:
+    return float(d.sec) + 1e-9 * float(d.nanosec)
+
+
+def _fields_of(msg: Any) -> tuple[str, ...] | None:
+    dims = msg.layout.dim
+    if dims and dims[0].label:
+        return tuple(s.strip() for s in dims[0].label.split(','))
+    return None
+
+
+def read_run(bag_path: str | Path, odom: str = 'odom', reference: str = 'reference',
+             command: str | None = None, state: str | None = 'controller_state',
+             progress: bool | None = None) -> RunData:
+    """Read one run from a bag into :class:`RunData`.
+
+    ``odom``, ``reference``, ``command``, ``state``: topic names (see
+    :func:`match_topic`). ``command=None`` takes the first of
+    ``COMMAND_TOPICS`` the bag has; ``state=None`` skips controller_state.
+    ``progress``: progress bar on stderr (None: only for long reads on a tty).
+    Raises ValueError when the bag cannot be read, lacks the odometry or
+    reference topic (the text lists the bag's topics) or breaks off part-way
+    (the text says what was read).
+    """
+    path = str(bag_path)
+    reader = open_reader(bag_path)
+    try:
+        return _read_run(reader, path, odom, reference, command, state, progress)
+    finally:
+        try:
+            reader.close()
+        except Exception:  # noqa: B902 - closing a broken bag
+            pass
+
+
+def _read_run(reader: Any, path: str, odom: str, reference: str, command: str | None,
+              state: str | None, progress: bool | None) -> RunData:
+    topics = bag_topics(reader)
+    names = list(topics)
+    declared = {c.topic: c.msgcount for c in reader.connections}
+    odom_topic = match_topic(odom, names)
+    if odom_topic is None:
+        msg = (f'bag {path!r} has no odometry topic {odom!r} (use --odom); '
+               f'its topics: {_describe_topics(topics, declared)}')
+        raise ValueError(msg)
+    ref_topic = match_topic(reference, names)
+    if ref_topic is None:
+        msg = (f'bag {path!r} has no reference topic {reference!r} (use --reference); '
+               f'its topics: {_describe_topics(topics, declared)}')
+        raise ValueError(msg)
+    for topic, want in ((odom_topic, ODOM_TYPE), (ref_topic, REFERENCE_TYPE)):
+        if topics[topic] != want:
+            msg = f'topic {topic!r} of bag {path!r} has type {topics[topic]}, expected {want}'
+            raise ValueError(msg)
+    state_topic = match_topic(state, names) if state else None
+    if state_topic is not None and topics[state_topic] != ARRAY_TYPE:
+        state_topic = None
+    if command:
+        cmd_topic = match_topic(command, names)
+        if cmd_topic is None:
+            msg = (f'bag {path!r} has no command topic {command!r}; '
+                   f'its topics: {_describe_topics(topics, declared)}')
+            raise ValueError(msg)
+    else:
+        cmd_topic = next((t for t in (match_topic(c, names) for c in COMMAND_TOPICS)
+                          if t is not None), None)
+    cmd_type = topics[cmd_topic] if cmd_topic else None
+    if cmd_type not in (None, ARRAY_TYPE, TWIST_STAMPED_TYPE, TWIST_TYPE):
+        msg = (f'command topic {cmd_topic!r} has type {cmd_type}; expected {ARRAY_TYPE}, '
+               f'{TWIST_STAMPED_TYPE} or {TWIST_TYPE}')
+        raise ValueError(msg)
+
+    wanted = {odom_topic, ref_topic} | {t for t in (state_topic, cmd_topic) if t}
+    conns = [c for c in reader.connections if c.topic in wanted]
+    store = make_typestore(conns)
+    counts = dict.fromkeys(sorted(wanted), 0)
+    odom_rows: list[tuple[float, ...]] = []
+    ref_rows: list[tuple[float, ...]] = []
+    state_rows: list[tuple[float, ...]] = []
+    cmd_rows: list[tuple[float, ...]] = []
+    state_fields: tuple[str, ...] | None = None
+    last_t = [math.nan]
+
+    def what_was_read(exc: Exception) -> str:
+        got = ', '.join(f'{t}: {n}' for t, n in counts.items())
+        span = (f' up to bag time {last_t[0]:.3f} s' if math.isfinite(last_t[0]) else '')
+        exp = ', '.join(f'{t}: {declared.get(t, "?")}' for t in counts)
+        return (f'bag {path!r} ({_storage_of(Path(path))}) is truncated or corrupt: '
+                f'read {sum(counts.values())} messages ({got}){span} before the error '
+                f'"{exc}"; the bag declares ({exp})')
+
+    total = sum(declared.get(t, 0) for t in wanted)
+    bar = Progress(f'reading {path}', total, _progress_enabled(progress, total))
+    try:
+        for conn, bag_ns, raw in iter_raw(reader, conns, path, what_was_read):
+            topic = conn.topic
+            try:
+                msg = store.deserialize_cdr(raw, conn.msgtype)
+            except Exception as exc:  # noqa: B902 - a damaged message
+                raise ValueError(what_was_read(exc)) from None
+            last_t[0] = 1e-9 * bag_ns
+            if topic == odom_topic:
+                p, tw = msg.pose.pose, msg.twist.twist
+                q = p.orientation
+                odom_rows.append((_stamp(msg.header), p.position.x, p.position.y,
+                                  quat_to_yaw(q.x, q.y, q.z, q.w), tw.linear.x, tw.angular.z))
+            elif topic == ref_topic:
+                if not msg.points:
+                    continue
+                pt = msg.points[0]
+                if not pt.transforms:
+                    continue
+                tr = pt.transforms[0]
+                q = tr.rotation
+                vel = pt.velocities[0] if len(pt.velocities) else None
+                acc = pt.accelerations[0] if len(pt.accelerations) else None
+                ref_rows.append((
+                    _stamp(msg.header), tr.translation.x, tr.translation.y,
+                    quat_to_yaw(q.x, q.y, q.z, q.w),
+                    vel.linear.x if vel else 0.0, vel.angular.z if vel else 0.0,
+                    acc.linear.x if acc else 0.0, acc.angular.z if acc else 0.0,
+                    _dur(pt.time_from_start)))
+            elif topic == state_topic:
+                f = _fields_of(msg)
+                if state_fields is None:
+                    state_fields = f or (CONTROLLER_STATE_FIELDS
+                                         if len(msg.data) == len(CONTROLLER_STATE_FIELDS)
+                                         else tuple(f'f{i}' for i in range(len(msg.data))))
+                if len(msg.data) != len(state_fields):
+                    continue  # a row of another layout
+                state_rows.append(tuple(float(x) for x in msg.data))
+            elif topic == cmd_topic:
+                if cmd_type == ARRAY_TYPE:
+                    if len(msg.data) < 2:
+                        continue
+                    cmd_rows.append((1e-9 * bag_ns, float(msg.data[0]), float(msg.data[1])))
+                elif cmd_type == TWIST_STAMPED_TYPE:
+                    cmd_rows.append((_stamp(msg.header), msg.twist.linear.x,
+                                     msg.twist.angular.z))
+                else:
+                    cmd_rows.append((1e-9 * bag_ns, msg.linear.x, msg.angular.z))
+            else:
+                continue
+            counts[topic] += 1
+            bar.update()
+    finally:
+        bar.close()
+
+    if not odom_rows:
+        msg = (f'bag {path!r}: odometry topic {odom_topic!r} holds no messages; '
+               f'its topics: {_describe_topics(topics, declared)}')
+        raise ValueError(msg)
+    if not ref_rows:
+        msg = (f'bag {path!r}: reference topic {ref_topic!r} holds no usable messages; '
+               f'its topics: {_describe_topics(topics, declared)}')
+        raise ValueError(msg)
+    oa = np.asarray(odom_rows, dtype=float)
+    oa = oa[np.argsort(oa[:, 0], kind='stable')]
+    ra = np.asarray(ref_rows, dtype=float)
+    ra = ra[np.argsort(ra[:, 0], kind='stable')]
+    run = RunData(path=path, storage=_storage_of(Path(path)), topics=topics, counts=counts,
+                  odom_topic=odom_topic, reference_topic=ref_topic,
+                  state_topic=state_topic if state_rows else None,
+                  command_topic=cmd_topic, command_type=cmd_type,
+                  odom_t=oa[:, 0], odom_pose=oa[:, 1:4], odom_twist=oa[:, 4:6],
+                  ref_t=ra[:, 0], ref_pose=ra[:, 1:4], ref_vel=ra[:, 4:6],
+                  ref_accel=ra[:, 6:8], ref_time_from_start=ra[:, 8])
+    if state_rows and state_fields:
+        run.state_fields = state_fields
+        run.state = np.asarray(state_rows, dtype=float)
+    if cmd_rows:
+        ca = np.asarray(cmd_rows, dtype=float)
+        run.command_t, run.command = ca[:, 0], ca[:, 1:3]
+    run.t0 = float(ra[0, 0] - ra[0, 8])
+    return run
+
+
+# ---------------------------------------------------------------- alignment & metrics
+
+def _latest_at_or_before(times: np.ndarray, query: np.ndarray, tol: float = 1e-9) -> np.ndarray:
+    """Index of the last ``times`` <= each query (+tol); -1 when none."""
+    return np.searchsorted(times, query + tol, side='right') - 1
+
+
+def _reference_at_odom(run: RunData) -> tuple[np.ndarray, np.ndarray]:
+    """(odom indices that have a reference, the reference index of each)."""
+    ri = _latest_at_or_before(run.ref_t, run.odom_t)
+    keep = np.flatnonzero(ri >= 0)
+    return keep, ri[keep]
+
+
+def recompute_commands(run: RunData, params: ControllerParams | None = None,
+                       idx: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """Feed the recorded odometry and reference through ``core.controllers.control``.
+
+    One control step per odometry sample that has a reference (the one with
+    the same stamp, or the latest before it); the aim-point memory advances
+    by the stamp difference to the next sample. Returns the
+    :class:`~smc_tracker.core.controllers.Command` fields as arrays plus
+    ``t`` [s] (odometry stamps) and ``odom_index``.
+    """
+    prm = params or ControllerParams()
+    keep, ri = _reference_at_odom(run)
+    if idx is not None:
+        sel = np.isin(keep, idx)
+        keep, ri = keep[sel], ri[sel]
+    out: dict[str, list[float]] = {k: [] for k in Command._fields}
+    mem: Any = None
+    last_cmd: Command | None = None
+    t_prev = math.nan
+    for k, r in zip(keep.tolist(), ri.tolist()):
+        x, y, th = run.odom_pose[k]
+        v, w = run.odom_twist[k]
+        ref = Reference(float(run.ref_t[r]), *map(float, run.ref_pose[r]),
+                        *map(float, run.ref_vel[r]), *map(float, run.ref_accel[r]))
+        tk = float(run.odom_t[k])
+        if mem is None:
+            mem = initial_memory(ref, prm)
+        elif last_cmd is not None:
+            mem = advance_memory(mem, last_cmd, tk - t_prev)
+        cmd = control((float(x), float(y), float(th), float(v), float(w)), ref, mem, prm)
+        for name, val in zip(Command._fields, cmd):
+            out[name].append(float(val))
+        last_cmd, t_prev = cmd, tk
+    res = {k: np.asarray(v, dtype=float) for k, v in out.items()}
+    res['t'] = run.odom_t[keep]
+    res['odom_index'] = keep
+    return res
+
+
+def aligned_series(run: RunData, params: ControllerParams | None = None) -> dict[str, Any]:
+    """Per control step: time, robot and reference pose, errors (3), s1, s2, u1, u2.
+
+    Errors come from each odometry sample against the reference with the
+    same stamp (or the latest before it). When the bag holds
+    ``controller_state``, the steps are the odometry samples the controller
+    acted on (a row whose ``t`` equals the stamp to 1 us) and s1, s2, u1, u2
+    are the recorded ones; when no row matches a stamp exactly (another
+    clock), each odometry sample takes the latest row at or before it.
+    Without ``controller_state`` they are recomputed with
+    ``core.controllers.control`` and ``params`` (default ControllerParams()).
+    ``source`` says which.
+    """
+    keep, ri = _reference_at_odom(run)
+    if len(keep) == 0:
+        msg = (f'bag {run.path!r}: no odometry sample at or after the first reference '
+               f'(odometry {run.odom_t[0]:.3f}..{run.odom_t[-1]:.3f} s, reference from '
+               f'{run.ref_t[0]:.3f} s)')
+        raise ValueError(msg)
+    have = run.has_state and all(f in run.state_fields for f in ('t', 's1', 's2', 'u1', 'u2'))
+    if have:
+        st = run.state_field('t')
+        order = np.argsort(st, kind='stable')
+        st_sorted = st[order]
+        si = _latest_at_or_before(st_sorted, run.odom_t[keep], STAMP_MATCH_TOL)
+        exact = (si >= 0) & (np.abs(st_sorted[np.maximum(si, 0)] - run.odom_t[keep])
+                             <= STAMP_MATCH_TOL)
+        sel = exact if exact.any() else si >= 0
+        keep, ri, si = keep[sel], ri[sel], order[si[sel]]
+        s1, s2 = run.state_field('s1')[si], run.state_field('s2')[si]
+        u1, u2 = run.state_field('u1')[si], run.state_field('u2')[si]
+        source = 'controller_state' if exact.any() else 'controller_state (latest row)'
+    else:
+        rc = recompute_commands(run, params, keep)
+        s1, s2, u1, u2 = rc['s1'], rc['s2'], rc['u1'], rc['u2']
+        source = 'recomputed'
+    pose, rpose = run.odom_pose[keep], run.ref_pose[ri]
+    xe, ye, the = posture_error(NUMPY, pose[:, 0], pose[:, 1], pose[:, 2],
+                                rpose[:, 0], rpose[:, 1], rpose[:, 2])
+    return {'t': run.odom_t[keep] - run.t0, 'x': pose[:, 0], 'y': pose[:, 1],
+            'theta': pose[:, 2], 'xr': rpose[:, 0], 'yr': rpose[:, 1], 'thr': rpose[:, 2],
+            'xe': np.asarray(xe), 'ye': np.asarray(ye), 'the': np.asarray(the),
+            's1': s1, 's2': s2, 'u1': u1, 'u2': u2, 'source': source,
+            'ref_t_all': run.ref_t - run.t0, 'ref_pose_all': run.ref_pose}
+
+
+def metrics_from_run(run: RunData, params: ControllerParams | None = None) -> dict[str, Any]:
+    """Metrics (``core.metrics.METRIC_KEYS``) of a recorded run; see :func:`aligned_series`."""
+    s = aligned_series(run, params)
+    return compute_metrics(s['t'], s['xe'], s['ye'], s['the'], s['s1'], s['s2'],
+                           s['u1'], s['u2'])
