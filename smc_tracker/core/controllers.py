@@ -1,4 +1,5 @@
-"""Tracking controllers: the approach-angle SMC of the paper and two baselines.
+"""
+Tracking controllers: the approach-angle SMC of the paper and two baselines.
 
 Every controller is a pure function ``control(robot, ref, memory, params,
 ops)`` of the measured robot state ``(x, y, theta, v, w)``, the reference
@@ -39,7 +40,7 @@ from dataclasses import dataclass, fields, replace
 import math
 from typing import Any, NamedTuple
 
-from smc_tracker.core.model import RobotParams, error_rates, posture_error
+from smc_tracker.core.model import error_rates, posture_error, RobotParams
 from smc_tracker.core.ops import SCALAR, wrap_angle
 
 __all__ = [
@@ -57,7 +58,8 @@ SAT_V, SAT_W, SAT_VDOT, SAT_WDOT, SAT_TAU, SAT_DET = 1, 2, 4, 8, 16, 32
 
 @dataclass(frozen=True)
 class LimitParams:
-    """Actuator limits applied after the law; 0 disables a limit.
+    """
+    Actuator limits applied after the law; 0 disables a limit.
 
     The defaults fit the default robot (``RobotParams``) and the paper's
     Condition 2, whose reference runs at 5 m/s.
@@ -123,7 +125,8 @@ class ControllerParams:
             if f.name in ('controller', 'law', 'limits', 'robot'):
                 continue
             val = getattr(self, f.name)
-            if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val):
+            if isinstance(val, bool) or not isinstance(val, (int, float)) \
+                    or not math.isfinite(val):
                 msg = f'{f.name} must be a finite number, got {val!r}'
                 raise ValueError(msg)
             lo, hi, lo_open, hi_open = PARAM_RANGES[f.name]
@@ -178,8 +181,9 @@ class Command(NamedTuple):
     saturation: Any    # bitmask of SAT_* flags (int or int array)
 
 
-def reaching_law(ops: Any, s: Any, k: Any, l: Any, prm: Any) -> tuple[Any, Any]:
-    """Reaching law plus robust term: D = -(k R(s) + l) sgn(s); returns (D, R).
+def reaching_law(ops: Any, s: Any, k: Any, robust: Any, prm: Any) -> tuple[Any, Any]:
+    """
+    Reaching law plus robust term: D = -(k R(s) + l) sgn(s); returns (D, R).
 
     (18) ``sign``:  R = 1.
     (20) ``power``: R = |s|^alpha_power.
@@ -194,7 +198,7 @@ def reaching_law(ops: Any, s: Any, k: Any, l: Any, prm: Any) -> tuple[Any, Any]:
     else:
         r = ops.div(ops.power(a, prm.alpha),
                     prm.p + (1.0 - prm.p) * ops.exp(-prm.beta * ops.power(a, prm.gamma)))
-    return -(k * r + l) * ops.sign(s), r
+    return -(k * r + robust) * ops.sign(s), r
 
 
 def initial_memory(ref: Any, prm: Any) -> Any:
@@ -211,7 +215,8 @@ def advance_memory(d: Any, cmd: Command, dt: float) -> Any:
 
 def _surfaces_approach(ops: Any, e: tuple[Any, ...], robot: tuple[Any, ...], ref: Any,
                        d: Any, prm: Any) -> tuple[Any, ...]:
-    """Approach-angle surface (16) and its derivative split as sdot = A a + C.
+    """
+    Approach-angle surface (16) and its derivative split as sdot = A a + C.
 
     Returns (s1, s2, C1, C2, A21, A22, theta_ca, rho2). Row 1 of A is (-1, y_e).
     """
@@ -242,7 +247,8 @@ def _surfaces_approach(ops: Any, e: tuple[Any, ...], robot: tuple[Any, ...], ref
     n_d0 = xp * yp_dd0 - yp * xp_dd0
     tca = ops.atan2(yp, xp)
     tca_d = ops.div(big_n, rho2)
-    c2 = ops.div(n_d0, rho2) - ops.div(2.0 * big_n * (xp * xp_d + yp * yp_d), rho2 * rho2) + prm.lambda2 * tca_d
+    c2 = (ops.div(n_d0, rho2) - ops.div(2.0 * big_n * (xp * xp_d + yp * yp_d), rho2 * rho2)
+          + prm.lambda2 * tca_d)
     a21 = ops.div(yp, rho2)
     # arrival: theta_a := theta_r (13) -> theta_ca = theta_e, row 2 becomes (0, -1)
     if prm.controller == 'smc':
@@ -259,7 +265,8 @@ def _surfaces_approach(ops: Any, e: tuple[Any, ...], robot: tuple[Any, ...], ref
     return s1, s2, c1, c2, a21, -1.0 + 0.0 * a21, tca, d_d
 
 
-def _surfaces_atan(ops: Any, e: tuple[Any, ...], robot: tuple[Any, ...], ref: Any) -> tuple[Any, ...]:
+def _surfaces_atan(ops: Any, e: tuple[Any, ...], robot: tuple[Any, ...], ref: Any,
+                   prm: Any) -> tuple[Any, ...]:
     """Surface built on (12): sigma2 = th_e + atan(v_r y_e), s2 = sigma2_dot + sigma2."""
     xe, ye, the = e
     v, w = robot[3], robot[4]
@@ -272,7 +279,8 @@ def _surfaces_atan(ops: Any, e: tuple[Any, ...], robot: tuple[Any, ...], ref: An
     ye_dd0 = -xe_d * w + ar * se + vr * ce * the_d
     sig = the + ops.atan(q)
     sig_d = the_d + g * q_d
-    c2 = alr + g * (2.0 * ar * ye_d + vr * ye_dd0) - 2.0 * q * g * g * q_d * q_d + prm.lambda2 * sig_d
+    c2 = (alr + g * (2.0 * ar * ye_d + vr * ye_dd0) - 2.0 * q * g * g * q_d * q_d
+          + prm.lambda2 * sig_d)
     s1 = xe_d + prm.lambda1 * xe
     s2 = sig_d + prm.lambda2 * sig
     c1 = ye_d * w + ar * ce - vr * se * the_d + prm.lambda1 * xe_d
@@ -282,7 +290,8 @@ def _surfaces_atan(ops: Any, e: tuple[Any, ...], robot: tuple[Any, ...], ref: An
 
 def apply_limits(ops: Any, vdot: Any, wdot: Any, v: Any, w: Any,
                  prm: Any) -> tuple[Any, Any, Any, Any, Any]:
-    """Saturate the accelerations, the velocities reached in one period and the torques.
+    """
+    Saturate the accelerations, the velocities reached in one period and the torques.
 
     Returns (vdot, wdot, tau_r, tau_l, saturation bits). The torques are the
     computed torque (9) of the saturated accelerations; if a torque limit cuts
@@ -321,7 +330,8 @@ def apply_limits(ops: Any, vdot: Any, wdot: Any, v: Any, w: Any,
 
 def control(robot: tuple[Any, ...], ref: Any, memory: Any, prm: Any,
             ops: Any = SCALAR) -> Command:
-    """One control step.
+    """
+    One control step.
 
     ``robot`` = (x [m], y [m], theta [rad], v [m/s], w [rad/s]); ``ref`` any
     object with the fields of ``Reference``; ``memory`` the aim-point offset d
@@ -347,9 +357,10 @@ def control(robot: tuple[Any, ...], ref: Any, memory: Any, prm: Any,
         tca, det, r1, r2, d_d, sat0 = the, zero + 1.0, zero, zero, zero, 0
     else:
         if prm.controller == 'smc-atan':
-            s1, s2, c1, c2, a21, a22, tca, d_d = _surfaces_atan(ops, e, robot, ref)
+            s1, s2, c1, c2, a21, a22, tca, d_d = _surfaces_atan(ops, e, robot, ref, prm)
         else:
-            s1, s2, c1, c2, a21, a22, tca, d_d = _surfaces_approach(ops, e, robot, ref, memory, prm)
+            s1, s2, c1, c2, a21, a22, tca, d_d = _surfaces_approach(ops, e, robot, ref, memory,
+                                                                    prm)
         d1, r1 = reaching_law(ops, s1, prm.k1, prm.l1, prm)
         d2, r2 = reaching_law(ops, s2, prm.k2, prm.l2, prm)
         b1, b2 = d1 - c1, d2 - c2

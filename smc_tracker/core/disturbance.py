@@ -1,4 +1,5 @@
-"""Bounded-disturbance model of Assumption 1: f = [f1, f2] added to the dynamics.
+"""
+Bounded-disturbance model of Assumption 1: f = [f1, f2] added to the dynamics.
 
 Each component is drawn from N(0, variance) (section 4: variance 0.5) and held
 for ``period`` seconds, so the disturbance means the same thing whatever the
@@ -59,7 +60,7 @@ class DisturbanceSequence:
         return max(0, int(math.floor(t / self.params.period + 1e-9)))
 
     def samples(self, n: int) -> np.ndarray:
-        """The first ``n`` samples, shape (n, 2)."""
+        """Return the first ``n`` samples, shape (n, 2)."""
         while len(self._samples) < n:
             new = self._rng.standard_normal((self._CHUNK, 2)) * self._std
             if self.params.clip > 0.0:

@@ -1,4 +1,5 @@
-"""Tracking metrics: one definition, used by ``simulate``, ``run`` and ``analyze``.
+"""
+Tracking metrics: one definition, used by ``simulate``, ``run`` and ``analyze``.
 
 All metrics take time-stamped samples (possibly non-uniform, as in a bag):
 ``t`` [s], posture errors ``xe, ye`` [m] and ``the`` [rad], surfaces
@@ -47,7 +48,8 @@ def _first_time_after_which(t: np.ndarray, ok: np.ndarray) -> float | None:
 
 def reaching_time(t: np.ndarray, s1: np.ndarray, s2: np.ndarray,
                   threshold: float = REACH_THRESHOLD) -> float | None:
-    """Reaching time [s]: the first time after which |s1| and |s2| stay below ``threshold``.
+    """
+    Reaching time [s]: the first time after which |s1| and |s2| stay below ``threshold``.
 
     Measured from the first sample; None if the surfaces are not both below
     the threshold at the end of the run.
@@ -58,8 +60,10 @@ def reaching_time(t: np.ndarray, s1: np.ndarray, s2: np.ndarray,
 
 
 def settling_time(t: np.ndarray, pos_err: np.ndarray, head_err: np.ndarray,
-                  pos_tol: float = SETTLE_POSITION, head_tol: float = SETTLE_HEADING) -> float | None:
-    """Settling time [s]: first time after which position error < 0.05 m and |heading error| < 0.05 rad.
+                  pos_tol: float = SETTLE_POSITION,
+                  head_tol: float = SETTLE_HEADING) -> float | None:
+    """
+    Settling time [s]: first time after which position error < 0.05 m and |th_e| < 0.05 rad.
 
     For the rest of the run; None (null) if never.
     """
@@ -75,7 +79,8 @@ def rms(t: np.ndarray, x: np.ndarray) -> float:
 
 
 def chattering_index(t: np.ndarray, u1: np.ndarray, u2: np.ndarray) -> float:
-    """Chattering index: total variation of u per second of run.
+    """
+    Chattering index: total variation of u per second of run.
 
     (sum |u1[k+1] - u1[k]| + sum |u2[k+1] - u2[k]|) / (t_end - t_start), in
     [m/s^3 + rad/s^3]: a smooth control of bounded slope scores its mean
@@ -94,7 +99,8 @@ def control_effort(t: np.ndarray, u1: np.ndarray, u2: np.ndarray) -> float:
 
 def compute_metrics(t: Any, xe: Any, ye: Any, the: Any, s1: Any, s2: Any, u1: Any, u2: Any,
                     diverged_at: float | None = None) -> dict[str, Any]:
-    """All metrics of one run, keyed as in ``smc-tracker simulate --json``.
+    """
+    All metrics of one run, keyed as in ``smc-tracker simulate --json``.
 
     A run that diverged is measured up to its last finite sample; ``finite``
     is then false and ``diverged_at_s`` the time of the first non-finite value.

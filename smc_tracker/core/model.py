@@ -1,4 +1,5 @@
-"""Differential-drive robot: kinematics (2), errors (3)/(4), dynamics (7)/(8).
+"""
+Differential-drive robot: kinematics (2), errors (3)/(4), dynamics (7)/(8).
 
 State vector ``x = [x, y, theta, v, w]``: position of the axle midpoint [m],
 heading [rad], linear velocity [m/s], angular velocity [rad/s]. Input: wheel
@@ -63,7 +64,7 @@ def h_matrix(p: RobotParams) -> np.ndarray:
 
 
 def torque_from_accel(vdot: Any, wdot: Any, p: RobotParams) -> tuple[Any, Any]:
-    """Computed torque (9) with F = 0: [tau_R, tau_L] = H [vdot, wdot] [N m]."""
+    """Compute the torque (9) with F = 0: [tau_R, tau_L] = H [vdot, wdot] [N m]."""
     a = p.mass * p.wheel_radius / 2.0
     c = p.inertia * p.wheel_radius / (2.0 * p.half_axle)
     return a * vdot + c * wdot, a * vdot - c * wdot
@@ -78,7 +79,8 @@ def accel_from_torque(tau_r: Any, tau_l: Any, p: RobotParams) -> tuple[Any, Any]
 
 def dynamics(t: float, x: np.ndarray, u: np.ndarray, p: RobotParams,
              f: np.ndarray | None = None) -> np.ndarray:
-    """Right-hand side of (2) and (8): ``xdot = f(t, x, u, params)``.
+    """
+    Right-hand side of (2) and (8): ``xdot = f(t, x, u, params)``.
 
     ``x`` has shape (5,) or (5, N); ``u = [tau_R, tau_L]`` shape (2,) or (2, N);
     ``f`` the disturbance [m/s^2, rad/s^2], same leading shape as ``u``:
@@ -95,7 +97,8 @@ def dynamics(t: float, x: np.ndarray, u: np.ndarray, p: RobotParams,
 
 
 def step(x: Any, accel: tuple[Any, Any], dt: float) -> Any:
-    """Advance the state by ``dt`` [s] with the accelerations held (ZOH), RK4.
+    """
+    Advance the state by ``dt`` [s] with the accelerations held (ZOH), RK4.
 
     ``x``: a sequence ``[x, y, theta, v, w]`` of floats or of arrays (N,);
     ``accel = (vdot, wdot)`` [m/s^2, rad/s^2], the true accelerations (after
@@ -104,6 +107,8 @@ def step(x: Any, accel: tuple[Any, Any], dt: float) -> Any:
     """
     px, py, th, v, w = x
     a, al = accel
+    sin: Any
+    cos: Any
     if isinstance(th, np.ndarray) or isinstance(v, np.ndarray):
         sin, cos = np.sin, np.cos
     else:
@@ -154,7 +159,8 @@ def quat_to_yaw(qx: float, qy: float, qz: float, qw: float) -> float:
 
 
 def yaw_roundtrip(yaw: Any) -> Any:
-    """Yaw after the yaw -> quaternion -> yaw conversion a ROS message imposes.
+    """
+    Yaw after the yaw -> quaternion -> yaw conversion a ROS message imposes.
 
     The offline simulation of a lockstep run passes its heading through this,
     so that it performs the same computation as the nodes (see issue 3).

@@ -1,4 +1,5 @@
-"""Two arithmetic backends for the same control code.
+"""
+Two arithmetic backends for the same control code.
 
 The control law is written once against the small namespace below. ``SCALAR``
 evaluates it on Python floats (a ROS node computing one robot per step, where
@@ -68,7 +69,7 @@ class _Scalar:
             return -1.0
         return 0.0 if x == 0.0 else math.nan
 
-    abs = staticmethod(abs)
+    abs = staticmethod(abs)  # noqa: A003
 
     @staticmethod
     def where(cond: bool, a: float, b: float) -> float:
@@ -110,7 +111,7 @@ class _Numpy:
     exp = staticmethod(np.exp)
     power = staticmethod(np.power)
     sign = staticmethod(np.sign)
-    abs = staticmethod(np.abs)
+    abs = staticmethod(np.abs)  # noqa: A003
     where = staticmethod(np.where)
     clip = staticmethod(np.clip)
     minimum = staticmethod(np.minimum)

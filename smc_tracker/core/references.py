@@ -1,4 +1,5 @@
-"""Reference trajectories: pose, velocity and acceleration at any time t.
+"""
+Reference trajectories: pose, velocity and acceleration at any time t.
 
 Every trajectory is integrated with the kinematics (2) in closed form or built
 from analytic curves, so no numeric differentiation is needed downstream.
@@ -59,7 +60,8 @@ def _arc(x0: float, y0: float, th0: float, v: float, w: float,
 
 @dataclass(frozen=True)
 class PiecewiseVelocity:
-    """Reference driven by piecewise-constant (v_r, w_r), integrated with (2).
+    """
+    Reference driven by piecewise-constant (v_r, w_r), integrated with (2).
 
     ``segments``: ``(t_end [s], v_r [m/s], w_r [rad/s])`` in increasing t_end,
     starting at t = 0. After the last segment the reference stops (v = w = 0)
@@ -80,10 +82,12 @@ class PiecewiseVelocity:
                 msg = f'segments[{i}] velocities must be finite, got v={v!r}, w={w!r}'
                 raise ValueError(msg)
             last = t_end
-        poses = [tuple(float(c) for c in self.start)]
+        x0, y0, th0 = (float(c) for c in self.start)
+        poses: list[tuple[float, float, float]] = [(x0, y0, th0)]
         t0 = 0.0
         for t_end, v, w in self.segments:
-            poses.append(_arc(*poses[-1], v, w, t_end - t0))
+            px, py, pth = poses[-1]
+            poses.append(_arc(px, py, pth, v, w, t_end - t0))
             t0 = t_end
         object.__setattr__(self, '_poses', tuple(poses))
         object.__setattr__(self, '_ends', tuple(s[0] for s in self.segments))
@@ -94,7 +98,7 @@ class PiecewiseVelocity:
         return self.segments[-1][0] if self.segments else 0.0
 
     def sample(self, t: float) -> Reference:
-        """Reference at ``t`` [s] (t < 0 gives the start pose at rest)."""
+        """Return the reference at ``t`` [s] (t < 0: the start pose at rest)."""
         ends: tuple[float, ...] = self._ends  # type: ignore[attr-defined]
         poses = self._poses  # type: ignore[attr-defined]
         if t < 0.0:
@@ -106,7 +110,8 @@ class PiecewiseVelocity:
             return Reference(t, x, y, th, 0.0, 0.0, 0.0, 0.0)
         t0 = ends[i - 1] if i > 0 else 0.0
         _, v, w = self.segments[i]
-        x, y, th = _arc(*poses[i], v, w, t - t0)
+        px, py, pth = poses[i]
+        x, y, th = _arc(px, py, pth, v, w, t - t0)
         return Reference(t, x, y, th, v, w, 0.0, 0.0)
 
 
@@ -118,7 +123,8 @@ def condition1(start: tuple[float, float, float] = (5.0, 3.0, math.pi / 4),
 
 def condition2(start: tuple[float, float, float] = (5.0, 3.0, math.pi / 4),
                w2: float = -0.5) -> PiecewiseVelocity:
-    """Condition 2 of section 4: the 'complicated line'.
+    """
+    Condition 2 of section 4: the 'complicated line'.
 
     The text's w_r on 3 s <= t < 7.7 s lost a digit ('-0.'); ``w2`` [rad/s]
     defaults to -0.5 (PAPER-NOTES section 1).
@@ -146,7 +152,7 @@ class Circle:
             raise ValueError(msg)
 
     def sample(self, t: float) -> Reference:
-        """Reference at ``t`` [s]."""
+        """Return the reference at ``t`` [s]."""
         om = self.speed / self.radius
         ang = self.phase + om * t
         return Reference(t, self.center[0] + self.radius * math.cos(ang),
@@ -175,7 +181,8 @@ def _curve_reference(t: float, d1: tuple[float, float], d2: tuple[float, float],
 
 @dataclass(frozen=True)
 class FigureEight:
-    """Lemniscate of Gerono: x = A sin(W t), y = (A/2) sin(2 W t), W = 2 pi / period.
+    """
+    Lemniscate of Gerono: x = A sin(W t), y = (A/2) sin(2 W t), W = 2 pi / period.
 
     ``size`` A [m] is the half-width, ``period`` [s] one full eight.
     """
@@ -193,7 +200,7 @@ class FigureEight:
                 raise ValueError(msg)
 
     def sample(self, t: float) -> Reference:
-        """Reference at ``t`` [s]."""
+        """Return the reference at ``t`` [s]."""
         a, om = self.size, 2.0 * math.pi / self.period
         s1, c1 = math.sin(om * t), math.cos(om * t)
         s2, c2 = math.sin(2 * om * t), math.cos(2 * om * t)
@@ -225,7 +232,8 @@ def _natural_spline_second_derivs(t: np.ndarray, y: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Waypoints:
-    """Time-stamped waypoints joined by a natural cubic spline in x(t) and y(t).
+    """
+    Time-stamped waypoints joined by a natural cubic spline in x(t) and y(t).
 
     The heading is the tangent of the curve; where the curve is at rest (and
     before the first / after the last waypoint) it is the ``theta`` column if
@@ -243,12 +251,14 @@ class Waypoints:
         if n < 2:
             msg = f'waypoints need at least 2 rows, got {n}'
             raise ValueError(msg)
-        if len(self.x) != n or len(self.y) != n or (self.theta is not None and len(self.theta) != n):
+        if len(self.x) != n or len(self.y) != n or (
+                self.theta is not None and len(self.theta) != n):
             msg = 'waypoints columns t, x, y (and theta) must have the same length'
             raise ValueError(msg)
         for i in range(1, n):
             if not self.t[i] > self.t[i - 1]:
-                msg = f'waypoints t must increase strictly: row {i + 1} has t={self.t[i]!r} after {self.t[i - 1]!r}'
+                msg = (f'waypoints t must increase strictly: row {i + 1} has t={self.t[i]!r}'
+                       f' after {self.t[i - 1]!r}')
                 raise ValueError(msg)
         tt = np.asarray(self.t, dtype=float)
         mx = _natural_spline_second_derivs(tt, np.asarray(self.x, dtype=float))
@@ -290,18 +300,21 @@ class Waypoints:
         return float(np.interp(t, self.t, self.theta))
 
     def sample(self, t: float) -> Reference:
-        """Reference at ``t`` [s]."""
+        """Return the reference at ``t`` [s]."""
         if t <= self.t[0]:
-            return Reference(t, self.x[0], self.y[0], self._th_start, 0.0, 0.0, 0.0, 0.0)  # type: ignore[attr-defined]
+            th0: float = self._th_start  # type: ignore[attr-defined]
+            return Reference(t, self.x[0], self.y[0], th0, 0.0, 0.0, 0.0, 0.0)
         if t >= self.t[-1]:
-            return Reference(t, self.x[-1], self.y[-1], self._th_end, 0.0, 0.0, 0.0, 0.0)  # type: ignore[attr-defined]
+            th1: float = self._th_end  # type: ignore[attr-defined]
+            return Reference(t, self.x[-1], self.y[-1], th1, 0.0, 0.0, 0.0, 0.0)
         i = min(bisect.bisect_right(self.t, t) - 1, len(self.t) - 2)
         pos, d1, d2, d3 = self._eval(i, t - self.t[i])
         return _curve_reference(t, d1, d2, d3, pos, self._theta_at(t))
 
 
 def load_waypoints_csv(path: str | Path) -> Waypoints:
-    """Read a waypoint CSV with header ``t,x,y`` and optional ``theta``.
+    """
+    Read a waypoint CSV with header ``t,x,y`` and optional ``theta``.
 
     Errors name the file, the row and the column.
     """
@@ -319,23 +332,31 @@ def load_waypoints_csv(path: str | Path) -> Waypoints:
     header = [c.strip().lower() for c in rows[0]]
     for need in ('t', 'x', 'y'):
         if need not in header:
-            msg = f'waypoints file {str(path)!r}: header {rows[0]!r} lacks column {need!r} (need t,x,y[,theta])'
+            msg = (f'waypoints file {str(path)!r}: header {rows[0]!r} lacks column {need!r}'
+                   ' (need t,x,y[,theta])')
             raise ValueError(msg)
     cols: dict[str, list[float]] = {k: [] for k in header}
     for lineno, row in enumerate(rows[1:], start=2):
         if len(row) != len(header):
-            msg = f'waypoints file {str(path)!r} row {lineno}: {len(row)} fields, header has {len(header)}'
+            msg = (f'waypoints file {str(path)!r} row {lineno}: {len(row)} fields,'
+                   f' header has {len(header)}')
             raise ValueError(msg)
         for name, cell in zip(header, row):
             try:
                 val = float(cell)
             except ValueError:
-                msg = f'waypoints file {str(path)!r} row {lineno} column {name!r}: {cell!r} is not a number'
+                msg = (f'waypoints file {str(path)!r} row {lineno} column {name!r}:'
+                       f' {cell!r} is not a number')
                 raise ValueError(msg) from None
             if not math.isfinite(val):
-                msg = f'waypoints file {str(path)!r} row {lineno} column {name!r}: {cell!r} is not finite'
+                msg = (f'waypoints file {str(path)!r} row {lineno} column {name!r}:'
+                       f' {cell!r} is not finite')
                 raise ValueError(msg)
             cols[name].append(val)
+        if len(cols['t']) > 1 and not cols['t'][-1] > cols['t'][-2]:
+            msg = (f'waypoints file {str(path)!r} row {lineno}: t={cols["t"][-1]!r} must be'
+                   f' greater than the previous row\'s t={cols["t"][-2]!r} (t must increase)')
+            raise ValueError(msg)
     theta: Sequence[float] | None = cols.get('theta')
     try:
         return Waypoints(tuple(cols['t']), tuple(cols['x']), tuple(cols['y']),

@@ -1,4 +1,5 @@
-"""Offline closed-loop simulation, batched.
+"""
+Offline closed-loop simulation, batched.
 
 One call simulates many runs at once; runs may differ in initial pose, seed,
 disturbance and every numeric gain. Runs that share the controller type,
@@ -23,7 +24,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from smc_tracker.core.controllers import Command, ControllerParams, advance_memory, control, initial_memory
+from smc_tracker.core.controllers import (advance_memory, Command, control, ControllerParams,
+                                          initial_memory)
 from smc_tracker.core.disturbance import DisturbanceParams, DisturbanceSequence
 from smc_tracker.core.model import accel_from_torque, step, yaw_roundtrip
 from smc_tracker.core.ops import NUMPY, SCALAR
@@ -46,7 +48,8 @@ class RunSpec:
 
 @dataclass
 class SimResult:
-    """Arrays of a simulation: N runs, K control steps.
+    """
+    Arrays of a simulation: N runs, K control steps.
 
     ``t`` (K+1,) [s]; ``state`` (N, K+1, 5) = x, y, theta, v, w; ``ref`` (K+1, 8)
     in :class:`Reference` field order; ``signals[name]`` (N, K) for every
@@ -64,7 +67,7 @@ class SimResult:
     runs: list[RunSpec] = field(default_factory=list)
 
     def run(self, i: int) -> dict[str, Any]:
-        """The arrays of run ``i`` as a flat dict (used by metrics and plots)."""
+        """Return the arrays of run ``i`` as a flat dict (used by metrics and plots)."""
         out: dict[str, Any] = {'t': self.t, 'state': self.state[i], 'ref': self.ref,
                                'disturbance': self.disturbance[i],
                                'diverged_at': float(self.diverged_at[i])}
@@ -105,7 +108,8 @@ def _disturbance_table(runs: Sequence[RunSpec], k_steps: int, dt: float) -> np.n
 def simulate(trajectory: Trajectory, runs: Sequence[RunSpec], duration: float,
              dt: float = 0.001, backend: str = 'numpy', yaw_through_quaternion: bool = False,
              record: bool = True) -> SimResult:
-    """Simulate ``runs`` against ``trajectory`` for ``duration`` [s] with step ``dt`` [s].
+    """
+    Simulate ``runs`` against ``trajectory`` for ``duration`` [s] with step ``dt`` [s].
 
     ``record=False`` keeps only the final state (and divergence times), for
     throughput measurements. ``yaw_through_quaternion`` makes the controller
@@ -160,7 +164,8 @@ def _simulate_group(runs: Sequence[RunSpec], idx: list[int], refs: np.ndarray, d
     else:
         ops = NUMPY
         prm = _stack_params([runs[i].params for i in idx])
-        init = np.array([(*runs[i].initial_pose, *runs[i].initial_velocity) for i in idx], dtype=float)
+        init = np.array([(*runs[i].initial_pose, *runs[i].initial_velocity) for i in idx],
+                        dtype=float)
         x = tuple(init[:, j].copy() for j in range(5))
         dist_g = dist[ia]
         ref_rows = [Reference(*row) for row in refs]

@@ -9,7 +9,7 @@ import sys
 # subcommand -> (module, one-line help)
 SUBCOMMANDS = {
     'simulate': ('smc_tracker.tools.simulate_cmd', 'one offline closed-loop run; prints metrics'),
-    'experiment': ('smc_tracker.tools.experiment', "the paper's section 4 experiments as a report"),
+    'experiment': ('smc_tracker.tools.experiment', "the paper's section 4 as a report"),
     'run': ('smc_tracker.tools.run_graph', 'the three nodes over DDS, recorded to a bag'),
     'analyze': ('smc_tracker.tools.analyze', 'metrics and figures from recorded bags'),
     'replay': ('smc_tracker.tools.replay', 'republish a bag, or re-evaluate a controller on it'),

@@ -1,0 +1,632 @@
+"""Parameter schema of the nodes and the YAML loader (no rclpy here).
+
+One table per node (``SCHEMAS``): every parameter's dotted name, ROS type,
+default, description, unit and valid range. The defaults come from the core
+dataclasses (:class:`~smc_tracker.core.controllers.ControllerParams`,
+:class:`~smc_tracker.core.controllers.LimitParams`,
+:class:`~smc_tracker.core.model.RobotParams`,
+:class:`~smc_tracker.core.disturbance.DisturbanceParams`, the trajectories),
+so the YAML file, the nodes and the offline simulation share one source.
+
+``config/smc_tracker.yaml`` holds a ``ros__parameters`` block per node; the
+same file is given to the nodes with ``--ros-args --params-file`` and to
+:func:`load_config` for the offline tools. The types are the strict ROS ones:
+a ``double`` parameter must be written with a decimal point (``5.0``), as
+rclpy refuses an integer for a double parameter.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+import math
+from pathlib import Path
+from typing import Any, Mapping
+
+import yaml
+
+from smc_tracker.core.controllers import (
+    CONTROLLERS, LAWS, PARAM_RANGES, ControllerParams, LimitParams,
+)
+from smc_tracker.core.disturbance import DisturbanceParams
+from smc_tracker.core.model import RobotParams
+from smc_tracker.core.references import (
+    Circle, FigureEight, Trajectory, condition1, condition2, load_waypoints_csv,
+)
+
+__all__ = [
+    'ParamSpec', 'SCHEMAS', 'NODE_NAMES', 'TRAJECTORIES', 'BUILTIN_PARAMS', 'Config',
+    'defaults', 'validate_flat', 'check_value', 'controller_params_from', 'robot_params_from',
+    'disturbance_params_from', 'trajectory_from', 'flatten', 'load_config',
+]
+
+TRAJECTORIES = ('condition1', 'condition2', 'circle', 'figure8', 'waypoints')
+OUTPUT_MODES = ('torque', 'cmd_vel')
+CMD_VEL_TYPES = ('stamped', 'unstamped')
+INPUT_MODES = ('torque', 'velocity')
+START_MODES = ('odom', 'time', 'immediate')
+JOINTS = ('right', 'left')
+# parameters every rclpy node declares itself; allowed in any block, not in the schema
+BUILTIN_PARAMS = ('use_sim_time', 'start_type_description_service')
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One parameter: ROS type, default, description, unit and valid range.
+
+    ``ptype`` is one of ``double``, ``int``, ``bool``, ``string``,
+    ``string_array``. ``lo``/``hi`` bound numbers (``lo_open``/``hi_open``
+    exclude the bound); ``choices`` lists the values of a string (or of each
+    element of a string array). ``read_only`` parameters are fixed at start-up.
+    """
+
+    name: str
+    ptype: str
+    default: Any
+    description: str
+    unit: str = ''
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+    hi_open: bool = False
+    choices: tuple[str, ...] = ()
+    read_only: bool = False
+
+    def range_text(self) -> str:
+        """Human-readable valid range, e.g. ``(0.0, 1.0)`` or ``one of sign, power``."""
+        if self.choices:
+            return 'one of ' + ', '.join(self.choices)
+        if self.lo is None and self.hi is None:
+            return 'any'
+        lb = '(' if self.lo_open else '['
+        rb = ')' if self.hi_open else ']'
+        return f'{lb}{self.lo}, {self.hi}{rb}'
+
+    def full_description(self) -> str:
+        """Description with unit and range (the ROS ParameterDescriptor text)."""
+        unit = f' [{self.unit}]' if self.unit else ''
+        return f'{self.description}{unit}; valid: {self.range_text()}'
+
+
+_CTRL_DOC = {
+    'k1': ('reaching gain of s1 (K of (18), (20), (21))', '1/s^2'),
+    'k2': ('reaching gain of s2', '1/s^2'),
+    'l1': ('robust gain of s1, above the disturbance bound f_m1', 'm/s^2'),
+    'l2': ('robust gain of s2, above f_m2', 'rad/s^2'),
+    'alpha': ('exponent alpha of |S| in R(S) of the proposed law (21)', ''),
+    'beta': ('rate beta of the exponential in R(S) of (21)', ''),
+    'gamma': ('exponent gamma of |S| inside the exponential of (21)', ''),
+    'p': ('offset P of (21), 0 < P < 1', ''),
+    'alpha_power': ('exponent of the power-rate law (20)', ''),
+    'lambda1': ('slope of s1 = xe_dot + lambda1 xe (16)', '1/s'),
+    'lambda2': ('slope of s2 = theta_ca_dot + lambda2 theta_ca (16)', '1/s'),
+    'lookahead_time': ('look-ahead time tau_L: aim point d = tau_L |v_r| ahead (smc)', 's'),
+    'lookahead_filter': ('time constant of the first-order filter on d (smc)', 's'),
+    'arrival_radius': ('theta_a := theta_r within this distance of the aim point (13)', 'm'),
+    'det_min': ('floor on |det| of the 2x2 acceleration system (smc)', ''),
+    'kx': ('Kanayama gain kx', '1/s'),
+    'ky': ('Kanayama gain ky', '1/m^2'),
+    'kth': ('Kanayama gain ktheta', '1/m'),
+    'kv': ('Kanayama velocity-loop gain kv', '1/s'),
+    'kw': ('Kanayama velocity-loop gain kw', '1/s'),
+}
+_LIMIT_DOC = {
+    'v_max': ('linear velocity limit (0 disables)', 'm/s'),
+    'w_max': ('angular velocity limit (0 disables)', 'rad/s'),
+    'vdot_max': ('linear acceleration limit (0 disables)', 'm/s^2'),
+    'wdot_max': ('angular acceleration limit (0 disables)', 'rad/s^2'),
+    'tau_max': ('wheel torque limit, per wheel (0 disables)', 'N m'),
+}
+_ROBOT_DOC = {
+    'mass': ('robot mass m', 'kg'),
+    'inertia': ('moment of inertia I about the vertical axis', 'kg m^2'),
+    'wheel_radius': ('wheel radius r', 'm'),
+    'half_axle': ('half the distance between the wheels (the paper\'s R)', 'm'),
+}
+
+
+def _robot_specs(what: str, read_only: bool) -> list[ParamSpec]:
+    rp = RobotParams()
+    return [ParamSpec(f'robot.{n}', 'double', float(getattr(rp, n)), f'{d} ({what})', u,
+                      0.0, 1e6, True, False, read_only=read_only)
+            for n, (d, u) in _ROBOT_DOC.items()]
+
+
+def _controller_specs() -> tuple[ParamSpec, ...]:
+    cp = ControllerParams()
+    lp = LimitParams()
+    out = [
+        ParamSpec('controller', 'string', cp.controller, 'controller type', '',
+                  choices=CONTROLLERS),
+        ParamSpec('law', 'string', cp.law,
+                  'reaching law: sign (18), power (20), proposed (21)', '', choices=LAWS),
+    ]
+    for name, (doc, unit) in _CTRL_DOC.items():
+        lo, hi, lo_open, hi_open = PARAM_RANGES[name]
+        out.append(ParamSpec(name, 'double', float(getattr(cp, name)), doc, unit,
+                             lo, hi, lo_open, hi_open))
+    for name, (doc, unit) in _LIMIT_DOC.items():
+        out.append(ParamSpec(f'limits.{name}', 'double', float(getattr(lp, name)), doc, unit,
+                             0.0, 1e6))
+    out += _robot_specs('model used by the computed torque (9)', False)
+    out += [
+        ParamSpec('dt', 'double', 0.01, 'control period: the timer of the control loop', 's',
+                  1e-4, 1.0, read_only=True),
+        ParamSpec('output_mode', 'string', 'torque',
+                  'torque: publish wheel_torques; cmd_vel: integrate the accelerations into '
+                  'velocity commands', '', choices=OUTPUT_MODES, read_only=True),
+        ParamSpec('cmd_vel_type', 'string', 'stamped',
+                  'cmd_vel message type: stamped (geometry_msgs/TwistStamped) or unstamped '
+                  '(geometry_msgs/Twist)', '', choices=CMD_VEL_TYPES, read_only=True),
+        ParamSpec('joint_order', 'string_array', ['right', 'left'],
+                  'order of the wheels in the wheel_torques array', '', choices=JOINTS,
+                  read_only=True),
+        ParamSpec('frame_id', 'string', 'base_link', 'frame id of the TwistStamped commands',
+                  read_only=True),
+        ParamSpec('lockstep', 'bool', False,
+                  'compute exactly once per odometry stamp, with the reference of that stamp',
+                  read_only=True),
+        ParamSpec('odom_timeout', 'double', 0.5,
+                  'no command is published when the odometry is older than this (0 = never)',
+                  's', 0.0, 1e6),
+    ]
+    return tuple(out)
+
+
+def _robot_node_specs() -> tuple[ParamSpec, ...]:
+    dp = DisturbanceParams()
+    lp = LimitParams()
+    out = _robot_specs('the simulated robot', True)
+    out += [
+        ParamSpec('dt', 'double', 0.01, 'integration step (RK4) and odometry period', 's',
+                  1e-4, 1.0, read_only=True),
+        ParamSpec('input_mode', 'string', 'torque',
+                  'torque: apply wheel_torques; velocity: track cmd_vel with acceleration limits',
+                  choices=INPUT_MODES, read_only=True),
+        ParamSpec('cmd_vel_type', 'string', 'stamped', 'cmd_vel message type (velocity mode)',
+                  choices=CMD_VEL_TYPES, read_only=True),
+        ParamSpec('joint_order', 'string_array', ['right', 'left'],
+                  'order of the wheels in the wheel_torques array', '', choices=JOINTS,
+                  read_only=True),
+        ParamSpec('velocity.vdot_max', 'double', float(lp.vdot_max),
+                  'acceleration limit of the velocity tracker and of the stop', 'm/s^2',
+                  0.0, 1e6, True, False, read_only=True),
+        ParamSpec('velocity.wdot_max', 'double', float(lp.wdot_max),
+                  'angular acceleration limit of the velocity tracker and of the stop',
+                  'rad/s^2', 0.0, 1e6, True, False, read_only=True),
+        ParamSpec('velocity.time_constant', 'double', 0.0,
+                  'time constant of the velocity tracker (0 = reach the command in one step)',
+                  's', 0.0, 10.0, read_only=True),
+        ParamSpec('initial.x', 'double', 0.0, 'initial x', 'm', -1e6, 1e6, read_only=True),
+        ParamSpec('initial.y', 'double', 0.0, 'initial y', 'm', -1e6, 1e6, read_only=True),
+        ParamSpec('initial.theta', 'double', 0.0, 'initial heading', 'rad', -1e3, 1e3,
+                  read_only=True),
+        ParamSpec('initial.v', 'double', 0.0, 'initial linear velocity', 'm/s', -1e3, 1e3,
+                  read_only=True),
+        ParamSpec('initial.w', 'double', 0.0, 'initial angular velocity', 'rad/s', -1e3, 1e3,
+                  read_only=True),
+        ParamSpec('disturbance.enabled', 'bool', dp.enabled,
+                  'add the Gaussian disturbance f of Assumption 1', read_only=True),
+        ParamSpec('disturbance.variance', 'double', float(dp.variance),
+                  'variance of each component of f', '(m/s^2)^2, (rad/s^2)^2', 0.0, 100.0,
+                  read_only=True),
+        ParamSpec('disturbance.period', 'double', float(dp.period),
+                  'a new disturbance sample is drawn every period', 's', 0.0, 100.0, True,
+                  read_only=True),
+        ParamSpec('disturbance.clip', 'double', float(dp.clip),
+                  'bound on |f_i| (0 = unbounded)', 'm/s^2, rad/s^2', 0.0, 1e6, read_only=True),
+        ParamSpec('disturbance.seed', 'int', int(dp.seed), 'seed of the disturbance sequence',
+                  '', 0, 2 ** 31 - 1, read_only=True),
+        ParamSpec('frame_id', 'string', 'odom', 'odometry frame (header.frame_id)',
+                  read_only=True),
+        ParamSpec('child_frame_id', 'string', 'base_link', 'robot frame (child_frame_id)',
+                  read_only=True),
+        ParamSpec('pose_variance', 'double', 1e-6,
+                  'variance on the diagonal of the pose covariance (x, y, yaw; z/roll/pitch get '
+                  '1e6)', 'm^2, rad^2', 0.0, 1e6, read_only=True),
+        ParamSpec('twist_variance', 'double', 1e-6,
+                  'variance on the diagonal of the twist covariance (vx, wz; others get 1e6)',
+                  'm^2/s^2, rad^2/s^2', 0.0, 1e6, read_only=True),
+        ParamSpec('publish_clock', 'bool', False,
+                  'publish /clock from the simulation time (run the graph on use_sim_time)',
+                  read_only=True),
+        ParamSpec('real_time_factor', 'double', 1.0,
+                  'simulation speed with publish_clock and no lockstep (0 = as fast as possible)',
+                  '', 0.0, 1e3, read_only=True),
+        ParamSpec('lockstep', 'bool', False,
+                  'step only once the command answering the last odometry has arrived',
+                  read_only=True),
+        ParamSpec('lockstep_subscribers', 'int', 2,
+                  'lockstep: wait for this many odom subscribers before the first step',
+                  '', 0, 100, read_only=True),
+        ParamSpec('command_timeout', 'double', 0.5,
+                  'stop (brake to rest) when no command came for this long (0 = never)', 's',
+                  0.0, 1e6, read_only=True),
+        ParamSpec('max_duration', 'double', 0.0,
+                  'stop simulating after this simulated time (0 = never)', 's', 0.0, 1e6,
+                  read_only=True),
+    ]
+    return tuple(out)
+
+
+def _reference_specs() -> tuple[ParamSpec, ...]:
+    c = Circle()
+    f8 = FigureEight()
+    ro = True
+    return (
+        ParamSpec('trajectory', 'string', 'condition2', 'trajectory type', '',
+                  choices=TRAJECTORIES, read_only=ro),
+        ParamSpec('dt', 'double', 0.01,
+                  'publication period; in lockstep the control period that snaps stamps to '
+                  'k dt', 's', 1e-4, 10.0, read_only=ro),
+        ParamSpec('duration', 'double', 0.0,
+                  'length of the run after the start (0 = the trajectory\'s own duration)', 's',
+                  0.0, 1e6, read_only=ro),
+        ParamSpec('start_mode', 'string', 'odom',
+                  'odom: start at the first odometry; time: at start_time; immediate: at once',
+                  '', choices=START_MODES, read_only=ro),
+        ParamSpec('start_time', 'double', 0.0, 'clock time of the start (start_mode time)', 's',
+                  0.0, 1e12, read_only=ro),
+        ParamSpec('lockstep', 'bool', False,
+                  'publish one reference per odometry message, stamped with its stamp',
+                  read_only=ro),
+        ParamSpec('frame_id', 'string', 'odom', 'frame of the reference and the path',
+                  read_only=ro),
+        ParamSpec('child_frame_id', 'string', 'base_link',
+                  'joint name of the reference point (the robot frame it is for)', read_only=ro),
+        ParamSpec('path_resolution', 'double', 0.05, 'time between the poses of reference_path',
+                  's', 1e-3, 100.0, read_only=ro),
+        ParamSpec('start.x', 'double', 5.0, 'reference start x (condition1/2)', 'm', -1e6, 1e6,
+                  read_only=ro),
+        ParamSpec('start.y', 'double', 3.0, 'reference start y (condition1/2)', 'm', -1e6, 1e6,
+                  read_only=ro),
+        ParamSpec('start.theta', 'double', math.pi / 4, 'reference start heading (condition1/2)',
+                  'rad', -1e3, 1e3, read_only=ro),
+        ParamSpec('condition1.duration', 'double', 10.0, 'duration of condition 1', 's', 0.0,
+                  1e6, True, read_only=ro),
+        ParamSpec('condition2.w2', 'double', -0.5,
+                  'w_r of condition 2 on 3 s <= t < 7.7 s (a digit is lost in the paper)',
+                  'rad/s', -100.0, 100.0, read_only=ro),
+        ParamSpec('circle.radius', 'double', float(c.radius), 'circle radius', 'm', 0.0, 1e6,
+                  True, read_only=ro),
+        ParamSpec('circle.speed', 'double', float(c.speed), 'speed along the circle', 'm/s',
+                  -1e3, 1e3, read_only=ro),
+        ParamSpec('circle.center_x', 'double', float(c.center[0]), 'circle centre x', 'm',
+                  -1e6, 1e6, read_only=ro),
+        ParamSpec('circle.center_y', 'double', float(c.center[1]), 'circle centre y', 'm',
+                  -1e6, 1e6, read_only=ro),
+        ParamSpec('circle.phase', 'double', float(c.phase), 'start angle on the circle', 'rad',
+                  -1e3, 1e3, read_only=ro),
+        ParamSpec('circle.duration', 'double', float(c.duration), 'duration of the circle', 's',
+                  0.0, 1e6, True, read_only=ro),
+        ParamSpec('figure8.size', 'double', float(f8.size), 'half-width A of the eight', 'm',
+                  0.0, 1e6, True, read_only=ro),
+        ParamSpec('figure8.period', 'double', float(f8.period), 'time of one full eight', 's',
+                  0.0, 1e6, True, read_only=ro),
+        ParamSpec('figure8.center_x', 'double', float(f8.center[0]), 'centre x', 'm', -1e6,
+                  1e6, read_only=ro),
+        ParamSpec('figure8.center_y', 'double', float(f8.center[1]), 'centre y', 'm', -1e6,
+                  1e6, read_only=ro),
+        ParamSpec('figure8.duration', 'double', float(f8.duration), 'duration of the eight',
+                  's', 0.0, 1e6, True, read_only=ro),
+        ParamSpec('waypoints.file', 'string', '',
+                  'waypoint CSV (t,x,y[,theta]); a relative path is taken from the YAML file\'s '
+                  'folder (load_config) or the working directory (node)', read_only=ro),
+    )
+
+
+SCHEMAS: dict[str, tuple[ParamSpec, ...]] = {
+    'reference_publisher': _reference_specs(),
+    'smc_controller': _controller_specs(),
+    'sim_robot': _robot_node_specs(),
+}
+NODE_NAMES = ('reference_publisher', 'smc_controller', 'sim_robot', 'bag_recorder')
+
+
+def _spec_map(node: str) -> dict[str, ParamSpec]:
+    if node not in SCHEMAS:
+        msg = f'node must be one of {", ".join(SCHEMAS)}, got {node!r}'
+        raise ValueError(msg)
+    return {s.name: s for s in SCHEMAS[node]}
+
+
+def defaults(node: str) -> dict[str, Any]:
+    """Flat ``{name: default}`` of a node's schema."""
+    return {s.name: (list(s.default) if isinstance(s.default, list) else s.default)
+            for s in SCHEMAS[node]}
+
+
+def _type_name(val: Any) -> str:
+    return type(val).__name__
+
+
+def check_value(spec: ParamSpec, val: Any) -> Any:
+    """Check one value against its spec; returns it (lists as lists) or raises ValueError."""
+    where = f'parameter {spec.name!r}'
+    if spec.ptype == 'double':
+        if isinstance(val, bool) or not isinstance(val, float):
+            hint = ' (write it with a decimal point, e.g. 5.0)' if isinstance(val, int) else ''
+            msg = (f'{where} must be a double{hint}, got {_type_name(val)} {val!r}; '
+                   f'valid: {spec.range_text()}')
+            raise ValueError(msg)
+        if not math.isfinite(val):
+            msg = f'{where} must be finite, got {val!r}; valid: {spec.range_text()}'
+            raise ValueError(msg)
+    elif spec.ptype == 'int':
+        if isinstance(val, bool) or not isinstance(val, int):
+            msg = f'{where} must be an integer, got {_type_name(val)} {val!r}'
+            raise ValueError(msg)
+    elif spec.ptype == 'bool':
+        if not isinstance(val, bool):
+            msg = f'{where} must be true or false, got {_type_name(val)} {val!r}'
+            raise ValueError(msg)
+    elif spec.ptype == 'string':
+        if not isinstance(val, str):
+            msg = f'{where} must be a string, got {_type_name(val)} {val!r}'
+            raise ValueError(msg)
+    elif spec.ptype == 'string_array':
+        if not isinstance(val, (list, tuple)) or not all(isinstance(v, str) for v in val):
+            msg = f'{where} must be a list of strings, got {val!r}'
+            raise ValueError(msg)
+        val = list(val)
+    if spec.ptype in ('double', 'int') and (spec.lo is not None or spec.hi is not None):
+        lo = -math.inf if spec.lo is None else spec.lo
+        hi = math.inf if spec.hi is None else spec.hi
+        if (val < lo or val > hi or (spec.lo_open and val == lo)
+                or (spec.hi_open and val == hi)):
+            msg = f'{where} = {val!r} is out of range; valid: {spec.range_text()}'
+            raise ValueError(msg)
+    if spec.choices:
+        items = val if spec.ptype == 'string_array' else [val]
+        for item in items:
+            if item not in spec.choices:
+                msg = f'{where} = {val!r} is not valid; valid: {spec.range_text()}'
+                raise ValueError(msg)
+    if spec.name == 'joint_order' and sorted(val) != sorted(JOINTS):
+        msg = f'{where} = {val!r} must name right and left once each'
+        raise ValueError(msg)
+    return val
+
+
+def validate_flat(node: str, values: Mapping[str, Any]) -> dict[str, Any]:
+    """Merge ``values`` over the node's defaults and check every one.
+
+    Unknown names are an error (rclpy built-ins such as ``use_sim_time`` are
+    allowed and dropped). Returns the complete flat dict.
+    """
+    specs = _spec_map(node)
+    out = defaults(node)
+    for name, val in values.items():
+        if name in BUILTIN_PARAMS or name.startswith('qos_overrides.'):
+            continue
+        if name not in specs:
+            msg = f'unknown parameter {name!r} for node {node!r}'
+            raise ValueError(msg)
+        out[name] = check_value(specs[name], val)
+    _cross_check(node, out)
+    return out
+
+
+def _cross_check(node: str, flat: Mapping[str, Any]) -> None:
+    """Checks that involve the core dataclasses (their own invariants)."""
+    if node == 'smc_controller':
+        controller_params_from(flat)
+    elif node == 'sim_robot':
+        robot_params_from(flat)
+        disturbance_params_from(flat)
+
+
+def robot_params_from(flat: Mapping[str, Any]) -> RobotParams:
+    """RobotParams from the ``robot.*`` entries of a flat dict."""
+    return RobotParams(**{f.name: float(flat[f'robot.{f.name}']) for f in fields(RobotParams)})
+
+
+def controller_params_from(flat: Mapping[str, Any]) -> ControllerParams:
+    """ControllerParams (with limits, robot model and dt) from a smc_controller flat dict."""
+    kw: dict[str, Any] = {}
+    for f in fields(ControllerParams):
+        if f.name == 'limits':
+            kw['limits'] = LimitParams(**{g.name: float(flat[f'limits.{g.name}'])
+                                          for g in fields(LimitParams)})
+        elif f.name == 'robot':
+            kw['robot'] = robot_params_from(flat)
+        else:
+            kw[f.name] = flat[f.name]
+    try:
+        return ControllerParams(**kw)
+    except ValueError as exc:
+        msg = f'parameter {exc}'
+        raise ValueError(msg) from None
+
+
+def disturbance_params_from(flat: Mapping[str, Any]) -> DisturbanceParams:
+    """DisturbanceParams from the ``disturbance.*`` entries of a sim_robot flat dict."""
+    return DisturbanceParams(enabled=bool(flat['disturbance.enabled']),
+                             variance=float(flat['disturbance.variance']),
+                             period=float(flat['disturbance.period']),
+                             clip=float(flat['disturbance.clip']),
+                             seed=int(flat['disturbance.seed']))
+
+
+def trajectory_from(flat: Mapping[str, Any], base_dir: str | Path | None = None) -> Trajectory:
+    """The core trajectory of a reference_publisher flat dict.
+
+    A relative ``waypoints.file`` is resolved against ``base_dir`` (default:
+    the working directory).
+    """
+    name = flat['trajectory']
+    start = (flat['start.x'], flat['start.y'], flat['start.theta'])
+    if name == 'condition1':
+        return condition1(start, flat['condition1.duration'])
+    if name == 'condition2':
+        return condition2(start, flat['condition2.w2'])
+    if name == 'circle':
+        return Circle(flat['circle.radius'], flat['circle.speed'],
+                      (flat['circle.center_x'], flat['circle.center_y']), flat['circle.phase'],
+                      flat['circle.duration'])
+    if name == 'figure8':
+        return FigureEight(flat['figure8.size'], flat['figure8.period'],
+                           (flat['figure8.center_x'], flat['figure8.center_y']),
+                           flat['figure8.duration'])
+    if name == 'waypoints':
+        fname = flat['waypoints.file']
+        if not fname:
+            msg = "parameter 'waypoints.file' must name a CSV file when trajectory is waypoints"
+            raise ValueError(msg)
+        p = Path(fname)
+        if not p.is_absolute() and base_dir is not None:
+            p = Path(base_dir) / p
+        return load_waypoints_csv(p)
+    msg = f'parameter trajectory = {name!r} is not valid; valid: one of {", ".join(TRAJECTORIES)}'
+    raise ValueError(msg)
+
+
+@dataclass(frozen=True)
+class Config:
+    """Everything a run needs, read from one YAML file (see :func:`load_config`)."""
+
+    controller: ControllerParams
+    disturbance: DisturbanceParams
+    robot: RobotParams
+    trajectory: Trajectory
+    trajectory_name: str
+    duration: float                               # [s] run length after the start
+    dt: float                                     # [s] control period
+    initial_pose: tuple[float, float, float]      # [m, m, rad]
+    initial_velocity: tuple[float, float]         # [m/s, rad/s]
+    output_mode: str                              # torque | cmd_vel
+    cmd_vel_type: str                             # stamped | unstamped
+    input_mode: str                               # torque | velocity (robot)
+    lockstep: bool
+    robot_dt: float                               # [s] integration step of sim_robot
+    reference_dt: float                           # [s] publication period of the reference
+    path: str = ''                                # the YAML file
+    params: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)  # flat per node
+    recorder: Mapping[str, Any] = field(default_factory=dict)  # bag_recorder block, unchecked
+
+
+def flatten(tree: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
+    """Nested ``{a: {b: 1}}`` -> ``{'a.b': 1}`` (as ROS reads a params file)."""
+    out: dict[str, Any] = {}
+    for k, v in tree.items():
+        name = f'{prefix}{k}'
+        if isinstance(v, Mapping):
+            out.update(flatten(v, name + '.'))
+        else:
+            out[name] = v
+    return out
+
+
+def _key_lines(node: yaml.Node, prefix: str = '') -> dict[str, int]:
+    """Flat key -> 1-based line of a composed YAML mapping."""
+    out: dict[str, int] = {}
+    if isinstance(node, yaml.MappingNode):
+        for k, v in node.value:
+            name = f'{prefix}{k.value}'
+            out[name] = k.start_mark.line + 1
+            out.update(_key_lines(v, name + '.'))
+    return out
+
+
+def load_config(path: str | Path) -> Config:
+    """Read ``config/smc_tracker.yaml`` (a ``ros__parameters`` block per node) into a Config.
+
+    Errors (malformed YAML, an unknown node or parameter, a value of the wrong
+    type or out of range) raise ValueError naming the file and the line.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        msg = f'config file {str(path)!r} cannot be read: {exc.strerror}'
+        raise ValueError(msg) from exc
+    try:
+        root = yaml.compose(text, Loader=yaml.SafeLoader)
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, 'problem_mark', None) or getattr(exc, 'context_mark', None)
+        line = f':{mark.line + 1}' if mark is not None else ''
+        problem = getattr(exc, 'problem', None) or str(exc)
+        msg = f'{path}{line}: malformed YAML: {problem}'
+        raise ValueError(msg) from None
+    lines = _key_lines(root) if root is not None else {}
+    if not isinstance(data, dict):
+        msg = f'{path}:1: the file must be a mapping of node names to ros__parameters blocks'
+        raise ValueError(msg)
+    blocks: dict[str, dict[str, Any]] = {}
+    for key, block in data.items():
+        node = str(key).lstrip('/')
+        if node not in NODE_NAMES:
+            msg = (f'{path}:{lines.get(str(key), 1)}: unknown node {key!r}; '
+                   f'valid: {", ".join(NODE_NAMES)}')
+            raise ValueError(msg)
+        if not isinstance(block, dict) or not isinstance(block.get('ros__parameters'), dict):
+            msg = f'{path}:{lines.get(str(key), 1)}: node {key!r} needs a ros__parameters mapping'
+            raise ValueError(msg)
+        extra = [k for k in block if k != 'ros__parameters']
+        if extra:
+            msg = (f'{path}:{lines.get(f"{key}.{extra[0]}", 1)}: node {key!r}: only '
+                   f'ros__parameters is allowed, got {extra[0]!r}')
+            raise ValueError(msg)
+        blocks[node] = flatten(block['ros__parameters'])
+        for name in blocks[node]:
+            lines.setdefault(f'{node}:{name}', lines.get(f'{key}.ros__parameters.{name}', 1))
+    flat: dict[str, dict[str, Any]] = {}
+    for node in SCHEMAS:
+        values = blocks.get(node, {})
+        try:
+            flat[node] = validate_flat(node, values)
+        except ValueError as exc:
+            line = 1
+            for name in values:
+                if repr(name) in str(exc) or f'{name} ' in str(exc):
+                    line = lines.get(f'{node}:{name}', 1)
+                    break
+            else:
+                line = lines.get(str(node), 1)
+            msg = f'{path}:{line}: node {node!r}: {exc}'
+            raise ValueError(msg) from None
+    ref, ctl, rob = flat['reference_publisher'], flat['smc_controller'], flat['sim_robot']
+    try:
+        traj = trajectory_from(ref, path.parent)
+    except ValueError as exc:
+        msg = f'{path}: node reference_publisher: {exc}'
+        raise ValueError(msg) from None
+    duration = ref['duration'] if ref['duration'] > 0.0 else float(traj.duration)
+    if not duration > 0.0:
+        msg = f'{path}: node reference_publisher: parameter duration must be > 0 [s]'
+        raise ValueError(msg)
+    lockstep = bool(rob['lockstep'])
+    if lockstep:
+        if not (ctl['lockstep'] and ref['lockstep']):
+            msg = (f'{path}: sim_robot lockstep is true: smc_controller and reference_publisher '
+                   f'need lockstep: true too (got {ctl["lockstep"]}, {ref["lockstep"]})')
+            raise ValueError(msg)
+        if not (ctl['dt'] == rob['dt'] == ref['dt']):
+            msg = (f'{path}: lockstep needs one period: dt of smc_controller, sim_robot and '
+                   f'reference_publisher differ ({ctl["dt"]}, {rob["dt"]}, {ref["dt"]})')
+            raise ValueError(msg)
+    want_in = 'torque' if ctl['output_mode'] == 'torque' else 'velocity'
+    if rob['input_mode'] != want_in:
+        msg = (f'{path}: smc_controller output_mode {ctl["output_mode"]!r} needs sim_robot '
+               f'input_mode {want_in!r}, got {rob["input_mode"]!r}')
+        raise ValueError(msg)
+    return Config(
+        controller=controller_params_from(ctl),
+        disturbance=disturbance_params_from(rob),
+        robot=robot_params_from(rob),
+        trajectory=traj,
+        trajectory_name=ref['trajectory'],
+        duration=float(duration),
+        dt=float(ctl['dt']),
+        initial_pose=(rob['initial.x'], rob['initial.y'], rob['initial.theta']),
+        initial_velocity=(rob['initial.v'], rob['initial.w']),
+        output_mode=ctl['output_mode'],
+        cmd_vel_type=ctl['cmd_vel_type'],
+        input_mode=rob['input_mode'],
+        lockstep=lockstep,
+        robot_dt=float(rob['dt']),
+        reference_dt=float(ref['dt']),
+        path=str(path),
+        params=flat,
+        recorder=dict(blocks.get('bag_recorder', {})),
+    )
