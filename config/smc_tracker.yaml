@@ -1,0 +1,117 @@
+# Parameters of the smc_tracker nodes: one ros__parameters block per node.
+# Give it to a node with: --ros-args --params-file config/smc_tracker.yaml
+# Doubles need a decimal point (5.0): rclpy refuses an integer for a double parameter.
+# Types, ranges and units of every entry: smc_tracker/core/config.py (SCHEMAS).
+# Lockstep (deterministic, equals the offline simulation): set lockstep: true in all
+# three nodes, publish_clock: true and use_sim_time: true.
+
+reference_publisher:
+  ros__parameters:
+    use_sim_time: false
+    trajectory: 'condition2'  # trajectory type
+    dt: 0.01  # publication period [s]
+    duration: 0.0  # length of the run after the start [s]
+    start_mode: 'odom'  # odom: start at the first odometry
+    start_time: 0.0  # clock time of the start [s]
+    lockstep: false  # publish one reference per odometry message, stamped with its stamp
+    frame_id: 'odom'  # frame of the reference and the path
+    child_frame_id: 'base_link'  # joint name of the reference point
+    path_resolution: 0.05  # time between the poses of reference_path [s]
+    start.x: 5.0  # reference start x [m]
+    start.y: 3.0  # reference start y [m]
+    start.theta: 0.7853981633974483  # reference start heading [rad]
+    condition1.duration: 10.0  # duration of condition 1 [s]
+    condition2.w2: -0.5  # w_r of condition 2 on 3 s <= t < 7.7 s [rad/s]
+    circle.radius: 2.0  # circle radius [m]
+    circle.speed: 1.0  # speed along the circle [m/s]
+    circle.center_x: 0.0  # circle centre x [m]
+    circle.center_y: 0.0  # circle centre y [m]
+    circle.phase: 0.0  # start angle on the circle [rad]
+    circle.duration: 20.0  # duration of the circle [s]
+    figure8.size: 2.0  # half-width A of the eight [m]
+    figure8.period: 20.0  # time of one full eight [s]
+    figure8.center_x: 0.0  # centre x [m]
+    figure8.center_y: 0.0  # centre y [m]
+    figure8.duration: 20.0  # duration of the eight [s]
+    waypoints.file: ''  # waypoint CSV
+
+smc_controller:
+  ros__parameters:
+    use_sim_time: false
+    controller: 'smc'  # controller type
+    law: 'proposed'  # reaching law: sign
+    k1: 5.0  # reaching gain of s1 [1/s^2]
+    k2: 5.0  # reaching gain of s2 [1/s^2]
+    l1: 0.6  # robust gain of s1, above the disturbance bound f_m1 [m/s^2]
+    l2: 0.6  # robust gain of s2, above f_m2 [rad/s^2]
+    alpha: 0.3  # exponent alpha of |S| in R(S) of the proposed law
+    beta: 0.3  # rate beta of the exponential in R(S) of
+    gamma: 0.2  # exponent gamma of |S| inside the exponential of
+    p: 0.3  # offset P of
+    alpha_power: 1.5  # exponent of the power-rate law
+    lambda1: 2.0  # slope of s1 = xe_dot + lambda1 xe [1/s]
+    lambda2: 2.0  # slope of s2 = theta_ca_dot + lambda2 theta_ca [1/s]
+    lookahead_time: 0.2  # look-ahead time tau_L: aim point d = tau_L |v_r| ahead [s]
+    lookahead_filter: 0.1  # time constant of the first-order filter on d [s]
+    arrival_radius: 0.005  # theta_a := theta_r within this distance of the aim point [m]
+    det_min: 0.05  # floor on |det| of the 2x2 acceleration system
+    kx: 3.0  # Kanayama gain kx [1/s]
+    ky: 9.0  # Kanayama gain ky [1/m^2]
+    kth: 6.0  # Kanayama gain ktheta [1/m]
+    kv: 20.0  # Kanayama velocity-loop gain kv [1/s]
+    kw: 20.0  # Kanayama velocity-loop gain kw [1/s]
+    limits.v_max: 6.0  # linear velocity limit [m/s]
+    limits.w_max: 10.0  # angular velocity limit [rad/s]
+    limits.vdot_max: 20.0  # linear acceleration limit [m/s^2]
+    limits.wdot_max: 60.0  # angular acceleration limit [rad/s^2]
+    limits.tau_max: 10.0  # wheel torque limit, per wheel [N m]
+    robot.mass: 10.0  # robot mass m [kg]
+    robot.inertia: 0.3  # moment of inertia I about the vertical axis [kg m^2]
+    robot.wheel_radius: 0.05  # wheel radius r [m]
+    robot.half_axle: 0.2  # half the distance between the wheels [m]
+    dt: 0.01  # control period: the timer of the control loop [s]
+    output_mode: 'torque'  # torque: publish wheel_torques
+    cmd_vel_type: 'stamped'  # cmd_vel message type: stamped
+    joint_order: ['right', 'left']  # order of the wheels in the wheel_torques array
+    frame_id: 'base_link'  # frame id of the TwistStamped commands
+    lockstep: false  # compute exactly once per odometry stamp, with the reference of that stamp
+    odom_timeout: 0.5  # no command is published when the odometry is older than this [s]
+
+sim_robot:
+  ros__parameters:
+    use_sim_time: false
+    robot.mass: 10.0  # robot mass m [kg]
+    robot.inertia: 0.3  # moment of inertia I about the vertical axis [kg m^2]
+    robot.wheel_radius: 0.05  # wheel radius r [m]
+    robot.half_axle: 0.2  # half the distance between the wheels [m]
+    dt: 0.01  # integration step [s]
+    input_mode: 'torque'  # torque: apply wheel_torques
+    cmd_vel_type: 'stamped'  # cmd_vel message type
+    joint_order: ['right', 'left']  # order of the wheels in the wheel_torques array
+    velocity.vdot_max: 20.0  # acceleration limit of the velocity tracker and of the stop [m/s^2]
+    velocity.wdot_max: 60.0  # angular acceleration limit of the velocity tracker and of [rad/s^2]
+    velocity.time_constant: 0.0  # time constant of the velocity tracker [s]
+    initial.x: 0.0  # initial x [m]
+    initial.y: 0.0  # initial y [m]
+    initial.theta: 0.0  # initial heading [rad]
+    initial.v: 0.0  # initial linear velocity [m/s]
+    initial.w: 0.0  # initial angular velocity [rad/s]
+    disturbance.enabled: true  # add the Gaussian disturbance f of Assumption 1
+    disturbance.variance: 0.5  # variance of each component of f [(m/s^2)^2, (rad/s^2)^2]
+    disturbance.period: 0.01  # a new disturbance sample is drawn every period [s]
+    disturbance.clip: 0.0  # bound on |f_i| [m/s^2, rad/s^2]
+    disturbance.seed: 0  # seed of the disturbance sequence
+    frame_id: 'odom'  # odometry frame
+    child_frame_id: 'base_link'  # robot frame
+    pose_variance: 1.0e-6  # variance on the diagonal of the pose covariance [m^2, rad^2]
+    twist_variance: 1.0e-6  # variance on the diagonal of the twist covariance [m^2/s^2, rad^2/s^2]
+    publish_clock: false  # publish /clock from the simulation time
+    real_time_factor: 1.0  # simulation speed with publish_clock and no lockstep
+    lockstep: false  # step only once the command answering the last odometry has arrived
+    lockstep_subscribers: 2  # lockstep: wait for this many odom subscribers before the first step
+    command_timeout: 0.5  # stop [s]
+    max_duration: 0.0  # stop simulating after this simulated time [s]
+
+bag_recorder:
+  ros__parameters:
+    use_sim_time: false
