@@ -1,4 +1,5 @@
-"""Synthetic rosbag2 bags of this package's topics, for the tests.
+"""
+Synthetic rosbag2 bags of this package's topics, for the tests.
 
 The run is a real closed-loop simulation (``core.simulate.simulate_one``,
 scalar backend, heading through the quaternion round trip as a node sees it);
@@ -15,7 +16,7 @@ from typing import Any
 
 import numpy as np
 from rosbags.rosbag2 import StoragePlugin, Writer
-from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys import get_typestore, Stores
 
 from smc_tracker.core.controllers import ControllerParams
 from smc_tracker.core.model import yaw_to_quat
@@ -71,7 +72,7 @@ def odom_msg(ns: int, x: float, y: float, th: float, v: float, w: float) -> Any:
 
 
 def reference_msg(ns: int, t_from_start: float, ref: np.ndarray) -> Any:
-    """MultiDOFJointTrajectory with one point; ``ref`` in Reference field order."""
+    """Build a MultiDOFJointTrajectory with one point; ``ref`` in Reference field order."""
     _, x, y, th, v, w, a, al = (float(c) for c in ref)
     tfs = int(round(t_from_start * 1e9))
     pt = T['trajectory_msgs/msg/MultiDOFJointTrajectoryPoint'](
@@ -162,7 +163,7 @@ def write_bag(path: str | Path, messages: list[tuple[str, str, int, Any]],
 
 
 def storage_file(bag: Path) -> Path:
-    """The single storage file (.mcap or .db3) of a bag directory."""
+    """Return the single storage file (.mcap or .db3) of a bag directory."""
     files = sorted(bag.glob('*.mcap')) + sorted(bag.glob('*.db3'))
     assert len(files) == 1, files
     return files[0]

@@ -1,4 +1,5 @@
-"""Reading rosbag2 bags of this package's topics into numpy arrays (no rclpy).
+"""
+Reading rosbag2 bags of this package's topics into numpy arrays (no rclpy).
 
 Bags are read with ``rosbags``: a bag directory (with ``metadata.yaml``), or
 a single ``.mcap`` / ``.db3`` file; the storage format (MCAP or sqlite3) is
@@ -28,7 +29,7 @@ from typing import Any, Callable, Iterator, Sequence
 import numpy as np
 
 from smc_tracker.core.controllers import (
-    Command, ControllerParams, advance_memory, control, initial_memory)
+    advance_memory, Command, control, ControllerParams, initial_memory)
 from smc_tracker.core.metrics import compute_metrics
 from smc_tracker.core.model import posture_error, quat_to_yaw
 from smc_tracker.core.ops import NUMPY
@@ -56,7 +57,8 @@ STAMP_MATCH_TOL = 1e-6  # [s] a controller_state row belongs to the odometry of 
 
 @dataclass
 class RunData:
-    """The numbers of one recorded run, as arrays (times in seconds).
+    """
+    The numbers of one recorded run, as arrays (times in seconds).
 
     ``odom_t`` (N,) header stamps; ``odom_pose`` (N, 3) x [m], y [m], yaw [rad];
     ``odom_twist`` (N, 2) v [m/s], w [rad/s]. ``ref_t`` (M,) reference times;
@@ -101,7 +103,7 @@ class RunData:
 
     @property
     def has_state(self) -> bool:
-        """True when the bag holds controller_state rows."""
+        """Say whether the bag holds controller_state rows."""
         return self.state_topic is not None and len(self.state) > 0
 
 
@@ -119,7 +121,7 @@ def _storage_of(path: Path) -> str:
 
 
 def _resolve(path: str | Path) -> Path:
-    """The path rosbags should open: the directory, or its single storage file."""
+    """Return the path rosbags should open: the directory, or its single storage file."""
     p = Path(path)
     if not p.exists():
         msg = f'bag {str(p)!r} does not exist'
@@ -180,7 +182,8 @@ def bag_topics(reader: Any) -> dict[str, str]:
 
 
 def match_topic(name: str, topics: Sequence[str]) -> str | None:
-    """The bag topic that ``name`` designates, or None.
+    """
+    Return the bag topic that ``name`` designates, or None.
 
     An exact name (leading slash optional) wins; a relative name also matches
     one topic ending in ``/name`` (a namespaced recording). Several such
@@ -246,7 +249,8 @@ def _progress_enabled(progress: bool | None, total: int) -> bool:
 
 def iter_raw(reader: Any, connections: Sequence[Any], path: str,
              on_error: Callable[[Exception], str]) -> Iterator[tuple[Any, int, bytes]]:
-    """Messages (connection, bag time [ns], raw CDR) of ``connections``.
+    """
+    Messages (connection, bag time [ns], raw CDR) of ``connections``.
 
     A read failure part-way (truncated / corrupt storage) becomes a
     ValueError whose text ``on_error`` builds (what was read until then).
@@ -282,7 +286,8 @@ def _fields_of(msg: Any) -> tuple[str, ...] | None:
 def read_run(bag_path: str | Path, odom: str = 'odom', reference: str = 'reference',
              command: str | None = None, state: str | None = 'controller_state',
              progress: bool | None = None) -> RunData:
-    """Read one run from a bag into :class:`RunData`.
+    """
+    Read one run from a bag into :class:`RunData`.
 
     ``odom``, ``reference``, ``command``, ``state``: topic names (see
     :func:`match_topic`). ``command=None`` takes the first of
@@ -461,7 +466,8 @@ def _reference_at_odom(run: RunData) -> tuple[np.ndarray, np.ndarray]:
 
 def recompute_commands(run: RunData, params: ControllerParams | None = None,
                        idx: np.ndarray | None = None) -> dict[str, np.ndarray]:
-    """Feed the recorded odometry and reference through ``core.controllers.control``.
+    """
+    Feed the recorded odometry and reference through ``core.controllers.control``.
 
     One control step per odometry sample that has a reference (the one with
     the same stamp, or the latest before it); the aim-point memory advances
@@ -499,7 +505,8 @@ def recompute_commands(run: RunData, params: ControllerParams | None = None,
 
 
 def aligned_series(run: RunData, params: ControllerParams | None = None) -> dict[str, Any]:
-    """Per control step: time, robot and reference pose, errors (3), s1, s2, u1, u2.
+    """
+    Per control step: time, robot and reference pose, errors (3), s1, s2, u1, u2.
 
     Errors come from each odometry sample against the reference with the
     same stamp (or the latest before it). When the bag holds
