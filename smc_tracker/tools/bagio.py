@@ -36,6 +36,7 @@ from smc_tracker.core.ops import NUMPY
 from smc_tracker.core.references import Reference
 
 __all__ = ['RunData', 'read_run', 'metrics_from_run', 'aligned_series', 'recompute_commands',
+           'as_sim_run',
            'match_topic', 'open_reader', 'bag_topics', 'iter_raw', 'make_typestore',
            'CONTROLLER_STATE_FIELDS', 'COMMAND_TOPICS']
 
@@ -544,11 +545,40 @@ def aligned_series(run: RunData, params: ControllerParams | None = None) -> dict
     pose, rpose = run.odom_pose[keep], run.ref_pose[ri]
     xe, ye, the = posture_error(NUMPY, pose[:, 0], pose[:, 1], pose[:, 2],
                                 rpose[:, 0], rpose[:, 1], rpose[:, 2])
-    return {'t': run.odom_t[keep] - run.t0, 'x': pose[:, 0], 'y': pose[:, 1],
-            'theta': pose[:, 2], 'xr': rpose[:, 0], 'yr': rpose[:, 1], 'thr': rpose[:, 2],
-            'xe': np.asarray(xe), 'ye': np.asarray(ye), 'the': np.asarray(the),
-            's1': s1, 's2': s2, 'u1': u1, 'u2': u2, 'source': source,
-            'ref_t_all': run.ref_t - run.t0, 'ref_pose_all': run.ref_pose}
+    out: dict[str, Any] = {
+        't': run.odom_t[keep] - run.t0, 'x': pose[:, 0], 'y': pose[:, 1], 'theta': pose[:, 2],
+        'v': run.odom_twist[keep, 0], 'w': run.odom_twist[keep, 1],
+        'xr': rpose[:, 0], 'yr': rpose[:, 1], 'thr': rpose[:, 2],
+        'vr': run.ref_vel[ri, 0], 'wr': run.ref_vel[ri, 1],
+        'ar': run.ref_accel[ri, 0], 'alr': run.ref_accel[ri, 1],
+        'xe': np.asarray(xe), 'ye': np.asarray(ye), 'the': np.asarray(the),
+        's1': s1, 's2': s2, 'u1': u1, 'u2': u2, 'source': source}
+    if have and all(f in run.state_fields for f in ('tau_r', 'tau_l')):
+        out['tau_r'], out['tau_l'] = run.state_field('tau_r')[si], run.state_field('tau_l')[si]
+    elif not have:
+        out['tau_r'], out['tau_l'] = rc['tau_r'], rc['tau_l']
+    return out
+
+
+def as_sim_run(run: RunData, params: ControllerParams | None = None) -> dict[str, Any]:
+    """
+    Shape a recorded run like :meth:`SimResult.run` (for ``tools.plotting``).
+
+    ``t``, ``state`` (K, 5) and ``ref`` (K, 8) at the aligned control steps
+    (:func:`aligned_series`), the signals xe, ye, the, s1, s2, u1, u2 (and
+    tau_r, tau_l when known), ``diverged_at`` = nan.
+    """
+    s = aligned_series(run, params)
+    out = {k: s[k] for k in ('t', 'xe', 'ye', 'the', 's1', 's2', 'u1', 'u2') if k in s}
+    for k in ('tau_r', 'tau_l'):
+        if k in s:
+            out[k] = s[k]
+    out['state'] = np.column_stack([s['x'], s['y'], s['theta'], s['v'], s['w']])
+    out['ref'] = np.column_stack([s['t'], s['xr'], s['yr'], s['thr'], s['vr'], s['wr'],
+                                  s['ar'], s['alr']])
+    out['diverged_at'] = math.nan
+    out['source'] = s['source']
+    return out
 
 
 def metrics_from_run(run: RunData, params: ControllerParams | None = None) -> dict[str, Any]:

@@ -1,0 +1,274 @@
+"""
+``smc-tracker analyze``: metrics and figures from recorded bags.
+
+Reads one or more rosbag2 bags (MCAP or sqlite3; a bag directory or its
+``.mcap`` / ``.db3`` file) and prints the metrics of each, side by side,
+with the keys and definitions of ``smc-tracker simulate --json``
+(``core.metrics``), computed from the recorded messages and their stamps:
+the posture errors (3) of each odometry sample against the reference of the
+same stamp (or the latest before it); s1, s2, u1, u2 from
+``controller_state`` when the bag has it, else recomputed with the controller
+of ``--config`` / ``--controller`` / ``--law``.
+
+``--json OUT``: for one bag exactly the object ``simulate --json`` writes;
+for several, an object keyed by bag label. ``--plot DIR``: xy, errors,
+surfaces, controls PNGs, the bags overlaid. ``--report OUT.md``: a markdown
+table of the bags' metrics next to the paper's claims (section 4) for the
+law each bag was recorded with (``--labels`` names them; a label or bag name
+containing sign / power / proposed selects the claim).
+
+Topic names default to the package's (relative: ``odom`` also matches
+``/robot1/odom``) and can be overridden for bags recorded elsewhere. Errors
+(missing topic, truncated bag) exit with code 2 and a message, never a
+traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from smc_tracker.core.controllers import ControllerParams, CONTROLLERS, LAWS
+from smc_tracker.core.metrics import compute_metrics, METRIC_KEYS
+from smc_tracker.tools import bagio
+
+__all__ = ['add_arguments', 'main', 'analyze_bags', 'format_side_by_side', 'json_metrics',
+           'paper_report', 'PAPER_CLAIMS']
+
+_UNITS = {
+    'reaching_time_s': 's', 'settling_time_s': 's', 'rms_position_error_m': 'm',
+    'steady_rms_position_error_m': 'm', 'final_position_error_m': 'm',
+    'final_heading_error_rad': 'rad', 'chattering_index': 'm/s^3 + rad/s^3',
+    'control_effort': '(m/s^2)^2 s + (rad/s^2)^2 s', 'finite': '', 'diverged_at_s': 's',
+}
+
+# PAPER-NOTES section 5: Condition 2 claims per reaching law
+PAPER_CLAIMS = {
+    'sign': 'about 6.8 s to converge, severe chattering',
+    'power': 'about 1.0 s, but heading error remains after convergence',
+    'proposed': 'about 1.0 s, no large chattering, no heading error',
+}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``smc-tracker analyze``."""
+    parser.add_argument('bags', nargs='+', metavar='BAG', help='bag directory or .mcap/.db3 file')
+    parser.add_argument('--json', metavar='OUT.json', help='write the metrics as JSON')
+    parser.add_argument('--plot', metavar='DIR', help='write PNG figures into DIR')
+    parser.add_argument('--report', metavar='OUT.md',
+                        help='write a markdown table of the metrics next to the paper claims')
+    parser.add_argument('--labels', nargs='+', metavar='LABEL',
+                        help='one label per bag (default: the bag names)')
+    parser.add_argument('--odom', default='odom', help='odometry topic (default: odom)')
+    parser.add_argument('--reference', default='reference',
+                        help='reference topic (default: reference)')
+    parser.add_argument('--command', default=None,
+                        help='command topic (default: wheel_torques, else cmd_vel)')
+    parser.add_argument('--state', default='controller_state',
+                        help='controller_state topic (default: controller_state); '
+                             "'none' ignores it and recomputes s, u")
+    parser.add_argument('--config', metavar='FILE',
+                        help='YAML config whose controller recomputes s, u for bags without '
+                             'controller_state')
+    parser.add_argument('--controller', choices=CONTROLLERS, help='controller for recomputing')
+    parser.add_argument('--law', choices=LAWS, help='reaching law for recomputing')
+    parser.add_argument('--progress', action='store_true',
+                        help='progress bar on stderr even when it is not a terminal')
+
+
+def controller_params(args: argparse.Namespace) -> ControllerParams:
+    """Build the ControllerParams of ``--config``, then ``--controller`` / ``--law`` over it."""
+    prm = ControllerParams()
+    if getattr(args, 'config', None):
+        from smc_tracker.core.config import load_config
+        prm = load_config(args.config).controller
+    kw: dict[str, Any] = {}
+    if getattr(args, 'controller', None):
+        kw['controller'] = args.controller
+    if getattr(args, 'law', None):
+        kw['law'] = args.law
+    return prm.with_(**kw) if kw else prm
+
+
+def _labels(bags: Sequence[str], labels: Sequence[str] | None) -> list[str]:
+    if labels:
+        if len(labels) != len(bags):
+            msg = f'--labels: {len(labels)} labels for {len(bags)} bags'
+            raise ValueError(msg)
+        return list(labels)
+    names = [Path(b).name or str(b) for b in bags]
+    if len(set(names)) < len(names):
+        names = [str(b) for b in bags]
+    return names
+
+
+def analyze_bags(bags: Sequence[str], odom: str = 'odom', reference: str = 'reference',
+                 command: str | None = None, state: str | None = 'controller_state',
+                 params: ControllerParams | None = None,
+                 progress: bool | None = None) -> list[dict[str, Any]]:
+    """
+    Read and measure each bag; one dict per bag.
+
+    Keys: ``bag``, ``metrics``, ``run`` (:class:`bagio.RunData`), ``series``
+    (:func:`bagio.as_sim_run`), ``source`` of s and u, ``samples``.
+    """
+    out = []
+    for bag in bags:
+        run = bagio.read_run(bag, odom=odom, reference=reference, command=command, state=state,
+                             progress=progress)
+        series = bagio.as_sim_run(run, params)
+        m = compute_metrics(series['t'], series['xe'], series['ye'], series['the'],
+                            series['s1'], series['s2'], series['u1'], series['u2'])
+        out.append({'bag': str(bag), 'run': run, 'series': series, 'metrics': m,
+                    'source': series['source'], 'samples': len(series['t'])})
+    return out
+
+
+def json_metrics(metrics: dict[str, Any]) -> dict[str, Any]:
+    """Exactly the keys of ``METRIC_KEYS``; non-finite floats become null."""
+    out: dict[str, Any] = {}
+    for k in METRIC_KEYS:
+        v = metrics.get(k)
+        if isinstance(v, (float, np.floating)):
+            v = float(v) if math.isfinite(v) else None
+        elif isinstance(v, np.bool_):
+            v = bool(v)
+        out[k] = v
+    return out
+
+
+def _fmt(v: Any) -> str:
+    if v is None:
+        return 'null'
+    if isinstance(v, (bool, np.bool_)):
+        return 'true' if v else 'false'
+    return f'{v:.6g}'
+
+
+def format_side_by_side(results: Sequence[dict[str, Any]], labels: Sequence[str]) -> str:
+    """Metrics of several bags as an aligned text table, one column per bag."""
+    width = max(len(k) for k in METRIC_KEYS)
+    cols = [max(12, len(lab)) for lab in labels]
+    head = ' ' * width + '  ' + '  '.join(f'{lab:>{c}}' for lab, c in zip(labels, cols))
+    lines = [head]
+    for k in METRIC_KEYS:
+        vals = '  '.join(f'{_fmt(r["metrics"].get(k)):>{c}}' for r, c in zip(results, cols))
+        lines.append(f'{k:<{width}}  {vals}  {_UNITS.get(k, "")}'.rstrip())
+    return '\n'.join(lines)
+
+
+def _describe(res: dict[str, Any], label: str) -> str:
+    run: bagio.RunData = res['run']
+    used = [f'odom={run.odom_topic} ({run.counts.get(run.odom_topic, 0)})',
+            f'reference={run.reference_topic} ({run.counts.get(run.reference_topic, 0)})']
+    if run.state_topic:
+        used.append(f'controller_state={run.state_topic} ({run.counts.get(run.state_topic, 0)})')
+    if run.command_topic:
+        used.append(f'command={run.command_topic} ({run.counts.get(run.command_topic, 0)})')
+    other = sorted(set(run.topics) - {run.odom_topic, run.reference_topic, run.state_topic,
+                                      run.command_topic})
+    txt = (f'{label}: {run.storage}, {res["samples"]} control steps over '
+           f'{res["series"]["t"][-1] - res["series"]["t"][0]:.3f} s; s, u: {res["source"]}; '
+           + ', '.join(used))
+    if other:
+        txt += f'; ignored: {", ".join(other)}'
+    return txt
+
+
+def _law_of(label: str, bag: str) -> str | None:
+    for text in (label.lower(), Path(bag).name.lower()):
+        hits = [law for law in LAWS if law in text]
+        if len(hits) == 1:
+            return hits[0]
+    return None
+
+
+def paper_report(results: Sequence[dict[str, Any]], labels: Sequence[str]) -> str:
+    """
+    Markdown: the paper's section 4 claims next to what the bags measure.
+
+    One row per bag: reaching time [s], settling time [s], chattering
+    index, final heading error [rad], steady RMS position error [m], and the
+    claim of the law the label names (PAPER-NOTES section 5).
+    """
+    lines = ['# Paper reproduction from recorded ROS runs', '',
+             'Metrics computed by `smc-tracker analyze` from the bags (definitions: '
+             '`smc_tracker.core.metrics`).', '',
+             '| run | law | reaching time [s] | settling time [s] | chattering index '
+             '| final heading error [rad] | steady RMS position error [m] | paper claim |',
+             '|---|---|---|---|---|---|---|---|']
+    for res, lab in zip(results, labels):
+        m = res['metrics']
+        law = _law_of(lab, res['bag'])
+        claim = PAPER_CLAIMS.get(law or '', '')
+        cells = [lab, law or '?'] + [_fmt(m.get(k)) for k in (
+            'reaching_time_s', 'settling_time_s', 'chattering_index', 'final_heading_error_rad',
+            'steady_rms_position_error_m')] + [claim]
+        lines.append('| ' + ' | '.join(cells) + ' |')
+    lines += ['', 'Bags:', '']
+    lines += [f'- {_describe(r, lab)}' for r, lab in zip(results, labels)]
+    return '\n'.join(lines) + '\n'
+
+
+def _write(path: str, text: str, opt: str) -> None:
+    p = Path(path)
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_text(text)
+    except OSError as exc:
+        msg = f'{opt}: cannot write {str(p)!r}: {exc.strerror}'
+        raise ValueError(msg) from None
+
+
+def plot_bags(out_dir: str, results: Sequence[dict[str, Any]],
+              labels: Sequence[str]) -> list[Path]:
+    """Write xy, errors, surfaces and controls PNGs of the bags (overlaid) into ``out_dir``."""
+    from smc_tracker.tools import plotting
+    out = Path(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        msg = f'--plot: cannot create {str(out)!r}: {exc.strerror}'
+        raise ValueError(msg) from None
+    runs = [r['series'] for r in results]
+    labs = list(labels)
+    torques = all('tau_r' in r for r in runs)
+    try:
+        return [plotting.plot_xy(out / 'xy.png', runs, labs),
+                plotting.plot_errors(out / 'errors.png', runs, labs),
+                plotting.plot_surfaces(out / 'surfaces.png', runs, labs),
+                plotting.plot_controls(out / 'controls.png', runs, labs, torques=torques)]
+    except OSError as exc:
+        msg = f'--plot: cannot write into {str(out)!r}: {exc.strerror}'
+        raise ValueError(msg) from None
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run ``smc-tracker analyze``; returns the exit code."""
+    labels = _labels(args.bags, args.labels)
+    state = None if str(args.state).lower() == 'none' else args.state
+    results = analyze_bags(args.bags, odom=args.odom, reference=args.reference,
+                           command=args.command, state=state, params=controller_params(args),
+                           progress=True if args.progress else None)
+    for res, lab in zip(results, labels):
+        print(_describe(res, lab))
+    print()
+    print(format_side_by_side(results, labels))
+    if args.json:
+        if len(results) == 1:
+            data: Any = json_metrics(results[0]['metrics'])
+        else:
+            data = {lab: json_metrics(r['metrics']) for r, lab in zip(results, labels)}
+        _write(args.json, json.dumps(data, indent=2, allow_nan=False) + '\n', '--json')
+    if args.report:
+        _write(args.report, paper_report(results, labels), '--report')
+        print(f'report: {args.report}')
+    if args.plot:
+        paths = plot_bags(args.plot, results, labels)
+        print('figures: ' + ', '.join(str(p) for p in paths))
+    return 0
