@@ -21,17 +21,17 @@ from smc_tracker.core.disturbance import DisturbanceParams  # noqa: E402
 
 @pytest.fixture
 def rng() -> np.random.Generator:
-    """Seeded random generator (the same draws on every run)."""
+    """Return a seeded random generator (the same draws on every run)."""
     return np.random.default_rng(20260512)
 
 
 @pytest.fixture
 def no_disturbance() -> DisturbanceParams:
-    """A disabled disturbance: f = 0."""
+    """Return a disabled disturbance: f = 0."""
     return DisturbanceParams(enabled=False)
 
 
 @pytest.fixture
 def ideal_params() -> ControllerParams:
-    """Default gains with every actuator limit off."""
+    """Return the default gains with every actuator limit off."""
     return ControllerParams(limits=LimitParams.off())
