@@ -1,0 +1,262 @@
+"""Messages <-> core types: the only module that touches message fields.
+
+Nodes convert a message to core types here, call the core, and convert the
+result back here (``docs/interfaces.md`` gives the layouts). Times travel as
+integer nanoseconds (``builtin_interfaces/Time`` is sec + nanosec) so that a
+stamp can be a dictionary key; the yaw goes through a quaternion with
+:func:`~smc_tracker.core.model.yaw_to_quat` / :func:`~smc_tracker.core.model.quat_to_yaw`
+in both directions, the same conversion the offline lockstep twin applies.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+from builtin_interfaces.msg import Duration, Time
+from geometry_msgs.msg import PoseStamped, Transform, Twist, TwistStamped
+from nav_msgs.msg import Odometry, Path
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+
+from smc_tracker.core.controllers import Command
+from smc_tracker.core.model import quat_to_yaw, yaw_to_quat
+from smc_tracker.core.references import Reference
+
+__all__ = [
+    'CONTROLLER_STATE_FIELDS', 'NS', 'ns_to_time', 'time_to_ns', 'ns_to_duration',
+    'duration_to_ns', 'sec_to_ns', 'ns_to_sec', 'clock_msg', 'state_to_odom', 'odom_to_state',
+    'reference_to_msg', 'msg_to_reference', 'torques_to_msg', 'msg_to_torques',
+    'velocity_to_twist', 'velocity_to_twist_stamped', 'twist_to_velocity',
+    'controller_state_msg', 'controller_state_from_msg', 'path_msg',
+]
+
+NS = 1_000_000_000  # nanoseconds per second
+
+CONTROLLER_STATE_FIELDS = (
+    't', 'xe', 'ye', 'the', 'theta_a', 'theta_ca', 's1', 's2', 'r1', 'r2', 'u1', 'u2',
+    'vdot', 'wdot', 'tau_r', 'tau_l', 'det', 'saturation', 'status',
+)
+
+# covariance of an unobserved axis (z, roll, pitch) of the planar odometry
+_UNOBSERVED = 1e6
+
+
+def sec_to_ns(t: float) -> int:
+    """Seconds [s] -> integer nanoseconds (rounded to the nearest)."""
+    return int(round(t * NS))
+
+
+def ns_to_sec(ns: int) -> float:
+    """Integer nanoseconds -> seconds [s]."""
+    return ns / NS
+
+
+def ns_to_time(ns: int) -> Time:
+    """Integer nanoseconds -> ``builtin_interfaces/Time``."""
+    if ns < 0:
+        msg = f'stamp must be >= 0 ns, got {ns!r}'
+        raise ValueError(msg)
+    return Time(sec=ns // NS, nanosec=ns % NS)
+
+
+def time_to_ns(stamp: Time) -> int:
+    """``builtin_interfaces/Time`` -> integer nanoseconds."""
+    return int(stamp.sec) * NS + int(stamp.nanosec)
+
+
+def ns_to_duration(ns: int) -> Duration:
+    """Integer nanoseconds -> ``builtin_interfaces/Duration`` (negative allowed)."""
+    sec, nsec = divmod(ns, NS)
+    return Duration(sec=sec, nanosec=nsec)
+
+
+def duration_to_ns(d: Duration) -> int:
+    """``builtin_interfaces/Duration`` -> integer nanoseconds."""
+    return int(d.sec) * NS + int(d.nanosec)
+
+
+def clock_msg(ns: int) -> Clock:
+    """``rosgraph_msgs/Clock`` at ``ns``."""
+    return Clock(clock=ns_to_time(ns))
+
+
+def state_to_odom(state: Sequence[float], stamp_ns: int, frame_id: str = 'odom',
+                  child_frame_id: str = 'base_link', pose_variance: float = 1e-6,
+                  twist_variance: float = 1e-6) -> Odometry:
+    """Robot state (x [m], y [m], theta [rad], v [m/s], w [rad/s]) -> ``nav_msgs/Odometry``.
+
+    The twist is in the child (robot) frame: linear.x = v, angular.z = w. The
+    covariances have ``pose_variance`` / ``twist_variance`` on the observed
+    axes (x, y, yaw; vx, vy, wz) and 1e6 on the unobserved ones.
+    """
+    x, y, th, v, w = (float(c) for c in state)
+    msg = Odometry()
+    msg.header.stamp = ns_to_time(stamp_ns)
+    msg.header.frame_id = frame_id
+    msg.child_frame_id = child_frame_id
+    msg.pose.pose.position.x = x
+    msg.pose.pose.position.y = y
+    qx, qy, qz, qw = yaw_to_quat(th)
+    q = msg.pose.pose.orientation
+    q.x, q.y, q.z, q.w = qx, qy, qz, qw
+    msg.twist.twist.linear.x = v
+    msg.twist.twist.angular.z = w
+    pc = [0.0] * 36
+    tc = [0.0] * 36
+    for i in range(6):
+        observed = i in (0, 1, 5)
+        pc[7 * i] = pose_variance if observed else _UNOBSERVED
+        tc[7 * i] = twist_variance if observed else _UNOBSERVED
+    msg.pose.covariance = pc
+    msg.twist.covariance = tc
+    return msg
+
+
+def odom_to_state(msg: Odometry) -> tuple[int, tuple[float, float, float, float, float]]:
+    """``nav_msgs/Odometry`` -> (stamp [ns], (x, y, theta, v, w)); yaw from the quaternion."""
+    p = msg.pose.pose.position
+    q = msg.pose.pose.orientation
+    th = quat_to_yaw(q.x, q.y, q.z, q.w)
+    tw = msg.twist.twist
+    return time_to_ns(msg.header.stamp), (p.x, p.y, th, tw.linear.x, tw.angular.z)
+
+
+def reference_to_msg(ref: Reference, stamp_ns: int, time_from_start_ns: int,
+                     frame_id: str = 'odom', child_frame_id: str = 'base_link'
+                     ) -> MultiDOFJointTrajectory:
+    """Reference -> one-point ``MultiDOFJointTrajectory`` (layout in docs/interfaces.md)."""
+    msg = MultiDOFJointTrajectory()
+    msg.header.stamp = ns_to_time(stamp_ns)
+    msg.header.frame_id = frame_id
+    msg.joint_names = [child_frame_id]
+    pt = MultiDOFJointTrajectoryPoint()
+    tf = Transform()
+    tf.translation.x = float(ref.x)
+    tf.translation.y = float(ref.y)
+    qx, qy, qz, qw = yaw_to_quat(float(ref.theta))
+    tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w = qx, qy, qz, qw
+    vel = Twist()
+    vel.linear.x = float(ref.v)
+    vel.angular.z = float(ref.w)
+    acc = Twist()
+    acc.linear.x = float(ref.a)
+    acc.angular.z = float(ref.alpha)
+    pt.transforms = [tf]
+    pt.velocities = [vel]
+    pt.accelerations = [acc]
+    pt.time_from_start = ns_to_duration(time_from_start_ns)
+    msg.points = [pt]
+    return msg
+
+
+def msg_to_reference(msg: MultiDOFJointTrajectory) -> tuple[int, Reference]:
+    """One-point ``MultiDOFJointTrajectory`` -> (stamp [ns], Reference).
+
+    ``Reference.t`` is ``time_from_start`` [s]; missing velocities or
+    accelerations count as zero.
+    """
+    if not msg.points or not msg.points[0].transforms:
+        msg_ = 'reference message needs one point with one transform'
+        raise ValueError(msg_)
+    pt = msg.points[0]
+    tf = pt.transforms[0]
+    q = tf.rotation
+    th = quat_to_yaw(q.x, q.y, q.z, q.w)
+    v = w = a = al = 0.0
+    if pt.velocities:
+        v, w = pt.velocities[0].linear.x, pt.velocities[0].angular.z
+    if pt.accelerations:
+        a, al = pt.accelerations[0].linear.x, pt.accelerations[0].angular.z
+    t = ns_to_sec(duration_to_ns(pt.time_from_start))
+    return time_to_ns(msg.header.stamp), Reference(t, tf.translation.x, tf.translation.y, th,
+                                                   v, w, a, al)
+
+
+def torques_to_msg(tau_r: float, tau_l: float,
+                   joint_order: Sequence[str] = ('right', 'left')) -> Float64MultiArray:
+    """Wheel torques [N m] -> ``Float64MultiArray`` in ``joint_order`` (ros2_control style)."""
+    by = {'right': float(tau_r), 'left': float(tau_l)}
+    msg = Float64MultiArray()
+    msg.layout.dim = [MultiArrayDimension(label=','.join(joint_order), size=2, stride=2)]
+    msg.data = [by[j] for j in joint_order]
+    return msg
+
+
+def msg_to_torques(msg: Float64MultiArray,
+                   joint_order: Sequence[str] = ('right', 'left')) -> tuple[float, float]:
+    """``Float64MultiArray`` in ``joint_order`` -> (tau_R, tau_L) [N m]."""
+    if len(msg.data) != 2:
+        msg_ = f'wheel_torques must hold 2 values, got {len(msg.data)}'
+        raise ValueError(msg_)
+    by = dict(zip(joint_order, (float(msg.data[0]), float(msg.data[1]))))
+    return by['right'], by['left']
+
+
+def velocity_to_twist(v: float, w: float) -> Twist:
+    """(v [m/s], w [rad/s]) -> ``geometry_msgs/Twist``."""
+    msg = Twist()
+    msg.linear.x = float(v)
+    msg.angular.z = float(w)
+    return msg
+
+
+def velocity_to_twist_stamped(v: float, w: float, stamp_ns: int,
+                              frame_id: str = 'base_link') -> TwistStamped:
+    """(v [m/s], w [rad/s]) -> ``geometry_msgs/TwistStamped``."""
+    msg = TwistStamped()
+    msg.header.stamp = ns_to_time(stamp_ns)
+    msg.header.frame_id = frame_id
+    msg.twist = velocity_to_twist(v, w)
+    return msg
+
+
+def twist_to_velocity(msg: Twist | TwistStamped) -> tuple[float, float]:
+    """``Twist`` or ``TwistStamped`` -> (v [m/s], w [rad/s])."""
+    tw = msg.twist if isinstance(msg, TwistStamped) else msg
+    return float(tw.linear.x), float(tw.angular.z)
+
+
+def controller_state_msg(t: float, cmd: Command, status: int = 0) -> Float64MultiArray:
+    """One control step -> ``controller_state`` (fields ``CONTROLLER_STATE_FIELDS``)."""
+    vals: dict[str, Any] = cmd._asdict()
+    vals['t'] = t
+    vals['status'] = status
+    msg = Float64MultiArray()
+    msg.layout.dim = [MultiArrayDimension(label=','.join(CONTROLLER_STATE_FIELDS),
+                                          size=len(CONTROLLER_STATE_FIELDS),
+                                          stride=len(CONTROLLER_STATE_FIELDS))]
+    msg.data = [float(vals[k]) for k in CONTROLLER_STATE_FIELDS]
+    return msg
+
+
+def controller_state_from_msg(msg: Float64MultiArray) -> dict[str, float]:
+    """``controller_state`` -> {field: value}, using the labels the message carries."""
+    if not msg.layout.dim:
+        msg_ = 'controller_state needs layout.dim[0].label with the field names'
+        raise ValueError(msg_)
+    names = msg.layout.dim[0].label.split(',')
+    if len(names) != len(msg.data):
+        msg_ = f'controller_state has {len(names)} labels but {len(msg.data)} values'
+        raise ValueError(msg_)
+    return dict(zip(names, (float(v) for v in msg.data)))
+
+
+def path_msg(refs: Sequence[Reference], stamp_ns: int, frame_id: str = 'odom') -> Path:
+    """Sampled trajectory -> ``nav_msgs/Path`` (pose stamps = stamp + ref.t)."""
+    msg = Path()
+    msg.header.stamp = ns_to_time(stamp_ns)
+    msg.header.frame_id = frame_id
+    poses = []
+    for r in refs:
+        ps = PoseStamped()
+        ps.header.stamp = ns_to_time(stamp_ns + max(0, sec_to_ns(r.t)))
+        ps.header.frame_id = frame_id
+        ps.pose.position.x = float(r.x)
+        ps.pose.position.y = float(r.y)
+        qx, qy, qz, qw = yaw_to_quat(float(r.theta))
+        o = ps.pose.orientation
+        o.x, o.y, o.z, o.w = qx, qy, qz, qw
+        poses.append(ps)
+    msg.poses = poses
+    return msg

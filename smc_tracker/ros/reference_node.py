@@ -1,0 +1,148 @@
+"""Reference publisher node (``reference_publisher``).
+
+Publishes the reference state of the configured trajectory (pose, velocity,
+acceleration; one ``MultiDOFJointTrajectory`` point stamped with the clock
+time at which it holds) every ``dt`` on ``reference``, the whole trajectory as
+``reference_path`` (``nav_msgs/Path``, transient local) and
+``reference_finished`` (``std_msgs/Bool``, transient local: false, then true
+once the run's ``duration`` is over; afterwards the final pose is held at rest).
+
+Start: at the first odometry (``start_mode: odom``, the robot is ready), at
+``start_time`` on the node's clock, or at once. With ``lockstep`` it answers
+every odometry message with the reference at the same stamp, the time
+snapped to k dt exactly as the offline simulation samples it.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path as FsPath
+
+from nav_msgs.msg import Odometry, Path
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Bool
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from smc_tracker.core.config import trajectory_from
+from smc_tracker.core.references import Reference, Trajectory
+from smc_tracker.ros import conversions as cv
+from smc_tracker.ros.node_main import run_node
+from smc_tracker.ros.params import ParameterManager, StartupError
+
+__all__ = ['ReferencePublisher', 'main']
+
+# where a relative waypoints.file is looked for, after the working directory
+_PKG_CONFIG = FsPath(__file__).resolve().parents[2] / 'config'
+
+
+def _build_trajectory(flat: dict) -> Trajectory:
+    if flat['trajectory'] == 'waypoints' and flat['waypoints.file']:
+        p = FsPath(flat['waypoints.file'])
+        if not p.is_absolute() and not p.exists() and (_PKG_CONFIG / p).exists():
+            return trajectory_from(flat, _PKG_CONFIG)
+    return trajectory_from(flat, None)
+
+
+class ReferencePublisher(Node):
+    """Streams the reference trajectory to the controller."""
+
+    def __init__(self) -> None:
+        super().__init__('reference_publisher')
+        self.pm: ParameterManager[dict] = ParameterManager(self, 'reference_publisher', dict)
+        f = self.pm.flat
+        try:
+            self.traj = _build_trajectory(f)
+        except ValueError as exc:
+            msg = f'node reference_publisher: {exc}'
+            raise StartupError(msg) from None
+        self.duration: float = f['duration'] if f['duration'] > 0.0 else float(self.traj.duration)
+        if not self.duration > 0.0:
+            msg = 'node reference_publisher: parameter duration must be > 0 [s]'
+            raise StartupError(msg)
+        self.dt: float = f['dt']
+        self.lockstep: bool = f['lockstep']
+        self.t_start_ns: int | None = None
+        if f['start_mode'] == 'time':
+            self.t_start_ns = cv.sec_to_ns(f['start_time'])
+        self.finished = False
+        self.outbox: list[MultiDOFJointTrajectory] = []
+        rel = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.ref_pub = self.create_publisher(MultiDOFJointTrajectory, 'reference', rel)
+        self.path_pub = self.create_publisher(Path, 'reference_path', latched)
+        self.fin_pub = self.create_publisher(Bool, 'reference_finished', latched)
+        self.create_subscription(Odometry, 'odom', self._on_odom, rel)
+        self.fin_pub.publish(Bool(data=False))
+        self._publish_path()
+        if self.lockstep:
+            self.timer = self.create_timer(0.02, self._flush,
+                                           clock=Clock(clock_type=ClockType.STEADY_TIME))
+        else:
+            self.timer = self.create_timer(self.dt, self._tick)
+        self.get_logger().info(f'reference_publisher: {f["trajectory"]}, {self.duration} s, '
+                               f'dt={self.dt} s, start {f["start_mode"]}, '
+                               f'lockstep={self.lockstep}')
+
+    def _publish_path(self) -> None:
+        res = self.pm.flat['path_resolution']
+        n = max(1, int(math.ceil(self.duration / res)))
+        refs = [self.traj.sample(min(i * res, self.duration)) for i in range(n + 1)]
+        self.path_pub.publish(cv.path_msg(refs, self.get_clock().now().nanoseconds,
+                                          self.pm.flat['frame_id']))
+
+    def reference_at(self, t: float) -> Reference:
+        """Reference at run time ``t`` [s]; after ``duration`` the final pose at rest."""
+        if t <= self.duration:
+            return self.traj.sample(t)
+        r = self.traj.sample(self.duration)
+        return Reference(t, r.x, r.y, r.theta, 0.0, 0.0, 0.0, 0.0)
+
+    def _send(self, t: float, stamp_ns: int, from_start_ns: int) -> None:
+        f = self.pm.flat
+        msg = cv.reference_to_msg(self.reference_at(t), stamp_ns, from_start_ns,
+                                  f['frame_id'], f['child_frame_id'])
+        self.outbox.append(msg)
+        self._flush()
+        if t >= self.duration and not self.finished:
+            self.finished = True
+            self.fin_pub.publish(Bool(data=True))
+            self.get_logger().info(f'reference finished at t = {t:.3f} s')
+
+    def _flush(self) -> None:
+        if self.lockstep and self.outbox and self.ref_pub.get_subscription_count() < 1:
+            return
+        for msg in self.outbox:
+            self.ref_pub.publish(msg)
+        self.outbox.clear()
+
+    def _on_odom(self, msg: Odometry) -> None:
+        stamp = cv.time_to_ns(msg.header.stamp)
+        if self.lockstep:
+            k = int(round(stamp / (self.dt * cv.NS)))
+            self._send(k * self.dt, stamp, stamp)
+        elif self.t_start_ns is None and self.pm.flat['start_mode'] == 'odom':
+            self.t_start_ns = stamp
+            self.get_logger().info(f'odometry seen: start at {cv.ns_to_sec(stamp):.3f} s')
+
+    def _tick(self) -> None:
+        now = self.get_clock().now().nanoseconds
+        if self.t_start_ns is None:
+            if self.pm.flat['start_mode'] != 'immediate':
+                return
+            self.t_start_ns = now
+        if now < self.t_start_ns:
+            return
+        rel = now - self.t_start_ns
+        self._send(cv.ns_to_sec(rel), now, rel)
+
+
+def main(args: list[str] | None = None) -> None:
+    """Entry point of ``reference_publisher``."""
+    raise SystemExit(run_node(ReferencePublisher, 'reference_publisher', args))
+
+
+if __name__ == '__main__':
+    main()

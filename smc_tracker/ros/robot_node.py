@@ -1,0 +1,219 @@
+"""Simulated differential-drive robot node (``sim_robot``).
+
+Integrates the core model (:func:`~smc_tracker.core.model.step`, RK4 with the
+accelerations held over ``dt``) with the seeded disturbance
+(:class:`~smc_tracker.core.disturbance.DisturbanceSequence`, subtracted as in
+(8)) and publishes ``odom`` (``nav_msgs/Odometry``) after every step.
+
+Inputs: ``wheel_torques`` (torque mode: accelerations from (7)) or
+``cmd_vel`` (velocity mode: the velocity is tracked with the acceleration
+limits ``velocity.*``). Without a command for ``command_timeout`` the robot
+brakes to rest (no disturbance while stopped: its brakes hold it).
+
+Time: with ``publish_clock`` the robot owns the simulation time t_k = k dt,
+publishes it on ``/clock`` before ``odom(t_k)`` and paces itself on the wall
+clock (``real_time_factor``). With ``lockstep`` it steps only when the command
+answering the last odometry has arrived (the first command after it), so the
+run is deterministic and equals the offline simulation
+``simulate(..., backend='scalar', yaw_through_quaternion=True)``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from geometry_msgs.msg import Twist, TwistStamped
+from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock as ClockMsg
+from std_msgs.msg import Float64MultiArray
+
+from smc_tracker.core.config import disturbance_params_from, robot_params_from
+from smc_tracker.core.disturbance import DisturbanceSequence
+from smc_tracker.core.model import accel_from_torque, step
+from smc_tracker.ros import conversions as cv
+from smc_tracker.ros.node_main import run_node
+from smc_tracker.ros.params import ParameterManager
+
+__all__ = ['SimRobot', 'main']
+
+
+def _clip(x: float, lim: float) -> float:
+    return min(max(x, -lim), lim)
+
+
+class SimRobot(Node):
+    """The simulated robot: dynamics + disturbance -> odometry (and /clock)."""
+
+    def __init__(self) -> None:
+        super().__init__('sim_robot')
+        self.pm: ParameterManager[dict[str, Any]] = ParameterManager(self, 'sim_robot', dict)
+        f = self.pm.flat
+        self.robot = robot_params_from(f)
+        self.dist = DisturbanceSequence(disturbance_params_from(f))
+        self.dt: float = f['dt']                        # [s]
+        self.k = 0                                       # steps done
+        self.x: tuple[float, ...] = (f['initial.x'], f['initial.y'], f['initial.theta'],
+                                     f['initial.v'], f['initial.w'])
+        self.velocity_mode = f['input_mode'] == 'velocity'
+        self.lockstep: bool = f['lockstep']
+        self.publish_clock: bool = f['publish_clock']
+        self.joint_order = tuple(f['joint_order'])
+        self.cmd: tuple[float, float] | None = None     # torques [N m] or velocities
+        self.cmd_time_ns: int | None = None
+        self.awaiting = False                            # lockstep: odom k out, no answer yet
+        self.started = False
+        self.stopped_reported = False
+        self.finished = False
+        rel = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        self.odom_pub = self.create_publisher(Odometry, 'odom', rel)
+        self.clock_pub = None
+        if self.publish_clock:
+            clk_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+            self.clock_pub = self.create_publisher(ClockMsg, '/clock', clk_qos)
+        if self.velocity_mode:
+            mtype: Any = TwistStamped if f['cmd_vel_type'] == 'stamped' else Twist
+            self.cmd_sub = self.create_subscription(mtype, 'cmd_vel', self._on_cmd_vel, rel)
+        else:
+            self.cmd_sub = self.create_subscription(Float64MultiArray, 'wheel_torques',
+                                                    self._on_torques, rel)
+        wall = Clock(clock_type=ClockType.STEADY_TIME)
+        if self.lockstep:
+            self.timer = self.create_timer(0.02, self._lockstep_poll, clock=wall)
+        elif self.publish_clock:
+            rtf = f['real_time_factor']
+            period = self.dt / rtf if rtf > 0.0 else 1e-4
+            self.timer = self.create_timer(period, self._tick, clock=wall)
+        else:
+            self.timer = self.create_timer(self.dt, self._tick)
+        self.get_logger().info(
+            f'sim_robot: {"velocity" if self.velocity_mode else "torque"} mode, dt={self.dt} s, '
+            f'lockstep={self.lockstep}, publish_clock={self.publish_clock}')
+
+    # time -------------------------------------------------------------------------------
+    def sim_time(self) -> float:
+        """Simulation time t_k = k dt [s] (also the disturbance's time)."""
+        return self.k * self.dt
+
+    def _stamp_ns(self) -> int:
+        if self.publish_clock or self.lockstep:
+            return cv.sec_to_ns(self.sim_time())
+        return self.get_clock().now().nanoseconds
+
+    # inputs -----------------------------------------------------------------------------
+    def _on_torques(self, msg: Float64MultiArray) -> None:
+        try:
+            cmd = cv.msg_to_torques(msg, self.joint_order)
+        except ValueError as exc:
+            self.get_logger().warning(f'wheel_torques ignored: {exc}')
+            return
+        self._accept(cmd)
+
+    def _on_cmd_vel(self, msg: Twist | TwistStamped) -> None:
+        self._accept(cv.twist_to_velocity(msg))
+
+    def _accept(self, cmd: tuple[float, float]) -> None:
+        if not all(math.isfinite(c) for c in cmd):
+            self.get_logger().warning(f'non-finite command ignored: {cmd}')
+            return
+        if self.lockstep:
+            if not self.awaiting:
+                return  # not an answer to an odometry message
+            self.cmd = cmd
+            self.awaiting = False
+            self._advance()
+            return
+        self.cmd = cmd
+        self.cmd_time_ns = self._stamp_ns()
+
+    # stepping ---------------------------------------------------------------------------
+    def _accel(self) -> tuple[float, float, bool]:
+        """Accelerations [m/s^2, rad/s^2] the input asks for, and whether the robot is stopped."""
+        f = self.pm.flat
+        timeout = f['command_timeout']
+        stale = self.cmd is None
+        if not stale and not self.lockstep and timeout > 0.0 and self.cmd_time_ns is not None:
+            stale = (self._stamp_ns() - self.cmd_time_ns) > cv.sec_to_ns(timeout)
+        v, w = self.x[3], self.x[4]
+        if stale or self.velocity_mode:
+            vc, wc = (0.0, 0.0) if stale or self.cmd is None else self.cmd
+            tc = max(f['velocity.time_constant'], self.dt)
+            vdot = _clip((vc - v) / tc, f['velocity.vdot_max'])
+            wdot = _clip((wc - w) / tc, f['velocity.wdot_max'])
+            return vdot, wdot, stale
+        assert self.cmd is not None
+        vdot, wdot = accel_from_torque(self.cmd[0], self.cmd[1], self.robot)
+        return vdot, wdot, False
+
+    def _integrate(self) -> None:
+        vdot, wdot, stopped = self._accel()
+        if stopped and not self.stopped_reported and self.cmd is not None:
+            self.get_logger().warning('command timeout: braking to rest')
+        self.stopped_reported = stopped
+        f1, f2 = (0.0, 0.0) if stopped else self.dist.at(self.sim_time())
+        self.x = step(self.x, (vdot - f1, wdot - f2), self.dt)
+        self.k += 1
+
+    def _publish(self) -> None:
+        stamp = self._stamp_ns()
+        if self.clock_pub is not None:
+            self.clock_pub.publish(cv.clock_msg(stamp))
+        f = self.pm.flat
+        self.odom_pub.publish(cv.state_to_odom(self.x, stamp, f['frame_id'],
+                                               f['child_frame_id'], f['pose_variance'],
+                                               f['twist_variance']))
+
+    def _at_end(self) -> bool:
+        md = self.pm.flat['max_duration']
+        if md > 0.0 and self.k >= int(round(md / self.dt)):
+            if not self.finished:
+                self.finished = True
+                self.get_logger().info(f'max_duration {md} s reached after {self.k} steps')
+            return True
+        return False
+
+    def _tick(self) -> None:
+        """Free-running step (no lockstep)."""
+        if not self.started:
+            self.started = True
+            self._publish()
+            return
+        if self._at_end():
+            return
+        self._integrate()
+        self._publish()
+
+    def _lockstep_poll(self) -> None:
+        """Lockstep start: first odometry once every subscriber and the command source match."""
+        if self.started:
+            return
+        need = self.pm.flat['lockstep_subscribers']
+        if self.odom_pub.get_subscription_count() < need or self.cmd_sub.get_publisher_count() < 1:
+            return
+        self.started = True
+        self.awaiting = True
+        self._publish()
+
+    def _advance(self) -> None:
+        """Lockstep: apply the command that answered odom k, publish odom k+1."""
+        if self._at_end():
+            return
+        self._integrate()
+        if not all(math.isfinite(c) for c in self.x):
+            self.get_logger().error(f'state not finite at t={self.sim_time()} s: {self.x}')
+            self.finished = True
+            return
+        self._publish()
+        self.awaiting = not self._at_end()
+
+
+def main(args: list[str] | None = None) -> None:
+    """Entry point of ``sim_robot``."""
+    raise SystemExit(run_node(SimRobot, 'sim_robot', args))
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,195 @@
+"""Helpers for tests that run the nodes as separate processes over DDS.
+
+Every process gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and the test's
+own ``ROS_DOMAIN_ID``, so parallel runs do not hear each other. The in-test
+rclpy side uses its own :class:`rclpy.context.Context` with the same domain.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+from typing import Any, Callable, Iterable, Mapping, Sequence
+
+REPO = Path(__file__).resolve().parents[1]
+CONFIG = REPO / 'config' / 'smc_tracker.yaml'
+
+__all__ = ['REPO', 'CONFIG', 'ros_env', 'start_node', 'stop_node', 'TestGraph', 'wait_for']
+
+
+def ros_env(domain_id: int) -> dict[str, str]:
+    """Environment of a node process: localhost discovery, private domain, repo importable."""
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = str(domain_id)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env.pop('ROS_STATIC_PEERS', None)
+    env['PYTHONUNBUFFERED'] = '1'
+    pp = env.get('PYTHONPATH', '')
+    env['PYTHONPATH'] = str(REPO) + (os.pathsep + pp if pp else '')
+    return env
+
+
+def _param_arg(name: str, value: Any) -> str:
+    if isinstance(value, bool):
+        text = 'true' if value else 'false'
+    elif isinstance(value, float):
+        text = repr(value)
+    elif isinstance(value, (list, tuple)):
+        text = '[' + ','.join(f"'{v}'" if isinstance(v, str) else repr(v) for v in value) + ']'
+    else:
+        text = str(value)
+    return f'{name}:={text}'
+
+
+def start_node(module: str, params_file: str | os.PathLike[str] | None, domain_id: int,
+               ns: str | None = None, remaps: Iterable[tuple[str, str]] = (),
+               extra_params: Mapping[str, Any] | None = None,
+               log_path: str | os.PathLike[str] | None = None) -> subprocess.Popen:
+    """Start ``python -m <module> --ros-args ...`` with a private domain id.
+
+    ``params_file`` is passed with ``--params-file``; ``extra_params`` as
+    ``-p name:=value`` (after the file, so they win); ``remaps`` as ``-r from:=to``;
+    ``ns`` as ``-r __ns:=/ns``. stdout and stderr go to ``log_path`` (default:
+    a pipe, read them with ``communicate()`` after :func:`stop_node`).
+    """
+    cmd = [sys.executable, '-m', module, '--ros-args']
+    if params_file is not None:
+        cmd += ['--params-file', str(params_file)]
+    for name, value in (extra_params or {}).items():
+        cmd += ['-p', _param_arg(name, value)]
+    for src, dst in remaps:
+        cmd += ['-r', f'{src}:={dst}']
+    if ns:
+        cmd += ['-r', f'__ns:=/{ns.strip("/")}']
+    if log_path is not None:
+        out: Any = open(log_path, 'w')  # noqa: SIM115 (closed by the child's exit)
+        return subprocess.Popen(cmd, env=ros_env(domain_id), stdout=out,
+                                stderr=subprocess.STDOUT, cwd=str(REPO),
+                                start_new_session=True)
+    return subprocess.Popen(cmd, env=ros_env(domain_id), stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, cwd=str(REPO),
+                            start_new_session=True)
+
+
+def stop_node(proc: subprocess.Popen, timeout: float = 5.0) -> int:
+    """SIGINT the node (Ctrl-C), then SIGKILL after ``timeout`` [s]; returns the exit code."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout)
+    return int(proc.returncode)
+
+
+def wait_for(cond: Callable[[], bool], timeout: float, spin: Callable[[], None] | None = None,
+             period: float = 0.02) -> bool:
+    """Spin (or sleep) until ``cond()`` is true or ``timeout`` [s] passes."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if spin is not None:
+            spin()
+        else:
+            time.sleep(period)
+        if cond():
+            return True
+    return bool(cond())
+
+
+class TestGraph:
+    """An rclpy context + node in the test process on a private domain (a context manager).
+
+    ``subscribe(topic, type, qos=None)`` records every message into a list;
+    ``wait_for_messages(topic, n, timeout)`` spins until n arrived.
+    """
+
+    __test__ = False  # not a pytest class
+
+    def __init__(self, domain_id: int, name: str = 'test_probe') -> None:
+        """Create the context and the node (localhost discovery, ``domain_id``)."""
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node(name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.messages: dict[str, list[Any]] = {}
+
+    def __enter__(self) -> TestGraph:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Destroy the node and shut the context down."""
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.context.try_shutdown()
+
+    def spin_once(self, timeout: float = 0.02) -> None:
+        """Process pending callbacks for up to ``timeout`` [s]."""
+        self.executor.spin_once(timeout_sec=timeout)
+
+    def subscribe(self, topic: str, msg_type: Any, qos: Any = None) -> list[Any]:
+        """Record every message on ``topic``; returns the (growing) list."""
+        from rclpy.qos import QoSProfile
+        box: list[Any] = self.messages.setdefault(topic, [])
+        self.node.create_subscription(msg_type, topic, box.append,
+                                      qos if qos is not None else QoSProfile(depth=100))
+        return box
+
+    def wait_for_messages(self, topic: str, n: int, timeout: float) -> list[Any]:
+        """Spin until ``n`` messages arrived on a subscribed ``topic`` (or timeout)."""
+        box = self.messages[topic]
+        wait_for(lambda: len(box) >= n, timeout, self.spin_once)
+        return box
+
+    def spin_for(self, seconds: float) -> None:
+        """Spin for ``seconds`` [s] of wall time."""
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.spin_once()
+
+    def set_parameters(self, node_name: str, params: Sequence[Any],
+                       timeout: float = 10.0) -> list[Any]:
+        """Call ``<node_name>/set_parameters`` with rclpy Parameters; returns the results."""
+        from rcl_interfaces.srv import SetParameters
+        cli = self.node.create_client(SetParameters, f'{node_name}/set_parameters')
+        try:
+            if not wait_for(cli.service_is_ready, timeout, self.spin_once):
+                msg = f'service {node_name}/set_parameters not available'
+                raise TimeoutError(msg)
+            req = SetParameters.Request(parameters=[p.to_parameter_msg() for p in params])
+            fut = cli.call_async(req)
+            wait_for(fut.done, timeout, self.spin_once)
+            if not fut.done():
+                msg = f'{node_name}/set_parameters did not answer'
+                raise TimeoutError(msg)
+            return list(fut.result().results)
+        finally:
+            self.node.destroy_client(cli)
+
+    def get_parameters(self, node_name: str, names: Sequence[str],
+                       timeout: float = 10.0) -> list[Any]:
+        """Call ``<node_name>/get_parameters``; returns the plain values."""
+        from rcl_interfaces.srv import GetParameters
+        from rclpy.parameter import parameter_value_to_python
+        cli = self.node.create_client(GetParameters, f'{node_name}/get_parameters')
+        try:
+            if not wait_for(cli.service_is_ready, timeout, self.spin_once):
+                msg = f'service {node_name}/get_parameters not available'
+                raise TimeoutError(msg)
+            fut = cli.call_async(GetParameters.Request(names=list(names)))
+            wait_for(fut.done, timeout, self.spin_once)
+            return [parameter_value_to_python(v) for v in fut.result().values]
+        finally:
+            self.node.destroy_client(cli)
