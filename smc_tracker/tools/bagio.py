@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import math
 from pathlib import Path
 import sys
-from typing import Any, Callable, Iterator, Sequence
+from typing import Any, Iterator, Sequence
 
 import numpy as np
 
@@ -37,7 +37,7 @@ from smc_tracker.core.references import Reference
 
 __all__ = ['RunData', 'read_run', 'metrics_from_run', 'aligned_series', 'recompute_commands',
            'as_sim_run',
-           'match_topic', 'open_reader', 'bag_topics', 'iter_raw', 'make_typestore',
+           'match_topic', 'open_reader', 'bag_topics', 'make_typestore', 'salvage', 'Salvage',
            'CONTROLLER_STATE_FIELDS', 'COMMAND_TOPICS']
 
 # docs/interfaces.md: the fields of controller_state when a bag lacks the layout label
@@ -248,23 +248,163 @@ def _progress_enabled(progress: bool | None, total: int) -> bool:
     return total >= 20000 and sys.stderr.isatty()
 
 
-def iter_raw(reader: Any, connections: Sequence[Any], path: str,
-             on_error: Callable[[Exception], str]) -> Iterator[tuple[Any, int, bytes]]:
-    """
-    Messages (connection, bag time [ns], raw CDR) of ``connections``.
+# ---------------------------------------------------------------- salvage
 
-    A read failure part-way (truncated / corrupt storage) becomes a
-    ValueError whose text ``on_error`` builds (what was read until then).
+@dataclass
+class Salvage:
     """
-    gen = reader.messages(connections=connections)
-    while True:
+    What a sequential scan of a damaged storage file recovers.
+
+    ``topics`` topic -> type; ``defs`` type -> (format 'MSG'/'IDL', text);
+    ``messages`` (topic, type, bag time [ns], raw CDR) in file order, up to
+    ``error`` (why the scan stopped; '' when it reached the end).
+    """
+
+    topics: dict[str, str] = field(default_factory=dict)
+    defs: dict[str, tuple[str, str]] = field(default_factory=dict)
+    messages: list[tuple[str, str, int, bytes]] = field(default_factory=list)
+    error: str = ''
+
+    def summary(self) -> str:
+        """Say what was recovered: per-topic counts and the bag-time span."""
+        if not self.messages:
+            return 'no message could be read' + (
+                f' (topics found: {", ".join(sorted(self.topics))})' if self.topics else '')
+        counts: dict[str, int] = {}
+        for topic, _, _, _ in self.messages:
+            counts[topic] = counts.get(topic, 0) + 1
+        t = [m[2] for m in self.messages]
+        got = ', '.join(f'{k}: {counts.get(k, 0)}' for k in sorted(self.topics))
+        return (f'{len(self.messages)} messages could be read ({got}), bag time '
+                f'{1e-9 * min(t):.3f}..{1e-9 * max(t):.3f} s')
+
+
+def _salvage_sqlite(path: Path) -> Salvage:
+    import sqlite3
+    import tempfile
+    out = Salvage()
+    data = path.read_bytes()
+    if len(data) < 100 or not data.startswith(b'SQLite format 3\x00'):
+        out.error = 'not an sqlite3 database'
+        return out
+    page = int.from_bytes(data[16:18], 'big') or 65536
+    npages = len(data) // page
+    buf = bytearray(data[:npages * page])
+    buf[28:32] = npages.to_bytes(4, 'big')   # in-header page count = what is there
+    buf[18:20] = b'\x01\x01'                 # read a WAL database as a plain one
+    with tempfile.TemporaryDirectory() as tmp:
+        fixed = Path(tmp) / 'salvage.db3'
+        fixed.write_bytes(bytes(buf))
+        con = sqlite3.connect(f'file:{fixed}?mode=ro', uri=True)
         try:
-            item = next(gen)
-        except StopIteration:
-            return
-        except Exception as exc:  # noqa: B902 - storage errors of every kind
-            raise ValueError(on_error(exc)) from None
-        yield item
+            names = {}
+            for tid, name, typ in con.execute('SELECT id, name, type FROM topics'):
+                names[tid] = (name, typ)
+                out.topics[name] = typ
+            try:
+                for typ, enc, text in con.execute(
+                        'SELECT topic_type, encoding, encoded_message_definition '
+                        'FROM message_definitions'):
+                    out.defs[typ] = ('IDL' if enc == 'ros2idl' else 'MSG', text)
+            except sqlite3.DatabaseError:
+                pass
+            for tid, ns, raw in con.execute('SELECT topic_id, timestamp, data FROM messages'):
+                if tid in names:
+                    out.messages.append((*names[tid], int(ns), bytes(raw)))
+        except sqlite3.DatabaseError as exc:
+            out.error = str(exc)
+        finally:
+            con.close()
+    return out
+
+
+def _salvage_mcap(path: Path) -> Salvage:
+    import struct
+    from rosbags.rosbag2.storage_mcap import decompress
+    out = Salvage()
+    data = path.read_bytes()
+    if not data.startswith(b'\x89MCAP0\r\n'):
+        out.error = 'not an MCAP file'
+        return out
+    schemas: dict[int, str] = {}
+    channels: dict[int, tuple[str, str]] = {}
+
+    def string(buf: bytes, pos: int) -> tuple[str, int]:
+        (n,) = struct.unpack_from('<I', buf, pos)
+        if pos + 4 + n > len(buf):
+            raise struct.error('string runs past the record')
+        return buf[pos + 4:pos + 4 + n].decode(), pos + 4 + n
+
+    def partial_chunk(body: bytes) -> None:
+        # an uncompressed chunk cut off: its records up to the cut are still whole
+        comp, p = string(body, 28)
+        if comp == '':
+            try:
+                records(body[p + 8:], 0, True)
+            except struct.error:
+                pass
+
+    def records(buf: bytes, pos: int, nested: bool) -> None:
+        while pos < len(buf):
+            if pos + 9 > len(buf):
+                raise struct.error('record header cut off')
+            op = buf[pos]
+            (size,) = struct.unpack_from('<Q', buf, pos + 1)
+            body = buf[pos + 9:pos + 9 + size]
+            if len(body) < size:
+                if op == 0x06 and not nested and len(body) > 40:
+                    partial_chunk(body)
+                raise struct.error(f'record (opcode 0x{op:02x}) cut off at byte {pos}')
+            pos += 9 + size
+            if op == 0x03:
+                (sid,) = struct.unpack_from('<H', body, 0)
+                name, p = string(body, 2)
+                enc, p = string(body, p)
+                text, _ = string(body, p)
+                schemas[sid] = name
+                out.defs[name] = ('IDL' if enc == 'ros2idl' else 'MSG', text)
+            elif op == 0x04:
+                cid, sid = struct.unpack_from('<HH', body, 0)
+                topic, _ = string(body, 4)
+                typ = schemas.get(sid, '')
+                channels[cid] = (topic, typ)
+                out.topics[topic] = typ
+            elif op == 0x05:
+                cid, _, log_time, _ = struct.unpack_from('<HIQQ', body, 0)
+                if cid in channels:
+                    out.messages.append((*channels[cid], log_time, bytes(body[22:])))
+            elif op == 0x06 and not nested:
+                _, _, usize, crc = struct.unpack_from('<QQQI', body, 0)
+                comp, p = string(body, 28)
+                (csize,) = struct.unpack_from('<Q', body, p)
+                raw = decompress(bytes(body[p + 8:p + 8 + csize]), comp, usize, crc)
+                records(raw, 0, True)
+            elif op in (0x02, 0x0F) and not nested:   # footer, data end
+                return
+
+    try:
+        records(data, 8, False)
+    except Exception as exc:  # noqa: B902 - any damage ends the scan
+        out.error = str(exc) or type(exc).__name__
+    return out
+
+
+def salvage(path: str | Path) -> Salvage:
+    """Scan a damaged bag's storage file sequentially and keep what is readable."""
+    p = Path(path)
+    if p.is_dir():
+        files = sorted(p.glob('*.mcap')) + sorted(p.glob('*.db3'))
+        if len(files) != 1:
+            return Salvage(error=f'{len(files)} storage files')
+        p = files[0]
+    try:
+        if p.suffix == '.mcap':
+            return _salvage_mcap(p)
+        if p.suffix == '.db3':
+            return _salvage_sqlite(p)
+    except OSError as exc:
+        return Salvage(error=str(exc))
+    return Salvage(error=f'unknown storage {p.suffix!r}')
 
 
 # ---------------------------------------------------------------- read_run
@@ -284,9 +424,77 @@ def _fields_of(msg: Any) -> tuple[str, ...] | None:
     return None
 
 
+class _BrokenBag(Exception):
+    """A read failure part-way through a bag."""
+
+
+class _ReaderSource:
+    """Messages of a bag rosbags opened."""
+
+    def __init__(self, reader: Any) -> None:
+        self.reader = reader
+        self.topics = bag_topics(reader)
+        self.declared = {c.topic: c.msgcount for c in reader.connections}
+        self.conns = list(reader.connections)
+        self.salvaged = False
+
+    def messages(self, topics: set[str]) -> Iterator[tuple[str, str, int, bytes]]:
+        conns = [c for c in self.reader.connections if c.topic in topics]
+        gen = self.reader.messages(connections=conns)
+        while True:
+            try:
+                conn, ns, raw = next(gen)
+            except StopIteration:
+                return
+            except Exception as exc:  # noqa: B902 - storage errors of every kind
+                raise _BrokenBag(str(exc) or type(exc).__name__) from None
+            yield conn.topic, conn.msgtype, ns, raw
+
+
+class _SalvageSource:
+    """Messages a sequential scan recovered from a damaged bag."""
+
+    def __init__(self, sv: Salvage) -> None:
+        from types import SimpleNamespace as NS
+        self.sv = sv
+        self.topics = dict(sv.topics)
+        self.declared: dict[str, int] = {}
+        for topic, _, _, _ in sv.messages:
+            self.declared[topic] = self.declared.get(topic, 0) + 1
+        self.conns = [NS(topic='', msgtype=typ, msgdef=NS(format=NS(name=fmt), data=text))
+                      for typ, (fmt, text) in sv.defs.items()]
+        self.salvaged = True
+
+    def messages(self, topics: set[str]) -> Iterator[tuple[str, str, int, bytes]]:
+        return (m for m in self.sv.messages if m[0] in topics)
+
+
+def _broken(path: str, p: Path, why: str, declared: dict[str, int] | None = None) -> str:
+    sv = salvage(p)
+    stop = f' (the scan stopped: {sv.error})' if sv.error else ''
+    decl = ''
+    if declared:
+        decl = '; the bag declares ' + ', '.join(f'{t}: {n}' for t, n in sorted(declared.items()))
+    return (f'bag {path!r} ({_storage_of(p)}) is truncated or corrupt: {why}; '
+            f'what could be read: {sv.summary()}{stop}{decl}; '
+            '--salvage analyzes the readable part')
+
+
+def _metadata_counts(p: Path) -> dict[str, int]:
+    """Topic -> message count that metadata.yaml declares (empty when unreadable)."""
+    meta = (p if p.is_dir() else p.parent) / 'metadata.yaml'
+    try:
+        import yaml
+        info = yaml.safe_load(meta.read_text())['rosbag2_bagfile_information']
+        return {t['topic_metadata']['name']: int(t['message_count'])
+                for t in info['topics_with_message_count']}
+    except Exception:  # noqa: B902 - no or broken metadata
+        return {}
+
+
 def read_run(bag_path: str | Path, odom: str = 'odom', reference: str = 'reference',
              command: str | None = None, state: str | None = 'controller_state',
-             progress: bool | None = None) -> RunData:
+             progress: bool | None = None, allow_salvage: bool = False) -> RunData:
     """
     Read one run from a bag into :class:`RunData`.
 
@@ -295,13 +503,32 @@ def read_run(bag_path: str | Path, odom: str = 'odom', reference: str = 'referen
     ``COMMAND_TOPICS`` the bag has; ``state=None`` skips controller_state.
     ``progress``: progress bar on stderr (None: only for long reads on a tty).
     Raises ValueError when the bag cannot be read, lacks the odometry or
-    reference topic (the text lists the bag's topics) or breaks off part-way
-    (the text says what was read).
+    reference topic (the text lists the bag's topics) or is truncated or
+    corrupt (the text says what a sequential scan of it recovers).
+    ``allow_salvage`` reads such a bag's recoverable messages instead.
     """
     path = str(bag_path)
-    reader = open_reader(bag_path)
+    p = _resolve(bag_path)
+    from rosbags.rosbag2 import Reader
     try:
-        return _read_run(reader, path, odom, reference, command, state, progress)
+        reader = Reader(p)
+        reader.open()
+    except Exception as exc:  # noqa: B902 - ReaderError, OSError, sqlite3 errors...
+        why = f'cannot open it ({exc})'
+        if allow_salvage:
+            return _read_run(_SalvageSource(salvage(p)), path, p, odom, reference, command,
+                             state, progress)
+        raise ValueError(_broken(path, p, why, _metadata_counts(p))) from None
+    try:
+        src = _ReaderSource(reader)
+        try:
+            return _read_run(src, path, p, odom, reference, command, state, progress)
+        except _BrokenBag as exc:
+            if allow_salvage:
+                return _read_run(_SalvageSource(salvage(p)), path, p, odom, reference,
+                                 command, state, progress)
+            msg = _broken(path, p, f'reading failed part-way ({exc})', src.declared)
+            raise ValueError(msg) from None
     finally:
         try:
             reader.close()
@@ -309,11 +536,11 @@ def read_run(bag_path: str | Path, odom: str = 'odom', reference: str = 'referen
             pass
 
 
-def _read_run(reader: Any, path: str, odom: str, reference: str, command: str | None,
+def _read_run(src: Any, path: str, bag: Path, odom: str, reference: str, command: str | None,
               state: str | None, progress: bool | None) -> RunData:
-    topics = bag_topics(reader)
+    topics = src.topics
     names = list(topics)
-    declared = {c.topic: c.msgcount for c in reader.connections}
+    declared = src.declared
     odom_topic = match_topic(odom, names)
     if odom_topic is None:
         msg = (f'bag {path!r} has no odometry topic {odom!r} (use --odom); '
@@ -347,34 +574,26 @@ def _read_run(reader: Any, path: str, odom: str, reference: str, command: str | 
         raise ValueError(msg)
 
     wanted = {odom_topic, ref_topic} | {t for t in (state_topic, cmd_topic) if t}
-    conns = [c for c in reader.connections if c.topic in wanted]
-    store = make_typestore(conns)
+    store = make_typestore([c for c in src.conns if c.topic in wanted or not c.topic])
     counts = dict.fromkeys(sorted(wanted), 0)
     odom_rows: list[tuple[float, ...]] = []
     ref_rows: list[tuple[float, ...]] = []
     state_rows: list[tuple[float, ...]] = []
     cmd_rows: list[tuple[float, ...]] = []
     state_fields: tuple[str, ...] | None = None
-    last_t = [math.nan]
-
-    def what_was_read(exc: Exception) -> str:
-        got = ', '.join(f'{t}: {n}' for t, n in counts.items())
-        span = (f' up to bag time {last_t[0]:.3f} s' if math.isfinite(last_t[0]) else '')
-        exp = ', '.join(f'{t}: {declared.get(t, "?")}' for t in counts)
-        return (f'bag {path!r} ({_storage_of(Path(path))}) is truncated or corrupt: '
-                f'read {sum(counts.values())} messages ({got}){span} before the error '
-                f'"{exc}"; the bag declares ({exp})')
-
+    skipped = 0
     total = sum(declared.get(t, 0) for t in wanted)
     bar = Progress(f'reading {path}', total, _progress_enabled(progress, total))
     try:
-        for conn, bag_ns, raw in iter_raw(reader, conns, path, what_was_read):
-            topic = conn.topic
+        for topic, msgtype, bag_ns, raw in src.messages(wanted):
             try:
-                msg = store.deserialize_cdr(raw, conn.msgtype)
+                msg = store.deserialize_cdr(raw, msgtype)
             except Exception as exc:  # noqa: B902 - a damaged message
-                raise ValueError(what_was_read(exc)) from None
-            last_t[0] = 1e-9 * bag_ns
+                if src.salvaged:
+                    skipped += 1
+                    continue
+                raise _BrokenBag(f'message {sum(counts.values()) + 1} on {topic} does not '
+                                 f'deserialize: {exc}') from None
             if topic == odom_topic:
                 p, tw = msg.pose.pose, msg.twist.twist
                 q = p.orientation
@@ -434,7 +653,7 @@ def _read_run(reader: Any, path: str, odom: str, reference: str, command: str | 
     oa = oa[np.argsort(oa[:, 0], kind='stable')]
     ra = np.asarray(ref_rows, dtype=float)
     ra = ra[np.argsort(ra[:, 0], kind='stable')]
-    run = RunData(path=path, storage=_storage_of(Path(path)), topics=topics, counts=counts,
+    run = RunData(path=path, storage=_storage_of(bag), topics=topics, counts=counts,
                   odom_topic=odom_topic, reference_topic=ref_topic,
                   state_topic=state_topic if state_rows else None,
                   command_topic=cmd_topic, command_type=cmd_type,
