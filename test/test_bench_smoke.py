@@ -78,6 +78,8 @@ def test_simulate_quick(tmp_path: Path) -> None:
                     'scalar_s', 'speedup_end_to_end', 'steps_long'):
             assert _positive_finite(b[key]), (b['runs'], key, b[key])
         assert b['steps_long'] > b['steps_short']
+        assert _positive_finite(b['setup']['total_s'])
+        assert b['setup']['total_s'] >= b['setup']['disturbance_table_s']
         assert b['scalar_runs_timed'] <= b['runs']
     for key in ('experiment_record', 'experiment_no_record'):
         e = data[key]
@@ -87,6 +89,10 @@ def test_simulate_quick(tmp_path: Path) -> None:
         assert math.isfinite(e['extrapolated_full_s'])
     assert data['goal']['experiment_met'] is False  # a quick run never claims the goal
     assert data['profiles']
+    assert {p['n'] for p in data['prototypes'] if 'step' in p['change']} == {100, 1000}
+    for p in data['prototypes']:
+        assert _positive_finite(p['core_us']) and _positive_finite(p['prototype_us'])
+        assert p['max_abs_diff'] < 1e-9, p  # a prototype must compute the same thing
 
 
 def test_experiment_runs_cover_controllers() -> None:
