@@ -46,6 +46,7 @@ from smc_tracker.core.ops import SCALAR, wrap_angle
 __all__ = [
     'CONTROLLERS', 'LAWS', 'ControllerParams', 'LimitParams', 'Command',
     'control', 'reaching_law', 'initial_memory', 'advance_memory', 'apply_limits',
+    'approach_options',
     'SAT_V', 'SAT_W', 'SAT_VDOT', 'SAT_WDOT', 'SAT_TAU', 'SAT_DET',
 ]
 
@@ -102,7 +103,7 @@ class ControllerParams:
     lambda1: float = 2.0          # [1/s] s1 = xe_dot + lambda1 xe ((15) has 1; see docs/design.md)
     lambda2: float = 2.0          # [1/s] s2 = theta_ca_dot + lambda2 theta_ca ((15) has 1)
     lookahead_time: float = 0.2   # [s] tau_L: aim point d = tau_L |v_r| ahead (smc)
-    lookahead_filter: float = 0.1  # [s] time constant of the filter on d (> 0)
+    lookahead_filter: float = 0.3  # [s] time constant of the filter on d (> 0)
     arrival_radius: float = 0.005  # [m] theta_a := theta_r within this distance (smc)
     det_min: float = 0.05         # floor on |det| of the 2x2 acceleration system (smc)
     kx: float = 3.0               # [1/s] Kanayama
@@ -191,21 +192,44 @@ def reaching_law(ops: Any, s: Any, k: Any, robust: Any, prm: Any) -> tuple[Any, 
          R = |s|^alpha / (P + (1 - P) exp(-beta |s|^gamma)).
     """
     a = ops.abs(s)
-    if prm.law == 'sign':
-        r = a * 0.0 + 1.0
-    elif prm.law == 'power':
-        r = ops.power(a, prm.alpha_power)
-    else:
-        r = ops.div(ops.power(a, prm.alpha),
-                    prm.p + (1.0 - prm.p) * ops.exp(-prm.beta * ops.power(a, prm.gamma)))
+    law = prm.law
+    if isinstance(law, str):
+        if law == 'sign':
+            r = a * 0.0 + 1.0
+        elif law == 'power':
+            r = ops.power(a, prm.alpha_power)
+        else:
+            r = _r_proposed(ops, a, prm)
+    else:  # a batch mixing laws: law codes are indices into LAWS
+        r = ops.where(law == 0, 1.0,
+                      ops.where(law == 1, ops.power(a, prm.alpha_power), _r_proposed(ops, a, prm)))
     return -(k * r + robust) * ops.sign(s), r
+
+
+def _r_proposed(ops: Any, a: Any, prm: Any) -> Any:
+    """Return R(S) of (21), corrected: |s|^alpha / (P + (1 - P) exp(-beta |s|^gamma))."""
+    return ops.div(ops.power(a, prm.alpha),
+                   prm.p + (1.0 - prm.p) * ops.exp(-prm.beta * ops.power(a, prm.gamma)))
+
+
+def approach_options(prm: Any) -> tuple[Any, Any, Any]:
+    """
+    Return (lookahead_time [s], arrival_radius [m], det_min) in force.
+
+    ``smc-paper`` is the approach-angle law with all three regularisations
+    off: aim at the reference itself, theta_a = theta_r only exactly on it
+    (13), no floor on the determinant.
+    """
+    if prm.controller == 'smc-paper':
+        return 0.0, 0.0, 0.0
+    return prm.lookahead_time, prm.arrival_radius, prm.det_min
 
 
 def initial_memory(ref: Any, prm: Any) -> Any:
     """Aim-point offset d [m] at the start: lookahead_time * |v_r|."""
-    if prm.controller != 'smc':
+    if prm.controller not in ('smc', 'smc-paper'):
         return ref.v * 0.0
-    return prm.lookahead_time * abs(ref.v)
+    return approach_options(prm)[0] * abs(ref.v)
 
 
 def advance_memory(d: Any, cmd: Command, dt: float) -> Any:
@@ -225,14 +249,11 @@ def _surfaces_approach(ops: Any, e: tuple[Any, ...], robot: tuple[Any, ...], ref
     vr, wr, ar, alr = ref.v, ref.w, ref.a, ref.alpha
     ce, se = ops.cos(the), ops.sin(the)
     xe_d, ye_d, the_d = error_rates(ops, xe, ye, the, v, w, vr, wr)
-    # aim-point offset d and its derivatives (first-order filter on tau_L |v_r|)
-    if prm.controller == 'smc':
-        d_d = (prm.lookahead_time * ops.abs(vr) - d) / prm.lookahead_filter
-        d_dd = (prm.lookahead_time * ops.sign(vr) * ar - d_d) / prm.lookahead_filter
-    else:
-        d = d * 0.0
-        d_d = d
-        d_dd = d
+    # aim-point offset d and its derivatives (first-order filter on tau_L |v_r|);
+    # with tau_L = 0 (smc-paper) d stays exactly 0: the paper's aim at the reference
+    tl, r_arr, _ = approach_options(prm)
+    d_d = (tl * ops.abs(vr) - d) / prm.lookahead_filter
+    d_dd = (tl * ops.sign(vr) * ar - d_d) / prm.lookahead_filter
     xp = xe + d * ce
     yp = ye + d * se
     xp_d = xe_d + d_d * ce - d * se * the_d
@@ -251,10 +272,7 @@ def _surfaces_approach(ops: Any, e: tuple[Any, ...], robot: tuple[Any, ...], ref
           + prm.lambda2 * tca_d)
     a21 = ops.div(yp, rho2)
     # arrival: theta_a := theta_r (13) -> theta_ca = theta_e, row 2 becomes (0, -1)
-    if prm.controller == 'smc':
-        arrived = rho2 < prm.arrival_radius * prm.arrival_radius
-    else:
-        arrived = rho2 == 0.0
+    arrived = rho2 <= r_arr * r_arr  # r_arr = 0 (smc-paper): exactly on the point, (13)
     tca = ops.where(arrived, the, tca)
     tca_d = ops.where(arrived, the_d, tca_d)
     c2 = ops.where(arrived, alr + prm.lambda2 * the_d, c2)
@@ -365,14 +383,10 @@ def control(robot: tuple[Any, ...], ref: Any, memory: Any, prm: Any,
         d2, r2 = reaching_law(ops, s2, prm.k2, prm.l2, prm)
         b1, b2 = d1 - c1, d2 - c2
         det = -a22 - ye * a21
-        sat0 = 0 * (det == det)
-        if prm.controller != 'smc-paper' and prm.det_min > 0.0:
-            small = ops.abs(det) < prm.det_min
-            sat0 = sat0 + SAT_DET * small
-            sgn = ops.where(det < 0.0, -1.0, 1.0)
-            det_f = ops.where(small, sgn * prm.det_min, det)
-        else:
-            det_f = det
+        det_min = approach_options(prm)[2]
+        small = ops.abs(det) < det_min  # never with det_min = 0 (smc-paper)
+        sat0 = SAT_DET * small
+        det_f = ops.where(small, ops.where(det < 0.0, -det_min, det_min), det)
         vdot_c = ops.div(a22 * b1 - ye * b2, det_f)
         wdot_c = ops.div(-a21 * b1 - b2, det_f)
     vdot, wdot, tau_r, tau_l, sat = apply_limits(ops, vdot_c, wdot_c, v, w, prm)

@@ -17,15 +17,15 @@ into accelerations (7), subtracts the disturbance held at t_k (8), and
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 import math
 from types import SimpleNamespace
 from typing import Any, Sequence
 
 import numpy as np
 
-from smc_tracker.core.controllers import (advance_memory, Command, control, ControllerParams,
-                                          initial_memory)
+from smc_tracker.core.controllers import (advance_memory, approach_options, Command, control,
+                                          ControllerParams, initial_memory, LAWS)
 from smc_tracker.core.disturbance import DisturbanceParams, DisturbanceSequence
 from smc_tracker.core.model import accel_from_torque, step, yaw_roundtrip
 from smc_tracker.core.ops import NUMPY, SCALAR
@@ -76,20 +76,36 @@ class SimResult:
 
 
 def _stack_params(group: list[ControllerParams]) -> Any:
-    """One params object whose numeric fields are arrays (N,) when they differ."""
-    first = group[0]
+    """
+    Return one params object whose numeric fields are arrays (N,) where they differ.
+
+    ``smc-paper`` runs join ``smc`` runs as ``smc`` with their regularisations
+    set to zero (:func:`~smc_tracker.core.controllers.approach_options`), and
+    differing reaching laws become an array of indices into ``LAWS``: the
+    same arithmetic, one batch.
+    """
+    eff = []
+    for p in group:
+        if p.controller == 'smc-paper':
+            tl, r_arr, det_min = approach_options(p)
+            p = replace(p, controller='smc', lookahead_time=tl, arrival_radius=r_arr,
+                        det_min=det_min)
+        eff.append(p)
     ns = SimpleNamespace()
-    for f in fields(first):
-        vals = [getattr(p, f.name) for p in group]
-        if f.name in ('controller', 'law', 'limits', 'robot') or all(v == vals[0] for v in vals):
+    for f in fields(eff[0]):
+        vals = [getattr(p, f.name) for p in eff]
+        if f.name in ('controller', 'limits', 'robot') or all(v == vals[0] for v in vals):
             setattr(ns, f.name, vals[0])
+        elif f.name == 'law':
+            ns.law = np.asarray([LAWS.index(v) for v in vals])
         else:
             setattr(ns, f.name, np.asarray(vals, dtype=float))
     return ns
 
 
 def _group_key(p: ControllerParams) -> tuple[Any, ...]:
-    return (p.controller, p.law, p.limits, p.robot)
+    family = 'smc' if p.controller == 'smc-paper' else p.controller
+    return (family, p.limits, p.robot)
 
 
 def _disturbance_table(runs: Sequence[RunSpec], k_steps: int, dt: float) -> np.ndarray:
