@@ -14,9 +14,10 @@ Then the paper's whole experiment: 2 conditions (Condition 1, 10 s;
 Condition 2, 17 s), 5 controllers, 100 seeds, 1 ms step; one ``simulate``
 call per condition. It is measured at two fractions of the durations and
 extrapolated linearly to the full durations (the cost is linear in the
-number of steps plus a setup); ``--full-experiment`` runs it whole.
+number of steps plus a setup), then run whole (``--no-full-experiment``
+skips that; ``--quick`` only extrapolates from 4 seeds).
 
-Run: ``python bench/bench_simulate.py [--quick] [--full-experiment]``.
+Run: ``python bench/bench_simulate.py [--quick] [--no-full-experiment]``.
 """
 
 from __future__ import annotations
@@ -315,10 +316,12 @@ def bench_experiment(n_seeds: int, fractions: Sequence[float], record: bool,
     }
     if full:
         out['measured_full_s'] = at(1.0)
+    out['full_s'] = out.get('measured_full_s', out['extrapolated_full_s'])
+    out['full_s_method'] = 'measured' if full else 'extrapolated'
     return out
 
 
-def run(quick: bool = False, full_experiment: bool = False, out_dir: Path | None = None,
+def run(quick: bool = False, full_experiment: bool = True, out_dir: Path | None = None,
         profile: bool = True) -> dict[str, Any]:
     """Run the benchmark, print the tables, write ``simulate.json``; return the data."""
     t_start = time.perf_counter()
@@ -332,8 +335,9 @@ def run(quick: bool = False, full_experiment: bool = False, out_dir: Path | None
     batches = [bench_batch(n, tr, d1, d2, ns, repeats) for n, d1, d2, ns in plan]
     circle = bench_batch(plan[1][0], Circle(), plan[1][1], plan[1][2], plan[1][3], repeats)
     circle['reference'] = 'circle'
-    exp = bench_experiment(seeds, fracs, record=True, full=full_experiment and not quick)
-    exp_norec = bench_experiment(seeds, fracs, record=False, full=False)
+    full = full_experiment and not quick
+    exp = bench_experiment(seeds, fracs, record=True, full=full)
+    exp_norec = bench_experiment(seeds, fracs, record=False, full=full)
     protos = bench_prototypes(proto_sizes, quick)
     big = batches[-1]
     prof: dict[str, list[dict[str, Any]]] = {}
@@ -350,7 +354,9 @@ def run(quick: bool = False, full_experiment: bool = False, out_dir: Path | None
             'rate_met_loop_only': big['runs'] >= 10000
             and big['numpy_rate_loop_only'] >= GOAL_RATE,
             'experiment_below_s': GOAL_EXPERIMENT_S,
-            'experiment_met': (not quick) and exp['extrapolated_full_s'] < GOAL_EXPERIMENT_S,
+            'experiment_met_record': (not quick) and exp['full_s'] < GOAL_EXPERIMENT_S,
+            'experiment_met_no_record': (not quick)
+            and exp_norec['full_s'] < GOAL_EXPERIMENT_S,
         },
         'settings': {'reference': 'condition2', 'dt': 0.001, 'repeats_best_of': repeats,
                      'controller': 'smc/proposed', 'quick': quick},
@@ -395,8 +401,9 @@ def print_report(data: dict[str, Any]) -> None:
         full = f", measured full {e['measured_full_s']:.1f} s" if 'measured_full_s' in e else ''
         print(f"paper experiment (record={e['record']}, {e['seeds_timed']} seeds): "
               f"fractions {meas} -> extrapolated {e['extrapolated_full_s']:.1f} s{full}")
-    print(f"goal experiment < {g['experiment_below_s']} s: "
-          f"{'MET' if g['experiment_met'] else 'NOT MET'}")
+    print(f"goal experiment < {g['experiment_below_s']} s: with the record "
+          f"{'MET' if g['experiment_met_record'] else 'NOT MET'}, without "
+          f"{'MET' if g['experiment_met_no_record'] else 'NOT MET'}")
     print('\n## Prototypes of proposed core changes (same inputs, interleaved timing)')
     print(common.table(['change', 'N', 'core us', 'prototype us', 'speedup', 'max |diff|'],
                        [[r['change'], r['n'], r['core_us'], r['prototype_us'], r['speedup'],
@@ -407,12 +414,12 @@ def main(argv: list[str] | None = None) -> int:
     """Command-line entry point."""
     ap = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     ap.add_argument('--quick', action='store_true', help='tiny configuration (smoke test)')
-    ap.add_argument('--full-experiment', action='store_true',
-                    help='also run the whole paper experiment (minutes)')
+    ap.add_argument('--no-full-experiment', action='store_true',
+                    help='skip the whole paper experiment (only fractions, extrapolated)')
     ap.add_argument('--out-dir', type=Path, default=None, help='JSON directory')
     ap.add_argument('--no-profile', action='store_true', help='skip the cProfile pass')
     a = ap.parse_args(argv)
-    run(a.quick, a.full_experiment, a.out_dir, not a.no_profile)
+    run(a.quick, not a.no_full_experiment, a.out_dir, not a.no_profile)
     return 0
 
 

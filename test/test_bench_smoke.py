@@ -87,7 +87,10 @@ def test_simulate_quick(tmp_path: Path) -> None:
         assert e['robot_steps_full'] == 5 * 100 * 27000
         assert all(_positive_finite(m['seconds']) for m in e['measured'])
         assert math.isfinite(e['extrapolated_full_s'])
-    assert data['goal']['experiment_met'] is False  # a quick run never claims the goal
+    # a quick run (4 seeds, extrapolated) never claims the goal
+    assert data['goal']['experiment_met_record'] is False
+    assert data['goal']['experiment_met_no_record'] is False
+    assert data['experiment_record']['full_s_method'] == 'extrapolated'
     assert data['profiles']
     assert {p['n'] for p in data['prototypes'] if 'step' in p['change']} == {100, 1000}
     for p in data['prototypes']:
