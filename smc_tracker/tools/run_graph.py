@@ -1,0 +1,579 @@
+"""
+``smc-tracker run``: the nodes as separate processes over DDS, recorded to a bag.
+
+Starts, as a launch file would, ``bag_recorder`` first, then ``sim_robot`` and
+``smc_controller``, then ``reference_publisher`` (each ``python -m
+smc_tracker.ros.<module> --ros-args --params-file <config> -p ...``), each once
+the topics it feeds are subscribed. It shows progress, stops at the end (the
+reference says it is finished, or ``--duration`` is reached) or on Ctrl-C
+(SIGINT to every node, the recorder last; SIGTERM, then SIGKILL to a node
+that does not exit), and prints the run's metrics computed from the bag (the
+keys of ``smc-tracker simulate --json``).
+
+With no arguments: the package's ``config/smc_tracker.yaml`` (the paper's
+Condition 2 with the proposed law). DDS: localhost discovery only; the domain
+is ``--domain-id``, else the environment's ``ROS_DOMAIN_ID``, else a free one.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass, field, replace
+from datetime import datetime
+import json
+import math
+import os
+from pathlib import Path
+import random
+import signal
+import subprocess
+import sys
+import time
+from typing import Any, Sequence
+
+__all__ = ['NODES', 'GraphProcess', 'Graph', 'add_arguments', 'main', 'find_config',
+           'node_overrides', 'start_graph', 'namespaced_params_file', 'pick_domain_id',
+           'metrics_of_bag', 'read_bag_run', 'trim_run']
+
+# node name -> module (console script) in start order; the recorder is stopped last
+NODES = {
+    'bag_recorder': 'smc_tracker.ros.recorder_node',
+    'sim_robot': 'smc_tracker.ros.robot_node',
+    'smc_controller': 'smc_tracker.ros.controller_node',
+    'reference_publisher': 'smc_tracker.ros.reference_node',
+}
+STOP_ORDER = ('sim_robot', 'smc_controller', 'reference_publisher', 'bag_recorder')
+STARTUP_TIMEOUT = 30.0   # [s] for a node to appear on the graph
+STOP_TIMEOUT = 10.0      # [s] after SIGINT before SIGTERM, then as long again before SIGKILL
+END_LINGER = 0.3         # [s] recording continues this long after the robot stopped
+
+
+def find_config() -> Path:
+    """Locate ``smc_tracker.yaml``: next to the package source, else the ament share dir."""
+    here = Path(__file__).resolve().parents[2] / 'config' / 'smc_tracker.yaml'
+    candidates = [here]
+    prefixes = [sys.prefix] + os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep)
+    candidates += [Path(p) / 'share' / 'smc_tracker' / 'config' / 'smc_tracker.yaml'
+                   for p in prefixes if p]
+    for c in candidates:
+        if c.is_file():
+            return c
+    msg = ('--config: no default config found; looked in '
+           + ', '.join(str(c) for c in candidates))
+    raise ValueError(msg)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``smc-tracker run``."""
+    from smc_tracker.core.config import TRAJECTORIES
+    from smc_tracker.core.controllers import CONTROLLERS, LAWS
+    parser.add_argument('--config', metavar='FILE.yaml', default=None,
+                        help='parameter file (default: the package config/smc_tracker.yaml)')
+    parser.add_argument('--trajectory', choices=TRAJECTORIES, default=None,
+                        help='reference trajectory (default: from the config)')
+    parser.add_argument('--waypoints', metavar='FILE.csv', default=None,
+                        help='waypoint CSV (header t,x,y[,theta]); implies --trajectory waypoints')
+    parser.add_argument('--law', choices=LAWS, default=None, help='reaching law')
+    parser.add_argument('--controller', choices=CONTROLLERS, default=None, help='controller')
+    parser.add_argument('--duration', metavar='S', type=float, default=None,
+                        help='run length after the start [s] (default: the trajectory)')
+    parser.add_argument('--bag', metavar='DIR', default=None,
+                        help='bag directory to create (default bags/run-<timestamp>)')
+    parser.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap',
+                        help='bag storage (default mcap, as Jazzy rosbag2)')
+    parser.add_argument('--json', metavar='OUT.json', default=None,
+                        help='write the metrics as JSON (keys of core.metrics.METRIC_KEYS)')
+    parser.add_argument('--namespace', metavar='NS', default='',
+                        help='run the nodes in this namespace (topics become /NS/...)')
+    parser.add_argument('--domain-id', metavar='N', type=int, default=None,
+                        help='ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID, else a free one)')
+    parser.add_argument('--lockstep', action='store_true',
+                        help='deterministic run on simulation time: the robot steps once the '
+                             'command for the step has arrived (equals the offline simulation)')
+    parser.add_argument('--quiet', action='store_true', help='no progress lines')
+
+
+def node_overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
+    """``-p`` overrides per node from the command-line options."""
+    over: dict[str, dict[str, Any]] = {n: {} for n in NODES}
+    traj = args.trajectory
+    if args.waypoints:
+        if traj not in (None, 'waypoints'):
+            msg = ('--waypoints is only used with --trajectory waypoints, '
+                   f'got --trajectory {traj}')
+            raise ValueError(msg)
+        wp = Path(args.waypoints)
+        if not wp.is_file():
+            msg = f'--waypoints: file {args.waypoints!r} does not exist'
+            raise ValueError(msg)
+        over['reference_publisher']['waypoints.file'] = str(wp.resolve())
+        traj = 'waypoints'
+    if traj == 'waypoints' and not args.waypoints:
+        msg = '--waypoints FILE.csv is required with --trajectory waypoints'
+        raise ValueError(msg)
+    if traj is not None:
+        over['reference_publisher']['trajectory'] = traj
+    if args.duration is not None:
+        if not (math.isfinite(args.duration) and args.duration > 0.0):
+            msg = f'--duration must be a finite number > 0 [s], got {args.duration!r}'
+            raise ValueError(msg)
+        over['reference_publisher']['duration'] = float(args.duration)
+    if args.law is not None:
+        over['smc_controller']['law'] = args.law
+    if args.controller is not None:
+        over['smc_controller']['controller'] = args.controller
+    if getattr(args, 'lockstep', False):
+        for n in ('sim_robot', 'smc_controller', 'reference_publisher'):
+            over[n].update(lockstep=True, use_sim_time=True)
+        over['sim_robot']['publish_clock'] = True
+        # odom subscribers before the first step: recorder, controller, reference publisher
+        over['sim_robot']['lockstep_subscribers'] = 3
+    return over
+
+
+def _param_text(value: Any) -> str:
+    """Format a value as ``-p name:=value`` text (YAML, as rcl parses it)."""
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, float):
+        return repr(value) if math.isfinite(value) else ('.nan' if math.isnan(value) else
+                                                         ('.inf' if value > 0 else '-.inf'))
+    if isinstance(value, (list, tuple)):
+        return '[' + ', '.join(_param_text(v) if not isinstance(v, str) else repr(v)
+                               for v in value) + ']'
+    if isinstance(value, str):
+        return "'" + value.replace("'", "''") + "'"
+    return str(value)
+
+
+def namespaced_params_file(config: Path, out: Path) -> Path:
+    """
+    Copy ``config`` to ``out`` with node keys ``/**/<node>``.
+
+    A params-file key ``reference_publisher`` matches only the node
+    ``/reference_publisher``; ``/**/reference_publisher`` matches it in any
+    namespace.
+    """
+    import yaml
+    data = yaml.safe_load(config.read_text())
+    if not isinstance(data, dict):
+        msg = f'--config {str(config)!r}: expected a mapping of node names'
+        raise ValueError(msg)
+    rewritten = {}
+    for key, block in data.items():
+        name = str(key).lstrip('/')
+        rewritten[name if name.startswith('**/') else f'/**/{name}'] = block
+    out.write_text(yaml.safe_dump(rewritten, sort_keys=False))
+    return out
+
+
+def _domain_is_quiet(domain_id: int, wait: float = 0.6) -> bool:
+    """Whether no ROS node is seen on ``domain_id`` (localhost discovery) within ``wait``."""
+    import rclpy
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain_id)
+    try:
+        node = rclpy.create_node('smc_tracker_domain_probe', context=ctx,
+                                 enable_rosout=False, start_parameter_services=False)
+        time.sleep(wait)
+        names = [n for n in node.get_node_names() if n != 'smc_tracker_domain_probe']
+        node.destroy_node()
+        return not names
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+def pick_domain_id(requested: int | None) -> int:
+    """Choose ``requested``, else ``$ROS_DOMAIN_ID``, else a domain in [1, 101] with no node."""
+    if requested is not None:
+        if not 0 <= requested <= 232:
+            msg = f'--domain-id must be in [0, 232], got {requested}'
+            raise ValueError(msg)
+        return requested
+    env = os.environ.get('ROS_DOMAIN_ID', '').strip()
+    if env:
+        try:
+            return int(env)
+        except ValueError:
+            msg = f'ROS_DOMAIN_ID must be an integer, got {env!r}'
+            raise ValueError(msg) from None
+    candidates = random.sample(range(1, 102), 8)
+    for d in candidates:
+        if _domain_is_quiet(d):
+            return d
+    return candidates[-1]
+
+
+@dataclass
+class GraphProcess:
+    """One node process."""
+
+    name: str
+    proc: subprocess.Popen
+    log: Path
+
+    def tail(self, n: int = 15) -> str:
+        """Return the last ``n`` lines of the node's log."""
+        try:
+            lines = self.log.read_text(errors='replace').splitlines()
+        except OSError:
+            return ''
+        return '\n'.join(lines[-n:])
+
+
+@dataclass
+class Graph:
+    """The node processes of one run (see :func:`start_graph`)."""
+
+    domain_id: int
+    namespace: str
+    bag: Path
+    log_dir: Path
+    env: dict[str, str]
+    params_file: Path
+    procs: list[GraphProcess] = field(default_factory=list)
+
+    def topic(self, name: str) -> str:
+        """Fully qualified name of a relative topic in the graph's namespace."""
+        ns = self.namespace.strip('/')
+        return f'/{ns}/{name}' if ns else f'/{name}'
+
+    def start(self, node: str, overrides: dict[str, Any]) -> GraphProcess:
+        """Start one node process with the params file and ``-p`` overrides."""
+        cmd = [sys.executable, '-m', NODES[node], '--ros-args', '--params-file',
+               str(self.params_file)]
+        if self.namespace.strip('/'):
+            cmd += ['-r', f'__ns:=/{self.namespace.strip("/")}']
+        for k, v in overrides.items():
+            cmd += ['-p', f'{k}:={_param_text(v)}']
+        log = self.log_dir / f'{node}.log'
+        with open(log, 'w') as out:
+            out.write(' '.join(cmd) + '\n')
+            out.flush()
+            proc = subprocess.Popen(cmd, env=self.env, stdout=out, stderr=subprocess.STDOUT,
+                                    stdin=subprocess.DEVNULL, start_new_session=True)
+        gp = GraphProcess(node, proc, log)
+        self.procs.append(gp)
+        return gp
+
+    def dead(self) -> list[GraphProcess]:
+        """Return the processes that have exited."""
+        return [p for p in self.procs if p.proc.poll() is not None]
+
+    def stop(self, timeout: float = STOP_TIMEOUT) -> dict[str, int]:
+        """
+        Stop the nodes: SIGINT, then SIGTERM / SIGKILL if one does not exit; exit codes.
+
+        The robot goes first (no odometry after the end), the recorder last
+        (it records everything the others sent).
+        """
+        rank = {n: i for i, n in enumerate(STOP_ORDER)}
+        order = sorted(self.procs, key=lambda p: rank.get(p.name, 1))
+        groups = [[p for p in order if p.name == 'sim_robot'],
+                  [p for p in order if p.name not in ('sim_robot', 'bag_recorder')],
+                  [p for p in order if p.name == 'bag_recorder']]
+        for group in groups:
+            for p in group:
+                if p.proc.poll() is None:
+                    p.proc.send_signal(signal.SIGINT)
+            for p in group:
+                _wait_escalate(p.proc, timeout)
+        return {p.name: int(p.proc.returncode) for p in self.procs}
+
+
+def _wait_escalate(proc: subprocess.Popen, timeout: float) -> None:
+    for sig in (None, signal.SIGTERM, signal.SIGKILL):
+        if sig is not None and proc.poll() is None:
+            proc.send_signal(sig)
+        try:
+            proc.wait(timeout)
+            return
+        except subprocess.TimeoutExpired:
+            continue
+    proc.wait()
+
+
+def start_graph(config: Path, overrides: dict[str, dict[str, Any]], bag: Path,
+                domain_id: int, namespace: str = '', storage: str = 'mcap',
+                log_dir: Path | None = None, monitor: Any = None) -> Graph:
+    """
+    Start the four nodes in order; each once what it feeds is subscribed.
+
+    ``monitor``: an rclpy node on the same domain used to watch the graph
+    (topic subscriber counts); required.
+    """
+    log_dir = log_dir or bag.parent / f'{bag.name}_logs'
+    log_dir.mkdir(parents=True, exist_ok=True)
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = str(domain_id)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env['PYTHONUNBUFFERED'] = '1'
+    pkg_root = str(Path(__file__).resolve().parents[2])
+    env['PYTHONPATH'] = pkg_root + (os.pathsep + env['PYTHONPATH']
+                                    if env.get('PYTHONPATH') else '')
+    params_file = config
+    if namespace.strip('/'):
+        params_file = namespaced_params_file(config, log_dir / 'params.yaml')
+    graph = Graph(domain_id, namespace, bag, log_dir, env, params_file)
+    rec = dict(overrides.get('bag_recorder', {}))
+    rec.setdefault('bag_path', str(bag.resolve()))
+    rec.setdefault('storage', storage)
+    try:
+        graph.start('bag_recorder', rec)
+        _wait_subscribed(graph, monitor, {'odom': 1, 'controller_state': 1, 'reference': 1})
+        graph.start('sim_robot', overrides.get('sim_robot', {}))
+        graph.start('smc_controller', overrides.get('smc_controller', {}))
+        _wait_subscribed(graph, monitor, {'odom': 2, 'reference': 2})
+        graph.start('reference_publisher', overrides.get('reference_publisher', {}))
+    except BaseException:
+        graph.stop()
+        raise
+    return graph
+
+
+def _wait_subscribed(graph: Graph, monitor: Any, need: dict[str, int],
+                     timeout: float = STARTUP_TIMEOUT) -> None:
+    deadline = time.monotonic() + timeout
+    while True:
+        counts = {t: monitor.count_subscribers(graph.topic(t)) for t in need}
+        if all(counts[t] >= n for t, n in need.items()):
+            return
+        for p in graph.dead():
+            msg = (f'node {p.name} exited with code {p.proc.returncode} during start-up; '
+                   f'its log ({p.log}):\n{p.tail()}')
+            raise RuntimeError(msg)
+        if time.monotonic() > deadline:
+            msg = (f'start-up timed out after {timeout} s waiting for subscribers {need}, '
+                   f'have {counts}; logs in {graph.log_dir}')
+            raise RuntimeError(msg)
+        time.sleep(0.05)
+
+
+class _Monitor:
+    """In-process rclpy node: reference_finished and controller_state, for progress."""
+
+    def __init__(self, domain_id: int) -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.qos import DurabilityPolicy, QoSProfile
+        from std_msgs.msg import Bool, Float64MultiArray
+        self.rclpy = rclpy
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx, domain_id=domain_id)
+        self.node = rclpy.create_node('smc_tracker_run_monitor', context=self.ctx,
+                                      enable_rosout=False)
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+        self.finished = False
+        self.state_count = 0
+        self.t = math.nan
+        self.t_first = math.nan
+        self.pos_err = math.nan
+        self._fields: tuple[str, ...] = ()
+        self._qos_latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self._Bool = Bool
+        self._Array = Float64MultiArray
+
+    def watch(self, graph: Graph) -> None:
+        """Subscribe to the graph's ``reference_finished`` and ``controller_state``."""
+        self.node.create_subscription(self._Bool, graph.topic('reference_finished'),
+                                      self._on_finished, self._qos_latched)
+        self.node.create_subscription(self._Array, graph.topic('controller_state'),
+                                      self._on_state, 10)
+
+    def _on_finished(self, msg: Any) -> None:
+        self.finished = self.finished or bool(msg.data)
+
+    def _on_state(self, msg: Any) -> None:
+        self.state_count += 1
+        if not self._fields and msg.layout.dim and msg.layout.dim[0].label:
+            self._fields = tuple(s.strip() for s in msg.layout.dim[0].label.split(','))
+        f = self._fields or ('t', 'xe', 'ye')
+        try:
+            row = dict(zip(f, msg.data))
+            self.t = float(row['t'])
+            self.pos_err = math.hypot(float(row['xe']), float(row['ye']))
+        except (KeyError, ValueError):
+            return
+        if math.isnan(self.t_first):
+            self.t_first = self.t
+
+    def spin_for(self, seconds: float) -> None:
+        """Process callbacks for ``seconds`` [s]."""
+        end = time.monotonic() + seconds
+        while True:
+            left = end - time.monotonic()
+            if left <= 0:
+                return
+            self.executor.spin_once(timeout_sec=min(left, 0.05))
+
+    def close(self) -> None:
+        """Destroy the node and shut its context down."""
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.rclpy.try_shutdown(context=self.ctx)
+
+
+def trim_run(run: Any, duration: float) -> Any:
+    """
+    Keep the samples of a ``bagio.RunData`` up to ``duration`` [s] after its start.
+
+    Odometry, reference and commands by stamp, controller_state rows by their
+    ``t`` field (all relative to ``run.t0``).
+    """
+    end = run.t0 + duration + 1e-6
+    o, r, c = run.odom_t <= end, run.ref_t <= end, run.command_t <= end
+    kw: dict[str, Any] = {
+        'odom_t': run.odom_t[o], 'odom_pose': run.odom_pose[o], 'odom_twist': run.odom_twist[o],
+        'ref_t': run.ref_t[r], 'ref_pose': run.ref_pose[r], 'ref_vel': run.ref_vel[r],
+        'ref_accel': run.ref_accel[r], 'ref_time_from_start': run.ref_time_from_start[r],
+        'command_t': run.command_t[c], 'command': run.command[c]}
+    if run.has_state and 't' in run.state_fields:
+        kw['state'] = run.state[run.state_field('t') <= end]
+    return replace(run, **kw)
+
+
+def read_bag_run(bag: Path, namespace: str = '', duration: float | None = None) -> Any:
+    """Read a run of this package from ``bag`` (``bagio.read_run``), trimmed to ``duration``."""
+    from smc_tracker.tools.bagio import read_run
+    ns = namespace.strip('/')
+    pre = f'/{ns}/' if ns else ''
+    run = read_run(bag, odom=f'{pre}odom', reference=f'{pre}reference',
+                   state=f'{pre}controller_state', progress=False)
+    return trim_run(run, duration) if duration is not None else run
+
+
+def metrics_of_bag(bag: Path, namespace: str = '', duration: float | None = None
+                   ) -> dict[str, Any]:
+    """Metrics (``METRIC_KEYS``) of a recorded run over its first ``duration`` [s]."""
+    from smc_tracker.tools.bagio import metrics_from_run
+    return metrics_from_run(read_bag_run(bag, namespace, duration))
+
+
+def _sigterm(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run ``smc-tracker run``; returns the exit code."""
+    from smc_tracker.core.config import load_config
+    from smc_tracker.tools.simulate_cmd import format_metrics, json_metrics
+
+    config = Path(args.config) if args.config else find_config()
+    if not config.is_file():
+        msg = f'--config: file {str(config)!r} does not exist'
+        raise ValueError(msg)
+    cfg = load_config(config)  # fails early, naming the file and line
+    overrides = node_overrides(args)
+    if args.json is not None and not str(args.json).strip():
+        msg = f'--json needs a path, got {args.json!r}'
+        raise ValueError(msg)
+    bag = Path(args.bag) if args.bag else Path('bags') / (
+        'run-' + datetime.now().strftime('%Y%m%d-%H%M%S'))
+    if bag.exists():
+        msg = f'--bag: {str(bag)!r} exists already; a bag is never overwritten'
+        raise ValueError(msg)
+    domain = pick_domain_id(args.domain_id)
+    ref_flat = dict(cfg.params.get('reference_publisher', {}))
+    ref_flat.update(overrides['reference_publisher'])
+    duration = float(args.duration) if args.duration is not None else float(cfg.duration)
+    traj = ref_flat.get('trajectory', cfg.trajectory_name)
+    label = (f'{traj}: {overrides["smc_controller"].get("controller", cfg.controller.controller)}'
+             f' law={overrides["smc_controller"].get("law", cfg.controller.law)}')
+    print(f'smc-tracker run: {label}, {duration:g} s, domain {domain}, config {config}',
+          flush=True)
+    print(f'bag: {bag}', flush=True)
+
+    old_term = signal.signal(signal.SIGTERM, _sigterm)
+    monitor = _Monitor(domain)
+    graph: Graph | None = None
+    interrupted = False
+    failed = ''
+    try:
+        graph = start_graph(config, overrides, bag, domain, args.namespace, args.storage,
+                            monitor=monitor.node)
+        monitor.watch(graph)
+        failed = _supervise(graph, monitor, duration, args.quiet)
+    except KeyboardInterrupt:
+        interrupted = True
+        print('\ninterrupted: stopping the nodes', file=sys.stderr, flush=True)
+    except RuntimeError as exc:
+        failed = str(exc)
+    finally:
+        codes = graph.stop() if graph is not None else {}
+        monitor.close()
+        signal.signal(signal.SIGTERM, old_term)
+    bad = {n: c for n, c in codes.items() if c not in (0, -signal.SIGINT, 130)}
+    print('nodes stopped: ' + ', '.join(f'{n} {c}' for n, c in codes.items()), flush=True)
+    if failed:
+        print(f'smc-tracker run: error: {failed}', file=sys.stderr)
+        return 1
+    if not bag.exists():
+        print(f'smc-tracker run: error: no bag at {bag}', file=sys.stderr)
+        return 1
+    metrics = metrics_of_bag(bag, args.namespace, duration)
+    print(format_metrics(metrics, title=f'metrics from {bag}'))
+    if args.json:
+        path = Path(args.json)
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(json.dumps(json_metrics(metrics), indent=2, allow_nan=False) + '\n')
+        except OSError as exc:
+            msg = f'--json: cannot write {str(path)!r}: {exc.strerror}'
+            raise ValueError(msg) from None
+    if bad:
+        print('smc-tracker run: warning: nodes exited with errors: '
+              + ', '.join(f'{n} {c}' for n, c in bad.items()), file=sys.stderr)
+        return 1
+    return 130 if interrupted else 0
+
+
+def _supervise(graph: Graph, monitor: _Monitor, duration: float, quiet: bool) -> str:
+    """Wait for the end of the run; return '' or the reason it failed."""
+    tty = sys.stdout.isatty()
+    start_wall = time.monotonic()
+    started_at: float | None = None
+    last_print = 0.0
+    while True:
+        monitor.spin_for(0.1)
+        now = time.monotonic()
+        for p in graph.dead():
+            return (f'node {p.name} exited with code {p.proc.returncode} during the run; '
+                    f'its log ({p.log}):\n{p.tail()}')
+        if started_at is None and monitor.state_count:
+            started_at = now
+        if started_at is None and now - start_wall > STARTUP_TIMEOUT:
+            return (f'no controller_state within {STARTUP_TIMEOUT} s of the start; '
+                    f'logs in {graph.log_dir}')
+        if monitor.finished:
+            break
+        if started_at is not None and monitor.t - monitor.t_first > duration + 1.0:
+            break  # the reference did not say it finished: stop at the duration
+        if started_at is not None and now - started_at > max(3.0 * duration, duration + 30.0):
+            return (f'the run did not finish: {now - started_at:.1f} s of wall time for '
+                    f'{duration:g} s of run; logs in {graph.log_dir}')
+        if not quiet and started_at is not None and now - last_print >= 1.0:
+            last_print = now
+            elapsed = monitor.t - monitor.t_first if monitor.state_count else 0.0
+            line = (f't = {elapsed:6.2f} / {duration:g} s   position error '
+                    f'{monitor.pos_err:8.4f} m   control steps {monitor.state_count}')
+            print(('\r' + line) if tty else line, end='' if tty else '\n', flush=True)
+    for p in graph.procs:  # the robot first: nothing moves after the end
+        if p.name == 'sim_robot' and p.proc.poll() is None:
+            p.proc.send_signal(signal.SIGINT)
+            _wait_escalate(p.proc, STOP_TIMEOUT)
+    monitor.spin_for(END_LINGER)
+    if not quiet:
+        print(('\r' if tty else '') + f'run finished: {monitor.state_count} control steps',
+              flush=True)
+    return ''
+
+
+def _main_argv(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog='smc-tracker run', description=__doc__)
+    add_arguments(parser)
+    return main(parser.parse_args(argv))
+
+
+if __name__ == '__main__':
+    sys.exit(_main_argv())
