@@ -109,7 +109,8 @@ sim_robot:
     real_time_factor: 1.0  # simulation speed with publish_clock and no lockstep
     lockstep: false  # step only once the command answering the last odometry has arrived
     lockstep_subscribers: 2  # lockstep: wait for this many odom subscribers before the first step
-    command_timeout: 0.5  # stop [s]
+    lockstep_resend: 1.0  # lockstep: resend the odometry no command answered [s]
+    command_timeout: 0.5  # brake to rest when no command came for this long [s]
     max_duration: 0.0  # stop simulating after this simulated time [s]
 
 bag_recorder:

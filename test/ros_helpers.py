@@ -122,6 +122,7 @@ class TestGraph:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.messages: dict[str, list[Any]] = {}
+        self.subscriptions: dict[str, Any] = {}
 
     def __enter__(self) -> TestGraph:
         return self
@@ -143,9 +144,14 @@ class TestGraph:
         """Record every message on ``topic``; returns the (growing) list."""
         from rclpy.qos import QoSProfile
         box: list[Any] = self.messages.setdefault(topic, [])
-        self.node.create_subscription(msg_type, topic, box.append,
-                                      qos if qos is not None else QoSProfile(depth=100))
+        self.subscriptions[topic] = self.node.create_subscription(
+            msg_type, topic, box.append, qos if qos is not None else QoSProfile(depth=100))
         return box
+
+    def wait_for_publishers(self, topic: str, n: int = 1, timeout: float = 30.0) -> bool:
+        """Spin until the subscription on ``topic`` has matched ``n`` publishers."""
+        sub = self.subscriptions[topic]
+        return wait_for(lambda: sub.get_publisher_count() >= n, timeout, self.spin_once)
 
     def wait_for_messages(self, topic: str, n: int, timeout: float) -> list[Any]:
         """Spin until ``n`` messages arrived on a subscribed ``topic`` (or timeout)."""

@@ -238,6 +238,10 @@ def _robot_node_specs() -> tuple[ParamSpec, ...]:
         ParamSpec('lockstep_subscribers', 'int', 2,
                   'lockstep: wait for this many odom subscribers before the first step',
                   '', 0, 100, read_only=True),
+        ParamSpec('lockstep_resend', 'double', 1.0,
+                  'lockstep: resend the odometry when no command answered it for this long '
+                  '(wall time; 0 = never; commands carry the stamp they answer)', 's', 0.0,
+                  1e3, read_only=True),
         ParamSpec('command_timeout', 'double', 0.5,
                   'stop (brake to rest) when no command came for this long (0 = never)', 's',
                   0.0, 1e6, read_only=True),

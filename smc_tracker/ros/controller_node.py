@@ -67,6 +67,7 @@ class SmcController(Node):
         self.last_answered: int | None = None
         self.outbox: list[tuple[Any, Float64MultiArray]] = []
         self.steps = 0
+        self.last_command: Any = None
         rel = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         if self.cmd_vel_mode:
             self.cmd_pub = self.create_publisher(TwistStamped if self.stamped else Twist,
@@ -96,6 +97,8 @@ class SmcController(Node):
         self.odom = (stamp, state)
         if self.lockstep:
             if self.last_answered is not None and stamp <= self.last_answered:
+                if stamp == self.last_answered and self.last_command is not None:
+                    self.cmd_pub.publish(self.last_command)  # the robot resent: answer again
                 return
             self.odoms.append((stamp, state))
             self._lockstep_try()
@@ -108,6 +111,8 @@ class SmcController(Node):
             return
         self.ref = (stamp, ref)
         if self.lockstep:
+            if self.last_answered is not None and stamp <= self.last_answered:
+                return
             self.refs[stamp] = ref
             if len(self.refs) > _BUFFER:
                 for s in sorted(self.refs)[:len(self.refs) - _BUFFER]:
@@ -137,8 +142,9 @@ class SmcController(Node):
             out: Any = (cv.velocity_to_twist_stamped(v, w, stamp, self.pm.flat['frame_id'])
                         if self.stamped else cv.velocity_to_twist(v, w))
         else:
-            out = cv.torques_to_msg(cmd.tau_r, cmd.tau_l, self.joint_order)
+            out = cv.torques_to_msg(cmd.tau_r, cmd.tau_l, self.joint_order, stamp)
         state_msg = cv.controller_state_msg(cv.ns_to_sec(stamp), cmd, STATUS_TRACKING)
+        self.last_command = out
         self.outbox.append((out, state_msg))
         self._flush()
         return cmd

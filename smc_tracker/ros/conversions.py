@@ -26,7 +26,7 @@ from smc_tracker.core.references import Reference
 __all__ = [
     'CONTROLLER_STATE_FIELDS', 'NS', 'ns_to_time', 'time_to_ns', 'ns_to_duration',
     'duration_to_ns', 'sec_to_ns', 'ns_to_sec', 'clock_msg', 'state_to_odom', 'odom_to_state',
-    'reference_to_msg', 'msg_to_reference', 'torques_to_msg', 'msg_to_torques',
+    'reference_to_msg', 'msg_to_reference', 'torques_to_msg', 'msg_to_torques', 'command_stamp',
     'velocity_to_twist', 'velocity_to_twist_stamped', 'twist_to_velocity',
     'controller_state_msg', 'controller_state_from_msg', 'path_msg',
 ]
@@ -37,6 +37,8 @@ CONTROLLER_STATE_FIELDS = (
     't', 'xe', 'ye', 'the', 'theta_a', 'theta_ca', 's1', 's2', 'r1', 'r2', 'u1', 'u2',
     'vdot', 'wdot', 'tau_r', 'tau_l', 'det', 'saturation', 'status',
 )
+
+_STAMP_LABEL = 'stamp_ns:'
 
 # covariance of an unobserved axis (z, roll, pitch) of the planar odometry
 _UNOBSERVED = 1e6
@@ -174,13 +176,37 @@ def msg_to_reference(msg: MultiDOFJointTrajectory) -> tuple[int, Reference]:
 
 
 def torques_to_msg(tau_r: float, tau_l: float,
-                   joint_order: Sequence[str] = ('right', 'left')) -> Float64MultiArray:
-    """Wheel torques [N m] -> ``Float64MultiArray`` in ``joint_order`` (ros2_control style)."""
+                   joint_order: Sequence[str] = ('right', 'left'),
+                   stamp_ns: int | None = None) -> Float64MultiArray:
+    """Wheel torques [N m] -> ``Float64MultiArray`` in ``joint_order`` (ros2_control style).
+
+    ``stamp_ns`` (the odometry stamp the command answers) rides in a second
+    layout dimension of size 1 labelled ``stamp_ns:<int>``; consumers that read
+    only ``data`` (ros2_control's forward controllers) are not affected.
+    """
     by = {'right': float(tau_r), 'left': float(tau_l)}
     msg = Float64MultiArray()
-    msg.layout.dim = [MultiArrayDimension(label=','.join(joint_order), size=2, stride=2)]
+    dims = [MultiArrayDimension(label=','.join(joint_order), size=2, stride=2)]
+    if stamp_ns is not None:
+        dims.append(MultiArrayDimension(label=f'{_STAMP_LABEL}{int(stamp_ns)}', size=1,
+                                        stride=1))
+    msg.layout.dim = dims
     msg.data = [by[j] for j in joint_order]
     return msg
+
+
+def command_stamp(msg: Any) -> int | None:
+    """Odometry stamp [ns] a command answers (TwistStamped header, torque layout), or None."""
+    if isinstance(msg, TwistStamped):
+        return time_to_ns(msg.header.stamp)
+    if isinstance(msg, Float64MultiArray):
+        for d in msg.layout.dim:
+            if d.label.startswith(_STAMP_LABEL):
+                try:
+                    return int(d.label[len(_STAMP_LABEL):])
+                except ValueError:
+                    return None
+    return None
 
 
 def msg_to_torques(msg: Float64MultiArray,

@@ -21,6 +21,7 @@ run is deterministic and equals the offline simulation
 from __future__ import annotations
 
 import math
+import time
 from typing import Any
 
 from geometry_msgs.msg import Twist, TwistStamped
@@ -68,6 +69,7 @@ class SimRobot(Node):
         self.started = False
         self.stopped_reported = False
         self.finished = False
+        self.last_publish = time.monotonic()
         rel = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.odom_pub = self.create_publisher(Odometry, 'odom', rel)
         self.clock_pub = None
@@ -110,18 +112,20 @@ class SimRobot(Node):
         except ValueError as exc:
             self.get_logger().warning(f'wheel_torques ignored: {exc}')
             return
-        self._accept(cmd)
+        self._accept(cmd, cv.command_stamp(msg))
 
     def _on_cmd_vel(self, msg: Twist | TwistStamped) -> None:
-        self._accept(cv.twist_to_velocity(msg))
+        self._accept(cv.twist_to_velocity(msg), cv.command_stamp(msg))
 
-    def _accept(self, cmd: tuple[float, float]) -> None:
+    def _accept(self, cmd: tuple[float, float], stamp: int | None) -> None:
         if not all(math.isfinite(c) for c in cmd):
             self.get_logger().warning(f'non-finite command ignored: {cmd}')
             return
         if self.lockstep:
             if not self.awaiting:
                 return  # not an answer to an odometry message
+            if stamp is not None and stamp != self._stamp_ns():
+                return  # answers an earlier odometry (a resent one)
             self.cmd = cmd
             self.awaiting = False
             self._advance()
@@ -158,6 +162,7 @@ class SimRobot(Node):
         self.k += 1
 
     def _publish(self) -> None:
+        self.last_publish = time.monotonic()
         stamp = self._stamp_ns()
         if self.clock_pub is not None:
             self.clock_pub.publish(cv.clock_msg(stamp))
@@ -187,8 +192,15 @@ class SimRobot(Node):
         self._publish()
 
     def _lockstep_poll(self) -> None:
-        """Lockstep start: first odometry once every subscriber and the command source match."""
+        """Lockstep start (once every subscriber matched) and resend of an unanswered odometry."""
         if self.started:
+            resend = self.pm.flat['lockstep_resend']
+            if (self.awaiting and resend > 0.0
+                    and time.monotonic() - self.last_publish > resend):
+                self.get_logger().warning(
+                    f'lockstep: no command for t={self.sim_time():.3f} s after {resend} s; '
+                    'resending the odometry')
+                self._publish()
             return
         need = self.pm.flat['lockstep_subscribers']
         if self.odom_pub.get_subscription_count() < need or self.cmd_sub.get_publisher_count() < 1:

@@ -1,0 +1,108 @@
+"""Lockstep: a ROS run over DDS equals the offline simulation (domain ids 53-55).
+
+The nodes and ``core.simulate.simulate(..., backend='scalar',
+yaw_through_quaternion=True)`` perform one computation: the robot's heading
+passes through the Odometry quaternion in both, and the reference's heading
+through the MultiDOFJointTrajectory quaternion (here by
+:class:`QuatReference`, a wrapper until ``simulate`` does it itself).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip('rclpy')
+
+from nav_msgs.msg import Odometry  # noqa: E402
+from std_msgs.msg import Float64MultiArray  # noqa: E402
+
+from ros_helpers import CONFIG, TestGraph, start_node, stop_node  # noqa: E402
+from smc_tracker.core.config import load_config  # noqa: E402
+from smc_tracker.core.model import yaw_roundtrip  # noqa: E402
+from smc_tracker.core.references import Reference, Trajectory  # noqa: E402
+from smc_tracker.core.simulate import RunSpec, simulate  # noqa: E402
+from smc_tracker.ros import conversions as cv  # noqa: E402
+
+DURATION = 6.0   # [s] of Condition 2 (600 steps at dt = 0.01 s)
+
+
+class QuatReference:
+    """A trajectory whose heading went through yaw -> quaternion -> yaw, as in the message."""
+
+    def __init__(self, traj: Trajectory) -> None:
+        """Wrap ``traj``."""
+        self.traj = traj
+        self.duration = traj.duration
+
+    def sample(self, t: float) -> Reference:
+        """Reference at ``t`` [s] with the round-tripped heading."""
+        r = self.traj.sample(t)
+        return r._replace(theta=yaw_roundtrip(r.theta))
+
+
+def _run_lockstep(domain: int, duration: float) -> tuple[list, list]:
+    common = {'lockstep': True, 'use_sim_time': True}
+    procs = [
+        start_node('smc_tracker.ros.controller_node', CONFIG, domain, extra_params=common),
+        start_node('smc_tracker.ros.reference_node', CONFIG, domain,
+                   extra_params={**common, 'duration': duration}),
+    ]
+    k_steps = int(round(duration / 0.01))
+    try:
+        with TestGraph(domain) as g:
+            odom = g.subscribe('odom', Odometry)
+            states = g.subscribe('controller_state', Float64MultiArray)
+            # the robot starts once the probe hears the controller (no state is missed)
+            assert g.wait_for_publishers('controller_state', 1, 30.0)
+            procs.append(start_node(
+                'smc_tracker.ros.robot_node', CONFIG, domain,
+                extra_params={**common, 'publish_clock': True, 'max_duration': duration,
+                              'lockstep_subscribers': 3}))
+            g.wait_for_messages('odom', k_steps + 1, 90.0)
+            g.wait_for_messages('controller_state', k_steps, 10.0)
+            time.sleep(0.3)
+            g.spin_for(0.3)   # anything extra would show up here
+    finally:
+        for p in procs:
+            stop_node(p)
+            out = p.communicate()[0]
+            assert p.returncode == 0, out
+    return odom, states
+
+
+def test_lockstep_equals_offline_condition2() -> None:
+    cfg = load_config(CONFIG)
+    assert cfg.trajectory_name == 'condition2' and cfg.dt == 0.01
+    odom, states = _run_lockstep(53, DURATION)
+    k_steps = int(round(DURATION / cfg.dt))
+    # a resent odometry (robot's lockstep_resend) repeats a stamp: keep the first of each
+    seen: set[int] = set()
+    odom = [m for m in odom if not (cv.time_to_ns(m.header.stamp) in seen
+                                    or seen.add(cv.time_to_ns(m.header.stamp)))]
+    assert len(odom) == k_steps + 1
+    stamps = [cv.odom_to_state(m)[0] for m in odom]
+    assert stamps == [cv.sec_to_ns(k * cfg.dt) for k in range(k_steps + 1)]
+    ros = np.array([cv.odom_to_state(m)[1] for m in odom])
+    spec = RunSpec(cfg.controller, cfg.initial_pose, cfg.initial_velocity, cfg.disturbance)
+    off = simulate(QuatReference(cfg.trajectory), [spec], DURATION, cfg.dt, backend='scalar',
+                   yaw_through_quaternion=True)
+    x = off.state[0]
+    pos_err = np.hypot(ros[:, 0] - x[:, 0], ros[:, 1] - x[:, 1])
+    assert np.all(np.isfinite(x))
+    assert pos_err.max() <= 1e-6
+    # the controller's signals too: one state per odometry it answered, same values
+    sig = [cv.controller_state_from_msg(m) for m in states]
+    assert len(sig) >= k_steps
+    s1 = np.array([s['s1'] for s in sig[:k_steps]])
+    tau = np.array([s['tau_r'] for s in sig[:k_steps]])
+    assert np.max(np.abs(s1 - off.signals['s1'][0])) <= 1e-6
+    assert np.max(np.abs(tau - off.signals['tau_r'][0])) <= 1e-6
+    # the disturbance was on (seeded): a run without it differs, so the match is not trivial
+    quiet = simulate(QuatReference(cfg.trajectory),
+                     [RunSpec(cfg.controller, cfg.initial_pose, cfg.initial_velocity,
+                              cfg.disturbance.__class__(enabled=False))],
+                     DURATION, cfg.dt, backend='scalar', yaw_through_quaternion=True)
+    assert np.max(np.abs(quiet.state[0, :, 0] - ros[:, 0])) > 1e-4

@@ -1,0 +1,188 @@
+"""The nodes as separate processes over DDS (localhost, private domain ids 44-52)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip('rclpy')
+
+from geometry_msgs.msg import Twist, TwistStamped  # noqa: E402
+from nav_msgs.msg import Odometry, Path as PathMsg  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.qos import (  # noqa: E402
+    DurabilityPolicy, QoSProfile, ReliabilityPolicy,
+)
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from std_msgs.msg import Bool, Float64MultiArray  # noqa: E402
+from trajectory_msgs.msg import MultiDOFJointTrajectory  # noqa: E402
+
+from ros_helpers import CONFIG, TestGraph, start_node, stop_node, wait_for  # noqa: E402
+from smc_tracker.core.config import load_config  # noqa: E402
+from smc_tracker.ros import conversions as cv  # noqa: E402
+
+ROBOT = 'smc_tracker.ros.robot_node'
+CONTROLLER = 'smc_tracker.ros.controller_node'
+REFERENCE = 'smc_tracker.ros.reference_node'
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def _stop_all(procs: list) -> list[str]:
+    outs = []
+    for p in procs:
+        stop_node(p)
+        outs.append(p.communicate()[0] or '')
+    return outs
+
+
+def test_invalid_parameters_stop_the_node(tmp_path: Path) -> None:
+    bad_file = tmp_path / 'bad.yaml'
+    bad_file.write_text(CONFIG.read_text().replace(
+        'smc_controller:\n  ros__parameters:\n',
+        'smc_controller:\n  ros__parameters:\n    bogus_gain: 1.0\n'))
+    procs = [
+        start_node(CONTROLLER, CONFIG, 44, extra_params={'p': 1.0}),
+        start_node(CONTROLLER, bad_file, 44),
+        start_node(ROBOT, CONFIG, 44, extra_params={'robot.mass': -2.0}),
+        start_node(CONTROLLER, CONFIG, 44, extra_params={'law': 'bogus'}),
+    ]
+    outs = []
+    for p in procs:
+        out, _ = p.communicate(timeout=30)
+        outs.append((p.returncode, out))
+    assert outs[0][0] == 2 and "'p' = 1.0" in outs[0][1] and '(0.0, 1.0)' in outs[0][1]
+    assert outs[1][0] == 2 and "unknown parameter 'bogus_gain'" in outs[1][1]
+    assert outs[2][0] == 2 and "'robot.mass' = -2.0" in outs[2][1]
+    assert outs[3][0] == 2 and "'law' = 'bogus'" in outs[3][1] and 'proposed' in outs[3][1]
+
+
+def test_reference_publisher_publishes_path_reference_and_finished() -> None:
+    cfg = load_config(CONFIG)
+    proc = start_node(REFERENCE, CONFIG, 45,
+                      extra_params={'start_mode': 'immediate', 'duration': 1.0,
+                                    'frame_id': 'map'})
+    try:
+        with TestGraph(45) as g:
+            refs = g.subscribe('reference', MultiDOFJointTrajectory)
+            fin = g.subscribe('reference_finished', Bool, LATCHED)
+            g.wait_for_messages('reference', 20, 20.0)
+            wait_for(lambda: any(m.data for m in fin), 10.0, g.spin_once)
+            # transient local: a late subscriber still gets the path
+            path = g.subscribe('reference_path', PathMsg, LATCHED)
+            g.wait_for_messages('reference_path', 1, 10.0)
+    finally:
+        _stop_all([proc])
+    assert len(refs) >= 20
+    assert path and path[0].header.frame_id == 'map' and len(path[0].poses) > 10
+    p0 = path[0].poses[0].pose.position
+    assert (p0.x, p0.y) == pytest.approx((5.0, 3.0))
+    assert [m.data for m in fin][-1] is True and fin[0].data is False
+    stamps = [cv.time_to_ns(m.header.stamp) for m in refs]
+    assert all(b > a for a, b in zip(stamps, stamps[1:]))
+    # content: the trajectory at time_from_start (condition 2: 5 m/s straight at pi/4)
+    for m in refs[:10]:
+        _, r = cv.msg_to_reference(m)
+        want = cfg.trajectory.sample(r.t)
+        assert (r.x, r.y, r.theta, r.v, r.w) == pytest.approx(
+            (want.x, want.y, want.theta, want.v, want.w), abs=1e-9)
+        assert m.header.frame_id == 'map'
+
+
+def test_robot_publishes_odom_and_clock_and_stops_without_commands() -> None:
+    proc = start_node(ROBOT, CONFIG, 46,
+                      extra_params={'publish_clock': True, 'frame_id': 'world',
+                                    'child_frame_id': 'chassis', 'initial.v': 1.0,
+                                    'command_timeout': 0.2, 'velocity.vdot_max': 0.5})
+    try:
+        with TestGraph(46) as g:
+            odom = g.subscribe('odom', Odometry)
+            clock = g.subscribe('/clock', Clock,
+                                QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+            g.wait_for_messages('odom', 350, 30.0)
+    finally:
+        _stop_all([proc])
+    assert len(odom) >= 350 and len(clock) > 50
+    m = odom[-1]
+    assert m.header.frame_id == 'world' and m.child_frame_id == 'chassis'
+    assert m.pose.covariance[0] == pytest.approx(1e-6) and m.pose.covariance[14] == 1e6
+    assert m.twist.covariance[35] == pytest.approx(1e-6)
+    # no command at all: the robot brakes from 1 m/s to rest at 0.5 m/s^2 (2 s)
+    v = [o.twist.twist.linear.x for o in odom]
+    t = [cv.time_to_ns(o.header.stamp) * 1e-9 for o in odom]
+    moving = [(ti, vi) for ti, vi in zip(t, v) if vi > 0.0]
+    assert moving and all(vi == pytest.approx(1.0 - 0.5 * ti, abs=1e-9) for ti, vi in moving)
+    assert all(b <= a for a, b in zip(v, v[1:])) and v[-1] == 0.0
+    # stamps are the simulation time k dt of /clock
+    stamps = [cv.time_to_ns(o.header.stamp) for o in odom[:5]]
+    assert [b - a for a, b in zip(stamps, stamps[1:])] == [10_000_000] * 4
+    clocks = {cv.time_to_ns(c.clock) for c in clock}
+    assert set(stamps[1:]) & clocks
+
+
+def _closed_loop(domain: int, ctl: dict, rob: dict, seconds: float,
+                 during=None) -> tuple[list, list]:
+    procs = [start_node(ROBOT, CONFIG, domain, extra_params=rob),
+             start_node(CONTROLLER, CONFIG, domain, extra_params=ctl),
+             start_node(REFERENCE, CONFIG, domain)]
+    try:
+        with TestGraph(domain) as g:
+            states = g.subscribe('controller_state', Float64MultiArray)
+            g.wait_for_messages('controller_state', 1, 30.0)
+            g.spin_for(seconds)
+            extra = during(g, states) if during is not None else None
+    finally:
+        outs = _stop_all(procs)
+    for p, out in zip(procs, outs):
+        assert p.returncode == 0, out
+    return [cv.controller_state_from_msg(m) for m in states], extra
+
+
+def _assert_converges(states: list[dict]) -> None:
+    err = [math.hypot(s['xe'], s['ye']) for s in states]
+    assert len(err) > 200
+    assert err[0] > 5.0                   # condition 2 starts 5.8 m away
+    assert max(err[-20:]) < 0.1 * err[0]  # the loop closed: the error shrank tenfold
+    assert all(math.isfinite(e) for e in err)
+
+
+@pytest.mark.parametrize('cmd_type, domain', [('stamped', 47), ('unstamped', 48)])
+def test_cmd_vel_mode_closes_the_loop(cmd_type: str, domain: int) -> None:
+    states, _ = _closed_loop(domain, {'output_mode': 'cmd_vel', 'cmd_vel_type': cmd_type},
+                             {'input_mode': 'velocity', 'cmd_vel_type': cmd_type}, 5.0)
+    _assert_converges(states)
+
+
+def test_torque_mode_closes_the_loop_and_parameters_change_at_run_time() -> None:
+    def during(g: TestGraph, states: list) -> dict:
+        ok = g.set_parameters('smc_controller', [Parameter('law', value='sign'),
+                                                 Parameter('k1', value=6.0)])
+        n_before = len(states)
+        bad = g.set_parameters('smc_controller', [Parameter('p', value=1.0)])
+        bad += g.set_parameters('smc_controller', [Parameter('k1', value=-1.0)])
+        bad += g.set_parameters('smc_controller', [Parameter('law', value='bogus')])
+        bad += g.set_parameters('smc_controller', [Parameter('dt', value=0.02)])
+        g.spin_for(1.0)
+        now = g.get_parameters('smc_controller', ['law', 'k1', 'p', 'dt'])
+        return {'ok': ok, 'bad': bad, 'now': now, 'n_before': n_before}
+
+    states, res = _closed_loop(49, {}, {}, 5.0, during)
+    _assert_converges(states[:500])
+    assert all(r.successful for r in res['ok'])
+    assert [r.successful for r in res['bad']] == [False] * 4
+    reasons = [r.reason for r in res['bad']]
+    assert "'p' = 1.0" in reasons[0] and '(0.0, 1.0)' in reasons[0]
+    assert 'k1' in reasons[1]
+    assert "'law' = 'bogus'" in reasons[2]
+    assert 'read-only' in reasons[3]
+    assert res['now'] == ['sign', 6.0, 0.3, 0.01]   # old values kept
+    # the change is applied: law (18) has R(s) = 1, law (21) does not
+    assert any(s['r1'] != 1.0 for s in states[:50])
+    assert all(s['r1'] == 1.0 and s['r2'] == 1.0 for s in states[res['n_before'] + 5:])
+
+
+def test_twist_types_match_modes() -> None:
+    # sanity of the message classes the modes use (guards a swapped import)
+    assert TwistStamped().twist.__class__ is Twist
