@@ -30,6 +30,7 @@ bag, unless ``--dt`` is given.
 from __future__ import annotations
 
 import argparse
+import gc
 import importlib
 import json
 import math
@@ -46,7 +47,7 @@ __all__ = ['add_arguments', 'main', 'reevaluate', 'format_reevaluation', 'republ
            'message_class']
 
 TRANSIENT_TOPICS = ('reference_path', 'reference_finished')
-SPIN_MARGIN = 0.002  # [s] sleep until this close to a deadline, then spin-wait
+SPIN_MARGIN = 0.0005  # [s] sleep until this close to a deadline, then spin-wait
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -271,6 +272,7 @@ def _publish_loop(reader: Any, conns: list[Any], classes: dict[str, Any], rate: 
             if missing:
                 log(f'no subscriber after {wait_s:g} s on: {", ".join(missing)}')
         n_total = 0
+        gc.disable()  # no collector pause between two deadlines
         while True:
             first_ns: int | None = None
             start = time.monotonic()
@@ -287,6 +289,7 @@ def _publish_loop(reader: Any, conns: list[Any], classes: dict[str, Any], rate: 
                 n_total += 1
             if not loop or first_ns is None:
                 break
+        gc.enable()
         log(f'published {n_total} messages: '
             + ', '.join(f'{t}: {n}' for t, n in sorted(counts.items())))
         time.sleep(0.2)  # let reliable writers deliver the last samples
