@@ -94,6 +94,29 @@ def test_bad_waypoint_csv_names_row_and_column(tmp_path, capsys):
     assert '--waypoints' in err and 'row 3' in err and "'x'" in err
 
 
+def test_config_file_with_command_line_overrides(tmp_path):
+    cfg = ROOT / 'config' / 'smc_tracker.yaml'
+    if not cfg.is_file():
+        pytest.fail('config/smc_tracker.yaml is missing')
+    _, from_file = _sim(tmp_path, '--config', str(cfg), '--duration', '0.5', '--no-disturbance')
+    _, same = _sim(tmp_path, '--config', str(cfg), '--duration', '0.5', '--no-disturbance',
+                   '--trajectory', 'condition2', '--dt', '0.01')
+    _, other = _sim(tmp_path, '--config', str(cfg), '--duration', '0.5', '--no-disturbance',
+                    '--controller', 'kanayama')
+    assert list(from_file) == list(METRIC_KEYS)
+    assert from_file == same  # the shipped file: condition2, smc, dt = 10 ms
+    assert other['control_effort'] != from_file['control_effort']
+
+
+def test_bad_config_value_exits_2(tmp_path, capsys):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('smc_controller:\n  ros__parameters:\n    k1: -1.0\n')
+    rc = main(['simulate', '--config', str(bad), '--duration', '0.1'])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert '--config' in err and 'k1' in err
+
+
 def test_plot_writes_png_files(tmp_path):
     out = tmp_path / 'fig'
     csv = tmp_path / 'wp.csv'

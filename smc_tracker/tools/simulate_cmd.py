@@ -206,7 +206,9 @@ def build_setup(args: argparse.Namespace) -> Setup:
     else:
         cfg_pose = getattr(cfg, 'initial_pose', None) or (0.0, 0.0, 0.0)
         pose = (float(cfg_pose[0]), float(cfg_pose[1]), float(cfg_pose[2]))
-    spec = RunSpec(params=params, initial_pose=pose, disturbance=dist)
+    vel = getattr(cfg, 'initial_velocity', None) or (0.0, 0.0)
+    spec = RunSpec(params=params, initial_pose=pose,
+                   initial_velocity=(float(vel[0]), float(vel[1])), disturbance=dist)
     return Setup(trajectory, traj_name, spec, float(duration), float(dt))
 
 
