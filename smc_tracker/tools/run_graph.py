@@ -1,10 +1,11 @@
 """
 ``smc-tracker run``: the nodes as separate processes over DDS, recorded to a bag.
 
-Starts, as a launch file would, ``bag_recorder`` first, then ``sim_robot`` and
-``smc_controller``, then ``reference_publisher`` (each ``python -m
-smc_tracker.ros.<module> --ros-args --params-file <config> -p ...``), each once
-the topics it feeds are subscribed. It shows progress, stops at the end (the
+Starts, as a launch file would, ``bag_recorder`` first, then ``smc_controller``
+and ``reference_publisher``, and ``sim_robot`` last (each ``python -m
+smc_tracker.ros.<module> --ros-args --params-file <config> -p ...``): the robot
+makes time go (the reference starts at its first odometry), so by then every
+reader of the run's topics is on the graph. It shows progress, stops at the end (the
 reference says it is finished, or ``--duration`` is reached) or on Ctrl-C
 (SIGINT to every node, the recorder last; SIGTERM, then SIGKILL to a node
 that does not exit), and prints the run's metrics computed from the bag (the
@@ -31,6 +32,8 @@ import sys
 import time
 from typing import Any, Sequence
 
+import numpy as np
+
 __all__ = ['NODES', 'GraphProcess', 'Graph', 'add_arguments', 'main', 'find_config',
            'node_overrides', 'start_graph', 'namespaced_params_file', 'pick_domain_id',
            'metrics_of_bag', 'read_bag_run', 'trim_run']
@@ -45,6 +48,7 @@ NODES = {
 STOP_ORDER = ('sim_robot', 'smc_controller', 'reference_publisher', 'bag_recorder')
 STARTUP_TIMEOUT = 30.0   # [s] for a node to appear on the graph
 STOP_TIMEOUT = 10.0      # [s] after SIGINT before SIGTERM, then as long again before SIGKILL
+MATCH_SETTLE = 0.5       # [s] for endpoints seen on the graph to match each other
 END_LINGER = 0.3         # [s] recording continues this long after the robot stopped
 
 
@@ -297,7 +301,7 @@ def start_graph(config: Path, overrides: dict[str, dict[str, Any]], bag: Path,
                 domain_id: int, namespace: str = '', storage: str = 'mcap',
                 log_dir: Path | None = None, monitor: Any = None) -> Graph:
     """
-    Start the four nodes in order; each once what it feeds is subscribed.
+    Start the four nodes in order: recorder, controller, reference publisher, robot.
 
     ``monitor``: an rclpy node on the same domain used to watch the graph
     (topic subscriber counts); required.
@@ -320,31 +324,40 @@ def start_graph(config: Path, overrides: dict[str, dict[str, Any]], bag: Path,
     rec.setdefault('storage', storage)
     try:
         graph.start('bag_recorder', rec)
-        _wait_subscribed(graph, monitor, {'odom': 1, 'controller_state': 1, 'reference': 1})
-        graph.start('sim_robot', overrides.get('sim_robot', {}))
+        _wait_graph(graph, monitor, {'odom': 1, 'controller_state': 1, 'reference': 1})
         graph.start('smc_controller', overrides.get('smc_controller', {}))
-        _wait_subscribed(graph, monitor, {'odom': 2, 'reference': 2})
         graph.start('reference_publisher', overrides.get('reference_publisher', {}))
+        # the robot last: it makes time go; by then every reader of what it starts exists
+        _wait_graph(graph, monitor, {'odom': 2, 'reference': 2}, {'reference': 1})
+        time.sleep(MATCH_SETTLE)
+        graph.start('sim_robot', overrides.get('sim_robot', {}))
+        _wait_graph(graph, monitor, {'wheel_torques': 1}, {'odom': 1})
     except BaseException:
         graph.stop()
         raise
     return graph
 
 
-def _wait_subscribed(graph: Graph, monitor: Any, need: dict[str, int],
-                     timeout: float = STARTUP_TIMEOUT) -> None:
+def _wait_graph(graph: Graph, monitor: Any, subscribers: dict[str, int],
+                publishers: dict[str, int] | None = None,
+                timeout: float = STARTUP_TIMEOUT) -> None:
+    """Wait until the topics have at least these many subscribers / publishers."""
+    publishers = publishers or {}
     deadline = time.monotonic() + timeout
     while True:
-        counts = {t: monitor.count_subscribers(graph.topic(t)) for t in need}
-        if all(counts[t] >= n for t, n in need.items()):
+        counts = {f'{t} subscribers': (monitor.count_subscribers(graph.topic(t)), n)
+                  for t, n in subscribers.items()}
+        counts.update({f'{t} publishers': (monitor.count_publishers(graph.topic(t)), n)
+                       for t, n in publishers.items()})
+        if all(have >= n for have, n in counts.values()):
             return
         for p in graph.dead():
             msg = (f'node {p.name} exited with code {p.proc.returncode} during start-up; '
                    f'its log ({p.log}):\n{p.tail()}')
             raise RuntimeError(msg)
         if time.monotonic() > deadline:
-            msg = (f'start-up timed out after {timeout} s waiting for subscribers {need}, '
-                   f'have {counts}; logs in {graph.log_dir}')
+            msg = (f'start-up timed out after {timeout} s waiting for (have, need) {counts}; '
+                   f'logs in {graph.log_dir}')
             raise RuntimeError(msg)
         time.sleep(0.05)
 
@@ -419,10 +432,15 @@ def trim_run(run: Any, duration: float) -> Any:
     Keep the samples of a ``bagio.RunData`` up to ``duration`` [s] after its start.
 
     Odometry, reference and commands by stamp, controller_state rows by their
-    ``t`` field (all relative to ``run.t0``).
+    ``t`` field (all relative to ``run.t0``). Commands without a header carry
+    the bag's receive time; when that is another clock (simulation time in
+    the stamps) they are kept whole.
     """
     end = run.t0 + duration + 1e-6
     o, r, c = run.odom_t <= end, run.ref_t <= end, run.command_t <= end
+    if len(run.command_t) and len(run.odom_t) and not (
+            run.odom_t[0] - 1.0 <= run.command_t[0] <= run.odom_t[-1] + 1.0):
+        c = np.ones(len(run.command_t), dtype=bool)  # commands on another clock: keep all
     kw: dict[str, Any] = {
         'odom_t': run.odom_t[o], 'odom_pose': run.odom_pose[o], 'odom_twist': run.odom_twist[o],
         'ref_t': run.ref_t[r], 'ref_pose': run.ref_pose[r], 'ref_vel': run.ref_vel[r],

@@ -1,0 +1,144 @@
+"""
+End to end: ``smc-tracker run`` (four node processes over DDS) against the offline simulation.
+
+Condition 2 with the proposed law, from the package's ``config/smc_tracker.yaml``.
+Each test runs the real command as a subprocess on its own DDS domain with
+localhost discovery, then reads the bag back with ``rosbags``.
+
+- ``test_run_lockstep``: deterministic run on simulation time: every stream
+  is gap-free (no gap longer than two control periods), every control step
+  has its command, and the tracking error after the transient equals the
+  offline simulation's.
+- ``test_run_real_time``: the default command (wall clock, timers): the bag
+  holds all four streams, the metrics JSON has the keys of ``simulate --json``,
+  and the error after the transient matches the offline simulation's within
+  the spread a different disturbance realisation and timing jitter give.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+import subprocess
+import sys
+from typing import Any
+
+import numpy as np
+import pytest
+from rosbags.rosbag2 import Reader
+from smc_tracker.core.config import load_config
+from smc_tracker.core.metrics import METRIC_KEYS
+from smc_tracker.core.simulate import RunSpec, simulate
+from smc_tracker.tools.bagio import aligned_series
+from smc_tracker.tools.run_graph import read_bag_run
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG = ROOT / 'config' / 'smc_tracker.yaml'
+TRANSIENT = 10.0  # [s] the error is compared from here on (offline: reached by ~5 s)
+
+
+def run_cli(tmp_path: Path, domain_id: int, *extra: str) -> tuple[Path, dict[str, Any], str]:
+    """Run ``smc-tracker run`` to a bag in ``tmp_path``; return bag, metrics JSON, output."""
+    bag = tmp_path / 'bag'
+    out_json = tmp_path / 'metrics.json'
+    env = dict(os.environ)
+    env.pop('ROS_DOMAIN_ID', None)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env['PYTHONPATH'] = str(ROOT) + os.pathsep + env.get('PYTHONPATH', '')
+    cmd = [sys.executable, '-m', 'smc_tracker.tools.cli', 'run', '--bag', str(bag),
+           '--json', str(out_json), '--domain-id', str(domain_id), '--quiet', *extra]
+    proc = subprocess.run(cmd, env=env, cwd=tmp_path, capture_output=True, text=True,
+                          timeout=240)
+    output = proc.stdout + proc.stderr
+    assert proc.returncode == 0, output
+    return bag, json.loads(out_json.read_text()), output
+
+
+def offline_error() -> tuple[np.ndarray, np.ndarray]:
+    """Time [s] and position error [m] of the offline simulation of the same config."""
+    cfg = load_config(CONFIG)
+    spec = RunSpec(params=cfg.controller, initial_pose=cfg.initial_pose,
+                   disturbance=cfg.disturbance)
+    run = simulate(cfg.trajectory, [spec], cfg.duration, cfg.dt).run(0)
+    err = np.hypot(run['xe'], run['ye'])
+    return run['t'][:len(err)], err
+
+
+def bag_topics(bag: Path) -> dict[str, int]:
+    """Messages per topic, counted by reading the bag."""
+    counts: dict[str, int] = {}
+    with Reader(bag) as reader:
+        for conn, _t, _d in reader.messages():
+            counts[conn.topic] = counts.get(conn.topic, 0) + 1
+    return counts
+
+
+def recorded_error(bag: Path, duration: float) -> tuple[Any, np.ndarray, np.ndarray]:
+    """The run (trimmed to ``duration``), its control-step times [s] and position errors [m]."""
+    run = read_bag_run(bag, '', duration)
+    s = aligned_series(run)
+    return run, s['t'], np.hypot(s['xe'], s['ye'])
+
+
+def max_gap(t: np.ndarray) -> float:
+    """Longest interval [s] between consecutive samples."""
+    return float(np.diff(np.sort(t)).max())
+
+
+@pytest.mark.ros
+def test_run_lockstep(tmp_path: Path) -> None:
+    cfg = load_config(CONFIG)
+    dt = cfg.dt
+    bag, metrics, out = run_cli(tmp_path, 70, '--lockstep')
+    counts = bag_topics(bag)
+    steps = round(cfg.duration / dt)
+    for topic in ('/odom', '/reference', '/wheel_torques', '/controller_state'):
+        assert counts.get(topic, 0) >= steps, (topic, counts)
+    run, t, err = recorded_error(bag, cfg.duration)
+    # no gap longer than two control periods, over the whole run, in every stream
+    assert max_gap(run.odom_t) <= 2 * dt + 1e-9
+    assert max_gap(run.ref_t) <= 2 * dt + 1e-9
+    assert max_gap(run.state_field('t')) <= 2 * dt + 1e-9
+    assert run.odom_t[-1] - run.t0 >= cfg.duration - dt
+    # one command per control step: wheel_torques and controller_state agree row by row
+    # (commands carry no stamp, so they are not trimmed to the duration)
+    assert len(run.command) >= len(run.state)
+    cmd = run.command[:len(run.state)]
+    np.testing.assert_array_equal(cmd[:, 0], run.state_field('tau_r'))
+    np.testing.assert_array_equal(cmd[:, 1], run.state_field('tau_l'))
+    # the same computation as offline: the error after the transient is the offline one
+    t_off, e_off = offline_error()
+    m = t >= TRANSIENT
+    assert m.sum() >= round((cfg.duration - TRANSIENT) / dt) - 1
+    diff = np.abs(err[m] - np.interp(t[m], t_off, e_off))
+    assert diff.max() < 1e-3, f'max |e_ros - e_offline| after {TRANSIENT} s = {diff.max():.3g} m'
+    assert set(metrics) == set(METRIC_KEYS)
+    assert metrics['finite'] is True
+
+
+@pytest.mark.ros
+def test_run_real_time(tmp_path: Path) -> None:
+    cfg = load_config(CONFIG)
+    dt = cfg.dt
+    bag, metrics, out = run_cli(tmp_path, 71)
+    assert set(metrics) == set(METRIC_KEYS)
+    assert metrics['finite'] is True
+    assert 'metrics from' in out
+    counts = bag_topics(bag)
+    for topic in ('/odom', '/reference', '/wheel_torques', '/controller_state',
+                  '/reference_path', '/reference_finished'):
+        assert counts.get(topic, 0) >= 1, (topic, counts)
+    run, t, err = recorded_error(bag, cfg.duration)
+    # a timer graph on a shared machine: steps are late at times, but it never stalls
+    for name, stamps in (('odom', run.odom_t), ('reference', run.ref_t),
+                         ('controller_state', run.state_field('t'))):
+        assert max_gap(stamps) < 0.25, f'{name}: a gap of {max_gap(stamps):.3f} s'
+    assert len(run.state) >= 0.5 * cfg.duration / dt
+    t_off, e_off = offline_error()
+    m = t >= TRANSIENT
+    e_ref = np.interp(t[m], t_off, e_off)
+    rms_ros, rms_off = float(np.sqrt(np.mean(err[m] ** 2))), float(np.sqrt(np.mean(e_ref ** 2)))
+    assert abs(rms_ros - rms_off) < 0.02, (rms_ros, rms_off)
+    assert np.abs(err[m] - e_ref).max() < 0.1
+    assert err[-1] < 0.05
