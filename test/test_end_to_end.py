@@ -56,7 +56,7 @@ def run_cli(tmp_path: Path, domain_id: int, *extra: str) -> tuple[Path, dict[str
 
 
 def offline_error() -> tuple[np.ndarray, np.ndarray]:
-    """Time [s] and position error [m] of the offline simulation of the same config."""
+    """Simulate the same config offline; return time [s] and position error [m]."""
     cfg = load_config(CONFIG)
     spec = RunSpec(params=cfg.controller, initial_pose=cfg.initial_pose,
                    disturbance=cfg.disturbance)
@@ -66,7 +66,7 @@ def offline_error() -> tuple[np.ndarray, np.ndarray]:
 
 
 def bag_topics(bag: Path) -> dict[str, int]:
-    """Messages per topic, counted by reading the bag."""
+    """Count the messages per topic by reading the bag."""
     counts: dict[str, int] = {}
     with Reader(bag) as reader:
         for conn, _t, _d in reader.messages():
@@ -75,14 +75,14 @@ def bag_topics(bag: Path) -> dict[str, int]:
 
 
 def recorded_error(bag: Path, duration: float) -> tuple[Any, np.ndarray, np.ndarray]:
-    """The run (trimmed to ``duration``), its control-step times [s] and position errors [m]."""
+    """Read the run (trimmed to ``duration``): control-step times [s], position errors [m]."""
     run = read_bag_run(bag, '', duration)
     s = aligned_series(run)
     return run, s['t'], np.hypot(s['xe'], s['ye'])
 
 
 def max_gap(t: np.ndarray) -> float:
-    """Longest interval [s] between consecutive samples."""
+    """Return the longest interval [s] between consecutive samples."""
     return float(np.diff(np.sort(t)).max())
 
 
