@@ -520,14 +520,18 @@ def flatten(tree: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
     return out
 
 
-def _key_lines(node: yaml.Node, prefix: str = '') -> dict[str, int]:
-    """Flat key -> 1-based line of a composed YAML mapping."""
+def _key_lines(node: yaml.Node, path: Path, prefix: str = '') -> dict[str, int]:
+    """Flat key -> 1-based line of a composed YAML mapping; a repeated key is an error."""
     out: dict[str, int] = {}
     if isinstance(node, yaml.MappingNode):
         for k, v in node.value:
             name = f'{prefix}{k.value}'
+            if name in out:
+                msg = (f'{path}:{k.start_mark.line + 1}: duplicate key {k.value!r} '
+                       f'(first on line {out[name]})')
+                raise ValueError(msg)
             out[name] = k.start_mark.line + 1
-            out.update(_key_lines(v, name + '.'))
+            out.update(_key_lines(v, path, name + '.'))
     return out
 
 
@@ -552,7 +556,7 @@ def load_config(path: str | Path) -> Config:
         problem = getattr(exc, 'problem', None) or str(exc)
         msg = f'{path}{line}: malformed YAML: {problem}'
         raise ValueError(msg) from None
-    lines = _key_lines(root) if root is not None else {}
+    lines = _key_lines(root, path) if root is not None else {}
     if not isinstance(data, dict):
         msg = f'{path}:1: the file must be a mapping of node names to ros__parameters blocks'
         raise ValueError(msg)

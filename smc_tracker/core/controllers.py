@@ -40,7 +40,8 @@ from dataclasses import dataclass, fields, replace
 import math
 from typing import Any, NamedTuple
 
-from smc_tracker.core.model import error_rates, posture_error, RobotParams
+from smc_tracker.core.model import (accel_from_torque, error_rates, posture_error, RobotParams,
+                                    torque_from_accel)
 from smc_tracker.core.ops import SCALAR, wrap_angle
 
 __all__ = [
@@ -316,7 +317,6 @@ def apply_limits(ops: Any, vdot: Any, wdot: Any, v: Any, w: Any,
     them, the accelerations are recomputed from the cut torques, so the record
     says what the robot will be asked for.
     """
-    from smc_tracker.core.model import accel_from_torque, torque_from_accel
     lim = prm.limits
     sat = 0 * (vdot == vdot)
     if lim.vdot_max > 0.0:

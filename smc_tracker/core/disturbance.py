@@ -62,7 +62,10 @@ class DisturbanceSequence:
     def samples(self, n: int) -> np.ndarray:
         """Return the first ``n`` samples, shape (n, 2)."""
         while len(self._samples) < n:
-            new = self._rng.standard_normal((self._CHUNK, 2)) * self._std
+            # the stream of a seeded Generator does not depend on how it is cut into
+            # draws, so drawing exactly what a whole run needs gives the same samples
+            m = max(self._CHUNK, n - len(self._samples)) if len(self._samples) else n
+            new = self._rng.standard_normal((m, 2)) * self._std
             if self.params.clip > 0.0:
                 new = np.clip(new, -self.params.clip, self.params.clip)
             self._samples = np.concatenate([self._samples, new])

@@ -192,6 +192,9 @@ def _simulate_group(runs: Sequence[RunSpec], idx: list[int], refs: np.ndarray, d
         div_t = np.full(len(idx), np.nan)
     states: list[Any] = [x]
     cmds: list[Command] = []
+    rec: np.ndarray | None = None
+    if record and not scalar:  # preallocated (K, fields, n): one column write per step
+        rec = np.empty((k_steps, len(SIGNALS), len(idx)))
     for k in range(k_steps):
         meas = x if not yaw_q else (x[0], x[1], yaw_roundtrip(x[2]), x[3], x[4])
         cmd = control(meas, ref_rows[k], mem, prm, ops)
@@ -203,7 +206,12 @@ def _simulate_group(runs: Sequence[RunSpec], idx: list[int], refs: np.ndarray, d
         x = step(x, (vdot - f1, wdot - f2), dt)
         mem = advance_memory(mem, cmd, dt)
         if record:
-            cmds.append(cmd)
+            if rec is not None:
+                row = rec[k]
+                for j, val in enumerate(cmd):
+                    row[j] = val
+            else:
+                cmds.append(cmd)
             states.append(x)
         if scalar:
             if not (math.isfinite(vdot) and math.isfinite(wdot) and all(map(math.isfinite, x))):
@@ -229,8 +237,11 @@ def _simulate_group(runs: Sequence[RunSpec], idx: list[int], refs: np.ndarray, d
             state[idx[0], len(st) - 1] = np.nan
     else:
         state[ia, :len(st)] = np.transpose(st, (2, 0, 1))
-    if cmds:
-        arr = np.asarray([tuple(c) for c in cmds], dtype=float)  # (k, F) or (k, F, n)
+    if rec is not None:
+        for j, name in enumerate(SIGNALS):
+            signals[name][ia, :] = rec[:, j, :].T
+    elif cmds:
+        arr = np.asarray([tuple(c) for c in cmds], dtype=float)  # (k, F)
         for j, name in enumerate(SIGNALS):
             if scalar:
                 signals[name][idx[0], :len(arr)] = arr[:, j]
