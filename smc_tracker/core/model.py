@@ -18,7 +18,8 @@ Integrator: classic fourth-order Runge-Kutta with the inputs held over the
 step (zero-order hold, as a digital controller applies them). Over one step
 ``v`` and ``w`` are exactly linear in time, so the only truncation error is in
 the pose, O(dt^5) per step: for dt = 1 ms, |v| <= 6 m/s, |w| <= 10 rad/s the
-local error bound is below 1e-13 m (``test_model`` measures it against a
+local error is below 1e-13 m at zero acceleration and about 2e-13 m with the
+accelerations at their default limits (``test_model`` measures it against a
 step-halved integration).
 """
 
