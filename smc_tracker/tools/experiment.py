@@ -217,7 +217,7 @@ def _dirty() -> str:
     out = _git('status', '--porcelain', '--untracked-files=no')
     if out == 'unknown':
         return 'unknown'
-    files = [ln[3:] for ln in out.splitlines() if ln.strip()]
+    files = [ln.split(maxsplit=1)[1] for ln in out.splitlines() if len(ln.split()) > 1]
     return ', '.join(f'`{f}`' for f in files) if files else 'none'
 
 
@@ -380,6 +380,20 @@ def _verdicts(results: dict[tuple[str, str], ConditionResult]) -> list[str]:
                          f'~{claim_reach[law]} s: ' + ('agrees (within ±50 %)' if agree
                                                        else '**differs**'))
         out.append(f'- Condition 2, {lname}, `smc`: ' + '; '.join(parts) + '.')
+        if lim == 'on':
+            run = r2.runs0['smc-proposed']
+            t = np.asarray(run['t'])[:-1]
+            early = t < 3.0
+            v = np.asarray(run['state'])[:-1, 3]
+            at_max = float(np.mean(v[early] > 0.99 * LimitParams().v_max)) if early.any() else 0.0
+            k3 = int(np.searchsorted(t, 3.0))
+            if k3 < len(t):
+                pe3 = float(np.hypot(run['xe'][k3], run['ye'][k3]))
+                out.append(f'  Why later with limits: in seed 0 of (21) the robot drives at '
+                           f'|v| >= 99 % of v_max = {LimitParams().v_max:g} m/s for '
+                           f'{100 * at_max:.0f} % of t < 3 s and is still {pe3:.2f} m behind '
+                           'at t = 3 s: it cannot catch the 5 m/s reference before the reference '
+                           'slows down, so no law reaches the surface before t = 3 s.')
         for rr, cname in ((r1, 'Condition 1'), (r2, 'Condition 2')):
             for case in CASES:
                 dv = _divergence(rr, case.key)
