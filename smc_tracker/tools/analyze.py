@@ -77,6 +77,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              'controller_state')
     parser.add_argument('--controller', choices=CONTROLLERS, help='controller for recomputing')
     parser.add_argument('--law', choices=LAWS, help='reaching law for recomputing')
+    parser.add_argument('--dt', type=float,
+                        help='control period [s] for recomputing (default: the config, else '
+                             'the median odometry step of the bag)')
+    parser.add_argument('--salvage', action='store_true',
+                        help='analyze the readable part of a truncated or corrupt bag')
     parser.add_argument('--progress', action='store_true',
                         help='progress bar on stderr even when it is not a terminal')
 
@@ -92,7 +97,16 @@ def controller_params(args: argparse.Namespace) -> ControllerParams:
         kw['controller'] = args.controller
     if getattr(args, 'law', None):
         kw['law'] = args.law
+    if getattr(args, 'dt', None) is not None:
+        kw['dt'] = args.dt
     return prm.with_(**kw) if kw else prm
+
+
+def bag_period(run: bagio.RunData) -> float | None:
+    """Median odometry step [s] of a bag (None with fewer than two samples)."""
+    steps = np.diff(run.odom_t)
+    steps = steps[steps > 0]
+    return float(np.median(steps)) if len(steps) else None
 
 
 def _labels(bags: Sequence[str], labels: Sequence[str] | None) -> list[str]:
@@ -110,9 +124,13 @@ def _labels(bags: Sequence[str], labels: Sequence[str] | None) -> list[str]:
 def analyze_bags(bags: Sequence[str], odom: str = 'odom', reference: str = 'reference',
                  command: str | None = None, state: str | None = 'controller_state',
                  params: ControllerParams | None = None,
-                 progress: bool | None = None) -> list[dict[str, Any]]:
+                 progress: bool | None = None, salvage: bool = False,
+                 auto_dt: bool = True) -> list[dict[str, Any]]:
     """
     Read and measure each bag; one dict per bag.
+
+    ``auto_dt``: when s and u are recomputed, the control period (which
+    scales the velocity limits) is the bag's median odometry step.
 
     Keys: ``bag``, ``metrics``, ``run`` (:class:`bagio.RunData`), ``series``
     (:func:`bagio.as_sim_run`), ``source`` of s and u, ``samples``.
@@ -120,8 +138,12 @@ def analyze_bags(bags: Sequence[str], odom: str = 'odom', reference: str = 'refe
     out = []
     for bag in bags:
         run = bagio.read_run(bag, odom=odom, reference=reference, command=command, state=state,
-                             progress=progress)
-        series = bagio.as_sim_run(run, params)
+                             progress=progress, allow_salvage=salvage)
+        prm = params or ControllerParams()
+        period = bag_period(run)
+        if auto_dt and not run.has_state and period is not None:
+            prm = prm.with_(dt=period)
+        series = bagio.as_sim_run(run, prm)
         m = compute_metrics(series['t'], series['xe'], series['ye'], series['the'],
                             series['s1'], series['s2'], series['u1'], series['u2'])
         out.append({'bag': str(bag), 'run': run, 'series': series, 'metrics': m,
@@ -254,7 +276,9 @@ def main(args: argparse.Namespace) -> int:
     state = None if str(args.state).lower() == 'none' else args.state
     results = analyze_bags(args.bags, odom=args.odom, reference=args.reference,
                            command=args.command, state=state, params=controller_params(args),
-                           progress=True if args.progress else None)
+                           progress=True if args.progress else None,
+                           salvage=args.salvage,
+                           auto_dt=not (args.config or args.dt is not None))
     for res, lab in zip(results, labels):
         print(_describe(res, lab))
     print()

@@ -735,7 +735,9 @@ def aligned_series(run: RunData, params: ControllerParams | None = None) -> dict
     are the recorded ones; when no row matches a stamp exactly (another
     clock), each odometry sample takes the latest row at or before it.
     Without ``controller_state`` they are recomputed with
-    ``core.controllers.control`` and ``params`` (default ControllerParams()).
+    ``core.controllers.control`` and ``params`` (default ControllerParams()),
+    at the odometry samples that a recorded command answered (the i-th
+    command answers the i-th sample; all samples when there are no commands).
     ``source`` says which.
     """
     keep, ri = _reference_at_odom(run)
@@ -758,6 +760,9 @@ def aligned_series(run: RunData, params: ControllerParams | None = None) -> dict
         u1, u2 = run.state_field('u1')[si], run.state_field('u2')[si]
         source = 'controller_state' if exact.any() else 'controller_state (latest row)'
     else:
+        if 0 < len(run.command) < len(keep):
+            # the i-th command answers the i-th control step: steps without one are not steps
+            keep, ri = keep[:len(run.command)], ri[:len(run.command)]
         rc = recompute_commands(run, params, keep)
         s1, s2, u1, u2 = rc['s1'], rc['s2'], rc['u1'], rc['u2']
         source = 'recomputed'
