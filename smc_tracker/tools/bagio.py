@@ -793,7 +793,7 @@ def as_sim_run(run: RunData, params: ControllerParams | None = None) -> dict[str
     tau_r, tau_l when known), ``diverged_at`` = nan.
     """
     s = aligned_series(run, params)
-    out = {k: s[k] for k in ('t', 'xe', 'ye', 'the', 's1', 's2', 'u1', 'u2') if k in s}
+    out: dict[str, Any] = {k: s[k] for k in ('t', 'xe', 'ye', 'the', 's1', 's2', 'u1', 'u2')}
     for k in ('tau_r', 'tau_l'):
         if k in s:
             out[k] = s[k]

@@ -257,7 +257,7 @@ def _publish_loop(reader: Any, conns: list[Any], classes: dict[str, Any], rate: 
                 pubs[key] = node.create_publisher(classes[c.msgtype], c.topic, _qos(c))
                 counts[c.topic] = 0
         clock_pub = None
-        clock_cls = None
+        clock_cls: Any = None
         if clock:
             clock_cls = message_class('rosgraph_msgs/msg/Clock')
             clock_pub = node.create_publisher(
