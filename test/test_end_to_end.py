@@ -20,6 +20,7 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
+import signal
 import subprocess
 import sys
 from typing import Any
@@ -142,3 +143,38 @@ def test_run_real_time(tmp_path: Path) -> None:
     assert abs(rms_ros - rms_off) < 0.02, (rms_ros, rms_off)
     assert np.abs(err[m] - e_ref).max() < 0.1
     assert err[-1] < 0.05
+
+
+@pytest.mark.ros
+def test_run_ctrl_c(tmp_path: Path) -> None:
+    """Ctrl-C mid-run: every node stops cleanly, the bag is complete, metrics are printed."""
+    bag = tmp_path / 'bag'
+    env = dict(os.environ)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env['PYTHONPATH'] = str(ROOT) + os.pathsep + env.get('PYTHONPATH', '')
+    cmd = [sys.executable, '-u', '-m', 'smc_tracker.tools.cli', 'run', '--bag', str(bag),
+           '--domain-id', '72']
+    proc = subprocess.Popen(cmd, env=env, cwd=tmp_path, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    try:
+        assert proc.stdout is not None
+        for line in proc.stdout:  # progress lines: the run is under way
+            if line.startswith('t = ') and float(line.split()[2]) >= 2.0:
+                break
+        proc.send_signal(signal.SIGINT)
+        rest, _ = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, rest
+    stopped = next(ln for ln in rest.splitlines() if ln.startswith('nodes stopped:'))
+    for node in ('bag_recorder 0', 'smc_controller 0', 'reference_publisher 0', 'sim_robot 0'):
+        assert node in stopped, stopped
+    assert 'metrics from' in rest
+    info = (bag / 'metadata.yaml').read_text()
+    assert "complete: 'true'" in info
+    counts = bag_topics(bag)
+    assert counts['/odom'] > 100 and counts['/controller_state'] > 100
+    logs = tmp_path / 'bag_logs'
+    assert {p.name for p in logs.glob('*.log')} == {
+        'bag_recorder.log', 'smc_controller.log', 'reference_publisher.log', 'sim_robot.log'}

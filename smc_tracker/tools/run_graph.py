@@ -35,8 +35,8 @@ from typing import Any, Sequence
 import numpy as np
 
 __all__ = ['NODES', 'GraphProcess', 'Graph', 'add_arguments', 'main', 'find_config',
-           'node_overrides', 'start_graph', 'namespaced_params_file', 'pick_domain_id',
-           'metrics_of_bag', 'read_bag_run', 'trim_run']
+           'node_overrides', 'make_graph', 'launch', 'start_graph', 'namespaced_params_file',
+           'pick_domain_id', 'metrics_of_bag', 'read_bag_run', 'trim_run']
 
 # node name -> module (console script) in start order; the recorder is stopped last
 NODES = {
@@ -297,15 +297,9 @@ def _wait_escalate(proc: subprocess.Popen, timeout: float) -> None:
     proc.wait()
 
 
-def start_graph(config: Path, overrides: dict[str, dict[str, Any]], bag: Path,
-                domain_id: int, namespace: str = '', storage: str = 'mcap',
-                log_dir: Path | None = None, monitor: Any = None) -> Graph:
-    """
-    Start the four nodes in order: recorder, controller, reference publisher, robot.
-
-    ``monitor``: an rclpy node on the same domain used to watch the graph
-    (topic subscriber counts); required.
-    """
+def make_graph(config: Path, bag: Path, domain_id: int, namespace: str = '',
+               log_dir: Path | None = None) -> Graph:
+    """Prepare a :class:`Graph`: environment, log directory, params file; no process yet."""
     log_dir = log_dir or bag.parent / f'{bag.name}_logs'
     log_dir.mkdir(parents=True, exist_ok=True)
     env = dict(os.environ)
@@ -318,20 +312,39 @@ def start_graph(config: Path, overrides: dict[str, dict[str, Any]], bag: Path,
     params_file = config
     if namespace.strip('/'):
         params_file = namespaced_params_file(config, log_dir / 'params.yaml')
-    graph = Graph(domain_id, namespace, bag, log_dir, env, params_file)
+    return Graph(domain_id, namespace, bag, log_dir, env, params_file)
+
+
+def launch(graph: Graph, overrides: dict[str, dict[str, Any]], monitor: Any,
+           storage: str = 'mcap') -> None:
+    """
+    Start the four nodes in order: recorder, controller, reference publisher, robot.
+
+    ``monitor``: an rclpy node on the graph's domain, used to watch the
+    graph (subscriber and publisher counts). On any error (or Ctrl-C) the
+    caller stops what was started with :meth:`Graph.stop`.
+    """
     rec = dict(overrides.get('bag_recorder', {}))
-    rec.setdefault('bag_path', str(bag.resolve()))
+    rec.setdefault('bag_path', str(graph.bag.resolve()))
     rec.setdefault('storage', storage)
+    graph.start('bag_recorder', rec)
+    _wait_graph(graph, monitor, {'odom': 1, 'controller_state': 1, 'reference': 1})
+    graph.start('smc_controller', overrides.get('smc_controller', {}))
+    graph.start('reference_publisher', overrides.get('reference_publisher', {}))
+    # the robot last: it makes time go; by then every reader of what it starts exists
+    _wait_graph(graph, monitor, {'odom': 2, 'reference': 2}, {'reference': 1})
+    time.sleep(MATCH_SETTLE)
+    graph.start('sim_robot', overrides.get('sim_robot', {}))
+    _wait_graph(graph, monitor, {'wheel_torques': 1}, {'odom': 1})
+
+
+def start_graph(config: Path, overrides: dict[str, dict[str, Any]], bag: Path,
+                domain_id: int, namespace: str = '', storage: str = 'mcap',
+                log_dir: Path | None = None, monitor: Any = None) -> Graph:
+    """Make and launch a graph (:func:`make_graph`, :func:`launch`); stopped on failure."""
+    graph = make_graph(config, bag, domain_id, namespace, log_dir)
     try:
-        graph.start('bag_recorder', rec)
-        _wait_graph(graph, monitor, {'odom': 1, 'controller_state': 1, 'reference': 1})
-        graph.start('smc_controller', overrides.get('smc_controller', {}))
-        graph.start('reference_publisher', overrides.get('reference_publisher', {}))
-        # the robot last: it makes time go; by then every reader of what it starts exists
-        _wait_graph(graph, monitor, {'odom': 2, 'reference': 2}, {'reference': 1})
-        time.sleep(MATCH_SETTLE)
-        graph.start('sim_robot', overrides.get('sim_robot', {}))
-        _wait_graph(graph, monitor, {'wheel_torques': 1}, {'odom': 1})
+        launch(graph, overrides, monitor, storage)
     except BaseException:
         graph.stop()
         raise
@@ -483,6 +496,12 @@ def main(args: argparse.Namespace) -> int:
         raise ValueError(msg)
     cfg = load_config(config)  # fails early, naming the file and line
     overrides = node_overrides(args)
+    rec_cfg = dict(getattr(cfg, 'recorder', {}) or {})
+    if cfg.cmd_vel_type == 'unstamped' and not {'topics', 'types'} & set(rec_cfg):
+        from smc_tracker.ros.recorder_node import DEFAULT_TOPICS
+        overrides['bag_recorder']['types'] = [
+            'geometry_msgs/msg/Twist' if n == 'cmd_vel' else t
+            for n, (t, _q) in DEFAULT_TOPICS.items()]
     if args.json is not None and not str(args.json).strip():
         msg = f'--json needs a path, got {args.json!r}'
         raise ValueError(msg)
@@ -508,9 +527,9 @@ def main(args: argparse.Namespace) -> int:
     interrupted = False
     failed = ''
     try:
-        graph = start_graph(config, overrides, bag, domain, args.namespace, args.storage,
-                            monitor=monitor.node)
+        graph = make_graph(config, bag, domain, args.namespace)
         monitor.watch(graph)
+        launch(graph, overrides, monitor.node, args.storage)
         failed = _supervise(graph, monitor, duration, args.quiet)
     except KeyboardInterrupt:
         interrupted = True
@@ -529,7 +548,13 @@ def main(args: argparse.Namespace) -> int:
     if not bag.exists():
         print(f'smc-tracker run: error: no bag at {bag}', file=sys.stderr)
         return 1
-    metrics = metrics_of_bag(bag, args.namespace, duration)
+    try:
+        metrics = metrics_of_bag(bag, args.namespace, duration)
+    except ValueError as exc:
+        if not interrupted:
+            raise
+        print(f'interrupted before the run produced data; no metrics ({exc})', file=sys.stderr)
+        return 130
     print(format_metrics(metrics, title=f'metrics from {bag}'))
     if args.json:
         path = Path(args.json)
