@@ -37,8 +37,23 @@ def _mark_divergence(ax: Any, run: dict[str, Any]) -> None:
     d = _finite_end(run)
     if d is not None:
         ax.axvline(d, color='r', ls=':', lw=1.0)
-        ax.text(d, 0.95, f' diverged at {d:.3f} s', color='r', transform=ax.get_xaxis_transform(),
-                va='top', fontsize=8)
+
+
+def _label(run: dict[str, Any], lab: str) -> str:
+    d = _finite_end(run)
+    return lab if d is None else f'{lab} (diverged at {d:.3f} s)'
+
+
+def _robust_ylim(ax: Any, arrays: Sequence[np.ndarray]) -> None:
+    """Keep a blow-up (a diverging run) from flattening the other curves."""
+    vals = np.concatenate([a[np.isfinite(a)] for a in arrays]) if arrays else np.zeros(0)
+    if len(vals) < 10:
+        return
+    lo, hi = np.percentile(vals, [0.5, 99.5])
+    full = float(np.max(np.abs(vals)))
+    span = max(hi - lo, 1e-9)
+    if full > max(abs(lo), abs(hi)) + 10.0 * span:
+        ax.set_ylim(lo - 0.3 * span, hi + 0.3 * span)
 
 
 def _save(fig: Any, path: str | Path) -> Path:
@@ -59,7 +74,7 @@ def plot_xy(path: str | Path, runs: Sequence[dict[str, Any]], labels: Sequence[s
     ax.plot(ref[0, 1], ref[0, 2], 'ks', ms=5)
     for run, lab in zip(runs, labels):
         st = np.asarray(run['state'])
-        line, = ax.plot(st[:, 0], st[:, 1], lw=1.2, label=lab)
+        line, = ax.plot(st[:, 0], st[:, 1], lw=1.2, label=_label(run, lab))
         ax.plot(st[0, 0], st[0, 1], 'o', color=line.get_color(), ms=4)
         fin = np.flatnonzero(np.isfinite(st[:, 0]) & np.isfinite(st[:, 1]))
         if _finite_end(run) is not None and len(fin):
@@ -67,7 +82,21 @@ def plot_xy(path: str | Path, runs: Sequence[dict[str, Any]], labels: Sequence[s
             ax.plot(st[j, 0], st[j, 1], 'x', color=line.get_color(), ms=8, mew=2)
     ax.set_xlabel('x [m]')
     ax.set_ylabel('y [m]')
-    ax.set_aspect('equal', adjustable='datalim')
+    # a diverged path can leave for 1e100 m: frame the reference and the start instead
+    pts = [ref[:, 1:3]] + [np.asarray(r['state'])[:1, :2] for r in runs]
+    box = np.concatenate(pts)
+    box = box[np.all(np.isfinite(box), axis=1)]
+    paths = np.concatenate([np.asarray(r['state'])[:, :2] for r in runs])
+    paths = paths[np.all(np.isfinite(paths), axis=1)]
+    adjustable = 'datalim'
+    if len(box) and len(paths):
+        lo, hi = box.min(axis=0), box.max(axis=0)
+        span = float(max(np.max(hi - lo), 1.0))
+        if np.any(paths.min(axis=0) < lo - 2 * span) or np.any(paths.max(axis=0) > hi + 2 * span):
+            ax.set_xlim(lo[0] - 0.3 * span, hi[0] + 0.3 * span)
+            ax.set_ylim(lo[1] - 0.3 * span, hi[1] + 0.3 * span)
+            adjustable = 'box'
+    ax.set_aspect('equal', adjustable=adjustable)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8, loc='best')
     if title:
@@ -82,7 +111,9 @@ def _time_panels(path: str | Path, run_list: Sequence[dict[str, Any]], labels: S
     for run, lab in zip(run_list, labels):
         t = np.asarray(run['t'])[:len(run[keys[0]])]
         for ax, key in zip(axes, keys):
-            ax.plot(t, np.asarray(run[key]), lw=0.9, label=lab)
+            ax.plot(t, np.asarray(run[key]), lw=0.9, label=_label(run, lab))
+    for ax, key in zip(axes, keys):
+        _robust_ylim(ax, [np.asarray(r[key], dtype=float) for r in run_list])
     for ax, ylab in zip(axes, ylabels):
         ax.set_ylabel(ylab)
         ax.grid(True, alpha=0.3)
