@@ -52,7 +52,7 @@ smc_controller:
     lambda1: 2.0  # slope of s1 = xe_dot + lambda1 xe [1/s]
     lambda2: 2.0  # slope of s2 = theta_ca_dot + lambda2 theta_ca [1/s]
     lookahead_time: 0.2  # look-ahead time tau_L: aim point d = tau_L |v_r| ahead [s]
-    lookahead_filter: 0.1  # time constant of the first-order filter on d [s]
+    lookahead_filter: 0.3  # time constant of the first-order filter on d [s]
     arrival_radius: 0.005  # theta_a := theta_r within this distance of the aim point [m]
     det_min: 0.05  # floor on |det| of the 2x2 acceleration system
     kx: 3.0  # Kanayama gain kx [1/s]

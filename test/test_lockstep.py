@@ -11,20 +11,15 @@ from __future__ import annotations
 
 import time
 
+from nav_msgs.msg import Odometry
 import numpy as np
-import pytest
-
-pytest.importorskip('rclpy')
-
-from nav_msgs.msg import Odometry  # noqa: E402
-from std_msgs.msg import Float64MultiArray  # noqa: E402
-
-from ros_helpers import CONFIG, TestGraph, start_node, stop_node  # noqa: E402
-from smc_tracker.core.config import load_config  # noqa: E402
-from smc_tracker.core.model import yaw_roundtrip  # noqa: E402
-from smc_tracker.core.references import Reference, Trajectory  # noqa: E402
-from smc_tracker.core.simulate import RunSpec, simulate  # noqa: E402
-from smc_tracker.ros import conversions as cv  # noqa: E402
+from ros_helpers import CONFIG, start_node, stop_node, TestGraph
+from smc_tracker.core.config import load_config
+from smc_tracker.core.model import yaw_roundtrip
+from smc_tracker.core.references import Reference, Trajectory
+from smc_tracker.core.simulate import RunSpec, simulate
+from smc_tracker.ros import conversions as cv
+from std_msgs.msg import Float64MultiArray
 
 DURATION = 6.0   # [s] of Condition 2 (600 steps at dt = 0.01 s)
 
@@ -38,7 +33,7 @@ class QuatReference:
         self.duration = traj.duration
 
     def sample(self, t: float) -> Reference:
-        """Reference at ``t`` [s] with the round-tripped heading."""
+        """Return the reference at ``t`` [s] with the round-tripped heading."""
         r = self.traj.sample(t)
         return r._replace(theta=yaw_roundtrip(r.theta))
 

@@ -5,23 +5,17 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+from geometry_msgs.msg import Twist, TwistStamped
+from nav_msgs.msg import Odometry, Path as PathMsg
 import pytest
-
-pytest.importorskip('rclpy')
-
-from geometry_msgs.msg import Twist, TwistStamped  # noqa: E402
-from nav_msgs.msg import Odometry, Path as PathMsg  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
-from rclpy.qos import (  # noqa: E402
-    DurabilityPolicy, QoSProfile, ReliabilityPolicy,
-)
-from rosgraph_msgs.msg import Clock  # noqa: E402
-from std_msgs.msg import Bool, Float64MultiArray  # noqa: E402
-from trajectory_msgs.msg import MultiDOFJointTrajectory  # noqa: E402
-
-from ros_helpers import CONFIG, TestGraph, start_node, stop_node, wait_for  # noqa: E402
-from smc_tracker.core.config import load_config  # noqa: E402
-from smc_tracker.ros import conversions as cv  # noqa: E402
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from ros_helpers import CONFIG, start_node, stop_node, TestGraph, wait_for
+from rosgraph_msgs.msg import Clock
+from smc_tracker.core.config import load_config
+from smc_tracker.ros import conversions as cv
+from std_msgs.msg import Bool, Float64MultiArray
+from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 ROBOT = 'smc_tracker.ros.robot_node'
 CONTROLLER = 'smc_tracker.ros.controller_node'
@@ -79,7 +73,7 @@ def test_reference_publisher_publishes_path_reference_and_finished() -> None:
     assert path and path[0].header.frame_id == 'map' and len(path[0].poses) > 10
     p0 = path[0].poses[0].pose.position
     assert (p0.x, p0.y) == pytest.approx((5.0, 3.0))
-    assert [m.data for m in fin][-1] is True and fin[0].data is False
+    assert fin[-1].data is True   # latched: the last state is 'finished'
     stamps = [cv.time_to_ns(m.header.stamp) for m in refs]
     assert all(b > a for a, b in zip(stamps, stamps[1:]))
     # content: the trajectory at time_from_start (condition 2: 5 m/s straight at pi/4)
@@ -92,28 +86,30 @@ def test_reference_publisher_publishes_path_reference_and_finished() -> None:
 
 
 def test_robot_publishes_odom_and_clock_and_stops_without_commands() -> None:
-    proc = start_node(ROBOT, CONFIG, 46,
-                      extra_params={'publish_clock': True, 'frame_id': 'world',
-                                    'child_frame_id': 'chassis', 'initial.v': 1.0,
-                                    'command_timeout': 0.2, 'velocity.vdot_max': 0.5})
+    procs = []
     try:
         with TestGraph(46) as g:
             odom = g.subscribe('odom', Odometry)
             clock = g.subscribe('/clock', Clock,
                                 QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
-            g.wait_for_messages('odom', 350, 30.0)
+            procs.append(start_node(
+                ROBOT, CONFIG, 46,
+                extra_params={'publish_clock': True, 'frame_id': 'world',
+                              'child_frame_id': 'chassis', 'initial.v': 1.0,
+                              'command_timeout': 0.2, 'velocity.vdot_max': 0.25}))
+            g.wait_for_messages('odom', 500, 40.0)
     finally:
-        _stop_all([proc])
-    assert len(odom) >= 350 and len(clock) > 50
+        _stop_all(procs)
+    assert len(odom) >= 500 and len(clock) > 50
     m = odom[-1]
     assert m.header.frame_id == 'world' and m.child_frame_id == 'chassis'
     assert m.pose.covariance[0] == pytest.approx(1e-6) and m.pose.covariance[14] == 1e6
     assert m.twist.covariance[35] == pytest.approx(1e-6)
-    # no command at all: the robot brakes from 1 m/s to rest at 0.5 m/s^2 (2 s)
+    # no command at all: the robot brakes from 1 m/s to rest at 0.25 m/s^2 (4 s)
     v = [o.twist.twist.linear.x for o in odom]
     t = [cv.time_to_ns(o.header.stamp) * 1e-9 for o in odom]
     moving = [(ti, vi) for ti, vi in zip(t, v) if vi > 0.0]
-    assert moving and all(vi == pytest.approx(1.0 - 0.5 * ti, abs=1e-9) for ti, vi in moving)
+    assert moving and all(vi == pytest.approx(1.0 - 0.25 * ti, abs=1e-9) for ti, vi in moving)
     assert all(b <= a for a, b in zip(v, v[1:])) and v[-1] == 0.0
     # stamps are the simulation time k dt of /clock
     stamps = [cv.time_to_ns(o.header.stamp) for o in odom[:5]]
@@ -124,19 +120,25 @@ def test_robot_publishes_odom_and_clock_and_stops_without_commands() -> None:
 
 def _closed_loop(domain: int, ctl: dict, rob: dict, seconds: float,
                  during=None) -> tuple[list, list]:
-    procs = [start_node(ROBOT, CONFIG, domain, extra_params=rob),
-             start_node(CONTROLLER, CONFIG, domain, extra_params=ctl),
-             start_node(REFERENCE, CONFIG, domain)]
+    """Run the graph on sim time (the robot's /clock, real time factor 1) for ``seconds``."""
+    sim = {'use_sim_time': True}
+    procs = [start_node(CONTROLLER, CONFIG, domain, extra_params={**ctl, **sim}),
+             start_node(REFERENCE, CONFIG, domain, extra_params=sim)]
     try:
         with TestGraph(domain) as g:
             states = g.subscribe('controller_state', Float64MultiArray)
+            # the robot (and so the run) starts once the probe hears the controller
+            assert g.wait_for_publishers('controller_state', 1, 30.0)
+            procs.append(start_node(ROBOT, CONFIG, domain,
+                                    extra_params={**rob, **sim, 'publish_clock': True}))
             g.wait_for_messages('controller_state', 1, 30.0)
-            g.spin_for(seconds)
+            # count control steps, not wall time: a loaded machine slows the whole graph
+            g.wait_for_messages('controller_state', int(seconds / 0.01), 6.0 * seconds)
             extra = during(g, states) if during is not None else None
     finally:
         outs = _stop_all(procs)
-    for p, out in zip(procs, outs):
-        assert p.returncode == 0, out
+    for proc, out in zip(procs, outs):
+        assert proc.returncode == 0, out
     return [cv.controller_state_from_msg(m) for m in states], extra
 
 

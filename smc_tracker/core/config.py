@@ -22,16 +22,13 @@ import math
 from pathlib import Path
 from typing import Any, Mapping
 
-import yaml
-
-from smc_tracker.core.controllers import (
-    CONTROLLERS, LAWS, PARAM_RANGES, ControllerParams, LimitParams,
-)
+from smc_tracker.core.controllers import (ControllerParams, CONTROLLERS, LAWS, LimitParams,
+                                          PARAM_RANGES)
 from smc_tracker.core.disturbance import DisturbanceParams
 from smc_tracker.core.model import RobotParams
-from smc_tracker.core.references import (
-    Circle, FigureEight, Trajectory, condition1, condition2, load_waypoints_csv,
-)
+from smc_tracker.core.references import (Circle, condition1, condition2, FigureEight,
+                                         load_waypoints_csv, Trajectory)
+import yaml
 
 __all__ = [
     'ParamSpec', 'SCHEMAS', 'NODE_NAMES', 'TRAJECTORIES', 'BUILTIN_PARAMS', 'Config',
@@ -82,7 +79,7 @@ class ParamSpec:
         return f'{lb}{self.lo}, {self.hi}{rb}'
 
     def full_description(self) -> str:
-        """Description with unit and range (the ROS ParameterDescriptor text)."""
+        """Return the description with unit and range (the ROS ParameterDescriptor text)."""
         unit = f' [{self.unit}]' if self.unit else ''
         return f'{self.description}{unit}; valid: {self.range_text()}'
 
@@ -120,7 +117,7 @@ _ROBOT_DOC = {
     'mass': ('robot mass m', 'kg'),
     'inertia': ('moment of inertia I about the vertical axis', 'kg m^2'),
     'wheel_radius': ('wheel radius r', 'm'),
-    'half_axle': ('half the distance between the wheels (the paper\'s R)', 'm'),
+    'half_axle': ("half the distance between the wheels (the paper's R)", 'm'),
 }
 
 
@@ -263,7 +260,7 @@ def _reference_specs() -> tuple[ParamSpec, ...]:
                   'publication period; in lockstep the control period that snaps stamps to '
                   'k dt', 's', 1e-4, 10.0, read_only=ro),
         ParamSpec('duration', 'double', 0.0,
-                  'length of the run after the start (0 = the trajectory\'s own duration)', 's',
+                  "length of the run after the start (0 = the trajectory's own duration)", 's',
                   0.0, 1e6, read_only=ro),
         ParamSpec('start_mode', 'string', 'odom',
                   'odom: start at the first odometry; time: at start_time; immediate: at once',
@@ -313,7 +310,7 @@ def _reference_specs() -> tuple[ParamSpec, ...]:
         ParamSpec('figure8.duration', 'double', float(f8.duration), 'duration of the eight',
                   's', 0.0, 1e6, True, read_only=ro),
         ParamSpec('waypoints.file', 'string', '',
-                  'waypoint CSV (t,x,y[,theta]); a relative path is taken from the YAML file\'s '
+                  "waypoint CSV (t,x,y[,theta]); a relative path is taken from the YAML file's "
                   'folder (load_config) or the working directory (node)', read_only=ro),
     )
 
@@ -411,7 +408,7 @@ def validate_flat(node: str, values: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def _cross_check(node: str, flat: Mapping[str, Any]) -> None:
-    """Checks that involve the core dataclasses (their own invariants)."""
+    """Check what involves the core dataclasses (their own invariants)."""
     if node == 'smc_controller':
         controller_params_from(flat)
     elif node == 'sim_robot':
@@ -420,12 +417,12 @@ def _cross_check(node: str, flat: Mapping[str, Any]) -> None:
 
 
 def robot_params_from(flat: Mapping[str, Any]) -> RobotParams:
-    """RobotParams from the ``robot.*`` entries of a flat dict."""
+    """Build the RobotParams from the ``robot.*`` entries of a flat dict."""
     return RobotParams(**{f.name: float(flat[f'robot.{f.name}']) for f in fields(RobotParams)})
 
 
 def controller_params_from(flat: Mapping[str, Any]) -> ControllerParams:
-    """ControllerParams (with limits, robot model and dt) from a smc_controller flat dict."""
+    """Build the ControllerParams (limits, robot model, dt) of a smc_controller flat dict."""
     kw: dict[str, Any] = {}
     for f in fields(ControllerParams):
         if f.name == 'limits':
@@ -443,7 +440,7 @@ def controller_params_from(flat: Mapping[str, Any]) -> ControllerParams:
 
 
 def disturbance_params_from(flat: Mapping[str, Any]) -> DisturbanceParams:
-    """DisturbanceParams from the ``disturbance.*`` entries of a sim_robot flat dict."""
+    """Build the DisturbanceParams from the ``disturbance.*`` entries of a sim_robot flat dict."""
     return DisturbanceParams(enabled=bool(flat['disturbance.enabled']),
                              variance=float(flat['disturbance.variance']),
                              period=float(flat['disturbance.period']),
@@ -452,7 +449,7 @@ def disturbance_params_from(flat: Mapping[str, Any]) -> DisturbanceParams:
 
 
 def trajectory_from(flat: Mapping[str, Any], base_dir: str | Path | None = None) -> Trajectory:
-    """The core trajectory of a reference_publisher flat dict.
+    """Build the core trajectory of a reference_publisher flat dict.
 
     A relative ``waypoints.file`` is resolved against ``base_dir`` (default:
     the working directory).

@@ -25,18 +25,16 @@ from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from std_msgs.msg import Float64MultiArray
-from trajectory_msgs.msg import MultiDOFJointTrajectory
-
 from smc_tracker.core.config import controller_params_from
-from smc_tracker.core.controllers import (
-    Command, ControllerParams, advance_memory, control, initial_memory,
-)
+from smc_tracker.core.controllers import (advance_memory, Command, control, ControllerParams,
+                                          initial_memory)
 from smc_tracker.core.ops import SCALAR
 from smc_tracker.core.references import Reference
 from smc_tracker.ros import conversions as cv
 from smc_tracker.ros.node_main import run_node
 from smc_tracker.ros.params import ParameterManager
+from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 __all__ = ['SmcController', 'main']
 

@@ -16,12 +16,11 @@ from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import PoseStamped, Transform, Twist, TwistStamped
 from nav_msgs.msg import Odometry, Path
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
-from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
-
 from smc_tracker.core.controllers import Command
 from smc_tracker.core.model import quat_to_yaw, yaw_to_quat
 from smc_tracker.core.references import Reference
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
 __all__ = [
     'CONTROLLER_STATE_FIELDS', 'NS', 'ns_to_time', 'time_to_ns', 'ns_to_duration',
@@ -127,7 +126,7 @@ def odom_to_state(msg: Odometry) -> tuple[int, tuple[float, float, float, float,
 def reference_to_msg(ref: Reference, stamp_ns: int, time_from_start_ns: int,
                      frame_id: str = 'odom', child_frame_id: str = 'base_link'
                      ) -> MultiDOFJointTrajectory:
-    """Reference -> one-point ``MultiDOFJointTrajectory`` (layout in docs/interfaces.md)."""
+    """Convert a Reference to a one-point ``MultiDOFJointTrajectory`` (docs/interfaces.md)."""
     msg = MultiDOFJointTrajectory()
     msg.header.stamp = ns_to_time(stamp_ns)
     msg.header.frame_id = frame_id
@@ -269,7 +268,7 @@ def controller_state_from_msg(msg: Float64MultiArray) -> dict[str, float]:
 
 
 def path_msg(refs: Sequence[Reference], stamp_ns: int, frame_id: str = 'odom') -> Path:
-    """Sampled trajectory -> ``nav_msgs/Path`` (pose stamps = stamp + ref.t)."""
+    """Convert a sampled trajectory to ``nav_msgs/Path`` (pose stamps = stamp + ref.t)."""
     msg = Path()
     msg.header.stamp = ns_to_time(stamp_ns)
     msg.header.frame_id = frame_id

@@ -8,7 +8,6 @@ from typing import Callable, Sequence
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-
 from smc_tracker.ros.params import StartupError
 
 __all__ = ['run_node']

@@ -14,15 +14,11 @@ from __future__ import annotations
 
 from typing import Any, Callable, Generic, TypeVar
 
-from rcl_interfaces.msg import (
-    FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult,
-)
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                ParameterType, SetParametersResult)
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-
-from smc_tracker.core.config import (
-    BUILTIN_PARAMS, SCHEMAS, ParamSpec, check_value, validate_flat,
-)
+from smc_tracker.core.config import BUILTIN_PARAMS, check_value, ParamSpec, SCHEMAS, validate_flat
 
 __all__ = ['StartupError', 'descriptor', 'ParameterManager']
 
@@ -42,8 +38,10 @@ class StartupError(Exception):
 
 
 def descriptor(spec: ParamSpec) -> ParameterDescriptor:
-    """ParameterDescriptor of one schema entry (closed numeric range; open bounds are
-    enforced by the on-set callback)."""
+    """Build the ParameterDescriptor of one schema entry.
+
+    The numeric range is closed; open bounds are enforced by the on-set callback.
+    """
     d = ParameterDescriptor(name=spec.name, type=_TYPES[spec.ptype],
                             description=spec.full_description(), read_only=spec.read_only)
     if spec.choices:

@@ -22,14 +22,13 @@ from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from std_msgs.msg import Bool
-from trajectory_msgs.msg import MultiDOFJointTrajectory
-
 from smc_tracker.core.config import trajectory_from
 from smc_tracker.core.references import Reference, Trajectory
 from smc_tracker.ros import conversions as cv
 from smc_tracker.ros.node_main import run_node
 from smc_tracker.ros.params import ParameterManager, StartupError
+from std_msgs.msg import Bool
+from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 __all__ = ['ReferencePublisher', 'main']
 
@@ -94,7 +93,7 @@ class ReferencePublisher(Node):
                                           self.pm.flat['frame_id']))
 
     def reference_at(self, t: float) -> Reference:
-        """Reference at run time ``t`` [s]; after ``duration`` the final pose at rest."""
+        """Return the reference at run time ``t`` [s]; after ``duration``: final pose, at rest."""
         if t <= self.duration:
             return self.traj.sample(t)
         r = self.traj.sample(self.duration)

@@ -30,14 +30,13 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
-from std_msgs.msg import Float64MultiArray
-
 from smc_tracker.core.config import disturbance_params_from, robot_params_from
 from smc_tracker.core.disturbance import DisturbanceSequence
 from smc_tracker.core.model import accel_from_torque, step
 from smc_tracker.ros import conversions as cv
 from smc_tracker.ros.node_main import run_node
 from smc_tracker.ros.params import ParameterManager
+from std_msgs.msg import Float64MultiArray
 
 __all__ = ['SimRobot', 'main']
 
@@ -97,7 +96,7 @@ class SimRobot(Node):
 
     # time -------------------------------------------------------------------------------
     def sim_time(self) -> float:
-        """Simulation time t_k = k dt [s] (also the disturbance's time)."""
+        """Return the simulation time t_k = k dt [s] (also the disturbance's time)."""
         return self.k * self.dt
 
     def _stamp_ns(self) -> int:

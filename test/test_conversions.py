@@ -1,0 +1,83 @@
+"""Message <-> core conversions."""
+
+from __future__ import annotations
+
+import math
+
+from geometry_msgs.msg import Twist
+from hypothesis import given, strategies as st
+import pytest
+from smc_tracker.core.controllers import Command
+from smc_tracker.core.model import yaw_roundtrip
+from smc_tracker.core.references import Reference
+from smc_tracker.ros import conversions as cv
+
+finite = st.floats(-1e3, 1e3, allow_nan=False)
+angle = st.floats(-math.pi, math.pi, allow_nan=False)
+
+
+@given(finite, finite, angle, finite, finite, st.integers(0, 10 ** 12))
+def test_odometry_round_trip_uses_the_core_quaternion(
+        x: float, y: float, th: float, v: float, w: float, ns: int) -> None:
+    msg = cv.state_to_odom((x, y, th, v, w), ns, 'odom', 'base_link')
+    stamp, state = cv.odom_to_state(msg)
+    assert stamp == ns
+    assert state == (x, y, yaw_roundtrip(th), v, w)   # bit-identical to the offline twin
+
+
+@given(finite, finite, angle, finite, finite, finite, finite, st.integers(0, 10 ** 12))
+def test_reference_round_trip(x: float, y: float, th: float, v: float, w: float, a: float,
+                              al: float, ns: int) -> None:
+    ref = Reference(1.25, x, y, th, v, w, a, al)
+    stamp, back = cv.msg_to_reference(cv.reference_to_msg(ref, ns, 1_250_000_000))
+    assert stamp == ns
+    assert back == Reference(1.25, x, y, yaw_roundtrip(th), v, w, a, al)
+
+
+def test_odometry_frames_and_covariance() -> None:
+    m = cv.state_to_odom((1.0, 2.0, 0.5, 0.1, 0.2), 5, 'world', 'chassis', 0.01, 0.02)
+    assert (m.header.frame_id, m.child_frame_id) == ('world', 'chassis')
+    assert [m.pose.covariance[7 * i] for i in range(6)] == [0.01, 0.01, 1e6, 1e6, 1e6, 0.01]
+    assert [m.twist.covariance[7 * i] for i in range(6)] == [0.02, 0.02, 1e6, 1e6, 1e6, 0.02]
+
+
+@pytest.mark.parametrize('order', [('right', 'left'), ('left', 'right')])
+def test_torques_follow_the_joint_order_and_carry_the_stamp(order: tuple[str, str]) -> None:
+    msg = cv.torques_to_msg(1.5, -0.5, order, 123)
+    assert list(msg.data) == ([1.5, -0.5] if order[0] == 'right' else [-0.5, 1.5])
+    assert cv.msg_to_torques(msg, order) == (1.5, -0.5)
+    assert cv.command_stamp(msg) == 123
+    assert cv.command_stamp(cv.torques_to_msg(1.0, 1.0)) is None
+    with pytest.raises(ValueError, match='2 values'):
+        bad = cv.torques_to_msg(1.0, 1.0)
+        bad.data = [1.0]
+        cv.msg_to_torques(bad)
+
+
+def test_twists() -> None:
+    s = cv.velocity_to_twist_stamped(0.5, -0.25, 2_000_000_001, 'base')
+    assert cv.twist_to_velocity(s) == (0.5, -0.25) and cv.command_stamp(s) == 2_000_000_001
+    assert s.header.stamp.sec == 2 and s.header.stamp.nanosec == 1
+    t = cv.velocity_to_twist(0.5, -0.25)
+    assert isinstance(t, Twist) and cv.twist_to_velocity(t) == (0.5, -0.25)
+    assert cv.command_stamp(t) is None
+
+
+def test_controller_state_layout() -> None:
+    cmd = Command(*[float(i) for i in range(len(Command._fields))])
+    msg = cv.controller_state_msg(3.5, cmd, 7)
+    assert msg.layout.dim[0].label.split(',') == list(cv.CONTROLLER_STATE_FIELDS)
+    back = cv.controller_state_from_msg(msg)
+    assert back['t'] == 3.5 and back['status'] == 7.0
+    for k in cv.CONTROLLER_STATE_FIELDS[1:-1]:
+        assert back[k] == getattr(cmd, k)
+
+
+def test_time_conversions() -> None:
+    assert cv.time_to_ns(cv.ns_to_time(3_000_000_007)) == 3_000_000_007
+    assert cv.duration_to_ns(cv.ns_to_duration(-1_500_000_000)) == -1_500_000_000
+    assert cv.sec_to_ns(0.07) == 70_000_000 and cv.ns_to_sec(70_000_000) == pytest.approx(0.07)
+    with pytest.raises(ValueError, match='stamp'):
+        cv.ns_to_time(-1)
+    path = cv.path_msg([Reference(0.5, 1.0, 2.0, 0.0, 0, 0, 0, 0)], 1_000_000_000, 'map')
+    assert cv.time_to_ns(path.poses[0].header.stamp) == 1_500_000_000
