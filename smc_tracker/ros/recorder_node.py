@@ -28,12 +28,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from datetime import datetime
+from functools import partial
 import os
 from pathlib import Path
 import signal
 import struct
 import sys
-from typing import Any, Sequence
+from typing import Any, Literal, Sequence
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType)
@@ -54,7 +55,7 @@ from ruamel.yaml import YAML
 
 __all__ = ['DEFAULT_TOPICS', 'TopicSpec', 'BagSink', 'RecorderNode', 'parse_qos', 'main']
 
-BAG_VERSION = 9  # rosbag2 metadata / storage format version written by Jazzy
+BAG_VERSION: Literal[9] = 9  # rosbag2 metadata / storage format version written by Jazzy
 
 # relative topic name -> (message type, publisher QoS 'reliability,durability,depth')
 DEFAULT_TOPICS: dict[str, tuple[str, str]] = {
@@ -191,6 +192,10 @@ class BagSink:
         self.lost = dict.fromkeys(resolved, 0)
         self.closed = False
         self._flushed_written: dict[str, int] = {}
+        st: Any = self.writer.storage
+        # durable flush relies on the storage writers of rosbags 0.10-0.11 (checked here)
+        self.durable_flush = (hasattr(st, 'conn') if storage == 'sqlite3' else all(
+            hasattr(st, a) for a in ('chunk', 'close_chunk', 'bio')))
 
     def write(self, topic: str, stamp_ns: int, data: bytes) -> None:
         """Write one serialized message received on ``topic`` at ``stamp_ns`` [ns]."""
@@ -212,10 +217,10 @@ class BagSink:
         """Make everything written so far durable and describe it in ``metadata.yaml``."""
         if self.closed or self._flushed_written == self.written:
             return
-        st = self.writer.storage
-        if self.storage == 'sqlite3':
+        st: Any = self.writer.storage  # rosbags' storage writer (its attributes, not API)
+        if self.durable_flush and self.storage == 'sqlite3':
             st.conn.commit()
-        else:
+        elif self.durable_flush:
             if st.chunk.bio.tell():
                 st.close_chunk()
             pos = st.bio.tell()
@@ -229,7 +234,7 @@ class BagSink:
     def _write_metadata(self) -> None:
         """Provisional ``metadata.yaml`` (the writer's own replaces it at close)."""
         w = self.writer
-        st = w.storage
+        st: Any = w.storage
         count = sum(w.counts.values())
         start = w.min_timestamp if count else 0
         duration = max(0, w.max_timestamp - w.min_timestamp) if count else 0
@@ -242,9 +247,9 @@ class BagSink:
             'message_count': count,
             'topics_with_message_count': [
                 {'topic_metadata': {'name': c.topic, 'type': c.msgtype,
-                                    'serialization_format': c.ext.serialization_format,
+                                    'serialization_format': _ext(c).serialization_format,
                                     'offered_qos_profiles': dump_qos_v9(
-                                        c.ext.offered_qos_profiles),
+                                        _ext(c).offered_qos_profiles),
                                     'type_description_hash': c.digest},
                  'message_count': w.counts[c.id]}
                 for c in w.connections],
@@ -274,6 +279,10 @@ class BagSink:
         self.writer.set_custom_data('messages_written', str(self.total_written))
         self.writer.set_custom_data('messages_lost_in_middleware', str(sum(self.lost.values())))
         self.writer.close()
+
+
+def _ext(connection: Any) -> Any:
+    return connection.ext
 
 
 def _default_bag_path() -> str:
@@ -332,15 +341,17 @@ class RecorderNode(Node):
                                  reliability=_RELIABILITY[spec.reliability][0],
                                  durability=_DURABILITY[spec.durability][0])
             cls = _message_class(spec.msgtype)
-            events = SubscriptionEventCallbacks(
-                message_lost=lambda st, t=topic: self._on_lost(t, st),
-                use_default_callbacks=False)
+            events = SubscriptionEventCallbacks(message_lost=partial(self._on_lost, topic),
+                                                use_default_callbacks=False)
             self._subs.append(self.create_subscription(
-                cls, spec.name, lambda data, t=topic: self._on_message(t, data), profile,
+                cls, spec.name, partial(self._on_message, topic), profile,
                 raw=True, event_callbacks=events))
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._flush_timer = self.create_timer(float(gp('flush_interval').value),
                                               self._flush, clock=steady)
+        if not self.sink.durable_flush:
+            self.get_logger().warning(
+                'this rosbags version: no durable flush; the bag is complete only after close')
         self.get_logger().info(
             f'recording {len(self.resolved)} topics to {self.sink.path} '
             f'({self.sink.storage}): {", ".join(self.resolved)}')
