@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 __all__ = ['METRIC_KEYS', 'compute_metrics', 'reaching_time', 'settling_time',
-           'rms', 'chattering_index', 'control_effort']
+           'rms', 'chattering_index', 'control_effort', 'metrics_of_run']
 
 METRIC_KEYS = ('reaching_time_s', 'settling_time_s', 'rms_position_error_m',
                'steady_rms_position_error_m', 'final_position_error_m',
