@@ -39,7 +39,10 @@ class Reference(NamedTuple):
 class Trajectory(Protocol):
     """Anything that gives the reference at time t and has a natural duration."""
 
-    duration: float  # [s]
+    @property
+    def duration(self) -> float:
+        """Natural duration of the trajectory [s]."""
+        ...
 
     def sample(self, t: float) -> Reference:
         """Return the reference at time ``t`` [s]."""
