@@ -1,4 +1,5 @@
-"""Helpers for tests that run the nodes as separate processes over DDS.
+"""
+Helpers for tests that run the nodes as separate processes over DDS.
 
 Every process gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and the test's
 own ``ROS_DOMAIN_ID``, so parallel runs do not hear each other. The in-test
@@ -49,7 +50,8 @@ def start_node(module: str, params_file: str | os.PathLike[str] | None, domain_i
                ns: str | None = None, remaps: Iterable[tuple[str, str]] = (),
                extra_params: Mapping[str, Any] | None = None,
                log_path: str | os.PathLike[str] | None = None) -> subprocess.Popen:
-    """Start ``python -m <module> --ros-args ...`` with a private domain id.
+    """
+    Start ``python -m <module> --ros-args ...`` with a private domain id.
 
     ``params_file`` is passed with ``--params-file``; ``extra_params`` as
     ``-p name:=value`` (after the file, so they win); ``remaps`` as ``-r from:=to``;
@@ -102,7 +104,8 @@ def wait_for(cond: Callable[[], bool], timeout: float, spin: Callable[[], None] 
 
 
 class TestGraph:
-    """An rclpy context + node in the test process on a private domain (a context manager).
+    """
+    An rclpy context + node in the test process on a private domain (a context manager).
 
     ``subscribe(topic, type, qos=None)`` records every message into a list;
     ``wait_for_messages(topic, n, timeout)`` spins until n arrived.

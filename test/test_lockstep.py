@@ -1,4 +1,5 @@
-"""Lockstep: a ROS run over DDS equals the offline simulation (domain ids 53-55).
+"""
+Lockstep: a ROS run over DDS equals the offline simulation (domain ids 53-55).
 
 The nodes and ``core.simulate.simulate(..., backend='scalar',
 yaw_through_quaternion=True)`` perform one computation: the robot's heading

@@ -1,4 +1,5 @@
-"""Parameter schema of the nodes and the YAML loader (no rclpy here).
+"""
+Parameter schema of the nodes and the YAML loader (no rclpy here).
 
 One table per node (``SCHEMAS``): every parameter's dotted name, ROS type,
 default, description, unit and valid range. The defaults come from the core
@@ -48,7 +49,8 @@ BUILTIN_PARAMS = ('use_sim_time', 'start_type_description_service')
 
 @dataclass(frozen=True)
 class ParamSpec:
-    """One parameter: ROS type, default, description, unit and valid range.
+    """
+    One parameter: ROS type, default, description, unit and valid range.
 
     ``ptype`` is one of ``double``, ``int``, ``bool``, ``string``,
     ``string_array``. ``lo``/``hi`` bound numbers (``lo_open``/``hi_open``
@@ -389,7 +391,8 @@ def check_value(spec: ParamSpec, val: Any) -> Any:
 
 
 def validate_flat(node: str, values: Mapping[str, Any]) -> dict[str, Any]:
-    """Merge ``values`` over the node's defaults and check every one.
+    """
+    Merge ``values`` over the node's defaults and check every one.
 
     Unknown names are an error (rclpy built-ins such as ``use_sim_time`` are
     allowed and dropped). Returns the complete flat dict.
@@ -449,7 +452,8 @@ def disturbance_params_from(flat: Mapping[str, Any]) -> DisturbanceParams:
 
 
 def trajectory_from(flat: Mapping[str, Any], base_dir: str | Path | None = None) -> Trajectory:
-    """Build the core trajectory of a reference_publisher flat dict.
+    """
+    Build the core trajectory of a reference_publisher flat dict.
 
     A relative ``waypoints.file`` is resolved against ``base_dir`` (default:
     the working directory).
@@ -533,7 +537,8 @@ def _key_lines(node: yaml.Node, path: Path, prefix: str = '') -> dict[str, int]:
 
 
 def load_config(path: str | Path) -> Config:
-    """Read ``config/smc_tracker.yaml`` (a ``ros__parameters`` block per node) into a Config.
+    """
+    Read ``config/smc_tracker.yaml`` (a ``ros__parameters`` block per node) into a Config.
 
     Errors (malformed YAML, an unknown node or parameter, a value of the wrong
     type or out of range) raise ValueError naming the file and the line.

@@ -1,4 +1,5 @@
-"""SMC controller node (``smc_controller``).
+"""
+SMC controller node (``smc_controller``).
 
 Subscribes to ``odom`` and ``reference``; at a fixed rate (``dt``) it runs
 :func:`smc_tracker.core.controllers.control` (float backend) on the latest

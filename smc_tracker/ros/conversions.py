@@ -1,4 +1,5 @@
-"""Messages <-> core types: the only module that touches message fields.
+"""
+Messages <-> core types: the only module that touches message fields.
 
 Nodes convert a message to core types here, call the core, and convert the
 result back here (``docs/interfaces.md`` gives the layouts). Times travel as
@@ -85,7 +86,8 @@ def clock_msg(ns: int) -> Clock:
 def state_to_odom(state: Sequence[float], stamp_ns: int, frame_id: str = 'odom',
                   child_frame_id: str = 'base_link', pose_variance: float = 1e-6,
                   twist_variance: float = 1e-6) -> Odometry:
-    """Robot state (x [m], y [m], theta [rad], v [m/s], w [rad/s]) -> ``nav_msgs/Odometry``.
+    """
+    Robot state (x [m], y [m], theta [rad], v [m/s], w [rad/s]) -> ``nav_msgs/Odometry``.
 
     The twist is in the child (robot) frame: linear.x = v, angular.z = w. The
     covariances have ``pose_variance`` / ``twist_variance`` on the observed
@@ -152,7 +154,8 @@ def reference_to_msg(ref: Reference, stamp_ns: int, time_from_start_ns: int,
 
 
 def msg_to_reference(msg: MultiDOFJointTrajectory) -> tuple[int, Reference]:
-    """One-point ``MultiDOFJointTrajectory`` -> (stamp [ns], Reference).
+    """
+    One-point ``MultiDOFJointTrajectory`` -> (stamp [ns], Reference).
 
     ``Reference.t`` is ``time_from_start`` [s]; missing velocities or
     accelerations count as zero.
@@ -177,7 +180,8 @@ def msg_to_reference(msg: MultiDOFJointTrajectory) -> tuple[int, Reference]:
 def torques_to_msg(tau_r: float, tau_l: float,
                    joint_order: Sequence[str] = ('right', 'left'),
                    stamp_ns: int | None = None) -> Float64MultiArray:
-    """Wheel torques [N m] -> ``Float64MultiArray`` in ``joint_order`` (ros2_control style).
+    """
+    Wheel torques [N m] -> ``Float64MultiArray`` in ``joint_order`` (ros2_control style).
 
     ``stamp_ns`` (the odometry stamp the command answers) rides in a second
     layout dimension of size 1 labelled ``stamp_ns:<int>``; consumers that read

@@ -14,7 +14,8 @@ __all__ = ['run_node']
 
 
 def run_node(factory: Callable[[], Node], name: str, args: Sequence[str] | None = None) -> int:
-    """Init rclpy, build the node, spin it until Ctrl-C or shutdown; return the exit code.
+    """
+    Init rclpy, build the node, spin it until Ctrl-C or shutdown; return the exit code.
 
     A :class:`StartupError` (invalid parameters) prints its message and gives
     exit code 2.

@@ -1,4 +1,5 @@
-"""Declare the schema's parameters on a node and keep the frozen Params in step.
+"""
+Declare the schema's parameters on a node and keep the frozen Params in step.
 
 Every parameter of :data:`smc_tracker.core.config.SCHEMAS` is declared with a
 ``ParameterDescriptor`` (description with unit and range, type, numeric range,
@@ -38,7 +39,8 @@ class StartupError(Exception):
 
 
 def descriptor(spec: ParamSpec) -> ParameterDescriptor:
-    """Build the ParameterDescriptor of one schema entry.
+    """
+    Build the ParameterDescriptor of one schema entry.
 
     The numeric range is closed; open bounds are enforced by the on-set callback.
     """
@@ -62,7 +64,8 @@ def _plain(value: Any) -> Any:
 
 
 class ParameterManager(Generic[T]):
-    """The schema parameters of one node and the frozen object built from them.
+    """
+    The schema parameters of one node and the frozen object built from them.
 
     ``build(flat) -> T`` turns the complete flat dict into the frozen Params
     (it may raise ValueError, which refuses a set). ``on_change(value)`` is

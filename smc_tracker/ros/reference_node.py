@@ -1,4 +1,5 @@
-"""Reference publisher node (``reference_publisher``).
+"""
+Reference publisher node (``reference_publisher``).
 
 Publishes the reference state of the configured trajectory (pose, velocity,
 acceleration; one ``MultiDOFJointTrajectory`` point stamped with the clock

@@ -1,4 +1,5 @@
-"""Simulated differential-drive robot node (``sim_robot``).
+"""
+Simulated differential-drive robot node (``sim_robot``).
 
 Integrates the core model (:func:`~smc_tracker.core.model.step`, RK4 with the
 accelerations held over ``dt``) with the seeded disturbance
