@@ -40,7 +40,7 @@ from dataclasses import dataclass, fields, replace
 import math
 from typing import Any, NamedTuple
 
-from smc_tracker.core.model import (accel_from_torque, error_rates, posture_error, RobotParams,
+from smc_tracker.core.model import (accel_from_torque, posture_error_cs, RobotParams,
                                     torque_from_accel)
 from smc_tracker.core.ops import SCALAR, wrap_angle
 
@@ -245,11 +245,10 @@ def _surfaces_approach(ops: Any, e: tuple[Any, ...], robot: tuple[Any, ...], ref
 
     Returns (s1, s2, C1, C2, A21, A22, theta_ca, rho2). Row 1 of A is (-1, y_e).
     """
-    xe, ye, the = e
+    xe, ye, the, ce, se = e
     v, w = robot[3], robot[4]
     vr, wr, ar, alr = ref.v, ref.w, ref.a, ref.alpha
-    ce, se = ops.cos(the), ops.sin(the)
-    xe_d, ye_d, the_d = error_rates(ops, xe, ye, the, v, w, vr, wr)
+    xe_d, ye_d, the_d = ye * w - v + vr * ce, -xe * w + vr * se, wr - w  # (4)
     # aim-point offset d and its derivatives (first-order filter on tau_L |v_r|);
     # with tau_L = 0 (smc-paper) d stays exactly 0: the paper's aim at the reference
     tl, r_arr, _ = approach_options(prm)
@@ -287,11 +286,10 @@ def _surfaces_approach(ops: Any, e: tuple[Any, ...], robot: tuple[Any, ...], ref
 def _surfaces_atan(ops: Any, e: tuple[Any, ...], robot: tuple[Any, ...], ref: Any,
                    prm: Any) -> tuple[Any, ...]:
     """Surface built on (12): sigma2 = th_e + atan(v_r y_e), s2 = sigma2_dot + sigma2."""
-    xe, ye, the = e
+    xe, ye, the, ce, se = e
     v, w = robot[3], robot[4]
     vr, wr, ar, alr = ref.v, ref.w, ref.a, ref.alpha
-    ce, se = ops.cos(the), ops.sin(the)
-    xe_d, ye_d, the_d = error_rates(ops, xe, ye, the, v, w, vr, wr)
+    xe_d, ye_d, the_d = ye * w - v + vr * ce, -xe * w + vr * se, wr - w  # (4)
     q = vr * ye
     g = 1.0 / (1.0 + q * q)
     q_d = ar * ye + vr * ye_d
@@ -363,11 +361,11 @@ def control(robot: tuple[Any, ...], ref: Any, memory: Any, prm: Any,
     whose solution (vdot, wdot) = zdot_r + u is the commanded acceleration.
     """
     xc, yc, thc, v, w = robot
-    e = posture_error(ops, xc, yc, thc, ref.x, ref.y, ref.theta)
-    xe, ye, the = e
+    e = posture_error_cs(ops, xc, yc, thc, ref.x, ref.y, ref.theta)
+    xe, ye, the, ce, se = e
     if prm.controller == 'kanayama':
-        vc = ref.v * ops.cos(the) + prm.kx * xe
-        wc = ref.w + ref.v * (prm.ky * ye + prm.kth * ops.sin(the))
+        vc = ref.v * ce + prm.kx * xe
+        wc = ref.w + ref.v * (prm.ky * ye + prm.kth * se)
         s1, s2 = vc - v, wc - w
         vdot_c = ref.a + prm.kv * s1
         wdot_c = ref.alpha + prm.kw * s2

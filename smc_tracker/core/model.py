@@ -35,7 +35,7 @@ from smc_tracker.core.ops import wrap_angle
 
 __all__ = [
     'RobotParams', 'h_matrix', 'torque_from_accel', 'accel_from_torque',
-    'dynamics', 'step', 'posture_error', 'error_rates', 'yaw_to_quat',
+    'dynamics', 'step', 'posture_error', 'posture_error_cs', 'error_rates', 'yaw_to_quat',
     'quat_to_yaw', 'yaw_roundtrip',
 ]
 
@@ -104,33 +104,50 @@ def step(x: Any, accel: tuple[Any, Any], dt: float) -> Any:
     ``x``: a sequence ``[x, y, theta, v, w]`` of floats or of arrays (N,);
     ``accel = (vdot, wdot)`` [m/s^2, rad/s^2], the true accelerations (after
     the disturbance). Returns a tuple of the same kind. The same function
-    serves the nodes (floats) and the batched simulation (arrays).
+    serves the nodes (floats) and the batched simulation (arrays). For large
+    batches the headings of the RK4 stages are rotated from cos/sin(theta) by
+    the small stage angles (Taylor series to the 8th order, exact to rounding
+    for |angle| < 0.05 rad); otherwise every stage calls cos and sin.
     """
     px, py, th, v, w = x
     a, al = accel
-    sin: Any
-    cos: Any
-    if isinstance(th, np.ndarray) or isinstance(v, np.ndarray):
-        sin, cos = np.sin, np.cos
-    else:
-        sin, cos = math.sin, math.cos
     h2 = 0.5 * dt
     # stage velocities: v(t) and w(t) are linear in t
-    v1, w1, th1 = v, w, th
-    c1x, c1y = v1 * cos(th1), v1 * sin(th1)
     v2, w2 = v + a * h2, w + al * h2
-    th2 = th + h2 * w1
-    c2x, c2y = v2 * cos(th2), v2 * sin(th2)
-    th3 = th + h2 * w2
-    c3x, c3y = v2 * cos(th3), v2 * sin(th3)
     v4, w4 = v + a * dt, w + al * dt
-    th4 = th + dt * w2
-    c4x, c4y = v4 * cos(th4), v4 * sin(th4)
+    d2, d3, d4 = h2 * w, h2 * w2, dt * w2  # stage heading offsets [rad]
+    if isinstance(th, np.ndarray) and th.size >= _ROTATE_MIN_BATCH and np.all(
+            (np.abs(d2) < 0.05) & (np.abs(d3) < 0.05) & (np.abs(d4) < 0.05)):
+        c1, s1 = np.cos(th), np.sin(th)
+        c2, s2 = _rotate(c1, s1, d2)
+        c3, s3 = _rotate(c1, s1, d3)
+        c4, s4 = _rotate(c1, s1, d4)
+    else:
+        if isinstance(th, np.ndarray) or isinstance(v, np.ndarray):
+            sin: Any = np.sin
+            cos: Any = np.cos
+        else:
+            sin, cos = math.sin, math.cos
+        c1, s1 = cos(th), sin(th)
+        c2, s2 = cos(th + d2), sin(th + d2)
+        c3, s3 = cos(th + d3), sin(th + d3)
+        c4, s4 = cos(th + d4), sin(th + d4)
     k = dt / 6.0
-    nx = px + k * (c1x + 2.0 * c2x + 2.0 * c3x + c4x)
-    ny = py + k * (c1y + 2.0 * c2y + 2.0 * c3y + c4y)
-    nth = th + k * (w1 + 4.0 * w2 + w4)
+    nx = px + k * (v * c1 + 2.0 * v2 * (c2 + c3) + v4 * c4)
+    ny = py + k * (v * s1 + 2.0 * v2 * (s2 + s3) + v4 * s4)
+    nth = th + k * (w + 4.0 * w2 + w4)
     return nx, ny, nth, v4, w4
+
+
+_ROTATE_MIN_BATCH = 512
+
+
+def _rotate(c: np.ndarray, s: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Return cos/sin of (theta + d) from cos/sin(theta), for |d| < 0.05 rad."""
+    d2 = d * d
+    sd = d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0)))
+    cd = 1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0 * (1.0 - d2 / 56.0)))
+    return c * cd - s * sd, s * cd + c * sd
 
 
 def posture_error(ops: Any, xc: Any, yc: Any, thc: Any,
@@ -139,6 +156,22 @@ def posture_error(ops: Any, xc: Any, yc: Any, thc: Any,
     c, s = ops.cos(thc), ops.sin(thc)
     dx, dy = xr - xc, yr - yc
     return c * dx + s * dy, -s * dx + c * dy, wrap_angle(ops, thr - thc)
+
+
+def posture_error_cs(ops: Any, xc: Any, yc: Any, thc: Any, xr: Any, yr: Any,
+                     thr: Any) -> tuple[Any, Any, Any, Any, Any]:
+    """
+    Posture error (3) with cos and sin of theta_e: (xe, ye, the, cos the, sin the).
+
+    cos/sin(theta_e) come from the angle-difference identities on the two
+    headings' cos/sin, so a batch against one reference needs two array
+    cos/sin calls instead of four.
+    """
+    c, s = ops.cos(thc), ops.sin(thc)
+    cr, sr = ops.cos(thr), ops.sin(thr)
+    dx, dy = xr - xc, yr - yc
+    return (c * dx + s * dy, -s * dx + c * dy, wrap_angle(ops, thr - thc),
+            cr * c + sr * s, sr * c - cr * s)
 
 
 def error_rates(ops: Any, xe: Any, ye: Any, the: Any, v: Any, w: Any,
