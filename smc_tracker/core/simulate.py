@@ -218,8 +218,8 @@ def _simulate_group(runs: Sequence[RunSpec], idx: list[int], refs: np.ndarray, d
                 diverged[idx[0]] = k * dt
                 break
         else:
-            bad = ~(np.isfinite(vdot) & np.isfinite(wdot) & np.isfinite(x[0]) & np.isfinite(x[1])
-                    & np.isfinite(x[2]) & np.isfinite(x[3]) & np.isfinite(x[4]))
+            # a non-finite acceleration makes the new state non-finite: one test of their sum
+            bad = ~np.isfinite(x[0] + x[1] + x[2] + x[3] + x[4])
             if bad.any():
                 new = bad & np.isnan(div_t)
                 div_t[new] = k * dt
