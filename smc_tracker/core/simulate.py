@@ -146,6 +146,8 @@ def simulate(trajectory: Trajectory, runs: Sequence[RunSpec], duration: float,
     k_steps = int(round(duration / dt))
     t = np.arange(k_steps + 1) * dt
     refs = np.array([tuple(trajectory.sample(float(tk))) for tk in t])
+    if yaw_through_quaternion:  # theta_r through the reference message's quaternion too
+        refs[:, 3] = yaw_roundtrip(refs[:, 3])
     dist = _disturbance_table(runs, k_steps, dt)
     kk = k_steps + 1 if record else 1
     state = np.full((n, kk, 5), np.nan)
