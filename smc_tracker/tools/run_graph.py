@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 from dataclasses import dataclass, field, replace
 from datetime import datetime
-import json
 import math
 import os
 from pathlib import Path
@@ -488,7 +487,7 @@ def _sigterm(signum: int, frame: Any) -> None:
 def main(args: argparse.Namespace) -> int:
     """Run ``smc-tracker run``; returns the exit code."""
     from smc_tracker.core.config import load_config
-    from smc_tracker.tools.simulate_cmd import format_metrics, json_metrics
+    from smc_tracker.tools.simulate_cmd import format_metrics, write_metrics_json
 
     config = Path(args.config) if args.config else find_config()
     if not config.is_file():
@@ -557,13 +556,7 @@ def main(args: argparse.Namespace) -> int:
         return 130
     print(format_metrics(metrics, title=f'metrics from {bag}'))
     if args.json:
-        path = Path(args.json)
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            path.write_text(json.dumps(json_metrics(metrics), indent=2, allow_nan=False) + '\n')
-        except OSError as exc:
-            msg = f'--json: cannot write {str(path)!r}: {exc.strerror}'
-            raise ValueError(msg) from None
+        write_metrics_json(args.json, metrics)
     if bad:
         print('smc-tracker run: warning: nodes exited with errors: '
               + ', '.join(f'{n} {c}' for n, c in bad.items()), file=sys.stderr)

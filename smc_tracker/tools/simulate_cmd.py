@@ -29,7 +29,7 @@ from smc_tracker.core.references import (
 from smc_tracker.core.simulate import RunSpec, simulate
 
 __all__ = ['TRAJECTORIES', 'Setup', 'add_arguments', 'main', 'parse_pose', 'build_setup',
-           'make_trajectory', 'json_metrics', 'format_metrics']
+           'make_trajectory', 'json_metrics', 'format_metrics', 'write_metrics_json']
 
 TRAJECTORIES = ('condition1', 'condition2', 'circle', 'figure8', 'waypoints')
 
@@ -225,6 +225,17 @@ def json_metrics(metrics: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def write_metrics_json(path_text: str, metrics: dict[str, Any]) -> None:
+    """Write the ``--json`` file: exactly ``METRIC_KEYS``; ValueError if it cannot be written."""
+    path = Path(path_text)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(json_metrics(metrics), indent=2, allow_nan=False) + '\n')
+    except OSError as exc:
+        msg = f'--json: cannot write {str(path)!r}: {exc.strerror}'
+        raise ValueError(msg) from None
+
+
 def format_metrics(metrics: dict[str, Any], title: str = '') -> str:
     """Metrics as an aligned two-column text table."""
     lines = [title] if title else []
@@ -264,13 +275,7 @@ def main(args: argparse.Namespace) -> int:
         print(f'the run diverged: first non-finite value at t = {metrics["diverged_at_s"]:.4f} s'
               ' (simulation stopped there)')
     if args.json:
-        path = Path(args.json)
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            path.write_text(json.dumps(json_metrics(metrics), indent=2, allow_nan=False) + '\n')
-        except OSError as exc:
-            msg = f'--json: cannot write {str(path)!r}: {exc.strerror}'
-            raise ValueError(msg) from None
+        write_metrics_json(args.json, metrics)
     if args.plot:
         from smc_tracker.tools.plotting import save_run_figures
         try:
