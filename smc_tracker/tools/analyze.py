@@ -38,7 +38,7 @@ from smc_tracker.core.metrics import compute_metrics, METRIC_KEYS
 from smc_tracker.tools import bagio
 
 __all__ = ['add_arguments', 'main', 'analyze_bags', 'format_side_by_side', 'json_metrics',
-           'paper_report', 'PAPER_CLAIMS']
+           'paper_report', 'paper_table', 'PAPER_CLAIMS']
 
 _UNITS = {
     'reaching_time_s': 's', 'settling_time_s': 's', 'rms_position_error_m': 'm',
@@ -80,6 +80,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--dt', type=float,
                         help='control period [s] for recomputing (default: the config, else '
                              'the median odometry step of the bag)')
+    parser.add_argument('--duration', metavar='S', type=float,
+                        help='analyze only the control steps of the first S seconds after the '
+                             'run start (stamps in [t0, t0 + S), as an offline run of S s); '
+                             'default: the whole bag')
     parser.add_argument('--salvage', action='store_true',
                         help='analyze the readable part of a truncated or corrupt bag')
     parser.add_argument('--progress', action='store_true',
@@ -125,12 +129,14 @@ def analyze_bags(bags: Sequence[str], odom: str = 'odom', reference: str = 'refe
                  command: str | None = None, state: str | None = 'controller_state',
                  params: ControllerParams | None = None,
                  progress: bool | None = None, salvage: bool = False,
-                 auto_dt: bool = True) -> list[dict[str, Any]]:
+                 auto_dt: bool = True, duration: float | None = None) -> list[dict[str, Any]]:
     """
     Read and measure each bag; one dict per bag.
 
     ``auto_dt``: when s and u are recomputed, the control period (which
     scales the velocity limits) is the bag's median odometry step.
+    ``duration``: only the first ``duration`` [s] after the run start
+    (:func:`bagio.trim_run`).
 
     Keys: ``bag``, ``metrics``, ``run`` (:class:`bagio.RunData`), ``series``
     (:func:`bagio.as_sim_run`), ``source`` of s and u, ``samples``.
@@ -139,6 +145,8 @@ def analyze_bags(bags: Sequence[str], odom: str = 'odom', reference: str = 'refe
     for bag in bags:
         run = bagio.read_run(bag, odom=odom, reference=reference, command=command, state=state,
                              progress=progress, allow_salvage=salvage)
+        if duration is not None:
+            run = bagio.trim_run(run, duration)
         prm = params or ControllerParams()
         period = bag_period(run)
         if auto_dt and not run.has_state and period is not None:
@@ -210,18 +218,9 @@ def _law_of(label: str, bag: str) -> str | None:
     return None
 
 
-def paper_report(results: Sequence[dict[str, Any]], labels: Sequence[str]) -> str:
-    """
-    Markdown: the paper's section 4 claims next to what the bags measure.
-
-    One row per bag: reaching time [s], settling time [s], chattering
-    index, final heading error [rad], steady RMS position error [m], and the
-    claim of the law the label names (PAPER-NOTES section 5).
-    """
-    lines = ['# Paper reproduction from recorded ROS runs', '',
-             'Metrics computed by `smc-tracker analyze` from the bags (definitions: '
-             '`smc_tracker.core.metrics`).', '',
-             '| run | law | reaching time [s] | settling time [s] | chattering index '
+def paper_table(results: Sequence[dict[str, Any]], labels: Sequence[str]) -> list[str]:
+    """Markdown table lines of :func:`paper_report`: one row per bag, with the law's claim."""
+    lines = ['| run | law | reaching time [s] | settling time [s] | chattering index '
              '| final heading error [rad] | steady RMS position error [m] | paper claim |',
              '|---|---|---|---|---|---|---|---|']
     for res, lab in zip(results, labels):
@@ -232,6 +231,21 @@ def paper_report(results: Sequence[dict[str, Any]], labels: Sequence[str]) -> st
             'reaching_time_s', 'settling_time_s', 'chattering_index', 'final_heading_error_rad',
             'steady_rms_position_error_m')] + [claim]
         lines.append('| ' + ' | '.join(cells) + ' |')
+    return lines
+
+
+def paper_report(results: Sequence[dict[str, Any]], labels: Sequence[str]) -> str:
+    """
+    Markdown: the paper's section 4 claims next to what the bags measure.
+
+    One row per bag: reaching time [s], settling time [s], chattering
+    index, final heading error [rad], steady RMS position error [m], and the
+    claim of the law the label names (PAPER-NOTES section 5).
+    """
+    lines = ['# Paper reproduction from recorded ROS runs', '',
+             'Metrics computed by `smc-tracker analyze` from the bags (definitions: '
+             '`smc_tracker.core.metrics`).', '']
+    lines += paper_table(results, labels)
     lines += ['', 'Bags:', '']
     lines += [f'- {_describe(r, lab)}' for r, lab in zip(results, labels)]
     return '\n'.join(lines) + '\n'
@@ -273,12 +287,16 @@ def plot_bags(out_dir: str, results: Sequence[dict[str, Any]],
 def main(args: argparse.Namespace) -> int:
     """Run ``smc-tracker analyze``; returns the exit code."""
     labels = _labels(args.bags, args.labels)
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        msg = f'--duration must be a finite number > 0 [s], got {args.duration!r}'
+        raise ValueError(msg)
     state = None if str(args.state).lower() == 'none' else args.state
     results = analyze_bags(args.bags, odom=args.odom, reference=args.reference,
                            command=args.command, state=state, params=controller_params(args),
                            progress=True if args.progress else None,
                            salvage=args.salvage,
-                           auto_dt=not (args.config or args.dt is not None))
+                           auto_dt=not (args.config or args.dt is not None),
+                           duration=args.duration)
     for res, lab in zip(results, labels):
         print(_describe(res, lab))
     print()

@@ -20,7 +20,7 @@ the step used); commands without a header the bag's receive time.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import math
 from pathlib import Path
 import sys
@@ -36,7 +36,7 @@ from smc_tracker.core.ops import NUMPY
 from smc_tracker.core.references import Reference
 
 __all__ = ['RunData', 'read_run', 'metrics_from_run', 'aligned_series', 'recompute_commands',
-           'as_sim_run',
+           'as_sim_run', 'trim_run',
            'match_topic', 'open_reader', 'bag_topics', 'make_typestore', 'salvage', 'Salvage',
            'CONTROLLER_STATE_FIELDS', 'COMMAND_TOPICS']
 
@@ -54,6 +54,7 @@ TWIST_STAMPED_TYPE = 'geometry_msgs/msg/TwistStamped'
 TWIST_TYPE = 'geometry_msgs/msg/Twist'
 
 STAMP_MATCH_TOL = 1e-6  # [s] a controller_state row belongs to the odometry of this stamp
+STAMP_LABEL = 'stamp_ns:'  # wheel_torques layout label: the stamp of the odometry answered
 
 
 @dataclass
@@ -92,6 +93,7 @@ class RunData:
     state: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     command_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
     command: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    command_stamped: bool = False   # command_t are odometry stamps, not receive times
     t0: float = 0.0
 
     def state_field(self, name: str) -> np.ndarray:
@@ -222,22 +224,29 @@ class Progress:
         """Bar for ``total`` messages; silent unless ``enabled``."""
         self.label, self.total, self.enabled = label, max(int(total), 1), enabled
         self.n, self._shown = 0, -1
+        # on a terminal the bar is redrawn in place every 1 %; in a log, a line every 10 %
+        self._tty = sys.stderr.isatty()
+        self._step = 1 if self._tty else 10
+        self._next = 0  # message count of the next redraw
 
     def update(self, n: int = 1) -> None:
         """Count ``n`` more messages."""
         self.n += n
-        if not self.enabled:
+        if not self.enabled or self.n < self._next:
             return
         pct = min(100, 100 * self.n // self.total)
+        pct -= pct % self._step
+        self._next = (pct + self._step) * self.total // 100
         if pct != self._shown:
             self._shown = pct
             bar = '#' * (pct // 4)
-            sys.stderr.write(f'\r{self.label}: [{bar:<25}] {pct:3d}% ({self.n}/{self.total})')
+            line = f'{self.label}: [{bar:<25}] {pct:3d}% ({self.n}/{self.total})'
+            sys.stderr.write(f'\r{line}' if self._tty else f'{line}\n')
             sys.stderr.flush()
 
     def close(self) -> None:
         """End the line."""
-        if self.enabled and self._shown >= 0:
+        if self.enabled and self._shown >= 0 and self._tty:
             sys.stderr.write('\n')
             sys.stderr.flush()
 
@@ -424,6 +433,49 @@ def _fields_of(msg: Any) -> tuple[str, ...] | None:
     return None
 
 
+class _Rows:
+    """
+    Rows of floats kept in one preallocated numpy block (8 bytes a number).
+
+    A Python list of tuples costs ~25 bytes more per number; the block
+    starts at the count the bag declares and doubles when a bag holds more.
+    """
+
+    def __init__(self, width: int, capacity: int = 0) -> None:
+        """Empty block of ``width`` columns, room for ``capacity`` rows."""
+        self.buf = np.empty((max(int(capacity), 16), width))
+        self.n = 0
+
+    def append(self, row: Sequence[float]) -> None:
+        """Add one row."""
+        if self.n == len(self.buf):
+            grown = np.empty((2 * len(self.buf), self.buf.shape[1]))
+            grown[:self.n] = self.buf
+            self.buf = grown
+        self.buf[self.n] = row
+        self.n += 1
+
+    def __len__(self) -> int:
+        """Return the number of rows."""
+        return self.n
+
+    def array(self) -> np.ndarray:
+        """Return the rows as an (n, width) array of its own (the block when it is full)."""
+        return self.buf[:self.n].copy() if self.n < len(self.buf) else self.buf
+
+
+def _array_stamp(msg: Any) -> float | None:
+    """Stamp [s] of a Float64MultiArray command (``stamp_ns:<int>`` layout label), or None."""
+    for dim in msg.layout.dim[1:]:
+        label = dim.label
+        if label.startswith(STAMP_LABEL):
+            try:
+                return 1e-9 * int(label[len(STAMP_LABEL):])
+            except ValueError:
+                return None
+    return None
+
+
 class _BrokenBag(Exception):
     """A read failure part-way through a bag."""
 
@@ -536,6 +588,13 @@ def read_run(bag_path: str | Path, odom: str = 'odom', reference: str = 'referen
             pass
 
 
+def _by_stamp(a: np.ndarray) -> np.ndarray:
+    """Rows in stamp order (column 0); ``a`` itself when they already are."""
+    if len(a) < 2 or bool(np.all(a[1:, 0] >= a[:-1, 0])):
+        return a
+    return a[np.argsort(a[:, 0], kind='stable')]
+
+
 def _read_run(src: Any, path: str, bag: Path, odom: str, reference: str, command: str | None,
               state: str | None, progress: bool | None) -> RunData:
     topics = src.topics
@@ -576,10 +635,13 @@ def _read_run(src: Any, path: str, bag: Path, odom: str, reference: str, command
     wanted = {odom_topic, ref_topic} | {t for t in (state_topic, cmd_topic) if t}
     store = make_typestore([c for c in src.conns if c.topic in wanted or not c.topic])
     counts = dict.fromkeys(sorted(wanted), 0)
-    odom_rows: list[tuple[float, ...]] = []
-    ref_rows: list[tuple[float, ...]] = []
-    state_rows: list[tuple[float, ...]] = []
-    cmd_rows: list[tuple[float, ...]] = []
+    # streamed: each message is decoded, its numbers go into a preallocated block, and
+    # the message is dropped; the bag is never held in memory
+    odom_rows = _Rows(6, declared.get(odom_topic, 0))
+    ref_rows = _Rows(9, declared.get(ref_topic, 0))
+    state_rows: _Rows | None = None
+    cmd_rows = _Rows(3, declared.get(cmd_topic, 0) if cmd_topic else 0)
+    cmd_stamped = True  # every array command carried its odometry stamp
     state_fields: tuple[str, ...] | None = None
     skipped = 0
     total = sum(declared.get(t, 0) for t in wanted)
@@ -623,12 +685,17 @@ def _read_run(src: Any, path: str, bag: Path, odom: str, reference: str, command
                                          else tuple(f'f{i}' for i in range(len(msg.data))))
                 if len(msg.data) != len(state_fields):
                     continue  # a row of another layout
-                state_rows.append(tuple(float(x) for x in msg.data))
+                if state_rows is None:
+                    state_rows = _Rows(len(state_fields), declared.get(state_topic or '', 0))
+                state_rows.append(msg.data)
             elif topic == cmd_topic:
                 if cmd_type == ARRAY_TYPE:
                     if len(msg.data) < 2:
                         continue
-                    cmd_rows.append((1e-9 * bag_ns, float(msg.data[0]), float(msg.data[1])))
+                    st = _array_stamp(msg)
+                    cmd_stamped = cmd_stamped and st is not None
+                    cmd_rows.append((1e-9 * bag_ns if st is None else st,
+                                     float(msg.data[0]), float(msg.data[1])))
                 elif cmd_type == TWIST_STAMPED_TYPE:
                     cmd_rows.append((_stamp(msg.header), msg.twist.linear.x,
                                      msg.twist.angular.z))
@@ -649,23 +716,23 @@ def _read_run(src: Any, path: str, bag: Path, odom: str, reference: str, command
         msg = (f'bag {path!r}: reference topic {ref_topic!r} holds no usable messages; '
                f'its topics: {_describe_topics(topics, declared)}')
         raise ValueError(msg)
-    oa = np.asarray(odom_rows, dtype=float)
-    oa = oa[np.argsort(oa[:, 0], kind='stable')]
-    ra = np.asarray(ref_rows, dtype=float)
-    ra = ra[np.argsort(ra[:, 0], kind='stable')]
+    oa, ra = _by_stamp(odom_rows.array()), _by_stamp(ref_rows.array())
+    del odom_rows, ref_rows
     run = RunData(path=path, storage=_storage_of(bag), topics=topics, counts=counts,
                   odom_topic=odom_topic, reference_topic=ref_topic,
-                  state_topic=state_topic if state_rows else None,
+                  state_topic=state_topic if state_rows is not None else None,
                   command_topic=cmd_topic, command_type=cmd_type,
                   odom_t=oa[:, 0], odom_pose=oa[:, 1:4], odom_twist=oa[:, 4:6],
                   ref_t=ra[:, 0], ref_pose=ra[:, 1:4], ref_vel=ra[:, 4:6],
                   ref_accel=ra[:, 6:8], ref_time_from_start=ra[:, 8])
-    if state_rows and state_fields:
+    if state_rows is not None and len(state_rows) and state_fields:
         run.state_fields = state_fields
-        run.state = np.asarray(state_rows, dtype=float)
-    if cmd_rows:
-        ca = np.asarray(cmd_rows, dtype=float)
+        run.state = state_rows.array()
+    if len(cmd_rows):
+        ca = cmd_rows.array()
         run.command_t, run.command = ca[:, 0], ca[:, 1:3]
+        run.command_stamped = cmd_type == TWIST_STAMPED_TYPE or (
+            cmd_type == ARRAY_TYPE and cmd_stamped)
     run.t0 = float(ra[0, 0] - ra[0, 8])
     return run
 
@@ -700,11 +767,11 @@ def recompute_commands(run: RunData, params: ControllerParams | None = None,
     if idx is not None:
         sel = np.isin(keep, idx)
         keep, ri = keep[sel], ri[sel]
-    out: dict[str, list[float]] = {k: [] for k in Command._fields}
+    table = np.empty((len(keep), len(Command._fields)))  # one row per step, not lists
     mem: Any = None
     last_cmd: Command | None = None
     t_prev = math.nan
-    for k, r in zip(keep.tolist(), ri.tolist()):
+    for row, (k, r) in enumerate(zip(keep.tolist(), ri.tolist())):
         x, y, th = run.odom_pose[k]
         v, w = run.odom_twist[k]
         ref = Reference(float(run.ref_t[r]), *map(float, run.ref_pose[r]),
@@ -715,10 +782,9 @@ def recompute_commands(run: RunData, params: ControllerParams | None = None,
         elif last_cmd is not None:
             mem = advance_memory(mem, last_cmd, tk - t_prev)
         cmd = control((float(x), float(y), float(th), float(v), float(w)), ref, mem, prm)
-        for name, val in zip(Command._fields, cmd):
-            out[name].append(float(val))
+        table[row] = cmd
         last_cmd, t_prev = cmd, tk
-    res = {k: np.asarray(v, dtype=float) for k, v in out.items()}
+    res = {k: table[:, j] for j, k in enumerate(Command._fields)}
     res['t'] = run.odom_t[keep]
     res['odom_index'] = keep
     return res
@@ -803,6 +869,32 @@ def as_sim_run(run: RunData, params: ControllerParams | None = None) -> dict[str
     out['diverged_at'] = math.nan
     out['source'] = s['source']
     return out
+
+
+def trim_run(run: RunData, duration: float) -> RunData:
+    """
+    Keep the control steps of the first ``duration`` [s] of a run: stamps in [t0, t0 + duration).
+
+    The half-open interval is that of an offline run of ``duration``
+    (``core.simulate``: steps t_k = k dt, k < duration / dt; the state at
+    t = duration has no control step). Odometry and reference by stamp,
+    controller_state rows by their ``t`` field, commands by their stamp
+    when they carry one (else, on a clock of their own, all are kept).
+    """
+    if not (math.isfinite(duration) and duration > 0.0):
+        msg = f'duration must be a finite number > 0 [s], got {duration!r}'
+        raise ValueError(msg)
+    end = run.t0 + duration - STAMP_MATCH_TOL
+    o, r = run.odom_t < end, run.ref_t < end
+    c = run.command_t < end if run.command_stamped else np.ones(len(run.command_t), bool)
+    kw: dict[str, Any] = {
+        'odom_t': run.odom_t[o], 'odom_pose': run.odom_pose[o], 'odom_twist': run.odom_twist[o],
+        'ref_t': run.ref_t[r], 'ref_pose': run.ref_pose[r], 'ref_vel': run.ref_vel[r],
+        'ref_accel': run.ref_accel[r], 'ref_time_from_start': run.ref_time_from_start[r],
+        'command_t': run.command_t[c], 'command': run.command[c]}
+    if run.has_state and 't' in run.state_fields:
+        kw['state'] = run.state[run.state_field('t') < end]
+    return replace(run, **kw)
 
 
 def metrics_from_run(run: RunData, params: ControllerParams | None = None) -> dict[str, Any]:

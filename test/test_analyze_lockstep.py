@@ -1,0 +1,109 @@
+"""
+``smc-tracker analyze`` on a lockstep ROS run equals the offline simulation (domain 141).
+
+What is compared: the package's ``config/smc_tracker.yaml`` (Condition 2,
+law (21), seeded disturbance, dt = 0.01 s) is run for 4.5 s by
+``smc-tracker run --lockstep`` (four node processes over DDS on localhost,
+recorded to an MCAP bag); ``smc-tracker analyze BAG --duration 4.5 --json``
+measures the bag. The offline twin is ``core.simulate.simulate`` of the same
+config with ``backend='scalar', yaw_through_quaternion=True`` (the nodes'
+float arithmetic, headings through the messages' quaternions), measured by
+``core.metrics.metrics_of_run``. Every key of ``METRIC_KEYS`` must agree to
+1e-9 relative (None and booleans exactly).
+
+Time bases: the bag's stamps are simulation time; ``analyze`` measures
+t = stamp - t0 (t0 = first reference stamp minus its time_from_start), and
+``--duration S`` keeps the control steps with t in [0, S), the K = S / dt
+steps k dt (k < K) at which the offline run controls. The test checks that
+the analyzed steps are exactly these times before comparing the metrics.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+import subprocess
+import sys
+from typing import Any
+
+import numpy as np
+import pytest
+from smc_tracker.core.config import load_config
+from smc_tracker.core.disturbance import DisturbanceParams
+from smc_tracker.core.metrics import METRIC_KEYS, metrics_of_run
+from smc_tracker.core.simulate import RunSpec, simulate
+from smc_tracker.tools import analyze
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG = ROOT / 'config' / 'smc_tracker.yaml'
+DOMAIN = 141
+DURATION = 4.5   # [s] of Condition 2: 450 control steps at dt = 0.01 s
+REL_TOL = 1e-9
+
+
+def _cli(tmp_path: Path, *args: str) -> subprocess.CompletedProcess:
+    env = dict(os.environ)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env['ROS_DOMAIN_ID'] = str(DOMAIN)
+    env['PYTHONPATH'] = str(ROOT) + os.pathsep + env.get('PYTHONPATH', '')
+    proc = subprocess.run([sys.executable, '-m', 'smc_tracker.tools.cli', *args], env=env,
+                          cwd=tmp_path, capture_output=True, text=True, timeout=240)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    return proc
+
+
+def _offline(seed: int | None = None) -> dict[str, Any]:
+    cfg = load_config(CONFIG)
+    dist = cfg.disturbance
+    if seed is not None:
+        dist = DisturbanceParams(enabled=dist.enabled, variance=dist.variance,
+                                 period=dist.period, clip=dist.clip, seed=seed)
+    spec = RunSpec(cfg.controller, cfg.initial_pose, cfg.initial_velocity, dist)
+    return simulate(cfg.trajectory, [spec], DURATION, cfg.dt, backend='scalar',
+                    yaw_through_quaternion=True).run(0)
+
+
+def _differs(a: Any, b: Any) -> float:
+    """Relative difference of two metric values (0 when equal, inf when of another kind)."""
+    if a is None or b is None or isinstance(a, bool) or isinstance(b, bool):
+        return 0.0 if a == b else math.inf
+    return abs(a - b) / max(abs(a), abs(b), 1e-300)
+
+
+@pytest.mark.ros
+def test_analyze_lockstep_equals_offline(tmp_path: Path) -> None:
+    cfg = load_config(CONFIG)
+    assert cfg.trajectory_name == 'condition2' and cfg.dt == 0.01
+    assert cfg.disturbance.enabled  # the runs are disturbed: the match is not a trivial one
+    bag = tmp_path / 'bag'
+    _cli(tmp_path, 'run', '--lockstep', '--duration', str(DURATION), '--bag', str(bag),
+         '--domain-id', str(DOMAIN), '--quiet')
+    out_json = tmp_path / 'analyze.json'
+    proc = _cli(tmp_path, 'analyze', str(bag), '--duration', str(DURATION),
+                '--json', str(out_json))
+    ros = json.loads(out_json.read_text())
+    assert set(ros) == set(METRIC_KEYS), proc.stdout
+
+    off_run = _offline()
+    off = metrics_of_run(off_run)
+    k_steps = int(round(DURATION / cfg.dt))
+
+    # the same control steps: t = stamp - t0 = k dt, k < K (as offline)
+    res = analyze.analyze_bags([str(bag)], duration=DURATION)[0]
+    t = res['series']['t']
+    assert res['source'] == 'controller_state'
+    assert len(t) == k_steps, (len(t), k_steps)
+    np.testing.assert_allclose(t, off_run['t'][:-1], rtol=0, atol=1e-9)
+    assert res['run'].odom_t[-1] - res['run'].t0 < DURATION
+
+    bad = {k: (ros[k], off[k]) for k in METRIC_KEYS if _differs(ros[k], off[k]) > REL_TOL}
+    assert not bad, f'analyze vs offline differ (key: (ros, offline)): {bad}'
+    assert ros['finite'] is True and ros['reaching_time_s'] is not None
+
+    # the comparison can fail: another disturbance realisation changes every error metric
+    other = metrics_of_run(_offline(seed=cfg.disturbance.seed + 1))
+    for k in ('rms_position_error_m', 'final_position_error_m', 'chattering_index',
+              'control_effort'):
+        assert _differs(ros[k], other[k]) > 1e-6, k
