@@ -22,6 +22,7 @@ import datetime
 import math
 from pathlib import Path
 import subprocess
+import sys
 import time
 from typing import Any, Callable, Sequence
 
@@ -35,7 +36,8 @@ from smc_tracker.core.references import condition1, condition2, PiecewiseVelocit
 from smc_tracker.core.simulate import RunSpec, simulate
 
 __all__ = ['CASES', 'Case', 'add_arguments', 'main', 'extra_metrics', 'summarise',
-           'run_experiment']
+           'run_experiment', 'run_ros_experiment', 'ros_run', 'ros_config', 'offline_twin',
+           'RosRun', 'ROS_DEFAULT_CASES', 'ROS_KEYS']
 
 PAPER_LAMBDA = 1.0   # [1/s] the surface gain of (15)/(16)
 RECOVERY_LIMIT = 3.0  # [s] the issue's requirement after a velocity step
@@ -91,11 +93,37 @@ _FMT_UNITS = {
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``smc-tracker experiment``."""
     parser.add_argument('--out', metavar='DIR', required=True,
-                        help='output directory: DIR/experiment.md and DIR/figures/*.png')
-    parser.add_argument('--seeds', metavar='N', type=int, default=20,
-                        help='disturbance seeds per case (default 20)')
-    parser.add_argument('--dt', metavar='S', type=float, default=0.001,
-                        help='control and integration step [s] (default 0.001)')
+                        help='output directory: DIR/experiment.md and DIR/figures/*.png '
+                             '(with --ros: DIR/ros_reproduction.md and DIR/figures_ros/*.png)')
+    parser.add_argument('--seeds', metavar='N', type=int, default=None,
+                        help='disturbance seeds per case (default 20; with --ros 1)')
+    parser.add_argument('--dt', metavar='S', type=float, default=None,
+                        help='control and integration step [s] (default 0.001; with --ros the '
+                             "config's, 0.01)")
+    parser.add_argument('--duration-scale', metavar='X', type=float, default=1.0,
+                        help='run each condition for X times its duration (default 1)')
+    ros = parser.add_argument_group(
+        '--ros', 'the report from bags of ROS runs: each case and seed is one '
+        '`smc-tracker run --lockstep` (the nodes over DDS, localhost), measured by the '
+        'analyze code and set beside the offline simulation of the same configuration')
+    ros.add_argument('--ros', action='store_true',
+                     help='run the cases as lockstep ROS runs (about 1x real time each)')
+    ros.add_argument('--cases', nargs='+', metavar='KEY', default=None,
+                     help=f'cases of --ros (default: {" ".join(ROS_DEFAULT_CASES)}; all: every '
+                          f'case: {" ".join(c.key for c in CASES)}); Condition 1 runs those '
+                          'with law (21)')
+    ros.add_argument('--conditions', nargs='+', choices=('condition1', 'condition2'),
+                     default=['condition1', 'condition2'], help='conditions of --ros')
+    ros.add_argument('--limits', choices=('on', 'off'), default='on',
+                     help="actuator limits of --ros: on = the package's defaults (default), "
+                          "off = none (the paper's setting)")
+    ros.add_argument('--config', metavar='FILE.yaml', default=None,
+                     help='base parameter file of --ros (default: the package config)')
+    ros.add_argument('--bags', metavar='DIR', default=None,
+                     help='where --ros writes its bags, configs and logs (default DIR/ros_bags)')
+    ros.add_argument('--domain-id', metavar='N', type=int, default=None,
+                     help='ROS_DOMAIN_ID of the --ros runs (default: $ROS_DOMAIN_ID, else a '
+                          'free one)')
     # for tests: cut both conditions to this many seconds
     parser.add_argument('--test-duration', type=float, default=None, help=argparse.SUPPRESS)
 
@@ -489,11 +517,12 @@ def _figures(out: Path, results: dict[tuple[str, str], ConditionResult]) -> list
 
 
 def run_experiment(out: Path, seeds: int, dt: float, test_duration: float | None,
-                   command: str) -> Path:
+                   command: str, duration_scale: float = 1.0) -> Path:
     """Run every condition x limit setting, write the report; returns its path."""
     t_start = time.perf_counter()
     conds = {'condition1': condition1(), 'condition2': condition2()}
-    durations = {k: (test_duration if test_duration is not None else float(v.duration))
+    durations = {k: (test_duration if test_duration is not None
+                     else duration_scale * float(v.duration))
                  for k, v in conds.items()}
     results: dict[tuple[str, str], ConditionResult] = {}
     for lim, limits in (('on', LimitParams()), ('off', LimitParams.off())):
@@ -592,13 +621,401 @@ def _report(results: dict[tuple[str, str], ConditionResult], figs: list[tuple[st
     return '\n'.join(L)
 
 
+# ---------------------------------------------------------------- --ros: from bags of ROS runs
+
+ROS_DEFAULT_CASES = ('smc-sign', 'smc-power', 'smc-proposed')
+ROS_KEYS = METRIC_KEYS + ('first_reach_s', 'first_settle_s')
+ROS_RUN_TIMEOUT = 60.0   # [s] of wall time per run beyond 3x its duration
+
+
+@dataclass
+class RosRun:
+    """One lockstep ROS run and its offline twin: metrics of each, the bag's series."""
+
+    condition: str
+    case: Case
+    seed: int
+    duration: float
+    bag: Path
+    config: Path
+    ros: dict[str, Any]
+    offline: dict[str, Any]
+    series: dict[str, Any]
+    steps: int
+    source: str
+    wall_s: float
+
+    @property
+    def label(self) -> str:
+        """Return 'condition2 smc-proposed seed 0'."""
+        return f'{self.condition} {self.case.key} seed {self.seed}'
+
+
+def ros_config(base: Path, out: Path, condition: str, case: Case, seed: int, duration: float,
+               dt: float, limits_off: bool) -> Path:
+    """Write the parameter file of one ROS run: ``base`` with the case, seed and condition."""
+    import yaml
+    data = yaml.safe_load(base.read_text())
+    if not isinstance(data, dict):
+        msg = f'--config {str(base)!r}: expected a mapping of node names'
+        raise ValueError(msg)
+
+    def block(node: str) -> dict[str, Any]:
+        key = next((k for k in data if str(k).lstrip('/') == node), node)
+        data.setdefault(key, {}).setdefault('ros__parameters', {})
+        return data[key]['ros__parameters']
+
+    ref, ctl, rob = block('reference_publisher'), block('smc_controller'), block('sim_robot')
+    ref.update(trajectory=condition, duration=float(duration), dt=float(dt))
+    ctl.update(controller=case.controller, law=case.law, dt=float(dt))
+    if case.lam is not None:
+        ctl.update(lambda1=float(case.lam), lambda2=float(case.lam))
+    if limits_off:
+        for name in ('v_max', 'w_max', 'vdot_max', 'wdot_max', 'tau_max'):
+            ctl[f'limits.{name}'] = 0.0
+    rob.update({'dt': float(dt), 'disturbance.seed': int(seed)})
+    # nested keys ('limits': {'v_max': ...}) and flat ones ('limits.v_max') must not both exist
+    for blk in (ref, ctl, rob):
+        for k in [k for k, v in blk.items() if isinstance(v, dict)]:
+            for sub, val in blk.pop(k).items():
+                blk.setdefault(f'{k}.{sub}', val)
+    out.write_text(yaml.safe_dump(data, sort_keys=False))
+    return out
+
+
+def _with_end(series: dict[str, Any], dt: float) -> dict[str, Any]:
+    """Shape a bag's series for :func:`extra_metrics` (``t`` one sample longer)."""
+    run = dict(series)
+    t = np.asarray(series['t'])
+    run['t'] = np.append(t, t[-1] + dt) if len(t) else t
+    return run
+
+
+def _condition_steps(condition: str, duration: float) -> list[float]:
+    if condition != 'condition2':
+        return []
+    return [e for e in (seg[0] for seg in condition2().segments[:-1]) if e < duration]
+
+
+def offline_twin(config: Path, duration: float) -> dict[str, Any]:
+    """
+    Metrics of the offline run of a ROS run's parameter file.
+
+    ``simulate(..., backend='scalar', yaw_through_quaternion=True)``: the
+    nodes' arithmetic, headings through the messages' quaternions.
+    """
+    from smc_tracker.core.config import load_config
+    cfg = load_config(config)
+    spec = RunSpec(cfg.controller, cfg.initial_pose, cfg.initial_velocity, cfg.disturbance)
+    with np.errstate(all='ignore'):
+        run = simulate(cfg.trajectory, [spec], duration, cfg.dt, backend='scalar',
+                       yaw_through_quaternion=True).run(0)
+        m = metrics_of_run(run)
+        m.update(extra_metrics(run, _condition_steps(cfg.trajectory_name, duration), duration))
+    return m
+
+
+def ros_run(bags: Path, condition: str, case: Case, seed: int, duration: float, dt: float,
+            limits_off: bool, base_config: Path, domain_id: int) -> RosRun:
+    """
+    One lockstep ROS run (``smc-tracker run --lockstep``), measured from its bag.
+
+    The bag is read and measured by the analyze code (``analyze_bags``,
+    trimmed to ``duration``: the control steps in [t0, t0 + duration)).
+    """
+    import os
+    from smc_tracker.tools import analyze
+    name = f'{condition}-{case.key}-s{seed}'
+    bag = bags / name
+    if bag.exists():
+        msg = f'--bags: {str(bag)!r} exists already; a bag is never overwritten'
+        raise ValueError(msg)
+    cfg = ros_config(base_config, bags / f'{name}.yaml', condition, case, seed, duration, dt,
+                     limits_off)
+    env = dict(os.environ)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env['ROS_DOMAIN_ID'] = str(domain_id)
+    root = str(Path(__file__).resolve().parents[2])
+    env['PYTHONPATH'] = root + (os.pathsep + env['PYTHONPATH'] if env.get('PYTHONPATH') else '')
+    cmd = [sys.executable, '-m', 'smc_tracker.tools.cli', 'run', '--lockstep', '--config',
+           str(cfg), '--duration', repr(float(duration)), '--bag', str(bag), '--domain-id',
+           str(domain_id), '--quiet']
+    t0 = time.perf_counter()
+    log = bags / f'{name}.log'
+    with open(log, 'w') as fh:
+        try:
+            proc = subprocess.run(cmd, env=env, stdout=fh, stderr=subprocess.STDOUT,
+                                  stdin=subprocess.DEVNULL, check=False,
+                                  timeout=3.0 * duration + ROS_RUN_TIMEOUT)
+        except subprocess.TimeoutExpired:
+            msg = f'ROS run {name} timed out; its output: {log}'
+            raise RuntimeError(msg) from None
+    wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        tail = '\n'.join(log.read_text(errors='replace').splitlines()[-15:])
+        msg = f'ROS run {name} failed (exit {proc.returncode}); {log}:\n{tail}'
+        raise RuntimeError(msg)
+    res = analyze.analyze_bags([str(bag)], duration=duration, progress=False)[0]
+    k_steps = int(round(duration / dt))
+    if res['samples'] != k_steps:
+        msg = (f'ROS run {name}: the bag holds {res["samples"]} control steps in the first '
+               f'{duration:g} s, expected {k_steps} (lockstep); bag {bag}')
+        raise RuntimeError(msg)
+    ros = dict(res['metrics'])
+    with np.errstate(all='ignore'):
+        ros.update(extra_metrics(_with_end(res['series'], dt),
+                                 _condition_steps(condition, duration), duration))
+    return RosRun(condition, case, seed, duration, bag, cfg, ros, offline_twin(cfg, duration),
+                  res['series'], res['samples'], res['source'], wall)
+
+
+def _val(v: Any) -> str:
+    """Full-precision cell: 10 significant digits, null, true/false."""
+    if v is None:
+        return 'null'
+    if isinstance(v, (bool, np.bool_)):
+        return 'true' if v else 'false'
+    v = float(v)
+    return f'{v:.10g}' if math.isfinite(v) else 'null'
+
+
+def _diff(a: Any, b: Any) -> tuple[float, float] | None:
+    """Return (|a - b|, relative) of two metric values; (0, 0) when equal; None if unlike."""
+    if a is None or b is None or isinstance(a, (bool, np.bool_)) \
+            or isinstance(b, (bool, np.bool_)):
+        return (0.0, 0.0) if a == b else None
+    a, b = float(a), float(b)
+    if not (math.isfinite(a) and math.isfinite(b)):
+        return (0.0, 0.0) if (math.isnan(a) and math.isnan(b)) or a == b else None
+    d = abs(a - b)
+    return d, d / max(abs(a), abs(b), 1e-300)
+
+
+def ros_comparison_table(runs: Sequence[RosRun]) -> list[str]:
+    """Markdown: every metric of every run, from the bag and offline, and their difference."""
+    lines = ['| run | metric | ROS bag (analyze) | offline (simulate) | abs. difference '
+             '| rel. difference |', '|---|---|---|---|---|---|']
+    for r in runs:
+        for k in ROS_KEYS:
+            d = _diff(r.ros.get(k), r.offline.get(k))
+            dc = ('**differ**', '**differ**') if d is None else (f'{d[0]:.2e}', f'{d[1]:.2e}')
+            lines.append(f'| {r.label} | {k} | {_val(r.ros.get(k))} | '
+                         f'{_val(r.offline.get(k))} | {dc[0]} | {dc[1]} |')
+    return lines
+
+
+def max_rel_difference(runs: Sequence[RosRun]) -> float:
+    """Largest relative difference bag vs offline over every run and key (inf if one differs)."""
+    worst = 0.0
+    for r in runs:
+        for k in ROS_KEYS:
+            d = _diff(r.ros.get(k), r.offline.get(k))
+            worst = math.inf if d is None else max(worst, d[1])
+    return worst
+
+
+def _ros_figures(out: Path, runs: Sequence[RosRun]) -> list[tuple[str, str]]:
+    """Write PNGs from the bags (first seed, cases overlaid per condition) to figures_ros."""
+    from smc_tracker.tools import plotting as pl
+    fd = out / 'figures_ros'
+    figs: list[tuple[str, str]] = []
+    for cond in ('condition1', 'condition2'):
+        sel = [r for r in runs if r.condition == cond and r.seed == min(x.seed for x in runs)]
+        if not sel:
+            continue
+        series, labs = [r.series for r in sel], [r.case.label for r in sel]
+        cname = {'condition1': 'Condition 1', 'condition2': 'Condition 2'}[cond]
+        for kind, fn, what in (('xy', pl.plot_xy, 'XY paths'),
+                               ('errors', pl.plot_errors, 'posture errors'),
+                               ('surfaces', pl.plot_surfaces, 'sliding surfaces'),
+                               ('controls', pl.plot_controls, 'control inputs u')):
+            name = f'{cond}_{kind}.png'
+            cap = f'{cname}, {what}, from the bags of the lockstep ROS runs (seed {sel[0].seed})'
+            if kind == 'controls':
+                fn(fd / name, series, labs, title=cap, torques=all('tau_r' in x for x in series))
+            else:
+                fn(fd / name, series, labs, title=f'{cname} (ROS bags)')
+            figs.append((name, cap))
+    return figs
+
+
+def ros_report(runs: Sequence[RosRun], figs: list[tuple[str, str]], command: str, seeds: int,
+               dt: float, limits_off: bool, domain_id: int, wall: float, base: Path,
+               bags: Path) -> str:
+    """Markdown of ``experiment --ros``: paper claims, bag vs offline, runs, figures."""
+    from smc_tracker.tools import analyze
+    L: list[str] = []
+    ros_wall = sum(r.wall_s for r in runs)
+    worst = max_rel_difference(runs)
+    L += ["# Reproduction of the paper's section 4 from ROS runs (bags)", '',
+          'Generated by `smc-tracker experiment --ros`; do not edit by hand (rerun the '
+          'command).', '',
+          f'- command: `{command}`',
+          f'- git commit: `{_git("rev-parse", "HEAD")}` '
+          f'(`git describe --always --dirty`: `{_git("describe", "--always", "--dirty")}`; '
+          f'tracked files modified in the working tree: {_dirty()})',
+          f'- date (UTC): {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M}',
+          f'- wall time: {wall:.1f} s, of which {ros_wall:.1f} s in {len(runs)} ROS runs '
+          f'({ros_wall / max(sum(r.duration for r in runs), 1e-9):.2f} s of wall time per s '
+          'of run, start-up and shut-down included)',
+          f'- each run: `smc-tracker run --lockstep` with the package config `{base.name}` '
+          'changed per case (controller, law, lambda, limits, disturbance seed, trajectory, '
+          'duration): the four nodes (`bag_recorder`, `smc_controller`, '
+          '`reference_publisher`, `sim_robot`) as processes over DDS (Fast DDS, '
+          f'`ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`, `ROS_DOMAIN_ID={domain_id}`), on '
+          'simulation time, the robot stepping once the command for the step has arrived; '
+          f'recorded to an MCAP bag (bags, configs and logs in `{bags}`, not committed)',
+          f'- dt = {dt * 1e3:g} ms (control, integration and reference period); seeds: '
+          f'{seeds} (disturbance seeds 0..{seeds - 1}); limits: '
+          + ("off (the paper's setting)" if limits_off else "the package's defaults"),
+          '- measured from each bag by the analyze code (`analyze.analyze_bags(bag, '
+          'duration=D)`, as `smc-tracker analyze BAG --duration D`): the control steps '
+          'stamped in [t0, t0 + D), s1, s2, u1, u2 from `controller_state`; the offline twin '
+          "of the same parameter file: `simulate(..., backend='scalar', "
+          'yaw_through_quaternion=True)`, measured by `metrics_of_run`; first_reach_s and '
+          'first_settle_s by `extra_metrics` on both',
+          '']
+    L += ['## Bags against the offline simulation', '',
+          f'Largest relative difference over every run and metric: **{worst:.2e}** '
+          + ('(they agree, as lockstep promises).' if worst <= 1e-9 else
+             '(**they do not agree to 1e-9**).'), '']
+    c2 = [r for r in runs if r.condition == 'condition2']
+    if c2:
+        res = [{'bag': str(r.bag), 'metrics': r.ros} for r in c2]
+        L += ["## Condition 2: the paper's claims beside the bags", '',
+              'The table of `smc-tracker analyze --report` (`analyze.paper_table`) over the '
+              'Condition 2 bags:', '']
+        L += analyze.paper_table(res, [f'{r.label} ({r.case.label})' for r in c2])
+        L += ['', 'First reach (first time |s1|, |s2| < '
+              f'{REACH_THRESHOLD}, the paper\'s "reaching time") from the bags: '
+              + ', '.join(f'{r.case.key} seed {r.seed}: '
+                          f'{_fmt(_clean(r.ros["first_reach_s"]), " s")}' for r in c2) + '.', '']
+    c1 = [r for r in runs if r.condition == 'condition1']
+    if c1:
+        L += ['## Condition 1: reaching [5, 3, pi/4]', '',
+              '| run | final position error [m] | final heading error [rad] | settling time [s] '
+              '| paper claim |', '|---|---|---|---|---|']
+        for r in c1:
+            L.append(f'| {r.label} ({r.case.label}) | {_val(r.ros["final_position_error_m"])} | '
+                     f'{_val(r.ros["final_heading_error_rad"])} | '
+                     f'{_val(r.ros["settling_time_s"])} | starts at the origin and reaches '
+                     '[5, 3, pi/4] exactly |')
+        L += ['']
+    L += ['## Every metric: bag and offline', '',
+          'Metric definitions: `smc_tracker/core/metrics.py`; first_reach_s, first_settle_s: '
+          '`extra_metrics` in `smc_tracker/tools/experiment.py`. Values to 10 significant '
+          'digits; difference = |bag - offline| (relative: over the larger magnitude).', '']
+    L += ros_comparison_table(runs)
+    L += ['', '## Runs', '', '| run | case | duration [s] | control steps | s, u from '
+          '| wall time [s] | bag |', '|---|---|---|---|---|---|---|']
+    for r in runs:
+        L.append(f'| {r.label} | {r.case.label} | {r.duration:g} | {r.steps} | {r.source} | '
+                 f'{r.wall_s:.1f} | `{r.bag.name}` |')
+    if figs:
+        L += ['', '## Figures (from the bags)', '']
+        for name, cap in figs:
+            L += [f'**{cap}**', '', f'![{cap}](figures_ros/{name})', '']
+    return '\n'.join(L) + '\n'
+
+
+def run_ros_experiment(out: Path, bags: Path, cases: Sequence[Case], conditions: Sequence[str],
+                       seeds: int, dt: float, durations: dict[str, float], limits_off: bool,
+                       base: Path, domain_id: int, command: str,
+                       progress: bool = True) -> tuple[Path, list[RosRun]]:
+    """Run every condition x case x seed as a lockstep ROS run; write the report."""
+    t_start = time.perf_counter()
+    bags.mkdir(parents=True, exist_ok=True)
+    plan = []
+    for cond in conditions:
+        sel = [c for c in cases if cond == 'condition2' or c.law == 'proposed']
+        plan += [(cond, c, s) for c in sel for s in range(seeds)]
+    if not plan:
+        msg = '--ros: nothing to run (Condition 1 runs only the cases with law (21))'
+        raise ValueError(msg)
+    runs: list[RosRun] = []
+    for i, (cond, case, seed) in enumerate(plan):
+        if progress:
+            print(f'[{i + 1}/{len(plan)}] {cond} {case.key} seed {seed}: '
+                  f'{durations[cond]:g} s lockstep run', flush=True)
+        runs.append(ros_run(bags, cond, case, seed, durations[cond], dt, limits_off, base,
+                            domain_id))
+    out.mkdir(parents=True, exist_ok=True)
+    figs = _ros_figures(out, runs)
+    wall = time.perf_counter() - t_start
+    text = ros_report(runs, figs, command, seeds, dt, limits_off, domain_id, wall, base, bags)
+    path = out / 'ros_reproduction.md'
+    path.write_text(text)
+    return path, runs
+
+
+def _main_ros(args: argparse.Namespace, out: Path, scale: float, td: float | None) -> int:
+    from smc_tracker.tools.run_graph import find_config, pick_domain_id
+    by_key = {c.key: c for c in CASES}
+    keys = list(args.cases or ROS_DEFAULT_CASES)
+    if keys == ['all']:
+        keys = list(by_key)
+    bad = [k for k in keys if k not in by_key]
+    if bad:
+        msg = f'--cases: unknown {", ".join(bad)}; valid: all, {", ".join(by_key)}'
+        raise ValueError(msg)
+    base = Path(args.config) if args.config else find_config()
+    if not base.is_file():
+        msg = f'--config: file {str(base)!r} does not exist'
+        raise ValueError(msg)
+    conds = {'condition1': condition1(), 'condition2': condition2()}
+    durations = {k: (td if td is not None else scale * float(v.duration))
+                 for k, v in conds.items()}
+    domain = pick_domain_id(args.domain_id)
+    bags = Path(args.bags) if args.bags else out / 'ros_bags'
+    command = f'smc-tracker experiment --ros --out {args.out} --seeds {args.seeds}'
+    if args.cases:
+        command += ' --cases ' + ' '.join(args.cases)
+    if list(args.conditions) != ['condition1', 'condition2']:
+        command += ' --conditions ' + ' '.join(args.conditions)
+    if args.limits != 'on':
+        command += f' --limits {args.limits}'
+    if args.dt != 0.01:
+        command += f' --dt {args.dt:g}'
+    if scale != 1.0:
+        command += f' --duration-scale {scale:g}'
+    if td is not None:
+        command += f' --test-duration {td:g}'
+    if args.config:
+        command += f' --config {args.config}'
+    if args.bags:
+        command += f' --bags {args.bags}'
+    command += f' --domain-id {domain}'
+    try:
+        path, runs = run_ros_experiment(out, bags, [by_key[k] for k in keys], args.conditions,
+                                        args.seeds, args.dt, durations, args.limits == 'off',
+                                        base, domain, command)
+    except OSError as exc:
+        msg = f'--out / --bags: cannot write: {exc}'
+        raise ValueError(msg) from None
+    except RuntimeError as exc:
+        print(f'smc-tracker experiment --ros: error: {exc}', file=sys.stderr)
+        return 1
+    print(f'wrote {path} and {out / "figures_ros"}/ (bags in {bags}); largest relative '
+          f'difference bag vs offline: {max_rel_difference(runs):.2e}')
+    return 0
+
+
 def main(args: argparse.Namespace) -> int:
     """Run ``smc-tracker experiment``; returns the exit code."""
+    ros_mode = bool(getattr(args, 'ros', False))
+    if args.seeds is None:
+        args.seeds = 1 if ros_mode else 20
+    if args.dt is None:
+        args.dt = 0.01 if ros_mode else 0.001
     if args.seeds < 1:
         msg = f'--seeds must be an integer >= 1, got {args.seeds}'
         raise ValueError(msg)
     if not (math.isfinite(args.dt) and 0.0 < args.dt <= 0.01):
         msg = f'--dt must be in (0, 0.01] [s], got {args.dt!r}'
+        raise ValueError(msg)
+    scale = float(getattr(args, 'duration_scale', 1.0))
+    if not (math.isfinite(scale) and scale > 0.0):
+        msg = f'--duration-scale must be a finite number > 0, got {scale!r}'
         raise ValueError(msg)
     td = args.test_duration
     if td is not None and not (math.isfinite(td) and td > 10 * args.dt):
@@ -608,13 +1025,17 @@ def main(args: argparse.Namespace) -> int:
         msg = f'--out needs a directory, got {args.out!r}'
         raise ValueError(msg)
     out = Path(args.out)
+    if ros_mode:
+        return _main_ros(args, out, scale, td)
     command = f'smc-tracker experiment --out {args.out} --seeds {args.seeds}'
     if args.dt != 0.001:
         command += f' --dt {args.dt:g}'
+    if scale != 1.0:
+        command += f' --duration-scale {scale:g}'
     if td is not None:
         command += f' --test-duration {td:g}'
     try:
-        path = run_experiment(out, args.seeds, args.dt, td, command)
+        path = run_experiment(out, args.seeds, args.dt, td, command, scale)
     except OSError as exc:
         msg = f'--out: cannot write into {str(out)!r}: {exc.strerror}'
         raise ValueError(msg) from None
