@@ -4,22 +4,79 @@ Helpers for tests that run the nodes as separate processes over DDS.
 Every process gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and the test's
 own ``ROS_DOMAIN_ID``, so parallel runs do not hear each other. The in-test
 rclpy side uses its own :class:`rclpy.context.Context` with the same domain.
+
+Domain ids: :func:`claim_domain` takes a free id of ``SMC_TEST_DOMAINS``
+(``first-last``, default 100-119) under an exclusive file lock that it holds
+until the test ends, so two test runs on one machine (two engineers, CI and a
+developer) never share a domain, whatever tests they run.
 """
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import os
 from pathlib import Path
 import signal
 import subprocess
 import sys
+import tempfile
 import time
-from typing import Any, Callable, Iterable, Mapping, Sequence
+from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / 'config' / 'smc_tracker.yaml'
 
-__all__ = ['REPO', 'CONFIG', 'ros_env', 'start_node', 'stop_node', 'TestGraph', 'wait_for']
+__all__ = ['REPO', 'CONFIG', 'ros_env', 'start_node', 'stop_node', 'TestGraph', 'wait_for',
+           'claim_domain', 'domain_range', 'wait_for_controller']
+
+_LOCK_DIR = Path(tempfile.gettempdir()) / 'smc_tracker_test_domains'
+
+
+def domain_range() -> tuple[int, int]:
+    """Return the (first, last) domain ids the tests may use (``SMC_TEST_DOMAINS``)."""
+    text = os.environ.get('SMC_TEST_DOMAINS', '100-119')
+    try:
+        first, last = (int(v) for v in text.split('-'))
+    except ValueError:
+        msg = f'SMC_TEST_DOMAINS must be first-last, e.g. 100-119, got {text!r}'
+        raise ValueError(msg) from None
+    if not 0 <= first <= last <= 232:
+        msg = f'SMC_TEST_DOMAINS = {text!r} is out of range; valid: 0 <= first <= last <= 232'
+        raise ValueError(msg)
+    return first, last
+
+
+@contextlib.contextmanager
+def claim_domain(timeout: float = 120.0) -> Iterator[int]:
+    """
+    Hold a free domain id of :func:`domain_range` for the ``with`` block.
+
+    The id is locked with ``flock`` on a file per id, so concurrent test
+    processes (any user of this checkout) get different ids; a crashed holder
+    releases its lock when it dies.
+    """
+    first, last = domain_range()
+    _LOCK_DIR.mkdir(exist_ok=True)
+    end = time.monotonic() + timeout
+    while True:
+        for d in range(first, last + 1):
+            fd = os.open(_LOCK_DIR / f'{d}.lock', os.O_CREAT | os.O_RDWR, 0o666)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                os.close(fd)
+                continue
+            try:
+                yield d
+            finally:
+                fcntl.flock(fd, fcntl.LOCK_UN)
+                os.close(fd)
+            return
+        if time.monotonic() > end:
+            msg = f'no free ROS domain id in {first}-{last} after {timeout} s'
+            raise TimeoutError(msg)
+        time.sleep(0.5)
 
 
 def ros_env(domain_id: int) -> dict[str, str]:
@@ -202,3 +259,16 @@ class TestGraph:
             return [parameter_value_to_python(v) for v in fut.result().values]
         finally:
             self.node.destroy_client(cli)
+
+
+def wait_for_controller(g: TestGraph, timeout: float = 30.0) -> bool:
+    """
+    Spin until a ``controller_state`` message (status 1, waiting) came from the controller.
+
+    Hearing it proves the controller's writer has matched the probe's reader
+    (a match seen from the reader's side only, as ``wait_for_publishers``
+    sees it, does not: the first messages of the run could be lost). Needs
+    ``g.subscribe('controller_state', ...)`` first.
+    """
+    box = g.messages['controller_state']
+    return wait_for(lambda: len(box) > 0, timeout, g.spin_once)

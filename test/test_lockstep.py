@@ -1,5 +1,5 @@
 """
-Lockstep: a ROS run over DDS equals the offline simulation (domain ids 53-55).
+Lockstep: a ROS run over DDS equals the offline simulation (a claimed domain id).
 
 The nodes and ``core.simulate.simulate(..., backend='scalar',
 yaw_through_quaternion=True)`` perform one computation: the robot's heading
@@ -14,7 +14,8 @@ import time
 
 from nav_msgs.msg import Odometry
 import numpy as np
-from ros_helpers import CONFIG, start_node, stop_node, TestGraph
+from ros_helpers import (claim_domain, CONFIG, start_node, stop_node, TestGraph, wait_for,
+                         wait_for_controller)
 from smc_tracker.core.config import load_config
 from smc_tracker.core.model import yaw_roundtrip
 from smc_tracker.core.references import Reference, Trajectory
@@ -39,6 +40,12 @@ class QuatReference:
         return r._replace(theta=yaw_roundtrip(r.theta))
 
 
+def _tracking(states: list) -> list:
+    """Keep the controller_state messages of computed steps (status 0, not the waiting ones)."""
+    i = cv.CONTROLLER_STATE_FIELDS.index('status')
+    return [m for m in states if m.data[i] == float(cv.STATUS_TRACKING)]
+
+
 def _run_lockstep(domain: int, duration: float) -> tuple[list, list]:
     common = {'lockstep': True, 'use_sim_time': True}
     procs = [
@@ -51,28 +58,32 @@ def _run_lockstep(domain: int, duration: float) -> tuple[list, list]:
         with TestGraph(domain) as g:
             odom = g.subscribe('odom', Odometry)
             states = g.subscribe('controller_state', Float64MultiArray)
-            # the robot starts once the probe hears the controller (no state is missed)
-            assert g.wait_for_publishers('controller_state', 1, 30.0)
+            # the robot starts once the probe has heard the controller (status 1, waiting):
+            # then the controller's writer has matched the probe and no state is missed
+            assert wait_for_controller(g, 30.0)
             procs.append(start_node(
                 'smc_tracker.ros.robot_node', CONFIG, domain,
                 extra_params={**common, 'publish_clock': True, 'max_duration': duration,
                               'lockstep_subscribers': 3}))
             g.wait_for_messages('odom', k_steps + 1, 90.0)
-            g.wait_for_messages('controller_state', k_steps, 10.0)
+            wait_for(lambda: len(_tracking(states)) >= k_steps, 10.0, g.spin_once)
             time.sleep(0.3)
             g.spin_for(0.3)   # anything extra would show up here
     finally:
+        outs = []
         for p in procs:
             stop_node(p)
-            out = p.communicate()[0]
+            outs.append(p.communicate()[0])
+        for p, out in zip(procs, outs):
             assert p.returncode == 0, out
-    return odom, states
+    return odom, _tracking(states)
 
 
 def test_lockstep_equals_offline_condition2() -> None:
     cfg = load_config(CONFIG)
     assert cfg.trajectory_name == 'condition2' and cfg.dt == 0.01
-    odom, states = _run_lockstep(53, DURATION)
+    with claim_domain() as domain:
+        odom, states = _run_lockstep(domain, DURATION)
     k_steps = int(round(DURATION / cfg.dt))
     # a resent odometry (robot's lockstep_resend) repeats a stamp: keep the first of each
     seen: set[int] = set()

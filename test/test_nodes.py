@@ -1,16 +1,19 @@
-"""The nodes as separate processes over DDS (localhost, private domain ids 44-52)."""
+"""The nodes as separate processes over DDS (localhost, a claimed private domain id each)."""
 
 from __future__ import annotations
 
 import math
 from pathlib import Path
+import time
+from typing import Iterator
 
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry, Path as PathMsg
 import pytest
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from ros_helpers import CONFIG, start_node, stop_node, TestGraph, wait_for
+from ros_helpers import (claim_domain, CONFIG, start_node, stop_node, TestGraph, wait_for,
+                         wait_for_controller)
 from rosgraph_msgs.msg import Clock
 from smc_tracker.core.config import load_config
 from smc_tracker.ros import conversions as cv
@@ -24,6 +27,13 @@ LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
+@pytest.fixture
+def domain() -> Iterator[int]:
+    """Return a ROS domain id held by this test alone (``ros_helpers.claim_domain``)."""
+    with claim_domain() as d:
+        yield d
+
+
 def _stop_all(procs: list) -> list[str]:
     outs = []
     for p in procs:
@@ -32,16 +42,16 @@ def _stop_all(procs: list) -> list[str]:
     return outs
 
 
-def test_invalid_parameters_stop_the_node(tmp_path: Path) -> None:
+def test_invalid_parameters_stop_the_node(tmp_path: Path, domain: int) -> None:
     bad_file = tmp_path / 'bad.yaml'
     bad_file.write_text(CONFIG.read_text().replace(
         'smc_controller:\n  ros__parameters:\n',
         'smc_controller:\n  ros__parameters:\n    bogus_gain: 1.0\n'))
     procs = [
-        start_node(CONTROLLER, CONFIG, 44, extra_params={'p': 1.0}),
-        start_node(CONTROLLER, bad_file, 44),
-        start_node(ROBOT, CONFIG, 44, extra_params={'robot.mass': -2.0}),
-        start_node(CONTROLLER, CONFIG, 44, extra_params={'law': 'bogus'}),
+        start_node(CONTROLLER, CONFIG, domain, extra_params={'p': 1.0}),
+        start_node(CONTROLLER, bad_file, domain),
+        start_node(ROBOT, CONFIG, domain, extra_params={'robot.mass': -2.0}),
+        start_node(CONTROLLER, CONFIG, domain, extra_params={'law': 'bogus'}),
     ]
     outs = []
     for p in procs:
@@ -53,22 +63,24 @@ def test_invalid_parameters_stop_the_node(tmp_path: Path) -> None:
     assert outs[3][0] == 2 and "'law' = 'bogus'" in outs[3][1] and 'proposed' in outs[3][1]
 
 
-def test_reference_publisher_publishes_path_reference_and_finished() -> None:
+def test_reference_publisher_publishes_path_reference_and_finished(domain: int) -> None:
     cfg = load_config(CONFIG)
-    proc = start_node(REFERENCE, CONFIG, 45,
-                      extra_params={'start_mode': 'immediate', 'duration': 1.0,
-                                    'frame_id': 'map'})
-    try:
-        with TestGraph(45) as g:
-            refs = g.subscribe('reference', MultiDOFJointTrajectory)
-            fin = g.subscribe('reference_finished', Bool, LATCHED)
+    with TestGraph(domain) as g:
+        # the probe exists first and the start is 4 s (wall clock) after the node's launch,
+        # so the first references reach the probe
+        refs = g.subscribe('reference', MultiDOFJointTrajectory)
+        fin = g.subscribe('reference_finished', Bool, LATCHED)
+        proc = start_node(REFERENCE, CONFIG, domain,
+                          extra_params={'start_mode': 'time', 'start_time': time.time() + 4.0,
+                                        'duration': 1.0, 'frame_id': 'map'})
+        try:
             g.wait_for_messages('reference', 20, 20.0)
             wait_for(lambda: any(m.data for m in fin), 10.0, g.spin_once)
             # transient local: a late subscriber still gets the path
             path = g.subscribe('reference_path', PathMsg, LATCHED)
             g.wait_for_messages('reference_path', 1, 10.0)
-    finally:
-        _stop_all([proc])
+        finally:
+            _stop_all([proc])
     assert len(refs) >= 20
     assert path and path[0].header.frame_id == 'map' and len(path[0].poses) > 10
     p0 = path[0].poses[0].pose.position
@@ -77,6 +89,7 @@ def test_reference_publisher_publishes_path_reference_and_finished() -> None:
     stamps = [cv.time_to_ns(m.header.stamp) for m in refs]
     assert all(b > a for a, b in zip(stamps, stamps[1:]))
     # content: the trajectory at time_from_start (condition 2: 5 m/s straight at pi/4)
+    assert cv.msg_to_reference(refs[0])[1].t < 0.5   # the start was heard
     for m in refs[:10]:
         _, r = cv.msg_to_reference(m)
         want = cfg.trajectory.sample(r.t)
@@ -85,15 +98,15 @@ def test_reference_publisher_publishes_path_reference_and_finished() -> None:
         assert m.header.frame_id == 'map'
 
 
-def test_robot_publishes_odom_and_clock_and_stops_without_commands() -> None:
+def test_robot_publishes_odom_and_clock_and_stops_without_commands(domain: int) -> None:
     procs = []
     try:
-        with TestGraph(46) as g:
+        with TestGraph(domain) as g:
             odom = g.subscribe('odom', Odometry)
             clock = g.subscribe('/clock', Clock,
                                 QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
             procs.append(start_node(
-                ROBOT, CONFIG, 46,
+                ROBOT, CONFIG, domain,
                 extra_params={'publish_clock': True, 'frame_id': 'world',
                               'child_frame_id': 'chassis', 'initial.v': 1.0,
                               'command_timeout': 0.2, 'velocity.vdot_max': 0.25}))
@@ -127,19 +140,26 @@ def _closed_loop(domain: int, ctl: dict, rob: dict, seconds: float,
     try:
         with TestGraph(domain) as g:
             states = g.subscribe('controller_state', Float64MultiArray)
-            # the robot (and so the run) starts once the probe hears the controller
-            assert g.wait_for_publishers('controller_state', 1, 30.0)
+            # the robot (and so the run) starts once the probe has heard the controller
+            # (status 1, waiting): its writer has matched the probe, no step is missed
+            assert wait_for_controller(g, 30.0)
             procs.append(start_node(ROBOT, CONFIG, domain,
                                     extra_params={**rob, **sim, 'publish_clock': True}))
-            g.wait_for_messages('controller_state', 1, 30.0)
             # count control steps, not wall time: a loaded machine slows the whole graph
-            g.wait_for_messages('controller_state', int(seconds / 0.01), 6.0 * seconds)
+            n = int(seconds / 0.01)
+            wait_for(lambda: len(_tracking(states)) >= n, 6.0 * seconds, g.spin_once)
             extra = during(g, states) if during is not None else None
     finally:
         outs = _stop_all(procs)
     for proc, out in zip(procs, outs):
         assert proc.returncode == 0, out
-    return [cv.controller_state_from_msg(m) for m in states], extra
+    return [cv.controller_state_from_msg(m) for m in _tracking(states)], extra
+
+
+def _tracking(states: list) -> list:
+    """Keep the controller_state messages of computed steps (status 0, not waiting or stops)."""
+    i = cv.CONTROLLER_STATE_FIELDS.index('status')
+    return [m for m in states if m.data[i] == float(cv.STATUS_TRACKING)]
 
 
 def _assert_converges(states: list[dict]) -> None:
@@ -150,18 +170,18 @@ def _assert_converges(states: list[dict]) -> None:
     assert all(math.isfinite(e) for e in err)
 
 
-@pytest.mark.parametrize('cmd_type, domain', [('stamped', 47), ('unstamped', 48)])
+@pytest.mark.parametrize('cmd_type', ['stamped', 'unstamped'])
 def test_cmd_vel_mode_closes_the_loop(cmd_type: str, domain: int) -> None:
     states, _ = _closed_loop(domain, {'output_mode': 'cmd_vel', 'cmd_vel_type': cmd_type},
                              {'input_mode': 'velocity', 'cmd_vel_type': cmd_type}, 5.0)
     _assert_converges(states)
 
 
-def test_torque_mode_closes_the_loop_and_parameters_change_at_run_time() -> None:
+def test_torque_mode_closes_the_loop_and_parameters_change_at_run_time(domain: int) -> None:
     def during(g: TestGraph, states: list) -> dict:
         ok = g.set_parameters('smc_controller', [Parameter('law', value='sign'),
                                                  Parameter('k1', value=6.0)])
-        n_before = len(states)
+        n_before = len(_tracking(states))
         bad = g.set_parameters('smc_controller', [Parameter('p', value=1.0)])
         bad += g.set_parameters('smc_controller', [Parameter('k1', value=-1.0)])
         bad += g.set_parameters('smc_controller', [Parameter('law', value='bogus')])
@@ -170,7 +190,7 @@ def test_torque_mode_closes_the_loop_and_parameters_change_at_run_time() -> None
         now = g.get_parameters('smc_controller', ['law', 'k1', 'p', 'dt'])
         return {'ok': ok, 'bad': bad, 'now': now, 'n_before': n_before}
 
-    states, res = _closed_loop(49, {}, {}, 5.0, during)
+    states, res = _closed_loop(domain, {}, {}, 5.0, during)
     _assert_converges(states[:500])
     assert all(r.successful for r in res['ok'])
     assert [r.successful for r in res['bad']] == [False] * 4

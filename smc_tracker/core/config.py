@@ -165,8 +165,11 @@ def _controller_specs() -> tuple[ParamSpec, ...]:
                   'compute exactly once per odometry stamp, with the reference of that stamp',
                   read_only=True),
         ParamSpec('odom_timeout', 'double', 0.5,
-                  'no command is published when the odometry is older than this (0 = never)',
-                  's', 0.0, 1e6),
+                  'command a stop when no valid odometry came for this long (wall time; '
+                  '0 = never; not in lockstep)', 's', 0.0, 1e6),
+        ParamSpec('reference_timeout', 'double', 0.5,
+                  'command a stop when no valid reference came for this long (wall time; '
+                  '0 = never; not in lockstep)', 's', 0.0, 1e6),
     ]
     return tuple(out)
 

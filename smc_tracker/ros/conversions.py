@@ -7,10 +7,17 @@ integer nanoseconds (``builtin_interfaces/Time`` is sec + nanosec) so that a
 stamp can be a dictionary key; the yaw goes through a quaternion with
 :func:`~smc_tracker.core.model.yaw_to_quat` / :func:`~smc_tracker.core.model.quat_to_yaw`
 in both directions, the same conversion the offline lockstep twin applies.
+
+Received messages are checked here (:mod:`smc_tracker.ros.safety`): a
+non-finite or absurd field, a non-unit quaternion or a negative stamp raises
+:class:`~smc_tracker.ros.safety.InputError`. Every outgoing message is built
+here and refused (:class:`NonFiniteError`) if it would carry a non-finite
+number, so no NaN leaves a node.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any, Sequence
 
 from builtin_interfaces.msg import Duration, Time
@@ -20,6 +27,11 @@ from rosgraph_msgs.msg import Clock
 from smc_tracker.core.controllers import Command
 from smc_tracker.core.model import quat_to_yaw, yaw_to_quat
 from smc_tracker.core.references import Reference
+from smc_tracker.ros import safety
+from smc_tracker.ros.safety import (InputError, STATUS_CLOCK_RESET, STATUS_INPUT_REJECTED,
+                                    STATUS_NOT_FINITE, STATUS_ODOM_STALE,
+                                    STATUS_REFERENCE_STALE, STATUS_SHUTDOWN, STATUS_TEXT,
+                                    STATUS_TRACKING, STATUS_WAITING)
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
@@ -28,17 +40,33 @@ __all__ = [
     'duration_to_ns', 'sec_to_ns', 'ns_to_sec', 'clock_msg', 'state_to_odom', 'odom_to_state',
     'reference_to_msg', 'msg_to_reference', 'torques_to_msg', 'msg_to_torques', 'command_stamp',
     'velocity_to_twist', 'velocity_to_twist_stamped', 'twist_to_velocity',
-    'controller_state_msg', 'controller_state_from_msg', 'path_msg',
+    'controller_state_msg', 'controller_state_from_msg', 'path_msg', 'stop_state_msg',
+    'command_brake', 'NonFiniteError', 'InputError', 'STATUS_TRACKING', 'STATUS_WAITING',
+    'STATUS_ODOM_STALE', 'STATUS_REFERENCE_STALE', 'STATUS_INPUT_REJECTED',
+    'STATUS_CLOCK_RESET', 'STATUS_SHUTDOWN', 'STATUS_NOT_FINITE', 'STATUS_TEXT',
 ]
 
 NS = 1_000_000_000  # nanoseconds per second
 
 CONTROLLER_STATE_FIELDS = (
     't', 'xe', 'ye', 'the', 'theta_a', 'theta_ca', 's1', 's2', 'r1', 'r2', 'u1', 'u2',
-    'vdot', 'wdot', 'tau_r', 'tau_l', 'det', 'saturation', 'status',
+    'vdot', 'wdot', 'tau_r', 'tau_l', 'det', 'saturation', 'status', 'brake', 'rejected',
 )
 
 _STAMP_LABEL = 'stamp_ns:'
+_BRAKE_LABEL = 'brake'
+
+
+class NonFiniteError(ValueError):
+    """An outgoing message would carry a NaN or an infinity: it is not built."""
+
+
+def _finite(what: str, *values: float) -> None:
+    for i, v in enumerate(values):
+        if not math.isfinite(v):
+            msg = f'{what}[{i}] = {v!r} is not finite: message not published'
+            raise NonFiniteError(msg)
+
 
 # covariance of an unobserved axis (z, roll, pitch) of the planar odometry
 _UNOBSERVED = 1e6
@@ -94,6 +122,7 @@ def state_to_odom(state: Sequence[float], stamp_ns: int, frame_id: str = 'odom',
     axes (x, y, yaw; vx, vy, wz) and 1e6 on the unobserved ones.
     """
     x, y, th, v, w = (float(c) for c in state)
+    _finite('odom state', x, y, th, v, w, pose_variance, twist_variance)
     msg = Odometry()
     msg.header.stamp = ns_to_time(stamp_ns)
     msg.header.frame_id = frame_id
@@ -117,18 +146,29 @@ def state_to_odom(state: Sequence[float], stamp_ns: int, frame_id: str = 'odom',
 
 
 def odom_to_state(msg: Odometry) -> tuple[int, tuple[float, float, float, float, float]]:
-    """``nav_msgs/Odometry`` -> (stamp [ns], (x, y, theta, v, w)); yaw from the quaternion."""
+    """
+    ``nav_msgs/Odometry`` -> (stamp [ns], (x, y, theta, v, w)); yaw from the quaternion.
+
+    Every field is checked (:func:`smc_tracker.ros.safety.check_odometry`);
+    a bad one raises :class:`~smc_tracker.ros.safety.InputError`.
+    """
     p = msg.pose.pose.position
     q = msg.pose.pose.orientation
-    th = quat_to_yaw(q.x, q.y, q.z, q.w)
     tw = msg.twist.twist
-    return time_to_ns(msg.header.stamp), (p.x, p.y, th, tw.linear.x, tw.angular.z)
+    stamp = time_to_ns(msg.header.stamp)
+    safety.check_odometry(stamp, (p.x, p.y, p.z), (q.x, q.y, q.z, q.w),
+                          (tw.linear.x, tw.linear.y, tw.linear.z),
+                          (tw.angular.x, tw.angular.y, tw.angular.z),
+                          list(msg.pose.covariance) + list(msg.twist.covariance))
+    th = quat_to_yaw(q.x, q.y, q.z, q.w)
+    return stamp, (p.x, p.y, th, tw.linear.x, tw.angular.z)
 
 
 def reference_to_msg(ref: Reference, stamp_ns: int, time_from_start_ns: int,
                      frame_id: str = 'odom', child_frame_id: str = 'base_link'
                      ) -> MultiDOFJointTrajectory:
     """Convert a Reference to a one-point ``MultiDOFJointTrajectory`` (docs/interfaces.md)."""
+    _finite('reference', *(float(c) for c in ref))
     msg = MultiDOFJointTrajectory()
     msg.header.stamp = ns_to_time(stamp_ns)
     msg.header.frame_id = frame_id
@@ -158,7 +198,9 @@ def msg_to_reference(msg: MultiDOFJointTrajectory) -> tuple[int, Reference]:
     One-point ``MultiDOFJointTrajectory`` -> (stamp [ns], Reference).
 
     ``Reference.t`` is ``time_from_start`` [s]; missing velocities or
-    accelerations count as zero.
+    accelerations count as zero. Every field is checked
+    (:func:`smc_tracker.ros.safety.check_reference`): a bad one raises
+    :class:`~smc_tracker.ros.safety.InputError`.
     """
     if not msg.points or not msg.points[0].transforms:
         msg_ = 'reference message needs one point with one transform'
@@ -166,20 +208,24 @@ def msg_to_reference(msg: MultiDOFJointTrajectory) -> tuple[int, Reference]:
     pt = msg.points[0]
     tf = pt.transforms[0]
     q = tf.rotation
-    th = quat_to_yaw(q.x, q.y, q.z, q.w)
     v = w = a = al = 0.0
     if pt.velocities:
         v, w = pt.velocities[0].linear.x, pt.velocities[0].angular.z
     if pt.accelerations:
         a, al = pt.accelerations[0].linear.x, pt.accelerations[0].angular.z
+    th = quat_to_yaw(q.x, q.y, q.z, q.w) if all(math.isfinite(c) for c in
+                                                (q.x, q.y, q.z, q.w)) else math.nan
     t = ns_to_sec(duration_to_ns(pt.time_from_start))
-    return time_to_ns(msg.header.stamp), Reference(t, tf.translation.x, tf.translation.y, th,
-                                                   v, w, a, al)
+    stamp = time_to_ns(msg.header.stamp)
+    tr = tf.translation
+    safety.check_reference(stamp, t, (tr.x, tr.y, tr.z), (q.x, q.y, q.z, q.w), (v, w),
+                           (a, al))
+    return stamp, Reference(t, tr.x, tr.y, th, v, w, a, al)
 
 
 def torques_to_msg(tau_r: float, tau_l: float,
                    joint_order: Sequence[str] = ('right', 'left'),
-                   stamp_ns: int | None = None) -> Float64MultiArray:
+                   stamp_ns: int | None = None, brake: bool = False) -> Float64MultiArray:
     """
     Wheel torques [N m] -> ``Float64MultiArray`` in ``joint_order`` (ros2_control style).
 
@@ -193,6 +239,8 @@ def torques_to_msg(tau_r: float, tau_l: float,
     if stamp_ns is not None:
         dims.append(MultiArrayDimension(label=f'{_STAMP_LABEL}{int(stamp_ns)}', size=1,
                                         stride=1))
+    if brake:
+        dims.append(MultiArrayDimension(label=_BRAKE_LABEL, size=1, stride=1))
     msg.layout.dim = dims
     msg.data = [by[j] for j in joint_order]
     return msg
@@ -212,6 +260,13 @@ def command_stamp(msg: Any) -> int | None:
     return None
 
 
+def command_brake(msg: Any) -> bool:
+    """Say whether a torque command asks for the brakes (a ``brake`` layout dimension)."""
+    if isinstance(msg, Float64MultiArray):
+        return any(d.label == _BRAKE_LABEL for d in msg.layout.dim)
+    return False
+
+
 def msg_to_torques(msg: Float64MultiArray,
                    joint_order: Sequence[str] = ('right', 'left')) -> tuple[float, float]:
     """``Float64MultiArray`` in ``joint_order`` -> (tau_R, tau_L) [N m]."""
@@ -224,6 +279,7 @@ def msg_to_torques(msg: Float64MultiArray,
 
 def velocity_to_twist(v: float, w: float) -> Twist:
     """(v [m/s], w [rad/s]) -> ``geometry_msgs/Twist``."""
+    _finite('cmd_vel', float(v), float(w))
     msg = Twist()
     msg.linear.x = float(v)
     msg.angular.z = float(w)
@@ -246,17 +302,35 @@ def twist_to_velocity(msg: Twist | TwistStamped) -> tuple[float, float]:
     return float(tw.linear.x), float(tw.angular.z)
 
 
-def controller_state_msg(t: float, cmd: Command, status: int = 0) -> Float64MultiArray:
-    """One control step -> ``controller_state`` (fields ``CONTROLLER_STATE_FIELDS``)."""
-    vals: dict[str, Any] = cmd._asdict()
+def controller_state_msg(t: float, cmd: Command | None, status: int = 0, brake: bool = False,
+                         rejected: int = 0) -> Float64MultiArray:
+    """
+    One control step -> ``controller_state`` (fields ``CONTROLLER_STATE_FIELDS``).
+
+    ``cmd`` None (a period without a computed command: waiting, stale input,
+    stop) gives zeros for the controller's signals. ``brake`` is 1.0 when the
+    period commanded a stop, ``rejected`` the number of input messages
+    rejected so far.
+    """
+    vals: dict[str, Any] = (cmd._asdict() if cmd is not None
+                            else dict.fromkeys(CONTROLLER_STATE_FIELDS, 0.0))
     vals['t'] = t
     vals['status'] = status
+    vals['brake'] = 1.0 if brake else 0.0
+    vals['rejected'] = rejected
+    data = [float(vals[k]) for k in CONTROLLER_STATE_FIELDS]
+    _finite('controller_state', *data)
     msg = Float64MultiArray()
     msg.layout.dim = [MultiArrayDimension(label=','.join(CONTROLLER_STATE_FIELDS),
                                           size=len(CONTROLLER_STATE_FIELDS),
                                           stride=len(CONTROLLER_STATE_FIELDS))]
-    msg.data = [float(vals[k]) for k in CONTROLLER_STATE_FIELDS]
+    msg.data = data
     return msg
+
+
+def stop_state_msg(t: float, status: int, rejected: int = 0) -> Float64MultiArray:
+    """``controller_state`` of a period that commanded a stop (no computed command)."""
+    return controller_state_msg(t, None, status, True, rejected)
 
 
 def controller_state_from_msg(msg: Float64MultiArray) -> dict[str, float]:
@@ -278,6 +352,7 @@ def path_msg(refs: Sequence[Reference], stamp_ns: int, frame_id: str = 'odom') -
     msg.header.frame_id = frame_id
     poses = []
     for r in refs:
+        _finite('reference_path', float(r.x), float(r.y), float(r.theta))
         ps = PoseStamped()
         ps.header.stamp = ns_to_time(stamp_ns + max(0, sec_to_ns(r.t)))
         ps.header.frame_id = frame_id

@@ -2,25 +2,39 @@
 
 from __future__ import annotations
 
+import signal
 import sys
+from types import FrameType
 from typing import Callable, Sequence
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from smc_tracker.ros.params import StartupError
 
 __all__ = ['run_node']
 
 
+def _interrupt(signum: int, frame: FrameType | None) -> None:
+    """SIGINT and SIGTERM: leave ``spin`` with KeyboardInterrupt, the context still up."""
+    raise KeyboardInterrupt
+
+
 def run_node(factory: Callable[[], Node], name: str, args: Sequence[str] | None = None) -> int:
     """
-    Init rclpy, build the node, spin it until Ctrl-C or shutdown; return the exit code.
+    Init rclpy, build the node, spin it until Ctrl-C, SIGTERM or shutdown; return the exit code.
 
-    A :class:`StartupError` (invalid parameters) prints its message and gives
+    SIGINT and SIGTERM are handled alike: ``spin`` returns while the context
+    is still valid, so a node's ``on_shutdown()`` (if it has one; the
+    controller publishes its final stop there) can still publish. A
+    :class:`StartupError` (invalid parameters) prints its message and gives
     exit code 2.
     """
-    rclpy.init(args=list(args) if args is not None else None)
+    rclpy.init(args=list(args) if args is not None else None,
+               signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGINT, _interrupt)
+    signal.signal(signal.SIGTERM, _interrupt)
     node: Node | None = None
     code = 0
     try:
@@ -32,7 +46,16 @@ def run_node(factory: Callable[[], Node], name: str, args: Sequence[str] | None 
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        # a second signal during the final publication must not skip the clean-up
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
         if node is not None:
+            hook = getattr(node, 'on_shutdown', None)
+            if hook is not None and rclpy.ok():
+                try:
+                    hook()
+                except Exception as exc:  # noqa: BLE001 (report, still exit cleanly)
+                    print(f'[{name}] shutdown hook failed: {exc}', file=sys.stderr, flush=True)
             node.destroy_node()
         rclpy.try_shutdown()
     return code

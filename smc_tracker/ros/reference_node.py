@@ -11,7 +11,9 @@ once the run's ``duration`` is over; afterwards the final pose is held at rest).
 Start: at the first odometry (``start_mode: odom``, the robot is ready), at
 ``start_time`` on the node's clock, or at once. With ``lockstep`` it answers
 every odometry message with the reference at the same stamp, the time
-snapped to k dt exactly as the offline simulation samples it.
+snapped to k dt exactly as the offline simulation samples it. An odometry
+message with a bad field (``ros/safety.py``) is ignored; a reference that
+would carry a non-finite value is not published.
 """
 
 from __future__ import annotations
@@ -102,8 +104,13 @@ class ReferencePublisher(Node):
 
     def _send(self, t: float, stamp_ns: int, from_start_ns: int) -> None:
         f = self.pm.flat
-        msg = cv.reference_to_msg(self.reference_at(t), stamp_ns, from_start_ns,
-                                  f['frame_id'], f['child_frame_id'])
+        try:
+            msg = cv.reference_to_msg(self.reference_at(t), stamp_ns, from_start_ns,
+                                      f['frame_id'], f['child_frame_id'])
+        except ValueError as exc:   # non-finite sample or negative stamp: nothing is sent
+            self.get_logger().error(f'reference not published: {exc}',
+                                    throttle_duration_sec=1.0)
+            return
         self.outbox.append(msg)
         self._flush()
         if t >= self.duration and not self.finished:
@@ -119,7 +126,11 @@ class ReferencePublisher(Node):
         self.outbox.clear()
 
     def _on_odom(self, msg: Odometry) -> None:
-        stamp = cv.time_to_ns(msg.header.stamp)
+        try:
+            stamp, _ = cv.odom_to_state(msg)   # a corrupt odometry neither starts nor steps
+        except ValueError as exc:
+            self.get_logger().warning(f'odometry ignored: {exc}', throttle_duration_sec=1.0)
+            return
         if self.lockstep:
             k = int(round(stamp / (self.dt * cv.NS)))
             self._send(k * self.dt, stamp, stamp)

@@ -9,7 +9,9 @@ accelerations held over ``dt``) with the seeded disturbance
 Inputs: ``wheel_torques`` (torque mode: accelerations from (7)) or
 ``cmd_vel`` (velocity mode: the velocity is tracked with the acceleration
 limits ``velocity.*``). Without a command for ``command_timeout`` the robot
-brakes to rest (no disturbance while stopped: its brakes hold it).
+brakes to rest (no disturbance while stopped: its brakes hold it); so it does
+on a torque command with the ``brake`` flag (the controller's stop). A command
+with a non-finite value is ignored.
 
 Time: with ``publish_clock`` the robot owns the simulation time t_k = k dt,
 publishes it on ``/clock`` before ``odom(t_k)`` and paces itself on the wall
@@ -64,6 +66,7 @@ class SimRobot(Node):
         self.publish_clock: bool = f['publish_clock']
         self.joint_order = tuple(f['joint_order'])
         self.cmd: tuple[float, float] | None = None     # torques [N m] or velocities
+        self.brake = False                               # the last command asked for the brakes
         self.cmd_time_ns: int | None = None
         self.awaiting = False                            # lockstep: odom k out, no answer yet
         self.started = False
@@ -112,15 +115,19 @@ class SimRobot(Node):
         except ValueError as exc:
             self.get_logger().warning(f'wheel_torques ignored: {exc}')
             return
-        self._accept(cmd, cv.command_stamp(msg))
+        self._accept(cmd, cv.command_stamp(msg), cv.command_brake(msg))
 
     def _on_cmd_vel(self, msg: Twist | TwistStamped) -> None:
         self._accept(cv.twist_to_velocity(msg), cv.command_stamp(msg))
 
-    def _accept(self, cmd: tuple[float, float], stamp: int | None) -> None:
+    def _accept(self, cmd: tuple[float, float], stamp: int | None, brake: bool = False) -> None:
         if not all(math.isfinite(c) for c in cmd):
-            self.get_logger().warning(f'non-finite command ignored: {cmd}')
+            self.get_logger().warning(f'non-finite command ignored: {cmd}',
+                                      throttle_duration_sec=1.0)
             return
+        if brake and not self.brake and not self.lockstep:
+            self.get_logger().warning('brake command: braking to rest')
+        self.brake = brake
         if self.lockstep:
             if not self.awaiting:
                 return  # not an answer to an odometry message
@@ -138,7 +145,7 @@ class SimRobot(Node):
         """Accelerations [m/s^2, rad/s^2] the input asks for, and whether the robot is stopped."""
         f = self.pm.flat
         timeout = f['command_timeout']
-        stale = self.cmd is None
+        stale = self.cmd is None or self.brake
         if not stale and not self.lockstep and timeout > 0.0 and self.cmd_time_ns is not None:
             stale = (self._stamp_ns() - self.cmd_time_ns) > cv.sec_to_ns(timeout)
         v, w = self.x[3], self.x[4]
@@ -154,7 +161,7 @@ class SimRobot(Node):
 
     def _integrate(self) -> None:
         vdot, wdot, stopped = self._accel()
-        if stopped and not self.stopped_reported and self.cmd is not None:
+        if stopped and not self.stopped_reported and self.cmd is not None and not self.brake:
             self.get_logger().warning('command timeout: braking to rest')
         self.stopped_reported = stopped
         f1, f2 = (0.0, 0.0) if stopped else self.dist.at(self.sim_time())
@@ -167,9 +174,13 @@ class SimRobot(Node):
         if self.clock_pub is not None:
             self.clock_pub.publish(cv.clock_msg(stamp))
         f = self.pm.flat
-        self.odom_pub.publish(cv.state_to_odom(self.x, stamp, f['frame_id'],
-                                               f['child_frame_id'], f['pose_variance'],
-                                               f['twist_variance']))
+        try:
+            msg = cv.state_to_odom(self.x, stamp, f['frame_id'], f['child_frame_id'],
+                                   f['pose_variance'], f['twist_variance'])
+        except cv.NonFiniteError as exc:
+            self.get_logger().error(f'odometry not published: {exc}', throttle_duration_sec=1.0)
+            return
+        self.odom_pub.publish(msg)
 
     def _at_end(self) -> bool:
         md = self.pm.flat['max_duration']
