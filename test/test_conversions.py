@@ -69,7 +69,9 @@ def test_controller_state_layout() -> None:
     assert msg.layout.dim[0].label.split(',') == list(cv.CONTROLLER_STATE_FIELDS)
     back = cv.controller_state_from_msg(msg)
     assert back['t'] == 3.5 and back['status'] == 7.0
-    for k in Command._fields:
+    shared = [k for k in Command._fields if k in cv.CONTROLLER_STATE_FIELDS]
+    assert len(shared) == len(cv.CONTROLLER_STATE_FIELDS) - 4   # not t, status, brake, rejected
+    for k in shared:
         assert back[k] == getattr(cmd, k)
     assert back['brake'] == 0.0 and back['rejected'] == 0.0
 

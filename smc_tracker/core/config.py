@@ -589,14 +589,14 @@ def load_config(path: str | Path) -> Config:
         try:
             flat[node] = validate_flat(node, values)
         except ValueError as exc:
-            line = 1
+            lineno = 1
             for name in values:
                 if repr(name) in str(exc) or f'{name} ' in str(exc):
-                    line = lines.get(f'{node}:{name}', 1)
+                    lineno = lines.get(f'{node}:{name}', 1)
                     break
             else:
-                line = lines.get(str(node), 1)
-            msg = f'{path}:{line}: node {node!r}: {exc}'
+                lineno = lines.get(str(node), 1)
+            msg = f'{path}:{lineno}: node {node!r}: {exc}'
             raise ValueError(msg) from None
     ref, ctl, rob = flat['reference_publisher'], flat['smc_controller'], flat['sim_robot']
     try:
