@@ -84,7 +84,7 @@ def test_experiment_ros_tiny(tmp_path: Path) -> None:
                           timeout=240)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     report = (out / 'ros_reproduction.md').read_text()
-    assert '--ros' in report and 'ROS_DOMAIN_ID=143' in report
+    assert '--ros' in report and '`ROS_DOMAIN_ID` 143)' in report
     for kind in ('xy', 'errors', 'surfaces', 'controls'):
         assert (out / 'figures_ros' / f'condition2_{kind}.png').stat().st_size > 1000
     assert (tmp_path / 'bags' / 'condition2-smc-proposed-s0' / 'metadata.yaml').is_file()

@@ -121,9 +121,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                      help='base parameter file of --ros (default: the package config)')
     ros.add_argument('--bags', metavar='DIR', default=None,
                      help='where --ros writes its bags, configs and logs (default DIR/ros_bags)')
-    ros.add_argument('--domain-id', metavar='N', type=int, default=None,
-                     help='ROS_DOMAIN_ID of the --ros runs (default: $ROS_DOMAIN_ID, else a '
-                          'free one)')
+    ros.add_argument('--domain-id', metavar='N', type=int, nargs='+', default=None,
+                     help='ROS_DOMAIN_ID of the --ros runs; with several, the runs take them in '
+                          'turn, so that a run never meets the endpoints of the run just before '
+                          'it (default: $ROS_DOMAIN_ID, else a free one)')
     # for tests: cut both conditions to this many seconds
     parser.add_argument('--test-duration', type=float, default=None, help=argparse.SUPPRESS)
 
@@ -644,6 +645,8 @@ class RosRun:
     steps: int
     source: str
     wall_s: float
+    domain_id: int = 0
+    retried: str = ''   # why a first attempt was discarded ('' = none was)
 
     @property
     def label(self) -> str:
@@ -766,7 +769,7 @@ def ros_run(bags: Path, condition: str, case: Case, seed: int, duration: float, 
         ros.update(extra_metrics(_with_end(res['series'], dt),
                                  _condition_steps(condition, duration), duration))
     return RosRun(condition, case, seed, duration, bag, cfg, ros, offline_twin(cfg, duration),
-                  res['series'], res['samples'], res['source'], wall)
+                  res['series'], res['samples'], res['source'], wall, domain_id)
 
 
 def _val(v: Any) -> str:
@@ -840,7 +843,7 @@ def _ros_figures(out: Path, runs: Sequence[RosRun]) -> list[tuple[str, str]]:
 
 
 def ros_report(runs: Sequence[RosRun], figs: list[tuple[str, str]], command: str, seeds: int,
-               dt: float, limits_off: bool, domain_id: int, wall: float, base: Path,
+               dt: float, limits_off: bool, domains: Sequence[int], wall: float, base: Path,
                bags: Path) -> str:
     """Markdown of ``experiment --ros``: paper claims, bag vs offline, runs, figures."""
     from smc_tracker.tools import analyze
@@ -862,7 +865,8 @@ def ros_report(runs: Sequence[RosRun], figs: list[tuple[str, str]], command: str
           'changed per case (controller, law, lambda, limits, disturbance seed, trajectory, '
           'duration): the four nodes (`bag_recorder`, `smc_controller`, '
           '`reference_publisher`, `sim_robot`) as processes over DDS (Fast DDS, '
-          f'`ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`, `ROS_DOMAIN_ID={domain_id}`), on '
+          '`ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`, `ROS_DOMAIN_ID` '
+          f'{", ".join(map(str, domains))}{" in turn" if len(domains) > 1 else ""}), on '
           'simulation time, the robot stepping once the command for the step has arrived; '
           f'recorded to an MCAP bag (bags, configs and logs in `{bags}`, not committed)',
           f'- dt = {dt * 1e3:g} ms (control, integration and reference period); seeds: '
@@ -907,10 +911,15 @@ def ros_report(runs: Sequence[RosRun], figs: list[tuple[str, str]], command: str
           'digits; difference = |bag - offline| (relative: over the larger magnitude).', '']
     L += ros_comparison_table(runs)
     L += ['', '## Runs', '', '| run | case | duration [s] | control steps | s, u from '
-          '| wall time [s] | bag |', '|---|---|---|---|---|---|---|']
+          '| domain | wall time [s] | bag |', '|---|---|---|---|---|---|---|---|']
     for r in runs:
         L.append(f'| {r.label} | {r.case.label} | {r.duration:g} | {r.steps} | {r.source} | '
-                 f'{r.wall_s:.1f} | `{r.bag.name}` |')
+                 f'{r.domain_id} | {r.wall_s:.1f} | `{r.bag.name}` |')
+    retried = [r for r in runs if r.retried]
+    L += ['', f'Runs whose first attempt was discarded and run again: {len(retried)}'
+          + (':' if retried else '.')]
+    L += [f"- {r.label}: {r.retried} (the first attempt's bag and logs: "
+          f'`{r.bag.name}-failed`)' for r in retried]
     if figs:
         L += ['', '## Figures (from the bags)', '']
         for name, cap in figs:
@@ -920,7 +929,7 @@ def ros_report(runs: Sequence[RosRun], figs: list[tuple[str, str]], command: str
 
 def run_ros_experiment(out: Path, bags: Path, cases: Sequence[Case], conditions: Sequence[str],
                        seeds: int, dt: float, durations: dict[str, float], limits_off: bool,
-                       base: Path, domain_id: int, command: str,
+                       base: Path, domains: Sequence[int], command: str,
                        progress: bool = True) -> tuple[Path, list[RosRun]]:
     """Run every condition x case x seed as a lockstep ROS run; write the report."""
     t_start = time.perf_counter()
@@ -937,12 +946,29 @@ def run_ros_experiment(out: Path, bags: Path, cases: Sequence[Case], conditions:
         if progress:
             print(f'[{i + 1}/{len(plan)}] {cond} {case.key} seed {seed}: '
                   f'{durations[cond]:g} s lockstep run', flush=True)
-        runs.append(ros_run(bags, cond, case, seed, durations[cond], dt, limits_off, base,
-                            domain_id))
+        domain = domains[i % len(domains)]
+        try:
+            runs.append(ros_run(bags, cond, case, seed, durations[cond], dt, limits_off, base,
+                                domain))
+        except RuntimeError as exc:
+            # one more attempt, on the next domain; the report lists the discarded attempt
+            first = bags / f'{cond}-{case.key}-s{seed}'
+            kept = first.with_name(first.name + '-failed')
+            for suffix in ('', '.yaml', '.log', '_logs'):
+                src = Path(str(first) + suffix)
+                if src.exists():
+                    src.rename(Path(str(kept) + suffix))
+            domain = domains[(i + 1) % len(domains)]
+            if progress:
+                print(f'  attempt failed ({exc}); kept as {kept.name}; again on domain '
+                      f'{domain}', flush=True)
+            run = ros_run(bags, cond, case, seed, durations[cond], dt, limits_off, base, domain)
+            run.retried = str(exc).splitlines()[0]
+            runs.append(run)
     out.mkdir(parents=True, exist_ok=True)
     figs = _ros_figures(out, runs)
     wall = time.perf_counter() - t_start
-    text = ros_report(runs, figs, command, seeds, dt, limits_off, domain_id, wall, base, bags)
+    text = ros_report(runs, figs, command, seeds, dt, limits_off, domains, wall, base, bags)
     path = out / 'ros_reproduction.md'
     path.write_text(text)
     return path, runs
@@ -965,7 +991,9 @@ def _main_ros(args: argparse.Namespace, out: Path, scale: float, td: float | Non
     conds = {'condition1': condition1(), 'condition2': condition2()}
     durations = {k: (td if td is not None else scale * float(v.duration))
                  for k, v in conds.items()}
-    domain = pick_domain_id(args.domain_id)
+    domains = list(args.domain_id) if args.domain_id else [pick_domain_id(None)]
+    for d in domains:
+        pick_domain_id(d)  # range check
     bags = Path(args.bags) if args.bags else out / 'ros_bags'
     command = f'smc-tracker experiment --ros --out {args.out} --seeds {args.seeds}'
     if args.cases:
@@ -984,11 +1012,11 @@ def _main_ros(args: argparse.Namespace, out: Path, scale: float, td: float | Non
         command += f' --config {args.config}'
     if args.bags:
         command += f' --bags {args.bags}'
-    command += f' --domain-id {domain}'
+    command += ' --domain-id ' + ' '.join(map(str, domains))
     try:
         path, runs = run_ros_experiment(out, bags, [by_key[k] for k in keys], args.conditions,
                                         args.seeds, args.dt, durations, args.limits == 'off',
-                                        base, domain, command)
+                                        base, domains, command)
     except OSError as exc:
         msg = f'--out / --bags: cannot write: {exc}'
         raise ValueError(msg) from None
