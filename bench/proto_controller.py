@@ -11,7 +11,9 @@ measured against the node as it is:
   the timer is removed);
 - ``SMC_PROTO_EXECUTOR``: ``single`` (``rclpy.spin``, a
   SingleThreadedExecutor, as ``node_main.run_node``) or ``events``
-  (``rclpy.experimental.EventsExecutor``);
+  (``rclpy.experimental.EventsExecutor``, spun with ``spin_once``: its
+  ``spin()`` busy-loops without running a callback with this node in rclpy
+  7.1.6);
 - ``SMC_PROTO_PROFILE=FILE``: run under cProfile and write the stats to FILE
   at exit (``pstats`` format).
 
@@ -72,7 +74,8 @@ def main(args: list[str] | None = None) -> int:
         executor.add_node(node)
         if prof is not None:
             prof.enable()
-        executor.spin()
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
     except StartupError as exc:
         print(f'[proto_controller] error: {exc}', file=sys.stderr, flush=True)
         code = 2
@@ -84,6 +87,9 @@ def main(args: list[str] | None = None) -> int:
             prof.dump_stats(prof_path)
         if node is not None:
             print(f'[proto_controller] steps {node.steps}', flush=True)
+            hook = getattr(node, 'on_shutdown', None)
+            if hook is not None and rclpy.ok():
+                hook()
             node.destroy_node()
         rclpy.try_shutdown()
     return code

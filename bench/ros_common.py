@@ -157,6 +157,18 @@ class NodeProcs:
             codes[n] = int(p.returncode)
         return codes
 
+    def cpu_seconds(self) -> dict[str, float]:
+        """CPU time (user + system) [s] used so far by each live process (/proc)."""
+        tick = os.sysconf('SC_CLK_TCK')
+        out = {}
+        for n, p in self.procs:
+            try:
+                fields = Path(f'/proc/{p.pid}/stat').read_text().rsplit(')', 1)[1].split()
+                out[n] = (int(fields[11]) + int(fields[12])) / tick
+            except (OSError, IndexError, ValueError):
+                continue
+        return out
+
     def log_tail(self, name: str, n: int = 20) -> str:
         """Return the last ``n`` lines of a node's log."""
         try:
