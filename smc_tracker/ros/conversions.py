@@ -234,6 +234,7 @@ def torques_to_msg(tau_r: float, tau_l: float,
     only ``data`` (ros2_control's forward controllers) are not affected.
     """
     by = {'right': float(tau_r), 'left': float(tau_l)}
+    _finite('wheel_torques', by['right'], by['left'])
     msg = Float64MultiArray()
     dims = [MultiArrayDimension(label=','.join(joint_order), size=2, stride=2)]
     if stamp_ns is not None:
