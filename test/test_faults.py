@@ -106,7 +106,7 @@ def test_odometry_stopped_commands_a_stop_then_tracking_resumes(domain: int) -> 
     assert stops, 'no stop command while the odometry was stopped'
     delay = stops[0][0] - last_odom
     assert delay <= timeout + DT + 0.05, delay    # timeout + one period (+ 50 ms delivery)
-    assert delay >= timeout - 0.05, delay        # and not before the timeout
+    assert delay >= timeout - 0.1, delay         # and not before it (probe vs controller arrival)
     assert all(m.data[0] == 0.0 and m.data[1] == 0.0 for _, m in stops)
     stale = [_state(m) for m, t in zip(states, states.t)
              if last_odom + timeout + 0.05 < t < t_cont]
@@ -222,7 +222,7 @@ def fuzz_graph() -> Iterator[dict[str, Any]]:
         finally:
             g.close()
             outs = _stop_all(procs)
-            assert all(p.returncode == 0 for p in procs), outs
+            assert all(p.returncode == 0 for p in procs), ([p.returncode for p in procs], outs)
 
 
 def _finite_values(m: Any) -> list[float]:
@@ -333,8 +333,11 @@ def test_invalid_parameters_are_refused_at_start_up(tmp_path: Path, domain: int)
     integer = tmp_path / 'integer.yaml'
     integer.write_text(CONFIG.read_text().replace('    k1: 5.0', '    k1: 5'))
     cases = [(node, {name: value}, CONFIG, words) for node, name, value, words in INVALID]
+    malformed = tmp_path / 'malformed.yaml'
+    malformed.write_text('smc_controller:\n  ros__parameters:\n    k1: [5.0\n')
     cases += [(CONTROLLER, {}, unknown, "unknown parameter 'gain_typo'"),
-              (CONTROLLER, {}, integer, "'k1'")]
+              (CONTROLLER, {}, integer, "'k1'"),
+              (CONTROLLER, {}, malformed, 'malformed.yaml')]
     results = []
     for i in range(0, len(cases), 4):     # four at a time: two shared cores
         procs = [start_node(node, f, domain, extra_params=p) for node, p, f, _ in cases[i:i + 4]]
@@ -342,7 +345,8 @@ def test_invalid_parameters_are_refused_at_start_up(tmp_path: Path, domain: int)
             out, _ = p.communicate(timeout=60)
             results.append((p.returncode, out))
     for (node, p, f, words), (code, out) in zip(cases, results):
-        assert code != 0 and words in out and 'valid' in out, (node, p, f, code, out)
+        named = 'valid' in out or "Couldn't parse params file" in out   # range, or the parse
+        assert code == 2 and words in out and named, (node, p, f, code, out)
 
 
 def test_invalid_parameters_are_refused_at_run_time(domain: int) -> None:

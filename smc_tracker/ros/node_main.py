@@ -28,11 +28,15 @@ def run_node(factory: Callable[[], Node], name: str, args: Sequence[str] | None 
     SIGINT and SIGTERM are handled alike: ``spin`` returns while the context
     is still valid, so a node's ``on_shutdown()`` (if it has one; the
     controller publishes its final stop there) can still publish. A
-    :class:`StartupError` (invalid parameters) prints its message and gives
-    exit code 2.
+    :class:`StartupError` (invalid parameters) or a params file rcl cannot
+    parse (malformed YAML) prints its message and gives exit code 2.
     """
-    rclpy.init(args=list(args) if args is not None else None,
-               signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=list(args) if args is not None else None,
+                   signal_handler_options=SignalHandlerOptions.NO)
+    except RuntimeError as exc:   # RCLError: a malformed --params-file or bad --ros-args
+        print(f'[{name}] error: cannot start: {exc}', file=sys.stderr, flush=True)
+        return 2
     signal.signal(signal.SIGINT, _interrupt)
     signal.signal(signal.SIGTERM, _interrupt)
     node: Node | None = None
