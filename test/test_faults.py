@@ -97,7 +97,7 @@ def test_odometry_stopped_commands_a_stop_then_tracking_resumes(domain: int) -> 
                             g.spin_once)
     finally:
         outs = _stop_all(procs)
-    assert all(p.returncode == 0 for p in procs), outs
+    assert all(p.returncode == 0 for p in procs), ([p.returncode for p in procs], outs)
     # the last odometry before the pause (arrival at the probe) and the first stop after it
     last_odom = max(t for t in odom.t if t <= t_stop + 0.05)
     assert len([t for t in odom.t if t_stop + 0.1 < t < t_cont]) == 0 and n_odom_paused
@@ -151,7 +151,7 @@ def test_controller_killed_robot_stops_within_its_command_timeout(domain: int) -
               o.pose.pose.position.x) for o in odom if cv.time_to_ns(o.header.stamp) > last_cmd]
     v0 = max(abs(a[1]) for a in after[:5])
     w0 = max(abs(a[2]) for a in after[:5])
-    assert v0 > 0.5                                     # it was moving when the controller died
+    assert v0 > 0.5, after[:5]                          # it was moving when the controller died
     # braking starts within the timeout (+ one step) and ends at the robot's deceleration limits
     rest_by = last_cmd + cv.sec_to_ns(timeout + v0 / 20.0 + w0 / 60.0 + 3 * DT)
     resting = [a for a in after if a[0] >= rest_by]
