@@ -33,6 +33,14 @@ DOMAIN = 122
 RATES = (2000, 5000, 10000, 20000)
 GOAL_MSG_S = 10000
 STORAGES = ('mcap', 'sqlite3')
+PROTO = str(rc.BENCH_DIR / 'proto_recorder.py')
+VARIANTS = {   # name -> (recorder target, environment)
+    'node (SingleThreaded)': ('smc_tracker.ros.recorder_node', {}),
+    'proto: EventsExecutor': (PROTO, {'SMC_PROTO_EXECUTOR': 'events'}),
+    'proto: EventsExecutor + receive stamp': (PROTO, {'SMC_PROTO_EXECUTOR': 'events',
+                                                      'SMC_PROTO_RECV_STAMP': '1'}),
+}
+BASELINE = 'node (SingleThreaded)'
 
 
 def odom_bytes() -> bytes:
@@ -44,7 +52,7 @@ def odom_bytes() -> bytes:
 
 
 def publisher_main(domain: int, rate: float, count: int, depth: int) -> int:
-    """Publisher process: wait for the recorder, send ``count`` messages at ``rate``; JSON out."""
+    """Run the publisher process: wait for the recorder, send ``count`` at ``rate``, print JSON."""
     import os
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     import rclpy
@@ -109,15 +117,20 @@ def _read_bag(bag: Path) -> tuple[int, list[int], dict[str, str]]:
 
 
 def run_one(storage: str, rate: float, seconds: float, work: Path,
-            domain: int = DOMAIN) -> dict[str, Any]:
+            domain: int | None = None, variant: str = BASELINE,
+            profile: bool = False) -> dict[str, Any]:
     """Record ``rate`` x ``seconds`` odometry messages; counts sent / in the bag, rates."""
+    domain = DOMAIN if domain is None else domain
     count = max(1, int(rate * seconds))
-    bag = work / f'{storage}_{int(rate)}'
+    tag = f'{storage}_{int(rate)}_{list(VARIANTS).index(variant)}{"_prof" if profile else ""}'
+    bag = work / tag
+    target, env = VARIANTS[variant]
+    prof = work / f'{tag}.prof' if profile else None
     load_before = rc.load_average()
-    with rc.NodeProcs(domain, work / f'logs_{storage}_{int(rate)}', params_file=None) as procs:
-        procs.start('bag_recorder', 'smc_tracker.ros.recorder_node',
+    with rc.NodeProcs(domain, work / f'logs_{tag}', params_file=None) as procs:
+        procs.start('bag_recorder', target,
                     {'bag_path': str(bag), 'storage': storage, 'topics': ['odom'],
-                     'flush_interval': 1.0})
+                     'flush_interval': 1.0}, env_extra=env, profile_to=prof)
         pub = subprocess.run(
             [sys.executable, __file__, '--publisher', '--domain', str(domain), '--rate',
              str(rate), '--count', str(count)], env=rc.ros_env(domain), capture_output=True,
@@ -142,23 +155,27 @@ def run_one(storage: str, rate: float, seconds: float, work: Path,
         codes = procs.stop()
     in_bag, stamps, custom = _read_bag(bag)
     span = (max(stamps) - min(stamps)) / 1e9 if len(stamps) > 1 else float('nan')
-    out = {'storage': storage, 'target_rate': rate, 'sent': info['sent'],
+    out = {'storage': storage, 'variant': variant, 'target_rate': rate, 'sent': info['sent'],
            'sent_rate': info['sent'] / info['send_s'] if info['send_s'] > 0 else float('nan'),
            'acked': info['acked'], 'in_bag': in_bag, 'dropped': info['sent'] - in_bag,
            'written_rate': (in_bag - 1) / span if span and span > 0 else float('nan'),
            'message_bytes': info['bytes'], 'recorder_exit': codes.get('bag_recorder'),
            'custom_data': custom, 'load_before': load_before, 'load_after': rc.load_average()}
     out['no_drop'] = out['dropped'] == 0
+    if prof is not None:
+        from bench_ros_loop import _profile_top  # type: ignore[import-not-found]
+        out['profile'] = _profile_top(prof, 15)
     shutil.rmtree(bag, ignore_errors=True)
     return out
 
 
-HEADERS = ['storage', 'target msg/s', 'sent msg/s', 'sent', 'in bag', 'dropped',
+HEADERS = ['recorder', 'storage', 'target msg/s', 'sent msg/s', 'sent', 'in bag', 'dropped',
            'recorder written msg/s', 'nothing dropped', 'load 1 min before/after']
 
 
 def _row(r: dict[str, Any]) -> list[Any]:
-    return [r['storage'], int(r['target_rate']), r['sent_rate'], r['sent'], r['in_bag'],
+    return [r['variant'], r['storage'], int(r['target_rate']), r['sent_rate'], r['sent'],
+            r['in_bag'],
             r['dropped'], r['written_rate'], 'yes' if r['no_drop'] else 'no',
             f'{r["load_before"][0]}/{r["load_after"][0]}']
 
@@ -175,11 +192,23 @@ def run(quick: bool = False, out_dir: Path | None = None, seconds: float | None 
             r = run_one(storage, rate, secs, work)
             rows.append(r)
             print(common.table(HEADERS, [_row(r)]), flush=True)
-    best = {}
+    proto_rows = []
+    ev, ev_stamp = list(VARIANTS)[1:]
+    plan = [(ev, 'mcap', GOAL_MSG_S)] + [(ev_stamp, s, r) for s in STORAGES
+                                         for r in rates if r >= 5000]
+    for variant, storage, rate in ([] if quick else plan):
+        r = run_one(storage, rate, secs, work, variant=variant)
+        proto_rows.append(r)
+        print(common.table(HEADERS, [_row(r)]), flush=True)
+    prof = run_one('mcap', rates[min(1, len(rates) - 1)], secs, work, profile=True)
+    best, best_proto = {}, {}
     for storage in STORAGES:
         ok = [r for r in rows if r['storage'] == storage and r['no_drop']]
         best[storage] = max((r['sent_rate'] for r in ok), default=None)
+        ok = [r for r in proto_rows if r['storage'] == storage and r['no_drop']]
+        best_proto[storage] = max((r['sent_rate'] for r in ok), default=None)
     goal = {'msg_per_s': GOAL_MSG_S, 'best_drop_free_sent_rate': best,
+            'prototype_best_drop_free_sent_rate': best_proto,
             'met_per_storage': {s: bool(b is not None and b >= GOAL_MSG_S)
                                 for s, b in best.items()}}
     goal['met'] = all(goal['met_per_storage'].values())
@@ -187,11 +216,18 @@ def run(quick: bool = False, out_dir: Path | None = None, seconds: float | None 
                                        'publisher_qos': 'reliable, keep last 1000',
                                        'recorder_queue_depth': 1000, 'flush_interval_s': 1.0,
                                        'domain_id': DOMAIN, 'quick': quick},
-            'rows': rows}
+            'rows': rows, 'prototypes': proto_rows,
+            'profile': {'storage': 'mcap', 'target_rate': prof['target_rate'],
+                        'dropped': prof['dropped'], 'top': prof.get('profile', [])}}
     shutil.rmtree(work, ignore_errors=True)
     path = common.write_json('recorder', data, out_dir)
     print('\n## Recorder (odometry-sized messages)')
-    print(common.table(HEADERS, [_row(r) for r in rows]))
+    print(common.table(HEADERS, [_row(r) for r in rows + proto_rows]))
+    print(f'\n### cProfile bag_recorder, mcap, {prof["target_rate"]:.0f} msg/s '
+          '(own time, share of busy time)')
+    print(common.table(['function', 'calls', 'tottime s', 'share %'],
+                       [[x['function'], x['calls'], x['tottime_s'], 100 * x['share']]
+                        for x in prof.get('profile', [])[:10]]))
     for s, b in best.items():
         print(f'{s}: best drop-free {b} msg/s (goal {GOAL_MSG_S}): '
               f'{"MET" if goal["met_per_storage"][s] else "NOT MET"}')

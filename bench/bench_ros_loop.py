@@ -38,23 +38,29 @@ MISSED_LIMIT = 0.01            # fewer than 1 % of the periods missed
 GOAL_RATE_HZ = 500
 GOAL_P99_MS = 2.0
 PROTO = str(rc.BENCH_DIR / 'proto_controller.py')
-VARIANTS = {   # name -> (controller target, environment of the controller)
-    'node (timer, SingleThreaded)': ('smc_tracker.ros.controller_node', {}),
-    'proto: odom-triggered': (PROTO, {'SMC_PROTO_TRIGGER': 'odom'}),
+VARIANTS = {   # name -> (controller target, its environment, environment of robot + reference)
+    'node (timer, SingleThreaded)': ('smc_tracker.ros.controller_node', {}, None),
+    'proto: odom-triggered': (PROTO, {'SMC_PROTO_TRIGGER': 'odom'}, None),
     'proto: odom-triggered + EventsExecutor': (PROTO, {'SMC_PROTO_TRIGGER': 'odom',
-                                                       'SMC_PROTO_EXECUTOR': 'events'}),
+                                                       'SMC_PROTO_EXECUTOR': 'events'}, None),
+    'proto: odom-triggered, all 3 nodes EventsExecutor': (
+        PROTO, {'SMC_PROTO_TRIGGER': 'odom', 'SMC_PROTO_EXECUTOR': 'events'},
+        {'SMC_PROTO_EXECUTOR': 'events'}),
 }
 BASELINE = 'node (timer, SingleThreaded)'
+BEST = 'proto: odom-triggered, all 3 nodes EventsExecutor'
+PROTO_PLAN = ('proto: odom-triggered', BEST)
 
 
 def run_loop(rate_hz: float, seconds: float, log_dir: Path, variant: str = BASELINE,
-             warmup: float = 1.0, profile: bool = False, domain: int = DOMAIN
+             warmup: float = 1.0, profile: bool = False, domain: int | None = None
              ) -> dict[str, Any]:
     """Run the three nodes at ``rate_hz`` and measure ``seconds`` of the loop."""
+    domain = DOMAIN if domain is None else domain
     from nav_msgs.msg import Odometry
     from std_msgs.msg import Float64MultiArray
     dt = 1.0 / rate_hz
-    target, env = VARIANTS[variant]
+    target, env, others = VARIANTS[variant]
     load_before = rc.load_average()
     prof = {n: (log_dir / f'{n}.prof' if profile else None)
             for n in ('smc_controller', 'sim_robot')}
@@ -63,9 +69,16 @@ def run_loop(rate_hz: float, seconds: float, log_dir: Path, variant: str = BASEL
         cmds = probe.watch('/wheel_torques', Float64MultiArray, rc.torque_stamp_ns)
         procs.start('smc_controller', target, {'dt': dt}, env_extra=env,
                     profile_to=prof['smc_controller'] if target != PROTO else None)
-        procs.start('reference_publisher', 'smc_tracker.ros.reference_node',
-                    {'dt': dt, 'duration': 1000.0, 'trajectory': 'circle'})
-        procs.start('sim_robot', 'smc_tracker.ros.robot_node', {'dt': dt},
+        ref_t, rob_t = 'smc_tracker.ros.reference_node', 'smc_tracker.ros.robot_node'
+        ref_env: dict[str, str] = {}
+        rob_env: dict[str, str] = {}
+        if others is not None:
+            ref_t = rob_t = PROTO
+            ref_env = {**others, 'SMC_PROTO_NODE': 'reference_publisher'}
+            rob_env = {**others, 'SMC_PROTO_NODE': 'sim_robot'}
+        procs.start('reference_publisher', ref_t,
+                    {'dt': dt, 'duration': 1000.0, 'trajectory': 'circle'}, env_extra=ref_env)
+        procs.start('sim_robot', rob_t, {'dt': dt}, env_extra=rob_env,
                     profile_to=prof['sim_robot'])
         started = probe.spin_until(lambda: len(cmds) >= 20 or bool(procs.dead()), 60.0)
         if not started or procs.dead():
@@ -73,18 +86,128 @@ def run_loop(rate_hz: float, seconds: float, log_dir: Path, variant: str = BASEL
             msg = f'loop at {rate_hz} Hz did not start: dead {procs.dead()}; logs {tails}'
             raise RuntimeError(msg)
         probe.spin_for(warmup)
+        cpu0 = procs.cpu_seconds()
         t0 = time.time_ns()
         probe.spin_for(seconds)
         t1 = time.time_ns()
+        cpu1 = procs.cpu_seconds()
         codes = procs.stop(names=['sim_robot'])
         codes.update(procs.stop())
         probe.drain(0.3)
     stats = rc.loop_stats(odom, cmds, dt, (t0, t1))
+    periods = stats['periods']
+    cpu = {n: (cpu1[n] - cpu0[n]) for n in cpu1 if n in cpu0}
+    stats['cpu_us_per_period'] = {n: 1e6 * c / periods for n, c in cpu.items()}
+    stats['cpu_cores_used'] = sum(cpu.values()) / ((t1 - t0) / 1e9)
     out = {'rate_hz': rate_hz, 'dt_s': dt, 'variant': variant, 'seconds': seconds,
            'held': stats['missed_fraction'] < MISSED_LIMIT, **stats,
            'exit_codes': codes, 'load_before': load_before, 'load_after': rc.load_average()}
     if profile:
         out['profile'] = {n: _profile_top(p) for n, p in prof.items() if p is not None}
+    return out
+
+
+def _cpu_us(fn: Any, n: int) -> float:
+    """CPU time (process, all threads) per call of ``fn`` [us], best of 3 blocks of ``n``."""
+    best = float('inf')
+    for _ in range(3):
+        t0 = time.process_time_ns()
+        for _ in range(n):
+            fn()
+        best = min(best, (time.process_time_ns() - t0) / n / 1000.0)
+    return best
+
+
+def hot_path_costs(n: int = 2000, domain: int | None = None) -> list[dict[str, Any]]:
+    """
+    CPU cost per call of the pieces of one control period, in this process.
+
+    Process CPU time, not wall time, so the load of the machine inflates it
+    much less. Publishing goes to a subscriber in a second context (another
+    DDS participant), never spun, keep-last 10.
+    """
+    import os
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.experimental import EventsExecutor
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rclpy.serialization import serialize_message
+    from nav_msgs.msg import Odometry
+    from std_msgs.msg import Float64MultiArray
+    from smc_tracker.core.config import load_config
+    from smc_tracker.core.controllers import control, initial_memory
+    from smc_tracker.core.ops import SCALAR
+    from smc_tracker.core.references import Reference
+    from smc_tracker.ros import conversions as cv
+    domain = DOMAIN if domain is None else domain
+    prm = load_config(rc.CONFIG).controller
+    ref = Reference(1.0, 2.0, 1.0, 0.5, 1.0, 0.5, 0.0, 0.0)
+    state = (1.8, 0.9, 0.45, 0.9, 0.4)
+    mem = initial_memory(ref, prm)
+    cmd = control(state, ref, mem, prm, SCALAR)
+    stamp = 1_700_000_000_000_000_000
+    odom = cv.state_to_odom(state, stamp)
+    torq = cv.torques_to_msg(cmd.tau_r, cmd.tau_l, ('right', 'left'), stamp)
+    odom_raw = bytes(serialize_message(odom))
+    rows = [
+        ('core control() step (float backend)', lambda: control(state, ref, mem, prm, SCALAR)),
+        ('odom_to_state (controller input)', lambda: cv.odom_to_state(odom)),
+        ('state_to_odom (robot output)', lambda: cv.state_to_odom(state, stamp)),
+        ('torques_to_msg + controller_state_msg (controller output)',
+         lambda: (cv.torques_to_msg(cmd.tau_r, cmd.tau_l, ('right', 'left'), stamp),
+                  cv.controller_state_msg(1.0, cmd, 0))),
+        ('serialize_message(Odometry)', lambda: serialize_message(odom)),
+    ]
+    out = [{'what': w, 'cpu_us': _cpu_us(f, n)} for w, f in rows]
+    ctx, ctx2 = Context(), Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    rclpy.init(context=ctx2, domain_id=domain)
+    try:
+        node = rclpy.create_node('bench_hot_path', context=ctx, enable_rosout=False,
+                                 start_parameter_services=False)
+        sink = rclpy.create_node('bench_hot_sink', context=ctx2, enable_rosout=False,
+                                 start_parameter_services=False)
+        rel = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        po = node.create_publisher(Odometry, 'hot_odom', rel)
+        pt = node.create_publisher(Float64MultiArray, 'hot_torques', rel)
+        sink.create_subscription(Odometry, 'hot_odom', lambda m: None, rel)
+        sink.create_subscription(Float64MultiArray, 'hot_torques', lambda m: None, rel)
+        end = time.monotonic() + 10.0
+        while (po.get_subscription_count() < 1 or pt.get_subscription_count() < 1) \
+                and time.monotonic() < end:
+            time.sleep(0.05)
+        time.sleep(0.3)
+        out += [{'what': 'publish(Odometry message), 1 subscriber',
+                 'cpu_us': _cpu_us(lambda: po.publish(odom), n)},
+                {'what': 'publish(Odometry pre-serialized bytes), 1 subscriber',
+                 'cpu_us': _cpu_us(lambda: po.publish(odom_raw), n)},
+                {'what': 'publish(wheel_torques message), 1 subscriber',
+                 'cpu_us': _cpu_us(lambda: pt.publish(torq), n)}]
+        for name, ex_cls in (('SingleThreadedExecutor', SingleThreadedExecutor),
+                             ('EventsExecutor', EventsExecutor)):
+            ex = ex_cls(context=ctx)
+            ex.add_node(node)
+            fired = [0]
+            tmr = node.create_timer(1e-6, lambda: fired.__setitem__(0, fired[0] + 1))
+            for _ in range(50):
+                ex.spin_once(timeout_sec=0.01)
+            fired[0] = 0
+            t0 = time.process_time_ns()
+            for _ in range(n):
+                ex.spin_once(timeout_sec=0.01)
+            cpu = time.process_time_ns() - t0
+            node.destroy_timer(tmr)
+            ex.remove_node(node)
+            ex.shutdown()
+            out.append({'what': f'{name}: spin_once dispatch of an empty timer callback',
+                        'cpu_us': cpu / max(1, fired[0]) / 1000.0})
+        sink.destroy_node()
+        node.destroy_node()
+    finally:
+        ctx.try_shutdown()
+        ctx2.try_shutdown()
     return out
 
 
@@ -109,18 +232,21 @@ def _row(r: dict[str, Any]) -> list[Any]:
             100 * r['missed_fraction'], 100 * r['late_gap_fraction'],
             100 * r['odometry_unanswered_fraction'], lat['p50'], lat['p99'], lat['max'],
             r['odom_transport_ms']['p50'], r['odom_arrival_to_command_ms']['p50'],
+            r['cpu_us_per_period'].get('smc_controller', float('nan')),
+            r['cpu_us_per_period'].get('sim_robot', float('nan')), r['cpu_cores_used'],
             'yes' if r['held'] else 'no', f'{r["load_before"][0]}/{r["load_after"][0]}']
 
 
 HEADERS = ['controller', 'rate Hz', 'cmd/s', 'odom/s', 'missed %', 'gaps>1.5dt %',
            'odom unanswered %', 'lat p50 ms', 'lat p99 ms', 'lat max ms',
-           'odom transport p50 ms', 'odom arrival->cmd p50 ms', 'held', 'load 1 min before/after']
+           'odom transport p50 ms', 'odom arrival->cmd p50 ms', 'ctrl CPU us/period',
+           'robot CPU us/period', 'graph CPU cores', 'held', 'load 1 min before/after']
 
 
 def run(quick: bool = False, out_dir: Path | None = None, seconds: float | None = None,
         rates: tuple[float, ...] | None = None) -> dict[str, Any]:
     """Sweep the rates, then the prototypes at 100 Hz and at the highest rate held."""
-    secs = seconds if seconds is not None else (1.5 if quick else 5.0)
+    secs = seconds if seconds is not None else (1.5 if quick else 3.0)
     rates = rates if rates is not None else ((100.0,) if quick else RATES)
     tmp = Path(tempfile.mkdtemp(prefix='bench_ros_loop_'))
     sweep = []
@@ -130,28 +256,22 @@ def run(quick: bool = False, out_dir: Path | None = None, seconds: float | None 
         print(common.table(HEADERS, [_row(r)]), flush=True)
     held = [r['rate_hz'] for r in sweep if r['held']]
     max_held = max(held) if held else None
-    at = sorted({100.0, max_held} if max_held else {100.0})
+    # the prototypes at 100 Hz and at the goal rate, then the best one above the goal
     proto_rows = []
-    for rate in ([] if quick else at):
-        for variant in VARIANTS:
-            if variant == BASELINE:
-                continue
-            r = run_loop(rate, secs, tmp / f'proto_{int(rate)}_{len(proto_rows)}', variant)
-            proto_rows.append(r)
-            print(common.table(HEADERS, [_row(r)]), flush=True)
-    # the prototype sweep above the baseline's maximum: what rate does the fix hold?
-    proto_sweep = []
-    best = list(VARIANTS)[-1]
-    for rate in ([] if quick else [x for x in RATES if max_held is None or x > max_held]):
-        r = run_loop(rate, secs, tmp / f'proto_sweep_{int(rate)}', best)
-        proto_sweep.append(r)
+    plan = [(rate, v) for rate in (100.0, float(GOAL_RATE_HZ)) for v in PROTO_PLAN]
+    plan += [(float(x), BEST) for x in RATES if x > GOAL_RATE_HZ]
+    for rate, variant in ([] if quick else plan):
+        r = run_loop(rate, secs, tmp / f'proto_{int(rate)}_{len(proto_rows)}', variant)
+        proto_rows.append(r)
         print(common.table(HEADERS, [_row(r)]), flush=True)
+    hot = hot_path_costs(300 if quick else 3000)
+    print(common.table(['piece of a control period', 'CPU us per call'],
+                       [[h['what'], h['cpu_us']] for h in hot]), flush=True)
     prof_rate = 100.0 if quick else float(max_held or 100.0)
     prof = run_loop(prof_rate, secs, tmp / 'profile', BASELINE, profile=True)
     at_max = next((r for r in sweep if r['rate_hz'] == max_held), None)
     p99_max = at_max['latency_ms']['p99'] if at_max else float('nan')
-    proto_held = [r['rate_hz'] for r in proto_sweep + proto_rows
-                  if r['held'] and r['variant'] == best] + ([max_held] if max_held else [])
+    proto_held = [r['rate_hz'] for r in proto_rows if r['held'] and r['variant'] == BEST]
     goal = {'rate_hz': GOAL_RATE_HZ, 'p99_ms': GOAL_P99_MS,
             'max_rate_held_hz': max_held,
             'p99_ms_at_100hz': next((r['latency_ms']['p99'] for r in sweep
@@ -167,13 +287,13 @@ def run(quick: bool = False, out_dir: Path | None = None, seconds: float | None 
                          'missed_limit': MISSED_LIMIT, 'domain_id': DOMAIN, 'quick': quick,
                          'trajectory': 'circle', 'controller': 'smc/proposed (config)',
                          'latency': 'command middleware receive time - answered odom stamp'},
-            'sweep': sweep, 'prototypes': proto_rows, 'prototype_sweep': proto_sweep,
+            'hot_path_cpu_us': hot, 'sweep': sweep, 'prototypes': proto_rows,
             'profile': {'rate_hz': prof_rate, 'run': {k: v for k, v in prof.items()
                                                       if k != 'profile'},
                         'top': prof.get('profile', {})}}
     path = common.write_json('ros_loop', data, out_dir)
     print('\n## ROS control loop (all runs)')
-    print(common.table(HEADERS, [_row(r) for r in sweep + proto_rows + proto_sweep]))
+    print(common.table(HEADERS, [_row(r) for r in sweep + proto_rows]))
     for node, rows in data['profile']['top'].items():
         print(f'\n### cProfile {node} at {prof_rate:.0f} Hz (own time, share of busy time)')
         print(common.table(['function', 'calls', 'tottime s', 'share %'],

@@ -33,12 +33,17 @@ ROBOTS = (1, 4, 16)
 
 
 def run_scale(n: int, seconds: float, work: Path, variant: str = bench_ros_loop.BASELINE,
-              rate_hz: float = RATE_HZ, domain: int = DOMAIN) -> dict[str, Any]:
+              rate_hz: float = RATE_HZ, domain: int | None = None) -> dict[str, Any]:
     """Run ``n`` namespaced robots at ``rate_hz``; per-robot loop statistics."""
+    domain = DOMAIN if domain is None else domain
     from nav_msgs.msg import Odometry
     from std_msgs.msg import Float64MultiArray
     dt = 1.0 / rate_hz
-    target, env = bench_ros_loop.VARIANTS[variant]
+    target, env, others = bench_ros_loop.VARIANTS[variant]
+    ref_t, rob_t = 'smc_tracker.ros.reference_node', 'smc_tracker.ros.robot_node'
+    if others is not None:
+        ref_t = rob_t = bench_ros_loop.PROTO
+    work.mkdir(parents=True, exist_ok=True)
     params_file = rc.namespaced_config(work / 'params.yaml')
     load_before = rc.load_average()
     t_start = time.monotonic()
@@ -51,9 +56,11 @@ def run_scale(n: int, seconds: float, work: Path, variant: str = bench_ros_loop.
                          probe.watch(f'/{ns}/wheel_torques', Float64MultiArray,
                                      rc.torque_stamp_ns))
             procs.start(f'{ns}_smc_controller', target, {'dt': dt}, ns=ns, env_extra=env)
-            procs.start(f'{ns}_reference_publisher', 'smc_tracker.ros.reference_node',
-                        {'dt': dt, 'duration': 1000.0, 'trajectory': 'circle'}, ns=ns)
-            procs.start(f'{ns}_sim_robot', 'smc_tracker.ros.robot_node', {'dt': dt}, ns=ns)
+            procs.start(f'{ns}_reference_publisher', ref_t,
+                        {'dt': dt, 'duration': 1000.0, 'trajectory': 'circle'}, ns=ns,
+                        env_extra={**(others or {}), 'SMC_PROTO_NODE': 'reference_publisher'})
+            procs.start(f'{ns}_sim_robot', rob_t, {'dt': dt}, ns=ns,
+                        env_extra={**(others or {}), 'SMC_PROTO_NODE': 'sim_robot'})
         ok = probe.spin_until(lambda: all(len(c) >= 20 for _o, c in boxes.values())
                               or bool(procs.dead()), 120.0 + 5.0 * n)
         if not ok or procs.dead():
@@ -84,7 +91,8 @@ def run_scale(n: int, seconds: float, work: Path, variant: str = bench_ros_loop.
     return {'robots': n, 'processes': 3 * n, 'variant': variant, 'rate_hz': rate_hz,
             'seconds': seconds, 'startup_s': startup_s, 'per_robot': per_robot,
             'robots_held': sum(r['held'] for r in per_robot),
-            'worst_missed_fraction': max(missed), 'median_missed_fraction': float(np.median(missed)),
+            'worst_missed_fraction': max(missed),
+            'median_missed_fraction': float(np.median(missed)),
             'mean_command_rate_hz': float(np.mean([r['command_rate_hz'] for r in per_robot])),
             'min_command_rate_hz': float(min(r['command_rate_hz'] for r in per_robot)),
             'latency_p50_ms_median_over_robots': float(np.median(p50)),

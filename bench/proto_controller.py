@@ -15,7 +15,10 @@ measured against the node as it is:
   ``spin()`` busy-loops without running a callback with this node in rclpy
   7.1.6);
 - ``SMC_PROTO_PROFILE=FILE``: run under cProfile and write the stats to FILE
-  at exit (``pstats`` format).
+  at exit (``pstats`` format);
+- ``SMC_PROTO_NODE``: ``smc_controller`` (default), or ``sim_robot`` /
+  ``reference_publisher``: that node's class unchanged, only spun by the
+  chosen executor.
 
 Run: ``python bench/proto_controller.py --ros-args --params-file config/smc_tracker.yaml``.
 """
@@ -67,10 +70,18 @@ def main(args: list[str] | None = None) -> int:
         executor: Any = EventsExecutor()
     else:
         executor = SingleThreadedExecutor()
-    node = None
+    node: Any = None
     code = 0
+    which = os.environ.get('SMC_PROTO_NODE', 'smc_controller')
     try:
-        node = ProtoController()
+        if which == 'sim_robot':
+            from smc_tracker.ros.robot_node import SimRobot
+            node = SimRobot()
+        elif which == 'reference_publisher':
+            from smc_tracker.ros.reference_node import ReferencePublisher
+            node = ReferencePublisher()
+        else:
+            node = ProtoController()
         executor.add_node(node)
         if prof is not None:
             prof.enable()
@@ -86,7 +97,7 @@ def main(args: list[str] | None = None) -> int:
             prof.disable()
             prof.dump_stats(prof_path)
         if node is not None:
-            print(f'[proto_controller] steps {node.steps}', flush=True)
+            print(f'[proto_controller] {which} steps {getattr(node, "steps", "-")}', flush=True)
             hook = getattr(node, 'on_shutdown', None)
             if hook is not None and rclpy.ok():
                 hook()
