@@ -107,3 +107,48 @@ def test_analyze_lockstep_equals_offline(tmp_path: Path) -> None:
     for k in ('rms_position_error_m', 'final_position_error_m', 'chattering_index',
               'control_effort'):
         assert _differs(ros[k], other[k]) > 1e-6, k
+
+
+def _synthetic_run(n: int = 50, dt: float = 0.01) -> Any:
+    """Build the RunData of n steps k dt and 3 later 'waiting' controller_state rows at t = 0."""
+    from smc_tracker.tools.bagio import CONTROLLER_STATE_FIELDS, RunData
+    t = np.arange(n) * dt
+    pose = np.column_stack([t, 0.1 + 0 * t, 0 * t])
+    ref = np.column_stack([t + 0.05, 0 * t, 0 * t])
+    fields = CONTROLLER_STATE_FIELDS
+    rows = np.zeros((n + 3, len(fields)))
+    rows[:n, fields.index('t')] = t
+    rows[:n, fields.index('s1')] = np.sin(t)
+    rows[:n, fields.index('u1')] = np.cos(t)
+    # after a clock reset: 'waiting' rows stamped 0 with no computed command (here 99)
+    rows[n:, fields.index('status')] = 1.0
+    rows[n:, fields.index('s1')] = 99.0
+    return RunData(path='synthetic', storage='none', topics={}, counts={}, odom_topic='/odom',
+                   reference_topic='/reference', state_topic='/controller_state',
+                   odom_t=t, odom_pose=pose, odom_twist=np.zeros((n, 2)), ref_t=t.copy(),
+                   ref_pose=ref, ref_vel=np.zeros((n, 2)), ref_accel=np.zeros((n, 2)),
+                   ref_time_from_start=t.copy(), state_fields=fields, state=rows,
+                   command_t=t.copy(), command=np.ones((n, 2)), command_stamped=True)
+
+
+def test_trim_is_half_open_and_waiting_rows_answer_nothing() -> None:
+    from smc_tracker.tools.bagio import aligned_series, trim_run
+    run = _synthetic_run()
+    s = aligned_series(run)
+    assert len(s['t']) == 50
+    np.testing.assert_array_equal(s['s1'], np.sin(run.odom_t))  # not the waiting rows' 99
+    cut = trim_run(run, 0.2)   # steps k dt with k < 20, as an offline run of 0.2 s
+    assert len(cut.odom_t) == 20 and len(cut.ref_t) == 20 and len(cut.command_t) == 20
+    assert cut.odom_t[-1] == pytest.approx(0.19)
+    assert len(aligned_series(cut)['t']) == 20
+    with pytest.raises(ValueError):
+        trim_run(run, 0.0)
+
+
+def test_rows_block_grows_past_the_declared_count() -> None:
+    from smc_tracker.tools.bagio import _Rows
+    rows = _Rows(3, capacity=2)
+    for i in range(100):
+        rows.append((i, 2 * i, 3 * i))
+    a = rows.array()
+    assert a.shape == (100, 3) and a[99, 2] == 297 and a[0, 1] == 0

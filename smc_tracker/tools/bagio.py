@@ -55,6 +55,7 @@ TWIST_TYPE = 'geometry_msgs/msg/Twist'
 
 STAMP_MATCH_TOL = 1e-6  # [s] a controller_state row belongs to the odometry of this stamp
 STAMP_LABEL = 'stamp_ns:'  # wheel_torques layout label: the stamp of the odometry answered
+STATUS_WAITING = 1  # controller_state status: alive, no inputs yet (ros/safety.py)
 
 
 @dataclass
@@ -797,8 +798,9 @@ def aligned_series(run: RunData, params: ControllerParams | None = None) -> dict
     Errors come from each odometry sample against the reference with the
     same stamp (or the latest before it). When the bag holds
     ``controller_state``, the steps are the odometry samples the controller
-    acted on (a row whose ``t`` equals the stamp to 1 us) and s1, s2, u1, u2
-    are the recorded ones; when no row matches a stamp exactly (another
+    acted on (a row whose ``t`` equals the stamp to 1 us; rows of status 1,
+    'waiting for inputs', answer none) and s1, s2, u1, u2 are the recorded
+    ones; when no row matches a stamp exactly (another
     clock), each odometry sample takes the latest row at or before it.
     Without ``controller_state`` they are recomputed with
     ``core.controllers.control`` and ``params`` (default ControllerParams()),
@@ -815,7 +817,10 @@ def aligned_series(run: RunData, params: ControllerParams | None = None) -> dict
     have = run.has_state and all(f in run.state_fields for f in ('t', 's1', 's2', 'u1', 'u2'))
     if have:
         st = run.state_field('t')
-        order = np.argsort(st, kind='stable')
+        rows = np.arange(len(st))
+        if 'status' in run.state_fields:  # a 'waiting for inputs' row answers no odometry
+            rows = rows[run.state_field('status') != STATUS_WAITING]
+        order = rows[np.argsort(st[rows], kind='stable')]
         st_sorted = st[order]
         si = _latest_at_or_before(st_sorted, run.odom_t[keep], STAMP_MATCH_TOL)
         exact = (si >= 0) & (np.abs(st_sorted[np.maximum(si, 0)] - run.odom_t[keep])
