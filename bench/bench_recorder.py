@@ -37,8 +37,6 @@ PROTO = str(rc.BENCH_DIR / 'proto_recorder.py')
 VARIANTS = {   # name -> (recorder target, environment)
     'node (SingleThreaded)': ('smc_tracker.ros.recorder_node', {}),
     'proto: EventsExecutor': (PROTO, {'SMC_PROTO_EXECUTOR': 'events'}),
-    'proto: EventsExecutor + receive stamp': (PROTO, {'SMC_PROTO_EXECUTOR': 'events',
-                                                      'SMC_PROTO_RECV_STAMP': '1'}),
 }
 BASELINE = 'node (SingleThreaded)'
 
@@ -106,8 +104,12 @@ def _bag_count(bag: Path) -> int:
 def _read_bag(bag: Path) -> tuple[int, list[int], dict[str, str]]:
     import yaml
     from rosbags.rosbag2 import Reader
-    with Reader(bag) as r:
-        stamps = [t for _c, t, _d in r.messages()]
+    from rosbags.rosbag2.errors import ReaderError
+    try:
+        with Reader(bag) as r:
+            stamps = [t for _c, t, _d in r.messages()]
+    except ReaderError:
+        stamps = []  # not closed (the recorder was killed): counted as all dropped
     try:
         meta = yaml.safe_load((bag / 'metadata.yaml').read_text())
         custom = dict(meta['rosbag2_bagfile_information'].get('custom_data') or {})
@@ -183,7 +185,7 @@ def _row(r: dict[str, Any]) -> list[Any]:
 def run(quick: bool = False, out_dir: Path | None = None, seconds: float | None = None,
         rates: tuple[float, ...] | None = None) -> dict[str, Any]:
     """Sweep the rates for both storages; the best drop-free rate per storage."""
-    secs = seconds if seconds is not None else (0.5 if quick else 3.0)
+    secs = seconds if seconds is not None else (0.5 if quick else 2.0)
     rates = rates if rates is not None else ((1000.0,) if quick else RATES)
     work = Path(tempfile.mkdtemp(prefix='bench_recorder_'))
     rows = []
@@ -193,9 +195,8 @@ def run(quick: bool = False, out_dir: Path | None = None, seconds: float | None 
             rows.append(r)
             print(common.table(HEADERS, [_row(r)]), flush=True)
     proto_rows = []
-    ev, ev_stamp = list(VARIANTS)[1:]
-    plan = [(ev, 'mcap', GOAL_MSG_S)] + [(ev_stamp, s, r) for s in STORAGES
-                                         for r in rates if r >= 5000]
+    ev = list(VARIANTS)[1]
+    plan = [(ev, s, r) for s in STORAGES for r in rates if r >= 5000]
     for variant, storage, rate in ([] if quick else plan):
         r = run_one(storage, rate, secs, work, variant=variant)
         proto_rows.append(r)

@@ -9,7 +9,7 @@ periods and the odometry-to-command latency (as ``bench_ros_loop.py``). The
 CPU time of all node processes over the window shows how much of the 2 cores
 the graph needs.
 
-Run: ``python bench/bench_scale.py [--quick] [--out-dir DIR] [--robots 1 4 16]``.
+Run: ``python bench/bench_scale.py [--quick] [--out-dir DIR] [--robots 1 4 16] [--proto]``.
 """
 
 from __future__ import annotations
@@ -127,9 +127,9 @@ def _robot_rows(r: dict[str, Any]) -> list[list[Any]]:
 
 
 def run(quick: bool = False, out_dir: Path | None = None, seconds: float | None = None,
-        robots: tuple[int, ...] | None = None, proto: bool = True) -> dict[str, Any]:
-    """Run each N; with ``proto``, the largest N again with the prototype controller."""
-    secs = seconds if seconds is not None else (1.5 if quick else 4.0)
+        robots: tuple[int, ...] | None = None, proto: bool = False) -> dict[str, Any]:
+    """Run each N; with ``proto``, the largest N again with the prototype nodes."""
+    secs = seconds if seconds is not None else (1.5 if quick else 3.0)
     robots = robots if robots is not None else ((1, 2) if quick else ROBOTS)
     work = Path(tempfile.mkdtemp(prefix='bench_scale_'))
     rows = []
@@ -160,15 +160,16 @@ def run(quick: bool = False, out_dir: Path | None = None, seconds: float | None 
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Command line: ``--quick``, ``--out-dir``, ``--seconds``, ``--robots``, ``--no-proto``."""
+    """Command line: ``--quick``, ``--out-dir``, ``--seconds``, ``--robots``, ``--proto``."""
     ap = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     ap.add_argument('--quick', action='store_true', help='1 and 2 robots, short runs')
     ap.add_argument('--out-dir', type=Path, default=None, help='JSON directory')
     ap.add_argument('--seconds', type=float, default=None, help='measured seconds per run')
     ap.add_argument('--robots', type=int, nargs='*', default=None, help='robot counts')
-    ap.add_argument('--no-proto', action='store_true', help='skip the prototype controller run')
+    ap.add_argument('--proto', action='store_true',
+                    help='run the largest N again with the prototype nodes (EventsExecutor)')
     a = ap.parse_args(argv)
-    run(a.quick, a.out_dir, a.seconds, tuple(a.robots) if a.robots else None, not a.no_proto)
+    run(a.quick, a.out_dir, a.seconds, tuple(a.robots) if a.robots else None, a.proto)
     return 0
 
 
