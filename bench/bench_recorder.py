@@ -108,7 +108,7 @@ def _read_bag(bag: Path) -> tuple[int, list[int], dict[str, str]]:
     try:
         with Reader(bag) as r:
             stamps = [t for _c, t, _d in r.messages()]
-    except ReaderError:
+    except (ReaderError, OSError):
         stamps = []  # not closed (the recorder was killed): counted as all dropped
     try:
         meta = yaml.safe_load((bag / 'metadata.yaml').read_text())
@@ -164,6 +164,7 @@ def run_one(storage: str, rate: float, seconds: float, work: Path,
            'message_bytes': info['bytes'], 'recorder_exit': codes.get('bag_recorder'),
            'custom_data': custom, 'load_before': load_before, 'load_after': rc.load_average()}
     out['no_drop'] = out['dropped'] == 0
+    out['bag_readable'] = bool(stamps) or info['sent'] == 0
     if prof is not None:
         from bench_ros_loop import _profile_top  # type: ignore[import-not-found]
         out['profile'] = _profile_top(prof, 15)
