@@ -83,35 +83,41 @@ def test_odometry_stopped_commands_a_stop_then_tracking_resumes(domain: int) -> 
             assert wait_for_controller(g, 30.0)
             robot = start_node(ROBOT, CONFIG, domain)
             procs.append(robot)
-            assert wait_for(lambda: sum(_state(m)['status'] == 0 for m in states) >= 200, 40.0,
-                            g.spin_once)
+            # the probe must hear the odometry itself (its own discovery of the robot can lag
+            # the controller's) before the publisher is frozen
+            assert wait_for(lambda: sum(_state(m)['status'] == 0 for m in states) >= 200
+                            and len(odom) >= 100, 40.0, g.spin_once)
             robot.send_signal(signal.SIGSTOP)       # the odometry publisher stops
-            t_stop = time.monotonic()
-            g.spin_for(0.3)
-            n_odom_paused = len(odom)
-            g.spin_for(1.2)
+            t_stop_sys = time.time()                # [s] system time, as the nodes' clocks
+            g.spin_for(1.5)
             robot.send_signal(signal.SIGCONT)       # ... and comes back
             t_cont = time.monotonic()
+            t_cont_sys = time.time()
             assert wait_for(lambda: sum(_state(m)['status'] == 0 and t > t_cont
                                         for m, t in zip(states, states.t)) >= 500, 40.0,
                             g.spin_once)
     finally:
         outs = _stop_all(procs)
     assert all(p.returncode == 0 for p in procs), ([p.returncode for p in procs], outs)
-    # the last odometry before the pause (arrival at the probe) and the first stop after it
-    last_odom = max(t for t in odom.t if t <= t_stop + 0.05)
-    assert len([t for t in odom.t if t_stop + 0.1 < t < t_cont]) == 0 and n_odom_paused
-    stops = [(t, m) for m, t in zip(cmds, cmds.t)
-             if last_odom < t < t_cont and cv.command_brake(m)]
-    assert stops, 'no stop command while the odometry was stopped'
-    delay = stops[0][0] - last_odom
+    # Judged on the nodes' own clocks (system time, no use_sim_time here), not on arrival at
+    # the probe, whose single-threaded executor may work through a backlog late under load:
+    # the last odometry published before the pause, and the controller's first stale period.
+    # (only what arrived before SIGCONT: on resuming, the real-time robot publishes the
+    # steps it missed, stamped inside the pause)
+    stamps = sorted(cv.time_to_ns(o.header.stamp) * 1e-9 for o, t in zip(odom, odom.t)
+                    if t < t_cont)
+    last_odom = max(t for t in stamps if t <= t_stop_sys + 0.05)
+    assert not [t for t in stamps if t_stop_sys + 0.1 < t < t_cont_sys], 'odometry in the pause'
+    rows = [_state(m) for m in states]
+    stale = [r for r in rows if last_odom < r['t'] < t_cont_sys and r['status'] != 0]
+    assert stale, 'no stale period reported while the odometry was stopped'
+    delay = stale[0]['t'] - last_odom
     assert delay <= timeout + DT + 0.05, delay    # timeout + one period (+ 50 ms delivery)
-    assert delay >= timeout - 0.1, delay         # and not before it (probe vs controller arrival)
-    assert all(m.data[0] == 0.0 and m.data[1] == 0.0 for _, m in stops)
-    stale = [_state(m) for m, t in zip(states, states.t)
-             if last_odom + timeout + 0.05 < t < t_cont]
-    assert stale and all(s['status'] == cv.STATUS_ODOM_STALE and s['brake'] == 1.0
-                         for s in stale)
+    assert delay >= timeout - 0.1, delay         # and not before it
+    assert all(r['status'] == cv.STATUS_ODOM_STALE and r['brake'] == 1.0 for r in stale)
+    stops = [m for m in cmds if cv.command_brake(m)]
+    assert stops, 'no stop command while the odometry was stopped'
+    assert all(m.data[0] == 0.0 and m.data[1] == 0.0 for m in stops)
     # resumed: tracking again, and the error (grown while paused) converges
     after = [_state(m) for m, t in zip(states, states.t)
              if t > t_cont and _state(m)['status'] == 0]

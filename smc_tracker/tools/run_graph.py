@@ -35,7 +35,7 @@ import numpy as np
 
 __all__ = ['NODES', 'GraphProcess', 'Graph', 'add_arguments', 'main', 'find_config',
            'node_overrides', 'make_graph', 'launch', 'start_graph', 'namespaced_params_file',
-           'pick_domain_id', 'metrics_of_bag', 'read_bag_run', 'trim_run']
+           'pick_domain_id', 'metrics_of_bag', 'read_bag_run']
 
 # node name -> module (console script) in start order; the recorder is stopped last
 NODES = {
@@ -439,33 +439,9 @@ class _Monitor:
         self.rclpy.try_shutdown(context=self.ctx)
 
 
-def trim_run(run: Any, duration: float) -> Any:
-    """
-    Keep the samples of a ``bagio.RunData`` up to ``duration`` [s] after its start.
-
-    Odometry, reference and commands by stamp, controller_state rows by their
-    ``t`` field (all relative to ``run.t0``). Commands without a header carry
-    the bag's receive time; when that is another clock (simulation time in
-    the stamps) they are kept whole.
-    """
-    end = run.t0 + duration + 1e-6
-    o, r, c = run.odom_t <= end, run.ref_t <= end, run.command_t <= end
-    if len(run.command_t) and len(run.odom_t) and not (
-            run.odom_t[0] - 1.0 <= run.command_t[0] <= run.odom_t[-1] + 1.0):
-        c = np.ones(len(run.command_t), dtype=bool)  # commands on another clock: keep all
-    kw: dict[str, Any] = {
-        'odom_t': run.odom_t[o], 'odom_pose': run.odom_pose[o], 'odom_twist': run.odom_twist[o],
-        'ref_t': run.ref_t[r], 'ref_pose': run.ref_pose[r], 'ref_vel': run.ref_vel[r],
-        'ref_accel': run.ref_accel[r], 'ref_time_from_start': run.ref_time_from_start[r],
-        'command_t': run.command_t[c], 'command': run.command[c]}
-    if run.has_state and 't' in run.state_fields:
-        kw['state'] = run.state[run.state_field('t') <= end]
-    return replace(run, **kw)
-
-
 def read_bag_run(bag: Path, namespace: str = '', duration: float | None = None) -> Any:
     """Read a run of this package from ``bag`` (``bagio.read_run``), trimmed to ``duration``."""
-    from smc_tracker.tools.bagio import read_run
+    from smc_tracker.tools.bagio import read_run, trim_run
     ns = namespace.strip('/')
     pre = f'/{ns}/' if ns else ''
     run = read_run(bag, odom=f'{pre}odom', reference=f'{pre}reference',
