@@ -19,7 +19,7 @@ is ``--domain-id``, else the environment's ``ROS_DOMAIN_ID``, else a free one.
 from __future__ import annotations
 
 import argparse
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from datetime import datetime
 import math
 import os
@@ -31,7 +31,6 @@ import sys
 import time
 from typing import Any, Sequence
 
-import numpy as np
 
 __all__ = ['NODES', 'GraphProcess', 'Graph', 'add_arguments', 'main', 'find_config',
            'node_overrides', 'make_graph', 'launch', 'start_graph', 'namespaced_params_file',
