@@ -31,7 +31,6 @@ import sys
 import time
 from typing import Any, Sequence
 
-
 __all__ = ['NODES', 'GraphProcess', 'Graph', 'add_arguments', 'main', 'find_config',
            'node_overrides', 'make_graph', 'launch', 'start_graph', 'namespaced_params_file',
            'pick_domain_id', 'metrics_of_bag', 'read_bag_run']
