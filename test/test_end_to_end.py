@@ -102,12 +102,12 @@ def test_run_lockstep(tmp_path: Path) -> None:
     assert max_gap(run.ref_t) <= 2 * dt + 1e-9
     assert max_gap(run.state_field('t')) <= 2 * dt + 1e-9
     assert run.odom_t[-1] - run.t0 >= cfg.duration - dt
-    # one command per control step: wheel_torques and controller_state agree row by row
-    # (commands carry no stamp, so they are not trimmed to the duration)
-    assert len(run.command) >= len(run.state)
-    cmd = run.command[:len(run.state)]
-    np.testing.assert_array_equal(cmd[:, 0], run.state_field('tau_r'))
-    np.testing.assert_array_equal(cmd[:, 1], run.state_field('tau_l'))
+    # one command per control step: wheel_torques and the tracking rows (status 0) of
+    # controller_state agree row by row (rows of other status report waiting, stale, ...)
+    ok = run.state_field('status') == 0
+    assert len(run.command) == ok.sum() == steps, (len(run.command), ok.sum(), steps)
+    np.testing.assert_array_equal(run.command[:, 0], run.state_field('tau_r')[ok])
+    np.testing.assert_array_equal(run.command[:, 1], run.state_field('tau_l')[ok])
     # the same computation as offline: the error after the transient is the offline one
     t_off, e_off = offline_error()
     m = t >= TRANSIENT
@@ -140,8 +140,11 @@ def test_run_real_time(tmp_path: Path) -> None:
     m = t >= TRANSIENT
     e_ref = np.interp(t[m], t_off, e_off)
     rms_ros, rms_off = float(np.sqrt(np.mean(err[m] ** 2))), float(np.sqrt(np.mean(e_ref ** 2)))
-    assert abs(rms_ros - rms_off) < 0.02, (rms_ros, rms_off)
-    assert np.abs(err[m] - e_ref).max() < 0.1
+    # real time: late steps under load move the error (measured: RMS 0.0456 vs 0.0434 m on
+    # a quiet machine, 0.072 vs 0.044 m with other DDS benchmarks running); the exact match
+    # is asserted on the lockstep run
+    assert abs(rms_ros - rms_off) < 0.05, (rms_ros, rms_off)
+    assert np.abs(err[m] - e_ref).max() < 0.15
     assert err[-1] < 0.05
 
 
