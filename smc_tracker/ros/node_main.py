@@ -8,7 +8,7 @@ from types import FrameType
 from typing import Callable, Sequence
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from smc_tracker.ros.params import StartupError
@@ -16,16 +16,31 @@ from smc_tracker.ros.params import StartupError
 __all__ = ['run_node']
 
 
-def _interrupt(signum: int, frame: FrameType | None) -> None:
-    """SIGINT and SIGTERM: leave ``spin`` with KeyboardInterrupt, the context still up."""
-    raise KeyboardInterrupt
+class _StopRequest:
+    """
+    SIGINT / SIGTERM handler that only sets a flag.
+
+    Raising KeyboardInterrupt from the handler (as rclpy's default does) can
+    land inside a C++ call of the executor (``take_message``) and surface as a
+    TypeError instead, which made a node exit with code 1 at shutdown. The spin
+    loop below checks the flag between short waits instead.
+    """
+
+    def __init__(self) -> None:
+        self.requested = False
+
+    def __call__(self, signum: int, frame: FrameType | None) -> None:
+        self.requested = True
+
+
+_WAIT = 0.05  # [s] longest wait of one spin_once: the latency of a Ctrl-C
 
 
 def run_node(factory: Callable[[], Node], name: str, args: Sequence[str] | None = None) -> int:
     """
     Init rclpy, build the node, spin it until Ctrl-C, SIGTERM or shutdown; return the exit code.
 
-    SIGINT and SIGTERM are handled alike: ``spin`` returns while the context
+    SIGINT and SIGTERM are handled alike: the spin loop ends while the context
     is still valid, so a node's ``on_shutdown()`` (if it has one; the
     controller publishes its final stop there) can still publish. A
     :class:`StartupError` (invalid parameters) or a params file rcl cannot
@@ -37,13 +52,18 @@ def run_node(factory: Callable[[], Node], name: str, args: Sequence[str] | None 
     except RuntimeError as exc:   # RCLError: a malformed --params-file or bad --ros-args
         print(f'[{name}] error: cannot start: {exc}', file=sys.stderr, flush=True)
         return 2
-    signal.signal(signal.SIGINT, _interrupt)
-    signal.signal(signal.SIGTERM, _interrupt)
+    stop = _StopRequest()
+    signal.signal(signal.SIGINT, stop)
+    signal.signal(signal.SIGTERM, stop)
     node: Node | None = None
     code = 0
     try:
         node = factory()
-        rclpy.spin(node)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while not stop.requested and rclpy.ok():
+            executor.spin_once(timeout_sec=_WAIT)
+        executor.remove_node(node)
     except StartupError as exc:
         print(f'[{name}] error: {exc}', file=sys.stderr, flush=True)
         code = 2
