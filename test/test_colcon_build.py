@@ -30,13 +30,21 @@ EXECUTABLES = ('bag_recorder', 'reference_publisher', 'sim_robot', 'smc-tracker'
 
 @pytest.fixture(scope='module')
 def install(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    colcon = shutil.which('colcon')
+    # colcon of this interpreter's environment (the venv need not be activated)
+    here = Path(sys.executable).parent / 'colcon'
+    colcon = str(here) if here.exists() else shutil.which('colcon')
     assert colcon is not None, 'colcon is a test dependency (colcon-common-extensions)'
     ws = tmp_path_factory.mktemp('ws')
+    # the package as a workspace holds it: src/smc_tracker, without the venv, bags, caches
+    src = ws / 'src' / 'smc_tracker'
+    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(
+        '.venv', 'venv', '.git', 'bags', 'build', 'install', 'log', '*.egg-info',
+        '__pycache__', '.pytest_cache', '.mypy_cache', '.hypothesis'))
     env = dict(os.environ)
     env.pop('PYTHONPATH', None)
+    env['PATH'] = f'{Path(sys.executable).parent}{os.pathsep}{env.get("PATH", "")}'
     proc = subprocess.run(
-        [colcon, '--log-base', str(ws / 'log'), 'build', '--base-paths', str(ROOT),
+        [colcon, '--log-base', str(ws / 'log'), 'build', '--base-paths', str(ws / 'src'),
          '--build-base', str(ws / 'build'), '--install-base', str(ws / 'install')],
         cwd=ws, env=env, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stdout + proc.stderr
