@@ -109,6 +109,7 @@ sim_robot:
     publish_clock: false  # publish /clock from the simulation time
     real_time_factor: 1.0  # simulation speed with publish_clock and no lockstep
     lockstep: false  # step only once the command answering the last odometry has arrived
+    start_subscribers: 0  # free-running: wait for this many odom subscribers before the first step (0 = start at once)
     lockstep_subscribers: 2  # lockstep: wait for this many odom subscribers before the first step
     lockstep_resend: 1.0  # lockstep: resend the odometry no command answered [s]
     command_timeout: 0.5  # brake to rest when no command came for this long [s]

@@ -237,6 +237,9 @@ def _robot_node_specs() -> tuple[ParamSpec, ...]:
         ParamSpec('lockstep', 'bool', False,
                   'step only once the command answering the last odometry has arrived',
                   read_only=True),
+        ParamSpec('start_subscribers', 'int', 0,
+                  'free-running: wait for this many odom subscribers before the first step '
+                  '(0 = start at once)', '', 0, 100, read_only=True),
         ParamSpec('lockstep_subscribers', 'int', 2,
                   'lockstep: wait for this many odom subscribers before the first step',
                   '', 0, 100, read_only=True),

@@ -8,7 +8,8 @@ from types import FrameType
 from typing import Callable, Sequence
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from smc_tracker.ros.params import StartupError
@@ -59,7 +60,7 @@ def run_node(factory: Callable[[], Node], name: str, args: Sequence[str] | None 
     code = 0
     try:
         node = factory()
-        executor = SingleThreadedExecutor()
+        executor = EventsExecutor()
         executor.add_node(node)
         while not stop.requested and rclpy.ok():
             executor.spin_once(timeout_sec=_WAIT)

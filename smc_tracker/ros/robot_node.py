@@ -194,6 +194,10 @@ class SimRobot(Node):
     def _tick(self) -> None:
         """Free-running step (no lockstep)."""
         if not self.started:
+            # time starts once the odometry reaches its readers (as the writer sees them):
+            # a reader that matched late would miss the start of the run
+            if self.odom_pub.get_subscription_count() < self.pm.flat['start_subscribers']:
+                return
             self.started = True
             self._publish()
             return

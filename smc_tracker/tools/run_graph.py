@@ -129,6 +129,8 @@ def node_overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
         over['sim_robot']['publish_clock'] = True
         # odom subscribers before the first step: recorder, controller, reference publisher
         over['sim_robot']['lockstep_subscribers'] = 3
+    else:  # the same readers must have matched before a free-running robot starts
+        over['sim_robot']['start_subscribers'] = 3
     return over
 
 
