@@ -272,3 +272,12 @@ def wait_for_controller(g: TestGraph, timeout: float = 30.0) -> bool:
     """
     box = g.messages['controller_state']
     return wait_for(lambda: len(box) > 0, timeout, g.spin_once)
+
+
+def stop_all(procs: list) -> list[str]:
+    """Stop every node process (:func:`stop_node`); return their outputs."""
+    outs = []
+    for p in procs:
+        stop_node(p)
+        outs.append(p.communicate()[0] or '')
+    return outs

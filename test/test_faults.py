@@ -17,8 +17,8 @@ from hypothesis import given, HealthCheck, settings, strategies as st
 from nav_msgs.msg import Odometry, Path as PathMsg
 import pytest
 from rclpy.parameter import Parameter
-from ros_helpers import (claim_domain, CONFIG, start_node, stop_node, TestGraph, wait_for,
-                         wait_for_controller)
+from ros_helpers import (claim_domain, CONFIG, start_node, stop_all, TestGraph,
+                         wait_for, wait_for_controller)
 from smc_tracker.core.references import Reference
 from smc_tracker.ros import conversions as cv
 from std_msgs.msg import Float64MultiArray
@@ -39,14 +39,6 @@ def domain() -> Iterator[int]:
 
 def _state(m: Float64MultiArray) -> dict[str, float]:
     return cv.controller_state_from_msg(m)
-
-
-def _stop_all(procs: list) -> list[str]:
-    outs = []
-    for p in procs:
-        stop_node(p)
-        outs.append(p.communicate()[0] or '')
-    return outs
 
 
 class _Stamped(list):
@@ -97,7 +89,7 @@ def test_odometry_stopped_commands_a_stop_then_tracking_resumes(domain: int) -> 
                                         for m, t in zip(states, states.t)) >= 500, 40.0,
                             g.spin_once)
     finally:
-        outs = _stop_all(procs)
+        outs = stop_all(procs)
     assert all(p.returncode == 0 for p in procs), ([p.returncode for p in procs], outs)
     # Judged on the nodes' own clocks (system time, no use_sim_time here), not on arrival at
     # the probe, whose single-threaded executor may work through a backlog late under load:
@@ -149,7 +141,7 @@ def test_controller_killed_robot_stops_within_its_command_timeout(domain: int) -
             n = len(odom)
             assert wait_for(lambda: len(odom) >= n + 150, 30.0, g.spin_once)
     finally:
-        outs = _stop_all(procs)
+        outs = stop_all(procs)
     assert procs[0].returncode == -signal.SIGKILL
     assert all(p.returncode == 0 for p in procs[1:]), outs
     last_cmd = max(cv.command_stamp(m) for m in cmds if not cv.command_brake(m))
@@ -227,7 +219,7 @@ def fuzz_graph() -> Iterator[dict[str, Any]]:
             yield {'g': g, 'procs': procs, 'heard': heard, 'pubs': pubs, 'sent': [0]}
         finally:
             g.close()
-            outs = _stop_all(procs)
+            outs = stop_all(procs)
             assert all(p.returncode == 0 for p in procs), ([p.returncode for p in procs], outs)
 
 
@@ -305,7 +297,7 @@ def test_signal_makes_the_controller_publish_a_final_stop(domain: int, sig: int)
             proc.wait(15)
             g.spin_for(0.3)
     finally:
-        out = _stop_all([proc])[0]
+        out = stop_all([proc])[0]
     assert proc.returncode == 0, out
     last = _state(states[-1])
     assert last['status'] == cv.STATUS_SHUTDOWN and last['brake'] == 1.0
@@ -367,7 +359,7 @@ def test_invalid_parameters_are_refused_at_run_time(domain: int) -> None:
                 res.append((name, words, r))
             now = g.get_parameters('smc_controller', ['p', 'k1', 'law', 'odom_timeout'])
     finally:
-        out = _stop_all([proc])[0]
+        out = stop_all([proc])[0]
     assert proc.returncode == 0, out
     values = {name: value for node, name, value, _ in INVALID if node == CONTROLLER}
     for name, words, r in res:

@@ -12,8 +12,8 @@ from nav_msgs.msg import Odometry, Path as PathMsg
 import pytest
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from ros_helpers import (claim_domain, CONFIG, start_node, stop_node, TestGraph, wait_for,
-                         wait_for_controller)
+from ros_helpers import (claim_domain, CONFIG, start_node, stop_all, TestGraph,
+                         wait_for, wait_for_controller)
 from rosgraph_msgs.msg import Clock
 from smc_tracker.core.config import load_config
 from smc_tracker.ros import conversions as cv
@@ -32,14 +32,6 @@ def domain() -> Iterator[int]:
     """Return a ROS domain id held by this test alone (``ros_helpers.claim_domain``)."""
     with claim_domain() as d:
         yield d
-
-
-def _stop_all(procs: list) -> list[str]:
-    outs = []
-    for p in procs:
-        stop_node(p)
-        outs.append(p.communicate()[0] or '')
-    return outs
 
 
 def test_invalid_parameters_stop_the_node(tmp_path: Path, domain: int) -> None:
@@ -80,7 +72,7 @@ def test_reference_publisher_publishes_path_reference_and_finished(domain: int) 
             path = g.subscribe('reference_path', PathMsg, LATCHED)
             g.wait_for_messages('reference_path', 1, 10.0)
         finally:
-            _stop_all([proc])
+            stop_all([proc])
     assert len(refs) >= 20
     assert path and path[0].header.frame_id == 'map' and len(path[0].poses) > 10
     p0 = path[0].poses[0].pose.position
@@ -112,7 +104,7 @@ def test_robot_publishes_odom_and_clock_and_stops_without_commands(domain: int) 
                               'command_timeout': 0.2, 'velocity.vdot_max': 0.25}))
             g.wait_for_messages('odom', 500, 40.0)
     finally:
-        _stop_all(procs)
+        stop_all(procs)
     assert len(odom) >= 500 and len(clock) > 50
     m = odom[-1]
     assert m.header.frame_id == 'world' and m.child_frame_id == 'chassis'
@@ -150,7 +142,7 @@ def _closed_loop(domain: int, ctl: dict, rob: dict, seconds: float,
             wait_for(lambda: len(_tracking(states)) >= n, 6.0 * seconds, g.spin_once)
             extra = during(g, states) if during is not None else None
     finally:
-        outs = _stop_all(procs)
+        outs = stop_all(procs)
     for proc, out in zip(procs, outs):
         assert proc.returncode == 0, out
     return [cv.controller_state_from_msg(m) for m in _tracking(states)], extra

@@ -36,6 +36,7 @@ import numpy as np
 from smc_tracker.core.controllers import ControllerParams, CONTROLLERS, LAWS
 from smc_tracker.core.metrics import compute_metrics, METRIC_KEYS
 from smc_tracker.tools import bagio
+from smc_tracker.tools.simulate_cmd import json_metrics
 
 __all__ = ['add_arguments', 'main', 'analyze_bags', 'format_side_by_side', 'json_metrics',
            'paper_report', 'paper_table', 'PAPER_CLAIMS']
@@ -156,19 +157,6 @@ def analyze_bags(bags: Sequence[str], odom: str = 'odom', reference: str = 'refe
                             series['s1'], series['s2'], series['u1'], series['u2'])
         out.append({'bag': str(bag), 'run': run, 'series': series, 'metrics': m,
                     'source': series['source'], 'samples': len(series['t'])})
-    return out
-
-
-def json_metrics(metrics: dict[str, Any]) -> dict[str, Any]:
-    """Exactly the keys of ``METRIC_KEYS``; non-finite floats become null."""
-    out: dict[str, Any] = {}
-    for k in METRIC_KEYS:
-        v = metrics.get(k)
-        if isinstance(v, (float, np.floating)):
-            v = float(v) if math.isfinite(v) else None
-        elif isinstance(v, np.bool_):
-            v = bool(v)
-        out[k] = v
     return out
 
 
