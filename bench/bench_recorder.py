@@ -8,7 +8,10 @@ bytes, so the publisher is not the limit), reliable, depth 1000, and waits
 until every message is acknowledged. ``bag_recorder`` (the package node, as
 it is) records ``odom`` to a bag. The messages in the bag are counted
 against the messages sent; the recorder's own write rate is the count over
-the span of the bag's receive timestamps. Sweep of rates, both storages.
+the span of the bag's receive timestamps. Sweep of rates, both storages;
+then, at 5,000 and 10,000 msg/s, the same node spun by a SingleThreadedExecutor
+(``bench/proto_recorder.py``, the recorder's executor before the change),
+as a baseline measured in the same run.
 
 Run: ``python bench/bench_recorder.py [--quick] [--out-dir DIR]``.
 """
@@ -29,16 +32,16 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import common  # type: ignore[import-not-found]  # noqa: E402
 import ros_common as rc  # type: ignore[import-not-found]  # noqa: E402
 
-DOMAIN = 122
+DOMAIN = 162
 RATES = (2000, 5000, 10000, 20000)
 GOAL_MSG_S = 10000
 STORAGES = ('mcap', 'sqlite3')
 PROTO = str(rc.BENCH_DIR / 'proto_recorder.py')
 VARIANTS = {   # name -> (recorder target, environment)
-    'node (SingleThreaded)': ('smc_tracker.ros.recorder_node', {}),
-    'proto: EventsExecutor': (PROTO, {'SMC_PROTO_EXECUTOR': 'events'}),
+    'node (EventsExecutor)': ('smc_tracker.ros.recorder_node', {}),
+    'baseline: SingleThreadedExecutor': (PROTO, {'SMC_PROTO_EXECUTOR': 'single'}),
 }
-BASELINE = 'node (SingleThreaded)'
+BASELINE = 'node (EventsExecutor)'
 
 
 def odom_bytes() -> bytes:
@@ -195,14 +198,14 @@ def run(quick: bool = False, out_dir: Path | None = None, seconds: float | None 
             r = run_one(storage, rate, secs, work)
             rows.append(r)
             print(common.table(HEADERS, [_row(r)]), flush=True)
-    proto_rows = []
+    proto_rows = []   # the previous executor, measured in the same run
     ev = list(VARIANTS)[1]
-    plan = [(ev, s, r) for s in STORAGES for r in rates if r >= 5000]
+    plan = [(ev, s, r) for s in STORAGES for r in rates if 5000 <= r <= 10000]
     for variant, storage, rate in ([] if quick else plan):
         r = run_one(storage, rate, secs, work, variant=variant)
         proto_rows.append(r)
         print(common.table(HEADERS, [_row(r)]), flush=True)
-    prof = run_one('mcap', rates[min(1, len(rates) - 1)], secs, work, profile=True)
+    prof = run_one('mcap', rates[-1], secs, work, profile=True)
     best, best_proto = {}, {}
     for storage in STORAGES:
         ok = [r for r in rows if r['storage'] == storage and r['no_drop']]
@@ -210,7 +213,7 @@ def run(quick: bool = False, out_dir: Path | None = None, seconds: float | None 
         ok = [r for r in proto_rows if r['storage'] == storage and r['no_drop']]
         best_proto[storage] = max((r['sent_rate'] for r in ok), default=None)
     goal = {'msg_per_s': GOAL_MSG_S, 'best_drop_free_sent_rate': best,
-            'prototype_best_drop_free_sent_rate': best_proto,
+            'single_threaded_best_drop_free_sent_rate': best_proto,
             'met_per_storage': {s: bool(b is not None and b >= GOAL_MSG_S)
                                 for s, b in best.items()}}
     goal['met'] = all(goal['met_per_storage'].values())
@@ -218,7 +221,7 @@ def run(quick: bool = False, out_dir: Path | None = None, seconds: float | None 
                                        'publisher_qos': 'reliable, keep last 1000',
                                        'recorder_queue_depth': 1000, 'flush_interval_s': 1.0,
                                        'domain_id': DOMAIN, 'quick': quick},
-            'rows': rows, 'prototypes': proto_rows,
+            'rows': rows, 'single_threaded': proto_rows,
             'profile': {'storage': 'mcap', 'target_rate': prof['target_rate'],
                         'dropped': prof['dropped'], 'top': prof.get('profile', [])}}
     shutil.rmtree(work, ignore_errors=True)

@@ -2,7 +2,7 @@
 The ROS control loop over DDS: highest control rate held, odometry-to-command latency.
 
 ``sim_robot``, ``smc_controller`` and ``reference_publisher`` run as separate
-processes on localhost (a private domain of 120-139), with ``dt`` = 1 / rate
+processes on localhost (a private domain of 160-179), with ``dt`` = 1 / rate
 in the three of them. A raw probe in this process records the middleware
 receive time of every ``odom`` and ``wheel_torques`` message, and the
 odometry stamp each command answers (``layout.dim[1].label``). A rate is
@@ -10,10 +10,11 @@ odometry stamp each command answers (``layout.dim[1].label``). A rate is
 command. The latency is the command's arrival minus the header stamp of the
 odometry it answers.
 
-Then, at 100 Hz and at the highest rate held, the same loop with the
-prototype controller of ``bench/proto_controller.py`` (control step on the
-odometry's arrival instead of the timer; EventsExecutor) and a cProfile of
-the controller and the robot as they are.
+The sweep runs the nodes as configured (the controller's ``trigger: odom``,
+a control step on each odometry arrival; all nodes on the EventsExecutor).
+Then, at 100 Hz and at the goal rate, the same loop with ``trigger: timer``
+(a control step on every tick of a ``dt`` timer: the baseline, measured in
+the same run), and a cProfile of the controller and the robot.
 
 Run: ``python bench/bench_ros_loop.py [--quick] [--out-dir DIR]``.
 """
@@ -32,24 +33,18 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import common  # type: ignore[import-not-found]  # noqa: E402
 import ros_common as rc  # type: ignore[import-not-found]  # noqa: E402
 
-DOMAIN = 121
+DOMAIN = 161
 RATES = (100, 200, 500, 1000)
 MISSED_LIMIT = 0.01            # fewer than 1 % of the periods missed
 GOAL_RATE_HZ = 500
 GOAL_P99_MS = 2.0
-PROTO = str(rc.BENCH_DIR / 'proto_controller.py')
-VARIANTS = {   # name -> (controller target, its environment, environment of robot + reference)
-    'node (timer, SingleThreaded)': ('smc_tracker.ros.controller_node', {}, None),
-    'proto: odom-triggered': (PROTO, {'SMC_PROTO_TRIGGER': 'odom'}, None),
-    'proto: odom-triggered + EventsExecutor': (PROTO, {'SMC_PROTO_TRIGGER': 'odom',
-                                                       'SMC_PROTO_EXECUTOR': 'events'}, None),
-    'proto: odom-triggered, all 3 nodes EventsExecutor': (
-        PROTO, {'SMC_PROTO_TRIGGER': 'odom', 'SMC_PROTO_EXECUTOR': 'events'},
-        {'SMC_PROTO_EXECUTOR': 'events'}),
+CONTROLLER = 'smc_tracker.ros.controller_node'
+VARIANTS = {   # name -> extra parameters of the controller
+    'node, trigger odom': {'trigger': 'odom'},
+    'node, trigger timer': {'trigger': 'timer'},
 }
-BASELINE = 'node (timer, SingleThreaded)'
-BEST = 'proto: odom-triggered, all 3 nodes EventsExecutor'
-PROTO_PLAN = ('proto: odom-triggered', BEST)
+BASELINE = 'node, trigger odom'   # the configured default
+COMPARE = 'node, trigger timer'
 
 
 def run_loop(rate_hz: float, seconds: float, log_dir: Path, variant: str = BASELINE,
@@ -60,25 +55,18 @@ def run_loop(rate_hz: float, seconds: float, log_dir: Path, variant: str = BASEL
     from nav_msgs.msg import Odometry
     from std_msgs.msg import Float64MultiArray
     dt = 1.0 / rate_hz
-    target, env, others = VARIANTS[variant]
+    extra = VARIANTS[variant]
     load_before = rc.load_average()
     prof = {n: (log_dir / f'{n}.prof' if profile else None)
             for n in ('smc_controller', 'sim_robot')}
     with rc.Probe(domain) as probe, rc.NodeProcs(domain, log_dir) as procs:
         odom = probe.watch('/odom', Odometry, rc.odom_stamp_ns)
         cmds = probe.watch('/wheel_torques', Float64MultiArray, rc.torque_stamp_ns)
-        procs.start('smc_controller', target, {'dt': dt}, env_extra=env,
-                    profile_to=prof['smc_controller'] if target != PROTO else None)
-        ref_t, rob_t = 'smc_tracker.ros.reference_node', 'smc_tracker.ros.robot_node'
-        ref_env: dict[str, str] = {}
-        rob_env: dict[str, str] = {}
-        if others is not None:
-            ref_t = rob_t = PROTO
-            ref_env = {**others, 'SMC_PROTO_NODE': 'reference_publisher'}
-            rob_env = {**others, 'SMC_PROTO_NODE': 'sim_robot'}
-        procs.start('reference_publisher', ref_t,
-                    {'dt': dt, 'duration': 1000.0, 'trajectory': 'circle'}, env_extra=ref_env)
-        procs.start('sim_robot', rob_t, {'dt': dt}, env_extra=rob_env,
+        procs.start('smc_controller', CONTROLLER, {'dt': dt, **extra},
+                    profile_to=prof['smc_controller'])
+        procs.start('reference_publisher', 'smc_tracker.ros.reference_node',
+                    {'dt': dt, 'duration': 1000.0, 'trajectory': 'circle'})
+        procs.start('sim_robot', 'smc_tracker.ros.robot_node', {'dt': dt},
                     profile_to=prof['sim_robot'])
         started = probe.spin_until(lambda: len(cmds) >= 20 or bool(procs.dead()), 60.0)
         if not started or procs.dead():
@@ -245,7 +233,7 @@ HEADERS = ['controller', 'rate Hz', 'cmd/s', 'odom/s', 'missed %', 'gaps>1.5dt %
 
 def run(quick: bool = False, out_dir: Path | None = None, seconds: float | None = None,
         rates: tuple[float, ...] | None = None) -> dict[str, Any]:
-    """Sweep the rates, then the prototypes at 100 Hz and at the highest rate held."""
+    """Sweep the rates, then ``trigger: timer`` at 100 Hz and at the goal rate, a profile."""
     secs = seconds if seconds is not None else (1.5 if quick else 3.0)
     rates = rates if rates is not None else ((100.0,) if quick else RATES)
     tmp = Path(tempfile.mkdtemp(prefix='bench_ros_loop_'))
@@ -256,13 +244,11 @@ def run(quick: bool = False, out_dir: Path | None = None, seconds: float | None 
         print(common.table(HEADERS, [_row(r)]), flush=True)
     held = [r['rate_hz'] for r in sweep if r['held']]
     max_held = max(held) if held else None
-    # the prototypes at 100 Hz and at the goal rate, then the best one above the goal
-    proto_rows = []
-    plan = [(rate, v) for rate in (100.0, float(GOAL_RATE_HZ)) for v in PROTO_PLAN]
-    plan += [(float(x), BEST) for x in RATES if x > GOAL_RATE_HZ]
-    for rate, variant in ([] if quick else plan):
-        r = run_loop(rate, secs, tmp / f'proto_{int(rate)}_{len(proto_rows)}', variant)
-        proto_rows.append(r)
+    # the timer-triggered controller (the baseline) at 100 Hz and at the goal rate
+    compare_rows = []
+    for rate in ([] if quick else (100.0, float(GOAL_RATE_HZ))):
+        r = run_loop(rate, secs, tmp / f'timer_{int(rate)}', COMPARE)
+        compare_rows.append(r)
         print(common.table(HEADERS, [_row(r)]), flush=True)
     hot = hot_path_costs(300 if quick else 3000)
     print(common.table(['piece of a control period', 'CPU us per call'],
@@ -271,7 +257,7 @@ def run(quick: bool = False, out_dir: Path | None = None, seconds: float | None 
     prof = run_loop(prof_rate, secs, tmp / 'profile', BASELINE, profile=True)
     at_max = next((r for r in sweep if r['rate_hz'] == max_held), None)
     p99_max = at_max['latency_ms']['p99'] if at_max else float('nan')
-    proto_held = [r['rate_hz'] for r in proto_rows if r['held'] and r['variant'] == BEST]
+    timer_held = [r['rate_hz'] for r in compare_rows if r['held']]
     goal = {'rate_hz': GOAL_RATE_HZ, 'p99_ms': GOAL_P99_MS,
             'max_rate_held_hz': max_held,
             'p99_ms_at_100hz': next((r['latency_ms']['p99'] for r in sweep
@@ -280,20 +266,20 @@ def run(quick: bool = False, out_dir: Path | None = None, seconds: float | None 
             'rate_met': bool(max_held is not None and max_held >= GOAL_RATE_HZ),
             'latency_met': bool(max_held is not None and max_held >= GOAL_RATE_HZ
                                 and p99_max < GOAL_P99_MS),
-            'prototype_max_rate_held_hz': max(proto_held) if proto_held else None}
+            'timer_max_rate_held_hz': max(timer_held) if timer_held else None}
     goal['met'] = goal['rate_met'] and goal['latency_met']
     data = {'goal': goal,
             'settings': {'rates_hz': list(rates), 'seconds_per_run': secs, 'warmup_s': 1.0,
                          'missed_limit': MISSED_LIMIT, 'domain_id': DOMAIN, 'quick': quick,
                          'trajectory': 'circle', 'controller': 'smc/proposed (config)',
                          'latency': 'command middleware receive time - answered odom stamp'},
-            'hot_path_cpu_us': hot, 'sweep': sweep, 'prototypes': proto_rows,
+            'hot_path_cpu_us': hot, 'sweep': sweep, 'timer_trigger': compare_rows,
             'profile': {'rate_hz': prof_rate, 'run': {k: v for k, v in prof.items()
                                                       if k != 'profile'},
                         'top': prof.get('profile', {})}}
     path = common.write_json('ros_loop', data, out_dir)
     print('\n## ROS control loop (all runs)')
-    print(common.table(HEADERS, [_row(r) for r in sweep + proto_rows]))
+    print(common.table(HEADERS, [_row(r) for r in sweep + compare_rows]))
     for node, rows in data['profile']['top'].items():
         print(f'\n### cProfile {node} at {prof_rate:.0f} Hz (own time, share of busy time)')
         print(common.table(['function', 'calls', 'tottime s', 'share %'],

@@ -2,14 +2,14 @@
 Scale out: N robots on one DDS graph at 100 Hz, each in its own namespace with its three nodes.
 
 Robot k runs ``sim_robot``, ``smc_controller`` and ``reference_publisher``
-in namespace ``/r<k>`` (3 N processes, one domain of 120-139, localhost).
+in namespace ``/r<k>`` (3 N processes, one domain of 160-179, localhost).
 One raw probe records every robot's ``odom`` and ``wheel_torques`` with the
 middleware receive times; per robot: the command rate held, the missed
 periods and the odometry-to-command latency (as ``bench_ros_loop.py``). The
 CPU time of all node processes over the window shows how much of the 2 cores
 the graph needs.
 
-Run: ``python bench/bench_scale.py [--quick] [--out-dir DIR] [--robots 1 4 16] [--proto]``.
+Run: ``python bench/bench_scale.py [--quick] [--out-dir DIR] [--robots 1 4 16] [--timer]``.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ import common  # type: ignore[import-not-found]  # noqa: E402
 import numpy as np  # noqa: E402
 import ros_common as rc  # type: ignore[import-not-found]  # noqa: E402
 
-DOMAIN = 123
+DOMAIN = 163
 RATE_HZ = 100.0
 ROBOTS = (1, 4, 16)
 
@@ -39,10 +39,7 @@ def run_scale(n: int, seconds: float, work: Path, variant: str = bench_ros_loop.
     from nav_msgs.msg import Odometry
     from std_msgs.msg import Float64MultiArray
     dt = 1.0 / rate_hz
-    target, env, others = bench_ros_loop.VARIANTS[variant]
-    ref_t, rob_t = 'smc_tracker.ros.reference_node', 'smc_tracker.ros.robot_node'
-    if others is not None:
-        ref_t = rob_t = bench_ros_loop.PROTO
+    extra = bench_ros_loop.VARIANTS[variant]
     work.mkdir(parents=True, exist_ok=True)
     params_file = rc.namespaced_config(work / 'params.yaml')
     load_before = rc.load_average()
@@ -55,12 +52,11 @@ def run_scale(n: int, seconds: float, work: Path, variant: str = bench_ros_loop.
             boxes[ns] = (probe.watch(f'/{ns}/odom', Odometry, rc.odom_stamp_ns),
                          probe.watch(f'/{ns}/wheel_torques', Float64MultiArray,
                                      rc.torque_stamp_ns))
-            procs.start(f'{ns}_smc_controller', target, {'dt': dt}, ns=ns, env_extra=env)
-            procs.start(f'{ns}_reference_publisher', ref_t,
-                        {'dt': dt, 'duration': 1000.0, 'trajectory': 'circle'}, ns=ns,
-                        env_extra={**(others or {}), 'SMC_PROTO_NODE': 'reference_publisher'})
-            procs.start(f'{ns}_sim_robot', rob_t, {'dt': dt}, ns=ns,
-                        env_extra={**(others or {}), 'SMC_PROTO_NODE': 'sim_robot'})
+            procs.start(f'{ns}_smc_controller', bench_ros_loop.CONTROLLER,
+                        {'dt': dt, **extra}, ns=ns)
+            procs.start(f'{ns}_reference_publisher', 'smc_tracker.ros.reference_node',
+                        {'dt': dt, 'duration': 1000.0, 'trajectory': 'circle'}, ns=ns)
+            procs.start(f'{ns}_sim_robot', 'smc_tracker.ros.robot_node', {'dt': dt}, ns=ns)
         ok = probe.spin_until(lambda: all(len(c) >= 20 for _o, c in boxes.values())
                               or bool(procs.dead()), 120.0 + 5.0 * n)
         if not ok or procs.dead():
@@ -127,8 +123,8 @@ def _robot_rows(r: dict[str, Any]) -> list[list[Any]]:
 
 
 def run(quick: bool = False, out_dir: Path | None = None, seconds: float | None = None,
-        robots: tuple[int, ...] | None = None, proto: bool = False) -> dict[str, Any]:
-    """Run each N; with ``proto``, the largest N again with the prototype nodes."""
+        robots: tuple[int, ...] | None = None, timer: bool = False) -> dict[str, Any]:
+    """Run each N; with ``timer``, the largest N again with ``trigger: timer``."""
     secs = seconds if seconds is not None else (1.5 if quick else 3.0)
     robots = robots if robots is not None else ((1, 2) if quick else ROBOTS)
     work = Path(tempfile.mkdtemp(prefix='bench_scale_'))
@@ -137,9 +133,9 @@ def run(quick: bool = False, out_dir: Path | None = None, seconds: float | None 
         r = run_scale(n, secs, work / f'n{n}')
         rows.append(r)
         print(common.table(SUMMARY, [_summary_row(r)]), flush=True)
-    if proto and not quick:
-        best = list(bench_ros_loop.VARIANTS)[-1]
-        r = run_scale(max(robots), secs, work / f'n{max(robots)}_proto', best)
+    if timer and not quick:
+        r = run_scale(max(robots), secs, work / f'n{max(robots)}_timer',
+                      bench_ros_loop.COMPARE)
         rows.append(r)
         print(common.table(SUMMARY, [_summary_row(r)]), flush=True)
     goal = {'rate_hz': RATE_HZ,
@@ -160,16 +156,16 @@ def run(quick: bool = False, out_dir: Path | None = None, seconds: float | None 
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Command line: ``--quick``, ``--out-dir``, ``--seconds``, ``--robots``, ``--proto``."""
+    """Command line: ``--quick``, ``--out-dir``, ``--seconds``, ``--robots``, ``--timer``."""
     ap = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     ap.add_argument('--quick', action='store_true', help='1 and 2 robots, short runs')
     ap.add_argument('--out-dir', type=Path, default=None, help='JSON directory')
     ap.add_argument('--seconds', type=float, default=None, help='measured seconds per run')
     ap.add_argument('--robots', type=int, nargs='*', default=None, help='robot counts')
-    ap.add_argument('--proto', action='store_true',
-                    help='run the largest N again with the prototype nodes (EventsExecutor)')
+    ap.add_argument('--timer', action='store_true',
+                    help='run the largest N again with the controller on trigger: timer')
     a = ap.parse_args(argv)
-    run(a.quick, a.out_dir, a.seconds, tuple(a.robots) if a.robots else None, a.proto)
+    run(a.quick, a.out_dir, a.seconds, tuple(a.robots) if a.robots else None, a.timer)
     return 0
 
 

@@ -1,9 +1,10 @@
 """
-Prototype of ``bag_recorder`` for the recorder benchmark only (not installed, not a node file).
+Baseline ``bag_recorder`` for the recorder benchmark only (not installed, not a node file).
 
 :class:`smc_tracker.ros.recorder_node.RecorderNode` unchanged, spun by the
 executor ``SMC_PROTO_EXECUTOR`` names: ``single`` (a SingleThreadedExecutor,
-as the node's ``main``) or ``events`` (``rclpy.experimental.EventsExecutor``,
+as the node's ``main`` did before it moved to the EventsExecutor; the
+benchmark's baseline) or ``events`` (``rclpy.experimental.EventsExecutor``,
 with ``spin_once``; SIGINT / SIGTERM set a flag that ends the loop, then the
 bag is closed as the node's ``main`` does).
 

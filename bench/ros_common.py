@@ -2,7 +2,7 @@
 Shared helpers of the ROS 2 benchmarks: node processes, a raw probe, statistics.
 
 Every process started here gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and
-a domain id of the range 120-139 (this work's private range), so no traffic
+a domain id of the range 160-179 (this work's private range), so no traffic
 leaves the machine and other engineers' DDS tests do not hear it.
 
 The :class:`Probe` subscribes *raw* (no deserialization in Python) with the
@@ -30,7 +30,7 @@ import numpy as np  # noqa: E402
 REPO = common.REPO
 CONFIG = REPO / 'config' / 'smc_tracker.yaml'
 BENCH_DIR = Path(__file__).resolve().parent
-DOMAIN_FIRST, DOMAIN_LAST = 120, 139   # this work's private ROS_DOMAIN_ID range
+DOMAIN_FIRST, DOMAIN_LAST = 160, 179   # this work's private ROS_DOMAIN_ID range
 NS_PER_S = 1_000_000_000
 
 __all__ = ['REPO', 'CONFIG', 'DOMAIN_FIRST', 'DOMAIN_LAST', 'ros_env', 'NodeProcs', 'Probe',
@@ -39,7 +39,7 @@ __all__ = ['REPO', 'CONFIG', 'DOMAIN_FIRST', 'DOMAIN_LAST', 'ros_env', 'NodeProc
 
 
 def ros_env(domain_id: int, extra: Mapping[str, str] | None = None) -> dict[str, str]:
-    """Environment of a node process: localhost discovery, a domain of 120-139."""
+    """Environment of a node process: localhost discovery, a domain of 160-179."""
     if not DOMAIN_FIRST <= domain_id <= DOMAIN_LAST:
         msg = f'domain id {domain_id} outside this benchmark range {DOMAIN_FIRST}-{DOMAIN_LAST}'
         raise ValueError(msg)

@@ -75,6 +75,7 @@ smc_controller:
     joint_order: ['right', 'left']  # order of the wheels in the wheel_torques array
     frame_id: 'base_link'  # frame id of the TwistStamped commands
     lockstep: false  # compute exactly once per odometry stamp, with the reference of that stamp
+    trigger: 'odom'  # control step on: odom = each odometry arrival; timer = a timer at dt
     odom_timeout: 0.5  # command a stop when no valid odometry came for this long [s]
     reference_timeout: 0.5  # command a stop when no valid reference came for this long [s]
 

@@ -5,7 +5,7 @@ No timing limits: the loaded shared machine decides the numbers. The tests
 check that each benchmark runs, that its JSON holds the fields the docs
 quote, and that the counts are consistent (commands were received and
 answer odometry, the recorder's bag holds what was sent at a low rate).
-Domains 125-127 of this work's range 120-139.
+Domains 165-167 of this work's range 160-179.
 """
 
 from __future__ import annotations
@@ -87,16 +87,16 @@ def test_loop_stats_counts_missed_periods() -> None:
 
 
 def test_domains_are_in_range() -> None:
-    """Every benchmark uses a domain of 120-139; others are refused."""
+    """Every benchmark uses a domain of 160-179; others are refused."""
     for mod in (bench_ros_loop, bench_recorder, bench_scale):
-        assert 120 <= mod.DOMAIN <= 139
+        assert 160 <= mod.DOMAIN <= 179
     with pytest.raises(ValueError):
         ros_common.ros_env(23)
 
 
 def test_ros_loop_quick(tmp_path: Path) -> None:
     """One short 100 Hz run and the profile run: fields present, stamps answered."""
-    bench_ros_loop.DOMAIN = 125
+    bench_ros_loop.DOMAIN = 165
     bench_ros_loop.run(quick=True, out_dir=tmp_path, seconds=1.0)
     data = _load(tmp_path, 'ros_loop')
     assert len(data['sweep']) == 1
@@ -108,7 +108,7 @@ def test_ros_loop_quick(tmp_path: Path) -> None:
 
 def test_recorder_quick(tmp_path: Path) -> None:
     """A low-rate run per storage: the bag holds every message sent."""
-    bench_recorder.DOMAIN = 126
+    bench_recorder.DOMAIN = 166
     bench_recorder.run(quick=True, out_dir=tmp_path, seconds=0.3, rates=(200.0,))
     data = _load(tmp_path, 'recorder')
     assert {r['storage'] for r in data['rows']} == {'mcap', 'sqlite3'}
@@ -121,7 +121,7 @@ def test_recorder_quick(tmp_path: Path) -> None:
 
 def test_scale_quick(tmp_path: Path) -> None:
     """One and two namespaced robots: one row per robot, each with commands."""
-    bench_scale.DOMAIN = 127
+    bench_scale.DOMAIN = 167
     bench_scale.run(quick=True, out_dir=tmp_path, seconds=1.0, robots=(1, 2))
     data = _load(tmp_path, 'scale')
     assert [r['robots'] for r in data['rows']] == [1, 2]

@@ -170,7 +170,7 @@ def test_parse_qos_and_specs() -> None:
 
 @pytest.mark.ros
 @pytest.mark.parametrize(('pub_node', 'storage', 'sig'), [
-    (62, 'mcap', signal.SIGINT), (63, 'sqlite3', signal.SIGTERM)],
+    (174, 'mcap', signal.SIGINT), (175, 'sqlite3', signal.SIGTERM)],
     indirect=['pub_node'])
 def test_sent_equals_recorded(tmp_path: Path, pub_node: TestNode, storage: str,
                               sig: int) -> None:
@@ -215,7 +215,7 @@ def test_sent_equals_recorded(tmp_path: Path, pub_node: TestNode, storage: str,
 
 
 @pytest.mark.ros
-@pytest.mark.parametrize(('pub_node', 'storage'), [(64, 'mcap'), (65, 'sqlite3')],
+@pytest.mark.parametrize(('pub_node', 'storage'), [(176, 'mcap'), (177, 'sqlite3')],
                          indirect=['pub_node'])
 def test_sigkill_leaves_readable_bag(tmp_path: Path, pub_node: TestNode, storage: str) -> None:
     bag = tmp_path / f'killed_{storage}'
@@ -241,7 +241,7 @@ def test_sigkill_leaves_readable_bag(tmp_path: Path, pub_node: TestNode, storage
 @pytest.mark.ros
 def test_invalid_storage_refused(tmp_path: Path) -> None:
     bag = tmp_path / 'bad'
-    proc = start_recorder(bag, 66, 'storage:=zip')
+    proc = start_recorder(bag, 178, 'storage:=zip')
     rc = proc.wait(30)
     log = bag.with_suffix('.log').read_text()
     assert rc == 2

@@ -40,6 +40,7 @@ __all__ = [
 TRAJECTORIES = ('condition1', 'condition2', 'circle', 'figure8', 'waypoints')
 OUTPUT_MODES = ('torque', 'cmd_vel')
 CMD_VEL_TYPES = ('stamped', 'unstamped')
+TRIGGERS = ('odom', 'timer')
 INPUT_MODES = ('torque', 'velocity')
 START_MODES = ('odom', 'time', 'immediate')
 JOINTS = ('right', 'left')
@@ -164,6 +165,12 @@ def _controller_specs() -> tuple[ParamSpec, ...]:
         ParamSpec('lockstep', 'bool', False,
                   'compute exactly once per odometry stamp, with the reference of that stamp',
                   read_only=True),
+        ParamSpec('trigger', 'string', 'odom',
+                  'what starts a control step outside lockstep: odom = the arrival of each '
+                  'odometry message (the default: measured odometry-to-command latency p50 '
+                  '1.4 ms against 5.0 ms with the timer at 100 Hz, docs/performance.md; '
+                  'the odometry should come at 1/dt); timer = a fixed-rate timer at dt on '
+                  'the latest odometry', '', choices=TRIGGERS, read_only=True),
         ParamSpec('odom_timeout', 'double', 0.5,
                   'command a stop when no valid odometry came for this long (wall time; '
                   '0 = never; not in lockstep)', 's', 0.0, 1e6),

@@ -1,7 +1,9 @@
 """
 SMC controller node (``smc_controller``).
 
-Subscribes to ``odom`` and ``reference``; at a fixed rate (``dt``) it runs
+Subscribes to ``odom`` and ``reference``; on the arrival of each odometry
+message (``trigger: odom``, the default) or at a fixed rate (``trigger:
+timer``, a timer at ``dt``) it runs
 :func:`smc_tracker.core.controllers.control` (float backend) on the latest
 odometry and reference, advances the aim-point memory
 (:func:`~smc_tracker.core.controllers.advance_memory`) and publishes either
@@ -14,7 +16,11 @@ at run time; an invalid set is refused with a reason (see ``ros/params.py``).
 
 With ``lockstep`` it computes exactly once per odometry stamp, with the
 reference of the same stamp (buffered by stamp), so that the robot's
-lockstep run equals the offline simulation.
+lockstep run equals the offline simulation (``trigger`` is then unused).
+
+With ``trigger: odom`` the staleness watchdog runs on its own, slower
+steady-clock timer (``max(dt, _WAIT_PERIOD / 2)``): when the odometry stops,
+no step runs, and the watchdog publishes the status and a stop.
 
 Fail-safe behaviour (``docs/faults.md``; logic in ``ros/safety.py``): every
 received message is validated (``ros/conversions.py``) and a bad one is
@@ -67,6 +73,8 @@ class SmcController(Node):
         f = self.pm.flat
         self.dt: float = f['dt']                       # [s]
         self.lockstep: bool = f['lockstep']
+        self.trigger: str = f['trigger']
+        self.odom_triggered = self.trigger == 'odom' and not self.lockstep
         self.cmd_vel_mode = f['output_mode'] == 'cmd_vel'
         self.stamped = f['cmd_vel_type'] == 'stamped'
         self.joint_order = tuple(f['joint_order'])
@@ -89,8 +97,13 @@ class SmcController(Node):
         self.create_subscription(Odometry, 'odom', self._on_odom, rel)
         self.create_subscription(MultiDOFJointTrajectory, 'reference', self._on_reference, rel)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.timer: Any = None
         if self.lockstep:
             self.timer = self.create_timer(0.02, self._flush, clock=steady)
+        elif self.odom_triggered:
+            # steps run in _on_odom; the watchdog covers odometry that stopped coming
+            self.watchdog = self.create_timer(max(self.dt, _WAIT_PERIOD / 2), self._watchdog,
+                                              clock=steady)
         else:
             self.timer = self.create_timer(self.dt, self._tick)
             # a frozen node clock (sim time without /clock) must not hide dead inputs
@@ -99,6 +112,7 @@ class SmcController(Node):
         self.get_logger().info(
             f'smc_controller: {p.controller}/{p.law}, dt={self.dt} s, output '
             f'{"cmd_vel" if self.cmd_vel_mode else "wheel_torques"}, lockstep={self.lockstep}, '
+            f'trigger={self.trigger}, '
             f'odom_timeout={f["odom_timeout"]} s, reference_timeout={f["reference_timeout"]} s')
 
     def _reset_state(self) -> None:
@@ -139,6 +153,8 @@ class SmcController(Node):
             stamp, state = cv.odom_to_state(msg)
         except ValueError as exc:
             self._reject('odom', str(exc))
+            if self.odom_triggered:
+                self._tick()  # the stop for a rejected input, now
             return
         if self.lockstep:
             if self.last_answered is not None and stamp <= self.last_answered:
@@ -148,6 +164,8 @@ class SmcController(Node):
         if not self.odom_guard.accept(stamp):
             self._reject('odom', f'stamp {stamp} ns before the last one '
                                  f'({self.odom_guard.last} ns)')
+            if self.odom_triggered:
+                self._tick()
             return
         self.odom_rejected = False
         self.odom = (stamp, state)
@@ -155,6 +173,8 @@ class SmcController(Node):
         if self.lockstep:
             self.odoms.append((stamp, state))
             self._lockstep_try()
+        elif self.odom_triggered:
+            self._tick()
 
     def _on_reference(self, msg: MultiDOFJointTrajectory) -> None:
         try:
@@ -293,7 +313,7 @@ class SmcController(Node):
         return status, detail
 
     def _tick(self) -> None:
-        """Fixed-rate step on the latest odometry and reference (or a stop)."""
+        """Step on the latest odometry and reference, or a stop (timer tick or odom arrival)."""
         self.last_tick_wall = time.monotonic()
         now = self.get_clock().now().nanoseconds
         if self.clock_watch.update(now):
@@ -311,11 +331,12 @@ class SmcController(Node):
 
     def _watchdog(self) -> None:
         """
-        Steady-clock check while the control timer does not run (node clock not started).
+        Steady-clock check while no control step runs.
 
         On sim time the control timer stands still without /clock (before the
-        robot starts, or when it died): the status (waiting, stale) and a stop
-        are then published from here, every ``_WAIT_PERIOD`` of wall time.
+        robot starts, or when it died); with ``trigger: odom`` no step runs
+        while no odometry comes. The status (waiting, stale) and a stop are
+        then published from here, every ``_WAIT_PERIOD`` of wall time.
         """
         wall = time.monotonic()
         if wall - self.last_tick_wall <= max(2.0 * self.dt, _WAIT_PERIOD):

@@ -22,6 +22,13 @@ is written, so a SIGKILL leaves a bag readable up to the last flush.
 Nothing received is dropped: every message a callback receives is written;
 counts received / written (and messages the middleware reports lost) are
 logged at close and kept in the bag's ``custom_data``.
+
+Spin: rclpy's ``EventsExecutor`` in a ``spin_once`` loop (2.5-5x the
+messages per second of the SingleThreadedExecutor, ``docs/performance.md``).
+SIGINT / SIGTERM only set a flag that the loop checks between callbacks, so a
+message or a flush is never cut in half, and the bag is closed after the loop.
+(An exception raised inside a callback the EventsExecutor runs does not leave
+its spin, so a deferred ``KeyboardInterrupt`` would never end it.)
 """
 
 from __future__ import annotations
@@ -42,6 +49,7 @@ import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
@@ -357,12 +365,10 @@ class RecorderNode(Node):
             f'({self.sink.storage}): {", ".join(self.resolved)}')
 
     def _on_message(self, topic: str, data: bytes) -> None:
-        with _CRITICAL:
-            self.sink.write(topic, self.get_clock().now().nanoseconds, data)
+        self.sink.write(topic, self.get_clock().now().nanoseconds, data)
 
     def _flush(self) -> None:
-        with _CRITICAL:
-            self.sink.flush()
+        self.sink.flush()
 
     def _on_lost(self, topic: str, status: Any) -> None:
         self.sink.lost[topic] = int(status.total_count)
@@ -398,49 +404,43 @@ def _message_class(msgtype: str) -> type:
         raise ValueError(msg) from None
 
 
-class _Critical:
-    """Defers SIGINT / SIGTERM while a message or a flush is being written."""
+class _StopRequest:
+    """SIGINT / SIGTERM handler that only sets a flag (the spin loop checks it)."""
 
     def __init__(self) -> None:
-        self.depth = 0
-        self.pending = False
+        self.requested = False
 
-    def __enter__(self) -> None:
-        self.depth += 1
-
-    def __exit__(self, *exc: object) -> None:
-        self.depth -= 1
-        if self.depth == 0 and self.pending:
-            self.pending = False
-            raise KeyboardInterrupt
-
-    def handler(self, signum: int, frame: Any) -> None:
-        """Raise KeyboardInterrupt now, or at the end of the critical section."""
-        if self.depth:
-            self.pending = True
-            return
-        raise KeyboardInterrupt
+    def __call__(self, signum: int, frame: Any) -> None:
+        self.requested = True
 
 
-_CRITICAL = _Critical()
+_WAIT = 0.1  # [s] longest wait of one spin_once: the latency of a Ctrl-C
 
 
 def main(args: list[str] | None = None) -> int:
     """Run the recorder until Ctrl-C / SIGTERM / shutdown; the bag is always closed."""
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGINT, _CRITICAL.handler)
-    signal.signal(signal.SIGTERM, _CRITICAL.handler)
+    stop = _StopRequest()
+    signal.signal(signal.SIGINT, stop)
+    signal.signal(signal.SIGTERM, stop)
     node = None
     code = 0
     try:
         node = RecorderNode()
-        rclpy.spin(node)
+        executor = EventsExecutor()
+        executor.add_node(node)
+        while not stop.requested and rclpy.ok():
+            executor.spin_once(timeout_sec=_WAIT)
+        executor.remove_node(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ValueError as exc:
         print(f'bag_recorder: error: {exc}', file=sys.stderr)
         code = 2
     finally:
+        # a second signal while the bag is closed must not cut the close short
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
