@@ -149,7 +149,8 @@ def _controller_specs() -> tuple[ParamSpec, ...]:
                              0.0, 1e6))
     out += _robot_specs('model used by the computed torque (9)', False)
     out += [
-        ParamSpec('dt', 'double', 0.01, 'control period: the timer of the control loop', 's',
+        ParamSpec('dt', 'double', 0.01, 'control period: the step of the aim-point memory and '
+                  'of the cmd_vel integration, and the timer period with trigger timer', 's',
                   1e-4, 1.0, read_only=True),
         ParamSpec('output_mode', 'string', 'torque',
                   'torque: publish wheel_torques; cmd_vel: integrate the accelerations into '
@@ -167,10 +168,10 @@ def _controller_specs() -> tuple[ParamSpec, ...]:
                   read_only=True),
         ParamSpec('trigger', 'string', 'odom',
                   'what starts a control step outside lockstep: odom = the arrival of each '
-                  'odometry message (the default: measured odometry-to-command latency p50 '
-                  '1.4 ms against 5.0 ms with the timer at 100 Hz, docs/performance.md; '
-                  'the odometry should come at 1/dt); timer = a fixed-rate timer at dt on '
-                  'the latest odometry', '', choices=TRIGGERS, read_only=True),
+                  'odometry message, expected every dt (the default: at 100 Hz it measured '
+                  'an odometry-to-command latency p50 / p99 of 0.90 / 1.55 ms against 2.13 / '
+                  '2.65 ms with timer, docs/performance.md); timer = a timer at dt, on the '
+                  'latest odometry', '', choices=TRIGGERS, read_only=True),
         ParamSpec('odom_timeout', 'double', 0.5,
                   'command a stop when no valid odometry came for this long (wall time; '
                   '0 = never; not in lockstep)', 's', 0.0, 1e6),
