@@ -132,8 +132,11 @@ def test_run_real_time(tmp_path: Path) -> None:
         assert counts.get(topic, 0) >= 1, (topic, counts)
     run, t, err = recorded_error(bag, cfg.duration)
     # a timer graph on a shared machine: steps are late at times, but it never stalls
+    # (controller_state: its tracking rows; once the robot is stopped first at the end, the
+    # controller reports the stale odometry and the final stop after odom_timeout)
+    tracking = run.state_field('t')[run.state_field('status') == 0]
     for name, stamps in (('odom', run.odom_t), ('reference', run.ref_t),
-                         ('controller_state', run.state_field('t'))):
+                         ('controller_state', tracking)):
         assert max_gap(stamps) < 0.25, f'{name}: a gap of {max_gap(stamps):.3f} s'
     assert len(run.state) >= 0.5 * cfg.duration / dt
     t_off, e_off = offline_error()
