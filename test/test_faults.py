@@ -136,6 +136,10 @@ def test_controller_killed_robot_stops_within_its_command_timeout(domain: int) -
                                                   'command_timeout': timeout}))
             assert wait_for(lambda: sum(_state(m)['status'] == 0 for m in states) >= 200, 40.0,
                             g.spin_once)
+            # kill it while it tracks and the robot moves (not in a stop it commanded itself)
+            assert wait_for(lambda: _state(states[-1])['status'] == 0
+                            and abs(odom[-1].twist.twist.linear.x) > 1.0, 30.0, g.spin_once), (
+                [_state(m)['status'] for m in states[-20:]], odom[-1].twist.twist.linear.x)
             procs[0].kill()                              # SIGKILL: no final stop
             procs[0].wait(10)
             n = len(odom)
