@@ -26,6 +26,7 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import common  # type: ignore[import-not-found]  # noqa: E402
 import numpy as np  # noqa: E402
+from smc_tracker.ros.probe import GraphProbe  # noqa: E402
 
 REPO = common.REPO
 CONFIG = REPO / 'config' / 'smc_tracker.yaml'
@@ -205,7 +206,7 @@ def torque_stamp_ns(raw: bytes) -> int | None:
         return None
 
 
-class Probe:
+class Probe(GraphProbe):
     """
     An rclpy context + node in the bench process that records raw messages.
 
@@ -219,30 +220,9 @@ class Probe:
         if not DOMAIN_FIRST <= domain_id <= DOMAIN_LAST:
             msg = f'domain id {domain_id} outside {DOMAIN_FIRST}-{DOMAIN_LAST}'
             raise ValueError(msg)
-        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-        import rclpy
-        from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = rclpy.create_node(name, context=self.context, enable_rosout=False,
-                                      start_parameter_services=False)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
+        super().__init__(domain_id, name, enable_rosout=False, start_parameter_services=False)
         self.records: dict[str, list[tuple[int, int, int | None]]] = {}
         self.subs: dict[str, Any] = {}
-
-    def __enter__(self) -> Probe:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-    def close(self) -> None:
-        """Destroy the node and shut the context down."""
-        self.executor.shutdown()
-        self.node.destroy_node()
-        self.context.try_shutdown()
 
     def watch(self, topic: str, msg_type: Any,
               parse: Callable[[bytes], int | None] | None = None) -> list[Any]:

@@ -24,6 +24,8 @@ import tempfile
 import time
 from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
+from smc_tracker.ros.probe import GraphProbe
+
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / 'config' / 'smc_tracker.yaml'
 
@@ -160,7 +162,7 @@ def wait_for(cond: Callable[[], bool], timeout: float, spin: Callable[[], None] 
     return bool(cond())
 
 
-class TestGraph:
+class TestGraph(GraphProbe):
     """
     An rclpy context + node in the test process on a private domain (a context manager).
 
@@ -172,33 +174,9 @@ class TestGraph:
 
     def __init__(self, domain_id: int, name: str = 'test_probe') -> None:
         """Create the context and the node (localhost discovery, ``domain_id``)."""
-        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-        import rclpy
-        from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = rclpy.create_node(name, context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
+        super().__init__(domain_id, name)
         self.messages: dict[str, list[Any]] = {}
         self.subscriptions: dict[str, Any] = {}
-
-    def __enter__(self) -> TestGraph:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-    def close(self) -> None:
-        """Destroy the node and shut the context down."""
-        self.executor.shutdown()
-        self.node.destroy_node()
-        self.context.try_shutdown()
-
-    def spin_once(self, timeout: float = 0.02) -> None:
-        """Process pending callbacks for up to ``timeout`` [s]."""
-        self.executor.spin_once(timeout_sec=timeout)
 
     def subscribe(self, topic: str, msg_type: Any, qos: Any = None) -> list[Any]:
         """Record every message on ``topic``; returns the (growing) list."""
@@ -225,40 +203,38 @@ class TestGraph:
         while time.monotonic() < end:
             self.spin_once()
 
+    def _call(self, node_name: str, service: str, srv_type: Any, request: Any,
+              timeout: float) -> Any:
+        """Call ``<node_name>/<service>`` and return its response (TimeoutError if none)."""
+        cli = self.node.create_client(srv_type, f'{node_name}/{service}')
+        try:
+            if not wait_for(cli.service_is_ready, timeout, self.spin_once):
+                msg = f'service {node_name}/{service} not available'
+                raise TimeoutError(msg)
+            fut = cli.call_async(request)
+            wait_for(fut.done, timeout, self.spin_once)
+            if not fut.done():
+                msg = f'{node_name}/{service} did not answer'
+                raise TimeoutError(msg)
+            return fut.result()
+        finally:
+            self.node.destroy_client(cli)
+
     def set_parameters(self, node_name: str, params: Sequence[Any],
                        timeout: float = 10.0) -> list[Any]:
         """Call ``<node_name>/set_parameters`` with rclpy Parameters; returns the results."""
         from rcl_interfaces.srv import SetParameters
-        cli = self.node.create_client(SetParameters, f'{node_name}/set_parameters')
-        try:
-            if not wait_for(cli.service_is_ready, timeout, self.spin_once):
-                msg = f'service {node_name}/set_parameters not available'
-                raise TimeoutError(msg)
-            req = SetParameters.Request(parameters=[p.to_parameter_msg() for p in params])
-            fut = cli.call_async(req)
-            wait_for(fut.done, timeout, self.spin_once)
-            if not fut.done():
-                msg = f'{node_name}/set_parameters did not answer'
-                raise TimeoutError(msg)
-            return list(fut.result().results)
-        finally:
-            self.node.destroy_client(cli)
+        req = SetParameters.Request(parameters=[p.to_parameter_msg() for p in params])
+        return list(self._call(node_name, 'set_parameters', SetParameters, req, timeout).results)
 
     def get_parameters(self, node_name: str, names: Sequence[str],
                        timeout: float = 10.0) -> list[Any]:
         """Call ``<node_name>/get_parameters``; returns the plain values."""
         from rcl_interfaces.srv import GetParameters
         from rclpy.parameter import parameter_value_to_python
-        cli = self.node.create_client(GetParameters, f'{node_name}/get_parameters')
-        try:
-            if not wait_for(cli.service_is_ready, timeout, self.spin_once):
-                msg = f'service {node_name}/get_parameters not available'
-                raise TimeoutError(msg)
-            fut = cli.call_async(GetParameters.Request(names=list(names)))
-            wait_for(fut.done, timeout, self.spin_once)
-            return [parameter_value_to_python(v) for v in fut.result().values]
-        finally:
-            self.node.destroy_client(cli)
+        req = GetParameters.Request(names=list(names))
+        res = self._call(node_name, 'get_parameters', GetParameters, req, timeout)
+        return [parameter_value_to_python(v) for v in res.values]
 
 
 def wait_for_controller(g: TestGraph, timeout: float = 30.0) -> bool:

@@ -11,12 +11,12 @@ Domains 165-167 of this work's range 160-179.
 from __future__ import annotations
 
 import importlib
-import json
 import math
 from pathlib import Path
 import sys
 from typing import Any
 
+from bench_json import load_result
 import pytest
 
 BENCH = Path(__file__).resolve().parent.parent / 'bench'
@@ -34,12 +34,7 @@ def _finite(x: Any) -> bool:
 
 
 def _load(out: Path, name: str) -> dict[str, Any]:
-    path = out / f'{name}.json'
-    assert path.is_file(), f'{path} not written'
-    data = json.loads(path.read_text())
-    for key in ('benchmark', 'machine', 'command', 'goal', 'settings'):
-        assert key in data, f'{name}.json lacks {key!r}'
-    assert data['benchmark'] == name
+    data = load_result(out, name)
     assert isinstance(data['goal']['met'], bool)
     assert len(data['machine']['load_average_1_5_15']) == 3
     return data

@@ -10,6 +10,7 @@ import subprocess
 import sys
 from typing import Any
 
+from bench_json import load_result
 import pytest
 
 BENCH = Path(__file__).resolve().parent.parent / 'bench'
@@ -23,12 +24,7 @@ def _positive_finite(x: Any) -> bool:
 
 
 def _load(out: Path, name: str) -> dict[str, Any]:
-    path = out / f'{name}.json'
-    assert path.is_file(), f'{path} not written'
-    data = json.loads(path.read_text())
-    for key in ('benchmark', 'machine', 'command', 'goal', 'settings'):
-        assert key in data, f'{name}.json lacks {key!r}'
-    assert data['benchmark'] == name
+    data = load_result(out, name)
     assert data['machine']['python'] and data['machine']['cpu_model']
     return data
 
