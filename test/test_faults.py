@@ -137,9 +137,11 @@ def test_controller_killed_robot_stops_within_its_command_timeout(domain: int) -
             assert wait_for(lambda: sum(_state(m)['status'] == 0 for m in states) >= 200, 40.0,
                             g.spin_once)
             # kill it while it tracks and the robot moves (not in a stop it commanded itself)
-            assert wait_for(lambda: _state(states[-1])['status'] == 0
+            # (the probe's own reader of the odometry may match the robot later than the
+            # controller's did: wait until it hears it too)
+            assert wait_for(lambda: bool(odom) and _state(states[-1])['status'] == 0
                             and abs(odom[-1].twist.twist.linear.x) > 1.0, 30.0, g.spin_once), (
-                [_state(m)['status'] for m in states[-20:]], odom[-1].twist.twist.linear.x)
+                [_state(m)['status'] for m in states[-20:]], len(odom))
             procs[0].kill()                              # SIGKILL: no final stop
             procs[0].wait(10)
             n = len(odom)
