@@ -153,9 +153,7 @@ def _rotate(c: np.ndarray, s: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np
 def posture_error(ops: Any, xc: Any, yc: Any, thc: Any,
                   xr: Any, yr: Any, thr: Any) -> tuple[Any, Any, Any]:
     """Posture error (3) in the robot frame; theta_e wrapped to [-pi, pi)."""
-    c, s = ops.cos(thc), ops.sin(thc)
-    dx, dy = xr - xc, yr - yc
-    return c * dx + s * dy, -s * dx + c * dy, wrap_angle(ops, thr - thc)
+    return posture_error_cs(ops, xc, yc, thc, xr, yr, thr)[:3]
 
 
 def posture_error_cs(ops: Any, xc: Any, yc: Any, thc: Any, xr: Any, yr: Any,

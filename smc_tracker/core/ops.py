@@ -131,11 +131,6 @@ SCALAR = _Scalar()
 NUMPY = _Numpy()
 
 
-def backend_for(x: Any) -> Any:
-    """Return the backend that fits ``x``: NUMPY for arrays, SCALAR otherwise."""
-    return NUMPY if isinstance(x, np.ndarray) else SCALAR
-
-
 def wrap_angle(ops: Any, a: Num) -> Num:
     """Wrap an angle [rad] to [-pi, pi) with the backend ``ops``."""
     return a - 2.0 * ops.pi * _floor(ops, (a + ops.pi) / (2.0 * ops.pi))
