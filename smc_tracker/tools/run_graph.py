@@ -410,12 +410,14 @@ class _Monitor:
         self.finished = self.finished or bool(msg.data)
 
     def _on_state(self, msg: Any) -> None:
-        self.state_count += 1
         if not self._fields and msg.layout.dim and msg.layout.dim[0].label:
             self._fields = tuple(s.strip() for s in msg.layout.dim[0].label.split(','))
         f = self._fields or ('t', 'xe', 'ye')
         try:
             row = dict(zip(f, msg.data))
+            if float(row.get('status', 0.0)) != 0.0:
+                return  # waiting / stale / stop rows carry the controller's clock, not a step
+            self.state_count += 1
             self.t = float(row['t'])
             self.pos_err = math.hypot(float(row['xe']), float(row['ye']))
         except (KeyError, ValueError):
