@@ -1,0 +1,51 @@
+"""The independent test robot (test/independent_unicycle.py) integrates what it is told."""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+
+import pytest
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+from independent_unicycle import _arc, UnicycleThread  # noqa: E402
+from ros_helpers import claim_domain, TestGraph, wait_for  # noqa: E402
+
+
+def test_arc_is_the_exact_unicycle_motion() -> None:
+    # a quarter circle of radius 2 m at 1 m/s ends at (2, 2) heading pi/2
+    x, y, th = _arc(0.0, 0.0, 0.0, 1.0, 0.5, math.pi)
+    assert (x, y, th) == pytest.approx((2.0, 2.0, math.pi / 2), abs=1e-12)
+    # and the straight-line branch
+    assert _arc(1.0, 1.0, math.pi / 2, 2.0, 0.0, 0.5) == pytest.approx((1.0, 2.0, math.pi / 2))
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('stamped', [True, False], ids=['TwistStamped', 'Twist'])
+def test_robot_follows_cmd_vel_and_publishes_50_hz_odometry(stamped: bool) -> None:
+    from geometry_msgs.msg import Twist, TwistStamped
+    from nav_msgs.msg import Odometry
+    with claim_domain() as dom, UnicycleThread(dom, stamped=stamped) as robot, \
+            TestGraph(dom) as g:
+        odom = g.subscribe('odom', Odometry)
+        pub = g.node.create_publisher(TwistStamped if stamped else Twist, 'cmd_vel', 10)
+        assert wait_for(lambda: pub.get_subscription_count() > 0, 20.0, g.spin_once)
+        g.wait_for_messages('odom', 5, 10.0)
+        odom.clear()
+        cmd = Twist()
+        cmd.linear.x, cmd.angular.z = 1.0, 0.5
+        for _ in range(100):   # 2 s of commands at 50 Hz
+            pub.publish(TwistStamped(twist=cmd) if stamped else cmd)
+            g.spin_for(0.02)
+        assert robot.robot.commands > 50
+        stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in odom]
+        rate = (len(stamps) - 1) / (stamps[-1] - stamps[0])
+        assert 40.0 < rate < 60.0, rate
+        last = odom[-1]
+        assert last.twist.twist.linear.x == 1.0 and last.twist.twist.angular.z == 0.5
+        # the robot moved along an arc of radius 2 m around (0, 2)
+        p = last.pose.pose.position
+        assert math.hypot(p.x, p.y - 2.0) == pytest.approx(2.0, abs=1e-9)
+        assert math.hypot(p.x, p.y) > 1.0
