@@ -3,15 +3,10 @@
 from __future__ import annotations
 
 import math
-import os
-import sys
 
+from independent_unicycle import _arc, UnicycleThread
 import pytest
-
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-
-from independent_unicycle import _arc, UnicycleThread  # noqa: E402
-from ros_helpers import claim_domain, TestGraph, wait_for  # noqa: E402
+from ros_helpers import claim_domain, TestGraph, wait_for
 
 
 def test_arc_is_the_exact_unicycle_motion() -> None:
