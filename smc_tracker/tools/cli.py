@@ -13,6 +13,7 @@ SUBCOMMANDS = {
     'run': ('smc_tracker.tools.run_graph', 'the three nodes over DDS, recorded to a bag'),
     'analyze': ('smc_tracker.tools.analyze', 'metrics and figures from recorded bags'),
     'replay': ('smc_tracker.tools.replay', 'republish a bag, or re-evaluate a controller on it'),
+    'tune': ('smc_tracker.tools.tune', 'gains for a robot and its trajectories, by simulation'),
 }
 
 
@@ -37,6 +38,7 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of ``smc-tracker``; returns the exit code."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    args._argv = list(argv) if argv is not None else sys.argv[1:]  # the command, for records
     try:
         return int(args._main(args) or 0)
     except KeyboardInterrupt:

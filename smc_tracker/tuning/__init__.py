@@ -1,0 +1,1 @@
+"""Gain tuning from batched simulation (``smc-tracker tune``); no ROS import."""
