@@ -70,10 +70,11 @@ def test_controller_state_layout() -> None:
     back = cv.controller_state_from_msg(msg)
     assert back['t'] == 3.5 and back['status'] == 7.0
     shared = [k for k in Command._fields if k in cv.CONTROLLER_STATE_FIELDS]
-    assert len(shared) == len(cv.CONTROLLER_STATE_FIELDS) - 4   # not t, status, brake, rejected
+    # not t, status, brake, rejected, held
+    assert len(shared) == len(cv.CONTROLLER_STATE_FIELDS) - 5
     for k in shared:
         assert back[k] == getattr(cmd, k)
-    assert back['brake'] == 0.0 and back['rejected'] == 0.0
+    assert back['brake'] == 0.0 and back['rejected'] == 0.0 and back['held'] == 0.0
 
 
 def test_time_conversions() -> None:

@@ -1,36 +1,27 @@
 """
-SMC controller node (``smc_controller``).
+SMC controller node (``smc_controller``): a thin adapter around ``ros/controller_loop.py``.
 
-Subscribes to ``odom`` and ``reference``; on the arrival of each odometry
-message (``trigger: odom``, the default) or at a fixed rate (``trigger:
-timer``, a timer at ``dt``) it runs
-:func:`smc_tracker.core.controllers.control` (float backend) on the latest
-odometry and reference, advances the aim-point memory
-(:func:`~smc_tracker.core.controllers.advance_memory`) and publishes either
-``wheel_torques`` (computed torque (9), in ``joint_order``) or ``cmd_vel``
-(the accelerations (vdot, wdot) integrated into velocity commands, clipped to
-``limits.v_max`` / ``limits.w_max``), plus ``controller_state`` every step.
+Inputs: ``odom`` (nav_msgs/Odometry) and, with ``reference_input:
+trajectory`` (the default), ``trajectory`` (trajectory_msgs/MultiDOFJointTrajectory,
+a whole trajectory, transient local) and ``plan`` (nav_msgs/Path, poses
+without timing: time-parameterised here by :mod:`smc_tracker.core.path_timing`
+from the robot's current pose and speed); with ``reference_input: points``
+the streamed one-point ``reference`` messages, interpolated by stamp. On the
+arrival of each odometry message (``trigger: odom``, the default) or at a
+fixed rate (``trigger: timer``) it samples the reference at the odometry
+stamp, runs :func:`smc_tracker.core.controllers.control` and publishes
+``wheel_torques`` or ``cmd_vel`` (the accelerations integrated over the
+measured odometry period, within ``limits.*``; zero while the robot is held
+at rest) plus ``controller_state`` every step. Every trajectory it starts
+tracking is republished, with its resolved start stamp, on
+``active_trajectory`` (transient local) for RViz and bags.
 
-Controller type, reaching law, gains, limits and the robot model can be set
-at run time; an invalid set is refused with a reason (see ``ros/params.py``).
-
-With ``lockstep`` it computes exactly once per odometry stamp, with the
-reference of the same stamp (buffered by stamp), so that the robot's
-lockstep run equals the offline simulation (``trigger`` is then unused).
-
-With ``trigger: odom`` the staleness watchdog runs on its own, slower
-steady-clock timer (``max(dt, _WAIT_PERIOD / 2)``): when the odometry stops,
-no step runs, and the watchdog publishes the status and a stop.
-
-Fail-safe behaviour (``docs/faults.md``; logic in ``ros/safety.py``): every
-received message is validated (``ros/conversions.py``) and a bad one is
-rejected and counted; an input older than ``odom_timeout`` /
-``reference_timeout`` (wall time) or rejected, and a backward jump of the
-clock (which re-initialises the controller), make it command a stop (zero
-velocity, or zero torque with the brake flag) and report it in
-``controller_state.status``, logging once per event. While it waits for its
-inputs it publishes ``controller_state`` with status 1 (and, outside
-lockstep, a stop). On SIGINT / SIGTERM it publishes a final stop.
+With ``lockstep`` it computes exactly once per odometry stamp, the
+trajectory time snapped to k dt, so that the lockstep run equals the offline
+simulation. Fail-safe behaviour (``docs/faults.md``): bad messages are
+rejected and counted, stale inputs and clock jumps command a stop, a bad
+trajectory or plan is refused with an error naming the point and field (no
+motion if there is no other), and on SIGINT / SIGTERM it publishes a final stop.
 """
 
 from __future__ import annotations
@@ -39,18 +30,18 @@ import time
 from typing import Any
 
 from geometry_msgs.msg import Twist, TwistStamped
-from nav_msgs.msg import Odometry
+from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from smc_tracker.core.config import controller_params_from
-from smc_tracker.core.controllers import (advance_memory, Command, control, ControllerParams,
-                                          initial_memory)
-from smc_tracker.core.ops import SCALAR
+from smc_tracker.core.controllers import Command, ControllerParams
+from smc_tracker.core.path_timing import PlanLimits, time_plan
 from smc_tracker.core.references import Reference
+from smc_tracker.core.trajectory import TrajectoryError
 from smc_tracker.ros import conversions as cv
-from smc_tracker.ros import safety
+from smc_tracker.ros.controller_loop import ActiveTrajectory, ControllerLoop, LoopConfig, Step
 from smc_tracker.ros.node_main import run_node
 from smc_tracker.ros.params import ParameterManager
 from std_msgs.msg import Float64MultiArray
@@ -59,7 +50,6 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 __all__ = ['SmcController', 'main']
 
 STATUS_TRACKING = cv.STATUS_TRACKING
-_BUFFER = 200  # lockstep: references kept by stamp
 _WAIT_PERIOD = 0.05  # [s] wall: status period while the control timer does not run
 
 
@@ -78,24 +68,35 @@ class SmcController(Node):
         self.cmd_vel_mode = f['output_mode'] == 'cmd_vel'
         self.stamped = f['cmd_vel_type'] == 'stamped'
         self.joint_order = tuple(f['joint_order'])
+        self.loop = ControllerLoop(self.pm.value, LoopConfig(
+            dt=self.dt, lockstep=self.lockstep, cmd_vel_mode=self.cmd_vel_mode,
+            reference_input=f['reference_input'], odom_timeout=f['odom_timeout'],
+            reference_timeout=f['reference_timeout'],
+            max_points=f['max_trajectory_points'], measured_period=f['measured_period']))
+        self.loop.on_activate = self._on_activate
         self.outbox: list[tuple[Any, Float64MultiArray]] = []
-        self.steps = 0
-        self.rejected = 0                              # input messages rejected so far
         self.last_command: Any = None
-        self.status_latch = safety.EventLatch()
-        self.clock_watch = safety.ClockWatch()
         self.last_tick_wall = -1e9                      # [s] monotonic, last control tick
         self.last_wait_state = 0.0                      # [s] monotonic
-        self._reset_state()
         rel = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
         if self.cmd_vel_mode:
             self.cmd_pub = self.create_publisher(TwistStamped if self.stamped else Twist,
                                                  'cmd_vel', rel)
         else:
             self.cmd_pub = self.create_publisher(Float64MultiArray, 'wheel_torques', rel)
         self.state_pub = self.create_publisher(Float64MultiArray, 'controller_state', rel)
+        self.active_pub = self.create_publisher(MultiDOFJointTrajectory, 'active_trajectory',
+                                                latched)
         self.create_subscription(Odometry, 'odom', self._on_odom, rel)
-        self.create_subscription(MultiDOFJointTrajectory, 'reference', self._on_reference, rel)
+        if f['reference_input'] == 'points':
+            self.create_subscription(MultiDOFJointTrajectory, 'reference', self._on_reference,
+                                     rel)
+        else:
+            self.create_subscription(MultiDOFJointTrajectory, 'trajectory', self._on_trajectory,
+                                     latched)
+            self.create_subscription(Path, 'plan', self._on_plan, latched)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.timer: Any = None
         if self.lockstep:
@@ -112,169 +113,162 @@ class SmcController(Node):
         self.get_logger().info(
             f'smc_controller: {p.controller}/{p.law}, dt={self.dt} s, output '
             f'{"cmd_vel" if self.cmd_vel_mode else "wheel_torques"}, lockstep={self.lockstep}, '
-            f'trigger={self.trigger}, '
+            f'trigger={self.trigger}, reference_input={f["reference_input"]}, '
             f'odom_timeout={f["odom_timeout"]} s, reference_timeout={f["reference_timeout"]} s')
 
-    def _reset_state(self) -> None:
-        """Forget inputs and controller memory (start, clock reset)."""
-        self.memory: float | None = None               # [m] aim-point offset d
-        self.v_cmd: float | None = None                # [m/s] cmd_vel integrator
-        self.w_cmd = 0.0                               # [rad/s]
-        self.odom: tuple[int, tuple[float, ...]] | None = None
-        self.ref: tuple[int, Reference] | None = None
-        self.refs: dict[int, Reference] = {}           # lockstep buffer, by stamp [ns]
-        self.odoms: list[tuple[int, tuple[float, ...]]] = []  # lockstep: unanswered
-        self.last_answered: int | None = None
-        self.odom_guard = safety.StampGuard()
-        self.ref_guard = safety.StampGuard()
-        self.odom_fresh = safety.Freshness()
-        self.ref_fresh = safety.Freshness()
-        self.odom_rejected = False                     # the latest odometry was rejected
-        self.ref_rejected = False
+    # compatibility with the previous node's attributes (tests, benches) ---------------------
+    @property
+    def steps(self) -> int:
+        """Control steps computed so far."""
+        return self.loop.steps
+
+    @property
+    def rejected(self) -> int:
+        """Input messages rejected so far."""
+        return self.loop.rejected
 
     def _on_params(self, prm: ControllerParams) -> None:
+        if hasattr(self, 'loop'):
+            self.loop.set_params(prm)
         self.get_logger().info(f'controller now {prm.controller}/{prm.law}, k1={prm.k1}, '
                                f'k2={prm.k2}, p={prm.p}')
 
-    # inputs -----------------------------------------------------------------------------
-    def _reject(self, what: str, reason: str) -> None:
-        """Count a rejected message; log the first of each run of rejections of an input."""
-        self.rejected += 1
-        first = not (self.odom_rejected if what == 'odom' else self.ref_rejected)
-        if what == 'odom':
-            self.odom_rejected = True
-        else:
-            self.ref_rejected = True
-        if first:
-            self.get_logger().warning(f'{what} rejected ({self.rejected} so far): {reason}')
+    def _drain_log(self) -> None:
+        log = self.get_logger()
+        for level, text in self.loop.log:
+            if level == 'error':
+                log.error(text)
+            elif level == 'warning':
+                log.warning(text)
+            else:
+                log.info(text)
+        self.loop.log.clear()
 
+    # inputs -----------------------------------------------------------------------------
     def _on_odom(self, msg: Odometry) -> None:
+        wall = time.monotonic()
         try:
             stamp, state = cv.odom_to_state(msg)
         except ValueError as exc:
-            self._reject('odom', str(exc))
+            self.loop.reject('odom', str(exc))
             if self.odom_triggered:
                 self._tick()  # the stop for a rejected input, now
+            self._drain_log()
             return
-        if self.lockstep:
-            if self.last_answered is not None and stamp <= self.last_answered:
-                if stamp == self.last_answered and self.last_command is not None:
-                    self.cmd_pub.publish(self.last_command)  # the robot resent: answer again
-                return
-        if not self.odom_guard.accept(stamp):
-            self._reject('odom', f'stamp {stamp} ns before the last one '
-                                 f'({self.odom_guard.last} ns)')
+        if self.loop.answered(stamp):
+            if stamp == self.loop.last_answered and self.last_command is not None:
+                self.cmd_pub.publish(self.last_command)  # the robot resent: answer again
+            return
+        ok = self.loop.on_odometry(stamp, state, cv.frame_of(msg), wall)
+        if not ok:
             if self.odom_triggered:
                 self._tick()
-            return
-        self.odom_rejected = False
-        self.odom = (stamp, state)
-        self.odom_fresh.note(time.monotonic())
-        if self.lockstep:
-            self.odoms.append((stamp, state))
-            self._lockstep_try()
+        elif self.lockstep:
+            self._emit(self.loop.lockstep_steps(wall))
         elif self.odom_triggered:
             self._tick()
+        self._drain_log()
 
     def _on_reference(self, msg: MultiDOFJointTrajectory) -> None:
         try:
             stamp, ref = cv.msg_to_reference(msg)
         except ValueError as exc:
-            self._reject('reference', str(exc))
+            self.loop.reject('reference', str(exc))
+            self._drain_log()
             return
-        if self.lockstep and self.last_answered is not None and stamp <= self.last_answered:
-            return
-        if not self.ref_guard.accept(stamp):
-            self._reject('reference', f'stamp {stamp} ns before the last one '
-                                      f'({self.ref_guard.last} ns)')
-            return
-        self.ref_rejected = False
-        self.ref = (stamp, ref)
-        self.ref_fresh.note(time.monotonic())
+        self.loop.on_reference_point(stamp, ref, time.monotonic())
         if self.lockstep:
-            self.refs[stamp] = ref
-            if len(self.refs) > _BUFFER:
-                for s in sorted(self.refs)[:len(self.refs) - _BUFFER]:
-                    del self.refs[s]
-            self._lockstep_try()
+            self._emit(self.loop.lockstep_steps(time.monotonic()))
+        self._drain_log()
 
-    # control ----------------------------------------------------------------------------
-    def _report(self, status: int, detail: str = '') -> None:
-        """Log a status change once (not every period)."""
-        if self.status_latch.enter(status):
-            text = safety.STATUS_TEXT.get(status, str(status))
-            log = self.get_logger()
-            if status == cv.STATUS_TRACKING:
-                log.info(f'status {status}: {text}')
-            elif status == cv.STATUS_WAITING:
-                log.info(f'status {status}: {text}{detail}')
-            else:
-                log.warning(f'status {status}: {text}{detail}; commanding a stop')
+    def _on_trajectory(self, msg: MultiDOFJointTrajectory) -> None:
+        try:
+            start, frame, traj = cv.msg_to_trajectory(msg, self.pm.flat['max_trajectory_points'])
+        except ValueError as exc:
+            self.loop.trajectory_error('trajectory', str(exc))
+        else:
+            self.loop.on_trajectory(start, frame, traj, 'trajectory')
+            if self.lockstep:
+                self._emit(self.loop.lockstep_steps(time.monotonic()))
+        self._drain_log()
 
+    def _on_plan(self, msg: Path) -> None:
+        f = self.pm.flat
+        try:
+            stamp, frame, poses = cv.path_to_poses(msg)
+            if len(poses) > f['max_trajectory_points']:
+                text = (f'plan has {len(poses)} poses, more than max_trajectory_points = '
+                        f'{f["max_trajectory_points"]}')
+                raise TrajectoryError(text)
+            start_state = self.loop.odom[1] if self.loop.odom is not None else None
+            lim = PlanLimits(v_max=f['plan.v_max'], a_max=f['plan.a_max'],
+                             lateral_a_max=f['plan.lateral_a_max'], w_max=f['plan.w_max'],
+                             spacing=f['plan.spacing'], smoothing=f['plan.smoothing'],
+                             join_distance=f['plan.join_distance'])
+            traj = time_plan(poses, lim, start_state, f['max_trajectory_points'])
+        except ValueError as exc:
+            self.loop.trajectory_error('plan', str(exc))
+        else:
+            # a plan starts on the next control step (its stamp is when it was planned)
+            del stamp
+            self.loop.on_trajectory(0, frame, traj, 'plan')
+        self._drain_log()
+
+    def _on_activate(self, act: ActiveTrajectory) -> None:
+        assert act.start is not None
+        try:
+            self.active_pub.publish(cv.trajectory_to_msg(act.traj, act.start, act.frame))
+        except ValueError as exc:
+            self.get_logger().error(f'active_trajectory not published: {exc}')
+
+    # outputs --------------------------------------------------------------------------------
     def stop_command(self, stamp: int) -> Any:
         """Return the stop command: zero velocity, or zero torque with the brake flag."""
         if self.cmd_vel_mode:
-            self.v_cmd, self.w_cmd = None, 0.0
             return (cv.velocity_to_twist_stamped(0.0, 0.0, stamp, self.pm.flat['frame_id'])
                     if self.stamped else cv.velocity_to_twist(0.0, 0.0))
         return cv.torques_to_msg(0.0, 0.0, self.joint_order, stamp, brake=True)
 
-    def publish_stop(self, status: int, detail: str = '') -> None:
-        """Publish a stop command and its controller_state (status ``status``)."""
-        now = max(0, self.get_clock().now().nanoseconds)
-        self._report(status, detail)
-        self.cmd_pub.publish(self.stop_command(now))
-        self.state_pub.publish(cv.stop_state_msg(cv.ns_to_sec(now), status, self.rejected))
-
-    def compute(self, stamp: int, state: tuple[float, ...], ref: Reference) -> Command:
-        """One control step on (odometry, reference); publishes the command and the state."""
-        prm = self.pm.value
-        memory = initial_memory(ref, prm) if self.memory is None else self.memory
-        cmd = control(state, ref, memory, prm, SCALAR)
+    def _messages(self, step: Step) -> tuple[Any, Float64MultiArray]:
+        stamp, cmd = step.stamp, step.cmd
+        t = cv.ns_to_sec(stamp)
+        if cmd is None:
+            return self.stop_command(stamp), cv.stop_state_msg(t, step.status,
+                                                               self.loop.rejected)
         try:
             if self.cmd_vel_mode:
-                v0, w0 = (state[3], state[4]) if self.v_cmd is None else (self.v_cmd,
-                                                                          self.w_cmd)
-                lim = prm.limits
-                v = v0 + cmd.vdot * self.dt
-                w = w0 + cmd.wdot * self.dt
-                if lim.v_max > 0.0:
-                    v = min(max(v, -lim.v_max), lim.v_max)
-                if lim.w_max > 0.0:
-                    w = min(max(w, -lim.w_max), lim.w_max)
-                out: Any = (cv.velocity_to_twist_stamped(v, w, stamp, self.pm.flat['frame_id'])
-                            if self.stamped else cv.velocity_to_twist(v, w))
+                out: Any = (cv.velocity_to_twist_stamped(step.v, step.w, stamp,
+                                                         self.pm.flat['frame_id'])
+                            if self.stamped else cv.velocity_to_twist(step.v, step.w))
             else:
                 out = cv.torques_to_msg(cmd.tau_r, cmd.tau_l, self.joint_order, stamp)
-            state_msg = cv.controller_state_msg(cv.ns_to_sec(stamp), cmd, STATUS_TRACKING,
-                                                False, self.rejected)
+            state = cv.controller_state_msg(t, cmd, step.status, False, self.loop.rejected,
+                                            step.held)
         except cv.NonFiniteError as exc:
-            # keep the old memory / integrator: the step did not happen
-            self._report(cv.STATUS_NOT_FINITE, f': {exc}')
-            out = self.stop_command(stamp)
-            state_msg = cv.stop_state_msg(cv.ns_to_sec(stamp), cv.STATUS_NOT_FINITE,
-                                          self.rejected)
-        else:
-            self._report(STATUS_TRACKING)
-            self.memory = advance_memory(memory, cmd, self.dt)
-            if self.cmd_vel_mode:
-                self.v_cmd, self.w_cmd = v, w
-        self.steps += 1
-        self.last_command = out
-        self.outbox.append((out, state_msg))
+            self.get_logger().warning(f'status {cv.STATUS_NOT_FINITE}: {exc}; stop')
+            return self.stop_command(stamp), cv.stop_state_msg(t, cv.STATUS_NOT_FINITE,
+                                                               self.loop.rejected)
+        return out, state
+
+    def _emit(self, steps: list[Step]) -> None:
+        for step in steps:
+            out, state = self._messages(step)
+            self.last_command = out
+            self.outbox.append((out, state))
         self._flush()
-        return cmd
 
     def _flush(self) -> None:
         """Publish queued commands once the command topic has a subscriber (lockstep start)."""
-        if self.lockstep and not self.outbox and self.steps == 0:
+        if self.lockstep and not self.outbox and self.loop.steps == 0:
             now = time.monotonic()
             if now - self.last_wait_state >= _WAIT_PERIOD:  # alive, waiting for inputs
                 self.last_wait_state = now
-                self._report(cv.STATUS_WAITING)
+                status, detail = self.loop.safety_status(now)
+                self.loop._report(cv.STATUS_WAITING, detail)
+                self._drain_log()
                 self.state_pub.publish(cv.controller_state_msg(
                     cv.ns_to_sec(max(0, self.get_clock().now().nanoseconds)), None,
-                    cv.STATUS_WAITING, False, self.rejected))
+                    cv.STATUS_WAITING, False, self.loop.rejected))
         if self.lockstep and self.outbox and self.cmd_pub.get_subscription_count() < 1:
             return
         for out, state_msg in self.outbox:
@@ -282,52 +276,28 @@ class SmcController(Node):
             self.state_pub.publish(state_msg)
         self.outbox.clear()
 
-    def _lockstep_try(self) -> None:
-        while self.odoms:
-            stamp, state = self.odoms[0]
-            ref = self.refs.get(stamp)
-            if ref is None:
-                return
-            self.odoms.pop(0)
-            self.last_answered = stamp
-            self.compute(stamp, state, ref)
-            for s in [s for s in self.refs if s <= stamp]:
-                del self.refs[s]
+    def publish_stop(self, status: int, detail: str = '') -> None:
+        """Publish a stop command and its controller_state (status ``status``)."""
+        now = max(0, self.get_clock().now().nanoseconds)
+        step = self.loop.stop(now, status, detail)
+        self._drain_log()
+        self._emit([step])
 
-    def _safety_status(self) -> tuple[int, str]:
-        f = self.pm.flat
-        wall = time.monotonic()
-        status = safety.decide_status(
-            self.odom is not None, self.ref is not None,
-            self.odom_fresh.stale(wall, f['odom_timeout']),
-            self.ref_fresh.stale(wall, f['reference_timeout']),
-            self.odom_rejected or self.ref_rejected)
-        detail = ''
-        if status == cv.STATUS_ODOM_STALE:
-            detail = f': no valid odometry for more than {f["odom_timeout"]} s'
-        elif status == cv.STATUS_REFERENCE_STALE:
-            detail = f': no valid reference for more than {f["reference_timeout"]} s'
-        elif status == cv.STATUS_WAITING:
-            missing = [n for n, v in (('odom', self.odom), ('reference', self.ref)) if v is None]
-            detail = f' ({", ".join(missing)})'
-        return status, detail
+    def compute(self, stamp: int, state: tuple[float, ...], ref: Reference) -> Command:
+        """One control step on (odometry, reference); publishes the command and the state."""
+        step = self.loop.compute(stamp, state, ref)
+        self._emit([step])
+        self._drain_log()
+        assert step.cmd is not None or step.status != STATUS_TRACKING
+        return step.cmd  # type: ignore[return-value]
 
     def _tick(self) -> None:
         """Step on the latest odometry and reference, or a stop (timer tick or odom arrival)."""
         self.last_tick_wall = time.monotonic()
         now = self.get_clock().now().nanoseconds
-        if self.clock_watch.update(now):
-            self.publish_stop(cv.STATUS_CLOCK_RESET, f': clock went back to {now * 1e-9:.3f} s; '
-                                                     're-initialising')
-            self._reset_state()
-            return
-        status, detail = self._safety_status()
-        if status != STATUS_TRACKING:
-            self.publish_stop(status, detail)
-            return
-        assert self.odom is not None and self.ref is not None
-        stamp, state = self.odom
-        self.compute(stamp, state, self.ref[1])
+        step = self.loop.tick(now, self.last_tick_wall)
+        self._emit([step])
+        self._drain_log()
 
     def _watchdog(self) -> None:
         """
@@ -344,7 +314,7 @@ class SmcController(Node):
         if wall - self.last_wait_state < _WAIT_PERIOD:
             return
         self.last_wait_state = wall
-        status, detail = self._safety_status()
+        status, detail = self.loop.watchdog_status(wall)
         if status != STATUS_TRACKING:
             self.publish_stop(status, detail)
 

@@ -27,6 +27,7 @@ from rosgraph_msgs.msg import Clock
 from smc_tracker.core.controllers import Command
 from smc_tracker.core.model import quat_to_yaw, yaw_to_quat
 from smc_tracker.core.references import Reference
+from smc_tracker.core.trajectory import SampledTrajectory, TrajectoryError
 from smc_tracker.ros import safety
 from smc_tracker.ros.safety import (InputError, STATUS_CLOCK_RESET, STATUS_INPUT_REJECTED,
                                     STATUS_NOT_FINITE, STATUS_ODOM_STALE,
@@ -41,7 +42,8 @@ __all__ = [
     'reference_to_msg', 'msg_to_reference', 'torques_to_msg', 'msg_to_torques', 'command_stamp',
     'velocity_to_twist', 'velocity_to_twist_stamped', 'twist_to_velocity',
     'controller_state_msg', 'controller_state_from_msg', 'path_msg', 'stop_state_msg',
-    'command_brake', 'NonFiniteError', 'InputError', 'STATUS_TRACKING', 'STATUS_WAITING',
+    'command_brake', 'NonFiniteError', 'InputError', 'trajectory_to_msg', 'msg_to_trajectory',
+    'path_to_poses', 'frame_of', 'TrajectoryError', 'STATUS_TRACKING', 'STATUS_WAITING',
     'STATUS_ODOM_STALE', 'STATUS_REFERENCE_STALE', 'STATUS_INPUT_REJECTED',
     'STATUS_CLOCK_RESET', 'STATUS_SHUTDOWN', 'STATUS_NOT_FINITE', 'STATUS_TEXT',
 ]
@@ -51,6 +53,7 @@ NS = 1_000_000_000  # nanoseconds per second
 CONTROLLER_STATE_FIELDS = (
     't', 'xe', 'ye', 'the', 'theta_a', 'theta_ca', 's1', 's2', 'r1', 'r2', 'u1', 'u2',
     'vdot', 'wdot', 'tau_r', 'tau_l', 'det', 'saturation', 'status', 'brake', 'rejected',
+    'mode', 'direction', 'held',
 )
 
 _STAMP_LABEL = 'stamp_ns:'
@@ -304,21 +307,28 @@ def twist_to_velocity(msg: Twist | TwistStamped) -> tuple[float, float]:
 
 
 def controller_state_msg(t: float, cmd: Command | None, status: int = 0, brake: bool = False,
-                         rejected: int = 0) -> Float64MultiArray:
+                         rejected: int = 0, held: bool = False) -> Float64MultiArray:
     """
     One control step -> ``controller_state`` (fields ``CONTROLLER_STATE_FIELDS``).
 
     ``cmd`` None (a period without a computed command: waiting, stale input,
-    stop) gives zeros for the controller's signals. ``brake`` is 1.0 when the
-    period commanded a stop, ``rejected`` the number of input messages
-    rejected so far.
+    stop) gives zeros for the controller's signals (``direction`` +1).
+    ``brake`` is 1.0 when the period commanded a stop, ``rejected`` the
+    number of input messages rejected so far, ``held`` 1.0 when the robot is
+    held at a resting reference (``mode`` 2; in cmd_vel mode zero velocity
+    is then commanded).
     """
     vals: dict[str, Any] = (cmd._asdict() if cmd is not None
                             else dict.fromkeys(CONTROLLER_STATE_FIELDS, 0.0))
+    vals.setdefault('mode', 0.0)
+    vals.setdefault('direction', 1.0)
+    if cmd is None:
+        vals['direction'] = 1.0
     vals['t'] = t
     vals['status'] = status
     vals['brake'] = 1.0 if brake else 0.0
     vals['rejected'] = rejected
+    vals['held'] = 1.0 if held else 0.0
     data = [float(vals[k]) for k in CONTROLLER_STATE_FIELDS]
     _finite('controller_state', *data)
     msg = Float64MultiArray()
@@ -365,3 +375,123 @@ def path_msg(refs: Sequence[Reference], stamp_ns: int, frame_id: str = 'odom') -
         poses.append(ps)
     msg.poses = poses
     return msg
+
+
+def frame_of(msg: Any) -> str:
+    """``header.frame_id`` of a stamped message."""
+    return str(msg.header.frame_id)
+
+
+def trajectory_to_msg(traj: SampledTrajectory, stamp_ns: int, frame_id: str = 'odom',
+                      child_frame_id: str = 'base_link') -> MultiDOFJointTrajectory:
+    """
+    Convert a whole trajectory to ``MultiDOFJointTrajectory`` (a point per point).
+
+    ``stamp_ns`` is the start (0 = start on receipt, the JointTrajectory
+    convention); each point carries its pose, (v_r, w_r) in ``velocities``
+    and (dv_r/dt, dw_r/dt) in ``accelerations``, as the one-point reference.
+    """
+    msg = MultiDOFJointTrajectory()
+    msg.header.stamp = ns_to_time(stamp_ns)
+    msg.header.frame_id = frame_id
+    msg.joint_names = [child_frame_id]
+    pts = []
+    for r in traj.points:
+        _finite('trajectory', *(float(c) for c in r))
+        pt = MultiDOFJointTrajectoryPoint()
+        tf = Transform()
+        tf.translation.x = float(r.x)
+        tf.translation.y = float(r.y)
+        qx, qy, qz, qw = yaw_to_quat(float(r.theta))
+        tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w = qx, qy, qz, qw
+        vel = Twist()
+        vel.linear.x = float(r.v)
+        vel.angular.z = float(r.w)
+        acc = Twist()
+        acc.linear.x = float(r.a)
+        acc.angular.z = float(r.alpha)
+        pt.transforms = [tf]
+        pt.velocities = [vel]
+        pt.accelerations = [acc]
+        pt.time_from_start = ns_to_duration(sec_to_ns(r.t))
+        pts.append(pt)
+    msg.points = pts
+    return msg
+
+
+def msg_to_trajectory(msg: MultiDOFJointTrajectory, max_points: int = 0
+                      ) -> tuple[int, str, SampledTrajectory]:
+    """
+    ``MultiDOFJointTrajectory`` -> (start stamp [ns], frame_id, trajectory).
+
+    Every point is checked: a point without a transform, a non-finite or
+    absurd value, a non-unit quaternion, a ``time_from_start`` that does not
+    increase, no points, or more than ``max_points`` (0 = any number) raise
+    :class:`~smc_tracker.core.trajectory.TrajectoryError` naming the point
+    and the field. Headings are unwrapped along the trajectory (each point's
+    yaw is the nearest to its predecessor's), so interpolation never turns
+    the long way round.
+    """
+    stamp = time_to_ns(msg.header.stamp)
+    n = len(msg.points)
+    if n == 0:
+        text = 'trajectory is empty: no points'
+        raise TrajectoryError(text)
+    if max_points > 0 and n > max_points:
+        text = f'trajectory has {n} points, more than max_trajectory_points = {max_points}'
+        raise TrajectoryError(text)
+    refs = []
+    prev_th: float | None = None
+    for i, pt in enumerate(msg.points):
+        if not pt.transforms:
+            text = f'trajectory points[{i}].transforms is empty: each point needs a pose'
+            raise TrajectoryError(text)
+        tf = pt.transforms[0]
+        q = tf.rotation
+        v = w = a = al = 0.0
+        if pt.velocities:
+            v, w = pt.velocities[0].linear.x, pt.velocities[0].angular.z
+        if pt.accelerations:
+            a, al = pt.accelerations[0].linear.x, pt.accelerations[0].angular.z
+        t = ns_to_sec(duration_to_ns(pt.time_from_start))
+        tr = tf.translation
+        try:
+            safety.check_reference(max(stamp, 0), t, (tr.x, tr.y, tr.z), (q.x, q.y, q.z, q.w),
+                                   (v, w), (a, al))
+        except InputError as exc:
+            text = f'trajectory points[{i}]: {exc}'.replace('reference.', '')
+            raise TrajectoryError(text) from None
+        th = quat_to_yaw(q.x, q.y, q.z, q.w)
+        if prev_th is not None:
+            th = prev_th + math.remainder(th - prev_th, 2.0 * math.pi)
+        prev_th = th
+        refs.append(Reference(t, tr.x, tr.y, th, v, w, a, al))
+    return stamp, str(msg.header.frame_id), SampledTrajectory.from_points(refs, max_points)
+
+
+def path_to_poses(msg: Path) -> tuple[int, str, list[tuple[float, float, float]]]:
+    """
+    ``nav_msgs/Path`` -> (stamp [ns], frame_id, [(x [m], y [m], yaw [rad]), ...]).
+
+    A pose with a non-finite value or a non-unit quaternion raises
+    :class:`~smc_tracker.core.trajectory.TrajectoryError` naming it; a zero
+    quaternion (no orientation given, as some tools send) gives yaw NaN,
+    meaning "no heading: take the direction of travel".
+    """
+    out = []
+    for i, ps in enumerate(msg.poses):
+        p, q = ps.pose.position, ps.pose.orientation
+        vals = (p.x, p.y, q.x, q.y, q.z, q.w)
+        if not all(math.isfinite(c) for c in vals):
+            text = f'plan poses[{i}] = {vals!r} holds a non-finite value'
+            raise TrajectoryError(text)
+        n = math.sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w)
+        if n == 0.0:
+            yaw = math.nan
+        elif abs(n - 1.0) > safety.DEFAULT_BOUNDS.quat_tol:
+            text = f'plan poses[{i}].orientation has norm {n!r}; valid: a unit quaternion'
+            raise TrajectoryError(text)
+        else:
+            yaw = quat_to_yaw(q.x, q.y, q.z, q.w)
+        out.append((float(p.x), float(p.y), yaw))
+    return time_to_ns(msg.header.stamp), str(msg.header.frame_id), out

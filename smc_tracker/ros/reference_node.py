@@ -1,10 +1,15 @@
 """
 Reference publisher node (``reference_publisher``).
 
-Publishes the reference state of the configured trajectory (pose, velocity,
-acceleration; one ``MultiDOFJointTrajectory`` point stamped with the clock
-time at which it holds) every ``dt`` on ``reference``, the whole trajectory as
-``reference_path`` (``nav_msgs/Path``, transient local) and
+Publishes the whole configured trajectory once on ``trajectory``
+(``MultiDOFJointTrajectory``, transient local: points every
+``trajectory_resolution`` plus the reference's velocity steps and knots, each
+with pose, (v_r, w_r) and (dv_r/dt, dw_r/dt); header stamp 0 = "start when
+the controller first steps with it", or ``start_time`` with ``start_mode:
+time``), which is what the controller tracks. For monitoring and bags it
+also streams the reference state at its own clock (one point stamped with
+the time at which it holds) every ``dt`` on ``reference``, the whole
+trajectory as ``reference_path`` (``nav_msgs/Path``, transient local) and
 ``reference_finished`` (``std_msgs/Bool``, transient local: false, then true
 once the run's ``duration`` is over; afterwards the final pose is held at rest).
 
@@ -27,6 +32,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from smc_tracker.core.config import trajectory_from
 from smc_tracker.core.references import Reference, Trajectory
+from smc_tracker.core.trajectory import from_reference
 from smc_tracker.ros import conversions as cv
 from smc_tracker.ros.node_main import run_node
 from smc_tracker.ros.params import ParameterManager, StartupError
@@ -76,9 +82,11 @@ class ReferencePublisher(Node):
         self.ref_pub = self.create_publisher(MultiDOFJointTrajectory, 'reference', rel)
         self.path_pub = self.create_publisher(Path, 'reference_path', latched)
         self.fin_pub = self.create_publisher(Bool, 'reference_finished', latched)
+        self.traj_pub = self.create_publisher(MultiDOFJointTrajectory, 'trajectory', latched)
         self.create_subscription(Odometry, 'odom', self._on_odom, rel)
         self.fin_pub.publish(Bool(data=False))
         self._publish_path()
+        self._publish_trajectory()
         if self.lockstep:
             self.timer = self.create_timer(0.02, self._flush,
                                            clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -94,6 +102,20 @@ class ReferencePublisher(Node):
         refs = [self.traj.sample(min(i * res, self.duration)) for i in range(n + 1)]
         self.path_pub.publish(cv.path_msg(refs, self.get_clock().now().nanoseconds,
                                           self.pm.flat['frame_id']))
+
+    def _publish_trajectory(self) -> None:
+        f = self.pm.flat
+        try:
+            sampled = from_reference(self.traj, self.duration, f['trajectory_resolution'])
+            start = cv.sec_to_ns(f['start_time']) if f['start_mode'] == 'time' else 0
+            msg = cv.trajectory_to_msg(sampled, start, f['frame_id'], f['child_frame_id'])
+        except ValueError as exc:
+            text = f'node reference_publisher: trajectory not published: {exc}'
+            raise StartupError(text) from None
+        self.traj_pub.publish(msg)
+        self.get_logger().info(f'trajectory published: {len(sampled.points)} points, '
+                               f'{sampled.duration:.3f} s, start '
+                               f'{"on the controller" if start == 0 else f"at {start} ns"}')
 
     def reference_at(self, t: float) -> Reference:
         """Return the reference at run time ``t`` [s]; after ``duration``: final pose, at rest."""

@@ -1,0 +1,401 @@
+"""
+The controller node's logic without rclpy: inputs in, what to publish out (unit-testable).
+
+:class:`ControllerLoop` holds everything the ``smc_controller`` node decides:
+which reference holds at an odometry stamp, when tracking starts, the
+aim-point memory, the cmd_vel integrator, the safety status (stale,
+rejected, clock reset) and the hold at rest. The node
+(``ros/controller_node.py``) only converts messages (``ros/conversions.py``)
+and publishes the :class:`Step` records this class returns.
+
+Reference input (``reference_input``):
+
+``trajectory`` (default)
+    whole trajectories (:class:`~smc_tracker.core.trajectory.SampledTrajectory`)
+    from the ``trajectory`` topic, or made from a ``plan`` (nav_msgs/Path) by
+    :mod:`smc_tracker.core.path_timing`. Each is sampled at the stamp of every
+    odometry message. A start stamp of 0 means "start on the controller's
+    first step with it" (the JointTrajectory "start now"); a later stamp is a
+    scheduled start. A new trajectory replaces the current one from its start;
+    the controller memory and the cmd_vel integrator carry over, so the
+    commands do not jump beyond what the new reference asks. After the end of a
+    trajectory the reference is its last pose at rest: it is held, never stale.
+``points``
+    the streamed one-point ``reference`` messages of an external generator,
+    kept by stamp in a short buffer and interpolated at the odometry stamp
+    (:func:`smc_tracker.core.trajectory.interpolate`), never "the latest".
+
+The cmd_vel integrator and the memory advance by the measured odometry period
+(the median of the last stamp differences), not by the parameter ``dt``: a
+robot whose odometry comes at 50 Hz against ``dt`` = 0.01 s would otherwise
+get half the acceleration asked for (``docs/interfaces.md``). Lockstep keeps
+``dt`` (the offline twin's period) and snaps the trajectory time to k dt.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+import math
+import statistics
+from typing import Any, Callable, NamedTuple
+
+from smc_tracker.core.controllers import (advance_memory, Command, control, ControllerParams,
+                                          initial_memory)
+from smc_tracker.core.ops import SCALAR
+from smc_tracker.core.references import Reference
+from smc_tracker.core.trajectory import interpolate, SampledTrajectory
+from smc_tracker.ros import safety
+from smc_tracker.ros.safety import (STATUS_CLOCK_RESET, STATUS_NOT_FINITE, STATUS_ODOM_STALE,
+                                    STATUS_REFERENCE_STALE, STATUS_TRACKING, STATUS_WAITING)
+
+__all__ = ['ControllerLoop', 'LoopConfig', 'Step', 'ActiveTrajectory', 'MODE_HELD']
+
+NS = 1_000_000_000
+MODE_HELD = 2            # Command.mode: within the hold band at a resting reference (issue 9)
+_POINT_BUFFER = 200      # points kept by stamp (points input)
+_PERIODS = 8             # odometry periods in the median of the measured period
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """Fixed settings of the loop (read-only parameters of the node)."""
+
+    dt: float = 0.01                   # [s] control period (lockstep, timer, first step)
+    lockstep: bool = False
+    cmd_vel_mode: bool = False
+    reference_input: str = 'trajectory'   # 'trajectory' or 'points'
+    odom_timeout: float = 0.5          # [s] wall
+    reference_timeout: float = 0.5     # [s] wall (points input only)
+    max_points: int = 100000           # bound on the points of one trajectory
+    measured_period: bool = True       # integrate over the measured odometry period
+
+
+class Step(NamedTuple):
+    """What one control period publishes (the node turns it into messages)."""
+
+    stamp: int                         # [ns] odometry stamp answered (or the clock, a stop)
+    status: int                        # controller_state.status
+    cmd: Command | None                # None: a stop (no command computed)
+    v: float                           # [m/s] cmd_vel command (cmd_vel mode)
+    w: float                           # [rad/s]
+    held: bool                         # the robot is held at a resting reference
+    ref: Reference | None              # the reference of the step
+
+
+@dataclass
+class ActiveTrajectory:
+    """A received trajectory: its start [ns] (None = at the first step with it)."""
+
+    traj: SampledTrajectory
+    start: int | None
+    frame: str
+    source: str                        # 'trajectory' or 'plan'
+    seq: int                           # order of arrival
+
+
+class ControllerLoop:
+    """The smc_controller's decisions; ``log`` collects (level, text) for the node to log."""
+
+    def __init__(self, prm: ControllerParams, cfg: LoopConfig) -> None:
+        """Start with no inputs."""
+        self.prm = prm
+        self.cfg = cfg
+        self.log: list[tuple[str, str]] = []
+        self.rejected = 0
+        self.steps = 0
+        self.status_latch = safety.EventLatch()
+        self.clock_watch = safety.ClockWatch()
+        self.on_activate: Callable[[ActiveTrajectory], None] | None = None
+        self.reset()
+
+    # state --------------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Forget inputs and controller memory (start, clock reset)."""
+        self.memory: Any = None                        # opaque controller memory
+        self.v_cmd: float | None = None                # [m/s] cmd_vel integrator
+        self.w_cmd = 0.0                               # [rad/s]
+        self.odom: tuple[int, tuple[float, ...]] | None = None
+        self.odom_frame = ''
+        self.periods: deque[int] = deque(maxlen=_PERIODS)  # [ns] measured odometry periods
+        self.trajs: list[ActiveTrajectory] = []       # current first, then pending ones
+        self.seq = 0
+        self.points: list[tuple[int, Reference]] = []  # points input, by stamp
+        self.odoms: list[tuple[int, tuple[float, ...]]] = []  # lockstep: unanswered
+        self.last_answered: int | None = None
+        self.odom_guard = safety.StampGuard()
+        self.ref_guard = safety.StampGuard()
+        self.odom_fresh = safety.Freshness()
+        self.ref_fresh = safety.Freshness()
+        self.odom_rejected = False
+        self.ref_rejected = False
+        self._prm_dt: tuple[float, ControllerParams] | None = None
+
+    def set_params(self, prm: ControllerParams) -> None:
+        """Take new controller parameters (run-time change)."""
+        self.prm = prm
+        self._prm_dt = None
+
+    # inputs -------------------------------------------------------------------------------
+    def reject(self, what: str, reason: str) -> None:
+        """Count a rejected message; log the first of each run of rejections of an input."""
+        self.rejected += 1
+        first = not (self.odom_rejected if what == 'odom' else self.ref_rejected)
+        if what == 'odom':
+            self.odom_rejected = True
+        else:
+            self.ref_rejected = True
+        if first:
+            self.log.append(('warning', f'{what} rejected ({self.rejected} so far): {reason}'))
+
+    def answered(self, stamp: int) -> bool:
+        """Say whether the odometry of this stamp [ns] got its answer already: a resend."""
+        return (self.cfg.lockstep and self.last_answered is not None
+                and stamp <= self.last_answered)
+
+    def on_odometry(self, stamp: int, state: tuple[float, ...], frame: str,
+                    wall: float) -> bool:
+        """Take a valid odometry; False when its stamp went backwards (rejected)."""
+        if not self.odom_guard.accept(stamp):
+            self.reject('odom', f'stamp {stamp} ns before the last one ({self.odom_guard.last}'
+                                ' ns)')
+            return False
+        if self.odom is not None and stamp > self.odom[0]:
+            self.periods.append(stamp - self.odom[0])
+        self.odom_rejected = False
+        self.odom = (stamp, state)
+        self.odom_frame = frame
+        self.odom_fresh.note(wall)
+        if self.cfg.lockstep:
+            self.odoms.append((stamp, state))
+        return True
+
+    def on_trajectory(self, start: int, frame: str, traj: SampledTrajectory,
+                      source: str = 'trajectory') -> None:
+        """Take a valid trajectory starting at ``start`` [ns] (0: on the first step with it)."""
+        if self.odom_frame and frame and frame != self.odom_frame:
+            self.trajectory_error(source, f'frame_id {frame!r} is not the odometry frame '
+                                          f'{self.odom_frame!r}')
+            return
+        self.seq += 1
+        at = None if start == 0 else start
+        self.trajs.append(ActiveTrajectory(traj, at, frame, source, self.seq))
+        when = ('on the next control step' if at is None
+                else f'at {at / NS:.3f} s')
+        self.log.append(('info', f'{source}: {len(traj.points)} points, {traj.duration:.3f} s,'
+                                 f' frame {frame!r}, starts {when}'))
+
+    def trajectory_error(self, source: str, reason: str) -> None:
+        """Log a trajectory that is refused (it is not tracked)."""
+        self.rejected += 1
+        keep = ' (the current one goes on)' if self.trajs else ' (no motion)'
+        self.log.append(('error', f'{source} refused: {reason}{keep}'))
+
+    def on_reference_point(self, stamp: int, ref: Reference, wall: float) -> None:
+        """Take a valid streamed reference point (points input)."""
+        if self.cfg.lockstep and self.last_answered is not None and stamp <= self.last_answered:
+            return
+        if not self.ref_guard.accept(stamp):
+            self.reject('reference', f'stamp {stamp} ns before the last one '
+                                     f'({self.ref_guard.last} ns)')
+            return
+        self.ref_rejected = False
+        self.points.append((stamp, ref))
+        if len(self.points) > _POINT_BUFFER:
+            del self.points[:len(self.points) - _POINT_BUFFER]
+        self.ref_fresh.note(wall)
+
+    # reference at a stamp ---------------------------------------------------------------
+    def _current(self, stamp: int) -> ActiveTrajectory | None:
+        """Return the trajectory in force at ``stamp`` [ns]; start the pending one if due."""
+        if not self.trajs:
+            return None
+        newest = self.trajs[-1]
+        if newest.start is None:
+            newest.start = stamp
+        due = [a for a in self.trajs if a.start is not None and a.start <= stamp]
+        if not due:
+            return None
+        cur = max(due, key=lambda a: a.seq)
+        changed = self.trajs[0] is not cur
+        self.trajs = [a for a in self.trajs if a.seq >= cur.seq]
+        if changed or not getattr(cur, '_announced', False):
+            cur._announced = True  # type: ignore[attr-defined]
+            assert cur.start is not None
+            self.log.append(('info', f'tracking the {cur.source} from {cur.start / NS:.3f} s'))
+            if self.on_activate is not None:
+                self.on_activate(cur)
+        return cur
+
+    def have_reference(self) -> bool:
+        """Say whether a reference input arrived (a trajectory or points)."""
+        if self.cfg.reference_input == 'points':
+            return bool(self.points)
+        return bool(self.trajs)
+
+    def reference_at(self, stamp: int) -> Reference | None:
+        """Return the reference at odometry stamp ``stamp`` [ns] (None: none holds yet)."""
+        if self.cfg.reference_input == 'points':
+            return self._point_at(stamp)
+        cur = self._current(stamp)
+        if cur is None:
+            return None
+        assert cur.start is not None
+        rel = stamp - cur.start
+        if self.cfg.lockstep:
+            dt_ns = self.cfg.dt * NS
+            t = int(round(rel / dt_ns)) * self.cfg.dt
+        else:
+            t = rel / NS
+        return cur.traj.sample(t)
+
+    def _point_at(self, stamp: int) -> Reference | None:
+        pts = self.points
+        if not pts:
+            return None
+        if self.cfg.lockstep and pts[-1][0] < stamp:
+            return None   # wait for the point of this stamp
+        for i in range(len(pts) - 1, -1, -1):
+            if pts[i][0] <= stamp:
+                s0, p = pts[i]
+                if s0 == stamp:
+                    return p
+                if i + 1 < len(pts):
+                    s1, q = pts[i + 1]
+                    # interpolate in the buffer's own time axis (the stamps)
+                    t = p.t + (stamp - s0) / NS
+                    q_t = p.t + (s1 - s0) / NS
+                    return interpolate(p, q._replace(t=q_t), t)
+                # newer than the newest point: the arc of its velocities (short, stale-guarded)
+                return interpolate(p, p._replace(t=p.t + 1.0), p.t + (stamp - s0) / NS, 'arc')
+        s1, q = pts[0]
+        return q._replace(t=q.t + (stamp - s1) / NS)
+
+    # control --------------------------------------------------------------------------------
+    def _report(self, status: int, detail: str = '') -> None:
+        if self.status_latch.enter(status):
+            text = safety.STATUS_TEXT.get(status, str(status))
+            if status == STATUS_TRACKING:
+                self.log.append(('info', f'status {status}: {text}'))
+            elif status == STATUS_WAITING:
+                self.log.append(('info', f'status {status}: {text}{detail}'))
+            else:
+                self.log.append(('warning', f'status {status}: {text}{detail}; '
+                                            'commanding a stop'))
+
+    def safety_status(self, wall: float) -> tuple[int, str]:
+        """Return the status of a period from the inputs' freshness, and its detail text."""
+        c = self.cfg
+        points = c.reference_input == 'points'
+        status = safety.decide_status(
+            self.odom is not None, self.have_reference(),
+            False if c.lockstep else self.odom_fresh.stale(wall, c.odom_timeout),
+            points and not c.lockstep and self.ref_fresh.stale(wall, c.reference_timeout),
+            self.odom_rejected or self.ref_rejected)
+        detail = ''
+        if status == STATUS_ODOM_STALE:
+            detail = f': no valid odometry for more than {c.odom_timeout} s'
+        elif status == STATUS_REFERENCE_STALE:
+            detail = f': no valid reference for more than {c.reference_timeout} s'
+        elif status == STATUS_WAITING:
+            missing = [n for n, ok in (('odom', self.odom is not None),
+                                       (c.reference_input, self.have_reference())) if not ok]
+            detail = f' ({", ".join(missing)})'
+        return status, detail
+
+    def stop(self, stamp: int, status: int, detail: str = '') -> Step:
+        """Return a stop period: zero velocity / braking torque; the integrator forgets."""
+        self._report(status, detail)
+        self.v_cmd, self.w_cmd = None, 0.0
+        return Step(max(0, stamp), status, None, 0.0, 0.0, False, None)
+
+    def period(self) -> float:
+        """Return the period [s] one command is expected to last."""
+        if self.cfg.lockstep or not self.cfg.measured_period or not self.periods:
+            return self.cfg.dt
+        med = statistics.median(self.periods) / NS
+        return min(max(med, 0.1 * self.cfg.dt), 10.0 * self.cfg.dt, 1.0)
+
+    def _params_for(self, period: float) -> ControllerParams:
+        if abs(period - self.prm.dt) <= 1e-3 * self.prm.dt:
+            return self.prm
+        if self._prm_dt is None or self._prm_dt[0] != period:
+            self._prm_dt = (period, self.prm.with_(dt=period))
+        return self._prm_dt[1]
+
+    def compute(self, stamp: int, state: tuple[float, ...], ref: Reference) -> Step:
+        """One control step on (odometry, reference)."""
+        period = self.period()
+        prm = self._params_for(period)
+        memory = initial_memory(ref, prm) if self.memory is None else self.memory
+        cmd = control(state, ref, memory, prm, SCALAR)
+        held = int(getattr(cmd, 'mode', 0)) == MODE_HELD
+        v = w = 0.0
+        if self.cfg.cmd_vel_mode:
+            if held:
+                v = w = 0.0
+            else:
+                v0, w0 = (state[3], state[4]) if self.v_cmd is None else (self.v_cmd,
+                                                                          self.w_cmd)
+                lim = prm.limits
+                v = v0 + cmd.vdot * period
+                w = w0 + cmd.wdot * period
+                if lim.v_max > 0.0:
+                    v = min(max(v, -lim.v_max), lim.v_max)
+                if lim.w_max > 0.0:
+                    w = min(max(w, -lim.w_max), lim.w_max)
+        bad = [n for n, val in zip(Command._fields, cmd)
+               if isinstance(val, float) and not math.isfinite(val)]
+        if bad or not (math.isfinite(v) and math.isfinite(w)):
+            what = ', '.join(bad) if bad else 'cmd_vel'
+            self.steps += 1
+            return self.stop(stamp, STATUS_NOT_FINITE, f': {what} not finite')
+        self._report(STATUS_TRACKING)
+        self.memory = advance_memory(memory, cmd, period)
+        if self.cfg.cmd_vel_mode:
+            self.v_cmd, self.w_cmd = v, w
+        self.steps += 1
+        return Step(stamp, STATUS_TRACKING, cmd, v, w, held, ref)
+
+    def step_on(self, stamp: int, state: tuple[float, ...], wall: float,
+                now: int | None = None) -> Step:
+        """Run a control step on odometry (``stamp``, ``state``), or return a stop."""
+        status, detail = self.safety_status(wall)
+        if status != STATUS_TRACKING:
+            return self.stop(stamp if now is None else now, status, detail)
+        ref = self.reference_at(stamp)
+        if ref is None:
+            return self.stop(stamp if now is None else now, STATUS_WAITING,
+                             f' (no {self.cfg.reference_input} for {stamp / NS:.3f} s yet)')
+        return self.compute(stamp, state, ref)
+
+    def tick(self, now: int, wall: float) -> Step:
+        """Run a step on the latest odometry (odometry arrival or timer), or return a stop."""
+        if self.clock_watch.update(now):
+            step = self.stop(now, STATUS_CLOCK_RESET,
+                             f': clock went back to {now * 1e-9:.3f} s; re-initialising')
+            self.reset()
+            return step
+        if self.odom is None:
+            status, detail = self.safety_status(wall)
+            return self.stop(now, status, detail)
+        stamp, state = self.odom
+        return self.step_on(stamp, state, wall, now)
+
+    def lockstep_steps(self, wall: float) -> list[Step]:
+        """Lockstep: answer every queued odometry whose reference is known, in order."""
+        out: list[Step] = []
+        while self.odoms:
+            stamp, state = self.odoms[0]
+            ref = self.reference_at(stamp)
+            if ref is None:
+                break
+            self.odoms.pop(0)
+            self.last_answered = stamp
+            out.append(self.compute(stamp, state, ref))
+            self.points = [p for p in self.points if p[0] >= stamp]
+        return out
+
+    def watchdog_status(self, wall: float) -> tuple[int, str]:
+        """Return the status while no step runs (for the steady-clock watchdog)."""
+        return self.safety_status(wall)
