@@ -246,13 +246,15 @@ def test_lyapunov_vdot_negative_along_runs(traj_name: str, law: str) -> None:
     """
     traj = condition1() if traj_name == 'condition1' else Circle()
     dt = 1e-3
-    prm = ControllerParams(law=law, limits=OFF, dt=dt)
+    # the tracking law alone: rest_radius = 0 keeps the parking law of a resting
+    # reference out (it has its own Lyapunov test in test_rest.py)
+    prm = ControllerParams(law=law, limits=OFF, dt=dt, rest_radius=0.0)
     poses, res = _grid_runs(traj, prm, dt, 1.0)
     h = 1e-6  # [s]
     checked = floored = 0
     worst = -math.inf
     for i in range(len(poses)):
-        d = initial_memory(traj.sample(0.0), prm)
+        d = initial_memory(traj.sample(0.0), prm).d
         for k in range(0, len(res.t) - 1, 20):
             x = tuple(float(c) for c in res.state[i, k])
             if not all(map(math.isfinite, x)) or max(abs(x[3]), abs(x[4])) > 1e3:
@@ -260,7 +262,7 @@ def test_lyapunov_vdot_negative_along_runs(traj_name: str, law: str) -> None:
             ref = Reference(*(float(c) for c in res.ref[k]))
             if k:
                 d = float(res.signals['d_dot'][i, :k].sum() * dt + initial_memory(
-                    traj.sample(0.0), prm))
+                    traj.sample(0.0), prm).d)
             c = control(x, ref, d, prm, SCALAR)
             if c.saturation & SAT_DET:
                 floored += 1
@@ -305,7 +307,7 @@ def test_lyapunov_discrete_decrease_with_default_limits(traj_name: str, law: str
     """
     traj = condition1() if traj_name == 'condition1' else Circle()
     dt = 1e-3
-    prm = ControllerParams(law=law, dt=dt)
+    prm = ControllerParams(law=law, dt=dt, rest_radius=0.0)  # the tracking law alone
     poses, res = _grid_runs(traj, prm, dt, 3.0)
     s1, s2 = res.signals['s1'], res.signals['s2']
     v = 0.5 * (s1 * s1 + s2 * s2)

@@ -78,17 +78,21 @@ def test_condition2_derivatives_between_steps() -> None:
 
 
 def test_circle_derivatives_and_geometry() -> None:
-    c = Circle(radius=2.0, speed=1.0, center=(0.5, -1.0), phase=0.3)
+    c = Circle(radius=2.0, speed=1.0, center=(0.5, -1.0), phase=0.3, duration=31.0)
     _check_derivatives(c, np.linspace(0.0, 30.0, 60))
     for t in np.linspace(0.0, 30.0, 13):
         r = c.sample(float(t))
         assert math.hypot(r.x - 0.5, r.y + 1.0) == pytest.approx(2.0, abs=1e-12)
         assert (r.v, r.w) == (1.0, pytest.approx(0.5))
+    # after its duration the circle rests at its final pose
+    end, later = c.sample(31.0), c.sample(40.0)
+    assert (later.x, later.y, later.theta) == (end.x, end.y, end.theta)
+    assert (later.v, later.w, later.a, later.alpha) == (0.0, 0.0, 0.0, 0.0)
 
 
 @pytest.mark.parametrize('size, period', [(2.0, 20.0), (1.0, 7.0)])
 def test_figure8_derivatives(size: float, period: float) -> None:
-    f = FigureEight(size=size, period=period)
+    f = FigureEight(size=size, period=period, duration=2 * period + 1.0)
     _check_derivatives(f, np.linspace(0.0, 2 * period, 97))
     r = f.sample(period / 4)
     # x = A sin(W t), y = (A / 2) sin(2 W t) at a quarter period

@@ -43,6 +43,7 @@ CMD_VEL_TYPES = ('stamped', 'unstamped')
 TRIGGERS = ('odom', 'timer')
 INPUT_MODES = ('torque', 'velocity')
 START_MODES = ('odom', 'time', 'immediate')
+REFERENCE_INPUTS = ('trajectory', 'points')
 JOINTS = ('right', 'left')
 # parameters every rclpy node declares itself; allowed in any block, not in the schema
 BUILTIN_PARAMS = ('use_sim_time', 'start_type_description_service')
@@ -178,6 +179,32 @@ def _controller_specs() -> tuple[ParamSpec, ...]:
         ParamSpec('reference_timeout', 'double', 0.5,
                   'command a stop when no valid reference came for this long (wall time; '
                   '0 = never; not in lockstep)', 's', 0.0, 1e6),
+        ParamSpec('reference_input', 'string', 'trajectory',
+                  'trajectory: whole trajectories on trajectory (and plan), sampled at each '
+                  'odometry stamp; points: the streamed reference points, interpolated by '
+                  'stamp', '', choices=REFERENCE_INPUTS, read_only=True),
+        ParamSpec('max_trajectory_points', 'int', 100000,
+                  'a trajectory or plan with more points is refused', '', 2, 10000000),
+        ParamSpec('measured_period', 'bool', True,
+                  'integrate cmd_vel and the memory over the measured odometry period (median '
+                  'of the last 8) instead of dt (not in lockstep)', read_only=True),
+        ParamSpec('plan.v_max', 'double', 1.0, 'speed limit of a timed plan', 'm/s',
+                  0.0, 1000.0, True),
+        ParamSpec('plan.a_max', 'double', 1.0, 'acceleration limit of a timed plan', 'm/s^2',
+                  0.0, 1000.0, True),
+        ParamSpec('plan.lateral_a_max', 'double', 1.0,
+                  'lateral acceleration limit of a timed plan (v^2 kappa)', 'm/s^2',
+                  0.0, 1000.0, True),
+        ParamSpec('plan.w_max', 'double', 2.0, 'turn-rate limit of a timed plan', 'rad/s',
+                  0.0, 1000.0, True),
+        ParamSpec('plan.spacing', 'double', 0.02,
+                  'arc-length step of the smoothed plan curve', 'm', 0.001, 10.0, True),
+        ParamSpec('plan.smoothing', 'double', 0.0,
+                  'smoothing of the plan curve through the poses (0 = interpolate them)', 'm',
+                  0.0, 10.0),
+        ParamSpec('plan.join_distance', 'double', 0.05,
+                  'a plan starting further than this from the robot starts at the robot', 'm',
+                  0.0, 1000.0),
     ]
     return tuple(out)
 
@@ -292,6 +319,9 @@ def _reference_specs() -> tuple[ParamSpec, ...]:
                   'joint name of the reference point (the robot frame it is for)', read_only=ro),
         ParamSpec('path_resolution', 'double', 0.05, 'time between the poses of reference_path',
                   's', 1e-3, 100.0, read_only=ro),
+        ParamSpec('trajectory_resolution', 'double', 0.05,
+                  'time between the points of the trajectory message (the velocity steps and '
+                  'waypoint knots are added)', 's', 1e-3, 100.0, read_only=ro),
         ParamSpec('start.x', 'double', 5.0, 'reference start x (condition1/2)', 'm', -1e6, 1e6,
                   read_only=ro),
         ParamSpec('start.y', 'double', 3.0, 'reference start y (condition1/2)', 'm', -1e6, 1e6,
@@ -447,7 +477,7 @@ def controller_params_from(flat: Mapping[str, Any]) -> ControllerParams:
                                           for g in fields(LimitParams)})
         elif f.name == 'robot':
             kw['robot'] = robot_params_from(flat)
-        else:
+        elif f.name in flat:   # a core field without a node parameter keeps its default
             kw[f.name] = flat[f.name]
     try:
         return ControllerParams(**kw)

@@ -40,6 +40,8 @@ from dataclasses import dataclass, fields, replace
 import math
 from typing import Any, NamedTuple
 
+import numpy as np
+
 from smc_tracker.core.model import (accel_from_torque, posture_error_cs, RobotParams,
                                     torque_from_accel)
 from smc_tracker.core.ops import SCALAR, wrap_angle
@@ -49,6 +51,8 @@ __all__ = [
     'control', 'reaching_law', 'initial_memory', 'advance_memory', 'apply_limits',
     'approach_options',
     'SAT_V', 'SAT_W', 'SAT_VDOT', 'SAT_WDOT', 'SAT_TAU', 'SAT_DET',
+    'MODE_TRACK', 'MODE_PARK', 'MODE_HELD', 'MODE_NAMES', 'Memory', 'REST_EPS',
+    'rest_enabled', 'reference_at_rest',
 ]
 
 CONTROLLERS = ('smc', 'smc-paper', 'smc-atan', 'kanayama')
@@ -56,6 +60,11 @@ LAWS = ('sign', 'power', 'proposed')
 
 # saturation bits reported in Command.saturation
 SAT_V, SAT_W, SAT_VDOT, SAT_WDOT, SAT_TAU, SAT_DET = 1, 2, 4, 8, 16, 32
+# Command.mode: tracking law, parking law (resting reference), held (inside the hold band)
+MODE_TRACK, MODE_PARK, MODE_HELD = 0, 1, 2
+MODE_NAMES = ('track', 'park', 'held')
+# a reference is at rest when |v_r|, |w_r|, |a_r|, |alpha_r| are all at most this
+REST_EPS = 1e-9
 
 
 @dataclass(frozen=True)
@@ -112,6 +121,16 @@ class ControllerParams:
     kth: float = 6.0              # [1/m] Kanayama
     kv: float = 20.0              # [1/s] velocity loop of kanayama
     kw: float = 20.0              # [1/s] velocity loop of kanayama
+    rest_radius: float = 1.0      # [m] park within this distance of a resting reference (0: off)
+    rest_k_rho: float = 2.5       # [1/s] gamma of the parking law: v_c = gamma rho cos(a)
+    rest_k_alpha: float = 5.0     # [1/s] k of the parking law: w_c = k a + ...
+    rest_k_phi: float = 1.0       # h of the parking law (weight of the final-heading angle)
+    rest_kv: float = 40.0         # [1/s] linear gain of the parking velocity loop
+    rest_kw: float = 40.0         # [1/s] linear gain of the parking turn-rate loop
+    rest_boundary: float = 0.02   # [m/s, rad/s] boundary layer of the parking robust term
+    rest_switch: float = 0.5      # margin on V for a forward/backward frame switch
+    hold_radius: float = 0.005    # [m] held within this distance (left at twice it)
+    hold_heading: float = 0.01    # [rad] held within this heading error (left at twice it)
     dt: float = 0.001             # [s] control period (for velocity limits)
     limits: LimitParams = LimitParams()
     robot: RobotParams = RobotParams()
@@ -157,6 +176,11 @@ PARAM_RANGES: dict[str, tuple[float, float, bool, bool]] = {
     'kx': (0.0, 1e4, False, False), 'ky': (0.0, 1e4, False, False),
     'kth': (0.0, 1e4, False, False), 'kv': (0.0, 1e4, True, False),
     'kw': (0.0, 1e4, True, False), 'dt': (1e-6, 1.0, False, False),
+    'rest_radius': (0.0, 1e3, False, False), 'rest_k_rho': (0.0, 1e3, True, False),
+    'rest_k_alpha': (0.0, 1e3, True, False), 'rest_k_phi': (0.0, 1e3, True, False),
+    'rest_kv': (0.0, 1e4, True, False), 'rest_kw': (0.0, 1e4, True, False),
+    'rest_boundary': (0.0, 1e3, True, False), 'rest_switch': (0.0, 1e3, False, False),
+    'hold_radius': (0.0, 10.0, True, False), 'hold_heading': (0.0, 3.2, True, False),
 }
 
 
@@ -181,6 +205,16 @@ class Command(NamedTuple):
     det: Any           # determinant of the 2x2 acceleration system (unfloored)
     d_dot: Any         # [m/s] rate of the aim-point offset (memory update)
     saturation: Any    # bitmask of SAT_* flags (int or int array)
+    mode: Any          # MODE_TRACK, MODE_PARK or MODE_HELD (int or int array)
+    direction: Any     # +1 driving forward, -1 reversing (the working frame)
+
+
+class Memory(NamedTuple):
+    """What a controller carries from one step to the next (floats or arrays)."""
+
+    d: Any             # [m] aim-point offset (approach-angle controllers)
+    mode: Any          # MODE_* of the previous step
+    direction: Any     # +1 / -1: working frame of the previous step
 
 
 def reaching_law(ops: Any, s: Any, k: Any, robust: Any, prm: Any) -> tuple[Any, Any]:
@@ -226,16 +260,52 @@ def approach_options(prm: Any) -> tuple[Any, Any, Any]:
     return prm.lookahead_time, prm.arrival_radius, prm.det_min
 
 
-def initial_memory(ref: Any, prm: Any) -> Any:
-    """Aim-point offset d [m] at the start: lookahead_time * |v_r|."""
+def rest_enabled(prm: Any) -> Any:
+    """
+    Whether the rest/reverse logic is on: ``smc`` and ``kanayama`` (docs/design.md section 7).
+
+    ``smc-paper`` and ``smc-atan`` stay the laws as published. A batch may
+    carry an array ``rest_on`` (set by the simulator for mixed batches).
+    """
+    on = getattr(prm, 'rest_on', None)
+    if on is not None:
+        return on
+    return prm.controller in ('smc', 'kanayama')
+
+
+def reference_at_rest(ops: Any, ref: Any) -> Any:
+    """True where the reference stands still: v_r, w_r, a_r, alpha_r all within REST_EPS."""
+    return ((ops.abs(ref.v) <= REST_EPS) & (ops.abs(ref.w) <= REST_EPS)
+            & (ops.abs(ref.a) <= REST_EPS) & (ops.abs(ref.alpha) <= REST_EPS))
+
+
+def _travel_direction(ops: Any, ref: Any, prev: Any) -> Any:
+    """+1 / -1 from the sign of v_r; at a cusp (v_r = 0) from a_r; else the previous one."""
+    return ops.where(ref.v > REST_EPS, 1, ops.where(
+        ref.v < -REST_EPS, -1, ops.where(ref.a > REST_EPS, 1, ops.where(
+            ref.a < -REST_EPS, -1, prev))))
+
+
+def initial_memory(ref: Any, prm: Any) -> Memory:
+    """Memory at the start: aim-point offset d = lookahead_time * |v_r| [m], tracking."""
     if prm.controller not in ('smc', 'smc-paper'):
-        return ref.v * 0.0
-    return approach_options(prm)[0] * abs(ref.v)
+        d = ref.v * 0.0
+    else:
+        d = approach_options(prm)[0] * abs(ref.v)
+    return Memory(d, MODE_TRACK, _travel_direction(SCALAR, ref, 1))
 
 
-def advance_memory(d: Any, cmd: Command, dt: float) -> Any:
-    """Aim-point offset after one control period (explicit Euler of the filter)."""
-    return d + dt * cmd.d_dot
+def as_memory(memory: Any) -> Memory:
+    """Accept a bare aim-point offset d [m] (tracking forward) as a Memory."""
+    if isinstance(memory, Memory):
+        return memory
+    return Memory(memory, MODE_TRACK, 1)
+
+
+def advance_memory(memory: Any, cmd: Command, dt: float) -> Memory:
+    """Memory after one control period (explicit Euler of the aim-point filter)."""
+    mem = as_memory(memory)
+    return Memory(mem.d + dt * cmd.d_dot, cmd.mode, cmd.direction)
 
 
 def _surfaces_approach(ops: Any, e: tuple[Any, ...], robot: tuple[Any, ...], ref: Any,
@@ -344,50 +414,261 @@ def apply_limits(ops: Any, vdot: Any, wdot: Any, v: Any, w: Any,
     return vdot, wdot, tau_r, tau_l, sat
 
 
+def _any(ops: Any, cond: Any) -> bool:
+    """Whether ``cond`` holds anywhere (a float backend's bool, or any element of a batch)."""
+    return bool(cond) if ops is SCALAR else bool(np.any(cond))
+
+
+def _all(ops: Any, cond: Any) -> bool:
+    """Whether ``cond`` holds everywhere."""
+    return bool(cond) if ops is SCALAR else bool(np.all(cond))
+
+
+def _sinc_terms(ops: Any, a: Any) -> tuple[Any, Any]:
+    """Return sin(a)/a and its derivative, with the series below |a| = 1e-4."""
+    small = ops.abs(a) < 1e-4
+    a_s = ops.where(small, 1.0, a)  # any non-zero value: the branch is not taken
+    sinc = ops.where(small, 1.0 - a * a / 6.0, ops.sin(a_s) / a_s)
+    dsinc = ops.where(small, -a / 3.0, (a_s * ops.cos(a_s) - ops.sin(a_s)) / (a_s * a_s))
+    return sinc, dsinc
+
+
+def _park_angles(ops: Any, robot: tuple[Any, ...], ref: Any) -> tuple[Any, ...]:
+    """
+    Polar coordinates of the resting reference seen from the robot, forward frame.
+
+    Returns (rho [m], psi [rad], alpha_f, phi_f): psi the bearing of the
+    reference, alpha_f = psi - theta, phi_f = theta_r - psi (both wrapped), so
+    that theta_e = alpha_f + phi_f. In the backward frame (theta + pi,
+    theta_r + pi) alpha_b = alpha_f - pi and phi_b = phi_f + pi.
+    """
+    ex, ey = ref.x - robot[0], ref.y - robot[1]
+    rho = ops.sqrt(ex * ex + ey * ey)
+    psi = ops.atan2(ey, ex)
+    return (rho, psi, wrap_angle(ops, psi - robot[2]), wrap_angle(ops, ref.theta - psi))
+
+
+def _park_v(a: Any, f: Any, rho: Any, prm: Any) -> Any:
+    """Lyapunov function V = rho^2 / 2 + (alpha^2 + h phi^2) / 2 of the parking law."""
+    return 0.5 * rho * rho + 0.5 * (a * a + prm.rest_k_phi * f * f)
+
+
+def _park(ops: Any, robot: tuple[Any, ...], ang: tuple[Any, ...], frame: Any,
+          prm: Any) -> tuple[Any, ...]:
+    """
+    Parking law towards a resting reference (docs/design.md section 7).
+
+    Kinematic law in the working frame (``frame`` +1 forward, -1 backward:
+    heading theta' = theta + pi, speed v' = -v)::
+
+        v_c = gamma rho cos(a)
+        w_c = k a + gamma cos(a) sin(a) / a (a - h phi)
+
+    gives Vdot = -gamma rho^2 cos^2(a) - k a^2 <= 0 for V of :func:`_park_v`.
+    A velocity loop with a boundary-layer robust term makes (v', w) follow it:
+    ``vdot' = vdot_c + kv s_v + l1 sat(s_v / B)`` with s_v = v_c - v', and the
+    same for w. Returns (vdot, wdot, s_v, s_w, alpha) with vdot in the robot's
+    real frame.
+    """
+    rho, _, a_f, f_f = ang
+    back = frame < 0
+    a = ops.where(back, wrap_angle(ops, a_f - ops.pi), a_f)
+    f = ops.where(back, wrap_angle(ops, f_f + ops.pi), f_f)
+    v = frame * robot[3]
+    w = robot[4]
+    g_rho, g_a, h = prm.rest_k_rho, prm.rest_k_alpha, prm.rest_k_phi
+    ca, sa = ops.cos(a), ops.sin(a)
+    sinc, dsinc = _sinc_terms(ops, a)
+    g = ca * sinc                      # cos(a) sin(a) / a
+    dg = -sa * sinc + ca * dsinc
+    v_c = g_rho * rho * ca
+    w_c = g_a * a + g_rho * g * (a - h * f)
+    # derivatives along the measured motion: rho_dot = -v cos a, a_dot = v sin a / rho - w,
+    # phi_dot = -v sin a / rho (rho regularised by the hold radius in the feed-forward only)
+    rho_s = ops.sqrt(rho * rho + prm.hold_radius * prm.hold_radius)
+    psi_d = v * sa / rho_s
+    a_d = psi_d - w
+    f_d = -psi_d
+    v_c_d = g_rho * (-v + rho * w * sa)
+    w_c_d = g_a * a_d + g_rho * (dg * a_d * (a - h * f) + g * (a_d - h * f_d))
+    s_v, s_w = v_c - v, w_c - w
+    b = prm.rest_boundary
+    vdot_w = v_c_d + prm.rest_kv * s_v + prm.l1 * ops.clip(s_v / b, -1.0, 1.0)
+    wdot = w_c_d + prm.rest_kw * s_w + prm.l2 * ops.clip(s_w / b, -1.0, 1.0)
+    return frame * vdot_w, wdot, s_v, s_w, a
+
+
+def _hold(ops: Any, robot: tuple[Any, ...], e: tuple[Any, ...], prm: Any) -> tuple[Any, ...]:
+    """
+    Hold law inside the hold band: v_c = gamma x_e, w_c = k theta_e (real frame).
+
+    Linear in the posture error (3), so a held robot does not react to the
+    bearing of a point millimetres away; same velocity loop as :func:`_park`.
+    """
+    xe, ye, the = e[0], e[1], e[2]
+    v, w = robot[3], robot[4]
+    v_c = prm.rest_k_rho * xe
+    w_c = prm.rest_k_alpha * the
+    v_c_d = prm.rest_k_rho * (ye * w - v)      # xe_dot of (4) with v_r = 0
+    w_c_d = -prm.rest_k_alpha * w              # the_dot = w_r - w
+    s_v, s_w = v_c - v, w_c - w
+    b = prm.rest_boundary
+    vdot = v_c_d + prm.rest_kv * s_v + prm.l1 * ops.clip(s_v / b, -1.0, 1.0)
+    wdot = w_c_d + prm.rest_kw * s_w + prm.l2 * ops.clip(s_w / b, -1.0, 1.0)
+    return vdot, wdot, s_v, s_w
+
+
+def _track(ops: Any, e: tuple[Any, ...], robot: tuple[Any, ...], ref: Any, d: Any,
+           prm: Any) -> tuple[Any, ...]:
+    """
+    Tracking law in the working frame (robot, reference and errors already mirrored).
+
+    Returns (vdot, wdot, s1, s2, theta_ca, r1, r2, det, d_dot, sat bits).
+    """
+    xe, ye, the, ce, se = e
+    v, w = robot[3], robot[4]
+    if prm.controller == 'kanayama':
+        vc = ref.v * ce + prm.kx * xe
+        wc = ref.w + ref.v * (prm.ky * ye + prm.kth * se)
+        s1, s2 = vc - v, wc - w
+        zero = 0.0 * s1
+        return (ref.a + prm.kv * s1, ref.alpha + prm.kw * s2, s1, s2, the, zero, zero,
+                zero + 1.0, zero, 0)
+    if prm.controller == 'smc-atan':
+        s1, s2, c1, c2, a21, a22, tca, d_d = _surfaces_atan(ops, e, robot, ref, prm)
+    else:
+        s1, s2, c1, c2, a21, a22, tca, d_d = _surfaces_approach(ops, e, robot, ref, d, prm)
+    d1, r1 = reaching_law(ops, s1, prm.k1, prm.l1, prm)
+    d2, r2 = reaching_law(ops, s2, prm.k2, prm.l2, prm)
+    b1, b2 = d1 - c1, d2 - c2
+    det = -a22 - ye * a21
+    det_min = approach_options(prm)[2]
+    small = ops.abs(det) < det_min  # never with det_min = 0 (smc-paper)
+    det_f = ops.where(small, ops.where(det < 0.0, -det_min, det_min), det)
+    vdot_c = ops.div(a22 * b1 - ye * b2, det_f)
+    wdot_c = ops.div(-a21 * b1 - b2, det_f)
+    return vdot_c, wdot_c, s1, s2, tca, r1, r2, det, d_d, SAT_DET * small
+
+
+def _mirror(ops: Any, robot: tuple[Any, ...], ref: Any, e: tuple[Any, ...],
+            dirn: Any) -> tuple[Any, ...]:
+    """
+    Robot, reference and errors in the working frame of ``dirn``.
+
+    Reversing (dirn = -1) is forward driving of a robot whose heading is
+    theta + pi and whose speed is -v: x_e, y_e change sign, theta_e and its
+    cos/sin do not; v_r and a_r change sign, w_r and alpha_r do not.
+    """
+    flip = ops.where(dirn < 0, ops.pi, 0.0)
+    rob = (robot[0], robot[1], robot[2] + flip, dirn * robot[3], robot[4])
+    rf = ref._replace(theta=ref.theta + flip, v=dirn * ref.v, a=dirn * ref.a) \
+        if hasattr(ref, '_replace') else _RefView(ref, flip, dirn)
+    return rob, rf, (dirn * e[0], dirn * e[1], e[2], e[3], e[4])
+
+
+class _RefView:
+    """Mirrored view of any reference-like object (fields x, y, theta, v, w, a, alpha)."""
+
+    def __init__(self, ref: Any, flip: Any, dirn: Any) -> None:
+        self.t, self.x, self.y, self.w, self.alpha = ref.t, ref.x, ref.y, ref.w, ref.alpha
+        self.theta = ref.theta + flip
+        self.v = dirn * ref.v
+        self.a = dirn * ref.a
+
+
+def _select_mode(ops: Any, mem: Memory, e: tuple[Any, ...], ang: tuple[Any, ...], ref: Any,
+                 prm: Any) -> tuple[Any, Any]:
+    """
+    Mode and working frame of this step (docs/design.md section 7).
+
+    Tracking while the reference moves (frame: the sign of v_r, at a cusp the
+    sign of a_r). When it rests: parking from within ``rest_radius`` on
+    (latched while it rests), held inside the hold band (hysteresis: left at
+    twice the band). The parking frame is chosen on entry as the one with the
+    smaller V and changed only when the other is smaller by ``rest_switch``.
+    """
+    rest = reference_at_rest(ops, ref) & rest_enabled(prm)
+    rho, _, a_f, f_f = ang
+    track_dir = _travel_direction(ops, ref, mem.direction)
+    if not _any(ops, rest):
+        return MODE_TRACK + 0 * mem.mode, track_dir
+    the = ops.abs(e[2])
+    prev = mem.mode
+    was_track = prev == MODE_TRACK
+    enter_park = was_track & (rho <= prm.rest_radius)
+    in_band = (rho <= prm.hold_radius) & (the <= prm.hold_heading)
+    keep_band = (rho <= 2.0 * prm.hold_radius) & (the <= 2.0 * prm.hold_heading)
+    resting = (~was_track) | enter_park if ops is not SCALAR else (not was_track) or enter_park
+    held = resting & (in_band | ((prev == MODE_HELD) & keep_band))
+    mode = ops.where(rest & resting, ops.where(held, MODE_HELD, MODE_PARK), MODE_TRACK)
+    v_f = _park_v(a_f, f_f, rho, prm)
+    v_b = _park_v(wrap_angle(ops, a_f - ops.pi), wrap_angle(ops, f_f + ops.pi), rho, prm)
+    best = ops.where(v_b < v_f, -1, 1)
+    cur_v = ops.where(mem.direction < 0, v_b, v_f)
+    oth_v = ops.where(mem.direction < 0, v_f, v_b)
+    kept = ops.where(oth_v < cur_v - prm.rest_switch, -mem.direction, mem.direction)
+    park_dir = ops.where(was_track | (prev == MODE_HELD), best, kept)
+    direction = ops.where(mode == MODE_TRACK, track_dir, ops.where(
+        mode == MODE_PARK, park_dir, mem.direction))
+    return mode, direction
+
+
 def control(robot: tuple[Any, ...], ref: Any, memory: Any, prm: Any,
             ops: Any = SCALAR) -> Command:
     """
     One control step.
 
     ``robot`` = (x [m], y [m], theta [rad], v [m/s], w [rad/s]); ``ref`` any
-    object with the fields of ``Reference``; ``memory`` the aim-point offset d
-    [m] (see :func:`initial_memory`). For the SMC controllers the law (28) is
-    solved exactly: requiring sdot_i = D_i (the reaching law with the robust
-    term) gives the linear system (PAPER-NOTES section 3)::
+    object with the fields of ``Reference``; ``memory`` a :class:`Memory`
+    (see :func:`initial_memory`; a bare aim-point offset d [m] is accepted).
+    For the SMC controllers the law (28) is solved exactly: requiring
+    sdot_i = D_i (the reaching law with the robust term) gives the linear
+    system (docs/paper.md, the coupled derivative terms)::
 
         -vdot + y_e wdot   = D1 - C1
         A21 vdot + A22 wdot = D2 - C2
 
     whose solution (vdot, wdot) = zdot_r + u is the commanded acceleration.
+    For ``smc`` and ``kanayama`` a reversing reference (v_r < 0) is tracked
+    by the same law in the mirrored frame, and a resting reference by the
+    parking and hold laws (docs/design.md section 7); ``mode`` and
+    ``direction`` of the Command say which was used.
     """
+    mem = as_memory(memory)
     xc, yc, thc, v, w = robot
     e = posture_error_cs(ops, xc, yc, thc, ref.x, ref.y, ref.theta)
-    xe, ye, the, ce, se = e
-    if prm.controller == 'kanayama':
-        vc = ref.v * ce + prm.kx * xe
-        wc = ref.w + ref.v * (prm.ky * ye + prm.kth * se)
-        s1, s2 = vc - v, wc - w
-        vdot_c = ref.a + prm.kv * s1
-        wdot_c = ref.alpha + prm.kw * s2
-        zero = 0.0 * s1
-        tca, det, r1, r2, d_d, sat0 = the, zero + 1.0, zero, zero, zero, 0
+    xe, ye, the = e[0], e[1], e[2]
+    rest_on = rest_enabled(prm)
+    if _any(ops, rest_on):
+        ang = _park_angles(ops, robot, ref)
+        mode, dirn = _select_mode(ops, mem, e, ang, ref, prm)
     else:
-        if prm.controller == 'smc-atan':
-            s1, s2, c1, c2, a21, a22, tca, d_d = _surfaces_atan(ops, e, robot, ref, prm)
-        else:
-            s1, s2, c1, c2, a21, a22, tca, d_d = _surfaces_approach(ops, e, robot, ref, memory,
-                                                                    prm)
-        d1, r1 = reaching_law(ops, s1, prm.k1, prm.l1, prm)
-        d2, r2 = reaching_law(ops, s2, prm.k2, prm.l2, prm)
-        b1, b2 = d1 - c1, d2 - c2
-        det = -a22 - ye * a21
-        det_min = approach_options(prm)[2]
-        small = ops.abs(det) < det_min  # never with det_min = 0 (smc-paper)
-        sat0 = SAT_DET * small
-        det_f = ops.where(small, ops.where(det < 0.0, -det_min, det_min), det)
-        vdot_c = ops.div(a22 * b1 - ye * b2, det_f)
-        wdot_c = ops.div(-a21 * b1 - b2, det_f)
+        mode, dirn = MODE_TRACK + 0 * mem.mode, 1 + 0 * mem.mode
+    tracking = mode == MODE_TRACK
+    # the tracking law, where some run tracks (the aim-point filter runs always)
+    if _all(ops, dirn > 0):
+        rob_w, ref_w, e_w = robot, ref, e
+    else:
+        rob_w, ref_w, e_w = _mirror(ops, robot, ref, e, dirn)
+    vdot_w, wdot_c, s1, s2, tca, r1, r2, det, d_d, sat0 = _track(ops, e_w, rob_w, ref_w,
+                                                                 mem.d, prm)
+    vdot_c = dirn * vdot_w
+    if not _all(ops, tracking):
+        p_vd, p_wd, p_s1, p_s2, p_a = _park(ops, robot, ang, dirn, prm)
+        h_vd, h_wd, h_s1, h_s2 = _hold(ops, robot, e, prm)
+        held = mode == MODE_HELD
+        vdot_c = ops.where(tracking, vdot_c, ops.where(held, h_vd, p_vd))
+        wdot_c = ops.where(tracking, wdot_c, ops.where(held, h_wd, p_wd))
+        s1 = ops.where(tracking, s1, ops.where(held, h_s1, p_s1))
+        s2 = ops.where(tracking, s2, ops.where(held, h_s2, p_s2))
+        tca = ops.where(tracking, tca, ops.where(held, the, p_a))
+        r1 = ops.where(tracking, r1, 0.0)
+        r2 = ops.where(tracking, r2, 0.0)
+        det = ops.where(tracking, det, 1.0)
+        sat0 = ops.where(tracking, sat0, 0)
     vdot, wdot, tau_r, tau_l, sat = apply_limits(ops, vdot_c, wdot_c, v, w, prm)
-    theta_a = wrap_angle(ops, tca + thc)
+    flip = ops.where(dirn < 0, ops.pi, 0.0)
+    theta_a = wrap_angle(ops, tca + thc + flip)
     return Command(vdot, wdot, tau_r, tau_l, vdot - ref.a, wdot - ref.alpha,
-                   xe, ye, the, theta_a, tca, s1, s2, r1, r2, det, d_d, sat + sat0)
+                   xe, ye, the, theta_a, tca, s1, s2, r1, r2, det, d_d, sat + sat0,
+                   mode, dirn)

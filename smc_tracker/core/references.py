@@ -155,8 +155,11 @@ class Circle:
             raise ValueError(msg)
 
     def sample(self, t: float) -> Reference:
-        """Return the reference at ``t`` [s]."""
+        """Return the reference at ``t`` [s]; it stops at ``duration`` and rests there."""
         om = self.speed / self.radius
+        if t > self.duration:
+            r = self.sample(self.duration)
+            return Reference(t, r.x, r.y, r.theta, 0.0, 0.0, 0.0, 0.0)
         ang = self.phase + om * t
         return Reference(t, self.center[0] + self.radius * math.cos(ang),
                          self.center[1] + self.radius * math.sin(ang),
@@ -203,7 +206,10 @@ class FigureEight:
                 raise ValueError(msg)
 
     def sample(self, t: float) -> Reference:
-        """Return the reference at ``t`` [s]."""
+        """Return the reference at ``t`` [s]; it stops at ``duration`` and rests there."""
+        if t > self.duration:
+            r = self.sample(self.duration)
+            return Reference(t, r.x, r.y, r.theta, 0.0, 0.0, 0.0, 0.0)
         a, om = self.size, 2.0 * math.pi / self.period
         s1, c1 = math.sin(om * t), math.cos(om * t)
         s2, c2 = math.sin(2 * om * t), math.cos(2 * om * t)

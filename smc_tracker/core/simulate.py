@@ -25,7 +25,8 @@ from typing import Any, Sequence
 import numpy as np
 
 from smc_tracker.core.controllers import (advance_memory, approach_options, Command, control,
-                                          ControllerParams, initial_memory, LAWS)
+                                          ControllerParams, initial_memory, LAWS, Memory,
+                                          rest_enabled)
 from smc_tracker.core.disturbance import DisturbanceParams, DisturbanceSequence
 from smc_tracker.core.model import accel_from_torque, step, yaw_roundtrip
 from smc_tracker.core.ops import NUMPY, SCALAR
@@ -85,6 +86,7 @@ def _stack_params(group: list[ControllerParams]) -> Any:
     same arithmetic, one batch.
     """
     eff = []
+    rest_on = [bool(rest_enabled(p)) for p in group]
     for p in group:
         if p.controller == 'smc-paper':
             tl, r_arr, det_min = approach_options(p)
@@ -100,6 +102,8 @@ def _stack_params(group: list[ControllerParams]) -> Any:
             ns.law = np.asarray([LAWS.index(v) for v in vals])
         else:
             setattr(ns, f.name, np.asarray(vals, dtype=float))
+    # the rest/reverse logic follows the run's own controller (off for smc-paper)
+    ns.rest_on = rest_on[0] if all(r == rest_on[0] for r in rest_on) else np.asarray(rest_on)
     return ns
 
 
@@ -190,7 +194,10 @@ def _simulate_group(runs: Sequence[RunSpec], idx: list[int], refs: np.ndarray, d
     robot = prm.robot
     mem = initial_memory(ref_rows[0], prm)
     if not scalar:
-        mem = np.full(len(idx), float(mem)) if np.ndim(mem) == 0 else np.asarray(mem, dtype=float)
+        ng = len(idx)
+        mem = Memory(np.full(ng, float(mem.d)) if np.ndim(mem.d) == 0
+                     else np.asarray(mem.d, dtype=float),
+                     np.full(ng, mem.mode), np.full(ng, mem.direction))
         div_t = np.full(len(idx), np.nan)
     states: list[Any] = [x]
     cmds: list[Command] = []
@@ -226,7 +233,7 @@ def _simulate_group(runs: Sequence[RunSpec], idx: list[int], refs: np.ndarray, d
                 new = bad & np.isnan(div_t)
                 div_t[new] = k * dt
                 x = tuple(np.where(bad, np.nan, c) for c in x)
-                mem = np.where(bad, np.nan, mem)
+                mem = mem._replace(d=np.where(bad, np.nan, mem.d))
     if not scalar:
         diverged[ia] = div_t
     if not record:
