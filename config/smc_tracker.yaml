@@ -49,8 +49,9 @@ smc_controller:
     gamma: 0.2  # exponent gamma of |S| inside the exponential of
     p: 0.3  # offset P of
     alpha_power: 1.5  # exponent of the power-rate law
-    lambda1: 2.0  # slope of s1 = xe_dot + lambda1 xe [1/s]
-    lambda2: 2.0  # slope of s2 = theta_ca_dot + lambda2 theta_ca [1/s]
+    # lambda1, lambda2 (slopes of s1, s2 [1/s]) are left to the controller's default:
+    # 2.0 for smc, 1.0 (the paper's (15)) for smc-paper; a value set here wins for every
+    # controller.
     lookahead_time: 0.2  # look-ahead time tau_L: aim point d = tau_L |v_r| ahead [s]
     lookahead_filter: 0.3  # time constant of the first-order filter on d [s]
     arrival_radius: 0.005  # theta_a := theta_r within this distance of the aim point [m]
@@ -98,10 +99,12 @@ sim_robot:
     initial.theta: 0.0  # initial heading [rad]
     initial.v: 0.0  # initial linear velocity [m/s]
     initial.w: 0.0  # initial angular velocity [rad/s]
-    disturbance.enabled: true  # add the Gaussian disturbance f of Assumption 1
+    disturbance.enabled: true  # add the disturbance f of Assumption 1
+    disturbance.distribution: 'gaussian'  # gaussian (the paper), truncated or uniform
+    disturbance.bound: 0.5  # f_m of truncated and uniform: |f_i| <= bound [m/s^2, rad/s^2]
     disturbance.variance: 0.5  # variance of each component of f [(m/s^2)^2, (rad/s^2)^2]
     disturbance.period: 0.01  # a new disturbance sample is drawn every period [s]
-    disturbance.clip: 0.0  # bound on |f_i| [m/s^2, rad/s^2]
+    disturbance.clip: 0.0  # gaussian only: clip |f_i| to this [m/s^2, rad/s^2]
     disturbance.seed: 0  # seed of the disturbance sequence
     frame_id: 'odom'  # odometry frame
     child_frame_id: 'base_link'  # robot frame

@@ -10,7 +10,7 @@ import sys
 
 import pytest
 
-from smc_tracker.core.metrics import METRIC_KEYS
+from smc_tracker.core.metrics import METRIC_KEYS, SEGMENT_KEYS
 from smc_tracker.tools.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -26,7 +26,7 @@ def _sim(tmp_path: Path, *extra: str) -> tuple[int, dict]:
 def test_simulate_json_has_exactly_the_metric_keys(tmp_path, capsys):
     rc, m = _sim(tmp_path, '--trajectory', 'condition1', '--duration', '1.0')
     assert rc == 0
-    assert list(m) == list(METRIC_KEYS)
+    assert list(m) == list(METRIC_KEYS + SEGMENT_KEYS) and m['schema_version'] == 2
     assert m['finite'] is True and m['diverged_at_s'] is None
     # the robot starts 5.83 m from the reference and moves towards it within 1 s
     assert 0.0 < m['final_position_error_m'] < 5.83
@@ -59,7 +59,7 @@ def test_diverging_run_reports_finite_false(tmp_path, capsys):
     assert rc == 0
     assert m['finite'] is False
     assert isinstance(m['diverged_at_s'], float) and 0.0 < m['diverged_at_s'] < 4.0
-    assert m['reaching_time_s'] is None and m['settling_time_s'] is None
+    assert m['last_band_entry_s'] is None and m['settling_time_s'] is None
     assert 'diverged' in capsys.readouterr().out
 
 
@@ -103,7 +103,7 @@ def test_config_file_with_command_line_overrides(tmp_path):
                    '--trajectory', 'condition2', '--dt', '0.01')
     _, other = _sim(tmp_path, '--config', str(cfg), '--duration', '0.5', '--no-disturbance',
                     '--controller', 'kanayama')
-    assert list(from_file) == list(METRIC_KEYS)
+    assert list(from_file) == list(METRIC_KEYS + SEGMENT_KEYS)
     assert from_file == same  # the shipped file: condition2, smc, dt = 10 ms
     assert other['control_effort'] != from_file['control_effort']
 

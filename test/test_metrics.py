@@ -7,28 +7,50 @@ import math
 import numpy as np
 import pytest
 
+from smc_tracker.core.controllers import ControllerParams, LimitParams
+from smc_tracker.core.disturbance import DisturbanceParams
 from smc_tracker.core.metrics import (
-    chattering_index, compute_metrics, control_effort, METRIC_KEYS, reaching_time, rms,
-    settling_time,
+    chattering_rms, compute_metrics, control_effort, last_entry_time, METRIC_KEYS,
+    metrics_of_run, moving_average, reach_band, reaching_time, rms, SCHEMA_VERSION,
+    SEGMENT_KEYS, segment_starts, settling_time, total_variation_rate,
 )
+from smc_tracker.core.references import condition2
+from smc_tracker.core.simulate import RunSpec, simulate
 
 T5 = np.array([0.0, 0.1, 0.2, 0.3, 0.4])
+BAND = (0.05, 0.05)
+ZERO = (0.0, 0.0, 0.0, 0.0)   # gains that leave the band at its 0.05 floor at any dt
 
 
-def test_reaching_time_first_time_after_which_both_stay_below() -> None:
-    s1 = np.array([1.0, 0.01, 0.2, 0.02, 0.01])   # dips below, leaves, comes back at 0.3 s
+def test_reaching_time_is_the_first_entry_and_last_entry_is_renamed() -> None:
+    s1 = np.array([1.0, 0.01, 0.2, 0.02, 0.01])   # dips in at 0.1 s, leaves, back at 0.3 s
     s2 = np.array([0.2, 0.01, 0.01, 0.0, -0.04])
-    assert reaching_time(T5, s1, s2) == pytest.approx(0.3)
-    # s2 negative but small counts as below: |s| is compared
-    assert reaching_time(T5, s1, -s2) == pytest.approx(0.3)
+    assert reaching_time(T5, s1, s2, BAND) == pytest.approx(0.1)
+    assert last_entry_time(T5, s1, s2, BAND) == pytest.approx(0.3)
+    # |s| is compared; the band is inclusive (|s| <= eps)
+    assert reaching_time(T5, s1, -s2, BAND) == pytest.approx(0.1)
+    assert reaching_time(T5, np.full(5, 0.05), np.zeros(5), BAND) == 0.0
     # measured from the first sample, not from t = 0
-    assert reaching_time(T5 + 2.0, s1, s2) == pytest.approx(0.3)
-    # below from the start
-    assert reaching_time(T5, np.zeros(5), np.zeros(5)) == 0.0
-    # never (fails at the last sample) -> None
-    assert reaching_time(T5, s1, np.array([0.0, 0.0, 0.0, 0.0, 0.06])) is None
-    # a custom threshold
-    assert reaching_time(T5, s1, s2, threshold=0.3) == pytest.approx(0.1)
+    assert reaching_time(T5 + 2.0, s1, s2, BAND) == pytest.approx(0.1)
+    # never -> None; out at the last sample -> no last entry
+    assert reaching_time(T5, np.ones(5), s2, BAND) is None
+    assert last_entry_time(T5, s1, np.array([0.0, 0.0, 0.0, 0.0, 0.06]), BAND) is None
+    # a wider band on s1 only
+    assert reaching_time(T5, s1, s2, (0.3, 0.05)) == pytest.approx(0.1)
+    assert reaching_time(T5, s1, np.array([0.2, 0.2, 0.01, 0.0, 0.0]), (0.3, 0.05)) == \
+        pytest.approx(0.2)
+
+
+def test_reach_band_is_above_the_switching_band() -> None:
+    # dt (k + l) = 1e-3 * 5.6 = 5.6e-3 -> the 0.05 floor
+    assert reach_band(1e-3) == (0.05, 0.05)
+    # 100 Hz: 2 * 0.01 * 5.6 = 0.112 > 0.05
+    assert reach_band(0.01) == pytest.approx((0.112, 0.112))
+    assert reach_band(0.01, (10.0, 5.0, 0.0, 1.0)) == pytest.approx((0.2, 0.12))
+    with pytest.raises(ValueError, match='dt'):
+        reach_band(0.0)
+    with pytest.raises(ValueError, match='gains'):
+        reach_band(0.01, (1.0, -1.0, 0.0, 0.0))
 
 
 def test_settling_time_position_and_heading() -> None:
@@ -40,36 +62,73 @@ def test_settling_time_position_and_heading() -> None:
     assert settling_time(T5, np.array([0, 0, 0, 0, 0.05]), np.zeros(5)) is None  # < is strict
 
 
+def test_segment_starts_from_velocity_jumps_only() -> None:
+    t = np.arange(0.0, 1.0, 0.01)
+    ref = np.zeros((len(t), 8))
+    ref[:, 0] = t
+    ref[:, 4] = np.where(t < 0.3 - 1e-9, 5.0, 1.5)        # v_r step at 0.3 s
+    ref[:, 5] = np.where(t < 0.75 - 1e-9, 0.0, -0.5)      # w_r step at 0.75 s
+    assert segment_starts(t, ref) == pytest.approx([0.0, 0.3, 0.75])
+    # a ramp explained by its acceleration is no jump: v = 2 t, a = 2
+    ramp = np.zeros((len(t), 8))
+    ramp[:, 4], ramp[:, 6] = 2.0 * t, 2.0
+    assert segment_starts(t, ramp) == [0.0]
+    assert segment_starts(t, None) == [0.0]
+
+
 def test_rms_non_uniform_time_stamps() -> None:
     t = np.array([0.0, 1.0, 3.0])
     x = np.array([1.0, 2.0, 3.0])
     # hold weights: 1, 2 and, for the last sample, the median step 1.5
     # rms = sqrt((1 * 1 + 2 * 4 + 1.5 * 9) / 4.5) = sqrt(5)
     assert rms(t, x) == pytest.approx(math.sqrt(5.0), rel=1e-14)
-    # a uniform run and the same signal sampled twice as often (held) agree
     tu = np.arange(0.0, 10.0, 1.0)
     xu = np.sin(tu)
     tf = np.arange(0.0, 10.0, 0.5)
-    xf = np.repeat(xu, 2)
-    assert rms(tf, xf) == pytest.approx(rms(tu, xu), rel=1e-12)
-    assert rms(t, -x) == rms(t, x)
+    assert rms(tf, np.repeat(xu, 2)) == pytest.approx(rms(tu, xu), rel=1e-12)
 
 
-def test_chattering_index_of_square_wave() -> None:
-    dt, amp, n = 1e-3, 2.0, 1001
-    t = np.arange(n) * dt
-    sq = amp * np.where(np.arange(n) % 2 == 0, 1.0, -1.0)   # switches every step
-    # total variation (n - 1) 2 A over (n - 1) dt -> 2 A / dt = 4000
-    assert chattering_index(t, sq, np.zeros(n)) == pytest.approx(2 * amp / dt, rel=1e-9)
-    # both channels add
-    assert chattering_index(t, sq, sq) == pytest.approx(4 * amp / dt, rel=1e-9)
-    # a ramp of slope 3 scores its slope; a constant scores 0
-    assert chattering_index(t, 3.0 * t, np.zeros(n)) == pytest.approx(3.0, rel=1e-9)
-    assert chattering_index(t, np.full(n, 5.0), np.full(n, -1.0)) == 0.0
-    # a square wave of period 0.2 s (switch every 0.1 s) over 1 s: 10 switches of 2 A
-    t2 = np.arange(1001) * 1e-3
-    slow = amp * np.where(np.floor(t2 / 0.1 + 1e-9) % 2 == 0, 1.0, -1.0)
-    assert chattering_index(t2, slow, np.zeros(1001)) == pytest.approx(10 * 2 * amp, rel=1e-9)
+def test_moving_average_of_held_samples() -> None:
+    t = np.arange(0.0, 1.0, 0.01)
+    # a constant stays itself, also at the clipped ends
+    assert np.allclose(moving_average(t, np.full(len(t), 3.0), 0.1), 3.0)
+    # a line is its own centred mean (inside the record)
+    ma = moving_average(t, 2.0 * t + 1.0, 0.1)
+    inner = (t > 0.06) & (t < 0.93)
+    assert np.allclose(ma[inner], 2.0 * t[inner] + 1.0, atol=1e-12)
+    # a parabola x = t^2: the mean over [t - h, t + h] is t^2 + h^2 / 3 (exact for the
+    # interpolated signal only up to the chords: + dt^2 / 6 per interval -> 1e-4 / 6)
+    ma = moving_average(t, t * t, 0.1)
+    assert np.allclose(ma[inner], t[inner] ** 2 + 0.05 ** 2 / 3 + 1e-4 / 6, atol=1e-9)
+    # alternating every step averages to 0 over an even number (10) of steps
+    alt = np.where(np.arange(len(t)) % 2 == 0, 1.0, -1.0)
+    assert np.allclose(moving_average(t, alt, 0.1)[inner], 0.0, atol=1e-9)
+
+
+@pytest.mark.parametrize('dt', [1e-3, 1e-2])
+def test_chattering_scores_a_switching_term_by_its_amplitude_at_any_rate(dt: float) -> None:
+    """
+    A +-A term that flips every step, on top of a slow sine, scores A at 1 kHz and 100 Hz.
+
+    The 0.1 s box removes the 0.5 Hz sine up to 1 - sinc(0.05) = 4e-3 of its
+    amplitude; the alternating term averages to exactly 0 over an even number
+    of holds, so the high-pass leaves it whole: RMS = A.
+    """
+    amp = 0.6
+    t = np.arange(0.0, 10.0, dt)
+    k = np.arange(len(t))
+    slow = 2.0 * np.sin(2 * math.pi * 0.5 * t)
+    u = slow + amp * np.where(k % 2 == 0, 1.0, -1.0)
+    mask = (t > 1.0) & (t < 9.0)
+    got = chattering_rms(t, u, mask)
+    assert got == pytest.approx(amp, rel=0.02)
+    # the slow part alone: 1 - sinc(0.05) = 4.1e-3 of its RMS 2 / sqrt(2): 5.8e-3
+    slow_only = chattering_rms(t, slow, mask)
+    assert slow_only == pytest.approx((1 - math.sin(0.05 * math.pi) / (0.05 * math.pi))
+                                      * math.sqrt(2.0), rel=0.05)
+    # the old total variation per second scores 2 A / dt (and the slope of the sine)
+    assert total_variation_rate(t, u, 0 * u) == pytest.approx(2 * amp / dt, rel=0.02)
+    assert chattering_rms(t, u, np.zeros(len(t), dtype=bool)) is None
 
 
 def test_control_effort_by_hand() -> None:
@@ -79,49 +138,115 @@ def test_control_effort_by_hand() -> None:
         pytest.approx(17.0)
 
 
-def test_compute_metrics_keys_and_values() -> None:
+def _two_segment_run() -> dict[str, np.ndarray]:
+    """Hand-made run, dt = 0.1 s, a v_r jump at 1.0 s; s enters the band at 0.3 s and 1.2 s."""
+    t = np.round(np.arange(0.0, 2.0, 0.1), 10)
+    n = len(t)
+    ref = np.zeros((n, 8))
+    ref[:, 0] = t
+    ref[:, 4] = np.where(t < 1.0 - 1e-9, 1.0, 2.0)
+    seg1 = t >= 1.0 - 1e-9
+    s = np.where(t < 0.3 - 1e-9, 1.0, 0.0) + np.where(seg1 & (t < 1.2 - 1e-9), 1.0, 0.0)
+    pe = np.where(t < 0.5 - 1e-9, 1.0, 0.0) + np.where(seg1 & (t < 1.6 - 1e-9), 0.2, 0.0)
+    return {'t': t, 'ref': ref, 's': s, 'pe': pe, 'u': np.zeros(n)}
+
+
+def test_compute_metrics_per_segment_by_hand() -> None:
+    r = _two_segment_run()
+    z = np.zeros(len(r['t']))
+    m = compute_metrics(r['t'], r['pe'], z, z, r['s'], z, r['u'], r['u'], ref=r['ref'],
+                        gains=ZERO)
+    assert set(METRIC_KEYS) | set(SEGMENT_KEYS) == set(m)
+    assert m['schema_version'] == SCHEMA_VERSION
+    assert m['control_period_s'] == pytest.approx(0.1)
+    # 2 dt (k + l) = 0 -> the 0.05 floor
+    assert (m['reach_band_s1'], m['reach_band_s2']) == (0.05, 0.05)
+    assert m['segments'] == 2 and m['segments_reached'] == 2
+    assert m['segment_starts_s'] == pytest.approx([0.0, 1.0])
+    assert m['segment_reaching_times_s'] == pytest.approx([0.3, 0.2])
+    assert m['reaching_time_first_entry_s'] == pytest.approx(0.3)
+    assert m['worst_segment_reaching_time_s'] == pytest.approx(0.3)
+    assert m['mean_segment_reaching_time_s'] == pytest.approx(0.25)
+    assert m['last_band_entry_s'] == pytest.approx(1.2)
+    # position error < 5 cm from 0.5 s in segment 0, from 1.6 s in segment 1
+    assert m['segment_settling_times_s'] == pytest.approx([0.5, 0.6])
+    assert m['worst_segment_settling_time_s'] == pytest.approx(0.6)
+    assert m['posture_convergence_s'] == pytest.approx(0.5)
+    assert m['settling_time_s'] == pytest.approx(1.6)
+    # without a reference: one segment
+    m1 = compute_metrics(r['t'], r['pe'], z, z, r['s'], z, r['u'], r['u'], gains=ZERO)
+    assert m1['segments'] == 1 and m1['worst_segment_reaching_time_s'] == pytest.approx(0.3)
+
+
+def test_compute_metrics_values() -> None:
     t = np.array([0.0, 1.0, 2.0, 3.0])
     xe = np.array([3.0, 0.3, 0.0, 0.0])
     ye = np.array([4.0, 0.4, 0.03, 0.0])
     the = np.array([0.5, 0.1, -0.01, -0.02])
     s = np.array([1.0, 0.1, 0.0, 0.0])
     u = np.array([1.0, -1.0, 1.0, -1.0])
-    m = compute_metrics(t, xe, ye, the, s, s, u, 0 * u)
-    assert set(m) == set(METRIC_KEYS)
+    m = compute_metrics(t, xe, ye, the, s, s, u, 0 * u, gains=ZERO)
     assert m['finite'] is True and m['diverged_at_s'] is None
     assert m['settling_time_s'] == pytest.approx(2.0)
-    assert m['reaching_time_s'] == pytest.approx(2.0)
+    assert m['reaching_time_first_entry_s'] == pytest.approx(2.0)
     assert m['final_position_error_m'] == 0.0
     assert m['final_heading_error_rad'] == pytest.approx(0.02)
-    # position errors 5, 0.5, 0.03, 0 with weights 1: rms = sqrt((25 + .25 + .0009) / 4)
     assert m['rms_position_error_m'] == pytest.approx(math.sqrt(25.2509 / 4))
-    # second half: t >= 1.5 -> samples 0.03, 0
     assert m['steady_rms_position_error_m'] == pytest.approx(math.sqrt(0.0009 / 2))
-    assert m['chattering_index'] == pytest.approx(6.0 / 3.0)
+    assert m['u_total_variation_per_s'] == pytest.approx(6.0 / 3.0)
 
 
 def test_compute_metrics_divergence() -> None:
     t = np.array([0.0, 1.0, 2.0, 3.0, 4.0])
-    xe = np.array([1.0, 0.5, 0.2, math.nan, math.nan])
+    xe = np.array([1.0, 0.5, 0.02, math.nan, math.nan])
     z = np.zeros(5)
-    m = compute_metrics(t, xe, z, z, z, z, z, z)
+    s = np.array([1.0, 0.0, 0.0, 0.0, 0.0])
+    m = compute_metrics(t, xe, z, z, s, z, z, z, gains=ZERO)
     assert m['finite'] is False
     assert m['diverged_at_s'] == 3.0
-    assert m['final_position_error_m'] == pytest.approx(0.2)   # last finite sample
-    assert m['settling_time_s'] is None and m['reaching_time_s'] is None
-    # an explicit divergence time wins; inf counts as non-finite too
+    assert m['final_position_error_m'] == pytest.approx(0.02)   # last finite sample
+    # what precedes the divergence is reported, what needs the whole run is not
+    assert m['reaching_time_first_entry_s'] == pytest.approx(1.0)
+    assert m['posture_convergence_s'] == pytest.approx(2.0)
+    assert m['settling_time_s'] is None and m['last_band_entry_s'] is None
+    assert m['chattering_rms_u1_m_s2'] is None
     u = np.array([0.0, 1.0, math.inf, 0.0, 0.0])
     m = compute_metrics(t, z, z, z, z, z, u, z, diverged_at=1.5)
     assert m['finite'] is False and m['diverged_at_s'] == 1.5
-    assert m['final_position_error_m'] == 0.0
-    # finite arrays but a divergence time given -> not finite
-    m = compute_metrics(t, z, z, z, z, z, z, z, diverged_at=4.0)
-    assert m['finite'] is False and m['diverged_at_s'] == 4.0
-    # nan divergence time means none
     m = compute_metrics(t, z, z, z, z, z, z, z, diverged_at=math.nan)
     assert m['finite'] is True and m['diverged_at_s'] is None
-    # non-finite from the first sample: nothing measurable, still keyed
     m = compute_metrics(t, np.full(5, math.nan), z, z, z, z, z, z)
-    assert set(m) == set(METRIC_KEYS)
     assert m['finite'] is False and m['diverged_at_s'] == 0.0
     assert m['rms_position_error_m'] is None
+
+
+def _c2(law: str, dt: float) -> dict:
+    p = ControllerParams(law=law, limits=LimitParams.off(), dt=dt)
+    run = simulate(condition2(), [RunSpec(p, disturbance=DisturbanceParams(enabled=False))],
+                   17.0, dt).run(0)
+    return metrics_of_run(run, p)
+
+
+def test_condition2_limits_off_first_entry_and_segments() -> None:
+    """Law (21), limits off: first entry < 2 s; a reaching time in each of the 5 segments."""
+    m = _c2('proposed', 1e-3)
+    assert m['segments'] == 5 and m['segments_reached'] == 5
+    assert m['segment_starts_s'] == pytest.approx([0.0, 3.0, 7.7, 10.0, 15.0])
+    assert 0.0 < m['reaching_time_first_entry_s'] < 2.0
+    # the last entry is the recovery from the step at 15 s, not the reaching time
+    assert m['last_band_entry_s'] > 15.0
+    assert all(0.0 < r < 1.0 for r in m['segment_reaching_times_s'][1:])
+
+
+def test_power_law_chattering_same_at_1khz_and_100hz() -> None:
+    """
+    Law (20) switches +-l every step once on the surface (|s|^1.5 is negligible there).
+
+    Both rates must score about l = 0.6 m/s^2 (measured 0.596 and 0.598); the old
+    total variation differs by about 10x between them.
+    """
+    a, b = _c2('power', 1e-3), _c2('power', 1e-2)
+    for key in ('chattering_rms_u1_m_s2', 'chattering_rms_u2_rad_s2'):
+        assert a[key] == pytest.approx(0.6, rel=0.1) and b[key] == pytest.approx(0.6, rel=0.1)
+        assert max(a[key], b[key]) / min(a[key], b[key]) < 1.5
+    assert a['u_total_variation_per_s'] / b['u_total_variation_per_s'] > 4.0

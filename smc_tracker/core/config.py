@@ -21,11 +21,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields
 import math
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Collection, Mapping
 
 from smc_tracker.core.controllers import (ControllerParams, CONTROLLERS, LAWS, LimitParams,
                                           PARAM_RANGES)
-from smc_tracker.core.disturbance import DisturbanceParams
+from smc_tracker.core.disturbance import DISTRIBUTIONS, DisturbanceParams
 from smc_tracker.core.model import RobotParams
 from smc_tracker.core.references import (Circle, condition1, condition2, FigureEight,
                                          load_waypoints_csv, Trajectory)
@@ -35,6 +35,7 @@ __all__ = [
     'ParamSpec', 'SCHEMAS', 'NODE_NAMES', 'TRAJECTORIES', 'BUILTIN_PARAMS', 'Config',
     'defaults', 'validate_flat', 'check_value', 'controller_params_from', 'robot_params_from',
     'disturbance_params_from', 'trajectory_from', 'flatten', 'load_config',
+    'CONTROLLER_DEFAULTS', 'controller_defaults',
 ]
 
 TRAJECTORIES = ('condition1', 'condition2', 'circle', 'figure8', 'waypoints')
@@ -242,7 +243,14 @@ def _robot_node_specs() -> tuple[ParamSpec, ...]:
         ParamSpec('initial.w', 'double', 0.0, 'initial angular velocity', 'rad/s', -1e3, 1e3,
                   read_only=True),
         ParamSpec('disturbance.enabled', 'bool', dp.enabled,
-                  'add the Gaussian disturbance f of Assumption 1', read_only=True),
+                  'add the disturbance f of Assumption 1', read_only=True),
+        ParamSpec('disturbance.distribution', 'string', dp.distribution,
+                  'gaussian: N(0, variance), unbounded unless clipped (the paper); truncated: '
+                  'N(0, variance) restricted to |f_i| <= bound; uniform: U(-bound, bound)', '',
+                  choices=DISTRIBUTIONS, read_only=True),
+        ParamSpec('disturbance.bound', 'double', float(dp.bound),
+                  'f_m of truncated and uniform: |f_i| <= bound (keep it below l)',
+                  'm/s^2, rad/s^2', 0.0, 1e6, True, read_only=True),
         ParamSpec('disturbance.variance', 'double', float(dp.variance),
                   'variance of each component of f', '(m/s^2)^2, (rad/s^2)^2', 0.0, 100.0,
                   read_only=True),
@@ -250,7 +258,8 @@ def _robot_node_specs() -> tuple[ParamSpec, ...]:
                   'a new disturbance sample is drawn every period', 's', 0.0, 100.0, True,
                   read_only=True),
         ParamSpec('disturbance.clip', 'double', float(dp.clip),
-                  'bound on |f_i| (0 = unbounded)', 'm/s^2, rad/s^2', 0.0, 1e6, read_only=True),
+                  'gaussian only: clip |f_i| to this (0 = unbounded)', 'm/s^2, rad/s^2', 0.0, 1e6,
+                  read_only=True),
         ParamSpec('disturbance.seed', 'int', int(dp.seed), 'seed of the disturbance sequence',
                   '', 0, 2 ** 31 - 1, read_only=True),
         ParamSpec('frame_id', 'string', 'odom', 'odometry frame (header.frame_id)',
@@ -439,13 +448,40 @@ def validate_flat(node: str, values: Mapping[str, Any]) -> dict[str, Any]:
     Merge ``values`` over the node's defaults and check every one.
 
     Unknown names are an error (rclpy built-ins such as ``use_sim_time`` are
-    allowed and dropped). Returns the complete flat dict.
+    allowed and dropped). For ``smc_controller``, the defaults of the chosen
+    controller (:data:`CONTROLLER_DEFAULTS`) replace the schema defaults of the
+    names that ``values`` does not give. Returns the complete flat dict.
     """
     specs = _spec_map(node)
     out = defaults(node)
     for name, val in values.items():
         if name in BUILTIN_PARAMS or name.startswith('qos_overrides.'):
             continue
+# Defaults that depend on the controller: ``smc-paper`` is the paper's literal law with the
+# paper's gains, and the paper's surfaces (15)/(16) have lambda = 1 (docs/paper.md); the
+# regularised ``smc`` keeps ControllerParams' own (lambda = 2). A value given explicitly wins.
+CONTROLLER_DEFAULTS: dict[str, dict[str, float]] = {
+    'smc-paper': {'lambda1': 1.0, 'lambda2': 1.0},
+}
+
+
+def controller_defaults(controller: str, explicit: Collection[str] = ()) -> dict[str, float]:
+    """
+    Defaults of every controller-dependent parameter for ``controller``, less ``explicit`` ones.
+
+    A name any controller sets (:data:`CONTROLLER_DEFAULTS`) gets that
+    controller's value, else the ControllerParams default: switching from
+    ``smc-paper`` back to ``smc`` restores lambda = 2 unless it was given.
+    """
+    if controller not in CONTROLLERS:
+        msg = f'controller must be one of {", ".join(CONTROLLERS)}; got {controller!r}'
+        raise ValueError(msg)
+    base = ControllerParams()
+    names = sorted({k for d in CONTROLLER_DEFAULTS.values() for k in d})
+    own = CONTROLLER_DEFAULTS.get(controller, {})
+    return {k: float(own.get(k, getattr(base, k))) for k in names if k not in explicit}
+
+
         if name not in specs:
             msg = f'unknown parameter {name!r} for node {node!r}'
             raise ValueError(msg)
@@ -455,6 +491,9 @@ def validate_flat(node: str, values: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def _cross_check(node: str, flat: Mapping[str, Any]) -> None:
+    ctrl = values.get('controller', out.get('controller'))
+    if node == 'smc_controller' and ctrl in CONTROLLERS:   # a bad name is refused below
+        out.update(controller_defaults(str(ctrl), values))
     """Check what involves the core dataclasses (their own invariants)."""
     if node == 'smc_controller':
         controller_params_from(flat)
@@ -492,7 +531,9 @@ def disturbance_params_from(flat: Mapping[str, Any]) -> DisturbanceParams:
                              variance=float(flat['disturbance.variance']),
                              period=float(flat['disturbance.period']),
                              clip=float(flat['disturbance.clip']),
-                             seed=int(flat['disturbance.seed']))
+                             seed=int(flat['disturbance.seed']),
+                             distribution=str(flat['disturbance.distribution']),
+                             bound=float(flat['disturbance.bound']))
 
 
 def trajectory_from(flat: Mapping[str, Any], base_dir: str | Path | None = None) -> Trajectory:
@@ -563,6 +604,7 @@ def flatten(tree: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
         else:
             out[name] = v
     return out
+    explicit: Mapping[str, tuple[str, ...]] = field(default_factory=dict)  # names the file gave
 
 
 def _key_lines(node: yaml.Node, path: Path, prefix: str = '') -> dict[str, int]:
@@ -684,3 +726,4 @@ def load_config(path: str | Path) -> Config:
         params=flat,
         recorder=dict(blocks.get('bag_recorder', {})),
     )
+        explicit={node: tuple(blocks.get(node, {})) for node in SCHEMAS},

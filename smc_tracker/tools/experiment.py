@@ -30,7 +30,7 @@ import numpy as np
 
 from smc_tracker.core.controllers import ControllerParams, LimitParams
 from smc_tracker.core.disturbance import DisturbanceParams
-from smc_tracker.core.metrics import METRIC_KEYS, metrics_of_run, REACH_THRESHOLD, rms
+from smc_tracker.core.metrics import METRIC_KEYS, metrics_of_run, REACH_BAND_MIN as REACH_THRESHOLD, rms
 from smc_tracker.core.metrics import SETTLE_HEADING, SETTLE_POSITION
 from smc_tracker.core.references import condition1, condition2, PiecewiseVelocity
 from smc_tracker.core.simulate import RunSpec, simulate

@@ -21,8 +21,8 @@ from typing import Any
 import numpy as np
 
 from smc_tracker.core.controllers import ControllerParams, CONTROLLERS, LAWS, LimitParams
-from smc_tracker.core.disturbance import DisturbanceParams
-from smc_tracker.core.metrics import METRIC_KEYS, metrics_of_run
+from smc_tracker.core.disturbance import DISTRIBUTIONS, DisturbanceParams
+from smc_tracker.core.metrics import METRIC_KEYS, METRIC_UNITS, metrics_of_run, SEGMENT_KEYS
 from smc_tracker.core.references import (
     Circle, condition1, condition2, FigureEight, load_waypoints_csv, Trajectory,
 )
@@ -33,13 +33,8 @@ __all__ = ['TRAJECTORIES', 'Setup', 'add_arguments', 'main', 'parse_pose', 'buil
 
 TRAJECTORIES = ('condition1', 'condition2', 'circle', 'figure8', 'waypoints')
 
-# units of the metrics, for the printed table
-_UNITS = {
-    'reaching_time_s': 's', 'settling_time_s': 's', 'rms_position_error_m': 'm',
-    'steady_rms_position_error_m': 'm', 'final_position_error_m': 'm',
-    'final_heading_error_rad': 'rad', 'chattering_index': 'm/s^3 + rad/s^3',
-    'control_effort': '(m/s^2)^2 s + (rad/s^2)^2 s', 'finite': '', 'diverged_at_s': 's',
-}
+# units of the metrics, for the printed table (one source: core.metrics)
+_UNITS = METRIC_UNITS
 
 
 @dataclass(frozen=True)
@@ -57,9 +52,11 @@ class Setup:
         p = self.spec.params
         law = f' law={p.law}' if p.controller != 'kanayama' else ''
         lim = ' limits=off' if p.limits == LimitParams.off() else ''
-        dist = f' seed={self.spec.disturbance.seed}' if self.spec.disturbance.enabled \
-            else ' no-disturbance'
-        return f'{self.trajectory_name}: {p.controller}{law}{lim}{dist}'
+        d = self.spec.disturbance
+        kind = '' if d.distribution == 'gaussian' else f' {d.distribution}(bound={d.bound:g})'
+        dist = f' seed={d.seed}{kind}' if d.enabled else ' no-disturbance'
+        lam = f' lambda={p.lambda1:g}' if p.controller != 'kanayama' else ''
+        return f'{self.trajectory_name}: {p.controller}{law}{lam}{lim}{dist} dt={self.dt:g}s'
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -82,12 +79,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='disturbance seed (default 0)')
     parser.add_argument('--no-disturbance', action='store_true',
                         help='switch the disturbance f off')
+    parser.add_argument('--disturbance', choices=DISTRIBUTIONS, default=None,
+                        help='distribution of f: gaussian N(0, 0.5) (the paper, unbounded; '
+                             'default), truncated (N(0, 0.5) restricted to |f_i| <= bound) or '
+                             'uniform U(-bound, bound); the bounded ones satisfy Assumption 1')
+    parser.add_argument('--disturbance-bound', metavar='F', type=float, default=None,
+                        help='bound f_m [m/s^2, rad/s^2] of truncated and uniform (default 0.5, '
+                             'below the robust gain l = 0.6)')
     parser.add_argument('--limits-off', action='store_true',
                         help="no actuator limits (the paper's experiments have none)")
     parser.add_argument('--config', metavar='FILE.yaml', default=None,
                         help='parameter file (smc_tracker.core.config); options override it')
     parser.add_argument('--json', metavar='OUT.json', default=None,
-                        help='write the metrics as JSON (keys of core.metrics.METRIC_KEYS)')
+                        help='write the metrics as JSON (core.metrics.METRIC_KEYS and the '
+                             'per-segment lists SEGMENT_KEYS; schema_version 2)')
     parser.add_argument('--plot', metavar='DIR', default=None,
                         help='write PNG figures (XY, errors, surfaces, controls) into DIR')
 
@@ -188,7 +193,11 @@ def build_setup(args: argparse.Namespace) -> Setup:
         raise ValueError(msg)
     over: dict[str, Any] = {'dt': dt}
     if args.controller is not None:
+        from smc_tracker.core.config import controller_defaults
         over['controller'] = args.controller
+        # smc-paper: the paper's lambda = 1 unless the config file gave lambda explicitly
+        explicit = getattr(cfg, 'explicit', {}).get('smc_controller', ()) if cfg else ()
+        over.update(controller_defaults(args.controller, explicit))
     if args.law is not None:
         over['law'] = args.law
     if args.limits_off:
@@ -201,6 +210,14 @@ def build_setup(args: argparse.Namespace) -> Setup:
         dist = replace(dist, seed=args.seed)
     if args.no_disturbance:
         dist = replace(dist, enabled=False)
+    if args.disturbance is not None:
+        dist = replace(dist, distribution=args.disturbance)
+    if args.disturbance_bound is not None:
+        if not (math.isfinite(args.disturbance_bound) and args.disturbance_bound > 0.0):
+            msg = ('--disturbance-bound must be a finite number > 0 [m/s^2, rad/s^2], '
+                   f'got {args.disturbance_bound!r}')
+            raise ValueError(msg)
+        dist = replace(dist, bound=args.disturbance_bound)
     if args.initial_pose is not None:
         pose = parse_pose(args.initial_pose)
     else:
@@ -212,21 +229,25 @@ def build_setup(args: argparse.Namespace) -> Setup:
     return Setup(trajectory, traj_name, spec, float(duration), float(dt))
 
 
+def _json_value(v: Any) -> Any:
+    if isinstance(v, (list, tuple)):
+        return [_json_value(x) for x in v]
+    if isinstance(v, (float, np.floating)):
+        return float(v) if math.isfinite(v) else None
+    if isinstance(v, np.bool_):
+        return bool(v)
+    if isinstance(v, np.integer):
+        return int(v)
+    return v
+
+
 def json_metrics(metrics: dict[str, Any]) -> dict[str, Any]:
-    """Exactly the keys of ``METRIC_KEYS``; non-finite floats become null."""
-    out: dict[str, Any] = {}
-    for k in METRIC_KEYS:
-        v = metrics.get(k)
-        if isinstance(v, (float, np.floating)):
-            v = float(v) if math.isfinite(v) else None
-        elif isinstance(v, np.bool_):
-            v = bool(v)
-        out[k] = v
-    return out
+    """Return the keys of ``METRIC_KEYS`` then ``SEGMENT_KEYS``; non-finite floats as null."""
+    return {k: _json_value(metrics.get(k)) for k in METRIC_KEYS + SEGMENT_KEYS}
 
 
 def write_metrics_json(path_text: str, metrics: dict[str, Any]) -> None:
-    """Write the ``--json`` file: exactly ``METRIC_KEYS``; ValueError if it cannot be written."""
+    """Write the ``--json`` file (:func:`json_metrics`); ValueError if it cannot be written."""
     path = Path(path_text)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -236,20 +257,30 @@ def write_metrics_json(path_text: str, metrics: dict[str, Any]) -> None:
         raise ValueError(msg) from None
 
 
+def _txt(v: Any) -> str:
+    if v is None:
+        return 'null'
+    if isinstance(v, (bool, np.bool_)):
+        return 'true' if v else 'false'
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    return f'{v:.6g}'
+
+
 def format_metrics(metrics: dict[str, Any], title: str = '') -> str:
-    """Metrics as an aligned two-column text table."""
+    """Metrics as an aligned two-column text table, then one line per reference segment."""
     lines = [title] if title else []
     width = max(len(k) for k in METRIC_KEYS)
     for k in METRIC_KEYS:
-        v = metrics.get(k)
-        if v is None:
-            txt = 'null'
-        elif isinstance(v, bool):
-            txt = 'true' if v else 'false'
-        else:
-            txt = f'{v:.6g}'
         unit = _UNITS.get(k, '')
-        lines.append(f'{k:<{width}}  {txt:>12}  {unit}'.rstrip())
+        lines.append(f'{k:<{width}}  {_txt(metrics.get(k)):>12}  {unit}'.rstrip())
+    starts = metrics.get('segment_starts_s') or []
+    if len(starts) > 1:
+        reach = metrics.get('segment_reaching_times_s') or [None] * len(starts)
+        settle = metrics.get('segment_settling_times_s') or [None] * len(starts)
+        lines.append('per segment (from its start):  start [s]  reaching [s]  settling [s]')
+        for i, (a, r, st) in enumerate(zip(starts, reach, settle)):
+            lines.append(f'  segment {i:<2}{"":18}{_txt(a):>9}  {_txt(r):>12}  {_txt(st):>12}')
     return '\n'.join(lines)
 
 
@@ -258,7 +289,7 @@ def run_setup(setup: Setup) -> tuple[dict[str, Any], dict[str, Any]]:
     with np.errstate(all='ignore'):  # a diverging run is detected and reported, not warned
         res = simulate(setup.trajectory, [setup.spec], setup.duration, setup.dt)
         run = res.run(0)
-        metrics = metrics_of_run(run)
+        metrics = metrics_of_run(run, setup.spec.params)
     return run, metrics
 
 
