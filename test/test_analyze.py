@@ -14,7 +14,7 @@ from typing import Any
 import bagfactory as bf
 import pytest
 
-from smc_tracker.core.metrics import METRIC_KEYS, metrics_of_run
+from smc_tracker.core.metrics import METRIC_KEYS, metrics_of_run, SEGMENT_KEYS
 from smc_tracker.tools.analyze import json_metrics
 from smc_tracker.tools.cli import main as cli_main
 
@@ -44,7 +44,7 @@ def test_json_of_one_bag_is_the_simulate_json(law_bags: dict[str, Any], tmp_path
     assert cli_main(['analyze', str(bag), '--json', str(out)]) == 0
     got = json.loads(out.read_text())
     want = json_metrics(metrics_of_run(run))
-    assert list(got) == list(METRIC_KEYS)
+    assert list(got) == list(METRIC_KEYS + SEGMENT_KEYS)
     for k in METRIC_KEYS:
         assert _same(got[k], want[k]), (k, got[k], want[k])
 
@@ -64,8 +64,10 @@ def test_side_by_side_and_plots(law_bags: dict[str, Any], tmp_path: Path,
         want = json_metrics(metrics_of_run(law_bags[law][1]))
         for k in METRIC_KEYS:
             assert _same(data[f'run_{law}'][k], want[k]), (law, k)
-    # the laws really differ: the sign law chatters far more than the proposed one
-    assert data['run_sign']['chattering_index'] > 2 * data['run_proposed']['chattering_index']
+    # the laws really differ: the sign law's command varies far more than the proposed one's
+    # (1.5 s of Condition 2 with limits: no law reaches the surface, so no chattering RMS)
+    assert data['run_sign']['u_total_variation_per_s'] > \
+        2 * data['run_proposed']['u_total_variation_per_s']
     for name in ('xy', 'errors', 'surfaces', 'controls'):
         png = tmp_path / 'fig' / f'{name}.png'
         assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n' and png.stat().st_size > 10_000
@@ -73,7 +75,7 @@ def test_side_by_side_and_plots(law_bags: dict[str, Any], tmp_path: Path,
     rows = [line for line in report.splitlines() if line.startswith('| run_')]
     assert len(rows) == 3
     assert '| sign |' in rows[0] and '6.8 s' in rows[0]
-    assert f'{data["run_power"]["chattering_index"]:.6g}' in rows[1]
+    assert f'{data["run_power"]["u_total_variation_per_s"]:.6g}' in rows[1]
 
 
 def test_renamed_topics_by_option(law_bags: dict[str, Any], tmp_path: Path) -> None:

@@ -32,7 +32,7 @@ import numpy as np
 import pytest
 from smc_tracker.core.config import load_config
 from smc_tracker.core.disturbance import DisturbanceParams
-from smc_tracker.core.metrics import METRIC_KEYS, metrics_of_run
+from smc_tracker.core.metrics import METRIC_KEYS, metrics_of_run, SEGMENT_KEYS
 from smc_tracker.core.simulate import RunSpec, simulate
 from smc_tracker.tools import analyze
 
@@ -84,7 +84,7 @@ def test_analyze_lockstep_equals_offline(tmp_path: Path) -> None:
     proc = _cli(tmp_path, 'analyze', str(bag), '--duration', str(DURATION),
                 '--json', str(out_json))
     ros = json.loads(out_json.read_text())
-    assert set(ros) == set(METRIC_KEYS), proc.stdout
+    assert set(ros) == set(METRIC_KEYS + SEGMENT_KEYS), proc.stdout
 
     off_run = _offline()
     off = metrics_of_run(off_run)
@@ -100,11 +100,11 @@ def test_analyze_lockstep_equals_offline(tmp_path: Path) -> None:
 
     bad = {k: (ros[k], off[k]) for k in METRIC_KEYS if _differs(ros[k], off[k]) > REL_TOL}
     assert not bad, f'analyze vs offline differ (key: (ros, offline)): {bad}'
-    assert ros['finite'] is True and ros['reaching_time_s'] is not None
+    assert ros['finite'] is True and ros['reaching_time_first_entry_s'] is not None
 
     # the comparison can fail: another disturbance realisation changes every error metric
     other = metrics_of_run(_offline(seed=cfg.disturbance.seed + 1))
-    for k in ('rms_position_error_m', 'final_position_error_m', 'chattering_index',
+    for k in ('rms_position_error_m', 'final_position_error_m', 'chattering_rms_u1_m_s2',
               'control_effort'):
         assert _differs(ros[k], other[k]) > 1e-6, k
 

@@ -11,7 +11,7 @@ import bagfactory as bf
 import numpy as np
 import pytest
 
-from smc_tracker.core.metrics import METRIC_KEYS, metrics_of_run
+from smc_tracker.core.metrics import METRIC_KEYS, metrics_of_run, SEGMENT_KEYS
 from smc_tracker.tools import bagio
 
 
@@ -51,7 +51,7 @@ def test_bag_metrics_equal_offline_metrics(sim: tuple[dict[str, Any], Any],
     run, _ = sim
     want = metrics_of_run(run)
     got = bagio.metrics_from_run(bagio.read_run(bags['mcap']))
-    assert set(got) == set(METRIC_KEYS)
+    assert set(got) == set(METRIC_KEYS + SEGMENT_KEYS)
     for k in METRIC_KEYS:
         assert _close(got[k], want[k]), (k, got[k], want[k])
     # the run really moves: a wrong alignment would not reproduce these

@@ -29,7 +29,7 @@ import numpy as np
 import pytest
 from rosbags.rosbag2 import Reader
 from smc_tracker.core.config import load_config
-from smc_tracker.core.metrics import METRIC_KEYS
+from smc_tracker.core.metrics import METRIC_KEYS, SEGMENT_KEYS
 from smc_tracker.core.simulate import RunSpec, simulate
 from smc_tracker.tools.bagio import aligned_series
 from smc_tracker.tools.run_graph import read_bag_run
@@ -114,7 +114,7 @@ def test_run_lockstep(tmp_path: Path) -> None:
     assert m.sum() >= round((cfg.duration - TRANSIENT) / dt) - 1
     diff = np.abs(err[m] - np.interp(t[m], t_off, e_off))
     assert diff.max() < 1e-3, f'max |e_ros - e_offline| after {TRANSIENT} s = {diff.max():.3g} m'
-    assert set(metrics) == set(METRIC_KEYS)
+    assert set(metrics) == set(METRIC_KEYS + SEGMENT_KEYS)
     assert metrics['finite'] is True
 
 
@@ -123,7 +123,7 @@ def test_run_real_time(tmp_path: Path) -> None:
     cfg = load_config(CONFIG)
     dt = cfg.dt
     bag, metrics, out = run_cli(tmp_path, 71)
-    assert set(metrics) == set(METRIC_KEYS)
+    assert set(metrics) == set(METRIC_KEYS + SEGMENT_KEYS)
     assert metrics['finite'] is True
     assert 'metrics from' in out
     counts = bag_topics(bag)

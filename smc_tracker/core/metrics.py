@@ -44,7 +44,8 @@ import numpy as np
 __all__ = ['METRIC_KEYS', 'SEGMENT_KEYS', 'METRIC_UNITS', 'SCHEMA_VERSION', 'compute_metrics',
            'first_time', 'reaching_time', 'last_entry_time', 'settling_time', 'reach_band',
            'segment_starts', 'rms', 'moving_average', 'chattering_rms',
-           'total_variation_rate', 'control_effort', 'metrics_of_run', 'control_period']
+           'total_variation_rate', 'control_effort', 'metrics_of_run', 'metrics_of_series',
+           'control_period']
 
 SCHEMA_VERSION = 2
 
@@ -360,6 +361,25 @@ def compute_metrics(t: Any, xe: Any, ye: Any, the: Any, s1: Any, s2: Any, u1: An
     return out
 
 
+def _gains(params: Any) -> tuple[float, float, float, float]:
+    if params is None:
+        return DEFAULT_GAINS
+    return (float(params.k1), float(params.k2), float(params.l1), float(params.l2))
+
+
+def metrics_of_series(series: dict[str, Any], params: Any = None) -> dict[str, Any]:
+    """
+    Metrics of a series whose ``t`` has one entry per control step (a bag's, ``as_sim_run``).
+
+    Keys used: t, xe, ye, the, s1, s2, u1, u2, and ``ref`` (K, 8) if present;
+    ``params`` as in :func:`metrics_of_run`.
+    """
+    return compute_metrics(series['t'], series['xe'], series['ye'], series['the'],
+                           series['s1'], series['s2'], series['u1'], series['u2'],
+                           series.get('diverged_at'), ref=series.get('ref'),
+                           gains=_gains(params))
+
+
 def metrics_of_run(run: dict[str, Any], params: Any = None) -> dict[str, Any]:
     """
     Metrics of one run dict of :meth:`SimResult.run` (errors at each control step).
@@ -368,7 +388,6 @@ def metrics_of_run(run: dict[str, Any], params: Any = None) -> dict[str, Any]:
     band; default: the section 4 gains.
     """
     t = run['t'][:-1]
-    gains = DEFAULT_GAINS if params is None else (params.k1, params.k2, params.l1, params.l2)
     return compute_metrics(t, run['xe'], run['ye'], run['the'], run['s1'], run['s2'],
                            run['u1'], run['u2'], run.get('diverged_at'), ref=run.get('ref'),
-                           gains=gains)
+                           gains=_gains(params))

@@ -34,19 +34,14 @@ from typing import Any, Sequence
 import numpy as np
 
 from smc_tracker.core.controllers import ControllerParams, CONTROLLERS, LAWS
-from smc_tracker.core.metrics import compute_metrics, METRIC_KEYS
+from smc_tracker.core.metrics import METRIC_KEYS, METRIC_UNITS, metrics_of_series
 from smc_tracker.tools import bagio
 from smc_tracker.tools.simulate_cmd import json_metrics
 
 __all__ = ['add_arguments', 'main', 'analyze_bags', 'format_side_by_side', 'json_metrics',
            'paper_report', 'paper_table', 'PAPER_CLAIMS']
 
-_UNITS = {
-    'reaching_time_s': 's', 'settling_time_s': 's', 'rms_position_error_m': 'm',
-    'steady_rms_position_error_m': 'm', 'final_position_error_m': 'm',
-    'final_heading_error_rad': 'rad', 'chattering_index': 'm/s^3 + rad/s^3',
-    'control_effort': '(m/s^2)^2 s + (rad/s^2)^2 s', 'finite': '', 'diverged_at_s': 's',
-}
+_UNITS = METRIC_UNITS
 
 # PAPER-NOTES section 5: Condition 2 claims per reaching law
 PAPER_CLAIMS = {
@@ -153,8 +148,7 @@ def analyze_bags(bags: Sequence[str], odom: str = 'odom', reference: str = 'refe
         if auto_dt and not run.has_state and period is not None:
             prm = prm.with_(dt=period)
         series = bagio.as_sim_run(run, prm)
-        m = compute_metrics(series['t'], series['xe'], series['ye'], series['the'],
-                            series['s1'], series['s2'], series['u1'], series['u2'])
+        m = metrics_of_series(series, prm)
         out.append({'bag': str(bag), 'run': run, 'series': series, 'metrics': m,
                     'source': series['source'], 'samples': len(series['t'])})
     return out
@@ -208,15 +202,17 @@ def _law_of(label: str, bag: str) -> str | None:
 
 def paper_table(results: Sequence[dict[str, Any]], labels: Sequence[str]) -> list[str]:
     """Markdown table lines of :func:`paper_report`: one row per bag, with the law's claim."""
-    lines = ['| run | law | reaching time [s] | settling time [s] | chattering index '
-             '| final heading error [rad] | steady RMS position error [m] | paper claim |',
-             '|---|---|---|---|---|---|---|---|']
+    lines = ['| run | law | reaching time, first entry [s] | worst segment reaching time [s] '
+             '| chattering RMS u1 [m/s^2] | u total variation [1/s] | final heading error [rad] '
+             '| steady RMS position error [m] | paper claim |',
+             '|---|---|---|---|---|---|---|---|---|']
     for res, lab in zip(results, labels):
         m = res['metrics']
         law = _law_of(lab, res['bag'])
         claim = PAPER_CLAIMS.get(law or '', '')
         cells = [lab, law or '?'] + [_fmt(m.get(k)) for k in (
-            'reaching_time_s', 'settling_time_s', 'chattering_index', 'final_heading_error_rad',
+            'reaching_time_first_entry_s', 'worst_segment_reaching_time_s',
+            'chattering_rms_u1_m_s2', 'u_total_variation_per_s', 'final_heading_error_rad',
             'steady_rms_position_error_m')] + [claim]
         lines.append('| ' + ' | '.join(cells) + ' |')
     return lines
@@ -226,9 +222,10 @@ def paper_report(results: Sequence[dict[str, Any]], labels: Sequence[str]) -> st
     """
     Markdown: the paper's section 4 claims next to what the bags measure.
 
-    One row per bag: reaching time [s], settling time [s], chattering
-    index, final heading error [rad], steady RMS position error [m], and the
-    claim of the law the label names (PAPER-NOTES section 5).
+    One row per bag: reaching time (first entry) [s], worst segment reaching
+    time [s], chattering RMS of u1 [m/s^2], total variation of u per second,
+    final heading error [rad], steady RMS position error [m], and the claim of
+    the law the label names (the paper's section 4).
     """
     lines = ['# Paper reproduction from recorded ROS runs', '',
              'Metrics computed by `smc-tracker analyze` from the bags (definitions: '

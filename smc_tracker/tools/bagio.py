@@ -30,7 +30,7 @@ import numpy as np
 
 from smc_tracker.core.controllers import (
     advance_memory, Command, control, ControllerParams, initial_memory)
-from smc_tracker.core.metrics import compute_metrics
+from smc_tracker.core.metrics import metrics_of_series
 from smc_tracker.core.model import posture_error, quat_to_yaw
 from smc_tracker.core.ops import NUMPY
 from smc_tracker.core.references import Reference
@@ -904,6 +904,4 @@ def trim_run(run: RunData, duration: float) -> RunData:
 
 def metrics_from_run(run: RunData, params: ControllerParams | None = None) -> dict[str, Any]:
     """Metrics (``core.metrics.METRIC_KEYS``) of a recorded run; see :func:`aligned_series`."""
-    s = aligned_series(run, params)
-    return compute_metrics(s['t'], s['xe'], s['ye'], s['the'], s['s1'], s['s2'],
-                           s['u1'], s['u2'])
+    return metrics_of_series(as_sim_run(run, params), params)
