@@ -39,11 +39,11 @@ from smc_tracker.core.metrics import control_effort, rms
 # variation per second (which scales as 1/dt: a tune at one rate only)
 if hasattr(core_metrics, 'chattering_rms'):
     CHATTERING_MEASURE = 'chattering_rms'
-    _CHATTER = (0.1, 'm/s^2 + rad/s^2',
+    _CHATTER = (1.0, 'm/s^2 + rad/s^2',
                 'RMS of u - (its 0.1 s moving average), u1 plus u2 (core.metrics.chattering_rms)')
 else:
     CHATTERING_MEASURE = 'chattering_index'
-    _CHATTER = (100.0, 'm/s^3 + rad/s^3',
+    _CHATTER = (150.0, 'm/s^3 + rad/s^3',   # ~ 1 m/s^2 of the RMS measure at 100 Hz
                 'total variation of u per second (core.metrics.chattering_index)')
 
 __all__ = ['TERMS', 'CHATTERING_MEASURE', 'Weights', 'run_terms', 'chattering_measure', 'run_cost',
@@ -51,7 +51,7 @@ __all__ = ['TERMS', 'CHATTERING_MEASURE', 'Weights', 'run_terms', 'chattering_me
 
 # term: (nominal scale, unit, description)
 TERMS: dict[str, tuple[float, str, str]] = {
-    'steady_position': (0.01, 'm', 'RMS position error over the second half of the run'),
+    'steady_position': (0.001, 'm', 'RMS position error over the second half of the run'),
     'transient_position': (0.1, 'm', 'RMS position error over the whole run'),
     'steady_heading': (0.01, 'rad', 'RMS heading error over the second half'),
     'transient_heading': (0.1, 'rad', 'RMS heading error over the whole run'),
@@ -61,7 +61,7 @@ TERMS: dict[str, tuple[float, str, str]] = {
 }
 DEFAULT_WEIGHTS: dict[str, float] = {
     'steady_position': 1.0, 'transient_position': 0.3, 'steady_heading': 0.3,
-    'transient_heading': 0.1, 'chattering': 0.1, 'effort': 0.05, 'saturation': 0.2,
+    'transient_heading': 0.1, 'chattering': 0.3, 'effort': 0.05, 'saturation': 0.2,
 }
 LIMIT_BITS = SAT_V | SAT_W | SAT_VDOT | SAT_WDOT | SAT_TAU   # the actuator limits (not SAT_DET)
 VELOCITY_TOLERANCE = 0.05   # a speed above (1 + this) x v_max or w_max breaks the limit
