@@ -1,0 +1,207 @@
+"""
+Closed-loop runs of the package's reference_publisher + smc_controller with the independent robot.
+
+Shared by ``test/test_independent_robot.py`` and the measurements of issue 11
+(``python test/independent_runs.py --help``). The robot
+(``test/independent_unicycle.py``) runs as its own process at 50 Hz; the
+controller runs in cmd_vel mode; a probe records the odometry, the commands,
+``controller_state`` and ``active_trajectory``. The tracking error is
+computed here from the odometry and the trajectory the controller says it
+tracks (``active_trajectory``: points and start stamp), independently of the
+controller's own ``controller_state``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass, field
+import json
+import math
+import os
+from pathlib import Path
+import sys
+import time
+from typing import Any, Callable, Sequence
+
+from independent_unicycle import start_process
+import numpy as np
+from ros_helpers import claim_domain, ros_env, stop_node, TestGraph, wait_for
+
+HERE = Path(__file__).resolve().parent
+
+CONTROLLER = 'smc_tracker.ros.controller_node'
+REFERENCE = 'smc_tracker.ros.reference_node'
+NS = 1_000_000_000
+
+
+@dataclass
+class RunResult:
+    """What one run recorded (times [s] on the odometry clock)."""
+
+    odom_t: np.ndarray                      # [s] odometry stamps
+    odom: np.ndarray                        # (N, 5) x, y, theta, v, w
+    cmd_t: np.ndarray                       # [s] probe receipt (system clock) of commands
+    cmd: np.ndarray                         # (M, 2) v, w commanded
+    cmd_stamp: np.ndarray                   # [s] odometry stamp each command answers (stamped)
+    states: list[dict[str, float]]          # controller_state rows
+    start_ns: int | None                    # start of the active trajectory [ns]
+    traj: Any = None                        # SampledTrajectory tracked
+    point_stamps: np.ndarray = field(default_factory=lambda: np.zeros(0))  # [s] reference
+    outputs: list[str] = field(default_factory=list)
+
+    def pairing_lag(self) -> np.ndarray:
+        """Age [s] of the newest streamed point at each odometry stamp (latest pairing)."""
+        r = np.sort(self.point_stamps)
+        i = np.searchsorted(r, self.odom_t, side='right') - 1
+        ok = i >= 0
+        return self.odom_t[ok] - r[i[ok]]
+
+    def position_error(self) -> tuple[np.ndarray, np.ndarray]:
+        """Return (t from the start [s], |p - p_ref| [m]) at every odometry stamp."""
+        assert self.start_ns is not None and self.traj is not None
+        t = self.odom_t - self.start_ns / NS
+        keep = t >= 0.0
+        ref = np.array([[r.x, r.y] for r in (self.traj.sample(float(s)) for s in t[keep])])
+        err = np.hypot(self.odom[keep, 0] - ref[:, 0], self.odom[keep, 1] - ref[:, 1])
+        return t[keep], err
+
+
+def run_graph(domain: int, ref_params: dict[str, Any], ctl_params: dict[str, Any],
+              run_time: float, stamped: bool = True,
+              initial: tuple[float, float, float] = (2.0, 0.0, math.pi / 2),
+              order: Sequence[str] = ('controller', 'reference', 'robot'),
+              gap: float = 0.0, log_dir: Path | None = None,
+              repo: Path | None = None,
+              actions: Sequence[tuple[float, Callable[[Any], None]]] = ()) -> RunResult:
+    """
+    Start the nodes in ``order`` (``gap`` [s] apart), record ``run_time`` [s], stop.
+
+    ``order`` names 'controller', 'reference' and 'robot' (leave one out to
+    play it from the probe); ``actions`` are (time [s] after the first
+    odometry, function of the probe) run during the recording; ``repo`` runs
+    the nodes of another checkout (a baseline); default this one.
+    """
+    from geometry_msgs.msg import Twist, TwistStamped
+    from nav_msgs.msg import Odometry
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from smc_tracker.ros import conversions as cv
+    from std_msgs.msg import Float64MultiArray
+    from trajectory_msgs.msg import MultiDOFJointTrajectory
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    ctl = {'output_mode': 'cmd_vel', 'cmd_vel_type': 'stamped' if stamped else 'unstamped',
+           **ctl_params}
+    ref = {'trajectory': 'circle', **ref_params}
+    procs: dict[str, Any] = {}
+    logs = log_dir or Path('/tmp')
+    env = ros_env(domain)
+    if repo is not None:
+        env['PYTHONPATH'] = str(repo) + os.pathsep + env['PYTHONPATH']
+
+    def start(name: str) -> None:
+        log = str(logs / f'{name}-{domain}.log')
+        if name == 'robot':
+            procs[name] = start_process(env, stamped=stamped, initial=initial, log_path=log)
+        else:
+            module, params = (CONTROLLER, ctl) if name == 'controller' else (REFERENCE, ref)
+            procs[name] = _start(module, domain, params, log, env, repo or HERE.parent)
+
+    with TestGraph(domain) as g:
+        odom = g.subscribe('odom', Odometry)
+        cmds = g.subscribe('cmd_vel', TwistStamped if stamped else Twist)
+        cmd_rx: list[float] = []
+        g.node.create_subscription(TwistStamped if stamped else Twist, 'cmd_vel',
+                                   lambda _m: cmd_rx.append(time.time()), 100)
+        states = g.subscribe('controller_state', Float64MultiArray)
+        active = g.subscribe('active_trajectory', MultiDOFJointTrajectory, latched)
+        points = g.subscribe('reference', MultiDOFJointTrajectory)
+        try:
+            for i, name in enumerate(order):
+                if i:
+                    g.spin_for(gap)
+                start(name)
+            # the run starts when the robot publishes
+            assert wait_for(lambda: len(odom) > 0, 60.0, g.spin_once), 'no odometry'
+            t0 = time.monotonic()
+            for at, act in sorted(actions, key=lambda a: a[0]):
+                g.spin_for(max(0.0, at - (time.monotonic() - t0)))
+                act(g)
+            g.spin_for(max(0.0, run_time - (time.monotonic() - t0)))
+        finally:
+            outs = []
+            for name in ('robot', 'reference', 'controller'):
+                p = procs.get(name)
+                if p is not None:
+                    stop_node(p)
+        for name in ('controller', 'reference', 'robot'):
+            path = logs / f'{name}-{domain}.log'
+            outs.append(path.read_text() if path.exists() else '')
+        o = [cv.odom_to_state(m) for m in odom]
+        start_ns = traj = None
+        if active:
+            start_ns, _frame, traj = cv.msg_to_trajectory(active[-1])
+        cmd_v = np.array([cv.twist_to_velocity(m) for m in cmds]).reshape(-1, 2)
+        cmd_stamp = np.array([cv.time_to_ns(m.header.stamp) / NS for m in cmds]) if stamped \
+            else np.zeros(len(cmds))
+        return RunResult(np.array([s / NS for s, _ in o]), np.array([st for _, st in o]),
+                         np.array(cmd_rx), cmd_v, cmd_stamp,
+                         [cv.controller_state_from_msg(m) for m in states], start_ns, traj,
+                         np.array([cv.time_to_ns(m.header.stamp) / NS for m in points]), outs)
+
+
+def _start(module: str, domain: int, params: dict[str, Any], log: str, env: dict,
+           repo: Path) -> Any:
+    import subprocess
+    from ros_helpers import _param_arg
+    config = repo / 'config' / 'smc_tracker.yaml'
+    cmd = [sys.executable, '-m', module, '--ros-args', '--params-file', str(config)]
+    for k, v in params.items():
+        cmd += ['-p', _param_arg(k, v)]
+    out = open(log, 'w')  # noqa: SIM115 (closed with the child)
+    return subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT,
+                            cwd=str(repo), start_new_session=True)
+
+
+def circle_rms(res: RunResult, duration: float) -> float:
+    """RMS position error [m] over the second half of a circle of ``duration`` [s]."""
+    t, err = res.position_error()
+    half = (t >= 0.5 * duration) & (t <= duration)
+    return float(np.sqrt(np.mean(err[half] ** 2)))
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Measure repeated circle runs (issue 11); print one JSON line per run."""
+    ap = argparse.ArgumentParser(description=main.__doc__)
+    ap.add_argument('--speed', type=float, default=1.0, help='circle speed [m/s]')
+    ap.add_argument('--duration', type=float, default=20.0, help='circle duration [s]')
+    ap.add_argument('--runs', type=int, default=5)
+    ap.add_argument('--unstamped', action='store_true')
+    ap.add_argument('--ctl', action='append', default=[], help='controller param k=v (JSON v)')
+    ap.add_argument('--repo', type=Path, default=None, help='run the nodes of this checkout')
+    a = ap.parse_args(argv)
+    ctl = {k: json.loads(v) for k, v in (s.split('=', 1) for s in a.ctl)}
+    for i in range(a.runs):
+        with claim_domain() as d:
+            res = run_graph(d, {'circle.speed': a.speed, 'circle.duration': a.duration},
+                            ctl, a.duration + 3.0, stamped=not a.unstamped, repo=a.repo)
+        if res.traj is None:   # an old controller: the trajectory is the circle itself
+            from smc_tracker.core.references import Circle
+            from smc_tracker.core.trajectory import from_reference
+            res.traj = from_reference(Circle(speed=a.speed, duration=a.duration),
+                                      a.duration, 0.05)
+            rows = [s for s in res.states if s['status'] == 0.0]
+            res.start_ns = int(round(rows[0]['t'] * NS)) if rows else int(res.odom_t[0] * NS)
+        lat = []
+        if not a.unstamped and len(res.cmd_stamp):
+            lat = [0.0]
+        rms = circle_rms(res, a.duration)
+        periods = np.diff(res.odom_t)
+        print(json.dumps({'run': i, 'speed': a.speed, 'rms_second_half_m': rms,
+                          'odom_period_median_s': float(np.median(periods)),
+                          'commands': len(res.cmd), 'ctl': ctl, 'repo': str(a.repo or ''),
+                          'latency': lat}), flush=True)
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

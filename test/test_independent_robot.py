@@ -1,0 +1,243 @@
+"""
+The package's reference_publisher + smc_controller driving an independent robot over DDS.
+
+The robot is ``test/independent_unicycle.py`` (50 Hz odometry, cmd_vel in,
+no smc_tracker import), in its own process; every test takes its own domain
+(``ros_helpers.claim_domain``). What is checked (issues 9 and 11):
+
+- the 1 m/s circle, 5 repeated runs: RMS position error over the second half
+  below 3 mm in each; the 3 m/s circle below 1 cm;
+- the end of the trajectory: within 2 cm of the end pose from 3 s after the
+  end on, mean |v| commanded from 5 s after the end below 0.01 m/s (Twist
+  and TwistStamped);
+- every start-up order of the three nodes: the error at the first tracking
+  step is the robot's initial offset (tracking starts on the controller's
+  first step with the trajectory);
+- a planner's Path (30 poses, a corner, an S-bend) is followed within 2 cm,
+  within the limits, ending at rest within 1 cm of its last pose; a second
+  Path mid-run is followed from where the robot is, without a command spike;
+- bad trajectories and plans: an error naming the problem, and no motion.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from typing import Any
+
+from independent_runs import circle_rms, run_graph
+import numpy as np
+import pytest
+from ros_helpers import claim_domain
+from smc_tracker.core.config import defaults
+
+pytestmark = pytest.mark.ros
+
+
+def _speeds(res: Any) -> np.ndarray:
+    return np.abs(res.cmd[:, 0]) if len(res.cmd) else np.zeros(0)
+
+
+@pytest.mark.slow
+def test_circle_1_m_s_five_runs_and_3_m_s() -> None:
+    duration = 12.0   # [s] of circle; the RMS is over 6 .. 12 s
+    rms = []
+    for _ in range(5):
+        with claim_domain() as d:
+            res = run_graph(d, {'circle.speed': 1.0, 'circle.duration': duration}, {},
+                            duration + 1.0)
+        rms.append(circle_rms(res, duration))
+    with claim_domain() as d:
+        fast = run_graph(d, {'circle.speed': 3.0, 'circle.duration': duration}, {},
+                         duration + 1.0)
+    rms_fast = circle_rms(fast, duration)
+    print(f'1 m/s circle, RMS over the second half [mm]: {[round(1e3 * r, 3) for r in rms]};'
+          f' 3 m/s: {1e3 * rms_fast:.3f} mm')
+    assert max(rms) < 3e-3, rms
+    assert rms_fast < 1e-2, rms_fast
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('stamped', [True, False], ids=['TwistStamped', 'Twist'])
+def test_stop_at_the_end_and_hold_10_s(stamped: bool) -> None:
+    duration = 6.0   # [s] of circle, then 11 s at rest
+    with claim_domain() as d:
+        res = run_graph(d, {'circle.speed': 1.0, 'circle.duration': duration}, {},
+                        duration + 11.5, stamped=stamped)
+    t, err = res.position_error()
+    end = res.traj.sample(duration)
+    assert end.v == 0.0
+    after3 = t >= duration + 3.0
+    assert after3.sum() > 300
+    pos = res.odom[res.odom_t - res.start_ns / 1e9 >= duration + 3.0]
+    dist = np.hypot(pos[:, 0] - end.x, pos[:, 1] - end.y)
+    # commands from 5 s after the end: stamped ones by the stamp they answer, unstamped by
+    # their arrival (the probe's clock is the system clock, as the nodes' here)
+    when = res.cmd_stamp if stamped else res.cmd_t
+    late = when - res.start_ns / 1e9 >= duration + 5.0
+    mean_v = float(np.mean(np.abs(res.cmd[late, 0])))
+    held = [s['held'] for s in res.states if s['t'] - res.start_ns / 1e9 >= duration + 5.0]
+    print(f'{"TwistStamped" if stamped else "Twist"}: max distance to the end pose from 3 s '
+          f'after the end {1e3 * dist.max():.2f} mm, mean |v| commanded from 5 s after '
+          f'{mean_v:.2e} m/s ({late.sum()} commands), held in {np.mean(held):.3f} of the rows')
+    assert dist.max() < 0.02
+    assert late.sum() > 100 and mean_v < 0.01
+
+
+@pytest.mark.slow
+def test_every_start_up_order_starts_tracking_at_the_initial_offset() -> None:
+    offset = 0.3   # [m] the robot starts this far outside the circle's start point
+    for order in itertools.permutations(('controller', 'reference', 'robot')):
+        with claim_domain() as d:
+            res = run_graph(d, {'circle.speed': 1.0, 'circle.duration': 10.0}, {}, 2.0,
+                            initial=(2.0 + offset, 0.0, math.pi / 2), order=order, gap=1.0)
+        rows = [s for s in res.states if s['status'] == 0.0]
+        assert rows, (order, res.outputs[0][-2000:])
+        first = rows[0]
+        assert res.start_ns is not None
+        assert first['t'] == pytest.approx(res.start_ns / 1e9, abs=1e-9), order
+        e0 = math.hypot(first['xe'], first['ye'])
+        print(f'order {order}: error at the first tracking step {e0:.6f} m')
+        assert e0 == pytest.approx(offset, abs=1e-3), order
+
+
+def _plan_msg(poses: list[tuple[float, float, float]], frame: str = 'odom') -> Any:
+    from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Path as PathMsg
+    m = PathMsg()
+    m.header.frame_id = frame
+    out = []
+    for x, y, th in poses:
+        ps = PoseStamped()
+        ps.header.frame_id = frame
+        ps.pose.position.x, ps.pose.position.y = x, y
+        if math.isfinite(th):
+            ps.pose.orientation.z, ps.pose.orientation.w = math.sin(th / 2), math.cos(th / 2)
+        out.append(ps)
+    m.poses = out
+    return m
+
+
+def _publish(topic: str, msg: Any) -> Any:
+    def act(g: Any) -> None:
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        pubs = getattr(g, '_pubs', {})
+        g._pubs = pubs
+        if topic not in pubs:
+            pubs[topic] = g.node.create_publisher(type(msg), topic, qos)
+        pubs[topic].publish(msg)
+    return act
+
+
+def _poses() -> list[tuple[float, float, float]]:
+    p = [(0.2 * i, 0.0, 0.0) for i in range(10)]                       # straight
+    p += [(1.8, 0.2 * i, math.pi / 2) for i in range(1, 8)]            # a 90 degree corner
+    p += [(1.8 + 0.2 * i, 1.4 + 0.5 * math.sin(2 * math.pi * i / 13), math.nan)
+          for i in range(1, 14)]                                         # an S-bend
+    return p
+
+
+def _lateral(res: Any, t_from: float = 0.0, traj: Any = None) -> np.ndarray:
+    """Distance [m] of each odometry position to the tracked path (a dense polyline)."""
+    traj = traj or res.traj
+    pts = np.array([[r.x, r.y] for r in traj.points])
+    out = []
+    for x, y in res.odom[res.odom_t - res.start_ns / 1e9 >= t_from][:, :2]:
+        a, b = pts[:-1], pts[1:]
+        ab = b - a
+        u = np.clip(((x - a[:, 0]) * ab[:, 0] + (y - a[:, 1]) * ab[:, 1])
+                    / np.maximum((ab ** 2).sum(1), 1e-18), 0.0, 1.0)
+        q = a + u[:, None] * ab
+        out.append(np.min(np.hypot(q[:, 0] - x, q[:, 1] - y)))
+    return np.array(out)
+
+
+@pytest.mark.slow
+def test_a_planners_path_and_a_second_one_mid_run() -> None:
+    poses = _poses()
+    assert len(poses) == 30
+    lim = defaults('smc_controller')
+    with claim_domain() as d:
+        res = run_graph(d, {}, {}, 14.0, initial=(0.0, 0.0, 0.0),
+                        order=('controller', 'robot'),
+                        actions=[(1.0, _publish('plan', _plan_msg(poses)))])
+    assert res.traj is not None, res.outputs[0][-3000:]
+    lat = _lateral(res)
+    last = res.odom[-1]
+    end_err = math.hypot(last[0] - poses[-1][0], last[1] - poses[-1][1])
+    v, w = res.cmd[:, 0], res.cmd[:, 1]
+    dv = np.abs(np.diff(v))
+    print(f'path: {len(res.traj.points)} timed points, {res.traj.duration:.2f} s; max lateral '
+          f'error {1e3 * lat.max():.2f} mm; end {1e3 * end_err:.2f} mm from the last pose, '
+          f'final |v| {abs(last[3]):.2e} m/s; max |v| {np.abs(v).max():.3f} m/s, max |w| '
+          f'{np.abs(w).max():.3f} rad/s, max |dv| per command {dv.max():.4f} m/s')
+    assert lat.max() < 0.02
+    assert end_err < 0.01 and abs(last[3]) < 1e-3
+    assert np.abs(v).max() <= lim['limits.v_max'] and np.abs(w).max() <= lim['limits.w_max']
+    # a second plan while the robot drives the first: followed from where the robot is
+    second = [(x, -y, -th if math.isfinite(th) else th) for x, y, th in poses]
+    with claim_domain() as d:
+        res2 = run_graph(d, {}, {}, 16.0, initial=(0.0, 0.0, 0.0),
+                         order=('controller', 'robot'),
+                         actions=[(1.0, _publish('plan', _plan_msg(poses))),
+                                  (5.0, _publish('plan', _plan_msg(second)))])
+    assert res2.traj is not None
+    lat2 = _lateral(res2, 1.0)
+    v2 = res2.cmd[:, 0]
+    spike = np.abs(np.diff(v2)).max()
+    last2 = res2.odom[-1]
+    end2 = math.hypot(last2[0] - second[-1][0], last2[1] - second[-1][1])
+    print(f'second path: max lateral error {1e3 * lat2.max():.2f} mm after its start, end '
+          f'{1e3 * end2:.2f} mm from its last pose, max |dv| per command {spike:.4f} m/s')
+    assert lat2.max() < 0.02
+    assert end2 < 0.01
+    # no command step beyond the acceleration limit over two odometry periods
+    assert spike <= lim['limits.vdot_max'] * 0.04
+
+
+@pytest.mark.slow
+def test_bad_trajectories_and_plans_are_refused_with_no_motion() -> None:
+    from smc_tracker.core.references import Circle
+    from smc_tracker.core.trajectory import from_reference
+    from smc_tracker.ros import conversions as cv
+    good = from_reference(Circle(), 5.0, 0.05)
+
+    def traj(edit: Any) -> Any:
+        m = cv.trajectory_to_msg(good, 0, 'odom')
+        edit(m)
+        return m
+
+    def _empty(m: Any) -> None:
+        m.points = []
+
+    def _back(m: Any) -> None:
+        m.points[4].time_from_start = m.points[2].time_from_start
+
+    def _nan(m: Any) -> None:
+        m.points[7].velocities[0].linear.x = math.nan
+
+    def _frame(m: Any) -> None:
+        m.header.frame_id = 'map'
+
+    cases = [
+        ('trajectory', traj(_empty), 'trajectory is empty'),
+        ('trajectory', traj(_back), 'points[4].time_from_start'),
+        ('trajectory', traj(_nan), 'points[7]: velocity[0] = nan'),
+        ('trajectory', traj(_frame), "frame_id 'map' is not the odometry frame 'odom'"),
+        ('trajectory', cv.trajectory_to_msg(good, 0, 'odom'),
+         'more than max_trajectory_points = 50'),
+        ('plan', _plan_msg([(1.0, 1.0, 0.0)]), 'a path needs at least 2'),
+    ]
+    for topic, msg, text in cases:
+        with claim_domain() as d:
+            res = run_graph(d, {}, {'max_trajectory_points': 50}, 2.5,
+                            initial=(0.0, 0.0, 0.0), order=('controller', 'robot'),
+                            actions=[(0.5, _publish(topic, msg))])
+        log = res.outputs[0]
+        assert text in log and 'refused' in log and 'no motion' in log, (text, log[-2000:])
+        assert np.abs(res.cmd).max() == 0.0 if len(res.cmd) else True
+        moved = np.hypot(res.odom[:, 0], res.odom[:, 1]).max()
+        assert moved == 0.0, (text, moved)
+        assert all(s['status'] != 0.0 for s in res.states), text
