@@ -222,17 +222,17 @@ def test_bad_trajectories_and_plans_are_refused_with_no_motion() -> None:
         m.header.frame_id = 'map'
 
     cases = [
-        ('trajectory', traj(_empty), 'trajectory is empty'),
-        ('trajectory', traj(_back), 'points[4].time_from_start'),
-        ('trajectory', traj(_nan), 'points[7]: velocity[0] = nan'),
-        ('trajectory', traj(_frame), "frame_id 'map' is not the odometry frame 'odom'"),
+        ('trajectory', traj(_empty), 'trajectory is empty', 1000),
+        ('trajectory', traj(_back), 'points[4].time_from_start', 1000),
+        ('trajectory', traj(_nan), 'points[7]: velocity[0] = nan', 1000),
+        ('trajectory', traj(_frame), "frame_id 'map' is not the odometry frame 'odom'", 1000),
         ('trajectory', cv.trajectory_to_msg(good, 0, 'odom'),
-         'more than max_trajectory_points = 50'),
-        ('plan', _plan_msg([(1.0, 1.0, 0.0)]), 'a path needs at least 2'),
+         'more than max_trajectory_points = 50', 50),
+        ('plan', _plan_msg([(1.0, 1.0, 0.0)]), 'a path needs at least 2', 1000),
     ]
-    for topic, msg, text in cases:
+    for topic, msg, text, max_points in cases:
         with claim_domain() as d:
-            res = run_graph(d, {}, {'max_trajectory_points': 50}, 2.5,
+            res = run_graph(d, {}, {'max_trajectory_points': max_points}, 2.5,
                             initial=(0.0, 0.0, 0.0), order=('controller', 'robot'),
                             actions=[(0.5, _publish(topic, msg))])
         log = res.outputs[0]
