@@ -52,7 +52,7 @@ __all__ = [
     'approach_options',
     'SAT_V', 'SAT_W', 'SAT_VDOT', 'SAT_WDOT', 'SAT_TAU', 'SAT_DET',
     'MODE_TRACK', 'MODE_PARK', 'MODE_HELD', 'MODE_NAMES', 'Memory', 'REST_EPS',
-    'rest_enabled', 'reference_at_rest',
+    'rest_enabled', 'reference_at_rest', 'parking_velocity', 'as_memory',
 ]
 
 CONTROLLERS = ('smc', 'smc-paper', 'smc-atan', 'kanayama')
@@ -122,9 +122,9 @@ class ControllerParams:
     kv: float = 20.0              # [1/s] velocity loop of kanayama
     kw: float = 20.0              # [1/s] velocity loop of kanayama
     rest_radius: float = 1.0      # [m] park within this distance of a resting reference (0: off)
-    rest_k_rho: float = 2.5       # [1/s] gamma of the parking law: v_c = gamma rho cos(a)
-    rest_k_alpha: float = 5.0     # [1/s] k of the parking law: w_c = k a + ...
-    rest_k_phi: float = 1.0       # h of the parking law (weight of the final-heading angle)
+    rest_k_rho: float = 3.0       # [1/s] gamma of the parking law: v_c = gamma rho cos(a)
+    rest_k_alpha: float = 10.0    # [1/s] k of the parking law: w_c = k a + ...
+    rest_k_phi: float = 3.0       # h of the parking law (weight of the final-heading angle)
     rest_kv: float = 40.0         # [1/s] linear gain of the parking velocity loop
     rest_kw: float = 40.0         # [1/s] linear gain of the parking turn-rate loop
     rest_boundary: float = 0.02   # [m/s, rad/s] boundary layer of the parking robust term
@@ -496,6 +496,22 @@ def _park(ops: Any, robot: tuple[Any, ...], ang: tuple[Any, ...], frame: Any,
     vdot_w = v_c_d + prm.rest_kv * s_v + prm.l1 * ops.clip(s_v / b, -1.0, 1.0)
     wdot = w_c_d + prm.rest_kw * s_w + prm.l2 * ops.clip(s_w / b, -1.0, 1.0)
     return frame * vdot_w, wdot, s_v, s_w, a
+
+
+def parking_velocity(robot: tuple[Any, ...], ref: Any, frame: int, prm: Any,
+                     ops: Any = SCALAR) -> tuple[Any, Any, Any]:
+    """
+    The kinematic parking law alone: (v_c [m/s], w_c [rad/s], V) in the real frame.
+
+    v_c is the signed speed the robot should drive (negative: backwards in
+    ``frame`` = -1), V the Lyapunov function of docs/design.md section 7.
+    """
+    ang = _park_angles(ops, robot, ref)
+    still = (robot[0], robot[1], robot[2], 0.0 * robot[3], 0.0 * robot[4])
+    _, _, s_v, s_w, a = _park(ops, still, ang, frame, prm)
+    rho, _, a_f, f_f = ang
+    f = ops.where(frame < 0, wrap_angle(ops, f_f + ops.pi), f_f)
+    return frame * s_v, s_w, _park_v(a, f, rho, prm)
 
 
 def _hold(ops: Any, robot: tuple[Any, ...], e: tuple[Any, ...], prm: Any) -> tuple[Any, ...]:

@@ -19,7 +19,8 @@ import numpy as np
 
 __all__ = [
     'Reference', 'Trajectory', 'PiecewiseVelocity', 'Circle', 'FigureEight',
-    'Waypoints', 'condition1', 'condition2', 'load_waypoints_csv',
+    'Waypoints', 'condition1', 'condition2', 'load_waypoints_csv', 'SmoothArcs', 'arrive',
+    'parking',
 ]
 
 
@@ -136,6 +137,107 @@ def condition2(start: tuple[float, float, float] = (5.0, 3.0, math.pi / 4),
                                      (15.0, 1.5, 0.5), (17.0, 3.0, 0.0)))
 
 
+def _arc_s(x0: float, y0: float, th0: float, s: float,
+           kappa: float) -> tuple[float, float, float]:
+    """Pose after a signed arc length s [m] of curvature kappa [1/m] from (x0, y0, th0)."""
+    th = th0 + kappa * s
+    if abs(kappa * s) < 1e-9:
+        mid = th0 + 0.5 * kappa * s
+        return x0 + s * math.cos(mid), y0 + s * math.sin(mid), th
+    return (x0 + (math.sin(th) - math.sin(th0)) / kappa,
+            y0 - (math.cos(th) - math.cos(th0)) / kappa, th)
+
+
+@dataclass(frozen=True)
+class SmoothArcs:
+    """
+    Arcs driven with smooth speed changes: rests, reversing and stops in closed form.
+
+    ``segments``: ``(duration [s], v_start [m/s], v_end [m/s], curvature [1/m])``.
+    In a segment of duration T the speed goes from v0 to v1 as
+    v(tau) = v0 + (v1 - v0) (1 - cos(pi tau / T)) / 2, so the acceleration
+    a = (v1 - v0) pi / (2 T) sin(pi tau / T) is zero at both ends: speed and
+    acceleration are continuous across segments whose speeds meet. The arc
+    length is s = v0 tau + (v1 - v0) / 2 (tau - T / pi sin(pi tau / T)),
+    the heading theta = theta0 + kappa s, w = kappa v, alpha = kappa a. A
+    negative speed drives backwards (the heading is the robot's, v_r < 0);
+    v0 = v1 = 0 is a halt. Before 0 and after the last segment the reference
+    rests.
+    """
+
+    start: tuple[float, float, float]
+    segments: tuple[tuple[float, float, float, float], ...]
+
+    def __post_init__(self) -> None:
+        poses = [tuple(float(c) for c in self.start)]
+        ends = []
+        t_end = 0.0
+        for i, seg in enumerate(self.segments):
+            if len(seg) != 4 or not all(math.isfinite(c) for c in seg):
+                msg = f'segments[{i}] must be 4 finite numbers (T, v0, v1, kappa), got {seg!r}'
+                raise ValueError(msg)
+            dur, v0, v1, kappa = seg
+            if dur <= 0.0:
+                msg = f'segments[{i}] duration must be > 0 [s], got {dur!r}'
+                raise ValueError(msg)
+            if i and v0 != self.segments[i - 1][2]:
+                msg = (f'segments[{i}] starts at v0={v0!r} m/s but segments[{i - 1}] ends at '
+                       f'v1={self.segments[i - 1][2]!r} m/s: speed must be continuous')
+                raise ValueError(msg)
+            s_len = 0.5 * (v0 + v1) * dur
+            poses.append(_arc_s(*poses[-1], s_len, kappa))
+            t_end += dur
+            ends.append(t_end)
+        object.__setattr__(self, '_poses', tuple(poses))
+        object.__setattr__(self, '_ends', tuple(ends))
+
+    @property
+    def duration(self) -> float:
+        """End of the last segment [s]."""
+        ends: tuple[float, ...] = self._ends  # type: ignore[attr-defined]
+        return ends[-1] if ends else 0.0
+
+    def sample(self, t: float) -> Reference:
+        """Return the reference at ``t`` [s]."""
+        ends: tuple[float, ...] = self._ends  # type: ignore[attr-defined]
+        poses = self._poses  # type: ignore[attr-defined]
+        if t <= 0.0 or not ends:
+            x, y, th = poses[0]
+            return Reference(t, x, y, th, 0.0, 0.0, 0.0, 0.0)
+        i = bisect.bisect_right(ends, t)
+        if i >= len(ends):
+            x, y, th = poses[-1]
+            return Reference(t, x, y, th, 0.0, 0.0, 0.0, 0.0)
+        dur, v0, v1, kappa = self.segments[i]
+        tau = t - (ends[i - 1] if i else 0.0)
+        ph = math.pi * tau / dur
+        dv = v1 - v0
+        v = v0 + 0.5 * dv * (1.0 - math.cos(ph))
+        a = 0.5 * dv * math.pi / dur * math.sin(ph)
+        s_len = v0 * tau + 0.5 * dv * (tau - dur / math.pi * math.sin(ph))
+        x, y, th = _arc_s(*poses[i], s_len, kappa)
+        return Reference(t, x, y, th, v, kappa * v, a, kappa * a)
+
+
+def arrive(start: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> SmoothArcs:
+    """Drive off, run a left arc at 2 m/s and decelerate to rest: 10 s, then rest."""
+    return SmoothArcs(start, ((2.0, 0.0, 2.0, 0.0), (4.0, 2.0, 2.0, 0.25),
+                              (2.0, 2.0, 0.0, 0.25), (2.0, 0.0, 0.0, 0.0)))
+
+
+def parking(start: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> SmoothArcs:
+    """
+    A parking manoeuvre: 3 m forward, halt, reverse a quarter turn into a bay, halt.
+
+    Forward 0 -> 1 -> 0 m/s in 5 s, halt 2 s, backwards 0 -> -0.8 -> 0 m/s on
+    an arc of curvature -pi/4 1/m over 2 m (the heading turns +pi/2), halt 3 s.
+    """
+    k = -math.pi / 4.0
+    return SmoothArcs(start, ((2.0, 0.0, 1.0, 0.0), (1.0, 1.0, 1.0, 0.0), (2.0, 1.0, 0.0, 0.0),
+                              (2.0, 0.0, 0.0, 0.0), (2.5, 0.0, -0.8, k), (2.5, -0.8, 0.0, k),
+                              (3.0, 0.0, 0.0, 0.0)))
+
+
 @dataclass(frozen=True)
 class Circle:
     """Counter-clockwise circle: centre [m], radius [m], speed [m/s], start angle [rad]."""
@@ -220,34 +322,55 @@ class FigureEight:
         return _curve_reference(t, d1, d2, d3, pos, 0.0)
 
 
-def _natural_spline_second_derivs(t: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Second derivatives of the natural cubic spline through (t, y)."""
+def _clamped_spline_second_derivs(t: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """
+    Second derivatives M of the cubic spline through (t, y) with zero end velocities.
+
+    Clamped end conditions y'(t_0) = y'(t_n) = 0: the segment starts from rest
+    and comes to rest exactly at its last point (a halt or the end).
+    """
     n = len(t)
-    m = np.zeros(n)
-    if n < 3:
-        return m
     h = np.diff(t)
-    a = np.zeros((n - 2, n - 2))
-    rhs = 6.0 * (np.diff(y[1:]) / h[1:] - np.diff(y[:-1]) / h[:-1])
-    for i in range(n - 2):
-        a[i, i] = 2.0 * (h[i] + h[i + 1])
-        if i > 0:
-            a[i, i - 1] = h[i]
-        if i < n - 3:
-            a[i, i + 1] = h[i + 1]
-    m[1:-1] = np.linalg.solve(a, rhs)
-    return m
+    a = np.zeros((n, n))
+    rhs = np.zeros(n)
+    a[0, 0], a[0, 1] = 2.0 * h[0], h[0]
+    rhs[0] = 6.0 * (y[1] - y[0]) / h[0]
+    a[-1, -2], a[-1, -1] = h[-1], 2.0 * h[-1]
+    rhs[-1] = -6.0 * (y[-1] - y[-2]) / h[-1]
+    for i in range(1, n - 1):
+        a[i, i - 1], a[i, i], a[i, i + 1] = h[i - 1], 2.0 * (h[i - 1] + h[i]), h[i]
+        rhs[i] = 6.0 * ((y[i + 1] - y[i]) / h[i] - (y[i] - y[i - 1]) / h[i - 1])
+    return np.linalg.solve(a, rhs)
+
+
+@dataclass(frozen=True)
+class _Motion:
+    """One motion between two rests: a clamped spline over rows i0..i1 of the waypoints."""
+
+    i0: int
+    i1: int
+    mx: tuple[float, ...]
+    my: tuple[float, ...]
+    reverse: bool
+    th_start: float   # [rad] heading of the robot at the start (limit of the motion)
+    th_end: float     # [rad] heading at the end
 
 
 @dataclass(frozen=True)
 class Waypoints:
     """
-    Time-stamped waypoints joined by a natural cubic spline in x(t) and y(t).
+    Time-stamped waypoints: rests where a position repeats, clamped splines between.
 
-    The heading is the tangent of the curve; where the curve is at rest (and
-    before the first / after the last waypoint) it is the ``theta`` column if
-    the file has one, else the nearest tangent. The spline has continuous
-    velocity and acceleration; its third derivative is piecewise constant.
+    Consecutive rows with the same position are a halt: the reference stands
+    exactly still there (v = w = a = alpha = 0). Between two rests (the
+    start, halts, the end) x(t) and y(t) follow a cubic spline with zero
+    velocity at both ends, so velocity and acceleration are continuous inside
+    a motion and the motion comes to rest exactly. The heading is the tangent
+    of the motion; a ``theta`` column that faces against the motion (mean
+    cos(theta - tangent) < 0 over the motion's rows) makes it a reversing
+    motion: heading = tangent + pi, v_r < 0. At rest the heading is the
+    ``theta`` column's value if the file has one, else the heading the
+    adjacent motion had as it stopped (or will have as it starts).
     """
 
     t: tuple[float, ...]
@@ -269,56 +392,121 @@ class Waypoints:
                 msg = (f'waypoints t must increase strictly: row {i + 1} has t={self.t[i]!r}'
                        f' after {self.t[i - 1]!r}')
                 raise ValueError(msg)
-        tt = np.asarray(self.t, dtype=float)
-        mx = _natural_spline_second_derivs(tt, np.asarray(self.x, dtype=float))
-        my = _natural_spline_second_derivs(tt, np.asarray(self.y, dtype=float))
-        object.__setattr__(self, '_mx', tuple(mx))
-        object.__setattr__(self, '_my', tuple(my))
-        th_end = self.theta[-1] if self.theta is not None else self._tangent_at(n - 2, 1.0)
-        th_start = self.theta[0] if self.theta is not None else self._tangent_at(0, 0.0)
-        object.__setattr__(self, '_th_end', th_end)
-        object.__setattr__(self, '_th_start', th_start)
+        same = [self.x[i] == self.x[i + 1] and self.y[i] == self.y[i + 1] for i in range(n - 1)]
+        motions: list[_Motion] = []
+        i = 0
+        while i < n - 1:
+            if same[i]:
+                i += 1
+                continue
+            j = i
+            while j < n - 1 and not same[j]:
+                j += 1
+            motions.append(self._motion(i, j))
+            i = j
+        object.__setattr__(self, '_motions', tuple(motions))
+        object.__setattr__(self, '_starts', tuple(self.t[m.i0] for m in motions))
+
+    def _motion(self, i0: int, i1: int) -> _Motion:
+        tt = np.asarray(self.t[i0:i1 + 1], dtype=float)
+        xs = np.asarray(self.x[i0:i1 + 1], dtype=float)
+        ys = np.asarray(self.y[i0:i1 + 1], dtype=float)
+        mx = _clamped_spline_second_derivs(tt, xs)
+        my = _clamped_spline_second_derivs(tt, ys)
+        # limit headings: near a clamped end the velocity is parallel to +-M there
+        th0 = _direction(mx[0], my[0], xs[1] - xs[0], ys[1] - ys[0])
+        th1 = _direction(-mx[-1], -my[-1], xs[-1] - xs[-2], ys[-1] - ys[-2])
+        reverse = False
+        if self.theta is not None:
+            tang = [th0] + [math.atan2(*reversed(self._d1(tt, xs, ys, mx, my, k)))
+                            for k in range(1, len(tt) - 1)] + [th1]
+            cos_sum = sum(math.cos(self.theta[i0 + k] - a) for k, a in enumerate(tang))
+            reverse = cos_sum < 0.0
+        flip = math.pi if reverse else 0.0
+        return _Motion(i0, i1, tuple(mx), tuple(my), reverse,
+                       _wrap(th0 + flip), _wrap(th1 + flip))
+
+    @staticmethod
+    def _d1(tt: np.ndarray, xs: np.ndarray, ys: np.ndarray, mx: np.ndarray, my: np.ndarray,
+            k: int) -> tuple[float, float]:
+        """Velocity of the spline at its knot k (from the right)."""
+        h = tt[k + 1] - tt[k]
+        return ((xs[k + 1] - xs[k]) / h - h * (2.0 * mx[k] + mx[k + 1]) / 6.0,
+                (ys[k + 1] - ys[k]) / h - h * (2.0 * my[k] + my[k + 1]) / 6.0)
 
     @property
     def duration(self) -> float:
         """Time of the last waypoint [s]."""
         return self.t[-1]
 
-    def _eval(self, i: int, u: float) -> tuple[tuple[float, float], ...]:
-        """Position and three derivatives on interval i at offset u [s]."""
+    @property
+    def motions(self) -> tuple[tuple[float, float, bool], ...]:
+        """(start [s], end [s], reversing) of every motion between rests."""
+        ms: tuple[_Motion, ...] = self._motions  # type: ignore[attr-defined]
+        return tuple((self.t[m.i0], self.t[m.i1], m.reverse) for m in ms)
+
+    def _rest_heading(self, row: int, motion_before: _Motion | None,
+                      motion_after: _Motion | None) -> float:
+        if self.theta is not None:
+            return self.theta[row]
+        if motion_before is not None:
+            return motion_before.th_end
+        if motion_after is not None:
+            return motion_after.th_start
+        return 0.0
+
+    def sample(self, t: float) -> Reference:
+        """Return the reference at ``t`` [s]."""
+        ms: tuple[_Motion, ...] = self._motions  # type: ignore[attr-defined]
+        starts: tuple[float, ...] = self._starts  # type: ignore[attr-defined]
+        k = bisect.bisect_right(starts, t) - 1   # the last motion that started at or before t
+        before: _Motion | None = None
+        after: _Motion | None = ms[0] if ms else None
+        if k >= 0:
+            m = ms[k]
+            if self.t[m.i0] < t < self.t[m.i1]:
+                return self._sample_motion(m, t)
+            if t <= self.t[m.i0]:   # exactly at its start: still at rest before it
+                before, after = (ms[k - 1] if k > 0 else None), m
+            else:
+                before, after = m, (ms[k + 1] if k + 1 < len(ms) else None)
+        # at rest: before the first motion, in a halt, or after the last motion
+        row = before.i1 if before is not None else (after.i0 if after is not None else 0)
+        th = self._rest_heading(row, before, after)
+        return Reference(t, self.x[row], self.y[row], th, 0.0, 0.0, 0.0, 0.0)
+
+    def _sample_motion(self, m: _Motion, t: float) -> Reference:
+        i = min(bisect.bisect_right(self.t, t) - 1, m.i1 - 1)
         h = self.t[i + 1] - self.t[i]
+        u = t - self.t[i]
+        k = i - m.i0
         out = []
-        for ys, ms in ((self.x, self._mx), (self.y, self._my)):  # type: ignore[attr-defined]
-            y0, y1, m0, m1 = ys[i], ys[i + 1], ms[i], ms[i + 1]
+        for ys, ms in ((self.x, m.mx), (self.y, m.my)):
+            y0, y1, m0, m1 = ys[i], ys[i + 1], ms[k], ms[k + 1]
             c = (y1 - y0) / h - h * (2.0 * m0 + m1) / 6.0
             p = y0 + c * u + 0.5 * m0 * u * u + (m1 - m0) * u ** 3 / (6.0 * h)
             d1 = c + m0 * u + 0.5 * (m1 - m0) * u * u / h
             d2 = m0 + (m1 - m0) * u / h
             d3 = (m1 - m0) / h
             out.append((p, d1, d2, d3))
-        return tuple((out[0][k], out[1][k]) for k in range(4))
+        pos, d1, d2, d3 = ((out[0][j], out[1][j]) for j in range(4))
+        still = m.th_end if t - self.t[m.i0] > self.t[m.i1] - t else m.th_start
+        r = _curve_reference(t, d1, d2, d3, pos, still)
+        if not m.reverse or r.v == 0.0:
+            return r
+        return Reference(t, r.x, r.y, _wrap(r.theta + math.pi), -r.v, r.w, -r.a, r.alpha)
 
-    def _tangent_at(self, i: int, frac: float) -> float:
-        h = self.t[i + 1] - self.t[i]
-        _, d1, _, _ = self._eval(i, frac * h)
-        return math.atan2(d1[1], d1[0])
 
-    def _theta_at(self, t: float) -> float:
-        if self.theta is None:
-            return 0.0
-        return float(np.interp(t, self.t, self.theta))
+def _wrap(a: float) -> float:
+    """Wrap an angle [rad] to [-pi, pi)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
-    def sample(self, t: float) -> Reference:
-        """Return the reference at ``t`` [s]."""
-        if t <= self.t[0]:
-            th0: float = self._th_start  # type: ignore[attr-defined]
-            return Reference(t, self.x[0], self.y[0], th0, 0.0, 0.0, 0.0, 0.0)
-        if t >= self.t[-1]:
-            th1: float = self._th_end  # type: ignore[attr-defined]
-            return Reference(t, self.x[-1], self.y[-1], th1, 0.0, 0.0, 0.0, 0.0)
-        i = min(bisect.bisect_right(self.t, t) - 1, len(self.t) - 2)
-        pos, d1, d2, d3 = self._eval(i, t - self.t[i])
-        return _curve_reference(t, d1, d2, d3, pos, self._theta_at(t))
+
+def _direction(dx: float, dy: float, cx: float, cy: float) -> float:
+    """Heading of (dx, dy), or of the chord (cx, cy) where (dx, dy) vanishes."""
+    if math.hypot(dx, dy) > 1e-12:
+        return math.atan2(dy, dx)
+    return math.atan2(cy, cx)
 
 
 def load_waypoints_csv(path: str | Path) -> Waypoints:
