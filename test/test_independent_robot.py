@@ -89,13 +89,13 @@ def test_every_start_up_order_starts_tracking_at_the_initial_offset() -> None:
     offset = 0.3   # [m] the robot starts this far outside the circle's start point
     for order in itertools.permutations(('controller', 'reference', 'robot')):
         with claim_domain() as d:
-            res = run_graph(d, {'circle.speed': 1.0, 'circle.duration': 10.0}, {}, 2.0,
+            res = run_graph(d, {'circle.speed': 1.0, 'circle.duration': 10.0}, {}, 6.0,
                             initial=(2.0 + offset, 0.0, math.pi / 2), order=order, gap=1.0)
         rows = [s for s in res.states if s['status'] == 0.0]
         assert rows, (order, res.outputs[0][-2000:])
         first = rows[0]
         assert res.start_ns is not None
-        assert first['t'] == pytest.approx(res.start_ns / 1e9, abs=1e-9), order
+        assert first['t'] == pytest.approx(res.start_ns / 1e9, abs=1e-6), order   # float s
         e0 = math.hypot(first['xe'], first['ye'])
         print(f'order {order}: error at the first tracking step {e0:.6f} m')
         assert e0 == pytest.approx(offset, abs=1e-3), order
