@@ -84,6 +84,21 @@ def reference_msg(ns: int, t_from_start: float, ref: np.ndarray) -> Any:
         header=_header(ns, 'odom'), joint_names=['base_link'], points=[pt])
 
 
+def trajectory_msg(start_ns: int, refs: list[Any], frame: str = 'odom') -> Any:
+    """Build a MultiDOFJointTrajectory of many points (``Reference``, t from the start [s])."""
+    pts = []
+    for r in refs:
+        tfs = int(round(r.t * 1e9))
+        pts.append(T['trajectory_msgs/msg/MultiDOFJointTrajectoryPoint'](
+            transforms=[T['geometry_msgs/msg/Transform'](translation=_vec(r.x, r.y),
+                                                         rotation=_quat(r.theta))],
+            velocities=[_twist(r.v, r.w)], accelerations=[_twist(r.a, r.alpha)],
+            time_from_start=T['builtin_interfaces/msg/Duration'](sec=tfs // 1_000_000_000,
+                                                                 nanosec=tfs % 1_000_000_000)))
+    return T['trajectory_msgs/msg/MultiDOFJointTrajectory'](
+        header=_header(start_ns, frame), joint_names=['base_link'], points=pts)
+
+
 def array_msg(values: list[float], label: str = '') -> Any:
     """std_msgs/Float64MultiArray, layout.dim[0].label = ``label``."""
     dim = T['std_msgs/msg/MultiArrayDimension'](label=label, size=len(values), stride=len(values))

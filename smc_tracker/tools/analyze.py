@@ -5,8 +5,10 @@ Reads one or more rosbag2 bags (MCAP or sqlite3; a bag directory or its
 ``.mcap`` / ``.db3`` file) and prints the metrics of each, side by side,
 with the keys and definitions of ``smc-tracker simulate --json``
 (``core.metrics``), computed from the recorded messages and their stamps:
-the posture errors (3) of each odometry sample against the reference of the
-same stamp (or the latest before it); s1, s2, u1, u2 from
+the posture errors (3) of each odometry sample against the recorded
+trajectory (``active_trajectory``) evaluated at its stamp when the bag has
+one, else the streamed reference of the same stamp (or the latest before
+it), as the output says; s1, s2, u1, u2 from
 ``controller_state`` when the bag has it, else recomputed with the controller
 of ``--config`` / ``--controller`` / ``--law``.
 
@@ -186,7 +188,7 @@ def _describe(res: dict[str, Any], label: str) -> str:
                                       run.command_topic})
     txt = (f'{label}: {run.storage}, {res["samples"]} control steps over '
            f'{res["series"]["t"][-1] - res["series"]["t"][0]:.3f} s; s, u: {res["source"]}; '
-           + ', '.join(used))
+           f'reference: {run.reference_source}; ' + ', '.join(used))
     if other:
         txt += f'; ignored: {", ".join(other)}'
     return txt

@@ -16,6 +16,13 @@ namespaced ``/robot1/odom`` when exactly one topic ends that way.
 Time base: odometry and reference samples carry their ``header.stamp``
 [s]; ``controller_state`` rows their ``t`` field (the stamp of the odometry
 the step used); commands without a header the bag's receive time.
+
+Reference: when the bag holds ``active_trajectory`` (the whole trajectories
+the controller tracked, each stamped with its start), the reference is that
+trajectory evaluated at every odometry stamp (the latest trajectory started
+by then, :mod:`smc_tracker.core.trajectory`); else the streamed ``reference``
+points, the latest at or before each odometry stamp.
+``RunData.reference_source`` says which.
 """
 
 from __future__ import annotations
@@ -34,6 +41,7 @@ from smc_tracker.core.metrics import metrics_of_series
 from smc_tracker.core.model import posture_error, quat_to_yaw
 from smc_tracker.core.ops import NUMPY
 from smc_tracker.core.references import Reference
+from smc_tracker.core.trajectory import SampledTrajectory
 
 __all__ = ['RunData', 'read_run', 'metrics_from_run', 'aligned_series', 'recompute_commands',
            'as_sim_run', 'trim_run',
@@ -96,6 +104,7 @@ class RunData:
     command: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     command_stamped: bool = False   # command_t are odometry stamps, not receive times
     t0: float = 0.0
+    reference_source: str = ''      # what the reference rows are (see the module text)
 
     def state_field(self, name: str) -> np.ndarray:
         """Column ``name`` of the controller_state rows."""
@@ -547,7 +556,8 @@ def _metadata_counts(p: Path) -> dict[str, int]:
 
 def read_run(bag_path: str | Path, odom: str = 'odom', reference: str = 'reference',
              command: str | None = None, state: str | None = 'controller_state',
-             progress: bool | None = None, allow_salvage: bool = False) -> RunData:
+             progress: bool | None = None, allow_salvage: bool = False,
+             trajectory: str | None = 'active_trajectory') -> RunData:
     """
     Read one run from a bag into :class:`RunData`.
 
@@ -559,6 +569,8 @@ def read_run(bag_path: str | Path, odom: str = 'odom', reference: str = 'referen
     reference topic (the text lists the bag's topics) or is truncated or
     corrupt (the text says what a sequential scan of it recovers).
     ``allow_salvage`` reads such a bag's recoverable messages instead.
+    ``trajectory``: the topic of the tracked trajectories (None: use the
+    point stream even when the bag has them).
     """
     path = str(bag_path)
     p = _resolve(bag_path)
@@ -570,16 +582,17 @@ def read_run(bag_path: str | Path, odom: str = 'odom', reference: str = 'referen
         why = f'cannot open it ({exc})'
         if allow_salvage:
             return _read_run(_SalvageSource(salvage(p)), path, p, odom, reference, command,
-                             state, progress)
+                             state, progress, trajectory)
         raise ValueError(_broken(path, p, why, _metadata_counts(p))) from None
     try:
         src = _ReaderSource(reader)
         try:
-            return _read_run(src, path, p, odom, reference, command, state, progress)
+            return _read_run(src, path, p, odom, reference, command, state, progress,
+                             trajectory)
         except _BrokenBag as exc:
             if allow_salvage:
                 return _read_run(_SalvageSource(salvage(p)), path, p, odom, reference,
-                                 command, state, progress)
+                                 command, state, progress, trajectory)
             msg = _broken(path, p, f'reading failed part-way ({exc})', src.declared)
             raise ValueError(msg) from None
     finally:
@@ -597,7 +610,8 @@ def _by_stamp(a: np.ndarray) -> np.ndarray:
 
 
 def _read_run(src: Any, path: str, bag: Path, odom: str, reference: str, command: str | None,
-              state: str | None, progress: bool | None) -> RunData:
+              state: str | None, progress: bool | None,
+              trajectory: str | None = 'active_trajectory') -> RunData:
     topics = src.topics
     names = list(topics)
     declared = src.declared
@@ -606,13 +620,17 @@ def _read_run(src: Any, path: str, bag: Path, odom: str, reference: str, command
         msg = (f'bag {path!r} has no odometry topic {odom!r} (use --odom); '
                f'its topics: {_describe_topics(topics, declared)}')
         raise ValueError(msg)
+    traj_topic = match_topic(trajectory, names) if trajectory else None
+    if traj_topic is not None and (topics[traj_topic] != REFERENCE_TYPE
+                                   or not declared.get(traj_topic, 1)):
+        traj_topic = None
     ref_topic = match_topic(reference, names)
-    if ref_topic is None:
-        msg = (f'bag {path!r} has no reference topic {reference!r} (use --reference); '
-               f'its topics: {_describe_topics(topics, declared)}')
+    if ref_topic is None and traj_topic is None:
+        msg = (f'bag {path!r} has no reference topic {reference!r} (use --reference) and no '
+               f'{trajectory!r}; its topics: {_describe_topics(topics, declared)}')
         raise ValueError(msg)
     for topic, want in ((odom_topic, ODOM_TYPE), (ref_topic, REFERENCE_TYPE)):
-        if topics[topic] != want:
+        if topic is not None and topics[topic] != want:
             msg = f'topic {topic!r} of bag {path!r} has type {topics[topic]}, expected {want}'
             raise ValueError(msg)
     state_topic = match_topic(state, names) if state else None
@@ -633,13 +651,14 @@ def _read_run(src: Any, path: str, bag: Path, odom: str, reference: str, command
                f'{TWIST_STAMPED_TYPE} or {TWIST_TYPE}')
         raise ValueError(msg)
 
-    wanted = {odom_topic, ref_topic} | {t for t in (state_topic, cmd_topic) if t}
+    wanted = {odom_topic} | {t for t in (ref_topic, state_topic, cmd_topic, traj_topic) if t}
     store = make_typestore([c for c in src.conns if c.topic in wanted or not c.topic])
     counts = dict.fromkeys(sorted(wanted), 0)
     # streamed: each message is decoded, its numbers go into a preallocated block, and
     # the message is dropped; the bag is never held in memory
     odom_rows = _Rows(6, declared.get(odom_topic, 0))
-    ref_rows = _Rows(9, declared.get(ref_topic, 0))
+    ref_rows = _Rows(9, declared.get(ref_topic, 0) if ref_topic else 0)
+    trajs: list[tuple[float, SampledTrajectory]] = []   # (start [s], trajectory)
     state_rows: _Rows | None = None
     cmd_rows = _Rows(3, declared.get(cmd_topic, 0) if cmd_topic else 0)
     cmd_stamped = True  # every array command carried its odometry stamp
@@ -662,6 +681,10 @@ def _read_run(src: Any, path: str, bag: Path, odom: str, reference: str, command
                 q = p.orientation
                 odom_rows.append((_stamp(msg.header), p.position.x, p.position.y,
                                   quat_to_yaw(q.x, q.y, q.z, q.w), tw.linear.x, tw.angular.z))
+            elif topic == traj_topic:
+                tr_ = _trajectory_of(msg)
+                if tr_ is not None:
+                    trajs.append(tr_)
             elif topic == ref_topic:
                 if not msg.points:
                     continue
@@ -713,14 +736,27 @@ def _read_run(src: Any, path: str, bag: Path, odom: str, reference: str, command
         msg = (f'bag {path!r}: odometry topic {odom_topic!r} holds no messages; '
                f'its topics: {_describe_topics(topics, declared)}')
         raise ValueError(msg)
-    if not ref_rows:
-        msg = (f'bag {path!r}: reference topic {ref_topic!r} holds no usable messages; '
-               f'its topics: {_describe_topics(topics, declared)}')
+    oa = _by_stamp(odom_rows.array())
+    if trajs:
+        ra = _trajectory_rows(trajs, oa[:, 0])
+        source = (f'{traj_topic} ({len(trajs)} trajectory message(s), evaluated at each '
+                  'odometry stamp)')
+        used_ref = traj_topic
+    else:
+        if not ref_rows:
+            msg = (f'bag {path!r}: reference topic {ref_topic!r} holds no usable messages; '
+                   f'its topics: {_describe_topics(topics, declared)}')
+            raise ValueError(msg)
+        ra = _by_stamp(ref_rows.array())
+        source = f'{ref_topic} (point stream, the latest at or before each odometry stamp)'
+        used_ref = ref_topic
+    if len(ra) == 0:
+        msg = (f'bag {path!r}: no odometry sample after the start of the recorded '
+               f'trajectory on {traj_topic!r}')
         raise ValueError(msg)
-    oa, ra = _by_stamp(odom_rows.array()), _by_stamp(ref_rows.array())
     del odom_rows, ref_rows
     run = RunData(path=path, storage=_storage_of(bag), topics=topics, counts=counts,
-                  odom_topic=odom_topic, reference_topic=ref_topic,
+                  odom_topic=odom_topic, reference_topic=str(used_ref),
                   state_topic=state_topic if state_rows is not None else None,
                   command_topic=cmd_topic, command_type=cmd_type,
                   odom_t=oa[:, 0], odom_pose=oa[:, 1:4], odom_twist=oa[:, 4:6],
@@ -735,7 +771,54 @@ def _read_run(src: Any, path: str, bag: Path, odom: str, reference: str, command
         run.command_stamped = cmd_type == TWIST_STAMPED_TYPE or (
             cmd_type == ARRAY_TYPE and cmd_stamped)
     run.t0 = float(ra[0, 0] - ra[0, 8])
+    run.reference_source = source
     return run
+
+
+def _trajectory_of(msg: Any) -> tuple[float, SampledTrajectory] | None:
+    """(start [s], trajectory) of a recorded MultiDOFJointTrajectory, or None if unusable."""
+    refs = []
+    prev: float | None = None
+    for pt in msg.points:
+        if not len(pt.transforms):
+            return None
+        tr = pt.transforms[0]
+        q = tr.rotation
+        th = quat_to_yaw(q.x, q.y, q.z, q.w)
+        if prev is not None:
+            th = prev + math.remainder(th - prev, 2.0 * math.pi)
+        prev = th
+        vel = pt.velocities[0] if len(pt.velocities) else None
+        acc = pt.accelerations[0] if len(pt.accelerations) else None
+        refs.append(Reference(_dur(pt.time_from_start), tr.translation.x, tr.translation.y,
+                              th, vel.linear.x if vel else 0.0, vel.angular.z if vel else 0.0,
+                              acc.linear.x if acc else 0.0, acc.angular.z if acc else 0.0))
+    try:
+        return _stamp(msg.header), SampledTrajectory.from_points(refs)
+    except ValueError:
+        return None
+
+
+def _trajectory_rows(trajs: list[tuple[float, SampledTrajectory]],
+                     odom_t: np.ndarray) -> np.ndarray:
+    """
+    Return reference rows (stamp, pose, velocities, accelerations, t from start) at odom_t.
+
+    Each odometry stamp takes the trajectory that started last at or before
+    it (a re-plan replaces the previous one from its start); stamps before
+    the first start have no reference.
+    """
+    trajs = sorted(trajs, key=lambda st: st[0])
+    starts = np.array([st for st, _ in trajs])
+    rows = []
+    for s in odom_t:
+        i = int(np.searchsorted(starts, s + 1e-9, side='right')) - 1
+        if i < 0:
+            continue
+        start, traj = trajs[i]
+        r = traj.sample(float(s - start))
+        rows.append((s, r.x, r.y, r.theta, r.v, r.w, r.a, r.alpha, s - start))
+    return np.array(rows).reshape(-1, 9)
 
 
 # ---------------------------------------------------------------- alignment & metrics

@@ -16,9 +16,10 @@ depth 10 (transient local for ``reference_path`` and ``reference_finished``).
 Needs rclpy; the domain is the environment's ``ROS_DOMAIN_ID``.
 
 Re-evaluation mode (``--reevaluate``, no rclpy): the recorded odometry and
-reference are fed through ``core.controllers.control`` offline (one step per
-odometry sample; see :func:`smc_tracker.tools.bagio.recompute_commands`) with
-the controller of ``--config`` and/or ``--controller`` / ``--law``; the
+reference (the recorded ``active_trajectory`` evaluated at each odometry
+stamp when the bag has one, else the point stream; printed) are fed
+through ``core.controllers.control`` offline (one step per odometry sample;
+see :func:`smc_tracker.tools.bagio.recompute_commands`) with the controller of ``--config`` and/or ``--controller`` / ``--law``; the
 result is compared with what the bag recorded (``controller_state`` when
 present: torques, u, s; else the command topic's torques). Printed per
 signal: max and RMS difference and the first time [s from the run start] the
@@ -307,7 +308,9 @@ def main(args: argparse.Namespace) -> int:
         if not (math.isfinite(args.tolerance) and args.tolerance >= 0.0):
             msg = f'--tolerance must be >= 0, got {args.tolerance!r}'
             raise ValueError(msg)
+        print(f'reference: {run.reference_source}')
         rep = reevaluate(run, _params(args, run), args.tolerance)
+        rep['reference_source'] = run.reference_source
         print(format_reevaluation(rep))
         if args.json:
             try:
