@@ -19,8 +19,8 @@ Re-evaluation mode (``--reevaluate``, no rclpy): the recorded odometry and
 reference (the recorded ``active_trajectory`` evaluated at each odometry
 stamp when the bag has one, else the point stream; printed) are fed
 through ``core.controllers.control`` offline (one step per odometry sample;
-see :func:`smc_tracker.tools.bagio.recompute_commands`) with the controller of ``--config`` and/or ``--controller`` / ``--law``; the
-result is compared with what the bag recorded (``controller_state`` when
+see :func:`smc_tracker.tools.bagio.recompute_commands`) with the controller
+of ``--config`` and/or ``--controller`` / ``--law``; the result is compared with what the bag recorded (``controller_state`` when
 present: torques, u, s; else the command topic's torques). Printed per
 signal: max and RMS difference and the first time [s from the run start] the
 difference exceeds ``--tolerance``. Without ``--config`` the control period
