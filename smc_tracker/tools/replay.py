@@ -16,16 +16,16 @@ depth 10 (transient local for ``reference_path`` and ``reference_finished``).
 Needs rclpy; the domain is the environment's ``ROS_DOMAIN_ID``.
 
 Re-evaluation mode (``--reevaluate``, no rclpy): the recorded odometry and
-reference (the recorded ``active_trajectory`` evaluated at each odometry
-stamp when the bag has one, else the point stream; printed) are fed
-through ``core.controllers.control`` offline (one step per odometry sample;
-see :func:`smc_tracker.tools.bagio.recompute_commands`) with the controller
-of ``--config`` and/or ``--controller`` / ``--law``; the result is compared with what the bag recorded (``controller_state`` when
-present: torques, u, s; else the command topic's torques). Printed per
-signal: max and RMS difference and the first time [s from the run start] the
-difference exceeds ``--tolerance``. Without ``--config`` the control period
-``dt`` (which scales the velocity limits) is the median odometry step of the
-bag, unless ``--dt`` is given.
+reference (the recorded ``active_trajectory`` evaluated at each odometry stamp
+when the bag has one, else the point stream; printed) are fed through
+``core.controllers.control`` offline (one step per odometry sample; see
+:func:`smc_tracker.tools.bagio.recompute_commands`) with the controller of
+``--config`` and/or ``--controller`` / ``--law``; the result is compared with
+what the bag recorded (``controller_state`` when present: torques, u, s; else
+the command topic's torques). Printed per signal: max and RMS difference and
+the first time [s from the run start] the difference exceeds ``--tolerance``.
+Without ``--config`` the control period ``dt`` (which scales the velocity
+limits) is the median odometry step of the bag, unless ``--dt`` is given.
 """
 
 from __future__ import annotations
