@@ -42,6 +42,13 @@ NODES = {
     'smc_controller': 'smc_tracker.ros.controller_node',
     'reference_publisher': 'smc_tracker.ros.reference_node',
 }
+# recorded besides the recorder's defaults: the trajectory given to the controller and the
+# one it tracks (with its resolved start), so analyze evaluates it at each odometry stamp
+TRAJECTORY_TOPICS = {
+    'trajectory': ('trajectory_msgs/msg/MultiDOFJointTrajectory', 'reliable,transient_local,1'),
+    'active_trajectory': ('trajectory_msgs/msg/MultiDOFJointTrajectory',
+                          'reliable,transient_local,1'),
+}
 STOP_ORDER = ('sim_robot', 'smc_controller', 'reference_publisher', 'bag_recorder')
 STARTUP_TIMEOUT = 30.0   # [s] for a node to appear on the graph
 STOP_TIMEOUT = 10.0      # [s] after SIGINT before SIGTERM, then as long again before SIGKILL
@@ -447,7 +454,8 @@ def read_bag_run(bag: Path, namespace: str = '', duration: float | None = None) 
     ns = namespace.strip('/')
     pre = f'/{ns}/' if ns else ''
     run = read_run(bag, odom=f'{pre}odom', reference=f'{pre}reference',
-                   state=f'{pre}controller_state', progress=False)
+                   state=f'{pre}controller_state', progress=False,
+                   trajectory=f'{pre}active_trajectory')
     return trim_run(run, duration) if duration is not None else run
 
 
@@ -474,11 +482,15 @@ def main(args: argparse.Namespace) -> int:
     cfg = load_config(config)  # fails early, naming the file and line
     overrides = node_overrides(args)
     rec_cfg = dict(getattr(cfg, 'recorder', {}) or {})
-    if cfg.cmd_vel_type == 'unstamped' and not {'topics', 'types'} & set(rec_cfg):
+    if not {'topics', 'types', 'qos'} & set(rec_cfg):
+        # the package's topics plus the whole trajectories (what the controller tracked)
         from smc_tracker.ros.recorder_node import DEFAULT_TOPICS
+        rec_topics = {**DEFAULT_TOPICS, **TRAJECTORY_TOPICS}
+        overrides['bag_recorder']['topics'] = list(rec_topics)
         overrides['bag_recorder']['types'] = [
-            'geometry_msgs/msg/Twist' if n == 'cmd_vel' else t
-            for n, (t, _q) in DEFAULT_TOPICS.items()]
+            'geometry_msgs/msg/Twist' if n == 'cmd_vel' and cfg.cmd_vel_type == 'unstamped'
+            else t for n, (t, _q) in rec_topics.items()]
+        overrides['bag_recorder']['qos'] = [q for _t, q in rec_topics.values()]
     if args.json is not None and not str(args.json).strip():
         msg = f'--json needs a path, got {args.json!r}'
         raise ValueError(msg)
