@@ -150,14 +150,15 @@ def test_experiment_tiny_writes_tables_and_figures(tmp_path):
         assert key in text
     for section in ('Condition 1 (reference at rest), limits off',
                     'Condition 2 (complicated line), default limits',
-                    "The paper's claims beside the measurements"):
+                    "The paper's claims beside the same quantities measured here"):
         assert section in text
     for label in ('(18) sign', '(20) power', 'lambda=1 (paper)', 'smc-paper', 'kanayama',
                   'smc-atan'):
         assert label in text
     # every table row over 2 seeds has the 2/2 finite count of the 'finite' column
+    # (2 conditions x 2 limit settings x 2 disturbances x 2 tables)
     rows = [ln for ln in text.splitlines() if ln.startswith('| smc, (21) proposed, lambda=2 |')]
-    assert len(rows) == 8 and any('| 2/2 |' in r for r in rows)
+    assert len(rows) == 16 and any('| 2/2 |' in r for r in rows)
     figs = sorted((out / 'figures').glob('*.png'))
     assert len(figs) >= 9
     for fig in figs:

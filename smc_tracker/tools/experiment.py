@@ -5,13 +5,18 @@ Condition 1 (reference at rest at [5, 3, pi/4]) and Condition 2 (the
 'complicated line'), robot from [0, 0, 0], over N disturbance seeds, for the
 reaching laws (18) sign, (20) power and (21) proposed of the regularised
 ``smc`` controller, the paper's surface gain lambda = 1 next to the package's
-default 2 for law (21), the literal law ``smc-paper`` (lambda = 1, all three
-laws) and the baselines ``kanayama`` and ``smc-atan``. Every condition runs
-twice: with the package's default actuator limits and with no limits (the
-paper has none). One batched :func:`~smc_tracker.core.simulate.simulate` call
-per condition and limit setting. Writes ``OUT/experiment.md`` (tables of mean
-and spread of every metric, set beside the paper's claims) and
-``OUT/figures/*.png`` (the counterparts of the paper's Figs. 3-9).
+default 2 for law (21), the literal law ``smc-paper`` (the paper's gains and
+lambda = 1, all three laws) and the baselines ``kanayama`` and ``smc-atan``.
+Every condition runs with no actuator limits (the paper's setting) and with
+the package's default limits, and under two disturbances: the paper's
+Gaussian N(0, 0.5) (unbounded, so Assumption 1 fails) and the same Gaussian
+truncated to |f_i| <= 0.5 < l = 0.6 (Assumption 1 holds). One batched
+:func:`~smc_tracker.core.simulate.simulate` call per condition, limit setting
+and disturbance. Writes ``OUT/experiment.md`` (the paper's claims beside the
+same quantities measured here, with a verdict argued from the numbers, then
+tables of every metric) and ``OUT/figures/*.png`` (the paper's Figs. 3-9).
+Metric definitions: :mod:`smc_tracker.core.metrics`; the paper's equations and
+the bounds used in the verdicts: ``docs/paper.md``.
 """
 
 from __future__ import annotations
@@ -24,23 +29,27 @@ from pathlib import Path
 import subprocess
 import sys
 import time
-from typing import Any, Callable, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
+from smc_tracker.core.config import controller_defaults
 from smc_tracker.core.controllers import ControllerParams, LimitParams
 from smc_tracker.core.disturbance import DisturbanceParams
-from smc_tracker.core.metrics import METRIC_KEYS, metrics_of_run, REACH_BAND_MIN as REACH_THRESHOLD, rms
-from smc_tracker.core.metrics import SETTLE_HEADING, SETTLE_POSITION
+from smc_tracker.core.metrics import (CHATTER_WINDOW, METRIC_KEYS, metrics_of_run, rms,
+                                      SETTLE_HEADING, SETTLE_POSITION)
 from smc_tracker.core.references import condition1, condition2, PiecewiseVelocity
 from smc_tracker.core.simulate import RunSpec, simulate
 
 __all__ = ['CASES', 'Case', 'add_arguments', 'main', 'extra_metrics', 'summarise',
            'run_experiment', 'run_ros_experiment', 'ros_run', 'ros_config', 'offline_twin',
-           'RosRun', 'ROS_DEFAULT_CASES', 'ROS_KEYS']
+           'RosRun', 'ROS_DEFAULT_CASES', 'ROS_KEYS', 'DISTURBANCES', 'position_bound']
 
-PAPER_LAMBDA = 1.0   # [1/s] the surface gain of (15)/(16)
-RECOVERY_LIMIT = 3.0  # [s] the issue's requirement after a velocity step
+PAPER_LAMBDA = controller_defaults('smc-paper')['lambda1']   # [1/s] (15)/(16): 1
+DISTURBANCES = {
+    'gaussian': 'Gaussian N(0, 0.5), unbounded (the paper)',
+    'truncated': 'Gaussian N(0, 0.5) truncated to |f_i| <= 0.5 (Assumption 1 holds)',
+}
 
 
 @dataclass(frozen=True)
@@ -51,14 +60,15 @@ class Case:
     label: str
     controller: str
     law: str
-    lam: float | None = None   # [1/s] lambda1 = lambda2; None = the package default
+    lam: float | None = None   # [1/s] lambda1 = lambda2; None = the controller's default
 
     def params(self, limits: LimitParams, dt: float) -> ControllerParams:
-        """Return the controller parameters of this case."""
+        """Return the controller parameters of this case (controller defaults, then lam)."""
         p = ControllerParams(controller=self.controller, law=self.law, limits=limits, dt=dt)
+        over: dict[str, float] = dict(controller_defaults(self.controller))
         if self.lam is not None:
-            p = p.with_(lambda1=self.lam, lambda2=self.lam)
-        return p
+            over.update(lambda1=self.lam, lambda2=self.lam)
+        return p.with_(**over)
 
 
 _DEF_LAM = ControllerParams().lambda1
@@ -66,27 +76,31 @@ CASES: tuple[Case, ...] = (
     Case('smc-sign', f'smc, (18) sign, lambda={_DEF_LAM:g}', 'smc', 'sign'),
     Case('smc-power', f'smc, (20) power, lambda={_DEF_LAM:g}', 'smc', 'power'),
     Case('smc-proposed', f'smc, (21) proposed, lambda={_DEF_LAM:g}', 'smc', 'proposed'),
-    Case('smc-proposed-lam1', 'smc, (21) proposed, lambda=1 (paper)', 'smc', 'proposed',
-         PAPER_LAMBDA),
-    Case('paper-sign', 'smc-paper (literal), (18) sign, lambda=1', 'smc-paper', 'sign',
-         PAPER_LAMBDA),
-    Case('paper-power', 'smc-paper (literal), (20) power, lambda=1', 'smc-paper', 'power',
-         PAPER_LAMBDA),
-    Case('paper-proposed', 'smc-paper (literal), (21) proposed, lambda=1', 'smc-paper',
+    Case('smc-proposed-lam1', f'smc, (21) proposed, lambda={PAPER_LAMBDA:g} (paper)', 'smc',
          'proposed', PAPER_LAMBDA),
+    Case('paper-sign', f'smc-paper (literal), (18) sign, lambda={PAPER_LAMBDA:g}', 'smc-paper',
+         'sign'),
+    Case('paper-power', f'smc-paper (literal), (20) power, lambda={PAPER_LAMBDA:g}',
+         'smc-paper', 'power'),
+    Case('paper-proposed', f'smc-paper (literal), (21) proposed, lambda={PAPER_LAMBDA:g}',
+         'smc-paper', 'proposed'),
     Case('kanayama', 'kanayama (1990)', 'kanayama', 'proposed'),
     Case('smc-atan', f'smc-atan, surface (12), (21) proposed, lambda={_DEF_LAM:g}',
          'smc-atan', 'proposed'),
 )
 
-EXTRA_KEYS = ('first_reach_s', 'first_settle_s', 'steady_rms_heading_error_rad',
-              'worst_step_recovery_s')
+EXTRA_KEYS = ('steady_rms_heading_error_rad', 'xe_at_reach_m', 'sign_law_reach_s',
+              'posture_bound_s')
 _FMT_UNITS = {
-    'reaching_time_s': 's', 'settling_time_s': 's', 'rms_position_error_m': 'm',
-    'steady_rms_position_error_m': 'm', 'final_position_error_m': 'm',
-    'final_heading_error_rad': 'rad', 'chattering_index': '1/s (u units)',
-    'control_effort': 'u^2 s', 'first_reach_s': 's', 'first_settle_s': 's',
-    'steady_rms_heading_error_rad': 'rad', 'worst_step_recovery_s': 's',
+    'reaching_time_first_entry_s': 's', 'worst_segment_reaching_time_s': 's',
+    'mean_segment_reaching_time_s': 's', 'last_band_entry_s': 's',
+    'posture_convergence_s': 's', 'settling_time_s': 's', 'worst_segment_settling_time_s': 's',
+    'rms_position_error_m': 'm', 'steady_rms_position_error_m': 'm',
+    'final_position_error_m': 'm', 'final_heading_error_rad': 'rad',
+    'chattering_rms_u1_m_s2': 'm/s^2', 'chattering_rms_u2_rad_s2': 'rad/s^2',
+    'u_total_variation_per_s': 'u/s', 'control_effort': 'u^2 s',
+    'steady_rms_heading_error_rad': 'rad', 'xe_at_reach_m': 'm', 'sign_law_reach_s': 's',
+    'posture_bound_s': 's',
 }
 
 
@@ -129,58 +143,65 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--test-duration', type=float, default=None, help=argparse.SUPPRESS)
 
 
-def _first_true(t: np.ndarray, ok: np.ndarray) -> float | None:
-    idx = np.flatnonzero(ok)
-    return float(t[idx[0]] - t[0]) if len(idx) else None
-
-
-def extra_metrics(run: dict[str, Any], steps: Sequence[float], t_end: float) -> dict[str, Any]:
-    """
-    Compute the metrics that the paper's claims need, beyond ``METRIC_KEYS``.
-
-    ``first_reach_s``: first time [s] at which |s1| and |s2| are both below
-    the reaching threshold (the paper's 'reaching time'; the project's
-    ``reaching_time_s`` asks them to stay there). ``first_settle_s``: first
-    time the position error < 0.05 m and |theta_e| < 0.05 rad.
-    ``steady_rms_heading_error_rad``: RMS of theta_e over the second half of
-    the run. ``worst_step_recovery_s``: for each velocity step t_k of the
-    reference (window [t_k, t_k+1)), the time after t_k from which the
-    position error stays below 0.05 m to the end of the window; the largest
-    over the steps; None if some window never recovers (or no steps).
-    All None/partial up to the divergence for a diverged run.
-    """
-    t = np.asarray(run['t'])[:-1]
+def _finite_prefix(run: dict[str, Any]) -> int:
     xe, ye, the = (np.asarray(run[k]) for k in ('xe', 'ye', 'the'))
     s1, s2 = np.asarray(run['s1']), np.asarray(run['s2'])
     fin = np.isfinite(xe) & np.isfinite(ye) & np.isfinite(the) & np.isfinite(s1) \
         & np.isfinite(s2)
-    n = int(np.argmin(fin)) if not fin.all() else len(t)
-    t, xe, ye, the, s1, s2 = (a[:n] for a in (t, xe, ye, the, s1, s2))
+    return int(np.argmin(fin)) if not fin.all() else len(xe)
+
+
+def extra_metrics(run: dict[str, Any], metrics: dict[str, Any],
+                  params: ControllerParams | None) -> dict[str, Any]:
+    """
+    Compute what the paper's claims need beyond ``METRIC_KEYS`` (up to a divergence).
+
+    ``steady_rms_heading_error_rad``: RMS of theta_e over the second half of
+    the run. ``xe_at_reach_m``: |x_e| at the first entry of S into the band.
+    ``sign_law_reach_s``: max_i |s_i(0)| / (k_i + l_i), the reaching time (19)
+    of the sign law (18) (for the other laws an upper bound while
+    R(S) >= 1). ``posture_bound_s``: the earliest posture convergence
+    possible once S is in the band: with |s1| <= eps, xe_dot = -lambda1 x_e +
+    s1, so |x_e| < 0.05 m needs t >= t_r + ln((|x_e(t_r)| + eps / lambda1) /
+    (0.05 + eps / lambda1)) / lambda1, if S stays in the band from t_r.
+    """
+    n = _finite_prefix(run)
     out: dict[str, Any] = dict.fromkeys(EXTRA_KEYS)
     if n == 0:
         return out
-    pe = np.hypot(xe, ye)
-    out['first_reach_s'] = _first_true(t, (np.abs(s1) < REACH_THRESHOLD)
-                                       & (np.abs(s2) < REACH_THRESHOLD))
-    out['first_settle_s'] = _first_true(t, (pe < SETTLE_POSITION)
-                                        & (np.abs(the) < SETTLE_HEADING))
+    t = np.asarray(run['t'])[:n]
+    the = np.asarray(run['the'])[:n]
     half = t >= t[0] + 0.5 * (t[-1] - t[0])
     out['steady_rms_heading_error_rad'] = rms(t[half], the[half])
-    if steps and n == len(np.asarray(run['t'])[:-1]):
-        worst = 0.0
-        bounds = list(steps) + [t_end]
-        for a, b in zip(bounds[:-1], bounds[1:]):
-            win = (t >= a) & (t < b)
-            if not win.any():
-                continue
-            tw, ok = t[win], pe[win] < SETTLE_POSITION
-            if not ok[-1]:
-                return out
-            bad = np.flatnonzero(~ok)
-            rec = 0.0 if len(bad) == 0 else float(tw[bad[-1] + 1] - a)
-            worst = max(worst, rec)
-        out['worst_step_recovery_s'] = worst
+    if params is None or params.controller == 'kanayama':
+        return out
+    s1_0, s2_0 = float(run['s1'][0]), float(run['s2'][0])
+    out['sign_law_reach_s'] = max(abs(s1_0) / (params.k1 + params.l1),
+                                  abs(s2_0) / (params.k2 + params.l2))
+    tr = metrics.get('reaching_time_first_entry_s')
+    if tr is not None:
+        k = int(np.searchsorted(t, t[0] + tr - 1e-9))
+        xe_r = abs(float(run['xe'][min(k, n - 1)]))
+        out['xe_at_reach_m'] = xe_r
+        lam = float(params.lambda1)
+        eps = float(metrics['reach_band_s1'])
+        out['posture_bound_s'] = tr + max(0.0, math.log((xe_r + eps / lam)
+                                                        / (SETTLE_POSITION + eps / lam))) / lam
     return out
+
+
+def position_bound(traj: PiecewiseVelocity, v_max: float, t_end: float,
+                   start: tuple[float, float] = (0.0, 0.0)) -> float:
+    """
+    Smallest position error [m] possible on [0, t_end] for a robot of speed <= v_max [m/s].
+
+    |p_r(t) - p(t)| >= |p_r(t) - p(0)| - v_max t; the minimum over t of the
+    right-hand side, sampled every ms (the reference is exact at each sample).
+    """
+    ts = np.arange(0.0, t_end + 1e-12, 1e-3)
+    pts = np.array([[traj.sample(float(x)).x, traj.sample(float(x)).y] for x in ts])
+    gap = np.hypot(pts[:, 0] - start[0], pts[:, 1] - start[1]) - v_max * ts
+    return float(max(0.0, gap.min()))
 
 
 def _clean(v: Any) -> float | None:
@@ -191,7 +212,9 @@ def _clean(v: Any) -> float | None:
 
 
 # metrics reported for a diverged run too (they are measured before the divergence)
-BEFORE_DIVERGENCE = ('finite', 'diverged_at_s', 'first_reach_s', 'first_settle_s')
+BEFORE_DIVERGENCE = ('finite', 'diverged_at_s', 'reaching_time_first_entry_s',
+                     'posture_convergence_s', 'xe_at_reach_m', 'sign_law_reach_s',
+                     'posture_bound_s')
 
 
 def _values(metrics: Sequence[dict[str, Any]], key: str) -> list[float]:
@@ -252,10 +275,11 @@ def _dirty() -> str:
 
 @dataclass
 class ConditionResult:
-    """Metrics and the seed-0 runs of one condition and limit setting."""
+    """Metrics and the seed-0 runs of one condition, limit setting and disturbance."""
 
     condition: str
     limits_name: str
+    disturbance: str
     metrics: dict[str, list[dict[str, Any]]]
     runs0: dict[str, dict[str, Any]]
     wall_s: float
@@ -263,33 +287,35 @@ class ConditionResult:
 
 def run_condition(name: str, traj: PiecewiseVelocity, duration: float, limits: LimitParams,
                   limits_name: str, seeds: int, dt: float,
-                  cases: Sequence[Case] = CASES) -> ConditionResult:
-    """One batched simulate call: every case x every seed."""
+                  disturbances: Sequence[str] = ('gaussian',),
+                  cases: Sequence[Case] = CASES) -> dict[str, ConditionResult]:
+    """One batched simulate call: every disturbance x case x seed; results per disturbance."""
     specs: list[RunSpec] = []
-    for case in cases:
-        p = case.params(limits, dt)
-        specs += [RunSpec(params=p, initial_pose=(0.0, 0.0, 0.0),
-                          disturbance=DisturbanceParams(seed=s)) for s in range(seeds)]
+    index: list[tuple[str, Case, int]] = []
+    for dist in disturbances:
+        for case in cases:
+            p = case.params(limits, dt)
+            for s in range(seeds):
+                specs.append(RunSpec(params=p, initial_pose=(0.0, 0.0, 0.0),
+                                     disturbance=DisturbanceParams(seed=s, distribution=dist)))
+                index.append((dist, case, s))
     t0 = time.perf_counter()
+    out: dict[str, ConditionResult] = {}
     with np.errstate(all='ignore'):
         res = simulate(traj, specs, duration, dt)
-        steps = [e for e in (s[0] for s in traj.segments[:-1]) if e < duration]
-        if name == 'condition1':
-            steps = []
-        metrics: dict[str, list[dict[str, Any]]] = {}
-        runs0: dict[str, dict[str, Any]] = {}
-        for ci, case in enumerate(cases):
-            ms = []
-            for s in range(seeds):
-                run = res.run(ci * seeds + s)
-                m = metrics_of_run(run)
-                m.update(extra_metrics(run, steps, duration))
-                ms.append(m)
-                if s == 0:
-                    runs0[case.key] = {k: (np.array(v) if isinstance(v, np.ndarray) else v)
-                                       for k, v in run.items()}
-            metrics[case.key] = ms
-    return ConditionResult(name, limits_name, metrics, runs0, time.perf_counter() - t0)
+        wall = time.perf_counter() - t0
+        for dist in disturbances:
+            out[dist] = ConditionResult(name, limits_name, dist, {}, {}, wall)
+        for i, (dist, case, s) in enumerate(index):
+            run = res.run(i)
+            prm = specs[i].params
+            m = metrics_of_run(run, prm)
+            m.update(extra_metrics(run, m, prm))
+            out[dist].metrics.setdefault(case.key, []).append(m)
+            if s == 0:
+                out[dist].runs0[case.key] = {k: (np.array(v) if isinstance(v, np.ndarray)
+                                                 else v) for k, v in run.items()}
+    return out
 
 
 def _table(res: ConditionResult, keys: Sequence[str], cases: Sequence[Case]) -> list[str]:
@@ -302,9 +328,41 @@ def _table(res: ConditionResult, keys: Sequence[str], cases: Sequence[Case]) -> 
     return lines
 
 
-def _mean(res: ConditionResult, case: str, key: str) -> float | None:
+@dataclass(frozen=True)
+class Stat:
+    """Mean, sample standard deviation, range and count of a metric over the seeds."""
+
+    mean: float
+    sd: float
+    lo: float
+    hi: float
+    n: int
+    of: int
+
+    @property
+    def se(self) -> float:
+        """Return the standard error of the mean."""
+        return self.sd / math.sqrt(self.n) if self.n > 1 else 0.0
+
+    def text(self, unit: str = '') -> str:
+        """Return 'mean ± sd unit (range lo–hi, n/N)'."""
+        rng = f', range {_num(self.lo)}–{_num(self.hi)}' if self.n > 1 else ''
+        part = f', {self.n}/{self.of} runs' if self.n < self.of else ''
+        return f'{_num(self.mean)} ± {_num(self.sd)}{unit}{rng}{part}'
+
+
+def _stat(res: ConditionResult, case: str, key: str) -> Stat | None:
     vals = _values(res.metrics[case], key)
-    return float(np.mean(vals)) if vals else None
+    if not vals:
+        return None
+    a = np.asarray(vals)
+    return Stat(float(a.mean()), float(a.std(ddof=1)) if len(a) > 1 else 0.0,
+                float(a.min()), float(a.max()), len(a), len(res.metrics[case]))
+
+
+def _mean(res: ConditionResult, case: str, key: str) -> float | None:
+    st = _stat(res, case, key)
+    return None if st is None else st.mean
 
 
 def _divergence(res: ConditionResult, case: str) -> str:
@@ -320,143 +378,213 @@ def _fmt(x: float | None, unit: str = '') -> str:
     return 'none' if x is None else f'{_num(x)}{unit}'
 
 
-def _claims(results: dict[tuple[str, str], ConditionResult], seeds: int) -> list[str]:
-    """Table: the paper's claims (PAPER-NOTES section 5) beside what was measured."""
-    lines = ['| case | paper claims | measured, limits off (paper setting) | '
-             'measured, default limits |', '|---|---|---|---|']
+def _larger(a: Stat | None, b: Stat | None) -> str:
+    """Compare two means by their standard errors: 'larger', 'smaller' or 'indistinguishable'."""
+    if a is None or b is None:
+        return 'not measurable'
+    gap = a.mean - b.mean
+    se = math.sqrt(a.se ** 2 + b.se ** 2)
+    if abs(gap) <= 2.0 * se or gap == 0.0:
+        return 'indistinguishable'
+    return 'larger' if gap > 0 else 'smaller'
 
-    def both(fn: Callable[[ConditionResult], str], cond: str) -> str:
-        return ' | '.join(fn(results[(cond, lim)]) for lim in ('off', 'on'))
 
-    def c1(r: ConditionResult) -> str:
-        out = []
+def _time_verdict(paper: float, st: Stat | None, what: str) -> str:
+    """Words for a measured time against the paper's 'about X s'."""
+    if st is None:
+        return f'ours: never ({what} not reached in any run)'
+    if st.lo <= paper <= st.hi:
+        return (f"consistent: the paper's {paper:g} s lies in our range over the seeds "
+                f'({_num(st.lo)}–{_num(st.hi)} s)')
+    side = 'earlier' if st.hi < paper else 'later'
+    return (f'differs: ours is {side} ({_num(st.mean)} s, range {_num(st.lo)}–{_num(st.hi)} '
+            f's, against {paper:g} s)')
+
+
+SETTINGS = (('off', 'gaussian'), ('off', 'truncated'), ('on', 'gaussian'))
+_SET_NAME = {('off', 'gaussian'): "limits off, Gaussian (the paper's setting)",
+             ('off', 'truncated'): 'limits off, truncated (Assumption 1 holds)',
+             ('on', 'gaussian'): 'default limits, Gaussian',
+             ('on', 'truncated'): 'default limits, truncated'}
+
+
+def _claims(results: dict[tuple[str, str, str], ConditionResult], seeds: int,
+            bound3: float) -> list[str]:
+    """
+    Table: each claim of the paper, its quantity, ours measured the same way, a verdict.
+
+    One line per setting (limits x disturbance) in the 'ours' and 'verdict'
+    cells. The verdicts come from the numbers by the rules stated under the
+    table; none uses a percentage window.
+    """
+    lines = ["| # | the paper says | the paper's quantity | ours, measured the same way "
+             '(mean ± sd over the seeds) | verdict |', '|---|---|---|---|---|']
+
+    def row(num: str, claim: str, qty: str, cells: list[tuple[str, str]]) -> None:
+        ours = '<br>'.join(f'*{_SET_NAME[s]}*: {o}' for s, (o, _) in zip(SETTINGS, cells))
+        verd = '<br>'.join(f'*{_SET_NAME[s]}*: {v}' for s, (_, v) in zip(SETTINGS, cells))
+        lines.append(f'| {num} | {claim} | {qty} | {ours} | {verd} |')
+
+    # 1. Condition 1 reaches [5, 3, pi/4] exactly
+    cells = []
+    for lim, dist in SETTINGS:
+        r = results[('condition1', lim, dist)]
+        o, v = [], []
+        for key, name in (('smc-proposed', 'smc'), ('paper-proposed', 'smc-paper')):
+            fe = _stat(r, key, 'final_position_error_m')
+            fh = _stat(r, key, 'final_heading_error_rad')
+            dv = _divergence(r, key)
+            o.append(f'{name}: position {fe.text(" m") if fe else "none"}, heading '
+                     f'{fh.text(" rad") if fh else "none"}' + (f', **{dv}**' if dv else ''))
+            if fe is None or fh is None:
+                v.append(f'{name}: not measurable ({dv})')
+            elif fe.hi < 0.01 and fh.hi < 0.02:
+                v.append(f'{name}: holds (every seed within 1 cm and 0.02 rad)')
+            elif fe.hi < 0.01:
+                v.append(f'{name}: position holds, heading does **not** (it keeps the '
+                         f'direction of approach, {_num(fh.mean)} rad; the proof assumes the '
+                         'heading is tangent to the path, which a reference at rest has not)')
+            else:
+                v.append(f'{name}: does **not** hold (position error {_num(fe.mean)} m)')
+        cells.append(('; '.join(o), '; '.join(v)))
+    row('1', 'Condition 1, (21): from the origin the robot reaches [5, 3, pi/4] exactly '
+        '(Figs. 3, 4)', 'final position and heading error (the figure shows them go to 0)',
+        cells)
+
+    # 2. sign law: about 6.8 s to follow the trajectory
+    cells = []
+    for lim, dist in SETTINGS:
+        r = results[('condition2', lim, dist)]
+        o, v = [], []
+        for key in ('smc-sign', 'paper-sign'):
+            pc = _stat(r, key, 'posture_convergence_s')
+            fr = _stat(r, key, 'reaching_time_first_entry_s')
+            t19 = _stat(r, key, 'sign_law_reach_s')
+            dv = _divergence(r, key)
+            o.append(f'{key}: posture convergence {pc.text(" s") if pc else "never"}; '
+                     f'surface first entry {fr.text(" s") if fr else "never"} '
+                     f"(law (18)'s own t_r = max |s_i(0)| / (k_i + l_i) = "
+                     f'{_fmt(t19.mean if t19 else None, " s")})' + (f'; **{dv}**' if dv else ''))
+            if dv:
+                v.append(f'{key}: **does not hold**: it does not follow the reference, {dv}')
+            elif lim == 'on' and pc is not None and pc.lo > 3.0:
+                v.append(f'{key}: {_time_verdict(6.8, pc, "posture convergence")}; before 3 s '
+                         f'it is infeasible under v_max: the error is >= {bound3:.2f} m for '
+                         't <= 3 s')
+            else:
+                v.append(f'{key}: {_time_verdict(6.8, pc, "posture convergence")}')
+        cells.append(('; '.join(o), '; '.join(v)))
+    row('2', 'Condition 2, (18) sign: "takes about 6.8 seconds to make a mobile robot follow '
+        'a given reference trajectory" (Fig. 6)',
+        'time until the posture errors reach 0 (read off Fig. 6); not the surface reaching '
+        'time, which (19) fixes at |S(0)| / K', cells)
+
+    # 3. sign law: severe chattering; (21) no large chattering
+    cells = []
+    for lim, dist in SETTINGS:
+        r = results[('condition2', lim, dist)]
+        ch = {law: _stat(r, f'smc-{law}', 'chattering_rms_u1_m_s2')
+              for law in ('sign', 'power', 'proposed')}
+        ch2 = {law: _stat(r, f'smc-{law}', 'chattering_rms_u2_rad_s2')
+               for law in ('sign', 'power', 'proposed')}
+        o = '; '.join(f'{law}: u1 {ch[law].text(" m/s^2") if ch[law] else "—"}, u2 '
+                      f'{ch2[law].text(" rad/s^2") if ch2[law] else "—"}'
+                      for law in ('sign', 'power', 'proposed'))
+        sp = _larger(ch['sign'], ch['proposed'])
+        pp = _larger(ch['proposed'], ch['power'])
+        words = {'larger': 'holds', 'smaller': '**does not hold**',
+                 'indistinguishable': '**not shown** (indistinguishable)',
+                 'not measurable': 'not measurable (no sliding phase)'}
+        v = ('(18) chatters more than (21): ' + words[sp]
+             + f'; (21) against (20): (21) is {pp}'
+             + (' (the paper implies (21) chatters least; it does not: near S = 0 the '
+                'denominator of R(S) tends to 1, so k R(S) ~ k |S|^0.3 stays larger in the '
+                "switching band than (20)'s k |S|^1.5; docs/paper.md)"
+                if pp == 'larger' else ''))
+        cells.append((o, v))
+    row('3', '(18) has "the severe chattering phenomenon"; (21) has "not ... the large '
+        'chattering" (Figs. 6, 8, 9)', 'the amplitude of the switching of u in the sliding '
+        'phase (read off Fig. 9)', cells)
+
+    # 4. power law: reaching time about 1.0 s, heading error after convergence
+    cells = []
+    for lim, dist in SETTINGS:
+        r = results[('condition2', lim, dist)]
+        o, v = [], []
+        for key in ('smc-power', 'paper-power'):
+            fr = _stat(r, key, 'reaching_time_first_entry_s')
+            dv = _divergence(r, key)
+            o.append(f'{key}: surface first entry {fr.text(" s") if fr else "never"}'
+                     + (f'; **{dv}**' if dv else ''))
+            if fr is None and lim == 'on':
+                v.append(f'{key}: never in 0-3 s; infeasible there under v_max (error >= '
+                         f'{bound3:.2f} m until the reference slows at 3 s)')
+            elif dv:
+                v.append(f'{key}: {_time_verdict(1.0, fr, "the surface")}, then **{dv}**')
+            else:
+                v.append(f'{key}: {_time_verdict(1.0, fr, "the surface")}')
+        he_p = _stat(r, 'smc-power', 'steady_rms_heading_error_rad')
+        he_q = _stat(r, 'smc-proposed', 'steady_rms_heading_error_rad')
+        o.append(f'steady RMS theta_e: (20) {he_p.text(" rad") if he_p else "—"}, (21) '
+                 f'{he_q.text(" rad") if he_q else "—"}')
+        cmp = _larger(he_p, he_q)
+        v.append('(20) leaves more heading error than (21): '
+                 + {'larger': 'holds', 'smaller': '**does not hold** (it leaves less)',
+                    'indistinguishable': '**not shown** (the difference is within twice its '
+                    'standard error)', 'not measurable': 'not measurable'}[cmp])
+        cells.append(('; '.join(o), '; '.join(v)))
+    row('4', 'Condition 2, (20) power: "the small reaching time, about 1.0 seconds, but there '
+        'exist errors in the heading angle even after converged" (Fig. 7)',
+        'surface reaching time; RMS of theta_e after convergence (second half of the run)',
+        cells)
+
+    # 5. proposed law: posture errors converge in 1.0 s
+    cells = []
+    for lim, dist in SETTINGS:
+        r = results[('condition2', lim, dist)]
+        o, v = [], []
         for key in ('smc-proposed', 'smc-proposed-lam1', 'paper-proposed'):
-            ms = r.metrics[key]
-            fin = sum(1 for m in ms if m['finite'])
-            fe = _fmt(_mean(r, key, 'final_position_error_m'), ' m')
-            fh = _fmt(_mean(r, key, 'final_heading_error_rad'), ' rad')
-            out.append(f'{key}: final position error {fe}, heading {fh} ({fin}/{len(ms)} finite)')
-        return '<br>'.join(out)
-
-    lines.append('| Condition 1, (21) | starts at the origin and reaches [5, 3, pi/4] exactly | '
-                 + both(c1, 'condition1') + ' |')
-    for law, claim in (('sign', 'about 6.8 s to converge, severe chattering'),
-                       ('power', 'about 1.0 s, but heading error remains after convergence'),
-                       ('proposed', 'about 1.0 s, no large chattering, no heading error')):
-        def c2(r: ConditionResult, law: str = law) -> str:
-            out = []
-            keys = [f'smc-{law}', f'paper-{law}']
-            if law == 'proposed':
-                keys.append('smc-proposed-lam1')
-            for key in keys:
-                ms = r.metrics[key]
-                fin = sum(1 for m in ms if m['finite'])
-                if fin == 0:
-                    out.append(f'{key}: {_divergence(r, key)}')
-                    continue
-                dv = _divergence(r, key)
-                out.append(f'{key}: ' + (f'**{dv}**; finite runs: ' if dv else '')
-                           + f'first reach {_fmt(_mean(r, key, "first_reach_s"), " s")}, '
-                           f'first settle {_fmt(_mean(r, key, "first_settle_s"), " s")}, '
-                           f'chattering {_fmt(_mean(r, key, "chattering_index"))}, '
-                           'steady RMS heading '
-                           f'{_fmt(_mean(r, key, "steady_rms_heading_error_rad"), " rad")}')
-            return '<br>'.join(out)
-        num = {'sign': '(18)', 'power': '(20)', 'proposed': '(21)'}[law]
-        lines.append(f'| Condition 2, {num} {law} | {claim} | ' + both(c2, 'condition2') + ' |')
+            pc = _stat(r, key, 'posture_convergence_s')
+            fr = _stat(r, key, 'reaching_time_first_entry_s')
+            pb = _stat(r, key, 'posture_bound_s')
+            dv = _divergence(r, key)
+            o.append(f'{key}: posture convergence {pc.text(" s") if pc else "never"}; '
+                     f'surface first entry {fr.text(" s") if fr else "never"}'
+                     + (f'; **{dv}**' if dv else ''))
+            if dv:
+                v.append(f'{key}: **does not hold**: {dv}')
+            elif pb is not None and pb.lo > 1.0:
+                v.append(f'{key}: **infeasible** on the surface: the earliest posture '
+                         f'convergence after the first entry is {_num(pb.lo)} s (bound '
+                         't_r + ln((|x_e(t_r)| + eps/lambda) / (0.05 + eps/lambda)) / lambda, '
+                         'smallest over the seeds)')
+            elif fr is None and lim == 'on':
+                v.append(f'{key}: **infeasible** under v_max: the error is >= {bound3:.2f} m '
+                         'for t <= 3 s')
+            else:
+                v.append(f'{key}: {_time_verdict(1.0, pc, "posture convergence")}')
+        cells.append(('; '.join(o), '; '.join(v)))
+    row('5', 'Condition 2, (21) proposed: "takes 1.0 seconds to make the posture errors '
+        'converge to zero" (Fig. 8)', 'time until the posture errors reach 0 (5 cm, 0.05 rad '
+        'here)', cells)
     lines.append('')
-    lines.append(f'Means over {seeds} seeds. "first reach" = first time |s1|, |s2| < '
-                 f'{REACH_THRESHOLD} (the paper\'s reaching time); "first settle" = first time '
-                 f'position error < {SETTLE_POSITION} m and |theta_e| < {SETTLE_HEADING} rad.')
+    lines.append(
+        f'Over {seeds} seeds per cell. Rules of the verdicts: a time is *consistent* with the '
+        "paper's 'about X s' when X lies within the range of ours over the seeds, and "
+        '*differs* otherwise (earlier or later, with the numbers); a comparison between two '
+        'laws *holds* when the means differ in the claimed direction by more than twice the '
+        'standard error of their difference, is *not shown* when they differ by less, and '
+        '*does not hold* when they differ the other way; *infeasible* gives the bound that '
+        'rules the claim out (docs/paper.md, "Bounds"). "Exactly" is read as within 1 cm and '
+        '0.02 rad in every seed. Posture convergence: the first time position error < '
+        f'{SETTLE_POSITION} m and |theta_e| < {SETTLE_HEADING} rad; surface first entry: the '
+        'first time |s_i| <= eps_i (eps in the tables, reach_band_s1/s2).')
     return lines
 
 
-def _verdicts(results: dict[tuple[str, str], ConditionResult]) -> list[str]:
-    """Plain sentences: where the measurements agree with, and differ from, the paper."""
-    out = []
-    for lim, lname in (('off', 'limits off'), ('on', 'default limits')):
-        r1, r2 = results[('condition1', lim)], results[('condition2', lim)]
-        fe = _mean(r1, 'smc-proposed', 'final_position_error_m')
-        fh = _mean(r1, 'smc-proposed', 'final_heading_error_rad')
-        ok = fe is not None and fh is not None and fe < 0.01 and fh < 0.02
-        out.append(f'- Condition 1, {lname}: `smc` with law (21) ends {_fmt(fe, " m")} from '
-                   f'[5, 3, pi/4] with heading error {_fmt(fh, " rad")} (mean): '
-                   + ('agrees with the claim (within 1 cm / 0.02 rad).' if ok else
-                      '**differs** from the claim (not within 1 cm / 0.02 rad).'))
-        fh_p = _mean(r1, 'paper-proposed', 'final_heading_error_rad')
-        fe_p = _mean(r1, 'paper-proposed', 'final_position_error_m')
-        fin_p = sum(1 for m in r1.metrics['paper-proposed'] if m['finite'])
-        n_p = len(r1.metrics['paper-proposed'])
-        out.append(f'  The literal law (`smc-paper`, (21)): {fin_p}/{n_p} runs finite'
-                   f', final position error {_fmt(fe_p, " m")}, final heading error '
-                   f'{_fmt(fh_p, " rad")}.')
-        reach = {law: _mean(r2, f'smc-{law}', 'first_reach_s')
-                 for law in ('sign', 'power', 'proposed')}
-        chat = {law: _mean(r2, f'smc-{law}', 'chattering_index')
-                for law in ('sign', 'power', 'proposed')}
-        head = {law: _mean(r2, f'smc-{law}', 'steady_rms_heading_error_rad')
-                for law in ('sign', 'power', 'proposed')}
-        claim_reach = {'sign': 6.8, 'power': 1.0, 'proposed': 1.0}
-        parts = []
-        for law in ('sign', 'power', 'proposed'):
-            m = reach[law]
-            if m is None:
-                parts.append(f'({law}) never reaches the surface: **differs** from '
-                             f'~{claim_reach[law]} s')
-                continue
-            agree = 0.5 * claim_reach[law] <= m <= 1.5 * claim_reach[law]
-            parts.append(f"({law}) first reaches the surface at {_num(m)} s vs the paper's "
-                         f'~{claim_reach[law]} s: ' + ('agrees (within ±50 %)' if agree
-                                                       else '**differs**'))
-        out.append(f'- Condition 2, {lname}, `smc`: ' + '; '.join(parts) + '.')
-        if lim == 'on':
-            run = r2.runs0['smc-proposed']
-            t = np.asarray(run['t'])[:-1]
-            early = t < 3.0
-            v = np.asarray(run['state'])[:-1, 3]
-            at_max = float(np.mean(v[early] > 0.99 * LimitParams().v_max)) if early.any() else 0.0
-            k3 = int(np.searchsorted(t, 3.0))
-            if k3 < len(t):
-                pe3 = float(np.hypot(run['xe'][k3], run['ye'][k3]))
-                out.append(f'  Why later with limits: in seed 0 of (21) the robot drives at '
-                           f'|v| >= 99 % of v_max = {LimitParams().v_max:g} m/s for '
-                           f'{100 * at_max:.0f} % of t < 3 s and is still {pe3:.2f} m behind '
-                           'at t = 3 s: it cannot catch the 5 m/s reference before the reference '
-                           'slows down, so no law reaches the surface before t = 3 s.')
-        for rr, cname in ((r1, 'Condition 1'), (r2, 'Condition 2')):
-            for case in CASES:
-                dv = _divergence(rr, case.key)
-                if dv and not case.key.startswith('paper-'):
-                    out.append(f'  **{cname}, {lname}: {case.label}: {dv}** (a regularised '
-                               'or baseline controller; the means above and in the tables '
-                               'exclude the diverged runs except for first reach/settle).')
-        if None not in chat.values():
-            ch = {k: float(v) for k, v in chat.items() if v is not None}
-            order = sorted(ch, key=ch.__getitem__)
-            out.append(f'  Chattering index: sign {_num(ch["sign"])}, power {_num(ch["power"])}, '
-                       f'proposed {_num(ch["proposed"])} (lowest: {order[0]}). The sign law '
-                       'chatters most: ' + ('agrees.' if order[-1] == 'sign' else '**differs**.')
-                       + (' The proposed law chatters less than the power law: agrees.'
-                          if ch['proposed'] < ch['power'] else
-                          ' The proposed law does **not** chatter less than the power law '
-                          '(the paper implies it does).'))
-        if None not in head.values():
-            hd = {k: float(v) for k, v in head.items() if v is not None}
-            out.append(f'  Steady RMS heading error: sign {_num(hd["sign"])}, power '
-                       f'{_num(hd["power"])}, proposed {_num(hd["proposed"])} rad. '
-                       + ('Power leaves more heading error than proposed: agrees with the claim.'
-                          if hd['power'] > hd['proposed'] else 'Power does **not** leave more '
-                          'heading error than proposed: differs from the claim.'))
-        div = [(c, [m['diverged_at_s'] for m in r2.metrics[c] if not m['finite']])
-               for c in ('paper-sign', 'paper-power', 'paper-proposed')]
-        txt = ', '.join(f'{c}: {len(d)}/{len(r2.metrics[c])} diverged'
-                        + (f' (t = {min(d):.2f}–{max(d):.2f} s)' if d else '') for c, d in div)
-        out.append(f'  The literal law on Condition 2: {txt}.')
-    return out
-
-
-def _figures(out: Path, results: dict[tuple[str, str], ConditionResult]) -> list[tuple[str, str]]:
-    """Write the PNGs; returns (file name, caption) pairs."""
+def _figures(out: Path, results: dict[tuple[str, str, str], ConditionResult]
+             ) -> list[tuple[str, str]]:
+    """Write the PNGs (Gaussian disturbance, seed 0); returns (file name, caption) pairs."""
     from smc_tracker.tools import plotting as pl
     figs: list[tuple[str, str]] = []
     fd = out / 'figures'
@@ -467,7 +595,7 @@ def _figures(out: Path, results: dict[tuple[str, str], ConditionResult]) -> list
         return str(fd / name)
 
     for lim, lname in (('off', 'limits off (paper setting)'), ('on', 'default limits')):
-        r1, r2 = results[('condition1', lim)], results[('condition2', lim)]
+        r1, r2 = results[('condition1', lim, 'gaussian')], results[('condition2', lim, 'gaussian')]
         sfx = '' if lim == 'off' else '_limits'
         keys1 = ['smc-proposed', 'smc-proposed-lam1', 'paper-proposed', 'kanayama', 'smc-atan']
         pl.plot_xy(add(f'fig3_condition1_xy{sfx}.png',
@@ -519,34 +647,50 @@ def _figures(out: Path, results: dict[tuple[str, str], ConditionResult]) -> list
 
 def run_experiment(out: Path, seeds: int, dt: float, test_duration: float | None,
                    command: str, duration_scale: float = 1.0) -> Path:
-    """Run every condition x limit setting, write the report; returns its path."""
+    """Run every condition x limit setting x disturbance, write the report; returns its path."""
     t_start = time.perf_counter()
     conds = {'condition1': condition1(), 'condition2': condition2()}
     durations = {k: (test_duration if test_duration is not None
                      else duration_scale * float(v.duration))
                  for k, v in conds.items()}
-    results: dict[tuple[str, str], ConditionResult] = {}
+    results: dict[tuple[str, str, str], ConditionResult] = {}
     for lim, limits in (('on', LimitParams()), ('off', LimitParams.off())):
         for name, traj in conds.items():
-            results[(name, lim)] = run_condition(name, traj, durations[name], limits, lim,
-                                                 seeds, dt)
+            per = run_condition(name, traj, durations[name], limits, lim, seeds, dt,
+                                tuple(DISTURBANCES))
+            for dist, r in per.items():
+                results[(name, lim, dist)] = r
     sim_wall = time.perf_counter() - t_start
     out.mkdir(parents=True, exist_ok=True)
     figs = _figures(out, results)
     wall = time.perf_counter() - t_start
+    bound3 = position_bound(conds['condition2'], LimitParams().v_max,
+                            min(3.0, durations['condition2']))
     with np.errstate(all='ignore'):
-        text = _report(results, figs, seeds, dt, durations, command, sim_wall, wall)
+        text = _report(results, figs, seeds, dt, durations, command, sim_wall, wall, bound3)
     path = out / 'experiment.md'
     path.write_text(text)
     return path
 
 
-def _report(results: dict[tuple[str, str], ConditionResult], figs: list[tuple[str, str]],
+TRACK_KEYS = ('finite', 'diverged_at_s', 'control_period_s', 'reach_band_s1', 'reach_band_s2',
+              'reaching_time_first_entry_s', 'worst_segment_reaching_time_s',
+              'mean_segment_reaching_time_s', 'segments', 'segments_reached', 'last_band_entry_s',
+              'posture_convergence_s', 'posture_bound_s', 'settling_time_s',
+              'worst_segment_settling_time_s', 'mean_segment_settling_time_s')
+CTRL_KEYS = ('rms_position_error_m', 'steady_rms_position_error_m', 'final_position_error_m',
+             'final_heading_error_rad', 'steady_rms_heading_error_rad',
+             'chattering_rms_u1_m_s2', 'chattering_rms_u2_rad_s2', 'u_total_variation_per_s',
+             'control_effort', 'xe_at_reach_m', 'sign_law_reach_s')
+
+
+def _report(results: dict[tuple[str, str, str], ConditionResult], figs: list[tuple[str, str]],
             seeds: int, dt: float, durations: dict[str, float], command: str,
-            sim_wall: float, wall: float) -> str:
+            sim_wall: float, wall: float, bound3: float) -> str:
     lim = LimitParams()
     p0 = ControllerParams()
     d0 = DisturbanceParams()
+    n_cases = len(CASES) * seeds
     L: list[str] = []
     L += ["# Reproduction of the paper's section 4 (offline simulation)", '',
           'Generated by `smc-tracker experiment`; do not edit by hand (rerun the command).', '',
@@ -556,33 +700,40 @@ def _report(results: dict[tuple[str, str], ConditionResult], figs: list[tuple[st
           f'tracked files modified in the working tree: {_dirty()})',
           f'- date (UTC): {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M}',
           f'- wall time: {wall:.1f} s ({sim_wall:.1f} s simulation, '
-          f'{len(results)} batched `simulate` calls of {len(CASES) * seeds} runs each)',
-          f'- seeds: {seeds} per case (disturbance seeds 0..{seeds - 1}); dt = {dt * 1e3:g} ms '
-          '(RK4, control at every step)',
+          f'{len(results) // len(DISTURBANCES)} batched `simulate` calls of '
+          f'{n_cases * len(DISTURBANCES)} runs each)',
+          f'- seeds: {seeds} per case (disturbance seeds 0..{seeds - 1}); control period '
+          f'dt = {dt * 1e3:g} ms (RK4 integration at the same step, control at every step)',
           f'- durations: Condition 1 {durations["condition1"]:g} s, Condition 2 '
           f'{durations["condition2"]:g} s',
           '- robot starts at [0, 0, 0] at rest; reference starts at [5, 3, pi/4]; Condition 2 '
-          'w_r on [3, 7.7) s = -0.5 rad/s (the digit is lost in the text; PAPER-NOTES sec. 1)',
+          "w_r on [3, 7.7) s = -0.5 rad/s (the digit is lost in the paper's text; "
+          'docs/paper.md)',
           f'- gains (section 4): k1 = k2 = {p0.k1:g}, alpha = {p0.alpha:g}, beta = {p0.beta:g}, '
           f'gamma = {p0.gamma:g}, P = {p0.p:g}, alpha = {p0.alpha_power:g} for (20); robust '
           f'gains l1 = l2 = {p0.l1:g} (> the stated bound 0.5)',
-          f'- surface gain lambda (s = d/dt e + lambda e): package default {p0.lambda1:g}, '
-          "the paper's (15)/(16) have 1; rows say which",
+          f'- surface gain lambda (s = d/dt e + lambda e): `smc` default {p0.lambda1:g}; '
+          f"`smc-paper` default {PAPER_LAMBDA:g} (the paper's (15)/(16)); rows say which",
           f'- `smc` regularisation: aim point d = {p0.lookahead_time:g} s x |v_r| ahead '
           f'(filter {p0.lookahead_filter:g} s), arrival radius {p0.arrival_radius:g} m, '
           f'|det| floor {p0.det_min:g} (see docs/design.md); `smc-paper` has none of these',
-          f'- disturbance: f_i ~ N(0, {d0.variance:g}) per component, a new sample every '
-          f'{d0.period * 1e3:g} ms, unbounded (clip {d0.clip:g})',
+          f'- disturbances, a new sample every {d0.period * 1e3:g} ms: (a) '
+          f'{DISTURBANCES["gaussian"]}: |f_i| > l = {p0.l1:g} on about 40 % of the samples, '
+          'so the sliding mode cannot be held and Assumption 1 fails; (b) '
+          f'{DISTURBANCES["truncated"]} (`--disturbance truncated`; docs/paper.md says why '
+          'truncation rather than clipping)',
           f'- default limits: |v| <= {lim.v_max:g} m/s, |w| <= {lim.w_max:g} rad/s, '
           f'|vdot| <= {lim.vdot_max:g} m/s^2, |wdot| <= {lim.wdot_max:g} rad/s^2, '
           f'|tau| <= {lim.tau_max:g} N m per wheel; "limits off" = none (the paper\'s setting)',
+          f'- metrics (`smc_tracker/core/metrics.py`, `schema_version` 2; docs/paper.md '
+          '"Metrics"): '
+          'reaching time = the first entry of S into |s_i| <= eps_i, eps_i = max(0.05, '
+          '2 dt (k_i + l_i)), measured again from each velocity step of Condition 2; '
+          f'chattering = RMS of u minus its centred {CHATTER_WINDOW:g} s moving average over '
+          'the sliding phase, in the units of u',
           '']
-    L += ["## The paper's claims beside the measurements", '']
-    L += _claims(results, seeds)
-    L += ['', '## Where the results agree with or differ from the paper', '',
-          'Generated from the numbers above by fixed rules (a time "agrees" within ±50 % of '
-          'the paper\'s; "exactly" = within 1 cm and 0.02 rad).', '']
-    L += _verdicts(results)
+    L += ["## The paper's claims beside the same quantities measured here", '']
+    L += _claims(results, seeds, bound3)
     L += ['', 'By construction (not measured): the paper gives no robot parameters, integration '
           'step, disturbance sampling period or actuator limits; the values above are the '
           "package's choices. The `smc` rows are not the paper's law: they aim ahead of the "
@@ -592,40 +743,33 @@ def _report(results: dict[tuple[str, str], ConditionResult], figs: list[tuple[st
     L += ['## Tables', '',
           'Each cell: mean ± sample standard deviation over the seeds for which the metric '
           'exists; "(n/N)" when it exists for only n of the N runs (a run that never settles '
-          'has no settling time; a diverged run counts only for finite, diverged_at_s, '
-          'first_reach_s and first_settle_s, which precede the divergence); "—" when it '
-          'exists for none. `diverged_at_s`: range of divergence times. Metric definitions: '
-          '`smc_tracker/core/metrics.py` and `extra_metrics` in '
-          '`smc_tracker/tools/experiment.py` (first_reach_s: first time |s1|, |s2| < '
-          f'{REACH_THRESHOLD}; first_settle_s: first time position error < {SETTLE_POSITION} m '
-          f'and |theta_e| < {SETTLE_HEADING} rad; steady_rms_heading_error_rad: RMS of theta_e '
-          'over the second half; worst_step_recovery_s: Condition 2, the largest time after a '
-          'velocity step (3, 7.7, 10, 15 s) until the position error stays < 5 cm within that '
-          'segment). For `kanayama` the "surfaces" are its velocity errors.', '']
-    track = ['finite', 'diverged_at_s', 'first_reach_s', 'reaching_time_s', 'first_settle_s',
-             'settling_time_s', 'rms_position_error_m', 'steady_rms_position_error_m']
-    ctrl = ['final_position_error_m', 'final_heading_error_rad', 'steady_rms_heading_error_rad',
-            'worst_step_recovery_s', 'chattering_index', 'control_effort']
+          'has no settling time; a diverged run counts only for finite, diverged_at_s and the '
+          'times that precede the divergence: first entry, posture convergence and its '
+          'bound); "—" when it exists for none. `diverged_at_s`: range of divergence times. '
+          'Definitions: `smc_tracker/core/metrics.py`; steady_rms_heading_error_rad (RMS of '
+          'theta_e over the second half), xe_at_reach_m, sign_law_reach_s and posture_bound_s: '
+          '`extra_metrics` in `smc_tracker/tools/experiment.py`. A segment is the time between '
+          'two velocity steps of the reference (Condition 2: 0, 3, 7.7, 10, 15 s; Condition 1: '
+          'one). For `kanayama` the "surfaces" are its velocity errors.', '']
     for cond, cname in (('condition1', 'Condition 1 (reference at rest)'),
                         ('condition2', 'Condition 2 (complicated line)')):
         for lim_key, lname in (('off', 'limits off (paper setting)'), ('on', 'default limits')):
-            r = results[(cond, lim_key)]
-            keys_c = [k for k in ctrl
-                      if not (cond == 'condition1' and k == 'worst_step_recovery_s')]
-            L += [f'### {cname}, {lname}', '']
-            L += _table(r, track, CASES) + ['']
-            L += _table(r, keys_c, CASES) + ['']
-    L += ['## Figures', '']
+            for dist in DISTURBANCES:
+                r = results[(cond, lim_key, dist)]
+                L += [f'### {cname}, {lname}, {dist} disturbance', '']
+                L += _table(r, TRACK_KEYS, CASES) + ['']
+                L += _table(r, CTRL_KEYS, CASES) + ['']
+    L += ['## Figures', '', 'Gaussian disturbance, seed 0.', '']
     for name, cap in figs:
         L += [f'**{cap}**', '', f'![{cap}](figures/{name})', '']
-    assert set(METRIC_KEYS) <= set(track + ctrl)
+    assert set(METRIC_KEYS) - {'schema_version'} <= set(TRACK_KEYS + CTRL_KEYS)
     return '\n'.join(L)
 
 
 # ---------------------------------------------------------------- --ros: from bags of ROS runs
 
 ROS_DEFAULT_CASES = ('smc-sign', 'smc-power', 'smc-proposed')
-ROS_KEYS = METRIC_KEYS + ('first_reach_s', 'first_settle_s')
+ROS_KEYS = METRIC_KEYS + ('steady_rms_heading_error_rad',)
 ROS_RUN_TIMEOUT = 60.0   # [s] of wall time per run beyond 3x its duration
 
 
@@ -687,17 +831,11 @@ def ros_config(base: Path, out: Path, condition: str, case: Case, seed: int, dur
 
 
 def _with_end(series: dict[str, Any], dt: float) -> dict[str, Any]:
-    """Shape a bag's series for :func:`extra_metrics` (``t`` one sample longer)."""
+    """Shape a bag's series like a simulated run (``t`` one sample longer)."""
     run = dict(series)
     t = np.asarray(series['t'])
     run['t'] = np.append(t, t[-1] + dt) if len(t) else t
     return run
-
-
-def _condition_steps(condition: str, duration: float) -> list[float]:
-    if condition != 'condition2':
-        return []
-    return [e for e in (seg[0] for seg in condition2().segments[:-1]) if e < duration]
 
 
 def offline_twin(config: Path, duration: float) -> dict[str, Any]:
@@ -713,8 +851,8 @@ def offline_twin(config: Path, duration: float) -> dict[str, Any]:
     with np.errstate(all='ignore'):
         run = simulate(cfg.trajectory, [spec], duration, cfg.dt, backend='scalar',
                        yaw_through_quaternion=True).run(0)
-        m = metrics_of_run(run)
-        m.update(extra_metrics(run, _condition_steps(cfg.trajectory_name, duration), duration))
+        m = metrics_of_run(run, cfg.controller)
+        m.update(extra_metrics(run, m, cfg.controller))
     return m
 
 
@@ -766,8 +904,7 @@ def ros_run(bags: Path, condition: str, case: Case, seed: int, duration: float, 
         raise RuntimeError(msg)
     ros = dict(res['metrics'])
     with np.errstate(all='ignore'):
-        ros.update(extra_metrics(_with_end(res['series'], dt),
-                                 _condition_steps(condition, duration), duration))
+        ros.update(extra_metrics(_with_end(res['series'], dt), ros, None))
     return RosRun(condition, case, seed, duration, bag, cfg, ros, offline_twin(cfg, duration),
                   res['series'], res['samples'], res['source'], wall, domain_id)
 
@@ -876,8 +1013,8 @@ def ros_report(runs: Sequence[RosRun], figs: list[tuple[str, str]], command: str
           'duration=D)`, as `smc-tracker analyze BAG --duration D`): the control steps '
           'stamped in [t0, t0 + D), s1, s2, u1, u2 from `controller_state`; the offline twin '
           "of the same parameter file: `simulate(..., backend='scalar', "
-          'yaw_through_quaternion=True)`, measured by `metrics_of_run`; first_reach_s and '
-          'first_settle_s by `extra_metrics` on both',
+          'yaw_through_quaternion=True)`, measured by `metrics_of_run`; '
+          'steady_rms_heading_error_rad by `extra_metrics` on both',
           '']
     L += ['## Bags against the offline simulation', '',
           f'Largest relative difference over every run and metric: **{worst:.2e}** '
@@ -890,10 +1027,11 @@ def ros_report(runs: Sequence[RosRun], figs: list[tuple[str, str]], command: str
               'The table of `smc-tracker analyze --report` (`analyze.paper_table`) over the '
               'Condition 2 bags:', '']
         L += analyze.paper_table(res, [f'{r.label} ({r.case.label})' for r in c2])
-        L += ['', 'First reach (first time |s1|, |s2| < '
-              f'{REACH_THRESHOLD}, the paper\'s "reaching time") from the bags: '
+        L += ['', 'Reaching time (first entry of S into the band, the reaching time of '
+              'sliding-mode control) from the bags: '
               + ', '.join(f'{r.case.key} seed {r.seed}: '
-                          f'{_fmt(_clean(r.ros["first_reach_s"]), " s")}' for r in c2) + '.', '']
+                          f'{_fmt(_clean(r.ros["reaching_time_first_entry_s"]), " s")}'
+                          for r in c2) + '.', '']
     c1 = [r for r in runs if r.condition == 'condition1']
     if c1:
         L += ['## Condition 1: reaching [5, 3, pi/4]', '',
@@ -906,7 +1044,7 @@ def ros_report(runs: Sequence[RosRun], figs: list[tuple[str, str]], command: str
                      '[5, 3, pi/4] exactly |')
         L += ['']
     L += ['## Every metric: bag and offline', '',
-          'Metric definitions: `smc_tracker/core/metrics.py`; first_reach_s, first_settle_s: '
+          'Metric definitions: `smc_tracker/core/metrics.py`; steady_rms_heading_error_rad: '
           '`extra_metrics` in `smc_tracker/tools/experiment.py`. Values to 10 significant '
           'digits; difference = |bag - offline| (relative: over the larger magnitude).', '']
     L += ros_comparison_table(runs)
