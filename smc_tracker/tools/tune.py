@@ -20,7 +20,7 @@ nothing.
 from __future__ import annotations
 
 import argparse
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 import json
 import math
 from pathlib import Path
@@ -540,10 +540,8 @@ def write_outputs(setup: TuneSetup, res: SearchResult) -> dict[str, Any]:
         'seeds': {'train': list(setup.train.seeds),
                   'validation': list(setup.validation.seeds) if setup.validation else []},
         'starts': [list(s) for s in setup.train.starts],
-        'disturbance': {'enabled': setup.train.disturbance.enabled,
-                        'variance': setup.train.disturbance.variance,
-                        'period_s': setup.train.disturbance.period,
-                        'clip': setup.train.disturbance.clip},
+        'disturbance': {k: v for k, v in asdict(setup.train.disturbance).items()
+                        if k != 'seed'},
         'search': {
             'optimiser': 'CMA-ES (cma package)', 'popsize': setup.popsize,
             'sigma0_unit_cube': SIGMA0, 'seed': setup.seed,
