@@ -1,17 +1,17 @@
 """
-Closed-loop properties of section 4 and a random-start study (docs/convergence.md).
+Closed-loop properties of section 4 and the random-start study.
 
-Set ``SMC_WRITE_CONVERGENCE_DOC=1`` to (re)write ``docs/convergence.md`` from the
-random-start test.
+The study itself is ``docs/scripts/convergence.py`` (``python docs/scripts/convergence.py``
+writes ``docs/convergence.md``); these tests run small samples of it.
 """
 
 from __future__ import annotations
 
 from functools import lru_cache
+import importlib.util
 import math
-import os
 from pathlib import Path
-import time
+import sys
 from typing import Any
 
 import numpy as np
@@ -19,7 +19,7 @@ import pytest
 
 from smc_tracker.core.controllers import ControllerParams, LAWS
 from smc_tracker.core.disturbance import DisturbanceParams
-from smc_tracker.core.references import Circle, condition1, condition2
+from smc_tracker.core.references import condition1, condition2
 from smc_tracker.core.simulate import RunSpec, SimResult, simulate
 
 NO_DIST = DisturbanceParams(enabled=False)
@@ -128,118 +128,38 @@ def test_condition2_proposed_recovers_after_each_step() -> None:
     assert 0.0 < worst <= 3.0
 
 
-# ------------------------------------------------ 1,000 random starts against a circle
+# ------------------------------------------------ random starts against a circle
 
-N_RANDOM = 1000
-CIRCLE = Circle(radius=2.0, speed=1.0)
-T_RUN = 20.0        # [s]
-T_TAIL = 1.0        # [s] the window the convergence criterion looks at
-MEASURED_FRACTION = 1.0   # measured 1000 / 1000 (see docs/convergence.md)
-
-
-def random_starts(n: int = N_RANDOM, seed: int = 2026) -> list[tuple[float, float, float]]:
-    """Return ``n`` poses uniform in the 10 m disc about the circle centre, any heading."""
-    rng = np.random.default_rng(seed)
-    rad = 10.0 * np.sqrt(rng.uniform(0.0, 1.0, n))
-    ang = rng.uniform(-math.pi, math.pi, n)
-    th = rng.uniform(-math.pi, math.pi, n)
-    return [(float(r * math.cos(a)), float(r * math.sin(a)), float(h))
-            for r, a, h in zip(rad, ang, th)]
+def _study_module() -> Any:
+    """docs/scripts/convergence.py (it writes docs/convergence.md), imported by path."""
+    path = Path(__file__).resolve().parent.parent / 'docs' / 'scripts' / 'convergence.py'
+    spec = importlib.util.spec_from_file_location('smc_convergence_study', path)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod
+    spec.loader.exec_module(mod)
+    return mod
 
 
-def random_start_study(n: int = N_RANDOM) -> dict[str, Any]:
-    """
-    Simulate the random starts; converged = pe < 5 cm and |th_e| < 0.05 rad over the last 1 s.
-
-    One batched ``simulate`` over all starts for the first 19 s without recording (a
-    full record of 1,000 runs x 20,000 steps would take ~7 GB), then one batched
-    call that continues every run for the last second from its state, recorded.
-    The circle's constant speed keeps the aim-point offset at its initial value,
-    so the continuation is exact (the reference is the same circle, phase-shifted).
-    """
-    poses = random_starts(n)
-    prm = ControllerParams()
-    t0 = time.perf_counter()
-    head = simulate(CIRCLE, [RunSpec(prm, initial_pose=p, disturbance=NO_DIST) for p in poses],
-                    T_RUN - T_TAIL, record=False)
-    fin = head.state[:, 0, :]
-    alive = np.all(np.isfinite(fin), axis=1)
-    om = CIRCLE.speed / CIRCLE.radius
-    tail_ref = Circle(radius=CIRCLE.radius, speed=CIRCLE.speed, center=CIRCLE.center,
-                      phase=CIRCLE.phase + om * (T_RUN - T_TAIL))
-    specs = [RunSpec(prm, initial_pose=tuple(map(float, f[:3])) if ok else (0.0, 0.0, 0.0),
-                     initial_velocity=tuple(map(float, f[3:])) if ok else (0.0, 0.0),
-                     disturbance=NO_DIST) for f, ok in zip(fin, alive)]
-    tail = simulate(tail_ref, specs, T_TAIL)
-    elapsed = time.perf_counter() - t0
-    pe = _pos_err(tail)
-    he = np.abs(tail.signals['the'])
-    with np.errstate(invalid='ignore'):
-        conv = alive & np.isnan(tail.diverged_at) & (np.nanmax(pe, axis=1) < 0.05) \
-            & (np.nanmax(he, axis=1) < 0.05)
-    return {'poses': poses, 'converged': conv, 'alive': alive, 'elapsed_s': elapsed,
-            'max_pe': np.nanmax(pe, axis=1), 'max_he': np.nanmax(he, axis=1),
-            'diverged_at': head.diverged_at}
+def test_random_starts_converge_with_the_limits() -> None:
+    """With the default limits every one of 40 random starts converges (docs: all of 500)."""
+    res = _study_module().study(40, 'on', None)
+    bad = [res['poses'][i] for i in np.flatnonzero(~res['converged'])]
+    assert res['converged'].all(), bad
+    assert np.nanmax(res['max_pe']) < 0.05
 
 
-def _write_doc(study: dict[str, Any]) -> None:
-    conv = study['converged']
-    n = len(conv)
-    lines = [
-        '# Random starts against a moving reference (circle)',
-        '',
-        'Made by `SMC_WRITE_CONVERGENCE_DOC=1 python -m pytest '
-        'test/test_convergence.py -k random_starts` (the test `test_random_starts_converge`).',
-        '',
-        f'- {n} starts, positions uniform in the disc of radius 10 m about the circle centre, '
-        'heading uniform in [-pi, pi) (`numpy.random.default_rng(2026)`).',
-        '- Reference: circle of radius 2 m at 1 m/s, centre (0, 0), starting at (2, 0) heading '
-        '+y (counter-clockwise).',
-        '- Controller: `smc`, law (21) `proposed`, default gains and default limits; '
-        'no disturbance; dt = 1 ms; 20 s.',
-        '- Converged: position error < 5 cm and |th_e| < 0.05 rad at every control step of '
-        'the last second (19-20 s), and finite throughout.',
-        '',
-        f'**Converged: {int(conv.sum())} / {n} = {conv.mean():.3f}**',
-        '',
-        f'Wall time of the two batched `simulate` calls: {study["elapsed_s"]:.1f} s.',
-        '',
-        f'Worst position error over the last second among converged runs: '
-        f'{study["max_pe"][conv].max() if conv.any() else math.nan:.2e} m; worst |th_e|: '
-        f'{study["max_he"][conv].max() if conv.any() else math.nan:.2e} rad.',
-        '',
-        '## Failing starts',
-        '',
-    ]
-    bad = np.flatnonzero(~conv)
-    if len(bad) == 0:
-        lines.append('None.')
-    else:
-        lines.append('| # | x [m] | y [m] | theta [rad] | max pe last 1 s [m] | max |th_e| [rad] '
-                     '| diverged at [s] |')
-        lines.append('|---|---|---|---|---|---|---|')
-        for i in bad:
-            x, y, th = study['poses'][i]
-            lines.append(f'| {i} | {x:.4f} | {y:.4f} | {th:.4f} | {study["max_pe"][i]:.3g} | '
-                         f'{study["max_he"][i]:.3g} | {study["diverged_at"][i]:.3g} |')
-    path = Path(__file__).resolve().parent.parent / 'docs' / 'convergence.md'
-    path.write_text('\n'.join(lines) + '\n')
-
-
-def test_random_starts_converge() -> None:
-    study = random_start_study()
-    if os.environ.get('SMC_WRITE_CONVERGENCE_DOC') == '1':
-        _write_doc(study)
-    conv = study['converged']
-    bad = [study['poses'][i] for i in np.flatnonzero(~conv)]
-    assert conv.mean() >= MEASURED_FRACTION, (f'{conv.sum()} / {len(conv)} converged; '
-                                              f'failing starts: {bad[:20]}')
+def test_random_starts_fail_in_the_paper_setting() -> None:
+    """Without limits some starts do not converge (measured 5 of the first 20)."""
+    res = _study_module().study(20, 'off', None)
+    assert 0 < int((~res['converged']).sum()) < 20
+    assert set(res['outcome']) <= {'converged', 'not converged', 'diverged'}
 
 
 def test_random_starts_include_hard_cases() -> None:
     """The sample covers reference behind the robot, far starts and all headings."""
-    poses = np.array(random_starts())
-    assert len(poses) == N_RANDOM
+    poses = np.array(_study_module().random_starts(1000))
+    assert len(poses) == 1000
     r = np.hypot(poses[:, 0], poses[:, 1])
     assert r.max() <= 10.0 and r.max() > 9.9 and r.min() < 0.5
     # heading away from the circle centre direction (reference roughly behind)
