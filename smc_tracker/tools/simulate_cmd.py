@@ -66,7 +66,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--waypoints', metavar='FILE.csv', default=None,
                         help='waypoint CSV (header t,x,y[,theta]) for --trajectory waypoints')
     parser.add_argument('--controller', choices=CONTROLLERS, default=None,
-                        help='controller (default smc)')
+                        help="controller (default smc); smc-paper is the paper's literal law "
+                             'with its gains and lambda1 = lambda2 = 1 unless --config sets '
+                             'lambda (docs/paper.md section 7)')
     parser.add_argument('--law', choices=LAWS, default=None,
                         help='reaching law: sign (18), power (20), proposed (21, default)')
     parser.add_argument('--initial-pose', metavar='X,Y,THETA', default=None,
@@ -278,9 +280,11 @@ def format_metrics(metrics: dict[str, Any], title: str = '') -> str:
     if len(starts) > 1:
         reach = metrics.get('segment_reaching_times_s') or [None] * len(starts)
         settle = metrics.get('segment_settling_times_s') or [None] * len(starts)
-        lines.append('per segment (from its start):  start [s]  reaching [s]  settling [s]')
+        lines.append(f'{"per segment":<{width}}  {"start [s]":>12}  {"reaching [s]":>12}  '
+                     f'{"settling [s]":>12}')
         for i, (a, r, st) in enumerate(zip(starts, reach, settle)):
-            lines.append(f'  segment {i:<2}{"":18}{_txt(a):>9}  {_txt(r):>12}  {_txt(st):>12}')
+            lines.append(f'{"  segment " + str(i):<{width}}  {_txt(a):>12}  {_txt(r):>12}  '
+                         f'{_txt(st):>12}')
     return '\n'.join(lines)
 
 
