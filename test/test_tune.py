@@ -314,3 +314,29 @@ def test_ctrl_c_keeps_best_and_writes(tmp_path: Path) -> None:
     assert summary['search']['interrupted'] is True
     assert 0 < summary['search']['evaluations'] < 100000
     assert 'interrupted' in (out / 'tuned.yaml').read_text()
+
+
+def test_starts_in_reference_frame() -> None:
+    """A start DX,DY,DTH is an offset in the reference's frame at t = 0; the robot at rest."""
+    sc = _scenario((Case('condition2', condition2(), 0.2),), seeds=(0,),
+                   starts=((1.0, 0.0, 0.0), (0.0, 1.0, 0.5)))
+    ev = BatchEvaluator(sc, Weights())
+    runs, _ = ev._runs([ControllerParams(dt=0.01)])
+    r0 = condition2().sample(0.0)
+    c, s = math.cos(r0.theta), math.sin(r0.theta)
+    assert runs[0].initial_pose == pytest.approx((r0.x + c, r0.y + s, r0.theta))
+    assert runs[1].initial_pose == pytest.approx((r0.x - s, r0.y + c, r0.theta + 0.5))
+    assert runs[0].initial_velocity == (0.0, 0.0)
+
+
+def test_budget_in_seconds(tmp_path: Path) -> None:
+    """--budget Ts stops the search after about T seconds (whole batches)."""
+    out = tmp_path / 'sec'
+    args = _tune_args(out)
+    args[args.index('--budget') + 1] = '1s'
+    t0 = time.perf_counter()
+    assert cli_main(args) == 0
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['search']['budget_seconds'] == 1.0
+    assert summary['search']['evaluations'] >= 1
+    assert time.perf_counter() - t0 < 60.0

@@ -507,7 +507,8 @@ def write_outputs(setup: TuneSetup, res: SearchResult) -> dict[str, Any]:
     names = setup.space.names
     tuned = res.best.params
     train, train_runs = _final_evaluation(setup, setup.train, setup.base, tuned)
-    val, val_runs = (None, {})
+    val: dict[str, Any] | None = None
+    val_runs: dict[str, Any] = {}
     if setup.validation is not None:
         val, val_runs = _final_evaluation(setup, setup.validation, setup.base, tuned)
     rate = res.robot_steps / res.sim_seconds if res.sim_seconds > 0 else None

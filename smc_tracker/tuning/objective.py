@@ -119,7 +119,7 @@ def chattering_measure(t: np.ndarray, u1: np.ndarray, u2: np.ndarray) -> float:
         c1 = core_metrics.chattering_rms(t, u1, mask, width)
         c2 = core_metrics.chattering_rms(t, u2, mask, width)
         return float((c1 or 0.0) + (c2 or 0.0))
-    return float(core_metrics.chattering_index(t, u1, u2))
+    return float(core_metrics.chattering_index(t, u1, u2))  # type: ignore[attr-defined]
 
 
 def run_terms(t: np.ndarray, xe: np.ndarray, ye: np.ndarray, the: np.ndarray,
