@@ -340,3 +340,29 @@ def test_budget_in_seconds(tmp_path: Path) -> None:
     assert summary['search']['budget_seconds'] == 1.0
     assert summary['search']['evaluations'] >= 1
     assert time.perf_counter() - t0 < 60.0
+
+
+def test_tune_on_recorded_reference(tmp_path: Path) -> None:
+    """--bag tunes on the reference recorded in a bag; it matches the trajectory that made it."""
+    import bagfactory as bf
+    run, _ = bf.simulated_run(duration=2.0, dt=0.01)
+    bag = bf.write_bag(tmp_path / 'rec', bf.run_messages(run), 'mcap')
+    case = tune._bag_case(str(bag), None)
+    for t in (0.0, 0.5, 1.23, 1.9):   # the recorded Condition 2 reference, re-sampled
+        got, want = case.trajectory.sample(t), condition2().sample(t)
+        assert math.hypot(got.x - want.x, got.y - want.y) < 1e-6, t
+    out = tmp_path / 'out'
+    args = ['tune', '--bag', str(bag), '--seeds', '1', '--budget', '4', '--popsize', '3',
+            '--quiet', '--out', str(out)]
+    assert cli_main(args) == 0
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['train_trajectories'] == ['rec']
+
+
+def test_bad_bag_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A bag that cannot be read: exit 2, the message names it, nothing written."""
+    out = tmp_path / 'never'
+    rc = cli_main(['tune', '--bag', str(tmp_path / 'nobag'), '--out', str(out)])
+    assert rc == 2
+    assert 'nobag' in capsys.readouterr().err
+    assert not out.exists()

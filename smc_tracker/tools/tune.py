@@ -61,6 +61,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              f'default {" ".join(DEFAULT_TRAIN)} unless --waypoints is given')
     parser.add_argument('--waypoints', nargs='+', metavar='CSV', default=None,
                         help='waypoint CSVs (header t,x,y[,theta]) to tune on')
+    parser.add_argument('--bag', nargs='+', metavar='BAG', default=None,
+                        help='rosbag2 bags whose recorded reference to tune on')
     parser.add_argument('--validate', nargs='+', metavar='CSV|NAME', default=None,
                         help='held-out validation trajectories: waypoint CSVs or built-in names')
     parser.add_argument('--config', metavar='FILE.yaml', default=None,
@@ -187,6 +189,38 @@ def _case(spec: str, option: str, duration: float | None, csv_only: bool = False
     return Case(name, traj, dur)
 
 
+def _bag_case(path: str, duration: float | None) -> Case:
+    """Build a case from the reference recorded in a bag (its points, by time from start)."""
+    from smc_tracker.core.references import Reference
+    from smc_tracker.core.trajectory import SampledTrajectory
+    from smc_tracker.tools.bagio import read_run
+    try:
+        run = read_run(path, state=None)
+    except ValueError as exc:
+        msg = f'--bag: {exc}'
+        raise ValueError(msg) from None
+    if len(run.ref_t) < 2:
+        msg = f'--bag {path!r}: fewer than 2 reference points recorded'
+        raise ValueError(msg)
+    t = run.ref_t - run.t0   # [s] time from the run start
+    pts = []
+    for i in np.argsort(t, kind='stable'):
+        if pts and not t[i] > pts[-1].t:
+            continue   # a repeated stamp: keep the first
+        pts.append(Reference(float(t[i]), *map(float, run.ref_pose[i]),
+                             *map(float, run.ref_vel[i]), *map(float, run.ref_accel[i])))
+    if pts[0].t != 0.0:   # time from the first recorded point
+        t0 = pts[0].t
+        pts = [p._replace(t=p.t - t0) for p in pts]
+    try:
+        traj = SampledTrajectory.from_points(pts, what=f'reference of bag {path!r}')
+    except ValueError as exc:
+        msg = f'--bag: {exc}'
+        raise ValueError(msg) from None
+    dur = float(duration) if duration is not None else float(traj.duration)
+    return Case(Path(path).name or 'bag', traj, dur)
+
+
 def _unique(cases: list[Case]) -> tuple[Case, ...]:
     seen: dict[str, int] = {}
     out = []
@@ -226,7 +260,7 @@ def build_setup(args: argparse.Namespace, argv: Sequence[str] | None = None) -> 
         raise ValueError(msg)
     train: list[Case] = []
     names = args.trajectory
-    if names is None and not args.waypoints:
+    if names is None and not args.waypoints and not args.bag:
         names = list(DEFAULT_TRAIN)
     for n in names or []:
         if n not in BUILTINS:
@@ -236,6 +270,8 @@ def build_setup(args: argparse.Namespace, argv: Sequence[str] | None = None) -> 
         train.append(_case(n, '--trajectory', args.duration))
     for p in args.waypoints or []:
         train.append(_case(p, '--waypoints', args.duration, csv_only=True))
+    for p in args.bag or []:
+        train.append(_bag_case(p, args.duration))
     val = [_case(p, '--validate', args.duration) for p in (args.validate or [])]
     if args.seeds < 1:
         msg = f'--seeds must be at least 1, got {args.seeds}'
