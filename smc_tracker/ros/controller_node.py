@@ -81,12 +81,16 @@ class SmcController(Node):
         rel = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        # lockstep runs as fast as the robot and the controller answer each other: a deeper
+        # history keeps every message for a slower reader (the recorder)
+        out = QoSProfile(depth=1000 if self.lockstep else 10,
+                         reliability=ReliabilityPolicy.RELIABLE)
         if self.cmd_vel_mode:
             self.cmd_pub = self.create_publisher(TwistStamped if self.stamped else Twist,
-                                                 'cmd_vel', rel)
+                                                 'cmd_vel', out)
         else:
-            self.cmd_pub = self.create_publisher(Float64MultiArray, 'wheel_torques', rel)
-        self.state_pub = self.create_publisher(Float64MultiArray, 'controller_state', rel)
+            self.cmd_pub = self.create_publisher(Float64MultiArray, 'wheel_torques', out)
+        self.state_pub = self.create_publisher(Float64MultiArray, 'controller_state', out)
         self.active_pub = self.create_publisher(MultiDOFJointTrajectory, 'active_trajectory',
                                                 latched)
         self.create_subscription(Odometry, 'odom', self._on_odom, rel)

@@ -79,11 +79,15 @@ class ReferencePublisher(Node):
         rel = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.ref_pub = self.create_publisher(MultiDOFJointTrajectory, 'reference', rel)
+        # lockstep answers every odometry message as fast as the loop runs: a deeper history
+        # keeps every point for a slower reader (the recorder)
+        deep = QoSProfile(depth=1000 if self.lockstep else 10,
+                          reliability=ReliabilityPolicy.RELIABLE)
+        self.ref_pub = self.create_publisher(MultiDOFJointTrajectory, 'reference', deep)
         self.path_pub = self.create_publisher(Path, 'reference_path', latched)
         self.fin_pub = self.create_publisher(Bool, 'reference_finished', latched)
         self.traj_pub = self.create_publisher(MultiDOFJointTrajectory, 'trajectory', latched)
-        self.create_subscription(Odometry, 'odom', self._on_odom, rel)
+        self.create_subscription(Odometry, 'odom', self._on_odom, deep)
         self.fin_pub.publish(Bool(data=False))
         self._publish_path()
         self._publish_trajectory()

@@ -74,7 +74,11 @@ class SimRobot(Node):
         self.finished = False
         self.last_publish = time.monotonic()
         rel = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        self.odom_pub = self.create_publisher(Odometry, 'odom', rel)
+        # in lockstep the loop runs as fast as the controller answers: a deeper history
+        # keeps every odometry message for a slower reader (recorder, test probe)
+        odom_qos = QoSProfile(depth=1000 if f['lockstep'] else 10,
+                              reliability=ReliabilityPolicy.RELIABLE)
+        self.odom_pub = self.create_publisher(Odometry, 'odom', odom_qos)
         self.clock_pub = None
         if self.publish_clock:
             clk_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)

@@ -338,7 +338,9 @@ def launch(graph: Graph, overrides: dict[str, dict[str, Any]], monitor: Any,
     graph.start('smc_controller', overrides.get('smc_controller', {}))
     graph.start('reference_publisher', overrides.get('reference_publisher', {}))
     # the robot last: it makes time go; by then every reader of what it starts exists
-    _wait_graph(graph, monitor, {'odom': 2, 'reference': 2}, {'reference': 1})
+    # (the controller reads the whole trajectory; the recorder also the point stream)
+    _wait_graph(graph, monitor, {'odom': 2, 'trajectory': 2, 'reference': 1},
+                {'trajectory': 1, 'reference': 1})
     time.sleep(MATCH_SETTLE)
     graph.start('sim_robot', overrides.get('sim_robot', {}))
     _wait_graph(graph, monitor, {'wheel_torques': 1}, {'odom': 1})
