@@ -76,10 +76,9 @@ class ReferencePublisher(Node):
             self.t_start_ns = cv.sec_to_ns(f['start_time'])
         self.finished = False
         self.outbox: list[MultiDOFJointTrajectory] = []
-        rel = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        # lockstep answers every odometry message as fast as the loop runs: a deeper history
+        # reliable, depth 10; lockstep answers every odometry message as fast as the loop runs: a deeper history
         # keeps every point for a slower reader (the recorder)
         deep = QoSProfile(depth=1000 if self.lockstep else 10,
                           reliability=ReliabilityPolicy.RELIABLE)
