@@ -78,8 +78,8 @@ class ReferencePublisher(Node):
         self.outbox: list[MultiDOFJointTrajectory] = []
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        # reliable, depth 10; lockstep answers every odometry message as fast as the loop runs: a deeper history
-        # keeps every point for a slower reader (the recorder)
+        # reliable, depth 10; lockstep answers every odometry message as fast as the loop
+        # runs: a deeper history keeps every point for a slower reader (the recorder)
         deep = QoSProfile(depth=1000 if self.lockstep else 10,
                           reliability=ReliabilityPolicy.RELIABLE)
         self.ref_pub = self.create_publisher(MultiDOFJointTrajectory, 'reference', deep)
