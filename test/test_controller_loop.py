@@ -229,3 +229,19 @@ def test_sampled_trajectory_validation() -> None:
         SampledTrajectory.from_points([r, r])
     with pytest.raises(TrajectoryError, match=r'points\[0\].v = nan'):
         SampledTrajectory.from_points([r._replace(v=math.nan)])
+
+
+def test_points_input_holds_the_last_point_after_reference_finished() -> None:
+    loop = _loop(reference_input='points', cmd_vel_mode=True, reference_timeout=0.5)
+    circ = Circle()
+    for k in range(3):
+        loop.on_reference_point(NS + k * 10_000_000, circ.sample(k * 0.01), 1.0)
+    loop.on_odometry(2 * NS, (2.0, 0.0, math.pi / 2, 0.0, 0.0), 'odom', 3.0)
+    # the stream stopped 2 s ago: stale, a stop
+    assert loop.tick(2 * NS, 3.0).status == cv.STATUS_REFERENCE_STALE
+    loop.on_finished(True)
+    loop.on_odometry(3 * NS, (2.0, 0.0, math.pi / 2, 0.0, 0.0), 'odom', 3.0)
+    step = loop.tick(3 * NS, 3.0)
+    last = circ.sample(0.02)
+    assert step.status == cv.STATUS_TRACKING
+    assert (step.ref.x, step.ref.y, step.ref.v) == (last.x, last.y, 0.0)

@@ -24,6 +24,8 @@ Reference input (``reference_input``):
     the streamed one-point ``reference`` messages of an external generator,
     kept by stamp in a short buffer and interpolated at the odometry stamp
     (:func:`smc_tracker.core.trajectory.interpolate`), never "the latest".
+    Once ``reference_finished`` is true, the last point is held at rest (the
+    stream may stop: that is not a stale reference).
 
 The cmd_vel integrator and the memory advance by the measured odometry period
 (the median of the last stamp differences), not by the parameter ``dt``: a
@@ -129,6 +131,7 @@ class ControllerLoop:
         self.ref_fresh = safety.Freshness()
         self.odom_rejected = False
         self.ref_rejected = False
+        self.finished = False                          # points input: reference_finished
         self._prm_dt: tuple[float, ControllerParams] | None = None
 
     def set_params(self, prm: ControllerParams) -> None:
@@ -205,6 +208,12 @@ class ControllerLoop:
             del self.points[:len(self.points) - _POINT_BUFFER]
         self.ref_fresh.note(wall)
 
+    def on_finished(self, finished: bool) -> None:
+        """Take ``reference_finished`` (points input): the last point is then held at rest."""
+        if finished and not self.finished:
+            self.log.append(('info', 'reference finished: holding its last pose'))
+        self.finished = finished
+
     # reference at a stamp ---------------------------------------------------------------
     def _current(self, stamp: int) -> ActiveTrajectory | None:
         """Return the trajectory in force at ``stamp`` [ns]; start the pending one if due."""
@@ -266,6 +275,9 @@ class ControllerLoop:
                     t = p.t + (stamp - s0) / NS
                     q_t = p.t + (s1 - s0) / NS
                     return interpolate(p, q._replace(t=q_t), t)
+                if self.finished:   # the generator is done: its last pose, at rest
+                    return Reference(p.t + (stamp - s0) / NS, p.x, p.y, p.theta,
+                                     0.0, 0.0, 0.0, 0.0)
                 # newer than the newest point: the arc of its velocities (short, stale-guarded)
                 return interpolate(p, p._replace(t=p.t + 1.0), p.t + (stamp - s0) / NS, 'arc')
         s1, q = pts[0]
@@ -290,7 +302,8 @@ class ControllerLoop:
         status = safety.decide_status(
             self.odom is not None, self.have_reference(),
             False if c.lockstep else self.odom_fresh.stale(wall, c.odom_timeout),
-            points and not c.lockstep and self.ref_fresh.stale(wall, c.reference_timeout),
+            points and not c.lockstep and not self.finished
+            and self.ref_fresh.stale(wall, c.reference_timeout),
             self.odom_rejected or self.ref_rejected)
         detail = ''
         if status == STATUS_ODOM_STALE:

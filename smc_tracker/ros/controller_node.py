@@ -44,7 +44,7 @@ from smc_tracker.ros import conversions as cv
 from smc_tracker.ros.controller_loop import ActiveTrajectory, ControllerLoop, LoopConfig, Step
 from smc_tracker.ros.node_main import run_node
 from smc_tracker.ros.params import ParameterManager
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Bool, Float64MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 __all__ = ['SmcController', 'main']
@@ -97,6 +97,7 @@ class SmcController(Node):
         if f['reference_input'] == 'points':
             self.create_subscription(MultiDOFJointTrajectory, 'reference', self._on_reference,
                                      rel)
+            self.create_subscription(Bool, 'reference_finished', self._on_finished, latched)
         else:
             self.create_subscription(MultiDOFJointTrajectory, 'trajectory', self._on_trajectory,
                                      latched)
@@ -183,6 +184,10 @@ class SmcController(Node):
         self.loop.on_reference_point(stamp, ref, time.monotonic())
         if self.lockstep:
             self._emit(self.loop.lockstep_steps(time.monotonic()))
+        self._drain_log()
+
+    def _on_finished(self, msg: Bool) -> None:
+        self.loop.on_finished(bool(msg.data))
         self._drain_log()
 
     def _on_trajectory(self, msg: MultiDOFJointTrajectory) -> None:
