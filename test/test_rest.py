@@ -1,5 +1,5 @@
 """
-Stop, hold, halt and reverse (docs/design.md section 7), checked against mathematics.
+Stop, hold, halt and reverse (docs/design.md section 4), checked against mathematics.
 
 - the parking law: Vdot = -gamma rho^2 cos^2(a) - k a^2 (finite differences of V
   along the kinematic motion it commands);
@@ -85,9 +85,9 @@ def test_parking_velocity_loop_sdot_is_the_law(rng: np.random.Generator) -> None
             s.append((cx.s1, cx.s2))
         sd1 = (s[0][0] - s[1][0]) / (2 * h)
         sd2 = (s[0][1] - s[1][1]) / (2 * h)
-        b = prm.rest_boundary
-        d1 = -prm.rest_kv * c.s1 - prm.l1 * max(-1.0, min(1.0, c.s1 / b))
-        d2 = -prm.rest_kw * c.s2 - prm.l2 * max(-1.0, min(1.0, c.s2 / b))
+        b1, b2 = 4.0 * prm.l1 * prm.dt, 4.0 * prm.l2 * prm.dt   # the default layers
+        d1 = -prm.rest_kv * c.s1 - prm.l1 * max(-1.0, min(1.0, c.s1 / b1))
+        d2 = -prm.rest_kw * c.s2 - prm.l2 * max(-1.0, min(1.0, c.s2 / b2))
         assert sd1 == pytest.approx(d1, rel=1e-4, abs=1e-5)
         assert sd2 == pytest.approx(d2, rel=1e-4, abs=1e-5)
         checked += 1

@@ -87,8 +87,8 @@ def test_waypoint_halt_is_exactly_still_with_constant_heading() -> None:
         ts = np.linspace(t0 + 1e-3, t1 - 1e-3, 2000)
         v = np.array([w.sample(float(t)).v for t in ts])
         assert (v > 0.0).all()
-    _check_derivatives(w, _away(np.linspace(0.01, 15.99, 400), [2.0, 4.0, 6.0, 10.0, 12.0,
-                                                              14.0]), tol=1e-5)
+    knots = [2.0, 4.0, 6.0, 10.0, 12.0, 14.0]
+    _check_derivatives(w, _away(np.linspace(0.01, 15.99, 400), knots), tol=1e-5)
 
 
 def test_waypoints_heading_at_rest_without_theta_is_the_last_tangent() -> None:

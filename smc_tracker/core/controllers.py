@@ -127,8 +127,10 @@ class ControllerParams:
     rest_k_phi: float = 3.0       # h of the parking law (weight of the final-heading angle)
     rest_kv: float = 40.0         # [1/s] linear gain of the parking velocity loop
     rest_kw: float = 40.0         # [1/s] linear gain of the parking turn-rate loop
-    rest_boundary: float = 0.02   # [m/s, rad/s] boundary layer of the parking robust term
+    rest_boundary: float = 0.0    # [m/s, rad/s] parking/hold boundary layer B (0: 4 l dt)
     rest_switch: float = 0.5      # margin on V for a forward/backward frame switch
+    hold_k_x: float = 10.0        # [1/s] hold law v_c = hold_k_x x_e
+    hold_k_theta: float = 20.0    # [1/s] hold law w_c = hold_k_theta theta_e
     hold_radius: float = 0.005    # [m] held within this distance (left at twice it)
     hold_heading: float = 0.01    # [rad] held within this heading error (left at twice it)
     dt: float = 0.001             # [s] control period (for velocity limits)
@@ -179,7 +181,8 @@ PARAM_RANGES: dict[str, tuple[float, float, bool, bool]] = {
     'rest_radius': (0.0, 1e3, False, False), 'rest_k_rho': (0.0, 1e3, True, False),
     'rest_k_alpha': (0.0, 1e3, True, False), 'rest_k_phi': (0.0, 1e3, True, False),
     'rest_kv': (0.0, 1e4, True, False), 'rest_kw': (0.0, 1e4, True, False),
-    'rest_boundary': (0.0, 1e3, True, False), 'rest_switch': (0.0, 1e3, False, False),
+    'rest_boundary': (0.0, 1e3, False, False), 'rest_switch': (0.0, 1e3, False, False),
+    'hold_k_x': (0.0, 1e4, True, False), 'hold_k_theta': (0.0, 1e4, True, False),
     'hold_radius': (0.0, 10.0, True, False), 'hold_heading': (0.0, 3.2, True, False),
 }
 
@@ -262,7 +265,7 @@ def approach_options(prm: Any) -> tuple[Any, Any, Any]:
 
 def rest_enabled(prm: Any) -> Any:
     """
-    Whether the rest/reverse logic is on: ``smc`` and ``kanayama`` (docs/design.md section 7).
+    Whether the rest/reverse logic is on: ``smc`` and ``kanayama`` (docs/design.md section 4).
 
     ``smc-paper`` and ``smc-atan`` stay the laws as published. A batch may
     carry an array ``rest_on`` (set by the simulator for mixed batches).
@@ -274,7 +277,7 @@ def rest_enabled(prm: Any) -> Any:
 
 
 def reference_at_rest(ops: Any, ref: Any) -> Any:
-    """True where the reference stands still: v_r, w_r, a_r, alpha_r all within REST_EPS."""
+    """Return where the reference stands still: v_r, w_r, a_r, alpha_r within REST_EPS."""
     return ((ops.abs(ref.v) <= REST_EPS) & (ops.abs(ref.w) <= REST_EPS)
             & (ops.abs(ref.a) <= REST_EPS) & (ops.abs(ref.alpha) <= REST_EPS))
 
@@ -456,7 +459,7 @@ def _park_v(a: Any, f: Any, rho: Any, prm: Any) -> Any:
 def _park(ops: Any, robot: tuple[Any, ...], ang: tuple[Any, ...], frame: Any,
           prm: Any) -> tuple[Any, ...]:
     """
-    Parking law towards a resting reference (docs/design.md section 7).
+    Parking law towards a resting reference (docs/design.md section 4).
 
     Kinematic law in the working frame (``frame`` +1 forward, -1 backward:
     heading theta' = theta + pi, speed v' = -v)::
@@ -492,19 +495,33 @@ def _park(ops: Any, robot: tuple[Any, ...], ang: tuple[Any, ...], frame: Any,
     v_c_d = g_rho * (-v + rho * w * sa)
     w_c_d = g_a * a_d + g_rho * (dg * a_d * (a - h * f) + g * (a_d - h * f_d))
     s_v, s_w = v_c - v, w_c - w
-    b = prm.rest_boundary
-    vdot_w = v_c_d + prm.rest_kv * s_v + prm.l1 * ops.clip(s_v / b, -1.0, 1.0)
-    wdot = w_c_d + prm.rest_kw * s_w + prm.l2 * ops.clip(s_w / b, -1.0, 1.0)
+    b1, b2 = _boundary(ops, prm)
+    vdot_w = v_c_d + prm.rest_kv * s_v + prm.l1 * ops.clip(s_v / b1, -1.0, 1.0)
+    wdot = w_c_d + prm.rest_kw * s_w + prm.l2 * ops.clip(s_w / b2, -1.0, 1.0)
     return frame * vdot_w, wdot, s_v, s_w, a
+
+
+def _boundary(ops: Any, prm: Any) -> tuple[Any, Any]:
+    """
+    Boundary layers (B1 [m/s], B2 [rad/s]) of the parking and hold robust terms.
+
+    ``rest_boundary`` > 0 sets both; 0 (default) takes B_i = 4 l_i dt, so that
+    the layer's gain l_i / B_i = 1 / (4 dt) is a quarter of the control rate:
+    stiff at 1 kHz, still a well-damped discrete loop at 50-100 Hz.
+    """
+    auto = prm.rest_boundary <= 0.0
+    b1 = ops.where(auto, ops.maximum(4.0 * prm.l1 * prm.dt, 1e-12), prm.rest_boundary)
+    b2 = ops.where(auto, ops.maximum(4.0 * prm.l2 * prm.dt, 1e-12), prm.rest_boundary)
+    return b1, b2
 
 
 def parking_velocity(robot: tuple[Any, ...], ref: Any, frame: int, prm: Any,
                      ops: Any = SCALAR) -> tuple[Any, Any, Any]:
     """
-    The kinematic parking law alone: (v_c [m/s], w_c [rad/s], V) in the real frame.
+    Return the kinematic parking law alone: (v_c [m/s], w_c [rad/s], V), real frame.
 
     v_c is the signed speed the robot should drive (negative: backwards in
-    ``frame`` = -1), V the Lyapunov function of docs/design.md section 7.
+    ``frame`` = -1), V the Lyapunov function of docs/design.md section 4.
     """
     ang = _park_angles(ops, robot, ref)
     still = (robot[0], robot[1], robot[2], 0.0 * robot[3], 0.0 * robot[4])
@@ -516,21 +533,21 @@ def parking_velocity(robot: tuple[Any, ...], ref: Any, frame: int, prm: Any,
 
 def _hold(ops: Any, robot: tuple[Any, ...], e: tuple[Any, ...], prm: Any) -> tuple[Any, ...]:
     """
-    Hold law inside the hold band: v_c = gamma x_e, w_c = k theta_e (real frame).
+    Hold law inside the hold band: v_c = kx x_e, w_c = kth theta_e (real frame).
 
     Linear in the posture error (3), so a held robot does not react to the
     bearing of a point millimetres away; same velocity loop as :func:`_park`.
     """
     xe, ye, the = e[0], e[1], e[2]
     v, w = robot[3], robot[4]
-    v_c = prm.rest_k_rho * xe
-    w_c = prm.rest_k_alpha * the
-    v_c_d = prm.rest_k_rho * (ye * w - v)      # xe_dot of (4) with v_r = 0
-    w_c_d = -prm.rest_k_alpha * w              # the_dot = w_r - w
+    v_c = prm.hold_k_x * xe
+    w_c = prm.hold_k_theta * the
+    v_c_d = prm.hold_k_x * (ye * w - v)        # xe_dot of (4) with v_r = 0
+    w_c_d = -prm.hold_k_theta * w              # the_dot = w_r - w
     s_v, s_w = v_c - v, w_c - w
-    b = prm.rest_boundary
-    vdot = v_c_d + prm.rest_kv * s_v + prm.l1 * ops.clip(s_v / b, -1.0, 1.0)
-    wdot = w_c_d + prm.rest_kw * s_w + prm.l2 * ops.clip(s_w / b, -1.0, 1.0)
+    b1, b2 = _boundary(ops, prm)
+    vdot = v_c_d + prm.rest_kv * s_v + prm.l1 * ops.clip(s_v / b1, -1.0, 1.0)
+    wdot = w_c_d + prm.rest_kw * s_w + prm.l2 * ops.clip(s_w / b2, -1.0, 1.0)
     return vdot, wdot, s_v, s_w
 
 
@@ -595,7 +612,7 @@ class _RefView:
 def _select_mode(ops: Any, mem: Memory, e: tuple[Any, ...], ang: tuple[Any, ...], ref: Any,
                  prm: Any) -> tuple[Any, Any]:
     """
-    Mode and working frame of this step (docs/design.md section 7).
+    Mode and working frame of this step (docs/design.md section 4).
 
     Tracking while the reference moves (frame: the sign of v_r, at a cusp the
     sign of a_r). When it rests: parking from within ``rest_radius`` on
@@ -647,7 +664,7 @@ def control(robot: tuple[Any, ...], ref: Any, memory: Any, prm: Any,
     whose solution (vdot, wdot) = zdot_r + u is the commanded acceleration.
     For ``smc`` and ``kanayama`` a reversing reference (v_r < 0) is tracked
     by the same law in the mirrored frame, and a resting reference by the
-    parking and hold laws (docs/design.md section 7); ``mode`` and
+    parking and hold laws (docs/design.md section 4); ``mode`` and
     ``direction`` of the Command say which was used.
     """
     mem = as_memory(memory)

@@ -227,7 +227,7 @@ def arrive(start: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> SmoothArcs:
 
 def parking(start: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> SmoothArcs:
     """
-    A parking manoeuvre: 3 m forward, halt, reverse a quarter turn into a bay, halt.
+    Return a parking manoeuvre: 3 m forward, halt, back a quarter turn into a bay, halt.
 
     Forward 0 -> 1 -> 0 m/s in 5 s, halt 2 s, backwards 0 -> -0.8 -> 0 m/s on
     an arc of curvature -pi/4 1/m over 2 m (the heading turns +pi/2), halt 3 s.

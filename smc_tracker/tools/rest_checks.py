@@ -1,5 +1,5 @@
 """
-Measurements of stopping, holding, halting and reversing (docs/design.md section 7).
+Measurements of stopping, holding, halting and reversing (docs/design.md section 4).
 
 ``python -m smc_tracker.tools.rest_checks`` prints every number that section
 quotes; ``test/test_rest.py`` asserts the same quantities. All runs are
@@ -107,7 +107,7 @@ def end_state_grid(controller: str = 'smc', seconds: float = 5.0,
 
 def halt_track() -> Waypoints:
     """
-    A waypoint track with a 4 s halt in the middle (the position repeats at t = 6 and 10 s).
+    Return a waypoint track with a 4 s halt (the position repeats at t = 6 and 10 s).
 
     The motion after the halt is the point reflection of the one before it
     through the halt point, run backwards in time: the path goes on smoothly
@@ -141,7 +141,7 @@ def halt_run(offset: tuple[float, float, float] = (0.0, 0.0, 0.0), controller: s
 
 
 def reverse_run(controller: str = 'smc', seed: int = 0) -> dict[str, float]:
-    """The built-in parking manoeuvre from its start pose, to 2 s after its end."""
+    """Run the built-in parking manoeuvre from its start pose to 2 s after its end."""
     traj = parking()
     r0 = traj.sample(0.0)
     spec = RunSpec(ControllerParams(controller=controller, dt=DT),
@@ -158,7 +158,7 @@ def reverse_run(controller: str = 'smc', seed: int = 0) -> dict[str, float]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Print every measurement of docs/design.md section 7."""
+    """Print every measurement of docs/design.md section 4."""
     del argv
     t0 = time.monotonic()
     print('| run | controller | pos +3 s [m] | heading +3 s [rad] | max pos +3..+10 s [m] | '
