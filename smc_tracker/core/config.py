@@ -27,8 +27,8 @@ from smc_tracker.core.controllers import (ControllerParams, CONTROLLERS, LAWS, L
                                           PARAM_RANGES)
 from smc_tracker.core.disturbance import DISTRIBUTIONS, DisturbanceParams
 from smc_tracker.core.model import RobotParams
-from smc_tracker.core.references import (Circle, condition1, condition2, FigureEight,
-                                         load_waypoints_csv, Trajectory)
+from smc_tracker.core.references import (arrive, Circle, condition1, condition2, FigureEight,
+                                         load_waypoints_csv, parking, Trajectory)
 import yaml
 
 __all__ = [
@@ -38,7 +38,8 @@ __all__ = [
     'CONTROLLER_DEFAULTS', 'controller_defaults',
 ]
 
-TRAJECTORIES = ('condition1', 'condition2', 'circle', 'figure8', 'waypoints')
+TRAJECTORIES = ('condition1', 'condition2', 'circle', 'figure8', 'arrive', 'parking',
+                'waypoints')
 OUTPUT_MODES = ('torque', 'cmd_vel')
 CMD_VEL_TYPES = ('stamped', 'unstamped')
 TRIGGERS = ('odom', 'timer')
@@ -110,6 +111,22 @@ _CTRL_DOC = {
     'kth': ('Kanayama gain ktheta', '1/m'),
     'kv': ('Kanayama velocity-loop gain kv', '1/s'),
     'kw': ('Kanayama velocity-loop gain kw', '1/s'),
+    'rest_radius': ('park (pose-stabilising law) within this distance of a resting reference; '
+                    'latched while it rests (smc, kanayama)', 'm'),
+    'rest_k_rho': ('parking law gain gamma: v_c = gamma rho cos(alpha)', '1/s'),
+    'rest_k_alpha': ('parking law gain k on the bearing angle alpha', '1/s'),
+    'rest_k_phi': ('parking law weight h of the final-heading angle phi', ''),
+    'rest_kv': ('parking/hold velocity-loop gain', '1/s'),
+    'rest_kw': ('parking/hold turn-rate-loop gain', '1/s'),
+    'rest_boundary': ('boundary layer B of the parking/hold robust term l sat(s / B); '
+                      '0: B = 4 l dt (a layer gain of a quarter of the control rate)',
+                      'm/s, rad/s'),
+    'rest_switch': ('margin on V for a forward/backward switch while parking', ''),
+    'hold_k_x': ('hold law gain: v_c = hold_k_x x_e', '1/s'),
+    'hold_k_theta': ('hold law gain: w_c = hold_k_theta theta_e', '1/s'),
+    'hold_radius': ('held within this distance of the resting reference (left at twice it)',
+                    'm'),
+    'hold_heading': ('held within this heading error (left at twice it)', 'rad'),
 }
 _LIMIT_DOC = {
     'v_max': ('linear velocity limit (0 disables)', 'm/s'),
@@ -331,11 +348,12 @@ def _reference_specs() -> tuple[ParamSpec, ...]:
         ParamSpec('trajectory_resolution', 'double', 0.05,
                   'time between the points of the trajectory message (the velocity steps and '
                   'waypoint knots are added)', 's', 1e-3, 100.0, read_only=ro),
-        ParamSpec('start.x', 'double', 5.0, 'reference start x (condition1/2)', 'm', -1e6, 1e6,
-                  read_only=ro),
-        ParamSpec('start.y', 'double', 3.0, 'reference start y (condition1/2)', 'm', -1e6, 1e6,
-                  read_only=ro),
-        ParamSpec('start.theta', 'double', math.pi / 4, 'reference start heading (condition1/2)',
+        ParamSpec('start.x', 'double', 5.0, 'reference start x (condition1/2, arrive, parking)',
+                  'm', -1e6, 1e6, read_only=ro),
+        ParamSpec('start.y', 'double', 3.0, 'reference start y (condition1/2, arrive, parking)',
+                  'm', -1e6, 1e6, read_only=ro),
+        ParamSpec('start.theta', 'double', math.pi / 4,
+                  'reference start heading (condition1/2, arrive, parking)',
                   'rad', -1e3, 1e3, read_only=ro),
         ParamSpec('condition1.duration', 'double', 10.0, 'duration of condition 1', 's', 0.0,
                   1e6, True, read_only=ro),
@@ -443,20 +461,6 @@ def check_value(spec: ParamSpec, val: Any) -> Any:
     return val
 
 
-def validate_flat(node: str, values: Mapping[str, Any]) -> dict[str, Any]:
-    """
-    Merge ``values`` over the node's defaults and check every one.
-
-    Unknown names are an error (rclpy built-ins such as ``use_sim_time`` are
-    allowed and dropped). For ``smc_controller``, the defaults of the chosen
-    controller (:data:`CONTROLLER_DEFAULTS`) replace the schema defaults of the
-    names that ``values`` does not give. Returns the complete flat dict.
-    """
-    specs = _spec_map(node)
-    out = defaults(node)
-    for name, val in values.items():
-        if name in BUILTIN_PARAMS or name.startswith('qos_overrides.'):
-            continue
 # Defaults that depend on the controller: ``smc-paper`` is the paper's literal law with the
 # paper's gains, and the paper's surfaces (15)/(16) have lambda = 1 (docs/paper.md); the
 # regularised ``smc`` keeps ControllerParams' own (lambda = 2). A value given explicitly wins.
@@ -482,6 +486,23 @@ def controller_defaults(controller: str, explicit: Collection[str] = ()) -> dict
     return {k: float(own.get(k, getattr(base, k))) for k in names if k not in explicit}
 
 
+def validate_flat(node: str, values: Mapping[str, Any]) -> dict[str, Any]:
+    """
+    Merge ``values`` over the node's defaults and check every one.
+
+    Unknown names are an error (rclpy built-ins such as ``use_sim_time`` are
+    allowed and dropped). For ``smc_controller``, the defaults of the chosen
+    controller (:data:`CONTROLLER_DEFAULTS`) replace the schema defaults of the
+    names that ``values`` does not give. Returns the complete flat dict.
+    """
+    specs = _spec_map(node)
+    out = defaults(node)
+    ctrl = values.get('controller', out.get('controller'))
+    if node == 'smc_controller' and ctrl in CONTROLLERS:   # a bad name is refused below
+        out.update(controller_defaults(str(ctrl), values))
+    for name, val in values.items():
+        if name in BUILTIN_PARAMS or name.startswith('qos_overrides.'):
+            continue
         if name not in specs:
             msg = f'unknown parameter {name!r} for node {node!r}'
             raise ValueError(msg)
@@ -491,9 +512,6 @@ def controller_defaults(controller: str, explicit: Collection[str] = ()) -> dict
 
 
 def _cross_check(node: str, flat: Mapping[str, Any]) -> None:
-    ctrl = values.get('controller', out.get('controller'))
-    if node == 'smc_controller' and ctrl in CONTROLLERS:   # a bad name is refused below
-        out.update(controller_defaults(str(ctrl), values))
     """Check what involves the core dataclasses (their own invariants)."""
     if node == 'smc_controller':
         controller_params_from(flat)
@@ -557,6 +575,10 @@ def trajectory_from(flat: Mapping[str, Any], base_dir: str | Path | None = None)
         return FigureEight(flat['figure8.size'], flat['figure8.period'],
                            (flat['figure8.center_x'], flat['figure8.center_y']),
                            flat['figure8.duration'])
+    if name == 'arrive':
+        return arrive(start)
+    if name == 'parking':
+        return parking(start)
     if name == 'waypoints':
         fname = flat['waypoints.file']
         if not fname:
@@ -592,6 +614,7 @@ class Config:
     path: str = ''                                # the YAML file
     params: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)  # flat per node
     recorder: Mapping[str, Any] = field(default_factory=dict)  # bag_recorder block, unchecked
+    explicit: Mapping[str, tuple[str, ...]] = field(default_factory=dict)  # names the file gave
 
 
 def flatten(tree: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
@@ -604,7 +627,6 @@ def flatten(tree: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
         else:
             out[name] = v
     return out
-    explicit: Mapping[str, tuple[str, ...]] = field(default_factory=dict)  # names the file gave
 
 
 def _key_lines(node: yaml.Node, path: Path, prefix: str = '') -> dict[str, int]:
@@ -725,5 +747,5 @@ def load_config(path: str | Path) -> Config:
         path=str(path),
         params=flat,
         recorder=dict(blocks.get('bag_recorder', {})),
-    )
         explicit={node: tuple(blocks.get(node, {})) for node in SCHEMAS},
+    )
