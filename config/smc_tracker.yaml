@@ -1,11 +1,14 @@
 # Parameters of the smc_tracker nodes: one ros__parameters block per node.
 # Give it to a node with: --ros-args --params-file config/smc_tracker.yaml
+# Keys /**/NODE match the node in any namespace (-r __ns:=/robot1); a bare NODE key would
+# match only /NODE. A name a node does not have is refused in its own section; in a
+# wildcard section (/**: a bringup file shared by many nodes) it is ignored.
 # Doubles need a decimal point (5.0): rclpy refuses an integer for a double parameter.
 # Types, ranges and units of every entry: smc_tracker/core/config.py (SCHEMAS).
 # Lockstep (deterministic, equals the offline simulation): set lockstep: true in all
 # three nodes, publish_clock: true and use_sim_time: true.
 
-reference_publisher:
+/**/reference_publisher:
   ros__parameters:
     use_sim_time: false
     trajectory: 'condition2'  # trajectory type
@@ -35,7 +38,7 @@ reference_publisher:
     figure8.duration: 20.0  # duration of the eight [s]
     waypoints.file: ''  # waypoint CSV
 
-smc_controller:
+/**/smc_controller:
   ros__parameters:
     use_sim_time: false
     controller: 'smc'  # controller type
@@ -80,7 +83,7 @@ smc_controller:
     odom_timeout: 0.5  # command a stop when no valid odometry came for this long [s]
     reference_timeout: 0.5  # command a stop when no valid reference came for this long [s]
 
-sim_robot:
+/**/sim_robot:
   ros__parameters:
     use_sim_time: false
     robot.mass: 10.0  # robot mass m [kg]
@@ -119,6 +122,6 @@ sim_robot:
     command_timeout: 0.5  # brake to rest when no command came for this long [s]
     max_duration: 0.0  # stop simulating after this simulated time [s]
 
-bag_recorder:
+/**/bag_recorder:
   ros__parameters:
     use_sim_time: false

@@ -20,7 +20,7 @@ CONFIG = REPO / 'config' / 'smc_tracker.yaml'
 def _with(tmp_path: Path, node: str, line: str) -> Path:
     """Write the shipped YAML with ``line`` replacing its key's line in ``node``'s block."""
     lines = CONFIG.read_text().splitlines()
-    start = lines.index(f'{node}:') + 2
+    start = lines.index(f'/**/{node}:') + 2
     key = line.split(':')[0]
     for i in range(start, len(lines)):
         if not lines[i].startswith('    '):

@@ -648,6 +648,11 @@ def load_config(path: str | Path) -> Config:
     """
     Read ``config/smc_tracker.yaml`` (a ``ros__parameters`` block per node) into a Config.
 
+    Section keys as the nodes read them: ``/**/NAME``, ``NAME`` or ``/NS/NAME``
+    (one section per node; the namespace is not checked offline), and
+    wildcard sections (``/**``, ``/NS/*``) whose names apply to every node
+    that has them (other names in them are ignored; a node's own section wins).
+
     Errors (malformed YAML, an unknown node or parameter, a value of the wrong
     type or out of range) raise ValueError naming the file and the line.
     """
@@ -670,12 +675,15 @@ def load_config(path: str | Path) -> Config:
     if not isinstance(data, dict):
         msg = f'{path}:1: the file must be a mapping of node names to ros__parameters blocks'
         raise ValueError(msg)
-    blocks: dict[str, dict[str, Any]] = {}
+    # (node or '*', key, values) in file order; later sections win, as rcl merges them
+    sections: list[tuple[str, str, dict[str, Any]]] = []
     for key, block in data.items():
-        node = str(key).lstrip('/')
-        if node not in NODE_NAMES:
+        # /**/smc_controller, smc_controller, /robot1/smc_controller: the last name token
+        node = str(key).rstrip('/').rsplit('/', 1)[-1]
+        if '*' not in node and node not in NODE_NAMES:
             msg = (f'{path}:{lines.get(str(key), 1)}: unknown node {key!r}; '
-                   f'valid: {", ".join(NODE_NAMES)}')
+                   f'valid: {", ".join(NODE_NAMES)} (as /**/NAME, NAME or /NS/NAME), '
+                   f'or a wildcard section such as /**')
             raise ValueError(msg)
         if not isinstance(block, dict) or not isinstance(block.get('ros__parameters'), dict):
             msg = f'{path}:{lines.get(str(key), 1)}: node {key!r} needs a ros__parameters mapping'
@@ -685,9 +693,21 @@ def load_config(path: str | Path) -> Config:
             msg = (f'{path}:{lines.get(f"{key}.{extra[0]}", 1)}: node {key!r}: only '
                    f'ros__parameters is allowed, got {extra[0]!r}')
             raise ValueError(msg)
-        blocks[node] = flatten(block['ros__parameters'])
-        for name in blocks[node]:
-            lines.setdefault(f'{node}:{name}', lines.get(f'{key}.ros__parameters.{name}', 1))
+        sections.append(('*' if '*' in node else node, str(key),
+                         flatten(block['ros__parameters'])))
+    blocks: dict[str, dict[str, Any]] = {}
+    for node in NODE_NAMES:
+        # a wildcard section gives a node only the names it has (others are ignored, as
+        # the nodes ignore them); the recorder's names are not in the schema: own sections
+        known = {s.name for s in SCHEMAS.get(node, ())} | set(BUILTIN_PARAMS)
+        for target, key, values in sections:
+            if target not in (node, '*'):
+                continue
+            for name, val in values.items():
+                if target == '*' and name not in known:
+                    continue
+                blocks.setdefault(node, {})[name] = val
+                lines[f'{node}:{name}'] = lines.get(f'{key}.ros__parameters.{name}', 1)
     flat: dict[str, dict[str, Any]] = {}
     for node in SCHEMAS:
         values = blocks.get(node, {})

@@ -12,7 +12,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
-from smc_tracker.ros.params import StartupError
+from smc_tracker.ros.params import set_process_args, StartupError
 
 __all__ = ['run_node']
 
@@ -45,8 +45,11 @@ def run_node(factory: Callable[[], Node], name: str, args: Sequence[str] | None 
     is still valid, so a node's ``on_shutdown()`` (if it has one; the
     controller publishes its final stop there) can still publish. A
     :class:`StartupError` (invalid parameters) or a params file rcl cannot
-    parse (malformed YAML) prints its message and gives exit code 2.
+    parse (malformed YAML) prints its message and gives exit code 2. The
+    arguments are kept for :func:`smc_tracker.ros.params.check_overrides`
+    (which section of which ``--params-file`` gave a value).
     """
+    set_process_args(args)
     try:
         rclpy.init(args=list(args) if args is not None else None,
                    signal_handler_options=SignalHandlerOptions.NO)

@@ -9,11 +9,24 @@ names the parameter, the value and the valid range. At run time an on-set
 callback checks the whole new set (ranges, choices, the core dataclasses'
 invariants such as 0 < P < 1) and refuses it with a reason, leaving the old
 values in force; an accepted set rebuilds the frozen Params.
+
+Parameter files under any namespace: rcl gives a node the merged values of
+every section of every ``--params-file`` whose key matches the node's fully
+qualified name (``/**``, ``/**/smc_controller``, ``smc_controller`` = only
+``/smc_controller``, ``/robot1/*``, ...), without saying which section a value
+came from. :func:`check_overrides` reads the files again (PyYAML) to tell:
+an unknown name given in a section that names the node (its last component
+has no ``*``) or with ``-p`` is refused (a typo must not pass); an unknown
+name given only in wildcard sections (``/**``, ``/robot1/*``: a bringup file
+shared by many nodes) is ignored with a debug line.
 """
 
 from __future__ import annotations
 
-from typing import Any, Callable, Generic, TypeVar
+from pathlib import Path
+import re
+import sys
+from typing import Any, Callable, Generic, Sequence, TypeVar
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType, SetParametersResult)
@@ -21,7 +34,9 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from smc_tracker.core.config import BUILTIN_PARAMS, check_value, ParamSpec, SCHEMAS, validate_flat
 
-__all__ = ['StartupError', 'descriptor', 'ParameterManager']
+__all__ = ['StartupError', 'descriptor', 'ParameterManager', 'check_overrides',
+           'set_process_args', 'params_files', 'section_matches', 'is_wildcard_section',
+           'override_sources']
 
 T = TypeVar('T')
 
@@ -36,6 +51,174 @@ _TYPES = {
 
 class StartupError(Exception):
     """The node cannot start with its parameters; the message says why."""
+
+
+_PROCESS_ARGS: list[str] | None = None
+
+
+def set_process_args(args: Sequence[str] | None) -> None:
+    """Remember the arguments given to ``rclpy.init`` (``None``: ``sys.argv``)."""
+    global _PROCESS_ARGS
+    _PROCESS_ARGS = list(args) if args is not None else None
+
+
+def _process_args() -> list[str]:
+    return list(_PROCESS_ARGS) if _PROCESS_ARGS is not None else list(sys.argv)
+
+
+def _ros_sections(args: Sequence[str]) -> list[list[str]]:
+    """Return the ``--ros-args ... [--]`` sections of a command line."""
+    out: list[list[str]] = []
+    cur: list[str] | None = None
+    for a in args:
+        if a == '--ros-args':
+            cur = []
+            out.append(cur)
+        elif a == '--' and cur is not None:
+            cur = None
+        elif cur is not None:
+            cur.append(a)
+    return out
+
+
+def params_files(args: Sequence[str]) -> list[Path]:
+    """Return the ``--params-file`` paths of the ROS arguments in ``args``, in order."""
+    files: list[Path] = []
+    for sec in _ros_sections(args):
+        for i, a in enumerate(sec[:-1]):
+            if a == '--params-file':
+                files.append(Path(sec[i + 1]))
+    return files
+
+
+def _cli_param_names(args: Sequence[str], node_fqn: str) -> set[str]:
+    """Names set with ``-p name:=v`` or ``-p node:name:=v`` (for this node) in ``args``."""
+    names: set[str] = set()
+    node_name = node_fqn.rsplit('/', 1)[-1]
+    for sec in _ros_sections(args):
+        for i, a in enumerate(sec[:-1]):
+            if a in ('-p', '--param') and ':=' in sec[i + 1]:
+                left = sec[i + 1].split(':=', 1)[0]
+                if ':' in left:
+                    target, name = left.split(':', 1)
+                    if target not in (node_name, node_fqn):
+                        continue
+                    names.add(name)
+                else:
+                    names.add(left)
+    return names
+
+
+def _section_regex(key: str) -> re.Pattern[str]:
+    key = key if key.startswith('/') else '/' + key
+    out = ''
+    i = 0
+    while i < len(key):
+        if key.startswith('/**', i):
+            out += '(/[^/]+)*'
+            i += 3
+        elif key[i] == '*':
+            out += '[^/]+'
+            i += 1
+        else:
+            out += re.escape(key[i])
+            i += 1
+    return re.compile(out)
+
+
+def section_matches(key: str, node_fqn: str) -> bool:
+    """
+    Whether the params-file section ``key`` applies to the node ``node_fqn``, as rcl decides.
+
+    A bare key gets a leading ``/`` (``smc_controller`` is ``/smc_controller``,
+    so it does not match ``/robot1/smc_controller``); ``/**`` stands for any
+    number of name tokens, ``*`` for one.
+    """
+    return _section_regex(key).fullmatch(node_fqn) is not None
+
+
+def is_wildcard_section(key: str) -> bool:
+    """Whether a section key leaves the node name open (``/**``, ``/robot1/*``)."""
+    return '*' in key.rstrip('/').rsplit('/', 1)[-1]
+
+
+def _flat(tree: Any, prefix: str = '') -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    if isinstance(tree, dict):
+        for k, v in tree.items():
+            if isinstance(v, dict):
+                out.update(_flat(v, f'{prefix}{k}.'))
+            else:
+                out[f'{prefix}{k}'] = v
+    return out
+
+
+def override_sources(files: Sequence[Path], node_fqn: str) -> dict[str, list[tuple[str, str]]]:
+    """
+    For every name the files give ``node_fqn``: the ``(file, section key)`` pairs giving it.
+
+    A file that cannot be read or parsed is skipped (rcl has parsed it
+    already, or the node would not have started).
+    """
+    import yaml
+    out: dict[str, list[tuple[str, str]]] = {}
+    for f in files:
+        try:
+            data = yaml.safe_load(Path(f).read_text())
+        except (OSError, yaml.YAMLError):
+            continue
+        if not isinstance(data, dict):
+            continue
+        for key, block in data.items():
+            if not isinstance(block, dict) or not section_matches(str(key), node_fqn):
+                continue
+            for name in _flat(block.get('ros__parameters')):
+                out.setdefault(name, []).append((str(f), str(key)))
+    return out
+
+
+def check_overrides(node: Node, known: Callable[[str], bool],
+                    cli_args: Sequence[str] | None = None) -> dict[str, Any]:
+    """
+    Return the node's parameter overrides (plain values) less the foreign wildcard ones.
+
+    ``known(name)`` tells whether the node has the parameter. An unknown name
+    raises :class:`StartupError` (naming it, its value and where it came from)
+    unless every section giving it is a wildcard section and no ``-p`` sets it;
+    those are dropped with one debug line. ``cli_args``: the node's own
+    arguments (``Node(cli_args=...)``), read besides the process's arguments
+    (:func:`set_process_args`, else ``sys.argv``).
+    """
+    overrides = {name: _plain(p.value)
+                 for name, p in getattr(node, '_parameter_overrides', {}).items()}
+    unknown = [n for n in overrides
+               if not (n in BUILTIN_PARAMS or n.startswith('qos_overrides.') or known(n))]
+    if not unknown:
+        return overrides
+    args = _process_args() + list(cli_args or [])
+    fqn = node.get_fully_qualified_name()
+    sources = override_sources(params_files(args), fqn)
+    from_cli = _cli_param_names(args, fqn)
+    ignored: list[str] = []
+    for name in unknown:
+        where = sources.get(name, [])
+        wild = bool(where) and all(is_wildcard_section(k) for _f, k in where)
+        if wild and name not in from_cli:
+            ignored.append(f'{name} ({", ".join(f"{k} in {f}" for f, k in where)})')
+            del overrides[name]
+            continue
+        origin = ('-p on the command line' if name in from_cli else
+                  ', '.join(f'section {k!r} of {f}' for f, k in where if not
+                            is_wildcard_section(k)) or 'a parameter override')
+        msg = (f'node {fqn!r}: unknown parameter {name!r} = {overrides[name]!r} '
+               f'(from {origin}); it is not a parameter of this node (a typo?). '
+               f'Shared files may hold foreign keys only under wildcard sections '
+               f'such as /** or /robot1/*')
+        raise StartupError(msg)
+    node.get_logger().debug(
+        f'ignored {len(ignored)} parameters of wildcard sections that are not '
+        f'parameters of this node: {"; ".join(ignored)}')
+    return overrides
 
 
 def descriptor(spec: ParamSpec) -> ParameterDescriptor:
@@ -69,18 +252,19 @@ class ParameterManager(Generic[T]):
 
     ``build(flat) -> T`` turns the complete flat dict into the frozen Params
     (it may raise ValueError, which refuses a set). ``on_change(value)`` is
-    called after every accepted run-time set.
+    called after every accepted run-time set. Unknown names in the overrides:
+    :func:`check_overrides` (``cli_args``: the node's own ``Node(cli_args=)``).
     """
 
     def __init__(self, node: Node, schema: str, build: Callable[[dict[str, Any]], T],
-                 on_change: Callable[[T], None] | None = None) -> None:
+                 on_change: Callable[[T], None] | None = None,
+                 cli_args: Sequence[str] | None = None) -> None:
         self.node = node
         self.schema = schema
         self.specs = {s.name: s for s in SCHEMAS[schema]}
         self._build = build
         self._on_change = on_change
-        overrides = {name: _plain(p.value)
-                     for name, p in getattr(node, '_parameter_overrides', {}).items()}
+        overrides = check_overrides(node, self.specs.__contains__, cli_args)
         try:
             flat = validate_flat(schema, overrides)
             value = build(flat)
