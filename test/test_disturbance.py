@@ -21,7 +21,7 @@ def _phi(x: float) -> float:
 
 
 def test_gaussian_breaks_assumption_1() -> None:
-    """sigma = sqrt(0.5) > l = 0.6: P(|f| > 0.6) = 2 (1 - Phi(0.6 / 0.707)) = 0.396."""
+    """With sigma = sqrt(0.5) > l = 0.6: P(|f| > 0.6) = 2 (1 - Phi(0.6 / 0.707)) = 0.396."""
     a = _samples()
     assert np.mean(np.abs(a) > 0.6) == pytest.approx(2 * (1 - _phi(0.6 / math.sqrt(0.5))),
                                                      abs=0.01)
