@@ -166,7 +166,8 @@ class TestGraph(GraphProbe):
     """
     An rclpy context + node in the test process on a private domain (a context manager).
 
-    ``subscribe(topic, type, qos=None)`` records every message into a list;
+    ``subscribe(topic, type, qos=None)`` records every message into a list (default
+    reader history 1000: a lockstep run outpaces a probe spun by hand);
     ``wait_for_messages(topic, n, timeout)`` spins until n arrived.
     """
 
@@ -183,7 +184,7 @@ class TestGraph(GraphProbe):
         from rclpy.qos import QoSProfile
         box: list[Any] = self.messages.setdefault(topic, [])
         self.subscriptions[topic] = self.node.create_subscription(
-            msg_type, topic, box.append, qos if qos is not None else QoSProfile(depth=100))
+            msg_type, topic, box.append, qos if qos is not None else QoSProfile(depth=1000))
         return box
 
     def wait_for_publishers(self, topic: str, n: int = 1, timeout: float = 30.0) -> bool:
