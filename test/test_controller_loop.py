@@ -245,3 +245,15 @@ def test_points_input_holds_the_last_point_after_reference_finished() -> None:
     last = circ.sample(0.02)
     assert step.status == cv.STATUS_TRACKING
     assert (step.ref.x, step.ref.y, step.ref.v) == (last.x, last.y, 0.0)
+
+
+def test_clock_reset_restarts_the_trajectory_it_does_not_forget_it() -> None:
+    loop = _loop(cmd_vel_mode=True)
+    loop.on_trajectory(0, 'odom', from_reference(Circle(), 10.0, 0.05))
+    state = [2.0, 0.0, math.pi / 2, 0.0, 0.0]
+    steps = _drive(loop, state, 5 * NS, 10, 20_000_000)
+    assert steps[0].ref.t == 0.0
+    reset = loop.tick(NS, 6.0)   # the clock went back to 1 s (a sim restart)
+    assert reset.status == cv.STATUS_CLOCK_RESET
+    again = _drive(loop, [2.0, 0.0, math.pi / 2, 0.0, 0.0], NS, 5, 20_000_000)
+    assert again[0].cmd is not None and again[0].ref.t == 0.0

@@ -94,6 +94,8 @@ class ActiveTrajectory:
     frame: str
     source: str                        # 'trajectory' or 'plan'
     seq: int                           # order of arrival
+    on_receipt: bool = False           # header stamp 0: starts on the first step with it
+    announced: int | None = None       # start [ns] last reported (and republished)
 
 
 class ControllerLoop:
@@ -113,15 +115,26 @@ class ControllerLoop:
 
     # state --------------------------------------------------------------------------------
     def reset(self) -> None:
-        """Forget inputs and controller memory (start, clock reset)."""
+        """
+        Forget inputs and controller memory (start, clock reset).
+
+        Received trajectories are kept (a latched trajectory is not sent
+        again): the newest one that started on receipt starts again on the
+        next step, scheduled ones keep their start.
+        """
+        kept = [a for a in getattr(self, 'trajs', []) if not a.on_receipt]
+        newest = getattr(self, 'trajs', [])[-1:] if getattr(self, 'trajs', []) else []
+        if newest and newest[0].on_receipt:
+            newest[0].start = None
+            kept.append(newest[0])
         self.memory: Any = None                        # opaque controller memory
         self.v_cmd: float | None = None                # [m/s] cmd_vel integrator
         self.w_cmd = 0.0                               # [rad/s]
         self.odom: tuple[int, tuple[float, ...]] | None = None
         self.odom_frame = ''
         self.periods: deque[int] = deque(maxlen=_PERIODS)  # [ns] measured odometry periods
-        self.trajs: list[ActiveTrajectory] = []       # current first, then pending ones
-        self.seq = 0
+        self.trajs: list[ActiveTrajectory] = sorted(kept, key=lambda a: a.seq)
+        self.seq = max((a.seq for a in self.trajs), default=0)
         self.points: list[tuple[int, Reference]] = []  # points input, by stamp
         self.odoms: list[tuple[int, tuple[float, ...]]] = []  # lockstep: unanswered
         self.last_answered: int | None = None
@@ -182,7 +195,7 @@ class ControllerLoop:
             return
         self.seq += 1
         at = None if start == 0 else start
-        self.trajs.append(ActiveTrajectory(traj, at, frame, source, self.seq))
+        self.trajs.append(ActiveTrajectory(traj, at, frame, source, self.seq, at is None))
         when = ('on the next control step' if at is None
                 else f'at {at / NS:.3f} s')
         self.log.append(('info', f'{source}: {len(traj.points)} points, {traj.duration:.3f} s,'
@@ -228,8 +241,8 @@ class ControllerLoop:
         cur = max(due, key=lambda a: a.seq)
         changed = self.trajs[0] is not cur
         self.trajs = [a for a in self.trajs if a.seq >= cur.seq]
-        if changed or not getattr(cur, '_announced', False):
-            cur._announced = True  # type: ignore[attr-defined]
+        if changed or cur.announced != cur.start:
+            cur.announced = cur.start
             assert cur.start is not None
             self.log.append(('info', f'tracking the {cur.source} from {cur.start / NS:.3f} s'))
             if self.on_activate is not None:
