@@ -487,21 +487,24 @@ def _claims(results: dict[tuple[str, str, str], ConditionResult], seeds: int,
               for law in ('sign', 'power', 'proposed')}
         ch2 = {law: _stat(r, f'smc-{law}', 'chattering_rms_u2_rad_s2')
                for law in ('sign', 'power', 'proposed')}
-        o = '; '.join(f'{law}: u1 {ch[law].text(" m/s^2") if ch[law] else "—"}, u2 '
-                      f'{ch2[law].text(" rad/s^2") if ch2[law] else "—"}'
-                      for law in ('sign', 'power', 'proposed'))
+        parts = []
+        for law in ('sign', 'power', 'proposed'):
+            c1s, c2s = ch[law], ch2[law]
+            parts.append(f'{law}: u1 {c1s.text(" m/s^2") if c1s else "—"}, u2 '
+                         f'{c2s.text(" rad/s^2") if c2s else "—"}')
+        ours = '; '.join(parts)
         sp = _larger(ch['sign'], ch['proposed'])
         pp = _larger(ch['proposed'], ch['power'])
         words = {'larger': 'holds', 'smaller': '**does not hold**',
                  'indistinguishable': '**not shown** (indistinguishable)',
                  'not measurable': 'not measurable (no sliding phase)'}
-        v = ('(18) chatters more than (21): ' + words[sp]
-             + f'; (21) against (20): (21) is {pp}'
-             + (' (the paper implies (21) chatters least; it does not: near S = 0 the '
-                'denominator of R(S) tends to 1, so k R(S) ~ k |S|^0.3 stays larger in the '
-                "switching band than (20)'s k |S|^1.5; docs/paper.md)"
-                if pp == 'larger' else ''))
-        cells.append((o, v))
+        verdict = ('(18) chatters more than (21): ' + words[sp]
+                   + f'; (21) against (20): (21) is {pp}'
+                   + (' (the paper implies (21) chatters least; it does not: near S = 0 the '
+                      'denominator of R(S) tends to 1, so k R(S) ~ k |S|^0.3 stays larger in '
+                      "the switching band than (20)'s k |S|^1.5; docs/paper.md)"
+                      if pp == 'larger' else ''))
+        cells.append((ours, verdict))
     row('3', '(18) has "the severe chattering phenomenon"; (21) has "not ... the large '
         'chattering" (Figs. 6, 8, 9)', 'the amplitude of the switching of u in the sliding '
         'phase (read off Fig. 9)', cells)
