@@ -366,3 +366,15 @@ def test_bad_bag_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     assert rc == 2
     assert 'nobag' in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_bench_tune_quick(tmp_path: Path) -> None:
+    """bench_tune --quick: a tiny tune, its JSON with positive time and throughput."""
+    sys.path.insert(0, str(ROOT / 'bench'))
+    import bench_tune
+    data = bench_tune.run(quick=True, out_dir=tmp_path)
+    saved = json.loads((tmp_path / 'tune.json').read_text())
+    assert saved['evaluations'] == data['evaluations'] == 8
+    assert saved['throughput_robot_steps_per_s'] > 0
+    assert saved['batching'] in ('one-call', 'per-trajectory')
+    assert saved['goal']['met'] is False   # a quick run never claims the goal
