@@ -21,12 +21,13 @@ import pytest
 import rclpy
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
+from ros_helpers import claim_domain
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import get_typestore, Stores
 from rosgraph_msgs.msg import Clock
-from ruamel.yaml import YAML
 from smc_tracker.ros.recorder_node import parse_qos, topic_specs
 from std_msgs.msg import Float64MultiArray
+import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
@@ -70,9 +71,11 @@ class TestNode:
 
 @pytest.fixture
 def pub_node(request: pytest.FixtureRequest) -> Iterator[TestNode]:
-    node = TestNode(request.param)
-    yield node
-    node.close()
+    # the parametrized id only names the case; the domain is claimed (SMC_TEST_DOMAINS)
+    with claim_domain() as domain:
+        node = TestNode(domain)
+        yield node
+        node.close()
 
 
 def wait_matched(pubs: list[Any], timeout: float = 15.0) -> None:
@@ -194,7 +197,7 @@ def test_sent_equals_recorded(tmp_path: Path, pub_node: TestNode, storage: str,
     # the decoded payload is the one sent
     odom = [TYPESTORE.deserialize_cdr(b, 'nav_msgs/msg/Odometry') for b in got['/odom']]
     assert [o.header.stamp.sec for o in odom] == list(range(400))
-    meta = YAML(typ='safe').load((bag / 'metadata.yaml').read_text())
+    meta = yaml.safe_load((bag / 'metadata.yaml').read_text())
     info = meta['rosbag2_bagfile_information']
     assert info['version'] == 9
     assert info['storage_identifier'] == storage
@@ -234,15 +237,16 @@ def test_sigkill_leaves_readable_bag(tmp_path: Path, pub_node: TestNode, storage
     got = read_bag(bag)
     for topic, msgs in sent.items():
         assert decoded(topic, got[topic]) == decoded(topic, msgs), topic
-    info = YAML(typ='safe').load((bag / 'metadata.yaml').read_text())
+    info = yaml.safe_load((bag / 'metadata.yaml').read_text())
     assert info['rosbag2_bagfile_information']['custom_data']['complete'] == 'false'
 
 
 @pytest.mark.ros
 def test_invalid_storage_refused(tmp_path: Path) -> None:
     bag = tmp_path / 'bad'
-    proc = start_recorder(bag, 178, 'storage:=zip')
-    rc = proc.wait(30)
+    with claim_domain() as domain:
+        proc = start_recorder(bag, domain, 'storage:=zip')
+        rc = proc.wait(30)
     log = bag.with_suffix('.log').read_text()
     assert rc == 2
     assert "storage: must be one of ['mcap', 'sqlite3'], got 'zip'" in log

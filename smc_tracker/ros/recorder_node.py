@@ -21,14 +21,27 @@ is written, so a SIGKILL leaves a bag readable up to the last flush.
 
 Nothing received is dropped: every message a callback receives is written;
 counts received / written (and messages the middleware reports lost) are
-logged at close and kept in the bag's ``custom_data``.
+logged at close, per topic, and kept in the bag's ``custom_data``.
 
-Spin: rclpy's ``EventsExecutor`` in a ``spin_once`` loop (2.5-5x the
-messages per second of the SingleThreadedExecutor, ``docs/performance.md``).
-SIGINT / SIGTERM only set a flag that the loop checks between callbacks, so a
-message or a flush is never cut in half, and the bag is closed after the loop.
-(An exception raised inside a callback the EventsExecutor runs does not leave
-its spin, so a deferred ``KeyboardInterrupt`` would never end it.)
+Types and QoS from the graph: each topic is subscribed with its configured
+type (``types``, else the package default) and, as soon as the graph shows
+its publishers (checked every 0.25 s), with the type they publish if that
+differs (one warning; the unused subscription is destroyed, so the graph
+keeps one type per topic). A topic with no publisher after
+``no_publisher_warning`` seconds gets one warning. The bag's connection for a
+topic is made at its first message, with the publishers' offered QoS
+profiles (all of them, deadline and lifespan included) and the type hash
+(RIHS01) their type support reports on the graph; a topic that got no message
+is described at close with its subscribed type. The metadata says
+``ros_distro`` = ``$ROS_DISTRO`` (else ``jazzy``), MCAP channels carry
+``topic_type_hash`` as rosbag2 writes it. The subscriptions' QoS can be
+changed with ``qos_overrides.<topic>.subscription.<policy>`` parameters
+(:mod:`smc_tracker.ros.qos`), e.g. ``best_effort`` for a sensor-data topic.
+
+Spin: :func:`smc_tracker.ros.node_main.run_node` (rclpy's ``EventsExecutor``
+in a ``spin_once`` loop; SIGINT / SIGTERM only set a flag the loop checks
+between callbacks, so a message or a flush is never cut in half, and the bag
+is closed after the loop).
 """
 
 from __future__ import annotations
@@ -36,35 +49,36 @@ from __future__ import annotations
 from dataclasses import dataclass
 from datetime import datetime
 from functools import partial
+from io import BytesIO
 import os
 from pathlib import Path
-import signal
 import struct
 import sys
+import time
 from typing import Any, Literal, Sequence
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType)
-import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.executors import ExternalShutdownException
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, QosReliability,
                                 QosTime)
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.rosbag2.metadata import dump_qos_v9
 from rosbags.typesys import get_typestore, Stores
 from rosbags.typesys.store import Typestore
-from ruamel.yaml import YAML
+from smc_tracker.ros import qos as qos_helper
+from smc_tracker.ros.node_main import run_node
+from smc_tracker.ros.params import check_overrides, StartupError
+import yaml
 
-__all__ = ['DEFAULT_TOPICS', 'TopicSpec', 'BagSink', 'RecorderNode', 'parse_qos', 'main']
+__all__ = ['DEFAULT_TOPICS', 'TopicSpec', 'BagSink', 'RecorderNode', 'parse_qos', 'main',
+           'ros_distro', 'bag_qos_from_profile']
 
 BAG_VERSION: Literal[9] = 9  # rosbag2 metadata / storage format version written by Jazzy
-
 # relative topic name -> (message type, publisher QoS 'reliability,durability,depth')
 DEFAULT_TOPICS: dict[str, tuple[str, str]] = {
     'reference': ('trajectory_msgs/msg/MultiDOFJointTrajectory', 'reliable,volatile,10'),
@@ -155,11 +169,40 @@ def topic_specs(topics: Sequence[str], types: Sequence[str],
 
 
 def _bag_qos(spec: TopicSpec) -> Qos:
-    """Convert the publisher's offered QoS to rosbags form (stored in the bag metadata)."""
+    """Return the configured publisher QoS in rosbags form (for a publisher never seen)."""
     zero = QosTime(0, 0)  # rmw 'unspecified' (the rclpy default) for deadline, lifespan, lease
     return Qos(QosHistory.KEEP_LAST, spec.depth, _RELIABILITY[spec.reliability][1],
                _DURABILITY[spec.durability][1], zero, zero, QosLiveliness.AUTOMATIC, zero,
                False)
+
+
+def _qos_time(d: Duration) -> QosTime:
+    ns = int(d.nanoseconds)
+    return QosTime(ns // 1_000_000_000, ns % 1_000_000_000)
+
+
+def bag_qos_from_profile(profile: QoSProfile) -> Qos:
+    """Return a publisher's offered profile (from the graph) in rosbags form, every policy."""
+    return Qos(QosHistory[profile.history.name], int(profile.depth),
+               QosReliability[profile.reliability.name], QosDurability[profile.durability.name],
+               _qos_time(profile.deadline), _qos_time(profile.lifespan),
+               QosLiveliness[profile.liveliness.name],
+               _qos_time(profile.liveliness_lease_duration),
+               bool(profile.avoid_ros_namespace_conventions))
+
+
+def ros_distro() -> str:
+    """Return the distro the bag metadata names: ``$ROS_DISTRO``, else ``jazzy``."""
+    return os.environ.get('ROS_DISTRO', '').strip() or 'jazzy'
+
+
+@dataclass
+class _Route:
+    """What the next connection of a topic is made with."""
+
+    msgtype: str
+    qos: list[Qos]
+    type_hash: str   # RIHS01_<hex> from the graph, '' = computed from the typestore
 
 
 class BagSink:
@@ -171,7 +214,12 @@ class BagSink:
 
     def __init__(self, path: Path, storage: str, specs: Sequence[TopicSpec],
                  resolved: Sequence[str], typestore: Typestore | None = None) -> None:
-        """Open a new bag at ``path`` (must not exist) with one connection per topic."""
+        """
+        Open a new bag at ``path`` (must not exist) for the topics ``resolved``.
+
+        A topic's connection is made at its first message (:meth:`route`
+        tells with which type, QoS and hash), or at close if none came.
+        """
         plugins = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
         if storage not in plugins:
             msg = f'storage: must be one of {sorted(plugins)}, got {storage!r}'
@@ -179,36 +227,88 @@ class BagSink:
         if path.exists():
             msg = f'bag_path: {str(path)!r} exists already; a bag is never overwritten'
             raise ValueError(msg)
+        self.typestore = typestore or get_typestore(Stores.ROS2_JAZZY)
+        for spec, topic in zip(specs, resolved):
+            self.check_type(spec.msgtype, topic)
         path.parent.mkdir(parents=True, exist_ok=True)
         self.path = path
         self.storage = storage
-        self.typestore = typestore or get_typestore(Stores.ROS2_JAZZY)
+        self.distro = ros_distro()
         self.writer = Writer(path, version=BAG_VERSION, storage_plugin=plugins[storage])
         self.writer.set_custom_data('recorder', 'smc_tracker bag_recorder')
         self.writer.open()
-        self.connections: dict[str, Any] = {}
-        for spec, topic in zip(specs, resolved):
-            if spec.msgtype not in self.typestore.fielddefs:
-                self.writer.abort()
-                msg = f'types: message type {spec.msgtype!r} of topic {topic!r} is unknown'
-                raise ValueError(msg)
-            self.connections[topic] = self.writer.add_connection(
-                topic, spec.msgtype, typestore=self.typestore,
-                offered_qos_profiles=[_bag_qos(spec)])
+        st: Any = self.writer.storage
+        self.type_hash_in_channels = storage == 'mcap' and self._patch_mcap_channels(st)
+        if storage == 'sqlite3' and hasattr(st, 'conn'):
+            st.conn.execute('UPDATE schema SET ros_distro = ?', (self.distro,))
+        self.routes: dict[str, _Route] = {
+            t: _Route(sp.msgtype, [_bag_qos(sp)], '') for sp, t in zip(specs, resolved)}
+        self.connections: dict[tuple[str, str], Any] = {}
         self.received = dict.fromkeys(resolved, 0)
         self.written = dict.fromkeys(resolved, 0)
         self.lost = dict.fromkeys(resolved, 0)
         self.closed = False
         self._flushed_written: dict[str, int] = {}
-        st: Any = self.writer.storage
         # durable flush relies on the storage writers of rosbags 0.10-0.11 (checked here)
         self.durable_flush = (hasattr(st, 'conn') if storage == 'sqlite3' else all(
             hasattr(st, a) for a in ('chunk', 'close_chunk', 'bio')))
 
+    def check_type(self, msgtype: str, topic: str) -> None:
+        """Raise ValueError if ``msgtype`` is not a type the bag can describe."""
+        if msgtype not in self.typestore.fielddefs:
+            msg = f'types: message type {msgtype!r} of topic {topic!r} is unknown'
+            raise ValueError(msg)
+
+    @staticmethod
+    def _patch_mcap_channels(st: Any) -> bool:
+        """
+        Make rosbags' MCAP writer add ``topic_type_hash`` to each channel's metadata.
+
+        rosbag2 (Jazzy) writes ``offered_qos_profiles`` and ``topic_type_hash``;
+        rosbags 0.11 only the first. Relies on the storage writer's attributes
+        (checked: without them the channels keep rosbags' metadata).
+        """
+        from rosbags.rosbag2 import storage_mcap as sm
+        if not (all(hasattr(st, a) for a in ('channels', 'channel_stats', 'chunk', 'schemas'))
+                and all(hasattr(sm, f) for f in ('Channel', 'write_string', 'write_channel'))):
+            return False
+
+        def add_connection(connection: Any, offered_qos_profiles: str) -> None:
+            meta = BytesIO()
+            for text in ('offered_qos_profiles', offered_qos_profiles,
+                         'topic_type_hash', connection.digest):
+                sm.write_string(meta, text)
+            st.channels.append(sm.Channel(connection.id, connection.msgtype, connection.topic,
+                                          connection.ext.serialization_format,
+                                          meta.getvalue()))
+            st.channel_stats[connection.id] = 0
+            sm.write_channel(st.chunk.bio, st.channels[-1], st.schemas)
+
+        st.add_connection = add_connection
+        return True
+
+    def route(self, topic: str, msgtype: str, qos: Sequence[Qos] = (),
+              type_hash: str = '') -> None:
+        """Set the type, offered QoS and type hash of ``topic``'s next connection."""
+        self.check_type(msgtype, topic)
+        old = self.routes[topic]
+        self.routes[topic] = _Route(msgtype, list(qos) or old.qos, type_hash)
+
+    def _connection(self, topic: str) -> Any:
+        r = self.routes[topic]
+        conn = self.connections.get((topic, r.msgtype))
+        if conn is None:
+            msgdef, _md5 = self.typestore.generate_msgdef(r.msgtype, ros_version=2)
+            rihs01 = r.type_hash or self.typestore.hash_rihs01(r.msgtype)
+            conn = self.writer.add_connection(topic, r.msgtype, msgdef=msgdef, rihs01=rihs01,
+                                              offered_qos_profiles=r.qos)
+            self.connections[(topic, r.msgtype)] = conn
+        return conn
+
     def write(self, topic: str, stamp_ns: int, data: bytes) -> None:
         """Write one serialized message received on ``topic`` at ``stamp_ns`` [ns]."""
         self.received[topic] += 1
-        self.writer.write(self.connections[topic], stamp_ns, data)
+        self.writer.write(self._connection(topic), stamp_ns, data)
         self.written[topic] += 1
 
     @property
@@ -268,25 +368,36 @@ class BagSink:
                        'duration': {'nanoseconds': duration},
                        'message_count': count}],
             'custom_data': dict(w.custom_data, complete='false'),
-            'ros_distro': 'rosbags',
+            'ros_distro': self.distro,
         }
-        yaml = YAML(typ='safe')
-        yaml.default_flow_style = False
-        tmp = w.metapath.with_suffix('.yaml.tmp')
-        with tmp.open('w', encoding='utf8') as f:
-            yaml.dump({'rosbag2_bagfile_information': info}, f)
-        tmp.replace(w.metapath)
+        _dump_metadata(w.metapath, info)
 
     def close(self) -> None:
         """Close the bag: storage summary and the final, complete ``metadata.yaml``."""
         if self.closed:
             return
         self.closed = True
+        for topic in self.routes:        # every topic asked for is described, even if empty
+            if not any(t == topic for t, _m in self.connections):
+                self._connection(topic)
         self.writer.set_custom_data('complete', 'true')
         self.writer.set_custom_data('messages_received', str(self.total_received))
         self.writer.set_custom_data('messages_written', str(self.total_written))
         self.writer.set_custom_data('messages_lost_in_middleware', str(sum(self.lost.values())))
         self.writer.close()
+        # rosbags writes ros_distro 'rosbags'; rosbag2 writes the distro
+        meta = self.writer.metapath
+        data = yaml.safe_load(meta.read_text())
+        data['rosbag2_bagfile_information']['ros_distro'] = self.distro
+        _dump_metadata(meta, data['rosbag2_bagfile_information'])
+
+
+def _dump_metadata(path: Path, info: dict[str, Any]) -> None:
+    tmp = path.with_suffix('.yaml.tmp')
+    with tmp.open('w', encoding='utf8') as f:
+        yaml.safe_dump({'rosbag2_bagfile_information': info}, f, sort_keys=False,
+                       default_flow_style=False)
+    tmp.replace(path)
 
 
 def _ext(connection: Any) -> Any:
@@ -297,12 +408,32 @@ def _default_bag_path() -> str:
     return os.path.join('bags', 'rec-' + datetime.now().strftime('%Y%m%d-%H%M%S-%f'))
 
 
+_PARAMS = ('bag_path', 'storage', 'topics', 'types', 'qos', 'flush_interval', 'queue_depth',
+           'no_publisher_warning')
+_GRAPH_PERIOD = 0.25  # [s] how often the graph is read for the topics' publishers
+
+
+@dataclass
+class _Topic:
+    """State of one recorded topic."""
+
+    spec: TopicSpec
+    name: str                 # resolved
+    msgtype: str              # type of the current subscription
+    sub: Any = None
+    pending: str = ''         # type to subscribe with at the next graph check
+    publishers_seen: bool = False
+    warned_no_publisher: bool = False
+    warned_types: frozenset[str] = frozenset()
+
+
 class RecorderNode(Node):
     """Node ``bag_recorder``: subscribes raw to each topic and writes to a :class:`BagSink`."""
 
     def __init__(self, **kwargs: Any) -> None:
         """Declare the parameters, open the bag, subscribe."""
         super().__init__('bag_recorder', **kwargs)
+        check_overrides(self, lambda n: n in _PARAMS, kwargs.get('cli_args'))
         s = ParameterType.PARAMETER_STRING
         sa = ParameterType.PARAMETER_STRING_ARRAY
         self.declare_parameter('bag_path', '', ParameterDescriptor(
@@ -316,12 +447,14 @@ class RecorderNode(Node):
             description='topics to record; relative names resolve in the node namespace'))
         self.declare_parameter('types', [''], ParameterDescriptor(
             type=sa, read_only=True,
-            description="message type per topic (e.g. nav_msgs/msg/Odometry); [''] or '' "
-                        'entries = the package default for that topic'))
+            description='message type per topic (e.g. nav_msgs/msg/Odometry) to subscribe '
+                        "with until the graph shows the publishers' type; [''] or '' entries "
+                        '= the package default for that topic'))
         self.declare_parameter('qos', [''], ParameterDescriptor(
             type=sa, read_only=True,
             description="publisher QoS per topic, 'reliability[,durability[,depth]]' "
-                        "(reliable|best_effort, volatile|transient_local); '' = default"))
+                        "(reliable|best_effort, volatile|transient_local); '' = default; "
+                        'qos_overrides.<topic>.subscription.<policy> parameters win'))
         self.declare_parameter('flush_interval', 1.0, ParameterDescriptor(
             type=ParameterType.PARAMETER_DOUBLE, read_only=True,
             description='period of durable flushes [s] (a SIGKILL loses at most this much)',
@@ -330,6 +463,11 @@ class RecorderNode(Node):
             type=ParameterType.PARAMETER_INTEGER, read_only=True,
             description='subscription history depth [messages] (large: nothing is dropped)',
             integer_range=[IntegerRange(from_value=1, to_value=1000000)]))
+        self.declare_parameter('no_publisher_warning', 5.0, ParameterDescriptor(
+            type=ParameterType.PARAMETER_DOUBLE, read_only=True,
+            description='warn once per topic that has no publisher this long after the '
+                        'start [s] (0 = never)',
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e6)]))
 
         gp = self.get_parameter
         topics = [t for t in gp('topics').value if t]
@@ -339,32 +477,115 @@ class RecorderNode(Node):
         qos = [] if qos == [''] else qos
         self.specs = topic_specs(topics, types, qos)
         self.resolved = [self.resolve_topic_name(sp.name) for sp in self.specs]
+        for sp in self.specs:
+            _message_class(sp.msgtype)
         bag_path = gp('bag_path').value or _default_bag_path()
         self.sink = BagSink(Path(bag_path), gp('storage').value, self.specs, self.resolved)
-        depth = int(gp('queue_depth').value)
-        self._subs = []
+        self._depth = int(gp('queue_depth').value)
+        self._no_pub_after = float(gp('no_publisher_warning').value)
+        self._t0 = time.monotonic()
+        self.topics: dict[str, _Topic] = {}
         for spec, topic in zip(self.specs, self.resolved):
-            profile = QoSProfile(history=HistoryPolicy.KEEP_LAST,
-                                 depth=max(depth, spec.depth),
-                                 reliability=_RELIABILITY[spec.reliability][0],
-                                 durability=_DURABILITY[spec.durability][0])
-            cls = _message_class(spec.msgtype)
-            events = SubscriptionEventCallbacks(message_lost=partial(self._on_lost, topic),
-                                                use_default_callbacks=False)
-            self._subs.append(self.create_subscription(
-                cls, spec.name, partial(self._on_message, topic), profile,
-                raw=True, event_callbacks=events))
+            st = _Topic(spec, topic, spec.msgtype)
+            self.topics[topic] = st
+            self._subscribe(st, spec.msgtype)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._flush_timer = self.create_timer(float(gp('flush_interval').value),
                                               self._flush, clock=steady)
+        self._graph_timer = self.create_timer(_GRAPH_PERIOD, self.check_graph, clock=steady)
         if not self.sink.durable_flush:
             self.get_logger().warning(
                 'this rosbags version: no durable flush; the bag is complete only after close')
         self.get_logger().info(
             f'recording {len(self.resolved)} topics to {self.sink.path} '
-            f'({self.sink.storage}): {", ".join(self.resolved)}')
+            f'({self.sink.storage}, ros_distro {self.sink.distro}): {", ".join(self.resolved)}')
+
+    def _subscribe(self, st: _Topic, msgtype: str) -> None:
+        """
+        Subscribe ``st`` with ``msgtype``.
+
+        A switch of type destroys the old subscription and makes the new one
+        at the next graph check: under the EventsExecutor the DDS topic of a
+        subscription destroyed in a callback lives until the callback has
+        returned, and a topic of another type cannot be made beside it.
+        """
+        spec = st.spec
+        profile = QoSProfile(history=HistoryPolicy.KEEP_LAST,
+                             depth=max(self._depth, spec.depth),
+                             reliability=_RELIABILITY[spec.reliability][0],
+                             durability=_DURABILITY[spec.durability][0])
+        events = SubscriptionEventCallbacks(message_lost=partial(self._on_lost, st.name),
+                                            use_default_callbacks=False)
+        st.sub = qos_helper.create_subscription(
+            self, _message_class(msgtype), spec.name, partial(self._on_message, st.name),
+            profile, event_callbacks=events, raw=True)
+        st.msgtype = msgtype
+        self.sink.route(st.name, msgtype)
+
+    def check_graph(self) -> None:
+        """Follow each topic's publishers: their type, their offered QoS, their type hash."""
+        if self.sink.closed:
+            return
+        for st in self.topics.values():
+            if st.pending:
+                try:
+                    self._subscribe(st, st.pending)
+                    st.pending = ''
+                except Exception as exc:  # noqa: BLE001 (RCLError: retried at the next check)
+                    self.get_logger().debug(f'{st.name}: subscribing again later: {exc}')
+                    continue
+            infos = self.get_publishers_info_by_topic(st.name)
+            if not infos:
+                if (not st.publishers_seen and not st.warned_no_publisher
+                        and self._no_pub_after > 0.0
+                        and time.monotonic() - self._t0 >= self._no_pub_after):
+                    st.warned_no_publisher = True
+                    self.get_logger().warning(
+                        f'{st.name}: no publisher after {self._no_pub_after:g} s; nothing '
+                        f'is recorded on it until one appears (subscribed as {st.msgtype})')
+                continue
+            st.publishers_seen = True
+            types = [i.topic_type for i in infos]
+            if st.msgtype not in types:
+                want = max(set(types), key=types.count)
+                if frozenset(types) != st.warned_types:
+                    st.warned_types = frozenset(types)
+                    self.get_logger().warning(
+                        f'{st.name}: published as {", ".join(sorted(set(types)))}, not '
+                        f'{st.msgtype} (configured): recording it as {want}')
+                try:
+                    self.sink.check_type(want, st.name)
+                    _message_class(want)
+                except ValueError as exc:
+                    self.get_logger().error(f'{st.name}: cannot record {want}: {exc}')
+                    continue
+                if st.sub is not None:
+                    self.destroy_subscription(st.sub)
+                    st.sub = None
+                st.pending = want
+                continue
+            elif len(set(types)) > 1 and frozenset(types) != st.warned_types:
+                st.warned_types = frozenset(types)
+                self.get_logger().warning(
+                    f'{st.name}: published with several types ({", ".join(sorted(set(types)))})'
+                    f'; recording {st.msgtype} only')
+            self._update_route(st, infos)
+
+    def _update_route(self, st: _Topic, infos: Sequence[Any]) -> None:
+        """Offered QoS and type hash of the publishers of ``st``'s type, for its connection."""
+        mine = [i for i in infos if i.topic_type == st.msgtype]
+        if not mine:
+            return
+        hashes = {str(i.topic_type_hash) for i in mine} - {'INVALID'}
+        self.sink.route(st.name, st.msgtype,
+                        [bag_qos_from_profile(i.qos_profile) for i in mine],
+                        sorted(hashes)[0] if len(hashes) == 1 else '')
 
     def _on_message(self, topic: str, data: bytes) -> None:
+        st = self.topics[topic]
+        if (topic, st.msgtype) not in self.sink.connections:
+            # first message of this type: describe the connection by the graph as it is now
+            self._update_route(st, self.get_publishers_info_by_topic(topic))
         self.sink.write(topic, self.get_clock().now().nanoseconds, data)
 
     def _flush(self) -> None:
@@ -376,12 +597,14 @@ class RecorderNode(Node):
             f'{topic}: middleware reports {status.total_count} messages lost')
 
     def close(self) -> None:
-        """Close the bag and log the counts."""
+        """Close the bag and log the counts, per topic."""
         if self.sink.closed:
             return
         self.sink.close()
-        per_topic = ', '.join(f'{t} {self.sink.received[t]}/{self.sink.written[t]}'
-                              for t in self.resolved)
+        per_topic = ', '.join(
+            f'{t} {self.sink.received[t]}/{self.sink.written[t]} ({self.topics[t].msgtype}'
+            f'{"" if self.topics[t].publishers_seen else ", no publisher seen"})'
+            for t in self.resolved)
         self.get_logger().info(
             f'closed {self.sink.path}: received {self.sink.total_received}, written '
             f'{self.sink.total_written}, lost in middleware {sum(self.sink.lost.values())} '
@@ -404,47 +627,18 @@ def _message_class(msgtype: str) -> type:
         raise ValueError(msg) from None
 
 
-class _StopRequest:
-    """SIGINT / SIGTERM handler that only sets a flag (the spin loop checks it)."""
-
-    def __init__(self) -> None:
-        self.requested = False
-
-    def __call__(self, signum: int, frame: Any) -> None:
-        self.requested = True
-
-
-_WAIT = 0.1  # [s] longest wait of one spin_once: the latency of a Ctrl-C
+def _make_recorder() -> RecorderNode:
+    """Build the node; a bad parameter is a :class:`StartupError` (exit code 2)."""
+    try:
+        return RecorderNode()
+    except ValueError as exc:
+        msg = f'node bag_recorder: {exc}'
+        raise StartupError(msg) from None
 
 
 def main(args: list[str] | None = None) -> int:
     """Run the recorder until Ctrl-C / SIGTERM / shutdown; the bag is always closed."""
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = _StopRequest()
-    signal.signal(signal.SIGINT, stop)
-    signal.signal(signal.SIGTERM, stop)
-    node = None
-    code = 0
-    try:
-        node = RecorderNode()
-        executor = EventsExecutor()
-        executor.add_node(node)
-        while not stop.requested and rclpy.ok():
-            executor.spin_once(timeout_sec=_WAIT)
-        executor.remove_node(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ValueError as exc:
-        print(f'bag_recorder: error: {exc}', file=sys.stderr)
-        code = 2
-    finally:
-        # a second signal while the bag is closed must not cut the close short
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node(_make_recorder, 'bag_recorder', args)
 
 
 if __name__ == '__main__':
