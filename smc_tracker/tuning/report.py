@@ -146,7 +146,9 @@ def markdown(summary: Mapping[str, Any], figs: Mapping[str, str]) -> str:
         lo, hi = summary['search_boxes'][name]
         lines.append(f'| {name} | {summary["default_params"][name]:.6g} | {val:.6g} '
                      f'| [{lo:g}, {hi:g}] |')
-    lines += ['', '## Results', '']
+    lines += ['', 'The simulated loop applies each command at once (no actuation delay): check '
+              'the gains in real time before relying on them (docs/tuning.md, "the tuned YAML '
+              'in the nodes").', '', '## Results', '']
     lines += _table(summary['train'], 'Train')
     lines += _table(summary['validation'], 'Validation (held out)')
     lines += ['## Figures', '',
