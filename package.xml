@@ -15,10 +15,14 @@
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <!-- rosdep keys of rosdistro's rosdep/python.yaml (test/test_dependencies.py) -->
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <exec_depend>python3-rosbags</exec_depend>
+  <!-- rosbags (bag reading and writing) has no rosdep key: install it with pip
+       (pip install 'rosbags>=0.10', as setup.py install_requires says); it brings
+       ruamel.yaml, lz4, numpy and zstandard itself. -->
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
