@@ -210,7 +210,8 @@ def check_overrides(node: Node, known: Callable[[str], bool],
         origin = ('-p on the command line' if name in from_cli else
                   ', '.join(f'section {k!r} of {f}' for f, k in where if not
                             is_wildcard_section(k)) or 'a parameter override')
-        msg = (f'node {fqn!r}: unknown parameter {name!r} = {overrides[name]!r} '
+        msg = (f'node {fqn!r}: invalid parameters: unknown parameter {name!r} = '
+               f'{overrides[name]!r} '
                f'(from {origin}); it is not a parameter of this node (a typo?). '
                f'Shared files may hold foreign keys only under wildcard sections '
                f'such as /** or /robot1/*')
