@@ -176,23 +176,37 @@ def test_a_planners_path_and_a_second_one_mid_run() -> None:
     assert lat.max() < 0.02
     assert end_err < 0.01 and abs(last[3]) < 1e-3
     assert np.abs(v).max() <= lim['limits.v_max'] and np.abs(w).max() <= lim['limits.w_max']
-    # a second plan while the robot drives the first: followed from where the robot is
-    second = [(x, -y, -th if math.isfinite(th) else th) for x, y, th in poses]
+    # a second plan while the robot drives the first, planned from where the robot is (as a
+    # planner does): 1 m ahead, a left turn, 1 m; published 5 s into the run
+    second: list[tuple[float, float, float]] = []
+
+    def replan(g: Any) -> None:
+        from smc_tracker.ros import conversions as cv
+        _s, (x, y, th, _v, _w) = cv.odom_to_state(g.messages['odom'][-1])
+        c, s_ = math.cos(th), math.sin(th)
+        pts = [(x + 0.1 * i * c, y + 0.1 * i * s_, th) for i in range(11)]
+        ex, ey = pts[-1][0], pts[-1][1]
+        pts += [(ex - 0.1 * i * s_, ey + 0.1 * i * c, th + math.pi / 2) for i in range(1, 11)]
+        second.extend(pts)
+        _publish('plan', _plan_msg(pts))(g)
+
     with claim_domain() as d:
-        res2 = run_graph(d, {}, {}, 16.0, initial=(0.0, 0.0, 0.0),
+        res2 = run_graph(d, {}, {}, 13.0, initial=(0.0, 0.0, 0.0),
                          order=('controller', 'robot'),
-                         actions=[(1.0, _publish('plan', _plan_msg(poses))),
-                                  (5.0, _publish('plan', _plan_msg(second)))])
-    assert res2.traj is not None
-    lat2 = _lateral(res2, 1.0)
-    v2 = res2.cmd[:, 0]
+                         actions=[(1.0, _publish('plan', _plan_msg(poses))), (5.0, replan)])
+    assert res2.traj is not None and second
+    assert res2.traj.points[0].v > 0.1   # it starts from the robot's speed, not from rest
+    lat2 = _lateral(res2)
+    v2, w2 = res2.cmd[:, 0], res2.cmd[:, 1]
     spike = np.abs(np.diff(v2)).max()
     last2 = res2.odom[-1]
     end2 = math.hypot(last2[0] - second[-1][0], last2[1] - second[-1][1])
-    print(f'second path: max lateral error {1e3 * lat2.max():.2f} mm after its start, end '
-          f'{1e3 * end2:.2f} mm from its last pose, max |dv| per command {spike:.4f} m/s')
+    print(f'second path (from the robot at {res2.traj.points[0].v:.3f} m/s): max lateral '
+          f'error {1e3 * lat2.max():.2f} mm, end {1e3 * end2:.2f} mm from its last pose, max '
+          f'|dv| per command {spike:.4f} m/s, max |w| {np.abs(w2).max():.3f} rad/s')
     assert lat2.max() < 0.02
     assert end2 < 0.01
+    assert np.abs(v2).max() <= lim['limits.v_max'] and np.abs(w2).max() <= lim['limits.w_max']
     # no command step beyond the acceleration limit over two odometry periods
     assert spike <= lim['limits.vdot_max'] * 0.04
 
