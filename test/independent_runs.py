@@ -47,6 +47,7 @@ class RunResult:
     start_ns: int | None                    # start of the active trajectory [ns]
     traj: Any = None                        # SampledTrajectory tracked
     point_stamps: np.ndarray = field(default_factory=lambda: np.zeros(0))  # [s] reference
+    point_origin_ns: int | None = None      # [ns] stamp - time_from_start of the stream
     outputs: list[str] = field(default_factory=list)
 
     def pairing_lag(self) -> np.ndarray:
@@ -146,7 +147,10 @@ def run_graph(domain: int, ref_params: dict[str, Any], ctl_params: dict[str, Any
         return RunResult(np.array([s / NS for s, _ in o]), np.array([st for _, st in o]),
                          np.array(cmd_rx), cmd_v, cmd_stamp,
                          [cv.controller_state_from_msg(m) for m in states], start_ns, traj,
-                         np.array([cv.time_to_ns(m.header.stamp) / NS for m in points]), outs)
+                         np.array([cv.time_to_ns(m.header.stamp) / NS for m in points]),
+                         (cv.time_to_ns(points[0].header.stamp)
+                          - cv.duration_to_ns(points[0].points[0].time_from_start))
+                         if points else None, outs)
 
 
 def _start(module: str, domain: int, params: dict[str, Any], log: str, env: dict,
@@ -169,37 +173,68 @@ def circle_rms(res: RunResult, duration: float) -> float:
     return float(np.sqrt(np.mean(err[half] ** 2)))
 
 
+def paired_offsets(res: RunResult, speed: float, t_from: float, t_to: float) -> np.ndarray:
+    """
+    Time offset [s] of the reference the controller used, against the odometry stamp.
+
+    The reference the controller paired with an odometry message is the
+    robot's pose plus the posture error (xe, ye) of its ``controller_state``
+    row; on the circle (radius 2 m, centre 0) its angle gives its time.
+    """
+    od = {round(float(s), 6): st for s, st in zip(res.odom_t, res.odom)}
+    assert res.start_ns is not None
+    out = []
+    for r in res.states:
+        tt = r['t'] - res.start_ns / NS
+        st = od.get(round(r['t'], 6))
+        if r['status'] != 0.0 or not (t_from <= tt <= t_to) or st is None:
+            continue
+        x, y, th = st[0], st[1], st[2]
+        xr = x + math.cos(th) * r['xe'] - math.sin(th) * r['ye']
+        yr = y + math.sin(th) * r['xe'] + math.cos(th) * r['ye']
+        tau = math.atan2(yr, xr) * 2.0 / speed
+        out.append(math.remainder(tau - tt, 4.0 * math.pi / speed))
+    return np.array(out)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Measure repeated circle runs (issue 11); print one JSON line per run."""
+    """Measure repeated 20 s circle runs (issue 11); print one JSON line per run."""
     ap = argparse.ArgumentParser(description=main.__doc__)
     ap.add_argument('--speed', type=float, default=1.0, help='circle speed [m/s]')
-    ap.add_argument('--duration', type=float, default=20.0, help='circle duration [s]')
     ap.add_argument('--runs', type=int, default=5)
     ap.add_argument('--unstamped', action='store_true')
-    ap.add_argument('--ctl', action='append', default=[], help='controller param k=v (JSON v)')
-    ap.add_argument('--repo', type=Path, default=None, help='run the nodes of this checkout')
+    ap.add_argument('--ctl', action='append', default=[],
+                    help='controller parameter name=value (value in JSON)')
+    ap.add_argument('--repo', type=Path, default=None,
+                    help='run the nodes of this checkout (e.g. an older commit)')
     a = ap.parse_args(argv)
+    from smc_tracker.core.references import Circle
+    from smc_tracker.core.trajectory import from_reference
+    duration = 20.0
     ctl = {k: json.loads(v) for k, v in (s.split('=', 1) for s in a.ctl)}
     for i in range(a.runs):
         with claim_domain() as d:
-            res = run_graph(d, {'circle.speed': a.speed, 'circle.duration': a.duration},
-                            ctl, a.duration + 3.0, stamped=not a.unstamped, repo=a.repo)
-        if res.traj is None:   # an old controller: the trajectory is the circle itself
-            from smc_tracker.core.references import Circle
-            from smc_tracker.core.trajectory import from_reference
-            res.traj = from_reference(Circle(speed=a.speed, duration=a.duration),
-                                      a.duration, 0.05)
-            rows = [s for s in res.states if s['status'] == 0.0]
-            res.start_ns = int(round(rows[0]['t'] * NS)) if rows else int(res.odom_t[0] * NS)
-        lat = []
-        if not a.unstamped and len(res.cmd_stamp):
-            lat = [0.0]
-        rms = circle_rms(res, a.duration)
-        periods = np.diff(res.odom_t)
-        print(json.dumps({'run': i, 'speed': a.speed, 'rms_second_half_m': rms,
-                          'odom_period_median_s': float(np.median(periods)),
-                          'commands': len(res.cmd), 'ctl': ctl, 'repo': str(a.repo or ''),
-                          'latency': lat}), flush=True)
+            res = run_graph(d, {'circle.speed': a.speed, 'circle.duration': duration}, ctl,
+                            duration + 3.0, stamped=not a.unstamped, repo=a.repo)
+        if res.traj is None or ctl.get('reference_input') == 'points':
+            # no active_trajectory (old nodes, points input): the stream's own time origin
+            res.traj = from_reference(Circle(speed=a.speed, duration=duration), duration,
+                                      0.05)
+            res.start_ns = res.point_origin_ns
+        t, err = res.position_error()
+        half = (t >= 0.5 * duration) & (t <= duration)
+        offs = paired_offsets(res, a.speed, 0.5 * duration, duration)
+        n = min(len(res.cmd_t), len(res.cmd_stamp))
+        lat = res.cmd_t[:n] - res.cmd_stamp[:n] if not a.unstamped else np.zeros(0)
+        print(json.dumps({
+            'run': i, 'speed_m_s': a.speed, 'ctl': ctl, 'repo': str(a.repo or ''),
+            'rms_second_half_mm': 1e3 * float(np.sqrt(np.mean(err[half] ** 2))),
+            'max_second_half_mm': 1e3 * float(err[half].max()),
+            'paired_reference_offset_ms_mean': 1e3 * float(offs.mean()),
+            'paired_reference_offset_ms_sd': 1e3 * float(offs.std()),
+            'command_latency_ms_p50_p99': ([1e3 * float(np.percentile(lat, q)) for q in (50, 99)]
+                                           if len(lat) else None),
+            'odometry_period_ms': 1e3 * float(np.median(np.diff(res.odom_t)))}), flush=True)
     return 0
 
 
