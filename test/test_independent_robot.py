@@ -67,6 +67,8 @@ def test_stop_at_the_end_and_hold_10_s(stamped: bool) -> None:
     t, err = res.position_error()
     end = res.traj.sample(duration)
     assert end.v == 0.0
+    tracking = (t >= 0.5 * duration) & (t <= duration)
+    rms = float(np.sqrt(np.mean(err[tracking] ** 2)))
     after3 = t >= duration + 3.0
     assert after3.sum() > 300
     pos = res.odom[res.odom_t - res.start_ns / 1e9 >= duration + 3.0]
@@ -80,6 +82,8 @@ def test_stop_at_the_end_and_hold_10_s(stamped: bool) -> None:
     print(f'{"TwistStamped" if stamped else "Twist"}: max distance to the end pose from 3 s '
           f'after the end {1e3 * dist.max():.2f} mm, mean |v| commanded from 5 s after '
           f'{mean_v:.2e} m/s ({late.sum()} commands), held in {np.mean(held):.3f} of the rows')
+    print(f'tracking RMS over {0.5 * duration:g} - {duration:g} s: {1e3 * rms:.3f} mm')
+    assert rms < 3e-3
     assert dist.max() < 0.02
     assert late.sum() > 100 and mean_v < 0.01
 
