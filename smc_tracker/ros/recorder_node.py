@@ -544,6 +544,8 @@ class RecorderNode(Node):
                         f'{st.name}: no publisher after {self._no_pub_after:g} s; nothing '
                         f'is recorded on it until one appears (subscribed as {st.msgtype})')
                 continue
+            if st.warned_no_publisher and not st.publishers_seen:
+                self.get_logger().info(f'{st.name}: a publisher appeared; recording it')
             st.publishers_seen = True
             types = [i.topic_type for i in infos]
             if st.msgtype not in types:
