@@ -378,3 +378,17 @@ def test_bench_tune_quick(tmp_path: Path) -> None:
     assert saved['throughput_robot_steps_per_s'] > 0
     assert saved['batching'] in ('one-call', 'per-trajectory')
     assert saved['goal']['met'] is False   # a quick run never claims the goal
+
+
+def test_multiplexed_trajectory_rows() -> None:
+    """MultiplexedTrajectory.sample(k dt) gives run i the row k of its own case's table."""
+    ev = BatchEvaluator(_scenario(_three_cases(0.3)), Weights())
+    index = np.array([2, 0, 1, 1])
+    traj = MultiplexedTrajectory(ev.tables, index, 0.01)
+    assert traj.duration == pytest.approx(ev.k_steps * 0.01)
+    for k in (0, 7, ev.k_steps):
+        ref = traj.sample(k * 0.01)
+        for i, j in enumerate(index):
+            assert np.array_equal(np.array([f[i] for f in ref]), ev.tables[j, k])
+    case = ev.scenario.cases[1]
+    assert np.array_equal(ev.tables[1, 5], np.array(tuple(case.trajectory.sample(0.05))))
