@@ -25,7 +25,9 @@ def test_overrides_reach_the_endpoints() -> None:
                     Parameter(f'{base}.subscription.reliability', value='best_effort'),
                     Parameter(f'{base}.publisher.durability', value='transient_local'),
                     Parameter(f'{base}.publisher.depth', value=3),
-                    Parameter('qos_overrides./robot1/bad.publisher.depth', value=0)])
+                    Parameter('qos_overrides./robot1/bad.publisher.depth', value=0),
+                    Parameter('qos_overrides./odom.subscription.reliability',
+                              value='best_effort')])
             sub = qos.create_subscription(node, Odometry, 'odom', lambda m: None,
                                           QoSProfile(depth=10))
             pub = qos.create_publisher(node, Odometry, 'odom', QoSProfile(depth=10))
@@ -42,6 +44,8 @@ def test_overrides_reach_the_endpoints() -> None:
             assert node.get_parameter(f'{base}.subscription.depth').value == 10
             with pytest.raises(InvalidQosOverridesError, match='depth must be >= 1'):
                 qos.create_publisher(node, Odometry, 'bad', QoSProfile(depth=10))
+            # without the namespace: matches no endpoint, reported
+            assert qos.unused_overrides(node) == ['qos_overrides./odom.subscription.reliability']
             with pytest.raises(ValueError, match="kind must be 'publisher' or 'subscription'"):
                 qos.override_name(node, 'odom', 'service', 'depth')
             node.destroy_node()

@@ -228,6 +228,7 @@ def test_best_effort_odom_needs_the_override(tmp_path: Path, peer: tuple[int, Pe
     assert 'qos_overrides./odom.subscription.reliability' in logs['plain'], logs['plain']
     assert 'incompatible QoS' in logs['plain'], logs['plain']
     assert 'incompatible QoS' not in logs['over'], logs['over']
+    assert 'match no endpoint' not in logs['over'], logs['over']
 
 
 def test_bag_qos_and_distro(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -32,7 +32,7 @@ from rclpy.qos_overriding_options import QoSOverridingOptions
 from rclpy.subscription import Subscription
 
 __all__ = ['POLICIES', 'overriding_options', 'override_name', 'check_profile',
-           'create_publisher', 'create_subscription']
+           'create_publisher', 'create_subscription', 'unused_overrides']
 
 # the policies a user may override (deadline, lifespan and liveliness stay the code's)
 POLICIES: tuple[QoSPolicyKind, ...] = (QoSPolicyKind.HISTORY, QoSPolicyKind.DEPTH,
@@ -137,3 +137,24 @@ def _copy(qos: QoSProfile) -> QoSProfile:
                       liveliness=qos.liveliness,
                       liveliness_lease_duration=qos.liveliness_lease_duration,
                       avoid_ros_namespace_conventions=qos.avoid_ros_namespace_conventions)
+
+
+def unused_overrides(node: Node, warn: bool = True) -> list[str]:
+    """
+    Return the ``qos_overrides.*`` values given to ``node`` that no endpoint declared.
+
+    Call it once the node has made all its endpoints: such a value changes
+    nothing (a topic name without the namespace, a typo, a policy that is
+    not overridable). With ``warn``, one warning names them and the declared
+    ones.
+    """
+    given = [n for n in getattr(node, '_parameter_overrides', {})
+             if n.startswith('qos_overrides.')]
+    unused = sorted(n for n in given if not node.has_parameter(n))
+    if unused and warn:
+        declared = sorted(f'qos_overrides.{n}' for n in node.get_parameters_by_prefix(
+            'qos_overrides'))
+        node.get_logger().warning(
+            f'QoS overrides that match no endpoint of this node (they change nothing): '
+            f'{", ".join(unused)}; the node has: {", ".join(declared) or "none"}')
+    return unused

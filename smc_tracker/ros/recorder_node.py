@@ -489,6 +489,7 @@ class RecorderNode(Node):
             st = _Topic(spec, topic, spec.msgtype)
             self.topics[topic] = st
             self._subscribe(st, spec.msgtype)
+        qos_helper.unused_overrides(self)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._flush_timer = self.create_timer(float(gp('flush_interval').value),
                                               self._flush, clock=steady)
