@@ -203,7 +203,7 @@ def _bag_case(path: str, duration: float | None) -> Case:
         msg = f'--bag {path!r}: fewer than 2 reference points recorded'
         raise ValueError(msg)
     t = run.ref_t - run.t0   # [s] time from the run start
-    pts = []
+    pts: list[Reference] = []
     for i in np.argsort(t, kind='stable'):
         if pts and not t[i] > pts[-1].t:
             continue   # a repeated stamp: keep the first
