@@ -7,31 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from smc_tracker.core.references import arrive, parking, Reference, SmoothArcs, Waypoints
+from smc_tracker.core.references import arrive, parking, SmoothArcs, Waypoints
 from smc_tracker.tools.rest_checks import halt_track
-
-H = 1e-6  # [s]
-
-
-def _check_derivatives(traj: object, times: np.ndarray, tol: float = 2e-6) -> None:
-    """Central differences of pose, v_r, w_r equal (v cos th, v sin th, w), a, alpha."""
-    for t in times:
-        r: Reference = traj.sample(float(t))  # type: ignore[attr-defined]
-        rp: Reference = traj.sample(float(t) + H)  # type: ignore[attr-defined]
-        rm: Reference = traj.sample(float(t) - H)  # type: ignore[attr-defined]
-        dth = math.remainder(rp.theta - rm.theta, 2 * math.pi)
-        fd = np.array([rp.x - rm.x, rp.y - rm.y, dth, rp.v - rm.v, rp.w - rm.w]) / (2.0 * H)
-        want = np.array([r.v * math.cos(r.theta), r.v * math.sin(r.theta), r.w, r.a, r.alpha])
-        err = np.abs(fd - want) / (1.0 + np.abs(want))
-        assert np.all(err < tol), (t, fd, want)
-
-
-def _away(times: np.ndarray, knots: list[float], gap: float = 1e-3) -> np.ndarray:
-    keep = np.ones(len(times), dtype=bool)
-    for k in knots:
-        keep &= np.abs(times - k) > gap
-    return times[keep]
-
+from test_references import _away_from as _away, _check_derivatives
 
 @pytest.mark.parametrize('make', [arrive, parking])
 def test_smooth_arcs_derivatives_and_continuity(make: object) -> None:

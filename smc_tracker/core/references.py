@@ -50,6 +50,11 @@ class Trajectory(Protocol):
         ...
 
 
+def _at_rest(t: float, pose: tuple[float, float, float]) -> Reference:
+    """Return the reference standing still at ``pose`` (x [m], y [m], theta [rad])."""
+    return Reference(t, pose[0], pose[1], pose[2], 0.0, 0.0, 0.0, 0.0)
+
+
 def _arc(x0: float, y0: float, th0: float, v: float, w: float,
          tau: float) -> tuple[float, float, float]:
     """Pose after driving (v, w) for tau seconds from (x0, y0, th0): exact (2)."""
@@ -106,12 +111,10 @@ class PiecewiseVelocity:
         ends: tuple[float, ...] = self._ends  # type: ignore[attr-defined]
         poses = self._poses  # type: ignore[attr-defined]
         if t < 0.0:
-            x, y, th = poses[0]
-            return Reference(t, x, y, th, 0.0, 0.0, 0.0, 0.0)
+            return _at_rest(t, poses[0])
         i = bisect.bisect_right(ends, t)
         if i >= len(ends):
-            x, y, th = poses[-1]
-            return Reference(t, x, y, th, 0.0, 0.0, 0.0, 0.0)
+            return _at_rest(t, poses[-1])
         t0 = ends[i - 1] if i > 0 else 0.0
         _, v, w = self.segments[i]
         px, py, pth = poses[i]
@@ -169,8 +172,9 @@ class SmoothArcs:
     segments: tuple[tuple[float, float, float, float], ...]
 
     def __post_init__(self) -> None:
-        poses = [tuple(float(c) for c in self.start)]
-        ends = []
+        x0, y0, th0 = (float(c) for c in self.start)
+        poses: list[tuple[float, float, float]] = [(x0, y0, th0)]
+        ends: list[float] = []
         t_end = 0.0
         for i, seg in enumerate(self.segments):
             if len(seg) != 4 or not all(math.isfinite(c) for c in seg):
@@ -185,7 +189,8 @@ class SmoothArcs:
                        f'v1={self.segments[i - 1][2]!r} m/s: speed must be continuous')
                 raise ValueError(msg)
             s_len = 0.5 * (v0 + v1) * dur
-            poses.append(_arc_s(*poses[-1], s_len, kappa))
+            px, py, pth = poses[-1]
+            poses.append(_arc_s(px, py, pth, s_len, kappa))
             t_end += dur
             ends.append(t_end)
         object.__setattr__(self, '_poses', tuple(poses))
@@ -202,12 +207,10 @@ class SmoothArcs:
         ends: tuple[float, ...] = self._ends  # type: ignore[attr-defined]
         poses = self._poses  # type: ignore[attr-defined]
         if t <= 0.0 or not ends:
-            x, y, th = poses[0]
-            return Reference(t, x, y, th, 0.0, 0.0, 0.0, 0.0)
+            return _at_rest(t, poses[0])
         i = bisect.bisect_right(ends, t)
         if i >= len(ends):
-            x, y, th = poses[-1]
-            return Reference(t, x, y, th, 0.0, 0.0, 0.0, 0.0)
+            return _at_rest(t, poses[-1])
         dur, v0, v1, kappa = self.segments[i]
         tau = t - (ends[i - 1] if i else 0.0)
         ph = math.pi * tau / dur
@@ -215,7 +218,8 @@ class SmoothArcs:
         v = v0 + 0.5 * dv * (1.0 - math.cos(ph))
         a = 0.5 * dv * math.pi / dur * math.sin(ph)
         s_len = v0 * tau + 0.5 * dv * (tau - dur / math.pi * math.sin(ph))
-        x, y, th = _arc_s(*poses[i], s_len, kappa)
+        px, py, pth = poses[i]
+        x, y, th = _arc_s(px, py, pth, s_len, kappa)
         return Reference(t, x, y, th, v, kappa * v, a, kappa * a)
 
 
@@ -480,16 +484,16 @@ class Waypoints:
         h = self.t[i + 1] - self.t[i]
         u = t - self.t[i]
         k = i - m.i0
-        out = []
+        out: list[tuple[float, float, float, float]] = []
         for ys, ms in ((self.x, m.mx), (self.y, m.my)):
             y0, y1, m0, m1 = ys[i], ys[i + 1], ms[k], ms[k + 1]
             c = (y1 - y0) / h - h * (2.0 * m0 + m1) / 6.0
-            p = y0 + c * u + 0.5 * m0 * u * u + (m1 - m0) * u ** 3 / (6.0 * h)
-            d1 = c + m0 * u + 0.5 * (m1 - m0) * u * u / h
-            d2 = m0 + (m1 - m0) * u / h
-            d3 = (m1 - m0) / h
-            out.append((p, d1, d2, d3))
-        pos, d1, d2, d3 = ((out[0][j], out[1][j]) for j in range(4))
+            out.append((y0 + c * u + 0.5 * m0 * u * u + (m1 - m0) * u ** 3 / (6.0 * h),
+                        c + m0 * u + 0.5 * (m1 - m0) * u * u / h,
+                        m0 + (m1 - m0) * u / h,
+                        (m1 - m0) / h))
+        (px, vx, ax, jx), (py, vy, ay, jy) = out
+        pos, d1, d2, d3 = (px, py), (vx, vy), (ax, ay), (jx, jy)
         still = m.th_end if t - self.t[m.i0] > self.t[m.i1] - t else m.th_start
         r = _curve_reference(t, d1, d2, d3, pos, still)
         if not m.reverse or r.v == 0.0:

@@ -3,8 +3,10 @@ Measurements of stopping, holding, halting and reversing (docs/design.md section
 
 ``python -m smc_tracker.tools.rest_checks`` prints every number that section
 quotes; ``test/test_rest.py`` asserts the same quantities. All runs are
-offline (core simulator), default limits, 1 ms control period, the Gaussian
-disturbance of the paper (variance 0.5, held 10 ms) unless stated.
+offline (core simulator; single runs on the float backend, the computation of
+a node, 13x faster than a numpy batch of one; the grid as one numpy batch),
+default limits, 1 ms control period, the Gaussian disturbance of the paper
+(variance 0.5, held 10 ms) unless stated.
 """
 
 from __future__ import annotations
@@ -56,7 +58,7 @@ def end_of_trajectory(traj: Trajectory, name: str, controller: str = 'smc',
     spec = RunSpec(prm, initial_pose=(r0.x, r0.y, r0.theta),
                    disturbance=DisturbanceParams(seed=seed))
     t_end = traj.duration
-    res = simulate(traj, [spec], t_end + 10.5, DT)
+    res = simulate(traj, [spec], t_end + 10.5, DT, backend='scalar')
     st, t = res.state[0], res.t
     fin = traj.sample(t_end + 1e3)
     pos = np.hypot(st[:, 0] - fin.x, st[:, 1] - fin.y)
@@ -127,7 +129,7 @@ def halt_run(offset: tuple[float, float, float] = (0.0, 0.0, 0.0), controller: s
     spec = RunSpec(ControllerParams(controller=controller, dt=DT),
                    initial_pose=(r0.x + offset[0], r0.y + offset[1], r0.theta + offset[2]),
                    disturbance=DisturbanceParams(seed=seed))
-    res = simulate(traj, [spec], 20.0, DT)
+    res = simulate(traj, [spec], 20.0, DT, backend='scalar')
     st, t, ref = res.state[0], res.t, res.ref
     err = np.hypot(st[:, 0] - ref[:, 1], st[:, 1] - ref[:, 2])
     halt = (t > 6.0) & (t < 10.0)
@@ -146,7 +148,7 @@ def reverse_run(controller: str = 'smc', seed: int = 0) -> dict[str, float]:
     r0 = traj.sample(0.0)
     spec = RunSpec(ControllerParams(controller=controller, dt=DT),
                    initial_pose=(r0.x, r0.y, r0.theta), disturbance=DisturbanceParams(seed=seed))
-    res = simulate(traj, [spec], traj.duration + 2.0, DT)
+    res = simulate(traj, [spec], traj.duration + 2.0, DT, backend='scalar')
     st, ref = res.state[0], res.ref
     err = np.hypot(st[:, 0] - ref[:, 1], st[:, 1] - ref[:, 2])
     head = np.abs(_wrap(st[:, 2] - ref[:, 3]))
