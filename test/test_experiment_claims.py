@@ -59,7 +59,7 @@ def test_report_verdicts_agree_with_their_numbers(tmp_path: Path) -> None:
     assert 'agrees (within' not in text and '50 %' not in text
     n_checked = 0
     for row in rows:
-        verdicts = row.split(' | ')[-1]
+        verdicts = re.split(r'(?<!\\)\| ', row)[-1].replace('\\|', '|')
         for m in re.finditer(r"consistent: the paper's ([0-9.]+) s lies in our range over the "
                              r'seeds \(([0-9.e-]+)–([0-9.e-]+) s\)', verdicts):
             x, lo, hi = (float(g) for g in m.groups())

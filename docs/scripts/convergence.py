@@ -42,7 +42,7 @@ TAIL_SEED_OFFSET = 1_000_000   # disturbance seed of the continuation (a fresh s
 SETTINGS: tuple[tuple[str, str, str, str | None], ...] = (
     ('off-none', "limits off, no disturbance (the paper's setting)", 'off', None),
     ('off-gaussian', 'limits off, Gaussian N(0, 0.5) (the paper)', 'off', 'gaussian'),
-    ('off-truncated', 'limits off, Gaussian truncated to |f_i| <= 0.5 (Assumption 1)', 'off',
+    ('off-truncated', 'limits off, Gaussian truncated to abs(f_i) <= 0.5 (Assumption 1)', 'off',
      'truncated'),
     ('on-none', 'default limits, no disturbance', 'on', None),
     ('on-gaussian', 'default limits, Gaussian N(0, 0.5)', 'on', 'gaussian'),

@@ -423,7 +423,9 @@ def _claims(results: dict[tuple[str, str, str], ConditionResult], seeds: int,
     def row(num: str, claim: str, qty: str, cells: list[tuple[str, str]]) -> None:
         ours = '<br>'.join(f'*{_SET_NAME[s]}*: {o}' for s, (o, _) in zip(SETTINGS, cells))
         verd = '<br>'.join(f'*{_SET_NAME[s]}*: {v}' for s, (_, v) in zip(SETTINGS, cells))
-        lines.append(f'| {num} | {claim} | {qty} | {ours} | {verd} |')
+        # a | inside a cell (|S(0)|, |x_e|) would end the cell: escape it
+        lines.append(f'| {num} | ' + ' | '.join(c.replace('|', '\\|')
+                                                for c in (claim, qty, ours, verd)) + ' |')
 
     # 1. Condition 1 reaches [5, 3, pi/4] exactly
     cells = []
