@@ -298,7 +298,7 @@ def test_signal_makes_the_controller_publish_a_final_stop(domain: int, sig: int)
             states = g.subscribe('controller_state', Float64MultiArray)
             cmds = g.subscribe('wheel_torques', Float64MultiArray)
             assert wait_for_controller(g, 30.0)
-            assert wait_for(lambda: len(cmds) > 0, 10.0, g.spin_once)
+            g.spin_for(0.5)   # idle: no command (issue 12), but the writer has matched
             proc.send_signal(sig)
             proc.wait(15)
             g.spin_for(0.3)

@@ -197,6 +197,13 @@ def _controller_specs() -> tuple[ParamSpec, ...]:
         ParamSpec('reference_timeout', 'double', 0.5,
                   'command a stop when no valid reference came for this long (wall time; '
                   '0 = never; not in lockstep)', 's', 0.0, 1e6),
+        ParamSpec('stop_repeats', 'int', 3,
+                  'a stop (stale or rejected input, clock reset, shutdown) publishes the zero '
+                  'command this many times (one per status period), then nothing until '
+                  'tracking resumes; an idle controller publishes no command (0 = never a '
+                  'stop command: the robot relies on its own command timeout)', '', 0, 1000),
+        ParamSpec('diagnostics_period', 'double', 1.0,
+                  'period of the /diagnostics messages (0 = none)', 's', 0.0, 3600.0),
         ParamSpec('reference_input', 'string', 'trajectory',
                   'trajectory: whole trajectories on trajectory (and plan), sampled at each '
                   'odometry stamp; points: the streamed reference points, interpolated by '
@@ -314,6 +321,8 @@ def _robot_node_specs() -> tuple[ParamSpec, ...]:
         ParamSpec('max_duration', 'double', 0.0,
                   'stop simulating after this simulated time (0 = never)', 's', 0.0, 1e6,
                   read_only=True),
+        ParamSpec('diagnostics_period', 'double', 1.0,
+                  'period of the /diagnostics messages (0 = none)', 's', 0.0, 3600.0),
     ]
     return tuple(out)
 

@@ -22,13 +22,23 @@ simulation. Fail-safe behaviour (``docs/faults.md``): bad messages are
 rejected and counted, stale inputs and clock jumps command a stop, a bad
 trajectory or plan is refused with an error naming the point and field (no
 motion if there is no other), and on SIGINT / SIGTERM it publishes a final stop.
+
+Quiet when idle: no command is published before the controller tracks (it
+says so in ``controller_state``, status 1, and in the log). A stop publishes
+the zero command ``stop_repeats`` times (one per status period), then the
+command topic stays silent until tracking resumes, so a teleop or navigation
+stack sharing the topic is not fought. Every endpoint is made through
+:mod:`smc_tracker.ros.qos` (``qos_overrides.*`` parameters), and
+``/diagnostics`` carries the loop's health every ``diagnostics_period``.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock, ClockType
@@ -41,7 +51,10 @@ from smc_tracker.core.path_timing import PlanLimits, time_plan
 from smc_tracker.core.references import Reference
 from smc_tracker.core.trajectory import TrajectoryError
 from smc_tracker.ros import conversions as cv
+from smc_tracker.ros import diagnostics as dg
+from smc_tracker.ros import qos as rq
 from smc_tracker.ros.controller_loop import ActiveTrajectory, ControllerLoop, LoopConfig, Step
+from smc_tracker.ros.declaring import declaring
 from smc_tracker.ros.node_main import run_node
 from smc_tracker.ros.params import ParameterManager
 from std_msgs.msg import Bool, Float64MultiArray
@@ -56,10 +69,12 @@ _WAIT_PERIOD = 0.05  # [s] wall: status period while the control timer does not 
 class SmcController(Node):
     """Approach-angle SMC (or a baseline) closing the loop over topics."""
 
-    def __init__(self) -> None:
-        super().__init__('smc_controller')
+    def __init__(self, **kwargs: Any) -> None:
+        """Create the node; ``kwargs`` go to ``Node`` (namespace, cli_args, context, ...)."""
+        super().__init__('smc_controller', **kwargs)
         self.pm: ParameterManager[ControllerParams] = ParameterManager(
-            self, 'smc_controller', controller_params_from, self._on_params)
+            self, 'smc_controller', controller_params_from, self._on_params,
+            cli_args=kwargs.get('cli_args'))
         f = self.pm.flat
         self.dt: float = f['dt']                       # [s]
         self.lockstep: bool = f['lockstep']
@@ -74,7 +89,11 @@ class SmcController(Node):
             reference_timeout=f['reference_timeout'],
             max_points=f['max_trajectory_points'], measured_period=f['measured_period']))
         self.loop.on_activate = self._on_activate
-        self.outbox: list[tuple[Any, Float64MultiArray]] = []
+        self.outbox: list[tuple[Any, Float64MultiArray, bool]] = []   # (cmd, state, stop)
+        self.stop_repeats: int = f['stop_repeats']
+        self.stops_sent = self.stop_repeats   # idle: no command until it tracks
+        self.commands_sent = 0
+        self.tracking_since_stop = False
         self.last_command: Any = None
         self.last_tick_wall = -1e9                      # [s] monotonic, last control tick
         self.last_wait_state = 0.0                      # [s] monotonic
@@ -85,23 +104,36 @@ class SmcController(Node):
         # history keeps every message for a slower reader (the recorder)
         out = QoSProfile(depth=1000 if self.lockstep else 10,
                          reliability=ReliabilityPolicy.RELIABLE)
-        if self.cmd_vel_mode:
-            self.cmd_pub = self.create_publisher(TwistStamped if self.stamped else Twist,
-                                                 'cmd_vel', out)
-        else:
-            self.cmd_pub = self.create_publisher(Float64MultiArray, 'wheel_torques', out)
-        self.state_pub = self.create_publisher(Float64MultiArray, 'controller_state', out)
-        self.active_pub = self.create_publisher(MultiDOFJointTrajectory, 'active_trajectory',
-                                                latched)
-        self.create_subscription(Odometry, 'odom', self._on_odom, rel)
-        if f['reference_input'] == 'points':
-            self.create_subscription(MultiDOFJointTrajectory, 'reference', self._on_reference,
-                                     rel)
-            self.create_subscription(Bool, 'reference_finished', self._on_finished, latched)
-        else:
-            self.create_subscription(MultiDOFJointTrajectory, 'trajectory', self._on_trajectory,
-                                     latched)
-            self.create_subscription(Path, 'plan', self._on_plan, latched)
+        with declaring(self.pm):   # the qos_overrides.* parameters
+            if self.cmd_vel_mode:
+                self.cmd_pub = rq.create_publisher(self, TwistStamped if self.stamped else Twist,
+                                                   'cmd_vel', out)
+            else:
+                self.cmd_pub = rq.create_publisher(self, Float64MultiArray, 'wheel_torques', out)
+            self.state_pub = rq.create_publisher(self, Float64MultiArray, 'controller_state', out)
+            self.active_pub = rq.create_publisher(self, MultiDOFJointTrajectory,
+                                                  'active_trajectory', latched)
+            rq.create_subscription(self, Odometry, 'odom', self._on_odom, rel)
+            if f['reference_input'] == 'points':
+                rq.create_subscription(self, MultiDOFJointTrajectory, 'reference',
+                                       self._on_reference, rel)
+                rq.create_subscription(self, Bool, 'reference_finished', self._on_finished,
+                                       latched)
+            else:
+                rq.create_subscription(self, MultiDOFJointTrajectory, 'trajectory',
+                                       self._on_trajectory, latched)
+                rq.create_subscription(self, Path, 'plan', self._on_plan, latched)
+            self.diag_pub: Any = None
+            if f['diagnostics_period'] > 0.0:
+                self.diag_pub = rq.create_publisher(self, DiagnosticArray, '/diagnostics',
+                                                    QoSProfile(depth=10))
+        # diagnostics: the rate held, the share of saturated steps, the last tracking error
+        self.rate_meter = dg.RateMeter(1.0)
+        self.saturated: list[bool] = []
+        self.last_error: float | None = None
+        if self.diag_pub is not None:
+            self.diag_timer = self.create_timer(f['diagnostics_period'], self.publish_diagnostics,
+                                                clock=Clock(clock_type=ClockType.STEADY_TIME))
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.timer: Any = None
         if self.lockstep:
@@ -120,6 +152,10 @@ class SmcController(Node):
             f'{"cmd_vel" if self.cmd_vel_mode else "wheel_torques"}, lockstep={self.lockstep}, '
             f'trigger={self.trigger}, reference_input={f["reference_input"]}, '
             f'odom_timeout={f["odom_timeout"]} s, reference_timeout={f["reference_timeout"]} s')
+        self.get_logger().info(
+            f'idle: no command on {self.cmd_pub.topic_name} until odometry and a '
+            f'{f["reference_input"]} arrive; a stop sends {self.stop_repeats} zero commands')
+        rq.unused_overrides(self)
 
     # compatibility with the previous node's attributes (tests, benches) ---------------------
     @property
@@ -238,12 +274,13 @@ class SmcController(Node):
                     if self.stamped else cv.velocity_to_twist(0.0, 0.0))
         return cv.torques_to_msg(0.0, 0.0, self.joint_order, stamp, brake=True)
 
-    def _messages(self, step: Step) -> tuple[Any, Float64MultiArray]:
+    def _messages(self, step: Step) -> tuple[Any, Float64MultiArray, bool]:
+        """Return the command, the controller_state and whether it is a stop."""
         stamp, cmd = step.stamp, step.cmd
         t = cv.ns_to_sec(stamp)
         if cmd is None:
             return self.stop_command(stamp), cv.stop_state_msg(t, step.status,
-                                                               self.loop.rejected)
+                                                               self.loop.rejected), True
         try:
             if self.cmd_vel_mode:
                 out: Any = (cv.velocity_to_twist_stamped(step.v, step.w, stamp,
@@ -256,15 +293,46 @@ class SmcController(Node):
         except cv.NonFiniteError as exc:
             self.get_logger().warning(f'status {cv.STATUS_NOT_FINITE}: {exc}; stop')
             return self.stop_command(stamp), cv.stop_state_msg(t, cv.STATUS_NOT_FINITE,
-                                                               self.loop.rejected)
-        return out, state
+                                                               self.loop.rejected), True
+        return out, state, False
 
     def _emit(self, steps: list[Step]) -> None:
         for step in steps:
-            out, state = self._messages(step)
+            out, state, stop = self._messages(step)
             self.last_command = out
-            self.outbox.append((out, state))
+            if not stop:
+                self._note_step(step)
+            self.outbox.append((out, state, stop))
         self._flush()
+
+    def _note_step(self, step: Step) -> None:
+        """Diagnostics: count a tracking step, its saturation and its error."""
+        cmd = step.cmd
+        assert cmd is not None
+        self.rate_meter.tick(time.monotonic())
+        self.saturated.append(bool(int(cmd.saturation)))
+        if len(self.saturated) > 100:
+            del self.saturated[:len(self.saturated) - 100]
+        self.last_error = math.hypot(float(cmd.xe), float(cmd.ye))
+
+    def _send_command(self, out: Any, stop: bool) -> None:
+        """Publish a command; a stop only ``stop_repeats`` times in a row."""
+        if not stop:
+            if not self.tracking_since_stop:
+                self.get_logger().info(f'tracking: commands on {self.cmd_pub.topic_name}')
+            self.tracking_since_stop = True
+            self.stops_sent = 0
+        elif self.stops_sent >= self.stop_repeats:
+            return
+        else:
+            self.stops_sent += 1
+            if self.stops_sent == self.stop_repeats:
+                self.tracking_since_stop = False
+                self.get_logger().info(
+                    f'stop sent {self.stop_repeats} times: no command on '
+                    f'{self.cmd_pub.topic_name} until tracking resumes')
+        self.cmd_pub.publish(out)
+        self.commands_sent += 1
 
     def _flush(self) -> None:
         """Publish queued commands once the command topic has a subscriber (lockstep start)."""
@@ -280,8 +348,8 @@ class SmcController(Node):
                     cv.STATUS_WAITING, False, self.loop.rejected))
         if self.lockstep and self.outbox and self.cmd_pub.get_subscription_count() < 1:
             return
-        for out, state_msg in self.outbox:
-            self.cmd_pub.publish(out)
+        for out, state_msg, stop in self.outbox:
+            self._send_command(out, stop)
             self.state_pub.publish(state_msg)
         self.outbox.clear()
 
@@ -327,9 +395,45 @@ class SmcController(Node):
         if status != STATUS_TRACKING:
             self.publish_stop(status, detail)
 
+    def publish_diagnostics(self) -> None:
+        """Publish the loop's health on ``/diagnostics`` (status, input ages, error, rate)."""
+        if self.diag_pub is None:
+            return
+        wall = time.monotonic()
+        lp = self.loop
+        status, _detail = lp.safety_status(wall)
+        tracking = status == STATUS_TRACKING and self.tracking_since_stop
+        text = cv.STATUS_TEXT.get(status, str(status)) if not tracking else 'tracking'
+        ages: dict[str, float | None] = {
+            'odom': None if lp.odom_fresh.last is None else wall - lp.odom_fresh.last}
+        if lp.cfg.reference_input == 'points':
+            ages['reference'] = (None if lp.ref_fresh.last is None
+                                 else wall - lp.ref_fresh.last)
+            if lp.finished:
+                ages.pop('reference')
+        elif not lp.trajs:
+            ages['trajectory'] = None
+        if lp.cfg.lockstep or lp.cfg.odom_timeout <= 0.0:
+            lim = dg.DiagnosticLimits(input_warn_age=1e6, input_error_age=1e6)
+        else:
+            to = lp.cfg.odom_timeout
+            lim = dg.DiagnosticLimits(input_warn_age=min(0.1, to), input_error_age=to)
+        rate = self.rate_meter.rate(wall) if tracking and not lp.cfg.lockstep else None
+        sat = (sum(self.saturated) / len(self.saturated)) if self.saturated else None
+        st = dg.loop_status(
+            f'{self.get_fully_qualified_name()}: control loop',
+            self.get_namespace().strip('/') or 'smc_tracker', text, ages,
+            tracking_error=self.last_error if tracking else None, saturation=sat,
+            rate=rate, nominal_rate=(1.0 / self.dt) if rate is not None else None, limits=lim,
+            extra={'steps': str(lp.steps), 'rejected': str(lp.rejected),
+                   'commands sent': str(self.commands_sent)})
+        self.diag_pub.publish(dg.diagnostic_array(self.get_clock().now().to_msg(), [st]))
+
     def on_shutdown(self) -> None:
         """Publish the final stop command (SIGINT / SIGTERM) and wait until it is delivered."""
-        self.publish_stop(cv.STATUS_SHUTDOWN, ': final stop')
+        self.stops_sent = 0          # a final stop is sent even by an idle controller
+        for _ in range(max(1, self.stop_repeats)):   # stop_repeats 0: the state only
+            self.publish_stop(cv.STATUS_SHUTDOWN, ': final stop')
         for pub in (self.cmd_pub, self.state_pub):
             try:
                 pub.wait_for_all_acked(Duration(seconds=0.5))

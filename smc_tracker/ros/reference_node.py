@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path as FsPath
+from typing import Any
 
 from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock, ClockType
@@ -34,6 +35,8 @@ from smc_tracker.core.config import trajectory_from
 from smc_tracker.core.references import Reference, Trajectory
 from smc_tracker.core.trajectory import from_reference
 from smc_tracker.ros import conversions as cv
+from smc_tracker.ros import qos as rq
+from smc_tracker.ros.declaring import declaring
 from smc_tracker.ros.node_main import run_node
 from smc_tracker.ros.params import ParameterManager, StartupError
 from std_msgs.msg import Bool
@@ -56,9 +59,11 @@ def _build_trajectory(flat: dict) -> Trajectory:
 class ReferencePublisher(Node):
     """Streams the reference trajectory to the controller."""
 
-    def __init__(self) -> None:
-        super().__init__('reference_publisher')
-        self.pm: ParameterManager[dict] = ParameterManager(self, 'reference_publisher', dict)
+    def __init__(self, **kwargs: Any) -> None:
+        """Create the node; ``kwargs`` go to ``Node`` (namespace, cli_args, context, ...)."""
+        super().__init__('reference_publisher', **kwargs)
+        self.pm: ParameterManager[dict] = ParameterManager(self, 'reference_publisher', dict,
+                                                           cli_args=kwargs.get('cli_args'))
         f = self.pm.flat
         try:
             self.traj = _build_trajectory(f)
@@ -82,11 +87,14 @@ class ReferencePublisher(Node):
         # runs: a deeper history keeps every point for a slower reader (the recorder)
         deep = QoSProfile(depth=1000 if self.lockstep else 10,
                           reliability=ReliabilityPolicy.RELIABLE)
-        self.ref_pub = self.create_publisher(MultiDOFJointTrajectory, 'reference', deep)
-        self.path_pub = self.create_publisher(Path, 'reference_path', latched)
-        self.fin_pub = self.create_publisher(Bool, 'reference_finished', latched)
-        self.traj_pub = self.create_publisher(MultiDOFJointTrajectory, 'trajectory', latched)
-        self.create_subscription(Odometry, 'odom', self._on_odom, deep)
+        with declaring(self.pm):   # the qos_overrides.* parameters
+            self.ref_pub = rq.create_publisher(self, MultiDOFJointTrajectory, 'reference', deep)
+            self.path_pub = rq.create_publisher(self, Path, 'reference_path', latched)
+            self.fin_pub = rq.create_publisher(self, Bool, 'reference_finished', latched)
+            self.traj_pub = rq.create_publisher(self, MultiDOFJointTrajectory, 'trajectory',
+                                                latched)
+            rq.create_subscription(self, Odometry, 'odom', self._on_odom, deep)
+        rq.unused_overrides(self)
         self.fin_pub.publish(Bool(data=False))
         self._publish_path()
         self._publish_trajectory()

@@ -27,6 +27,7 @@ import math
 import time
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
@@ -37,6 +38,9 @@ from smc_tracker.core.config import disturbance_params_from, robot_params_from
 from smc_tracker.core.disturbance import DisturbanceSequence
 from smc_tracker.core.model import accel_from_torque, step
 from smc_tracker.ros import conversions as cv
+from smc_tracker.ros import diagnostics as dg
+from smc_tracker.ros import qos as rq
+from smc_tracker.ros.declaring import declaring
 from smc_tracker.ros.node_main import run_node
 from smc_tracker.ros.params import ParameterManager
 from std_msgs.msg import Float64MultiArray
@@ -51,9 +55,11 @@ def _clip(x: float, lim: float) -> float:
 class SimRobot(Node):
     """The simulated robot: dynamics + disturbance -> odometry (and /clock)."""
 
-    def __init__(self) -> None:
-        super().__init__('sim_robot')
-        self.pm: ParameterManager[dict[str, Any]] = ParameterManager(self, 'sim_robot', dict)
+    def __init__(self, **kwargs: Any) -> None:
+        """Create the node; ``kwargs`` go to ``Node`` (namespace, cli_args, context, ...)."""
+        super().__init__('sim_robot', **kwargs)
+        self.pm: ParameterManager[dict[str, Any]] = ParameterManager(
+            self, 'sim_robot', dict, cli_args=kwargs.get('cli_args'))
         f = self.pm.flat
         self.robot = robot_params_from(f)
         self.dist = DisturbanceSequence(disturbance_params_from(f))
@@ -73,23 +79,34 @@ class SimRobot(Node):
         self.stopped_reported = False
         self.finished = False
         self.last_publish = time.monotonic()
+        self.last_cmd_wall: float | None = None          # [s] monotonic, last command taken
+        self.odom_rate = dg.RateMeter(1.0)
         rel = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         # in lockstep the loop runs as fast as the controller answers: a deeper history
         # keeps every odometry message for a slower reader (recorder, test probe)
         odom_qos = QoSProfile(depth=1000 if f['lockstep'] else 10,
                               reliability=ReliabilityPolicy.RELIABLE)
-        self.odom_pub = self.create_publisher(Odometry, 'odom', odom_qos)
-        self.clock_pub = None
-        if self.publish_clock:
-            clk_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
-            self.clock_pub = self.create_publisher(ClockMsg, '/clock', clk_qos)
-        if self.velocity_mode:
-            mtype: Any = TwistStamped if f['cmd_vel_type'] == 'stamped' else Twist
-            self.cmd_sub = self.create_subscription(mtype, 'cmd_vel', self._on_cmd_vel, rel)
-        else:
-            self.cmd_sub = self.create_subscription(Float64MultiArray, 'wheel_torques',
-                                                    self._on_torques, rel)
+        with declaring(self.pm):   # the qos_overrides.* parameters
+            self.odom_pub = rq.create_publisher(self, Odometry, 'odom', odom_qos)
+            self.clock_pub = None
+            if self.publish_clock:
+                clk_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+                self.clock_pub = rq.create_publisher(self, ClockMsg, '/clock', clk_qos)
+            if self.velocity_mode:
+                mtype: Any = TwistStamped if f['cmd_vel_type'] == 'stamped' else Twist
+                self.cmd_sub = rq.create_subscription(self, mtype, 'cmd_vel', self._on_cmd_vel,
+                                                      rel)
+            else:
+                self.cmd_sub = rq.create_subscription(self, Float64MultiArray, 'wheel_torques',
+                                                      self._on_torques, rel)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self.diag_pub: Any = None
+        if f['diagnostics_period'] > 0.0:
+            self.diag_pub = rq.create_publisher(self, DiagnosticArray, '/diagnostics',
+                                                QoSProfile(depth=10))
+            self.diag_timer = self.create_timer(f['diagnostics_period'],
+                                                self.publish_diagnostics, clock=wall)
+        rq.unused_overrides(self)
         if self.lockstep:
             self.timer = self.create_timer(0.02, self._lockstep_poll, clock=wall)
         elif self.publish_clock:
@@ -132,6 +149,7 @@ class SimRobot(Node):
         if brake and not self.brake and not self.lockstep:
             self.get_logger().warning('brake command: braking to rest')
         self.brake = brake
+        self.last_cmd_wall = time.monotonic()
         if self.lockstep:
             if not self.awaiting:
                 return  # not an answer to an odometry message
@@ -185,6 +203,44 @@ class SimRobot(Node):
             self.get_logger().error(f'odometry not published: {exc}', throttle_duration_sec=1.0)
             return
         self.odom_pub.publish(msg)
+        self.odom_rate.tick(self.last_publish)
+
+    def publish_diagnostics(self) -> None:
+        """Publish the simulation's health on ``/diagnostics`` (state, command age, rate)."""
+        if self.diag_pub is None:
+            return
+        wall = time.monotonic()
+        if self.finished:
+            text = 'finished'
+        elif not self.started:
+            text = 'waiting for subscribers'
+        elif self.cmd is None:
+            text = 'waiting for commands'
+        elif self.brake or self.stopped_reported:
+            text = 'braking'
+        else:
+            text = 'running'
+        f = self.pm.flat
+        ages = {'command': None if self.last_cmd_wall is None else wall - self.last_cmd_wall}
+        timeout = f['command_timeout']
+        if self.lockstep or timeout <= 0.0 or self.brake or text == 'finished':
+            lim = dg.DiagnosticLimits(input_warn_age=1e6, input_error_age=1e6)
+        else:
+            lim = dg.DiagnosticLimits(input_warn_age=min(0.1, timeout), input_error_age=timeout)
+        nominal: float | None = None
+        if not self.lockstep and text != 'finished' and self.started:
+            rtf = f['real_time_factor']
+            if not self.publish_clock:
+                nominal = 1.0 / self.dt
+            elif rtf > 0.0:
+                nominal = rtf / self.dt
+        rate = self.odom_rate.rate(wall) if nominal is not None else None
+        st = dg.loop_status(
+            f'{self.get_fully_qualified_name()}: simulation', self.get_namespace().strip('/')
+            or 'sim_robot', text, ages, rate=rate,
+            nominal_rate=nominal if rate is not None else None, limits=lim,
+            extra={'steps': str(self.k), 'sim time': f'{self.sim_time():.3f} s'})
+        self.diag_pub.publish(dg.diagnostic_array(self.get_clock().now().to_msg(), [st]))
 
     def _at_end(self) -> bool:
         md = self.pm.flat['max_duration']
