@@ -42,6 +42,7 @@ setup(
             'smc_controller = smc_tracker.ros.controller_node:main',
             'sim_robot = smc_tracker.ros.robot_node:main',
             'bag_recorder = smc_tracker.ros.recorder_node:main',
+            'fleet = smc_tracker.ros.fleet:main',
         ],
     },
 )

@@ -14,6 +14,13 @@ keys of ``smc-tracker simulate --json``).
 With no arguments: the package's ``config/smc_tracker.yaml`` (the paper's
 Condition 2 with the proposed law). DDS: localhost discovery only; the domain
 is ``--domain-id``, else the environment's ``ROS_DOMAIN_ID``, else a free one.
+
+With ``--robots N`` the robots' nodes run in one ``fleet`` process
+(``smc_tracker.ros.fleet``: namespaces ``robot1`` ... ``robotN``, under
+``--namespace`` if given) and the recorder in its own; every robot's topics go
+to the one bag, and the metrics are printed per robot (``--json``: one object
+per namespace). ``--trajectories A,B`` gives the robots their trajectories in
+turn. ``/diagnostics`` is recorded in every run.
 """
 
 from __future__ import annotations
@@ -33,7 +40,8 @@ from typing import Any, Sequence
 
 __all__ = ['NODES', 'GraphProcess', 'Graph', 'add_arguments', 'main', 'find_config',
            'node_overrides', 'make_graph', 'launch', 'start_graph', 'namespaced_params_file',
-           'pick_domain_id', 'metrics_of_bag', 'read_bag_run']
+           'pick_domain_id', 'metrics_of_bag', 'read_bag_run', 'fleet_namespaces',
+           'fleet_params_file', 'recorder_topics', 'launch_fleet', 'FLEET_MODULE']
 
 # node name -> module (console script) in start order; the recorder is stopped last
 NODES = {
@@ -49,7 +57,12 @@ TRAJECTORY_TOPICS = {
     'active_trajectory': ('trajectory_msgs/msg/MultiDOFJointTrajectory',
                           'reliable,transient_local,1'),
 }
-STOP_ORDER = ('sim_robot', 'smc_controller', 'reference_publisher', 'bag_recorder')
+# the health of every node on the graph (absolute, as diagnostic_updater publishes it)
+DIAGNOSTICS_TOPICS = {
+    '/diagnostics': ('diagnostic_msgs/msg/DiagnosticArray', 'reliable,volatile,10'),
+}
+FLEET_MODULE = 'smc_tracker.ros.fleet'
+STOP_ORDER = ('sim_robot', 'smc_controller', 'reference_publisher', 'fleet', 'bag_recorder')
 STARTUP_TIMEOUT = 30.0   # [s] for a node to appear on the graph
 STOP_TIMEOUT = 10.0      # [s] after SIGINT before SIGTERM, then as long again before SIGKILL
 MATCH_SETTLE = 0.5       # [s] for endpoints seen on the graph to match each other
@@ -98,6 +111,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--lockstep', action='store_true',
                         help='deterministic run on simulation time: the robot steps once the '
                              'command for the step has arrived (equals the offline simulation)')
+    parser.add_argument('--robots', metavar='N', type=int, default=None,
+                        help='N robots (namespaces robot1..robotN) in one fleet process, the '
+                             'recorder in its own (default: one robot, a process per node)')
+    parser.add_argument('--trajectories', metavar='T,T', default=None,
+                        help='with --robots: the trajectories of the robots, in turn')
     parser.add_argument('--quiet', action='store_true', help='no progress lines')
 
 
@@ -245,14 +263,25 @@ class Graph:
 
     def topic(self, name: str) -> str:
         """Fully qualified name of a relative topic in the graph's namespace."""
+        if name.startswith('/'):
+            return name
         ns = self.namespace.strip('/')
         return f'/{ns}/{name}' if ns else f'/{name}'
 
-    def start(self, node: str, overrides: dict[str, Any]) -> GraphProcess:
-        """Start one node process with the params file and ``-p`` overrides."""
-        cmd = [sys.executable, '-m', NODES[node], '--ros-args', '--params-file',
+    def start(self, node: str, overrides: dict[str, Any],
+              before: Sequence[str] = (), params_files: Sequence[Path] = ()) -> GraphProcess:
+        """
+        Start one node process with the params file and ``-p`` overrides.
+
+        ``node`` is a name of :data:`NODES` or ``'fleet'`` (``before``: its own
+        options; ``params_files``: more files after the graph's).
+        """
+        module = FLEET_MODULE if node == 'fleet' else NODES[node]
+        cmd = [sys.executable, '-m', module, *before, '--ros-args', '--params-file',
                str(self.params_file)]
-        if self.namespace.strip('/'):
+        for extra in params_files:
+            cmd += ['--params-file', str(extra)]
+        if self.namespace.strip('/') and node != 'fleet':
             cmd += ['-r', f'__ns:=/{self.namespace.strip("/")}']
         for k, v in overrides.items():
             cmd += ['-p', f'{k}:={_param_text(v)}']
@@ -280,7 +309,8 @@ class Graph:
         rank = {n: i for i, n in enumerate(STOP_ORDER)}
         order = sorted(self.procs, key=lambda p: rank.get(p.name, 1))
         groups = [[p for p in order if p.name == 'sim_robot'],
-                  [p for p in order if p.name not in ('sim_robot', 'bag_recorder')],
+                  [p for p in order if p.name not in ('sim_robot', 'bag_recorder', 'fleet')],
+                  [p for p in order if p.name == 'fleet'],
                   [p for p in order if p.name == 'bag_recorder']]
         for group in groups:
             for p in group:
@@ -303,8 +333,49 @@ def _wait_escalate(proc: subprocess.Popen, timeout: float) -> None:
     proc.wait()
 
 
+def fleet_namespaces(robots: int, namespace: str = '') -> list[str]:
+    """Return the namespaces of ``robots`` robots (``robot1``...; under ``namespace``)."""
+    if not 1 <= robots <= 1000:
+        msg = f'--robots must be in [1, 1000], got {robots}'
+        raise ValueError(msg)
+    pre = namespace.strip('/')
+    return [f'{pre}/robot{i}' if pre else f'robot{i}' for i in range(1, robots + 1)]
+
+
+def fleet_params_file(overrides: dict[str, dict[str, Any]], namespaces: Sequence[str],
+                      trajectories: Sequence[str], out: Path) -> Path:
+    """
+    Write the ``-p`` overrides of a fleet as a params file (``/**/<node>`` sections).
+
+    A ``-p`` given to the fleet process would reach every node of it; in a
+    file each node gets its own. ``trajectories``: per robot, in turn
+    (``/<ns>/reference_publisher`` sections).
+    """
+    import yaml
+    data: dict[str, Any] = {}
+    for node, vals in overrides.items():
+        if node != 'bag_recorder' and vals:
+            data[f'/**/{node}'] = {'ros__parameters': dict(vals)}
+    for i, ns in enumerate(namespaces):
+        if trajectories:
+            traj = trajectories[i % len(trajectories)]
+            data[f'/{ns}/reference_publisher'] = {'ros__parameters': {'trajectory': traj}}
+    out.write_text(yaml.safe_dump(data, sort_keys=False))
+    return out
+
+
+def recorder_topics(topics: dict[str, tuple[str, str]], namespaces: Sequence[str]
+                    ) -> dict[str, tuple[str, str]]:
+    """Return the recorder topics of robots in ``namespaces`` (absolute names stay once)."""
+    out: dict[str, tuple[str, str]] = {}
+    for ns in namespaces:
+        for name, spec in topics.items():
+            out[name if name.startswith('/') else f'/{ns}/{name}'] = spec
+    return out
+
+
 def make_graph(config: Path, bag: Path, domain_id: int, namespace: str = '',
-               log_dir: Path | None = None) -> Graph:
+               log_dir: Path | None = None, force_namespaced: bool = False) -> Graph:
     """Prepare a :class:`Graph`: environment, log directory, params file; no process yet."""
     log_dir = log_dir or bag.parent / f'{bag.name}_logs'
     log_dir.mkdir(parents=True, exist_ok=True)
@@ -316,7 +387,7 @@ def make_graph(config: Path, bag: Path, domain_id: int, namespace: str = '',
     env['PYTHONPATH'] = pkg_root + (os.pathsep + env['PYTHONPATH']
                                     if env.get('PYTHONPATH') else '')
     params_file = config
-    if namespace.strip('/'):
+    if namespace.strip('/') or force_namespaced:
         params_file = namespaced_params_file(config, log_dir / 'params.yaml')
     return Graph(domain_id, namespace, bag, log_dir, env, params_file)
 
@@ -344,6 +415,29 @@ def launch(graph: Graph, overrides: dict[str, dict[str, Any]], monitor: Any,
     time.sleep(MATCH_SETTLE)
     graph.start('sim_robot', overrides.get('sim_robot', {}))
     _wait_graph(graph, monitor, {'wheel_torques': 1}, {'odom': 1})
+
+
+def launch_fleet(graph: Graph, namespaces: Sequence[str],
+                 overrides: dict[str, dict[str, Any]], monitor: Any, storage: str = 'mcap',
+                 trajectories: Sequence[str] = ()) -> None:
+    """
+    Start the recorder, then one ``fleet`` process with every robot's nodes.
+
+    The fleet creates its robots once its controllers hold their
+    trajectories; each robot waits for its odometry readers (recorder,
+    controller, reference publisher: ``start_subscribers``) before it steps.
+    """
+    rec = dict(overrides.get('bag_recorder', {}))
+    rec.setdefault('bag_path', str(graph.bag.resolve()))
+    rec.setdefault('storage', storage)
+    graph.start('bag_recorder', rec)
+    _wait_graph(graph, monitor, {f'/{ns}/odom': 1 for ns in namespaces})
+    extra = fleet_params_file(overrides, namespaces, trajectories,
+                              graph.log_dir / 'fleet_overrides.yaml')
+    graph.start('fleet', {}, before=['--namespaces', ','.join(namespaces)],
+                params_files=[extra])
+    _wait_graph(graph, monitor, {}, {f'/{ns}/odom': 1 for ns in namespaces},
+                timeout=STARTUP_TIMEOUT * 2)
 
 
 def start_graph(config: Path, overrides: dict[str, dict[str, Any]], bag: Path,
@@ -407,16 +501,28 @@ class _Monitor:
         self._qos_latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self._Bool = Bool
         self._Array = Float64MultiArray
+        self._pending: set[str] = set()
 
-    def watch(self, graph: Graph) -> None:
-        """Subscribe to the graph's ``reference_finished`` and ``controller_state``."""
-        self.node.create_subscription(self._Bool, graph.topic('reference_finished'),
-                                      self._on_finished, self._qos_latched)
-        self.node.create_subscription(self._Array, graph.topic('controller_state'),
+    def watch(self, graph: Graph, namespaces: Sequence[str] = ()) -> None:
+        """
+        Subscribe to the graph's ``reference_finished`` and ``controller_state``.
+
+        With ``namespaces`` (a fleet): finished once every robot's reference is;
+        the progress is the first robot's.
+        """
+        names = [f'/{ns}/' for ns in namespaces] or [graph.topic('')]
+        self._pending = set(names)
+        for pre in names:
+            self.node.create_subscription(
+                self._Bool, f'{pre}reference_finished',
+                lambda msg, pre=pre: self._on_finished(msg, pre), self._qos_latched)
+        self.node.create_subscription(self._Array, f'{names[0]}controller_state',
                                       self._on_state, 10)
 
-    def _on_finished(self, msg: Any) -> None:
-        self.finished = self.finished or bool(msg.data)
+    def _on_finished(self, msg: Any, pre: str = '') -> None:
+        if bool(msg.data):
+            self._pending.discard(pre)
+        self.finished = self.finished or not self._pending
 
     def _on_state(self, msg: Any) -> None:
         if not self._fields and msg.layout.dim and msg.layout.dim[0].label:
@@ -455,7 +561,14 @@ def read_bag_run(bag: Path, namespace: str = '', duration: float | None = None) 
     from smc_tracker.tools.bagio import read_run, trim_run
     ns = namespace.strip('/')
     pre = f'/{ns}/' if ns else ''
-    run = read_run(bag, odom=f'{pre}odom', reference=f'{pre}reference',
+    command = None
+    if ns:   # a bag of many robots: this robot's command topic
+        from rosbags.rosbag2 import Reader
+        with Reader(bag) as reader:
+            names = {c.topic for c in reader.connections}
+        command = next((f'{pre}{c}' for c in ('wheel_torques', 'cmd_vel')
+                        if f'{pre}{c}' in names), None)
+    run = read_run(bag, odom=f'{pre}odom', reference=f'{pre}reference', command=command,
                    state=f'{pre}controller_state', progress=False,
                    trajectory=f'{pre}active_trajectory')
     return trim_run(run, duration) if duration is not None else run
@@ -466,6 +579,28 @@ def metrics_of_bag(bag: Path, namespace: str = '', duration: float | None = None
     """Metrics (``METRIC_KEYS``) of a recorded run over its first ``duration`` [s]."""
     from smc_tracker.tools.bagio import metrics_from_run
     return metrics_from_run(read_bag_run(bag, namespace, duration))
+
+
+def _fleet_options(args: argparse.Namespace) -> tuple[list[str], list[str]]:
+    """Return the fleet's namespaces and trajectories (empty: no fleet), checked."""
+    from smc_tracker.core.config import TRAJECTORIES
+    robots = getattr(args, 'robots', None)
+    text = getattr(args, 'trajectories', None)
+    if robots is None:
+        if text:
+            msg = f'--trajectories {text!r} needs --robots N'
+            raise ValueError(msg)
+        return [], []
+    trajectories = [t.strip() for t in (text or '').split(',') if t.strip()]
+    for t in trajectories:
+        if t not in TRAJECTORIES or t == 'waypoints':
+            msg = (f'--trajectories: unknown trajectory {t!r}; valid: '
+                   f'{", ".join(x for x in TRAJECTORIES if x != "waypoints")}')
+            raise ValueError(msg)
+    if getattr(args, 'lockstep', False):
+        msg = '--lockstep is not available with --robots (one /clock per graph)'
+        raise ValueError(msg)
+    return fleet_namespaces(robots, args.namespace), trajectories
 
 
 def _sigterm(signum: int, frame: Any) -> None:
@@ -483,14 +618,18 @@ def main(args: argparse.Namespace) -> int:
         raise ValueError(msg)
     cfg = load_config(config)  # fails early, naming the file and line
     overrides = node_overrides(args)
+    namespaces, trajectories = _fleet_options(args)
     rec_cfg = dict(getattr(cfg, 'recorder', {}) or {})
     if not {'topics', 'types', 'qos'} & set(rec_cfg):
         # the package's topics plus the whole trajectories (what the controller tracked)
         from smc_tracker.ros.recorder_node import DEFAULT_TOPICS
-        rec_topics = {**DEFAULT_TOPICS, **TRAJECTORY_TOPICS}
+        rec_topics = {**DEFAULT_TOPICS, **TRAJECTORY_TOPICS, **DIAGNOSTICS_TOPICS}
+        if namespaces:
+            rec_topics = recorder_topics(rec_topics, namespaces)
         overrides['bag_recorder']['topics'] = list(rec_topics)
         overrides['bag_recorder']['types'] = [
-            'geometry_msgs/msg/Twist' if n == 'cmd_vel' and cfg.cmd_vel_type == 'unstamped'
+            'geometry_msgs/msg/Twist' if n.rsplit('/', 1)[-1] == 'cmd_vel'
+            and cfg.cmd_vel_type == 'unstamped'
             else t for n, (t, _q) in rec_topics.items()]
         overrides['bag_recorder']['qos'] = [q for _t, q in rec_topics.values()]
     if args.json is not None and not str(args.json).strip():
@@ -518,9 +657,15 @@ def main(args: argparse.Namespace) -> int:
     interrupted = False
     failed = ''
     try:
-        graph = make_graph(config, bag, domain, args.namespace)
-        monitor.watch(graph)
-        launch(graph, overrides, monitor.node, args.storage)
+        if namespaces:
+            graph = make_graph(config, bag, domain, '', force_namespaced=True)
+            monitor.watch(graph, namespaces)
+            launch_fleet(graph, namespaces, overrides, monitor.node, args.storage,
+                         trajectories)
+        else:
+            graph = make_graph(config, bag, domain, args.namespace)
+            monitor.watch(graph)
+            launch(graph, overrides, monitor.node, args.storage)
         failed = _supervise(graph, monitor, duration, args.quiet)
     except KeyboardInterrupt:
         interrupted = True
@@ -540,15 +685,28 @@ def main(args: argparse.Namespace) -> int:
         print(f'smc-tracker run: error: no bag at {bag}', file=sys.stderr)
         return 1
     try:
-        metrics = metrics_of_bag(bag, args.namespace, duration)
+        if namespaces:
+            per_robot = {ns: metrics_of_bag(bag, ns, duration) for ns in namespaces}
+        else:
+            metrics = metrics_of_bag(bag, args.namespace, duration)
     except ValueError as exc:
         if not interrupted:
             raise
         print(f'interrupted before the run produced data; no metrics ({exc})', file=sys.stderr)
         return 130
-    print(format_metrics(metrics, title=f'metrics from {bag}'))
-    if args.json:
-        write_metrics_json(args.json, metrics)
+    if namespaces:
+        import json
+        for ns, m in per_robot.items():
+            print(format_metrics(m, title=f'metrics of /{ns} from {bag}'))
+        if args.json:
+            from smc_tracker.tools.simulate_cmd import json_metrics
+            Path(args.json).write_text(json.dumps(
+                {ns: json_metrics(m) for ns, m in per_robot.items()}, indent=2,
+                allow_nan=False) + '\n')
+    else:
+        print(format_metrics(metrics, title=f'metrics from {bag}'))
+        if args.json:
+            write_metrics_json(args.json, metrics)
     if bad:
         print('smc-tracker run: warning: nodes exited with errors: '
               + ', '.join(f'{n} {c}' for n, c in bad.items()), file=sys.stderr)
