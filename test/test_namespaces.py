@@ -65,7 +65,9 @@ def test_two_robots_no_crosstalk(tmp_path: Path) -> None:
         with Reader(tmp_path / ns) as reader:
             topics = {c.topic for c in reader.connections}
             counts = {c.topic: c.msgcount for c in reader.connections}
-        assert all(t.startswith(f'/{ns}/') or t == '/clock' for t in topics), topics
+        # /diagnostics is the graph's one health topic (both runs' nodes publish on it)
+        assert all(t.startswith(f'/{ns}/') or t in ('/clock', '/diagnostics')
+                   for t in topics), topics
         for t in ('odom', 'reference', 'wheel_torques', 'controller_state'):
             assert counts[f'/{ns}/{t}'] > 100, counts
         run = read_bag_run(tmp_path / ns, ns, DURATION)

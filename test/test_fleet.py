@@ -1,0 +1,135 @@
+"""
+Many robots in one process (``fleet``, ``smc-tracker run --robots N``), issue 12.
+
+- two robots in one fleet process, the recorder in its own: both track their
+  own trajectory (robot1 Condition 2, robot2 a circle), no crosstalk (each
+  robot's reference is its own and its odometry converges onto it, far from
+  the other's), ``/diagnostics`` of all four loops in the bag;
+- each robot's parameters are its own: read and set through each node's
+  parameter service, a ``/robot2/...`` section reaches only robot2;
+- bad fleet options are refused naming the option and the value.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from rclpy.parameter import Parameter
+from ros_helpers import claim_domain, CONFIG, REPO, ros_env, stop_all, TestGraph, wait_for
+from rosbags.rosbag2 import Reader
+from smc_tracker.core.config import load_config
+from smc_tracker.core.references import Circle
+from smc_tracker.ros import fleet
+from smc_tracker.tools.bagio import aligned_series
+from smc_tracker.tools.run_graph import namespaced_params_file, read_bag_run
+
+DURATION = 7.0  # [s] both trajectories settle within about 5.6 s
+
+
+@pytest.mark.ros
+def test_two_robots_in_one_process_track_without_crosstalk(tmp_path: Path) -> None:
+    bag = tmp_path / 'bag'
+    with claim_domain() as domain:
+        env = ros_env(domain)
+        cmd = [sys.executable, '-m', 'smc_tracker.tools.cli', 'run', '--robots', '2',
+               '--trajectories', 'condition2,circle', '--domain-id', str(domain),
+               '--duration', str(DURATION), '--quiet', '--bag', str(bag),
+               '--json', str(tmp_path / 'm.json')]
+        proc = subprocess.run(cmd, env=env, cwd=tmp_path, stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT, text=True, timeout=240)
+    assert proc.returncode == 0, proc.stdout[-3000:]
+    assert 'nodes stopped: bag_recorder 0, fleet 0' in proc.stdout, proc.stdout[-2000:]
+    logs = sorted(p.name for p in (tmp_path / 'bag_logs').glob('*.log'))
+    assert logs == ['bag_recorder.log', 'fleet.log'], logs      # one process for the robots
+    with Reader(bag) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        diag = [c for c in reader.connections if c.topic == '/diagnostics']
+        from rosbags.typesys import get_typestore, Stores
+        ts = get_typestore(Stores.ROS2_JAZZY)
+        names = {s.name for _c, _t, raw in reader.messages(connections=diag)
+                 for s in ts.deserialize_cdr(raw, diag[0].msgtype).status}
+    for ns in ('robot1', 'robot2'):
+        for t in ('odom', 'reference', 'wheel_torques', 'controller_state'):
+            assert counts[f'/{ns}/{t}'] > 300, counts
+        assert {f'/{ns}/smc_controller: control loop', f'/{ns}/sim_robot: simulation'} <= names
+    assert all(t.startswith(('/robot1/', '/robot2/')) or t in ('/clock', '/diagnostics')
+               for t in counts), counts
+    metrics = json.loads((tmp_path / 'm.json').read_text())
+    trajectories = {'robot1': load_config(CONFIG).trajectory, 'robot2': Circle()}
+    final = {}
+    for ns, traj in trajectories.items():
+        run = read_bag_run(bag, ns, DURATION)
+        tr = run.ref_t - run.t0
+        own = np.array([[r.x, r.y] for r in (traj.sample(t) for t in tr)])
+        np.testing.assert_allclose(run.ref_pose[:, :2], own, atol=1e-6)
+        s = aligned_series(run)
+        err = np.hypot(s['xe'], s['ye'])
+        late = s['t'] >= DURATION - 1.0
+        assert late.sum() > 10
+        assert err[late].max() < 0.1, f'{ns}: error in the last second {err[late].max():.3f} m'
+        assert metrics[ns]['final_position_error_m'] < 0.1, metrics[ns]
+        final[ns] = run.odom_pose[-1, :2]
+    end1, end2 = (trajectories[n].sample(DURATION) for n in ('robot1', 'robot2'))
+    assert np.hypot(end1.x - end2.x, end1.y - end2.y) > 5.0
+    assert np.hypot(*(final['robot1'] - [end2.x, end2.y])) > 5.0
+    assert np.hypot(*(final['robot2'] - [end1.x, end1.y])) > 5.0
+    print({ns: round(m['final_position_error_m'], 5) for ns, m in metrics.items()})
+
+
+@pytest.mark.ros
+def test_each_robot_of_the_fleet_has_its_own_parameters(tmp_path: Path) -> None:
+    params = namespaced_params_file(CONFIG, tmp_path / 'params.yaml')
+    own = tmp_path / 'robot2.yaml'
+    own.write_text('/robot2/reference_publisher:\n  ros__parameters:\n    trajectory: circle\n'
+                   '/**:\n  ros__parameters:\n    wheel_separation: 0.5\n')   # a foreign key
+    with claim_domain() as domain:
+        cmd = [sys.executable, '-m', 'smc_tracker.ros.fleet', '--robots', '2', '--ros-args',
+               '--params-file', str(params), '--params-file', str(own)]
+        proc = subprocess.Popen(cmd, env=ros_env(domain), cwd=str(REPO),
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                start_new_session=True)
+        try:
+            with TestGraph(domain) as g:
+                assert wait_for(lambda: '/robot2/sim_robot' in
+                                {f'{ns.rstrip("/")}/{n}' for n, ns in
+                                 g.node.get_node_names_and_namespaces()}, 40.0, g.spin_once)
+                traj = [g.get_parameters(f'/{ns}/reference_publisher', ['trajectory'])[0]
+                        for ns in ('robot1', 'robot2')]
+                res = g.set_parameters('/robot2/smc_controller', [Parameter('law', value='sign')])
+                laws = [g.get_parameters(f'/{ns}/smc_controller', ['law'])[0]
+                        for ns in ('robot1', 'robot2')]
+        finally:
+            out = stop_all([proc])[0]
+    assert proc.returncode == 0, out[-3000:]
+    assert traj == ['condition2', 'circle']
+    assert res[0].successful and laws == ['proposed', 'sign']
+    assert out.count('final stop') >= 2            # both controllers stopped on SIGINT
+
+
+@pytest.mark.parametrize(('argv', 'words'), [
+    (['--robots', '0'], '--robots must be in [1, 1000], got 0'),
+    (['--namespaces', 'a,1b'], "namespace '1b' is not a valid ROS namespace"),
+    (['--namespaces', 'a,a'], 'listed twice'),
+    (['--nodes', 'sim_robot,planner'], "--nodes: unknown node 'planner'"),
+])
+def test_bad_fleet_options_are_refused_by_name(argv: list[str], words: str) -> None:
+    with pytest.raises(ValueError) as exc:
+        opts = fleet.parse_args(argv)
+        fleet.namespaces_of(opts)
+        fleet._node_names(opts.nodes)
+    assert words in str(exc.value)
+
+
+def test_fleet_refuses_a_namespace_remap(tmp_path: Path) -> None:
+    env = dict(os.environ)
+    env['PYTHONPATH'] = str(REPO)
+    proc = subprocess.run([sys.executable, '-m', 'smc_tracker.ros.fleet', '--robots', '2',
+                           '--ros-args', '-r', '__ns:=/x'], env=env, capture_output=True,
+                          text=True, timeout=60)
+    assert proc.returncode == 2 and '__ns:=' in proc.stderr and '--namespaces' in proc.stderr
