@@ -1,0 +1,188 @@
+"""
+Many robots at 100 Hz: one ``fleet`` process against a process per node, side by side.
+
+For each N: N namespaced robots (``/r0`` ... ``/r<N-1>``: ``reference_publisher``,
+``smc_controller``, ``sim_robot`` on a circle) either hosted by ONE ``fleet``
+process on one ``EventsExecutor`` (``smc_tracker.ros.fleet``), or as 3 N
+processes (``bench_scale.run_scale``). A raw probe records every robot's
+``odom`` and ``wheel_torques`` with the middleware receive times; per robot:
+the command rate held and the missed control periods (``ros_common.loop_stats``:
+1 - commands received / periods in the window), the goal being < 1 % for
+every robot. The CPU time of the node processes over the window is reported.
+
+Domains: ``SMC_TEST_DOMAINS`` (first-last) if set, else ``ros_common``'s range.
+Run: ``python bench/bench_fleet.py [--fleet 16 32] [--separate 16] [--seconds 3]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+import sys
+import tempfile
+import time
+from typing import Any
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import bench_scale  # type: ignore[import-not-found]  # noqa: E402
+import common  # type: ignore[import-not-found]  # noqa: E402
+import numpy as np  # noqa: E402
+import ros_common as rc  # type: ignore[import-not-found]  # noqa: E402
+
+RATE_HZ = 100.0
+MISSED_LIMIT = 0.01
+
+
+def _domain() -> int:
+    """Return the first domain of ``SMC_TEST_DOMAINS`` (and allow that range in ros_common)."""
+    text = os.environ.get('SMC_TEST_DOMAINS', '')
+    if not text:
+        return rc.DOMAIN_FIRST + 4
+    try:
+        first, last = (int(v) for v in text.split('-'))
+    except ValueError:
+        msg = f'SMC_TEST_DOMAINS must be first-last, e.g. 200-219, got {text!r}'
+        raise ValueError(msg) from None
+    rc.DOMAIN_FIRST, rc.DOMAIN_LAST = first, last
+    return last - 1
+
+
+def fleet_params(out: Path, dt: float) -> Path:
+    """Write the namespaced config with ``dt`` for every node and a long circle."""
+    import yaml
+    rc.namespaced_config(out)
+    data = yaml.safe_load(out.read_text())
+    for key, block in data.items():
+        prm = block.setdefault('ros__parameters', {})
+        if key.endswith(('smc_controller', 'sim_robot', 'reference_publisher')):
+            prm['dt'] = dt
+        if key.endswith('reference_publisher'):
+            prm.update(duration=1000.0, trajectory='circle')
+    out.write_text(yaml.safe_dump(data, sort_keys=False))
+    return out
+
+
+def run_fleet(n: int, seconds: float, work: Path, domain: int,
+              rate_hz: float = RATE_HZ) -> dict[str, Any]:
+    """Run ``n`` robots in one fleet process at ``rate_hz``; per-robot loop statistics."""
+    from nav_msgs.msg import Odometry
+    from std_msgs.msg import Float64MultiArray
+    dt = 1.0 / rate_hz
+    work.mkdir(parents=True, exist_ok=True)
+    params = fleet_params(work / 'params.yaml', dt)
+    load_before = rc.load_average()
+    t_start = time.monotonic()
+    names = [f'r{k}' for k in range(n)]
+    with rc.Probe(domain) as probe, rc.NodeProcs(domain, work / 'logs', params) as procs:
+        boxes = {ns: (probe.watch(f'/{ns}/odom', Odometry, rc.odom_stamp_ns),
+                      probe.watch(f'/{ns}/wheel_torques', Float64MultiArray,
+                                  rc.torque_stamp_ns)) for ns in names}
+        procs.start('fleet', 'smc_tracker.ros.fleet', None,
+                    args=['--namespaces', ','.join(names)])
+        ok = probe.spin_until(lambda: all(len(c) >= 20 for _o, c in boxes.values())
+                              or bool(procs.dead()), 120.0 + 5.0 * n)
+        if not ok or procs.dead():
+            waiting = [ns for ns, (_o, c) in boxes.items() if len(c) < 20]
+            msg = (f'fleet of {n}: no commands from {waiting}; dead {procs.dead()}:\n'
+                   f'{procs.log_tail("fleet")}')
+            raise RuntimeError(msg)
+        startup_s = time.monotonic() - t_start
+        probe.spin_for(1.0)
+        cpu0 = procs.cpu_seconds()
+        t0 = time.time_ns()
+        probe.spin_for(seconds)
+        t1 = time.time_ns()
+        cpu1 = procs.cpu_seconds()
+        codes = procs.stop()
+        probe.drain(0.3)
+    wall = (t1 - t0) / 1e9
+    per_robot = []
+    for ns, (odom, cmds) in boxes.items():
+        st = rc.loop_stats(odom, cmds, dt, (t0, t1))
+        per_robot.append({'robot': ns, **st, 'held': st['missed_fraction'] < MISSED_LIMIT})
+    missed = [r['missed_fraction'] for r in per_robot]
+    return {'mode': 'fleet (1 process)', 'robots': n, 'processes': 1, 'rate_hz': rate_hz,
+            'seconds': seconds, 'startup_s': startup_s, 'per_robot': per_robot,
+            'robots_held': sum(r['held'] for r in per_robot),
+            'worst_missed_fraction': max(missed),
+            'median_missed_fraction': float(np.median(missed)),
+            'mean_command_rate_hz': float(np.mean([r['command_rate_hz'] for r in per_robot])),
+            'min_command_rate_hz': float(min(r['command_rate_hz'] for r in per_robot)),
+            'latency_p99_ms_median_over_robots': float(np.median(
+                [r['latency_ms']['p99'] for r in per_robot])),
+            'cpu_cores_used': (cpu1.get('fleet', 0.0) - cpu0.get('fleet', 0.0)) / wall,
+            'exit_codes_nonzero': {k: v for k, v in codes.items() if v not in (0, -2)},
+            'load_before': load_before, 'load_after': rc.load_average()}
+
+
+def run_separate(n: int, seconds: float, work: Path, domain: int) -> dict[str, Any]:
+    """Run ``n`` robots as 3 n processes (``bench_scale``), in the same row format."""
+    r = bench_scale.run_scale(n, seconds, work, domain=domain)
+    return {'mode': 'separate processes', 'robots': n, 'processes': r['processes'],
+            'rate_hz': r['rate_hz'], 'seconds': seconds, 'startup_s': r['startup_s'],
+            'per_robot': r['per_robot'], 'robots_held': r['robots_held'],
+            'worst_missed_fraction': r['worst_missed_fraction'],
+            'median_missed_fraction': r['median_missed_fraction'],
+            'mean_command_rate_hz': r['mean_command_rate_hz'],
+            'min_command_rate_hz': r['min_command_rate_hz'],
+            'latency_p99_ms_median_over_robots': r['latency_p99_ms_median_over_robots'],
+            'cpu_cores_used': r['cpu_cores_used']['total'],
+            'exit_codes_nonzero': r['exit_codes_nonzero'],
+            'load_before': r['load_before'], 'load_after': r['load_after']}
+
+
+HEADERS = ['mode', 'robots', 'processes', 'robots held (<1 % missed)', 'mean cmd/s',
+           'min cmd/s', 'worst missed %', 'median missed %', 'lat p99 ms (median robot)',
+           'CPU cores', 'start-up s', 'load before/after']
+
+
+def _row(r: dict[str, Any]) -> list[Any]:
+    return [r['mode'], r['robots'], r['processes'], f'{r["robots_held"]}/{r["robots"]}',
+            r['mean_command_rate_hz'], r['min_command_rate_hz'],
+            100 * r['worst_missed_fraction'], 100 * r['median_missed_fraction'],
+            r['latency_p99_ms_median_over_robots'], r['cpu_cores_used'], r['startup_s'],
+            f'{r["load_before"][0] if r["load_before"] else ""}/'
+            f'{r["load_after"][0] if r["load_after"] else ""}']
+
+
+def run(fleet: tuple[int, ...], separate: tuple[int, ...], seconds: float,
+        out_dir: Path | None = None) -> dict[str, Any]:
+    """Run the fleet sizes, then the separate-process sizes; write ``fleet.json``."""
+    domain = _domain()
+    work = Path(tempfile.mkdtemp(prefix='bench_fleet_'))
+    rows = []
+    for n in fleet:
+        rows.append(run_fleet(n, seconds, work / f'fleet{n}', domain))
+        print(common.table(HEADERS, [_row(rows[-1])]), flush=True)
+    for n in separate:
+        rows.append(run_separate(n, seconds, work / f'sep{n}', domain))
+        print(common.table(HEADERS, [_row(rows[-1])]), flush=True)
+    goal = {f'{r["mode"]} {r["robots"]}': r['robots_held'] == r['robots'] for r in rows}
+    data = {'goal': {'missed_limit': MISSED_LIMIT, 'rate_hz': RATE_HZ, 'held': goal},
+            'settings': {'fleet': list(fleet), 'separate': list(separate),
+                         'seconds_per_run': seconds, 'domain_id': domain,
+                         'trajectory': 'circle'},
+            'rows': rows}
+    path = common.write_json('fleet', data, out_dir)
+    print('\n## 100 Hz robots: one fleet process vs separate processes')
+    print(common.table(HEADERS, [_row(r) for r in rows]))
+    print(f'wrote {path}')
+    return data
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line: ``--fleet N...``, ``--separate N...``, ``--seconds``, ``--out-dir``."""
+    ap = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
+    ap.add_argument('--fleet', type=int, nargs='*', default=[16, 32], help='fleet sizes')
+    ap.add_argument('--separate', type=int, nargs='*', default=[16],
+                    help='robot counts as separate processes')
+    ap.add_argument('--seconds', type=float, default=3.0, help='measured seconds per run')
+    ap.add_argument('--out-dir', type=Path, default=None, help='JSON directory')
+    a = ap.parse_args(argv)
+    run(tuple(a.fleet), tuple(a.separate), a.seconds, a.out_dir)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
