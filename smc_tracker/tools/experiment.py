@@ -161,9 +161,10 @@ def extra_metrics(run: dict[str, Any], metrics: dict[str, Any],
     ``sign_law_reach_s``: max_i |s_i(0)| / (k_i + l_i), the reaching time (19)
     of the sign law (18) (for the other laws an upper bound while
     R(S) >= 1). ``posture_bound_s``: the earliest posture convergence
-    possible once S is in the band: with |s1| <= eps, xe_dot = -lambda1 x_e +
-    s1, so |x_e| < 0.05 m needs t >= t_r + ln((|x_e(t_r)| + eps / lambda1) /
-    (0.05 + eps / lambda1)) / lambda1, if S stays in the band from t_r.
+    possible after the first entry t_r: xe_dot = -lambda1 x_e + s1, so with
+    m = max |s1| from t_r to the posture convergence (to the end if none),
+    |x_e| < 0.05 m needs t >= t_r + ln((|x_e(t_r)| + m / lambda1) /
+    (0.05 + m / lambda1)) / lambda1 (m ~ eps while S stays in the band).
     """
     n = _finite_prefix(run)
     out: dict[str, Any] = dict.fromkeys(EXTRA_KEYS)
@@ -184,9 +185,13 @@ def extra_metrics(run: dict[str, Any], metrics: dict[str, Any],
         xe_r = abs(float(run['xe'][min(k, n - 1)]))
         out['xe_at_reach_m'] = xe_r
         lam = float(params.lambda1)
-        eps = float(metrics['reach_band_s1'])
-        out['posture_bound_s'] = tr + max(0.0, math.log((xe_r + eps / lam)
-                                                        / (SETTLE_POSITION + eps / lam))) / lam
+        # m = max |s1| from the first entry to the posture convergence (or the end): the
+        # bound then holds for the run as it went, in the band or not
+        pc = metrics.get('posture_convergence_s')
+        k_end = n if pc is None else int(np.searchsorted(t, t[0] + pc - 1e-9)) + 1
+        m = float(np.max(np.abs(np.asarray(run['s1'])[k:max(k + 1, min(k_end, n))])))
+        out['posture_bound_s'] = tr + max(0.0, math.log((xe_r + m / lam)
+                                                        / (SETTLE_POSITION + m / lam))) / lam
     return out
 
 
@@ -561,8 +566,8 @@ def _claims(results: dict[tuple[str, str, str], ConditionResult], seeds: int,
             elif pb is not None and pb.lo > 1.0:
                 v.append(f'{key}: **infeasible** on the surface: the earliest posture '
                          f'convergence after the first entry is {_num(pb.lo)} s (bound '
-                         't_r + ln((|x_e(t_r)| + eps/lambda) / (0.05 + eps/lambda)) / lambda, '
-                         'smallest over the seeds)')
+                         't_r + ln((|x_e(t_r)| + m/lambda) / (0.05 + m/lambda)) / lambda, '
+                         'm = max |s1| after t_r, smallest over the seeds)')
             elif fr is None and lim == 'on':
                 v.append(f'{key}: **infeasible** under v_max: the error is >= {bound3:.2f} m '
                          'for t <= 3 s')
