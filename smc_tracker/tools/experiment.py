@@ -188,7 +188,7 @@ def extra_metrics(run: dict[str, Any], metrics: dict[str, Any],
         # m = max |s1| from the first entry to the posture convergence (or the end): the
         # bound then holds for the run as it went, in the band or not
         pc = metrics.get('posture_convergence_s')
-        k_end = n if pc is None else int(np.searchsorted(t, t[0] + pc - 1e-9)) + 1
+        k_end = n if pc is None else int(np.searchsorted(t, t[0] + pc - 1e-9))   # [t_r, t_pc)
         m = float(np.max(np.abs(np.asarray(run['s1'])[k:max(k + 1, min(k_end, n))])))
         out['posture_bound_s'] = tr + max(0.0, math.log((xe_r + m / lam)
                                                         / (SETTLE_POSITION + m / lam))) / lam
