@@ -58,7 +58,7 @@ def fleet_params(out: Path, dt: float) -> Path:
         if key.endswith(('smc_controller', 'sim_robot', 'reference_publisher')):
             prm['dt'] = dt
         if key.endswith('reference_publisher'):
-            prm.update(duration=1000.0, trajectory='circle')
+            prm.update(duration=200.0, trajectory='circle')
     out.write_text(yaml.safe_dump(data, sort_keys=False))
     return out
 
@@ -138,6 +138,9 @@ HEADERS = ['mode', 'robots', 'processes', 'robots held (<1 % missed)', 'mean cmd
 
 
 def _row(r: dict[str, Any]) -> list[Any]:
+    if 'error' in r:
+        return [r['mode'], r['robots'], r['processes'], f'failed: {r["error"][:80]}',
+                *[''] * (len(HEADERS) - 4)]
     return [r['mode'], r['robots'], r['processes'], f'{r["robots_held"]}/{r["robots"]}',
             r['mean_command_rate_hz'], r['min_command_rate_hz'],
             100 * r['worst_missed_fraction'], 100 * r['median_missed_fraction'],
@@ -152,13 +155,20 @@ def run(fleet: tuple[int, ...], separate: tuple[int, ...], seconds: float,
     domain = _domain()
     work = Path(tempfile.mkdtemp(prefix='bench_fleet_'))
     rows = []
-    for n in fleet:
-        rows.append(run_fleet(n, seconds, work / f'fleet{n}', domain))
-        print(common.table(HEADERS, [_row(rows[-1])]), flush=True)
-    for n in separate:
-        rows.append(run_separate(n, seconds, work / f'sep{n}', domain))
-        print(common.table(HEADERS, [_row(rows[-1])]), flush=True)
-    goal = {f'{r["mode"]} {r["robots"]}': r['robots_held'] == r['robots'] for r in rows}
+    for mode, sizes in (('fleet', fleet), ('separate', separate)):
+        for n in sizes:
+            try:
+                if mode == 'fleet':
+                    rows.append(run_fleet(n, seconds, work / f'fleet{n}', domain))
+                else:
+                    rows.append(run_separate(n, seconds, work / f'sep{n}', domain))
+            except RuntimeError as exc:   # did not start: reported, the next size runs
+                rows.append({'mode': 'fleet (1 process)' if mode == 'fleet'
+                             else 'separate processes', 'robots': n,
+                             'processes': 1 if mode == 'fleet' else 3 * n,
+                             'error': str(exc).splitlines()[0], 'load': rc.load_average()})
+            print(common.table(HEADERS, [_row(rows[-1])]), flush=True)
+    goal = {f'{r["mode"]} {r["robots"]}': r.get('robots_held') == r['robots'] for r in rows}
     data = {'goal': {'missed_limit': MISSED_LIMIT, 'rate_hz': RATE_HZ, 'held': goal},
             'settings': {'fleet': list(fleet), 'separate': list(separate),
                          'seconds_per_run': seconds, 'domain_id': domain,

@@ -67,8 +67,10 @@ def _timed(g: TestGraph, topic: str, mtype: Any, qos: QoSProfile | None = None) 
 class _FakeOdometry:
     """Odometry of a robot standing at the origin, published from the probe at 100 Hz."""
 
-    def __init__(self, g: TestGraph, reliability: ReliabilityPolicy) -> None:
+    def __init__(self, g: TestGraph, reliability: ReliabilityPolicy,
+                 state: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0)) -> None:
         self.g = g
+        self.state = state
         self.pub = g.node.create_publisher(
             Odometry, 'odom', QoSProfile(depth=10, reliability=reliability))
         self.timer: Any = None
@@ -84,7 +86,7 @@ class _FakeOdometry:
 
     def _send(self) -> None:
         now = self.g.node.get_clock().now().nanoseconds
-        self.pub.publish(cv.state_to_odom((0.0, 0.0, 0.0, 0.0, 0.0), now))
+        self.pub.publish(cv.state_to_odom(self.state, now))
         self.sent += 1
 
 
@@ -169,6 +171,46 @@ def test_best_effort_odometry_needs_the_documented_override(domain: int,
         assert not tracked
         assert 'incompatible QoS' in outs[0] and hint in outs[0], outs[0][-2000:]
         assert 'RELIABILITY' in outs[0]
+
+
+@pytest.mark.parametrize('at_end', ['hold', 'stop'])
+def test_at_end_stop_goes_silent_once_held_at_the_end(domain: int, at_end: str) -> None:
+    from smc_tracker.core.references import Circle
+    end = Circle().sample(0.5)        # a 0.5 s trajectory; the robot stands at its end
+    repeats = 2
+    procs = [start_node(CONTROLLER, CONFIG, domain,
+                        extra_params={'at_end': at_end, 'stop_repeats': repeats,
+                                      'odom_timeout': 0.0}),
+             start_node(REFERENCE, CONFIG, domain,
+                        extra_params={'trajectory': 'circle', 'duration': 0.5})]
+    try:
+        with TestGraph(domain) as g:
+            states = _timed(g, 'controller_state', Float64MultiArray)
+            cmds = _timed(g, 'wheel_torques', Float64MultiArray)
+            assert wait_for_controller(g, 30.0)
+            odom = _FakeOdometry(g, ReliabilityPolicy.RELIABLE, (end.x, end.y, end.theta,
+                                                                 0.0, 0.0))
+            odom.start()
+            assert wait_for(lambda: sum(_status(m) == 0 for m in states) >= 250, 30.0,
+                            g.spin_once)
+            t_late = time.monotonic()
+            g.spin_for(1.5)
+            odom.stop()
+    finally:
+        outs = stop_all(procs)
+    assert all(p.returncode == 0 for p in procs), outs
+    rows = [cv.controller_state_from_msg(m) for m, t in zip(states, states.t) if t > t_late]
+    assert rows and all(r['status'] == 0 and r['held'] == 1.0 for r in rows)
+    late = [m for m, t in zip(cmds, cmds.t) if t > t_late]
+    brakes = [cv.command_brake(m) for m in cmds]
+    if at_end == 'hold':
+        assert len(late) > 50 and not any(cv.command_brake(m) for m in late)
+    else:
+        assert not late, f'{len(late)} commands once stopped at the end'
+        first = brakes.index(True)
+        assert brakes[first:first + repeats + 1] == [True] * repeats, brakes[first - 2:]
+        assert not any(brakes[first + repeats:]) and len(brakes) == first + repeats
+        assert any(not b for b in brakes[:first])   # it tracked before the end
 
 
 def _lv(level: Any) -> int:

@@ -204,6 +204,11 @@ def _controller_specs() -> tuple[ParamSpec, ...]:
                   'stop command: the robot relies on its own command timeout)', '', 0, 1000),
         ParamSpec('diagnostics_period', 'double', 1.0,
                   'period of the /diagnostics messages (0 = none)', 's', 0.0, 3600.0),
+        ParamSpec('at_end', 'string', 'hold',
+                  'after the end of the trajectory, once the robot is within the hold band: '
+                  'hold = keep publishing the holding command; stop = send the stop '
+                  'stop_repeats times, then no command until the robot leaves the band or a '
+                  'new trajectory starts (not in lockstep)', '', choices=('hold', 'stop')),
         ParamSpec('reference_input', 'string', 'trajectory',
                   'trajectory: whole trajectories on trajectory (and plan), sampled at each '
                   'odometry stamp; points: the streamed reference points, interpolated by '

@@ -271,6 +271,17 @@ class ControllerLoop:
             t = rel / NS
         return cur.traj.sample(t)
 
+    def trajectory_over(self, stamp: int) -> bool:
+        """Say whether the reference at ``stamp`` [ns] is past its end (its last pose, at rest)."""
+        if self.cfg.reference_input == 'points':
+            return self.finished and bool(self.points) and self.points[-1][0] <= stamp
+        if not self.trajs:
+            return False
+        cur = self.trajs[-1] if self.trajs[-1].start is not None else None
+        if cur is None or cur.start is None or cur.start > stamp:
+            return False
+        return (stamp - cur.start) / NS > cur.traj.duration
+
     def _point_at(self, stamp: int) -> Reference | None:
         pts = self.points
         if not pts:

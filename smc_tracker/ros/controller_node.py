@@ -299,11 +299,18 @@ class SmcController(Node):
     def _emit(self, steps: list[Step]) -> None:
         for step in steps:
             out, state, stop = self._messages(step)
-            self.last_command = out
             if not stop:
                 self._note_step(step)
+                if self._stop_at_end(step):   # at_end stop: held at the end, a stop instead
+                    out, stop = self.stop_command(step.stamp), True
+            self.last_command = out
             self.outbox.append((out, state, stop))
         self._flush()
+
+    def _stop_at_end(self, step: Step) -> bool:
+        """Whether ``at_end: stop`` turns this held step past the trajectory's end into a stop."""
+        return (step.held and not self.lockstep and self.pm.flat['at_end'] == 'stop'
+                and self.loop.trajectory_over(step.stamp))
 
     def _note_step(self, step: Step) -> None:
         """Diagnostics: count a tracking step, its saturation and its error."""
