@@ -100,7 +100,10 @@ def test_analyze_lockstep_equals_offline(tmp_path: Path) -> None:
 
     bad = {k: (ros[k], off[k]) for k in METRIC_KEYS if _differs(ros[k], off[k]) > REL_TOL}
     assert not bad, f'analyze vs offline differ (key: (ros, offline)): {bad}'
-    assert ros['finite'] is True and ros['reaching_time_first_entry_s'] is not None
+    # with the default limits no law reaches S before the step at 3 s (docs/paper.md
+    # section 9); after it the surface is reached within the segment
+    assert ros['finite'] is True and ros['segments'] == 2
+    assert ros['segment_reaching_times_s'][1] is not None
 
     # the comparison can fail: another disturbance realisation changes every error metric
     other = metrics_of_run(_offline(seed=cfg.disturbance.seed + 1))
