@@ -11,6 +11,7 @@ from smc_tracker.core.references import arrive, parking, SmoothArcs, Waypoints
 from smc_tracker.tools.rest_checks import halt_track
 from test_references import _away_from as _away, _check_derivatives
 
+
 @pytest.mark.parametrize('make', [arrive, parking])
 def test_smooth_arcs_derivatives_and_continuity(make: object) -> None:
     traj: SmoothArcs = make()  # type: ignore[operator]

@@ -44,7 +44,7 @@ import numpy as np
 
 from smc_tracker.core.model import (accel_from_torque, posture_error_cs, RobotParams,
                                     torque_from_accel)
-from smc_tracker.core.ops import SCALAR, wrap_angle
+from smc_tracker.core.ops import NUMPY, SCALAR, wrap_angle
 
 __all__ = [
     'CONTROLLERS', 'LAWS', 'ControllerParams', 'LimitParams', 'Command',
@@ -295,7 +295,8 @@ def initial_memory(ref: Any, prm: Any) -> Memory:
         d = ref.v * 0.0
     else:
         d = approach_options(prm)[0] * abs(ref.v)
-    return Memory(d, MODE_TRACK, _travel_direction(SCALAR, ref, 1))
+    ops = NUMPY if isinstance(ref.v, np.ndarray) else SCALAR   # a batch of references too
+    return Memory(d, MODE_TRACK, _travel_direction(ops, ref, 1))
 
 
 def as_memory(memory: Any) -> Memory:

@@ -24,14 +24,16 @@ from smc_tracker.core.controllers import ControllerParams, CONTROLLERS, LAWS, Li
 from smc_tracker.core.disturbance import DISTRIBUTIONS, DisturbanceParams
 from smc_tracker.core.metrics import METRIC_KEYS, METRIC_UNITS, metrics_of_run, SEGMENT_KEYS
 from smc_tracker.core.references import (
-    Circle, condition1, condition2, FigureEight, load_waypoints_csv, Trajectory,
+    arrive, Circle, condition1, condition2, FigureEight, load_waypoints_csv, parking,
+    Trajectory,
 )
 from smc_tracker.core.simulate import RunSpec, simulate
 
 __all__ = ['TRAJECTORIES', 'Setup', 'add_arguments', 'main', 'parse_pose', 'build_setup',
            'make_trajectory', 'json_metrics', 'format_metrics', 'write_metrics_json']
 
-TRAJECTORIES = ('condition1', 'condition2', 'circle', 'figure8', 'waypoints')
+TRAJECTORIES = ('condition1', 'condition2', 'circle', 'figure8', 'arrive', 'parking',
+                'waypoints')
 
 # units of the metrics, for the printed table (one source: core.metrics)
 _UNITS = METRIC_UNITS
@@ -126,6 +128,10 @@ def make_trajectory(name: str, waypoints: str | None = None) -> Trajectory:
         return Circle()
     if name == 'figure8':
         return FigureEight()
+    if name == 'arrive':
+        return arrive()
+    if name == 'parking':
+        return parking()
     if name == 'waypoints':
         if not waypoints:
             msg = '--waypoints FILE.csv is required with --trajectory waypoints'
