@@ -25,7 +25,6 @@ import time
 from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-import bench_scale  # type: ignore[import-not-found]  # noqa: E402
 import common  # type: ignore[import-not-found]  # noqa: E402
 import numpy as np  # noqa: E402
 import ros_common as rc  # type: ignore[import-not-found]  # noqa: E402
@@ -116,20 +115,67 @@ def run_fleet(n: int, seconds: float, work: Path, domain: int,
             'load_before': load_before, 'load_after': rc.load_average()}
 
 
-def run_separate(n: int, seconds: float, work: Path, domain: int) -> dict[str, Any]:
-    """Run ``n`` robots as 3 n processes (``bench_scale``), in the same row format."""
-    r = bench_scale.run_scale(n, seconds, work, domain=domain)
-    return {'mode': 'separate processes', 'robots': n, 'processes': r['processes'],
-            'rate_hz': r['rate_hz'], 'seconds': seconds, 'startup_s': r['startup_s'],
-            'per_robot': r['per_robot'], 'robots_held': r['robots_held'],
-            'worst_missed_fraction': r['worst_missed_fraction'],
-            'median_missed_fraction': r['median_missed_fraction'],
-            'mean_command_rate_hz': r['mean_command_rate_hz'],
-            'min_command_rate_hz': r['min_command_rate_hz'],
-            'latency_p99_ms_median_over_robots': r['latency_p99_ms_median_over_robots'],
-            'cpu_cores_used': r['cpu_cores_used']['total'],
-            'exit_codes_nonzero': r['exit_codes_nonzero'],
-            'load_before': r['load_before'], 'load_after': r['load_after']}
+def run_separate(n: int, seconds: float, work: Path, domain: int,
+                 rate_hz: float = RATE_HZ) -> dict[str, Any]:
+    """Run ``n`` robots as 3 n processes (as ``bench_scale``, the same trajectory as the fleet)."""
+    from nav_msgs.msg import Odometry
+    from std_msgs.msg import Float64MultiArray
+    dt = 1.0 / rate_hz
+    work.mkdir(parents=True, exist_ok=True)
+    params = fleet_params(work / 'params.yaml', dt)
+    load_before = rc.load_average()
+    t_start = time.monotonic()
+    names = [f'r{k}' for k in range(n)]
+    with rc.Probe(domain) as probe, rc.NodeProcs(domain, work / 'logs', params) as procs:
+        boxes = {ns: (probe.watch(f'/{ns}/odom', Odometry, rc.odom_stamp_ns),
+                      probe.watch(f'/{ns}/wheel_torques', Float64MultiArray,
+                                  rc.torque_stamp_ns)) for ns in names}
+        for ns in names:
+            procs.start(f'{ns}_smc_controller', 'smc_tracker.ros.controller_node', None, ns=ns)
+            procs.start(f'{ns}_reference_publisher', 'smc_tracker.ros.reference_node', None,
+                        ns=ns)
+            procs.start(f'{ns}_sim_robot', 'smc_tracker.ros.robot_node', None, ns=ns)
+        ok = probe.spin_until(lambda: all(len(c) >= 20 for _o, c in boxes.values())
+                              or bool(procs.dead()), 120.0 + 10.0 * n)
+        if not ok or procs.dead():
+            waiting = [ns for ns, (_o, c) in boxes.items() if len(c) < 20]
+            msg = f'{n} robots did not all start: no commands from {waiting}, dead {procs.dead()}'
+            raise RuntimeError(msg)
+        startup_s = time.monotonic() - t_start
+        probe.spin_for(1.0)
+        cpu0 = procs.cpu_seconds()
+        t0 = time.time_ns()
+        probe.spin_for(seconds)
+        t1 = time.time_ns()
+        cpu1 = procs.cpu_seconds()
+        codes = procs.stop()
+        probe.drain(0.3)
+    wall = (t1 - t0) / 1e9
+    return _result('separate processes', n, 3 * n, boxes, dt, (t0, t1), seconds, startup_s,
+                   sum(cpu1[p] - cpu0.get(p, cpu1[p]) for p in cpu1) / wall, codes,
+                   load_before, rate_hz)
+
+
+def _result(mode: str, n: int, processes: int, boxes: dict[str, Any], dt: float,
+            window: tuple[int, int], seconds: float, startup_s: float, cpu: float,
+            codes: dict[str, int], load_before: list[float], rate_hz: float) -> dict[str, Any]:
+    per_robot = []
+    for ns, (odom, cmds) in boxes.items():
+        st = rc.loop_stats(odom, cmds, dt, window)
+        per_robot.append({'robot': ns, **st, 'held': st['missed_fraction'] < MISSED_LIMIT})
+    missed = [r['missed_fraction'] for r in per_robot]
+    return {'mode': mode, 'robots': n, 'processes': processes, 'rate_hz': rate_hz,
+            'seconds': seconds, 'startup_s': startup_s, 'per_robot': per_robot,
+            'robots_held': sum(r['held'] for r in per_robot),
+            'worst_missed_fraction': max(missed),
+            'median_missed_fraction': float(np.median(missed)),
+            'mean_command_rate_hz': float(np.mean([r['command_rate_hz'] for r in per_robot])),
+            'min_command_rate_hz': float(min(r['command_rate_hz'] for r in per_robot)),
+            'latency_p99_ms_median_over_robots': float(np.median(
+                [r['latency_ms']['p99'] for r in per_robot])),
+            'cpu_cores_used': cpu,
+            'exit_codes_nonzero': {k: v for k, v in codes.items() if v not in (0, -2)},
+            'load_before': load_before, 'load_after': rc.load_average()}
 
 
 HEADERS = ['mode', 'robots', 'processes', 'robots held (<1 % missed)', 'mean cmd/s',
