@@ -275,3 +275,15 @@ def test_diagnostics_change_level_when_the_odometry_goes_stale(domain: int) -> N
         s.message for s in robot_rows]
     print('controller levels: tracking', {_level(s) for s in ctl_track}, 'stale',
           {_level(s) for s in ctl_stale}, '|', ctl_stale[-1].message)
+
+
+@pytest.mark.parametrize('module', [CONTROLLER, ROBOT, REFERENCE])
+def test_an_invalid_qos_override_stops_the_node_with_a_message(domain: int,
+                                                               module: str) -> None:
+    topic = '/wheel_torques' if module == ROBOT else '/odom'
+    proc = start_node(module, CONFIG, domain,
+                      extra_params={f'qos_overrides.{topic}.subscription.depth': 0})
+    out = proc.communicate(timeout=60)[0]
+    assert proc.returncode == 2, out[-2000:]
+    assert 'invalid parameters' in out and 'depth must be >= 1' in out and topic in out
+    assert 'Traceback' not in out
