@@ -50,7 +50,7 @@ def sample_states(n_states: int, duration: float, dt: float = 0.001
     k_steps = len(run['d_dot'])
     ref_rows = [Reference(*row) for row in res.ref.tolist()]
     d = np.empty(k_steps + 1)
-    d[0] = initial_memory(ref_rows[0], prm)
+    d[0] = initial_memory(ref_rows[0], prm).d
     d[1:] = d[0] + dt * np.cumsum(run['d_dot'])
     state = run['state']
     ok = np.flatnonzero(np.all(np.isfinite(state[:k_steps]), axis=1))
