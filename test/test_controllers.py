@@ -61,7 +61,7 @@ def test_reaching_law_is_odd_and_opposes_s(law: str) -> None:
 
 
 def test_proposed_law_limits() -> None:
-    """R -> |s|^a / P for large |s| and R -> |s|^a near 0 (PAPER-NOTES section 1)."""
+    """R -> |s|^a / P for large |s| and R -> |s|^a near 0 (docs/paper.md section 3)."""
     prm = ControllerParams(law='proposed')
     a, p = prm.alpha, prm.p
     # large |s|: exp(-0.3 * (1e10)^0.2) = exp(-30) ~ 1e-13
@@ -186,7 +186,7 @@ def test_solved_accelerations_give_sdot_equal_d(controller: str, law: str,
 
 
 def test_determinant_is_one_minus_ye_yp_over_rho2() -> None:
-    """Determinant is 1 - y_e y_p / rho^2 (PAPER-NOTES 3); x_e^2 / rho^2 for the paper's aim."""
+    """Determinant is 1 - y_e y_p / rho^2 (docs/paper.md 3); x_e^2 / rho^2 for the paper's aim."""
     prm = ControllerParams(controller='smc-paper', limits=OFF)
     ref = Reference(0.0, 3.0, 4.0, 0.2, 1.0, 0.0, 0.0, 0.0)
     c = control((0.0, 0.0, 0.0, 0.5, 0.1), ref, 0.0, prm, SCALAR)

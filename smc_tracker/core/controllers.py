@@ -226,7 +226,7 @@ def reaching_law(ops: Any, s: Any, k: Any, robust: Any, prm: Any) -> tuple[Any, 
 
     (18) ``sign``:  R = 1.
     (20) ``power``: R = |s|^alpha_power.
-    (21) ``proposed`` (corrected, PAPER-NOTES section 1):
+    (21) ``proposed`` (corrected, docs/paper.md section 3):
          R = |s|^alpha / (P + (1 - P) exp(-beta |s|^gamma)).
     """
     a = ops.abs(s)

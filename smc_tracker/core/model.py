@@ -6,7 +6,7 @@ heading [rad], linear velocity [m/s], angular velocity [rad/s]. Input: wheel
 torques ``tau = [tau_R, tau_L]`` [N m]. Disturbance ``f = [f1, f2]``
 [m/s^2, rad/s^2] enters as in Assumption 1: ``tau_d = H f``.
 
-Dynamic model (Fierro & Lewis 1997; PAPER-NOTES section 2): centre of mass on
+Dynamic model (Fierro & Lewis 1997; docs/paper.md section 1): centre of mass on
 the wheel axle, ``M = diag(m, m, I)``, ``V = 0``, so ``F = 0`` and::
 
     H = [[m r / 2,  I r / (2 b)],

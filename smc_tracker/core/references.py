@@ -134,7 +134,7 @@ def condition2(start: tuple[float, float, float] = (5.0, 3.0, math.pi / 4),
     Condition 2 of section 4: the 'complicated line'.
 
     The text's w_r on 3 s <= t < 7.7 s lost a digit ('-0.'); ``w2`` [rad/s]
-    defaults to -0.5 (PAPER-NOTES section 1).
+    defaults to -0.5 (docs/paper.md section 4).
     """
     return PiecewiseVelocity(start, ((3.0, 5.0, 0.0), (7.7, 1.5, w2), (10.0, 3.0, 0.0),
                                      (15.0, 1.5, 0.5), (17.0, 3.0, 0.0)))

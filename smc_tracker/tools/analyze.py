@@ -45,7 +45,7 @@ __all__ = ['add_arguments', 'main', 'analyze_bags', 'format_side_by_side', 'json
 
 _UNITS = METRIC_UNITS
 
-# PAPER-NOTES section 5: Condition 2 claims per reaching law
+# docs/paper.md section 4: Condition 2 claims per reaching law
 PAPER_CLAIMS = {
     'sign': 'about 6.8 s to converge, severe chattering',
     'power': 'about 1.0 s, but heading error remains after convergence',
