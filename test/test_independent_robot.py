@@ -71,13 +71,15 @@ def test_stop_at_the_end_and_hold_10_s(stamped: bool) -> None:
     rms = float(np.sqrt(np.mean(err[tracking] ** 2)))
     after3 = t >= duration + 3.0
     assert after3.sum() > 300
-    pos = res.odom[res.odom_t - res.start_ns / 1e9 >= duration + 3.0]
+    n_o = min(len(res.odom), len(res.odom_t))   # a message may land between the two reads
+    pos = res.odom[:n_o][res.odom_t[:n_o] - res.start_ns / 1e9 >= duration + 3.0]
     dist = np.hypot(pos[:, 0] - end.x, pos[:, 1] - end.y)
     # commands from 5 s after the end: stamped ones by the stamp they answer, unstamped by
     # their arrival (the probe's clock is the system clock, as the nodes' here)
     when = res.cmd_stamp if stamped else res.cmd_t
-    late = when - res.start_ns / 1e9 >= duration + 5.0
-    mean_v = float(np.mean(np.abs(res.cmd[late, 0])))
+    n_c = min(len(when), len(res.cmd))
+    late = when[:n_c] - res.start_ns / 1e9 >= duration + 5.0
+    mean_v = float(np.mean(np.abs(res.cmd[:n_c][late, 0])))
     held = [s['held'] for s in res.states if s['t'] - res.start_ns / 1e9 >= duration + 5.0]
     print(f'{"TwistStamped" if stamped else "Twist"}: max distance to the end pose from 3 s '
           f'after the end {1e3 * dist.max():.2f} mm, mean |v| commanded from 5 s after '

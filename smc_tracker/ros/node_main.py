@@ -67,6 +67,12 @@ def run_node(factory: Callable[[], Node], name: str, args: Sequence[str] | None 
         executor.add_node(node)
         while not stop.requested and rclpy.ok():
             executor.spin_once(timeout_sec=_WAIT)
+        # a node that must not lose what is already on its way (the recorder) takes the
+        # messages still queued before it stops: at most drain_spins short spins
+        for _ in range(int(getattr(node, 'drain_spins', 0))):
+            if not rclpy.ok():
+                break
+            executor.spin_once(timeout_sec=0.01)
         executor.remove_node(node)
     except StartupError as exc:
         print(f'[{name}] error: {exc}', file=sys.stderr, flush=True)

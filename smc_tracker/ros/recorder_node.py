@@ -584,6 +584,8 @@ class RecorderNode(Node):
                         [bag_qos_from_profile(i.qos_profile) for i in mine],
                         sorted(hashes)[0] if len(hashes) == 1 else '')
 
+    drain_spins = 30  # run_node: short spins after a stop request, for messages in flight
+
     def _on_message(self, topic: str, data: bytes) -> None:
         st = self.topics[topic]
         if (topic, st.msgtype) not in self.sink.connections:

@@ -48,6 +48,9 @@ from std_msgs.msg import Float64MultiArray
 __all__ = ['SimRobot', 'main']
 
 
+_ABSURD = 1e6  # [N m] or [m/s, rad/s]: a command beyond this is refused as absurd
+
+
 def _clip(x: float, lim: float) -> float:
     return min(max(x, -lim), lim)
 
@@ -144,6 +147,11 @@ class SimRobot(Node):
     def _accept(self, cmd: tuple[float, float], stamp: int | None, brake: bool = False) -> None:
         if not all(math.isfinite(c) for c in cmd):
             self.get_logger().warning(f'non-finite command ignored: {cmd}',
+                                      throttle_duration_sec=1.0)
+            return
+        if any(abs(c) > _ABSURD for c in cmd):
+            # no drive delivers this; integrating it would overflow the state
+            self.get_logger().warning(f'absurd command ignored (|value| > {_ABSURD:g}): {cmd}',
                                       throttle_duration_sec=1.0)
             return
         if brake and not self.brake and not self.lockstep:
