@@ -16,6 +16,7 @@ from __future__ import annotations
 from pathlib import Path
 import subprocess
 import sys
+import tempfile
 from typing import Iterator
 
 import pytest
@@ -98,9 +99,21 @@ def _start(module: str, domain: int, params_file: Path, ns: str = 'robot1',
     script = Path(sys.executable).parent / {v: k for k, v in NODES.items()}[module]
     cmd = ([str(script)] if script.exists() else [sys.executable, '-m', module])
     cmd += ['--ros-args', '-r', f'__ns:=/{ns}', '--params-file', str(params_file), *extra]
-    return subprocess.Popen(cmd, env=ros_env(domain), stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True, cwd=str(REPO),
-                            start_new_session=True)
+    # output to a file, not a pipe: a node logging at debug level fills a pipe that is
+    # read only at the end, blocks on its next write and stops answering services
+    log = tempfile.TemporaryFile(mode='w+')
+    proc = subprocess.Popen(cmd, env=ros_env(domain), stdout=log, stderr=subprocess.STDOUT,
+                            text=True, cwd=str(REPO), start_new_session=True)
+    proc.log_file = log  # type: ignore[attr-defined]
+    return proc
+
+
+def _output(proc: subprocess.Popen, timeout: float | None = None) -> str:
+    """Wait for ``proc`` and return everything it wrote."""
+    proc.wait(timeout=timeout)
+    log = proc.log_file  # type: ignore[attr-defined]
+    log.seek(0)
+    return str(log.read())
 
 
 @pytest.fixture
@@ -134,7 +147,7 @@ def test_namespaced_controller_reads_the_shipped_key_form(tmp_path: Path,
         outs = []
         for p in procs:
             stop_node(p)
-            outs.append(p.communicate()[0])
+            outs.append(_output(p))
     assert got == [7.25, 5.0], outs[0]
     assert got_bare == [5.0], outs[1]   # a bare key does not match /robot2/smc_controller
 
@@ -163,7 +176,7 @@ def test_bringup_file_with_foreign_keys_starts_every_node(tmp_path: Path,
         outs = {}
         for name, p in procs.items():
             stop_node(p, timeout=10.0)
-            outs[name] = p.communicate()[0]
+            outs[name] = _output(p)
     assert alive == dict.fromkeys(NODES, True), outs
     assert values == dict.fromkeys(NODES, [False]), outs
     assert k1 == [7.25]
@@ -175,7 +188,7 @@ def test_bringup_file_with_foreign_keys_starts_every_node(tmp_path: Path,
     typo.write_text(bringup.read_text().replace('    k1: 7.25', '    k1: 7.25\n    kl: 3.0'))
     proc = _start(NODES['smc_controller'], domain, typo, 'robot1')
     try:
-        out = proc.communicate(timeout=60.0)[0]
+        out = _output(proc, timeout=60.0)
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -186,6 +199,6 @@ def test_bringup_file_with_foreign_keys_starts_every_node(tmp_path: Path,
         '/**/bag_recorder:\n  ros__parameters:\n',
         '/**/bag_recorder:\n  ros__parameters:\n    storrage: mcap\n'))
     proc = _start(NODES['bag_recorder'], domain, rec_typo, 'robot1')
-    out = proc.communicate(timeout=60.0)[0]
+    out = _output(proc, timeout=60.0)
     assert proc.returncode == 2, out
     assert "unknown parameter 'storrage'" in out, out
