@@ -19,6 +19,8 @@ from typing import Any
 from bench_json import load_result
 import pytest
 
+pytestmark = pytest.mark.ros  # every test here talks over rclpy/DDS
+
 BENCH = Path(__file__).resolve().parent.parent / 'bench'
 sys.path.insert(0, str(BENCH))
 ros_common = importlib.import_module('ros_common')

@@ -24,6 +24,8 @@ from smc_tracker.ros import conversions as cv
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
+pytestmark = pytest.mark.ros  # every test here talks over rclpy/DDS
+
 ROBOT = 'smc_tracker.ros.robot_node'
 CONTROLLER = 'smc_tracker.ros.controller_node'
 REFERENCE = 'smc_tracker.ros.reference_node'

@@ -14,6 +14,7 @@ import time
 
 from nav_msgs.msg import Odometry
 import numpy as np
+import pytest
 from ros_helpers import (claim_domain, CONFIG, start_node, stop_node, TestGraph, wait_for,
                          wait_for_controller)
 from smc_tracker.core.config import load_config
@@ -22,6 +23,8 @@ from smc_tracker.core.references import Reference, Trajectory
 from smc_tracker.core.simulate import RunSpec, simulate
 from smc_tracker.ros import conversions as cv
 from std_msgs.msg import Float64MultiArray
+
+pytestmark = pytest.mark.ros  # every test here talks over rclpy/DDS
 
 DURATION = 6.0   # [s] of Condition 2 (600 steps at dt = 0.01 s)
 

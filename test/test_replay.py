@@ -23,6 +23,8 @@ from smc_tracker.tools import bagio
 from smc_tracker.tools.cli import main as cli_main
 from smc_tracker.tools.replay import reevaluate
 
+pytestmark = pytest.mark.ros  # every test here talks over rclpy/DDS
+
 ROOT = Path(__file__).resolve().parents[1]
 DOMAIN = 87
 
