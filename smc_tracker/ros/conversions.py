@@ -167,15 +167,8 @@ def odom_to_state(msg: Odometry) -> tuple[int, tuple[float, float, float, float,
     return stamp, (p.x, p.y, th, tw.linear.x, tw.angular.z)
 
 
-def reference_to_msg(ref: Reference, stamp_ns: int, time_from_start_ns: int,
-                     frame_id: str = 'odom', child_frame_id: str = 'base_link'
-                     ) -> MultiDOFJointTrajectory:
-    """Convert a Reference to a one-point ``MultiDOFJointTrajectory`` (docs/interfaces.md)."""
-    _finite('reference', *(float(c) for c in ref))
-    msg = MultiDOFJointTrajectory()
-    msg.header.stamp = ns_to_time(stamp_ns)
-    msg.header.frame_id = frame_id
-    msg.joint_names = [child_frame_id]
+def _trajectory_point(ref: Reference, time_from_start_ns: int) -> MultiDOFJointTrajectoryPoint:
+    """One reference as a trajectory point: pose, (v_r, w_r), (dv_r/dt, dw_r/dt)."""
     pt = MultiDOFJointTrajectoryPoint()
     tf = Transform()
     tf.translation.x = float(ref.x)
@@ -192,7 +185,19 @@ def reference_to_msg(ref: Reference, stamp_ns: int, time_from_start_ns: int,
     pt.velocities = [vel]
     pt.accelerations = [acc]
     pt.time_from_start = ns_to_duration(time_from_start_ns)
-    msg.points = [pt]
+    return pt
+
+
+def reference_to_msg(ref: Reference, stamp_ns: int, time_from_start_ns: int,
+                     frame_id: str = 'odom', child_frame_id: str = 'base_link'
+                     ) -> MultiDOFJointTrajectory:
+    """Convert a Reference to a one-point ``MultiDOFJointTrajectory`` (docs/interfaces.md)."""
+    _finite('reference', *(float(c) for c in ref))
+    msg = MultiDOFJointTrajectory()
+    msg.header.stamp = ns_to_time(stamp_ns)
+    msg.header.frame_id = frame_id
+    msg.joint_names = [child_frame_id]
+    msg.points = [_trajectory_point(ref, time_from_start_ns)]
     return msg
 
 
@@ -398,23 +403,7 @@ def trajectory_to_msg(traj: SampledTrajectory, stamp_ns: int, frame_id: str = 'o
     pts = []
     for r in traj.points:
         _finite('trajectory', *(float(c) for c in r))
-        pt = MultiDOFJointTrajectoryPoint()
-        tf = Transform()
-        tf.translation.x = float(r.x)
-        tf.translation.y = float(r.y)
-        qx, qy, qz, qw = yaw_to_quat(float(r.theta))
-        tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w = qx, qy, qz, qw
-        vel = Twist()
-        vel.linear.x = float(r.v)
-        vel.angular.z = float(r.w)
-        acc = Twist()
-        acc.linear.x = float(r.a)
-        acc.angular.z = float(r.alpha)
-        pt.transforms = [tf]
-        pt.velocities = [vel]
-        pt.accelerations = [acc]
-        pt.time_from_start = ns_to_duration(sec_to_ns(r.t))
-        pts.append(pt)
+        pts.append(_trajectory_point(r, sec_to_ns(r.t)))
     msg.points = pts
     return msg
 
