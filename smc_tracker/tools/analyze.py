@@ -21,8 +21,9 @@ containing sign / power / proposed selects the claim).
 
 Topic names default to the package's (relative: ``odom`` also matches
 ``/robot1/odom``) and can be overridden for bags recorded elsewhere. Errors
-(missing topic, truncated bag) exit with code 2 and a message, never a
-traceback.
+(missing topic, truncated bag: :class:`~smc_tracker.errors.BadBagError`; a
+bad option: :class:`~smc_tracker.errors.BadInputError`) exit with code 2 and
+a message, never a traceback.
 """
 
 from __future__ import annotations
@@ -35,15 +36,18 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from smc_tracker.core.controllers import ControllerParams, CONTROLLERS, LAWS
+from smc_tracker.core.controllers import ControllerParams, LAWS
 from smc_tracker.core.metrics import METRIC_KEYS, METRIC_UNITS, metrics_of_series
-from smc_tracker.tools import bagio
+from smc_tracker.errors import BadInputError
+from smc_tracker.tools import bagio, options
 from smc_tracker.tools.simulate_cmd import json_metrics
 
 __all__ = ['add_arguments', 'main', 'analyze_bags', 'format_side_by_side', 'json_metrics',
            'paper_report', 'paper_table', 'PAPER_CLAIMS']
 
 _UNITS = METRIC_UNITS
+# the option groups of smc_tracker.tools.options this command has
+SHARED = ('controller', 'topics')
 
 # docs/paper.md section 4: Condition 2 claims per reaching law
 PAPER_CLAIMS = {
@@ -53,8 +57,10 @@ PAPER_CLAIMS = {
 }
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``smc-tracker analyze``."""
+def add_arguments(parser: argparse.ArgumentParser, shared: bool = True) -> None:
+    """Options of ``smc-tracker analyze`` (``shared``: with the groups of :data:`SHARED` too)."""
+    if shared:
+        options.add_groups(parser, SHARED)
     parser.add_argument('bags', nargs='+', metavar='BAG', help='bag directory or .mcap/.db3 file')
     parser.add_argument('--json', metavar='OUT.json', help='write the metrics as JSON')
     parser.add_argument('--plot', metavar='DIR', help='write PNG figures into DIR')
@@ -62,19 +68,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='write a markdown table of the metrics next to the paper claims')
     parser.add_argument('--labels', nargs='+', metavar='LABEL',
                         help='one label per bag (default: the bag names)')
-    parser.add_argument('--odom', default='odom', help='odometry topic (default: odom)')
-    parser.add_argument('--reference', default='reference',
-                        help='reference topic (default: reference)')
-    parser.add_argument('--command', default=None,
-                        help='command topic (default: wheel_torques, else cmd_vel)')
     parser.add_argument('--state', default='controller_state',
                         help='controller_state topic (default: controller_state); '
                              "'none' ignores it and recomputes s, u")
     parser.add_argument('--config', metavar='FILE',
                         help='YAML config whose controller recomputes s, u for bags without '
                              'controller_state')
-    parser.add_argument('--controller', choices=CONTROLLERS, help='controller for recomputing')
-    parser.add_argument('--law', choices=LAWS, help='reaching law for recomputing')
     parser.add_argument('--dt', type=float,
                         help='control period [s] for recomputing (default: the config, else '
                              'the median odometry step of the bag)')
@@ -92,8 +91,7 @@ def controller_params(args: argparse.Namespace) -> ControllerParams:
     """Build the ControllerParams of ``--config``, then ``--controller`` / ``--law`` over it."""
     prm = ControllerParams()
     if getattr(args, 'config', None):
-        from smc_tracker.core.config import load_config
-        prm = load_config(args.config).controller
+        prm = options.load_config(args.config).controller
     kw: dict[str, Any] = {}
     if getattr(args, 'controller', None):
         kw['controller'] = args.controller
@@ -101,7 +99,11 @@ def controller_params(args: argparse.Namespace) -> ControllerParams:
         kw['law'] = args.law
     if getattr(args, 'dt', None) is not None:
         kw['dt'] = args.dt
-    return prm.with_(**kw) if kw else prm
+    try:
+        return prm.with_(**kw) if kw else prm
+    except ValueError as exc:  # ControllerParams refuses the --dt
+        msg = f'--dt: {exc}'
+        raise BadInputError(msg) from None
 
 
 def bag_period(run: bagio.RunData) -> float | None:
@@ -115,7 +117,7 @@ def _labels(bags: Sequence[str], labels: Sequence[str] | None) -> list[str]:
     if labels:
         if len(labels) != len(bags):
             msg = f'--labels: {len(labels)} labels for {len(bags)} bags'
-            raise ValueError(msg)
+            raise BadInputError(msg)
         return list(labels)
     names = [Path(b).name or str(b) for b in bags]
     if len(set(names)) < len(names):
@@ -245,7 +247,7 @@ def _write(path: str, text: str, opt: str) -> None:
         p.write_text(text)
     except OSError as exc:
         msg = f'{opt}: cannot write {str(p)!r}: {exc.strerror}'
-        raise ValueError(msg) from None
+        raise BadInputError(msg) from None
 
 
 def plot_bags(out_dir: str, results: Sequence[dict[str, Any]],
@@ -257,7 +259,7 @@ def plot_bags(out_dir: str, results: Sequence[dict[str, Any]],
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         msg = f'--plot: cannot create {str(out)!r}: {exc.strerror}'
-        raise ValueError(msg) from None
+        raise BadInputError(msg) from None
     runs = [r['series'] for r in results]
     labs = list(labels)
     torques = all('tau_r' in r for r in runs)
@@ -268,7 +270,7 @@ def plot_bags(out_dir: str, results: Sequence[dict[str, Any]],
                 plotting.plot_controls(out / 'controls.png', runs, labs, torques=torques)]
     except OSError as exc:
         msg = f'--plot: cannot write into {str(out)!r}: {exc.strerror}'
-        raise ValueError(msg) from None
+        raise BadInputError(msg) from None
 
 
 def main(args: argparse.Namespace) -> int:
@@ -276,7 +278,7 @@ def main(args: argparse.Namespace) -> int:
     labels = _labels(args.bags, args.labels)
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         msg = f'--duration must be a finite number > 0 [s], got {args.duration!r}'
-        raise ValueError(msg)
+        raise BadInputError(msg)
     state = None if str(args.state).lower() == 'none' else args.state
     results = analyze_bags(args.bags, odom=args.odom, reference=args.reference,
                            command=args.command, state=state, params=controller_params(args),

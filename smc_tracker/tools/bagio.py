@@ -42,6 +42,7 @@ from smc_tracker.core.model import posture_error, quat_to_yaw
 from smc_tracker.core.ops import NUMPY
 from smc_tracker.core.references import Reference
 from smc_tracker.core.trajectory import SampledTrajectory
+from smc_tracker.errors import BadBagError, BadInputError
 
 __all__ = ['RunData', 'read_run', 'metrics_from_run', 'aligned_series', 'recompute_commands',
            'as_sim_run', 'trim_run',
@@ -111,7 +112,7 @@ class RunData:
         if name not in self.state_fields:
             msg = (f'controller_state field {name!r} not in the bag '
                    f'(fields: {", ".join(self.state_fields) or "none"})')
-            raise ValueError(msg)
+            raise BadBagError(msg)
         return self.state[:, self.state_fields.index(name)]
 
     @property
@@ -138,19 +139,19 @@ def _resolve(path: str | Path) -> Path:
     p = Path(path)
     if not p.exists():
         msg = f'bag {str(p)!r} does not exist'
-        raise ValueError(msg)
+        raise BadBagError(msg)
     if p.is_dir() and not (p / 'metadata.yaml').exists():
         files = sorted(p.glob('*.mcap')) + sorted(p.glob('*.db3'))
         if len(files) == 1:
             return files[0]
         msg = (f'bag {str(p)!r} has no metadata.yaml and '
                f'{len(files)} storage files (.mcap/.db3); expected exactly one')
-        raise ValueError(msg)
+        raise BadBagError(msg)
     return p
 
 
 def open_reader(path: str | Path) -> Any:
-    """Open a bag with rosbags; any failure becomes a ValueError naming the bag."""
+    """Open a bag with rosbags; any failure becomes a BadBagError naming the bag."""
     from rosbags.rosbag2 import Reader
     p = _resolve(path)
     try:
@@ -159,7 +160,7 @@ def open_reader(path: str | Path) -> Any:
     except Exception as exc:  # rosbags raises ReaderError, OSError, sqlite3 errors...
         msg = (f'cannot open bag {str(path)!r} ({_storage_of(p)}): {exc}; '
                'nothing could be read (the file is truncated or corrupt?)')
-        raise ValueError(msg) from None
+        raise BadBagError(msg) from None
     return reader
 
 
@@ -200,7 +201,7 @@ def match_topic(name: str, topics: Sequence[str]) -> str | None:
 
     An exact name (leading slash optional) wins; a relative name also matches
     one topic ending in ``/name`` (a namespaced recording). Several such
-    topics are ambiguous: ValueError listing them.
+    topics are ambiguous: BadBagError listing them.
     """
     want = name.strip()
     norm = {t.lstrip('/'): t for t in topics}
@@ -213,7 +214,7 @@ def match_topic(name: str, topics: Sequence[str]) -> str | None:
         return cands[0]
     if len(cands) > 1:
         msg = f'topic {name!r} is ambiguous in this bag: {", ".join(cands)}; give the full name'
-        raise ValueError(msg)
+        raise BadBagError(msg)
     return None
 
 
@@ -565,7 +566,7 @@ def read_run(bag_path: str | Path, odom: str = 'odom', reference: str = 'referen
     :func:`match_topic`). ``command=None`` takes the first of
     ``COMMAND_TOPICS`` the bag has; ``state=None`` skips controller_state.
     ``progress``: progress bar on stderr (None: only for long reads on a tty).
-    Raises ValueError when the bag cannot be read, lacks the odometry or
+    Raises BadBagError when the bag cannot be read, lacks the odometry or
     reference topic (the text lists the bag's topics) or is truncated or
     corrupt (the text says what a sequential scan of it recovers).
     ``allow_salvage`` reads such a bag's recoverable messages instead.
@@ -583,7 +584,7 @@ def read_run(bag_path: str | Path, odom: str = 'odom', reference: str = 'referen
         if allow_salvage:
             return _read_run(_SalvageSource(salvage(p)), path, p, odom, reference, command,
                              state, progress, trajectory)
-        raise ValueError(_broken(path, p, why, _metadata_counts(p))) from None
+        raise BadBagError(_broken(path, p, why, _metadata_counts(p))) from None
     try:
         src = _ReaderSource(reader)
         try:
@@ -594,11 +595,11 @@ def read_run(bag_path: str | Path, odom: str = 'odom', reference: str = 'referen
                 return _read_run(_SalvageSource(salvage(p)), path, p, odom, reference,
                                  command, state, progress, trajectory)
             msg = _broken(path, p, f'reading failed part-way ({exc})', src.declared)
-            raise ValueError(msg) from None
+            raise BadBagError(msg) from None
     finally:
         try:
             reader.close()
-        except Exception:  # noqa: B902 - closing a broken bag
+        except Exception:  # noqa: B902 - closing a broken bag: the read's own outcome wins
             pass
 
 
@@ -619,7 +620,7 @@ def _read_run(src: Any, path: str, bag: Path, odom: str, reference: str, command
     if odom_topic is None:
         msg = (f'bag {path!r} has no odometry topic {odom!r} (use --odom); '
                f'its topics: {_describe_topics(topics, declared)}')
-        raise ValueError(msg)
+        raise BadBagError(msg)
     traj_topic = match_topic(trajectory, names) if trajectory else None
     if traj_topic is not None and (topics[traj_topic] != REFERENCE_TYPE
                                    or not declared.get(traj_topic, 1)):
@@ -628,11 +629,11 @@ def _read_run(src: Any, path: str, bag: Path, odom: str, reference: str, command
     if ref_topic is None and traj_topic is None:
         msg = (f'bag {path!r} has no reference topic {reference!r} (use --reference) and no '
                f'{trajectory!r}; its topics: {_describe_topics(topics, declared)}')
-        raise ValueError(msg)
+        raise BadBagError(msg)
     for topic, want in ((odom_topic, ODOM_TYPE), (ref_topic, REFERENCE_TYPE)):
         if topic is not None and topics[topic] != want:
             msg = f'topic {topic!r} of bag {path!r} has type {topics[topic]}, expected {want}'
-            raise ValueError(msg)
+            raise BadBagError(msg)
     state_topic = match_topic(state, names) if state else None
     if state_topic is not None and topics[state_topic] != ARRAY_TYPE:
         state_topic = None
@@ -641,7 +642,7 @@ def _read_run(src: Any, path: str, bag: Path, odom: str, reference: str, command
         if cmd_topic is None:
             msg = (f'bag {path!r} has no command topic {command!r}; '
                    f'its topics: {_describe_topics(topics, declared)}')
-            raise ValueError(msg)
+            raise BadBagError(msg)
     else:
         cmd_topic = next((t for t in (match_topic(c, names) for c in COMMAND_TOPICS)
                           if t is not None), None)
@@ -649,7 +650,7 @@ def _read_run(src: Any, path: str, bag: Path, odom: str, reference: str, command
     if cmd_type not in (None, ARRAY_TYPE, TWIST_STAMPED_TYPE, TWIST_TYPE):
         msg = (f'command topic {cmd_topic!r} has type {cmd_type}; expected {ARRAY_TYPE}, '
                f'{TWIST_STAMPED_TYPE} or {TWIST_TYPE}')
-        raise ValueError(msg)
+        raise BadBagError(msg)
 
     wanted = {odom_topic} | {t for t in (ref_topic, state_topic, cmd_topic, traj_topic) if t}
     store = make_typestore([c for c in src.conns if c.topic in wanted or not c.topic])
@@ -735,7 +736,7 @@ def _read_run(src: Any, path: str, bag: Path, odom: str, reference: str, command
     if not odom_rows:
         msg = (f'bag {path!r}: odometry topic {odom_topic!r} holds no messages; '
                f'its topics: {_describe_topics(topics, declared)}')
-        raise ValueError(msg)
+        raise BadBagError(msg)
     oa = _by_stamp(odom_rows.array())
     if trajs:
         ra = _trajectory_rows(trajs, oa[:, 0])
@@ -746,14 +747,14 @@ def _read_run(src: Any, path: str, bag: Path, odom: str, reference: str, command
         if not ref_rows:
             msg = (f'bag {path!r}: reference topic {ref_topic!r} holds no usable messages; '
                    f'its topics: {_describe_topics(topics, declared)}')
-            raise ValueError(msg)
+            raise BadBagError(msg)
         ra = _by_stamp(ref_rows.array())
         source = f'{ref_topic} (point stream, the latest at or before each odometry stamp)'
         used_ref = ref_topic
     if len(ra) == 0:
         msg = (f'bag {path!r}: no odometry sample after the start of the recorded '
                f'trajectory on {traj_topic!r}')
-        raise ValueError(msg)
+        raise BadBagError(msg)
     del odom_rows, ref_rows
     run = RunData(path=path, storage=_storage_of(bag), topics=topics, counts=counts,
                   odom_topic=odom_topic, reference_topic=str(used_ref),
@@ -896,7 +897,7 @@ def aligned_series(run: RunData, params: ControllerParams | None = None) -> dict
         msg = (f'bag {run.path!r}: no odometry sample at or after the first reference '
                f'(odometry {run.odom_t[0]:.3f}..{run.odom_t[-1]:.3f} s, reference from '
                f'{run.ref_t[0]:.3f} s)')
-        raise ValueError(msg)
+        raise BadBagError(msg)
     have = run.has_state and all(f in run.state_fields for f in ('t', 's1', 's2', 'u1', 'u2'))
     if have:
         st = run.state_field('t')
@@ -971,7 +972,7 @@ def trim_run(run: RunData, duration: float) -> RunData:
     """
     if not (math.isfinite(duration) and duration > 0.0):
         msg = f'duration must be a finite number > 0 [s], got {duration!r}'
-        raise ValueError(msg)
+        raise BadInputError(msg)
     end = run.t0 + duration - STAMP_MATCH_TOL
     o, r = run.odom_t < end, run.ref_t < end
     c = run.command_t < end if run.command_stamped else np.ones(len(run.command_t), bool)

@@ -1,10 +1,19 @@
-"""The ``smc-tracker`` command: one subcommand per module in this package."""
+"""
+The ``smc-tracker`` command: one subcommand per module in this package.
+
+A failure the user caused (:class:`~smc_tracker.errors.SmcTrackerError`: bad
+input, bad bag, bad config) exits with code 2 and its message; any other
+exception is a bug and shows its traceback.
+"""
 
 from __future__ import annotations
 
 import argparse
 import importlib
 import sys
+
+from smc_tracker.errors import SmcTrackerError
+from smc_tracker.tools import options
 
 # subcommand -> (module, one-line help)
 SUBCOMMANDS = {
@@ -18,18 +27,24 @@ SUBCOMMANDS = {
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """Parser with every subcommand whose module imports."""
-    parser = argparse.ArgumentParser(prog='smc-tracker', description=__doc__)
+    """
+    Parser of every subcommand.
+
+    A module's ``SHARED`` names the option groups of
+    :mod:`smc_tracker.tools.options` it takes (given through ``parents=``);
+    its ``add_arguments`` adds the others.
+    """
+    parser = options.Parser(prog='smc-tracker', description=__doc__)
     sub = parser.add_subparsers(dest='command', required=True)
     for name, (modname, help_text) in SUBCOMMANDS.items():
-        try:
-            mod = importlib.import_module(modname)
-        except ImportError as exc:
-            if exc.name and exc.name.startswith('smc_tracker.tools'):
-                continue  # not built yet
-            raise
-        p = sub.add_parser(name, help=help_text, description=(mod.__doc__ or help_text))
-        mod.add_arguments(p)
+        mod = importlib.import_module(modname)
+        shared = tuple(getattr(mod, 'SHARED', ()))
+        p = sub.add_parser(name, help=help_text, description=(mod.__doc__ or help_text),
+                           parents=[options.parent(shared)] if shared else [])
+        if shared:
+            mod.add_arguments(p, shared=False)
+        else:
+            mod.add_arguments(p)
         p.set_defaults(_main=mod.main)
     return parser
 
@@ -44,7 +59,7 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print('interrupted', file=sys.stderr)
         return 130
-    except ValueError as exc:  # bad input: a clear message, no traceback
+    except SmcTrackerError as exc:  # the user's input, bag or config: the message, no traceback
         print(f'smc-tracker {args.command}: error: {exc}', file=sys.stderr)
         return 2
 

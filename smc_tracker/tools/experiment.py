@@ -40,6 +40,7 @@ from smc_tracker.core.metrics import (CHATTER_WINDOW, METRIC_KEYS, metrics_of_ru
                                       SETTLE_HEADING, SETTLE_POSITION)
 from smc_tracker.core.references import condition1, condition2, PiecewiseVelocity
 from smc_tracker.core.simulate import RunSpec, simulate
+from smc_tracker.errors import BadConfigError, BadInputError
 
 __all__ = ['CASES', 'Case', 'add_arguments', 'main', 'extra_metrics', 'summarise',
            'run_experiment', 'run_ros_experiment', 'ros_run', 'ros_config', 'offline_twin',
@@ -815,7 +816,7 @@ def ros_config(base: Path, out: Path, condition: str, case: Case, seed: int, dur
     data = yaml.safe_load(base.read_text())
     if not isinstance(data, dict):
         msg = f'--config {str(base)!r}: expected a mapping of node names'
-        raise ValueError(msg)
+        raise BadConfigError(msg)
 
     def block(node: str) -> dict[str, Any]:
         key = next((k for k in data if str(k).lstrip('/') == node), node)
@@ -880,7 +881,7 @@ def ros_run(bags: Path, condition: str, case: Case, seed: int, duration: float, 
     bag = bags / name
     if bag.exists():
         msg = f'--bags: {str(bag)!r} exists already; a bag is never overwritten'
-        raise ValueError(msg)
+        raise BadInputError(msg)
     cfg = ros_config(base_config, bags / f'{name}.yaml', condition, case, seed, duration, dt,
                      limits_off)
     env = dict(os.environ)
@@ -982,7 +983,8 @@ def _ros_figures(out: Path, runs: Sequence[RosRun]) -> list[tuple[str, str]]:
             name = f'{cond}_{kind}.png'
             cap = f'{cname}, {what}, from the bags of the lockstep ROS runs (seed {sel[0].seed})'
             if kind == 'controls':
-                fn(fd / name, series, labs, title=cap, torques=all('tau_r' in x for x in series))
+                pl.plot_controls(fd / name, series, labs, title=cap,
+                                 torques=all('tau_r' in x for x in series))
             else:
                 fn(fd / name, series, labs, title=f'{cname} (ROS bags)')
             figs.append((name, cap))
@@ -1088,7 +1090,7 @@ def run_ros_experiment(out: Path, bags: Path, cases: Sequence[Case], conditions:
         plan += [(cond, c, s) for c in sel for s in range(seeds)]
     if not plan:
         msg = '--ros: nothing to run (Condition 1 runs only the cases with law (21))'
-        raise ValueError(msg)
+        raise BadInputError(msg)
     runs: list[RosRun] = []
     for i, (cond, case, seed) in enumerate(plan):
         if progress:
@@ -1131,11 +1133,11 @@ def _main_ros(args: argparse.Namespace, out: Path, scale: float, td: float | Non
     bad = [k for k in keys if k not in by_key]
     if bad:
         msg = f'--cases: unknown {", ".join(bad)}; valid: all, {", ".join(by_key)}'
-        raise ValueError(msg)
+        raise BadInputError(msg)
     base = Path(args.config) if args.config else find_config()
     if not base.is_file():
         msg = f'--config: file {str(base)!r} does not exist'
-        raise ValueError(msg)
+        raise BadConfigError(msg)
     conds = {'condition1': condition1(), 'condition2': condition2()}
     durations = {k: (td if td is not None else scale * float(v.duration))
                  for k, v in conds.items()}
@@ -1167,7 +1169,7 @@ def _main_ros(args: argparse.Namespace, out: Path, scale: float, td: float | Non
                                         base, domains, command)
     except OSError as exc:
         msg = f'--out / --bags: cannot write: {exc}'
-        raise ValueError(msg) from None
+        raise BadInputError(msg) from None
     except RuntimeError as exc:
         print(f'smc-tracker experiment --ros: error: {exc}', file=sys.stderr)
         return 1
@@ -1185,21 +1187,21 @@ def main(args: argparse.Namespace) -> int:
         args.dt = 0.01 if ros_mode else 0.001
     if args.seeds < 1:
         msg = f'--seeds must be an integer >= 1, got {args.seeds}'
-        raise ValueError(msg)
+        raise BadInputError(msg)
     if not (math.isfinite(args.dt) and 0.0 < args.dt <= 0.01):
         msg = f'--dt must be in (0, 0.01] [s], got {args.dt!r}'
-        raise ValueError(msg)
+        raise BadInputError(msg)
     scale = float(getattr(args, 'duration_scale', 1.0))
     if not (math.isfinite(scale) and scale > 0.0):
         msg = f'--duration-scale must be a finite number > 0, got {scale!r}'
-        raise ValueError(msg)
+        raise BadInputError(msg)
     td = args.test_duration
     if td is not None and not (math.isfinite(td) and td > 10 * args.dt):
         msg = f'--test-duration must be > 10 dt [s], got {td!r}'
-        raise ValueError(msg)
+        raise BadInputError(msg)
     if not str(args.out).strip():
         msg = f'--out needs a directory, got {args.out!r}'
-        raise ValueError(msg)
+        raise BadInputError(msg)
     out = Path(args.out)
     if ros_mode:
         return _main_ros(args, out, scale, td)
@@ -1214,6 +1216,6 @@ def main(args: argparse.Namespace) -> int:
         path = run_experiment(out, args.seeds, args.dt, td, command, scale)
     except OSError as exc:
         msg = f'--out: cannot write into {str(out)!r}: {exc.strerror}'
-        raise ValueError(msg) from None
+        raise BadInputError(msg) from None
     print(f'wrote {path} and {out / "figures"}/')
     return 0

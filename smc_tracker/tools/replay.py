@@ -41,18 +41,23 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from smc_tracker.core.controllers import ControllerParams, CONTROLLERS, LAWS
-from smc_tracker.tools import bagio
+from smc_tracker.core.controllers import ControllerParams
+from smc_tracker.errors import BadBagError, BadInputError
+from smc_tracker.tools import bagio, options
 
 __all__ = ['add_arguments', 'main', 'reevaluate', 'format_reevaluation', 'republish',
            'message_class']
 
 TRANSIENT_TOPICS = ('reference_path', 'reference_finished')
 SPIN_MARGIN = 0.0005  # [s] sleep until this close to a deadline, then spin-wait
+# the option groups of smc_tracker.tools.options this command has
+SHARED = ('controller', 'topics')
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``smc-tracker replay``."""
+def add_arguments(parser: argparse.ArgumentParser, shared: bool = True) -> None:
+    """Options of ``smc-tracker replay`` (``shared``: with the groups of :data:`SHARED` too)."""
+    if shared:
+        options.add_groups(parser, SHARED)
     parser.add_argument('bag', metavar='BAG', help='bag directory or .mcap/.db3 file')
     parser.add_argument('--rate', type=float, default=1.0,
                         help='playback speed factor (default 1.0)')
@@ -67,16 +72,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='feed odometry and reference through the controller offline and '
                              'compare its commands with the recorded ones (no DDS)')
     parser.add_argument('--config', metavar='FILE', help='YAML config of the controller')
-    parser.add_argument('--controller', choices=CONTROLLERS, help='controller to re-evaluate')
-    parser.add_argument('--law', choices=LAWS, help='reaching law to re-evaluate')
     parser.add_argument('--dt', type=float, help='control period [s] (default: bag odometry)')
     parser.add_argument('--tolerance', type=float, default=1e-6,
                         help='difference reported as "over tolerance" (default 1e-6)')
-    parser.add_argument('--odom', default='odom', help='odometry topic (default: odom)')
-    parser.add_argument('--reference', default='reference',
-                        help='reference topic (default: reference)')
-    parser.add_argument('--command', default=None,
-                        help='command topic (default: wheel_torques, else cmd_vel)')
     parser.add_argument('--json', metavar='OUT.json', help='write the re-evaluation as JSON')
 
 
@@ -84,8 +82,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _params(args: argparse.Namespace, run: bagio.RunData) -> ControllerParams:
     if args.config:
-        from smc_tracker.core.config import load_config
-        prm = load_config(args.config).controller
+        prm = options.load_config(args.config).controller
     else:
         prm = ControllerParams()
         steps = np.diff(run.odom_t)
@@ -99,7 +96,11 @@ def _params(args: argparse.Namespace, run: bagio.RunData) -> ControllerParams:
         kw['law'] = args.law
     if args.dt is not None:
         kw['dt'] = args.dt
-    return prm.with_(**kw) if kw else prm
+    try:
+        return prm.with_(**kw) if kw else prm
+    except ValueError as exc:  # ControllerParams refuses the --dt
+        msg = f'--dt: {exc}'
+        raise BadInputError(msg) from None
 
 
 def reevaluate(run: bagio.RunData, params: ControllerParams,
@@ -136,7 +137,7 @@ def reevaluate(run: bagio.RunData, params: ControllerParams,
     else:
         msg = (f'bag {run.path!r} has neither controller_state nor torque commands to compare '
                f'with (topics: {", ".join(sorted(run.topics))})')
-        raise ValueError(msg)
+        raise BadBagError(msg)
     steps = 0
     for name, (tt, rec, new) in pairs.items():
         d = np.abs(new - rec)
@@ -175,12 +176,12 @@ def message_class(msgtype: str) -> Any:
     parts = msgtype.split('/')
     if len(parts) != 3:
         msg = f'message type {msgtype!r} is not of the form pkg/msg/Type'
-        raise ValueError(msg)
+        raise BadBagError(msg)
     try:
         return getattr(importlib.import_module(f'{parts[0]}.{parts[1]}'), parts[2])
     except (ImportError, AttributeError):
         msg = f'message type {msgtype!r} is not installed (cannot import {parts[0]}.{parts[1]})'
-        raise ValueError(msg) from None
+        raise BadBagError(msg) from None
 
 
 def _qos(conn: Any) -> Any:
@@ -214,10 +215,10 @@ def republish(bag: str, rate: float = 1.0, topics: Sequence[str] | None = None,
     """Publish the bag's messages with their recorded timing; returns counts per topic."""
     if not (math.isfinite(rate) and rate > 0.0):
         msg = f'--rate must be a finite number > 0, got {rate!r}'
-        raise ValueError(msg)
+        raise BadInputError(msg)
     if not (math.isfinite(wait_for_subscribers) and wait_for_subscribers >= 0.0):
         msg = f'--wait-for-subscribers must be >= 0 [s], got {wait_for_subscribers!r}'
-        raise ValueError(msg)
+        raise BadInputError(msg)
     reader = bagio.open_reader(bag)
     try:
         all_topics = [c.topic for c in reader.connections]
@@ -228,7 +229,7 @@ def republish(bag: str, rate: float = 1.0, topics: Sequence[str] | None = None,
                 if t is None:
                     msg = (f'--topics: bag {bag!r} has no topic {name!r}; its topics: '
                            f'{", ".join(sorted(set(all_topics)))}')
-                    raise ValueError(msg)
+                    raise BadInputError(msg)
                 chosen.append(t)
         else:
             chosen = list(all_topics)
@@ -307,7 +308,7 @@ def main(args: argparse.Namespace) -> int:
                              command=args.command)
         if not (math.isfinite(args.tolerance) and args.tolerance >= 0.0):
             msg = f'--tolerance must be >= 0, got {args.tolerance!r}'
-            raise ValueError(msg)
+            raise BadInputError(msg)
         print(f'reference: {run.reference_source}')
         rep = reevaluate(run, _params(args, run), args.tolerance)
         rep['reference_source'] = run.reference_source
@@ -319,7 +320,7 @@ def main(args: argparse.Namespace) -> int:
                     fh.write('\n')
             except OSError as exc:
                 msg = f'--json: cannot write {args.json!r}: {exc.strerror}'
-                raise ValueError(msg) from None
+                raise BadInputError(msg) from None
         return 0
     if 'ROS_DOMAIN_ID' not in os.environ:
         print('note: ROS_DOMAIN_ID is not set; publishing on domain 0')

@@ -14,6 +14,9 @@ keys of ``smc-tracker simulate --json``).
 With no arguments: the package's ``config/smc_tracker.yaml`` (the paper's
 Condition 2 with the proposed law). DDS: localhost discovery only; the domain
 is ``--domain-id``, else the environment's ``ROS_DOMAIN_ID``, else a free one.
+``--initial-pose X,Y,THETA`` starts the simulated robot there (its
+parameters ``initial.x``, ``initial.y``, ``initial.theta``; every robot of a
+fleet).
 
 With ``--robots N`` the robots' nodes run in one ``fleet`` process
 (``smc_tracker.ros.fleet``: namespaces ``robot1`` ... ``robotN``, under
@@ -37,6 +40,9 @@ import subprocess
 import sys
 import time
 from typing import Any, Sequence
+
+from smc_tracker.errors import BadBagError, BadConfigError, BadInputError
+from smc_tracker.tools import options
 
 __all__ = ['NODES', 'GraphProcess', 'Graph', 'add_arguments', 'main', 'find_config',
            'node_overrides', 'make_graph', 'launch', 'start_graph', 'namespaced_params_file',
@@ -67,6 +73,8 @@ STARTUP_TIMEOUT = 30.0   # [s] for a node to appear on the graph
 STOP_TIMEOUT = 10.0      # [s] after SIGINT before SIGTERM, then as long again before SIGKILL
 MATCH_SETTLE = 0.5       # [s] for endpoints seen on the graph to match each other
 END_LINGER = 0.3         # [s] recording continues this long after the robot stopped
+# the option groups of smc_tracker.tools.options this command has
+SHARED = ('trajectory', 'controller', 'initial_pose')
 
 
 def find_config() -> Path:
@@ -81,21 +89,15 @@ def find_config() -> Path:
             return c
     msg = ('--config: no default config found; looked in '
            + ', '.join(str(c) for c in candidates))
-    raise ValueError(msg)
+    raise BadConfigError(msg)
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``smc-tracker run``."""
-    from smc_tracker.core.config import TRAJECTORIES
-    from smc_tracker.core.controllers import CONTROLLERS, LAWS
+def add_arguments(parser: argparse.ArgumentParser, shared: bool = True) -> None:
+    """Options of ``smc-tracker run`` (``shared``: with the groups of :data:`SHARED` too)."""
+    if shared:
+        options.add_groups(parser, SHARED)
     parser.add_argument('--config', metavar='FILE.yaml', default=None,
                         help='parameter file (default: the package config/smc_tracker.yaml)')
-    parser.add_argument('--trajectory', choices=TRAJECTORIES, default=None,
-                        help='reference trajectory (default: from the config)')
-    parser.add_argument('--waypoints', metavar='FILE.csv', default=None,
-                        help='waypoint CSV (header t,x,y[,theta]); implies --trajectory waypoints')
-    parser.add_argument('--law', choices=LAWS, default=None, help='reaching law')
-    parser.add_argument('--controller', choices=CONTROLLERS, default=None, help='controller')
     parser.add_argument('--duration', metavar='S', type=float, default=None,
                         help='run length after the start [s] (default: the trajectory)')
     parser.add_argument('--bag', metavar='DIR', default=None,
@@ -127,27 +129,30 @@ def node_overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
         if traj not in (None, 'waypoints'):
             msg = ('--waypoints is only used with --trajectory waypoints, '
                    f'got --trajectory {traj}')
-            raise ValueError(msg)
+            raise BadInputError(msg)
         wp = Path(args.waypoints)
         if not wp.is_file():
             msg = f'--waypoints: file {args.waypoints!r} does not exist'
-            raise ValueError(msg)
+            raise BadInputError(msg)
         over['reference_publisher']['waypoints.file'] = str(wp.resolve())
         traj = 'waypoints'
     if traj == 'waypoints' and not args.waypoints:
         msg = '--waypoints FILE.csv is required with --trajectory waypoints'
-        raise ValueError(msg)
+        raise BadInputError(msg)
     if traj is not None:
         over['reference_publisher']['trajectory'] = traj
     if args.duration is not None:
         if not (math.isfinite(args.duration) and args.duration > 0.0):
             msg = f'--duration must be a finite number > 0 [s], got {args.duration!r}'
-            raise ValueError(msg)
+            raise BadInputError(msg)
         over['reference_publisher']['duration'] = float(args.duration)
     if args.law is not None:
         over['smc_controller']['law'] = args.law
     if args.controller is not None:
         over['smc_controller']['controller'] = args.controller
+    if getattr(args, 'initial_pose', None) is not None:   # the simulated robot's start
+        x, y, theta = options.parse_pose(args.initial_pose)
+        over['sim_robot'].update({'initial.x': x, 'initial.y': y, 'initial.theta': theta})
     if getattr(args, 'lockstep', False):
         for n in ('sim_robot', 'smc_controller', 'reference_publisher'):
             over[n].update(lockstep=True, use_sim_time=True)
@@ -186,7 +191,7 @@ def namespaced_params_file(config: Path, out: Path) -> Path:
     data = yaml.safe_load(config.read_text())
     if not isinstance(data, dict):
         msg = f'--config {str(config)!r}: expected a mapping of node names'
-        raise ValueError(msg)
+        raise BadConfigError(msg)
     rewritten = {}
     for key, block in data.items():
         name = str(key).lstrip('/')
@@ -216,7 +221,7 @@ def pick_domain_id(requested: int | None) -> int:
     if requested is not None:
         if not 0 <= requested <= 232:
             msg = f'--domain-id must be in [0, 232], got {requested}'
-            raise ValueError(msg)
+            raise BadInputError(msg)
         return requested
     env = os.environ.get('ROS_DOMAIN_ID', '').strip()
     if env:
@@ -224,7 +229,7 @@ def pick_domain_id(requested: int | None) -> int:
             return int(env)
         except ValueError:
             msg = f'ROS_DOMAIN_ID must be an integer, got {env!r}'
-            raise ValueError(msg) from None
+            raise BadInputError(msg) from None
     candidates = random.sample(range(1, 102), 8)
     for d in candidates:
         if _domain_is_quiet(d):
@@ -337,7 +342,7 @@ def fleet_namespaces(robots: int, namespace: str = '') -> list[str]:
     """Return the namespaces of ``robots`` robots (``robot1``...; under ``namespace``)."""
     if not 1 <= robots <= 1000:
         msg = f'--robots must be in [1, 1000], got {robots}'
-        raise ValueError(msg)
+        raise BadInputError(msg)
     pre = namespace.strip('/')
     return [f'{pre}/robot{i}' if pre else f'robot{i}' for i in range(1, robots + 1)]
 
@@ -447,7 +452,7 @@ def start_graph(config: Path, overrides: dict[str, dict[str, Any]], bag: Path,
     graph = make_graph(config, bag, domain_id, namespace, log_dir)
     try:
         launch(graph, overrides, monitor, storage)
-    except BaseException:
+    except BaseException:  # Ctrl-C or any failure: stop the nodes started so far, re-raise
         graph.stop()
         raise
     return graph
@@ -589,17 +594,17 @@ def _fleet_options(args: argparse.Namespace) -> tuple[list[str], list[str]]:
     if robots is None:
         if text:
             msg = f'--trajectories {text!r} needs --robots N'
-            raise ValueError(msg)
+            raise BadInputError(msg)
         return [], []
     trajectories = [t.strip() for t in (text or '').split(',') if t.strip()]
     for t in trajectories:
         if t not in TRAJECTORIES or t == 'waypoints':
             msg = (f'--trajectories: unknown trajectory {t!r}; valid: '
                    f'{", ".join(x for x in TRAJECTORIES if x != "waypoints")}')
-            raise ValueError(msg)
+            raise BadInputError(msg)
     if getattr(args, 'lockstep', False):
         msg = '--lockstep is not available with --robots (one /clock per graph)'
-        raise ValueError(msg)
+        raise BadInputError(msg)
     return fleet_namespaces(robots, args.namespace), trajectories
 
 
@@ -609,14 +614,10 @@ def _sigterm(signum: int, frame: Any) -> None:
 
 def main(args: argparse.Namespace) -> int:
     """Run ``smc-tracker run``; returns the exit code."""
-    from smc_tracker.core.config import load_config
     from smc_tracker.tools.simulate_cmd import format_metrics, write_metrics_json
 
     config = Path(args.config) if args.config else find_config()
-    if not config.is_file():
-        msg = f'--config: file {str(config)!r} does not exist'
-        raise ValueError(msg)
-    cfg = load_config(config)  # fails early, naming the file and line
+    cfg = options.load_config(str(config))  # fails early, naming the file and line
     overrides = node_overrides(args)
     namespaces, trajectories = _fleet_options(args)
     rec_cfg = dict(getattr(cfg, 'recorder', {}) or {})
@@ -634,12 +635,12 @@ def main(args: argparse.Namespace) -> int:
         overrides['bag_recorder']['qos'] = [q for _t, q in rec_topics.values()]
     if args.json is not None and not str(args.json).strip():
         msg = f'--json needs a path, got {args.json!r}'
-        raise ValueError(msg)
+        raise BadInputError(msg)
     bag = Path(args.bag) if args.bag else Path('bags') / (
         'run-' + datetime.now().strftime('%Y%m%d-%H%M%S'))
     if bag.exists():
         msg = f'--bag: {str(bag)!r} exists already; a bag is never overwritten'
-        raise ValueError(msg)
+        raise BadInputError(msg)
     domain = pick_domain_id(args.domain_id)
     ref_flat = dict(cfg.params.get('reference_publisher', {}))
     ref_flat.update(overrides['reference_publisher'])
@@ -689,7 +690,7 @@ def main(args: argparse.Namespace) -> int:
             per_robot = {ns: metrics_of_bag(bag, ns, duration) for ns in namespaces}
         else:
             metrics = metrics_of_bag(bag, args.namespace, duration)
-    except ValueError as exc:
+    except BadBagError as exc:
         if not interrupted:
             raise
         print(f'interrupted before the run produced data; no metrics ({exc})', file=sys.stderr)
@@ -756,9 +757,8 @@ def _supervise(graph: Graph, monitor: _Monitor, duration: float, quiet: bool) ->
 
 
 def _main_argv(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog='smc-tracker run', description=__doc__)
-    add_arguments(parser)
-    return main(parser.parse_args(argv))
+    from smc_tracker.tools.cli import main as cli_main
+    return cli_main(['run', *(sys.argv[1:] if argv is None else argv)])
 
 
 if __name__ == '__main__':

@@ -6,7 +6,8 @@ Options given on the command line override those of ``--config``. A run that
 diverges (the paper's literal law, ``--controller smc-paper``, can) stops at
 the first non-finite value and is reported with ``finite: false`` and the
 time it happened; that is a result, not an error (exit code 0). Bad input
-raises ValueError naming the option (exit code 2).
+raises :class:`~smc_tracker.errors.BadInputError` (a bad ``--config``:
+:class:`~smc_tracker.errors.BadConfigError`) naming the option (exit code 2).
 """
 
 from __future__ import annotations
@@ -20,20 +21,22 @@ from typing import Any
 
 import numpy as np
 
-from smc_tracker.core.controllers import ControllerParams, CONTROLLERS, LAWS, LimitParams
+from smc_tracker.core import config
+from smc_tracker.core.controllers import ControllerParams, LimitParams
 from smc_tracker.core.disturbance import DISTRIBUTIONS, DisturbanceParams
 from smc_tracker.core.metrics import METRIC_KEYS, METRIC_UNITS, metrics_of_run, SEGMENT_KEYS
-from smc_tracker.core.references import (
-    arrive, Circle, condition1, condition2, FigureEight, load_waypoints_csv, parking,
-    Trajectory,
-)
+from smc_tracker.core.references import Trajectory
 from smc_tracker.core.simulate import RunSpec, simulate
+from smc_tracker.errors import BadInputError
+from smc_tracker.tools import options
+from smc_tracker.tools.options import parse_pose
 
 __all__ = ['TRAJECTORIES', 'Setup', 'add_arguments', 'main', 'parse_pose', 'build_setup',
            'make_trajectory', 'json_metrics', 'format_metrics', 'write_metrics_json']
 
-TRAJECTORIES = ('condition1', 'condition2', 'circle', 'figure8', 'arrive', 'parking',
-                'waypoints')
+TRAJECTORIES = config.TRAJECTORIES
+# the option groups of smc_tracker.tools.options this command has
+SHARED = ('trajectory', 'controller', 'initial_pose')
 
 # units of the metrics, for the printed table (one source: core.metrics)
 _UNITS = METRIC_UNITS
@@ -61,20 +64,10 @@ class Setup:
         return f'{self.trajectory_name}: {p.controller}{law}{lam}{lim}{dist} dt={self.dt:g}s'
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``smc-tracker simulate``."""
-    parser.add_argument('--trajectory', choices=TRAJECTORIES, default=None,
-                        help='reference (required unless --config gives one)')
-    parser.add_argument('--waypoints', metavar='FILE.csv', default=None,
-                        help='waypoint CSV (header t,x,y[,theta]) for --trajectory waypoints')
-    parser.add_argument('--controller', choices=CONTROLLERS, default=None,
-                        help="controller (default smc); smc-paper is the paper's literal law "
-                             'with its gains and lambda1 = lambda2 = 1 unless --config sets '
-                             'lambda (docs/paper.md section 7)')
-    parser.add_argument('--law', choices=LAWS, default=None,
-                        help='reaching law: sign (18), power (20), proposed (21, default)')
-    parser.add_argument('--initial-pose', metavar='X,Y,THETA', default=None,
-                        help='initial robot pose [m, m, rad] (default 0,0,0)')
+def add_arguments(parser: argparse.ArgumentParser, shared: bool = True) -> None:
+    """Options of ``smc-tracker simulate`` (``shared``: with the groups of :data:`SHARED` too)."""
+    if shared:
+        options.add_groups(parser, SHARED)
     parser.add_argument('--duration', metavar='S', type=float, default=None,
                         help='simulated time [s] (default: the trajectory duration)')
     parser.add_argument('--dt', metavar='S', type=float, default=None,
@@ -101,67 +94,38 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='write PNG figures (XY, errors, surfaces, controls) into DIR')
 
 
-def parse_pose(text: str, name: str = '--initial-pose') -> tuple[float, float, float]:
-    """Parse ``X,Y,THETA`` [m, m, rad] into three finite floats."""
-    parts = [p.strip() for p in str(text).split(',')]
-    if len(parts) != 3:
-        msg = f'{name} must be X,Y,THETA (three comma-separated numbers), got {text!r}'
-        raise ValueError(msg)
-    try:
-        vals = tuple(float(p) for p in parts)
-    except ValueError:
-        msg = f'{name} must be X,Y,THETA (three comma-separated numbers), got {text!r}'
-        raise ValueError(msg) from None
-    if not all(math.isfinite(v) for v in vals):
-        msg = f'{name} values must be finite, got {text!r}'
-        raise ValueError(msg)
-    return vals[0], vals[1], vals[2]
+# arrive and parking start at the origin offline, not at the conditions' [5, 3, pi/4]
+_OWN_START = {'arrive': (0.0, 0.0, 0.0), 'parking': (0.0, 0.0, 0.0)}
 
 
 def make_trajectory(name: str, waypoints: str | None = None) -> Trajectory:
-    """Build the named reference with its default parameters."""
-    if name == 'condition1':
-        return condition1()
-    if name == 'condition2':
-        return condition2()
-    if name == 'circle':
-        return Circle()
-    if name == 'figure8':
-        return FigureEight()
-    if name == 'arrive':
-        return arrive()
-    if name == 'parking':
-        return parking()
-    if name == 'waypoints':
-        if not waypoints:
-            msg = '--waypoints FILE.csv is required with --trajectory waypoints'
-            raise ValueError(msg)
-        try:
-            return load_waypoints_csv(waypoints)
-        except ValueError as exc:
-            msg = f'--waypoints: {exc}'
-            raise ValueError(msg) from None
-    msg = f'--trajectory must be one of {", ".join(TRAJECTORIES)}, got {name!r}'
-    raise ValueError(msg)
+    """
+    Build the named reference with its default parameters.
+
+    The one factory is :func:`smc_tracker.core.config.trajectory_from`, given
+    the reference_publisher defaults (arrive and parking from the origin).
+    """
+    if name not in TRAJECTORIES:
+        msg = f'--trajectory must be one of {", ".join(TRAJECTORIES)}, got {name!r}'
+        raise BadInputError(msg)
+    if name == 'waypoints' and not waypoints:
+        msg = '--waypoints FILE.csv is required with --trajectory waypoints'
+        raise BadInputError(msg)
+    flat = config.defaults('reference_publisher')
+    flat['trajectory'] = name
+    flat['waypoints.file'] = waypoints or ''
+    if name in _OWN_START:
+        flat['start.x'], flat['start.y'], flat['start.theta'] = _OWN_START[name]
+    try:
+        return config.trajectory_from(flat)
+    except ValueError as exc:  # only a waypoint file can be bad here
+        msg = f'--waypoints: {exc}'
+        raise BadInputError(msg) from None
 
 
 def _load_config(path: str) -> Any:
-    """``smc_tracker.core.config.load_config(path)``, with errors naming --config."""
-    if not Path(path).is_file():
-        msg = f'--config: file {path!r} does not exist'
-        raise ValueError(msg)
-    try:
-        from smc_tracker.core.config import load_config
-    except ImportError as exc:
-        if exc.name and exc.name.startswith('smc_tracker.core.config'):
-            msg = '--config: smc_tracker.core.config (load_config) is not available in this build'
-            raise ValueError(msg) from None
-        raise
-    try:
-        return load_config(path)
-    except ValueError as exc:
-        msg = f'--config {path!r}: {exc}'
-        raise ValueError(msg) from None
+    """``smc_tracker.core.config.load_config(path)``, errors as BadConfigError naming --config."""
+    return options.load_config(path)
 
 
 def build_setup(args: argparse.Namespace) -> Setup:
@@ -175,7 +139,7 @@ def build_setup(args: argparse.Namespace) -> Setup:
     if args.waypoints and args.trajectory not in (None, 'waypoints'):
         msg = ('--waypoints is only used with --trajectory waypoints, '
                f'got --trajectory {args.trajectory}')
-        raise ValueError(msg)
+        raise BadInputError(msg)
     traj_name = args.trajectory or ('waypoints' if args.waypoints else None)
     if traj_name is not None:
         trajectory = make_trajectory(traj_name, args.waypoints)
@@ -187,25 +151,24 @@ def build_setup(args: argparse.Namespace) -> Setup:
     else:
         msg = (f'--trajectory is required (one of {", ".join(TRAJECTORIES)}) '
                'unless --config gives one')
-        raise ValueError(msg)
+        raise BadInputError(msg)
     duration = args.duration if args.duration is not None else default_duration
     if not (math.isfinite(duration) and duration > 0.0):
         msg = f'--duration must be a finite number > 0 [s], got {duration!r}'
-        raise ValueError(msg)
+        raise BadInputError(msg)
     dt = args.dt if args.dt is not None else float(getattr(cfg, 'dt', None) or 0.001)
     if not (math.isfinite(dt) and 0.0 < dt <= 0.1):
         msg = f'--dt must be in (0, 0.1] [s], got {dt!r}'
-        raise ValueError(msg)
+        raise BadInputError(msg)
     if dt > duration:
         msg = f'--dt ({dt} s) must not exceed --duration ({duration} s)'
-        raise ValueError(msg)
+        raise BadInputError(msg)
     over: dict[str, Any] = {'dt': dt}
     if args.controller is not None:
-        from smc_tracker.core.config import controller_defaults
         over['controller'] = args.controller
         # smc-paper: the paper's lambda = 1 unless the config file gave lambda explicitly
         explicit = getattr(cfg, 'explicit', {}).get('smc_controller', ()) if cfg else ()
-        over.update(controller_defaults(args.controller, explicit))
+        over.update(config.controller_defaults(args.controller, explicit))
     if args.law is not None:
         over['law'] = args.law
     if args.limits_off:
@@ -214,7 +177,7 @@ def build_setup(args: argparse.Namespace) -> Setup:
     if args.seed is not None:
         if args.seed < 0:
             msg = f'--seed must be an integer >= 0, got {args.seed}'
-            raise ValueError(msg)
+            raise BadInputError(msg)
         dist = replace(dist, seed=args.seed)
     if args.no_disturbance:
         dist = replace(dist, enabled=False)
@@ -224,7 +187,7 @@ def build_setup(args: argparse.Namespace) -> Setup:
         if not (math.isfinite(args.disturbance_bound) and args.disturbance_bound > 0.0):
             msg = ('--disturbance-bound must be a finite number > 0 [m/s^2, rad/s^2], '
                    f'got {args.disturbance_bound!r}')
-            raise ValueError(msg)
+            raise BadInputError(msg)
         dist = replace(dist, bound=args.disturbance_bound)
     if args.initial_pose is not None:
         pose = parse_pose(args.initial_pose)
@@ -255,14 +218,14 @@ def json_metrics(metrics: dict[str, Any]) -> dict[str, Any]:
 
 
 def write_metrics_json(path_text: str, metrics: dict[str, Any]) -> None:
-    """Write the ``--json`` file (:func:`json_metrics`); ValueError if it cannot be written."""
+    """Write the ``--json`` file (:func:`json_metrics`); BadInputError if it cannot be written."""
     path = Path(path_text)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(json_metrics(metrics), indent=2, allow_nan=False) + '\n')
     except OSError as exc:
         msg = f'--json: cannot write {str(path)!r}: {exc.strerror}'
-        raise ValueError(msg) from None
+        raise BadInputError(msg) from None
 
 
 def _txt(v: Any) -> str:
@@ -309,7 +272,7 @@ def main(args: argparse.Namespace) -> int:
     for opt, val in (('--json', args.json), ('--plot', args.plot)):
         if val is not None and not str(val).strip():
             msg = f'{opt} needs a path, got {val!r}'
-            raise ValueError(msg)
+            raise BadInputError(msg)
     run, metrics = run_setup(setup)
     print(format_metrics(metrics, title=setup.label()))
     if not metrics['finite']:
@@ -323,6 +286,6 @@ def main(args: argparse.Namespace) -> int:
             paths = save_run_figures(args.plot, run, label=setup.label())
         except OSError as exc:
             msg = f'--plot: cannot write into {str(args.plot)!r}: {exc.strerror}'
-            raise ValueError(msg) from None
+            raise BadInputError(msg) from None
         print('figures: ' + ', '.join(str(p) for p in paths))
     return 0

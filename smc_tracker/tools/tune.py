@@ -34,6 +34,7 @@ import numpy as np
 from smc_tracker.core.controllers import ControllerParams, LAWS
 from smc_tracker.core.disturbance import DisturbanceParams
 from smc_tracker.core.references import load_waypoints_csv
+from smc_tracker.errors import BadBagError, BadInputError, SmcTrackerError
 from smc_tracker.tuning.batch import BatchEvaluator, CandidateResult, Case, Scenario
 from smc_tracker.tuning.objective import (CHATTERING_MEASURE, parse_aggregate, TERMS,
                                           VELOCITY_TOLERANCE, Weights)
@@ -133,7 +134,7 @@ def _parse_budget(text: str) -> tuple[int | None, float | None]:
             sec = math.nan
         if not (math.isfinite(sec) and sec > 0.0):
             msg = f'--budget must be evaluations >= 1 or seconds > 0 (Ts), got {text!r}'
-            raise ValueError(msg)
+            raise BadInputError(msg)
         return None, sec
     try:
         n = int(t)
@@ -141,10 +142,10 @@ def _parse_budget(text: str) -> tuple[int | None, float | None]:
         n = 0
         if not t.lstrip('-').isdigit():
             msg = f'--budget must be a number of evaluations >= 1 or seconds (Ts), got {text!r}'
-            raise ValueError(msg) from None
+            raise BadInputError(msg) from None
     if n < 1:
         msg = f'--budget must be at least 1 evaluation, got {text!r}'
-        raise ValueError(msg)
+        raise BadInputError(msg)
     return n, None
 
 
@@ -156,7 +157,7 @@ def _parse_start(text: str) -> tuple[float, float, float]:
         vals = ()
     if len(vals) != 3 or not all(math.isfinite(v) for v in vals):
         msg = f'--starts: each start must be DX,DY,DTH (three finite numbers), got {text!r}'
-        raise ValueError(msg)
+        raise BadInputError(msg)
     return vals[0], vals[1], vals[2]
 
 
@@ -175,17 +176,17 @@ def _case(spec: str, option: str, duration: float | None, csv_only: bool = False
                                    and not Path(spec).exists()):
             msg = (f'{option}: {spec!r} is neither a built-in trajectory '
                    f'({", ".join(BUILTINS)}) nor a waypoint CSV file')
-            raise ValueError(msg)
+            raise BadInputError(msg)
         try:
             traj = load_waypoints_csv(spec)
         except ValueError as exc:
             msg = f'{option}: {exc}'
-            raise ValueError(msg) from None
+            raise BadInputError(msg) from None
         name = Path(spec).stem
     dur = float(duration) if duration is not None else float(traj.duration)
     if not dur > 0.0:
         msg = f'{option}: trajectory {spec!r} has no duration; give --duration'
-        raise ValueError(msg)
+        raise BadInputError(msg)
     return Case(name, traj, dur)
 
 
@@ -198,10 +199,10 @@ def _bag_case(path: str, duration: float | None) -> Case:
         run = read_run(path, state=None)
     except ValueError as exc:
         msg = f'--bag: {exc}'
-        raise ValueError(msg) from None
+        raise BadBagError(msg) from None
     if len(run.ref_t) < 2:
         msg = f'--bag {path!r}: fewer than 2 reference points recorded'
-        raise ValueError(msg)
+        raise BadBagError(msg)
     t = run.ref_t - run.t0   # [s] time from the run start
     pts: list[Reference] = []
     for i in np.argsort(t, kind='stable'):
@@ -216,7 +217,7 @@ def _bag_case(path: str, duration: float | None) -> Case:
         traj = SampledTrajectory.from_points(pts, what=f'reference of bag {path!r}')
     except ValueError as exc:
         msg = f'--bag: {exc}'
-        raise ValueError(msg) from None
+        raise BadBagError(msg) from None
     dur = float(duration) if duration is not None else float(traj.duration)
     return Case(Path(path).name or 'bag', traj, dur)
 
@@ -232,7 +233,7 @@ def _unique(cases: list[Case]) -> tuple[Case, ...]:
 
 
 def build_setup(args: argparse.Namespace, argv: Sequence[str] | None = None) -> TuneSetup:
-    """Check every option (ValueError naming the bad one); nothing is written."""
+    """Check every option (BadInputError naming the bad one); nothing is written."""
     notes: list[str] = []
     cfg = None
     if args.config:
@@ -249,15 +250,15 @@ def build_setup(args: argparse.Namespace, argv: Sequence[str] | None = None) -> 
     dt = args.dt if args.dt is not None else (cfg_dt if cfg_dt is not None else 0.01)
     if not (math.isfinite(dt) and 0.0 < dt <= 0.1):
         msg = f'--dt must be in (0, 0.1] [s], got {dt!r}'
-        raise ValueError(msg)
+        raise BadInputError(msg)
     if cfg_dt is not None and args.dt is not None and cfg_dt != dt:
         msg = (f'--dt {dt} s differs from the control period dt = {cfg_dt} s of smc_controller '
                f'in {args.config}: tune at the rate the controller runs (or change the config)')
-        raise ValueError(msg)
+        raise BadInputError(msg)
     base = base.with_(controller=controller, law=law, dt=dt)
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         msg = f'--duration must be a finite number > 0 [s], got {args.duration!r}'
-        raise ValueError(msg)
+        raise BadInputError(msg)
     train: list[Case] = []
     names = args.trajectory
     if names is None and not args.waypoints and not args.bag:
@@ -266,7 +267,7 @@ def build_setup(args: argparse.Namespace, argv: Sequence[str] | None = None) -> 
         if n not in BUILTINS:
             msg = (f'--trajectory: unknown trajectory {n!r}; valid: {", ".join(BUILTINS)} '
                    '(waypoint files go to --waypoints)')
-            raise ValueError(msg)
+            raise BadInputError(msg)
         train.append(_case(n, '--trajectory', args.duration))
     for p in args.waypoints or []:
         train.append(_case(p, '--waypoints', args.duration, csv_only=True))
@@ -275,7 +276,7 @@ def build_setup(args: argparse.Namespace, argv: Sequence[str] | None = None) -> 
     val = [_case(p, '--validate', args.duration) for p in (args.validate or [])]
     if args.seeds < 1:
         msg = f'--seeds must be at least 1, got {args.seeds}'
-        raise ValueError(msg)
+        raise BadInputError(msg)
     if args.no_disturbance:
         dist = DisturbanceParams(enabled=False)
     elif not dist.enabled:
@@ -285,24 +286,27 @@ def build_setup(args: argparse.Namespace, argv: Sequence[str] | None = None) -> 
     budget_evals, budget_seconds = _parse_budget(args.budget)
     if args.popsize < 2:
         msg = f'--popsize must be at least 2, got {args.popsize}'
-        raise ValueError(msg)
+        raise BadInputError(msg)
     if args.seed < 0:
         msg = f'--seed must be an integer >= 0, got {args.seed}'
-        raise ValueError(msg)
+        raise BadInputError(msg)
     ranges: dict[str, tuple[float, float]] = {}
-    for item in args.ranges or []:
-        name, lo, hi = parse_range(item)
-        ranges[name] = (lo, hi)
-    space = build_space(controller, law, args.tune, ranges)
-    weights = Weights.parse(args.weight)
-    aggregate = parse_aggregate(str(args.aggregate))
+    try:
+        for item in args.ranges or []:
+            name, lo, hi = parse_range(item)
+            ranges[name] = (lo, hi)
+        space = build_space(controller, law, args.tune, ranges)
+        weights = Weights.parse(args.weight)
+        aggregate = parse_aggregate(str(args.aggregate))
+    except ValueError as exc:  # the parsers of --range, --tune, --weight, --aggregate
+        raise BadInputError(str(exc)) from None
     if not (math.isfinite(args.max_final_error) and args.max_final_error > 0.0):
         msg = f'--max-final-error must be > 0 [m], got {args.max_final_error!r}'
-        raise ValueError(msg)
+        raise BadInputError(msg)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         msg = f'--out: {str(out)!r} exists and is not a directory'
-        raise ValueError(msg)
+        raise BadInputError(msg)
     seeds = tuple(range(n_seeds))
     train_sc = Scenario(_unique(train), seeds, starts, dist, dt)
     val_sc = None
@@ -378,7 +382,7 @@ def run_search(setup: TuneSetup, quiet: bool = True) -> SearchResult:
         import cma
     except ImportError:
         msg = "smc-tracker tune needs the cma package: pip install -e '.[tune]'"
-        raise ValueError(msg) from None
+        raise SmcTrackerError(msg) from None
     ev = BatchEvaluator(setup.train, setup.weights, setup.aggregate, setup.max_final_error)
     space = setup.space
     x0 = np.clip(space.encode(setup.base), 0.02, 0.98)
