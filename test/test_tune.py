@@ -23,7 +23,8 @@ from smc_tracker.core.simulate import simulate
 from smc_tracker.tools import tune
 from smc_tracker.tools.cli import main as cli_main
 from smc_tracker.tuning.batch import BatchEvaluator, Case, MultiplexedTrajectory, Scenario
-from smc_tracker.tuning.objective import aggregate_runs, run_cost, run_terms, TERMS, Weights
+from smc_tracker.tuning.objective import (aggregate_runs, run_cost, run_terms, run_terms_rows,
+                                          TERMS, Weights)
 from smc_tracker.tuning.space import build_space, DEFAULT_BOXES, ParamBox
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -162,6 +163,67 @@ def test_one_call_multiplexed_equals_per_trajectory() -> None:
         k = ev.k_case[j]
         ref = simulate(case.trajectory, [runs[i] for i in sel], ev.k_steps * 0.01, dt=0.01)
         assert np.allclose(one.state[sel, :k + 1], ref.state[:, :k + 1], rtol=0, atol=1e-12)
+
+
+def test_terms_rows_equal_run_terms_exactly() -> None:
+    """run_terms_rows (all runs of a trajectory at once) gives run_terms' values bit for bit."""
+    sc = _scenario(_three_cases(3.0), seeds=(0, 1, 2))
+    ev = BatchEvaluator(sc, Weights())
+    pop = [ControllerParams(dt=0.01).with_(k1=k, lambda1=lam) for k, lam in
+           ((5.0, 2.0), (60.0, 30.0), (0.5, 0.3))]
+    results, where = ev.evaluate(pop)
+    i = 0
+    for c, prm in zip(results, pop):
+        for j, _ in enumerate(sc.cases):
+            for q in range(sc.runs_per_case):
+                want = ev.terms_of(ev.run_slice(*where[i], j), prm)
+                got = c.terms[j][q]
+                assert got.keys() == want.keys()
+                for key, val in want.items():
+                    assert got[key] == val or (val != val and got[key] != got[key]), (i, key)
+                i += 1
+    # a diverged row, a too fast row and a lost row, beside a good one
+    t = np.arange(300) * 0.01
+    rng = np.random.default_rng(3)
+    xe = 0.01 * rng.standard_normal((4, 300))
+    ye, the, u1, u2 = (0.01 * rng.standard_normal((4, 300)) for _ in range(4))
+    v = np.ones((4, 300))
+    sat = rng.integers(0, 64, size=(4, 300))
+    xe[1, 100] = np.nan
+    v[2, 50] = 7.0
+    xe[3, -1] = 3.0
+    rows = run_terms_rows(t, xe, ye, the, u1, u2, sat, v, 0.0 * v, 6.0, 10.0, 1.0)
+    for r in range(4):
+        want = run_terms(t, xe[r], ye[r], the[r], u1[r], u2[r], sat[r], v[r], 0.0 * v[r], 6.0,
+                         10.0, 1.0)
+        assert rows[r]['feasible'] == want['feasible'] and rows[r]['reason'] == want['reason']
+        for key in TERMS:
+            assert rows[r][key] == want[key] or (math.isnan(want[key])
+                                                 and math.isnan(rows[r][key])), (r, key)
+    assert [r['feasible'] for r in rows] == [True, False, False, False]
+
+
+def test_delays_are_scenarios_like_seeds() -> None:
+    """Scenario delays (0, 2): twice the runs, each simulated with its delay, worst over both."""
+    sc = Scenario(_three_cases(1.0), (0,), ((0.0, 0.0, 0.0),), DisturbanceParams(), 0.01,
+                  delays=(0, 2))
+    assert sc.runs_per_candidate == 6 and sc.runs_per_case == 2
+    ev = BatchEvaluator(sc, Weights())
+    prm = ControllerParams(dt=0.01).with_(k1=30.0, lambda1=15.0)
+    (res,), where = ev.evaluate([prm])
+    runs, index = ev._runs([prm])
+    assert [r.delay_steps for r in runs] == [0, 2] * 3
+    for i, run in enumerate(runs):
+        j = int(index[i])
+        alone = simulate(sc.cases[j].trajectory, [run], ev.k_case[j] * 0.01, dt=0.01)
+        got = ev.run_slice(*where[i], j)
+        assert np.allclose(got['state'], alone.state[0], rtol=0, atol=1e-12)
+    costs = res.costs[0]
+    assert costs[1] != costs[0]   # the delay changes the run
+    assert res.per_case['condition2'] == max(costs)
+    with pytest.raises(ValueError, match='delays'):
+        BatchEvaluator(Scenario(_three_cases(1.0), (0,), ((0.0, 0.0, 0.0),),
+                                DisturbanceParams(), 0.01, delays=(-1,)), Weights())
 
 
 def test_dt_mismatch_refused() -> None:

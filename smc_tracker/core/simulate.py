@@ -13,6 +13,15 @@ optionally through the quaternion round trip of an Odometry message), the
 reference at t_k and its memory; it returns torques (9); the robot turns them
 into accelerations (7), subtracts the disturbance held at t_k (8), and
 :func:`~smc_tracker.core.model.step` integrates over dt.
+
+Actuation delay (``RunSpec.delay_steps`` = d, whole control periods, default
+0): the torques computed at step k reach the robot at step k + d, so over
+[t_k, t_k+1) the robot integrates the torques computed at step k - d (zero
+torque for k < d, before the first command arrives). The controller still
+sees the state at t_k and records the command it computed at step k (the
+``signals``). It is the odometry-to-command latency of the free-running
+nodes (a command computed from odometry at t_k lands one or two periods
+later), which the delay-free loop does not have.
 """
 
 from __future__ import annotations
@@ -45,6 +54,13 @@ class RunSpec:
     initial_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)   # [m, m, rad]
     initial_velocity: tuple[float, float] = (0.0, 0.0)            # [m/s, rad/s]
     disturbance: DisturbanceParams = DisturbanceParams()
+    delay_steps: int = 0                                          # actuation delay [periods]
+
+    def __post_init__(self) -> None:
+        d = self.delay_steps
+        if isinstance(d, bool) or not isinstance(d, (int, np.integer)) or d < 0:
+            msg = f'delay_steps must be an integer >= 0 (control periods), got {d!r}'
+            raise ValueError(msg)
 
 
 @dataclass
@@ -56,7 +72,8 @@ class SimResult:
     in :class:`Reference` field order; ``signals[name]`` (N, K) for every
     :class:`Command` field; ``disturbance`` (N, K, 2); ``diverged_at`` (N,)
     time [s] of the first non-finite value, nan if none. A run that diverged
-    holds nan from then on.
+    holds nan from then on. ``signals`` holds only the names asked for
+    (``simulate(..., signals=...)``; all of :data:`SIGNALS` by default).
     """
 
     t: np.ndarray
@@ -116,9 +133,15 @@ def _disturbance_table(runs: Sequence[RunSpec], k_steps: int, dt: float) -> np.n
     """(N, K, 2) disturbance in force at each control step."""
     out = np.zeros((len(runs), k_steps, 2))
     times = np.arange(k_steps) * dt
+    done: dict[DisturbanceParams, int] = {}   # runs with the same model and seed share a row
     for i, r in enumerate(runs):
         if not r.disturbance.enabled:
             continue
+        first = done.get(r.disturbance)
+        if first is not None:
+            out[i] = out[first]
+            continue
+        done[r.disturbance] = i
         seq = DisturbanceSequence(r.disturbance)
         idx = np.floor(times / r.disturbance.period + 1e-9).astype(int)
         out[i] = seq.samples(int(idx[-1]) + 1 if k_steps else 0)[idx]
@@ -127,14 +150,17 @@ def _disturbance_table(runs: Sequence[RunSpec], k_steps: int, dt: float) -> np.n
 
 def simulate(trajectory: Trajectory, runs: Sequence[RunSpec], duration: float,
              dt: float = 0.001, backend: str = 'numpy', yaw_through_quaternion: bool = False,
-             record: bool = True) -> SimResult:
+             record: bool = True, signals: Sequence[str] | None = None) -> SimResult:
     """
     Simulate ``runs`` against ``trajectory`` for ``duration`` [s] with step ``dt`` [s].
 
     ``record=False`` keeps only the final state (and divergence times), for
-    throughput measurements. ``yaw_through_quaternion`` makes the controller
-    see the heading after the yaw -> quaternion -> yaw round trip, as a node
-    reading ``nav_msgs/Odometry`` does.
+    throughput measurements. ``signals`` (names of :data:`SIGNALS`) records
+    only those controller signals (default: all); the states are always
+    recorded. ``yaw_through_quaternion`` makes the controller see the
+    heading after the yaw -> quaternion -> yaw round trip, as a node reading
+    ``nav_msgs/Odometry`` does. Each run's ``delay_steps`` delays its
+    actuation (module text).
     """
     if not (math.isfinite(duration) and duration > 0.0):
         msg = f'duration must be > 0 [s], got {duration!r}'
@@ -145,6 +171,11 @@ def simulate(trajectory: Trajectory, runs: Sequence[RunSpec], duration: float,
     if backend not in ('numpy', 'scalar'):
         msg = f'backend must be numpy or scalar, got {backend!r}'
         raise ValueError(msg)
+    names = tuple(SIGNALS) if signals is None else tuple(signals)
+    unknown = [nm for nm in names if nm not in SIGNALS]
+    if unknown:
+        msg = f'unknown signal(s) {", ".join(map(repr, unknown))}; valid: {", ".join(SIGNALS)}'
+        raise ValueError(msg)
     runs = list(runs)
     n = len(runs)
     k_steps = int(round(duration / dt))
@@ -154,8 +185,10 @@ def simulate(trajectory: Trajectory, runs: Sequence[RunSpec], duration: float,
         refs[:, 3] = yaw_roundtrip(refs[:, 3])
     dist = _disturbance_table(runs, k_steps, dt)
     kk = k_steps + 1 if record else 1
-    state = np.full((n, kk, 5), np.nan)
-    signals = {name: np.full((n, k_steps if record else 0), np.nan) for name in SIGNALS}
+    # the numpy path writes every element of every group (no early stop): no nan fill
+    alloc = np.full if backend == 'scalar' else (lambda shape, _v: np.empty(shape))
+    state = alloc((n, kk, 5), np.nan)
+    sig = {name: alloc((n, k_steps if record else 0), np.nan) for name in names}
     diverged = np.full(n, np.nan)
     if backend == 'scalar':
         groups = [[i] for i in range(n)]
@@ -166,96 +199,122 @@ def simulate(trajectory: Trajectory, runs: Sequence[RunSpec], duration: float,
         groups = list(by.values())
     for idx in groups:
         _simulate_group(runs, idx, refs, dist, dt, k_steps, backend, yaw_through_quaternion,
-                        record, state, signals, diverged)
-    return SimResult(t, state, refs, signals, dist, diverged, runs)
+                        record, state, sig, diverged)
+    return SimResult(t, state, refs, sig, dist, diverged, runs)
 
 
 def _simulate_group(runs: Sequence[RunSpec], idx: list[int], refs: np.ndarray, dist: np.ndarray,
                     dt: float, k_steps: int, backend: str, yaw_q: bool, record: bool,
                     state: np.ndarray, signals: dict[str, np.ndarray],
                     diverged: np.ndarray) -> None:
+    if backend == 'scalar':
+        _simulate_scalar(runs[idx[0]], idx[0], refs, dist, dt, k_steps, yaw_q, record, state,
+                         signals, diverged)
+        return
     ia = np.asarray(idx)
-    scalar = backend == 'scalar'
-    if scalar:
-        ops: Any = SCALAR
-        prm: Any = runs[idx[0]].params
-        r0 = runs[idx[0]]
-        x: Any = (*map(float, r0.initial_pose), *map(float, r0.initial_velocity))
-        dist_g: Any = dist[idx[0]].tolist()
-        ref_rows = [Reference(*row) for row in refs.tolist()]
-    else:
-        ops = NUMPY
-        prm = _stack_params([runs[i].params for i in idx])
-        init = np.array([(*runs[i].initial_pose, *runs[i].initial_velocity) for i in idx],
-                        dtype=float)
-        x = tuple(init[:, j].copy() for j in range(5))
-        dist_g = dist[ia]
-        ref_rows = [Reference(*row) for row in refs]
+    ng = len(idx)
+    ops = NUMPY
+    prm = _stack_params([runs[i].params for i in idx])
+    init = np.array([(*runs[i].initial_pose, *runs[i].initial_velocity) for i in idx],
+                    dtype=float)
+    x: Any = tuple(init[:, j].copy() for j in range(5))
+    dist_g = dist[ia]
+    ref_rows = [Reference(*row) for row in refs]
     robot = prm.robot
     mem = initial_memory(ref_rows[0], prm)
-    if not scalar:
-        ng = len(idx)
-        mem = Memory(np.full(ng, float(mem.d)) if np.ndim(mem.d) == 0
-                     else np.asarray(mem.d, dtype=float),
-                     np.full(ng, mem.mode), np.full(ng, mem.direction))
-        div_t = np.full(len(idx), np.nan)
-    states: list[Any] = [x]
-    cmds: list[Command] = []
-    rec: np.ndarray | None = None
-    if record and not scalar:  # preallocated (K, fields, n): one column write per step
-        rec = np.empty((k_steps, len(SIGNALS), len(idx)))
+    mem = Memory(np.full(ng, float(mem.d)) if np.ndim(mem.d) == 0
+                 else np.asarray(mem.d, dtype=float),
+                 np.full(ng, mem.mode), np.full(ng, mem.direction))
+    div_t = np.full(ng, np.nan)
+    # actuation delay: ring buffers of the accelerations of the last d_max + 1 commands
+    delay = np.asarray([runs[i].delay_steps for i in idx], dtype=np.int64)
+    d_max = int(delay.max()) if ng else 0
+    if d_max > 0:
+        slots = d_max + 1
+        buf_v = np.zeros((slots, ng))   # zero torque until the first command arrives
+        buf_w = np.zeros((slots, ng))
+        cols = np.arange(ng)
+    names = list(signals)
+    fields_j = [SIGNALS.index(nm) for nm in names]
+    if record:  # preallocated (K, fields, n) and (K+1, 5, n): one row write per step
+        rec = np.empty((k_steps, len(names), ng))
+        st = np.empty((k_steps + 1, 5, ng))
+        st[0] = init.T
     for k in range(k_steps):
         meas = x if not yaw_q else (x[0], x[1], yaw_roundtrip(x[2]), x[3], x[4])
         cmd = control(meas, ref_rows[k], mem, prm, ops)
         vdot, wdot = accel_from_torque(cmd.tau_r, cmd.tau_l, robot)
-        if scalar:
-            f1, f2 = dist_g[k]
-        else:
-            f1, f2 = dist_g[:, k, 0], dist_g[:, k, 1]
-        x = step(x, (vdot - f1, wdot - f2), dt)
+        if d_max > 0:
+            buf_v[k % slots] = vdot
+            buf_w[k % slots] = wdot
+            back = (k - delay) % slots
+            vdot, wdot = buf_v[back, cols], buf_w[back, cols]
+        x = step(x, (vdot - dist_g[:, k, 0], wdot - dist_g[:, k, 1]), dt)
         mem = advance_memory(mem, cmd, dt)
         if record:
-            if rec is not None:
-                row = rec[k]
-                for j, val in enumerate(cmd):
-                    row[j] = val
-            else:
-                cmds.append(cmd)
-            states.append(x)
-        if scalar:
-            if not (math.isfinite(vdot) and math.isfinite(wdot) and all(map(math.isfinite, x))):
-                diverged[idx[0]] = k * dt
-                break
-        else:
-            # a non-finite acceleration makes the new state non-finite: one test of their sum
-            bad = ~np.isfinite(x[0] + x[1] + x[2] + x[3] + x[4])
-            if bad.any():
-                new = bad & np.isnan(div_t)
-                div_t[new] = k * dt
-                x = tuple(np.where(bad, np.nan, c) for c in x)
-                mem = mem._replace(d=np.where(bad, np.nan, mem.d))
-    if not scalar:
-        diverged[ia] = div_t
+            row = rec[k]
+            for jj, fj in enumerate(fields_j):
+                row[jj] = cmd[fj]
+            row = st[k + 1]
+            for j in range(5):
+                row[j] = x[j]
+        # a non-finite acceleration makes the new state non-finite: one test of their sum
+        bad = ~np.isfinite(x[0] + x[1] + x[2] + x[3] + x[4])
+        if bad.any():
+            new = bad & np.isnan(div_t)
+            div_t[new] = k * dt
+            x = tuple(np.where(bad, np.nan, c) for c in x)
+            mem = mem._replace(d=np.where(bad, np.nan, mem.d))
+    diverged[ia] = div_t
     if not record:
         state[ia, 0, :] = np.stack([np.asarray(c, dtype=float) for c in x], axis=-1)
         return
-    st = np.asarray(states, dtype=float)  # (k+1, 5) or (k+1, 5, n)
-    if scalar:
-        state[idx[0], :len(st)] = st
-        if not math.isnan(diverged[idx[0]]):
-            state[idx[0], len(st) - 1] = np.nan
-    else:
-        state[ia, :len(st)] = np.transpose(st, (2, 0, 1))
-    if rec is not None:
-        for j, name in enumerate(SIGNALS):
-            signals[name][ia, :] = rec[:, j, :].T
-    elif cmds:
+    state[ia] = np.transpose(st, (2, 0, 1))
+    for jj, name in enumerate(names):
+        signals[name][ia, :] = rec[:, jj, :].T
+
+
+def _simulate_scalar(r0: RunSpec, i0: int, refs: np.ndarray, dist: np.ndarray, dt: float,
+                     k_steps: int, yaw_q: bool, record: bool, state: np.ndarray,
+                     signals: dict[str, np.ndarray], diverged: np.ndarray) -> None:
+    """One run on Python floats (the computation of a node, step by step)."""
+    prm: Any = r0.params
+    x: Any = (*map(float, r0.initial_pose), *map(float, r0.initial_velocity))
+    dist_g: Any = dist[i0].tolist()
+    ref_rows = [Reference(*row) for row in refs.tolist()]
+    robot = prm.robot
+    mem = initial_memory(ref_rows[0], prm)
+    delay = int(r0.delay_steps)
+    sent: list[tuple[float, float]] = []   # accelerations of the commands computed so far
+    states: list[Any] = [x]
+    cmds: list[Command] = []
+    for k in range(k_steps):
+        meas = x if not yaw_q else (x[0], x[1], yaw_roundtrip(x[2]), x[3], x[4])
+        cmd = control(meas, ref_rows[k], mem, prm, SCALAR)
+        vdot, wdot = accel_from_torque(cmd.tau_r, cmd.tau_l, robot)
+        if delay:
+            sent.append((vdot, wdot))
+            vdot, wdot = sent[k - delay] if k >= delay else (0.0, 0.0)
+        f1, f2 = dist_g[k]
+        x = step(x, (vdot - f1, wdot - f2), dt)
+        mem = advance_memory(mem, cmd, dt)
+        if record:
+            cmds.append(cmd)
+            states.append(x)
+        if not (math.isfinite(vdot) and math.isfinite(wdot) and all(map(math.isfinite, x))):
+            diverged[i0] = k * dt
+            break
+    if not record:
+        state[i0, 0, :] = np.asarray(x, dtype=float)
+        return
+    st = np.asarray(states, dtype=float)  # (k+1, 5)
+    state[i0, :len(st)] = st
+    if not math.isnan(diverged[i0]):
+        state[i0, len(st) - 1] = np.nan
+    if cmds:
         arr = np.asarray([tuple(c) for c in cmds], dtype=float)  # (k, F)
-        for j, name in enumerate(SIGNALS):
-            if scalar:
-                signals[name][idx[0], :len(arr)] = arr[:, j]
-            else:
-                signals[name][ia, :len(arr)] = arr[:, j, :].T
+        for name in signals:
+            signals[name][i0, :len(arr)] = arr[:, SIGNALS.index(name)]
 
 
 def simulate_one(trajectory: Trajectory, spec: RunSpec, duration: float, dt: float = 0.001,

@@ -1,8 +1,8 @@
 """
 Evaluate many candidate gains in one batch of the numpy simulator.
 
-A population of P candidates on J trajectories, S disturbance seeds and T
-starts is P x J x S x T runs, simulated by ONE call of
+A population of P candidates on J trajectories, S disturbance seeds, T
+starts and D actuation delays is P x J x S x T x D runs, simulated by ONE call of
 :func:`smc_tracker.core.simulate.simulate`: the runs that follow different
 trajectories share the call through a *multiplexed* trajectory whose
 ``sample(t)`` returns a :class:`~smc_tracker.core.references.Reference` of
@@ -14,7 +14,13 @@ trajectory's duration only.
 
 Starts are offsets ``(dx, dy, dtheta)`` [m, m, rad] from the reference pose at
 t = 0, in the reference's frame (dx ahead, dy to the left); the robot starts
-at rest.
+at rest. Delays are actuation delays in whole control periods
+(``RunSpec.delay_steps``): like the seeds, extra scenarios of every
+candidate, combined by the same robust aggregate.
+
+The runs' terms are measured a trajectory at a time over all its runs
+(:func:`~smc_tracker.tuning.objective.run_terms_rows`), and simulate records
+only the signals the terms and metrics read (:data:`RECORDED`).
 """
 
 from __future__ import annotations
@@ -31,9 +37,14 @@ from smc_tracker.core.disturbance import DisturbanceParams
 from smc_tracker.core.metrics import compute_metrics
 from smc_tracker.core.references import Reference, Trajectory
 from smc_tracker.core.simulate import RunSpec, SimResult, simulate
-from smc_tracker.tuning.objective import aggregate_runs, run_cost, run_terms, Weights
+from smc_tracker.tuning.objective import (aggregate_runs, run_cost, run_terms, run_terms_rows,
+                                          Weights)
 
-__all__ = ['Case', 'Scenario', 'CandidateResult', 'BatchEvaluator', 'MultiplexedTrajectory']
+__all__ = ['Case', 'Scenario', 'CandidateResult', 'BatchEvaluator', 'MultiplexedTrajectory',
+           'RECORDED']
+
+# the controller signals the terms (run_terms) and the metrics (compute_metrics) read
+RECORDED = ('xe', 'ye', 'the', 's1', 's2', 'u1', 'u2', 'saturation')
 
 
 @dataclass(frozen=True)
@@ -47,18 +58,29 @@ class Case:
 
 @dataclass(frozen=True)
 class Scenario:
-    """Trajectories, disturbance seeds, starts and the control period of a tune."""
+    """Trajectories, disturbance seeds, starts, actuation delays and the control period."""
 
     cases: tuple[Case, ...]
     seeds: tuple[int, ...]
     starts: tuple[tuple[float, float, float], ...]   # [m, m, rad] in the reference frame
     disturbance: DisturbanceParams
     dt: float                                        # [s] control = simulation step
+    delays: tuple[int, ...] = (0,)                   # actuation delays [control periods]
+
+    @property
+    def runs_per_case(self) -> int:
+        """S x T x D: the runs of one candidate on one trajectory (aggregated together)."""
+        return len(self.seeds) * len(self.starts) * len(self.delays)
 
     @property
     def runs_per_candidate(self) -> int:
-        """J x S x T."""
-        return len(self.cases) * len(self.seeds) * len(self.starts)
+        """J x S x T x D."""
+        return len(self.cases) * self.runs_per_case
+
+    def run_labels(self) -> list[tuple[int, tuple[float, float, float], int]]:
+        """(seed, start, delay) of the runs of one case, in batch order."""
+        return [(int(s), st, int(d)) for s in self.seeds for st in self.starts
+                for d in self.delays]
 
 
 class MultiplexedTrajectory:
@@ -92,8 +114,8 @@ class CandidateResult:
     params: ControllerParams
     objective: float                    # mean over cases of the aggregated J_run; inf = infeasible
     per_case: dict[str, float]          # aggregated J_run per trajectory
-    terms: list[list[dict[str, Any]]]   # [case][seed x start] run terms
-    costs: list[list[float]]            # [case][seed x start] J_run
+    terms: list[list[dict[str, Any]]]   # [case][seed x start x delay] run terms
+    costs: list[list[float]]            # [case][seed x start x delay] J_run
 
     @property
     def feasible(self) -> bool:
@@ -115,6 +137,10 @@ class BatchEvaluator:
             raise ValueError(msg)
         if not (math.isfinite(scenario.dt) and scenario.dt > 0.0):
             msg = f'dt must be > 0 [s], got {scenario.dt!r}'
+            raise ValueError(msg)
+        if not scenario.delays or any(isinstance(d, bool) or int(d) != d or d < 0
+                                      for d in scenario.delays):
+            msg = f'delays must be integers >= 0 (control periods), got {scenario.delays!r}'
             raise ValueError(msg)
         self.scenario = scenario
         self.weights = weights
@@ -152,13 +178,15 @@ class BatchEvaluator:
                     for dx, dy, dth in sc.starts:
                         pose = (float(r0[1] + c * dx - s * dy), float(r0[2] + s * dx + c * dy),
                                 float(r0[3] + dth))
-                        runs.append(RunSpec(params=prm, initial_pose=pose, disturbance=dist))
-                        index.append(j)
+                        for delay in sc.delays:
+                            runs.append(RunSpec(params=prm, initial_pose=pose, disturbance=dist,
+                                                delay_steps=int(delay)))
+                            index.append(j)
         return runs, np.asarray(index, dtype=int)
 
     def simulate(self, params: Sequence[ControllerParams]) -> list[tuple[SimResult, int]]:
         """
-        Simulate all runs of ``params`` (order: candidate, case, seed, start).
+        Simulate all runs of ``params`` (order: candidate, case, seed, start, delay).
 
         Returns, per run, (the SimResult holding it, its row there). One
         simulate call (multiplexed trajectories) when the core takes a
@@ -177,7 +205,7 @@ class BatchEvaluator:
             if self.batching == 'one-call':
                 try:
                     traj = MultiplexedTrajectory(self.tables, index, dt)
-                    res = simulate(traj, runs, self.k_steps * dt, dt=dt)
+                    res = simulate(traj, runs, self.k_steps * dt, dt=dt, signals=RECORDED)
                     where = [(res, i) for i in range(len(runs))]
                     self.robot_steps += len(runs) * self.k_steps
                     self.last_batch = max(self.last_batch, len(runs))
@@ -188,7 +216,7 @@ class BatchEvaluator:
                 for j, case in enumerate(self.scenario.cases):
                     sel = np.flatnonzero(index == j)
                     res = simulate(case.trajectory, [runs[i] for i in sel], self.k_case[j] * dt,
-                                   dt=dt)
+                                   dt=dt, signals=RECORDED)
                     for row, i in enumerate(sel):
                         slots[int(i)] = (res, row)
                     self.robot_steps += len(sel) * self.k_case[j]
@@ -216,23 +244,49 @@ class BatchEvaluator:
                          run['saturation'], st[:, 3], st[:, 4], prm.limits.v_max,
                          prm.limits.w_max, self.max_final_error)
 
+    def terms_rows(self, where: list[tuple[SimResult, int]], runs: list[int], j: int,
+                   prm: ControllerParams | None) -> list[dict[str, Any]]:
+        """run_terms of the runs ``runs`` (indices into ``where``), all on case ``j``."""
+        out: list[dict[str, Any] | None] = [None] * len(runs)
+        if prm is None:
+            return []
+        k = self.k_case[j]
+        groups: dict[int, tuple[SimResult, list[int], list[int]]] = {}
+        for pos, i in enumerate(runs):
+            res, row = where[i]
+            g = groups.setdefault(id(res), (res, [], []))
+            g[1].append(pos)
+            g[2].append(row)
+        for res, poss, rows in groups.values():
+            ri = np.asarray(rows)
+            sig = {name: res.signals[name][ri, :k] for name in
+                   ('xe', 'ye', 'the', 'u1', 'u2', 'saturation')}
+            st = res.state[ri, :k]
+            got = run_terms_rows(res.t[:k], sig['xe'], sig['ye'], sig['the'], sig['u1'],
+                                 sig['u2'], sig['saturation'], st[:, :, 3], st[:, :, 4],
+                                 prm.limits.v_max, prm.limits.w_max, self.max_final_error)
+            for pos, terms in zip(poss, got):
+                out[pos] = terms
+        return [t for t in out if t is not None]
+
     def evaluate(self, params: Sequence[ControllerParams]
                  ) -> tuple[list[CandidateResult], list[tuple[SimResult, int]]]:
         """Objective of each candidate, and where each run is (see :meth:`simulate`)."""
         params = list(params)
         where = self.simulate(params)
         sc = self.scenario
-        per = len(sc.seeds) * len(sc.starts)
+        per = sc.runs_per_case
+        n_j = len(sc.cases)
+        # terms a trajectory at a time, all candidates' runs on it together
+        by_case = [self.terms_rows(where, [p * n_j * per + j * per + q for p in range(len(params))
+                                           for q in range(per)], j, params[0] if params else None)
+                   for j in range(n_j)]
         out = []
-        i = 0
-        for prm in params:
+        for c_i, prm in enumerate(params):
             terms: list[list[dict[str, Any]]] = []
             costs: list[list[float]] = []
             for j, _ in enumerate(sc.cases):
-                row = []
-                for _ in range(per):
-                    row.append(self.terms_of(self.run_slice(*where[i], j), prm))
-                    i += 1
+                row = by_case[j][c_i * per:(c_i + 1) * per]
                 terms.append(row)
                 costs.append([run_cost(r, self.weights) for r in row])
             per_case = {c.name: aggregate_runs(np.asarray(cs), self.aggregate)

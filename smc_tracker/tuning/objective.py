@@ -46,7 +46,8 @@ else:
     _CHATTER = (150.0, 'm/s^3 + rad/s^3',   # ~ 1 m/s^2 of the RMS measure at 100 Hz
                 'total variation of u per second (core.metrics.chattering_index)')
 
-__all__ = ['TERMS', 'CHATTERING_MEASURE', 'Weights', 'run_terms', 'chattering_measure', 'run_cost',
+__all__ = ['TERMS', 'CHATTERING_MEASURE', 'Weights', 'run_terms', 'run_terms_rows',
+           'chattering_measure', 'run_cost',
            'aggregate_runs', 'parse_aggregate', 'LIMIT_BITS', 'VELOCITY_TOLERANCE']
 
 # term: (nominal scale, unit, description)
@@ -158,6 +159,101 @@ def run_terms(t: np.ndarray, xe: np.ndarray, ye: np.ndarray, the: np.ndarray,
     elif float(pe[-1]) > max_final_error:
         reason = f'final position error {float(pe[-1]):.3g} m > {max_final_error:g} m'
     out.update(feasible=not reason, reason=reason or None)
+    return out
+
+
+def _weights_of(t: np.ndarray) -> np.ndarray:
+    """Hold durations of the samples: core.metrics' sample weights (the last gets the median)."""
+    return core_metrics._weights(t)
+
+
+def _rms_rows(t: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """core.metrics.rms of every row of ``x`` (R, K) sampled at ``t`` (K,)."""
+    w = _weights_of(t)
+    x = np.ascontiguousarray(x)   # a row sum is then the 1-D (pairwise) sum of run_terms
+    return np.sqrt(np.sum(w * x * x, axis=1) / np.sum(w))
+
+
+def _integral_rows(t: np.ndarray, x: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """core.metrics._trapezoid_integral of every row of ``x`` (R, K) (the same arithmetic)."""
+    tau = np.clip(tau, t[0], t[-1])
+    h = np.diff(t)
+    cum = np.concatenate([np.zeros((x.shape[0], 1)),
+                          np.cumsum(0.5 * h * (x[:, :-1] + x[:, 1:]), axis=1)], axis=1)
+    j = np.clip(np.searchsorted(t, tau, side='right') - 1, 0, len(t) - 2)
+    d = tau - t[j]
+    slope = (x[:, j + 1] - x[:, j]) / h[j]
+    return cum[:, j] + x[:, j] * d + 0.5 * slope * d * d
+
+
+def _chattering_rows(t: np.ndarray, u: np.ndarray, width: float) -> np.ndarray:
+    """core.metrics.chattering_rms of every row over the mask of chattering_measure (0 if none)."""
+    mask = (t >= t[0] + 0.5 * width) & (t <= t[-1] - 0.5 * width)
+    if not mask.any():
+        return np.zeros(u.shape[0])
+    lo = np.clip(t - 0.5 * width, t[0], t[-1])
+    hi = np.clip(t + 0.5 * width, t[0], t[-1])
+    hp = u - (_integral_rows(t, u, hi) - _integral_rows(t, u, lo)) / (hi - lo)
+    w = _weights_of(t)[mask]
+    return np.sqrt(np.sum(w * np.ascontiguousarray(hp[:, mask]) ** 2, axis=1) / np.sum(w))
+
+
+def run_terms_rows(t: np.ndarray, xe: np.ndarray, ye: np.ndarray, the: np.ndarray,
+                   u1: np.ndarray, u2: np.ndarray, saturation: np.ndarray, v: np.ndarray,
+                   w: np.ndarray, v_max: float, w_max: float,
+                   max_final_error: float) -> list[dict[str, Any]]:
+    """
+    :func:`run_terms` of R runs at once: the signals are (R, K) arrays sampled at ``t`` (K,).
+
+    The same arithmetic as run_terms (core.metrics' formulas, row by row), a
+    numpy call per term instead of per run and term; a test checks that
+    every value equals run_terms' exactly. Falls back to run_terms per row
+    on a core without ``chattering_rms`` or with fewer than 2 samples.
+    """
+    arrs = [np.asarray(a, dtype=float) for a in (xe, ye, the, u1, u2, v, w)]
+    n_rows = arrs[0].shape[0]
+    if CHATTERING_MEASURE != 'chattering_rms' or len(t) < 2 or n_rows == 0:
+        return [run_terms(t, xe[i], ye[i], the[i], u1[i], u2[i], saturation[i], v[i], w[i],
+                          v_max, w_max, max_final_error) for i in range(n_rows)]
+    xe, ye, the, u1, u2, v, w = arrs
+    finite = np.ones(n_rows, dtype=bool)
+    for a in arrs:
+        finite &= np.isfinite(a).all(axis=1)
+    pe = np.hypot(xe, ye)
+    half = t >= t[0] + 0.5 * (t[-1] - t[0])
+    span = float(t[-1] - t[0])
+    width = float(getattr(core_metrics, 'CHATTER_WINDOW', 0.1))
+    th = t[half]
+    cols = {
+        'steady_position': _rms_rows(th, pe[:, half]),
+        'transient_position': _rms_rows(t, pe),
+        'steady_heading': _rms_rows(th, the[:, half]),
+        'transient_heading': _rms_rows(t, the),
+        'chattering': _chattering_rows(t, u1, width) + _chattering_rows(t, u2, width),
+        'effort': (np.sum(_weights_of(t) * np.ascontiguousarray(u1 * u1 + u2 * u2), axis=1) / span
+                   if span > 0.0 else np.zeros(n_rows)),
+        'saturation': np.mean((np.asarray(saturation).astype(np.int64) & LIMIT_BITS) != 0,
+                              axis=1),
+    }
+    v_top = np.max(np.abs(v), axis=1)
+    w_top = np.max(np.abs(w), axis=1)
+    out: list[dict[str, Any]] = []
+    for i in range(n_rows):
+        if not finite[i]:
+            row: dict[str, Any] = dict.fromkeys(TERMS, math.nan)
+            row.update(feasible=False, reason='diverged')
+            out.append(row)
+            continue
+        row = {k: float(c[i]) for k, c in cols.items()}
+        reason = ''
+        if v_max > 0.0 and float(v_top[i]) > (1.0 + VELOCITY_TOLERANCE) * v_max:
+            reason = f'|v| {float(v_top[i]):.3g} m/s > v_max {v_max:g}'
+        elif w_max > 0.0 and float(w_top[i]) > (1.0 + VELOCITY_TOLERANCE) * w_max:
+            reason = f'|w| {float(w_top[i]):.3g} rad/s > w_max {w_max:g}'
+        elif float(pe[i, -1]) > max_final_error:
+            reason = f'final position error {float(pe[i, -1]):.3g} m > {max_final_error:g} m'
+        row.update(feasible=not reason, reason=reason or None)
+        out.append(row)
     return out
 
 
