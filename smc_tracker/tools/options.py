@@ -85,9 +85,9 @@ GROUPS: dict[str, Callable[[argparse.ArgumentParser], None]] = {
 }
 
 
-def parent(names: Sequence[str]) -> argparse.ArgumentParser:
+def parent(names: Sequence[str]) -> Parser:
     """Return a parent parser (``add_help=False``) holding the groups ``names``."""
-    p = argparse.ArgumentParser(add_help=False)
+    p = Parser(add_help=False)
     add_groups(p, names)
     return p
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Literal, Sequence
 
 import matplotlib
 matplotlib.use('Agg')
@@ -88,7 +88,7 @@ def plot_xy(path: str | Path, runs: Sequence[dict[str, Any]], labels: Sequence[s
     box = box[np.all(np.isfinite(box), axis=1)]
     paths = np.concatenate([np.asarray(r['state'])[:, :2] for r in runs])
     paths = paths[np.all(np.isfinite(paths), axis=1)]
-    adjustable = 'datalim'
+    adjustable: Literal['box', 'datalim'] = 'datalim'
     if len(box) and len(paths):
         lo, hi = box.min(axis=0), box.max(axis=0)
         span = float(max(np.max(hi - lo), 1.0))

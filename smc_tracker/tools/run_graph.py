@@ -31,6 +31,7 @@ from __future__ import annotations
 import argparse
 from dataclasses import dataclass, field
 from datetime import datetime
+import functools
 import math
 import os
 from pathlib import Path
@@ -520,7 +521,7 @@ class _Monitor:
         for pre in names:
             self.node.create_subscription(
                 self._Bool, f'{pre}reference_finished',
-                lambda msg, pre=pre: self._on_finished(msg, pre), self._qos_latched)
+                functools.partial(self._on_finished, pre=pre), self._qos_latched)
         self.node.create_subscription(self._Array, f'{names[0]}controller_state',
                                       self._on_state, 10)
 
