@@ -300,6 +300,24 @@ def test_tune_outputs_and_yaml_roundtrip(tmp_path: Path) -> None:
         assert fig in report and (out / fig).stat().st_size > 1000
 
 
+def test_tune_with_delays(tmp_path: Path) -> None:
+    """--delays 0 2: every candidate at both delays; the summary and report give each apart."""
+    out = tmp_path / 'out'
+    rc = cli_main(_tune_args(out, '--delays', '0', '2', '--validate', str(VAL / 'val_loop.csv')))
+    assert rc == 0
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['delays_steps'] == [0, 2]
+    assert '2 actuation delays' in summary['objective']['text']
+    for block in ('train', 'validation'):
+        for row in summary[block]['trajectories'].values():
+            for g in ('default', 'tuned'):
+                r = row[g]
+                assert r['runs'] == 2 and set(r['by_delay']) == {'0', '2'}
+                # worst case over the runs = the worse of the two delays
+                assert r['objective'] == max(b['objective'] for b in r['by_delay'].values())
+    assert '| circle | 2 |' in (out / 'report.md').read_text()
+
+
 def test_tune_kanayama_same_budget(tmp_path: Path) -> None:
     """--controller kanayama tunes the Kanayama gains with the same budget."""
     out = tmp_path / 'kan'
@@ -328,6 +346,7 @@ def test_yaml_values_roundtrip() -> None:
     (['--budget', '0'], 'at least 1 evaluation'),
     (['--trajectory', 'nowhere'], "unknown trajectory 'nowhere'"),
     (['--weight', 'wobble=1'], 'NAME one of'),
+    (['--delays', '0', '-1'], '--delays must be'),
 ])
 def test_bad_input_exit_2_nothing_written(tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                           extra: list[str], needle: str) -> None:

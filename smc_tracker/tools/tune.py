@@ -36,8 +36,8 @@ from smc_tracker.core.disturbance import DisturbanceParams
 from smc_tracker.core.references import load_waypoints_csv
 from smc_tracker.errors import BadBagError, BadInputError, SmcTrackerError
 from smc_tracker.tuning.batch import BatchEvaluator, CandidateResult, Case, Scenario
-from smc_tracker.tuning.objective import (CHATTERING_MEASURE, parse_aggregate, TERMS,
-                                          VELOCITY_TOLERANCE, Weights)
+from smc_tracker.tuning.objective import (aggregate_runs, CHATTERING_MEASURE, parse_aggregate,
+                                          TERMS, VELOCITY_TOLERANCE, Weights)
 from smc_tracker.tuning.space import build_space, ParamSpace, parse_range
 
 __all__ = ['add_arguments', 'main', 'TuneSetup', 'build_setup', 'run_search', 'format_yaml_value',
@@ -49,6 +49,7 @@ VALIDATION_SEED_OFFSET = 1000   # validation runs use seeds 1000.. (held out fro
 DEFAULT_POPSIZE = 32            # candidates per batch (CMA-ES's default is 4 + 3 ln n)
 SIGMA0 = 0.2                    # initial CMA step, in the unit cube of the boxes
 INFEASIBLE_RANK = 1e6           # rank value of an infeasible candidate (above any feasible J)
+MAX_DELAY = 100                 # [control periods] largest --delays value
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -79,6 +80,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--starts', nargs='+', metavar='DX,DY,DTH', default=None,
                         help='start offsets from the reference pose at t = 0 in its frame '
                              '[m, m, rad] (default 0,0,0: on the reference, at rest)')
+    parser.add_argument('--delays', nargs='+', metavar='D', type=int, default=None,
+                        help='actuation delays in control periods, each run like the seeds '
+                             '(the torques computed at step k act from step k + D; default 0; '
+                             'e.g. --delays 0 1 for gains that hold with a one-period latency)')
     parser.add_argument('--no-disturbance', action='store_true',
                         help='switch the disturbance off (then --seeds is 1)')
     parser.add_argument('--budget', metavar='N|Ts', default='1000',
@@ -307,12 +312,17 @@ def build_setup(args: argparse.Namespace, argv: Sequence[str] | None = None) -> 
     if out.exists() and not out.is_dir():
         msg = f'--out: {str(out)!r} exists and is not a directory'
         raise BadInputError(msg)
+    delays = tuple(args.delays) if getattr(args, 'delays', None) else (0,)
+    if any(d < 0 or d > MAX_DELAY for d in delays) or len(set(delays)) != len(delays):
+        msg = (f'--delays must be distinct integers in [0, {MAX_DELAY}] (control periods), '
+               f'got {" ".join(map(str, delays))}')
+        raise BadInputError(msg)
     seeds = tuple(range(n_seeds))
-    train_sc = Scenario(_unique(train), seeds, starts, dist, dt)
+    train_sc = Scenario(_unique(train), seeds, starts, dist, dt, delays)
     val_sc = None
     if val:
         val_sc = Scenario(_unique(val), tuple(VALIDATION_SEED_OFFSET + s for s in seeds),
-                          starts, dist, dt)
+                          starts, dist, dt, delays)
     words = list(argv) if argv is not None else sys.argv[1:]
     cmd = 'smc-tracker ' + ' '.join(shlex.quote(str(a)) for a in words)
     return TuneSetup(base, space, train_sc, val_sc, weights, aggregate,
@@ -485,7 +495,7 @@ def _summarise_case(ev: BatchEvaluator, where: list[tuple[Any, int]], cand: Cand
                     offset: int, j: int) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """Per-trajectory summary of one candidate; and its run slices (for figures)."""
     sc = ev.scenario
-    per = len(sc.seeds) * len(sc.starts)
+    per = sc.runs_per_case
     runs = [ev.run_slice(*where[offset + j * per + r], j) for r in range(per)]
     terms = cand.terms[j]
     mets = [ev.core_metrics(r) for r in runs]
@@ -501,6 +511,19 @@ def _summarise_case(ev: BatchEvaluator, where: list[tuple[Any, int]], cand: Cand
         'metrics_worst': {k: _json_num(np.max([m[k] for m in mets])) for k in keys},
         'runs': per,
     }
+    if len(sc.delays) > 1:   # the same, a delay at a time (the runs are seed, start, delay)
+        labels = sc.run_labels()
+        costs = cand.costs[j]
+        out['by_delay'] = {}
+        for d in sc.delays:
+            sel = [r for r, (_, _, dl) in enumerate(labels) if dl == d]
+            c_d = np.asarray([costs[r] for r in sel])
+            out['by_delay'][str(d)] = {
+                'objective': _json_num(aggregate_runs(c_d, ev.aggregate)),
+                'feasible': all(terms[r]['feasible'] for r in sel),
+                'terms_mean': {k: _json_num(np.mean([terms[r][k] for r in sel])) for k in TERMS},
+                'terms_worst': {k: _json_num(np.max([terms[r][k] for r in sel])) for k in TERMS},
+            }
     return out, runs
 
 
@@ -534,9 +557,13 @@ def _objective_text(setup: TuneSetup) -> str:
     agg = setup.aggregate
     agg_txt = {'worst': 'the worst case (maximum)', 'mean': 'the mean'}.get(
         str(agg), f'the {agg:g} quantile' if isinstance(agg, float) else str(agg))
+    delays = setup.train.delays
+    d_txt = (f' x {len(delays)} actuation delays ({", ".join(map(str, delays))} periods)'
+             if len(delays) > 1 else (f' at an actuation delay of {delays[0]} periods'
+                                      if delays[0] else ''))
     return (f'{setup.weights.formula()}; per trajectory, {agg_txt} of J_run over '
-            f'{len(setup.train.seeds)} seeds x {len(setup.train.starts)} starts; J = mean over '
-            f'the trajectories. Infeasible (J = inf): a diverged run, |v| or |w| above '
+            f'{len(setup.train.seeds)} seeds x {len(setup.train.starts)} starts{d_txt}; J = mean '
+            f'over the trajectories. Infeasible (J = inf): a diverged run, |v| or |w| above '
             f'{1 + VELOCITY_TOLERANCE:g} x its limit, or a final position error above '
             f'{setup.max_final_error:g} m. Chattering measure: {CHATTERING_MEASURE}.')
 
@@ -581,6 +608,7 @@ def write_outputs(setup: TuneSetup, res: SearchResult) -> dict[str, Any]:
         'seeds': {'train': list(setup.train.seeds),
                   'validation': list(setup.validation.seeds) if setup.validation else []},
         'starts': [list(s) for s in setup.train.starts],
+        'delays_steps': list(setup.train.delays),
         'disturbance': {k: v for k, v in asdict(setup.train.disturbance).items()
                         if k != 'seed'},
         'search': {
@@ -614,7 +642,9 @@ def main(args: argparse.Namespace) -> int:
     print(f'tuning {setup.base.controller}'
           + (f' law {setup.base.law}' if setup.base.controller != 'kanayama' else '')
           + f' at dt = {setup.base.dt:g} s on {", ".join(c.name for c in sc.cases)}; '
-          f'{len(sc.seeds)} seeds x {len(sc.starts)} starts; gains {", ".join(setup.space.names)}')
+          f'{len(sc.seeds)} seeds x {len(sc.starts)} starts'
+          + (f' x delays {" ".join(map(str, sc.delays))}' if sc.delays != (0,) else '')
+          + f'; gains {", ".join(setup.space.names)}')
     if setup.validation is not None:
         print('validation (held out, seeds from '
               f'{VALIDATION_SEED_OFFSET}): {", ".join(c.name for c in setup.validation.cases)}')

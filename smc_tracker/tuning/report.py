@@ -116,6 +116,20 @@ def _table(block: Mapping[str, Any] | None, title: str) -> list[str]:
                          f'| {_f(tm["saturation"])} | {_f(r["feasible"])} |')
     lines += ['', f'objective over the trajectories: default {_f(block["objective_default"])}, '
               f'tuned {_f(block["objective_tuned"])}. Terms: mean over the runs.', '']
+    delayed = [(name, row) for name, row in block['trajectories'].items()
+               if 'by_delay' in row['tuned']]
+    if delayed:
+        lines += [f'{title}, a delay at a time (actuation delay in control periods; J of the '
+                  'runs at that delay, steady RMS position error their mean):', '',
+                  '| trajectory | delay | J default | J tuned | steady RMS pos default [m] '
+                  '| steady RMS pos tuned [m] |', '|---|---|---|---|---|---|']
+        for name, row in delayed:
+            for d, rt in row['tuned']['by_delay'].items():
+                rd = row['default']['by_delay'][d]
+                lines.append(f'| {name} | {d} | {_f(rd["objective"])} | {_f(rt["objective"])} '
+                             f'| {_f(rd["terms_mean"]["steady_position"])} '
+                             f'| {_f(rt["terms_mean"]["steady_position"])} |')
+        lines.append('')
     return lines
 
 
@@ -146,9 +160,16 @@ def markdown(summary: Mapping[str, Any], figs: Mapping[str, str]) -> str:
         lo, hi = summary['search_boxes'][name]
         lines.append(f'| {name} | {summary["default_params"][name]:.6g} | {val:.6g} '
                      f'| [{lo:g}, {hi:g}] |')
-    lines += ['', 'The simulated loop applies each command at once (no actuation delay): check '
-              'the gains in real time before relying on them (docs/tuning.md, "the tuned YAML '
-              'in the nodes").', '', '## Results', '']
+    delays = summary.get('delays_steps') or [0]
+    if delays == [0]:
+        lines += ['', 'The simulated loop applies each command at once (no actuation delay): '
+                  'check the gains in real time before relying on them, or tune with '
+                  '`--delays 0 1` (docs/tuning.md, "the tuned YAML in the nodes").']
+    else:
+        lines += ['', f'Every candidate ran at the actuation delays {delays} (control periods: '
+                  'the torques computed at step k act from step k + delay), combined with the '
+                  'seeds by the aggregate above.']
+    lines += ['', '## Results', '']
     lines += _table(summary['train'], 'Train')
     lines += _table(summary['validation'], 'Validation (held out)')
     lines += ['## Figures', '',
