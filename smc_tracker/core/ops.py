@@ -7,7 +7,8 @@ numpy's per-call overhead would dominate); ``NUMPY`` evaluates it on arrays of
 shape ``(N,)`` (batched offline simulation). Both follow IEEE semantics: a
 division by zero or an overflow gives ``inf``/``nan`` instead of raising, so
 that a diverging run (the paper's literal law) can be detected rather than
-crash. ``test_ops`` checks that the two backends agree.
+crash. ``test_controllers.py::test_scalar_and_numpy_backends_agree`` checks that
+the two backends agree.
 """
 
 from __future__ import annotations
