@@ -12,19 +12,22 @@
   ros__parameters:
     use_sim_time: false
     trajectory: 'condition2'  # trajectory type
-    dt: 0.01  # publication period [s]
-    duration: 0.0  # length of the run after the start [s]
-    start_mode: 'odom'  # odom: start at the first odometry
-    start_time: 0.0  # clock time of the start [s]
+    dt: 0.01  # publication period; in lockstep the control period that snaps stamps to k dt [s]
+    duration: 0.0  # length of the run after the start (0 = the trajectory's own duration) [s]
+    start_mode: 'odom'  # odom: start at the first odometry; time: at start_time; immediate: at
+    #   once
+    start_time: 0.0  # clock time of the start (start_mode time) [s]
     lockstep: false  # publish one reference per odometry message, stamped with its stamp
     frame_id: 'odom'  # frame of the reference and the path
-    child_frame_id: 'base_link'  # joint name of the reference point
+    child_frame_id: 'base_link'  # joint name of the reference point (the robot frame it is for)
     path_resolution: 0.05  # time between the poses of reference_path [s]
-    start.x: 5.0  # reference start x [m]
-    start.y: 3.0  # reference start y [m]
-    start.theta: 0.7853981633974483  # reference start heading [rad]
+    start.x: 5.0  # reference start x (condition1/2, arrive, parking) [m]
+    start.y: 3.0  # reference start y (condition1/2, arrive, parking) [m]
+    start.theta: 0.7853981633974483  # reference start heading (condition1/2, arrive, parking)
+    #   [rad]
     condition1.duration: 10.0  # duration of condition 1 [s]
-    condition2.w2: -0.5  # w_r of condition 2 on 3 s <= t < 7.7 s [rad/s]
+    condition2.w2: -0.5  # w_r of condition 2 on 3 s <= t < 7.7 s (a digit is lost in the paper)
+    #   [rad/s]
     circle.radius: 2.0  # circle radius [m]
     circle.speed: 1.0  # speed along the circle [m/s]
     circle.center_x: 0.0  # circle centre x [m]
@@ -36,91 +39,114 @@
     figure8.center_x: 0.0  # centre x [m]
     figure8.center_y: 0.0  # centre y [m]
     figure8.duration: 20.0  # duration of the eight [s]
-    waypoints.file: ''  # waypoint CSV
+    waypoints.file: ''  # waypoint CSV (t,x,y[,theta]); a relative path is taken from the YAML
+    #   file's folder (load_config) or the working directory (node)
 
 /**/smc_controller:
   ros__parameters:
     use_sim_time: false
     controller: 'smc'  # controller type
-    law: 'proposed'  # reaching law: sign
-    k1: 5.0  # reaching gain of s1 [1/s^2]
+    law: 'proposed'  # reaching law: sign (18), power (20), proposed (21)
+    k1: 5.0  # reaching gain of s1 (K of (18), (20), (21)) [1/s^2]
     k2: 5.0  # reaching gain of s2 [1/s^2]
     l1: 0.6  # robust gain of s1, above the disturbance bound f_m1 [m/s^2]
     l2: 0.6  # robust gain of s2, above f_m2 [rad/s^2]
-    alpha: 0.3  # exponent alpha of |S| in R(S) of the proposed law
-    beta: 0.3  # rate beta of the exponential in R(S) of
-    gamma: 0.2  # exponent gamma of |S| inside the exponential of
-    p: 0.3  # offset P of
-    alpha_power: 1.5  # exponent of the power-rate law
+    alpha: 0.3  # exponent alpha of |S| in R(S) of the proposed law (21)
+    beta: 0.3  # rate beta of the exponential in R(S) of (21)
+    gamma: 0.2  # exponent gamma of |S| inside the exponential of (21)
+    p: 0.3  # offset P of (21), 0 < P < 1
+    alpha_power: 1.5  # exponent of the power-rate law (20)
     # lambda1, lambda2 (slopes of s1, s2 [1/s]) are left to the controller's default:
     # 2.0 for smc, 1.0 (the paper's (15)) for smc-paper; a value set here wins for every
     # controller.
-    lookahead_time: 0.2  # look-ahead time tau_L: aim point d = tau_L |v_r| ahead [s]
-    lookahead_filter: 0.3  # time constant of the first-order filter on d [s]
-    arrival_radius: 0.005  # theta_a := theta_r within this distance of the aim point [m]
-    det_min: 0.05  # floor on |det| of the 2x2 acceleration system
+    lookahead_time: 0.2  # look-ahead time tau_L: aim point d = tau_L |v_r| ahead (smc) [s]
+    lookahead_filter: 0.3  # time constant of the first-order filter on d (smc) [s]
+    arrival_radius: 0.005  # theta_a := theta_r within this distance of the aim point (13) [m]
+    det_min: 0.05  # floor on |det| of the 2x2 acceleration system (smc)
     kx: 3.0  # Kanayama gain kx [1/s]
     ky: 9.0  # Kanayama gain ky [1/m^2]
     kth: 6.0  # Kanayama gain ktheta [1/m]
     kv: 20.0  # Kanayama velocity-loop gain kv [1/s]
     kw: 20.0  # Kanayama velocity-loop gain kw [1/s]
-    limits.v_max: 6.0  # linear velocity limit [m/s]
-    limits.w_max: 10.0  # angular velocity limit [rad/s]
-    limits.vdot_max: 20.0  # linear acceleration limit [m/s^2]
-    limits.wdot_max: 60.0  # angular acceleration limit [rad/s^2]
-    limits.tau_max: 10.0  # wheel torque limit, per wheel [N m]
-    robot.mass: 10.0  # robot mass m [kg]
-    robot.inertia: 0.3  # moment of inertia I about the vertical axis [kg m^2]
-    robot.wheel_radius: 0.05  # wheel radius r [m]
-    robot.half_axle: 0.2  # half the distance between the wheels [m]
-    dt: 0.01  # control period: the timer of the control loop [s]
-    output_mode: 'torque'  # torque: publish wheel_torques
-    cmd_vel_type: 'stamped'  # cmd_vel message type: stamped
+    limits.v_max: 6.0  # linear velocity limit (0 disables) [m/s]
+    limits.w_max: 10.0  # angular velocity limit (0 disables) [rad/s]
+    limits.vdot_max: 20.0  # linear acceleration limit (0 disables) [m/s^2]
+    limits.wdot_max: 60.0  # angular acceleration limit (0 disables) [rad/s^2]
+    limits.tau_max: 10.0  # wheel torque limit, per wheel (0 disables) [N m]
+    robot.mass: 10.0  # robot mass m (model used by the computed torque (9)) [kg]
+    robot.inertia: 0.3  # moment of inertia I about the vertical axis (model used by the computed
+    #   torque (9)) [kg m^2]
+    robot.wheel_radius: 0.05  # wheel radius r (model used by the computed torque (9)) [m]
+    robot.half_axle: 0.2  # half the distance between the wheels (the paper's R) (model used by the
+    #   computed torque (9)) [m]
+    dt: 0.01  # control period: the step of the aim-point memory and of the cmd_vel integration,
+    #   and the timer period with trigger timer [s]
+    output_mode: 'torque'  # torque: publish wheel_torques; cmd_vel: integrate the accelerations
+    #   into velocity commands
+    cmd_vel_type: 'stamped'  # cmd_vel message type: stamped (geometry_msgs/TwistStamped) or
+    #   unstamped (geometry_msgs/Twist)
     joint_order: ['right', 'left']  # order of the wheels in the wheel_torques array
     frame_id: 'base_link'  # frame id of the TwistStamped commands
     lockstep: false  # compute exactly once per odometry stamp, with the reference of that stamp
-    trigger: 'odom'  # control step on: odom = each odometry arrival; timer = a timer at dt
-    odom_timeout: 0.5  # command a stop when no valid odometry came for this long [s]
-    reference_timeout: 0.5  # command a stop when no valid reference came for this long [s]
+    trigger: 'odom'  # what starts a control step outside lockstep: odom = the arrival of each
+    #   odometry message, expected every dt (the default: at 100 Hz it measured an
+    #   odometry-to-command latency p50 / p99 of 0.90 / 1.55 ms against 2.13 / 2.65 ms with timer,
+    #   docs/performance.md); timer = a timer at dt, on the latest odometry
+    odom_timeout: 0.5  # command a stop when no valid odometry came for this long (wall time; 0 =
+    #   never; not in lockstep) [s]
+    reference_timeout: 0.5  # command a stop when no valid reference came for this long (wall time;
+    #   0 = never; not in lockstep) [s]
 
 /**/sim_robot:
   ros__parameters:
     use_sim_time: false
-    robot.mass: 10.0  # robot mass m [kg]
-    robot.inertia: 0.3  # moment of inertia I about the vertical axis [kg m^2]
-    robot.wheel_radius: 0.05  # wheel radius r [m]
-    robot.half_axle: 0.2  # half the distance between the wheels [m]
-    dt: 0.01  # integration step [s]
-    input_mode: 'torque'  # torque: apply wheel_torques
-    cmd_vel_type: 'stamped'  # cmd_vel message type
+    robot.mass: 10.0  # robot mass m (the simulated robot) [kg]
+    robot.inertia: 0.3  # moment of inertia I about the vertical axis (the simulated robot) [kg
+    #   m^2]
+    robot.wheel_radius: 0.05  # wheel radius r (the simulated robot) [m]
+    robot.half_axle: 0.2  # half the distance between the wheels (the paper's R) (the simulated
+    #   robot) [m]
+    dt: 0.01  # integration step (RK4) and odometry period [s]
+    input_mode: 'torque'  # torque: apply wheel_torques; velocity: track cmd_vel with acceleration
+    #   limits
+    cmd_vel_type: 'stamped'  # cmd_vel message type (velocity mode)
     joint_order: ['right', 'left']  # order of the wheels in the wheel_torques array
     velocity.vdot_max: 20.0  # acceleration limit of the velocity tracker and of the stop [m/s^2]
-    velocity.wdot_max: 60.0  # angular acceleration limit of the velocity tracker and of [rad/s^2]
-    velocity.time_constant: 0.0  # time constant of the velocity tracker [s]
+    velocity.wdot_max: 60.0  # angular acceleration limit of the velocity tracker and of the stop
+    #   [rad/s^2]
+    velocity.time_constant: 0.0  # time constant of the velocity tracker (0 = reach the command in
+    #   one step) [s]
     initial.x: 0.0  # initial x [m]
     initial.y: 0.0  # initial y [m]
     initial.theta: 0.0  # initial heading [rad]
     initial.v: 0.0  # initial linear velocity [m/s]
     initial.w: 0.0  # initial angular velocity [rad/s]
     disturbance.enabled: true  # add the disturbance f of Assumption 1
-    disturbance.distribution: 'gaussian'  # gaussian (the paper), truncated or uniform
-    disturbance.bound: 0.5  # f_m of truncated and uniform: |f_i| <= bound [m/s^2, rad/s^2]
+    disturbance.distribution: 'gaussian'  # gaussian: N(0, variance), unbounded unless clipped (the
+    #   paper); truncated: N(0, variance) restricted to |f_i| <= bound; uniform: U(-bound, bound)
+    disturbance.bound: 0.5  # f_m of truncated and uniform: |f_i| <= bound (keep it below l)
+    #   [m/s^2, rad/s^2]
     disturbance.variance: 0.5  # variance of each component of f [(m/s^2)^2, (rad/s^2)^2]
     disturbance.period: 0.01  # a new disturbance sample is drawn every period [s]
-    disturbance.clip: 0.0  # gaussian only: clip |f_i| to this [m/s^2, rad/s^2]
+    disturbance.clip: 0.0  # gaussian only: clip |f_i| to this (0 = unbounded) [m/s^2, rad/s^2]
     disturbance.seed: 0  # seed of the disturbance sequence
-    frame_id: 'odom'  # odometry frame
-    child_frame_id: 'base_link'  # robot frame
-    pose_variance: 1.0e-6  # variance on the diagonal of the pose covariance [m^2, rad^2]
-    twist_variance: 1.0e-6  # variance on the diagonal of the twist covariance [m^2/s^2, rad^2/s^2]
-    publish_clock: false  # publish /clock from the simulation time
-    real_time_factor: 1.0  # simulation speed with publish_clock and no lockstep
+    frame_id: 'odom'  # odometry frame (header.frame_id)
+    child_frame_id: 'base_link'  # robot frame (child_frame_id)
+    pose_variance: 1.0e-6  # variance on the diagonal of the pose covariance (x, y, yaw;
+    #   z/roll/pitch get 1e6) [m^2, rad^2]
+    twist_variance: 1.0e-6  # variance on the diagonal of the twist covariance (vx, wz; others get
+    #   1e6) [m^2/s^2, rad^2/s^2]
+    publish_clock: false  # publish /clock from the simulation time (run the graph on use_sim_time)
+    real_time_factor: 1.0  # simulation speed with publish_clock and no lockstep (0 = as fast as
+    #   possible)
     lockstep: false  # step only once the command answering the last odometry has arrived
-    start_subscribers: 0  # free-running: wait for this many odom subscribers before the first step (0 = start at once)
+    start_subscribers: 0  # free-running: wait for this many odom subscribers before the first step
+    #   (0 = start at once)
     lockstep_subscribers: 2  # lockstep: wait for this many odom subscribers before the first step
-    lockstep_resend: 1.0  # lockstep: resend the odometry no command answered [s]
-    command_timeout: 0.5  # brake to rest when no command came for this long [s]
-    max_duration: 0.0  # stop simulating after this simulated time [s]
+    lockstep_resend: 1.0  # lockstep: resend the odometry when no command answered it for this long
+    #   (wall time; 0 = never; commands carry the stamp they answer) [s]
+    command_timeout: 0.5  # stop (brake to rest) when no command came for this long (0 = never) [s]
+    max_duration: 0.0  # stop simulating after this simulated time (0 = never) [s]
 
 /**/bag_recorder:
   ros__parameters:

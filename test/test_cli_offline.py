@@ -170,3 +170,22 @@ def test_experiment_rejects_bad_seeds(tmp_path, capsys):
     rc = main(['experiment', '--out', str(tmp_path), '--seeds', '0'])
     assert rc == 2
     assert '--seeds' in capsys.readouterr().err
+
+
+def test_shipped_yaml_comments_are_the_whole_schema_descriptions():
+    """config/smc_tracker.yaml's comments are generated (none cut off mid-sentence)."""
+    from smc_tracker.tools.docgen import comment_of, render_yaml
+    text = (ROOT / 'config' / 'smc_tracker.yaml').read_text()
+    assert render_yaml(text) == text, (
+        'config/smc_tracker.yaml comments are stale: run python -m smc_tracker.tools.docgen '
+        '--yaml config/smc_tracker.yaml')
+    assert '# offset P of (21), 0 < P < 1' in text
+    assert max(len(line) for line in text.splitlines()) <= 99
+    # a cut comment is replaced, its value and the hand-written notes are kept
+    cut = ('/**/smc_controller:\n  ros__parameters:\n    # a note\n'
+           '    p: 0.25  # offset P of\n    law: sign  # reaching law: sign\n')
+    fixed = render_yaml(cut)
+    assert fixed == ('/**/smc_controller:\n  ros__parameters:\n    # a note\n'
+                     f'    p: 0.25  # {comment_of("smc_controller", "p")}\n'
+                     f'    law: sign  # {comment_of("smc_controller", "law")}\n')
+    assert render_yaml(fixed) == fixed

@@ -1,19 +1,29 @@
 """
-Generate the README's parameter tables from the schema in ``core/config.py``.
+Generate the README's parameter tables and the YAML comments from the schema.
 
-``python -m smc_tracker.tools.docgen`` prints them; ``--write README.md``
+The schema is ``SCHEMAS`` of ``core/config.py``.
+``python -m smc_tracker.tools.docgen`` prints the tables; ``--write README.md``
 replaces the block between the ``<!-- params:begin -->`` and
 ``<!-- params:end -->`` markers. ``test_docs`` checks that the README is in
 step with the schema, so a parameter cannot be added without its row.
+
+``--yaml config/smc_tracker.yaml`` rewrites the comment of every parameter
+line of a parameter file as the whole description and unit of its schema
+entry (values, keys and the other comment lines stay as they are); a
+description too long for one line goes on on the lines below, indented as
+``#   ``. ``test_cli_offline`` checks that the shipped file is in step.
 """
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
+import re
 import sys
+import textwrap
 
 from smc_tracker.core.config import SCHEMAS
+from smc_tracker.errors import BadInputError
 
 BEGIN = '<!-- params:begin -->'
 END = '<!-- params:end -->'
@@ -48,21 +58,65 @@ def render(readme: str) -> str:
     """Return ``readme`` with its parameter block regenerated."""
     if BEGIN not in readme or END not in readme:
         msg = f'README has no {BEGIN} ... {END} block'
-        raise ValueError(msg)
+        raise BadInputError(msg)
     head, rest = readme.split(BEGIN, 1)
     _, tail = rest.split(END, 1)
     return f'{head}{BEGIN}\n{param_tables()}{END}{tail}'
 
 
+WIDTH = 99  # the longest line the YAML comments make
+_SECTION = re.compile(r'^(/\S*/)?(?P<node>[A-Za-z_]\w*):\s*$')
+_PARAM = re.compile(r'^(?P<head>    (?P<name>[A-Za-z_][\w.]*): [^#]*?)(\s*#.*)?$')
+_MORE = '    #   '   # a continuation line of a generated comment
+
+
+def comment_of(node: str, name: str) -> str | None:
+    """Return the YAML comment of a parameter (description and unit), or None if unknown."""
+    spec = next((s for s in SCHEMAS.get(node, ()) if s.name == name), None)
+    if spec is None:
+        return None
+    return spec.description + (f' [{spec.unit}]' if spec.unit else '')
+
+
+def render_yaml(text: str) -> str:
+    """Return a parameter file with each parameter's comment generated from the schema."""
+    out: list[str] = []
+    node = ''
+    lines = text.splitlines()
+    i = 0
+    while i < len(lines):
+        line = lines[i]
+        i += 1
+        sec = _SECTION.match(line)
+        if sec:
+            node = sec.group('node')
+        m = _PARAM.match(line)
+        comment = comment_of(node, m.group('name')) if m else None
+        if m is None or comment is None:
+            out.append(line)
+            continue
+        while i < len(lines) and lines[i].startswith(_MORE):
+            i += 1   # the old continuation lines
+        out += textwrap.wrap(comment, WIDTH, initial_indent=f"{m.group('head')}  # ",
+                             subsequent_indent=_MORE, break_long_words=False,
+                             break_on_hyphens=False)
+    return '\n'.join(out) + ('\n' if text.endswith('\n') else '')
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Print the tables, or rewrite the README block with ``--write``."""
+    """Print the tables, or rewrite the README block (``--write``) or a YAML's comments."""
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument('--write', metavar='README', help='rewrite this file in place')
+    parser.add_argument('--yaml', metavar='FILE.yaml',
+                        help='rewrite the parameter comments of this file in place')
     args = parser.parse_args(argv)
     if args.write:
         path = Path(args.write)
         path.write_text(render(path.read_text()))
-    else:
+    if args.yaml:
+        path = Path(args.yaml)
+        path.write_text(render_yaml(path.read_text()))
+    if not (args.write or args.yaml):
         sys.stdout.write(param_tables())
     return 0
 
