@@ -83,3 +83,11 @@ def test_every_broad_except_says_why() -> None:
                 if len(re.findall(r'[A-Za-z]{2,}', words)) < 2:
                     bare.append(f'{path.relative_to(ROOT)}:{lineno}: {line.strip()}')
     assert not bare, '\n'.join(bare)
+
+
+def test_a_bag_whose_odometry_step_is_no_control_period_is_a_bad_bag() -> None:
+    from smc_tracker.core.controllers import ControllerParams
+    from smc_tracker.tools.analyze import _with_bag_period
+    assert _with_bag_period(ControllerParams(), 0.02, 'b').dt == 0.02
+    with pytest.raises(BadBagError, match="bag 'b'.*--dt"):
+        _with_bag_period(ControllerParams(), 5.0, 'b')

@@ -38,7 +38,7 @@ import numpy as np
 
 from smc_tracker.core.controllers import ControllerParams, LAWS
 from smc_tracker.core.metrics import METRIC_KEYS, METRIC_UNITS, metrics_of_series
-from smc_tracker.errors import BadInputError
+from smc_tracker.errors import BadBagError, BadInputError
 from smc_tracker.tools import bagio, options
 from smc_tracker.tools.simulate_cmd import json_metrics
 
@@ -113,6 +113,15 @@ def bag_period(run: bagio.RunData) -> float | None:
     return float(np.median(steps)) if len(steps) else None
 
 
+def _with_bag_period(prm: ControllerParams, period: float, bag: str) -> ControllerParams:
+    """Return ``prm`` at the control period of a bag (BadBagError when it is not one)."""
+    try:
+        return prm.with_(dt=period)
+    except ValueError as exc:  # ControllerParams refuses the median odometry step
+        msg = f'bag {bag!r}: its odometry step {period:g} s is no control period ({exc}); give --dt'
+        raise BadBagError(msg) from None
+
+
 def _labels(bags: Sequence[str], labels: Sequence[str] | None) -> list[str]:
     if labels:
         if len(labels) != len(bags):
@@ -150,7 +159,7 @@ def analyze_bags(bags: Sequence[str], odom: str = 'odom', reference: str = 'refe
         prm = params or ControllerParams()
         period = bag_period(run)
         if auto_dt and not run.has_state and period is not None:
-            prm = prm.with_(dt=period)
+            prm = _with_bag_period(prm, period, str(bag))
         series = bagio.as_sim_run(run, prm)
         m = metrics_of_series(series, prm)
         out.append({'bag': str(bag), 'run': run, 'series': series, 'metrics': m,

@@ -88,7 +88,8 @@ def _params(args: argparse.Namespace, run: bagio.RunData) -> ControllerParams:
         steps = np.diff(run.odom_t)
         steps = steps[steps > 0]
         if args.dt is None and len(steps):
-            prm = prm.with_(dt=float(np.median(steps)))
+            from smc_tracker.tools.analyze import _with_bag_period
+            prm = _with_bag_period(prm, float(np.median(steps)), run.path)
     kw: dict[str, Any] = {}
     if args.controller:
         kw['controller'] = args.controller
