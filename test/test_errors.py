@@ -36,6 +36,11 @@ def test_the_tools_raise_the_class_of_the_failure(tmp_path: Path) -> None:
         simulate_cmd._load_config(str(bad))
     with pytest.raises(BadInputError, match='--waypoints'):
         simulate_cmd.make_trajectory('waypoints')
+    from smc_tracker.core.config import load_config, validate_flat
+    with pytest.raises(BadConfigError, match=r"bad\.yaml:3: .*'k1'"):
+        load_config(bad)
+    with pytest.raises(BadConfigError, match="'law'"):
+        validate_flat('smc_controller', {'law': 'bogus'})
 
 
 def _fail_with(monkeypatch: pytest.MonkeyPatch, exc: BaseException) -> None:

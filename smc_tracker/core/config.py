@@ -29,6 +29,7 @@ from smc_tracker.core.disturbance import DISTRIBUTIONS, DisturbanceParams
 from smc_tracker.core.model import RobotParams
 from smc_tracker.core.references import (arrive, Circle, condition1, condition2, FigureEight,
                                          load_waypoints_csv, parking, Trajectory)
+from smc_tracker.errors import BadConfigError
 import yaml
 
 __all__ = [
@@ -413,7 +414,7 @@ NODE_NAMES = ('reference_publisher', 'smc_controller', 'sim_robot', 'bag_recorde
 def _spec_map(node: str) -> dict[str, ParamSpec]:
     if node not in SCHEMAS:
         msg = f'node must be one of {", ".join(SCHEMAS)}, got {node!r}'
-        raise ValueError(msg)
+        raise BadConfigError(msg)
     return {s.name: s for s in SCHEMAS[node]}
 
 
@@ -428,33 +429,33 @@ def _type_name(val: Any) -> str:
 
 
 def check_value(spec: ParamSpec, val: Any) -> Any:
-    """Check one value against its spec; returns it (lists as lists) or raises ValueError."""
+    """Check one value against its spec; returns it (lists as lists), else BadConfigError."""
     where = f'parameter {spec.name!r}'
     if spec.ptype == 'double':
         if isinstance(val, bool) or not isinstance(val, float):
             hint = ' (write it with a decimal point, e.g. 5.0)' if isinstance(val, int) else ''
             msg = (f'{where} must be a double{hint}, got {_type_name(val)} {val!r}; '
                    f'valid: {spec.range_text()}')
-            raise ValueError(msg)
+            raise BadConfigError(msg)
         if not math.isfinite(val):
             msg = f'{where} must be finite, got {val!r}; valid: {spec.range_text()}'
-            raise ValueError(msg)
+            raise BadConfigError(msg)
     elif spec.ptype == 'int':
         if isinstance(val, bool) or not isinstance(val, int):
             msg = f'{where} must be an integer, got {_type_name(val)} {val!r}'
-            raise ValueError(msg)
+            raise BadConfigError(msg)
     elif spec.ptype == 'bool':
         if not isinstance(val, bool):
             msg = f'{where} must be true or false, got {_type_name(val)} {val!r}'
-            raise ValueError(msg)
+            raise BadConfigError(msg)
     elif spec.ptype == 'string':
         if not isinstance(val, str):
             msg = f'{where} must be a string, got {_type_name(val)} {val!r}'
-            raise ValueError(msg)
+            raise BadConfigError(msg)
     elif spec.ptype == 'string_array':
         if not isinstance(val, (list, tuple)) or not all(isinstance(v, str) for v in val):
             msg = f'{where} must be a list of strings, got {val!r}'
-            raise ValueError(msg)
+            raise BadConfigError(msg)
         val = list(val)
     if spec.ptype in ('double', 'int') and (spec.lo is not None or spec.hi is not None):
         lo = -math.inf if spec.lo is None else spec.lo
@@ -462,16 +463,16 @@ def check_value(spec: ParamSpec, val: Any) -> Any:
         if (val < lo or val > hi or (spec.lo_open and val == lo)
                 or (spec.hi_open and val == hi)):
             msg = f'{where} = {val!r} is out of range; valid: {spec.range_text()}'
-            raise ValueError(msg)
+            raise BadConfigError(msg)
     if spec.choices:
         items = val if spec.ptype == 'string_array' else [val]
         for item in items:
             if item not in spec.choices:
                 msg = f'{where} = {val!r} is not valid; valid: {spec.range_text()}'
-                raise ValueError(msg)
+                raise BadConfigError(msg)
     if spec.name == 'joint_order' and sorted(val) != sorted(JOINTS):
         msg = f'{where} = {val!r} must name right and left once each'
-        raise ValueError(msg)
+        raise BadConfigError(msg)
     return val
 
 
@@ -493,7 +494,7 @@ def controller_defaults(controller: str, explicit: Collection[str] = ()) -> dict
     """
     if controller not in CONTROLLERS:
         msg = f'controller must be one of {", ".join(CONTROLLERS)}; got {controller!r}'
-        raise ValueError(msg)
+        raise BadConfigError(msg)
     base = ControllerParams()
     names = sorted({k for d in CONTROLLER_DEFAULTS.values() for k in d})
     own = CONTROLLER_DEFAULTS.get(controller, {})
@@ -519,7 +520,7 @@ def validate_flat(node: str, values: Mapping[str, Any]) -> dict[str, Any]:
             continue
         if name not in specs:
             msg = f'unknown parameter {name!r} for node {node!r}'
-            raise ValueError(msg)
+            raise BadConfigError(msg)
         out[name] = check_value(specs[name], val)
     _cross_check(node, out)
     return out
@@ -554,7 +555,7 @@ def controller_params_from(flat: Mapping[str, Any]) -> ControllerParams:
         return ControllerParams(**kw)
     except ValueError as exc:
         msg = f'parameter {exc}'
-        raise ValueError(msg) from None
+        raise BadConfigError(msg) from None
 
 
 def disturbance_params_from(flat: Mapping[str, Any]) -> DisturbanceParams:
@@ -597,13 +598,13 @@ def trajectory_from(flat: Mapping[str, Any], base_dir: str | Path | None = None)
         fname = flat['waypoints.file']
         if not fname:
             msg = "parameter 'waypoints.file' must name a CSV file when trajectory is waypoints"
-            raise ValueError(msg)
+            raise BadConfigError(msg)
         p = Path(fname)
         if not p.is_absolute() and base_dir is not None:
             p = Path(base_dir) / p
         return load_waypoints_csv(p)
     msg = f'parameter trajectory = {name!r} is not valid; valid: one of {", ".join(TRAJECTORIES)}'
-    raise ValueError(msg)
+    raise BadConfigError(msg)
 
 
 @dataclass(frozen=True)
@@ -652,7 +653,7 @@ def _key_lines(node: yaml.Node, path: Path, prefix: str = '') -> dict[str, int]:
             if name in out:
                 msg = (f'{path}:{k.start_mark.line + 1}: duplicate key {k.value!r} '
                        f'(first on line {out[name]})')
-                raise ValueError(msg)
+                raise BadConfigError(msg)
             out[name] = k.start_mark.line + 1
             out.update(_key_lines(v, path, name + '.'))
     return out
@@ -668,14 +669,14 @@ def load_config(path: str | Path) -> Config:
     that has them (other names in them are ignored; a node's own section wins).
 
     Errors (malformed YAML, an unknown node or parameter, a value of the wrong
-    type or out of range) raise ValueError naming the file and the line.
+    type or out of range) raise BadConfigError (a ValueError) naming the file and the line.
     """
     path = Path(path)
     try:
         text = path.read_text()
     except OSError as exc:
         msg = f'config file {str(path)!r} cannot be read: {exc.strerror}'
-        raise ValueError(msg) from exc
+        raise BadConfigError(msg) from exc
     try:
         root = yaml.compose(text, Loader=yaml.SafeLoader)
         data = yaml.safe_load(text)
@@ -684,11 +685,11 @@ def load_config(path: str | Path) -> Config:
         line = f':{mark.line + 1}' if mark is not None else ''
         problem = getattr(exc, 'problem', None) or str(exc)
         msg = f'{path}{line}: malformed YAML: {problem}'
-        raise ValueError(msg) from None
+        raise BadConfigError(msg) from None
     lines = _key_lines(root, path) if root is not None else {}
     if not isinstance(data, dict):
         msg = f'{path}:1: the file must be a mapping of node names to ros__parameters blocks'
-        raise ValueError(msg)
+        raise BadConfigError(msg)
     # (node or '*', key, values) in file order; later sections win, as rcl merges them
     sections: list[tuple[str, str, dict[str, Any]]] = []
     for key, block in data.items():
@@ -698,15 +699,15 @@ def load_config(path: str | Path) -> Config:
             msg = (f'{path}:{lines.get(str(key), 1)}: unknown node {key!r}; '
                    f'valid: {", ".join(NODE_NAMES)} (as /**/NAME, NAME or /NS/NAME), '
                    f'or a wildcard section such as /**')
-            raise ValueError(msg)
+            raise BadConfigError(msg)
         if not isinstance(block, dict) or not isinstance(block.get('ros__parameters'), dict):
             msg = f'{path}:{lines.get(str(key), 1)}: node {key!r} needs a ros__parameters mapping'
-            raise ValueError(msg)
+            raise BadConfigError(msg)
         extra = [k for k in block if k != 'ros__parameters']
         if extra:
             msg = (f'{path}:{lines.get(f"{key}.{extra[0]}", 1)}: node {key!r}: only '
                    f'ros__parameters is allowed, got {extra[0]!r}')
-            raise ValueError(msg)
+            raise BadConfigError(msg)
         sections.append(('*' if '*' in node else node, str(key),
                          flatten(block['ros__parameters'])))
     blocks: dict[str, dict[str, Any]] = {}
@@ -736,32 +737,32 @@ def load_config(path: str | Path) -> Config:
             else:
                 lineno = lines.get(str(node), 1)
             msg = f'{path}:{lineno}: node {node!r}: {exc}'
-            raise ValueError(msg) from None
+            raise BadConfigError(msg) from None
     ref, ctl, rob = flat['reference_publisher'], flat['smc_controller'], flat['sim_robot']
     try:
         traj = trajectory_from(ref, path.parent)
     except ValueError as exc:
         msg = f'{path}: node reference_publisher: {exc}'
-        raise ValueError(msg) from None
+        raise BadConfigError(msg) from None
     duration = ref['duration'] if ref['duration'] > 0.0 else float(traj.duration)
     if not duration > 0.0:
         msg = f'{path}: node reference_publisher: parameter duration must be > 0 [s]'
-        raise ValueError(msg)
+        raise BadConfigError(msg)
     lockstep = bool(rob['lockstep'])
     if lockstep:
         if not (ctl['lockstep'] and ref['lockstep']):
             msg = (f'{path}: sim_robot lockstep is true: smc_controller and reference_publisher '
                    f'need lockstep: true too (got {ctl["lockstep"]}, {ref["lockstep"]})')
-            raise ValueError(msg)
+            raise BadConfigError(msg)
         if not (ctl['dt'] == rob['dt'] == ref['dt']):
             msg = (f'{path}: lockstep needs one period: dt of smc_controller, sim_robot and '
                    f'reference_publisher differ ({ctl["dt"]}, {rob["dt"]}, {ref["dt"]})')
-            raise ValueError(msg)
+            raise BadConfigError(msg)
     want_in = 'torque' if ctl['output_mode'] == 'torque' else 'velocity'
     if rob['input_mode'] != want_in:
         msg = (f'{path}: smc_controller output_mode {ctl["output_mode"]!r} needs sim_robot '
                f'input_mode {want_in!r}, got {rob["input_mode"]!r}')
-        raise ValueError(msg)
+        raise BadConfigError(msg)
     return Config(
         controller=controller_params_from(ctl),
         disturbance=disturbance_params_from(rob),
