@@ -118,7 +118,8 @@ def _with_bag_period(prm: ControllerParams, period: float, bag: str) -> Controll
     try:
         return prm.with_(dt=period)
     except ValueError as exc:  # ControllerParams refuses the median odometry step
-        msg = f'bag {bag!r}: its odometry step {period:g} s is no control period ({exc}); give --dt'
+        msg = (f'bag {bag!r}: its odometry step {period:g} s is no control period ({exc}); '
+               'give --dt')
         raise BadBagError(msg) from None
 
 
