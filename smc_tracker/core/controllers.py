@@ -353,7 +353,7 @@ def _surfaces_approach(ops: Any, e: tuple[Any, ...], robot: tuple[Any, ...], ref
     a21 = ops.where(arrived, 0.0, a21)
     s1 = xe_d + prm.lambda1 * xe
     s2 = tca_d + prm.lambda2 * tca
-    c1 = ye_d * w + ar * ce - vr * se * the_d + prm.lambda1 * xe_d
+    c1 = xe_dd0 + prm.lambda1 * xe_d   # ye_d w + ar ce - vr se the_d + lambda1 xe_d
     return s1, s2, c1, c2, a21, -1.0 + 0.0 * a21, tca, d_d
 
 
@@ -420,12 +420,16 @@ def apply_limits(ops: Any, vdot: Any, wdot: Any, v: Any, w: Any,
 
 def _any(ops: Any, cond: Any) -> bool:
     """Whether ``cond`` holds anywhere (a float backend's bool, or any element of a batch)."""
-    return bool(cond) if ops is SCALAR else bool(np.any(cond))
+    if ops is SCALAR:
+        return bool(cond)
+    return bool(cond.any()) if isinstance(cond, np.ndarray) else bool(np.any(cond))
 
 
 def _all(ops: Any, cond: Any) -> bool:
     """Whether ``cond`` holds everywhere."""
-    return bool(cond) if ops is SCALAR else bool(np.all(cond))
+    if ops is SCALAR:
+        return bool(cond)
+    return bool(cond.all()) if isinstance(cond, np.ndarray) else bool(np.all(cond))
 
 
 def _sinc_terms(ops: Any, a: Any) -> tuple[Any, Any]:

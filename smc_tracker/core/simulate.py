@@ -218,7 +218,7 @@ def _simulate_group(runs: Sequence[RunSpec], idx: list[int], refs: np.ndarray, d
     init = np.array([(*runs[i].initial_pose, *runs[i].initial_velocity) for i in idx],
                     dtype=float)
     x: Any = tuple(init[:, j].copy() for j in range(5))
-    dist_g = dist[ia]
+    dist_g = np.ascontiguousarray(np.transpose(dist[ia], (1, 2, 0)))   # (K, 2, n): a row a step
     ref_rows = [Reference(*row) for row in refs]
     robot = prm.robot
     mem = initial_memory(ref_rows[0], prm)
@@ -249,7 +249,8 @@ def _simulate_group(runs: Sequence[RunSpec], idx: list[int], refs: np.ndarray, d
             buf_w[k % slots] = wdot
             back = (k - delay) % slots
             vdot, wdot = buf_v[back, cols], buf_w[back, cols]
-        x = step(x, (vdot - dist_g[:, k, 0], wdot - dist_g[:, k, 1]), dt)
+        f_k = dist_g[k]
+        x = step(x, (vdot - f_k[0], wdot - f_k[1]), dt)
         mem = advance_memory(mem, cmd, dt)
         if record:
             row = rec[k]
