@@ -52,6 +52,13 @@ def test_negative_lists_in_a_multi_value_option() -> None:
     assert args.starts == ['0,0,0', '-0.5,0.2,-1']
 
 
+@pytest.mark.parametrize('value, expected', [('-1', -1.0), ('-.5', -0.5), ('-2.', -2.0),
+                                             ('-1e-3', -1e-3), ('-2.5E+1', -25.0)])
+def test_negative_numbers_as_values(value: str, expected: float) -> None:
+    args = cli.build_parser().parse_args(['simulate', '--duration', value])
+    assert args.duration == expected
+
+
 def test_an_unknown_option_is_still_an_error(capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(SystemExit) as exc:
         cli.build_parser().parse_args(['simulate', '--intial-pose', '1,1,0'])

@@ -25,9 +25,9 @@ __all__ = ['Parser', 'parent', 'GROUPS', 'controller_options', 'topic_options',
            'trajectory_options', 'initial_pose_option', 'add_groups', 'parse_pose',
            'load_config']
 
-# argparse's own negative numbers (-1, -.5), and comma-separated lists of numbers that start
-# with a minus sign (-1,1,1.0 or -1e-3,0,0): never an option name of this package
-_NEGATIVE_VALUE = re.compile(r'^-\d+$|^-\d*\.\d+$|^-[\d.][\w.+-]*(,[\w.+-]*)+$')
+# argparse's own negative numbers (-1, -.5), with an exponent (-1e-3), and comma-separated
+# lists that start with a minus sign and a digit (-1,1,1.0): never an option of this package
+_NEGATIVE_VALUE = re.compile(r'^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-[\d.][\w.+-]*(,[\w.+-]*)+$')
 
 
 class Parser(argparse.ArgumentParser):
