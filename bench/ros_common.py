@@ -26,13 +26,14 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import common  # type: ignore[import-not-found]  # noqa: E402
 import numpy as np  # noqa: E402
+from smc_tracker import interface as ifc  # noqa: E402
 from smc_tracker.ros.probe import GraphProbe  # noqa: E402
 
 REPO = common.REPO
 CONFIG = REPO / 'config' / 'smc_tracker.yaml'
 BENCH_DIR = Path(__file__).resolve().parent
 DOMAIN_FIRST, DOMAIN_LAST = 160, 179   # this work's private ROS_DOMAIN_ID range
-NS_PER_S = 1_000_000_000
+NS_PER_S = ifc.NS
 
 __all__ = ['REPO', 'CONFIG', 'DOMAIN_FIRST', 'DOMAIN_LAST', 'ros_env', 'NodeProcs', 'Probe',
            'odom_stamp_ns', 'torque_stamp_ns', 'loop_stats', 'pct', 'load_average',
@@ -191,7 +192,7 @@ def odom_stamp_ns(raw: bytes) -> int:
     return sec * NS_PER_S + nsec
 
 
-_LABEL = b'stamp_ns:'
+_LABEL = ifc.STAMP_LABEL.encode()
 
 
 def torque_stamp_ns(raw: bytes) -> int | None:

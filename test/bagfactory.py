@@ -22,7 +22,7 @@ from smc_tracker.core.controllers import ControllerParams
 from smc_tracker.core.model import yaw_to_quat
 from smc_tracker.core.references import condition2
 from smc_tracker.core.simulate import RunSpec, simulate_one
-from smc_tracker.tools.bagio import CONTROLLER_STATE_FIELDS
+from smc_tracker.interface import CONTROLLER_STATE_FIELDS, CONTROLLER_STATE_LABEL
 
 T0_NS = 1_000_000_000_000  # [ns] stamp of t = 0 (1000 s of sim time)
 TS = get_typestore(Stores.ROS2_JAZZY)
@@ -133,10 +133,12 @@ def run_messages(run: dict[str, Any], names: dict[str, str] | None = None,
                     row.append(ns // 1_000_000_000 + 1e-9 * (ns % 1_000_000_000))
                 elif f == 'status':
                     row.append(0.0)
-                else:
+                elif f in run:
                     row.append(float(run[f][k]))
+                else:   # a node's fields a simulated run lacks: tracking forward, no stop
+                    row.append(1.0 if f == 'direction' else 0.0)
             out.append((nm['controller_state'], 'std_msgs/msg/Float64MultiArray', ns + 30_000,
-                        array_msg(row, ','.join(CONTROLLER_STATE_FIELDS))))
+                        array_msg(row, CONTROLLER_STATE_LABEL)))
         if command:
             out.append((nm['wheel_torques'], 'std_msgs/msg/Float64MultiArray', ns + 40_000,
                         array_msg([float(run['tau_r'][k]), float(run['tau_l'][k])])))

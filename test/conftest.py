@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import os
+import pathlib
+import re
 import sys
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -35,3 +37,34 @@ def no_disturbance() -> DisturbanceParams:
 def ideal_params() -> ControllerParams:
     """Return the default gains with every actuator limit off."""
     return ControllerParams(limits=LimitParams.off())
+
+
+# ---- test tiers: the fast tier runs without the ROS 2 Python packages ----
+def _ros_installed() -> bool:
+    """Return True when rclpy and the message packages import."""
+    try:
+        import nav_msgs.msg  # noqa: F401
+        import rclpy  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+_FILE_MARK = re.compile(r'^pytestmark\s*=.*\bpytest\.mark\.ros\b', re.M)
+
+
+def pytest_ignore_collect(collection_path: pathlib.Path,
+                          config: pytest.Config) -> bool | None:
+    """
+    Leave out the files marked ``ros`` when ROS is not installed and ``ros`` is deselected.
+
+    ``pytest -m "not ros and not slow"`` in a venv without the ``ros`` extra
+    then never imports a file that needs rclpy or the messages (a file marks
+    itself with a module-level ``pytestmark = pytest.mark.ros``). Any other
+    run without ROS still collects them and fails loudly on the import.
+    """
+    if collection_path.suffix != '.py' or not collection_path.name.startswith('test_'):
+        return None
+    if 'not ros' not in (config.getoption('markexpr') or '') or _ros_installed():
+        return None
+    return bool(_FILE_MARK.search(collection_path.read_text())) or None

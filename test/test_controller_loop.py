@@ -13,11 +13,11 @@ import math
 
 import numpy as np
 import pytest
+from smc_tracker import interface as cv
 from smc_tracker.core.config import controller_params_from, defaults
 from smc_tracker.core.path_timing import PlanLimits, time_plan
 from smc_tracker.core.references import Circle, condition2, FigureEight, Reference, Waypoints
 from smc_tracker.core.trajectory import from_reference, SampledTrajectory, TrajectoryError
-from smc_tracker.ros import conversions as cv
 from smc_tracker.ros.controller_loop import ControllerLoop, LoopConfig
 
 NS = 1_000_000_000
@@ -56,26 +56,7 @@ def test_sampled_trajectory_reproduces_the_package_references(name: str) -> None
         assert set(st.kinds) == {'arc'}
 
 
-def test_trajectory_message_round_trip_and_bad_trajectories_are_named() -> None:
-    st = from_reference(Circle(), 4.0, 0.1)
-    msg = cv.trajectory_to_msg(st, 0, 'odom')
-    start, frame, back = cv.msg_to_trajectory(msg, 1000)
-    assert (start, frame, len(back.points)) == (0, 'odom', len(st.points))
-    assert back.sample(1.234).x == pytest.approx(st.sample(1.234).x, abs=1e-12)
-    with pytest.raises(TrajectoryError, match='more than max_trajectory_points = 10'):
-        cv.msg_to_trajectory(msg, 10)
-    empty = cv.trajectory_to_msg(st, 0)
-    empty.points = []
-    with pytest.raises(TrajectoryError, match='empty'):
-        cv.msg_to_trajectory(empty)
-    bad = cv.trajectory_to_msg(st, 0)
-    bad.points[3].time_from_start = bad.points[2].time_from_start
-    with pytest.raises(TrajectoryError, match=r'points\[3\].time_from_start = 0.2 s is not after'):
-        cv.msg_to_trajectory(bad)
-    nan = cv.trajectory_to_msg(st, 0)
-    nan.points[5].transforms[0].translation.y = math.nan
-    with pytest.raises(TrajectoryError, match=r'points\[5\]: translation\[1\] = nan'):
-        cv.msg_to_trajectory(nan)
+def test_plans_with_too_few_poses_are_named() -> None:
     with pytest.raises(TrajectoryError, match='1 pose'):
         time_plan([(0.0, 0.0, 0.0)], PlanLimits())
     with pytest.raises(TrajectoryError, match='fewer than 2 distinct'):

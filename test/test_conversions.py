@@ -9,8 +9,12 @@ from hypothesis import given, strategies as st
 import pytest
 from smc_tracker.core.controllers import Command
 from smc_tracker.core.model import yaw_roundtrip
-from smc_tracker.core.references import Reference
+from smc_tracker.core.references import Circle, Reference
+from smc_tracker.core.trajectory import from_reference, TrajectoryError
 from smc_tracker.ros import conversions as cv
+
+# needs the ROS 2 message packages (no DDS traffic)
+pytestmark = pytest.mark.ros
 
 finite = st.floats(-1e3, 1e3, allow_nan=False)
 angle = st.floats(-math.pi, math.pi, allow_nan=False)
@@ -85,3 +89,25 @@ def test_time_conversions() -> None:
         cv.ns_to_time(-1)
     path = cv.path_msg([Reference(0.5, 1.0, 2.0, 0.0, 0, 0, 0, 0)], 1_000_000_000, 'map')
     assert cv.time_to_ns(path.poses[0].header.stamp) == 1_500_000_000
+
+
+def test_trajectory_message_round_trip_and_bad_trajectories_are_named() -> None:
+    st = from_reference(Circle(), 4.0, 0.1)
+    msg = cv.trajectory_to_msg(st, 0, 'odom')
+    start, frame, back = cv.msg_to_trajectory(msg, 1000)
+    assert (start, frame, len(back.points)) == (0, 'odom', len(st.points))
+    assert back.sample(1.234).x == pytest.approx(st.sample(1.234).x, abs=1e-12)
+    with pytest.raises(TrajectoryError, match='more than max_trajectory_points = 10'):
+        cv.msg_to_trajectory(msg, 10)
+    empty = cv.trajectory_to_msg(st, 0)
+    empty.points = []
+    with pytest.raises(TrajectoryError, match='empty'):
+        cv.msg_to_trajectory(empty)
+    bad = cv.trajectory_to_msg(st, 0)
+    bad.points[3].time_from_start = bad.points[2].time_from_start
+    with pytest.raises(TrajectoryError, match=r'points\[3\].time_from_start = 0.2 s is not after'):
+        cv.msg_to_trajectory(bad)
+    nan = cv.trajectory_to_msg(st, 0)
+    nan.points[5].transforms[0].translation.y = math.nan
+    with pytest.raises(TrajectoryError, match=r'points\[5\]: translation\[1\] = nan'):
+        cv.msg_to_trajectory(nan)

@@ -7,6 +7,9 @@ import pytest
 from smc_tracker.ros.diagnostics import (diagnostic_array, DiagnosticLimits, ERROR,
                                          LEVEL_NAMES, loop_status, OK, RateMeter, STALE, WARN)
 
+# needs the ROS 2 Python packages (rclpy, messages); DDS only on localhost
+pytestmark = pytest.mark.ros
+
 
 def _level(**kw: object) -> str:
     args: dict = {'status': 'tracking', 'input_ages': {'odom': 0.01, 'reference': 0.01}}

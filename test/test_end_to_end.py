@@ -31,6 +31,7 @@ from rosbags.rosbag2 import Reader
 from smc_tracker.core.config import load_config
 from smc_tracker.core.metrics import METRIC_KEYS, SEGMENT_KEYS
 from smc_tracker.core.simulate import RunSpec, simulate
+from smc_tracker.interface import CONTROLLER_STATE_FIELDS
 from smc_tracker.tools.bagio import aligned_series
 from smc_tracker.tools.run_graph import read_bag_run
 
@@ -97,6 +98,8 @@ def test_run_lockstep(tmp_path: Path) -> None:
     for topic in ('/odom', '/reference', '/wheel_torques', '/controller_state'):
         assert counts.get(topic, 0) >= steps, (topic, counts)
     run, t, err = recorded_error(bag, cfg.duration)
+    # the layout label the controller wrote is the interface module's, field for field
+    assert run.state_fields == CONTROLLER_STATE_FIELDS, run.state_fields
     # no gap longer than two control periods, over the whole run, in every stream
     assert max_gap(run.odom_t) <= 2 * dt + 1e-9
     assert max_gap(run.ref_t) <= 2 * dt + 1e-9

@@ -29,6 +29,9 @@ from smc_tracker.ros import fleet
 from smc_tracker.tools.bagio import aligned_series
 from smc_tracker.tools.run_graph import namespaced_params_file, read_bag_run
 
+# needs the ROS 2 Python packages (rclpy, messages); DDS only on localhost
+pytestmark = pytest.mark.ros
+
 DURATION = 7.0  # [s] both trajectories settle within about 5.6 s
 
 

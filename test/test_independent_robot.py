@@ -28,7 +28,7 @@ from typing import Any
 from independent_runs import circle_rms, run_graph
 import numpy as np
 import pytest
-from ros_helpers import claim_domain
+from ros_helpers import claim_domain, wait_for
 from smc_tracker.core.config import defaults
 
 pytestmark = pytest.mark.ros
@@ -133,7 +133,11 @@ def _publish(topic: str, msg: Any) -> Any:
         g._pubs = pubs
         if topic not in pubs:
             pubs[topic] = g.node.create_publisher(type(msg), topic, qos)
+        # under load the controller's reader can match late: publish once it has
+        # (latched either way), then leave it time to refuse and log
+        wait_for(lambda: pubs[topic].get_subscription_count() > 0, 20.0, g.spin_once)
         pubs[topic].publish(msg)
+        g.spin_for(1.0)
     return act
 
 

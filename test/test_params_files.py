@@ -26,6 +26,9 @@ from smc_tracker.core.config import defaults, load_config
 from smc_tracker.ros.params import (is_wildcard_section, override_sources, params_files,
                                     section_matches)
 
+# needs the ROS 2 Python packages (rclpy, messages); DDS only on localhost
+pytestmark = pytest.mark.ros
+
 SECTIONS = ['/**', '/**/n', 'n', '/n', '/robot1/n', '/*/n', '/robot1/*', '/**/*', '/a/b/n',
             '/robot2/n', 'm', '/**/m']
 NODES = {'smc_controller': 'smc_tracker.ros.controller_node',

@@ -11,6 +11,9 @@ from rclpy.qos_overriding_options import InvalidQosOverridesError
 from ros_helpers import claim_domain
 from smc_tracker.ros import qos
 
+# needs the ROS 2 Python packages (rclpy, messages); DDS only on localhost
+pytestmark = pytest.mark.ros
+
 
 @pytest.mark.ros
 def test_overrides_reach_the_endpoints() -> None:

@@ -29,6 +29,9 @@ from smc_tracker.ros.recorder_node import parse_qos, topic_specs
 from std_msgs.msg import Float64MultiArray
 import yaml
 
+# needs the ROS 2 Python packages (rclpy, messages); DDS only on localhost
+pytestmark = pytest.mark.ros
+
 ROOT = Path(__file__).resolve().parents[1]
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 

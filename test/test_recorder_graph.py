@@ -25,6 +25,9 @@ from rosbags.rosbag2 import Reader
 from rosbags.typesys import get_typestore, Stores
 import yaml
 
+# needs the ROS 2 Python packages (rclpy, messages); DDS only on localhost
+pytestmark = pytest.mark.ros
+
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
 

@@ -12,6 +12,9 @@ from smc_tracker.core.references import Reference
 from smc_tracker.ros import conversions as cv
 from smc_tracker.ros import safety
 
+# needs the ROS 2 Python packages (rclpy, messages); DDS only on localhost
+pytestmark = pytest.mark.ros
+
 GOOD_Q = (0.0, 0.0, math.sin(0.3), math.cos(0.3))
 
 

@@ -25,6 +25,9 @@ from std_msgs.msg import Float64MultiArray
 from test_lockstep import QuatReference
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
+# needs the ROS 2 Python packages (rclpy, messages); DDS only on localhost
+pytestmark = pytest.mark.ros
+
 DURATION = 6.0   # [s] of Condition 2
 
 

@@ -44,7 +44,7 @@ from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from smc_tracker import interface as ifc
 from smc_tracker.core.config import controller_params_from
 from smc_tracker.core.controllers import Command, ControllerParams
 from smc_tracker.core.path_timing import PlanLimits, time_plan
@@ -97,36 +97,35 @@ class SmcController(Node):
         self.last_command: Any = None
         self.last_tick_wall = -1e9                      # [s] monotonic, last control tick
         self.last_wait_state = 0.0                      # [s] monotonic
-        rel = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        rel, latched = ifc.QOS_INPUT, ifc.QOS_LATCHED
         # lockstep runs as fast as the robot and the controller answer each other: a deeper
         # history keeps every message for a slower reader (the recorder)
-        out = QoSProfile(depth=1000 if self.lockstep else 10,
-                         reliability=ReliabilityPolicy.RELIABLE)
+        out = ifc.qos_stream(self.lockstep)
         with declaring(self.pm):   # the qos_overrides.* parameters
             if self.cmd_vel_mode:
                 self.cmd_pub = rq.create_publisher(self, TwistStamped if self.stamped else Twist,
-                                                   'cmd_vel', out)
+                                                   ifc.CMD_VEL, out)
             else:
-                self.cmd_pub = rq.create_publisher(self, Float64MultiArray, 'wheel_torques', out)
-            self.state_pub = rq.create_publisher(self, Float64MultiArray, 'controller_state', out)
+                self.cmd_pub = rq.create_publisher(self, Float64MultiArray, ifc.WHEEL_TORQUES,
+                                                   out)
+            self.state_pub = rq.create_publisher(self, Float64MultiArray, ifc.CONTROLLER_STATE,
+                                                 out)
             self.active_pub = rq.create_publisher(self, MultiDOFJointTrajectory,
-                                                  'active_trajectory', latched)
-            rq.create_subscription(self, Odometry, 'odom', self._on_odom, rel)
+                                                  ifc.ACTIVE_TRAJECTORY, latched)
+            rq.create_subscription(self, Odometry, ifc.ODOM, self._on_odom, rel)
             if f['reference_input'] == 'points':
-                rq.create_subscription(self, MultiDOFJointTrajectory, 'reference',
+                rq.create_subscription(self, MultiDOFJointTrajectory, ifc.REFERENCE,
                                        self._on_reference, rel)
-                rq.create_subscription(self, Bool, 'reference_finished', self._on_finished,
+                rq.create_subscription(self, Bool, ifc.REFERENCE_FINISHED, self._on_finished,
                                        latched)
             else:
-                rq.create_subscription(self, MultiDOFJointTrajectory, 'trajectory',
+                rq.create_subscription(self, MultiDOFJointTrajectory, ifc.TRAJECTORY,
                                        self._on_trajectory, latched)
-                rq.create_subscription(self, Path, 'plan', self._on_plan, latched)
+                rq.create_subscription(self, Path, ifc.PLAN, self._on_plan, latched)
             self.diag_pub: Any = None
             if f['diagnostics_period'] > 0.0:
-                self.diag_pub = rq.create_publisher(self, DiagnosticArray, '/diagnostics',
-                                                    QoSProfile(depth=10))
+                self.diag_pub = rq.create_publisher(self, DiagnosticArray, ifc.DIAGNOSTICS,
+                                                    ifc.QOS_DIAGNOSTICS)
         # diagnostics: the rate held, the share of saturated steps, the last tracking error
         self.rate_meter = dg.RateMeter(1.0)
         self.saturated: list[bool] = []
@@ -149,7 +148,8 @@ class SmcController(Node):
         p = self.pm.value
         self.get_logger().info(
             f'smc_controller: {p.controller}/{p.law}, dt={self.dt} s, output '
-            f'{"cmd_vel" if self.cmd_vel_mode else "wheel_torques"}, lockstep={self.lockstep}, '
+            f'{ifc.CMD_VEL if self.cmd_vel_mode else ifc.WHEEL_TORQUES}, '
+            f'lockstep={self.lockstep}, '
             f'trigger={self.trigger}, reference_input={f["reference_input"]}, '
             f'odom_timeout={f["odom_timeout"]} s, reference_timeout={f["reference_timeout"]} s')
         self.get_logger().info(

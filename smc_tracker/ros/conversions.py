@@ -28,6 +28,9 @@ from smc_tracker.core.controllers import Command
 from smc_tracker.core.model import quat_to_yaw, yaw_to_quat
 from smc_tracker.core.references import Reference
 from smc_tracker.core.trajectory import SampledTrajectory, TrajectoryError
+from smc_tracker.interface import (BRAKE_LABEL, CONTROLLER_STATE, CONTROLLER_STATE_FIELDS,
+                                   CONTROLLER_STATE_LABEL, NS, ns_to_sec, sec_to_ns, STAMP_LABEL,
+                                   WHEEL_TORQUES)
 from smc_tracker.ros import safety
 from smc_tracker.ros.safety import (InputError, STATUS_CLOCK_RESET, STATUS_INPUT_REJECTED,
                                     STATUS_NOT_FINITE, STATUS_ODOM_STALE,
@@ -48,16 +51,8 @@ __all__ = [
     'STATUS_CLOCK_RESET', 'STATUS_SHUTDOWN', 'STATUS_NOT_FINITE', 'STATUS_TEXT',
 ]
 
-NS = 1_000_000_000  # nanoseconds per second
-
-CONTROLLER_STATE_FIELDS = (
-    't', 'xe', 'ye', 'the', 'theta_a', 'theta_ca', 's1', 's2', 'r1', 'r2', 'u1', 'u2',
-    'vdot', 'wdot', 'tau_r', 'tau_l', 'det', 'saturation', 'status', 'brake', 'rejected',
-    'mode', 'direction', 'held',
-)
-
-_STAMP_LABEL = 'stamp_ns:'
-_BRAKE_LABEL = 'brake'
+_STAMP_LABEL = STAMP_LABEL
+_BRAKE_LABEL = BRAKE_LABEL
 
 
 class NonFiniteError(ValueError):
@@ -73,16 +68,6 @@ def _finite(what: str, *values: float) -> None:
 
 # covariance of an unobserved axis (z, roll, pitch) of the planar odometry
 _UNOBSERVED = 1e6
-
-
-def sec_to_ns(t: float) -> int:
-    """Seconds [s] -> integer nanoseconds (rounded to the nearest)."""
-    return int(round(t * NS))
-
-
-def ns_to_sec(ns: int) -> float:
-    """Integer nanoseconds -> seconds [s]."""
-    return ns / NS
 
 
 def ns_to_time(ns: int) -> Time:
@@ -242,7 +227,7 @@ def torques_to_msg(tau_r: float, tau_l: float,
     only ``data`` (ros2_control's forward controllers) are not affected.
     """
     by = {'right': float(tau_r), 'left': float(tau_l)}
-    _finite('wheel_torques', by['right'], by['left'])
+    _finite(WHEEL_TORQUES, by['right'], by['left'])
     msg = Float64MultiArray()
     dims = [MultiArrayDimension(label=','.join(joint_order), size=2, stride=2)]
     if stamp_ns is not None:
@@ -335,9 +320,9 @@ def controller_state_msg(t: float, cmd: Command | None, status: int = 0, brake: 
     vals['rejected'] = rejected
     vals['held'] = 1.0 if held else 0.0
     data = [float(vals[k]) for k in CONTROLLER_STATE_FIELDS]
-    _finite('controller_state', *data)
+    _finite(CONTROLLER_STATE, *data)
     msg = Float64MultiArray()
-    msg.layout.dim = [MultiArrayDimension(label=','.join(CONTROLLER_STATE_FIELDS),
+    msg.layout.dim = [MultiArrayDimension(label=CONTROLLER_STATE_LABEL,
                                           size=len(CONTROLLER_STATE_FIELDS),
                                           stride=len(CONTROLLER_STATE_FIELDS))]
     msg.data = data

@@ -27,11 +27,13 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.publisher import Publisher
-from rclpy.qos import HistoryPolicy, QoSPolicyKind, QoSProfile
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSPolicyKind, QoSProfile,
+                       ReliabilityPolicy)
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from rclpy.subscription import Subscription
+from smc_tracker.interface import QosSpec
 
-__all__ = ['POLICIES', 'overriding_options', 'override_name', 'check_profile',
+__all__ = ['POLICIES', 'profile', 'overriding_options', 'override_name', 'check_profile',
            'create_publisher', 'create_subscription', 'unused_overrides']
 
 # the policies a user may override (deadline, lifespan and liveliness stay the code's)
@@ -95,7 +97,7 @@ def _policy_name(kind: Any) -> str:
 
 
 def create_subscription(node: Node, msg_type: Any, topic: str, callback: Callable[[Any], None],
-                        qos: QoSProfile, *, entity_id: str | None = None,
+                        qos: QoSProfile | QosSpec, *, entity_id: str | None = None,
                         policies: Sequence[QoSPolicyKind] = POLICIES,
                         event_callbacks: SubscriptionEventCallbacks | None = None,
                         **kwargs: Any) -> Subscription:
@@ -115,7 +117,7 @@ def create_subscription(node: Node, msg_type: Any, topic: str, callback: Callabl
         event_callbacks=events, **kwargs)
 
 
-def create_publisher(node: Node, msg_type: Any, topic: str, qos: QoSProfile, *,
+def create_publisher(node: Node, msg_type: Any, topic: str, qos: QoSProfile | QosSpec, *,
                      entity_id: str | None = None,
                      policies: Sequence[QoSPolicyKind] = POLICIES,
                      event_callbacks: PublisherEventCallbacks | None = None,
@@ -130,8 +132,19 @@ def create_publisher(node: Node, msg_type: Any, topic: str, qos: QoSProfile, *,
         event_callbacks=events, **kwargs)
 
 
-def _copy(qos: QoSProfile) -> QoSProfile:
+def profile(spec: QosSpec) -> QoSProfile:
+    """Return the rclpy profile of an interface :class:`~smc_tracker.interface.QosSpec`."""
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=spec.depth,
+        reliability=ReliabilityPolicy.RELIABLE if spec.reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=(DurabilityPolicy.TRANSIENT_LOCAL if spec.transient_local
+                    else DurabilityPolicy.VOLATILE))
+
+
+def _copy(qos: QoSProfile | QosSpec) -> QoSProfile:
     """Return a copy (rclpy overrides the profile it is given in place)."""
+    if isinstance(qos, QosSpec):
+        return profile(qos)
     return QoSProfile(history=qos.history, depth=qos.depth, reliability=qos.reliability,
                       durability=qos.durability, deadline=qos.deadline, lifespan=qos.lifespan,
                       liveliness=qos.liveliness,

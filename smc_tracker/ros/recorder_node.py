@@ -70,6 +70,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.rosbag2.metadata import dump_qos_v9
 from rosbags.typesys import get_typestore, Stores
 from rosbags.typesys.store import Typestore
+from smc_tracker import interface as ifc
 from smc_tracker.ros import qos as qos_helper
 from smc_tracker.ros.node_main import run_node
 from smc_tracker.ros.params import check_overrides, StartupError
@@ -81,14 +82,9 @@ __all__ = ['DEFAULT_TOPICS', 'TopicSpec', 'BagSink', 'RecorderNode', 'parse_qos'
 BAG_VERSION: Literal[9] = 9  # rosbag2 metadata / storage format version written by Jazzy
 # relative topic name -> (message type, publisher QoS 'reliability,durability,depth')
 DEFAULT_TOPICS: dict[str, tuple[str, str]] = {
-    'reference': ('trajectory_msgs/msg/MultiDOFJointTrajectory', 'reliable,volatile,10'),
-    'reference_path': ('nav_msgs/msg/Path', 'reliable,transient_local,1'),
-    'reference_finished': ('std_msgs/msg/Bool', 'reliable,transient_local,1'),
-    'odom': ('nav_msgs/msg/Odometry', 'reliable,volatile,10'),
-    'wheel_torques': ('std_msgs/msg/Float64MultiArray', 'reliable,volatile,10'),
-    'cmd_vel': ('geometry_msgs/msg/TwistStamped', 'reliable,volatile,10'),
-    'controller_state': ('std_msgs/msg/Float64MultiArray', 'reliable,volatile,10'),
-    '/clock': ('rosgraph_msgs/msg/Clock', 'best_effort,volatile,10'),
+    name: (ifc.TOPIC_TYPES[name], ifc.TOPIC_QOS[name].text)
+    for name in (ifc.REFERENCE, ifc.REFERENCE_PATH, ifc.REFERENCE_FINISHED, ifc.ODOM,
+                 ifc.WHEEL_TORQUES, ifc.CMD_VEL, ifc.CONTROLLER_STATE, ifc.CLOCK)
 }
 
 _RELIABILITY = {'reliable': (ReliabilityPolicy.RELIABLE, QosReliability.RELIABLE),

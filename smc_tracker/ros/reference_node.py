@@ -30,7 +30,7 @@ from typing import Any
 from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from smc_tracker import interface as ifc
 from smc_tracker.core.config import trajectory_from
 from smc_tracker.core.references import Reference, Trajectory
 from smc_tracker.core.trajectory import from_reference
@@ -81,19 +81,18 @@ class ReferencePublisher(Node):
             self.t_start_ns = cv.sec_to_ns(f['start_time'])
         self.finished = False
         self.outbox: list[MultiDOFJointTrajectory] = []
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        latched = ifc.QOS_LATCHED
         # reliable, depth 10; lockstep answers every odometry message as fast as the loop
         # runs: a deeper history keeps every point for a slower reader (the recorder)
-        deep = QoSProfile(depth=1000 if self.lockstep else 10,
-                          reliability=ReliabilityPolicy.RELIABLE)
+        deep = ifc.qos_stream(self.lockstep)
         with declaring(self.pm):   # the qos_overrides.* parameters
-            self.ref_pub = rq.create_publisher(self, MultiDOFJointTrajectory, 'reference', deep)
-            self.path_pub = rq.create_publisher(self, Path, 'reference_path', latched)
-            self.fin_pub = rq.create_publisher(self, Bool, 'reference_finished', latched)
-            self.traj_pub = rq.create_publisher(self, MultiDOFJointTrajectory, 'trajectory',
+            self.ref_pub = rq.create_publisher(self, MultiDOFJointTrajectory, ifc.REFERENCE,
+                                               deep)
+            self.path_pub = rq.create_publisher(self, Path, ifc.REFERENCE_PATH, latched)
+            self.fin_pub = rq.create_publisher(self, Bool, ifc.REFERENCE_FINISHED, latched)
+            self.traj_pub = rq.create_publisher(self, MultiDOFJointTrajectory, ifc.TRAJECTORY,
                                                 latched)
-            rq.create_subscription(self, Odometry, 'odom', self._on_odom, deep)
+            rq.create_subscription(self, Odometry, ifc.ODOM, self._on_odom, deep)
         rq.unused_overrides(self)
         self.fin_pub.publish(Bool(data=False))
         self._publish_path()

@@ -32,8 +32,8 @@ from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
+from smc_tracker import interface as ifc
 from smc_tracker.core.config import disturbance_params_from, robot_params_from
 from smc_tracker.core.disturbance import DisturbanceSequence
 from smc_tracker.core.model import accel_from_torque, step
@@ -84,29 +84,27 @@ class SimRobot(Node):
         self.last_publish = time.monotonic()
         self.last_cmd_wall: float | None = None          # [s] monotonic, last command taken
         self.odom_rate = dg.RateMeter(1.0)
-        rel = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        rel = ifc.QOS_INPUT
         # in lockstep the loop runs as fast as the controller answers: a deeper history
         # keeps every odometry message for a slower reader (recorder, test probe)
-        odom_qos = QoSProfile(depth=1000 if f['lockstep'] else 10,
-                              reliability=ReliabilityPolicy.RELIABLE)
+        odom_qos = ifc.qos_stream(bool(f['lockstep']))
         with declaring(self.pm):   # the qos_overrides.* parameters
-            self.odom_pub = rq.create_publisher(self, Odometry, 'odom', odom_qos)
+            self.odom_pub = rq.create_publisher(self, Odometry, ifc.ODOM, odom_qos)
             self.clock_pub = None
             if self.publish_clock:
-                clk_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
-                self.clock_pub = rq.create_publisher(self, ClockMsg, '/clock', clk_qos)
+                self.clock_pub = rq.create_publisher(self, ClockMsg, ifc.CLOCK, ifc.QOS_CLOCK)
             if self.velocity_mode:
                 mtype: Any = TwistStamped if f['cmd_vel_type'] == 'stamped' else Twist
-                self.cmd_sub = rq.create_subscription(self, mtype, 'cmd_vel', self._on_cmd_vel,
-                                                      rel)
+                self.cmd_sub = rq.create_subscription(self, mtype, ifc.CMD_VEL,
+                                                      self._on_cmd_vel, rel)
             else:
-                self.cmd_sub = rq.create_subscription(self, Float64MultiArray, 'wheel_torques',
-                                                      self._on_torques, rel)
+                self.cmd_sub = rq.create_subscription(self, Float64MultiArray,
+                                                      ifc.WHEEL_TORQUES, self._on_torques, rel)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.diag_pub: Any = None
         if f['diagnostics_period'] > 0.0:
-            self.diag_pub = rq.create_publisher(self, DiagnosticArray, '/diagnostics',
-                                                QoSProfile(depth=10))
+            self.diag_pub = rq.create_publisher(self, DiagnosticArray, ifc.DIAGNOSTICS,
+                                                ifc.QOS_DIAGNOSTICS)
             self.diag_timer = self.create_timer(f['diagnostics_period'],
                                                 self.publish_diagnostics, clock=wall)
         rq.unused_overrides(self)

@@ -20,31 +20,16 @@ from dataclasses import dataclass
 import math
 from typing import Iterable, Sequence
 
+# controller_state.status: defined in the interface module, re-exported here
+from smc_tracker.interface import (STATUS_CLOCK_RESET, STATUS_INPUT_REJECTED, STATUS_NOT_FINITE,
+                                   STATUS_ODOM_STALE, STATUS_REFERENCE_STALE, STATUS_SHUTDOWN,
+                                   STATUS_TEXT, STATUS_TRACKING, STATUS_WAITING)
+
 __all__ = ['InputError', 'Bounds', 'check_finite', 'check_odometry', 'check_reference',
            'StampGuard', 'ClockWatch', 'Freshness', 'EventLatch', 'decide_status',
            'STATUS_TRACKING', 'STATUS_WAITING', 'STATUS_ODOM_STALE', 'STATUS_REFERENCE_STALE',
            'STATUS_INPUT_REJECTED', 'STATUS_CLOCK_RESET', 'STATUS_SHUTDOWN',
            'STATUS_NOT_FINITE', 'STATUS_TEXT']
-
-# controller_state.status (re-exported by ros/conversions.py; docs/interfaces.md)
-STATUS_TRACKING = 0          # a command computed from fresh, valid inputs
-STATUS_WAITING = 1           # no valid odometry or reference yet (after start or a reset)
-STATUS_ODOM_STALE = 2        # odometry older than odom_timeout: stop commanded
-STATUS_REFERENCE_STALE = 3   # reference older than reference_timeout: stop commanded
-STATUS_INPUT_REJECTED = 4    # the latest input was rejected (bad value / stamp): stop held
-STATUS_CLOCK_RESET = 5       # the clock jumped back: stop, state re-initialised
-STATUS_SHUTDOWN = 6          # final stop command on shutdown (SIGINT / SIGTERM)
-STATUS_NOT_FINITE = 7        # the controller produced a non-finite value: stop instead
-STATUS_TEXT = {
-    STATUS_TRACKING: 'tracking',
-    STATUS_WAITING: 'waiting for inputs',
-    STATUS_ODOM_STALE: 'odometry stale',
-    STATUS_REFERENCE_STALE: 'reference stale',
-    STATUS_INPUT_REJECTED: 'input rejected',
-    STATUS_CLOCK_RESET: 'clock reset',
-    STATUS_SHUTDOWN: 'shutdown',
-    STATUS_NOT_FINITE: 'command not finite',
-}
 
 
 class InputError(ValueError):

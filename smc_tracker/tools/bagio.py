@@ -43,28 +43,17 @@ from smc_tracker.core.ops import NUMPY
 from smc_tracker.core.references import Reference
 from smc_tracker.core.trajectory import SampledTrajectory
 from smc_tracker.errors import BadBagError, BadInputError
+from smc_tracker.interface import (ARRAY_TYPE, COMMAND_TOPICS, CONTROLLER_STATE_FIELDS,
+                                   ODOM_TYPE, STAMP_LABEL, STATUS_WAITING,
+                                   TRAJECTORY_TYPE as REFERENCE_TYPE, TWIST_STAMPED_TYPE,
+                                   TWIST_TYPE)
 
 __all__ = ['RunData', 'read_run', 'metrics_from_run', 'aligned_series', 'recompute_commands',
            'as_sim_run', 'trim_run',
            'match_topic', 'open_reader', 'bag_topics', 'make_typestore', 'salvage', 'Salvage',
            'CONTROLLER_STATE_FIELDS', 'COMMAND_TOPICS']
 
-# docs/interfaces.md: the fields of controller_state when a bag lacks the layout label
-CONTROLLER_STATE_FIELDS = ('t', 'xe', 'ye', 'the', 'theta_a', 'theta_ca', 's1', 's2', 'r1', 'r2',
-                           'u1', 'u2', 'vdot', 'wdot', 'tau_r', 'tau_l', 'det', 'saturation',
-                           'status')
-# topics tried, in order, when no command topic is given
-COMMAND_TOPICS = ('wheel_torques', 'cmd_vel')
-
-ODOM_TYPE = 'nav_msgs/msg/Odometry'
-REFERENCE_TYPE = 'trajectory_msgs/msg/MultiDOFJointTrajectory'
-ARRAY_TYPE = 'std_msgs/msg/Float64MultiArray'
-TWIST_STAMPED_TYPE = 'geometry_msgs/msg/TwistStamped'
-TWIST_TYPE = 'geometry_msgs/msg/Twist'
-
 STAMP_MATCH_TOL = 1e-6  # [s] a controller_state row belongs to the odometry of this stamp
-STAMP_LABEL = 'stamp_ns:'  # wheel_torques layout label: the stamp of the odometry answered
-STATUS_WAITING = 1  # controller_state status: alive, no inputs yet (ros/safety.py)
 
 
 @dataclass
