@@ -6,6 +6,7 @@ import os
 import pathlib
 import re
 import sys
+from typing import Iterator
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
@@ -19,6 +20,14 @@ import pytest  # noqa: E402
 
 from smc_tracker.core.controllers import ControllerParams, LimitParams  # noqa: E402
 from smc_tracker.core.disturbance import DisturbanceParams  # noqa: E402
+
+
+@pytest.fixture
+def ros_domain() -> Iterator[int]:
+    """Return a ROS domain id held for the test (``ros_helpers.claim_domain``, flock)."""
+    from ros_helpers import claim_domain
+    with claim_domain() as domain:
+        yield domain
 
 
 @pytest.fixture

@@ -50,15 +50,16 @@ def domain_range() -> tuple[int, int]:
 
 
 @contextlib.contextmanager
-def claim_domain(timeout: float = 120.0) -> Iterator[int]:
+def claim_domain(timeout: float = 120.0, span: tuple[int, int] | None = None) -> Iterator[int]:
     """
     Hold a free domain id of :func:`domain_range` for the ``with`` block.
 
     The id is locked with ``flock`` on a file per id, so concurrent test
     processes (any user of this checkout) get different ids; a crashed holder
-    releases its lock when it dies.
+    releases its lock when it dies. ``span`` (first, last) replaces the range
+    (the benchmarks keep to their own, 160-179).
     """
-    first, last = domain_range()
+    first, last = span or domain_range()
     _LOCK_DIR.mkdir(exist_ok=True)
     end = time.monotonic() + timeout
     while True:

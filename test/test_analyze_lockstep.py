@@ -30,23 +30,22 @@ from typing import Any
 
 import numpy as np
 import pytest
-from smc_tracker.core.config import load_config
 from smc_tracker.core.disturbance import DisturbanceParams
 from smc_tracker.core.metrics import METRIC_KEYS, metrics_of_run, SEGMENT_KEYS
 from smc_tracker.core.simulate import RunSpec, simulate
+from smc_tracker.params import load_config
 from smc_tracker.tools import analyze
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / 'config' / 'smc_tracker.yaml'
-DOMAIN = 141
 DURATION = 4.5   # [s] of Condition 2: 450 control steps at dt = 0.01 s
 REL_TOL = 1e-9
 
 
-def _cli(tmp_path: Path, *args: str) -> subprocess.CompletedProcess:
+def _cli(tmp_path: Path, domain: int, *args: str) -> subprocess.CompletedProcess:
     env = dict(os.environ)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    env['ROS_DOMAIN_ID'] = str(DOMAIN)
+    env['ROS_DOMAIN_ID'] = str(domain)
     env['PYTHONPATH'] = str(ROOT) + os.pathsep + env.get('PYTHONPATH', '')
     proc = subprocess.run([sys.executable, '-m', 'smc_tracker.tools.cli', *args], env=env,
                           cwd=tmp_path, capture_output=True, text=True, timeout=240)
@@ -73,15 +72,15 @@ def _differs(a: Any, b: Any) -> float:
 
 
 @pytest.mark.ros
-def test_analyze_lockstep_equals_offline(tmp_path: Path) -> None:
+def test_analyze_lockstep_equals_offline(tmp_path: Path, ros_domain: int) -> None:
     cfg = load_config(CONFIG)
     assert cfg.trajectory_name == 'condition2' and cfg.dt == 0.01
     assert cfg.disturbance.enabled  # the runs are disturbed: the match is not a trivial one
     bag = tmp_path / 'bag'
-    _cli(tmp_path, 'run', '--lockstep', '--duration', str(DURATION), '--bag', str(bag),
-         '--domain-id', str(DOMAIN), '--quiet')
+    _cli(tmp_path, ros_domain, 'run', '--lockstep', '--duration', str(DURATION), '--bag', str(bag),
+         '--domain-id', str(ros_domain), '--quiet')
     out_json = tmp_path / 'analyze.json'
-    proc = _cli(tmp_path, 'analyze', str(bag), '--duration', str(DURATION),
+    proc = _cli(tmp_path, ros_domain, 'analyze', str(bag), '--duration', str(DURATION),
                 '--json', str(out_json))
     ros = json.loads(out_json.read_text())
     assert set(ros) == set(METRIC_KEYS + SEGMENT_KEYS), proc.stdout

@@ -18,6 +18,7 @@ from typing import Any
 
 from bench_json import load_result
 import pytest
+from ros_helpers import claim_domain
 
 pytestmark = pytest.mark.ros  # every test here talks over rclpy/DDS
 
@@ -27,6 +28,7 @@ ros_common = importlib.import_module('ros_common')
 bench_ros_loop = importlib.import_module('bench_ros_loop')
 bench_recorder = importlib.import_module('bench_recorder')
 bench_scale = importlib.import_module('bench_scale')
+BENCH_DOMAINS = (160, 179)  # the benchmarks' own domain range (ros_common.ros_env)
 
 pytest.importorskip('rclpy')
 
@@ -93,8 +95,8 @@ def test_domains_are_in_range() -> None:
 
 def test_ros_loop_quick(tmp_path: Path) -> None:
     """One short 100 Hz run and the profile run: fields present, stamps answered."""
-    bench_ros_loop.DOMAIN = 165
-    bench_ros_loop.run(quick=True, out_dir=tmp_path, seconds=1.0)
+    with claim_domain(span=BENCH_DOMAINS) as bench_ros_loop.DOMAIN:
+        bench_ros_loop.run(quick=True, out_dir=tmp_path, seconds=1.0)
     data = _load(tmp_path, 'ros_loop')
     assert len(data['sweep']) == 1
     _check_loop(data['sweep'][0], 100.0)
@@ -105,8 +107,8 @@ def test_ros_loop_quick(tmp_path: Path) -> None:
 
 def test_recorder_quick(tmp_path: Path) -> None:
     """A low-rate run per storage: the bag holds every message sent."""
-    bench_recorder.DOMAIN = 166
-    bench_recorder.run(quick=True, out_dir=tmp_path, seconds=0.3, rates=(200.0,))
+    with claim_domain(span=BENCH_DOMAINS) as bench_recorder.DOMAIN:
+        bench_recorder.run(quick=True, out_dir=tmp_path, seconds=0.3, rates=(200.0,))
     data = _load(tmp_path, 'recorder')
     assert {r['storage'] for r in data['rows']} == {'mcap', 'sqlite3'}
     for r in data['rows']:
@@ -118,8 +120,8 @@ def test_recorder_quick(tmp_path: Path) -> None:
 
 def test_scale_quick(tmp_path: Path) -> None:
     """One and two namespaced robots: one row per robot, each with commands."""
-    bench_scale.DOMAIN = 167
-    bench_scale.run(quick=True, out_dir=tmp_path, seconds=1.0, robots=(1, 2))
+    with claim_domain(span=BENCH_DOMAINS) as bench_scale.DOMAIN:
+        bench_scale.run(quick=True, out_dir=tmp_path, seconds=1.0, robots=(1, 2))
     data = _load(tmp_path, 'scale')
     assert [r['robots'] for r in data['rows']] == [1, 2]
     for row in data['rows']:

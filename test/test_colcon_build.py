@@ -52,12 +52,14 @@ def install(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return ws / 'install'
 
 
-def shell_env() -> dict[str, str]:
+def shell_env(domain: int | None = None) -> dict[str, str]:
     """Environment without the source tree on the path (the install must suffice)."""
     env = {k: v for k, v in os.environ.items()
            if k not in ('PYTHONPATH', 'AMENT_PREFIX_PATH', 'COLCON_PREFIX_PATH')}
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    env['ROS_DOMAIN_ID'] = '75'
+    env.pop('ROS_DOMAIN_ID', None)
+    if domain is not None:   # a node runs: on the claimed domain
+        env['ROS_DOMAIN_ID'] = str(domain)
     env['PYTHONUNBUFFERED'] = '1'
     return env
 
@@ -86,7 +88,7 @@ def test_cli_from_install(install: Path, tmp_path: Path) -> None:
 
 
 @pytest.mark.ros
-def test_installed_nodes_start_and_stop(install: Path, tmp_path: Path) -> None:
+def test_installed_nodes_start_and_stop(install: Path, tmp_path: Path, ros_domain: int) -> None:
     config = install / 'smc_tracker/share/smc_tracker/config/smc_tracker.yaml'
     bag = tmp_path / 'bag'
     lib = install / 'smc_tracker/lib/smc_tracker'
@@ -101,7 +103,7 @@ def test_installed_nodes_start_and_stop(install: Path, tmp_path: Path) -> None:
         with open(logs[name], 'w') as out:
             procs[name] = subprocess.Popen(
                 ['bash', '-c', f'source {install}/setup.bash && exec {cmd}'], cwd=tmp_path,
-                env=shell_env(), stdout=out, stderr=subprocess.STDOUT,
+                env=shell_env(ros_domain), stdout=out, stderr=subprocess.STDOUT,
                 start_new_session=True)
     try:
         ready = {'bag_recorder': 'recording', 'sim_robot': 'sim_robot:'}

@@ -28,10 +28,10 @@ from typing import Any
 import numpy as np
 import pytest
 from rosbags.rosbag2 import Reader
-from smc_tracker.core.config import load_config
 from smc_tracker.core.metrics import METRIC_KEYS, SEGMENT_KEYS
 from smc_tracker.core.simulate import RunSpec, simulate
 from smc_tracker.interface import CONTROLLER_STATE_FIELDS
+from smc_tracker.params import load_config
 from smc_tracker.tools.bagio import aligned_series
 from smc_tracker.tools.run_graph import read_bag_run
 
@@ -89,10 +89,10 @@ def max_gap(t: np.ndarray) -> float:
 
 
 @pytest.mark.ros
-def test_run_lockstep(tmp_path: Path) -> None:
+def test_run_lockstep(tmp_path: Path, ros_domain: int) -> None:
     cfg = load_config(CONFIG)
     dt = cfg.dt
-    bag, metrics, out = run_cli(tmp_path, 70, '--lockstep')
+    bag, metrics, out = run_cli(tmp_path, ros_domain, '--lockstep')
     counts = bag_topics(bag)
     steps = round(cfg.duration / dt)
     for topic in ('/odom', '/reference', '/wheel_torques', '/controller_state'):
@@ -122,10 +122,10 @@ def test_run_lockstep(tmp_path: Path) -> None:
 
 
 @pytest.mark.ros
-def test_run_real_time(tmp_path: Path) -> None:
+def test_run_real_time(tmp_path: Path, ros_domain: int) -> None:
     cfg = load_config(CONFIG)
     dt = cfg.dt
-    bag, metrics, out = run_cli(tmp_path, 71)
+    bag, metrics, out = run_cli(tmp_path, ros_domain)
     assert set(metrics) == set(METRIC_KEYS + SEGMENT_KEYS)
     assert metrics['finite'] is True
     assert 'metrics from' in out
@@ -155,14 +155,14 @@ def test_run_real_time(tmp_path: Path) -> None:
 
 
 @pytest.mark.ros
-def test_run_ctrl_c(tmp_path: Path) -> None:
+def test_run_ctrl_c(tmp_path: Path, ros_domain: int) -> None:
     """Ctrl-C mid-run: every node stops cleanly, the bag is complete, metrics are printed."""
     bag = tmp_path / 'bag'
     env = dict(os.environ)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env['PYTHONPATH'] = str(ROOT) + os.pathsep + env.get('PYTHONPATH', '')
     cmd = [sys.executable, '-u', '-m', 'smc_tracker.tools.cli', 'run', '--bag', str(bag),
-           '--domain-id', '72']
+           '--domain-id', str(ros_domain)]
     proc = subprocess.Popen(cmd, env=env, cwd=tmp_path, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
     try:

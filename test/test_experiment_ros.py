@@ -20,14 +20,13 @@ import sys
 from typing import Any
 
 import pytest
-from smc_tracker.core.config import load_config
 from smc_tracker.core.disturbance import DisturbanceParams
 from smc_tracker.core.metrics import METRIC_KEYS, metrics_of_run
 from smc_tracker.core.simulate import RunSpec, simulate
+from smc_tracker.params import load_config
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / 'config' / 'smc_tracker.yaml'
-DOMAIN = 143
 DURATION = 2.0   # [s]
 REL_TOL = 1e-9   # the report prints 10 significant digits (rounding <= 5e-10 relative)
 
@@ -70,21 +69,21 @@ def _metric_rows(report: str) -> dict[str, list[str]]:
 
 
 @pytest.mark.ros
-def test_experiment_ros_tiny(tmp_path: Path) -> None:
+def test_experiment_ros_tiny(tmp_path: Path, ros_domain: int) -> None:
     out = tmp_path / 'report'
     env = dict(os.environ)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    env['ROS_DOMAIN_ID'] = str(DOMAIN)
+    env['ROS_DOMAIN_ID'] = str(ros_domain)
     env['PYTHONPATH'] = str(ROOT) + os.pathsep + env.get('PYTHONPATH', '')
     cmd = [sys.executable, '-m', 'smc_tracker.tools.cli', 'experiment', '--ros', '--out',
            str(out), '--cases', 'smc-proposed', '--conditions', 'condition2',
-           '--test-duration', str(DURATION), '--domain-id', str(DOMAIN),
+           '--test-duration', str(DURATION), '--domain-id', str(ros_domain),
            '--bags', str(tmp_path / 'bags')]
     proc = subprocess.run(cmd, env=env, cwd=tmp_path, capture_output=True, text=True,
                           timeout=240)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     report = (out / 'ros_reproduction.md').read_text()
-    assert '--ros' in report and '`ROS_DOMAIN_ID` 143)' in report
+    assert '--ros' in report and f'`ROS_DOMAIN_ID` {ros_domain})' in report
     for kind in ('xy', 'errors', 'surfaces', 'controls'):
         assert (out / 'figures_ros' / f'condition2_{kind}.png').stat().st_size > 1000
     assert (tmp_path / 'bags' / 'condition2-smc-proposed-s0' / 'metadata.yaml').is_file()

@@ -20,33 +20,32 @@ import sys
 import numpy as np
 import pytest
 from rosbags.rosbag2 import Reader
-from smc_tracker.core.config import load_config
 from smc_tracker.core.references import Circle
+from smc_tracker.params import load_config
 from smc_tracker.tools.bagio import aligned_series
 from smc_tracker.tools.run_graph import read_bag_run
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / 'config' / 'smc_tracker.yaml'
-DOMAIN = 74
 DURATION = 7.0  # [s] offline, both runs settle within 5.2 s
 
 
-def start_run(tmp_path: Path, ns: str, *extra: str) -> subprocess.Popen:
+def start_run(tmp_path: Path, domain: int, ns: str, *extra: str) -> subprocess.Popen:
     env = dict(os.environ)
     env.pop('ROS_DOMAIN_ID', None)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env['PYTHONPATH'] = str(ROOT) + os.pathsep + env.get('PYTHONPATH', '')
     cmd = [sys.executable, '-m', 'smc_tracker.tools.cli', 'run', '--namespace', ns,
-           '--domain-id', str(DOMAIN), '--duration', str(DURATION), '--quiet',
+           '--domain-id', str(domain), '--duration', str(DURATION), '--quiet',
            '--bag', str(tmp_path / ns), '--json', str(tmp_path / f'{ns}.json'), *extra]
     return subprocess.Popen(cmd, env=env, cwd=tmp_path, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
 
 
 @pytest.mark.ros
-def test_two_robots_no_crosstalk(tmp_path: Path) -> None:
-    procs = {'robot1': start_run(tmp_path, 'robot1'),
-             'robot2': start_run(tmp_path, 'robot2', '--trajectory', 'circle')}
+def test_two_robots_no_crosstalk(tmp_path: Path, ros_domain: int) -> None:
+    procs = {'robot1': start_run(tmp_path, ros_domain, 'robot1'),
+             'robot2': start_run(tmp_path, ros_domain, 'robot2', '--trajectory', 'circle')}
     outputs = {}
     try:
         for ns, p in procs.items():

@@ -2,7 +2,7 @@
 ``smc-tracker replay``: republish over DDS (checked by a subscriber), and re-evaluation.
 
 The republish test runs replay as a separate process on a private domain
-(ROS_DOMAIN_ID 87, localhost discovery only) and subscribes, raw, to every
+(a claimed ROS_DOMAIN_ID, localhost discovery only) and subscribes, raw, to every
 topic of the bag from this process.
 """
 
@@ -26,7 +26,6 @@ from smc_tracker.tools.replay import reevaluate
 pytestmark = pytest.mark.ros  # every test here talks over rclpy/DDS
 
 ROOT = Path(__file__).resolve().parents[1]
-DOMAIN = 87
 
 
 def _replay_bag(path: Path) -> list[tuple[str, str, int, Any]]:
@@ -45,16 +44,17 @@ def _replay_bag(path: Path) -> list[tuple[str, str, int, Any]]:
     return sorted(msgs, key=lambda m: m[2])
 
 
-def test_replay_publishes_same_messages_with_recorded_timing(tmp_path: Path) -> None:
+def test_replay_publishes_same_messages_with_recorded_timing(tmp_path: Path,
+                                                            ros_domain: int) -> None:
     import rclpy
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     msgs = _replay_bag(tmp_path / 'bag')
     expect = [(topic, bf.TS.serialize_cdr(m, typ), ns) for topic, typ, ns, m in msgs]
-    env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
                PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get('PYTHONPATH', ''))
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=DOMAIN)
+    rclpy.init(context=ctx, domain_id=ros_domain)
     got: list[tuple[str, bytes, float, float]] = []
     try:
         node = rclpy.create_node('replay_test_listener', context=ctx)
