@@ -124,7 +124,7 @@ def hot_path_costs(n: int = 2000, domain: int | None = None) -> list[dict[str, A
     from rclpy.serialization import serialize_message
     from nav_msgs.msg import Odometry
     from std_msgs.msg import Float64MultiArray
-    from smc_tracker.core.config import load_config
+    from smc_tracker.params import load_config
     from smc_tracker.core.controllers import control, initial_memory
     from smc_tracker.core.ops import SCALAR
     from smc_tracker.core.references import Reference

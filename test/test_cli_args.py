@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from smc_tracker.core import references as refs
-from smc_tracker.core.config import defaults, TRAJECTORIES, trajectory_from
 from smc_tracker.errors import BadInputError
+from smc_tracker.params import defaults, TRAJECTORIES, trajectory_from
 from smc_tracker.tools import cli, simulate_cmd
 from smc_tracker.tools.run_graph import node_overrides
 

@@ -7,11 +7,11 @@ import math
 from pathlib import Path
 
 import pytest
-from smc_tracker.core.config import defaults, load_config, SCHEMAS, validate_flat
 from smc_tracker.core.controllers import ControllerParams, LimitParams
 from smc_tracker.core.disturbance import DisturbanceParams
 from smc_tracker.core.model import RobotParams
 from smc_tracker.core.references import Waypoints
+from smc_tracker.params import defaults, load_config, SCHEMAS, validate_flat
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / 'config' / 'smc_tracker.yaml'

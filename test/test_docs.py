@@ -2,7 +2,7 @@
 
 from pathlib import Path
 
-from smc_tracker.core.config import SCHEMAS
+from smc_tracker.params import SCHEMAS
 from smc_tracker.tools.docgen import render
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -36,7 +36,7 @@ def test_the_tools_raise_the_class_of_the_failure(tmp_path: Path) -> None:
         simulate_cmd._load_config(str(bad))
     with pytest.raises(BadInputError, match='--waypoints'):
         simulate_cmd.make_trajectory('waypoints')
-    from smc_tracker.core.config import load_config, validate_flat
+    from smc_tracker.params import load_config, validate_flat
     with pytest.raises(BadConfigError, match=r"bad\.yaml:3: .*'k1'"):
         load_config(bad)
     with pytest.raises(BadConfigError, match="'law'"):

@@ -29,7 +29,7 @@ from independent_runs import circle_rms, run_graph
 import numpy as np
 import pytest
 from ros_helpers import claim_domain, wait_for
-from smc_tracker.core.config import defaults
+from smc_tracker.params import defaults
 
 pytestmark = pytest.mark.ros
 

@@ -17,10 +17,10 @@ import numpy as np
 import pytest
 from ros_helpers import (claim_domain, CONFIG, start_node, stop_node, TestGraph, wait_for,
                          wait_for_controller)
-from smc_tracker.core.config import load_config
 from smc_tracker.core.model import yaw_roundtrip
 from smc_tracker.core.references import Reference, Trajectory
 from smc_tracker.core.simulate import RunSpec, simulate
+from smc_tracker.params import load_config
 from smc_tracker.ros import conversions as cv
 from std_msgs.msg import Float64MultiArray
 

@@ -15,7 +15,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from ros_helpers import (claim_domain, CONFIG, start_node, stop_all, TestGraph,
                          wait_for, wait_for_controller)
 from rosgraph_msgs.msg import Clock
-from smc_tracker.core.config import load_config
+from smc_tracker.params import load_config
 from smc_tracker.ros import conversions as cv
 from std_msgs.msg import Bool, Float64MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory

@@ -22,7 +22,7 @@ from typing import Iterator
 import pytest
 import rclpy
 from ros_helpers import claim_domain, CONFIG, REPO, ros_env, stop_node, TestGraph
-from smc_tracker.core.config import defaults, load_config
+from smc_tracker.params import defaults, load_config
 from smc_tracker.ros.params import (is_wildcard_section, override_sources, params_files,
                                     section_matches)
 

@@ -17,9 +17,9 @@ import pytest
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from ros_helpers import (claim_domain, CONFIG, start_node, stop_node, TestGraph, wait_for,
                          wait_for_controller)
-from smc_tracker.core.config import load_config
 from smc_tracker.core.simulate import RunSpec, simulate
 from smc_tracker.core.trajectory import from_reference
+from smc_tracker.params import load_config
 from smc_tracker.ros import conversions as cv
 from std_msgs.msg import Float64MultiArray
 from test_lockstep import QuatReference

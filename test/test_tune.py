@@ -15,11 +15,11 @@ from typing import Any
 import numpy as np
 import pytest
 
-from smc_tracker.core.config import load_config
 from smc_tracker.core.controllers import ControllerParams, PARAM_RANGES
 from smc_tracker.core.disturbance import DisturbanceParams
 from smc_tracker.core.references import Circle, condition2, FigureEight
 from smc_tracker.core.simulate import simulate
+from smc_tracker.params import load_config
 from smc_tracker.tools import tune
 from smc_tracker.tools.cli import main as cli_main
 from smc_tracker.tuning.batch import BatchEvaluator, Case, MultiplexedTrajectory, Scenario

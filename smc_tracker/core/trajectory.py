@@ -1,7 +1,7 @@
 """
 A trajectory given as time-stamped points (pose, velocity, acceleration), sampled at any t.
 
-This is what the controller receives on its ``trajectory`` topic (one
+This is what the controller receives as a whole timed trajectory (one
 ``MultiDOFJointTrajectory``) and what :mod:`smc_tracker.core.path_timing`
 makes of a planner's path. :meth:`SampledTrajectory.sample` interpolates
 between two neighbouring points, choosing per interval (decided once, when

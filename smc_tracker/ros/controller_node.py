@@ -45,11 +45,11 @@ from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
 from smc_tracker import interface as ifc
-from smc_tracker.core.config import controller_params_from
 from smc_tracker.core.controllers import Command, ControllerParams
 from smc_tracker.core.path_timing import PlanLimits, time_plan
 from smc_tracker.core.references import Reference
 from smc_tracker.core.trajectory import TrajectoryError
+from smc_tracker.params import controller_params_from
 from smc_tracker.ros import conversions as cv
 from smc_tracker.ros import diagnostics as dg
 from smc_tracker.ros import qos as rq

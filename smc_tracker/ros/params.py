@@ -1,7 +1,7 @@
 """
 Declare the schema's parameters on a node and keep the frozen Params in step.
 
-Every parameter of :data:`smc_tracker.core.config.SCHEMAS` is declared with a
+Every parameter of :data:`smc_tracker.params.schema.SCHEMAS` is declared with a
 ``ParameterDescriptor`` (description with unit and range, type, numeric range,
 read-only flag). Values from the params file are checked before they are
 declared, so an invalid or unknown entry stops the node with a message that
@@ -32,7 +32,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
                                 ParameterType, SetParametersResult)
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from smc_tracker.core.config import BUILTIN_PARAMS, check_value, ParamSpec, SCHEMAS, validate_flat
+from smc_tracker.params import BUILTIN_PARAMS, check_value, ParamSpec, SCHEMAS, validate_flat
 
 __all__ = ['StartupError', 'descriptor', 'ParameterManager', 'check_overrides',
            'set_process_args', 'params_files', 'section_matches', 'is_wildcard_section',

@@ -31,9 +31,9 @@ from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from smc_tracker import interface as ifc
-from smc_tracker.core.config import trajectory_from
 from smc_tracker.core.references import Reference, Trajectory
 from smc_tracker.core.trajectory import from_reference
+from smc_tracker.params import trajectory_from
 from smc_tracker.ros import conversions as cv
 from smc_tracker.ros import qos as rq
 from smc_tracker.ros.declaring import declaring

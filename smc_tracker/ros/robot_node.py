@@ -34,9 +34,9 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from smc_tracker import interface as ifc
-from smc_tracker.core.config import disturbance_params_from, robot_params_from
 from smc_tracker.core.disturbance import DisturbanceSequence
 from smc_tracker.core.model import accel_from_torque, step
+from smc_tracker.params import disturbance_params_from, robot_params_from
 from smc_tracker.ros import conversions as cv
 from smc_tracker.ros import diagnostics as dg
 from smc_tracker.ros import qos as rq

@@ -1,7 +1,7 @@
 """
 Generate the README's parameter tables and the YAML comments from the schema.
 
-The schema is ``SCHEMAS`` of ``core/config.py``.
+The schema is ``SCHEMAS`` of :mod:`smc_tracker.params.schema`.
 ``python -m smc_tracker.tools.docgen`` prints the tables; ``--write README.md``
 replaces the block between the ``<!-- params:begin -->`` and
 ``<!-- params:end -->`` markers. ``test_docs`` checks that the README is in
@@ -22,8 +22,8 @@ import re
 import sys
 import textwrap
 
-from smc_tracker.core.config import SCHEMAS
 from smc_tracker.errors import BadInputError
+from smc_tracker.params import SCHEMAS
 
 BEGIN = '<!-- params:begin -->'
 END = '<!-- params:end -->'

@@ -33,7 +33,6 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from smc_tracker.core.config import controller_defaults
 from smc_tracker.core.controllers import ControllerParams, LimitParams
 from smc_tracker.core.disturbance import DisturbanceParams
 from smc_tracker.core.metrics import (CHATTER_WINDOW, METRIC_KEYS, metrics_of_run, rms,
@@ -41,6 +40,7 @@ from smc_tracker.core.metrics import (CHATTER_WINDOW, METRIC_KEYS, metrics_of_ru
 from smc_tracker.core.references import condition1, condition2, PiecewiseVelocity
 from smc_tracker.core.simulate import RunSpec, simulate
 from smc_tracker.errors import BadConfigError, BadInputError
+from smc_tracker.params import controller_defaults
 
 __all__ = ['CASES', 'Case', 'add_arguments', 'main', 'extra_metrics', 'summarise',
            'run_experiment', 'run_ros_experiment', 'ros_run', 'ros_config', 'offline_twin',
@@ -856,7 +856,7 @@ def offline_twin(config: Path, duration: float) -> dict[str, Any]:
     ``simulate(..., backend='scalar', yaw_through_quaternion=True)``: the
     nodes' arithmetic, headings through the messages' quaternions.
     """
-    from smc_tracker.core.config import load_config
+    from smc_tracker.params import load_config
     cfg = load_config(config)
     spec = RunSpec(cfg.controller, cfg.initial_pose, cfg.initial_velocity, cfg.disturbance)
     with np.errstate(all='ignore'):

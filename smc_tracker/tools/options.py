@@ -61,7 +61,7 @@ def topic_options(parser: argparse.ArgumentParser) -> None:
 
 def trajectory_options(parser: argparse.ArgumentParser) -> None:
     """Add ``--trajectory``, ``--waypoints``: the reference."""
-    from smc_tracker.core.config import TRAJECTORIES
+    from smc_tracker.params import TRAJECTORIES
     parser.add_argument('--trajectory', choices=TRAJECTORIES, default=None,
                         help='reference trajectory (default: the one of --config)')
     parser.add_argument('--waypoints', metavar='FILE.csv', default=None,
@@ -115,9 +115,9 @@ def parse_pose(text: str, name: str = '--initial-pose') -> tuple[float, float, f
 
 
 def load_config(path: str, option: str = '--config') -> Any:
-    """Read a parameter file (``core.config.load_config``); BadConfigError naming ``option``."""
+    """Read a parameter file (``params.load_config``); BadConfigError naming ``option``."""
     from pathlib import Path
-    from smc_tracker.core.config import load_config as _load
+    from smc_tracker.params import load_config as _load
     if not Path(path).is_file():
         msg = f'{option}: file {str(path)!r} does not exist'
         raise BadConfigError(msg)

@@ -589,7 +589,7 @@ def metrics_of_bag(bag: Path, namespace: str = '', duration: float | None = None
 
 def _fleet_options(args: argparse.Namespace) -> tuple[list[str], list[str]]:
     """Return the fleet's namespaces and trajectories (empty: no fleet), checked."""
-    from smc_tracker.core.config import TRAJECTORIES
+    from smc_tracker.params import TRAJECTORIES
     robots = getattr(args, 'robots', None)
     text = getattr(args, 'trajectories', None)
     if robots is None:

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from smc_tracker.core import config
+from smc_tracker import params as config
 from smc_tracker.core.controllers import ControllerParams, LimitParams
 from smc_tracker.core.disturbance import DISTRIBUTIONS, DisturbanceParams
 from smc_tracker.core.metrics import METRIC_KEYS, METRIC_UNITS, metrics_of_run, SEGMENT_KEYS
@@ -86,7 +86,7 @@ def add_arguments(parser: argparse.ArgumentParser, shared: bool = True) -> None:
     parser.add_argument('--limits-off', action='store_true',
                         help="no actuator limits (the paper's experiments have none)")
     parser.add_argument('--config', metavar='FILE.yaml', default=None,
-                        help='parameter file (smc_tracker.core.config); options override it')
+                        help='parameter file (smc_tracker.params); options override it')
     parser.add_argument('--json', metavar='OUT.json', default=None,
                         help='write the metrics as JSON (core.metrics.METRIC_KEYS and the '
                              'per-segment lists SEGMENT_KEYS; schema_version 2)')
@@ -102,7 +102,7 @@ def make_trajectory(name: str, waypoints: str | None = None) -> Trajectory:
     """
     Build the named reference with its default parameters.
 
-    The one factory is :func:`smc_tracker.core.config.trajectory_from`, given
+    The one factory is :func:`smc_tracker.params.schema.trajectory_from`, given
     the reference_publisher defaults (arrive and parking from the origin).
     """
     if name not in TRAJECTORIES:
@@ -124,7 +124,7 @@ def make_trajectory(name: str, waypoints: str | None = None) -> Trajectory:
 
 
 def _load_config(path: str) -> Any:
-    """``smc_tracker.core.config.load_config(path)``, errors as BadConfigError naming --config."""
+    """``smc_tracker.params.load_config(path)``, errors as BadConfigError naming --config."""
     return options.load_config(path)
 
 

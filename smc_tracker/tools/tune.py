@@ -69,7 +69,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='held-out validation trajectories: waypoint CSVs or built-in names')
     parser.add_argument('--config', metavar='FILE.yaml', default=None,
                         help='parameter file: robot, limits, law, disturbance model, control '
-                             'period (smc_tracker/core/config.py)')
+                             'period (smc_tracker/params/schema.py)')
     parser.add_argument('--dt', metavar='S', type=float, default=None,
                         help="control period = simulation step [s] (default: the config's "
                              'smc_controller dt, else 0.01 = 100 Hz)')
