@@ -41,7 +41,7 @@ from smc_tracker.core.model import accel_from_torque, step, yaw_roundtrip
 from smc_tracker.core.ops import NUMPY, SCALAR
 from smc_tracker.core.references import Reference, Trajectory
 
-__all__ = ['RunSpec', 'SimResult', 'simulate', 'simulate_one', 'SIGNALS']
+__all__ = ['RunSpec', 'SimResult', 'simulate', 'simulate_one', 'control_period', 'SIGNALS']
 
 SIGNALS = Command._fields
 
@@ -149,10 +149,15 @@ def _disturbance_table(runs: Sequence[RunSpec], k_steps: int, dt: float) -> np.n
 
 
 def simulate(trajectory: Trajectory, runs: Sequence[RunSpec], duration: float,
-             dt: float = 0.001, backend: str = 'numpy', yaw_through_quaternion: bool = False,
-             record: bool = True, signals: Sequence[str] | None = None) -> SimResult:
+             dt: float | None = None, backend: str = 'numpy',
+             yaw_through_quaternion: bool = False, record: bool = True,
+             signals: Sequence[str] | None = None) -> SimResult:
     """
     Simulate ``runs`` against ``trajectory`` for ``duration`` [s] with step ``dt`` [s].
+
+    One control period per run: ``dt`` is the runs' ``params.dt`` (every run
+    must have the same); a ``dt`` given that differs from it is refused
+    (ValueError naming both), as the rate limits use ``params.dt``.
 
     ``record=False`` keeps only the final state (and divergence times), for
     throughput measurements. ``signals`` (names of :data:`SIGNALS`) records
@@ -165,9 +170,8 @@ def simulate(trajectory: Trajectory, runs: Sequence[RunSpec], duration: float,
     if not (math.isfinite(duration) and duration > 0.0):
         msg = f'duration must be > 0 [s], got {duration!r}'
         raise ValueError(msg)
-    if not (math.isfinite(dt) and dt > 0.0):
-        msg = f'dt must be > 0 [s], got {dt!r}'
-        raise ValueError(msg)
+    runs = list(runs)
+    dt = control_period(runs, dt)
     if backend not in ('numpy', 'scalar'):
         msg = f'backend must be numpy or scalar, got {backend!r}'
         raise ValueError(msg)
@@ -318,7 +322,32 @@ def _simulate_scalar(r0: RunSpec, i0: int, refs: np.ndarray, dist: np.ndarray, d
             signals[name][i0, :len(arr)] = arr[:, SIGNALS.index(name)]
 
 
-def simulate_one(trajectory: Trajectory, spec: RunSpec, duration: float, dt: float = 0.001,
+def control_period(runs: Sequence[RunSpec], dt: float | None = None) -> float:
+    """
+    Return the one control period [s] of ``runs``: their ``params.dt``, which ``dt`` must equal.
+
+    ``dt`` None: the runs' period (ControllerParams' default for no runs).
+    ValueError if the runs' periods differ, or ``dt`` differs from them.
+    """
+    periods = sorted({float(r.params.dt) for r in runs})
+    if len(periods) > 1:
+        msg = (f'the runs have different control periods params.dt = '
+               f'{", ".join(map(repr, periods))} [s]: one simulate call runs one period')
+        raise ValueError(msg)
+    own = periods[0] if periods else ControllerParams().dt
+    if dt is None:
+        return own
+    if not (math.isfinite(dt) and dt > 0.0):
+        msg = f'dt must be > 0 [s], got {dt!r}'
+        raise ValueError(msg)
+    if periods and dt != own:
+        msg = (f'dt = {dt!r} s differs from the control period params.dt = {own!r} s of the '
+               f'runs: set params.dt (ControllerParams(dt=...)) instead, or leave dt out')
+        raise ValueError(msg)
+    return float(dt)
+
+
+def simulate_one(trajectory: Trajectory, spec: RunSpec, duration: float, dt: float | None = None,
                  backend: str = 'numpy', yaw_through_quaternion: bool = False) -> dict[str, Any]:
     """One run (a batch of one); returns the flat dict of :meth:`SimResult.run`."""
     return simulate(trajectory, [spec], duration, dt, backend, yaw_through_quaternion).run(0)
