@@ -1,4 +1,4 @@
-"""One control period per run: ``core.simulate`` takes it from ``params.dt`` or refuses a mismatch."""
+"""One control period per run: core.simulate takes it from params.dt or refuses a mismatch."""
 
 from __future__ import annotations
 
