@@ -49,6 +49,7 @@ def test_json_of_one_bag_is_the_simulate_json(law_bags: dict[str, Any], tmp_path
         assert _same(got[k], want[k]), (k, got[k], want[k])
 
 
+@pytest.mark.slow
 def test_side_by_side_and_plots(law_bags: dict[str, Any], tmp_path: Path,
                                 capsys: pytest.CaptureFixture) -> None:
     bags = [str(law_bags[law][0]) for law in ('sign', 'power', 'proposed')]
@@ -106,6 +107,7 @@ def test_missing_odom_exit_code_and_topics(law_bags: dict[str, Any], tmp_path: P
     assert 'Traceback' not in err
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('storage', ['sqlite3', 'mcap'])
 def test_truncated_bag_cli_no_traceback(law_bags: dict[str, Any], tmp_path: Path,
                                         storage: str) -> None:

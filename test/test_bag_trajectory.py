@@ -73,6 +73,7 @@ def test_a_bag_without_trajectory_uses_the_points(tmp_path: Path) -> None:
     assert rd.reference_source.startswith('/reference (point stream')
 
 
+@pytest.mark.slow
 def test_analyze_and_replay_say_which_reference_they_used(tmp_path: Path) -> None:
     bag, _run = _bag(tmp_path, True)
     for cmd in (['analyze', str(bag)], ['replay', str(bag), '--reevaluate']):

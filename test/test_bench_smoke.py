@@ -63,6 +63,7 @@ def test_sample_states_are_realistic() -> None:
     assert all(math.isfinite(s[2]) and s[2] >= 0.0 for s in states)
 
 
+@pytest.mark.slow
 def test_simulate_quick(tmp_path: Path) -> None:
     """Every batch row and both experiment estimates have positive finite numbers."""
     bench_simulate.run(quick=True, out_dir=tmp_path)

@@ -35,6 +35,7 @@ def test_simulate_json_has_exactly_the_metric_keys(tmp_path, capsys):
         assert key in printed
 
 
+@pytest.mark.slow
 def test_simulate_options_change_the_run(tmp_path):
     """Seed, disturbance switch, controller and initial pose reach the simulation."""
     base = ['--trajectory', 'circle', '--duration', '0.5']
@@ -53,6 +54,7 @@ def test_simulate_options_change_the_run(tmp_path):
     assert c['control_effort'] != k['control_effort']
 
 
+@pytest.mark.slow
 def test_diverging_run_reports_finite_false(tmp_path, capsys):
     rc, m = _sim(tmp_path, '--trajectory', 'condition2', '--controller', 'smc-paper',
                  '--limits-off', '--duration', '4.0')
@@ -117,6 +119,7 @@ def test_bad_config_value_exits_2(tmp_path, capsys):
     assert '--config' in err and 'k1' in err
 
 
+@pytest.mark.slow
 def test_plot_writes_png_files(tmp_path):
     out = tmp_path / 'fig'
     csv = tmp_path / 'wp.csv'
@@ -140,6 +143,7 @@ def test_subprocess_bad_pose_exit_code_and_stderr():
     assert '--initial-pose' in proc.stderr and 'Traceback' not in proc.stderr
 
 
+@pytest.mark.slow
 def test_experiment_tiny_writes_tables_and_figures(tmp_path):
     out = tmp_path / 'exp'
     rc = main(['experiment', '--out', str(out), '--seeds', '2', '--test-duration', '0.3'])

@@ -23,6 +23,8 @@ import time
 import pytest
 from rosbags.rosbag2 import Reader
 
+pytestmark = pytest.mark.slow  # every test here takes more than a few seconds
+
 ROOT = Path(__file__).resolve().parents[1]
 EXECUTABLES = ('bag_recorder', 'reference_publisher', 'sim_robot', 'smc-tracker',
                'smc_controller')

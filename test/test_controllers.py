@@ -113,6 +113,7 @@ def _sdot_errors(traj: Any, prm: ControllerParams, dt: float,
     return err, ok
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('traj_name', ['condition1', 'circle'])
 @pytest.mark.parametrize('controller', SMC_KINDS)
 @pytest.mark.parametrize('law', LAWS)
@@ -232,6 +233,7 @@ def _grid_runs(traj: Any, prm: ControllerParams, dt: float, duration: float) -> 
     return poses, res
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('traj_name', ['condition1', 'circle'])
 @pytest.mark.parametrize('law', LAWS)
 def test_lyapunov_vdot_negative_along_runs(traj_name: str, law: str) -> None:
@@ -292,6 +294,7 @@ def test_lyapunov_vdot_negative_along_runs(traj_name: str, law: str) -> None:
     assert worst < 0.0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('traj_name', ['condition1', 'circle'])
 @pytest.mark.parametrize('law', LAWS)
 def test_lyapunov_discrete_decrease_with_default_limits(traj_name: str, law: str) -> None:

@@ -22,6 +22,8 @@ from smc_tracker.core.disturbance import DisturbanceParams
 from smc_tracker.core.references import condition1, condition2
 from smc_tracker.core.simulate import RunSpec, SimResult, simulate
 
+pytestmark = pytest.mark.slow  # every test here takes more than a few seconds
+
 NO_DIST = DisturbanceParams(enabled=False)
 STEPS = (3.0, 7.7, 10.0, 15.0)   # [s] velocity steps of Condition 2
 C2_END = 17.0                    # [s] end of Condition 2

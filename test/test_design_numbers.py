@@ -17,6 +17,10 @@ import re
 import sys
 from typing import Any
 
+import pytest
+
+pytestmark = pytest.mark.slow  # every test here takes more than a few seconds
+
 ROOT = Path(__file__).resolve().parents[1]
 DESIGN = ROOT / 'docs' / 'design.md'
 

@@ -13,6 +13,8 @@ from smc_tracker.core.references import condition2
 from smc_tracker.tools import experiment as ex
 from smc_tracker.tools.cli import main
 
+pytestmark = pytest.mark.slow  # every test here takes more than a few seconds
+
 
 def _st(mean: float, sd: float, lo: float, hi: float, n: int = 10) -> ex.Stat:
     return ex.Stat(mean, sd, lo, hi, n, n)

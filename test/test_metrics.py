@@ -227,6 +227,7 @@ def _c2(law: str, dt: float) -> dict:
     return metrics_of_run(run, p)
 
 
+@pytest.mark.slow
 def test_condition2_limits_off_first_entry_and_segments() -> None:
     """Law (21), limits off: first entry < 2 s; a reaching time in each of the 5 segments."""
     m = _c2('proposed', 1e-3)
@@ -238,6 +239,7 @@ def test_condition2_limits_off_first_entry_and_segments() -> None:
     assert all(0.0 < r < 1.0 for r in m['segment_reaching_times_s'][1:])
 
 
+@pytest.mark.slow
 def test_power_law_chattering_same_at_1khz_and_100hz() -> None:
     """
     Law (20) switches +-l every step once on the surface (|s|^1.5 is negligible there).

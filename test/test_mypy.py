@@ -5,6 +5,9 @@ from pathlib import Path
 import re
 
 from mypy import api
+import pytest
+
+pytestmark = pytest.mark.slow  # every test here takes more than a few seconds
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / 'setup.cfg'

@@ -5,6 +5,8 @@ from pathlib import Path
 from ament_pep257.main import main
 import pytest
 
+pytestmark = pytest.mark.slow  # every test here takes more than a few seconds
+
 ROOT = Path(__file__).resolve().parents[1]
 
 

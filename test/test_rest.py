@@ -157,6 +157,7 @@ def test_rest_modes_agree_between_backends(rng: np.random.Generator) -> None:
     assert modes >= {MODE_PARK, MODE_HELD}
 
 
+@pytest.mark.slow
 def test_hold_does_not_chatter() -> None:
     """Held without disturbance: velocities die out and the torque does not switch sign."""
     spec = RunSpec(ControllerParams(), initial_pose=(0.2, 0.05, 0.3),
@@ -211,6 +212,7 @@ def test_reversing_parking_manoeuvre(controller: str) -> None:
     assert r['final_heading_rad'] < 0.02 and r['heading_max_rad'] < 0.2, r
 
 
+@pytest.mark.slow
 def test_parking_reference_tracked_backwards_at_100hz() -> None:
     """The same manoeuvre at a 100 Hz control period (a robot's rate) stays on track."""
     traj = parking()
