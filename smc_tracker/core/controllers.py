@@ -45,6 +45,7 @@ import numpy as np
 from smc_tracker.core.model import (accel_from_torque, posture_error_cs, RobotParams,
                                     torque_from_accel)
 from smc_tracker.core.ops import NUMPY, SCALAR, wrap_angle
+from smc_tracker.core.ranges import in_range, LIMIT_RANGES, PARAM_RANGES, range_text
 
 __all__ = [
     'CONTROLLERS', 'LAWS', 'ControllerParams', 'LimitParams', 'Command',
@@ -85,8 +86,11 @@ class LimitParams:
     def __post_init__(self) -> None:
         for f in fields(self):
             val = getattr(self, f.name)
-            if not (isinstance(val, (int, float)) and math.isfinite(val) and val >= 0.0):
-                msg = f'limits.{f.name} must be a finite number >= 0 (0 disables), got {val!r}'
+            rng = LIMIT_RANGES[f.name]
+            if isinstance(val, bool) or not isinstance(val, (int, float)) \
+                    or not in_range(val, rng):
+                msg = (f'limits.{f.name} must be a finite number in {range_text(rng)} '
+                       f'(0 disables), got {val!r}')
                 raise ValueError(msg)
 
     @classmethod
@@ -152,39 +156,13 @@ class ControllerParams:
                     or not math.isfinite(val):
                 msg = f'{f.name} must be a finite number, got {val!r}'
                 raise ValueError(msg)
-            lo, hi, lo_open, hi_open = PARAM_RANGES[f.name]
-            if val < lo or val > hi or (lo_open and val == lo) or (hi_open and val == hi):
-                lb = '(' if lo_open else '['
-                rb = ')' if hi_open else ']'
-                msg = f'{f.name} must be in {lb}{lo}, {hi}{rb}, got {val!r}'
+            if not in_range(val, PARAM_RANGES[f.name]):
+                msg = f'{f.name} must be in {range_text(PARAM_RANGES[f.name])}, got {val!r}'
                 raise ValueError(msg)
 
     def with_(self, **kw: Any) -> ControllerParams:
         """Copy with some fields replaced (validated again)."""
         return replace(self, **kw)
-
-
-INF = math.inf
-# name: (low, high, low open, high open)
-PARAM_RANGES: dict[str, tuple[float, float, bool, bool]] = {
-    'k1': (0.0, 1e6, True, False), 'k2': (0.0, 1e6, True, False),
-    'l1': (0.0, 1e6, False, False), 'l2': (0.0, 1e6, False, False),
-    'alpha': (0.0, 10.0, True, False), 'beta': (0.0, 100.0, True, False),
-    'gamma': (0.0, 10.0, True, False), 'p': (0.0, 1.0, True, True),
-    'alpha_power': (0.0, 10.0, True, False),
-    'lambda1': (0.0, 100.0, True, False), 'lambda2': (0.0, 100.0, True, False),
-    'lookahead_time': (0.0, 10.0, False, False), 'lookahead_filter': (0.0, 10.0, True, False),
-    'arrival_radius': (0.0, 10.0, False, False), 'det_min': (0.0, 1.0, False, False),
-    'kx': (0.0, 1e4, False, False), 'ky': (0.0, 1e4, False, False),
-    'kth': (0.0, 1e4, False, False), 'kv': (0.0, 1e4, True, False),
-    'kw': (0.0, 1e4, True, False), 'dt': (1e-6, 1.0, False, False),
-    'rest_radius': (0.0, 1e3, False, False), 'rest_k_rho': (0.0, 1e3, True, False),
-    'rest_k_alpha': (0.0, 1e3, True, False), 'rest_k_phi': (0.0, 1e3, True, False),
-    'rest_kv': (0.0, 1e4, True, False), 'rest_kw': (0.0, 1e4, True, False),
-    'rest_boundary': (0.0, 1e3, False, False), 'rest_switch': (0.0, 1e3, False, False),
-    'hold_k_x': (0.0, 1e4, True, False), 'hold_k_theta': (0.0, 1e4, True, False),
-    'hold_radius': (0.0, 10.0, True, False), 'hold_heading': (0.0, 3.2, True, False),
-}
 
 
 class Command(NamedTuple):

@@ -25,8 +25,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
+import numbers
 
 import numpy as np
+
+from smc_tracker.core.ranges import DISTURBANCE_RANGES, in_range, range_text
 
 __all__ = ['DisturbanceParams', 'DisturbanceSequence', 'DISTRIBUTIONS']
 
@@ -50,23 +53,13 @@ class DisturbanceParams:
             msg = (f'disturbance.distribution must be one of {", ".join(DISTRIBUTIONS)}, '
                    f'got {self.distribution!r}')
             raise ValueError(msg)
-        if not (isinstance(self.bound, (int, float)) and math.isfinite(self.bound)
-                and self.bound > 0.0):
-            msg = ('disturbance.bound must be a finite number > 0 [m/s^2, rad/s^2], '
-                   f'got {self.bound!r}')
-            raise ValueError(msg)
-        if not (math.isfinite(self.variance) and self.variance >= 0.0):
-            msg = f'disturbance.variance must be >= 0, got {self.variance!r}'
-            raise ValueError(msg)
-        if not (math.isfinite(self.period) and self.period > 0.0):
-            msg = f'disturbance.period must be > 0 [s], got {self.period!r}'
-            raise ValueError(msg)
-        if not (math.isfinite(self.clip) and self.clip >= 0.0):
-            msg = f'disturbance.clip must be >= 0 (0 = unbounded), got {self.clip!r}'
-            raise ValueError(msg)
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            msg = f'disturbance.seed must be an integer >= 0, got {self.seed!r}'
-            raise ValueError(msg)
+        for name, rng in DISTURBANCE_RANGES.items():
+            val = getattr(self, name)
+            kind, what = ((int, 'an integer') if name == 'seed' else
+                          (numbers.Real, 'a finite number'))
+            if isinstance(val, bool) or not isinstance(val, kind) or not in_range(val, rng):
+                msg = f'disturbance.{name} must be {what} in {range_text(rng)}, got {val!r}'
+                raise ValueError(msg)
 
 
 class DisturbanceSequence:

@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from smc_tracker.core.ops import wrap_angle
+from smc_tracker.core.ranges import in_range, range_text, ROBOT_RANGES
 
 __all__ = [
     'RobotParams', 'h_matrix', 'torque_from_accel', 'accel_from_torque',
@@ -50,10 +51,11 @@ class RobotParams:
     half_axle: float = 0.2        # [m] b: half the distance between the wheels
 
     def __post_init__(self) -> None:
-        for name in ('mass', 'inertia', 'wheel_radius', 'half_axle'):
+        for name, rng in ROBOT_RANGES.items():
             val = getattr(self, name)
-            if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0.0):
-                msg = f'robot.{name} must be a finite number > 0, got {val!r}'
+            if isinstance(val, bool) or not isinstance(val, (int, float)) \
+                    or not in_range(val, rng):
+                msg = f'robot.{name} must be a finite number in {range_text(rng)}, got {val!r}'
                 raise ValueError(msg)
 
 

@@ -23,10 +23,11 @@ import math
 from pathlib import Path
 from typing import Any, Collection, Mapping
 
-from smc_tracker.core.controllers import (ControllerParams, CONTROLLERS, LAWS, LimitParams,
-                                          PARAM_RANGES)
+from smc_tracker.core.controllers import ControllerParams, CONTROLLERS, LAWS, LimitParams
 from smc_tracker.core.disturbance import DISTRIBUTIONS, DisturbanceParams
 from smc_tracker.core.model import RobotParams
+from smc_tracker.core.ranges import (DISTURBANCE_RANGES, LIMIT_RANGES, PARAM_RANGES,
+                                     ROBOT_RANGES)
 from smc_tracker.core.references import (arrive, Circle, condition1, condition2, FigureEight,
                                          load_waypoints_csv, parking, Trajectory)
 from smc_tracker.errors import BadConfigError
@@ -145,7 +146,7 @@ _ROBOT_DOC = {
 def _robot_specs(what: str, read_only: bool) -> list[ParamSpec]:
     rp = RobotParams()
     return [ParamSpec(f'robot.{n}', 'double', float(getattr(rp, n)), f'{d} ({what})', u,
-                      0.0, 1e6, True, False, read_only=read_only)
+                      *ROBOT_RANGES[n], read_only=read_only)
             for n, (d, u) in _ROBOT_DOC.items()]
 
 
@@ -159,17 +160,16 @@ def _controller_specs() -> tuple[ParamSpec, ...]:
                   'reaching law: sign (18), power (20), proposed (21)', '', choices=LAWS),
     ]
     for name, (doc, unit) in _CTRL_DOC.items():
-        lo, hi, lo_open, hi_open = PARAM_RANGES[name]
         out.append(ParamSpec(name, 'double', float(getattr(cp, name)), doc, unit,
-                             lo, hi, lo_open, hi_open))
+                             *PARAM_RANGES[name]))
     for name, (doc, unit) in _LIMIT_DOC.items():
         out.append(ParamSpec(f'limits.{name}', 'double', float(getattr(lp, name)), doc, unit,
-                             0.0, 1e6))
+                             *LIMIT_RANGES[name]))
     out += _robot_specs('model used by the computed torque (9)', False)
     out += [
         ParamSpec('dt', 'double', 0.01, 'control period: the step of the aim-point memory and '
                   'of the cmd_vel integration, and the timer period with trigger timer', 's',
-                  1e-4, 1.0, read_only=True),
+                  *PARAM_RANGES['dt'], read_only=True),
         ParamSpec('output_mode', 'string', 'torque',
                   'torque: publish wheel_torques; cmd_vel: integrate the accelerations into '
                   'velocity commands', '', choices=OUTPUT_MODES, read_only=True),
@@ -278,18 +278,18 @@ def _robot_node_specs() -> tuple[ParamSpec, ...]:
                   choices=DISTRIBUTIONS, read_only=True),
         ParamSpec('disturbance.bound', 'double', float(dp.bound),
                   'f_m of truncated and uniform: |f_i| <= bound (keep it below l)',
-                  'm/s^2, rad/s^2', 0.0, 1e6, True, read_only=True),
+                  'm/s^2, rad/s^2', *DISTURBANCE_RANGES['bound'], read_only=True),
         ParamSpec('disturbance.variance', 'double', float(dp.variance),
-                  'variance of each component of f', '(m/s^2)^2, (rad/s^2)^2', 0.0, 100.0,
-                  read_only=True),
+                  'variance of each component of f', '(m/s^2)^2, (rad/s^2)^2',
+                  *DISTURBANCE_RANGES['variance'], read_only=True),
         ParamSpec('disturbance.period', 'double', float(dp.period),
-                  'a new disturbance sample is drawn every period', 's', 0.0, 100.0, True,
-                  read_only=True),
+                  'a new disturbance sample is drawn every period', 's',
+                  *DISTURBANCE_RANGES['period'], read_only=True),
         ParamSpec('disturbance.clip', 'double', float(dp.clip),
-                  'gaussian only: clip |f_i| to this (0 = unbounded)', 'm/s^2, rad/s^2', 0.0, 1e6,
-                  read_only=True),
+                  'gaussian only: clip |f_i| to this (0 = unbounded)', 'm/s^2, rad/s^2',
+                  *DISTURBANCE_RANGES['clip'], read_only=True),
         ParamSpec('disturbance.seed', 'int', int(dp.seed), 'seed of the disturbance sequence',
-                  '', 0, 2 ** 31 - 1, read_only=True),
+                  '', *DISTURBANCE_RANGES['seed'], read_only=True),
         ParamSpec('frame_id', 'string', 'odom', 'odometry frame (header.frame_id)',
                   read_only=True),
         ParamSpec('child_frame_id', 'string', 'base_link', 'robot frame (child_frame_id)',
