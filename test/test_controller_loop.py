@@ -238,3 +238,12 @@ def test_clock_reset_restarts_the_trajectory_it_does_not_forget_it() -> None:
     assert reset.status == cv.STATUS_CLOCK_RESET
     again = _drive(loop, [2.0, 0.0, math.pi / 2, 0.0, 0.0], NS, 5, 20_000_000)
     assert again[0].cmd is not None and again[0].ref.t == 0.0
+
+
+def test_params_for_a_measured_period_equal_the_validated_ones() -> None:
+    loop = _loop()
+    assert loop._params_for(loop.prm.dt) is loop.prm
+    for period in (0.0103, 0.0097, 0.05):
+        fast = loop._params_for(period)
+        assert fast == loop.prm.with_(dt=period) and fast.dt == period
+    assert loop.prm.dt == 0.01   # the loop's own params are not touched

@@ -37,6 +37,7 @@ get half the acceleration asked for (``docs/interfaces.md``). Lockstep keeps
 from __future__ import annotations
 
 from collections import deque
+import copy
 from dataclasses import dataclass
 import math
 import statistics
@@ -357,7 +358,12 @@ class ControllerLoop:
         if abs(period - self.prm.dt) <= 1e-3 * self.prm.dt:
             return self.prm
         if self._prm_dt is None or self._prm_dt[0] != period:
-            self._prm_dt = (period, self.prm.with_(dt=period))
+            # only dt changes, to a period period() keeps in [0.1 dt, min(10 dt, 1 s)]:
+            # a copy with dt set skips the full validation with_() would run (0.2 ms a
+            # step, each step in real time, where the measured period jitters)
+            prm = copy.copy(self.prm)
+            object.__setattr__(prm, 'dt', period)
+            self._prm_dt = (period, prm)
         return self._prm_dt[1]
 
     def compute(self, stamp: int, state: tuple[float, ...], ref: Reference) -> Step:
