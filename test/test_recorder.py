@@ -252,5 +252,5 @@ def test_invalid_storage_refused(tmp_path: Path) -> None:
         rc = proc.wait(30)
     log = bag.with_suffix('.log').read_text()
     assert rc == 2
-    assert "storage: must be one of ['mcap', 'sqlite3'], got 'zip'" in log
+    assert "parameter 'storage' = 'zip' is not valid; valid: one of mcap, sqlite3" in log
     assert not bag.exists()

@@ -12,15 +12,22 @@ from __future__ import annotations
 
 from dataclasses import fields
 import math
+from pathlib import Path
 from typing import Any, Callable
 
 import pytest
+from smc_tracker import interface as ifc
 from smc_tracker.core.controllers import ControllerParams, LimitParams
 from smc_tracker.core.disturbance import DisturbanceParams
 from smc_tracker.core.model import RobotParams
 from smc_tracker.core.ranges import (DISTURBANCE_RANGES, in_range, LIMIT_RANGES, PARAM_RANGES,
                                      range_text, ROBOT_RANGES)
-from smc_tracker.params import check_value, ParamSpec, SCHEMAS
+from smc_tracker.errors import BadConfigError
+from smc_tracker.params import check_value, load_config, ParamSpec, SCHEMAS
+from smc_tracker.params.schema import RECORDED_TOPICS, STORAGES
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG = ROOT / 'config' / 'smc_tracker.yaml'
 
 
 def _core(node: str, name: str) -> tuple[Callable[[Any], object], tuple[Any, ...]] | None:
@@ -112,3 +119,37 @@ def test_each_parameter_is_declared_once() -> None:
             if s.ptype in ('double', 'int'):
                 assert s.lo is not None and s.hi is not None, (node, s.name)
                 assert _accepts(lambda s=s: check_value(s, s.default)), (node, s.name)
+
+
+def test_the_recorder_parameters_are_in_the_schema() -> None:
+    """bag_recorder declares exactly the schema's entries (it has no declaration of its own)."""
+    specs = {s.name: s for s in SCHEMAS['bag_recorder']}
+    assert set(specs) == {'bag_path', 'storage', 'topics', 'types', 'qos', 'flush_interval',
+                          'queue_depth', 'no_publisher_warning'}
+    assert all(s.read_only for s in specs.values())
+    assert specs['storage'].choices == STORAGES
+    assert tuple(specs['topics'].default) == RECORDED_TOPICS
+    assert set(RECORDED_TOPICS) <= set(ifc.TOPIC_TYPES)
+    src = (ROOT / 'smc_tracker' / 'ros' / 'recorder_node.py').read_text()
+    assert 'declare_parameter(' not in src and 'ParameterDescriptor(' not in src
+    assert "SCHEMAS['bag_recorder']" in src
+
+
+def test_a_bad_recorder_value_is_refused_offline(tmp_path: Path) -> None:
+    text = CONFIG.read_text()
+    assert '/**/bag_recorder:\n  ros__parameters:\n' in text
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text(text.replace('/**/bag_recorder:\n  ros__parameters:\n',
+                                '/**/bag_recorder:\n  ros__parameters:\n    storage: zip\n'))
+    line = bad.read_text().splitlines().index('    storage: zip') + 1
+    with pytest.raises(BadConfigError, match=rf"bad.yaml:{line}: node 'bag_recorder': "
+                                             r"parameter 'storage' = 'zip' is not valid"):
+        load_config(bad)
+    good = tmp_path / 'good.yaml'
+    good.write_text(text.replace('/**/bag_recorder:\n  ros__parameters:\n',
+                                 '/**/bag_recorder:\n  ros__parameters:\n'
+                                 '    flush_interval: 0.5\n'))
+    cfg = load_config(good)
+    assert cfg.recorder == {'use_sim_time': False, 'flush_interval': 0.5}
+    assert cfg.params['bag_recorder']['flush_interval'] == 0.5
+    assert cfg.params['bag_recorder']['queue_depth'] == 1000

@@ -57,7 +57,8 @@ class DisturbanceParams:
             val = getattr(self, name)
             kind, what = ((int, 'an integer') if name == 'seed' else
                           (numbers.Real, 'a finite number'))
-            if isinstance(val, bool) or not isinstance(val, kind) or not in_range(val, rng):
+            if isinstance(val, bool) or not isinstance(val, kind) \
+                    or not in_range(float(val), rng):
                 msg = f'disturbance.{name} must be {what} in {range_text(rng)}, got {val!r}'
                 raise ValueError(msg)
 

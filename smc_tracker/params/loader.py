@@ -47,7 +47,7 @@ class Config:
     reference_dt: float                           # [s] publication period of the reference
     path: str = ''                                # the YAML file
     params: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)  # flat per node
-    recorder: Mapping[str, Any] = field(default_factory=dict)  # bag_recorder block, unchecked
+    recorder: Mapping[str, Any] = field(default_factory=dict)  # bag_recorder's given values
     explicit: Mapping[str, tuple[str, ...]] = field(default_factory=dict)  # names the file gave
 
 
@@ -132,7 +132,7 @@ def load_config(path: str | Path) -> Config:
     blocks: dict[str, dict[str, Any]] = {}
     for node in NODE_NAMES:
         # a wildcard section gives a node only the names it has (others are ignored, as
-        # the nodes ignore them); the recorder's names are not in the schema: own sections
+        # the nodes ignore them)
         known = {s.name for s in SCHEMAS.get(node, ())} | set(BUILTIN_PARAMS)
         for target, key, values in sections:
             if target not in (node, '*'):

@@ -23,6 +23,7 @@ import math
 from pathlib import Path
 from typing import Any, Collection, Mapping
 
+from smc_tracker import interface as ifc
 from smc_tracker.core.controllers import ControllerParams, CONTROLLERS, LAWS, LimitParams
 from smc_tracker.core.disturbance import DISTRIBUTIONS, DisturbanceParams
 from smc_tracker.core.model import RobotParams
@@ -36,6 +37,7 @@ __all__ = [
     'ParamSpec', 'SCHEMAS', 'NODE_NAMES', 'TRAJECTORIES', 'BUILTIN_PARAMS',
     'defaults', 'validate_flat', 'check_value', 'controller_params_from', 'robot_params_from',
     'disturbance_params_from', 'trajectory_from', 'CONTROLLER_DEFAULTS', 'controller_defaults',
+    'RECORDED_TOPICS', 'STORAGES',
 ]
 
 TRAJECTORIES = ('condition1', 'condition2', 'circle', 'figure8', 'arrive', 'parking',
@@ -47,6 +49,10 @@ INPUT_MODES = ('torque', 'velocity')
 START_MODES = ('odom', 'time', 'immediate')
 REFERENCE_INPUTS = ('trajectory', 'points')
 JOINTS = ('right', 'left')
+STORAGES = ('mcap', 'sqlite3')
+# what bag_recorder records by default (relative names but the global /clock)
+RECORDED_TOPICS = (ifc.REFERENCE, ifc.REFERENCE_PATH, ifc.REFERENCE_FINISHED, ifc.ODOM,
+                   ifc.WHEEL_TORQUES, ifc.CMD_VEL, ifc.CONTROLLER_STATE, ifc.CLOCK)
 # parameters every rclpy node declares itself; allowed in any block, not in the schema
 BUILTIN_PARAMS = ('use_sim_time', 'start_type_description_service')
 
@@ -401,12 +407,45 @@ def _reference_specs() -> tuple[ParamSpec, ...]:
     )
 
 
+def _recorder_specs() -> tuple[ParamSpec, ...]:
+    ro = True
+    return (
+        ParamSpec('bag_path', 'string', '',
+                  "bag directory to create, which must not exist ('' = bags/rec-<timestamp>)",
+                  read_only=ro),
+        ParamSpec('storage', 'string', 'mcap', "storage plugin (mcap: as Jazzy's rosbag2)",
+                  choices=STORAGES, read_only=ro),
+        ParamSpec('topics', 'string_array', list(RECORDED_TOPICS),
+                  "topics to record; relative names resolve in the node's namespace",
+                  read_only=ro),
+        ParamSpec('types', 'string_array', [''],
+                  'message type per topic (e.g. nav_msgs/msg/Odometry) to subscribe with until '
+                  "the graph shows the publishers' type; [''] or '' entries = the package "
+                  'default for that topic', read_only=ro),
+        ParamSpec('qos', 'string_array', [''],
+                  "publisher QoS per topic, 'reliability[,durability[,depth]]' "
+                  "(reliable|best_effort, volatile|transient_local); [''] or '' entries = the "
+                  'default of docs/interfaces.md; qos_overrides.<topic>.subscription.<policy> '
+                  'parameters win', read_only=ro),
+        ParamSpec('flush_interval', 'double', 1.0,
+                  'period of durable flushes: a SIGKILL loses at most this much', 's',
+                  0.05, 3600.0, read_only=ro),
+        ParamSpec('queue_depth', 'int', 1000,
+                  'subscription history depth, large so nothing is dropped', 'messages',
+                  1, 1000000, read_only=ro),
+        ParamSpec('no_publisher_warning', 'double', 5.0,
+                  'warn once per topic that has no publisher this long after the start '
+                  '(0 = never)', 's', 0.0, 1e6, read_only=ro),
+    )
+
+
 SCHEMAS: dict[str, tuple[ParamSpec, ...]] = {
     'reference_publisher': _reference_specs(),
     'smc_controller': _controller_specs(),
     'sim_robot': _robot_node_specs(),
+    'bag_recorder': _recorder_specs(),
 }
-NODE_NAMES = ('reference_publisher', 'smc_controller', 'sim_robot', 'bag_recorder')
+NODE_NAMES = tuple(SCHEMAS)
 
 
 def _spec_map(node: str) -> dict[str, ParamSpec]:

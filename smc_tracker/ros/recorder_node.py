@@ -57,8 +57,6 @@ import sys
 import time
 from typing import Any, Literal, Sequence
 
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                ParameterType)
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.event_handler import SubscriptionEventCallbacks
@@ -71,9 +69,10 @@ from rosbags.rosbag2.metadata import dump_qos_v9
 from rosbags.typesys import get_typestore, Stores
 from rosbags.typesys.store import Typestore
 from smc_tracker import interface as ifc
+from smc_tracker.params.schema import RECORDED_TOPICS, SCHEMAS, validate_flat
 from smc_tracker.ros import qos as qos_helper
 from smc_tracker.ros.node_main import run_node
-from smc_tracker.ros.params import check_overrides, StartupError
+from smc_tracker.ros.params import check_overrides, descriptor, StartupError
 import yaml
 
 __all__ = ['DEFAULT_TOPICS', 'TopicSpec', 'BagSink', 'RecorderNode', 'parse_qos', 'main',
@@ -82,9 +81,7 @@ __all__ = ['DEFAULT_TOPICS', 'TopicSpec', 'BagSink', 'RecorderNode', 'parse_qos'
 BAG_VERSION: Literal[9] = 9  # rosbag2 metadata / storage format version written by Jazzy
 # relative topic name -> (message type, publisher QoS 'reliability,durability,depth')
 DEFAULT_TOPICS: dict[str, tuple[str, str]] = {
-    name: (ifc.TOPIC_TYPES[name], ifc.TOPIC_QOS[name].text)
-    for name in (ifc.REFERENCE, ifc.REFERENCE_PATH, ifc.REFERENCE_FINISHED, ifc.ODOM,
-                 ifc.WHEEL_TORQUES, ifc.CMD_VEL, ifc.CONTROLLER_STATE, ifc.CLOCK)
+    name: (ifc.TOPIC_TYPES[name], ifc.TOPIC_QOS[name].text) for name in RECORDED_TOPICS
 }
 
 _RELIABILITY = {'reliable': (ReliabilityPolicy.RELIABLE, QosReliability.RELIABLE),
@@ -404,8 +401,6 @@ def _default_bag_path() -> str:
     return os.path.join('bags', 'rec-' + datetime.now().strftime('%Y%m%d-%H%M%S-%f'))
 
 
-_PARAMS = ('bag_path', 'storage', 'topics', 'types', 'qos', 'flush_interval', 'queue_depth',
-           'no_publisher_warning')
 _GRAPH_PERIOD = 0.25  # [s] how often the graph is read for the topics' publishers
 
 
@@ -429,41 +424,11 @@ class RecorderNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         """Declare the parameters, open the bag, subscribe."""
         super().__init__('bag_recorder', **kwargs)
-        check_overrides(self, lambda n: n in _PARAMS, kwargs.get('cli_args'))
-        s = ParameterType.PARAMETER_STRING
-        sa = ParameterType.PARAMETER_STRING_ARRAY
-        self.declare_parameter('bag_path', '', ParameterDescriptor(
-            type=s, read_only=True,
-            description="bag directory to create (must not exist); '' = bags/rec-<timestamp>"))
-        self.declare_parameter('storage', 'mcap', ParameterDescriptor(
-            type=s, read_only=True, description='storage plugin: mcap | sqlite3',
-            additional_constraints='one of: mcap, sqlite3'))
-        self.declare_parameter('topics', list(DEFAULT_TOPICS), ParameterDescriptor(
-            type=sa, read_only=True,
-            description='topics to record; relative names resolve in the node namespace'))
-        self.declare_parameter('types', [''], ParameterDescriptor(
-            type=sa, read_only=True,
-            description='message type per topic (e.g. nav_msgs/msg/Odometry) to subscribe '
-                        "with until the graph shows the publishers' type; [''] or '' entries "
-                        '= the package default for that topic'))
-        self.declare_parameter('qos', [''], ParameterDescriptor(
-            type=sa, read_only=True,
-            description="publisher QoS per topic, 'reliability[,durability[,depth]]' "
-                        "(reliable|best_effort, volatile|transient_local); '' = default; "
-                        'qos_overrides.<topic>.subscription.<policy> parameters win'))
-        self.declare_parameter('flush_interval', 1.0, ParameterDescriptor(
-            type=ParameterType.PARAMETER_DOUBLE, read_only=True,
-            description='period of durable flushes [s] (a SIGKILL loses at most this much)',
-            floating_point_range=[FloatingPointRange(from_value=0.05, to_value=3600.0)]))
-        self.declare_parameter('queue_depth', 1000, ParameterDescriptor(
-            type=ParameterType.PARAMETER_INTEGER, read_only=True,
-            description='subscription history depth [messages] (large: nothing is dropped)',
-            integer_range=[IntegerRange(from_value=1, to_value=1000000)]))
-        self.declare_parameter('no_publisher_warning', 5.0, ParameterDescriptor(
-            type=ParameterType.PARAMETER_DOUBLE, read_only=True,
-            description='warn once per topic that has no publisher this long after the '
-                        'start [s] (0 = never)',
-            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e6)]))
+        specs = SCHEMAS['bag_recorder']
+        names = {sp.name for sp in specs}
+        flat = validate_flat('bag_recorder',
+                             check_overrides(self, names.__contains__, kwargs.get('cli_args')))
+        self.declare_parameters('', [(sp.name, flat[sp.name], descriptor(sp)) for sp in specs])
 
         gp = self.get_parameter
         topics = [t for t in gp('topics').value if t]

@@ -33,7 +33,7 @@ def _fmt(val: object) -> str:
     if isinstance(val, str):
         return f'`{val!r}`' if val else "`''`"
     if isinstance(val, (list, tuple)):
-        return '`[' + ', '.join(str(v) for v in val) + ']`'
+        return '`[' + ', '.join(str(v) if v != '' else "''" for v in val) + ']`'
     return f'`{val}`'
 
 
