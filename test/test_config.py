@@ -29,6 +29,8 @@ def _with(tmp_path: Path, node: str, line: str) -> Path:
         if lines[i].startswith(f'    {key}:'):
             lines[i] = f'    {line}'
             break
+    else:   # the last block
+        lines.append(f'    {line}')
     out = tmp_path / 'c.yaml'
     out.write_text('\n'.join(lines) + '\n')
     return out
@@ -88,6 +90,11 @@ INVALID = [
     ('reference_publisher', 'trajectory: spiral', "'trajectory'"),
     ('reference_publisher', 'circle.radius: 0.0', "'circle.radius'"),
     ('reference_publisher', 'start_mode: later', "'start_mode'"),
+    # a value naming another parameter given earlier in the block: the line is still this one
+    ('smc_controller', "output_mode: 'k1'", "'output_mode'"),
+    ('sim_robot', 'frame_id: 5.0', "'frame_id'"),
+    ('bag_recorder', "storage: 'queue_depth'", "'storage'"),
+    ('bag_recorder', 'flush_interval: 0.0', "'flush_interval'"),
 ]
 
 

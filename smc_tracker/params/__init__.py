@@ -12,12 +12,13 @@ from a node's values; :mod:`smc_tracker.params.loader` reads
 from smc_tracker.params.loader import Config, flatten, load_config
 from smc_tracker.params.schema import (BUILTIN_PARAMS, check_value, CONTROLLER_DEFAULTS,
                                        controller_defaults, controller_params_from, defaults,
-                                       disturbance_params_from, NODE_NAMES, ParamSpec,
-                                       robot_params_from, SCHEMAS, TRAJECTORIES,
+                                       disturbance_params_from, NODE_NAMES, ParameterError,
+                                       ParamSpec, robot_params_from, SCHEMAS, TRAJECTORIES,
                                        trajectory_from, validate_flat)
 
 __all__ = [
-    'ParamSpec', 'SCHEMAS', 'NODE_NAMES', 'TRAJECTORIES', 'BUILTIN_PARAMS', 'Config',
+    'ParamSpec', 'ParameterError', 'SCHEMAS', 'NODE_NAMES', 'TRAJECTORIES', 'BUILTIN_PARAMS',
+    'Config',
     'defaults', 'validate_flat', 'check_value', 'controller_params_from', 'robot_params_from',
     'disturbance_params_from', 'trajectory_from', 'flatten', 'load_config',
     'CONTROLLER_DEFAULTS', 'controller_defaults',

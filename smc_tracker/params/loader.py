@@ -19,8 +19,9 @@ from smc_tracker.core.model import RobotParams
 from smc_tracker.core.references import Trajectory
 from smc_tracker.errors import BadConfigError
 from smc_tracker.params.schema import (BUILTIN_PARAMS, controller_params_from,
-                                       disturbance_params_from, NODE_NAMES, robot_params_from,
-                                       SCHEMAS, trajectory_from, validate_flat)
+                                       disturbance_params_from, NODE_NAMES, ParameterError,
+                                       robot_params_from, SCHEMAS, trajectory_from,
+                                       validate_flat)
 import yaml
 
 __all__ = ['Config', 'flatten', 'load_config']
@@ -148,13 +149,9 @@ def load_config(path: str | Path) -> Config:
         try:
             flat[node] = validate_flat(node, values)
         except ValueError as exc:
-            lineno = 1
-            for name in values:
-                if repr(name) in str(exc) or f'{name} ' in str(exc):
-                    lineno = lines.get(f'{node}:{name}', 1)
-                    break
-            else:
-                lineno = lines.get(str(node), 1)
+            # the line of the parameter the error is about; else the node's (its invariants)
+            bad = exc.name if isinstance(exc, ParameterError) else None
+            lineno = lines.get(f'{node}:{bad}', 1) if bad else lines.get(str(node), 1)
             msg = f'{path}:{lineno}: node {node!r}: {exc}'
             raise BadConfigError(msg) from None
     ref, ctl, rob = flat['reference_publisher'], flat['smc_controller'], flat['sim_robot']

@@ -34,7 +34,7 @@ from smc_tracker.core.references import (arrive, Circle, condition1, condition2,
 from smc_tracker.errors import BadConfigError
 
 __all__ = [
-    'ParamSpec', 'SCHEMAS', 'NODE_NAMES', 'TRAJECTORIES', 'BUILTIN_PARAMS',
+    'ParamSpec', 'ParameterError', 'SCHEMAS', 'NODE_NAMES', 'TRAJECTORIES', 'BUILTIN_PARAMS',
     'defaults', 'validate_flat', 'check_value', 'controller_params_from', 'robot_params_from',
     'disturbance_params_from', 'trajectory_from', 'CONTROLLER_DEFAULTS', 'controller_defaults',
     'RECORDED_TOPICS', 'STORAGES',
@@ -55,6 +55,14 @@ RECORDED_TOPICS = (ifc.REFERENCE, ifc.REFERENCE_PATH, ifc.REFERENCE_FINISHED, if
                    ifc.WHEEL_TORQUES, ifc.CMD_VEL, ifc.CONTROLLER_STATE, ifc.CLOCK)
 # parameters every rclpy node declares itself; allowed in any block, not in the schema
 BUILTIN_PARAMS = ('use_sim_time', 'start_type_description_service')
+
+
+class ParameterError(BadConfigError):
+    """One parameter's value (or name) is not valid; :attr:`name` is the parameter."""
+
+    def __init__(self, msg: str, name: str) -> None:
+        super().__init__(msg)
+        self.name = name
 
 
 @dataclass(frozen=True)
@@ -557,8 +565,11 @@ def validate_flat(node: str, values: Mapping[str, Any]) -> dict[str, Any]:
             continue
         if name not in specs:
             msg = f'unknown parameter {name!r} for node {node!r}'
-            raise BadConfigError(msg)
-        out[name] = check_value(specs[name], val)
+            raise ParameterError(msg, name)
+        try:
+            out[name] = check_value(specs[name], val)
+        except BadConfigError as exc:
+            raise ParameterError(str(exc), name) from None
     _cross_check(node, out)
     return out
 
