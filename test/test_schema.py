@@ -24,7 +24,7 @@ from smc_tracker.core.ranges import (DISTURBANCE_RANGES, in_range, LIMIT_RANGES,
                                      range_text, ROBOT_RANGES)
 from smc_tracker.errors import BadConfigError
 from smc_tracker.params import check_value, load_config, ParamSpec, SCHEMAS
-from smc_tracker.params.schema import RECORDED_TOPICS, STORAGES
+from smc_tracker.params.schema import NODE_DT_RANGE, RECORDED_TOPICS, STORAGES
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / 'config' / 'smc_tracker.yaml'
@@ -44,6 +44,8 @@ def _core(node: str, name: str) -> tuple[Callable[[Any], object], tuple[Any, ...
     return None
 
 
+# parameters whose node range is narrower than the core field's (each one a reason)
+NARROWER = {('smc_controller', 'dt'): NODE_DT_RANGE}
 CORE_BACKED = [(node, s) for node, specs in SCHEMAS.items() for s in specs
                if _core(node, s.name) is not None]
 
@@ -79,14 +81,30 @@ def test_schema_range_is_the_core_range(node: str, spec: ParamSpec) -> None:
     found = _core(node, spec.name)
     assert found is not None
     make, rng = found
+    if (node, spec.name) in NARROWER:
+        # the node's range lies inside the core's: every value it accepts, the core does
+        rng = NARROWER[node, spec.name]
+        core = found[1]
+        assert in_range(rng[0], core) and in_range(rng[1], core), spec.name
     assert (spec.lo, spec.hi, spec.lo_open, spec.hi_open) == rng
     assert spec.range_text() == range_text(rng)
     for v in _probes(spec):
         by_schema = _accepts(lambda v=v: check_value(spec, v))
         assert by_schema == in_range(v, rng), (spec.name, v)
-        assert _accepts(lambda v=v: make(v)) == by_schema, (
+        by_core = _accepts(lambda v=v: make(v))
+        if (node, spec.name) in NARROWER:
+            assert by_core or not by_schema, (spec.name, v)
+            continue
+        assert by_core == by_schema, (
             f'{node}: {spec.name} = {v!r}: the schema {"accepts" if by_schema else "refuses"} '
             f'it ({spec.range_text()}), the dataclass does not agree')
+
+
+def test_only_the_control_period_is_narrower_on_a_node() -> None:
+    """The node's dt is a timer period too (>= 0.1 ms); offline runs step down to 1 us."""
+    assert NARROWER == {('smc_controller', 'dt'): NODE_DT_RANGE}
+    assert PARAM_RANGES['dt'][0] < NODE_DT_RANGE[0]
+    ControllerParams(dt=5e-5)   # test_controllers halves 1e-4
 
 
 def test_every_numeric_field_has_one_range() -> None:

@@ -20,7 +20,8 @@ __all__ = ['Range', 'PARAM_RANGES', 'LIMIT_RANGES', 'ROBOT_RANGES', 'DISTURBANCE
 
 Range = tuple[float, float, bool, bool]
 
-# ControllerParams: name -> range
+# ControllerParams: name -> range (dt: offline runs step down to 1e-6 s; a node's control
+# period, a timer period too, is the narrower range of its own dt parameter)
 PARAM_RANGES: dict[str, Range] = {
     'k1': (0.0, 1e6, True, False), 'k2': (0.0, 1e6, True, False),
     'l1': (0.0, 1e6, False, False), 'l2': (0.0, 1e6, False, False),
@@ -32,7 +33,7 @@ PARAM_RANGES: dict[str, Range] = {
     'arrival_radius': (0.0, 10.0, False, False), 'det_min': (0.0, 1.0, False, False),
     'kx': (0.0, 1e4, False, False), 'ky': (0.0, 1e4, False, False),
     'kth': (0.0, 1e4, False, False), 'kv': (0.0, 1e4, True, False),
-    'kw': (0.0, 1e4, True, False), 'dt': (1e-4, 1.0, False, False),
+    'kw': (0.0, 1e4, True, False), 'dt': (1e-6, 1.0, False, False),
     'rest_radius': (0.0, 1e3, False, False), 'rest_k_rho': (0.0, 1e3, True, False),
     'rest_k_alpha': (0.0, 1e3, True, False), 'rest_k_phi': (0.0, 1e3, True, False),
     'rest_kv': (0.0, 1e4, True, False), 'rest_kw': (0.0, 1e4, True, False),

@@ -50,6 +50,8 @@ START_MODES = ('odom', 'time', 'immediate')
 REFERENCE_INPUTS = ('trajectory', 'points')
 JOINTS = ('right', 'left')
 STORAGES = ('mcap', 'sqlite3')
+# the control period of a node (also a timer period): inside the core's PARAM_RANGES['dt']
+NODE_DT_RANGE = (1e-4, 1.0, False, False)
 # what bag_recorder records by default (relative names but the global /clock)
 RECORDED_TOPICS = (ifc.REFERENCE, ifc.REFERENCE_PATH, ifc.REFERENCE_FINISHED, ifc.ODOM,
                    ifc.WHEEL_TORQUES, ifc.CMD_VEL, ifc.CONTROLLER_STATE, ifc.CLOCK)
@@ -183,7 +185,7 @@ def _controller_specs() -> tuple[ParamSpec, ...]:
     out += [
         ParamSpec('dt', 'double', 0.01, 'control period: the step of the aim-point memory and '
                   'of the cmd_vel integration, and the timer period with trigger timer', 's',
-                  *PARAM_RANGES['dt'], read_only=True),
+                  *NODE_DT_RANGE, read_only=True),
         ParamSpec('output_mode', 'string', 'torque',
                   'torque: publish wheel_torques; cmd_vel: integrate the accelerations into '
                   'velocity commands', '', choices=OUTPUT_MODES, read_only=True),
