@@ -24,7 +24,8 @@ from smc_tracker.core.ranges import (DISTURBANCE_RANGES, in_range, LIMIT_RANGES,
                                      range_text, ROBOT_RANGES)
 from smc_tracker.errors import BadConfigError
 from smc_tracker.params import check_value, load_config, ParamSpec, SCHEMAS
-from smc_tracker.params.schema import NODE_DT_RANGE, RECORDED_TOPICS, STORAGES
+from smc_tracker.params.schema import (NODE_DT_RANGE, NODE_SEED_RANGE, RECORDED_TOPICS,
+                                       STORAGES)
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / 'config' / 'smc_tracker.yaml'
@@ -45,7 +46,8 @@ def _core(node: str, name: str) -> tuple[Callable[[Any], object], tuple[Any, ...
 
 
 # parameters whose node range is narrower than the core field's (each one a reason)
-NARROWER = {('smc_controller', 'dt'): NODE_DT_RANGE}
+NARROWER = {('smc_controller', 'dt'): NODE_DT_RANGE,
+            ('sim_robot', 'disturbance.seed'): NODE_SEED_RANGE}
 CORE_BACKED = [(node, s) for node, specs in SCHEMAS.items() for s in specs
                if _core(node, s.name) is not None]
 
@@ -100,11 +102,12 @@ def test_schema_range_is_the_core_range(node: str, spec: ParamSpec) -> None:
             f'it ({spec.range_text()}), the dataclass does not agree')
 
 
-def test_only_the_control_period_is_narrower_on_a_node() -> None:
+def test_only_the_period_and_the_seed_are_narrower_on_a_node() -> None:
     """The node's dt is a timer period too (>= 0.1 ms); offline runs step down to 1 us."""
-    assert NARROWER == {('smc_controller', 'dt'): NODE_DT_RANGE}
+    assert set(NARROWER) == {('smc_controller', 'dt'), ('sim_robot', 'disturbance.seed')}
     assert PARAM_RANGES['dt'][0] < NODE_DT_RANGE[0]
     ControllerParams(dt=5e-5)   # test_controllers halves 1e-4
+    DisturbanceParams(seed=10_000 * 1_000_003)   # bench_simulate's seeds of a large batch
 
 
 def test_every_numeric_field_has_one_range() -> None:

@@ -56,7 +56,7 @@ DISTURBANCE_RANGES: dict[str, Range] = {
     'period': (0.0, 100.0, True, False),
     'clip': (0.0, 1e6, False, False),
     'bound': (0.0, 1e6, True, False),
-    'seed': (0, 2 ** 31 - 1, False, False),
+    'seed': (0, 2 ** 63 - 1, False, False),   # a node's: the narrower [0, 2^31 - 1]
 }
 
 

@@ -52,6 +52,8 @@ JOINTS = ('right', 'left')
 STORAGES = ('mcap', 'sqlite3')
 # the control period of a node (also a timer period): inside the core's PARAM_RANGES['dt']
 NODE_DT_RANGE = (1e-4, 1.0, False, False)
+# a node's disturbance seed (offline batches derive larger ones: inside DISTURBANCE_RANGES)
+NODE_SEED_RANGE = (0, 2 ** 31 - 1, False, False)
 # what bag_recorder records by default (relative names but the global /clock)
 RECORDED_TOPICS = (ifc.REFERENCE, ifc.REFERENCE_PATH, ifc.REFERENCE_FINISHED, ifc.ODOM,
                    ifc.WHEEL_TORQUES, ifc.CMD_VEL, ifc.CONTROLLER_STATE, ifc.CLOCK)
@@ -305,7 +307,7 @@ def _robot_node_specs() -> tuple[ParamSpec, ...]:
                   'gaussian only: clip |f_i| to this (0 = unbounded)', 'm/s^2, rad/s^2',
                   *DISTURBANCE_RANGES['clip'], read_only=True),
         ParamSpec('disturbance.seed', 'int', int(dp.seed), 'seed of the disturbance sequence',
-                  '', *DISTURBANCE_RANGES['seed'], read_only=True),
+                  '', *NODE_SEED_RANGE, read_only=True),
         ParamSpec('frame_id', 'string', 'odom', 'odometry frame (header.frame_id)',
                   read_only=True),
         ParamSpec('child_frame_id', 'string', 'base_link', 'robot frame (child_frame_id)',
