@@ -161,6 +161,15 @@ _ROBOT_DOC = {
 }
 
 
+# the parameters smc_controller and sim_robot share, declared once
+_JOINT_ORDER = ParamSpec('joint_order', 'string_array', ['right', 'left'],
+                         'order of the wheels in the wheel_torques array', '', choices=JOINTS,
+                         read_only=True)
+_DIAGNOSTICS_PERIOD = ParamSpec('diagnostics_period', 'double', 1.0,
+                                'period of the /diagnostics messages (0 = none)', 's', 0.0,
+                                3600.0)
+
+
 def _robot_specs(what: str, read_only: bool) -> list[ParamSpec]:
     rp = RobotParams()
     return [ParamSpec(f'robot.{n}', 'double', float(getattr(rp, n)), f'{d} ({what})', u,
@@ -194,9 +203,7 @@ def _controller_specs() -> tuple[ParamSpec, ...]:
         ParamSpec('cmd_vel_type', 'string', 'stamped',
                   'cmd_vel message type: stamped (geometry_msgs/TwistStamped) or unstamped '
                   '(geometry_msgs/Twist)', '', choices=CMD_VEL_TYPES, read_only=True),
-        ParamSpec('joint_order', 'string_array', ['right', 'left'],
-                  'order of the wheels in the wheel_torques array', '', choices=JOINTS,
-                  read_only=True),
+        _JOINT_ORDER,
         ParamSpec('frame_id', 'string', 'base_link', 'frame id of the TwistStamped commands',
                   read_only=True),
         ParamSpec('lockstep', 'bool', False,
@@ -219,8 +226,7 @@ def _controller_specs() -> tuple[ParamSpec, ...]:
                   'command this many times (one per status period), then nothing until '
                   'tracking resumes; an idle controller publishes no command (0 = never a '
                   'stop command: the robot relies on its own command timeout)', '', 0, 1000),
-        ParamSpec('diagnostics_period', 'double', 1.0,
-                  'period of the /diagnostics messages (0 = none)', 's', 0.0, 3600.0),
+        _DIAGNOSTICS_PERIOD,
         ParamSpec('at_end', 'string', 'hold',
                   'after the end of the trajectory, once the robot is within the hold band: '
                   'hold = keep publishing the holding command; stop = send the stop '
@@ -268,9 +274,7 @@ def _robot_node_specs() -> tuple[ParamSpec, ...]:
                   choices=INPUT_MODES, read_only=True),
         ParamSpec('cmd_vel_type', 'string', 'stamped', 'cmd_vel message type (velocity mode)',
                   choices=CMD_VEL_TYPES, read_only=True),
-        ParamSpec('joint_order', 'string_array', ['right', 'left'],
-                  'order of the wheels in the wheel_torques array', '', choices=JOINTS,
-                  read_only=True),
+        _JOINT_ORDER,
         ParamSpec('velocity.vdot_max', 'double', float(lp.vdot_max),
                   'acceleration limit of the velocity tracker and of the stop', 'm/s^2',
                   0.0, 1e6, True, False, read_only=True),
@@ -343,8 +347,7 @@ def _robot_node_specs() -> tuple[ParamSpec, ...]:
         ParamSpec('max_duration', 'double', 0.0,
                   'stop simulating after this simulated time (0 = never)', 's', 0.0, 1e6,
                   read_only=True),
-        ParamSpec('diagnostics_period', 'double', 1.0,
-                  'period of the /diagnostics messages (0 = none)', 's', 0.0, 3600.0),
+        _DIAGNOSTICS_PERIOD,
     ]
     return tuple(out)
 
