@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
 import pytest
 from smc_tracker.core.controllers import (advance_memory, control, ControllerParams,
@@ -22,8 +23,11 @@ from smc_tracker.core.model import accel_from_torque, RobotParams, step, yaw_rou
 from smc_tracker.core.ops import SCALAR
 from smc_tracker.core.references import condition2
 from smc_tracker.core.simulate import RunSpec, simulate
+from smc_tracker.core.trajectory import SampledTrajectory
 from smc_tracker.interface import sec_to_ns
 from smc_tracker.params import defaults, load_config
+from smc_tracker.ros.controller_loop import ControllerLoop, LoopConfig
+from smc_tracker.ros.reference_loop import ReferenceScheduler, SchedulerConfig
 from smc_tracker.ros.robot_loop import (ABSURD, OdomOut, robot_loop_from_flat, RobotConfig,
                                         RobotLoop)
 
@@ -268,3 +272,61 @@ def test_the_disturbance_is_the_seeded_sequence_held_over_its_period() -> None:
         assert out is not None
         v -= seq.samples(k // 2 + 1)[k // 2][0] * DT   # held 2 steps, subtracted as in (8)
         assert out.state[3] == pytest.approx(v, abs=1e-15)
+
+
+def test_the_three_loops_in_lockstep_equal_simulate_scalar() -> None:
+    """
+    The three loops chained as the lockstep nodes chain them (reference, controller, robot).
+
+    The messages' only arithmetic is done here too: headings through the
+    quaternion (odometry, trajectory points, unwrapped as msg_to_trajectory
+    does) and times through integer ns. The result is the offline twin of
+    test_trajectory_lockstep.py, without DDS.
+    """
+    cfg = load_config(CONFIG)
+    dt = cfg.dt
+    sched = ReferenceScheduler(cfg.trajectory, SchedulerConfig.from_flat(
+        {**cfg.params['reference_publisher'], 'lockstep': True, 'duration': 2.0}))
+    sampled, start = sched.trajectory()
+    pts, prev = [], None
+    for r in sampled.points:   # what trajectory_to_msg + msg_to_trajectory do to a point
+        th = float(yaw_roundtrip(r.theta))
+        th = th if prev is None else prev + math.remainder(th - prev, 2.0 * math.pi)
+        prev = th
+        pts.append(r._replace(t=sec_to_ns(r.t) / NS, theta=th))
+    ctl = ControllerLoop(cfg.controller, LoopConfig(dt=dt, lockstep=True))
+    ctl.on_trajectory(start, 'odom', SampledTrajectory.from_points(pts))
+    robot = robot_loop_from_flat({**cfg.params['sim_robot'], 'lockstep': True})
+    k_steps = int(round(2.0 / dt))
+    out: OdomOut | None = robot.start(0, 0.0)
+    states = []
+    while out is not None:
+        states.append(out.state)
+        x = out.state
+        ctl.on_odometry(out.stamp, (x[0], x[1], float(yaw_roundtrip(x[2])), x[3], x[4]), 'odom',
+                        0.0)
+        steps = ctl.lockstep_steps(0.0)
+        assert len(steps) == 1 and steps[0].stamp == out.stamp and steps[0].cmd is not None
+        cmd = steps[0].cmd
+        out = robot.on_command((cmd.tau_r, cmd.tau_l), steps[0].stamp, 0, 0.0)
+        if len(states) > k_steps:
+            break
+    assert len(states) == k_steps + 1
+    spec = RunSpec(cfg.controller, cfg.initial_pose, cfg.initial_velocity, cfg.disturbance)
+    off = simulate(_QuatReference(cfg.trajectory), [spec], 2.0, dt, backend='scalar',
+                   yaw_through_quaternion=True)
+    err = max(math.hypot(s[0] - o[0], s[1] - o[1]) for s, o in zip(states, off.state[0]))
+    assert err <= 1e-9, err
+    assert math.hypot(states[-1][0] - states[0][0], states[-1][1] - states[0][1]) > 1.0
+
+
+class _QuatReference:
+    """A trajectory whose heading went through yaw -> quaternion -> yaw (test_lockstep's)."""
+
+    def __init__(self, traj: Any) -> None:
+        self.traj = traj
+        self.duration = traj.duration
+
+    def sample(self, t: float) -> Any:
+        r = self.traj.sample(t)
+        return r._replace(theta=float(yaw_roundtrip(r.theta)))
