@@ -44,13 +44,14 @@ def _replay_bag(path: Path) -> list[tuple[str, str, int, Any]]:
     return sorted(msgs, key=lambda m: m[2])
 
 
-def test_replay_publishes_same_messages_with_recorded_timing(tmp_path: Path,
-                                                            ros_domain: int) -> None:
+def test_replay_publishes_same_messages_with_recorded_timing(
+        tmp_path: Path, ros_domain: int) -> None:
     import rclpy
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     msgs = _replay_bag(tmp_path / 'bag')
     expect = [(topic, bf.TS.serialize_cdr(m, typ), ns) for topic, typ, ns, m in msgs]
-    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain),
+               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
                PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get('PYTHONPATH', ''))
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     ctx = rclpy.Context()

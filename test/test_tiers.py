@@ -20,19 +20,19 @@ pytestmark = pytest.mark.slow  # runs the whole fast tier once more
 
 ROOT = Path(__file__).resolve().parents[1]
 
-BLOCKER = '''
+BLOCKER = """
 import sys
-ROS = ("rclpy", "rcl_interfaces", "builtin_interfaces", "nav_msgs", "geometry_msgs",
-       "std_msgs", "trajectory_msgs", "rosgraph_msgs", "diagnostic_msgs", "rosidl_runtime_py")
+ROS = ('rclpy', 'rcl_interfaces', 'builtin_interfaces', 'nav_msgs', 'geometry_msgs',
+       'std_msgs', 'trajectory_msgs', 'rosgraph_msgs', 'diagnostic_msgs', 'rosidl_runtime_py')
 class Blocker:
     def find_spec(self, name, path=None, target=None):
-        if name.split(".")[0] in ROS:
-            raise ModuleNotFoundError(f"No module named {name!r} (blocked: no ROS)")
+        if name.split('.')[0] in ROS:
+            raise ModuleNotFoundError(f'No module named {name!r} (blocked: no ROS)')
         return None
 sys.meta_path.insert(0, Blocker())
 import pytest
 sys.exit(pytest.main(sys.argv[1:]))
-'''
+"""
 
 
 def test_fast_tier_passes_without_ros(tmp_path: Path) -> None:

@@ -29,7 +29,8 @@ def main(root: str) -> int:
     from smc_tracker.core.simulate import RunSpec, simulate
     import smc_tracker
     print(f'package: {os.path.dirname(smc_tracker.__file__)}')
-    for name, traj, dur in (('condition1', condition1(), 10.0), ('condition2', condition2(), 17.0)):
+    for name, traj, dur in (('condition1', condition1(), 10.0),
+                            ('condition2', condition2(), 17.0)):
         for law in ('sign', 'power', 'proposed'):
             for lim in ('on', 'off'):
                 limits = LimitParams() if lim == 'on' else LimitParams.off()
