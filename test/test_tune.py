@@ -226,29 +226,6 @@ def test_delays_are_scenarios_like_seeds() -> None:
                                 DisturbanceParams(), 0.01, delays=(-1,)), Weights())
 
 
-def test_workers_equal_one_process() -> None:
-    """workers=2: the population's runs in two processes give the one-process results exactly."""
-    sc = _scenario(_three_cases(1.0), seeds=(0, 1), starts=((0.0, 0.0, 0.0), (0.1, -0.1, 0.2)))
-    pop = [ControllerParams(dt=0.01).with_(k1=k) for k in (3.0, 8.0, 40.0)]
-    one, where1 = BatchEvaluator(sc, Weights()).evaluate(pop)
-    ev2 = BatchEvaluator(sc, Weights(), workers=2)
-    try:
-        two, where2 = ev2.evaluate(pop)
-        assert ev2._pool is not None   # the second chunk ran in a worker process
-        assert len({id(res) for res, _ in where2}) == 2
-    finally:
-        ev2.close()
-    assert [r.objective for r in one] == [r.objective for r in two]
-    assert [r.terms for r in one] == [r.terms for r in two]
-    for i, (a, b) in enumerate(zip(where1, where2)):
-        j = i // sc.runs_per_case % len(sc.cases)
-        ra, rb = ev2.run_slice(*a, j), ev2.run_slice(*b, j)
-        assert np.array_equal(ra['state'], rb['state'])
-        assert np.array_equal(ra['u1'], rb['u1'])
-    with pytest.raises(ValueError, match='workers'):
-        BatchEvaluator(sc, Weights(), workers=0)
-
-
 def test_dt_mismatch_refused() -> None:
     """ControllerParams.dt must be the simulation step."""
     ev = BatchEvaluator(_scenario(_three_cases(0.2)), Weights())
@@ -370,7 +347,6 @@ def test_yaml_values_roundtrip() -> None:
     (['--trajectory', 'nowhere'], "unknown trajectory 'nowhere'"),
     (['--weight', 'wobble=1'], 'NAME one of'),
     (['--delays', '0', '-1'], '--delays must be'),
-    (['--workers', '0'], '--workers must be'),
 ])
 def test_bad_input_exit_2_nothing_written(tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                           extra: list[str], needle: str) -> None:

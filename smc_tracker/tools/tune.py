@@ -92,10 +92,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--popsize', metavar='N', type=int, default=DEFAULT_POPSIZE,
                         help=f'CMA-ES population = candidates per batch (default '
                              f'{DEFAULT_POPSIZE})')
-    parser.add_argument('--workers', metavar='N', type=int, default=1,
-                        help='processes that simulate each population, a chunk of its runs '
-                             'each (default 1; 2 uses both cores of a 2-core machine; same '
-                             'results below 512 runs a batch, rounding-level above)')
     parser.add_argument('--seed', metavar='S', type=int, default=0,
                         help='seed of the optimiser (default 0)')
     parser.add_argument('--tune', nargs='+', metavar='NAME', default=None,
@@ -132,7 +128,6 @@ class TuneSetup:
     out: Path
     command: str
     notes: list[str] = field(default_factory=list)
-    workers: int = 1
 
 
 def _parse_budget(text: str) -> tuple[int | None, float | None]:
@@ -322,10 +317,6 @@ def build_setup(args: argparse.Namespace, argv: Sequence[str] | None = None) -> 
         msg = (f'--delays must be distinct integers in [0, {MAX_DELAY}] (control periods), '
                f'got {" ".join(map(str, delays))}')
         raise BadInputError(msg)
-    workers = getattr(args, 'workers', 1)
-    if not 1 <= workers <= 64:
-        msg = f'--workers must be an integer in [1, 64], got {workers}'
-        raise BadInputError(msg)
     seeds = tuple(range(n_seeds))
     train_sc = Scenario(_unique(train), seeds, starts, dist, dt, delays)
     val_sc = None
@@ -336,7 +327,7 @@ def build_setup(args: argparse.Namespace, argv: Sequence[str] | None = None) -> 
     cmd = 'smc-tracker ' + ' '.join(shlex.quote(str(a)) for a in words)
     return TuneSetup(base, space, train_sc, val_sc, weights, aggregate,
                      float(args.max_final_error), budget_evals, budget_seconds, args.popsize,
-                     args.seed, out, cmd, notes, workers)
+                     args.seed, out, cmd, notes)
 
 
 class _Progress:
@@ -402,8 +393,7 @@ def run_search(setup: TuneSetup, quiet: bool = True) -> SearchResult:
     except ImportError:
         msg = "smc-tracker tune needs the cma package: pip install -e '.[tune]'"
         raise SmcTrackerError(msg) from None
-    ev = BatchEvaluator(setup.train, setup.weights, setup.aggregate, setup.max_final_error,
-                        workers=setup.workers)
+    ev = BatchEvaluator(setup.train, setup.weights, setup.aggregate, setup.max_final_error)
     space = setup.space
     x0 = np.clip(space.encode(setup.base), 0.02, 0.98)
     opts = {'bounds': [0.0, 1.0], 'seed': setup.seed + 1, 'popsize': setup.popsize,
@@ -446,7 +436,6 @@ def run_search(setup: TuneSetup, quiet: bool = True) -> SearchResult:
     except KeyboardInterrupt:
         interrupted = True
     progress.close()
-    ev.close()   # the worker processes; the rest is evaluated here
     if default is None:   # interrupted before the first batch finished: evaluate the default
         results, _ = ev.evaluate([setup.base])
         default = best = results[0]
@@ -630,7 +619,7 @@ def write_outputs(setup: TuneSetup, res: SearchResult) -> dict[str, Any]:
             'elapsed_s': res.elapsed, 'interrupted': res.interrupted,
             'robot_steps': res.robot_steps, 'simulate_seconds': res.sim_seconds,
             'throughput_robot_steps_per_s': rate, 'batch_size_runs': res.batch_size,
-            'batching': res.batching, 'workers': setup.workers,
+            'batching': res.batching,
             'history': [[e, _json_num(g), _json_num(b)] for e, g, b in res.history],
         },
         'notes': setup.notes,

@@ -21,22 +21,12 @@ candidate, combined by the same robust aggregate.
 The runs' terms are measured a trajectory at a time over all its runs
 (:func:`~smc_tracker.tuning.objective.run_terms_rows`), and simulate records
 only the signals the terms and metrics read (:data:`RECORDED`).
-
-``workers`` > 1 splits each population's runs into that many contiguous
-chunks, simulated at the same time by the evaluator's process and
-``workers - 1`` forked worker processes (one simulate call per chunk). Every
-run is computed elementwise as in the single call, so the results are the
-same, bit for bit, while the chunks and the whole batch are on the same side
-of ``model.step``'s batch-size switch (512 runs: its rotation path; past it
-the two differ by rounding only).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
 import math
-import multiprocessing
-import signal
 import time
 from typing import Any, Sequence
 
@@ -55,24 +45,6 @@ __all__ = ['Case', 'Scenario', 'CandidateResult', 'BatchEvaluator', 'Multiplexed
 
 # the controller signals the terms (run_terms) and the metrics (compute_metrics) read
 RECORDED = ('xe', 'ye', 'the', 's1', 's2', 'u1', 'u2', 'saturation')
-
-
-def _ignore_sigint() -> None:
-    """Worker initializer: Ctrl-C is the evaluator's to handle (it stops the search)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-def _simulate_chunk(tables: np.ndarray, index: np.ndarray, dt: float, runs: list[RunSpec],
-                    duration: float, slim: bool) -> SimResult:
-    """One simulate call over the multiplexed runs ``runs`` (a worker's chunk of a population)."""
-    with np.errstate(all='ignore'):
-        res = simulate(MultiplexedTrajectory(tables, index, dt), runs, duration, dt=dt,
-                       signals=RECORDED)
-    if slim:   # what the evaluator does not read, not sent back: (K+1, 8, n) refs, (n, K, 2)
-        res.ref = np.empty((0, 8))
-        res.disturbance = np.empty((0, 0, 2))
-        res.runs = []
-    return res
 
 
 @dataclass(frozen=True)
@@ -159,7 +131,7 @@ class BatchEvaluator:
     """Simulate and score candidates of a scenario, a population per simulate call."""
 
     def __init__(self, scenario: Scenario, weights: Weights, aggregate: str | float = 'worst',
-                 max_final_error: float = 1.0, workers: int = 1) -> None:
+                 max_final_error: float = 1.0) -> None:
         if not scenario.cases:
             msg = 'a tune needs at least one trajectory'
             raise ValueError(msg)
@@ -188,40 +160,6 @@ class BatchEvaluator:
         self.sim_seconds = 0.0      # [s] wall time inside simulate
         self.last_batch = 0         # runs in the largest simulate call
         self.batching = 'one-call'  # or 'per-trajectory' (see simulate)
-        if isinstance(workers, bool) or int(workers) != workers or workers < 1:
-            msg = f'workers must be an integer >= 1, got {workers!r}'
-            raise ValueError(msg)
-        self.workers = int(workers)
-        self._pool: Any = None
-
-    def close(self) -> None:
-        """Stop the worker processes (if any)."""
-        if self._pool is not None:
-            self._pool.terminate()
-            self._pool.join()
-            self._pool = None
-
-    def _simulate_one_call(self, runs: list[RunSpec], index: np.ndarray
-                           ) -> list[tuple[SimResult, int]]:
-        """All runs in one simulate call, or one per chunk over the workers (in run order)."""
-        dt = self.scenario.dt
-        duration = self.k_steps * dt
-        n_chunks = min(self.workers, len(runs))
-        if n_chunks <= 1:
-            res = _simulate_chunk(self.tables, index, dt, runs, duration, slim=False)
-            return [(res, i) for i in range(len(runs))]
-        if self._pool is None:
-            self._pool = multiprocessing.get_context('fork').Pool(self.workers - 1,
-                                                                  initializer=_ignore_sigint)
-        chunks = np.array_split(np.arange(len(runs)), n_chunks)
-        pending = [self._pool.apply_async(_simulate_chunk, (
-            self.tables, index[c], dt, [runs[i] for i in c], duration, True))
-            for c in chunks[1:]]
-        c0 = chunks[0]
-        parts = [_simulate_chunk(self.tables, index[c0], dt, [runs[i] for i in c0], duration,
-                                 slim=False)]
-        parts += [p.get() for p in pending]
-        return [(res, i) for res in parts for i in range(len(res.diverged_at))]
 
     def _runs(self, params: Sequence[ControllerParams]) -> tuple[list[RunSpec], np.ndarray]:
         sc = self.scenario
@@ -266,7 +204,9 @@ class BatchEvaluator:
         with np.errstate(all='ignore'):
             if self.batching == 'one-call':
                 try:
-                    where = self._simulate_one_call(runs, index)
+                    traj = MultiplexedTrajectory(self.tables, index, dt)
+                    res = simulate(traj, runs, self.k_steps * dt, dt=dt, signals=RECORDED)
+                    where = [(res, i) for i in range(len(runs))]
                     self.robot_steps += len(runs) * self.k_steps
                     self.last_batch = max(self.last_batch, len(runs))
                 except (ValueError, TypeError):  # a core that wants a scalar reference
