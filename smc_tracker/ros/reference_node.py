@@ -19,41 +19,31 @@ every odometry message with the reference at the same stamp, the time
 snapped to k dt exactly as the offline simulation samples it. An odometry
 message with a bad field (``ros/safety.py``) is ignored; a reference that
 would carry a non-finite value is not published.
+
+The decisions (start, which reference holds, lockstep snapping, the end) are
+:class:`~smc_tracker.ros.reference_loop.ReferenceScheduler`'s (no rclpy);
+this node converts what it returns into messages and publishes them.
 """
 
 from __future__ import annotations
 
-import math
-from pathlib import Path as FsPath
 from typing import Any
 
 from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from smc_tracker import interface as ifc
-from smc_tracker.core.references import Reference, Trajectory
-from smc_tracker.core.trajectory import from_reference
-from smc_tracker.params import trajectory_from
+from smc_tracker.core.references import Reference
 from smc_tracker.ros import conversions as cv
 from smc_tracker.ros import qos as rq
 from smc_tracker.ros.declaring import declaring
 from smc_tracker.ros.node_main import run_node
 from smc_tracker.ros.params import ParameterManager, StartupError
+from smc_tracker.ros.reference_loop import Emit, scheduler_from_flat
 from std_msgs.msg import Bool
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 __all__ = ['ReferencePublisher', 'main']
-
-# where a relative waypoints.file is looked for, after the working directory
-_PKG_CONFIG = FsPath(__file__).resolve().parents[2] / 'config'
-
-
-def _build_trajectory(flat: dict) -> Trajectory:
-    if flat['trajectory'] == 'waypoints' and flat['waypoints.file']:
-        p = FsPath(flat['waypoints.file'])
-        if not p.is_absolute() and not p.exists() and (_PKG_CONFIG / p).exists():
-            return trajectory_from(flat, _PKG_CONFIG)
-    return trajectory_from(flat, None)
 
 
 class ReferencePublisher(Node):
@@ -66,20 +56,14 @@ class ReferencePublisher(Node):
                                                            cli_args=kwargs.get('cli_args'))
         f = self.pm.flat
         try:
-            self.traj = _build_trajectory(f)
+            self.sched = scheduler_from_flat(f)
         except ValueError as exc:
             msg = f'node reference_publisher: {exc}'
             raise StartupError(msg) from None
-        self.duration: float = f['duration'] if f['duration'] > 0.0 else float(self.traj.duration)
-        if not self.duration > 0.0:
-            msg = 'node reference_publisher: parameter duration must be > 0 [s]'
-            raise StartupError(msg)
+        self.traj = self.sched.traj
+        self.duration = self.sched.duration
         self.dt: float = f['dt']
         self.lockstep: bool = f['lockstep']
-        self.t_start_ns: int | None = None
-        if f['start_mode'] == 'time':
-            self.t_start_ns = cv.sec_to_ns(f['start_time'])
-        self.finished = False
         self.outbox: list[MultiDOFJointTrajectory] = []
         latched = ifc.QOS_LATCHED
         # reliable, depth 10; lockstep answers every odometry message as fast as the loop
@@ -106,18 +90,19 @@ class ReferencePublisher(Node):
                                f'dt={self.dt} s, start {f["start_mode"]}, '
                                f'lockstep={self.lockstep}')
 
+    @property
+    def finished(self) -> bool:
+        """Say whether the run's duration is over (``reference_finished`` true)."""
+        return self.sched.finished
+
     def _publish_path(self) -> None:
-        res = self.pm.flat['path_resolution']
-        n = max(1, int(math.ceil(self.duration / res)))
-        refs = [self.traj.sample(min(i * res, self.duration)) for i in range(n + 1)]
-        self.path_pub.publish(cv.path_msg(refs, self.get_clock().now().nanoseconds,
+        self.path_pub.publish(cv.path_msg(self.sched.path(), self.get_clock().now().nanoseconds,
                                           self.pm.flat['frame_id']))
 
     def _publish_trajectory(self) -> None:
         f = self.pm.flat
         try:
-            sampled = from_reference(self.traj, self.duration, f['trajectory_resolution'])
-            start = cv.sec_to_ns(f['start_time']) if f['start_mode'] == 'time' else 0
+            sampled, start = self.sched.trajectory()
             msg = cv.trajectory_to_msg(sampled, start, f['frame_id'], f['child_frame_id'])
         except ValueError as exc:
             text = f'node reference_publisher: trajectory not published: {exc}'
@@ -129,26 +114,33 @@ class ReferencePublisher(Node):
 
     def reference_at(self, t: float) -> Reference:
         """Return the reference at run time ``t`` [s]; after ``duration``: final pose, at rest."""
-        if t <= self.duration:
-            return self.traj.sample(t)
-        r = self.traj.sample(self.duration)
-        return Reference(t, r.x, r.y, r.theta, 0.0, 0.0, 0.0, 0.0)
+        return self.sched.reference_at(t)
 
-    def _send(self, t: float, stamp_ns: int, from_start_ns: int) -> None:
+    def _drain_log(self) -> None:
+        log = self.get_logger()
+        for level, text in self.sched.log:
+            if level == 'error':   # the one error: a point not published, throttled
+                log.error(text, throttle_duration_sec=1.0)
+            else:
+                log.info(text)
+        self.sched.log.clear()
+
+    def _send(self, out: Emit) -> None:
         f = self.pm.flat
-        try:
-            msg = cv.reference_to_msg(self.reference_at(t), stamp_ns, from_start_ns,
-                                      f['frame_id'], f['child_frame_id'])
-        except ValueError as exc:   # non-finite sample or negative stamp: nothing is sent
-            self.get_logger().error(f'reference not published: {exc}',
-                                    throttle_duration_sec=1.0)
-            return
-        self.outbox.append(msg)
-        self._flush()
-        if t >= self.duration and not self.finished:
-            self.finished = True
+        for p in out.points:
+            try:
+                msg = cv.reference_to_msg(p.ref, p.stamp, p.from_start, f['frame_id'],
+                                          f['child_frame_id'])
+            except ValueError as exc:   # checked by the scheduler; a safety net
+                self.get_logger().error(f'reference not published: {exc}',
+                                        throttle_duration_sec=1.0)
+                continue
+            self.outbox.append(msg)
+        self._drain_log()
+        if out.points:
+            self._flush()
+        if out.finished:
             self.fin_pub.publish(Bool(data=True))
-            self.get_logger().info(f'reference finished at t = {t:.3f} s')
 
     def _flush(self) -> None:
         if self.lockstep and self.outbox and self.ref_pub.get_subscription_count() < 1:
@@ -163,23 +155,10 @@ class ReferencePublisher(Node):
         except ValueError as exc:
             self.get_logger().warning(f'odometry ignored: {exc}', throttle_duration_sec=1.0)
             return
-        if self.lockstep:
-            k = int(round(stamp / (self.dt * cv.NS)))
-            self._send(k * self.dt, stamp, stamp)
-        elif self.t_start_ns is None and self.pm.flat['start_mode'] == 'odom':
-            self.t_start_ns = stamp
-            self.get_logger().info(f'odometry seen: start at {cv.ns_to_sec(stamp):.3f} s')
+        self._send(self.sched.on_odometry(stamp))
 
     def _tick(self) -> None:
-        now = self.get_clock().now().nanoseconds
-        if self.t_start_ns is None:
-            if self.pm.flat['start_mode'] != 'immediate':
-                return
-            self.t_start_ns = now
-        if now < self.t_start_ns:
-            return
-        rel = now - self.t_start_ns
-        self._send(cv.ns_to_sec(rel), now, rel)
+        self._send(self.sched.tick(self.get_clock().now().nanoseconds))
 
 
 def main(args: list[str] | None = None) -> None:
