@@ -77,3 +77,15 @@ def pytest_ignore_collect(collection_path: pathlib.Path,
     if 'not ros' not in (config.getoption('markexpr') or '') or _ros_installed():
         return None
     return bool(_FILE_MARK.search(collection_path.read_text())) or None
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """
+    Put every ``ros`` test in one xdist group: under ``-n 2 --dist loadgroup`` they run one
+    after the other in one worker (a real-time graph never shares the machine with another
+    graph), while the other worker takes the numerical tests.
+    """
+    group = pytest.mark.xdist_group('ros')
+    for item in items:
+        if item.get_closest_marker('ros') is not None:
+            item.add_marker(group)

@@ -153,6 +153,19 @@ def test_bad_frame_and_bad_trajectory_mean_no_motion() -> None:
     assert any('empty' in e and 'no motion' in e for e in errors)
 
 
+def test_a_trajectory_before_any_odometry_has_its_frame_checked_at_the_first() -> None:
+    loop = _loop(cmd_vel_mode=True)
+    loop.on_trajectory(0, 'map', from_reference(Circle(), 10.0, 0.05))
+    loop.on_trajectory(0, 'odom', from_reference(Circle(), 10.0, 0.05))
+    assert not [t for lv, t in loop.log if lv == 'error']
+    state = [2.0, 0.0, math.pi / 2, 0.0, 0.0]
+    steps = _drive(loop, state, NS, 5, 20_000_000)
+    errors = [text for level, text in loop.log if level == 'error']
+    assert len(errors) == 1 and "frame_id 'map' is not the odometry frame 'odom'" in errors[0]
+    assert loop.rejected == 1 and [a.frame for a in loop.trajs] == ['odom']
+    assert steps[-1].cmd is not None   # the trajectory in the odometry frame is tracked
+
+
 def test_lockstep_snaps_the_trajectory_time_to_k_dt() -> None:
     loop = _loop(lockstep=True)
     loop.on_trajectory(0, 'odom', from_reference(condition2(), 17.0, 0.05))

@@ -124,7 +124,7 @@ def _plan_msg(poses: list[tuple[float, float, float]], frame: str = 'odom') -> A
     return m
 
 
-def _publish(topic: str, msg: Any) -> Any:
+def _publish(topic: str, msg: Any, refused: bool = False) -> Any:
     def act(g: Any) -> None:
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
         qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -137,6 +137,13 @@ def _publish(topic: str, msg: Any) -> Any:
         # (latched either way), then leave it time to refuse and log
         wait_for(lambda: pubs[topic].get_subscription_count() > 0, 20.0, g.spin_once)
         pubs[topic].publish(msg)
+        if refused:   # until controller_state counts the refusal (its log line is written then)
+            from smc_tracker.ros import conversions as cv
+
+            def counted() -> bool:
+                return any(cv.controller_state_from_msg(m)['rejected'] >= 1
+                           for m in g.messages['controller_state'])
+            wait_for(counted, 30.0, g.spin_once)
         g.spin_for(1.0)
     return act
 
@@ -258,7 +265,7 @@ def test_bad_trajectories_and_plans_are_refused_with_no_motion() -> None:
         with claim_domain() as d:
             res = run_graph(d, {}, {'max_trajectory_points': max_points}, 2.5,
                             initial=(0.0, 0.0, 0.0), order=('controller', 'robot'),
-                            actions=[(0.5, _publish(topic, msg))])
+                            actions=[(0.5, _publish(topic, msg, refused=True))])
         log = res.outputs[0]
         assert text in log and 'refused' in log and 'no motion' in log, (text, log[-2000:])
         assert np.abs(res.cmd).max() == 0.0 if len(res.cmd) else True

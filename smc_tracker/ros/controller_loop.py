@@ -181,6 +181,13 @@ class ControllerLoop:
             self.periods.append(stamp - self.odom[0])
         self.odom_rejected = False
         self.odom = (stamp, state)
+        if frame and not self.odom_frame:
+            # trajectories taken before the first odometry: their frame is checked now
+            bad = [a for a in self.trajs if a.frame and a.frame != frame]
+            self.trajs = [a for a in self.trajs if not (a.frame and a.frame != frame)]
+            for a in bad:
+                self.trajectory_error(a.source, f'frame_id {a.frame!r} is not the odometry '
+                                                f'frame {frame!r}')
         self.odom_frame = frame
         self.odom_fresh.note(wall)
         if self.cfg.lockstep:
