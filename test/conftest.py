@@ -81,9 +81,11 @@ def pytest_ignore_collect(collection_path: pathlib.Path,
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """
-    Put every ``ros`` test in one xdist group: under ``-n 2 --dist loadgroup`` they run one
-    after the other in one worker (a real-time graph never shares the machine with another
-    graph), while the other worker takes the numerical tests.
+    Put every ``ros`` test in one xdist group.
+
+    Under ``-n 2 --dist loadgroup`` they run one after the other in one worker
+    (a real-time graph never shares the machine with another graph), while the
+    other worker takes the numerical tests.
     """
     group = pytest.mark.xdist_group('ros')
     for item in items:
