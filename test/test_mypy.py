@@ -26,3 +26,18 @@ def test_mypy_package():
     checked = re.search(r'in (\d+) source files?', out)
     assert checked, out
     assert int(checked.group(1)) == len(list((ROOT / 'smc_tracker').rglob('*.py')))
+
+
+def test_core_is_checked_with_every_strict_flag():
+    """The [mypy-smc_tracker.core.*] section turns on every flag ``mypy --strict`` sets."""
+    cfg = configparser.ConfigParser()
+    cfg.read(CONFIG)
+    core = cfg['mypy-smc_tracker.core.*']
+    strict = ('disallow_untyped_defs', 'disallow_incomplete_defs', 'disallow_untyped_calls',
+              'disallow_untyped_decorators', 'disallow_any_generics', 'disallow_subclassing_any',
+              'check_untyped_defs', 'warn_return_any', 'no_implicit_reexport', 'strict_equality',
+              'extra_checks')
+    assert {k: core.get(k) for k in strict} == dict.fromkeys(strict, 'True')
+    out, err, rc = api.run(['--strict', '--follow-imports', 'silent',
+                            str(ROOT / 'smc_tracker' / 'core')])
+    assert rc == 0, out + err

@@ -37,7 +37,7 @@ Schema history: version 1 had ``reaching_time_s`` (the LAST entry into a fixed
 from __future__ import annotations
 
 import math
-from typing import Any, Sequence
+from typing import Any, cast, Sequence
 
 import numpy as np
 
@@ -136,7 +136,7 @@ def _first_time_after_which(t: np.ndarray, ok: np.ndarray) -> float | None:
 
 
 def _in_band(s1: np.ndarray, s2: np.ndarray, band: tuple[float, float]) -> np.ndarray:
-    return (np.abs(s1) <= band[0]) & (np.abs(s2) <= band[1])
+    return cast(np.ndarray, (np.abs(s1) <= band[0]) & (np.abs(s2) <= band[1]))
 
 
 def reaching_time(t: np.ndarray, s1: np.ndarray, s2: np.ndarray,
@@ -211,7 +211,7 @@ def _trapezoid_integral(t: np.ndarray, x: np.ndarray, tau: np.ndarray) -> np.nda
     j = np.clip(np.searchsorted(t, tau, side='right') - 1, 0, len(t) - 2)
     d = tau - t[j]
     slope = (x[j + 1] - x[j]) / h[j]
-    return cum[j] + x[j] * d + 0.5 * slope * d * d
+    return cast(np.ndarray, cum[j] + x[j] * d + 0.5 * slope * d * d)
 
 
 def moving_average(t: np.ndarray, x: np.ndarray, window: float = CHATTER_WINDOW) -> np.ndarray:
@@ -226,7 +226,8 @@ def moving_average(t: np.ndarray, x: np.ndarray, window: float = CHATTER_WINDOW)
         return np.array(x, dtype=float)
     lo = np.clip(t - 0.5 * window, t[0], t[-1])
     hi = np.clip(t + 0.5 * window, t[0], t[-1])
-    return (_trapezoid_integral(t, x, hi) - _trapezoid_integral(t, x, lo)) / (hi - lo)
+    return cast(np.ndarray,
+                (_trapezoid_integral(t, x, hi) - _trapezoid_integral(t, x, lo)) / (hi - lo))
 
 
 def chattering_rms(t: np.ndarray, u: np.ndarray, window_mask: np.ndarray,

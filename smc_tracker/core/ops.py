@@ -14,7 +14,7 @@ the two backends agree.
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -121,7 +121,7 @@ class _Numpy:
 
     @staticmethod
     def div(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        return np.divide(a, b)
+        return cast(np.ndarray, np.divide(a, b))
 
     @staticmethod
     def asnum(x: Any) -> np.ndarray:

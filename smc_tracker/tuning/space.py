@@ -16,7 +16,8 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from smc_tracker.core.controllers import ControllerParams, PARAM_RANGES
+from smc_tracker.core.controllers import ControllerParams
+from smc_tracker.core.ranges import PARAM_RANGES
 
 __all__ = ['ParamBox', 'ParamSpace', 'DEFAULT_BOXES', 'DEFAULT_TUNED', 'TUNABLE',
            'parse_range', 'build_space']
