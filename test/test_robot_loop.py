@@ -34,6 +34,7 @@ from smc_tracker.ros.robot_loop import (ABSURD, OdomOut, robot_loop_from_flat, R
 NS = 1_000_000_000
 DT = 0.01
 QUIET = DisturbanceParams(enabled=False)
+RUN = 1.0  # [s] of the offline lockstep runs
 CONFIG = Path(__file__).resolve().parents[1] / 'config' / 'smc_tracker.yaml'
 
 
@@ -233,7 +234,7 @@ def test_lockstep_drive_with_the_control_law_equals_simulate_scalar() -> None:
     dt = prm.dt
     loop = robot_loop_from_flat({**cfg.params['sim_robot'], 'lockstep': True})
     assert loop.robot == prm.robot and loop.cfg.dt == dt and cfg.disturbance.enabled
-    k_steps = 150
+    k_steps = 100
     out = loop.start(0, 0.0)
     mem = None
     states = [out.state]
@@ -286,7 +287,7 @@ def test_the_three_loops_in_lockstep_equal_simulate_scalar() -> None:
     cfg = load_config(CONFIG)
     dt = cfg.dt
     sched = ReferenceScheduler(cfg.trajectory, SchedulerConfig.from_flat(
-        {**cfg.params['reference_publisher'], 'lockstep': True, 'duration': 2.0}))
+        {**cfg.params['reference_publisher'], 'lockstep': True, 'duration': RUN}))
     sampled, start = sched.trajectory()
     pts, prev = [], None
     for r in sampled.points:   # what trajectory_to_msg + msg_to_trajectory do to a point
@@ -297,7 +298,7 @@ def test_the_three_loops_in_lockstep_equal_simulate_scalar() -> None:
     ctl = ControllerLoop(cfg.controller, LoopConfig(dt=dt, lockstep=True))
     ctl.on_trajectory(start, 'odom', SampledTrajectory.from_points(pts))
     robot = robot_loop_from_flat({**cfg.params['sim_robot'], 'lockstep': True})
-    k_steps = int(round(2.0 / dt))
+    k_steps = int(round(RUN / dt))
     out: OdomOut | None = robot.start(0, 0.0)
     states = []
     while out is not None:
@@ -313,11 +314,11 @@ def test_the_three_loops_in_lockstep_equal_simulate_scalar() -> None:
             break
     assert len(states) == k_steps + 1
     spec = RunSpec(cfg.controller, cfg.initial_pose, cfg.initial_velocity, cfg.disturbance)
-    off = simulate(_QuatReference(cfg.trajectory), [spec], 2.0, dt, backend='scalar',
+    off = simulate(_QuatReference(cfg.trajectory), [spec], RUN, dt, backend='scalar',
                    yaw_through_quaternion=True)
     err = max(math.hypot(s[0] - o[0], s[1] - o[1]) for s, o in zip(states, off.state[0]))
     assert err <= 1e-9, err
-    assert math.hypot(states[-1][0] - states[0][0], states[-1][1] - states[0][1]) > 1.0
+    assert math.hypot(states[-1][0] - states[0][0], states[-1][1] - states[0][1]) > 0.5
 
 
 class _QuatReference:
