@@ -62,8 +62,8 @@ def test_constant_torque_step_by_hand() -> None:
     loop = _loop(command_timeout=0.0)
     assert loop.start(0, 0.0) == OdomOut(0, (0.0,) * 5)
     assert loop.on_command((1.0, 1.0), None, 0, 0.0) is None   # free-running: in force
-    out = loop.step(DT * NS, 0.01)
-    assert out is not None and out.stamp == DT * NS   # no sim clock: the node's clock
+    out = loop.step(10_000_000, 0.01)
+    assert out is not None and out.stamp == 10_000_000   # no sim clock: the node's clock
     x, y, th, v, w = out.state
     assert v == pytest.approx(0.04, abs=1e-15) and x == pytest.approx(2e-4, abs=1e-15)
     assert y == th == w == 0.0
