@@ -54,3 +54,26 @@ def test_overrides_reach_the_endpoints() -> None:
             node.destroy_node()
         finally:
             rclpy.try_shutdown(context=ctx)
+
+
+def test_qos_override_declarations_are_not_parameter_changes() -> None:
+    """Declaring qos_overrides.* (an endpoint) passes nothing to on_change; a gain does."""
+    from smc_tracker.params import controller_params_from
+    from smc_tracker.ros.params import ParameterManager
+    with claim_domain() as domain:
+        ctx = rclpy.Context()
+        rclpy.init(context=ctx, domain_id=domain)
+        try:
+            node = rclpy.create_node('smc_controller', context=ctx, enable_rosout=False)
+            changes: list[object] = []
+            pm = ParameterManager(node, 'smc_controller', controller_params_from,
+                                  changes.append)
+            qos.create_publisher(node, Odometry, 'odom', QoSProfile(depth=10))
+            qos.create_subscription(node, Odometry, 'odom', lambda m: None,
+                                    QoSProfile(depth=10))
+            assert any(n.startswith('qos_overrides.') for n in node._parameters)
+            assert changes == []
+            assert node.set_parameters([Parameter('k1', value=7.5)])[0].successful
+            assert len(changes) == 1 and pm.value.k1 == 7.5
+        finally:
+            rclpy.shutdown(context=ctx)

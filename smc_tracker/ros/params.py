@@ -289,6 +289,11 @@ class ParameterManager(Generic[T]):
 
     def _on_set(self, params: list[Parameter]) -> SetParametersResult:
         """Check a set as a whole; refuse it with a reason if any value is invalid."""
+        if not any(p.name in self.specs for p in params):
+            # not ours (qos_overrides.* declared by an endpoint, use_sim_time): nothing to
+            # check, log or pass to on_change
+            self._pending = None
+            return SetParametersResult(successful=True)
         new = dict(self.flat)
         for p in params:
             if p.name in BUILTIN_PARAMS or p.name not in self.specs:
