@@ -252,3 +252,20 @@ def test_power_law_chattering_same_at_1khz_and_100hz() -> None:
         assert a[key] == pytest.approx(0.6, rel=0.1) and b[key] == pytest.approx(0.6, rel=0.1)
         assert max(a[key], b[key]) / min(a[key], b[key]) < 1.5
     assert a['u_total_variation_per_s'] / b['u_total_variation_per_s'] > 4.0
+
+
+def test_chattering_window_edges_do_not_depend_on_time_rounding() -> None:
+    """The same samples on t = k dt and on t = (k dt rounded to ns): the same chattering."""
+    from smc_tracker.core.metrics import compute_metrics
+    dt = 0.01
+    k = np.arange(1000)
+    t_sim = k * dt                                  # 1.1300000000000001, ...
+    t_bag = np.round(k * dt * 1e9) / 1e9            # 1.13, ... (a bag's stamp / 1e9)
+    assert np.any(t_sim != t_bag)
+    rng = np.random.default_rng(3)
+    s = np.where(k < 113, 1.0, 0.01)                # enters the band at t = 1.13
+    u = rng.normal(size=1000) + np.where(k == 118, 50.0, 0.0)   # a spike on the window edge
+    zeros = np.zeros(1000)
+    a = compute_metrics(t_sim, zeros, zeros, zeros, s, s, u, u, None)
+    b = compute_metrics(t_bag, zeros, zeros, zeros, s, s, u, u, None)
+    assert a['chattering_rms_u1_m_s2'] == pytest.approx(b['chattering_rms_u1_m_s2'], rel=1e-9)

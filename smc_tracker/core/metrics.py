@@ -81,6 +81,9 @@ SETTLE_HEADING = 0.05    # [rad]
 REACH_BAND_MIN = 0.05    # [m/s, rad/s] smallest band on |s1|, |s2|
 REACH_BAND_MARGIN = 2.0  # band >= this times the switching band dt (k + l)
 DEFAULT_GAINS = (5.0, 5.0, 0.6, 0.6)   # k1, k2 [1/s^2], l1 [m/s^2], l2 [rad/s^2] (section 4)
+# [s] a sample within this of a window edge is on the edge, inside (a bag's t = stamp / 1e9
+# and a simulation's k dt differ by rounding: a tie must not be decided by it)
+TIME_TIE = 1e-9
 CHATTER_WINDOW = 0.1     # [s] width T of the moving average of the high-pass
 JUMP_TOL = 1e-3          # [m/s, rad/s] a reference velocity change beyond a dt is a jump
 
@@ -329,7 +332,8 @@ def compute_metrics(t: Any, xe: Any, ye: Any, the: Any, s1: Any, s2: Any, u1: An
         st = _first_time_after_which(ts, ok_pose[seg])
         settle.append(None if st is None else st - a)
         if r is not None:
-            slide |= seg & (t >= r + half_w) & (t < min(b, float(t[-1])) - half_w)
+            slide |= (seg & (t >= r + half_w - TIME_TIE)
+                      & (t < min(b, float(t[-1])) - half_w - TIME_TIE))
     pc = first_time(t, ok_pose)
     out.update({
         'reaching_time_first_entry_s': reach[0],
