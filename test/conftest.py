@@ -91,3 +91,29 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     for item in items:
         if item.get_closest_marker('ros') is not None:
             item.add_marker(group)
+
+
+# ---- real-time tests first: under -n 2 the numerical worker yields the CPU to DDS graphs ----
+_RENICE = hasattr(os, 'setpriority') and os.geteuid() == 0   # lowering back needs root
+_NUMERIC_NICE = 10
+
+
+@pytest.fixture(autouse=True)
+def _numerical_tests_yield_the_cpu(request: pytest.FixtureRequest) -> Iterator[None]:
+    """
+    Run a test that is not ``ros`` at nice 10, a ``ros`` test at the normal priority.
+
+    A real-time graph (nodes at 100 Hz, a probe) beside a numerical test in
+    the other xdist worker then gets the CPU when it needs it; the numerical
+    test takes what is left. Only where the priority can be restored (root);
+    elsewhere nothing changes.
+    """
+    if not _RENICE:
+        yield
+        return
+    nice = 0 if request.node.get_closest_marker('ros') is not None else _NUMERIC_NICE
+    os.setpriority(os.PRIO_PROCESS, 0, nice)
+    try:
+        yield
+    finally:
+        os.setpriority(os.PRIO_PROCESS, 0, 0)
