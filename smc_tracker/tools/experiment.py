@@ -955,6 +955,19 @@ def ros_comparison_table(runs: Sequence[RosRun]) -> list[str]:
     return lines
 
 
+def per_case_difference(runs: Sequence[RosRun]) -> dict[str, float]:
+    """Largest relative difference bag vs offline per (condition, case) (inf if one differs)."""
+    out: dict[str, float] = {}
+    for r in runs:
+        key = f'{r.condition} {r.case.key}'
+        worst = out.get(key, 0.0)
+        for k in ROS_KEYS:
+            d = _diff(r.ros.get(k), r.offline.get(k))
+            worst = math.inf if d is None else max(worst, d[1])
+        out[key] = worst
+    return out
+
+
 def max_rel_difference(runs: Sequence[RosRun]) -> float:
     """Largest relative difference bag vs offline over every run and key (inf if one differs)."""
     worst = 0.0
@@ -1032,6 +1045,15 @@ def ros_report(runs: Sequence[RosRun], figs: list[tuple[str, str]], command: str
           f'Largest relative difference over every run and metric: **{worst:.2e}** '
           + ('(they agree, as lockstep promises).' if worst <= 1e-9 else
              '(**they do not agree to 1e-9**).'), '']
+    if worst > 1e-9:
+        L += ['Largest relative difference per case (over its seeds and metrics):', '']
+        L += [f'- {key}: {d:.2e}' for key, d in per_case_difference(runs).items()]
+        L += ['', 'The nodes track the reference through the `trajectory` topic: the '
+              'controller samples the received points (`SampledTrajectory`), which equal '
+              'the analytic reference offline to the last few bits (about 1e-14 m); a '
+              'case whose runs amplify round-off (the literal `smc-paper` controller, '
+              'most of all with the sign law (18)) then ends apart. A case at 1e-9 or '
+              'below agrees as lockstep promises.', '']
     c2 = [r for r in runs if r.condition == 'condition2']
     if c2:
         res = [{'bag': str(r.bag), 'metrics': r.ros} for r in c2]
