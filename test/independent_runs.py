@@ -73,7 +73,8 @@ def run_graph(domain: int, ref_params: dict[str, Any], ctl_params: dict[str, Any
               order: Sequence[str] = ('controller', 'reference', 'robot'),
               gap: float = 0.0, log_dir: Path | None = None,
               repo: Path | None = None,
-              actions: Sequence[tuple[float, Callable[[Any], None]]] = ()) -> RunResult:
+              actions: Sequence[tuple[float, Callable[[Any], None]]] = (),
+              from_active: bool = False) -> RunResult:
     """
     Start the nodes in ``order`` (``gap`` [s] apart), record ``run_time`` [s], stop.
 
@@ -81,6 +82,8 @@ def run_graph(domain: int, ref_params: dict[str, Any], ctl_params: dict[str, Any
     play it from the probe); ``actions`` are (time [s] after the first
     odometry, function of the probe) run during the recording; ``repo`` runs
     the nodes of another checkout (a baseline); default this one.
+    ``from_active``: ``run_time`` and the actions count from the controller's first
+    ``active_trajectory`` (tracking started) instead of the first odometry.
     """
     from geometry_msgs.msg import Twist, TwistStamped
     from nav_msgs.msg import Odometry
@@ -123,6 +126,8 @@ def run_graph(domain: int, ref_params: dict[str, Any], ctl_params: dict[str, Any
                 start(name)
             # the run starts when the robot publishes
             assert wait_for(lambda: len(odom) > 0, 60.0, g.spin_once), 'no odometry'
+            if from_active:   # ... or, asked for, when the controller starts tracking
+                assert wait_for(lambda: len(active) > 0, 60.0, g.spin_once), 'no tracking'
             t0 = time.monotonic()
             for at, act in sorted(actions, key=lambda a: a[0]):
                 g.spin_for(max(0.0, at - (time.monotonic() - t0)))

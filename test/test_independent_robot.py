@@ -45,11 +45,11 @@ def test_circle_1_m_s_five_runs_and_3_m_s() -> None:
     for _ in range(5):
         with claim_domain() as d:
             res = run_graph(d, {'circle.speed': 1.0, 'circle.duration': duration}, {},
-                            duration + 1.0)
+                            duration + 1.0, from_active=True)
         rms.append(circle_rms(res, duration))
     with claim_domain() as d:
         fast = run_graph(d, {'circle.speed': 3.0, 'circle.duration': duration}, {},
-                         duration + 1.0)
+                         duration + 1.0, from_active=True)
     rms_fast = circle_rms(fast, duration)
     print(f'1 m/s circle, RMS over the second half [mm]: {[round(1e3 * r, 3) for r in rms]};'
           f' 3 m/s: {1e3 * rms_fast:.3f} mm')
@@ -63,7 +63,7 @@ def test_stop_at_the_end_and_hold_10_s(stamped: bool) -> None:
     duration = 6.0   # [s] of circle, then 11 s at rest
     with claim_domain() as d:
         res = run_graph(d, {'circle.speed': 1.0, 'circle.duration': duration}, {},
-                        duration + 11.5, stamped=stamped)
+                        duration + 11.5, stamped=stamped, from_active=True)
     t, err = res.position_error()
     end = res.traj.sample(duration)
     assert end.v == 0.0
