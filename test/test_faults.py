@@ -146,8 +146,15 @@ def test_controller_killed_robot_stops_within_its_command_timeout(domain: int) -
                 [_state(m)['status'] for m in states[-20:]], len(odom))
             procs[0].kill()                              # SIGKILL: no final stop
             procs[0].wait(10)
-            n = len(odom)
-            assert wait_for(lambda: len(odom) >= n + 150, 30.0, g.spin_once)
+
+            def past_the_stop() -> bool:
+                # odometry stamped 2 s (sim) past the last command heard: the probe, maybe
+                # behind under load, holds the whole braking and the rest after it
+                stamps = [cv.command_stamp(m) for m in cmds if not cv.command_brake(m)]
+                last = max((x for x in stamps if x is not None), default=None)
+                return bool(odom) and last is not None and (
+                    cv.time_to_ns(odom[-1].header.stamp) > last + cv.sec_to_ns(2.0))
+            assert wait_for(past_the_stop, 60.0, g.spin_once)
     finally:
         outs = stop_all(procs)
     assert procs[0].returncode == -signal.SIGKILL
