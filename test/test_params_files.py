@@ -165,10 +165,13 @@ def test_bringup_file_with_foreign_keys_starts_every_node(tmp_path: Path,
     bringup.write_text('/**:\n  ros__parameters:\n    wheel_separation: 0.5\n'
                        "    robot_model: 'diff'\n    use_sim_time: false\n" + text)
     domain = graph.context.get_domain_id()
+    # debug for the node's own logger only (a global debug level makes rcl and the DDS layer
+    # log every event, and a loaded machine then answers the parameter services late)
     procs = {name: _start(mod, domain, bringup, 'robot1', '-p',
-                          f'bag_path:={tmp_path / "bag"}', '--log-level', 'debug')
+                          f'bag_path:={tmp_path / "bag"}', '--log-level',
+                          f'robot1.{name}:=debug')
              if name == 'bag_recorder' else _start(mod, domain, bringup, 'robot1',
-                                                   '--log-level', 'debug')
+                                                   '--log-level', f'robot1.{name}:=debug')
              for name, mod in NODES.items()}
     try:
         values = {name: graph.get_parameters(f'/robot1/{name}', ['use_sim_time'],
