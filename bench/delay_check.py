@@ -47,7 +47,9 @@ def table(configs: list[str], delays: list[int], trajectory: str, duration: floa
     """Steady RMS position error [m] of each config at each delay (one batch per config)."""
     traj = load_waypoints_csv(trajectory)
     r0 = traj.sample(0.0)
-    out: dict[str, Any] = {'trajectory': trajectory, 'duration_s': duration, 'dt_s': dt,
+    shown = Path(trajectory).resolve()
+    shown_text = str(shown.relative_to(ROOT)) if shown.is_relative_to(ROOT) else trajectory
+    out: dict[str, Any] = {'trajectory': shown_text, 'duration_s': duration, 'dt_s': dt,
                            'seed': seed, 'delays': delays, 'steady_rms_position_error_m': {}}
     for cfg in configs:
         prm = params_of(cfg, dt)
