@@ -79,40 +79,14 @@ def run_fleet(n: int, seconds: float, work: Path, domain: int,
                                   rc.torque_stamp_ns)) for ns in names}
         procs.start('fleet', 'smc_tracker.ros.fleet', None,
                     args=['--namespaces', ','.join(names)])
-        ok = probe.spin_until(lambda: all(len(c) >= 20 for _o, c in boxes.values())
-                              or bool(procs.dead()), 120.0 + 5.0 * n)
-        if not ok or procs.dead():
-            waiting = [ns for ns, (_o, c) in boxes.items() if len(c) < 20]
-            msg = (f'fleet of {n}: no commands from {waiting}; dead {procs.dead()}:\n'
-                   f'{procs.log_tail("fleet")}')
-            raise RuntimeError(msg)
-        startup_s = time.monotonic() - t_start
-        probe.spin_for(1.0)
-        cpu0 = procs.cpu_seconds()
-        t0 = time.time_ns()
-        probe.spin_for(seconds)
-        t1 = time.time_ns()
-        cpu1 = procs.cpu_seconds()
-        codes = procs.stop()
-        probe.drain(0.3)
-    wall = (t1 - t0) / 1e9
-    per_robot = []
-    for ns, (odom, cmds) in boxes.items():
-        st = rc.loop_stats(odom, cmds, dt, (t0, t1))
-        per_robot.append({'robot': ns, **st, 'held': st['missed_fraction'] < MISSED_LIMIT})
-    missed = [r['missed_fraction'] for r in per_robot]
-    return {'mode': 'fleet (1 process)', 'robots': n, 'processes': 1, 'rate_hz': rate_hz,
-            'seconds': seconds, 'startup_s': startup_s, 'per_robot': per_robot,
-            'robots_held': sum(r['held'] for r in per_robot),
-            'worst_missed_fraction': max(missed),
-            'median_missed_fraction': float(np.median(missed)),
-            'mean_command_rate_hz': float(np.mean([r['command_rate_hz'] for r in per_robot])),
-            'min_command_rate_hz': float(min(r['command_rate_hz'] for r in per_robot)),
-            'latency_p99_ms_median_over_robots': float(np.median(
-                [r['latency_ms']['p99'] for r in per_robot])),
-            'cpu_cores_used': (cpu1.get('fleet', 0.0) - cpu0.get('fleet', 0.0)) / wall,
-            'exit_codes_nonzero': {k: v for k, v in codes.items() if v not in (0, -2)},
-            'load_before': load_before, 'load_after': rc.load_average()}
+        startup_s, window, cpu0, cpu1, codes = _measure(
+            probe, procs, boxes, 120.0 + 5.0 * n, seconds, t_start,
+            lambda waiting: (f'fleet of {n}: no commands from {waiting}; dead {procs.dead()}:\n'
+                             f'{procs.log_tail("fleet")}'))
+    wall = (window[1] - window[0]) / 1e9
+    return _result('fleet (1 process)', n, 1, boxes, dt, window, seconds, startup_s,
+                   (cpu1.get('fleet', 0.0) - cpu0.get('fleet', 0.0)) / wall, codes,
+                   load_before, rate_hz)
 
 
 def run_separate(n: int, seconds: float, work: Path, domain: int,
@@ -135,25 +109,39 @@ def run_separate(n: int, seconds: float, work: Path, domain: int,
             procs.start(f'{ns}_reference_publisher', 'smc_tracker.ros.reference_node', None,
                         ns=ns)
             procs.start(f'{ns}_sim_robot', 'smc_tracker.ros.robot_node', None, ns=ns)
-        ok = probe.spin_until(lambda: all(len(c) >= 20 for _o, c in boxes.values())
-                              or bool(procs.dead()), 120.0 + 10.0 * n)
-        if not ok or procs.dead():
-            waiting = [ns for ns, (_o, c) in boxes.items() if len(c) < 20]
-            msg = f'{n} robots did not all start: no commands from {waiting}, dead {procs.dead()}'
-            raise RuntimeError(msg)
-        startup_s = time.monotonic() - t_start
-        probe.spin_for(1.0)
-        cpu0 = procs.cpu_seconds()
-        t0 = time.time_ns()
-        probe.spin_for(seconds)
-        t1 = time.time_ns()
-        cpu1 = procs.cpu_seconds()
-        codes = procs.stop()
-        probe.drain(0.3)
-    wall = (t1 - t0) / 1e9
-    return _result('separate processes', n, 3 * n, boxes, dt, (t0, t1), seconds, startup_s,
+        startup_s, window, cpu0, cpu1, codes = _measure(
+            probe, procs, boxes, 120.0 + 10.0 * n, seconds, t_start,
+            lambda waiting: (f'{n} robots did not all start: no commands from {waiting}, '
+                             f'dead {procs.dead()}'))
+    wall = (window[1] - window[0]) / 1e9
+    return _result('separate processes', n, 3 * n, boxes, dt, window, seconds, startup_s,
                    sum(cpu1[p] - cpu0.get(p, cpu1[p]) for p in cpu1) / wall, codes,
                    load_before, rate_hz)
+
+
+def _measure(probe: Any, procs: Any, boxes: dict[str, Any], timeout: float, seconds: float,
+             t_start: float, failure: Any) -> tuple[float, tuple[int, int], dict[str, float],
+                                                    dict[str, float], dict[str, int]]:
+    """
+    Wait until every robot commanded, then measure ``seconds``; stop the processes.
+
+    Return (start-up [s], measured window [ns], CPU seconds before and after, exit codes);
+    ``failure(waiting)`` is the message when a robot never commands or a process dies.
+    """
+    ok = probe.spin_until(lambda: all(len(c) >= 20 for _o, c in boxes.values())
+                          or bool(procs.dead()), timeout)
+    if not ok or procs.dead():
+        raise RuntimeError(failure([ns for ns, (_o, c) in boxes.items() if len(c) < 20]))
+    startup_s = time.monotonic() - t_start
+    probe.spin_for(1.0)
+    cpu0 = procs.cpu_seconds()
+    t0 = time.time_ns()
+    probe.spin_for(seconds)
+    t1 = time.time_ns()
+    cpu1 = procs.cpu_seconds()
+    codes = procs.stop()
+    probe.drain(0.3)
+    return startup_s, (t0, t1), cpu0, cpu1, codes
 
 
 def _result(mode: str, n: int, processes: int, boxes: dict[str, Any], dt: float,
