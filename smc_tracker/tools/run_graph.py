@@ -73,6 +73,8 @@ STOP_ORDER = ('sim_robot', 'smc_controller', 'reference_publisher', 'fleet', 'ba
 STARTUP_TIMEOUT = 30.0   # [s] for a node to appear on the graph
 STOP_TIMEOUT = 10.0      # [s] after SIGINT before SIGTERM, then as long again before SIGKILL
 MATCH_SETTLE = 0.5       # [s] for endpoints seen on the graph to match each other
+RT_NODES = ('smc_controller', 'reference_publisher', 'sim_robot', 'fleet')  # the control loop
+RT_PRIORITY_MAX = 99     # SCHED_FIFO priorities are 1..99 on Linux
 END_LINGER = 0.3         # [s] recording continues this long after the robot stopped
 # the option groups of smc_tracker.tools.options this command has
 SHARED = ('trajectory', 'controller', 'initial_pose')
@@ -119,6 +121,12 @@ def add_arguments(parser: argparse.ArgumentParser, shared: bool = True) -> None:
                              'recorder in its own (default: one robot, a process per node)')
     parser.add_argument('--trajectories', metavar='T,T', default=None,
                         help='with --robots: the trajectories of the robots, in turn')
+    parser.add_argument('--rt-priority', metavar='N', type=int, default=0,
+                        help='run the control loop (controller, reference publisher, robot; '
+                             'the fleet) under SCHED_FIFO at priority N (1-99), so that other '
+                             'work on the machine cannot delay a command past the next '
+                             'control period; 0 = normal scheduling (default). Needs root, '
+                             'CAP_SYS_NICE or an rtprio limit (README: real-time scheduling)')
     parser.add_argument('--quiet', action='store_true', help='no progress lines')
 
 
@@ -238,6 +246,41 @@ def pick_domain_id(requested: int | None) -> int:
     return candidates[-1]
 
 
+def check_rt_priority(priority: int) -> None:
+    """
+    Refuse a ``--rt-priority`` that is out of range or that this process may not use.
+
+    The check sets SCHED_FIFO on the calling thread and restores normal
+    scheduling at once: what the node processes would be refused is refused
+    here, before any node starts.
+    """
+    if priority == 0:
+        return
+    if not 1 <= priority <= RT_PRIORITY_MAX:
+        msg = f'--rt-priority must be 0 (off) or 1..{RT_PRIORITY_MAX}, got {priority}'
+        raise BadInputError(msg)
+    if not hasattr(os, 'SCHED_FIFO'):
+        msg = f'--rt-priority {priority}: SCHED_FIFO is not available on this system'
+        raise BadInputError(msg)
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except OSError as exc:
+        msg = (f'--rt-priority {priority}: SCHED_FIFO refused ({exc}); run as root, with '
+               'CAP_SYS_NICE, or raise the rtprio limit (/etc/security/limits.conf)')
+        raise BadInputError(msg) from None
+    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+
+
+def fifo_preexec(priority: int) -> Any:
+    """Return a ``preexec_fn`` putting the child under SCHED_FIFO ``priority`` (None for 0)."""
+    if priority == 0:
+        return None
+
+    def setup() -> None:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    return setup
+
+
 @dataclass
 class GraphProcess:
     """One node process."""
@@ -266,6 +309,7 @@ class Graph:
     env: dict[str, str]
     params_file: Path
     procs: list[GraphProcess] = field(default_factory=list)
+    rt_priority: int = 0     # SCHED_FIFO priority of the RT_NODES (0: normal scheduling)
 
     def topic(self, name: str) -> str:
         """Fully qualified name of a relative topic in the graph's namespace."""
@@ -295,8 +339,10 @@ class Graph:
         with open(log, 'w') as out:
             out.write(' '.join(cmd) + '\n')
             out.flush()
+            preexec = fifo_preexec(self.rt_priority) if node in RT_NODES else None
             proc = subprocess.Popen(cmd, env=self.env, stdout=out, stderr=subprocess.STDOUT,
-                                    stdin=subprocess.DEVNULL, start_new_session=True)
+                                    stdin=subprocess.DEVNULL, start_new_session=True,
+                                    preexec_fn=preexec)
         gp = GraphProcess(node, proc, log)
         self.procs.append(gp)
         return gp
@@ -642,6 +688,8 @@ def main(args: argparse.Namespace) -> int:
     if bag.exists():
         msg = f'--bag: {str(bag)!r} exists already; a bag is never overwritten'
         raise BadInputError(msg)
+    rt_priority = int(getattr(args, 'rt_priority', 0) or 0)
+    check_rt_priority(rt_priority)
     domain = pick_domain_id(args.domain_id)
     ref_flat = dict(cfg.params.get('reference_publisher', {}))
     ref_flat.update(overrides['reference_publisher'])
@@ -649,7 +697,8 @@ def main(args: argparse.Namespace) -> int:
     traj = ref_flat.get('trajectory', cfg.trajectory_name)
     label = (f'{traj}: {overrides["smc_controller"].get("controller", cfg.controller.controller)}'
              f' law={overrides["smc_controller"].get("law", cfg.controller.law)}')
-    print(f'smc-tracker run: {label}, {duration:g} s, domain {domain}, config {config}',
+    sched = f', SCHED_FIFO {rt_priority}' if rt_priority else ''
+    print(f'smc-tracker run: {label}, {duration:g} s, domain {domain}{sched}, config {config}',
           flush=True)
     print(f'bag: {bag}', flush=True)
 
@@ -661,11 +710,13 @@ def main(args: argparse.Namespace) -> int:
     try:
         if namespaces:
             graph = make_graph(config, bag, domain, '', force_namespaced=True)
+            graph.rt_priority = rt_priority
             monitor.watch(graph, namespaces)
             launch_fleet(graph, namespaces, overrides, monitor.node, args.storage,
                          trajectories)
         else:
             graph = make_graph(config, bag, domain, args.namespace)
+            graph.rt_priority = rt_priority
             monitor.watch(graph)
             launch(graph, overrides, monitor.node, args.storage)
         failed = _supervise(graph, monitor, duration, args.quiet)
