@@ -193,15 +193,16 @@ def _boundary(prm: Any, i: int) -> tuple[float, float]:
 def _control(ctrl: int, mixed: bool, law: int, prm: Any, i: int, lim: Any, rob: Any,
              xc: float, yc: float, thc: float, v: float, w: float,
              rx: float, ry: float, rth: float, rv: float, rw: float, ra: float, ral: float,
-             cr: float, sr: float, d: float, mode_prev: int, dir_prev: int) -> Any:
+             cr: float, sr: float, c: float, s: float, d: float, mode_prev: int,
+             dir_prev: int) -> Any:
     """
     One control step of one run: ``controllers.control`` for ``smc`` and ``kanayama``.
 
-    Returns the 20 :class:`~smc_tracker.core.controllers.Command` values in
+    ``c``, ``s`` are cos/sin of the measured heading ``thc``, ``cr``, ``sr``
+    of theta_r. Returns the 20 :class:`~smc_tracker.core.controllers.Command` values in
     field order, all floats (saturation, mode and direction are whole numbers).
     """
     # posture error (3) with cos/sin of theta_e (model.posture_error_cs)
-    c, s = np.cos(thc), np.sin(thc)
     dx, dy = rx - xc, ry - yc
     xe = c * dx + s * dy
     ye = -s * dx + c * dy
@@ -441,6 +442,8 @@ def _run_group(ctrl: int, mixed: bool, law: Any, prm: Any, lim: Any, rob: Any, d
     dirn = mem_dir.copy()
     acc_v = np.empty(n)
     acc_w = np.empty(n)
+    cth = np.empty(n)   # cos/sin of the heading at t_k: the law's and RK4's first stage
+    sth = np.empty(n)
     d_max = 0
     for i in range(n):
         d_max = max(d_max, delay[i])
@@ -457,11 +460,16 @@ def _run_group(ctrl: int, mixed: bool, law: Any, prm: Any, lim: Any, rob: Any, d
         # pass 1: every run's command and acceleration
         for i in range(n):
             jr = 0 if shared else i
-            thm = _yaw_roundtrip(x[2, i]) if yaw_q else x[2, i]
+            cth[i], sth[i] = np.cos(x[2, i]), np.sin(x[2, i])
+            if yaw_q:
+                thm = _yaw_roundtrip(x[2, i])
+                cm, sm = np.cos(thm), np.sin(thm)
+            else:
+                thm, cm, sm = x[2, i], cth[i], sth[i]
             out = _control(ctrl, mixed, law[i], prm, i, lim, rob, x[0, i], x[1, i], thm,
                            x[3, i], x[4, i], refs[k, 1, jr], refs[k, 2, jr], refs[k, 3, jr],
                            refs[k, 4, jr], refs[k, 5, jr], refs[k, 6, jr], refs[k, 7, jr],
-                           crs[k, 0, jr], crs[k, 1, jr], d[i], mode[i], dirn[i])
+                           crs[k, 0, jr], crs[k, 1, jr], cm, sm, d[i], mode[i], dirn[i])
             tau_r, tau_l = out[2], out[3]
             vdot = (tau_r + tau_l) / (rob[0] * rob[2])         # accel_from_torque, (7)
             wdot = rob[3] * (tau_r - tau_l) / (rob[1] * rob[2])
@@ -494,7 +502,7 @@ def _run_group(ctrl: int, mixed: bool, law: Any, prm: Any, lim: Any, rob: Any, d
             v2, w2 = v + a * h2, w + al * h2
             v4, w4 = v + a * dt, w + al * dt
             dd2, dd3, dd4 = h2 * w, h2 * w2, dt * w2
-            c1, s1 = np.cos(th), np.sin(th)
+            c1, s1 = cth[i], sth[i]
             if rotate:
                 c2, s2 = _rotate(c1, s1, dd2)
                 c3, s3 = _rotate(c1, s1, dd3)
