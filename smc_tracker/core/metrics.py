@@ -37,15 +37,16 @@ Schema history: version 1 had ``reaching_time_s`` (the LAST entry into a fixed
 from __future__ import annotations
 
 import math
-from typing import Any, cast, Sequence
+from typing import Any, cast, Sequence, TypedDict
 
 import numpy as np
 
-__all__ = ['METRIC_KEYS', 'SEGMENT_KEYS', 'METRIC_UNITS', 'SCHEMA_VERSION', 'compute_metrics',
-           'first_time', 'reaching_time', 'last_entry_time', 'settling_time', 'reach_band',
-           'segment_starts', 'rms', 'moving_average', 'chattering_rms',
-           'total_variation_rate', 'control_effort', 'metrics_of_run', 'metrics_of_series',
-           'control_period']
+from smc_tracker.core.records import RunRecord
+
+__all__ = ['METRIC_KEYS', 'SEGMENT_KEYS', 'METRIC_UNITS', 'SCHEMA_VERSION', 'Metrics',
+           'compute_metrics', 'first_time', 'reaching_time', 'last_entry_time', 'settling_time',
+           'reach_band', 'segment_starts', 'rms', 'moving_average', 'chattering_rms',
+           'total_variation_rate', 'control_effort', 'metrics_of_run', 'control_period']
 
 SCHEMA_VERSION = 2
 
@@ -75,6 +76,44 @@ METRIC_UNITS = {
     'control_effort': '(m/s^2)^2 s + (rad/s^2)^2 s', 'finite': '', 'diverged_at_s': 's',
     'segment_starts_s': 's', 'segment_reaching_times_s': 's', 'segment_settling_times_s': 's',
 }
+
+
+class Metrics(TypedDict):
+    """
+    The metrics of one run: the keys of ``METRIC_KEYS`` then ``SEGMENT_KEYS``, in that order.
+
+    Units in ``METRIC_UNITS``; None (JSON null) where a metric does not exist
+    (never reached, a run that diverged, no sample).
+    """
+
+    schema_version: int
+    control_period_s: float | None
+    reach_band_s1: float | None
+    reach_band_s2: float | None
+    reaching_time_first_entry_s: float | None
+    worst_segment_reaching_time_s: float | None
+    mean_segment_reaching_time_s: float | None
+    segments: int
+    segments_reached: int
+    last_band_entry_s: float | None
+    posture_convergence_s: float | None
+    settling_time_s: float | None
+    worst_segment_settling_time_s: float | None
+    mean_segment_settling_time_s: float | None
+    rms_position_error_m: float | None
+    steady_rms_position_error_m: float | None
+    final_position_error_m: float | None
+    final_heading_error_rad: float | None
+    chattering_rms_u1_m_s2: float | None
+    chattering_rms_u2_rad_s2: float | None
+    u_total_variation_per_s: float | None
+    control_effort: float | None
+    finite: bool
+    diverged_at_s: float | None
+    segment_starts_s: list[float] | None
+    segment_reaching_times_s: list[float | None] | None
+    segment_settling_times_s: list[float | None] | None
+
 
 SETTLE_POSITION = 0.05   # [m]
 SETTLE_HEADING = 0.05    # [rad]
@@ -276,7 +315,7 @@ def _worst_mean(vals: list[float | None]) -> tuple[float | None, float | None]:
 
 def compute_metrics(t: Any, xe: Any, ye: Any, the: Any, s1: Any, s2: Any, u1: Any, u2: Any,
                     diverged_at: float | None = None, ref: Any = None,
-                    gains: Sequence[float] = DEFAULT_GAINS) -> dict[str, Any]:
+                    gains: Sequence[float] = DEFAULT_GAINS) -> Metrics:
     """
     All metrics of one run, keyed as in ``smc-tracker simulate --json``.
 
@@ -301,13 +340,21 @@ def compute_metrics(t: Any, xe: Any, ye: Any, the: Any, s1: Any, s2: Any, u1: An
             diverged_at = float(t[cut])
         t, xe, ye, the, s1, s2, u1, u2 = (a[:cut] for a in (t, xe, ye, the, s1, s2, u1, u2))
         refa = None if refa is None else refa[:cut]
-    out: dict[str, Any] = dict.fromkeys(METRIC_KEYS + SEGMENT_KEYS)
-    out['schema_version'] = SCHEMA_VERSION
-    out['control_period_s'] = period
-    out['finite'] = finite
-    out['diverged_at_s'] = None if finite else diverged_at
-    out['segments'] = 0
-    out['segments_reached'] = 0
+    # every key, in the order of METRIC_KEYS + SEGMENT_KEYS (the JSON's order)
+    out: Metrics = {
+        'schema_version': SCHEMA_VERSION, 'control_period_s': period, 'reach_band_s1': None,
+        'reach_band_s2': None, 'reaching_time_first_entry_s': None,
+        'worst_segment_reaching_time_s': None, 'mean_segment_reaching_time_s': None,
+        'segments': 0, 'segments_reached': 0, 'last_band_entry_s': None,
+        'posture_convergence_s': None, 'settling_time_s': None,
+        'worst_segment_settling_time_s': None, 'mean_segment_settling_time_s': None,
+        'rms_position_error_m': None, 'steady_rms_position_error_m': None,
+        'final_position_error_m': None, 'final_heading_error_rad': None,
+        'chattering_rms_u1_m_s2': None, 'chattering_rms_u2_rad_s2': None,
+        'u_total_variation_per_s': None, 'control_effort': None, 'finite': finite,
+        'diverged_at_s': None if finite else diverged_at, 'segment_starts_s': None,
+        'segment_reaching_times_s': None, 'segment_settling_times_s': None,
+    }
     if period is not None:
         band = reach_band(period, gains)
         out['reach_band_s1'], out['reach_band_s2'] = band
@@ -372,27 +419,16 @@ def _gains(params: Any) -> tuple[float, float, float, float]:
     return (float(params.k1), float(params.k2), float(params.l1), float(params.l2))
 
 
-def metrics_of_series(series: dict[str, Any], params: Any = None) -> dict[str, Any]:
+def metrics_of_run(run: RunRecord, params: Any = None) -> Metrics:
     """
-    Metrics of a series whose ``t`` has one entry per control step (a bag's, ``as_sim_run``).
+    Metrics of one run (a simulation's :meth:`SimResult.run`, or a bag's ``as_sim_run``).
 
-    Keys used: t, xe, ye, the, s1, s2, u1, u2, and ``ref`` (K, 8) if present;
-    ``params`` as in :func:`metrics_of_run`.
+    Measured at its control steps (:attr:`RunRecord.step_t`), with its
+    reference rows for the segments. ``params`` (a ControllerParams,
+    optional) gives the gains of the reaching band; default: the section 4
+    gains.
     """
-    return compute_metrics(series['t'], series['xe'], series['ye'], series['the'],
-                           series['s1'], series['s2'], series['u1'], series['u2'],
-                           series.get('diverged_at'), ref=series.get('ref'),
-                           gains=_gains(params))
-
-
-def metrics_of_run(run: dict[str, Any], params: Any = None) -> dict[str, Any]:
-    """
-    Metrics of one run dict of :meth:`SimResult.run` (errors at each control step).
-
-    ``params`` (a ControllerParams, optional) gives the gains of the reaching
-    band; default: the section 4 gains.
-    """
-    t = run['t'][:-1]
-    return compute_metrics(t, run['xe'], run['ye'], run['the'], run['s1'], run['s2'],
-                           run['u1'], run['u2'], run.get('diverged_at'), ref=run.get('ref'),
+    sig = run.signal
+    return compute_metrics(run.step_t, sig('xe'), sig('ye'), sig('the'), sig('s1'), sig('s2'),
+                           sig('u1'), sig('u2'), run.diverged_at, ref=run.ref,
                            gains=_gains(params))

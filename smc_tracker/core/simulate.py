@@ -39,9 +39,11 @@ from smc_tracker.core.controllers import (advance_memory, approach_options, Comm
 from smc_tracker.core.disturbance import DisturbanceParams, DisturbanceSequence
 from smc_tracker.core.model import accel_from_torque, step, yaw_roundtrip
 from smc_tracker.core.ops import NUMPY, SCALAR
+from smc_tracker.core.records import RunRecord
 from smc_tracker.core.references import Reference, Trajectory
 
-__all__ = ['RunSpec', 'SimResult', 'simulate', 'simulate_one', 'control_period', 'SIGNALS']
+__all__ = ['RunSpec', 'SimResult', 'RunRecord', 'simulate', 'simulate_one', 'control_period',
+           'SIGNALS']
 
 SIGNALS = Command._fields
 
@@ -84,13 +86,18 @@ class SimResult:
     diverged_at: np.ndarray
     runs: list[RunSpec] = field(default_factory=list)
 
-    def run(self, i: int) -> dict[str, Any]:
-        """Return the arrays of run ``i`` as a flat dict (used by metrics and plots)."""
-        out: dict[str, Any] = {'t': self.t, 'state': self.state[i], 'ref': self.ref,
-                               'disturbance': self.disturbance[i],
-                               'diverged_at': float(self.diverged_at[i])}
-        out.update({k: v[i] for k, v in self.signals.items()})
-        return out
+    def run(self, i: int) -> RunRecord:
+        """
+        Return run ``i`` as a :class:`~smc_tracker.core.records.RunRecord` (views, read-only).
+
+        ValueError for a simulation with ``record=False`` (it kept no series).
+        """
+        if self.state.shape[1] != len(self.t):
+            msg = (f'SimResult.run({i}): the simulation kept only the final states '
+                   '(record=False); simulate with record=True for its series')
+            raise ValueError(msg)
+        return RunRecord(self.t, self.state[i], self.ref, self.disturbance[i],
+                         float(self.diverged_at[i]), {k: v[i] for k, v in self.signals.items()})
 
 
 def _stack_params(group: list[ControllerParams]) -> Any:
@@ -348,6 +355,6 @@ def control_period(runs: Sequence[RunSpec], dt: float | None = None) -> float:
 
 
 def simulate_one(trajectory: Trajectory, spec: RunSpec, duration: float, dt: float | None = None,
-                 backend: str = 'numpy', yaw_through_quaternion: bool = False) -> dict[str, Any]:
-    """One run (a batch of one); returns the flat dict of :meth:`SimResult.run`."""
+                 backend: str = 'numpy', yaw_through_quaternion: bool = False) -> RunRecord:
+    """One run (a batch of one); returns its record (:meth:`SimResult.run`)."""
     return simulate(trajectory, [spec], duration, dt, backend, yaw_through_quaternion).run(0)

@@ -32,18 +32,20 @@ import argparse
 import json
 import math
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Sequence, TypedDict
 
 import numpy as np
 
 from smc_tracker.core.controllers import ControllerParams, LAWS
-from smc_tracker.core.metrics import METRIC_KEYS, METRIC_UNITS, metrics_of_series
+from smc_tracker.core.metrics import METRIC_KEYS, METRIC_UNITS, Metrics, metrics_of_run
+from smc_tracker.core.records import RunRecord
 from smc_tracker.errors import BadBagError, BadInputError
 from smc_tracker.tools import bagio, options
 from smc_tracker.tools.simulate_cmd import json_metrics
 
-__all__ = ['add_arguments', 'main', 'analyze_bags', 'format_side_by_side', 'json_metrics',
-           'paper_report', 'paper_table', 'PAPER_CLAIMS']
+__all__ = ['add_arguments', 'main', 'analyze_bags', 'BagResult', 'MeasuredBag',
+           'format_side_by_side',
+           'json_metrics', 'paper_report', 'paper_table', 'PAPER_CLAIMS']
 
 _UNITS = METRIC_UNITS
 # the option groups of smc_tracker.tools.options this command has
@@ -85,6 +87,22 @@ def add_arguments(parser: argparse.ArgumentParser, shared: bool = True) -> None:
                         help='analyze the readable part of a truncated or corrupt bag')
     parser.add_argument('--progress', action='store_true',
                         help='progress bar on stderr even when it is not a terminal')
+
+
+class MeasuredBag(TypedDict):
+    """A bag and its metrics: what :func:`paper_table` needs of a :class:`BagResult`."""
+
+    bag: str                 # the bag as given
+    metrics: Metrics         # core.metrics of its control steps
+
+
+class BagResult(MeasuredBag):
+    """One bag read and measured (:func:`analyze_bags`)."""
+
+    run: bagio.RunData       # its numbers as read (trimmed to --duration)
+    series: RunRecord        # the control steps (bagio.as_sim_run), K rows
+    source: str              # where s and u come from (``series.source``)
+    samples: int             # K, the control steps measured
 
 
 def controller_params(args: argparse.Namespace) -> ControllerParams:
@@ -139,9 +157,9 @@ def analyze_bags(bags: Sequence[str], odom: str = 'odom', reference: str = 'refe
                  command: str | None = None, state: str | None = 'controller_state',
                  params: ControllerParams | None = None,
                  progress: bool | None = None, salvage: bool = False,
-                 auto_dt: bool = True, duration: float | None = None) -> list[dict[str, Any]]:
+                 auto_dt: bool = True, duration: float | None = None) -> list[BagResult]:
     """
-    Read and measure each bag; one dict per bag.
+    Read and measure each bag; one :class:`BagResult` per bag.
 
     ``auto_dt``: when s and u are recomputed, the control period (which
     scales the velocity limits) is the bag's median odometry step.
@@ -151,7 +169,7 @@ def analyze_bags(bags: Sequence[str], odom: str = 'odom', reference: str = 'refe
     Keys: ``bag``, ``metrics``, ``run`` (:class:`bagio.RunData`), ``series``
     (:func:`bagio.as_sim_run`), ``source`` of s and u, ``samples``.
     """
-    out = []
+    out: list[BagResult] = []
     for bag in bags:
         run = bagio.read_run(bag, odom=odom, reference=reference, command=command, state=state,
                              progress=progress, allow_salvage=salvage)
@@ -162,9 +180,9 @@ def analyze_bags(bags: Sequence[str], odom: str = 'odom', reference: str = 'refe
         if auto_dt and not run.has_state and period is not None:
             prm = _with_bag_period(prm, period, str(bag))
         series = bagio.as_sim_run(run, prm)
-        m = metrics_of_series(series, prm)
+        m = metrics_of_run(series, prm)
         out.append({'bag': str(bag), 'run': run, 'series': series, 'metrics': m,
-                    'source': series['source'], 'samples': len(series['t'])})
+                    'source': series.source, 'samples': series.steps})
     return out
 
 
@@ -176,7 +194,7 @@ def _fmt(v: Any) -> str:
     return f'{v:.6g}'
 
 
-def format_side_by_side(results: Sequence[dict[str, Any]], labels: Sequence[str]) -> str:
+def format_side_by_side(results: Sequence[BagResult], labels: Sequence[str]) -> str:
     """Metrics of several bags as an aligned text table, one column per bag."""
     width = max(len(k) for k in METRIC_KEYS)
     cols = [max(12, len(lab)) for lab in labels]
@@ -188,8 +206,8 @@ def format_side_by_side(results: Sequence[dict[str, Any]], labels: Sequence[str]
     return '\n'.join(lines)
 
 
-def _describe(res: dict[str, Any], label: str) -> str:
-    run: bagio.RunData = res['run']
+def _describe(res: BagResult, label: str) -> str:
+    run = res['run']
     used = [f'odom={run.odom_topic} ({run.counts.get(run.odom_topic, 0)})',
             f'reference={run.reference_topic} ({run.counts.get(run.reference_topic, 0)})']
     if run.state_topic:
@@ -199,7 +217,7 @@ def _describe(res: dict[str, Any], label: str) -> str:
     other = sorted(set(run.topics) - {run.odom_topic, run.reference_topic, run.state_topic,
                                       run.command_topic})
     txt = (f'{label}: {run.storage}, {res["samples"]} control steps over '
-           f'{res["series"]["t"][-1] - res["series"]["t"][0]:.3f} s; s, u: {res["source"]}; '
+           f'{res["series"].t[-1] - res["series"].t[0]:.3f} s; s, u: {res["source"]}; '
            f'reference: {run.reference_source}; ' + ', '.join(used))
     if other:
         txt += f'; ignored: {", ".join(other)}'
@@ -214,7 +232,7 @@ def _law_of(label: str, bag: str) -> str | None:
     return None
 
 
-def paper_table(results: Sequence[dict[str, Any]], labels: Sequence[str]) -> list[str]:
+def paper_table(results: Sequence[MeasuredBag], labels: Sequence[str]) -> list[str]:
     """Markdown table lines of :func:`paper_report`: one row per bag, with the law's claim."""
     lines = ['| run | law | reaching time, first entry [s] | worst segment reaching time [s] '
              '| chattering RMS u1 [m/s^2] | u total variation [1/s] | final heading error [rad] '
@@ -232,7 +250,7 @@ def paper_table(results: Sequence[dict[str, Any]], labels: Sequence[str]) -> lis
     return lines
 
 
-def paper_report(results: Sequence[dict[str, Any]], labels: Sequence[str]) -> str:
+def paper_report(results: Sequence[BagResult], labels: Sequence[str]) -> str:
     """
     Markdown: the paper's section 4 claims next to what the bags measure.
 
@@ -260,7 +278,7 @@ def _write(path: str, text: str, opt: str) -> None:
         raise BadInputError(msg) from None
 
 
-def plot_bags(out_dir: str, results: Sequence[dict[str, Any]],
+def plot_bags(out_dir: str, results: Sequence[BagResult],
               labels: Sequence[str]) -> list[Path]:
     """Write xy, errors, surfaces and controls PNGs of the bags (overlaid) into ``out_dir``."""
     from smc_tracker.tools import plotting
@@ -272,7 +290,7 @@ def plot_bags(out_dir: str, results: Sequence[dict[str, Any]],
         raise BadInputError(msg) from None
     runs = [r['series'] for r in results]
     labs = list(labels)
-    torques = all('tau_r' in r for r in runs)
+    torques = all(r.has_signal('tau_r') and r.has_signal('tau_l') for r in runs)
     try:
         return [plotting.plot_xy(out / 'xy.png', runs, labs),
                 plotting.plot_errors(out / 'errors.png', runs, labs),

@@ -31,15 +31,16 @@ from dataclasses import dataclass, field, replace
 import math
 from pathlib import Path
 import sys
-from typing import Any, Iterator, Sequence
+from typing import Any, Iterator, NotRequired, Sequence, TypedDict
 
 import numpy as np
 
 from smc_tracker.core.controllers import (
     advance_memory, Command, control, ControllerParams, initial_memory)
-from smc_tracker.core.metrics import metrics_of_series
+from smc_tracker.core.metrics import Metrics, metrics_of_run
 from smc_tracker.core.model import posture_error, quat_to_yaw
 from smc_tracker.core.ops import NUMPY
+from smc_tracker.core.records import RunRecord
 from smc_tracker.core.references import Reference
 from smc_tracker.core.trajectory import SampledTrajectory
 from smc_tracker.errors import BadBagError, BadInputError
@@ -48,8 +49,8 @@ from smc_tracker.interface import (ARRAY_TYPE, COMMAND_TOPICS, CONTROLLER_STATE_
                                    TRAJECTORY_TYPE as REFERENCE_TYPE, TWIST_STAMPED_TYPE,
                                    TWIST_TYPE)
 
-__all__ = ['RunData', 'read_run', 'metrics_from_run', 'aligned_series', 'recompute_commands',
-           'as_sim_run', 'trim_run',
+__all__ = ['RunData', 'read_run', 'metrics_from_run', 'aligned_series', 'AlignedSeries',
+           'recompute_commands', 'as_sim_run', 'trim_run',
            'match_topic', 'open_reader', 'bag_topics', 'make_typestore', 'salvage', 'Salvage',
            'CONTROLLER_STATE_FIELDS', 'COMMAND_TOPICS']
 
@@ -864,7 +865,42 @@ def recompute_commands(run: RunData, params: ControllerParams | None = None,
     return res
 
 
-def aligned_series(run: RunData, params: ControllerParams | None = None) -> dict[str, Any]:
+class AlignedSeries(TypedDict):
+    """
+    A recorded run per control step (:func:`aligned_series`): arrays (K,), and ``source``.
+
+    ``t`` [s] from the run start; robot x, y [m], theta [rad], v [m/s], w
+    [rad/s]; reference xr, yr [m], thr [rad], vr [m/s], wr [rad/s], ar
+    [m/s^2], alr [rad/s^2]; errors xe, ye [m], the [rad]; s1 [m/s], s2
+    [rad/s], u1 [m/s^2], u2 [rad/s^2]; tau_r, tau_l [N m] when known.
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    theta: np.ndarray
+    v: np.ndarray
+    w: np.ndarray
+    xr: np.ndarray
+    yr: np.ndarray
+    thr: np.ndarray
+    vr: np.ndarray
+    wr: np.ndarray
+    ar: np.ndarray
+    alr: np.ndarray
+    xe: np.ndarray
+    ye: np.ndarray
+    the: np.ndarray
+    s1: np.ndarray
+    s2: np.ndarray
+    u1: np.ndarray
+    u2: np.ndarray
+    source: str
+    tau_r: NotRequired[np.ndarray]
+    tau_l: NotRequired[np.ndarray]
+
+
+def aligned_series(run: RunData, params: ControllerParams | None = None) -> AlignedSeries:
     """
     Per control step: time, robot and reference pose, errors (3), s1, s2, u1, u2.
 
@@ -913,7 +949,7 @@ def aligned_series(run: RunData, params: ControllerParams | None = None) -> dict
     pose, rpose = run.odom_pose[keep], run.ref_pose[ri]
     xe, ye, the = posture_error(NUMPY, pose[:, 0], pose[:, 1], pose[:, 2],
                                 rpose[:, 0], rpose[:, 1], rpose[:, 2])
-    out: dict[str, Any] = {
+    out: AlignedSeries = {
         't': run.odom_t[keep] - run.t0, 'x': pose[:, 0], 'y': pose[:, 1], 'theta': pose[:, 2],
         'v': run.odom_twist[keep, 0], 'w': run.odom_twist[keep, 1],
         'xr': rpose[:, 0], 'yr': rpose[:, 1], 'thr': rpose[:, 2],
@@ -928,25 +964,25 @@ def aligned_series(run: RunData, params: ControllerParams | None = None) -> dict
     return out
 
 
-def as_sim_run(run: RunData, params: ControllerParams | None = None) -> dict[str, Any]:
+def as_sim_run(run: RunData, params: ControllerParams | None = None) -> RunRecord:
     """
-    Shape a recorded run like :meth:`SimResult.run` (for ``tools.plotting``).
+    Return a recorded run as a :class:`~smc_tracker.core.records.RunRecord` (K rows).
 
     ``t``, ``state`` (K, 5) and ``ref`` (K, 8) at the aligned control steps
     (:func:`aligned_series`), the signals xe, ye, the, s1, s2, u1, u2 (and
-    tau_r, tau_l when known), ``diverged_at`` = nan.
+    tau_r, tau_l when known), ``disturbance`` nan (not recorded),
+    ``diverged_at`` nan, ``source`` that of s and u.
     """
     s = aligned_series(run, params)
-    out: dict[str, Any] = {k: s[k] for k in ('t', 'xe', 'ye', 'the', 's1', 's2', 'u1', 'u2')}
-    for k in ('tau_r', 'tau_l'):
-        if k in s:
-            out[k] = s[k]
-    out['state'] = np.column_stack([s['x'], s['y'], s['theta'], s['v'], s['w']])
-    out['ref'] = np.column_stack([s['t'], s['xr'], s['yr'], s['thr'], s['vr'], s['wr'],
-                                  s['ar'], s['alr']])
-    out['diverged_at'] = math.nan
-    out['source'] = s['source']
-    return out
+    signals = {'xe': s['xe'], 'ye': s['ye'], 'the': s['the'], 's1': s['s1'], 's2': s['s2'],
+               'u1': s['u1'], 'u2': s['u2']}
+    if 'tau_r' in s and 'tau_l' in s:
+        signals['tau_r'], signals['tau_l'] = s['tau_r'], s['tau_l']
+    state = np.column_stack([s['x'], s['y'], s['theta'], s['v'], s['w']])
+    ref = np.column_stack([s['t'], s['xr'], s['yr'], s['thr'], s['vr'], s['wr'], s['ar'],
+                           s['alr']])
+    return RunRecord(s['t'], state, ref, np.full((len(s['t']), 2), math.nan), math.nan,
+                     signals, source=s['source'])
 
 
 def trim_run(run: RunData, duration: float) -> RunData:
@@ -975,6 +1011,6 @@ def trim_run(run: RunData, duration: float) -> RunData:
     return replace(run, **kw)
 
 
-def metrics_from_run(run: RunData, params: ControllerParams | None = None) -> dict[str, Any]:
+def metrics_from_run(run: RunData, params: ControllerParams | None = None) -> Metrics:
     """Metrics (``core.metrics.METRIC_KEYS``) of a recorded run; see :func:`aligned_series`."""
-    return metrics_of_series(as_sim_run(run, params), params)
+    return metrics_of_run(as_sim_run(run, params), params)

@@ -29,20 +29,22 @@ from pathlib import Path
 import subprocess
 import sys
 import time
-from typing import Any, Sequence
+from typing import Any, Sequence, TypedDict
 
 import numpy as np
 
 from smc_tracker.core.controllers import ControllerParams, LimitParams
 from smc_tracker.core.disturbance import DisturbanceParams
-from smc_tracker.core.metrics import (CHATTER_WINDOW, METRIC_KEYS, metrics_of_run, rms,
-                                      SETTLE_HEADING, SETTLE_POSITION)
+from smc_tracker.core.metrics import (CHATTER_WINDOW, METRIC_KEYS, Metrics, metrics_of_run,
+                                      rms, SETTLE_HEADING, SETTLE_POSITION)
+from smc_tracker.core.records import RunRecord
 from smc_tracker.core.references import condition1, condition2, PiecewiseVelocity
 from smc_tracker.core.simulate import RunSpec, simulate
 from smc_tracker.errors import BadConfigError, BadInputError
 from smc_tracker.params import controller_defaults
 
-__all__ = ['CASES', 'Case', 'add_arguments', 'main', 'extra_metrics', 'summarise',
+__all__ = ['CASES', 'Case', 'add_arguments', 'main', 'extra_metrics', 'ExtraMetrics',
+           'RunMetrics', 'summarise',
            'run_experiment', 'run_ros_experiment', 'ros_run', 'ros_config', 'offline_twin',
            'RosRun', 'ROS_DEFAULT_CASES', 'ROS_KEYS', 'DISTURBANCES', 'position_bound']
 
@@ -92,6 +94,21 @@ CASES: tuple[Case, ...] = (
 
 EXTRA_KEYS = ('steady_rms_heading_error_rad', 'xe_at_reach_m', 'sign_law_reach_s',
               'posture_bound_s')
+
+
+class ExtraMetrics(TypedDict):
+    """What the paper's claims need beyond ``METRIC_KEYS`` (:func:`extra_metrics`): EXTRA_KEYS."""
+
+    steady_rms_heading_error_rad: float | None   # [rad]
+    xe_at_reach_m: float | None                  # [m]
+    sign_law_reach_s: float | None               # [s]
+    posture_bound_s: float | None                # [s]
+
+
+class RunMetrics(Metrics, ExtraMetrics):
+    """The metrics of one run of the report: ``core.metrics`` then :class:`ExtraMetrics`."""
+
+
 _FMT_UNITS = {
     'reaching_time_first_entry_s': 's', 'worst_segment_reaching_time_s': 's',
     'mean_segment_reaching_time_s': 's', 'last_band_entry_s': 's',
@@ -144,16 +161,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--test-duration', type=float, default=None, help=argparse.SUPPRESS)
 
 
-def _finite_prefix(run: dict[str, Any]) -> int:
-    xe, ye, the = (np.asarray(run[k]) for k in ('xe', 'ye', 'the'))
-    s1, s2 = np.asarray(run['s1']), np.asarray(run['s2'])
+def _finite_prefix(run: RunRecord) -> int:
+    xe, ye, the = (run.signal(k) for k in ('xe', 'ye', 'the'))
+    s1, s2 = run.signal('s1'), run.signal('s2')
     fin = np.isfinite(xe) & np.isfinite(ye) & np.isfinite(the) & np.isfinite(s1) \
         & np.isfinite(s2)
     return int(np.argmin(fin)) if not fin.all() else len(xe)
 
 
-def extra_metrics(run: dict[str, Any], metrics: dict[str, Any],
-                  params: ControllerParams | None) -> dict[str, Any]:
+def extra_metrics(run: RunRecord, metrics: Metrics,
+                  params: ControllerParams | None) -> ExtraMetrics:
     """
     Compute what the paper's claims need beyond ``METRIC_KEYS`` (up to a divergence).
 
@@ -168,29 +185,30 @@ def extra_metrics(run: dict[str, Any], metrics: dict[str, Any],
     (0.05 + m / lambda1)) / lambda1 (m ~ eps while S stays in the band).
     """
     n = _finite_prefix(run)
-    out: dict[str, Any] = dict.fromkeys(EXTRA_KEYS)
+    out: ExtraMetrics = {'steady_rms_heading_error_rad': None, 'xe_at_reach_m': None,
+                         'sign_law_reach_s': None, 'posture_bound_s': None}
     if n == 0:
         return out
-    t = np.asarray(run['t'])[:n]
-    the = np.asarray(run['the'])[:n]
+    t = run.step_t[:n]
+    the = run.signal('the')[:n]
     half = t >= t[0] + 0.5 * (t[-1] - t[0])
     out['steady_rms_heading_error_rad'] = rms(t[half], the[half])
     if params is None or params.controller == 'kanayama':
         return out
-    s1_0, s2_0 = float(run['s1'][0]), float(run['s2'][0])
+    s1_0, s2_0 = float(run.signal('s1')[0]), float(run.signal('s2')[0])
     out['sign_law_reach_s'] = max(abs(s1_0) / (params.k1 + params.l1),
                                   abs(s2_0) / (params.k2 + params.l2))
-    tr = metrics.get('reaching_time_first_entry_s')
+    tr = metrics['reaching_time_first_entry_s']
     if tr is not None:
         k = int(np.searchsorted(t, t[0] + tr - 1e-9))
-        xe_r = abs(float(run['xe'][min(k, n - 1)]))
+        xe_r = abs(float(run.signal('xe')[min(k, n - 1)]))
         out['xe_at_reach_m'] = xe_r
         lam = float(params.lambda1)
         # m = max |s1| from the first entry to the posture convergence (or the end): the
         # bound then holds for the run as it went, in the band or not
-        pc = metrics.get('posture_convergence_s')
+        pc = metrics['posture_convergence_s']
         k_end = n if pc is None else int(np.searchsorted(t, t[0] + pc - 1e-9))   # [t_r, t_pc)
-        m = float(np.max(np.abs(np.asarray(run['s1'])[k:max(k + 1, min(k_end, n))])))
+        m = float(np.max(np.abs(run.signal('s1')[k:max(k + 1, min(k_end, n))])))
         out['posture_bound_s'] = tr + max(0.0, math.log((xe_r + m / lam)
                                                         / (SETTLE_POSITION + m / lam))) / lam
     return out
@@ -223,13 +241,13 @@ BEFORE_DIVERGENCE = ('finite', 'diverged_at_s', 'reaching_time_first_entry_s',
                      'posture_bound_s')
 
 
-def _values(metrics: Sequence[dict[str, Any]], key: str) -> list[float]:
+def _values(metrics: Sequence[RunMetrics], key: str) -> list[float]:
     """Finite values of ``key``; runs that diverged count only for BEFORE_DIVERGENCE keys."""
     use = [m for m in metrics if m['finite'] or key in BEFORE_DIVERGENCE]
     return [x for x in (_clean(m.get(key)) for m in use) if x is not None]
 
 
-def summarise(metrics: Sequence[dict[str, Any]], key: str) -> str:
+def summarise(metrics: Sequence[RunMetrics], key: str) -> str:
     """Format 'mean ± sd' over the runs where ``key`` exists, with (n/N) if partial."""
     n = len(metrics)
     if key == 'finite':
@@ -286,8 +304,8 @@ class ConditionResult:
     condition: str
     limits_name: str
     disturbance: str
-    metrics: dict[str, list[dict[str, Any]]]
-    runs0: dict[str, dict[str, Any]]
+    metrics: dict[str, list[RunMetrics]]   # case key -> one per seed
+    runs0: dict[str, RunRecord]            # case key -> the seed-0 run
     wall_s: float
 
 
@@ -315,12 +333,11 @@ def run_condition(name: str, traj: PiecewiseVelocity, duration: float, limits: L
         for i, (dist, case, s) in enumerate(index):
             run = res.run(i)
             prm = specs[i].params
-            m = metrics_of_run(run, prm)
-            m.update(extra_metrics(run, m, prm))
+            core = metrics_of_run(run, prm)
+            m: RunMetrics = {**core, **extra_metrics(run, core, prm)}
             out[dist].metrics.setdefault(case.key, []).append(m)
-            if s == 0:
-                out[dist].runs0[case.key] = {k: (np.array(v) if isinstance(v, np.ndarray)
-                                                 else v) for k, v in run.items()}
+            if s == 0:   # arrays of its own: the batch is not kept
+                out[dist].runs0[case.key] = run.copy()
     return out
 
 
@@ -374,7 +391,7 @@ def _mean(res: ConditionResult, case: str, key: str) -> float | None:
 def _divergence(res: ConditionResult, case: str) -> str:
     """'' if every run stayed finite, else 'k/N diverged (t = a–b s)'."""
     ms = res.metrics[case]
-    div = [m['diverged_at_s'] for m in ms if not m['finite']]
+    div = [float(d) for m in ms if not m['finite'] and (d := m['diverged_at_s']) is not None]
     if not div:
         return ''
     return f'{len(div)}/{len(ms)} diverged (t = {min(div):.2f}–{max(div):.2f} s)'
@@ -794,9 +811,9 @@ class RosRun:
     duration: float
     bag: Path
     config: Path
-    ros: dict[str, Any]
-    offline: dict[str, Any]
-    series: dict[str, Any]
+    ros: RunMetrics       # from the bag (analyze)
+    offline: RunMetrics   # of the offline twin (simulate)
+    series: RunRecord     # the bag's control steps (bagio.as_sim_run)
     steps: int
     source: str
     wall_s: float
@@ -841,15 +858,7 @@ def ros_config(base: Path, out: Path, condition: str, case: Case, seed: int, dur
     return out
 
 
-def _with_end(series: dict[str, Any], dt: float) -> dict[str, Any]:
-    """Shape a bag's series like a simulated run (``t`` one sample longer)."""
-    run = dict(series)
-    t = np.asarray(series['t'])
-    run['t'] = np.append(t, t[-1] + dt) if len(t) else t
-    return run
-
-
-def offline_twin(config: Path, duration: float) -> dict[str, Any]:
+def offline_twin(config: Path, duration: float) -> RunMetrics:
     """
     Metrics of the offline run of a ROS run's parameter file.
 
@@ -862,8 +871,8 @@ def offline_twin(config: Path, duration: float) -> dict[str, Any]:
     with np.errstate(all='ignore'):
         run = simulate(cfg.trajectory, [spec], duration, cfg.dt, backend='scalar',
                        yaw_through_quaternion=True).run(0)
-        m = metrics_of_run(run, cfg.controller)
-        m.update(extra_metrics(run, m, cfg.controller))
+        core = metrics_of_run(run, cfg.controller)
+        m: RunMetrics = {**core, **extra_metrics(run, core, cfg.controller)}
     return m
 
 
@@ -913,9 +922,8 @@ def ros_run(bags: Path, condition: str, case: Case, seed: int, duration: float, 
         msg = (f'ROS run {name}: the bag holds {res["samples"]} control steps in the first '
                f'{duration:g} s, expected {k_steps} (lockstep); bag {bag}')
         raise RuntimeError(msg)
-    ros = dict(res['metrics'])
     with np.errstate(all='ignore'):
-        ros.update(extra_metrics(_with_end(res['series'], dt), ros, None))
+        ros: RunMetrics = {**res['metrics'], **extra_metrics(res['series'], res['metrics'], None)}
     return RosRun(condition, case, seed, duration, bag, cfg, ros, offline_twin(cfg, duration),
                   res['series'], res['samples'], res['source'], wall, domain_id)
 
@@ -997,7 +1005,7 @@ def _ros_figures(out: Path, runs: Sequence[RosRun]) -> list[tuple[str, str]]:
             cap = f'{cname}, {what}, from the bags of the lockstep ROS runs (seed {sel[0].seed})'
             if kind == 'controls':
                 pl.plot_controls(fd / name, series, labs, title=cap,
-                                 torques=all('tau_r' in x for x in series))
+                                 torques=all(x.has_signal('tau_r') for x in series))
             else:
                 fn(fd / name, series, labs, title=f'{cname} (ROS bags)')
             figs.append((name, cap))
@@ -1056,7 +1064,7 @@ def ros_report(runs: Sequence[RosRun], figs: list[tuple[str, str]], command: str
               'below agrees as lockstep promises.', '']
     c2 = [r for r in runs if r.condition == 'condition2']
     if c2:
-        res = [{'bag': str(r.bag), 'metrics': r.ros} for r in c2]
+        res: list[analyze.MeasuredBag] = [{'bag': str(r.bag), 'metrics': r.ros} for r in c2]
         L += ["## Condition 2: the paper's claims beside the bags", '',
               'The table of `smc-tracker analyze --report` (`analyze.paper_table`) over the '
               'Condition 2 bags:', '']

@@ -1,12 +1,14 @@
 """
 PNG figures of offline runs and recorded runs (matplotlib, Agg backend).
 
-Every function takes run dicts shaped like
-:meth:`smc_tracker.core.simulate.SimResult.run`: ``t`` (K+1,) [s], ``state``
-(K+1, 5), ``ref`` (K+1, 8) in :class:`~smc_tracker.core.references.Reference`
-field order, and the controller signals (K,) (``xe``, ``ye``, ``the``, ``s1``,
-``s2``, ``u1``, ``u2``, ...). A diverged run holds nan after its divergence;
-matplotlib leaves those samples out, and the divergence time is marked.
+Every function takes :class:`~smc_tracker.core.records.RunRecord` runs (a
+simulation's :meth:`~smc_tracker.core.simulate.SimResult.run`, a bag's
+``bagio.as_sim_run``): ``state`` and ``ref`` (in
+:class:`~smc_tracker.core.references.Reference` field order) for the paths,
+the controller signals (``xe``, ``ye``, ``the``, ``s1``, ``s2``, ``u1``,
+``u2``, ``tau_r``, ``tau_l``) against the step times. A diverged run holds
+nan after its divergence; matplotlib leaves those samples out, and the
+divergence time is marked.
 """
 
 from __future__ import annotations
@@ -20,26 +22,26 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402,I202
 import numpy as np  # noqa: E402
 
+from smc_tracker.core.records import RunRecord  # noqa: E402
+
 __all__ = ['plot_xy', 'plot_errors', 'plot_surfaces', 'plot_controls', 'save_run_figures']
 
 _DPI = 110
 
 
-def _finite_end(run: dict[str, Any]) -> float | None:
+def _finite_end(run: RunRecord) -> float | None:
     """Divergence time [s] of a run, None if it stayed finite."""
-    d = run.get('diverged_at')
-    if d is None or (isinstance(d, float) and math.isnan(d)):
-        return None
-    return float(d)
+    d = run.diverged_at
+    return None if math.isnan(d) else d
 
 
-def _mark_divergence(ax: Any, run: dict[str, Any]) -> None:
+def _mark_divergence(ax: Any, run: RunRecord) -> None:
     d = _finite_end(run)
     if d is not None:
         ax.axvline(d, color='r', ls=':', lw=1.0)
 
 
-def _label(run: dict[str, Any], lab: str) -> str:
+def _label(run: RunRecord, lab: str) -> str:
     d = _finite_end(run)
     return lab if d is None else f'{lab} (diverged at {d:.3f} s)'
 
@@ -65,15 +67,15 @@ def _save(fig: Any, path: str | Path) -> Path:
     return path
 
 
-def plot_xy(path: str | Path, runs: Sequence[dict[str, Any]], labels: Sequence[str],
+def plot_xy(path: str | Path, runs: Sequence[RunRecord], labels: Sequence[str],
             title: str = '') -> Path:
     """XY paths of ``runs`` (same reference) with the reference path; writes ``path``."""
     fig, ax = plt.subplots(figsize=(6.4, 5.2))
-    ref = np.asarray(runs[0]['ref'])
+    ref = runs[0].ref
     ax.plot(ref[:, 1], ref[:, 2], 'k--', lw=1.6, label='reference')
     ax.plot(ref[0, 1], ref[0, 2], 'ks', ms=5)
     for run, lab in zip(runs, labels):
-        st = np.asarray(run['state'])
+        st = run.state
         line, = ax.plot(st[:, 0], st[:, 1], lw=1.2, label=_label(run, lab))
         ax.plot(st[0, 0], st[0, 1], 'o', color=line.get_color(), ms=4)
         fin = np.flatnonzero(np.isfinite(st[:, 0]) & np.isfinite(st[:, 1]))
@@ -83,10 +85,10 @@ def plot_xy(path: str | Path, runs: Sequence[dict[str, Any]], labels: Sequence[s
     ax.set_xlabel('x [m]')
     ax.set_ylabel('y [m]')
     # a diverged path can leave for 1e100 m: frame the reference and the start instead
-    pts = [ref[:, 1:3]] + [np.asarray(r['state'])[:1, :2] for r in runs]
+    pts = [ref[:, 1:3]] + [r.state[:1, :2] for r in runs]
     box = np.concatenate(pts)
     box = box[np.all(np.isfinite(box), axis=1)]
-    paths = np.concatenate([np.asarray(r['state'])[:, :2] for r in runs])
+    paths = np.concatenate([r.state[:, :2] for r in runs])
     paths = paths[np.all(np.isfinite(paths), axis=1)]
     adjustable: Literal['box', 'datalim'] = 'datalim'
     if len(box) and len(paths):
@@ -104,16 +106,16 @@ def plot_xy(path: str | Path, runs: Sequence[dict[str, Any]], labels: Sequence[s
     return _save(fig, path)
 
 
-def _time_panels(path: str | Path, run_list: Sequence[dict[str, Any]], labels: Sequence[str],
+def _time_panels(path: str | Path, run_list: Sequence[RunRecord], labels: Sequence[str],
                  keys: Sequence[str], ylabels: Sequence[str], title: str) -> Path:
     fig, axes = plt.subplots(len(keys), 1, figsize=(7.0, 1.9 * len(keys) + 0.6), sharex=True)
     axes = np.atleast_1d(axes)
     for run, lab in zip(run_list, labels):
-        t = np.asarray(run['t'])[:len(run[keys[0]])]
+        t = run.step_t
         for ax, key in zip(axes, keys):
-            ax.plot(t, np.asarray(run[key]), lw=0.9, label=_label(run, lab))
+            ax.plot(t, run.signal(key), lw=0.9, label=_label(run, lab))
     for ax, key in zip(axes, keys):
-        _robust_ylim(ax, [np.asarray(r[key], dtype=float) for r in run_list])
+        _robust_ylim(ax, [r.signal(key) for r in run_list])
     for ax, ylab in zip(axes, ylabels):
         ax.set_ylabel(ylab)
         ax.grid(True, alpha=0.3)
@@ -127,20 +129,20 @@ def _time_panels(path: str | Path, run_list: Sequence[dict[str, Any]], labels: S
     return _save(fig, path)
 
 
-def plot_errors(path: str | Path, runs: Sequence[dict[str, Any]], labels: Sequence[str],
+def plot_errors(path: str | Path, runs: Sequence[RunRecord], labels: Sequence[str],
                 title: str = '') -> Path:
     """Posture errors x_e [m], y_e [m], theta_e [rad] against time; writes ``path``."""
     return _time_panels(path, runs, labels, ('xe', 'ye', 'the'),
                         ('x_e [m]', 'y_e [m]', 'theta_e [rad]'), title)
 
 
-def plot_surfaces(path: str | Path, runs: Sequence[dict[str, Any]], labels: Sequence[str],
+def plot_surfaces(path: str | Path, runs: Sequence[RunRecord], labels: Sequence[str],
                   title: str = '') -> Path:
     """Sliding surfaces s1 [m/s], s2 [rad/s] against time; writes ``path``."""
     return _time_panels(path, runs, labels, ('s1', 's2'), ('s1 [m/s]', 's2 [rad/s]'), title)
 
 
-def plot_controls(path: str | Path, runs: Sequence[dict[str, Any]], labels: Sequence[str],
+def plot_controls(path: str | Path, runs: Sequence[RunRecord], labels: Sequence[str],
                   title: str = '', torques: bool = True) -> Path:
     """Plot u = (u1 [m/s^2], u2 [rad/s^2]) and the wheel torques [N m]; writes ``path``."""
     keys: tuple[str, ...] = ('u1', 'u2')
@@ -151,7 +153,7 @@ def plot_controls(path: str | Path, runs: Sequence[dict[str, Any]], labels: Sequ
     return _time_panels(path, runs, labels, keys, ylabels, title)
 
 
-def save_run_figures(out_dir: str | Path, run: dict[str, Any], label: str = '',
+def save_run_figures(out_dir: str | Path, run: RunRecord, label: str = '',
                      prefix: str = '') -> list[Path]:
     """Write the figures of one run: ``xy``, ``errors``, ``surfaces``, ``controls`` (PNG)."""
     out = Path(out_dir)

@@ -40,10 +40,13 @@ import signal
 import subprocess
 import sys
 import time
-from typing import Any, Sequence
+from typing import Any, Sequence, TYPE_CHECKING
 
 from smc_tracker.errors import BadBagError, BadConfigError, BadInputError
 from smc_tracker.tools import options
+
+if TYPE_CHECKING:  # numpy and the bag reader are imported when a run's metrics are computed
+    from smc_tracker.core.metrics import Metrics
 
 __all__ = ['NODES', 'GraphProcess', 'Graph', 'add_arguments', 'main', 'find_config',
            'node_overrides', 'make_graph', 'launch', 'start_graph', 'namespaced_params_file',
@@ -627,7 +630,7 @@ def read_bag_run(bag: Path, namespace: str = '', duration: float | None = None) 
 
 
 def metrics_of_bag(bag: Path, namespace: str = '', duration: float | None = None
-                   ) -> dict[str, Any]:
+                   ) -> Metrics:
     """Metrics (``METRIC_KEYS``) of a recorded run over its first ``duration`` [s]."""
     from smc_tracker.tools.bagio import metrics_from_run
     return metrics_from_run(read_bag_run(bag, namespace, duration))

@@ -24,7 +24,9 @@ import numpy as np
 from smc_tracker import params as config
 from smc_tracker.core.controllers import ControllerParams, LimitParams
 from smc_tracker.core.disturbance import DISTRIBUTIONS, DisturbanceParams
-from smc_tracker.core.metrics import METRIC_KEYS, METRIC_UNITS, metrics_of_run, SEGMENT_KEYS
+from smc_tracker.core.metrics import (METRIC_KEYS, METRIC_UNITS, Metrics, metrics_of_run,
+                                      SEGMENT_KEYS)
+from smc_tracker.core.records import RunRecord
 from smc_tracker.core.references import Trajectory
 from smc_tracker.core.simulate import RunSpec, simulate
 from smc_tracker.errors import BadInputError
@@ -212,12 +214,12 @@ def _json_value(v: Any) -> Any:
     return v
 
 
-def json_metrics(metrics: dict[str, Any]) -> dict[str, Any]:
+def json_metrics(metrics: Metrics) -> dict[str, object]:
     """Return the keys of ``METRIC_KEYS`` then ``SEGMENT_KEYS``; non-finite floats as null."""
     return {k: _json_value(metrics.get(k)) for k in METRIC_KEYS + SEGMENT_KEYS}
 
 
-def write_metrics_json(path_text: str, metrics: dict[str, Any]) -> None:
+def write_metrics_json(path_text: str, metrics: Metrics) -> None:
     """Write the ``--json`` file (:func:`json_metrics`); BadInputError if it cannot be written."""
     path = Path(path_text)
     try:
@@ -238,7 +240,7 @@ def _txt(v: Any) -> str:
     return f'{v:.6g}'
 
 
-def format_metrics(metrics: dict[str, Any], title: str = '') -> str:
+def format_metrics(metrics: Metrics, title: str = '') -> str:
     """Metrics as an aligned two-column text table, then one line per reference segment."""
     lines = [title] if title else []
     width = max(len(k) for k in METRIC_KEYS)
@@ -257,8 +259,8 @@ def format_metrics(metrics: dict[str, Any], title: str = '') -> str:
     return '\n'.join(lines)
 
 
-def run_setup(setup: Setup) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Simulate one setup; returns (run dict, metrics)."""
+def run_setup(setup: Setup) -> tuple[RunRecord, Metrics]:
+    """Simulate one setup; returns (its run, its metrics)."""
     with np.errstate(all='ignore'):  # a diverging run is detected and reported, not warned
         res = simulate(setup.trajectory, [setup.spec], setup.duration, setup.dt)
         run = res.run(0)

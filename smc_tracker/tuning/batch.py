@@ -298,5 +298,5 @@ class BatchEvaluator:
 
     def core_metrics(self, run: dict[str, Any]) -> dict[str, Any]:
         """Return the package metrics (core.metrics.compute_metrics) of one run slice."""
-        return compute_metrics(run['t'][:-1], run['xe'], run['ye'], run['the'], run['s1'],
-                               run['s2'], run['u1'], run['u2'], run['diverged_at'])
+        return dict(compute_metrics(run['t'][:-1], run['xe'], run['ye'], run['the'], run['s1'],
+                                    run['s2'], run['u1'], run['u2'], run['diverged_at']))
