@@ -187,6 +187,16 @@ def _check_coverage(res: dict[str, Any]) -> None:
         assert sum(r.get(key, 0) for r in res.values()) > 0, key
 
 
+def _dispatches_avx512() -> bool:
+    """Whether this numpy dispatches X86_V4 (AVX-512) code and this CPU runs it."""
+    try:
+        from numpy._core import _multiarray_umath as umath
+    except ImportError:  # numpy 1.x
+        from numpy.core import _multiarray_umath as umath  # type: ignore[no-redef]
+    return ('X86_V4' in getattr(umath, '__cpu_dispatch__', ())
+            and bool(getattr(umath, '__cpu_features__', {}).get('X86_V4')))
+
+
 @needs_numba
 def test_agrees_with_numpy_as_it_dispatches_here() -> None:
     """Short batches, numpy with its SIMD math: every array within 1e-12."""
@@ -203,10 +213,7 @@ def test_agrees_with_numpy_on_libm_math_long_runs() -> None:
     env = dict(os.environ, NPY_DISABLE_CPU_FEATURES='X86_V4', PYTHONPATH=str(ROOT))
     code = ('import json, sys; sys.path.insert(0, "test"); import test_fast_kernel as t; '
             'print(json.dumps(t.max_differences(long=True)))')
-    # numpy refuses to disable a feature it was not built to dispatch: off machines
-    # without X86_V4 dispatch the default numpy already calls libm
-    from numpy._core._multiarray_umath import __cpu_dispatch__  # type: ignore[attr-defined]
-    if 'X86_V4' not in __cpu_dispatch__:
+    if not _dispatches_avx512():  # then numpy's float64 exp, arctan2, power are libm's
         env.pop('NPY_DISABLE_CPU_FEATURES')
     p = subprocess.run([sys.executable, '-c', code], cwd=ROOT, env=env, capture_output=True,
                        text=True, timeout=600, check=False)
