@@ -644,10 +644,10 @@ def _group(runs: Sequence[RunSpec], ia: np.ndarray, ref_g: np.ndarray, dist: np.
     # initial memory (controllers.initial_memory): d = tau_L |v_r| (smc), tracking
     v0, a0 = ref_g[0, 4, :], ref_g[0, 6, :]
     if p0.controller == 'smc':
-        mem_d = np.ascontiguousarray(prm[PARAM_FIELDS.index('lookahead_time')] * np.abs(v0))
+        d0 = prm[PARAM_FIELDS.index('lookahead_time')] * np.abs(v0)
     else:
-        mem_d = np.ascontiguousarray(v0 * 0.0 + np.zeros(ng))
-    mem_d = mem_d * np.ones(ng)
+        d0 = v0 * 0.0
+    mem_d = np.broadcast_to(d0, (ng,)).copy()
     dir0 = np.where(v0 > REST_EPS, 1, np.where(v0 < -REST_EPS, -1, np.where(
         a0 > REST_EPS, 1, np.where(a0 < -REST_EPS, -1, 1))))
     mem_dir = np.ascontiguousarray(dir0 * np.ones(ng, dtype=np.int64), dtype=np.int64)
