@@ -249,6 +249,23 @@ def pick_domain_id(requested: int | None) -> int:
     return candidates[-1]
 
 
+def lockstep_depth(qos_text: str) -> str:
+    """
+    Return a recorder QoS text ('reliability,durability,depth') deep enough for lockstep.
+
+    In lockstep the graph runs as fast as the CPU allows, so the recorder's
+    reader of a per-period stream (volatile) must queue as deep as the
+    publishers do (``interface.qos_stream(True)``): a busy recorder then falls
+    behind instead of losing messages. Latched topics are left as they are.
+    """
+    from smc_tracker.interface import qos_stream
+    parts = qos_text.split(',')
+    if len(parts) != 3 or parts[1] != 'volatile':
+        return qos_text
+    depth = max(int(parts[2]), qos_stream(True).depth)
+    return f'{parts[0]},{parts[1]},{depth}'
+
+
 def check_rt_priority(priority: int) -> None:
     """
     Refuse a ``--rt-priority`` that is out of range or that this process may not use.
@@ -666,6 +683,8 @@ def main(args: argparse.Namespace) -> int:
     """Run ``smc-tracker run``; returns the exit code."""
     from smc_tracker.tools.simulate_cmd import format_metrics, write_metrics_json
 
+    rt_priority = int(getattr(args, 'rt_priority', 0) or 0)
+    check_rt_priority(rt_priority)     # before anything else: nothing starts if refused
     config = Path(args.config) if args.config else find_config()
     cfg = options.load_config(str(config))  # fails early, naming the file and line
     overrides = node_overrides(args)
@@ -682,7 +701,9 @@ def main(args: argparse.Namespace) -> int:
             'geometry_msgs/msg/Twist' if n.rsplit('/', 1)[-1] == 'cmd_vel'
             and cfg.cmd_vel_type == 'unstamped'
             else t for n, (t, _q) in rec_topics.items()]
-        overrides['bag_recorder']['qos'] = [q for _t, q in rec_topics.values()]
+        overrides['bag_recorder']['qos'] = [
+            lockstep_depth(q) if getattr(args, 'lockstep', False) else q
+            for _t, q in rec_topics.values()]
     if args.json is not None and not str(args.json).strip():
         msg = f'--json needs a path, got {args.json!r}'
         raise BadInputError(msg)
@@ -691,8 +712,6 @@ def main(args: argparse.Namespace) -> int:
     if bag.exists():
         msg = f'--bag: {str(bag)!r} exists already; a bag is never overwritten'
         raise BadInputError(msg)
-    rt_priority = int(getattr(args, 'rt_priority', 0) or 0)
-    check_rt_priority(rt_priority)
     domain = pick_domain_id(args.domain_id)
     ref_flat = dict(cfg.params.get('reference_publisher', {}))
     ref_flat.update(overrides['reference_publisher'])

@@ -1,0 +1,82 @@
+"""
+``smc-tracker run --lockstep`` gives the recorder queues as deep as the publishers'.
+
+In lockstep the graph runs as fast as the CPU allows; a recorder reading the
+per-period streams with the real-time depth (10) lost odometry under load
+(1573 of 1808 periods recorded in one run beside two busy loops, and the
+bag's metrics then differed from the offline run by 3 %). These tests check
+the depth rule and that ``run`` hands it to the recorder, with the graph's
+processes replaced: no DDS, but ``run`` reads the recorder's topic table, which
+imports rclpy (marker ``ros``).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from smc_tracker.interface import qos_stream
+from smc_tracker.tools import run_graph
+
+
+def test_streams_get_the_lockstep_depth_latched_topics_do_not() -> None:
+    deep = qos_stream(True).depth
+    assert run_graph.lockstep_depth('reliable,volatile,10') == f'reliable,volatile,{deep}'
+    assert run_graph.lockstep_depth('best_effort,volatile,10') == f'best_effort,volatile,{deep}'
+    assert run_graph.lockstep_depth('reliable,transient_local,1') == 'reliable,transient_local,1'
+    assert run_graph.lockstep_depth(f'reliable,volatile,{deep * 2}') == \
+        f'reliable,volatile,{deep * 2}'
+
+
+class _NoMonitor:
+    node = None
+
+    def __init__(self, domain_id: int) -> None:
+        self.domain_id = domain_id
+
+    def watch(self, graph: Any, namespaces: Any = ()) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+def _recorder_qos(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, extra: list[str]
+                  ) -> list[str]:
+    seen: dict[str, Any] = {}
+
+    def fake_launch(graph: Any, overrides: dict[str, dict[str, Any]], monitor: Any,
+                    storage: str = 'mcap') -> None:
+        seen.update(overrides['bag_recorder'])
+        msg = 'stopped by the test'
+        raise RuntimeError(msg)
+
+    monkeypatch.setattr(run_graph, '_Monitor', _NoMonitor)
+    monkeypatch.setattr(run_graph, 'launch', fake_launch)
+    parser = argparse.ArgumentParser()
+    run_graph.add_arguments(parser)
+    args = parser.parse_args(['--bag', str(tmp_path / 'bag'), '--domain-id', '7', '--quiet',
+                              *extra])
+    assert run_graph.main(args) == 1
+    assert seen, 'the recorder was not configured'
+    return list(seen['qos'])
+
+
+@pytest.mark.ros
+def test_run_lockstep_records_with_deep_queues(tmp_path: Path,
+                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    deep = qos_stream(True).depth
+    qos = _recorder_qos(tmp_path, monkeypatch, ['--lockstep'])
+    volatile = [q for q in qos if q.split(',')[1] == 'volatile']
+    assert volatile and all(int(q.split(',')[2]) >= deep for q in volatile), qos
+    assert any(q.split(',')[1] == 'transient_local' for q in qos)
+
+
+@pytest.mark.ros
+def test_real_time_run_keeps_the_publishers_depth(tmp_path: Path,
+                                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    qos = _recorder_qos(tmp_path, monkeypatch, [])
+    assert all(int(q.split(',')[2]) < qos_stream(True).depth for q in qos), qos
