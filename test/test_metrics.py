@@ -254,6 +254,44 @@ def test_power_law_chattering_same_at_1khz_and_100hz() -> None:
     assert a['u_total_variation_per_s'] / b['u_total_variation_per_s'] > 4.0
 
 
+def _band_bound(p: ControllerParams) -> float:
+    """Largest |s1| of discrete sliding under (21): delta = dt (k R(delta) + l), by iteration."""
+    delta = p.dt
+    for _ in range(200):
+        r = delta ** p.alpha / (p.p + (1.0 - p.p) * math.exp(-p.beta * delta ** p.gamma))
+        delta = p.dt * (p.k1 * r + p.l1)
+    return delta
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('dt', [1e-3, 1e-2])
+def test_proposed_law_chattering_is_its_switching_amplitude(dt: float) -> None:
+    """
+    Law (21): the chattering measure equals the switching term's own amplitude, at each dt.
+
+    On the surface sgn(s1) flips every step and u1 = u_eq - (k1 R(s1) + l1) sgn(s1),
+    so the high-passed u1 is the switching term: its RMS must equal the RMS of
+    k1 R(|s1|) + l1 over the same samples. |s1| stays within the discrete band
+    delta = dt (k1 R(delta) + l1), which grows with dt, and R grows with |s1|:
+    the amplitude itself is larger at 100 Hz (about 1.96 against 1.16 m/s^2),
+    which is why the 1 kHz / 100 Hz ratio of this measure is about 1.7 for (21)
+    while it is about 1 for (18) and (20) (issue 13; docs/paper.md section 8).
+    """
+    p = ControllerParams(law='proposed', limits=LimitParams.off(), dt=dt)
+    run = simulate(condition2(), [RunSpec(p, disturbance=DisturbanceParams(enabled=False))],
+                   17.0, dt).run(0)
+    t = run.t[:-1]
+    s1, u1, r1 = run.signal('s1'), run.signal('u1'), run.signal('r1')
+    mask = (t > 4.0) & (t < 7.0)              # inside the second segment, on the surface
+    sgn = np.sign(s1[mask])
+    assert np.mean(sgn[1:] != sgn[:-1]) > 0.95     # switching every step
+    assert np.abs(s1[mask]).max() <= 1.05 * _band_bound(p)
+    amplitude = float(np.sqrt(np.mean((p.k1 * r1[mask] + p.l1) ** 2)))
+    assert chattering_rms(t, u1, mask) == pytest.approx(amplitude, rel=0.03)
+    # R(|s1|) really is larger with the larger band: the amplitude is not l1 alone
+    assert amplitude > (1.5 if dt == 1e-2 else 1.05) * p.l1
+
+
 def test_chattering_window_edges_do_not_depend_on_time_rounding() -> None:
     """The same samples on t = k dt and on t = (k dt rounded to ns): the same chattering."""
     from smc_tracker.core.metrics import compute_metrics
