@@ -120,6 +120,10 @@ def test_bad_shapes_are_refused_naming_the_array() -> None:
         RunRecord(t, st, ref[:K], dist, math.nan, sig)
     with pytest.raises(ValueError, match='t has shape'):
         RunRecord(np.arange(K + 2) * DT, st, ref, dist, math.nan, sig)
+    with pytest.raises(ValueError, match='t has shape'):
+        RunRecord(np.float64(0.0), st, ref, dist, math.nan, sig)
+    with pytest.raises(ValueError, match='disturbance has shape'):
+        RunRecord(t, st, ref, np.zeros(K), math.nan, sig)
     with pytest.raises(ValueError, match="signal 'u1' has shape"):
         RunRecord(t, st, ref, dist, math.nan, {'u1': np.zeros(K + 1)})
 

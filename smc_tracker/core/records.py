@@ -80,14 +80,16 @@ class RunRecord:
         for name in ('t', 'state', 'ref', 'disturbance'):
             put(self, name, _frozen(getattr(self, name)))
         put(self, 'diverged_at', float(self.diverged_at))
+        if self.disturbance.ndim != 2:
+            msg = f'RunRecord: disturbance has shape {self.disturbance.shape}, expected (K, 2)'
+            raise ValueError(msg)
         k = len(self.disturbance)
-        n = len(self.t)
-        want = {'t': (n,), 'state': (n, STATE_COLUMNS), 'ref': (n, REF_COLUMNS),
-                'disturbance': (k, 2)}
-        if self.t.ndim != 1 or n not in (k, k + 1):
+        n = len(self.t) if self.t.ndim == 1 else -1
+        if n not in (k, k + 1):
             msg = (f'RunRecord: t has shape {self.t.shape}, expected ({k + 1},) (a simulated '
                    f'run) or ({k},) (a recorded one) for K = {k} steps (len(disturbance))')
             raise ValueError(msg)
+        want = {'state': (n, STATE_COLUMNS), 'ref': (n, REF_COLUMNS), 'disturbance': (k, 2)}
         for name, shape in want.items():
             got = getattr(self, name).shape
             if got != shape:
