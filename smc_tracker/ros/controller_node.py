@@ -89,7 +89,7 @@ class SmcController(Node):
             reference_timeout=f['reference_timeout'],
             max_points=f['max_trajectory_points'], measured_period=f['measured_period']))
         self.loop.on_activate = self._on_activate
-        self.outbox: list[tuple[Any, Float64MultiArray, bool]] = []   # (cmd, state, stop)
+        self.outbox: list[tuple[Any, Any, bool]] = []   # (cmd, state, stop): messages or bytes
         self.stop_repeats: int = f['stop_repeats']
         self.stops_sent = self.stop_repeats   # idle: no command until it tracks
         self.commands_sent = 0
@@ -112,7 +112,9 @@ class SmcController(Node):
                                                  out)
             self.active_pub = rq.create_publisher(self, MultiDOFJointTrajectory,
                                                   ifc.ACTIVE_TRAJECTORY, latched)
-            rq.create_subscription(self, Odometry, ifc.ODOM, self._on_odom, rel)
+            # raw: the odometry is read from its bytes (conversions.odom_from_cdr), not
+            # converted to a Python message first (about 150 us a message in a fleet)
+            rq.create_subscription(self, Odometry, ifc.ODOM, self._on_odom, rel, raw=True)
             if f['reference_input'] == 'points':
                 rq.create_subscription(self, MultiDOFJointTrajectory, ifc.REFERENCE,
                                        self._on_reference, rel)
@@ -186,10 +188,14 @@ class SmcController(Node):
         self.loop.log.clear()
 
     # inputs -----------------------------------------------------------------------------
-    def _on_odom(self, msg: Odometry) -> None:
+    def _on_odom(self, msg: bytes | Odometry) -> None:
         wall = time.monotonic()
         try:
-            stamp, state = cv.odom_to_state(msg)
+            if isinstance(msg, bytes):
+                stamp, state, frame = cv.odom_from_cdr(msg)
+            else:
+                stamp, state = cv.odom_to_state(msg)
+                frame = cv.frame_of(msg)
         except ValueError as exc:
             self.loop.reject('odom', str(exc))
             if self.odom_triggered:
@@ -200,7 +206,7 @@ class SmcController(Node):
             if stamp == self.loop.last_answered and self.last_command is not None:
                 self.cmd_pub.publish(self.last_command)  # the robot resent: answer again
             return
-        ok = self.loop.on_odometry(stamp, state, cv.frame_of(msg), wall)
+        ok = self.loop.on_odometry(stamp, state, frame, wall)
         if not ok:
             if self.odom_triggered:
                 self._tick()
@@ -274,8 +280,8 @@ class SmcController(Node):
                     if self.stamped else cv.velocity_to_twist(0.0, 0.0))
         return cv.torques_to_msg(0.0, 0.0, self.joint_order, stamp, brake=True)
 
-    def _messages(self, step: Step) -> tuple[Any, Float64MultiArray, bool]:
-        """Return the command, the controller_state and whether it is a stop."""
+    def _messages(self, step: Step) -> tuple[Any, Any, bool]:
+        """Return the command, the controller_state (messages or bytes), and if it is a stop."""
         stamp, cmd = step.stamp, step.cmd
         t = cv.ns_to_sec(stamp)
         if cmd is None:
@@ -286,10 +292,10 @@ class SmcController(Node):
                 out: Any = (cv.velocity_to_twist_stamped(step.v, step.w, stamp,
                                                          self.pm.flat['frame_id'])
                             if self.stamped else cv.velocity_to_twist(step.v, step.w))
-            else:
-                out = cv.torques_to_msg(cmd.tau_r, cmd.tau_l, self.joint_order, stamp)
-            state = cv.controller_state_msg(t, cmd, step.status, False, self.loop.rejected,
-                                            step.held)
+            else:   # serialized: no message object, no rclpy conversion (the fleet's cost)
+                out = cv.torques_cdr(cmd.tau_r, cmd.tau_l, self.joint_order, stamp)
+            state: Any = cv.controller_state_cdr(t, cmd, step.status, False,
+                                                 self.loop.rejected, step.held)
         except cv.NonFiniteError as exc:
             self.get_logger().warning(f'status {cv.STATUS_NOT_FINITE}: {exc}; stop')
             return self.stop_command(stamp), cv.stop_state_msg(t, cv.STATUS_NOT_FINITE,

@@ -166,6 +166,10 @@ class ReferenceScheduler:
             self.log.append(('info', f'odometry seen: start at {ns_to_sec(stamp):.3f} s'))
         return _NOTHING
 
+    def wants_odometry(self) -> bool:
+        """Say whether an odometry message can change anything (lockstep, or the start due)."""
+        return self.cfg.lockstep or (self.t_start_ns is None and self.cfg.start_mode == 'odom')
+
     def tick(self, now: int) -> Emit:
         """Timer tick at clock time ``now`` [ns] (not lockstep): the point that holds now."""
         if self.t_start_ns is None:

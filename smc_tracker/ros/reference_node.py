@@ -17,8 +17,10 @@ Start: at the first odometry (``start_mode: odom``, the robot is ready), at
 ``start_time`` on the node's clock, or at once. With ``lockstep`` it answers
 every odometry message with the reference at the same stamp, the time
 snapped to k dt exactly as the offline simulation samples it. An odometry
-message with a bad field (``ros/safety.py``) is ignored; a reference that
-would carry a non-finite value is not published.
+message with a bad field (``ros/safety.py``) is ignored; once the run started
+(not lockstep) the odometry is not read at all, as it changes nothing; a
+reference that would carry a non-finite value is not published. The streamed
+points are published serialized (``conversions.reference_cdr``).
 
 The decisions (start, which reference holds, lockstep snapping, the end) are
 :class:`~smc_tracker.ros.reference_loop.ReferenceScheduler`'s (no rclpy);
@@ -64,7 +66,7 @@ class ReferencePublisher(Node):
         self.duration = self.sched.duration
         self.dt: float = f['dt']
         self.lockstep: bool = f['lockstep']
-        self.outbox: list[MultiDOFJointTrajectory] = []
+        self.outbox: list[bytes] = []   # serialized reference points
         latched = ifc.QOS_LATCHED
         # reliable, depth 10; lockstep answers every odometry message as fast as the loop
         # runs: a deeper history keeps every point for a slower reader (the recorder)
@@ -76,7 +78,9 @@ class ReferencePublisher(Node):
             self.fin_pub = rq.create_publisher(self, Bool, ifc.REFERENCE_FINISHED, latched)
             self.traj_pub = rq.create_publisher(self, MultiDOFJointTrajectory, ifc.TRAJECTORY,
                                                 latched)
-            rq.create_subscription(self, Odometry, ifc.ODOM, self._on_odom, deep)
+            # raw: after the start (not lockstep) an odometry changes nothing here, so it
+            # is not even read; before, only its bytes are (conversions.odom_from_cdr)
+            rq.create_subscription(self, Odometry, ifc.ODOM, self._on_odom, deep, raw=True)
         rq.unused_overrides(self)
         self.fin_pub.publish(Bool(data=False))
         self._publish_path()
@@ -128,9 +132,9 @@ class ReferencePublisher(Node):
     def _send(self, out: Emit) -> None:
         f = self.pm.flat
         for p in out.points:
-            try:
-                msg = cv.reference_to_msg(p.ref, p.stamp, p.from_start, f['frame_id'],
-                                          f['child_frame_id'])
+            try:   # serialized: no message object, no rclpy conversion (the fleet's cost)
+                msg = cv.reference_cdr(p.ref, p.stamp, p.from_start, f['frame_id'],
+                                       f['child_frame_id'])
             except ValueError as exc:   # checked by the scheduler; a safety net
                 self.get_logger().error(f'reference not published: {exc}',
                                         throttle_duration_sec=1.0)
@@ -149,9 +153,12 @@ class ReferencePublisher(Node):
             self.ref_pub.publish(msg)
         self.outbox.clear()
 
-    def _on_odom(self, msg: Odometry) -> None:
-        try:
-            stamp, _ = cv.odom_to_state(msg)   # a corrupt odometry neither starts nor steps
+    def _on_odom(self, msg: bytes | Odometry) -> None:
+        if not self.sched.wants_odometry():
+            return
+        try:   # a corrupt odometry neither starts nor steps
+            stamp = (cv.odom_from_cdr(msg)[0] if isinstance(msg, bytes)
+                     else cv.odom_to_state(msg)[0])
         except ValueError as exc:
             self.get_logger().warning(f'odometry ignored: {exc}', throttle_duration_sec=1.0)
             return

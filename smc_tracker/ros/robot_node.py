@@ -79,8 +79,10 @@ class SimRobot(Node):
                 self.cmd_sub = rq.create_subscription(self, mtype, ifc.CMD_VEL,
                                                       self._on_cmd_vel, rel)
             else:
+                # raw: read from the bytes (conversions.torques_from_cdr), no message object
                 self.cmd_sub = rq.create_subscription(self, Float64MultiArray,
-                                                      ifc.WHEEL_TORQUES, self._on_torques, rel)
+                                                      ifc.WHEEL_TORQUES, self._on_torques, rel,
+                                                      raw=True)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.diag_pub: Any = None
         if f['diagnostics_period'] > 0.0:
@@ -116,13 +118,17 @@ class SimRobot(Node):
         self.loop.log.clear()
 
     # inputs -----------------------------------------------------------------------------
-    def _on_torques(self, msg: Float64MultiArray) -> None:
+    def _on_torques(self, msg: bytes | Float64MultiArray) -> None:
         try:
-            cmd = cv.msg_to_torques(msg, self.joint_order)
+            if isinstance(msg, bytes):
+                cmd, stamp, brake = cv.torques_from_cdr(msg, self.joint_order)
+            else:
+                cmd = cv.msg_to_torques(msg, self.joint_order)
+                stamp, brake = cv.command_stamp(msg), cv.command_brake(msg)
         except ValueError as exc:
             self.get_logger().warning(f'wheel_torques ignored: {exc}')
             return
-        self._accept(cmd, cv.command_stamp(msg), cv.command_brake(msg))
+        self._accept(cmd, stamp, brake)
 
     def _on_cmd_vel(self, msg: Twist | TwistStamped) -> None:
         self._accept(cv.twist_to_velocity(msg), cv.command_stamp(msg))
@@ -139,9 +145,9 @@ class SimRobot(Node):
         if self.clock_pub is not None:
             self.clock_pub.publish(cv.clock_msg(out.stamp))
         f = self.pm.flat
-        try:
-            msg = cv.state_to_odom(out.state, out.stamp, f['frame_id'], f['child_frame_id'],
-                                   f['pose_variance'], f['twist_variance'])
+        try:   # serialized: no message object, no rclpy conversion (the fleet's cost)
+            msg = cv.odom_cdr(out.state, out.stamp, f['frame_id'], f['child_frame_id'],
+                              f['pose_variance'], f['twist_variance'])
         except cv.NonFiniteError as exc:
             self.get_logger().error(f'odometry not published: {exc}', throttle_duration_sec=1.0)
             return
