@@ -37,10 +37,8 @@ get half the acceleration asked for (``docs/interfaces.md``). Lockstep keeps
 from __future__ import annotations
 
 from collections import deque
-import copy
 from dataclasses import dataclass
 import math
-import statistics
 from typing import Any, Callable, NamedTuple
 
 from smc_tracker.core.controllers import (advance_memory, Command, control, ControllerParams,
@@ -241,6 +239,9 @@ class ControllerLoop:
         if not self.trajs:
             return None
         newest = self.trajs[-1]
+        if (len(self.trajs) == 1 and newest.start is not None and newest.start <= stamp
+                and newest.announced == newest.start):
+            return newest   # the usual step: one trajectory, started and announced
         if newest.start is None:
             newest.start = stamp
         due = [a for a in self.trajs if a.start is not None and a.start <= stamp]
@@ -358,7 +359,10 @@ class ControllerLoop:
         """Return the period [s] one command is expected to last."""
         if self.cfg.lockstep or not self.cfg.measured_period or not self.periods:
             return self.cfg.dt
-        med = statistics.median(self.periods) / NS
+        # statistics.median, without its overhead (a call every control step)
+        s = sorted(self.periods)
+        n = len(s)
+        med = (s[n // 2] if n % 2 else (s[n // 2 - 1] + s[n // 2]) / 2) / NS
         return min(max(med, 0.1 * self.cfg.dt), 10.0 * self.cfg.dt, 1.0)
 
     def _params_for(self, period: float) -> ControllerParams:
@@ -368,7 +372,9 @@ class ControllerLoop:
             # only dt changes, to a period period() keeps in [0.1 dt, min(10 dt, 1 s)]:
             # a copy with dt set skips the full validation with_() would run (0.2 ms a
             # step, each step in real time, where the measured period jitters)
-            prm = copy.copy(self.prm)
+            # (copy.copy of the frozen dataclass took 10-25 us; a __dict__ copy is the same)
+            prm = object.__new__(type(self.prm))
+            prm.__dict__.update(self.prm.__dict__)
             object.__setattr__(prm, 'dt', period)
             self._prm_dt = (period, prm)
         return self._prm_dt[1]
@@ -394,9 +400,10 @@ class ControllerLoop:
                     v = min(max(v, -lim.v_max), lim.v_max)
                 if lim.w_max > 0.0:
                     w = min(max(w, -lim.w_max), lim.w_max)
-        bad = [n for n, val in zip(Command._fields, cmd)
-               if isinstance(val, float) and not math.isfinite(val)]
-        if bad or not (math.isfinite(v) and math.isfinite(w)):
+        finite = all(map(math.isfinite, cmd)) and math.isfinite(v) and math.isfinite(w)
+        bad = [] if finite else [n for n, val in zip(Command._fields, cmd)
+                                 if isinstance(val, float) and not math.isfinite(val)]
+        if not finite:
             what = ', '.join(bad) if bad else 'cmd_vel'
             self.steps += 1
             return self.stop(stamp, STATUS_NOT_FINITE, f': {what} not finite')

@@ -34,6 +34,7 @@ stack sharing the topic is not fought. Every endpoint is made through
 
 from __future__ import annotations
 
+from collections import deque
 import math
 import time
 from typing import Any
@@ -130,7 +131,7 @@ class SmcController(Node):
                                                     ifc.QOS_DIAGNOSTICS)
         # diagnostics: the rate held, the share of saturated steps, the last tracking error
         self.rate_meter = dg.RateMeter(1.0)
-        self.saturated: list[bool] = []
+        self.saturated: deque[bool] = deque(maxlen=100)   # the last 100 steps
         self.last_error: float | None = None
         if self.diag_pub is not None:
             self.diag_timer = self.create_timer(f['diagnostics_period'], self.publish_diagnostics,
@@ -177,6 +178,8 @@ class SmcController(Node):
                                f'k2={prm.k2}, p={prm.p}')
 
     def _drain_log(self) -> None:
+        if not self.loop.log:   # the usual step: nothing to log
+            return
         log = self.get_logger()
         for level, text in self.loop.log:
             if level == 'error':
@@ -324,8 +327,6 @@ class SmcController(Node):
         assert cmd is not None
         self.rate_meter.tick(time.monotonic())
         self.saturated.append(bool(int(cmd.saturation)))
-        if len(self.saturated) > 100:
-            del self.saturated[:len(self.saturated) - 100]
         self.last_error = math.hypot(float(cmd.xe), float(cmd.ye))
 
     def _send_command(self, out: Any, stop: bool) -> None:

@@ -121,6 +121,8 @@ class ReferencePublisher(Node):
         return self.sched.reference_at(t)
 
     def _drain_log(self) -> None:
+        if not self.sched.log:   # the usual step: nothing to log
+            return
         log = self.get_logger()
         for level, text in self.sched.log:
             if level == 'error':   # the one error: a point not published, throttled

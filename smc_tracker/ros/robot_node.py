@@ -112,6 +112,8 @@ class SimRobot(Node):
         return self.get_clock().now().nanoseconds
 
     def _drain_log(self) -> None:
+        if not self.loop.log:   # the usual step: nothing to log
+            return
         log = self.get_logger()
         for level, text in self.loop.log:
             {'info': log.info, 'warning': log.warning, 'error': log.error}[level](text)
