@@ -31,6 +31,7 @@ import ros_common as rc  # type: ignore[import-not-found]  # noqa: E402
 
 RATE_HZ = 100.0
 MISSED_LIMIT = 0.01
+SETTLE_S = 3.0   # [s] after every robot commanded 20 times, before the measured window
 
 
 def _domain() -> int:
@@ -91,7 +92,15 @@ def run_fleet(n: int, seconds: float, work: Path, domain: int,
 
 def run_separate(n: int, seconds: float, work: Path, domain: int,
                  rate_hz: float = RATE_HZ) -> dict[str, Any]:
-    """Run ``n`` robots as 3 n processes (as ``bench_scale``, the same trajectory as the fleet)."""
+    """
+    Run ``n`` robots as 3 n processes (as ``bench_scale``, the same trajectory as the fleet).
+
+    The robots start one after the other: robot k's three processes are started once
+    robot k-1 commanded (or after ``STAGGER_S``), so that 3 n Python processes do not
+    import rclpy and join the DDS graph all at once on 2 cores (16 robots started at
+    once, under load, never commanded). A robot that still does not command is reported
+    with what the probe saw of it, its processes' state and the end of its logs.
+    """
     from nav_msgs.msg import Odometry
     from std_msgs.msg import Float64MultiArray
     dt = 1.0 / rate_hz
@@ -104,26 +113,57 @@ def run_separate(n: int, seconds: float, work: Path, domain: int,
         boxes = {ns: (probe.watch(f'/{ns}/odom', Odometry, rc.odom_stamp_ns),
                       probe.watch(f'/{ns}/wheel_torques', Float64MultiArray,
                                   rc.torque_stamp_ns)) for ns in names}
+        late: list[str] = []
         for ns in names:
-            procs.start(f'{ns}_smc_controller', 'smc_tracker.ros.controller_node', None, ns=ns)
-            procs.start(f'{ns}_reference_publisher', 'smc_tracker.ros.reference_node', None,
-                        ns=ns)
-            procs.start(f'{ns}_sim_robot', 'smc_tracker.ros.robot_node', None, ns=ns)
+            for node, module in SEPARATE_NODES:
+                procs.start(f'{ns}_{node}', module, None, ns=ns)
+            if not probe.spin_until(lambda ns=ns: len(boxes[ns][1]) > 0
+                                    or any(d.startswith(f'{ns}_') for d in procs.dead()),
+                                    STAGGER_S):
+                late.append(ns)
         startup_s, window, cpu0, cpu1, codes = _measure(
-            probe, procs, boxes, 120.0 + 10.0 * n, seconds, t_start,
-            lambda waiting: (f'{n} robots did not all start: no commands from {waiting}, '
-                             f'dead {procs.dead()}'))
+            probe, procs, boxes, START_TIMEOUT_S + START_PER_ROBOT_S * n, seconds, t_start,
+            lambda waiting: _separate_failure(n, waiting, late, boxes, procs, t_start))
     wall = (window[1] - window[0]) / 1e9
     return _result('separate processes', n, 3 * n, boxes, dt, window, seconds, startup_s,
                    sum(cpu1[p] - cpu0.get(p, cpu1[p]) for p in cpu1) / wall, codes,
                    load_before, rate_hz)
 
 
+SEPARATE_NODES = (('smc_controller', 'smc_tracker.ros.controller_node'),
+                  ('reference_publisher', 'smc_tracker.ros.reference_node'),
+                  ('sim_robot', 'smc_tracker.ros.robot_node'))
+STAGGER_S = 20.0            # [s] longest wait for a robot's first command before the next
+START_TIMEOUT_S = 60.0      # [s] then every robot must have commanded 20 times within this
+START_PER_ROBOT_S = 5.0     # [s] ... plus this per robot
+
+
+def _separate_failure(n: int, waiting: list[str], late: list[str], boxes: dict[str, Any],
+                      procs: Any, t_start: float) -> str:
+    """Say why the separate-process robots did not all start (one line first, then details)."""
+    dead = procs.dead()
+    seen = {ns: (len(boxes[ns][0]), len(boxes[ns][1])) for ns in waiting}
+    no_odom = [ns for ns in waiting if seen[ns][0] == 0]
+    reason = ('processes died: ' + ', '.join(dead) if dead
+              else f'{len(no_odom)} of them published no odometry' if no_odom
+              else 'their odometry came but no (or too few) commands')
+    lines = [f'{n} robots did not all start within {time.monotonic() - t_start:.0f} s: '
+             f'{len(waiting)} short of 20 commands ({", ".join(waiting)}); {reason}; '
+             f'load {rc.load_average()}',
+             f'  robots without a command {STAGGER_S:.0f} s after their start: '
+             f'{", ".join(late) or "none"}',
+             '  seen by the probe (odometry, commands): '
+             + ', '.join(f'{ns} {o}/{c}' for ns, (o, c) in seen.items())]
+    for name in (dead or [f'{waiting[0]}_{node}' for node, _ in SEPARATE_NODES])[:3]:
+        lines.append(f'  log of {name}:\n' + procs.log_tail(name, 8))
+    return '\n'.join(lines)
+
+
 def _measure(probe: Any, procs: Any, boxes: dict[str, Any], timeout: float, seconds: float,
              t_start: float, failure: Any) -> tuple[float, tuple[int, int], dict[str, float],
                                                     dict[str, float], dict[str, int]]:
     """
-    Wait until every robot commanded, then measure ``seconds``; stop the processes.
+    Wait until every robot commanded, settle ``SETTLE_S``, measure ``seconds``; stop.
 
     Return (start-up [s], measured window [ns], CPU seconds before and after, exit codes);
     ``failure(waiting)`` is the message when a robot never commands or a process dies.
@@ -133,7 +173,7 @@ def _measure(probe: Any, procs: Any, boxes: dict[str, Any], timeout: float, seco
     if not ok or procs.dead():
         raise RuntimeError(failure([ns for ns, (_o, c) in boxes.items() if len(c) < 20]))
     startup_s = time.monotonic() - t_start
-    probe.spin_for(1.0)
+    probe.spin_for(SETTLE_S)
     cpu0 = procs.cpu_seconds()
     t0 = time.time_ns()
     probe.spin_for(seconds)
@@ -200,12 +240,14 @@ def run(fleet: tuple[int, ...], separate: tuple[int, ...], seconds: float,
                 rows.append({'mode': 'fleet (1 process)' if mode == 'fleet'
                              else 'separate processes', 'robots': n,
                              'processes': 1 if mode == 'fleet' else 3 * n,
-                             'error': str(exc).splitlines()[0], 'load': rc.load_average()})
+                             'error': str(exc).splitlines()[0], 'error_detail': str(exc),
+                             'load': rc.load_average()})
+                print(str(exc), flush=True)
             print(common.table(HEADERS, [_row(rows[-1])]), flush=True)
     goal = {f'{r["mode"]} {r["robots"]}': r.get('robots_held') == r['robots'] for r in rows}
     data = {'goal': {'missed_limit': MISSED_LIMIT, 'rate_hz': RATE_HZ, 'held': goal},
             'settings': {'fleet': list(fleet), 'separate': list(separate),
-                         'seconds_per_run': seconds, 'domain_id': domain,
+                         'seconds_per_run': seconds, 'settle_s': SETTLE_S, 'domain_id': domain,
                          'trajectory': 'circle'},
             'rows': rows}
     path = common.write_json('fleet', data, out_dir)

@@ -239,17 +239,40 @@ class Probe(GraphProbe):
         self.subs[topic] = self.node.create_subscription(msg_type, topic, cb, qos, raw=True)
         return box
 
+    BATCH_S = 0.01   # [s] the messages are taken in batches this far apart
+
+    def pump(self) -> None:
+        """
+        Take every queued message of the watched topics, without an executor.
+
+        The executor's wait set (rclpy's SingleThreadedExecutor: the subscriptions and
+        their QoS events, attached and detached on every wait) cost the probe about 1 ms
+        of CPU per message: at 4 robots (800 messages/s) its Python thread used 0.9 of a
+        core, CPU the robots under test need. Each subscription is instead emptied with
+        ``take_message`` every ``BATCH_S``; the arrival times are the middleware's
+        (message info), so the batching does not change them (depth 100000).
+        """
+        for sub in self.subs.values():
+            with sub.handle:
+                while True:
+                    got = sub.handle.take_message(sub.msg_type, sub.raw)
+                    if got is None:
+                        break
+                    sub.callback(*got)
+
     def spin_for(self, seconds: float) -> None:
         """Spin for ``seconds`` [s] of wall time."""
         end = time.monotonic() + seconds
         while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.05)
+            time.sleep(min(self.BATCH_S, max(0.0, end - time.monotonic())))
+            self.pump()
 
     def spin_until(self, cond: Callable[[], bool], timeout: float) -> bool:
         """Spin until ``cond()`` or ``timeout`` [s]; whether it became true."""
         end = time.monotonic() + timeout
         while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.05)
+            time.sleep(self.BATCH_S)
+            self.pump()
             if cond():
                 return True
         return bool(cond())
