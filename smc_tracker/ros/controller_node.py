@@ -12,7 +12,11 @@ fixed rate (``trigger: timer``) it samples the reference at the odometry
 stamp, runs :func:`smc_tracker.core.controllers.control` and publishes
 ``wheel_torques`` or ``cmd_vel`` (the accelerations integrated over the
 measured odometry period, within ``limits.*``; zero while the robot is held
-at rest) plus ``controller_state`` every step. Every trajectory it starts
+at rest) plus ``controller_state`` every step (not published while it has no
+subscriber, unless its durability is overridden: a volatile topic would
+deliver it to no one). The torque commands and ``controller_state`` go out
+serialized (``conversions.torques_cdr``, ``controller_state_cdr``), the
+odometry is read from its bytes (``conversions.odom_from_cdr``). Every trajectory it starts
 tracking is republished, with its resolved start stamp, on
 ``active_trajectory`` (transient local) for RViz and bags.
 
@@ -45,6 +49,7 @@ from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy
 from smc_tracker import interface as ifc
 from smc_tracker.core.controllers import Command, ControllerParams
 from smc_tracker.core.path_timing import PlanLimits, time_plan
@@ -65,6 +70,19 @@ __all__ = ['SmcController', 'main']
 
 STATUS_TRACKING = cv.STATUS_TRACKING
 _WAIT_PERIOD = 0.05  # [s] wall: status period while the control timer does not run
+
+
+def _has_readers(pub: Any) -> bool:
+    """
+    Say whether a per-step message on ``pub`` can reach anyone.
+
+    A volatile topic with no matched subscription delivers a sample to nobody, now or
+    later (a late reader gets nothing of a volatile writer's past), so the message is
+    not published then; a transient-local override keeps every publication.
+    """
+    if pub.qos_profile.durability != DurabilityPolicy.VOLATILE:
+        return True
+    return pub.get_subscription_count() > 0
 
 
 class SmcController(Node):
@@ -362,9 +380,11 @@ class SmcController(Node):
                     cv.STATUS_WAITING, False, self.loop.rejected))
         if self.lockstep and self.outbox and self.cmd_pub.get_subscription_count() < 1:
             return
+        state_read = self.lockstep or _has_readers(self.state_pub)
         for out, state_msg, stop in self.outbox:
             self._send_command(out, stop)
-            self.state_pub.publish(state_msg)
+            if state_read:
+                self.state_pub.publish(state_msg)
         self.outbox.clear()
 
     def publish_stop(self, status: int, detail: str = '') -> None:

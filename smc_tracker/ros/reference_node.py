@@ -20,7 +20,9 @@ snapped to k dt exactly as the offline simulation samples it. An odometry
 message with a bad field (``ros/safety.py``) is ignored; once the run started
 (not lockstep) the odometry is not read at all, as it changes nothing; a
 reference that would carry a non-finite value is not published. The streamed
-points are published serialized (``conversions.reference_cdr``).
+points are published serialized (``conversions.reference_cdr``), and not at
+all while ``reference`` has no subscriber (unless its durability is
+overridden: a volatile topic would deliver them to no one).
 
 The decisions (start, which reference holds, lockstep snapping, the end) are
 :class:`~smc_tracker.ros.reference_loop.ReferenceScheduler`'s (no rclpy);
@@ -34,6 +36,7 @@ from typing import Any
 from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy
 from smc_tracker import interface as ifc
 from smc_tracker.core.references import Reference
 from smc_tracker.ros import conversions as cv
@@ -46,6 +49,19 @@ from std_msgs.msg import Bool
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 __all__ = ['ReferencePublisher', 'main']
+
+
+def _has_readers(pub: Any) -> bool:
+    """
+    Say whether a per-step message on ``pub`` can reach anyone.
+
+    A volatile topic with no matched subscription delivers a sample to nobody, now or
+    later (a late reader gets nothing of a volatile writer's past), so the message is
+    not published then; a transient-local override keeps every publication.
+    """
+    if pub.qos_profile.durability != DurabilityPolicy.VOLATILE:
+        return True
+    return pub.get_subscription_count() > 0
 
 
 class ReferencePublisher(Node):
@@ -151,8 +167,9 @@ class ReferencePublisher(Node):
     def _flush(self) -> None:
         if self.lockstep and self.outbox and self.ref_pub.get_subscription_count() < 1:
             return
-        for msg in self.outbox:
-            self.ref_pub.publish(msg)
+        if self.lockstep or _has_readers(self.ref_pub):
+            for msg in self.outbox:
+                self.ref_pub.publish(msg)
         self.outbox.clear()
 
     def _on_odom(self, msg: bytes | Odometry) -> None:
