@@ -96,7 +96,8 @@ def run_separate(n: int, seconds: float, work: Path, domain: int,
     Run ``n`` robots as 3 n processes (as ``bench_scale``, the same trajectory as the fleet).
 
     The robots start one after the other: robot k's three processes are started once
-    robot k-1 commanded (or after ``STAGGER_S``), so that 3 n Python processes do not
+    robot k-1 commanded (or after ``STAGGER_S``; within the start-up's time limit
+    ``START_TIMEOUT_S + START_PER_ROBOT_S n``), so that 3 n Python processes do not
     import rclpy and join the DDS graph all at once on 2 cores (16 robots started at
     once, under load, never commanded). A robot that still does not command is reported
     with what the probe saw of it, its processes' state and the end of its logs.
@@ -114,15 +115,17 @@ def run_separate(n: int, seconds: float, work: Path, domain: int,
                       probe.watch(f'/{ns}/wheel_torques', Float64MultiArray,
                                   rc.torque_stamp_ns)) for ns in names}
         late: list[str] = []
+        deadline = t_start + START_TIMEOUT_S + START_PER_ROBOT_S * n   # the whole start-up
         for ns in names:
             for node, module in SEPARATE_NODES:
                 procs.start(f'{ns}_{node}', module, None, ns=ns)
+            wait = min(STAGGER_S, max(0.0, deadline - time.monotonic()))
             if not probe.spin_until(lambda ns=ns: len(boxes[ns][1]) > 0
                                     or any(d.startswith(f'{ns}_') for d in procs.dead()),
-                                    STAGGER_S):
+                                    wait):
                 late.append(ns)
         startup_s, window, cpu0, cpu1, codes = _measure(
-            probe, procs, boxes, START_TIMEOUT_S + START_PER_ROBOT_S * n, seconds, t_start,
+            probe, procs, boxes, max(30.0, deadline - time.monotonic()), seconds, t_start,
             lambda waiting: _separate_failure(n, waiting, late, boxes, procs, t_start))
     wall = (window[1] - window[0]) / 1e9
     return _result('separate processes', n, 3 * n, boxes, dt, window, seconds, startup_s,
@@ -134,8 +137,8 @@ SEPARATE_NODES = (('smc_controller', 'smc_tracker.ros.controller_node'),
                   ('reference_publisher', 'smc_tracker.ros.reference_node'),
                   ('sim_robot', 'smc_tracker.ros.robot_node'))
 STAGGER_S = 20.0            # [s] longest wait for a robot's first command before the next
-START_TIMEOUT_S = 60.0      # [s] then every robot must have commanded 20 times within this
-START_PER_ROBOT_S = 5.0     # [s] ... plus this per robot
+START_TIMEOUT_S = 60.0      # [s] the whole start-up (every robot 20 commands) within this
+START_PER_ROBOT_S = 10.0    # [s] ... plus this per robot (at least 30 s after the last start)
 
 
 def _separate_failure(n: int, waiting: list[str], late: list[str], boxes: dict[str, Any],
