@@ -245,3 +245,15 @@ def test_without_numba_it_names_the_extra(monkeypatch: pytest.MonkeyPatch) -> No
     assert not fast.available()
     with pytest.raises(RuntimeError, match=r'smc_tracker\[fast\]'):
         fast.simulate_fast(condition2(), [RunSpec()], 0.01)
+
+
+def test_simulate_backend_numba_is_the_kernel() -> None:
+    """``simulate(..., backend='numba')`` returns what ``simulate_fast`` returns."""
+    pytest.importorskip('numba', reason='the fast extra is not installed')
+    runs = [RunSpec(ControllerParams(dt=0.01), initial_pose=(0.2, -0.1, 0.3))]
+    a = simulate(condition2(), runs, 0.5, backend='numba')
+    b = fast.simulate_fast(condition2(), runs, 0.5)
+    np.testing.assert_array_equal(a.state, b.state)
+    assert a.signals.keys() == b.signals.keys()
+    for name in a.signals:
+        np.testing.assert_array_equal(a.signals[name], b.signals[name])
