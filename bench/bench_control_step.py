@@ -47,12 +47,12 @@ def sample_states(n_states: int, duration: float, dt: float = 0.001
     spec = RunSpec(params=prm, initial_pose=(4.0, 2.0, 0.0))
     res = simulate(condition2(), [spec], duration, dt=dt, backend='scalar', record=True)
     run = res.run(0)
-    k_steps = len(run['d_dot'])
+    k_steps = len(run.signal('d_dot'))
     ref_rows = [Reference(*row) for row in res.ref.tolist()]
     d = np.empty(k_steps + 1)
     d[0] = initial_memory(ref_rows[0], prm).d
-    d[1:] = d[0] + dt * np.cumsum(run['d_dot'])
-    state = run['state']
+    d[1:] = d[0] + dt * np.cumsum(run.signal('d_dot'))
+    state = run.state
     ok = np.flatnonzero(np.all(np.isfinite(state[:k_steps]), axis=1))
     pick = ok[np.linspace(0, len(ok) - 1, min(n_states, len(ok))).astype(int)]
     return [(tuple(float(c) for c in state[k]), ref_rows[k], float(d[k])) for k in pick]

@@ -61,8 +61,9 @@ def table(configs: list[str], delays: list[int], trajectory: str, duration: floa
         row = []
         for i in range(len(delays)):
             r = res.run(i)
-            m = compute_metrics(r['t'][:-1], r['xe'], r['ye'], r['the'], r['s1'], r['s2'],
-                                r['u1'], r['u2'], r['diverged_at'])
+            sig = r.signal
+            m = compute_metrics(r.step_t, sig('xe'), sig('ye'), sig('the'), sig('s1'),
+                                sig('s2'), sig('u1'), sig('u2'), r.diverged_at)
             row.append(m['steady_rms_position_error_m'])
         out['steady_rms_position_error_m'][cfg] = row
     return out

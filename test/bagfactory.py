@@ -20,6 +20,7 @@ from rosbags.typesys import get_typestore, Stores
 
 from smc_tracker.core.controllers import ControllerParams
 from smc_tracker.core.model import yaw_to_quat
+from smc_tracker.core.records import RunRecord
 from smc_tracker.core.references import condition2
 from smc_tracker.core.simulate import RunSpec, simulate_one
 from smc_tracker.interface import CONTROLLER_STATE_FIELDS, CONTROLLER_STATE_LABEL
@@ -30,8 +31,8 @@ T = TS.types
 
 
 def simulated_run(controller: str = 'smc', law: str = 'proposed', duration: float = 2.0,
-                  dt: float = 0.005) -> tuple[dict[str, Any], ControllerParams]:
-    """One offline run of Condition 2 from the origin; returns (run dict, params)."""
+                  dt: float = 0.005) -> tuple[RunRecord, ControllerParams]:
+    """One offline run of Condition 2 from the origin; returns (run record, params)."""
     prm = ControllerParams(controller=controller, law=law, dt=dt)
     traj = condition2()
     run = simulate_one(traj, RunSpec(params=prm), duration, dt, backend='scalar',
@@ -107,14 +108,14 @@ def array_msg(values: list[float], label: str = '') -> Any:
         data=np.asarray(values, dtype=np.float64))
 
 
-def run_messages(run: dict[str, Any], names: dict[str, str] | None = None,
+def run_messages(run: RunRecord, names: dict[str, str] | None = None,
                  state: bool = True, command: bool = True) -> list[tuple[str, str, int, Any]]:
     """(topic, type, bag time [ns], message) of a simulated run, in bag order."""
     nm = {'odom': '/odom', 'reference': '/reference', 'controller_state': '/controller_state',
           'wheel_torques': '/wheel_torques'}
     nm.update(names or {})
-    t, st, ref = run['t'], run['state'], run['ref']
-    k_ctrl = len(run['s1'])
+    t, st, ref = run.t, run.state, run.ref
+    k_ctrl = run.steps
     out = []
     for k in range(len(t)):
         if not np.all(np.isfinite(st[k])):
@@ -133,15 +134,16 @@ def run_messages(run: dict[str, Any], names: dict[str, str] | None = None,
                     row.append(ns // 1_000_000_000 + 1e-9 * (ns % 1_000_000_000))
                 elif f == 'status':
                     row.append(0.0)
-                elif f in run:
-                    row.append(float(run[f][k]))
+                elif run.has_signal(f):
+                    row.append(float(run.signal(f)[k]))
                 else:   # a node's fields a simulated run lacks: tracking forward, no stop
                     row.append(1.0 if f == 'direction' else 0.0)
             out.append((nm['controller_state'], 'std_msgs/msg/Float64MultiArray', ns + 30_000,
                         array_msg(row, CONTROLLER_STATE_LABEL)))
         if command:
             out.append((nm['wheel_torques'], 'std_msgs/msg/Float64MultiArray', ns + 40_000,
-                        array_msg([float(run['tau_r'][k]), float(run['tau_l'][k])])))
+                        array_msg([float(run.signal('tau_r')[k]),
+                                   float(run.signal('tau_l')[k])])))
     return out
 
 

@@ -91,10 +91,10 @@ def test_analyze_lockstep_equals_offline(tmp_path: Path, ros_domain: int) -> Non
 
     # the same control steps: t = stamp - t0 = k dt, k < K (as offline)
     res = analyze.analyze_bags([str(bag)], duration=DURATION)[0]
-    t = res['series']['t']
+    t = res['series'].t
     assert res['source'] == 'controller_state'
     assert len(t) == k_steps, (len(t), k_steps)
-    np.testing.assert_allclose(t, off_run['t'][:-1], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(t, off_run.t[:-1], rtol=0, atol=1e-9)
     assert res['run'].odom_t[-1] - res['run'].t0 < DURATION
 
     bad = {k: (ros[k], off[k]) for k in METRIC_KEYS if _differs(ros[k], off[k]) > REL_TOL}

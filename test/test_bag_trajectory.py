@@ -29,9 +29,9 @@ def _bag(tmp_path: Path, with_trajectory: bool) -> tuple[Path, dict]:
     run, _prm = simulated_run(duration=2.0, dt=0.01)
     traj = condition2()
     msgs = []
-    for k, t in enumerate(run['t']):
+    for k, t in enumerate(run.t):
         ns = T0_NS + int(round(float(t) * 1e9))
-        st = run['state'][k]
+        st = run.state[k]
         if not np.all(np.isfinite(st)):
             break
         msgs.append(('/odom', 'nav_msgs/msg/Odometry', ns + 20_000,
@@ -40,9 +40,10 @@ def _bag(tmp_path: Path, with_trajectory: bool) -> tuple[Path, dict]:
         r = traj.sample(max(0.0, float(t) - LAG))
         msgs.append(('/reference', 'trajectory_msgs/msg/MultiDOFJointTrajectory', ns + 10_000,
                      reference_msg(ns, float(t), np.array(r))))
-        if k < len(run['tau_r']):
+        if k < len(run.signal('tau_r')):
             msgs.append(('/wheel_torques', 'std_msgs/msg/Float64MultiArray', ns + 30_000,
-                         array_msg([float(run['tau_r'][k]), float(run['tau_l'][k])])))
+                         array_msg([float(run.signal('tau_r')[k]),
+                                    float(run.signal('tau_l')[k])])))
     if with_trajectory:
         sampled = from_reference(traj, 17.0, 0.05)
         msgs.append(('/active_trajectory', 'trajectory_msgs/msg/MultiDOFJointTrajectory',
@@ -57,8 +58,8 @@ def test_recorded_trajectory_is_evaluated_at_each_odometry_stamp(tmp_path: Path)
     s = bagio.aligned_series(rd)
     n = len(s['t'])
     # the same errors as the simulation that made the run (it sampled condition 2 exactly)
-    assert np.max(np.abs(s['xe'] - run['xe'][:n])) < 1e-9
-    assert np.max(np.abs(s['ye'] - run['ye'][:n])) < 1e-9
+    assert np.max(np.abs(s['xe'] - run.signal('xe')[:n])) < 1e-9
+    assert np.max(np.abs(s['ye'] - run.signal('ye')[:n])) < 1e-9
     # read from the (late) points instead: the lag shows, about v_r * LAG = 5 m/s * 5 ms
     pts = bagio.read_run(bag, trajectory=None)
     assert pts.reference_source.startswith('/reference (point stream')

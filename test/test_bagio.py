@@ -62,13 +62,13 @@ def test_counts_and_times_of_the_run(sim: tuple[dict[str, Any], Any],
                                      bags: dict[str, Path]) -> None:
     run, _ = sim
     r = bagio.read_run(bags['sqlite3'])
-    assert len(r.odom_t) == len(run['t'])
-    assert len(r.state) == len(run['s1'])
+    assert len(r.odom_t) == len(run.t)
+    assert len(r.state) == len(run.signal('s1'))
     assert r.t0 == pytest.approx(bf.T0_NS * 1e-9)
-    assert np.allclose(r.odom_t - r.t0, run['t'], atol=1e-9)
-    assert np.allclose(r.odom_pose[:, :2], run['state'][:, :2])
+    assert np.allclose(r.odom_t - r.t0, run.t, atol=1e-9)
+    assert np.allclose(r.odom_pose[:, :2], run.state[:, :2])
     assert r.state_fields == bagio.CONTROLLER_STATE_FIELDS
-    assert np.allclose(r.command, np.column_stack([run['tau_r'], run['tau_l']]))
+    assert np.allclose(r.command, np.column_stack([run.signal('tau_r'), run.signal('tau_l')]))
 
 
 def test_recomputed_surfaces_match_recorded(bags: dict[str, Path],
@@ -78,9 +78,9 @@ def test_recomputed_surfaces_match_recorded(bags: dict[str, Path],
     assert not r.has_state
     s = bagio.aligned_series(r, prm)
     assert s['source'] == 'recomputed'
-    k = len(run['s1'])
+    k = len(run.signal('s1'))
     for name in ('s1', 's2', 'u1', 'u2'):
-        assert np.allclose(s[name][:k], run[name], rtol=1e-7, atol=1e-7), name
+        assert np.allclose(s[name][:k], run.signal(name), rtol=1e-7, atol=1e-7), name
 
 
 def test_extra_and_renamed_topics(sim: tuple[dict[str, Any], Any], tmp_path: Path) -> None:

@@ -63,8 +63,8 @@ def offline_error() -> tuple[np.ndarray, np.ndarray]:
     spec = RunSpec(params=cfg.controller, initial_pose=cfg.initial_pose,
                    disturbance=cfg.disturbance)
     run = simulate(cfg.trajectory, [spec], cfg.duration, cfg.dt).run(0)
-    err = np.hypot(run['xe'], run['ye'])
-    return run['t'][:len(err)], err
+    err = np.hypot(run.signal('xe'), run.signal('ye'))
+    return run.t[:len(err)], err
 
 
 def bag_topics(bag: Path) -> dict[str, int]:

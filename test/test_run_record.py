@@ -78,7 +78,7 @@ def test_missing_signal_names_it_and_those_present() -> None:
     assert info.value.name == 'tau_r'
     assert str(info.value) == "the run has no signal 'tau_r'; it has: u1, s1"
     with pytest.raises(KeyError, match="no signal 'xe'; it has: u1, s1"):
-        run['xe']
+        run.signal('xe')
     assert run.has_signal('u1') and not run.has_signal('xe')
     with pytest.raises(MissingSignalError, match="no signal 'xe'"):
         metrics_of_run(run)   # the metrics need xe, ...: the error says which is missing
@@ -100,12 +100,15 @@ def test_record_is_frozen_and_read_only() -> None:
     _fields_equal(kept, run)
 
 
-def test_dict_era_access() -> None:
+def test_only_typed_access() -> None:
+    """The dict-era item access (run['t'], 'tau_r' in run) is gone: attributes and signal()."""
     run = _sim()
-    assert run['t'] is run.t and run['state'] is run.state and run['ref'] is run.ref
-    assert run['xe'] is run.signal('xe')
-    assert math.isnan(run['diverged_at'])
-    assert 'state' in run and 'tau_r' in run and 'nope' not in run
+    for key in ('t', 'state', 'diverged_at', 'xe'):
+        with pytest.raises(TypeError):
+            run[key]   # type: ignore[index]
+    with pytest.raises(TypeError):
+        'tau_r' in run   # type: ignore[operator]
+    assert not hasattr(run, 'keys') and not hasattr(run, '__getitem__')
     assert repr(run).startswith(f'RunRecord({K} steps, t ({K + 1},), signals [vdot, wdot, ')
 
 

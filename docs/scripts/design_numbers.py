@@ -85,13 +85,13 @@ def sdot_residuals() -> tuple[list[float], float]:
         run = res.run(i)
         resid = []
         for s, r, k, lg, tca in (('s1', 'r1', p.k1, p.l1, None), ('s2', 'r2', p.k2, p.l2, 1)):
-            sv = np.asarray(run[s])
-            dd = -(k * np.asarray(run[r]) + lg) * np.sign(sv)
+            sv = np.asarray(run.signal(s))
+            dd = -(k * np.asarray(run.signal(r)) + lg) * np.sign(sv)
             sdot = np.diff(sv) / dt
             ok = (np.sign(sv[1:]) == np.sign(sv[:-1])) \
-                & ((np.asarray(run['saturation'])[:-1].astype(int) & SAT_DET) == 0)
+                & ((np.asarray(run.signal('saturation'))[:-1].astype(int) & SAT_DET) == 0)
             if tca is not None:
-                ok &= np.abs(np.diff(np.asarray(run['theta_ca']))) < 1.0
+                ok &= np.abs(np.diff(np.asarray(run.signal('theta_ca')))) < 1.0
             resid.append(np.abs(sdot - dd[:-1])[ok])
         a = np.concatenate(resid)
         meds.append(float(np.median(a)))
@@ -137,7 +137,7 @@ def seeded(traj: PiecewiseVelocity, duration: float, cases: dict[str, Controller
     for i, k in enumerate(keys):
         run = res.run(i)
         m = metrics_of_run(run, specs[i].params)
-        m['diverged'] = not math.isnan(float(run['diverged_at']))
+        m['diverged'] = not math.isnan(float(run.diverged_at))
         out.setdefault(k, []).append(m)
     return out
 
@@ -191,8 +191,8 @@ def floor_table() -> dict[tuple[int, str], str]:
     out = {}
     for i, k in enumerate(keys):
         run = res.run(i)
-        if not math.isnan(float(run['diverged_at'])):
-            out[k] = f'diverges at {_g(float(run["diverged_at"]))} s'
+        if not math.isnan(float(run.diverged_at)):
+            out[k] = f'diverges at {_g(float(run.diverged_at))} s'
             continue
         m = metrics_of_run(run, specs[i].params)
         if m['settling_time_s'] is not None:

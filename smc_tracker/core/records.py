@@ -17,7 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 from types import MappingProxyType
-from typing import Any, Iterable, Literal, Mapping, overload
+from typing import Any, Iterable, Mapping
 
 import numpy as np
 
@@ -25,8 +25,6 @@ __all__ = ['RunRecord', 'MissingSignalError', 'STATE_COLUMNS', 'REF_COLUMNS']
 
 STATE_COLUMNS = 5   # x [m], y [m], theta [rad], v [m/s], w [rad/s]
 REF_COLUMNS = 8     # Reference field order: t [s], x, y [m], theta [rad], v, w, a, alpha
-# the record's own fields, reachable by the dict-era item access too
-_FIELDS = ('t', 'state', 'ref', 'disturbance', 'diverged_at')
 
 
 class MissingSignalError(KeyError):
@@ -141,25 +139,3 @@ class RunRecord:
         return RunRecord(self.t.copy(), self.state.copy(), self.ref.copy(),
                          self.disturbance.copy(), self.diverged_at,
                          {k: v.copy() for k, v in self.signals.items()}, self.source)
-
-    # the dict-era access (``run['xe']``, ``run['t']``, ``'tau_r' in run``), kept for
-    # scripts written against the former dict (bench/, docs/scripts/, test helpers); the
-    # package uses the attributes and :meth:`signal`
-    # the literal overload first (mypy calls a literal and str overlapping, as in typeshed)
-    @overload
-    def __getitem__(  # type: ignore[overload-overlap]
-            self, key: Literal['diverged_at']) -> float: ...
-
-    @overload
-    def __getitem__(self, key: str) -> np.ndarray: ...
-
-    def __getitem__(self, key: str) -> np.ndarray | float:
-        """Return a field (t, state, ref, disturbance, diverged_at), else the signal ``key``."""
-        if key in _FIELDS:
-            val: np.ndarray | float = getattr(self, key)
-            return val
-        return self.signal(key)
-
-    def __contains__(self, key: object) -> bool:
-        """Return whether ``key`` is a field or a signal of the run."""
-        return key in _FIELDS or key in self.signals
