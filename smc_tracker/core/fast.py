@@ -49,10 +49,10 @@ import numpy as np
 from smc_tracker.core.controllers import (ControllerParams, LAWS, LimitParams, REST_EPS,
                                           SAT_DET, SAT_TAU, SAT_V, SAT_VDOT, SAT_W, SAT_WDOT)
 from smc_tracker.core.disturbance import DisturbanceParams
-from smc_tracker.core.model import RobotParams, yaw_roundtrip
+from smc_tracker.core.model import RobotParams
 from smc_tracker.core.references import Trajectory
-from smc_tracker.core.simulate import (_disturbance_table, control_period, RunSpec, SIGNALS,
-                                       SimResult)
+from smc_tracker.core.simulate import (checked_signals, control_period, RunSpec,
+                                       shared_tables, SIGNALS, SimResult)
 
 
 def _import_numba() -> Any:
@@ -583,19 +583,11 @@ def simulate_fast(trajectory: Trajectory, runs: Sequence[RunSpec], duration: flo
         raise ValueError(msg)
     runs = list(runs)
     dt = control_period(runs, dt)
-    names = tuple(SIGNALS) if signals is None else tuple(signals)
-    unknown = [nm for nm in names if nm not in SIGNALS]
-    if unknown:
-        msg = f'unknown signal(s) {", ".join(map(repr, unknown))}; valid: {", ".join(SIGNALS)}'
-        raise ValueError(msg)
+    names = checked_signals(signals)
     _refuse_unknown(runs)
     n = len(runs)
-    k_steps = int(round(duration / dt))
-    t = np.arange(k_steps + 1) * dt
-    refs = np.array([tuple(trajectory.sample(float(tk))) for tk in t])
-    if yaw_through_quaternion:  # theta_r through the reference message's quaternion too
-        refs[:, 3] = yaw_roundtrip(refs[:, 3])
-    dist = _disturbance_table(runs, k_steps, dt)
+    k_steps, t, refs, dist = shared_tables(trajectory, runs, duration, dt,
+                                           yaw_through_quaternion)
     by: dict[tuple[Any, ...], list[int]] = {}
     for i, r in enumerate(runs):
         by.setdefault((r.params.controller, r.params.limits, r.params.robot), []).append(i)

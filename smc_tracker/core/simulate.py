@@ -157,6 +157,34 @@ def _disturbance_table(runs: Sequence[RunSpec], k_steps: int, dt: float) -> np.n
     return out
 
 
+def checked_signals(signals: Sequence[str] | None) -> tuple[str, ...]:
+    """Return the signal names to record (None: all of :data:`SIGNALS`); unknown ones refused."""
+    names = tuple(SIGNALS) if signals is None else tuple(signals)
+    unknown = [nm for nm in names if nm not in SIGNALS]
+    if unknown:
+        msg = f'unknown signal(s) {", ".join(map(repr, unknown))}; valid: {", ".join(SIGNALS)}'
+        raise ValueError(msg)
+    return names
+
+
+def shared_tables(trajectory: Trajectory, runs: Sequence[RunSpec], duration: float, dt: float,
+                  yaw_through_quaternion: bool
+                  ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+    """
+    Return what every backend computes once per call: K, t, the reference and disturbance tables.
+
+    K = round(duration / dt) steps; ``t`` (K+1,) [s]; the reference sampled at
+    k dt (K+1, 8) (theta_r through the quaternion round trip if asked);
+    the disturbance table of :func:`_disturbance_table`.
+    """
+    k_steps = int(round(duration / dt))
+    t = np.arange(k_steps + 1) * dt
+    refs = np.array([tuple(trajectory.sample(float(tk))) for tk in t])
+    if yaw_through_quaternion:  # theta_r through the reference message's quaternion too
+        refs[:, 3] = yaw_roundtrip(refs[:, 3])
+    return k_steps, t, refs, _disturbance_table(runs, k_steps, dt)
+
+
 def simulate(trajectory: Trajectory, runs: Sequence[RunSpec], duration: float,
              dt: float | None = None, backend: str = 'numpy',
              yaw_through_quaternion: bool = False, record: bool = True,
@@ -188,19 +216,10 @@ def simulate(trajectory: Trajectory, runs: Sequence[RunSpec], duration: float,
         from smc_tracker.core.fast import simulate_fast  # here: core.fast imports this module
         return simulate_fast(trajectory, runs, duration, dt, yaw_through_quaternion, record,
                              signals)
-    names = tuple(SIGNALS) if signals is None else tuple(signals)
-    unknown = [nm for nm in names if nm not in SIGNALS]
-    if unknown:
-        msg = f'unknown signal(s) {", ".join(map(repr, unknown))}; valid: {", ".join(SIGNALS)}'
-        raise ValueError(msg)
-    runs = list(runs)
+    names = checked_signals(signals)
     n = len(runs)
-    k_steps = int(round(duration / dt))
-    t = np.arange(k_steps + 1) * dt
-    refs = np.array([tuple(trajectory.sample(float(tk))) for tk in t])
-    if yaw_through_quaternion:  # theta_r through the reference message's quaternion too
-        refs[:, 3] = yaw_roundtrip(refs[:, 3])
-    dist = _disturbance_table(runs, k_steps, dt)
+    k_steps, t, refs, dist = shared_tables(trajectory, runs, duration, dt,
+                                           yaw_through_quaternion)
     kk = k_steps + 1 if record else 1
     # the numpy path writes every element of every group (no early stop): no nan fill
     alloc = np.full if backend == 'scalar' else (lambda shape, _v: np.empty(shape))
