@@ -32,6 +32,7 @@ import ros_common as rc  # type: ignore[import-not-found]  # noqa: E402
 RATE_HZ = 100.0
 MISSED_LIMIT = 0.01
 SETTLE_S = 3.0   # [s] after every robot commanded 20 times, before the measured window
+TRAJECTORY_RESOLUTION_S = 0.5   # [s] between the points of the trajectory message
 
 
 def _domain() -> int:
@@ -58,7 +59,13 @@ def fleet_params(out: Path, dt: float) -> Path:
         if key.endswith(('smc_controller', 'sim_robot', 'reference_publisher')):
             prm['dt'] = dt
         if key.endswith('reference_publisher'):
-            prm.update(duration=200.0, trajectory='circle')
+            # 200 s of circle (the last robot of 32 starts minutes after the first), as a
+            # trajectory of 401 points (every 0.5 s) rather than 4001: each controller
+            # converts, checks and republishes (active_trajectory) the whole trajectory at
+            # its start, 10x the CPU at 0.05 s, which kept the last separate-process robots
+            # from starting at all on 2 cores
+            prm.update(duration=200.0, trajectory='circle',
+                       trajectory_resolution=TRAJECTORY_RESOLUTION_S)
     out.write_text(yaml.safe_dump(data, sort_keys=False))
     return out
 
@@ -80,14 +87,14 @@ def run_fleet(n: int, seconds: float, work: Path, domain: int,
                                   rc.torque_stamp_ns)) for ns in names}
         procs.start('fleet', 'smc_tracker.ros.fleet', None,
                     args=['--namespaces', ','.join(names)])
-        startup_s, window, cpu0, cpu1, codes = _measure(
+        startup_s, window, cpu0, cpu1, codes, note = _measure(
             probe, procs, boxes, 120.0 + 5.0 * n, seconds, t_start,
             lambda waiting: (f'fleet of {n}: no commands from {waiting}; dead {procs.dead()}:\n'
                              f'{procs.log_tail("fleet")}'))
     wall = (window[1] - window[0]) / 1e9
     return _result('fleet (1 process)', n, 1, boxes, dt, window, seconds, startup_s,
                    (cpu1.get('fleet', 0.0) - cpu0.get('fleet', 0.0)) / wall, codes,
-                   load_before, rate_hz)
+                   load_before, rate_hz, note)
 
 
 def run_separate(n: int, seconds: float, work: Path, domain: int,
@@ -124,13 +131,13 @@ def run_separate(n: int, seconds: float, work: Path, domain: int,
                                     or any(d.startswith(f'{ns}_') for d in procs.dead()),
                                     wait):
                 late.append(ns)
-        startup_s, window, cpu0, cpu1, codes = _measure(
+        startup_s, window, cpu0, cpu1, codes, note = _measure(
             probe, procs, boxes, max(30.0, deadline - time.monotonic()), seconds, t_start,
             lambda waiting: _separate_failure(n, waiting, late, boxes, procs, t_start))
     wall = (window[1] - window[0]) / 1e9
     return _result('separate processes', n, 3 * n, boxes, dt, window, seconds, startup_s,
                    sum(cpu1[p] - cpu0.get(p, cpu1[p]) for p in cpu1) / wall, codes,
-                   load_before, rate_hz)
+                   load_before, rate_hz, note)
 
 
 SEPARATE_NODES = (('smc_controller', 'smc_tracker.ros.controller_node'),
@@ -164,17 +171,25 @@ def _separate_failure(n: int, waiting: list[str], late: list[str], boxes: dict[s
 
 def _measure(probe: Any, procs: Any, boxes: dict[str, Any], timeout: float, seconds: float,
              t_start: float, failure: Any) -> tuple[float, tuple[int, int], dict[str, float],
-                                                    dict[str, float], dict[str, int]]:
+                                                    dict[str, float], dict[str, int],
+                                                    str | None]:
     """
     Wait until every robot commanded, settle ``SETTLE_S``, measure ``seconds``; stop.
 
-    Return (start-up [s], measured window [ns], CPU seconds before and after, exit codes);
-    ``failure(waiting)`` is the message when a robot never commands or a process dies.
+    Return (start-up [s], measured window [ns], CPU seconds before and after, exit codes,
+    the start-up failure or None). ``failure(waiting)`` is the message when a robot never
+    commands or a process dies: a dead process ends the run (RuntimeError); robots that did
+    not start in time are measured as they are (no commands: 100 % missed), the others too,
+    and the message is kept (printed, and in the row as ``start_failure``).
     """
     ok = probe.spin_until(lambda: all(len(c) >= 20 for _o, c in boxes.values())
                           or bool(procs.dead()), timeout)
-    if not ok or procs.dead():
-        raise RuntimeError(failure([ns for ns, (_o, c) in boxes.items() if len(c) < 20]))
+    waiting = [ns for ns, (_o, c) in boxes.items() if len(c) < 20]
+    if procs.dead() or len(waiting) == len(boxes):
+        raise RuntimeError(failure(waiting))
+    note = None if ok else failure(waiting)
+    if note is not None:
+        print(note, flush=True)
     startup_s = time.monotonic() - t_start
     probe.spin_for(SETTLE_S)
     cpu0 = procs.cpu_seconds()
@@ -184,12 +199,13 @@ def _measure(probe: Any, procs: Any, boxes: dict[str, Any], timeout: float, seco
     cpu1 = procs.cpu_seconds()
     codes = procs.stop()
     probe.drain(0.3)
-    return startup_s, (t0, t1), cpu0, cpu1, codes
+    return startup_s, (t0, t1), cpu0, cpu1, codes, note
 
 
 def _result(mode: str, n: int, processes: int, boxes: dict[str, Any], dt: float,
             window: tuple[int, int], seconds: float, startup_s: float, cpu: float,
-            codes: dict[str, int], load_before: list[float], rate_hz: float) -> dict[str, Any]:
+            codes: dict[str, int], load_before: list[float], rate_hz: float,
+            note: str | None = None) -> dict[str, Any]:
     per_robot = []
     for ns, (odom, cmds) in boxes.items():
         st = rc.loop_stats(odom, cmds, dt, window)
@@ -206,7 +222,9 @@ def _result(mode: str, n: int, processes: int, boxes: dict[str, Any], dt: float,
                 [r['latency_ms']['p99'] for r in per_robot])),
             'cpu_cores_used': cpu,
             'exit_codes_nonzero': {k: v for k, v in codes.items() if v not in (0, -2)},
-            'load_before': load_before, 'load_after': rc.load_average()}
+            'load_before': load_before, 'load_after': rc.load_average(),
+            'started': sum(1 for _o, c in boxes.values() if len(c) >= 20),
+            'start_failure': note}
 
 
 HEADERS = ['mode', 'robots', 'processes', 'robots held (<1 % missed)', 'mean cmd/s',
@@ -218,7 +236,10 @@ def _row(r: dict[str, Any]) -> list[Any]:
     if 'error' in r:
         return [r['mode'], r['robots'], r['processes'], f'failed: {r["error"][:80]}',
                 *[''] * (len(HEADERS) - 4)]
-    return [r['mode'], r['robots'], r['processes'], f'{r["robots_held"]}/{r["robots"]}',
+    held = f'{r["robots_held"]}/{r["robots"]}'
+    if r.get('start_failure'):
+        held += f' ({r["started"]} started)'
+    return [r['mode'], r['robots'], r['processes'], held,
             r['mean_command_rate_hz'], r['min_command_rate_hz'],
             100 * r['worst_missed_fraction'], 100 * r['median_missed_fraction'],
             r['latency_p99_ms_median_over_robots'], r['cpu_cores_used'], r['startup_s'],
@@ -251,7 +272,8 @@ def run(fleet: tuple[int, ...], separate: tuple[int, ...], seconds: float,
     data = {'goal': {'missed_limit': MISSED_LIMIT, 'rate_hz': RATE_HZ, 'held': goal},
             'settings': {'fleet': list(fleet), 'separate': list(separate),
                          'seconds_per_run': seconds, 'settle_s': SETTLE_S, 'domain_id': domain,
-                         'trajectory': 'circle'},
+                         'trajectory': 'circle', 'trajectory_duration_s': 200.0,
+                         'trajectory_resolution_s': TRAJECTORY_RESOLUTION_S},
             'rows': rows}
     path = common.write_json('fleet', data, out_dir)
     print('\n## 100 Hz robots: one fleet process vs separate processes')
