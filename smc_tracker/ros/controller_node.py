@@ -49,7 +49,6 @@ from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy
 from smc_tracker import interface as ifc
 from smc_tracker.core.controllers import Command, ControllerParams
 from smc_tracker.core.path_timing import PlanLimits, time_plan
@@ -70,19 +69,6 @@ __all__ = ['SmcController', 'main']
 
 STATUS_TRACKING = cv.STATUS_TRACKING
 _WAIT_PERIOD = 0.05  # [s] wall: status period while the control timer does not run
-
-
-def _has_readers(pub: Any) -> bool:
-    """
-    Say whether a per-step message on ``pub`` can reach anyone.
-
-    A volatile topic with no matched subscription delivers a sample to nobody, now or
-    later (a late reader gets nothing of a volatile writer's past), so the message is
-    not published then; a transient-local override keeps every publication.
-    """
-    if pub.qos_profile.durability != DurabilityPolicy.VOLATILE:
-        return True
-    return pub.get_subscription_count() > 0
 
 
 class SmcController(Node):
@@ -380,7 +366,7 @@ class SmcController(Node):
                     cv.STATUS_WAITING, False, self.loop.rejected))
         if self.lockstep and self.outbox and self.cmd_pub.get_subscription_count() < 1:
             return
-        state_read = self.lockstep or _has_readers(self.state_pub)
+        state_read = self.lockstep or rq.has_readers(self.state_pub)
         for out, state_msg, stop in self.outbox:
             self._send_command(out, stop)
             if state_read:

@@ -101,6 +101,17 @@ def clock_msg(ns: int) -> Clock:
     return Clock(clock=ns_to_time(ns))
 
 
+def _covariances(pose_variance: float, twist_variance: float) -> tuple[list[float], list[float]]:
+    """Row-major 6x6 pose and twist covariances: diagonal 0, 1, 5 the variance, the rest 1e6."""
+    pc = [0.0] * 36
+    tc = [0.0] * 36
+    for i in range(6):
+        observed = i in (0, 1, 5)
+        pc[7 * i] = pose_variance if observed else _UNOBSERVED
+        tc[7 * i] = twist_variance if observed else _UNOBSERVED
+    return pc, tc
+
+
 def state_to_odom(state: Sequence[float], stamp_ns: int, frame_id: str = 'odom',
                   child_frame_id: str = 'base_link', pose_variance: float = 1e-6,
                   twist_variance: float = 1e-6) -> Odometry:
@@ -124,14 +135,7 @@ def state_to_odom(state: Sequence[float], stamp_ns: int, frame_id: str = 'odom',
     q.x, q.y, q.z, q.w = qx, qy, qz, qw
     msg.twist.twist.linear.x = v
     msg.twist.twist.angular.z = w
-    pc = [0.0] * 36
-    tc = [0.0] * 36
-    for i in range(6):
-        observed = i in (0, 1, 5)
-        pc[7 * i] = pose_variance if observed else _UNOBSERVED
-        tc[7 * i] = twist_variance if observed else _UNOBSERVED
-    msg.pose.covariance = pc
-    msg.twist.covariance = tc
+    msg.pose.covariance, msg.twist.covariance = _covariances(pose_variance, twist_variance)
     return msg
 
 
@@ -531,12 +535,7 @@ def _odom_blobs(frame_id: str, child_frame_id: str, pose_variance: float,
     w.string(child_frame_id)
     w.align(8)
     frames = w.value()
-    pc = [0.0] * 36
-    tc = [0.0] * 36
-    for i in range(6):
-        observed = i in (0, 1, 5)
-        pc[7 * i] = pose_variance if observed else _UNOBSERVED
-        tc[7 * i] = twist_variance if observed else _UNOBSERVED
+    pc, tc = _covariances(pose_variance, twist_variance)
     return frames, struct.pack('<36d', *pc), struct.pack('<36d', *tc)
 
 

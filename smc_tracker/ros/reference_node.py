@@ -36,7 +36,6 @@ from typing import Any
 from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy
 from smc_tracker import interface as ifc
 from smc_tracker.core.references import Reference
 from smc_tracker.ros import conversions as cv
@@ -49,19 +48,6 @@ from std_msgs.msg import Bool
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 __all__ = ['ReferencePublisher', 'main']
-
-
-def _has_readers(pub: Any) -> bool:
-    """
-    Say whether a per-step message on ``pub`` can reach anyone.
-
-    A volatile topic with no matched subscription delivers a sample to nobody, now or
-    later (a late reader gets nothing of a volatile writer's past), so the message is
-    not published then; a transient-local override keeps every publication.
-    """
-    if pub.qos_profile.durability != DurabilityPolicy.VOLATILE:
-        return True
-    return pub.get_subscription_count() > 0
 
 
 class ReferencePublisher(Node):
@@ -167,7 +153,7 @@ class ReferencePublisher(Node):
     def _flush(self) -> None:
         if self.lockstep and self.outbox and self.ref_pub.get_subscription_count() < 1:
             return
-        if self.lockstep or _has_readers(self.ref_pub):
+        if self.lockstep or rq.has_readers(self.ref_pub):
             for msg in self.outbox:
                 self.ref_pub.publish(msg)
         self.outbox.clear()
