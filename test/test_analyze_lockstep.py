@@ -92,7 +92,14 @@ def test_analyze_lockstep_equals_offline(tmp_path: Path, ros_domain: int) -> Non
     # the same control steps: t = stamp - t0 = k dt, k < K (as offline)
     res = analyze.analyze_bags([str(bag)], duration=DURATION)[0]
     t = res['series'].t
-    assert res['source'] == 'controller_state'
+    rd = res['run']
+    st_t = rd.state_field('t') if rd.has_state and 't' in rd.state_fields else None
+    assert res['source'] == 'controller_state', (
+        f'topics {rd.counts}, state topic {rd.state_topic!r}, {len(rd.state)} state rows, '
+        f'fields {rd.state_fields[:3]}..., t0 {rd.t0!r}, state t '
+        f'{None if st_t is None or not len(st_t) else (float(st_t.min()), float(st_t.max()))}, '
+        f'odometry t {float(rd.odom_t[0]) if len(rd.odom_t) else None}..'
+        f'{float(rd.odom_t[-1]) if len(rd.odom_t) else None}')
     assert len(t) == k_steps, (len(t), k_steps)
     np.testing.assert_allclose(t, off_run.t[:-1], rtol=0, atol=1e-9)
     assert res['run'].odom_t[-1] - res['run'].t0 < DURATION

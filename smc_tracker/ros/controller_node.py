@@ -102,6 +102,7 @@ class SmcController(Node):
         self.last_command: Any = None
         self.last_tick_wall = -1e9                      # [s] monotonic, last control tick
         self.last_wait_state = 0.0                      # [s] monotonic
+        self.last_wait_status = STATUS_TRACKING         # status the watchdog last published
         rel, latched = ifc.QOS_INPUT, ifc.QOS_LATCHED
         # lockstep runs as fast as the robot and the controller answer each other: a deeper
         # history keeps every message for a slower reader (the recorder)
@@ -403,17 +404,23 @@ class SmcController(Node):
         On sim time the control timer stands still without /clock (before the
         robot starts, or when it died); with ``trigger: odom`` no step runs
         while no odometry comes. The status (waiting, stale) and a stop are
-        then published from here, every ``_WAIT_PERIOD`` of wall time.
+        then published from here: a new status at the first check that sees it
+        (within ``max(dt, _WAIT_PERIOD / 2)`` of it), an unchanged one again
+        every ``_WAIT_PERIOD`` of wall time.
         """
         wall = time.monotonic()
         if wall - self.last_tick_wall <= max(2.0 * self.dt, _WAIT_PERIOD):
             return
-        if wall - self.last_wait_state < _WAIT_PERIOD:
+        status, detail = self.loop.watchdog_status(wall)
+        if status == STATUS_TRACKING:
+            return
+        # a new status (odometry just went stale) is published at this tick; an unchanged
+        # one is repeated every _WAIT_PERIOD
+        if status == self.last_wait_status and wall - self.last_wait_state < _WAIT_PERIOD:
             return
         self.last_wait_state = wall
-        status, detail = self.loop.watchdog_status(wall)
-        if status != STATUS_TRACKING:
-            self.publish_stop(status, detail)
+        self.last_wait_status = status
+        self.publish_stop(status, detail)
 
     def publish_diagnostics(self) -> None:
         """Publish the loop's health on ``/diagnostics`` (status, input ages, error, rate)."""
