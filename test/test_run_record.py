@@ -26,15 +26,20 @@ def _sim(backend: str = 'numpy') -> RunRecord:
     return simulate(condition2(), [SPEC], DURATION, backend=backend).run(0)
 
 
-def _fields_equal(a: RunRecord, b: RunRecord) -> None:
-    for name in ('t', 'state', 'ref', 'disturbance'):
-        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
-    assert (math.isnan(a.diverged_at) and math.isnan(b.diverged_at)) \
-        or a.diverged_at == b.diverged_at
-    assert list(a.signals) == list(b.signals)
-    for name in a.signals:
-        np.testing.assert_array_equal(a.signal(name), b.signal(name), err_msg=name)
-    assert a.source == b.source
+def _differing_fields(a: RunRecord, b: RunRecord) -> list[str]:
+    """Names of the fields (and signals) in which two records differ."""
+    out = [name for name in ('t', 'state', 'ref', 'disturbance')
+           if not np.array_equal(getattr(a, name), getattr(b, name))]
+    if not ((math.isnan(a.diverged_at) and math.isnan(b.diverged_at))
+            or a.diverged_at == b.diverged_at):
+        out.append('diverged_at')
+    if list(a.signals) != list(b.signals):
+        out.append('signal names')
+    out += [name for name in a.signals if name in b.signals
+            and not np.array_equal(a.signal(name), b.signal(name))]
+    if a.source != b.source:
+        out.append('source')
+    return out
 
 
 def test_simulated_run_shapes() -> None:
@@ -55,7 +60,13 @@ def test_simulated_run_shapes() -> None:
 
 @pytest.mark.parametrize('backend', ['numpy', 'scalar'])
 def test_simresult_run_and_simulate_one_agree(backend: str) -> None:
-    _fields_equal(_sim(backend), simulate_one(condition2(), SPEC, DURATION, backend=backend))
+    a = _sim(backend)
+    b = simulate_one(condition2(), SPEC, DURATION, backend=backend)
+    assert _differing_fields(a, b) == []
+    # the comparison sees a difference where there is one
+    moved = RunSpec(SPEC.params, initial_pose=(0.5, 0.0, 0.0), disturbance=SPEC.disturbance)
+    other = simulate_one(condition2(), moved, DURATION, backend=backend)
+    assert 'state' in _differing_fields(a, other)
 
 
 def test_batch_row_is_the_run_of_that_spec() -> None:
@@ -97,7 +108,7 @@ def test_record_is_frozen_and_read_only() -> None:
     assert res.state.flags.writeable   # the SimResult's own arrays stay writeable
     kept = run.copy()
     assert not np.shares_memory(kept.state, res.state)
-    _fields_equal(kept, run)
+    assert _differing_fields(kept, run) == []
 
 
 def test_only_typed_access() -> None:
