@@ -192,11 +192,7 @@ def _measure(probe: Any, procs: Any, boxes: dict[str, Any], timeout: float, seco
         print(note, flush=True)
     startup_s = time.monotonic() - t_start
     probe.spin_for(SETTLE_S)
-    cpu0 = procs.cpu_seconds()
-    t0 = time.time_ns()
-    probe.spin_for(seconds)
-    t1 = time.time_ns()
-    cpu1 = procs.cpu_seconds()
+    (t0, t1), cpu0, cpu1 = procs.measure_window(probe, seconds)
     codes = procs.stop()
     probe.drain(0.3)
     return startup_s, (t0, t1), cpu0, cpu1, codes, note

@@ -74,11 +74,7 @@ def run_loop(rate_hz: float, seconds: float, log_dir: Path, variant: str = BASEL
             msg = f'loop at {rate_hz} Hz did not start: dead {procs.dead()}; logs {tails}'
             raise RuntimeError(msg)
         probe.spin_for(warmup)
-        cpu0 = procs.cpu_seconds()
-        t0 = time.time_ns()
-        probe.spin_for(seconds)
-        t1 = time.time_ns()
-        cpu1 = procs.cpu_seconds()
+        (t0, t1), cpu0, cpu1 = procs.measure_window(probe, seconds)
         codes = procs.stop(names=['sim_robot'])
         codes.update(procs.stop())
         probe.drain(0.3)

@@ -66,11 +66,7 @@ def run_scale(n: int, seconds: float, work: Path, variant: str = bench_ros_loop.
             raise RuntimeError(msg)
         startup_s = time.monotonic() - t_start
         probe.spin_for(1.0)
-        cpu0 = procs.cpu_seconds()
-        t0 = time.time_ns()
-        probe.spin_for(seconds)
-        t1 = time.time_ns()
-        cpu1 = procs.cpu_seconds()
+        (t0, t1), cpu0, cpu1 = procs.measure_window(probe, seconds)
         procs.stop(names=[name for name, _ in procs.procs if name.endswith('sim_robot')])
         codes = procs.stop()
         probe.drain(0.3)

@@ -171,6 +171,15 @@ class NodeProcs:
                 continue
         return out
 
+    def measure_window(self, probe: Any, seconds: float
+                       ) -> tuple[tuple[int, int], dict[str, float], dict[str, float]]:
+        """Spin ``probe`` for ``seconds``: the window's (t0, t1) [ns] and the CPU before, after."""
+        cpu0 = self.cpu_seconds()
+        t0 = time.time_ns()
+        probe.spin_for(seconds)
+        t1 = time.time_ns()
+        return (t0, t1), cpu0, self.cpu_seconds()
+
     def log_tail(self, name: str, n: int = 20) -> str:
         """Return the last ``n`` lines of a node's log."""
         try:
