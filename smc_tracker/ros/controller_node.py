@@ -196,14 +196,10 @@ class SmcController(Node):
         self.loop.log.clear()
 
     # inputs -----------------------------------------------------------------------------
-    def _on_odom(self, msg: bytes | Odometry) -> None:
+    def _on_odom(self, msg: bytes) -> None:
         wall = time.monotonic()
-        try:
-            if isinstance(msg, bytes):
-                stamp, state, frame = cv.odom_from_cdr(msg)
-            else:
-                stamp, state = cv.odom_to_state(msg)
-                frame = cv.frame_of(msg)
+        try:   # a raw subscription: the serialized message
+            stamp, state, frame = cv.odom_from_cdr(msg)
         except ValueError as exc:
             self.loop.reject('odom', str(exc))
             if self.odom_triggered:

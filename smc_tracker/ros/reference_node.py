@@ -158,12 +158,11 @@ class ReferencePublisher(Node):
                 self.ref_pub.publish(msg)
         self.outbox.clear()
 
-    def _on_odom(self, msg: bytes | Odometry) -> None:
+    def _on_odom(self, msg: bytes) -> None:
         if not self.sched.wants_odometry():
             return
-        try:   # a corrupt odometry neither starts nor steps
-            stamp = (cv.odom_from_cdr(msg)[0] if isinstance(msg, bytes)
-                     else cv.odom_to_state(msg)[0])
+        try:   # serialized (a raw subscription); a corrupt odometry neither starts nor steps
+            stamp = cv.odom_from_cdr(msg)[0]
         except ValueError as exc:
             self.get_logger().warning(f'odometry ignored: {exc}', throttle_duration_sec=1.0)
             return

@@ -120,13 +120,9 @@ class SimRobot(Node):
         self.loop.log.clear()
 
     # inputs -----------------------------------------------------------------------------
-    def _on_torques(self, msg: bytes | Float64MultiArray) -> None:
-        try:
-            if isinstance(msg, bytes):
-                cmd, stamp, brake = cv.torques_from_cdr(msg, self.joint_order)
-            else:
-                cmd = cv.msg_to_torques(msg, self.joint_order)
-                stamp, brake = cv.command_stamp(msg), cv.command_brake(msg)
+    def _on_torques(self, msg: bytes) -> None:
+        try:   # a raw subscription: the serialized message
+            cmd, stamp, brake = cv.torques_from_cdr(msg, self.joint_order)
         except ValueError as exc:
             self.get_logger().warning(f'wheel_torques ignored: {exc}')
             return
