@@ -25,7 +25,7 @@ __all__ = [
     'STATUS_TRACKING', 'STATUS_WAITING', 'STATUS_ODOM_STALE', 'STATUS_REFERENCE_STALE',
     'STATUS_INPUT_REJECTED', 'STATUS_CLOCK_RESET', 'STATUS_SHUTDOWN', 'STATUS_NOT_FINITE',
     'STATUS_TEXT', 'QosSpec', 'QOS_INPUT', 'QOS_LATCHED', 'QOS_CLOCK', 'QOS_DIAGNOSTICS',
-    'qos_stream', 'TOPIC_QOS',
+    'qos_stream', 'LOCKSTEP_RECORDER_DEPTH', 'TOPIC_QOS',
 ]
 
 NS = 1_000_000_000  # nanoseconds per second
@@ -148,6 +148,13 @@ QOS_DIAGNOSTICS = QosSpec(10)                      # /diagnostics
 def qos_stream(lockstep: bool) -> QosSpec:
     """Return the profile of a per-period stream: deep in lockstep, where nothing may drop."""
     return QosSpec(1000 if lockstep else 10)
+
+
+# [messages] the recorder's reader of a per-period stream in lockstep: ten writer histories.
+# A backlog (points answered before the recorder's reader matched) is published in
+# acknowledged bursts of half a writer history (reference_node); a reader this deep holds a
+# backlog of up to ten thousand messages while the recorder writes it out
+LOCKSTEP_RECORDER_DEPTH = 10 * qos_stream(True).depth
 
 
 # the profile each topic is published with (recorder defaults, docs/interfaces.md)

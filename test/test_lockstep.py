@@ -116,3 +116,38 @@ def test_lockstep_equals_offline_condition2() -> None:
                               cfg.disturbance.__class__(enabled=False))],
                      DURATION, cfg.dt, backend='scalar', yaw_through_quaternion=True)
     assert np.max(np.abs(quiet.state[0, :, 0] - ros[:, 0])) > 1e-4
+
+
+def test_points_answered_before_the_reader_matched_all_reach_it() -> None:
+    # the recorder's reader of /reference can match after the loop started (one CI run:
+    # "no publisher after 5 s"); the points answered meanwhile wait in the publisher's
+    # outbox. Sent at once, a backlog longer than the writer's history (1000) lost its
+    # oldest points (that run recorded 1081 of 2000); sent in acknowledged bursts, none.
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from trajectory_msgs.msg import MultiDOFJointTrajectory
+    n = 2500      # odometry stamps answered before any reader: 2.5 writer histories
+    dt_ns = 10_000_000   # [ns] the config's dt
+    with claim_domain() as domain:
+        proc = start_node('smc_tracker.ros.reference_node', CONFIG, domain,
+                          extra_params={'lockstep': True, 'use_sim_time': True,
+                                        'duration': 40.0})
+        try:
+            with TestGraph(domain) as g:
+                qos = QoSProfile(depth=n, reliability=ReliabilityPolicy.RELIABLE)
+                pub = g.node.create_publisher(Odometry, 'odom', qos)
+                assert wait_for(lambda: pub.get_subscription_count() >= 1, 30.0, g.spin_once)
+                for k in range(n):
+                    pub.publish(cv.state_to_odom((0.0, 0.0, 0.0, 0.0, 0.0), k * dt_ns))
+                    if k % 100 == 99:   # paced: the node's odometry reader holds 1000
+                        g.spin_for(0.05)
+                g.spin_for(1.0)
+                points = g.subscribe('reference', MultiDOFJointTrajectory,
+                                     QoSProfile(depth=2 * n,
+                                                reliability=ReliabilityPolicy.RELIABLE))
+                wait_for(lambda: len(points) >= n, 30.0, g.spin_once)
+                g.spin_for(0.3)   # anything extra would show up here
+        finally:
+            stop_node(proc)
+            out = proc.communicate()[0]
+        stamps = [cv.time_to_ns(m.header.stamp) for m in points]
+        assert stamps == [k * dt_ns for k in range(n)], (len(stamps), out[-2000:])

@@ -1,5 +1,5 @@
 """
-``smc-tracker run --lockstep`` gives the recorder queues as deep as the publishers'.
+``smc-tracker run --lockstep`` gives the recorder queues deeper than the publishers'.
 
 In lockstep the graph runs as fast as the CPU allows; a recorder reading the
 per-period streams with the real-time depth (10) lost odometry under load
@@ -18,12 +18,13 @@ from typing import Any
 
 import pytest
 
-from smc_tracker.interface import qos_stream
+from smc_tracker.interface import LOCKSTEP_RECORDER_DEPTH, qos_stream
 from smc_tracker.tools import run_graph
 
 
 def test_streams_get_the_lockstep_depth_latched_topics_do_not() -> None:
-    deep = qos_stream(True).depth
+    deep = LOCKSTEP_RECORDER_DEPTH
+    assert deep > qos_stream(True).depth   # deeper than the writers (a late reader's backlog)
     assert run_graph.lockstep_depth('reliable,volatile,10') == f'reliable,volatile,{deep}'
     assert run_graph.lockstep_depth('best_effort,volatile,10') == f'best_effort,volatile,{deep}'
     assert run_graph.lockstep_depth('reliable,transient_local,1') == 'reliable,transient_local,1'
@@ -68,7 +69,7 @@ def _recorder_qos(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, extra: list[s
 @pytest.mark.ros
 def test_run_lockstep_records_with_deep_queues(tmp_path: Path,
                                                monkeypatch: pytest.MonkeyPatch) -> None:
-    deep = qos_stream(True).depth
+    deep = LOCKSTEP_RECORDER_DEPTH
     qos = _recorder_qos(tmp_path, monkeypatch, ['--lockstep'])
     volatile = [q for q in qos if q.split(',')[1] == 'volatile']
     assert volatile and all(int(q.split(',')[2]) >= deep for q in volatile), qos

@@ -35,6 +35,7 @@ from typing import Any
 
 from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.node import Node
 from smc_tracker import interface as ifc
 from smc_tracker.core.references import Reference
@@ -48,6 +49,8 @@ from std_msgs.msg import Bool
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 __all__ = ['ReferencePublisher', 'main']
+
+_ACK_TIMEOUT = Duration(seconds=2.0)   # lockstep: wait for one burst of queued points
 
 
 class ReferencePublisher(Node):
@@ -151,12 +154,36 @@ class ReferencePublisher(Node):
             self.fin_pub.publish(Bool(data=True))
 
     def _flush(self) -> None:
-        if self.lockstep and self.outbox and self.ref_pub.get_subscription_count() < 1:
+        if self.lockstep:
+            if self.outbox and self.ref_pub.get_subscription_count() >= 1:
+                self._publish_backlog()
             return
-        if self.lockstep or rq.has_readers(self.ref_pub):
+        if rq.has_readers(self.ref_pub):
             for msg in self.outbox:
                 self.ref_pub.publish(msg)
         self.outbox.clear()
+
+    def _publish_backlog(self) -> None:
+        """
+        Lockstep: publish the queued points in bursts the writer's history holds.
+
+        Points answered before ``reference`` had a reader (the loop runs as soon
+        as the robot's odometry readers have matched, the recorder's reader of
+        this topic can match later) wait in the outbox. Published at once, a
+        backlog longer than the history depth (KEEP_LAST) overwrote its oldest
+        points before the reader had them: a CI run recorded 1081 of 2000. So a
+        backlog goes out half a history at a time, each burst acknowledged
+        (reliable) before the next; one step's point, the usual case, is not waited on.
+        """
+        burst = max(1, self.ref_pub.qos_profile.depth // 2)
+        box, self.outbox = self.outbox, []
+        for i in range(0, len(box), burst):
+            for msg in box[i:i + burst]:
+                self.ref_pub.publish(msg)
+            if len(box) > burst and not self.ref_pub.wait_for_all_acked(_ACK_TIMEOUT):
+                self.get_logger().warning(
+                    f'reference: {min(burst, len(box) - i)} queued points not acknowledged '
+                    f'within {_ACK_TIMEOUT.nanoseconds / 1e9:g} s; a reader may miss some')
 
     def _on_odom(self, msg: bytes) -> None:
         if not self.sched.wants_odometry():

@@ -254,15 +254,17 @@ def lockstep_depth(qos_text: str) -> str:
     Return a recorder QoS text ('reliability,durability,depth') deep enough for lockstep.
 
     In lockstep the graph runs as fast as the CPU allows, so the recorder's
-    reader of a per-period stream (volatile) must queue as deep as the
-    publishers do (``interface.qos_stream(True)``): a busy recorder then falls
-    behind instead of losing messages. Latched topics are left as they are.
+    reader of a per-period stream (volatile) must queue deeper than the
+    publishers do (``interface.LOCKSTEP_RECORDER_DEPTH``, ten writer histories):
+    a busy recorder then falls behind instead of losing messages, and a
+    backlog sent when its reader matched late arrives whole. Latched topics
+    are left as they are.
     """
-    from smc_tracker.interface import qos_stream
+    from smc_tracker.interface import LOCKSTEP_RECORDER_DEPTH
     parts = qos_text.split(',')
     if len(parts) != 3 or parts[1] != 'volatile':
         return qos_text
-    depth = max(int(parts[2]), qos_stream(True).depth)
+    depth = max(int(parts[2]), LOCKSTEP_RECORDER_DEPTH)
     return f'{parts[0]},{parts[1]},{depth}'
 
 
