@@ -88,6 +88,10 @@
     joint_order: ['right', 'left']  # order of the wheels in the wheel_torques array
     frame_id: 'base_link'  # frame id of the TwistStamped commands
     lockstep: false  # compute exactly once per odometry stamp, with the reference of that stamp
+    lockstep_command_subscribers: 1  # lockstep: hold the first command until the command topic has
+    #   this many subscribers (the robot; a recorder too, to record every command)
+    lockstep_state_subscribers: 0  # lockstep: hold the first command until controller_state has
+    #   this many subscribers (a recorder that must get every row; 0 = do not wait)
     trigger: 'odom'  # what starts a control step outside lockstep: odom = the arrival of each
     #   odometry message, expected every dt (the default: at 100 Hz it measured an
     #   odometry-to-command latency p50 / p99 of 0.90 / 1.55 ms against 2.13 / 2.65 ms with timer,

@@ -15,8 +15,8 @@ import time
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
-from ros_helpers import (claim_domain, CONFIG, start_node, stop_node, TestGraph, wait_for,
-                         wait_for_controller)
+from ros_helpers import (claim_domain, CONFIG, start_node, stop_all, stop_node, TestGraph,
+                         wait_for, wait_for_controller)
 from smc_tracker.core.model import yaw_roundtrip
 from smc_tracker.core.references import Reference, Trajectory
 from smc_tracker.core.simulate import RunSpec, simulate
@@ -151,3 +151,37 @@ def test_points_answered_before_the_reader_matched_all_reach_it() -> None:
             out = proc.communicate()[0]
         stamps = [cv.time_to_ns(m.header.stamp) for m in points]
         assert stamps == [k * dt_ns for k in range(n)], (len(stamps), out[-2000:])
+
+
+def test_first_command_waits_for_the_state_readers() -> None:
+    # lockstep_state_subscribers: the first command (which lets the robot step) is held until
+    # controller_state has its reader, so that reader gets every row from the first step on
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    common = {'lockstep': True, 'use_sim_time': True}
+    with claim_domain() as domain:
+        procs = [start_node('smc_tracker.ros.controller_node', CONFIG, domain,
+                            extra_params={**common, 'lockstep_state_subscribers': 1}),
+                 start_node('smc_tracker.ros.reference_node', CONFIG, domain,
+                            extra_params=common)]
+        try:
+            with TestGraph(domain) as g:
+                cmds = g.subscribe('wheel_torques', Float64MultiArray)
+                qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+                pub = g.node.create_publisher(Odometry, 'odom', qos)
+                # the controller and the reference publisher read odometry
+                assert wait_for(lambda: pub.get_subscription_count() >= 2, 30.0, g.spin_once)
+                assert g.wait_for_publishers('wheel_torques', 1, 30.0)
+                g.spin_for(1.0)   # the trajectory (latched) reaches the controller
+                pub.publish(cv.state_to_odom((0.0, 0.0, 0.0, 0.0, 0.0), 0))
+                g.spin_for(2.0)
+                held = len(cmds)
+                states = g.subscribe('controller_state', Float64MultiArray)
+                wait_for(lambda: len(cmds) >= 1, 30.0, g.spin_once)
+                g.spin_for(0.3)
+        finally:
+            outs = stop_all(procs)
+    assert held == 0, (held, outs[0][-2000:])
+    assert len(cmds) == 1, (len(cmds), outs[0][-2000:])
+    rows = _tracking(states)
+    assert len(rows) == 1, [cv.controller_state_from_msg(m) for m in states]
+    assert cv.controller_state_from_msg(rows[0])['t'] == 0.0

@@ -209,6 +209,14 @@ def _controller_specs() -> tuple[ParamSpec, ...]:
         ParamSpec('lockstep', 'bool', False,
                   'compute exactly once per odometry stamp, with the reference of that stamp',
                   read_only=True),
+        ParamSpec('lockstep_command_subscribers', 'int', 1,
+                  'lockstep: hold the first command until the command topic has this many '
+                  'subscribers (the robot; a recorder too, to record every command)', '', 1,
+                  100, read_only=True),
+        ParamSpec('lockstep_state_subscribers', 'int', 0,
+                  'lockstep: hold the first command until controller_state has this many '
+                  'subscribers (a recorder that must get every row; 0 = do not wait)', '', 0,
+                  100, read_only=True),
         ParamSpec('trigger', 'string', 'odom',
                   'what starts a control step outside lockstep: odom = the arrival of each '
                   'odometry message, expected every dt (the default: at 100 Hz it measured '

@@ -100,6 +100,7 @@ class SmcController(Node):
         self.commands_sent = 0
         self.tracking_since_stop = False
         self.last_command: Any = None
+        self.readers_ready = False   # lockstep: the per-step topics' readers have matched
         self.last_tick_wall = -1e9                      # [s] monotonic, last control tick
         self.last_wait_state = 0.0                      # [s] monotonic
         self.last_wait_status = STATUS_TRACKING         # status the watchdog last published
@@ -207,8 +208,10 @@ class SmcController(Node):
             self._drain_log()
             return
         if self.loop.answered(stamp):
-            if stamp == self.loop.last_answered and self.last_command is not None:
-                self.cmd_pub.publish(self.last_command)  # the robot resent: answer again
+            # the robot resent: answer again (unless the answer waits for its readers)
+            if (stamp == self.loop.last_answered and self.last_command is not None
+                    and not self.outbox):
+                self.cmd_pub.publish(self.last_command)
             return
         ok = self.loop.on_odometry(stamp, state, frame, wall)
         if not ok:
@@ -361,7 +364,7 @@ class SmcController(Node):
                 self.state_pub.publish(cv.controller_state_msg(
                     cv.ns_to_sec(max(0, self.get_clock().now().nanoseconds)), None,
                     cv.STATUS_WAITING, False, self.loop.rejected))
-        if self.lockstep and self.outbox and self.cmd_pub.get_subscription_count() < 1:
+        if self.lockstep and self.outbox and not self._lockstep_readers():
             return
         state_read = self.lockstep or rq.has_readers(self.state_pub)
         for out, state_msg, stop in self.outbox:
@@ -369,6 +372,21 @@ class SmcController(Node):
             if state_read:
                 self.state_pub.publish(state_msg)
         self.outbox.clear()
+
+    def _lockstep_readers(self) -> bool:
+        """
+        Say whether the lockstep run may start: its per-step topics have their readers.
+
+        The loop waits for the first command, so holding it holds the run: a
+        recorder whose readers matched late would otherwise miss the first rows
+        (volatile topics keep nothing for a reader that comes later).
+        """
+        if not self.readers_ready:
+            f = self.pm.flat
+            self.readers_ready = (
+                self.cmd_pub.get_subscription_count() >= f['lockstep_command_subscribers']
+                and self.state_pub.get_subscription_count() >= f['lockstep_state_subscribers'])
+        return self.readers_ready
 
     def publish_stop(self, status: int, detail: str = '') -> None:
         """Publish a stop command and its controller_state (status ``status``)."""

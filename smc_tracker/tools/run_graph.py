@@ -171,6 +171,10 @@ def node_overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
         over['sim_robot']['publish_clock'] = True
         # odom subscribers before the first step: recorder, controller, reference publisher
         over['sim_robot']['lockstep_subscribers'] = 3
+        # and the first command waits for the recorder: wheel_torques / cmd_vel (robot,
+        # recorder), controller_state (recorder, this process's monitor)
+        over['smc_controller'].update(lockstep_command_subscribers=2,
+                                      lockstep_state_subscribers=2)
     else:  # the same readers must have matched before a free-running robot starts
         over['sim_robot']['start_subscribers'] = 3
     return over
