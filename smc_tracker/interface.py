@@ -146,14 +146,23 @@ QOS_DIAGNOSTICS = QosSpec(10)                      # /diagnostics
 
 
 def qos_stream(lockstep: bool) -> QosSpec:
-    """Return the profile of a per-period stream: deep in lockstep, where nothing may drop."""
-    return QosSpec(1000 if lockstep else 10)
+    """
+    Return the profile of a per-period stream: deep in lockstep, where nothing may drop.
+
+    Lockstep runs the robot and the controller as fast as they answer each other;
+    a reader that gets no CPU for a while (the recorder, on a loaded machine)
+    falls behind, and a KEEP_LAST writer overwrites what it has not acknowledged.
+    A CI run lost 16 consecutive odometry messages from the bag with a history of
+    1000; 10000 hold several seconds of a stalled reader (a history takes memory
+    only for the messages it holds).
+    """
+    return QosSpec(10000 if lockstep else 10)
 
 
 # [messages] the recorder's reader of a per-period stream in lockstep: ten writer histories.
 # A backlog (points answered before the recorder's reader matched) is published in
 # acknowledged bursts of half a writer history (reference_node); a reader this deep holds a
-# backlog of up to ten thousand messages while the recorder writes it out
+# backlog of ten writer histories while the recorder writes it out
 LOCKSTEP_RECORDER_DEPTH = 10 * qos_stream(True).depth
 
 

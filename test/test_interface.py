@@ -24,7 +24,7 @@ def test_bag_reader_uses_the_interface_layout() -> None:
 def test_qos_spec_text() -> None:
     assert ifc.QOS_LATCHED.text == 'reliable,transient_local,1'
     assert ifc.QOS_CLOCK.text == 'best_effort,volatile,10'
-    assert ifc.qos_stream(True).depth == 1000 and ifc.qos_stream(False).depth == 10
+    assert ifc.qos_stream(True).depth == 10000 and ifc.qos_stream(False).depth == 10
 
 
 def _string_constants(path: Path) -> list[tuple[int, str]]:
