@@ -25,7 +25,7 @@ import itertools
 import math
 from typing import Any
 
-from independent_runs import circle_rms, run_graph
+from independent_runs import circle_rms, run_graph, run_graphs
 import numpy as np
 import pytest
 from ros_helpers import claim_domain, wait_for
@@ -41,6 +41,9 @@ def _speeds(res: Any) -> np.ndarray:
 @pytest.mark.slow
 def test_circle_1_m_s_five_runs_and_3_m_s() -> None:
     duration = 12.0   # [s] of circle; the RMS is over 6 .. 12 s
+    # one graph at a time: run side by side (run_graphs), the graphs' latencies move the
+    # error: two at a time measured 4.1 mm in one of five runs beside two niced busy
+    # loops, six at once 2.5 mm, where one at a time gave 0.25-0.51 mm
     rms = []
     for _ in range(5):
         with claim_domain() as d:
@@ -93,10 +96,13 @@ def test_stop_at_the_end_and_hold_10_s(stamped: bool) -> None:
 @pytest.mark.slow
 def test_every_start_up_order_starts_tracking_at_the_initial_offset() -> None:
     offset = 0.3   # [m] the robot starts this far outside the circle's start point
-    for order in itertools.permutations(('controller', 'reference', 'robot')):
-        with claim_domain() as d:
-            res = run_graph(d, {'circle.speed': 1.0, 'circle.duration': 10.0}, {}, 6.0,
-                            initial=(2.0 + offset, 0.0, math.pi / 2), order=order, gap=1.0)
+    orders = list(itertools.permutations(('controller', 'reference', 'robot')))
+    # the six graphs at once, each on its own domain (run_graphs): what is checked (the
+    # start stamp and the error there) does not depend on the CPU's latency
+    results = run_graphs([(({'circle.speed': 1.0, 'circle.duration': 10.0}, {}, 6.0),
+                           {'initial': (2.0 + offset, 0.0, math.pi / 2), 'order': order,
+                            'gap': 1.0}) for order in orders])
+    for order, res in zip(orders, results):
         rows = [s for s in res.states if s['status'] == 0.0]
         assert rows, (order, res.outputs[0][-2000:])
         assert res.start_ns is not None and res.traj is not None
