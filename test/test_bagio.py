@@ -178,3 +178,27 @@ def test_salvage_reads_the_intact_prefix(bags: dict[str, Path], tmp_path: Path,
     assert np.array_equal(part.odom_t, full.odom_t[:n])
     assert np.array_equal(part.odom_pose, full.odom_pose[:n])
     assert np.array_equal(part.state, full.state[:len(part.state)])
+
+
+def test_a_resent_stamp_is_read_once_the_first_kept(sim: tuple[dict[str, Any], Any],
+                                                    bags: dict[str, Path],
+                                                    tmp_path: Path) -> None:
+    # lockstep: a start held longer than lockstep_resend leaves the first odometry (and the
+    # reference's answer to it) twice in the bag, the copy received a second later; the copy
+    # here carries another pose, so keeping the wrong one would show
+    msgs = bf.run_messages(sim[0])
+    first = {topic: m for topic, _typ, _ns, m in msgs[:2]}
+    ns0 = min(ns for _t, _typ, ns, _m in msgs)
+    od = first['/odom']
+    copy_odom = bf.odom_msg(od.header.stamp.sec * 1_000_000_000 + od.header.stamp.nanosec,
+                            od.pose.pose.position.x + 0.5, od.pose.pose.position.y, 0.0, 0.0, 0.0)
+    dup = [('/odom', 'nav_msgs/msg/Odometry', ns0 + 1_000_000_000 + 7, copy_odom),
+           ('/reference', 'trajectory_msgs/msg/MultiDOFJointTrajectory',
+            ns0 + 1_000_000_000 + 8, first['/reference'])]
+    bag = bf.write_bag(tmp_path / 'resent', msgs + dup, 'mcap')
+    got, want = bagio.read_run(bag), bagio.read_run(bags['mcap'])
+    assert got.counts['/odom'] == want.counts['/odom'] + 1   # the copy is in the bag
+    assert np.array_equal(got.odom_t, want.odom_t)
+    assert np.array_equal(got.odom_pose, want.odom_pose)
+    assert np.array_equal(got.ref_t, want.ref_t)
+    assert bagio.metrics_from_run(got) == bagio.metrics_from_run(want)

@@ -594,10 +594,22 @@ def read_run(bag_path: str | Path, odom: str = 'odom', reference: str = 'referen
 
 
 def _by_stamp(a: np.ndarray) -> np.ndarray:
-    """Rows in stamp order (column 0); ``a`` itself when they already are."""
-    if len(a) < 2 or bool(np.all(a[1:, 0] >= a[:-1, 0])):
+    """
+    Rows in stamp order (column 0), one per stamp; ``a`` itself when they already are.
+
+    Of rows with the same stamp the first received is kept: in lockstep the
+    robot resends an odometry message no command answered (``lockstep_resend``)
+    and the reference publisher answers it again, so a start held for a while
+    leaves the same stamp several times in the bag.
+    """
+    if len(a) < 2:
         return a
-    return a[np.argsort(a[:, 0], kind='stable')]
+    if not bool(np.all(a[1:, 0] >= a[:-1, 0])):
+        a = a[np.argsort(a[:, 0], kind='stable')]
+    new = a[1:, 0] != a[:-1, 0]
+    if bool(np.all(new)):
+        return a
+    return a[np.concatenate(([True], new))]
 
 
 def _read_run(src: Any, path: str, bag: Path, odom: str, reference: str, command: str | None,
