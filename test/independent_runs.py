@@ -74,7 +74,7 @@ def run_graph(domain: int, ref_params: dict[str, Any], ctl_params: dict[str, Any
               gap: float = 0.0, log_dir: Path | None = None,
               repo: Path | None = None,
               actions: Sequence[tuple[float, Callable[[Any], None]]] = (),
-              from_active: bool = False) -> RunResult:
+              from_active: bool = False, latched_states: bool = False) -> RunResult:
     """
     Start the nodes in ``order`` (``gap`` [s] apart), record ``run_time`` [s], stop.
 
@@ -84,6 +84,9 @@ def run_graph(domain: int, ref_params: dict[str, Any], ctl_params: dict[str, Any
     the nodes of another checkout (a baseline); default this one.
     ``from_active``: ``run_time`` and the actions count from the controller's first
     ``active_trajectory`` (tracking started) instead of the first odometry.
+    ``latched_states``: the controller keeps its last 1000 ``controller_state`` rows
+    for a late reader (a transient-local override) and the probe reads them so, so
+    the rows before the probe matched are heard too.
     """
     from geometry_msgs.msg import Twist, TwistStamped
     from nav_msgs.msg import Odometry
@@ -95,6 +98,9 @@ def run_graph(domain: int, ref_params: dict[str, Any], ctl_params: dict[str, Any
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
     ctl = {'output_mode': 'cmd_vel', 'cmd_vel_type': 'stamped' if stamped else 'unstamped',
            **ctl_params}
+    if latched_states:
+        ctl.update({'qos_overrides./controller_state.publisher.durability': 'transient_local',
+                    'qos_overrides./controller_state.publisher.depth': 1000})
     ref = {'trajectory': 'circle', **ref_params}
     procs: dict[str, Any] = {}
     logs = log_dir or Path('/tmp')
@@ -116,7 +122,10 @@ def run_graph(domain: int, ref_params: dict[str, Any], ctl_params: dict[str, Any
         cmd_rx: list[float] = []
         g.node.create_subscription(TwistStamped if stamped else Twist, 'cmd_vel',
                                    lambda _m: cmd_rx.append(time.time()), 100)
-        states = g.subscribe('controller_state', Float64MultiArray)
+        states = g.subscribe('controller_state', Float64MultiArray,
+                             QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
+                             if latched_states else None)
         active = g.subscribe('active_trajectory', MultiDOFJointTrajectory, latched)
         points = g.subscribe('reference', MultiDOFJointTrajectory)
         try:

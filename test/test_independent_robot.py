@@ -98,37 +98,25 @@ def test_every_start_up_order_starts_tracking_at_the_initial_offset() -> None:
     offset = 0.3   # [m] the robot starts this far outside the circle's start point
     orders = list(itertools.permutations(('controller', 'reference', 'robot')))
     # the six graphs at once, each on its own domain (run_graphs): what is checked (the
-    # start stamp and the error there) does not depend on the CPU's latency
-    results = run_graphs([(({'circle.speed': 1.0, 'circle.duration': 10.0}, {}, 6.0),
+    # start stamp and the error there) does not depend on the CPU's latency.
+    # controller_state is kept for a late reader (latched_states): a controller started
+    # last tracks at once, before the probe's reader has matched it (a CI run heard its
+    # first row 0.76 s after the start when the rows were volatile)
+    # The recording runs 3 s from the controller's first tracking step (from_active): from
+    # the first odometry it missed the controller's start once, when the six graphs' 18
+    # processes started beside two busy loops
+    results = run_graphs([(({'circle.speed': 1.0, 'circle.duration': 10.0}, {}, 3.0),
                            {'initial': (2.0 + offset, 0.0, math.pi / 2), 'order': order,
-                            'gap': 1.0}) for order in orders])
+                            'gap': 1.0, 'latched_states': True, 'from_active': True})
+                          for order in orders])
     for order, res in zip(orders, results):
         rows = [s for s in res.states if s['status'] == 0.0]
         assert rows, (order, res.outputs[0][-2000:])
-        assert res.start_ns is not None and res.traj is not None
-        start = res.start_ns / 1e9   # [s] the start the controller announced (latched)
-        if rows[0]['t'] == pytest.approx(start, abs=1e-6):   # float s
-            # the probe heard the first tracking step: the controller's own error there
-            e0 = math.hypot(rows[0]['xe'], rows[0]['ye'])
-            seen = 'controller_state'
-        else:
-            # the probe's reader of controller_state matched after the start (the controller
-            # started last and tracked at once: a CI run's first row came 0.76 s late), so
-            # the start is checked on the robot's odometry, heard since the robot started
-            # earlier: the start is one of its stamps, the pose there at the initial offset
-            at = np.flatnonzero(np.abs(res.odom_t - start) < 1e-6)
-            assert at.size == 1, (order, start, rows[0]['t'], res.odom_t[:3])
-            r0 = res.traj.sample(0.0)
-            e0 = math.hypot(res.odom[at[0], 0] - r0.x, res.odom[at[0], 1] - r0.y)
-            seen = 'odometry'
-            # and the first step heard tracked the trajectory from that start: its error is
-            # the odometry's at its stamp against the reference at (stamp - start)
-            j = np.flatnonzero(np.abs(res.odom_t - rows[0]['t']) < 1e-6)
-            assert j.size == 1, (order, rows[0]['t'])
-            r = res.traj.sample(rows[0]['t'] - start)
-            e_row = math.hypot(res.odom[j[0], 0] - r.x, res.odom[j[0], 1] - r.y)
-            assert math.hypot(rows[0]['xe'], rows[0]['ye']) == pytest.approx(e_row, abs=1e-5)
-        print(f'order {order}: error at the first tracking step {e0:.6f} m (from {seen})')
+        assert res.start_ns is not None
+        first = rows[0]
+        assert first['t'] == pytest.approx(res.start_ns / 1e9, abs=1e-6), order   # float s
+        e0 = math.hypot(first['xe'], first['ye'])
+        print(f'order {order}: error at the first tracking step {e0:.6f} m')
         assert e0 == pytest.approx(offset, abs=1e-3), order
 
 

@@ -121,16 +121,19 @@ def test_lockstep_equals_offline_condition2() -> None:
 def test_points_answered_before_the_reader_matched_all_reach_it() -> None:
     # the recorder's reader of /reference can match after the loop started (one CI run:
     # "no publisher after 5 s"); the points answered meanwhile wait in the publisher's
-    # outbox. Sent at once, a backlog longer than the writer's history (1000) lost its
-    # oldest points (that run recorded 1081 of 2000); sent in acknowledged bursts, none.
+    # outbox. Sent at once, a backlog longer than the writer's history lost its oldest
+    # points (that run recorded 1081 of 2000); sent in acknowledged bursts, none. The
+    # history is set to 1000 here (bursts of 500), so the backlog is 2.5 histories; a
+    # burst waits for the readers' acknowledgement, which came about 2.7 s after it
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from trajectory_msgs.msg import MultiDOFJointTrajectory
-    n = 2500      # odometry stamps answered before any reader: 2.5 writer histories
+    n = 2500      # odometry stamps answered before any reader
     dt_ns = 10_000_000   # [ns] the config's dt
     with claim_domain() as domain:
         proc = start_node('smc_tracker.ros.reference_node', CONFIG, domain,
                           extra_params={'lockstep': True, 'use_sim_time': True,
-                                        'duration': 40.0})
+                                        'duration': 40.0,
+                                        'qos_overrides./reference.publisher.depth': 1000})
         try:
             with TestGraph(domain) as g:
                 qos = QoSProfile(depth=n, reliability=ReliabilityPolicy.RELIABLE)
@@ -138,13 +141,13 @@ def test_points_answered_before_the_reader_matched_all_reach_it() -> None:
                 assert wait_for(lambda: pub.get_subscription_count() >= 1, 30.0, g.spin_once)
                 for k in range(n):
                     pub.publish(cv.state_to_odom((0.0, 0.0, 0.0, 0.0, 0.0), k * dt_ns))
-                    if k % 100 == 99:   # paced: the node's odometry reader holds 1000
+                    if k % 100 == 99:   # paced, well within the node's odometry reader
                         g.spin_for(0.05)
                 g.spin_for(1.0)
                 points = g.subscribe('reference', MultiDOFJointTrajectory,
                                      QoSProfile(depth=2 * n,
                                                 reliability=ReliabilityPolicy.RELIABLE))
-                wait_for(lambda: len(points) >= n, 30.0, g.spin_once)
+                wait_for(lambda: len(points) >= n, 60.0, g.spin_once)
                 g.spin_for(0.3)   # anything extra would show up here
         finally:
             stop_node(proc)
@@ -172,16 +175,21 @@ def test_first_command_waits_for_the_state_readers() -> None:
                 assert wait_for(lambda: pub.get_subscription_count() >= 2, 30.0, g.spin_once)
                 assert g.wait_for_publishers('wheel_torques', 1, 30.0)
                 g.spin_for(1.0)   # the trajectory (latched) reaches the controller
-                pub.publish(cv.state_to_odom((0.0, 0.0, 0.0, 0.0, 0.0), 0))
-                g.spin_for(2.0)
+                odom0 = cv.state_to_odom((0.0, 0.0, 0.0, 0.0, 0.0), 0)
+                pub.publish(odom0)
+                g.spin_for(1.5)
+                pub.publish(odom0)   # as the robot resends an unanswered odometry
+                g.spin_for(1.0)
                 held = len(cmds)
                 states = g.subscribe('controller_state', Float64MultiArray)
                 wait_for(lambda: len(cmds) >= 1, 30.0, g.spin_once)
                 g.spin_for(0.3)
         finally:
             outs = stop_all(procs)
+    # nothing while held, the resend included; then the one command, once
     assert held == 0, (held, outs[0][-2000:])
     assert len(cmds) == 1, (len(cmds), outs[0][-2000:])
+    assert 'first command held for the readers' in outs[0], outs[0][-2000:]
     rows = _tracking(states)
     assert len(rows) == 1, [cv.controller_state_from_msg(m) for m in states]
     assert cv.controller_state_from_msg(rows[0])['t'] == 0.0

@@ -45,13 +45,14 @@ class _NoMonitor:
         pass
 
 
-def _recorder_qos(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, extra: list[str]
-                  ) -> list[str]:
-    seen: dict[str, Any] = {}
+def _launched(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, extra: list[str]
+              ) -> dict[str, dict[str, Any]]:
+    """Return the per-node overrides ``run`` hands to ``launch`` (no node started)."""
+    seen: dict[str, dict[str, Any]] = {}
 
     def fake_launch(graph: Any, overrides: dict[str, dict[str, Any]], monitor: Any,
                     storage: str = 'mcap') -> None:
-        seen.update(overrides['bag_recorder'])
+        seen.update(overrides)
         msg = 'stopped by the test'
         raise RuntimeError(msg)
 
@@ -62,8 +63,34 @@ def _recorder_qos(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, extra: list[s
     args = parser.parse_args(['--bag', str(tmp_path / 'bag'), '--domain-id', '7', '--quiet',
                               *extra])
     assert run_graph.main(args) == 1
-    assert seen, 'the recorder was not configured'
-    return list(seen['qos'])
+    assert seen.get('bag_recorder'), 'the recorder was not configured'
+    return seen
+
+
+def _recorder_qos(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, extra: list[str]
+                  ) -> list[str]:
+    return list(_launched(tmp_path, monkeypatch, extra)['bag_recorder']['qos'])
+
+
+def test_lockstep_readers_count_what_is_recorded() -> None:
+    # the first command waits for the robot (+ the recorder of the command topic) and for
+    # the monitor (+ the recorder of controller_state); a topic not recorded is not waited for
+    want = {'lockstep_command_subscribers': 2, 'lockstep_state_subscribers': 2}
+    assert run_graph.lockstep_readers(None, 'torque') == want
+    assert run_graph.lockstep_readers(['/r1/cmd_vel', 'controller_state'], 'cmd_vel') == want
+    assert run_graph.lockstep_readers(['odom', 'cmd_vel'], 'torque') == {
+        'lockstep_command_subscribers': 1, 'lockstep_state_subscribers': 1}
+    assert run_graph.lockstep_readers(['odom', 'wheel_torques'], 'torque') == {
+        'lockstep_command_subscribers': 2, 'lockstep_state_subscribers': 1}
+
+
+@pytest.mark.ros
+def test_run_lockstep_waits_for_the_recorders_readers(tmp_path: Path,
+                                                      monkeypatch: pytest.MonkeyPatch) -> None:
+    ctl = _launched(tmp_path, monkeypatch, ['--lockstep'])['smc_controller']
+    assert ctl['lockstep_command_subscribers'] == 2 and ctl['lockstep_state_subscribers'] == 2
+    real_time = _launched(tmp_path / 'rt', monkeypatch, [])['smc_controller']
+    assert 'lockstep_state_subscribers' not in real_time
 
 
 @pytest.mark.ros

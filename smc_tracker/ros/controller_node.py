@@ -383,9 +383,16 @@ class SmcController(Node):
         """
         if not self.readers_ready:
             f = self.pm.flat
-            self.readers_ready = (
-                self.cmd_pub.get_subscription_count() >= f['lockstep_command_subscribers']
-                and self.state_pub.get_subscription_count() >= f['lockstep_state_subscribers'])
+            have = (self.cmd_pub.get_subscription_count(),
+                    self.state_pub.get_subscription_count())
+            need = (f['lockstep_command_subscribers'], f['lockstep_state_subscribers'])
+            self.readers_ready = have[0] >= need[0] and have[1] >= need[1]
+            if not self.readers_ready:
+                self.get_logger().info(
+                    f'lockstep: first command held for the readers (have, need): '
+                    f'{self.cmd_pub.topic_name} {have[0]}/{need[0]}, '
+                    f'{self.state_pub.topic_name} {have[1]}/{need[1]}',
+                    throttle_duration_sec=2.0)
         return self.readers_ready
 
     def publish_stop(self, status: int, detail: str = '') -> None:

@@ -50,7 +50,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 __all__ = ['ReferencePublisher', 'main']
 
-_ACK_TIMEOUT = Duration(seconds=2.0)   # lockstep: wait for one burst of queued points
+_NO_WAIT = Duration(seconds=0)   # wait_for_all_acked: look, do not wait
 
 
 class ReferencePublisher(Node):
@@ -72,6 +72,7 @@ class ReferencePublisher(Node):
         self.dt: float = f['dt']
         self.lockstep: bool = f['lockstep']
         self.outbox: list[bytes] = []   # serialized reference points
+        self.backlog = False   # lockstep: a backlog is going out burst by burst
         latched = ifc.QOS_LATCHED
         # reliable, depth 10; lockstep answers every odometry message as fast as the loop
         # runs: a deeper history keeps every point for a slower reader (the recorder)
@@ -172,18 +173,23 @@ class ReferencePublisher(Node):
         this topic can match later) wait in the outbox. Published at once, a
         backlog longer than the history depth (KEEP_LAST) overwrote its oldest
         points before the reader had them: a CI run recorded 1081 of 2000. So a
-        backlog goes out half a history at a time, each burst acknowledged
-        (reliable) before the next; one step's point, the usual case, is not waited on.
+        backlog goes out half a history at a time, the next burst only once the
+        readers acknowledged the last (reliable); nothing blocks: until then the
+        points wait in the outbox and the 20 ms timer looks again. One step's
+        point, the usual case, goes out at once.
         """
         burst = max(1, self.ref_pub.qos_profile.depth // 2)
-        box, self.outbox = self.outbox, []
-        for i in range(0, len(box), burst):
-            for msg in box[i:i + burst]:
+        if not self.backlog and len(self.outbox) <= burst:
+            for msg in self.outbox:
                 self.ref_pub.publish(msg)
-            if len(box) > burst and not self.ref_pub.wait_for_all_acked(_ACK_TIMEOUT):
-                self.get_logger().warning(
-                    f'reference: {min(burst, len(box) - i)} queued points not acknowledged '
-                    f'within {_ACK_TIMEOUT.nanoseconds / 1e9:g} s; a reader may miss some')
+            self.outbox.clear()
+            return
+        if self.backlog and not self.ref_pub.wait_for_all_acked(_NO_WAIT):
+            return
+        for msg in self.outbox[:burst]:
+            self.ref_pub.publish(msg)
+        del self.outbox[:burst]
+        self.backlog = bool(self.outbox)
 
     def _on_odom(self, msg: bytes) -> None:
         if not self.sched.wants_odometry():

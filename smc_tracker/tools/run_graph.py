@@ -171,10 +171,6 @@ def node_overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
         over['sim_robot']['publish_clock'] = True
         # odom subscribers before the first step: recorder, controller, reference publisher
         over['sim_robot']['lockstep_subscribers'] = 3
-        # and the first command waits for the recorder: wheel_torques / cmd_vel (robot,
-        # recorder), controller_state (recorder, this process's monitor)
-        over['smc_controller'].update(lockstep_command_subscribers=2,
-                                      lockstep_state_subscribers=2)
     else:  # the same readers must have matched before a free-running robot starts
         over['sim_robot']['start_subscribers'] = 3
     return over
@@ -270,6 +266,22 @@ def lockstep_depth(qos_text: str) -> str:
         return qos_text
     depth = max(int(parts[2]), LOCKSTEP_RECORDER_DEPTH)
     return f'{parts[0]},{parts[1]},{depth}'
+
+
+def lockstep_readers(topics: Sequence[str] | None, output_mode: str) -> dict[str, int]:
+    """
+    Return the controller's lockstep reader counts for a run recording ``topics``.
+
+    The first command waits for them, so that the recorder gets every row: the
+    command topic is read by the robot and, when recorded, the recorder;
+    ``controller_state`` by this process's monitor and, when recorded, the
+    recorder. ``topics`` None: the recorder's defaults (both recorded).
+    """
+    from smc_tracker.params.schema import RECORDED_TOPICS   # the recorder's default topics
+    names = {str(t).rstrip('/').rsplit('/', 1)[-1] for t in (topics or RECORDED_TOPICS)}
+    cmd = 'cmd_vel' if output_mode == 'cmd_vel' else 'wheel_torques'
+    return {'lockstep_command_subscribers': 1 + (cmd in names),
+            'lockstep_state_subscribers': 1 + ('controller_state' in names)}
 
 
 def check_rt_priority(priority: int) -> None:
@@ -710,6 +722,9 @@ def main(args: argparse.Namespace) -> int:
         overrides['bag_recorder']['qos'] = [
             lockstep_depth(q) if getattr(args, 'lockstep', False) else q
             for _t, q in rec_topics.values()]
+    if getattr(args, 'lockstep', False):
+        overrides['smc_controller'].update(lockstep_readers(
+            overrides['bag_recorder'].get('topics') or rec_cfg.get('topics'), cfg.output_mode))
     if args.json is not None and not str(args.json).strip():
         msg = f'--json needs a path, got {args.json!r}'
         raise BadInputError(msg)
