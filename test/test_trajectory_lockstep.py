@@ -73,7 +73,11 @@ def test_lockstep_through_the_trajectory_topic_equals_offline() -> None:
     seen: set[int] = set()
     odom = [m for m in odom if not (cv.time_to_ns(m.header.stamp) in seen
                                     or seen.add(cv.time_to_ns(m.header.stamp)))]
-    assert len(odom) == k_steps + 1
+    # (seen once in CI beside other load: no odometry at all reached the probe although the
+    # controller tracked; not reproduced in six runs, three beside two busy loops): the
+    # counts and the robot's log say which side stopped
+    assert len(odom) == k_steps + 1, (len(odom), len(states), len(active),
+                                      outs[-1][-2000:] if len(outs) > 1 else 'no robot')
     ros = np.array([cv.odom_to_state(m)[1] for m in odom])
     spec = RunSpec(cfg.controller, cfg.initial_pose, cfg.initial_velocity, cfg.disturbance)
     off = simulate(QuatReference(cfg.trajectory), [spec], DURATION, cfg.dt, backend='scalar',
