@@ -118,13 +118,16 @@ def test_lockstep_equals_offline_condition2() -> None:
     assert np.max(np.abs(quiet.state[0, :, 0] - ros[:, 0])) > 1e-4
 
 
-def test_points_answered_before_the_reader_matched_all_reach_it() -> None:
+@pytest.mark.parametrize('history', [{'depth': 1000}, {'history': 'keep_all', 'depth': 10}],
+                         ids=['keep_last_1000', 'keep_all'])
+def test_points_answered_before_the_reader_matched_all_reach_it(history: dict) -> None:
     # the recorder's reader of /reference can match after the loop started (one CI run:
     # "no publisher after 5 s"); the points answered meanwhile wait in the publisher's
     # outbox. Sent at once, a backlog longer than the writer's history lost its oldest
     # points (that run recorded 1081 of 2000); sent in acknowledged bursts, none. The
     # history is set to 1000 here (bursts of 500), so the backlog is 2.5 histories; a
-    # burst waits for the readers' acknowledgement, which came about 2.7 s after it
+    # burst waits for the readers' acknowledgement, which came about 2.7 s after it.
+    # With a KEEP_ALL history (it overwrites nothing, whatever its depth) it goes out at once
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from trajectory_msgs.msg import MultiDOFJointTrajectory
     n = 2500      # odometry stamps answered before any reader
@@ -133,7 +136,8 @@ def test_points_answered_before_the_reader_matched_all_reach_it() -> None:
         proc = start_node('smc_tracker.ros.reference_node', CONFIG, domain,
                           extra_params={'lockstep': True, 'use_sim_time': True,
                                         'duration': 40.0,
-                                        'qos_overrides./reference.publisher.depth': 1000})
+                                        **{f'qos_overrides./reference.publisher.{k}': v
+                                           for k, v in history.items()}})
         try:
             with TestGraph(domain) as g:
                 qos = QoSProfile(depth=n, reliability=ReliabilityPolicy.RELIABLE)

@@ -37,6 +37,7 @@ from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.qos import HistoryPolicy
 from smc_tracker import interface as ifc
 from smc_tracker.core.references import Reference
 from smc_tracker.ros import conversions as cv
@@ -178,7 +179,10 @@ class ReferencePublisher(Node):
         points wait in the outbox and the 20 ms timer looks again. One step's
         point, the usual case, goes out at once.
         """
-        burst = max(1, self.ref_pub.qos_profile.depth // 2)
+        qos = self.ref_pub.qos_profile
+        # KEEP_ALL (a qos_overrides history) overwrites nothing: no bursts
+        burst = (len(self.outbox) if qos.history == HistoryPolicy.KEEP_ALL
+                 else max(1, qos.depth // 2))
         if not self.backlog and len(self.outbox) <= burst:
             for msg in self.outbox:
                 self.ref_pub.publish(msg)
