@@ -183,11 +183,6 @@ class ReferencePublisher(Node):
         # KEEP_ALL (a qos_overrides history) overwrites nothing: no bursts
         burst = (len(self.outbox) if qos.history == HistoryPolicy.KEEP_ALL
                  else max(1, qos.depth // 2))
-        if not self.backlog and len(self.outbox) <= burst:
-            for msg in self.outbox:
-                self.ref_pub.publish(msg)
-            self.outbox.clear()
-            return
         if self.backlog and not self.ref_pub.wait_for_all_acked(_NO_WAIT):
             return
         for msg in self.outbox[:burst]:
