@@ -186,24 +186,22 @@ def _claimed_run(job: tuple[tuple[Any, ...], dict[str, Any]]) -> RunResult:
         return run_graph(d, *args, **kwargs)
 
 
-def run_graphs(jobs: Sequence[tuple[tuple[Any, ...], dict[str, Any]]],
-               at_once: int | None = None) -> list[RunResult]:
+def run_graphs(jobs: Sequence[tuple[tuple[Any, ...], dict[str, Any]]]) -> list[RunResult]:
     """
     Run several :func:`run_graph` (``(args, kwargs)`` after the domain) at the same time.
 
     Each runs in its own process (spawned: a fresh rclpy) on a domain of its own
     (:func:`claim_domain`), so the graphs do not hear each other; the results come
-    back in the order of ``jobs``; ``at_once`` of them at a time (default all). A
-    graph here needs little CPU (a 50 Hz robot, a controller answering it, a
-    100 Hz reference stream): six at once take about the time of one, where in a
-    row they took six times as long; what they share is the CPU's latency, which
-    moves a tracking error (``at_once`` for the tests that measure one).
+    back in the order of ``jobs``. A graph here needs little CPU (a 50 Hz robot,
+    a controller answering it, a 100 Hz reference stream): six at once take
+    about the time of one; what they share is the CPU's latency, which moves a
+    tracking error, so only tests that measure none run this way.
     ``actions`` must be picklable (module-level functions).
     """
     import concurrent.futures
     import multiprocessing
     ctx = multiprocessing.get_context('spawn')
-    with concurrent.futures.ProcessPoolExecutor(at_once or len(jobs), mp_context=ctx) as pool:
+    with concurrent.futures.ProcessPoolExecutor(len(jobs), mp_context=ctx) as pool:
         return list(pool.map(_claimed_run, jobs))
 
 
