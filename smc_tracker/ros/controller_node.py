@@ -60,6 +60,7 @@ from smc_tracker.ros import diagnostics as dg
 from smc_tracker.ros import qos as rq
 from smc_tracker.ros.controller_loop import ActiveTrajectory, ControllerLoop, LoopConfig, Step
 from smc_tracker.ros.declaring import declaring
+from smc_tracker.ros.fastpath import now_ns, ReaderCheck
 from smc_tracker.ros.node_main import run_node
 from smc_tracker.ros.params import ParameterManager
 from std_msgs.msg import Bool, Float64MultiArray
@@ -117,6 +118,7 @@ class SmcController(Node):
                                                    out)
             self.state_pub = rq.create_publisher(self, Float64MultiArray, ifc.CONTROLLER_STATE,
                                                  out)
+            self.state_readers = ReaderCheck(self.state_pub)
             self.active_pub = rq.create_publisher(self, MultiDOFJointTrajectory,
                                                   ifc.ACTIVE_TRAJECTORY, latched)
             # raw: the odometry is read from its bytes (conversions.odom_from_cdr), not
@@ -291,9 +293,12 @@ class SmcController(Node):
         """Return the command, the controller_state (messages or bytes), and if it is a stop."""
         stamp, cmd = step.stamp, step.cmd
         t = cv.ns_to_sec(stamp)
+        # the controller_state is built only when it can reach a reader (None otherwise)
+        want_state = self.lockstep or self.state_readers()
         if cmd is None:
-            return self.stop_command(stamp), cv.stop_state_msg(t, step.status,
-                                                               self.loop.rejected), True
+            return self.stop_command(stamp), (cv.stop_state_msg(t, step.status,
+                                                                self.loop.rejected)
+                                              if want_state else None), True
         try:
             if self.cmd_vel_mode:
                 out: Any = (cv.velocity_to_twist_stamped(step.v, step.w, stamp,
@@ -301,8 +306,9 @@ class SmcController(Node):
                             if self.stamped else cv.velocity_to_twist(step.v, step.w))
             else:   # serialized: no message object, no rclpy conversion (the fleet's cost)
                 out = cv.torques_cdr(cmd.tau_r, cmd.tau_l, self.joint_order, stamp)
-            state: Any = cv.controller_state_cdr(t, cmd, step.status, False,
-                                                 self.loop.rejected, step.held)
+            state: Any = (cv.controller_state_cdr(t, cmd, step.status, False,
+                                                  self.loop.rejected, step.held)
+                          if want_state else None)
         except cv.NonFiniteError as exc:
             self.get_logger().warning(f'status {cv.STATUS_NOT_FINITE}: {exc}; stop')
             return self.stop_command(stamp), cv.stop_state_msg(t, cv.STATUS_NOT_FINITE,
@@ -366,10 +372,9 @@ class SmcController(Node):
                     cv.STATUS_WAITING, False, self.loop.rejected))
         if self.lockstep and self.outbox and not self._lockstep_readers():
             return
-        state_read = self.lockstep or rq.has_readers(self.state_pub)
         for out, state_msg, stop in self.outbox:
             self._send_command(out, stop)
-            if state_read:
+            if state_msg is not None:   # None: no reader when it was built (_messages)
                 self.state_pub.publish(state_msg)
         self.outbox.clear()
 
@@ -413,7 +418,7 @@ class SmcController(Node):
     def _tick(self) -> None:
         """Step on the latest odometry and reference, or a stop (timer tick or odom arrival)."""
         self.last_tick_wall = time.monotonic()
-        now = self.get_clock().now().nanoseconds
+        now = now_ns(self.get_clock())
         step = self.loop.tick(now, self.last_tick_wall)
         self._emit([step])
         self._drain_log()

@@ -112,6 +112,8 @@ class Fleet:
                  context: Any = None, start_timeout: float = 10.0) -> None:
         """Create every node but the robots (see :meth:`spin_once`, which adds them)."""
         from rclpy.experimental import EventsExecutor
+        from rclpy.task import Future
+        self._never = Future
         self.namespaces = list(namespaces)
         self.node_names = list(nodes)
         self.context = context
@@ -151,8 +153,15 @@ class Fleet:
         return not self.robots_pending
 
     def spin_once(self, timeout: float = _WAIT) -> None:
-        """Dispatch callbacks; create the robots once every controller holds a trajectory."""
-        self.executor.spin_once(timeout_sec=timeout)
+        """
+        Dispatch every callback due within ``timeout`` [s]; create the robots once ready.
+
+        The executor runs the events of the whole window in C++ (a future that
+        never completes, with a time-out), not one event per call: at 16
+        robots that is about 10,000 events a second that no longer return to
+        Python in between.
+        """
+        self.executor.spin_until_future_complete(self._never(), timeout)
         if self.robots_pending:
             waited = time.monotonic() - self.created
             if all(c.loop.trajs for c in self._controllers()) or waited > self.start_timeout:

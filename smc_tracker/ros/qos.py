@@ -171,16 +171,3 @@ def unused_overrides(node: Node, warn: bool = True) -> list[str]:
             f'QoS overrides that match no endpoint of this node (they change nothing): '
             f'{", ".join(unused)}; the node has: {", ".join(declared) or "none"}')
     return unused
-
-
-def has_readers(pub: Publisher) -> bool:
-    """
-    Say whether a per-step message on ``pub`` can reach anyone.
-
-    A volatile topic with no matched subscription delivers a sample to nobody, now or
-    later (a late reader gets nothing of a volatile writer's past), so the message is
-    not published then; a transient-local override keeps every publication.
-    """
-    if pub.qos_profile.durability != DurabilityPolicy.VOLATILE:
-        return True
-    return pub.get_subscription_count() > 0

@@ -43,6 +43,7 @@ from smc_tracker.core.references import Reference
 from smc_tracker.ros import conversions as cv
 from smc_tracker.ros import qos as rq
 from smc_tracker.ros.declaring import declaring
+from smc_tracker.ros.fastpath import now_ns, ReaderCheck
 from smc_tracker.ros.node_main import run_node
 from smc_tracker.ros.params import ParameterManager, StartupError
 from smc_tracker.ros.reference_loop import Emit, scheduler_from_flat
@@ -81,6 +82,7 @@ class ReferencePublisher(Node):
         with declaring(self.pm):   # the qos_overrides.* parameters
             self.ref_pub = rq.create_publisher(self, MultiDOFJointTrajectory, ifc.REFERENCE,
                                                deep)
+            self.ref_readers = ReaderCheck(self.ref_pub)
             self.path_pub = rq.create_publisher(self, Path, ifc.REFERENCE_PATH, latched)
             self.fin_pub = rq.create_publisher(self, Bool, ifc.REFERENCE_FINISHED, latched)
             self.traj_pub = rq.create_publisher(self, MultiDOFJointTrajectory, ifc.TRAJECTORY,
@@ -140,7 +142,9 @@ class ReferencePublisher(Node):
 
     def _send(self, out: Emit) -> None:
         f = self.pm.flat
-        for p in out.points:
+        # a point nobody can read is not even serialized (lockstep keeps every one: _flush)
+        points = out.points if self.lockstep or self.ref_readers() else ()
+        for p in points:
             try:   # serialized: no message object, no rclpy conversion (the fleet's cost)
                 msg = cv.reference_cdr(p.ref, p.stamp, p.from_start, f['frame_id'],
                                        f['child_frame_id'])
@@ -160,7 +164,7 @@ class ReferencePublisher(Node):
             if self.outbox and self.ref_pub.get_subscription_count() >= 1:
                 self._publish_backlog()
             return
-        if rq.has_readers(self.ref_pub):
+        if self.ref_readers():
             for msg in self.outbox:
                 self.ref_pub.publish(msg)
         self.outbox.clear()
@@ -201,7 +205,7 @@ class ReferencePublisher(Node):
         self._send(self.sched.on_odometry(stamp))
 
     def _tick(self) -> None:
-        self._send(self.sched.tick(self.get_clock().now().nanoseconds))
+        self._send(self.sched.tick(now_ns(self.get_clock())))
 
 
 def main(args: list[str] | None = None) -> None:

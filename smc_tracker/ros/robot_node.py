@@ -41,6 +41,7 @@ from smc_tracker.ros import conversions as cv
 from smc_tracker.ros import diagnostics as dg
 from smc_tracker.ros import qos as rq
 from smc_tracker.ros.declaring import declaring
+from smc_tracker.ros.fastpath import now_ns
 from smc_tracker.ros.node_main import run_node
 from smc_tracker.ros.params import ParameterManager
 from smc_tracker.ros.robot_loop import OdomOut, robot_loop_from_flat
@@ -109,7 +110,7 @@ class SimRobot(Node):
         return self.loop.sim_time()
 
     def _now(self) -> int:
-        return self.get_clock().now().nanoseconds
+        return now_ns(self.get_clock())
 
     def _drain_log(self) -> None:
         if not self.loop.log:   # the usual step: nothing to log
