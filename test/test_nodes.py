@@ -92,6 +92,31 @@ def test_reference_publisher_publishes_path_reference_and_finished(domain: int) 
         assert m.header.frame_id == 'map'
 
 
+def test_reference_publisher_drops_its_odometry_subscription_once_started(domain: int) -> None:
+    """Started by the first odometry, the node no longer reads /odom (nor matches it)."""
+    with TestGraph(domain) as g:
+        refs = g.subscribe('reference', MultiDOFJointTrajectory)
+        odom_pub = g.node.create_publisher(Odometry, 'odom', 10)
+        proc = start_node(REFERENCE, CONFIG, domain, extra_params={'duration': 30.0})
+        try:
+            # before the start: the reference publisher reads the odometry
+            assert wait_for(lambda: odom_pub.get_subscription_count() >= 1, 30.0, g.spin_once)
+            assert not refs
+            deadline = time.monotonic() + 40.0
+            while not refs:   # until the start was heard (the first point arrives)
+                odom_pub.publish(cv.state_to_odom((0.0, 0.0, 0.0, 0.0, 0.0), time.time_ns()))
+                g.spin_for(0.05)
+                assert time.monotonic() < deadline, 'no reference after 40 s of odometry'
+            # started: the subscription is gone, the points keep coming
+            assert wait_for(lambda: odom_pub.get_subscription_count() == 0, 10.0, g.spin_once)
+            n = len(refs)
+            g.spin_for(0.5)
+            assert len(refs) > n
+        finally:
+            stop_all([proc])
+    assert cv.msg_to_reference(refs[0])[1].t < 0.5   # the run started at an odometry
+
+
 def test_robot_publishes_odom_and_clock_and_stops_without_commands(domain: int) -> None:
     procs = []
     try:

@@ -92,6 +92,18 @@ def test_after_the_duration_the_final_pose_at_rest_and_finished_once() -> None:
     assert r.v != 0.0                                  # so the rest is not trivial
 
 
+def test_a_tick_without_readers_samples_nothing_and_ends_at_the_same_tick() -> None:
+    with_points = _sched(start_mode='immediate', duration=2.0)
+    without = _sched(start_mode='immediate', duration=2.0)
+    for now in range(0, 3 * NS, 10 * MS):
+        a, b = with_points.tick(now), without.tick(now, point=False)
+        assert b.points == ()
+        assert a.points, now
+        assert a.finished == b.finished, now
+    assert without.finished and without.log == with_points.log
+    assert without.log == [('info', 'reference finished at t = 2.000 s')]
+
+
 def test_lockstep_answers_each_odometry_at_k_dt() -> None:
     s = _sched(lockstep=True, dt=0.01, duration=0.05)
     assert s.tick(NS) == Emit()                        # the timer streams nothing

@@ -145,11 +145,15 @@ class ReferenceScheduler:
             self.log.append(('error', f'reference not published: stamp must be >= 0 ns, '
                                       f'got {stamp_ns!r}'))
             return _NOTHING
+        return Emit((RefPoint(stamp_ns, from_start_ns, ref),), self._end(t))
+
+    def _end(self, t: float) -> bool:
+        """Say whether run time ``t`` [s] ends the run now (true once), and log it."""
         done = t >= self.duration and not self.finished
         if done:
             self.finished = True
             self.log.append(('info', f'reference finished at t = {t:.3f} s'))
-        return Emit((RefPoint(stamp_ns, from_start_ns, ref),), done)
+        return done
 
     def on_odometry(self, stamp: int) -> Emit:
         """
@@ -170,8 +174,13 @@ class ReferenceScheduler:
         """Say whether an odometry message can change anything (lockstep, or the start due)."""
         return self.cfg.lockstep or (self.t_start_ns is None and self.cfg.start_mode == 'odom')
 
-    def tick(self, now: int) -> Emit:
-        """Timer tick at clock time ``now`` [ns] (not lockstep): the point that holds now."""
+    def tick(self, now: int, point: bool = True) -> Emit:
+        """
+        Timer tick at clock time ``now`` [ns] (not lockstep): the point that holds now.
+
+        ``point`` False (nobody reads the points): no point is sampled, only
+        the end is kept track of (``finished`` at the same tick as with points).
+        """
         if self.t_start_ns is None:
             if self.cfg.start_mode != 'immediate':
                 return _NOTHING
@@ -179,6 +188,8 @@ class ReferenceScheduler:
         if now < self.t_start_ns:
             return _NOTHING
         rel = now - self.t_start_ns
+        if not point:
+            return Emit((), self._end(ns_to_sec(rel)))
         return self._emit(ns_to_sec(rel), now, rel)
 
 

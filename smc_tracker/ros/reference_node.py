@@ -18,11 +18,12 @@ Start: at the first odometry (``start_mode: odom``, the robot is ready), at
 every odometry message with the reference at the same stamp, the time
 snapped to k dt exactly as the offline simulation samples it. An odometry
 message with a bad field (``ros/safety.py``) is ignored; once the run started
-(not lockstep) the odometry is not read at all, as it changes nothing; a
+(not lockstep) the odometry changes nothing, so the node drops its ``odom``
+subscription at its next tick (``ros2 node info`` then lists none); a
 reference that would carry a non-finite value is not published. The streamed
-points are published serialized (``conversions.reference_cdr``), and not at
-all while ``reference`` has no subscriber (unless its durability is
-overridden: a volatile topic would deliver them to no one).
+points are published serialized (``conversions.reference_cdr``), and neither
+built nor published while ``reference`` has no subscriber (unless its
+durability is overridden: a volatile topic would deliver them to no one).
 
 The decisions (start, which reference holds, lockstep snapping, the end) are
 :class:`~smc_tracker.ros.reference_loop.ReferenceScheduler`'s (no rclpy);
@@ -87,9 +88,10 @@ class ReferencePublisher(Node):
             self.fin_pub = rq.create_publisher(self, Bool, ifc.REFERENCE_FINISHED, latched)
             self.traj_pub = rq.create_publisher(self, MultiDOFJointTrajectory, ifc.TRAJECTORY,
                                                 latched)
-            # raw: after the start (not lockstep) an odometry changes nothing here, so it
-            # is not even read; before, only its bytes are (conversions.odom_from_cdr)
-            rq.create_subscription(self, Odometry, ifc.ODOM, self._on_odom, deep, raw=True)
+            # raw: only its bytes are read (conversions.odom_from_cdr); after the start (not
+            # lockstep) an odometry changes nothing here and the subscription goes (_tick)
+            self.odom_sub: Any = rq.create_subscription(self, Odometry, ifc.ODOM,
+                                                        self._on_odom, deep, raw=True)
         rq.unused_overrides(self)
         self.fin_pub.publish(Bool(data=False))
         self._publish_path()
@@ -142,9 +144,7 @@ class ReferencePublisher(Node):
 
     def _send(self, out: Emit) -> None:
         f = self.pm.flat
-        # a point nobody can read is not even serialized (lockstep keeps every one: _flush)
-        points = out.points if self.lockstep or self.ref_readers() else ()
-        for p in points:
+        for p in out.points:
             try:   # serialized: no message object, no rclpy conversion (the fleet's cost)
                 msg = cv.reference_cdr(p.ref, p.stamp, p.from_start, f['frame_id'],
                                        f['child_frame_id'])
@@ -205,7 +205,14 @@ class ReferencePublisher(Node):
         self._send(self.sched.on_odometry(stamp))
 
     def _tick(self) -> None:
-        self._send(self.sched.tick(now_ns(self.get_clock())))
+        if self.odom_sub is not None and not self.sched.wants_odometry():
+            # started (or a start that needs no odometry): an odometry message can change
+            # nothing any more, so the subscription goes; each message would cost its
+            # delivery and a callback (a tenth of a fleet robot's step). Here, not in
+            # _on_odom: a subscription is not destroyed inside its own callback
+            self.destroy_subscription(self.odom_sub)
+            self.odom_sub = None
+        self._send(self.sched.tick(now_ns(self.get_clock()), point=self.ref_readers()))
 
 
 def main(args: list[str] | None = None) -> None:
