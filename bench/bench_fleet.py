@@ -8,7 +8,8 @@ processes (``bench_scale.run_scale``). A raw probe records every robot's
 ``odom`` and ``wheel_torques`` with the middleware receive times; per robot:
 the command rate held and the missed control periods (``ros_common.loop_stats``:
 1 - commands received / periods in the window), the goal being < 1 % for
-every robot. The CPU time of the node processes over the window is reported.
+every robot. The CPU time of the node processes over the window is reported, and for
+the fleet that of its main thread (the executor's), also per robot step.
 
 Domains: ``SMC_TEST_DOMAINS`` (first-last) if set, else ``ros_common``'s range.
 Run: ``python bench/bench_fleet.py [--fleet 16 32] [--separate 16] [--seconds 3]``.
@@ -87,14 +88,23 @@ def run_fleet(n: int, seconds: float, work: Path, domain: int,
                                   rc.torque_stamp_ns)) for ns in names}
         procs.start('fleet', 'smc_tracker.ros.fleet', None,
                     args=['--namespaces', ','.join(names)])
+        main: list[float | None] = []
         startup_s, window, cpu0, cpu1, codes, note = _measure(
             probe, procs, boxes, 120.0 + 5.0 * n, seconds, t_start,
             lambda waiting: (f'fleet of {n}: no commands from {waiting}; dead {procs.dead()}:\n'
-                             f'{procs.log_tail("fleet")}'))
+                             f'{procs.log_tail("fleet")}'),
+            lambda: main.append(procs.main_thread_seconds('fleet')))
     wall = (window[1] - window[0]) / 1e9
-    return _result('fleet (1 process)', n, 1, boxes, dt, window, seconds, startup_s,
-                   (cpu1.get('fleet', 0.0) - cpu0.get('fleet', 0.0)) / wall, codes,
-                   load_before, rate_hz, note)
+    row = _result('fleet (1 process)', n, 1, boxes, dt, window, seconds, startup_s,
+                  (cpu1.get('fleet', 0.0) - cpu0.get('fleet', 0.0)) / wall, codes,
+                  load_before, rate_hz, note)
+    # the executor's one thread: its CPU over the window, and per robot step (one command)
+    if len(main) == 2 and None not in main:
+        used = float(main[1]) - float(main[0])   # type: ignore[arg-type]
+        steps = row['mean_command_rate_hz'] * n * wall
+        row['main_thread_cores'] = used / wall
+        row['main_thread_ms_per_robot_step'] = 1e3 * used / steps if steps > 0 else None
+    return row
 
 
 def run_separate(n: int, seconds: float, work: Path, domain: int,
@@ -170,9 +180,9 @@ def _separate_failure(n: int, waiting: list[str], late: list[str], boxes: dict[s
 
 
 def _measure(probe: Any, procs: Any, boxes: dict[str, Any], timeout: float, seconds: float,
-             t_start: float, failure: Any) -> tuple[float, tuple[int, int], dict[str, float],
-                                                    dict[str, float], dict[str, int],
-                                                    str | None]:
+             t_start: float, failure: Any, at_edges: Any = None
+             ) -> tuple[float, tuple[int, int], dict[str, float], dict[str, float],
+                        dict[str, int], str | None]:
     """
     Wait until every robot commanded, settle ``SETTLE_S``, measure ``seconds``; stop.
 
@@ -181,6 +191,7 @@ def _measure(probe: Any, procs: Any, boxes: dict[str, Any], timeout: float, seco
     commands or a process dies: a dead process ends the run (RuntimeError); robots that did
     not start in time are measured as they are (no commands: 100 % missed), the others too,
     and the message is kept (printed, and in the row as ``start_failure``).
+    ``at_edges()``, if given, is called right before and right after the window.
     """
     ok = probe.spin_until(lambda: all(len(c) >= 20 for _o, c in boxes.values())
                           or bool(procs.dead()), timeout)
@@ -192,7 +203,11 @@ def _measure(probe: Any, procs: Any, boxes: dict[str, Any], timeout: float, seco
         print(note, flush=True)
     startup_s = time.monotonic() - t_start
     probe.spin_for(SETTLE_S)
+    if at_edges is not None:
+        at_edges()
     (t0, t1), cpu0, cpu1 = procs.measure_window(probe, seconds)
+    if at_edges is not None:
+        at_edges()
     codes = procs.stop()
     probe.drain(0.3)
     return startup_s, (t0, t1), cpu0, cpu1, codes, note
@@ -225,7 +240,16 @@ def _result(mode: str, n: int, processes: int, boxes: dict[str, Any], dt: float,
 
 HEADERS = ['mode', 'robots', 'processes', 'robots held (<1 % missed)', 'mean cmd/s',
            'min cmd/s', 'worst missed %', 'median missed %', 'lat p99 ms (median robot)',
-           'CPU cores', 'start-up s', 'load before/after']
+           'CPU cores', 'main thread cores / ms per robot step', 'start-up s',
+           'load before/after']
+
+
+def _main(r: dict[str, Any]) -> str:
+    """Format the fleet's main-thread column: cores / ms per robot step ('-': not measured)."""
+    cores, ms = r.get('main_thread_cores'), r.get('main_thread_ms_per_robot_step')
+    if cores is None or ms is None:
+        return '-'
+    return f'{cores:.2f} / {ms:.3f}'
 
 
 def _row(r: dict[str, Any]) -> list[Any]:
@@ -238,7 +262,8 @@ def _row(r: dict[str, Any]) -> list[Any]:
     return [r['mode'], r['robots'], r['processes'], held,
             r['mean_command_rate_hz'], r['min_command_rate_hz'],
             100 * r['worst_missed_fraction'], 100 * r['median_missed_fraction'],
-            r['latency_p99_ms_median_over_robots'], r['cpu_cores_used'], r['startup_s'],
+            r['latency_p99_ms_median_over_robots'], r['cpu_cores_used'], _main(r),
+            r['startup_s'],
             f'{r["load_before"][0] if r["load_before"] else ""}/'
             f'{r["load_after"][0] if r["load_after"] else ""}']
 

@@ -159,6 +159,20 @@ class NodeProcs:
             codes[n] = int(p.returncode)
         return codes
 
+    def main_thread_seconds(self, name: str) -> float | None:
+        """CPU time (user + system) [s] of the main thread of process ``name`` (/proc)."""
+        tick = os.sysconf('SC_CLK_TCK')
+        for n, p in self.procs:
+            if n != name:
+                continue
+            try:
+                text = Path(f'/proc/{p.pid}/task/{p.pid}/stat').read_text()
+                fields = text.rsplit(')', 1)[1].split()
+                return (int(fields[11]) + int(fields[12])) / tick
+            except (OSError, IndexError, ValueError):
+                return None
+        return None
+
     def cpu_seconds(self) -> dict[str, float]:
         """CPU time (user + system) [s] used so far by each live process (/proc)."""
         tick = os.sysconf('SC_CLK_TCK')
