@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import time
-from typing import Any
+from typing import Any, Iterator
 
 import pytest
 import rclpy
@@ -16,6 +16,20 @@ from std_msgs.msg import Bool
 
 # needs the ROS 2 Python packages (rclpy, messages); DDS only on localhost
 pytestmark = pytest.mark.ros
+
+
+@pytest.fixture
+def node() -> Iterator[Any]:
+    """Yield a node in a context of its own, on a domain of the lock."""
+    with claim_domain() as domain:
+        ctx = rclpy.Context()
+        rclpy.init(context=ctx, domain_id=domain)
+        try:
+            n = rclpy.create_node('fastpath', context=ctx, enable_rosout=False)
+            yield n
+            n.destroy_node()
+        finally:
+            rclpy.shutdown(context=ctx)
 
 
 @pytest.mark.parametrize('clock_type', [ClockType.SYSTEM_TIME, ClockType.STEADY_TIME])
@@ -50,56 +64,40 @@ class _Counting:
         return int(self.pub.get_subscription_count())
 
 
-def test_reader_check_sees_a_reader_within_its_period_and_asks_once_per_period() -> None:
-    with claim_domain() as domain:
-        ctx = rclpy.Context()
-        rclpy.init(context=ctx, domain_id=domain)
-        try:
-            node = rclpy.create_node('fastpath', context=ctx, enable_rosout=False)
-            pub = _Counting(node.create_publisher(Bool, 'topic', 10))
-            check = ReaderCheck(pub, period=0.2)
-            assert check() is False
-            assert pub.calls == 1
-            sub = node.create_subscription(Bool, 'topic', lambda m: None, 10)
-            deadline = time.monotonic() + 10.0
-            while pub.pub.get_subscription_count() < 1:   # matched (the writer sees it)
-                assert time.monotonic() < deadline, 'the reader never matched'
-                time.sleep(0.01)
-            matched = time.monotonic()
-            calls = pub.calls
-            seen = None
-            while seen is None:
-                if check():
-                    seen = time.monotonic()
-                assert time.monotonic() < matched + 1.0, 'a matched reader was not seen in 1 s'
-                time.sleep(0.005)
-            assert seen - matched <= 0.2 + 0.05   # within one period of the match
-            # between two asks the answer is cached: about one ask per 0.2 s, not per call
-            t0, n0 = time.monotonic(), pub.calls
-            while time.monotonic() - t0 < 0.5:
-                assert check() is True
-            assert pub.calls - n0 <= 4
-            assert pub.calls - calls >= 1
-            node.destroy_subscription(sub)
-            node.destroy_node()
-        finally:
-            rclpy.shutdown(context=ctx)
+def test_reader_check_sees_a_reader_within_its_period_and_asks_once_per_period(node: Any) -> None:
+    pub = _Counting(node.create_publisher(Bool, 'topic', 10))
+    check = ReaderCheck(pub, period=0.2)
+    assert check() is False
+    assert pub.calls == 1
+    sub = node.create_subscription(Bool, 'topic', lambda m: None, 10)
+    deadline = time.monotonic() + 10.0
+    while pub.pub.get_subscription_count() < 1:   # matched (the writer sees it)
+        assert time.monotonic() < deadline, 'the reader never matched'
+        time.sleep(0.01)
+    matched = time.monotonic()
+    calls = pub.calls
+    seen = None
+    while seen is None:
+        if check():
+            seen = time.monotonic()
+        assert time.monotonic() < matched + 1.0, 'a matched reader was not seen in 1 s'
+        time.sleep(0.005)
+    assert seen - matched <= 0.2 + 0.05   # within one period of the match
+    # between two asks the answer is cached: about one ask per 0.2 s, not per call
+    t0, n0 = time.monotonic(), pub.calls
+    while time.monotonic() - t0 < 0.5:
+        assert check() is True
+    assert pub.calls - n0 <= 4
+    assert pub.calls - calls >= 1
+    node.destroy_subscription(sub)
 
 
-def test_reader_check_keeps_every_publication_of_a_transient_local_publisher() -> None:
-    with claim_domain() as domain:
-        ctx = rclpy.Context()
-        rclpy.init(context=ctx, domain_id=domain)
-        try:
-            node = rclpy.create_node('fastpath_latched', context=ctx, enable_rosout=False)
-            qos = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-            pub = _Counting(node.create_publisher(Bool, 'latched', qos))
-            check = ReaderCheck(pub)
-            assert check() is True   # no reader now, but a late one still gets it
-            assert pub.calls == 0
-            node.destroy_node()
-        finally:
-            rclpy.shutdown(context=ctx)
+def test_reader_check_keeps_every_publication_of_a_transient_local_publisher(node: Any) -> None:
+    qos = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    pub = _Counting(node.create_publisher(Bool, 'latched', qos))
+    check = ReaderCheck(pub)
+    assert check() is True   # no reader now, but a late one still gets it
+    assert pub.calls == 0
 
 
 @pytest.mark.parametrize('period', [0.0, -1.0, float('nan')])
