@@ -126,8 +126,13 @@ def publish_set(node: TestNode, n_odom: int, n_state: int
     """Publish the test traffic; return the serialized messages sent, per topic."""
     nd = node.node
     tl = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-    p_odom = nd.create_publisher(Odometry, 'odom', 10)
-    p_state = nd.create_publisher(Float64MultiArray, 'controller_state', 10)
+    # a history for the whole set: at 500 messages/s a depth of 10 gives the writer 20 ms to
+    # have each sample acknowledged, and on a slow moment of the shared machine the two
+    # processes' DDS threads were not scheduled that soon (a CI run recorded 381 of 400
+    # and 231 of 250, the recorder's own history being 1000): what is tested is that the
+    # recorder writes what reaches it, not the test publisher's window
+    p_odom = nd.create_publisher(Odometry, 'odom', max(n_odom, 10))
+    p_state = nd.create_publisher(Float64MultiArray, 'controller_state', max(n_state, 10))
     p_clock = nd.create_publisher(Clock, '/clock',
                                   QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
     p_path = nd.create_publisher(PathMsg, 'reference_path', tl)
