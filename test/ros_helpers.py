@@ -33,6 +33,7 @@ __all__ = ['REPO', 'CONFIG', 'ros_env', 'start_node', 'stop_node', 'TestGraph', 
            'claim_domain', 'domain_range', 'wait_for_controller']
 
 _LOCK_DIR = Path(tempfile.gettempdir()) / 'smc_tracker_test_domains'
+_RESEND = 3.0  # [s] a service request unanswered this long is sent again (TestGraph._call)
 
 
 def domain_range() -> tuple[int, int]:
@@ -207,18 +208,27 @@ class TestGraph(GraphProbe):
 
     def _call(self, node_name: str, service: str, srv_type: Any, request: Any,
               timeout: float) -> Any:
-        """Call ``<node_name>/<service>`` and return its response (TimeoutError if none)."""
+        """Call ``<node_name>/<service>`` and return its first response (TimeoutError if none)."""
         cli = self.node.create_client(srv_type, f'{node_name}/{service}')
         try:
             if not wait_for(cli.service_is_ready, timeout, self.spin_once):
                 msg = f'service {node_name}/{service} not available'
                 raise TimeoutError(msg)
-            fut = cli.call_async(request)
-            wait_for(fut.done, timeout, self.spin_once)
-            if not fut.done():
-                msg = f'{node_name}/{service} did not answer'
-                raise TimeoutError(msg)
-            return fut.result()
+            # the request again every _RESEND s until one is answered: "ready" means the
+            # request topic matched; an answer sent before the response topic had matched
+            # is lost (a CI run: set_parameters unanswered for 10 s on a slow moment). Only
+            # for requests that may be repeated (the parameter services here)
+            end = time.monotonic() + timeout
+            futs = [cli.call_async(request)]
+            while not any(f.done() for f in futs):
+                left = end - time.monotonic()
+                if left <= 0.0:
+                    msg = f'{node_name}/{service} did not answer ({len(futs)} requests)'
+                    raise TimeoutError(msg)
+                if not wait_for(lambda: any(f.done() for f in futs), min(left, _RESEND),
+                                self.spin_once):
+                    futs.append(cli.call_async(request))
+            return next(f for f in futs if f.done()).result()
         finally:
             self.node.destroy_client(cli)
 
