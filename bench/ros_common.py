@@ -161,28 +161,18 @@ class NodeProcs:
 
     def main_thread_seconds(self, name: str) -> float | None:
         """CPU time (user + system) [s] of the main thread of process ``name`` (/proc)."""
-        tick = os.sysconf('SC_CLK_TCK')
         for n, p in self.procs:
-            if n != name:
-                continue
-            try:
-                text = Path(f'/proc/{p.pid}/task/{p.pid}/stat').read_text()
-                fields = text.rsplit(')', 1)[1].split()
-                return (int(fields[11]) + int(fields[12])) / tick
-            except (OSError, IndexError, ValueError):
-                return None
+            if n == name:
+                return _stat_cpu_seconds(Path(f'/proc/{p.pid}/task/{p.pid}/stat'))
         return None
 
     def cpu_seconds(self) -> dict[str, float]:
         """CPU time (user + system) [s] used so far by each live process (/proc)."""
-        tick = os.sysconf('SC_CLK_TCK')
         out = {}
         for n, p in self.procs:
-            try:
-                fields = Path(f'/proc/{p.pid}/stat').read_text().rsplit(')', 1)[1].split()
-                out[n] = (int(fields[11]) + int(fields[12])) / tick
-            except (OSError, IndexError, ValueError):
-                continue
+            used = _stat_cpu_seconds(Path(f'/proc/{p.pid}/stat'))
+            if used is not None:
+                out[n] = used
         return out
 
     def measure_window(self, probe: Any, seconds: float
@@ -202,6 +192,15 @@ class NodeProcs:
         except OSError:
             return ''
         return '\n'.join(lines[-n:])
+
+
+def _stat_cpu_seconds(stat: Path) -> float | None:
+    """Return utime + stime [s] of a /proc ``stat`` file (a process or a thread); None: gone."""
+    try:
+        fields = stat.read_text().rsplit(')', 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+    except (OSError, IndexError, ValueError):
+        return None
 
 
 def odom_stamp_ns(raw: bytes) -> int:

@@ -311,8 +311,9 @@ class SmcController(Node):
                           if want_state else None)
         except cv.NonFiniteError as exc:
             self.get_logger().warning(f'status {cv.STATUS_NOT_FINITE}: {exc}; stop')
-            return self.stop_command(stamp), cv.stop_state_msg(t, cv.STATUS_NOT_FINITE,
-                                                               self.loop.rejected), True
+            return self.stop_command(stamp), (cv.stop_state_msg(t, cv.STATUS_NOT_FINITE,
+                                                                self.loop.rejected)
+                                              if want_state else None), True
         return out, state, False
 
     def _emit(self, steps: list[Step]) -> None:
