@@ -26,6 +26,7 @@ from typing import Any, Callable, Sequence
 from independent_unicycle import start_process
 import numpy as np
 from ros_helpers import claim_domain, ros_env, stop_node, TestGraph, wait_for
+import zygote
 
 HERE = Path(__file__).resolve().parent
 
@@ -175,6 +176,8 @@ def _start(module: str, domain: int, params: dict[str, Any], log: str, env: dict
     cmd = [sys.executable, '-m', module, '--ros-args', '--params-file', str(config)]
     for k, v in params.items():
         cmd += ['-p', _param_arg(k, v)]
+    if zygote.enabled() and repo == HERE.parent:   # another checkout: its own interpreter
+        return zygote.fork_node(module, cmd[3:], env, repo, log)
     out = open(log, 'w')  # noqa: SIM115 (closed with the child)
     return subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT,
                             cwd=str(repo), start_new_session=True)

@@ -25,6 +25,7 @@ import time
 from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
 from smc_tracker.ros.probe import GraphProbe
+import zygote
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / 'config' / 'smc_tracker.yaml'
@@ -117,7 +118,9 @@ def start_node(module: str, params_file: str | os.PathLike[str] | None, domain_i
     ``params_file`` is passed with ``--params-file``; ``extra_params`` as
     ``-p name:=value`` (after the file, so they win); ``remaps`` as ``-r from:=to``;
     ``ns`` as ``-r __ns:=/ns``. stdout and stderr go to ``log_path`` (default:
-    a pipe, read them with ``communicate()`` after :func:`stop_node`).
+    a pipe, read them with ``communicate()`` after :func:`stop_node`). The process
+    is forked from the test worker's zygote (``test/zygote.py``; ``SMC_TEST_FORK=0``
+    starts a fresh interpreter instead).
     """
     cmd = [sys.executable, '-m', module, '--ros-args']
     if params_file is not None:
@@ -128,6 +131,8 @@ def start_node(module: str, params_file: str | os.PathLike[str] | None, domain_i
         cmd += ['-r', f'{src}:={dst}']
     if ns:
         cmd += ['-r', f'__ns:=/{ns.strip("/")}']
+    if zygote.enabled():   # forked from a parent that has imported rclpy (test/zygote.py)
+        return zygote.fork_node(module, cmd[3:], ros_env(domain_id), REPO, log_path)
     if log_path is not None:
         out: Any = open(log_path, 'w')  # noqa: SIM115 (closed by the child's exit)
         return subprocess.Popen(cmd, env=ros_env(domain_id), stdout=out,

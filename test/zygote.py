@@ -1,0 +1,150 @@
+"""
+Node processes forked from a parent that has already imported rclpy and the nodes (a zygote).
+
+A test graph starts a node as its own process, as ``ros2 run`` does. A fresh
+interpreter spends about 0.6 s of CPU importing rclpy, the messages, numpy and
+the package before the node's ``main()`` runs; the suite starts about 250 such
+processes. Here each is forked instead from a ``multiprocessing`` fork server
+that imported those modules once (``set_forkserver_preload``): the child is a
+process of its own, with its own environment (``ROS_DOMAIN_ID``), session,
+log file and ``sys.argv``, and runs the module as ``__main__``, so rclpy is
+initialised in the child alone. What stays with real interpreters: the
+console scripts and ``python -m`` runs of test_end_to_end, test_colcon_build
+and the CLI, and the benchmarks.
+
+:class:`ForkedNode` answers the part of :class:`subprocess.Popen` the tests use
+(``pid``, ``poll``, ``wait``, ``send_signal``, ``kill``, ``terminate``,
+``returncode``, ``communicate``).
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import tempfile
+from typing import Any, Sequence
+
+__all__ = ['ForkedNode', 'enabled', 'fork_node']
+
+HERE = Path(__file__).resolve().parent
+
+# imported once by the fork server; a child imports anything else itself
+PRELOAD = ['rclpy', 'rclpy.executors', 'rclpy.experimental', 'nav_msgs.msg', 'geometry_msgs.msg',
+           'std_msgs.msg', 'trajectory_msgs.msg', 'rosgraph_msgs.msg', 'diagnostic_msgs.msg',
+           'rcl_interfaces.msg', 'numpy', 'smc_tracker.ros.controller_node',
+           'smc_tracker.ros.reference_node', 'smc_tracker.ros.robot_node',
+           'smc_tracker.ros.recorder_node', 'independent_unicycle']
+
+_CTX: Any = None
+
+
+def _context() -> Any:
+    global _CTX
+    if _CTX is None:
+        ctx = multiprocessing.get_context('forkserver')
+        ctx.set_forkserver_preload(PRELOAD)
+        _CTX = ctx
+    return _CTX
+
+
+def _child(target: str, is_path: bool, argv: list[str], env: dict[str, str], cwd: str,
+           log_path: str) -> None:
+    """Run in the forked process: its own session, environment, output, argv; then the node."""
+    import runpy
+    os.setsid()
+    fd = os.open(log_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+    os.dup2(fd, 1)
+    os.dup2(fd, 2)
+    os.close(fd)
+    sys.stdout = open(1, 'w', buffering=1, closefd=False)  # noqa: SIM115 (the process's)
+    sys.stderr = open(2, 'w', buffering=1, closefd=False)  # noqa: SIM115
+    os.environ.clear()
+    os.environ.update(env)
+    os.chdir(cwd)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    sys.argv = [target, *argv]
+    if is_path:
+        runpy.run_path(target, run_name='__main__')
+    else:
+        runpy.run_module(target, run_name='__main__', alter_sys=True)
+
+
+class ForkedNode:
+    """A forked node process with the part of the ``subprocess.Popen`` interface the tests use."""
+
+    def __init__(self, target: str, argv: Sequence[str], env: dict[str, str], cwd: str | Path,
+                 log_path: str | os.PathLike[str] | None, is_path: bool = False) -> None:
+        """Fork ``target`` (a module name, or a script path with ``is_path``) with ``argv``."""
+        self._capture = log_path is None
+        if log_path is None:
+            fd, name = tempfile.mkstemp(prefix='forked-node-', suffix='.log')
+            os.close(fd)
+            log_path = name
+        self.log_path = str(log_path)
+        self.args = [target, *argv]
+        self._proc = _context().Process(
+            target=_child, args=(target, is_path, list(argv), dict(env), str(cwd),
+                                 self.log_path), daemon=True)
+        self._proc.start()
+        self.pid: int = int(self._proc.pid)
+        self.returncode: int | None = None
+
+    def poll(self) -> int | None:
+        """Return the exit code, or None while the node runs."""
+        if self.returncode is None and not self._proc.is_alive():
+            self._proc.join()
+            self.returncode = int(self._proc.exitcode)
+        return self.returncode
+
+    def wait(self, timeout: float | None = None) -> int:
+        """Wait for the exit; ``subprocess.TimeoutExpired`` after ``timeout`` [s]."""
+        self._proc.join(timeout)
+        if self._proc.exitcode is None:
+            raise subprocess.TimeoutExpired(self.args, timeout or 0.0)
+        self.returncode = int(self._proc.exitcode)
+        return self.returncode
+
+    def send_signal(self, sig: int) -> None:
+        """Send ``sig`` to the node (nothing once it has exited)."""
+        if self.poll() is None:
+            os.kill(self.pid, sig)
+
+    def terminate(self) -> None:
+        """Send SIGTERM."""
+        self.send_signal(signal.SIGTERM)
+
+    def kill(self) -> None:
+        """Send SIGKILL."""
+        self.send_signal(signal.SIGKILL)
+
+    def communicate(self, timeout: float | None = None) -> tuple[str, None]:
+        """Wait for the exit; return (the output, None) when it was not sent to a log file."""
+        self.wait(timeout)
+        if not self._capture:
+            return '', None
+        path = Path(self.log_path)
+        text = path.read_text(errors='replace') if path.exists() else ''
+        path.unlink(missing_ok=True)
+        return text, None
+
+    def __del__(self) -> None:
+        """Leave no temporary output file behind."""
+        if self._capture and self.returncode is not None:
+            Path(self.log_path).unlink(missing_ok=True)
+
+
+def enabled() -> bool:
+    """Return False when ``SMC_TEST_FORK=0`` asks for a fresh interpreter per node."""
+    return os.environ.get('SMC_TEST_FORK', '1') != '0'
+
+
+def fork_node(target: str, argv: Sequence[str], env: dict[str, str], cwd: str | Path,
+              log_path: str | os.PathLike[str] | None = None,
+              is_path: bool = False) -> ForkedNode:
+    """Start ``target`` as a forked node process (see the module's docstring)."""
+    return ForkedNode(target, argv, env, cwd, log_path, is_path)
