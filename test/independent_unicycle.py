@@ -184,8 +184,7 @@ def start_process(env: dict[str, str], stamped: bool = True, rate: float = 50.0,
            '--theta', repr(initial[2])]
     if log_path and os.environ.get('SMC_TEST_FORK', '1') != '0':   # test/zygote.py
         from zygote import fork_node
-        return fork_node(os.path.abspath(__file__), cmd[2:], env, os.getcwd(), log_path,
-                         is_path=True)
+        return fork_node('independent_unicycle', cmd[2:], env, os.getcwd(), log_path)
     out: Any = open(log_path, 'w') if log_path else subprocess.DEVNULL  # noqa: SIM115
     return subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT,
                             start_new_session=True)

@@ -175,14 +175,15 @@ class TestGraph(GraphProbe):
 
     ``subscribe(topic, type, qos=None)`` records every message into a list (default
     reader history 1000: a lockstep run outpaces a probe spun by hand);
-    ``wait_for_messages(topic, n, timeout)`` spins until n arrived.
+    ``wait_for_messages(topic, n, timeout)`` spins until n arrived. Its executor is
+    rclpy's ``EventsExecutor`` (``SMC_TEST_EVENTS=0``: the ``SingleThreadedExecutor``).
     """
 
     __test__ = False  # not a pytest class
 
     def __init__(self, domain_id: int, name: str = 'test_probe') -> None:
         """Create the context and the node (localhost discovery, ``domain_id``)."""
-        super().__init__(domain_id, name)
+        super().__init__(domain_id, name, events=os.environ.get('SMC_TEST_EVENTS', '1') != '0')
         self.messages: dict[str, list[Any]] = {}
         self.subscriptions: dict[str, Any] = {}
 

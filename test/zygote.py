@@ -3,7 +3,7 @@ Node processes forked from a parent that has already imported rclpy and the node
 
 A test graph starts a node as its own process, as ``ros2 run`` does. A fresh
 interpreter spends about 0.6 s of CPU importing rclpy, the messages, numpy and
-the package before the node's ``main()`` runs; the suite starts about 250 such
+the package before the node's ``main()`` runs; the suite starts about 200 such
 processes. Here each is forked instead from a ``multiprocessing`` fork server
 that imported those modules once (``set_forkserver_preload``): the child is a
 process of its own, with its own environment (``ROS_DOMAIN_ID``), session,
@@ -54,6 +54,7 @@ def _context() -> Any:
 def _child(target: str, is_path: bool, argv: list[str], env: dict[str, str], cwd: str,
            log_path: str) -> None:
     """Run in the forked process: its own session, environment, output, argv; then the node."""
+    import importlib
     import runpy
     os.setsid()
     fd = os.open(log_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
@@ -67,11 +68,15 @@ def _child(target: str, is_path: bool, argv: list[str], env: dict[str, str], cwd
     os.chdir(cwd)
     signal.signal(signal.SIGINT, signal.default_int_handler)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    sys.argv = [target, *argv]
     if is_path:
+        sys.argv = [target, *argv]
         runpy.run_path(target, run_name='__main__')
-    else:
-        runpy.run_module(target, run_name='__main__', alter_sys=True)
+        return
+    # the module the server imported, not a second copy run as __main__: its main() reads
+    # sys.argv, as its `python -m` and console-script entry points do
+    module = importlib.import_module(target)
+    sys.argv = [str(module.__file__), *argv]
+    raise SystemExit(module.main())
 
 
 class ForkedNode:
@@ -146,5 +151,10 @@ def enabled() -> bool:
 def fork_node(target: str, argv: Sequence[str], env: dict[str, str], cwd: str | Path,
               log_path: str | os.PathLike[str] | None = None,
               is_path: bool = False) -> ForkedNode:
-    """Start ``target`` as a forked node process (see the module's docstring)."""
+    """
+    Start ``target`` as a forked node process (see the module's docstring).
+
+    ``target`` is a module with a ``main()`` that reads ``sys.argv`` (the nodes,
+    ``independent_unicycle``), or with ``is_path`` a script run as ``__main__``.
+    """
     return ForkedNode(target, argv, env, cwd, log_path, is_path)

@@ -18,18 +18,27 @@ P = TypeVar('P', bound='GraphProbe')
 
 
 class GraphProbe:
-    """An rclpy context + node + single-threaded executor on ``domain_id``."""
+    """
+    An rclpy context + node + executor on ``domain_id``.
 
-    def __init__(self, domain_id: int, name: str, **node_kwargs: Any) -> None:
+    The executor is rclpy's ``SingleThreadedExecutor``, or with ``events`` its
+    ``EventsExecutor`` (the nodes' own; it waits for events in C++: the probe of a
+    13 s circle run of the tests took 2.3 s of CPU with it, 4.2 s without).
+    """
+
+    def __init__(self, domain_id: int, name: str, events: bool = False,
+                 **node_kwargs: Any) -> None:
         """Create the context and the node (localhost discovery)."""
         os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
         import rclpy
         from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.executors import Executor, SingleThreadedExecutor
+        from rclpy.experimental import EventsExecutor
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = rclpy.create_node(name, context=self.context, **node_kwargs)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor: Executor = (EventsExecutor if events else SingleThreadedExecutor)(
+            context=self.context)
         self.executor.add_node(self.node)
 
     def __enter__(self: P) -> P:
