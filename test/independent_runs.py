@@ -173,11 +173,12 @@ def _start(module: str, domain: int, params: dict[str, Any], log: str, env: dict
     import subprocess
     from ros_helpers import _param_arg
     config = repo / 'config' / 'smc_tracker.yaml'
-    cmd = [sys.executable, '-m', module, '--ros-args', '--params-file', str(config)]
+    args = ['--ros-args', '--params-file', str(config)]
     for k, v in params.items():
-        cmd += ['-p', _param_arg(k, v)]
+        args += ['-p', _param_arg(k, v)]
     if zygote.enabled() and repo == HERE.parent:   # another checkout: its own interpreter
-        return zygote.fork_node(module, cmd[3:], env, repo, log)
+        return zygote.ForkedNode(module, args, env, repo, log)
+    cmd = [sys.executable, '-m', module, *args]
     out = open(log, 'w')  # noqa: SIM115 (closed with the child)
     return subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT,
                             cwd=str(repo), start_new_session=True)

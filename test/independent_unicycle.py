@@ -177,14 +177,15 @@ class UnicycleThread:
 
 def start_process(env: dict[str, str], stamped: bool = True, rate: float = 50.0,
                   initial: tuple[float, float, float] = (0.0, 0.0, 0.0),
-                  log_path: str | None = None) -> subprocess.Popen:
+                  log_path: str | None = None) -> Any:
     """Start the robot as its own process (``env`` carries ``ROS_DOMAIN_ID``)."""
-    cmd = [sys.executable, os.path.abspath(__file__), '--stamped' if stamped else '--unstamped',
-           '--rate', repr(rate), '--x', repr(initial[0]), '--y', repr(initial[1]),
-           '--theta', repr(initial[2])]
-    if log_path and os.environ.get('SMC_TEST_FORK', '1') != '0':   # test/zygote.py
-        from zygote import fork_node
-        return fork_node('independent_unicycle', cmd[2:], env, os.getcwd(), log_path)
+    args = ['--stamped' if stamped else '--unstamped', '--rate', repr(rate),
+            '--x', repr(initial[0]), '--y', repr(initial[1]), '--theta', repr(initial[2])]
+    if log_path:
+        import zygote   # the launcher's side (test/zygote.py); the robot's code imports none
+        if zygote.enabled():
+            return zygote.ForkedNode('independent_unicycle', args, env, os.getcwd(), log_path)
+    cmd = [sys.executable, os.path.abspath(__file__), *args]
     out: Any = open(log_path, 'w') if log_path else subprocess.DEVNULL  # noqa: SIM115
     return subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT,
                             start_new_session=True)

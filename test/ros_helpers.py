@@ -111,7 +111,8 @@ def _param_arg(name: str, value: Any) -> str:
 def start_node(module: str, params_file: str | os.PathLike[str] | None, domain_id: int,
                ns: str | None = None, remaps: Iterable[tuple[str, str]] = (),
                extra_params: Mapping[str, Any] | None = None,
-               log_path: str | os.PathLike[str] | None = None) -> subprocess.Popen:
+               log_path: str | os.PathLike[str] | None = None
+               ) -> subprocess.Popen | zygote.ForkedNode:
     """
     Start ``python -m <module> --ros-args ...`` with a private domain id.
 
@@ -122,17 +123,18 @@ def start_node(module: str, params_file: str | os.PathLike[str] | None, domain_i
     is forked from the test worker's zygote (``test/zygote.py``; ``SMC_TEST_FORK=0``
     starts a fresh interpreter instead).
     """
-    cmd = [sys.executable, '-m', module, '--ros-args']
+    args = ['--ros-args']
     if params_file is not None:
-        cmd += ['--params-file', str(params_file)]
+        args += ['--params-file', str(params_file)]
     for name, value in (extra_params or {}).items():
-        cmd += ['-p', _param_arg(name, value)]
+        args += ['-p', _param_arg(name, value)]
     for src, dst in remaps:
-        cmd += ['-r', f'{src}:={dst}']
+        args += ['-r', f'{src}:={dst}']
     if ns:
-        cmd += ['-r', f'__ns:=/{ns.strip("/")}']
+        args += ['-r', f'__ns:=/{ns.strip("/")}']
     if zygote.enabled():   # forked from a parent that has imported rclpy (test/zygote.py)
-        return zygote.fork_node(module, cmd[3:], ros_env(domain_id), REPO, log_path)
+        return zygote.ForkedNode(module, args, ros_env(domain_id), REPO, log_path)
+    cmd = [sys.executable, '-m', module, *args]
     if log_path is not None:
         out: Any = open(log_path, 'w')  # noqa: SIM115 (closed by the child's exit)
         return subprocess.Popen(cmd, env=ros_env(domain_id), stdout=out,

@@ -9,7 +9,7 @@ import subprocess
 import time
 
 import pytest
-from zygote import fork_node
+from zygote import ForkedNode
 
 pytestmark = pytest.mark.ros   # the fork server preloads rclpy
 
@@ -31,7 +31,7 @@ def test_own_environment_argv_output_session_and_exit_code(tmp_path: Path) -> No
     script = tmp_path / 'child.py'
     script.write_text(SCRIPT)
     env = {**os.environ, 'ROS_DOMAIN_ID': '117'}
-    p = fork_node(str(script), ['3', '-x'], env, tmp_path, is_path=True)
+    p = ForkedNode(str(script), ['3', '-x'], env, tmp_path, is_path=True)
     out, _ = p.communicate(timeout=30)
     assert p.returncode == 3
     assert out.strip() == f"domain 117 argv ['3', '-x'] cwd {tmp_path} session True", out
@@ -41,7 +41,7 @@ def test_sigint_is_a_keyboard_interrupt_and_kill_gives_minus_9(tmp_path: Path) -
     script = tmp_path / 'child.py'
     script.write_text(SCRIPT)
     log = tmp_path / 'out.log'
-    p = fork_node(str(script), ['sleep'], dict(os.environ), tmp_path, log, is_path=True)
+    p = ForkedNode(str(script), ['sleep'], dict(os.environ), tmp_path, log, is_path=True)
     end = time.monotonic() + 30
     while 'domain' not in (log.read_text() if log.exists() else '') and time.monotonic() < end:
         time.sleep(0.05)
@@ -51,7 +51,7 @@ def test_sigint_is_a_keyboard_interrupt_and_kill_gives_minus_9(tmp_path: Path) -
     p.send_signal(signal.SIGINT)
     assert p.wait(30) == 0
     assert 'interrupted' in log.read_text()
-    q = fork_node(str(script), ['sleep'], dict(os.environ), tmp_path, tmp_path / 'q.log',
-                  is_path=True)
+    q = ForkedNode(str(script), ['sleep'], dict(os.environ), tmp_path, tmp_path / 'q.log',
+                   is_path=True)
     q.kill()
     assert q.wait(30) == -signal.SIGKILL

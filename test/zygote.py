@@ -7,8 +7,8 @@ the package before the node's ``main()`` runs; the suite starts about 200 such
 processes. Here each is forked instead from a ``multiprocessing`` fork server
 that imported those modules once (``set_forkserver_preload``): the child is a
 process of its own, with its own environment (``ROS_DOMAIN_ID``), session,
-log file and ``sys.argv``, and runs the module as ``__main__``, so rclpy is
-initialised in the child alone. What stays with real interpreters: the
+log file and ``sys.argv``, and calls the preloaded module's ``main()``, so rclpy
+is initialised in the child alone. What stays with real interpreters: the
 console scripts and ``python -m`` runs of test_end_to_end, test_colcon_build
 and the CLI, and the benchmarks.
 
@@ -28,9 +28,7 @@ import sys
 import tempfile
 from typing import Any, Sequence
 
-__all__ = ['ForkedNode', 'enabled', 'fork_node']
-
-HERE = Path(__file__).resolve().parent
+__all__ = ['ForkedNode', 'enabled']
 
 # imported once by the fork server; a child imports anything else itself
 PRELOAD = ['rclpy', 'rclpy.executors', 'rclpy.experimental', 'nav_msgs.msg', 'geometry_msgs.msg',
@@ -83,8 +81,13 @@ class ForkedNode:
     """A forked node process with the part of the ``subprocess.Popen`` interface the tests use."""
 
     def __init__(self, target: str, argv: Sequence[str], env: dict[str, str], cwd: str | Path,
-                 log_path: str | os.PathLike[str] | None, is_path: bool = False) -> None:
-        """Fork ``target`` (a module name, or a script path with ``is_path``) with ``argv``."""
+                 log_path: str | os.PathLike[str] | None = None, is_path: bool = False) -> None:
+        """
+        Fork ``target`` with ``argv`` (see the module's docstring).
+
+        ``target`` is a module with a ``main()`` that reads ``sys.argv`` (the nodes,
+        ``independent_unicycle``), or with ``is_path`` a script run as ``__main__``.
+        """
         self._capture = log_path is None
         if log_path is None:
             fd, name = tempfile.mkstemp(prefix='forked-node-', suffix='.log')
@@ -146,15 +149,3 @@ class ForkedNode:
 def enabled() -> bool:
     """Return False when ``SMC_TEST_FORK=0`` asks for a fresh interpreter per node."""
     return os.environ.get('SMC_TEST_FORK', '1') != '0'
-
-
-def fork_node(target: str, argv: Sequence[str], env: dict[str, str], cwd: str | Path,
-              log_path: str | os.PathLike[str] | None = None,
-              is_path: bool = False) -> ForkedNode:
-    """
-    Start ``target`` as a forked node process (see the module's docstring).
-
-    ``target`` is a module with a ``main()`` that reads ``sys.argv`` (the nodes,
-    ``independent_unicycle``), or with ``is_path`` a script run as ``__main__``.
-    """
-    return ForkedNode(target, argv, env, cwd, log_path, is_path)
