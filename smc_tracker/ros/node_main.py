@@ -4,17 +4,19 @@ from __future__ import annotations
 
 import signal
 import sys
+import time
 from types import FrameType
 from typing import Callable, Sequence
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.duration import Duration
+from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from smc_tracker.ros.params import set_process_args, StartupError
 
-__all__ = ['run_node']
+__all__ = ['ACK_WAIT', 'DRAIN_MAX', 'DRAIN_QUIET', 'drain', 'run_node', 'wait_for_acks']
 
 
 class _StopRequest:
@@ -35,6 +37,54 @@ class _StopRequest:
 
 
 _WAIT = 0.05  # [s] longest wait of one spin_once: the latency of a Ctrl-C
+# [s] at exit, at most this long in all for the readers to acknowledge what the node
+# published: a process that exits drops the reliable messages a slow reader has not yet
+# acknowledged (a lockstep CI run's bag lost its last 10 odometry messages so)
+ACK_WAIT = 2.0
+DRAIN_QUIET = 0.2   # [s] drain: a backlog is taken until none came for this long
+DRAIN_MAX = 10.0    # [s] drain: at most this long in all
+
+
+def wait_for_acks(node: Node, budget: float = ACK_WAIT) -> bool:
+    """
+    Wait until every reliable reader acknowledged all the node's publishers sent.
+
+    At most ``budget`` [s] over all publishers; returns False if the time ran
+    out first (a reader that stopped answering: a killed process stays matched
+    until its lease ends). Best-effort publishers return at once.
+    """
+    end = time.monotonic() + budget
+    for pub in list(node.publishers):
+        left = end - time.monotonic()
+        if left <= 0.0:
+            return False
+        try:
+            if not pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
+                return False
+        except RuntimeError:   # RCLError: the publisher is already invalid; nothing to wait for
+            continue
+    return True
+
+
+def drain(executor: Executor, taken: Callable[[], int], quiet: float = DRAIN_QUIET,
+          most: float = DRAIN_MAX) -> None:
+    """
+    Spin until no message was taken for ``quiet`` [s] (at most ``most`` [s] in all).
+
+    ``taken()`` counts the messages the node has taken so far. After a stop
+    request the publishers have stopped (the recorder is stopped last), so what
+    is left is the backlog in the readers' histories: a fixed number of spins
+    left the end of a long backlog behind (a busy recorder).
+    """
+    start = last_change = time.monotonic()
+    last = taken()
+    while rclpy.ok():
+        executor.spin_once(timeout_sec=0.01)
+        now = time.monotonic()
+        if taken() != last:
+            last, last_change = taken(), now
+        elif now - last_change >= quiet or now - start >= most:
+            return
 
 
 def run_node(factory: Callable[[], Node], name: str, args: Sequence[str] | None = None) -> int:
@@ -68,11 +118,10 @@ def run_node(factory: Callable[[], Node], name: str, args: Sequence[str] | None 
         while not stop.requested and rclpy.ok():
             executor.spin_once(timeout_sec=_WAIT)
         # a node that must not lose what is already on its way (the recorder) takes the
-        # messages still queued before it stops: at most drain_spins short spins
-        for _ in range(int(getattr(node, 'drain_spins', 0))):
-            if not rclpy.ok():
-                break
-            executor.spin_once(timeout_sec=0.01)
+        # messages still queued before it stops
+        taken = getattr(node, 'messages_taken', None)
+        if taken is not None:
+            drain(executor, taken)
         executor.remove_node(node)
     except StartupError as exc:
         print(f'[{name}] error: {exc}', file=sys.stderr, flush=True)
@@ -90,6 +139,8 @@ def run_node(factory: Callable[[], Node], name: str, args: Sequence[str] | None 
                     hook()
                 except Exception as exc:  # noqa: BLE001 (report, still exit cleanly)
                     print(f'[{name}] shutdown hook failed: {exc}', file=sys.stderr, flush=True)
+            if rclpy.ok():   # nothing published may be lost by the exit: a slow reader acks
+                wait_for_acks(node)
             node.destroy_node()
         rclpy.try_shutdown()
     return code

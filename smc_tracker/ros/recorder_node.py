@@ -545,7 +545,9 @@ class RecorderNode(Node):
                         [bag_qos_from_profile(i.qos_profile) for i in mine],
                         sorted(hashes)[0] if len(hashes) == 1 else '')
 
-    drain_spins = 30  # run_node: short spins after a stop request, for messages in flight
+    def messages_taken(self) -> int:
+        """Count the messages taken so far (run_node drains the readers until it stops)."""
+        return self.sink.total_received
 
     def _on_message(self, topic: str, data: bytes) -> None:
         st = self.topics[topic]

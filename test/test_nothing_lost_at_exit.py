@@ -1,0 +1,92 @@
+"""
+Nothing published is lost when a node exits before a slow reader has taken it.
+
+A CI run of ``smc-tracker run --lockstep`` recorded only 191 of the 201
+odometry messages of its first 2 s: the robot, stopped at the end, exited
+while the recorder had not acknowledged the last ones, and a reliable message
+a writer has not delivered dies with it. Here the recorder is made slow on
+purpose (SIGSTOP: it neither takes nor acknowledges anything) while the robot
+publishes; then the robot is stopped, then the recorder. The bag must hold
+every odometry message the robot sent, up to its last, with no gap:
+
+- the robot waits at exit for its readers' acknowledgements
+  (``node_main.wait_for_acks``), so the backlog reaches the recorder's reader;
+- the recorder, stopped with that backlog still in its reader, takes it all
+  before it closes the bag (``node_main.drain``), not a fixed number of spins.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+import signal
+import time
+
+from nav_msgs.msg import Odometry
+import numpy as np
+import pytest
+from ros_helpers import claim_domain, start_node, stop_node, TestGraph, wait_for
+from rosbags.highlevel import AnyReader
+
+# needs the ROS 2 Python packages (rclpy, messages); DDS only on localhost
+pytestmark = pytest.mark.ros
+
+DT_NS = 10_000_000   # [ns] the robot's default step (dt 0.01 s)
+STALL = 1.0          # [s] the recorder is stopped this long while the robot publishes
+
+
+def _bag_odom_stamps(bag: Path) -> np.ndarray:
+    with AnyReader([bag]) as reader:
+        cons = [c for c in reader.connections if c.topic == '/odom']
+        stamps = [(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec)
+                  for m in (reader.deserialize(raw, c.msgtype)
+                            for c, _, raw in reader.messages(connections=cons))]
+    return np.array(stamps, dtype=np.int64)
+
+
+@pytest.mark.parametrize('recorder_stopped_first', [False, True],
+                         ids=['recorder-resumed-then-stopped', 'recorder-stopped-while-stalled'])
+def test_a_stalled_recorder_gets_every_message_of_an_exiting_robot(
+        tmp_path: Path, recorder_stopped_first: bool) -> None:
+    bag = tmp_path / 'bag'
+    with claim_domain() as d:
+        rec = start_node('smc_tracker.ros.recorder_node', None, d,
+                         extra_params={'bag_path': str(bag), 'topics': ['odom']},
+                         log_path=tmp_path / 'recorder.log')
+        # a writer history deep enough for the stall (the default 10 would overwrite
+        # what the stopped reader has not acknowledged: that loss is KEEP_LAST's);
+        # publish_clock: the robot's own time, so the odometry stamps are k dt
+        robot = start_node('smc_tracker.ros.robot_node', None, d,
+                           extra_params={'start_subscribers': 1, 'publish_clock': True,
+                                         'qos_overrides./odom.publisher.depth': 1000},
+                           log_path=tmp_path / 'robot.log')
+        resumed = False
+        try:
+            with TestGraph(d) as g:
+                odom = g.subscribe('/odom', Odometry)
+                assert wait_for(lambda: len(odom) >= 20, 30.0, g.spin_once), 'no odometry'
+                os.kill(rec.pid, signal.SIGSTOP)
+                g.spin_for(STALL)
+                robot.send_signal(signal.SIGINT)
+                if recorder_stopped_first:   # the stop request waits in the stalled process
+                    rec.send_signal(signal.SIGINT)
+                time.sleep(0.3)
+                assert robot.poll() is None, 'the robot exited before its reader acknowledged'
+                os.kill(rec.pid, signal.SIGCONT)
+                resumed = True
+                assert wait_for(lambda: robot.poll() is not None, 10.0, g.spin_once)
+                g.spin_for(0.3)
+                last = max(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in odom)
+        finally:
+            if not resumed:
+                os.kill(rec.pid, signal.SIGCONT)
+            robot_code = stop_node(robot)
+            rec_code = stop_node(rec, 15.0)
+    assert (robot_code, rec_code) == (0, 0), (tmp_path / 'recorder.log').read_text()
+    stamps = _bag_odom_stamps(bag)
+    gaps = np.flatnonzero(np.diff(stamps) != DT_NS)
+    print(f'bag: {len(stamps)} odometry messages, {1e-9 * (stamps[-1] - stamps[0]):.2f} s, '
+          f'gaps {len(gaps)}; last stamp: the probe {last}, the bag {stamps[-1]}')
+    assert len(stamps) > STALL * 1e9 / DT_NS   # the stall alone: 100 messages
+    assert not len(gaps), [(int(stamps[i]), int(stamps[i + 1])) for i in gaps[:5]]
+    assert stamps[-1] == last, 'the bag ends before the last odometry the robot sent'
