@@ -81,16 +81,24 @@ def pytest_ignore_collect(collection_path: pathlib.Path,
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """
-    Put every ``ros`` test in one xdist group.
+    Put every ``ros`` test but the ``load_tolerant`` ones in one xdist group.
 
     Under ``-n 2 --dist loadgroup`` they run one after the other in one worker
     (a real-time graph never shares the machine with another graph), while the
-    other worker takes the numerical tests.
+    other worker takes the numerical tests and the ``load_tolerant`` DDS tests
+    (lockstep runs, message counts: their checks hold under any CPU load), at
+    nice 10 like the numerical ones.
     """
     group = pytest.mark.xdist_group('ros')
     for item in items:
-        if item.get_closest_marker('ros') is not None:
+        if _realtime(item):
             item.add_marker(group)
+
+
+def _realtime(item: pytest.Item) -> bool:
+    """Say whether ``item`` is a ``ros`` test whose checks depend on the CPU's latency."""
+    return (item.get_closest_marker('ros') is not None
+            and item.get_closest_marker('load_tolerant') is None)
 
 
 # ---- real-time tests first: under -n 2 the numerical worker yields the CPU to DDS graphs ----
@@ -101,17 +109,18 @@ _NUMERIC_NICE = 10
 @pytest.fixture(autouse=True)
 def _numerical_tests_yield_the_cpu(request: pytest.FixtureRequest) -> Iterator[None]:
     """
-    Run a test that is not ``ros`` at nice 10, a ``ros`` test at the normal priority.
+    Run a real-time ``ros`` test at the normal priority, any other at nice 10.
 
-    A real-time graph (nodes at 100 Hz, a probe) beside a numerical test in
-    the other xdist worker then gets the CPU when it needs it; the numerical
-    test takes what is left. Only where the priority can be restored (root);
+    A real-time graph (nodes at 100 Hz, a probe) beside a numerical or a
+    ``load_tolerant`` test in the other xdist worker then gets the CPU when it
+    needs it; the other test (and the nodes it starts: they inherit the value)
+    takes what is left. Only where the priority can be restored (root);
     elsewhere nothing changes.
     """
     if not _RENICE:
         yield
         return
-    nice = 0 if request.node.get_closest_marker('ros') is not None else _NUMERIC_NICE
+    nice = 0 if _realtime(request.node) else _NUMERIC_NICE
     os.setpriority(os.PRIO_PROCESS, 0, nice)
     try:
         yield

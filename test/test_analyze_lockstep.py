@@ -71,6 +71,7 @@ def _differs(a: Any, b: Any) -> float:
     return abs(a - b) / max(abs(a), abs(b), 1e-300)
 
 
+@pytest.mark.load_tolerant   # a lockstep run: no timing in it
 @pytest.mark.ros
 def test_analyze_lockstep_equals_offline(tmp_path: Path, ros_domain: int) -> None:
     cfg = load_config(CONFIG)

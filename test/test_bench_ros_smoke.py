@@ -20,7 +20,9 @@ from bench_json import load_result
 import pytest
 from ros_helpers import claim_domain
 
-pytestmark = pytest.mark.ros  # every test here talks over rclpy/DDS
+# every test here talks over rclpy/DDS; the checks are of what the benchmarks write
+# (their figures are not asserted) and of reliable message counts: they hold under load
+pytestmark = [pytest.mark.ros, pytest.mark.load_tolerant]
 
 BENCH = Path(__file__).resolve().parent.parent / 'bench'
 sys.path.insert(0, str(BENCH))

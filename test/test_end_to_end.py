@@ -88,6 +88,7 @@ def max_gap(t: np.ndarray) -> float:
     return float(np.diff(np.sort(t)).max())
 
 
+@pytest.mark.load_tolerant   # a lockstep run: no timing in it
 @pytest.mark.ros
 def test_run_lockstep(tmp_path: Path, ros_domain: int) -> None:
     cfg = load_config(CONFIG)

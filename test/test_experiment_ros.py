@@ -68,6 +68,7 @@ def _metric_rows(report: str) -> dict[str, list[str]]:
     return rows
 
 
+@pytest.mark.load_tolerant   # lockstep runs: the same numbers under any load
 @pytest.mark.ros
 def test_experiment_ros_tiny(tmp_path: Path, ros_domain: int) -> None:
     out = tmp_path / 'report'

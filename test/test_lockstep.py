@@ -82,6 +82,7 @@ def _run_lockstep(domain: int, duration: float) -> tuple[list, list]:
     return odom, _tracking(states)
 
 
+@pytest.mark.load_tolerant   # a lockstep run: no timing in it
 def test_lockstep_equals_offline_condition2() -> None:
     cfg = load_config(CONFIG)
     assert cfg.trajectory_name == 'condition2' and cfg.dt == 0.01
@@ -118,6 +119,7 @@ def test_lockstep_equals_offline_condition2() -> None:
     assert np.max(np.abs(quiet.state[0, :, 0] - ros[:, 0])) > 1e-4
 
 
+@pytest.mark.load_tolerant   # message counts of a lockstep run
 @pytest.mark.parametrize('history', [{'depth': 1000}, {'history': 'keep_all', 'depth': 10}],
                          ids=['keep_last_1000', 'keep_all'])
 def test_points_answered_before_the_reader_matched_all_reach_it(history: dict) -> None:

@@ -30,7 +30,8 @@ from std_msgs.msg import Float64MultiArray
 import yaml
 
 # needs the ROS 2 Python packages (rclpy, messages); DDS only on localhost
-pytestmark = pytest.mark.ros
+# reliable message counts and bag contents: they hold under any CPU load
+pytestmark = [pytest.mark.ros, pytest.mark.load_tolerant]
 
 ROOT = Path(__file__).resolve().parents[1]
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)

@@ -31,6 +31,7 @@ pytestmark = pytest.mark.ros
 DURATION = 6.0   # [s] of Condition 2
 
 
+@pytest.mark.load_tolerant   # a lockstep run
 @pytest.mark.ros
 def test_lockstep_through_the_trajectory_topic_equals_offline() -> None:
     cfg = load_config(CONFIG)

@@ -17,6 +17,9 @@ SCRIPT = """
 import os, sys, time
 print('domain', os.environ.get('ROS_DOMAIN_ID'), 'argv', sys.argv[1:], 'cwd', os.getcwd(),
       'session', os.getsid(0) == os.getpid(), flush=True)
+if sys.argv[1] == 'nice':
+    print('nice', os.getpriority(os.PRIO_PROCESS, 0), flush=True)
+    raise SystemExit(0)
 if sys.argv[1] == 'sleep':
     try:
         time.sleep(60)
@@ -55,3 +58,21 @@ def test_sigint_is_a_keyboard_interrupt_and_kill_gives_minus_9(tmp_path: Path) -
                    is_path=True)
     q.kill()
     assert q.wait(30) == -signal.SIGKILL
+
+
+@pytest.mark.parametrize('nice', [10, 0])
+def test_the_child_has_the_callers_priority(tmp_path: Path, nice: int) -> None:
+    """A forked node runs at its caller's nice, as a Popen child does, not at the server's."""
+    script = tmp_path / 'child.py'
+    script.write_text(SCRIPT)
+    if os.geteuid() != 0:   # the conftest renices only as root (it must restore the value)
+        pytest.skip('setting the nice value back needs root')
+    before = os.getpriority(os.PRIO_PROCESS, 0)
+    os.setpriority(os.PRIO_PROCESS, 0, nice)
+    try:
+        p = ForkedNode(str(script), ['nice'], dict(os.environ), tmp_path, is_path=True)
+        out, _ = p.communicate(timeout=30)
+    finally:
+        os.setpriority(os.PRIO_PROCESS, 0, before)
+    assert p.returncode == 0, out
+    assert out.strip().splitlines()[-1] == f'nice {nice}', out

@@ -50,11 +50,18 @@ def _context() -> Any:
 
 
 def _child(target: str, is_path: bool, argv: list[str], env: dict[str, str], cwd: str,
-           log_path: str) -> None:
+           log_path: str, nice: int) -> None:
     """Run in the forked process: its own session, environment, output, argv; then the node."""
     import importlib
     import runpy
     os.setsid()
+    # the caller's priority, as a Popen child inherits it (the server's is the one it had
+    # when it started): a test run at nice 10 (conftest) starts its nodes at nice 10
+    if os.getpriority(os.PRIO_PROCESS, 0) != nice:
+        try:
+            os.setpriority(os.PRIO_PROCESS, 0, nice)
+        except PermissionError:   # lowering it needs root: the node keeps the server's
+            pass
     fd = os.open(log_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
     os.dup2(fd, 1)
     os.dup2(fd, 2)
@@ -97,7 +104,8 @@ class ForkedNode:
         self.args = [target, *argv]
         self._proc = _context().Process(
             target=_child, args=(target, is_path, list(argv), dict(env), str(cwd),
-                                 self.log_path), daemon=True)
+                                 self.log_path, os.getpriority(os.PRIO_PROCESS, 0)),
+            daemon=True)
         self._proc.start()
         self.pid: int = int(self._proc.pid)
         self.returncode: int | None = None
