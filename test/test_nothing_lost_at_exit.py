@@ -57,14 +57,17 @@ def test_a_stalled_recorder_gets_every_message_of_an_exiting_robot(
         # what the stopped reader has not acknowledged: that loss is KEEP_LAST's);
         # publish_clock: the robot's own time, so the odometry stamps are k dt
         robot = start_node('smc_tracker.ros.robot_node', None, d,
-                           extra_params={'start_subscribers': 1, 'publish_clock': True,
+                           extra_params={'start_subscribers': 2, 'publish_clock': True,
                                          'qos_overrides./odom.publisher.depth': 1000},
                            log_path=tmp_path / 'robot.log')
         resumed = False
         try:
             with TestGraph(d) as g:
                 odom = g.subscribe('/odom', Odometry)
-                assert wait_for(lambda: len(odom) >= 20, 30.0, g.spin_once), 'no odometry'
+                # a second of odometry first: the recorder's reader has matched on its side
+                # too (the robot starts once it sees its two readers, recorder and probe;
+                # a reader can learn of the writer tens of ms after the writer of it)
+                assert wait_for(lambda: len(odom) >= 100, 30.0, g.spin_once), 'no odometry'
                 os.kill(rec.pid, signal.SIGSTOP)
                 g.spin_for(STALL)
                 robot.send_signal(signal.SIGINT)
@@ -84,6 +87,7 @@ def test_a_stalled_recorder_gets_every_message_of_an_exiting_robot(
             rec_code = stop_node(rec, 15.0)
     assert (robot_code, rec_code) == (0, 0), (tmp_path / 'recorder.log').read_text()
     stamps = _bag_odom_stamps(bag)
+    assert len(stamps), (tmp_path / 'recorder.log').read_text()
     gaps = np.flatnonzero(np.diff(stamps) != DT_NS)
     print(f'bag: {len(stamps)} odometry messages, {1e-9 * (stamps[-1] - stamps[0]):.2f} s, '
           f'gaps {len(gaps)}; last stamp: the probe {last}, the bag {stamps[-1]}')
