@@ -42,7 +42,9 @@ _WAIT = 0.05  # [s] longest wait of one spin_once: the latency of a Ctrl-C
 # acknowledged (a lockstep CI run's bag lost its last 10 odometry messages so)
 ACK_WAIT = 2.0
 DRAIN_QUIET = 0.2   # [s] drain: a backlog is taken until none came for this long
-DRAIN_MAX = 10.0    # [s] drain: at most this long in all
+# [s] drain: at most this long in all (a backlog of thousands of messages is written in well
+# under a second; publishers that keep publishing, a real robot's, end it here)
+DRAIN_MAX = 3.0
 
 
 def wait_for_acks(node: Node, budget: float = ACK_WAIT) -> bool:
@@ -67,23 +69,24 @@ def wait_for_acks(node: Node, budget: float = ACK_WAIT) -> bool:
 
 
 def drain(executor: Executor, taken: Callable[[], int], quiet: float = DRAIN_QUIET,
-          most: float = DRAIN_MAX) -> None:
+          most: float = DRAIN_MAX, ok: Callable[[], bool] = rclpy.ok) -> None:
     """
     Spin until no message was taken for ``quiet`` [s] (at most ``most`` [s] in all).
 
     ``taken()`` counts the messages the node has taken so far. After a stop
-    request the publishers have stopped (the recorder is stopped last), so what
-    is left is the backlog in the readers' histories: a fixed number of spins
-    left the end of a long backlog behind (a busy recorder).
+    request the graph's own publishers have stopped (the recorder is stopped
+    last), so what is left is the backlog in the readers' histories: a fixed
+    number of spins left the end of a long backlog behind (a busy recorder).
+    Publishers that never stop (a real robot's odometry) end it at ``most``.
     """
     start = last_change = time.monotonic()
     last = taken()
-    while rclpy.ok():
+    while ok():
         executor.spin_once(timeout_sec=0.01)
         now = time.monotonic()
         if taken() != last:
             last, last_change = taken(), now
-        elif now - last_change >= quiet or now - start >= most:
+        if now - last_change >= quiet or now - start >= most:
             return
 
 
