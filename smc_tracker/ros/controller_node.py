@@ -47,7 +47,6 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock, ClockType
-from rclpy.duration import Duration
 from rclpy.node import Node
 from smc_tracker import interface as ifc
 from smc_tracker.core.controllers import Command, ControllerParams
@@ -484,15 +483,15 @@ class SmcController(Node):
         self.diag_pub.publish(dg.diagnostic_array(self.get_clock().now().to_msg(), [st]))
 
     def on_shutdown(self) -> None:
-        """Publish the final stop command (SIGINT / SIGTERM) and wait until it is delivered."""
+        """
+        Publish the final stop command (SIGINT / SIGTERM).
+
+        The process then waits until it is acknowledged, as for every message of
+        every node (``node_main.wait_for_acks``, from ``run_node`` or the fleet).
+        """
         self.stops_sent = 0          # a final stop is sent even by an idle controller
         for _ in range(max(1, self.stop_repeats)):   # stop_repeats 0: the state only
             self.publish_stop(cv.STATUS_SHUTDOWN, ': final stop')
-        for pub in (self.cmd_pub, self.state_pub):
-            try:
-                pub.wait_for_all_acked(Duration(seconds=0.5))
-            except Exception:  # noqa: BLE001 (best effort: the process is exiting)
-                pass
 
 
 def main(args: list[str] | None = None) -> None:

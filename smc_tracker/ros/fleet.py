@@ -172,7 +172,7 @@ class Fleet:
                 self._add_robots()
 
     def shutdown(self) -> None:
-        """Run every node's ``on_shutdown`` (final stops), then destroy the nodes."""
+        """Run every node's ``on_shutdown`` (final stops), wait for the acks, destroy them."""
         for node in self.nodes:
             hook = getattr(node, 'on_shutdown', None)
             if hook is not None:
@@ -181,6 +181,10 @@ class Fleet:
                 except Exception as exc:  # noqa: BLE001 (report, still exit cleanly)
                     print(f'[fleet] {node.get_fully_qualified_name()}: shutdown hook failed: '
                           f'{exc}', file=sys.stderr, flush=True)
+        import rclpy
+        from smc_tracker.ros.node_main import wait_for_acks
+        if rclpy.ok():   # what the nodes published reaches its readers before they go
+            wait_for_acks(self.nodes)
         for node in self.nodes:
             self.executor.remove_node(node)
             node.destroy_node()

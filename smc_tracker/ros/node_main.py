@@ -6,7 +6,7 @@ import signal
 import sys
 import time
 from types import FrameType
-from typing import Callable, Sequence
+from typing import Callable, Iterable, Sequence
 
 import rclpy
 from rclpy.duration import Duration
@@ -47,16 +47,17 @@ DRAIN_QUIET = 0.2   # [s] drain: a backlog is taken until none came for this lon
 DRAIN_MAX = 3.0
 
 
-def wait_for_acks(node: Node, budget: float = ACK_WAIT) -> bool:
+def wait_for_acks(nodes: Iterable[Node], budget: float = ACK_WAIT) -> bool:
     """
-    Wait until every reliable reader acknowledged all the node's publishers sent.
+    Wait until every reliable reader acknowledged all the nodes' publishers sent.
 
-    At most ``budget`` [s] over all publishers; returns False if the time ran
-    out first (a reader that stopped answering: a killed process stays matched
-    until its lease ends). Best-effort publishers return at once.
+    At most ``budget`` [s] over all publishers of all ``nodes`` (a process's
+    nodes: one, or a fleet's); returns False if the time ran out first (a
+    reader that stopped answering: a killed process stays matched until its
+    lease ends). Best-effort publishers return at once.
     """
     end = time.monotonic() + budget
-    for pub in list(node.publishers):
+    for pub in [p for node in nodes for p in node.publishers]:
         left = end - time.monotonic()
         if left <= 0.0:
             return False
@@ -84,8 +85,9 @@ def drain(executor: Executor, taken: Callable[[], int], quiet: float = DRAIN_QUI
     while ok():
         executor.spin_once(timeout_sec=0.01)
         now = time.monotonic()
-        if taken() != last:
-            last, last_change = taken(), now
+        n = taken()
+        if n != last:
+            last, last_change = n, now
         if now - last_change >= quiet or now - start >= most:
             return
 
@@ -143,7 +145,7 @@ def run_node(factory: Callable[[], Node], name: str, args: Sequence[str] | None 
                 except Exception as exc:  # noqa: BLE001 (report, still exit cleanly)
                     print(f'[{name}] shutdown hook failed: {exc}', file=sys.stderr, flush=True)
             if rclpy.ok():   # nothing published may be lost by the exit: a slow reader acks
-                wait_for_acks(node)
+                wait_for_acks([node])
             node.destroy_node()
         rclpy.try_shutdown()
     return code
