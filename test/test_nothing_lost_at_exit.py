@@ -29,6 +29,7 @@ import numpy as np
 import pytest
 from ros_helpers import claim_domain, start_node, stop_node, TestGraph, wait_for
 from rosbags.highlevel import AnyReader
+from smc_tracker.ros.conversions import time_to_ns
 from smc_tracker.ros.node_main import drain, DRAIN_QUIET
 
 # needs the ROS 2 Python packages (rclpy, messages); DDS only on localhost
@@ -41,9 +42,8 @@ STALL = 0.5          # [s] the recorder is stopped this long while the robot pub
 def _bag_odom_stamps(bag: Path) -> np.ndarray:
     with AnyReader([bag]) as reader:
         cons = [c for c in reader.connections if c.topic == '/odom']
-        stamps = [(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec)
-                  for m in (reader.deserialize(raw, c.msgtype)
-                            for c, _, raw in reader.messages(connections=cons))]
+        stamps = [time_to_ns(reader.deserialize(raw, c.msgtype).header.stamp)
+                  for c, _, raw in reader.messages(connections=cons)]
     return np.array(stamps, dtype=np.int64)
 
 
@@ -77,7 +77,7 @@ def test_a_stalled_recorder_gets_every_message_of_an_exiting_robot(tmp_path: Pat
                 resumed = True
                 assert wait_for(lambda: robot.poll() is not None, 10.0, g.spin_once)
                 g.spin_for(0.3)
-                last = max(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in odom)
+                last = max(time_to_ns(m.header.stamp) for m in odom)
         finally:
             if not resumed:
                 os.kill(rec.pid, signal.SIGCONT)
