@@ -11,10 +11,16 @@ every odometry message the robot sent, up to its last, with no gap:
 
 - the robot waits at exit for its readers' acknowledgements
   (``node_main.wait_for_acks``), so the backlog reaches the recorder's reader;
+- in lockstep, where nothing may be lost, it waits longer (``ACK_WAIT_LOCKSTEP``,
+  8 s, not 2 s): a reader starved of CPU acknowledged 3000 messages only after
+  up to 5.9 s, and a CI run's lockstep bag held 1574 odometry messages for at
+  least 1700 steps. Checked with a lockstep robot that a probe answers (as a
+  controller would) and a recorder stopped for longer than the real-time wait;
 - the recorder, stopped with a backlog still in its reader, takes it all
-  before it closes the bag (``node_main.drain``), not a fixed number of spins
-  (checked on a stand-in executor: a backlog made over DDS by a stopped
-  recorder could not be timed reliably against the robot's exit).
+  before it closes the bag (``node_main.drain``), not a fixed number of spins,
+  and once no publisher is left, not a fixed time either (checked on a
+  stand-in executor: a backlog made over DDS by a stopped recorder could not
+  be timed reliably against the robot's exit).
 """
 
 from __future__ import annotations
@@ -27,10 +33,15 @@ import time
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
+from rclpy.qos import QoSProfile
 from ros_helpers import claim_domain, start_node, stop_node, TestGraph, wait_for
 from rosbags.highlevel import AnyReader
+from smc_tracker.interface import LOCKSTEP_RECORDER_DEPTH
 from smc_tracker.ros.conversions import time_to_ns
-from smc_tracker.ros.node_main import drain, DRAIN_QUIET
+from smc_tracker.ros.node_main import (ack_budget, ACK_WAIT, ACK_WAIT_LOCKSTEP, drain,
+                                       DRAIN_QUIET)
+from smc_tracker.tools.run_graph import STOP_TIMEOUT
+from std_msgs.msg import Float64MultiArray
 
 # needs the ROS 2 Python packages (rclpy, messages); DDS only on localhost
 pytestmark = pytest.mark.ros
@@ -84,14 +95,92 @@ def test_a_stalled_recorder_gets_every_message_of_an_exiting_robot(tmp_path: Pat
             robot_code = stop_node(robot)
             rec_code = stop_node(rec, 15.0)
     assert (robot_code, rec_code) == (0, 0), (tmp_path / 'recorder.log').read_text()
+    # more than the stall alone (50 messages)
+    _check_bag(bag, last, tmp_path / 'recorder.log', round(STALL * 1e9 / DT_NS))
+
+
+def _check_bag(bag: Path, last: int, log: Path, least: int) -> None:
+    """Check the bag's odometry: more than ``least`` messages, no gap, up to the stamp ``last``."""
     stamps = _bag_odom_stamps(bag)
-    assert len(stamps), (tmp_path / 'recorder.log').read_text()
+    assert len(stamps), log.read_text()
     gaps = np.flatnonzero(np.diff(stamps) != DT_NS)
     print(f'bag: {len(stamps)} odometry messages, {1e-9 * (stamps[-1] - stamps[0]):.2f} s, '
           f'gaps {len(gaps)}; last stamp: the probe {last}, the bag {stamps[-1]}')
-    assert len(stamps) > STALL * 1e9 / DT_NS   # more than the stall alone (50 messages)
+    assert len(stamps) > least, (len(stamps), least)   # more than before the stall
+    assert stamps[0] == 0, f'the bag starts at {stamps[0]} ns, not at the first step'
     assert not len(gaps), [(int(stamps[i]), int(stamps[i + 1])) for i in gaps[:5]]
     assert stamps[-1] == last, 'the bag ends before the last odometry the robot sent'
+
+
+LOCKSTEP_STALL = ACK_WAIT + 1.0   # [s] longer than the real-time wait, shorter than lockstep's
+
+
+class _Lockstep:
+    """A stand-in controller: answers each odometry with a zero torque command."""
+
+    def __init__(self, g: TestGraph) -> None:
+        self.odom: list[Odometry] = []
+        self.pub = g.node.create_publisher(Float64MultiArray, '/wheel_torques', 10)
+        self.sub = g.node.create_subscription(Odometry, '/odom', self._on_odom,
+                                              QoSProfile(depth=1000))
+
+    def _on_odom(self, msg: Odometry) -> None:
+        self.odom.append(msg)
+        self.pub.publish(Float64MultiArray(data=[0.0, 0.0]))
+
+
+def test_the_lockstep_budget_is_longer_and_within_the_stop_timeout() -> None:
+    class _Node:
+        def __init__(self, lockstep: bool) -> None:
+            self.lockstep = lockstep
+    assert ack_budget([_Node(False)]) == ACK_WAIT   # type: ignore[list-item]
+    assert ack_budget([_Node(False), _Node(True)]) == ACK_WAIT_LOCKSTEP   # type: ignore[list-item]
+    # the CLI sends SIGTERM after STOP_TIMEOUT: a node still waiting would be cut short
+    assert ACK_WAIT < LOCKSTEP_STALL < ACK_WAIT_LOCKSTEP < STOP_TIMEOUT
+
+
+def test_a_lockstep_robot_waits_for_a_recorder_stalled_longer_than_the_real_time_wait(
+        tmp_path: Path) -> None:
+    bag = tmp_path / 'bag'
+    log = tmp_path / 'recorder.log'
+    with claim_domain() as d:
+        # the recorder as `smc-tracker run --lockstep` configures it (a deep reader)
+        rec = start_node('smc_tracker.ros.recorder_node', None, d,
+                         extra_params={'bag_path': str(bag), 'topics': ['odom'],
+                                       'qos': [f'reliable,volatile,{LOCKSTEP_RECORDER_DEPTH}']},
+                         log_path=log)
+        # lockstep: odometry readers recorder and probe; the probe's answers step the robot
+        robot = start_node('smc_tracker.ros.robot_node', None, d,
+                           extra_params={'lockstep': True, 'use_sim_time': True,
+                                         'publish_clock': True, 'lockstep_subscribers': 2},
+                           log_path=tmp_path / 'robot.log')
+        resumed = False
+        try:
+            with TestGraph(d) as g:
+                ctl = _Lockstep(g)
+                assert wait_for(lambda: len(ctl.odom) >= 100, 30.0, g.spin_once), 'no odometry'
+                os.kill(rec.pid, signal.SIGSTOP)
+                # (the loop may go on or not: a stopped reader held the writer in some runs)
+                g.spin_for(0.3)
+                robot.send_signal(signal.SIGINT)
+                t0 = time.monotonic()
+                while time.monotonic() - t0 < LOCKSTEP_STALL:
+                    g.spin_once()
+                    assert robot.poll() is None, (
+                        f'the lockstep robot exited {time.monotonic() - t0:.2f} s after SIGINT '
+                        'while its reader had not acknowledged')
+                os.kill(rec.pid, signal.SIGCONT)
+                resumed = True
+                assert wait_for(lambda: robot.poll() is not None, 15.0, g.spin_once)
+                g.spin_for(0.3)
+                last = max(time_to_ns(m.header.stamp) for m in ctl.odom)
+        finally:
+            if not resumed:
+                os.kill(rec.pid, signal.SIGCONT)
+            robot_code = stop_node(robot)
+            rec_code = stop_node(rec, 15.0)
+    assert (robot_code, rec_code) == (0, 0), log.read_text()
+    _check_bag(bag, last, log, 99)
 
 
 class _Backlog:
@@ -124,3 +213,29 @@ def test_drain_takes_a_whole_backlog_and_stops_when_quiet_or_at_its_limit() -> N
     drain(ex, lambda: ex.taken, most=0.5, ok=lambda: True)   # type: ignore[arg-type]
     assert 0.5 <= time.monotonic() - t0 < 1.5
     assert ex.taken > 0
+    # no publisher left (the graph stopped first): a backlog that takes longer than the
+    # limit to write out is still taken whole (a starved recorder), then quiet ends it
+    ex = _Backlog(300)
+    slow = _Slow(ex, 0.005)
+    t0 = time.monotonic()
+    drain(slow, lambda: ex.taken, most=0.5, ok=lambda: True,   # type: ignore[arg-type]
+          sources=lambda: False)
+    assert (ex.taken, ex.queued) == (300, 0)
+    assert time.monotonic() - t0 > 1.0
+    # the same backlog with publishers still there is cut at the limit
+    ex = _Backlog(300)
+    slow = _Slow(ex, 0.005)
+    drain(slow, lambda: ex.taken, most=0.5, ok=lambda: True,   # type: ignore[arg-type]
+          sources=lambda: True)
+    assert 0 < ex.taken < 300, ex.taken
+
+
+class _Slow:
+    """A starved executor: each spin takes ``delay`` [s] more."""
+
+    def __init__(self, inner: _Backlog, delay: float) -> None:
+        self.inner, self.delay = inner, delay
+
+    def spin_once(self, timeout_sec: float) -> None:
+        time.sleep(self.delay)
+        self.inner.spin_once(timeout_sec)

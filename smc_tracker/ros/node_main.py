@@ -16,7 +16,8 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from smc_tracker.ros.params import set_process_args, StartupError
 
-__all__ = ['ACK_WAIT', 'DRAIN_MAX', 'DRAIN_QUIET', 'drain', 'run_node', 'wait_for_acks']
+__all__ = ['ACK_WAIT', 'ACK_WAIT_LOCKSTEP', 'DRAIN_MAX', 'DRAIN_QUIET', 'ack_budget', 'drain',
+           'run_node', 'wait_for_acks']
 
 
 class _StopRequest:
@@ -41,22 +42,38 @@ _WAIT = 0.05  # [s] longest wait of one spin_once: the latency of a Ctrl-C
 # published: a process that exits drops the reliable messages a slow reader has not yet
 # acknowledged (a lockstep CI run's bag lost its last 10 odometry messages so)
 ACK_WAIT = 2.0
+# [s] the same in lockstep, where nothing may be lost. A reader that got little CPU can take
+# longer (a sample it missed is resent after the writer's next heartbeat, every 3 s by Fast
+# DDS's default: a likely cause, not measured apart). Measured: 3000 messages to a reader
+# at nice 10 beside two busy loops were acknowledged after 0.4 to 5.9 s (6 runs); with 2 s,
+# a CI run's lockstep bag held 1574 odometry messages for at least 1700 steps.
+# Below run_graph.STOP_TIMEOUT (10 s), after which a node is sent SIGTERM
+ACK_WAIT_LOCKSTEP = 8.0
 DRAIN_QUIET = 0.2   # [s] drain: a backlog is taken until none came for this long
 # [s] drain: at most this long in all (a backlog of thousands of messages is written in well
 # under a second; publishers that keep publishing, a real robot's, end it here)
 DRAIN_MAX = 3.0
+# [s] drain once no recorded topic has a publisher left (the graph stopped before the
+# recorder): what is queued is all there is, taken until quiet; this bounds only a stall
+DRAIN_MAX_NO_SOURCE = 60.0
 
 
-def wait_for_acks(nodes: Iterable[Node], budget: float = ACK_WAIT) -> bool:
+def ack_budget(nodes: Iterable[Node]) -> float:
+    """Return the exit's wait for acknowledgements [s]: longer if any node runs in lockstep."""
+    lockstep = any(bool(getattr(node, 'lockstep', False)) for node in nodes)
+    return ACK_WAIT_LOCKSTEP if lockstep else ACK_WAIT
+
+
+def wait_for_acks(nodes: Sequence[Node], budget: float | None = None) -> bool:
     """
     Wait until every reliable reader acknowledged all the nodes' publishers sent.
 
-    At most ``budget`` [s] over all publishers of all ``nodes`` (a process's
-    nodes: one, or a fleet's); returns False if the time ran out first (a
-    reader that stopped answering: a killed process stays matched until its
-    lease ends). Best-effort publishers return at once.
+    At most ``budget`` [s] (default :func:`ack_budget`) over all publishers of
+    all ``nodes`` (a process's nodes: one, or a fleet's); returns False if the
+    time ran out first (a reader that stopped answering: a killed process stays
+    matched until its lease ends). Best-effort publishers return at once.
     """
-    end = time.monotonic() + budget
+    end = time.monotonic() + (ack_budget(nodes) if budget is None else budget)
     for pub in [p for node in nodes for p in node.publishers]:
         left = end - time.monotonic()
         if left <= 0.0:
@@ -70,7 +87,9 @@ def wait_for_acks(nodes: Iterable[Node], budget: float = ACK_WAIT) -> bool:
 
 
 def drain(executor: Executor, taken: Callable[[], int], quiet: float = DRAIN_QUIET,
-          most: float = DRAIN_MAX, ok: Callable[[], bool] = rclpy.ok) -> None:
+          most: float = DRAIN_MAX, ok: Callable[[], bool] = rclpy.ok,
+          sources: Callable[[], bool] = lambda: True,
+          most_no_source: float = DRAIN_MAX_NO_SOURCE) -> None:
     """
     Spin until no message was taken for ``quiet`` [s] (at most ``most`` [s] in all).
 
@@ -79,6 +98,9 @@ def drain(executor: Executor, taken: Callable[[], int], quiet: float = DRAIN_QUI
     last), so what is left is the backlog in the readers' histories: a fixed
     number of spins left the end of a long backlog behind (a busy recorder).
     Publishers that never stop (a real robot's odometry) end it at ``most``.
+    ``sources()`` says whether any publisher is still matched: once none is,
+    nothing new can come, and the backlog is taken whole, to quiet (at most
+    ``most_no_source`` [s]); a starved recorder takes longer than ``most``.
     """
     start = last_change = time.monotonic()
     last = taken()
@@ -88,7 +110,9 @@ def drain(executor: Executor, taken: Callable[[], int], quiet: float = DRAIN_QUI
         n = taken()
         if n != last:
             last, last_change = n, now
-        if now - last_change >= quiet or now - start >= most:
+        if now - last_change >= quiet:
+            return
+        if now - start >= most and (sources() or now - start >= most_no_source):
             return
 
 
@@ -126,7 +150,7 @@ def run_node(factory: Callable[[], Node], name: str, args: Sequence[str] | None 
         # messages still queued before it stops
         taken = getattr(node, 'messages_taken', None)
         if taken is not None:
-            drain(executor, taken)
+            drain(executor, taken, sources=getattr(node, 'has_publishers', lambda: True))
         executor.remove_node(node)
     except StartupError as exc:
         print(f'[{name}] error: {exc}', file=sys.stderr, flush=True)

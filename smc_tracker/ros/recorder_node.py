@@ -549,6 +549,11 @@ class RecorderNode(Node):
         """Count the messages taken so far (run_node drains the readers until it stops)."""
         return self.sink.total_received
 
+    def has_publishers(self) -> bool:
+        """Whether any recorded topic still has a matched publisher (run_node's drain)."""
+        return any(st.sub is not None and st.sub.get_publisher_count() > 0
+                   for st in self.topics.values())
+
     def _on_message(self, topic: str, data: bytes) -> None:
         st = self.topics[topic]
         if (topic, st.msgtype) not in self.sink.connections:
