@@ -101,7 +101,7 @@ def test_run_lockstep(tmp_path: Path, ros_domain: int) -> None:
     spans = {'odom': run.odom_t, 'reference': run.ref_t, 'controller_state': run.state_field('t')}
     where = {n: (len(v), round(float(v.min() - run.t0), 3), round(float(v.max() - run.t0), 3),
                  round(max_gap(v), 3)) for n, v in spans.items() if len(v) > 1}
-    rec_log = (bag.parent / 'bag_logs' / 'bag_recorder.log')
+    rec_log = bag.parent / 'bag_logs' / 'bag_recorder.log'
     said = rec_log.read_text()[-1500:] if rec_log.is_file() else ''
     for topic in ('/odom', '/reference', '/wheel_torques', '/controller_state'):
         assert counts.get(topic, 0) >= steps, (topic, counts, '(n, first, last, max gap)',

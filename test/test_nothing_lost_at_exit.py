@@ -218,9 +218,11 @@ def test_drain_takes_a_whole_backlog_and_stops_when_quiet_or_at_its_limit() -> N
     ex = _Backlog(300)
     slow = _Slow(ex, 0.005)
     t0 = time.monotonic()
+    asked: list[bool] = []
     drain(slow, lambda: ex.taken, most=0.5, ok=lambda: True,   # type: ignore[arg-type]
-          sources=lambda: False)
+          sources=lambda: asked.append(False) or False)
     assert (ex.taken, ex.queued) == (300, 0)
+    assert len(asked) == 1   # the graph is asked once, not on every spin of the backlog
     assert time.monotonic() - t0 > 1.0
     # the same backlog with publishers still there is cut at the limit
     ex = _Backlog(300)

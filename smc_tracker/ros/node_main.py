@@ -104,6 +104,7 @@ def drain(executor: Executor, taken: Callable[[], int], quiet: float = DRAIN_QUI
     """
     start = last_change = time.monotonic()
     last = taken()
+    gone = False   # no publisher left: asked once, at the limit (publishers do not come back)
     while ok():
         executor.spin_once(timeout_sec=0.01)
         now = time.monotonic()
@@ -112,8 +113,10 @@ def drain(executor: Executor, taken: Callable[[], int], quiet: float = DRAIN_QUI
             last, last_change = n, now
         if now - last_change >= quiet:
             return
-        if now - start >= most and (sources() or now - start >= most_no_source):
-            return
+        if now - start >= most:
+            gone = gone or not sources()
+            if not gone or now - start >= most_no_source:
+                return
 
 
 def run_node(factory: Callable[[], Node], name: str, args: Sequence[str] | None = None) -> int:
