@@ -1,11 +1,12 @@
 """
-Generate the README's parameter tables and the YAML comments from the schema.
+Generate docs/parameters.md and the YAML comments from the schema.
 
 The schema is ``SCHEMAS`` of :mod:`smc_tracker.params.schema`.
-``python -m smc_tracker.tools.docgen`` prints the tables; ``--write README.md``
-replaces the block between the ``<!-- params:begin -->`` and
-``<!-- params:end -->`` markers. ``test_docs`` checks that the README is in
-step with the schema, so a parameter cannot be added without its row.
+``python -m smc_tracker.tools.docgen`` prints the tables;
+``--write docs/parameters.md`` rewrites that page: its text before the
+``<!-- params:begin -->`` marker and after ``<!-- params:end -->`` stays, the
+tables between are generated. ``test_docs`` checks that the page is in step
+with the schema, so a parameter cannot be added without its row.
 
 ``--yaml config/smc_tracker.yaml`` rewrites the comment of every parameter
 line of a parameter file as the whole description and unit of its schema
@@ -55,9 +56,9 @@ def param_tables() -> str:
 
 
 def render(readme: str) -> str:
-    """Return ``readme`` with its parameter block regenerated."""
+    """Return a page (``readme``: its text) with its parameter block regenerated."""
     if BEGIN not in readme or END not in readme:
-        msg = f'README has no {BEGIN} ... {END} block'
+        msg = f'the page has no {BEGIN} ... {END} block'
         raise BadInputError(msg)
     head, rest = readme.split(BEGIN, 1)
     _, tail = rest.split(END, 1)
@@ -104,9 +105,11 @@ def render_yaml(text: str) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Print the tables, or rewrite the README block (``--write``) or a YAML's comments."""
+    """Print the tables, or rewrite a page's block (``--write``) or a YAML's comments."""
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument('--write', metavar='README', help='rewrite this file in place')
+    parser.add_argument('--write', metavar='PAGE.md',
+                        help='rewrite the parameter block of this page in place '
+                             '(docs/parameters.md)')
     parser.add_argument('--yaml', metavar='FILE.yaml',
                         help='rewrite the parameter comments of this file in place')
     args = parser.parse_args(argv)
