@@ -1,15 +1,19 @@
-# Parameters of the smc_tracker nodes: one ros__parameters block per node.
+# Parameters of the smc_tracker nodes for the paper's Condition 2 with the proposed law (21),
+# the simulated robot in torque mode: one ros__parameters block per node. It sets the
+# parameters listed below; under each ros__parameters line a comment names those it does not
+# set, which take their schema defaults. Every parameter, with type, range, unit and default:
+# docs/parameters.md (generated from smc_tracker/params/schema.py, like the comments here).
 # Give it to a node with: --ros-args --params-file config/smc_tracker.yaml
 # Keys /**/NODE match the node in any namespace (-r __ns:=/robot1); a bare NODE key would
 # match only /NODE. A name a node does not have is refused in its own section; in a
 # wildcard section (/**: a bringup file shared by many nodes) it is ignored.
 # Doubles need a decimal point (5.0): rclpy refuses an integer for a double parameter.
-# Types, ranges and units of every entry: smc_tracker/core/config.py (SCHEMAS).
 # Lockstep (deterministic, equals the offline simulation): set lockstep: true in all
 # three nodes, publish_clock: true and use_sim_time: true.
 
 /**/reference_publisher:
   ros__parameters:
+    # not set here (their defaults: docs/parameters.md): trajectory_resolution
     use_sim_time: false
     trajectory: 'condition2'  # trajectory type
     dt: 0.01  # publication period; in lockstep the control period that snaps stamps to k dt [s]
@@ -44,6 +48,11 @@
 
 /**/smc_controller:
   ros__parameters:
+    # not set here (their defaults: docs/parameters.md): lambda1, lambda2, rest_radius, rest_k_rho,
+    #   rest_k_alpha, rest_k_phi, rest_kv, rest_kw, rest_boundary, rest_switch, hold_k_x,
+    #   hold_k_theta, hold_radius, hold_heading, stop_repeats, diagnostics_period, at_end,
+    #   reference_input, max_trajectory_points, measured_period, plan.v_max, plan.a_max,
+    #   plan.lateral_a_max, plan.w_max, plan.spacing, plan.smoothing, plan.join_distance
     use_sim_time: false
     controller: 'smc'  # controller type
     law: 'proposed'  # reaching law: sign (18), power (20), proposed (21)
@@ -103,6 +112,7 @@
 
 /**/sim_robot:
   ros__parameters:
+    # not set here (their defaults: docs/parameters.md): diagnostics_period
     use_sim_time: false
     robot.mass: 10.0  # robot mass m (the simulated robot) [kg]
     robot.inertia: 0.3  # moment of inertia I about the vertical axis (the simulated robot) [kg
@@ -154,4 +164,6 @@
 
 /**/bag_recorder:
   ros__parameters:
+    # not set here (their defaults: docs/parameters.md): bag_path, storage, topics, types, qos,
+    #   flush_interval, queue_depth, no_publisher_warning
     use_sim_time: false

@@ -178,7 +178,7 @@ def test_experiment_rejects_bad_seeds(tmp_path, capsys):
 
 def test_shipped_yaml_comments_are_the_whole_schema_descriptions():
     """config/smc_tracker.yaml's comments are generated (none cut off mid-sentence)."""
-    from smc_tracker.tools.docgen import comment_of, render_yaml
+    from smc_tracker.tools.docgen import comment_of, render_yaml, unset_comment
     text = (ROOT / 'config' / 'smc_tracker.yaml').read_text()
     assert render_yaml(text) == text, (
         'config/smc_tracker.yaml comments are stale: run python -m smc_tracker.tools.docgen '
@@ -189,7 +189,8 @@ def test_shipped_yaml_comments_are_the_whole_schema_descriptions():
     cut = ('/**/smc_controller:\n  ros__parameters:\n    # a note\n'
            '    p: 0.25  # offset P of\n    law: sign  # reaching law: sign\n')
     fixed = render_yaml(cut)
-    assert fixed == ('/**/smc_controller:\n  ros__parameters:\n    # a note\n'
+    unset = ''.join(f'{line}\n' for line in unset_comment('smc_controller', {'p', 'law'}))
+    assert fixed == ('/**/smc_controller:\n  ros__parameters:\n' + unset + '    # a note\n'
                      f'    p: 0.25  # {comment_of("smc_controller", "p")}\n'
                      f'    law: sign  # {comment_of("smc_controller", "law")}\n')
     assert render_yaml(fixed) == fixed

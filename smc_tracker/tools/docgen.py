@@ -12,7 +12,9 @@ with the schema, so a parameter cannot be added without its row.
 line of a parameter file as the whole description and unit of its schema
 entry (values, keys and the other comment lines stay as they are); a
 description too long for one line goes on on the lines below, indented as
-``#   ``. ``test_cli_offline`` checks that the shipped file is in step.
+``#   ``. Under each node's ``ros__parameters:`` line it writes the list of
+that node's parameters the section does not set. ``test_cli_offline`` and
+``test_config_files`` check that the shipped files are in step.
 """
 
 from __future__ import annotations
@@ -79,8 +81,40 @@ def comment_of(node: str, name: str) -> str | None:
     return spec.description + (f' [{spec.unit}]' if spec.unit else '')
 
 
+_UNSET = '    # not set here (their defaults: docs/parameters.md): '
+_PARAMS_LINE = re.compile(r'^  ros__parameters:\s*$')
+
+
+def _set_names(lines: list[str], start: int) -> set[str]:
+    """Return the parameter names a section sets, from line ``start`` to the next section."""
+    names = set()
+    for line in lines[start:]:
+        if _SECTION.match(line):
+            break
+        m = _PARAM.match(line)
+        if m:
+            names.add(m.group('name'))
+    return names
+
+
+def unset_comment(node: str, names: set[str]) -> list[str]:
+    """Return the comment lines naming the schema parameters of ``node`` not in ``names``."""
+    unset = [s.name for s in SCHEMAS.get(node, ()) if s.name not in names]
+    if not unset:
+        return []
+    return textwrap.wrap(', '.join(unset), WIDTH, initial_indent=_UNSET,
+                         subsequent_indent=_MORE, break_long_words=False,
+                         break_on_hyphens=False)
+
+
 def render_yaml(text: str) -> str:
-    """Return a parameter file with each parameter's comment generated from the schema."""
+    """
+    Return a parameter file with its comments generated from the schema.
+
+    Each parameter's comment is its description and unit; under each node's
+    ``ros__parameters:`` line a comment names the node's parameters the
+    section does not set (they take their defaults).
+    """
     out: list[str] = []
     node = ''
     lines = text.splitlines()
@@ -91,6 +125,14 @@ def render_yaml(text: str) -> str:
         sec = _SECTION.match(line)
         if sec:
             node = sec.group('node')
+        if node in SCHEMAS and _PARAMS_LINE.match(line):
+            out.append(line)
+            if i < len(lines) and lines[i].startswith(_UNSET):
+                i += 1
+                while i < len(lines) and lines[i].startswith(_MORE):
+                    i += 1   # the old list
+            out += unset_comment(node, _set_names(lines, i))
+            continue
         m = _PARAM.match(line)
         comment = comment_of(node, m.group('name')) if m else None
         if m is None or comment is None:
