@@ -12,8 +12,10 @@ import math
 import os
 from pathlib import Path
 import platform
+import re
 import subprocess
 import sys
+import tempfile
 import time
 from typing import Any, Callable, Sequence
 
@@ -115,15 +117,35 @@ def table(headers: Sequence[str], rows: Sequence[Sequence[Any]], nd: int = 2) ->
     return '\n'.join([line, sep, *body])
 
 
+_TMP = re.compile(re.escape(tempfile.gettempdir().rstrip('/')) + r'/[^\s/\'"]+')
+
+
+def scrub(obj: Any) -> Any:
+    """
+    Return ``obj`` with machine paths taken out of every string in it.
+
+    The interpreter becomes ``python``, the repository root goes (paths are
+    relative to it) and a temporary directory becomes ``<tmpdir>``: a
+    results file names the machine in ``machine`` alone.
+    """
+    if isinstance(obj, str):
+        text = obj.replace(sys.executable, 'python').replace(f'{REPO}/', '')
+        return _TMP.sub('<tmpdir>', text)
+    if isinstance(obj, dict):
+        return {k: scrub(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [scrub(v) for v in obj]
+    return obj
+
+
 def write_json(name: str, data: dict[str, Any], out_dir: Path | None = None) -> Path:
     """Write ``data`` (plus machine info and the command) to ``<out_dir>/<name>.json``."""
     out_dir = RESULTS_DIR if out_dir is None else Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / f'{name}.json'
     payload = {'benchmark': name, 'machine': machine_info(),
-               'command': ' '.join([Path(sys.executable).name, *sys.argv]),
-               'timestamp_utc': time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime()), **data}
-    path.write_text(json.dumps(payload, indent=2, sort_keys=False) + '\n')
+               'command': ' '.join(['python', *sys.argv]), **data}
+    path.write_text(json.dumps(scrub(payload), indent=2, sort_keys=False) + '\n')
     return path
 
 

@@ -1,4 +1,4 @@
-# tuned by: smc-tracker tune --controller smc --trajectory condition2 circle figure8 --duration 20 --dt 0.01 --seeds 4 --budget 1000 --seed 0 --validate docs/figures_tuning/val_lane_change.csv docs/figures_tuning/val_loop.csv --out /tmp/tune14/runs/smc
+# tuned by: smc-tracker tune --controller smc --trajectory condition2 circle figure8 --duration 20 --dt 0.01 --seeds 4 --budget 1000 --seed 0 --validate docs/figures_tuning/val_lane_change.csv docs/figures_tuning/val_loop.csv --out docs/figures_tuning/smc
 # gains for controller smc, law proposed, tuned at the control period dt = 0.01 s (100 Hz): run smc_controller with that dt.
 # only the tuned keys (and the controller they belong to); the rest keep their values.
 # use: --ros-args --params-file tuned.yaml, or smc-tracker simulate --config tuned.yaml
