@@ -83,6 +83,10 @@ BAG_VERSION: Literal[9] = 9  # rosbag2 metadata / storage format version written
 DEFAULT_TOPICS: dict[str, tuple[str, str]] = {
     name: (ifc.TOPIC_TYPES[name], ifc.TOPIC_QOS[name].text) for name in RECORDED_TOPICS
 }
+# type and QoS of every topic of the package: a `topics` entry naming one needs no `types`
+PACKAGE_TOPICS: dict[str, tuple[str, str]] = {
+    name: (ifc.TOPIC_TYPES[name], ifc.TOPIC_QOS[name].text) for name in ifc.TOPIC_TYPES
+}
 
 _RELIABILITY = {'reliable': (ReliabilityPolicy.RELIABLE, QosReliability.RELIABLE),
                 'best_effort': (ReliabilityPolicy.BEST_EFFORT, QosReliability.BEST_EFFORT)}
@@ -133,7 +137,7 @@ def parse_qos(text: str, field: str = 'qos') -> tuple[str, str, int]:
 
 def topic_specs(topics: Sequence[str], types: Sequence[str],
                 qos: Sequence[str]) -> list[TopicSpec]:
-    """Topic specs from the parameter lists; empty entries take the defaults table."""
+    """Topic specs from the parameter lists; empty entries take the package's (PACKAGE_TOPICS)."""
     if len(types) not in (0, len(topics)):
         msg = f'types: must be empty or have one entry per topic ({len(topics)}), got {len(types)}'
         raise ValueError(msg)
@@ -150,7 +154,7 @@ def topic_specs(topics: Sequence[str], types: Sequence[str],
             msg = f'topics[{i}]: {name!r} listed twice'
             raise ValueError(msg)
         seen.add(name)
-        default = DEFAULT_TOPICS.get(name)
+        default = PACKAGE_TOPICS.get(name)
         msgtype = types[i] if types and types[i] else (default[0] if default else '')
         if not msgtype:
             msg = f'types[{i}]: no message type for topic {name!r} (not a package topic)'
