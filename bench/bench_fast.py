@@ -64,7 +64,7 @@ from smc_tracker.core.simulate import (  # noqa: E402
 from smc_tracker.tuning.batch import MultiplexedTrajectory, RECORDED  # noqa: E402
 
 NAME = 'fast'
-GOAL_RATE = 1e7   # robot-steps/s at 10,000 runs (issue 14)
+GOAL_RATE = 1e7   # robot-steps/s at 10,000 runs: the goal of the compiled kernel
 
 
 CPU_TIMES: list[tuple[float, float]] = []   # (numpy, kernel) CPU seconds of each pair

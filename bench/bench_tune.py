@@ -1,7 +1,7 @@
 """
 Benchmark: the wall time and simulation throughput of ``smc-tracker tune``.
 
-The tune of issue 14's goal: 3 trajectories (condition2, circle, figure8) x 4
+The tune of the goal: 3 trajectories (condition2, circle, figure8) x 4
 disturbance seeds x 20 s at 100 Hz (dt = 0.01 s), one start on the reference,
 a budget of 1,000 evaluations (candidates), the default population; goal:
 under 180 s on this 2-core machine. Reported: the search's wall time, the

@@ -8,7 +8,7 @@ benchmark's baseline) or ``events`` (``rclpy.experimental.EventsExecutor``,
 with ``spin_once``; SIGINT / SIGTERM set a flag that ends the loop, then the
 bag is closed as the node's ``main`` does).
 
-Run: ``python bench/proto_recorder.py --ros-args -p bag_path:=/tmp/b -p topics:="['odom']"``.
+Run: ``python bench/proto_recorder.py --ros-args -p bag_path:=bags/proto -p topics:="['odom']"``.
 """
 
 from __future__ import annotations

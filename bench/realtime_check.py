@@ -1,5 +1,5 @@
 """
-Tuned gains in the real-time nodes against their offline twin (issue 14's real-time criterion).
+Tuned gains in the real-time nodes against their offline twin (the real-time criterion).
 
 For each parameter file and each waypoint CSV: the offline run
 (``smc-tracker simulate --config FILE --trajectory waypoints --waypoints CSV
@@ -33,7 +33,6 @@ from pathlib import Path
 import subprocess
 import sys
 import tempfile
-import time
 from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -48,7 +47,7 @@ DEFAULT_CONFIGS = ['docs/figures_tuning/smc_delays01/tuned.yaml',
                    'docs/figures_tuning/smc/tuned.yaml']
 DEFAULT_WAYPOINTS = ['docs/figures_tuning/val_loop.csv', 'docs/figures_tuning/val_lane_change.csv']
 KEY = 'steady_rms_position_error_m'
-TOLERANCE = 0.20      # issue 14: within 20 % of the offline error
+TOLERANCE = 0.20      # the criterion: within 20 % of the offline error
 
 
 def _cli() -> list[str]:
@@ -122,7 +121,6 @@ def _measure(args: argparse.Namespace, cli: list[str], env: dict[str, str], tmp:
         for n, case in enumerate(cases):
             bag = tmp / f'bag-{n}-{i}'
             before = _load()
-            t_start = time.time()
             cmd = cli + ['run', '--config', case['config'], '--waypoints', case['waypoints'],
                          '--duration', str(args.duration), '--domain-id', str(args.domain_id),
                          '--bag', str(bag), '--quiet'] + (['--lockstep'] if lockstep else [])
@@ -130,7 +128,7 @@ def _measure(args: argparse.Namespace, cli: list[str], env: dict[str, str], tmp:
                 cmd += ['--rt-priority', str(args.rt_priority)]
             res = _metrics(cmd, tmp / 'run.json', env)
             row: dict[str, Any] = {
-                'lockstep': lockstep, 'utc': time.strftime('%H:%M:%S', time.gmtime(t_start)),
+                'lockstep': lockstep,
                 KEY: res[KEY], 'ratio_to_offline': res[KEY] / case['offline'],
                 'load_before': round(before, 2), 'load_after': round(_load(), 2)}
             if not lockstep:

@@ -2,8 +2,8 @@
 Shared helpers of the ROS 2 benchmarks: node processes, a raw probe, statistics.
 
 Every process started here gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and
-a domain id of the range 160-179 (this work's private range), so no traffic
-leaves the machine and other engineers' DDS tests do not hear it.
+a domain id of the range 160-179 (the benchmarks' own range), so no traffic
+leaves the machine and DDS tests running beside it do not hear it.
 
 The :class:`Probe` subscribes *raw* (no deserialization in Python) with the
 message info, so the arrival time of a message is the middleware's
