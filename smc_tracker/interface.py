@@ -152,9 +152,9 @@ def qos_stream(lockstep: bool) -> QosSpec:
     Lockstep runs the robot and the controller as fast as they answer each other;
     a reader that gets no CPU for a while (the recorder, on a loaded machine)
     falls behind, and a KEEP_LAST writer overwrites what it has not acknowledged.
-    A CI run lost 16 consecutive odometry messages from the bag with a history of
-    1000; 10000 hold several seconds of a stalled reader (a history takes memory
-    only for the messages it holds).
+    A history of 1000 has lost 16 consecutive odometry messages from a bag on a
+    loaded machine; 10000 hold several seconds of a stalled reader (a history
+    takes memory only for the messages it holds).
     """
     return QosSpec(10000 if lockstep else 10)
 

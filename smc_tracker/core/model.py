@@ -197,7 +197,7 @@ def yaw_roundtrip(yaw: Any) -> Any:
     Yaw after the yaw -> quaternion -> yaw conversion a ROS message imposes.
 
     The offline simulation of a lockstep run passes its heading through this,
-    so that it performs the same computation as the nodes (see issue 3).
+    so that it performs the same computation as the nodes.
     """
     if isinstance(yaw, np.ndarray):
         return np.array([quat_to_yaw(*yaw_to_quat(float(a))) for a in yaw.ravel()]

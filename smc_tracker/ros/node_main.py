@@ -40,13 +40,13 @@ class _StopRequest:
 _WAIT = 0.05  # [s] longest wait of one spin_once: the latency of a Ctrl-C
 # [s] at exit, at most this long in all for the readers to acknowledge what the node
 # published: a process that exits drops the reliable messages a slow reader has not yet
-# acknowledged (a lockstep CI run's bag lost its last 10 odometry messages so)
+# acknowledged (a lockstep run's bag on a loaded machine lost its last 10 odometry messages so)
 ACK_WAIT = 2.0
 # [s] the same in lockstep, where nothing may be lost. A reader that got little CPU can take
 # longer (a sample it missed is resent after the writer's next heartbeat, every 3 s by Fast
 # DDS's default: a likely cause, not measured apart). Measured: 3000 messages to a reader
 # at nice 10 beside two busy loops were acknowledged after 0.4 to 5.9 s (6 runs); with 2 s,
-# a CI run's lockstep bag held 1574 odometry messages for at least 1700 steps.
+# a lockstep bag on a loaded machine held 1574 odometry messages for at least 1700 steps.
 # Below run_graph.STOP_TIMEOUT (10 s), after which a node is sent SIGTERM
 ACK_WAIT_LOCKSTEP = 8.0
 DRAIN_QUIET = 0.2   # [s] drain: a backlog is taken until none came for this long

@@ -35,7 +35,7 @@ from smc_tracker.core.controllers import SAT_TAU, SAT_V, SAT_VDOT, SAT_W, SAT_WD
 from smc_tracker.core.metrics import control_effort, rms
 
 # the chattering measure of core.metrics in force: the period-independent RMS of the
-# high-pass-filtered command (issue 13) where the core has it, else schema 1's total
+# high-pass-filtered command where the core has it, else schema 1's total
 # variation per second (which scales as 1/dt: a tune at one rate only)
 if hasattr(core_metrics, 'chattering_rms'):
     CHATTERING_MEASURE = 'chattering_rms'
