@@ -2,9 +2,9 @@
 Final and steady errors of the paper's Conditions 1 and 2 for one checkout of the package.
 
 Usage: ``python docs/scripts/compare_conditions.py [PACKAGE_ROOT]`` (default: this
-repository). Run it on a checkout of an older commit to compare, e.g.
-``git worktree add /tmp/base 492e9fe && python docs/scripts/compare_conditions.py /tmp/base``
-(492e9fe: the last commit before the rest/hold logic of docs/design.md section 4).
+repository). Given the root of another version of the package (a ``git worktree`` of it),
+it prints the same table for that version, e.g. one without the rest/hold logic of
+docs/design.md section 4.
 
 For each condition, law and limits (on/off) it prints four runs: no
 disturbance, then seeds 0, 1, 2 of the Gaussian disturbance, each as
