@@ -15,7 +15,6 @@ import argparse
 from dataclasses import replace
 import math
 from pathlib import Path
-import subprocess
 import sys
 import time
 from typing import Any
@@ -144,15 +143,6 @@ def _figure(path: Path, results: dict[str, dict[str, Any]]) -> None:
     plt.close(fig)
 
 
-def _commit() -> str:
-    try:
-        out = subprocess.run(['git', 'rev-parse', 'HEAD'], cwd=ROOT, capture_output=True,
-                             text=True, timeout=10, check=False)
-    except (OSError, subprocess.SubprocessError):
-        return 'unknown'
-    return out.stdout.strip() or 'unknown'
-
-
 def write(out: Path, n: int) -> Path:
     """Run every setting, write ``out/convergence.md`` and ``out/figures/...png``."""
     results = {key: study(n, lim, d) for key, _t, lim, d in SETTINGS}
@@ -161,8 +151,7 @@ def write(out: Path, n: int) -> Path:
     p0 = ControllerParams()
     lines = [
         '# Random starts against a moving reference (circle)', '',
-        f'Made by `python docs/scripts/convergence.py --starts {n}` at commit `{_commit()}`; '
-        'do not edit by hand.', '',
+        f'Made by `python docs/scripts/convergence.py --starts {n}`; do not edit by hand.', '',
         f'- {n} starts, positions uniform in the disc of radius 10 m about the circle centre, '
         'heading uniform in [-pi, pi) (`numpy.random.default_rng(2026)`), at rest.',
         '- Reference: circle of radius 2 m at 1 m/s, centre (0, 0), starting at (2, 0) heading '
