@@ -29,3 +29,15 @@ def test_a_stale_page_is_detected():
     stale = page.replace('| `k1` |', '| `k1_old` |', 1)
     assert stale != page
     assert render(stale) != stale
+
+
+def test_interfaces_lists_the_metric_keys_of_the_schema_in_force() -> None:
+    from smc_tracker.core.metrics import METRIC_KEYS, SEGMENT_KEYS
+    text = (ROOT / 'docs' / 'interfaces.md').read_text()
+    section = text.split('## Metrics JSON keys', 1)[1].split('\n## ', 1)[0]
+    lists = [part for part in section.split('`')[1::2] if ',' in part]
+    listed = [k.strip() for part in lists for k in part.split(',')]
+    assert [k for k in listed if k in METRIC_KEYS] == list(METRIC_KEYS)
+    assert [k for k in listed if k in SEGMENT_KEYS] == list(SEGMENT_KEYS)
+    for old in ('reaching_time_s', 'chattering_index'):   # schema 1
+        assert old not in listed
