@@ -41,3 +41,26 @@ def test_interfaces_lists_the_metric_keys_of_the_schema_in_force() -> None:
     assert [k for k in listed if k in SEGMENT_KEYS] == list(SEGMENT_KEYS)
     for old in ('reaching_time_s', 'chattering_index'):   # schema 1
         assert old not in listed
+
+
+def test_paper_page_states_where_r_of_21_crosses_one() -> None:
+    """docs/paper.md section 8: R(s) < 1 for |s| < 0.551 with the section 4 gains."""
+    from smc_tracker.core.controllers import _r_proposed, ControllerParams
+    from smc_tracker.core.ops import SCALAR
+    prm = ControllerParams(alpha=0.3, beta=0.3, gamma=0.2, p=0.3)
+    assert _r_proposed(SCALAR, 0.551, prm) < 1.0 < _r_proposed(SCALAR, 0.552, prm)
+    assert round(_r_proposed(SCALAR, 0.6, prm), 3) == 1.029
+    text = (ROOT / 'docs' / 'paper.md').read_text()
+    assert '`R(s) < 1` for `|s| < 0.551`; `R(0.6) = 1.029`' in ' '.join(text.split())
+
+
+def test_design_page_states_the_boundary_layer_gain_of_the_code() -> None:
+    """docs/design.md 4.3: kv + l/B with B = 4 l dt (core.controllers._boundary)."""
+    from smc_tracker.core.controllers import _boundary, ControllerParams
+    from smc_tracker.core.ops import SCALAR
+    text = ' '.join((ROOT / 'docs' / 'design.md').read_text().split())
+    for dt, total in ((0.001, 290), (0.01, 65)):
+        prm = ControllerParams(dt=dt)
+        b1, _ = _boundary(SCALAR, prm)
+        assert round(prm.rest_kv + prm.l1 / b1) == total
+        assert f'|s| <= f_m / {total}' in text
