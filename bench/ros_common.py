@@ -32,7 +32,7 @@ from smc_tracker.ros.probe import GraphProbe  # noqa: E402
 REPO = common.REPO
 CONFIG = REPO / 'config' / 'smc_tracker.yaml'
 BENCH_DIR = Path(__file__).resolve().parent
-DOMAIN_FIRST, DOMAIN_LAST = 160, 179   # this work's private ROS_DOMAIN_ID range
+DOMAIN_FIRST, DOMAIN_LAST = 160, 179   # the benchmarks' own ROS_DOMAIN_ID range
 NS_PER_S = ifc.NS
 
 __all__ = ['REPO', 'CONFIG', 'DOMAIN_FIRST', 'DOMAIN_LAST', 'ros_env', 'NodeProcs', 'Probe',

@@ -39,6 +39,8 @@ NARRATIVE = re.compile('|'.join([
     rf'\b[0-3]?[0-9] {_MONTH} 20[0-9]{{2}}\b',             # 15 Dec 2026
     rf'\b{_MONTH} [0-3]?[0-9],? 20[0-9]{{2}}\b',           # Dec 15, 2026
     r'\b[0-2][0-9]:[0-5][0-9](:[0-5][0-9])? ?UTC\b',       # 12:30 UTC
+    r'\b[0-2][0-9]:[0-5][0-9](:[0-5][0-9])?Z\b',           # 12:30Z
+    r'"(?:utc|timestamp\w*|date)"\s*:',                     # a results file's clock
     r'/tmp/', r'/home/', r'/root/', re.escape(_WORK),      # machine paths
     r'\bissues? #?[0-9]+', r'#[0-9]+\b(?=\s*\))',          # issue 12, (#12)
     r'\bstop [0-9]+\b', r'\bsessions?\b', r'\bengineers?\b', r'\bhelper-[0-9]',
