@@ -57,12 +57,12 @@ def param_tables() -> str:
     return '\n'.join(out)
 
 
-def render(readme: str) -> str:
-    """Return a page (``readme``: its text) with its parameter block regenerated."""
-    if BEGIN not in readme or END not in readme:
+def render(page: str) -> str:
+    """Return a page's text with its parameter block regenerated."""
+    if BEGIN not in page or END not in page:
         msg = f'the page has no {BEGIN} ... {END} block'
         raise BadInputError(msg)
-    head, rest = readme.split(BEGIN, 1)
+    head, rest = page.split(BEGIN, 1)
     _, tail = rest.split(END, 1)
     return f'{head}{BEGIN}\n{param_tables()}{END}{tail}'
 
