@@ -13,9 +13,10 @@ Measured (best of ``--repeats``, numpy and the candidate alternated):
    (``bench_simulate.make_runs(10000, condition2(), seed=10000)``: smc/proposed,
    1 ms, ``record=False``) at 100 and 200 steps. Rates in robot-steps/s:
    end to end N K2 / T2; loop only N K2 / (T2 - setup), the setup being the
-   reference and disturbance tables; marginal N (K2 - K1) / (T2 - T1). Wall
-   and process CPU time (on a loaded machine the wall time includes waiting
-   for a core).
+   reference and disturbance tables (``simulate.shared_tables``, which every
+   path builds alike); marginal N (K2 - K1) / (T2 - T1). Wall and process CPU
+   time, each against the setup on the same clock (on a loaded machine the
+   wall time includes waiting for a core).
 2. A tune's population (``bench_tune_batch``: 33 candidates x condition2,
    circle, figure8 x 4 seeds, 20 s at 100 Hz = 396 runs x 2,000 steps, the
    tune's recorded signals, one call on the multiplexed reference).
@@ -54,7 +55,7 @@ else:  # pragma: no cover - imported as bench.bench_batch
 import numpy as np  # noqa: E402
 
 from smc_tracker.core.references import condition2  # noqa: E402
-from smc_tracker.core.simulate import SimResult, simulate  # noqa: E402
+from smc_tracker.core.simulate import shared_tables, SimResult, simulate  # noqa: E402
 from smc_tracker.tuning.batch import MultiplexedTrajectory, RECORDED  # noqa: E402
 
 GOAL_RATE = 1e7    # robot-steps/s on the 10,000-run batch
@@ -113,19 +114,19 @@ def bench_big(paths: dict[str, Sim], n: int, d1: float, d2: float,
     with np.errstate(all='ignore'):
         short = timed_rounds(paths, lambda f: f(tr, runs, d1, record=False), repeats)
         long_ = timed_rounds(paths, lambda f: f(tr, runs, d2, record=False), repeats)
-        setups = [bench_simulate.setup_seconds(tr, runs, d2, dt) for _ in range(max(1, repeats))]
+        setup = timed_rounds({'tables': shared_tables},
+                             lambda f: f(tr, runs, d2, dt, False), repeats)['tables']
         results = {name: f(tr, runs, d2) for name, f in paths.items()}
-    setup = min(s['reference_table_s'] + s['disturbance_table_s'] for s in setups)
     out: dict[str, Any] = {'runs': n, 'steps_short': k1, 'steps_long': k2, 'dt_s': dt,
                            'controller': 'smc/proposed', 'record': False,
-                           'setup_tables_s': setup}
+                           'setup_tables': setup}
     for name in paths:
         row: dict[str, Any] = {}
         for clock in ('wall_s', 'cpu_s'):
-            t1, t2 = short[name][clock], long_[name][clock]
+            t1, t2, t0 = short[name][clock], long_[name][clock], setup[clock]
             row[clock.replace('_s', '')] = {
                 's_short': t1, 's_long': t2, 'end_to_end': n * k2 / t2,
-                'loop_only': n * k2 / (t2 - setup) if t2 > setup else math.nan,
+                'loop_only': n * k2 / (t2 - t0) if t2 > t0 else math.nan,
                 'marginal': n * (k2 - k1) / (t2 - t1) if t2 > t1 else math.nan}
         out[name] = row
     cand = [k for k in paths if k != 'numpy']
@@ -134,10 +135,13 @@ def bench_big(paths: dict[str, Sim], n: int, d1: float, d2: float,
         out['ratio'] = {clock: {k: out[c][clock][k] / out['numpy'][clock][k] for k in KINDS}
                         for clock in ('wall', 'cpu')}
         out['max_abs_diff_recorded_long'] = max_diff(results['numpy'], results[c])
+        # on either clock: the CPU time leaves out the waiting for a core of a loaded machine
         out['earns_its_keep'] = {
-            k: bool(out[c]['wall'][k] >= GOAL_RATE and out['ratio']['wall'][k] >= GOAL_RATIO)
-            for k in KINDS}
-    out['goal_rate_met'] = {name: {k: bool(out[name]['wall'][k] >= GOAL_RATE) for k in KINDS}
+            clock: {k: bool(out[c][clock][k] >= GOAL_RATE
+                            and out['ratio'][clock][k] >= GOAL_RATIO) for k in KINDS}
+            for clock in ('wall', 'cpu')}
+    out['goal_rate_met'] = {name: {clock: {k: bool(out[name][clock][k] >= GOAL_RATE)
+                                           for k in KINDS} for clock in ('wall', 'cpu')}
                             for name in paths}
     return out
 
@@ -218,7 +222,8 @@ def print_report(data: dict[str, Any]) -> None:
                          q['marginal'], ''])
     print(common.table(['path', 'end to end steps/s', 'loop only steps/s', 'marginal steps/s',
                         f"s ({b['steps_long']} steps)"], rows, nd=2))
-    print(f"tables (reference + disturbance): {b['setup_tables_s']:.3f} s")
+    print(f"tables (reference + disturbance): {b['setup_tables']['wall_s']:.3f} s wall, "
+          f"{b['setup_tables']['cpu_s']:.3f} s CPU")
     if 'ratio' in b:
         print(f"max |numpy - candidate| (recorded): {b['max_abs_diff_recorded_long']:.2e}; "
               f"earns its keep: {b['earns_its_keep']}")

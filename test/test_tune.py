@@ -329,22 +329,6 @@ def test_tune_kanayama_same_budget(tmp_path: Path) -> None:
     assert load_config(out / 'tuned.yaml').controller.controller == 'kanayama'
 
 
-@pytest.mark.slow
-def test_tune_backend_numba_finds_what_numpy_finds(tmp_path: Path) -> None:
-    """--backend numba: the compiled kernel scores the candidates as numpy does (same best)."""
-    pytest.importorskip('numba', reason='the fast extra is not installed')
-    a, b = tmp_path / 'np', tmp_path / 'nb'
-    assert cli_main(_tune_args(a, '--seed', '3')) == 0
-    assert cli_main(_tune_args(b, '--seed', '3', '--backend', 'numba')) == 0
-    sa = json.loads((a / 'summary.json').read_text())
-    sb = json.loads((b / 'summary.json').read_text())
-    assert (sa['backend'], sb['backend']) == ('numpy', 'numba')
-    # last-bit differences of exp/arctan2/power (docs/fast_kernel.md) move no score visibly
-    for key in ('objective_default', 'objective_tuned'):
-        assert sb[key]['train'] == pytest.approx(sa[key]['train'], rel=1e-9)
-    assert sb['tuned_params'] == pytest.approx(sa['tuned_params'], rel=1e-9)
-
-
 def test_yaml_values_roundtrip() -> None:
     """Doubles keep a decimal point and read back exactly (tiny, huge and integral values)."""
     import yaml

@@ -6,9 +6,10 @@ disturbance and every numeric gain. Runs that share the controller type,
 reaching law, limits and robot form one numpy batch; a single run is a batch
 of one. ``backend='scalar'`` runs each run alone on Python floats: exactly the
 computation a ROS node does per step (it is the baseline of the batched
-benchmark, and the twin of a lockstep ROS run). ``backend='numba'`` runs the
-optional compiled kernel (:mod:`smc_tracker.core.fast`, the ``fast`` extra;
-docs/fast_kernel.md), which refuses what it does not cover.
+benchmark, and the twin of a lockstep ROS run). Both run the one control law
+of :mod:`smc_tracker.core.controllers` through an :mod:`smc_tracker.core.ops`
+backend; there is no second implementation of it (docs/performance.md, "The
+batch backend", says why no compiled backend).
 
 Per control step k (t_k = k dt): the controller sees the robot state (heading
 optionally through the quaternion round trip of an Odometry message), the
@@ -209,13 +210,9 @@ def simulate(trajectory: Trajectory, runs: Sequence[RunSpec], duration: float,
         raise ValueError(msg)
     runs = list(runs)
     dt = control_period(runs, dt)
-    if backend not in ('numpy', 'scalar', 'numba'):
-        msg = f'backend must be numpy, scalar or numba, got {backend!r}'
+    if backend not in ('numpy', 'scalar'):
+        msg = f'backend must be numpy or scalar, got {backend!r}'
         raise ValueError(msg)
-    if backend == 'numba':  # the compiled kernel (core/fast.py, the fast extra)
-        from smc_tracker.core.fast import simulate_fast  # here: core.fast imports this module
-        return simulate_fast(trajectory, runs, duration, dt, yaw_through_quaternion, record,
-                             signals)
     names = checked_signals(signals)
     n = len(runs)
     k_steps, t, refs, dist = shared_tables(trajectory, runs, duration, dt,

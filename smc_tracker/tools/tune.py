@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import asdict, dataclass, field
-import importlib.util
 import json
 import math
 from pathlib import Path
@@ -81,10 +80,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--starts', nargs='+', metavar='DX,DY,DTH', default=None,
                         help='start offsets from the reference pose at t = 0 in its frame '
                              '[m, m, rad] (default 0,0,0: on the reference, at rest)')
-    parser.add_argument('--backend', choices=('numpy', 'numba'), default='numpy',
-                        help='batched simulator: numpy (the reference, default) or numba (the '
-                             "compiled kernel of the fast extra, about 2.7x faster on a tune's "
-                             'population; last-bit differences from numpy, docs/fast_kernel.md)')
     parser.add_argument('--delays', nargs='+', metavar='D', type=int, default=None,
                         help='actuation delays in control periods, each run like the seeds '
                              '(the torques computed at step k act from step k + D; default 0; '
@@ -133,7 +128,6 @@ class TuneSetup:
     out: Path
     command: str
     notes: list[str] = field(default_factory=list)
-    backend: str = 'numpy'        # simulate backend: numpy (reference) or numba (fast extra)
 
 
 def _parse_budget(text: str) -> tuple[int | None, float | None]:
@@ -331,13 +325,9 @@ def build_setup(args: argparse.Namespace, argv: Sequence[str] | None = None) -> 
                           starts, dist, dt, delays)
     words = list(argv) if argv is not None else sys.argv[1:]
     cmd = 'smc-tracker ' + ' '.join(shlex.quote(str(a)) for a in words)
-    backend = str(getattr(args, 'backend', 'numpy') or 'numpy')
-    if backend == 'numba' and importlib.util.find_spec('numba') is None:
-        msg = "--backend numba needs numba: pip install -e '.[fast]'"
-        raise BadInputError(msg)
     return TuneSetup(base, space, train_sc, val_sc, weights, aggregate,
                      float(args.max_final_error), budget_evals, budget_seconds, args.popsize,
-                     args.seed, out, cmd, notes, backend)
+                     args.seed, out, cmd, notes)
 
 
 class _Progress:
@@ -403,8 +393,7 @@ def run_search(setup: TuneSetup, quiet: bool = True) -> SearchResult:
     except ImportError:
         msg = "smc-tracker tune needs the cma package: pip install -e '.[tune]'"
         raise SmcTrackerError(msg) from None
-    ev = BatchEvaluator(setup.train, setup.weights, setup.aggregate, setup.max_final_error,
-                        setup.backend)
+    ev = BatchEvaluator(setup.train, setup.weights, setup.aggregate, setup.max_final_error)
     space = setup.space
     x0 = np.clip(space.encode(setup.base), 0.02, 0.98)
     opts = {'bounds': [0.0, 1.0], 'seed': setup.seed + 1, 'popsize': setup.popsize,
@@ -541,8 +530,7 @@ def _summarise_case(ev: BatchEvaluator, where: list[tuple[Any, int]], cand: Cand
 def _final_evaluation(setup: TuneSetup, sc: Scenario, default: ControllerParams,
                       tuned: ControllerParams) -> tuple[dict[str, Any], dict[str, Any]]:
     """Evaluate the default and tuned gains on a scenario in one batch: summary, run slices."""
-    ev = BatchEvaluator(sc, setup.weights, setup.aggregate, setup.max_final_error,
-                        setup.backend)
+    ev = BatchEvaluator(sc, setup.weights, setup.aggregate, setup.max_final_error)
     results, where = ev.evaluate([default, tuned])
     n = sc.runs_per_candidate
     out: dict[str, Any] = {'objective_default': _json_num(results[0].objective),
@@ -596,7 +584,6 @@ def write_outputs(setup: TuneSetup, res: SearchResult) -> dict[str, Any]:
         'controller': setup.base.controller,
         'law': setup.base.law if setup.base.controller != 'kanayama' else None,
         'dt_s': setup.base.dt,
-        'backend': setup.backend,
         'objective': {
             'text': _objective_text(setup),
             'weights': dict(setup.weights.values),

@@ -131,10 +131,7 @@ class BatchEvaluator:
     """Simulate and score candidates of a scenario, a population per simulate call."""
 
     def __init__(self, scenario: Scenario, weights: Weights, aggregate: str | float = 'worst',
-                 max_final_error: float = 1.0, backend: str = 'numpy') -> None:
-        if backend not in ('numpy', 'numba'):
-            msg = f'backend must be numpy or numba, got {backend!r}'
-            raise ValueError(msg)
+                 max_final_error: float = 1.0) -> None:
         if not scenario.cases:
             msg = 'a tune needs at least one trajectory'
             raise ValueError(msg)
@@ -149,7 +146,6 @@ class BatchEvaluator:
         self.weights = weights
         self.aggregate = aggregate
         self.max_final_error = float(max_final_error)
-        self.backend = backend       # simulate's: numpy (the reference) or numba (core/fast.py)
         dt = scenario.dt
         self.k_case = [int(round(c.duration / dt)) for c in scenario.cases]
         if min(self.k_case) < 2:
@@ -209,8 +205,7 @@ class BatchEvaluator:
             if self.batching == 'one-call':
                 try:
                     traj = MultiplexedTrajectory(self.tables, index, dt)
-                    res = simulate(traj, runs, self.k_steps * dt, dt=dt, signals=RECORDED,
-                                   backend=self.backend)
+                    res = simulate(traj, runs, self.k_steps * dt, dt=dt, signals=RECORDED)
                     where = [(res, i) for i in range(len(runs))]
                     self.robot_steps += len(runs) * self.k_steps
                     self.last_batch = max(self.last_batch, len(runs))
@@ -221,7 +216,7 @@ class BatchEvaluator:
                 for j, case in enumerate(self.scenario.cases):
                     sel = np.flatnonzero(index == j)
                     res = simulate(case.trajectory, [runs[i] for i in sel], self.k_case[j] * dt,
-                                   dt=dt, signals=RECORDED, backend=self.backend)
+                                   dt=dt, signals=RECORDED)
                     for row, i in enumerate(sel):
                         slots[int(i)] = (res, row)
                     self.robot_steps += len(sel) * self.k_case[j]
