@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import json
 from pathlib import Path
 import sys
@@ -9,11 +10,11 @@ import sys
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'bench'))
-import bench_batch  # noqa: E402
+bench_batch = importlib.import_module('bench_batch')
 
 
 def test_quick_run_with_numpy_as_its_own_candidate(tmp_path: Path) -> None:
-    """simulate itself as the candidate: identical results, ratios near 1, no keep earned."""
+    """The numpy simulate as its own candidate: identical results, no keep earned."""
     data = bench_batch.run(quick=True, candidate='smc_tracker.core.simulate:simulate',
                            out_dir=tmp_path)
     saved = json.loads((tmp_path / 'batch.json').read_text())
@@ -38,5 +39,6 @@ def test_numpy_alone_has_no_ratio(tmp_path: Path) -> None:
 @pytest.mark.parametrize('spec', ['numpy', 'smc_tracker.core.simulate:nope',
                                   'smc_tracker.core.nothing:simulate'])
 def test_bad_candidate_is_named(spec: str) -> None:
+    """A candidate that is no MODULE:FUNCTION, or does not import: SystemExit naming it."""
     with pytest.raises(SystemExit, match=repr(spec).replace('.', r'\.')):
         bench_batch.load_candidate(spec)
