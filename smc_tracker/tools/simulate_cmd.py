@@ -31,6 +31,7 @@ from smc_tracker.core.references import Trajectory
 from smc_tracker.core.simulate import RunSpec, simulate
 from smc_tracker.errors import BadInputError
 from smc_tracker.tools import options
+from smc_tracker.tools.common import load_config as _load_config, make_trajectory
 from smc_tracker.tools.options import parse_pose
 
 __all__ = ['TRAJECTORIES', 'Setup', 'add_arguments', 'main', 'parse_pose', 'build_setup',
@@ -94,40 +95,6 @@ def add_arguments(parser: argparse.ArgumentParser, shared: bool = True) -> None:
                              'per-segment lists SEGMENT_KEYS; schema_version 2)')
     parser.add_argument('--plot', metavar='DIR', default=None,
                         help='write PNG figures (XY, errors, surfaces, controls) into DIR')
-
-
-# arrive and parking start at the origin offline, not at the conditions' [5, 3, pi/4]
-_OWN_START = {'arrive': (0.0, 0.0, 0.0), 'parking': (0.0, 0.0, 0.0)}
-
-
-def make_trajectory(name: str, waypoints: str | None = None) -> Trajectory:
-    """
-    Build the named reference with its default parameters.
-
-    The one factory is :func:`smc_tracker.params.schema.trajectory_from`, given
-    the reference_publisher defaults (arrive and parking from the origin).
-    """
-    if name not in TRAJECTORIES:
-        msg = f'--trajectory must be one of {", ".join(TRAJECTORIES)}, got {name!r}'
-        raise BadInputError(msg)
-    if name == 'waypoints' and not waypoints:
-        msg = '--waypoints FILE.csv is required with --trajectory waypoints'
-        raise BadInputError(msg)
-    flat = config.defaults('reference_publisher')
-    flat['trajectory'] = name
-    flat['waypoints.file'] = waypoints or ''
-    if name in _OWN_START:
-        flat['start.x'], flat['start.y'], flat['start.theta'] = _OWN_START[name]
-    try:
-        return config.trajectory_from(flat)
-    except ValueError as exc:  # only a waypoint file can be bad here
-        msg = f'--waypoints: {exc}'
-        raise BadInputError(msg) from None
-
-
-def _load_config(path: str) -> Any:
-    """``smc_tracker.params.load_config(path)``, errors as BadConfigError naming --config."""
-    return options.load_config(path)
 
 
 def build_setup(args: argparse.Namespace) -> Setup:
