@@ -24,6 +24,8 @@ setup(
         'tune': ['cma>=4.0,<5'],
         # core/fast.py: the compiled kernel of the batched simulation (numba, BSD-2-Clause)
         'fast': ['numba>=0.68,<0.69'],
+        # physical_robot: the MuJoCo differential-drive robot (Apache-2.0)
+        'physical': ['mujoco>=3'],
         # pytest-xdist: the suite on both cores (-n 2); DDS tests hold private domains (flock);
         # numba: test_fast_kernel runs the kernel against the numpy path in CI
         'test': ['pytest', 'pytest-xdist', 'cma>=4.0,<5', 'numba>=0.68,<0.69', 'hypothesis',
@@ -33,7 +35,8 @@ setup(
                  # the flake8 plugins ament_flake8 uses on a ROS install
                  'flake8-builtins', 'flake8-comprehensions', 'flake8-docstrings',
                  'flake8-import-order', 'flake8-quotes',
-                 'colcon-common-extensions'],
+                 'colcon-common-extensions',
+                 'mujoco>=3'],
     },
     zip_safe=True,
     maintainer='smc_tracker developers',
@@ -47,6 +50,7 @@ setup(
             'reference_publisher = smc_tracker.ros.reference_node:main',
             'smc_controller = smc_tracker.ros.controller_node:main',
             'sim_robot = smc_tracker.ros.robot_node:main',
+            'physical_robot = smc_tracker.ros.physical_robot_node:main',
             'bag_recorder = smc_tracker.ros.recorder_node:main',
             'fleet = smc_tracker.ros.fleet:main',
         ],

@@ -360,6 +360,71 @@ def _robot_node_specs() -> tuple[ParamSpec, ...]:
     return tuple(out)
 
 
+_PHYSICAL_DOC = {
+    'body_mass': ('chassis mass, its centre of mass at the axle midpoint', 'kg'),
+    'body_inertia_z': ('chassis moment of inertia about the vertical axis', 'kg m^2'),
+    'body_inertia_x': ('chassis moment of inertia about the forward axis (roll)', 'kg m^2'),
+    'body_inertia_y': ('chassis moment of inertia about the axle (pitch)', 'kg m^2'),
+    'wheel_radius': ('wheel radius r', 'm'),
+    'half_axle': ('half the distance between the wheels b', 'm'),
+    'wheel_mass': ('mass of each wheel', 'kg'),
+    'wheel_inertia_axial': ('moment of inertia of each wheel about its axle', 'kg m^2'),
+    'wheel_inertia_radial': ('moment of inertia of each wheel about a diameter', 'kg m^2'),
+    'rotor_inertia': ("motor rotor inertia reflected to the wheel (MuJoCo's armature)",
+                      'kg m^2'),
+    'caster_offset': ('the two frictionless casters are this far ahead of and behind the axle',
+                      'm'),
+    'caster_radius': ('caster sphere radius (below wheel_radius)', 'm'),
+    'friction': ('wheel-ground friction coefficient mu', ''),
+    'viscous': ('viscous friction of each wheel joint (joint damping)', 'N m s/rad'),
+    'coulomb': ('Coulomb friction of each wheel joint (joint frictionloss)', 'N m'),
+    'tau_max': ('motor torque limit, each wheel', 'N m'),
+    'timestep': ('physics step (a divisor of the encoder period)', 's'),
+    'contact_time': ('contact stiffness time constant (MuJoCo solref; at least 2 timestep)', 's'),
+}
+
+
+def _physical_node_specs() -> tuple[ParamSpec, ...]:
+    from smc_tracker.physical.model import PHYSICAL_RANGES, PhysicalParams
+    pp = PhysicalParams()
+    out = [ParamSpec(f'physical.{n}', 'double', float(getattr(pp, n)), d, u,
+                     *PHYSICAL_RANGES[n], read_only=True)
+           for n, (d, u) in _PHYSICAL_DOC.items()]
+    sim = {s.name: s for s in _robot_node_specs()}
+    out += [
+        ParamSpec('dt', 'double', 0.01, 'odometry period: whole encoder periods', 's',
+                  1e-4, 1.0, read_only=True),
+        ParamSpec('input_mode', 'string', 'torque',
+                  'torque: apply wheel_torques to the motors; velocity: cmd_vel through a '
+                  'per-wheel velocity PI loop', choices=INPUT_MODES, read_only=True),
+        sim['cmd_vel_type'], _JOINT_ORDER,
+        ParamSpec('encoder.ticks_per_rev', 'int', 4096, 'encoder resolution', 'ticks/rev',
+                  1, 10 ** 9, read_only=True),
+        ParamSpec('encoder.rate', 'double', 100.0,
+                  'encoder reads per second: the dead reckoning and the PI loop run at it',
+                  'Hz', 0.0, 1e5, True, read_only=True),
+        ParamSpec('encoder.velocity_window', 'int', 1,
+                  'encoder reads averaged into the odometry velocity (diff_drive_controller '
+                  'velocity_rolling_window_size)', '', 1, 1000, read_only=True),
+        ParamSpec('velocity.kp', 'double', 2.0, 'velocity PI proportional gain, each wheel',
+                  'N m s/rad', 0.0, 1e4, read_only=True),
+        ParamSpec('velocity.ki', 'double', 20.0, 'velocity PI integral gain, each wheel',
+                  'N m/rad', 0.0, 1e6, read_only=True),
+        ParamSpec('motor.delay', 'double', 0.0,
+                  'a command reaches the motors this long after it arrived (whole physics '
+                  'steps)', 's', 0.0, 1.0, read_only=True),
+        ParamSpec('settle_time', 'double', 0.2,
+                  'zero-torque physics before t = 0, to let the contacts come to rest', 's',
+                  0.0, 10.0, read_only=True),
+        sim['initial.x'], sim['initial.y'], sim['initial.theta'],
+        sim['frame_id'], sim['child_frame_id'], sim['pose_variance'], sim['twist_variance'],
+        sim['publish_clock'], sim['real_time_factor'], sim['lockstep'],
+        sim['start_subscribers'], sim['lockstep_subscribers'], sim['lockstep_resend'],
+        sim['command_timeout'], sim['max_duration'], _DIAGNOSTICS_PERIOD,
+    ]
+    return tuple(out)
+
+
 def _reference_specs() -> tuple[ParamSpec, ...]:
     c = Circle()
     f8 = FigureEight()
@@ -467,6 +532,7 @@ SCHEMAS: dict[str, tuple[ParamSpec, ...]] = {
     'smc_controller': _controller_specs(),
     'sim_robot': _robot_node_specs(),
     'bag_recorder': _recorder_specs(),
+    'physical_robot': _physical_node_specs(),
 }
 NODE_NAMES = tuple(SCHEMAS)
 
@@ -596,6 +662,9 @@ def _cross_check(node: str, flat: Mapping[str, Any]) -> None:
     elif node == 'sim_robot':
         robot_params_from(flat)
         disturbance_params_from(flat)
+    elif node == 'physical_robot':
+        from smc_tracker.physical.loop import check_timing, physical_params_from, PhysicalConfig
+        check_timing(physical_params_from(flat), PhysicalConfig.from_flat(flat))
 
 
 def robot_params_from(flat: Mapping[str, Any]) -> RobotParams:

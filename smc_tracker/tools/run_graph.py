@@ -24,6 +24,10 @@ With ``--robots N`` the robots' nodes run in one ``fleet`` process
 to the one bag, and the metrics are printed per robot (``--json``: one object
 per namespace). ``--trajectories A,B`` gives the robots their trajectories in
 turn. ``/diagnostics`` is recorded in every run.
+
+``--robot physical`` runs ``physical_robot`` (MuJoCo physics, encoder
+odometry; its ``physical_robot`` section of the config) in the robot's place,
+in the config's input mode, and records its ``ground_truth`` too.
 """
 
 from __future__ import annotations
@@ -42,6 +46,7 @@ import sys
 import time
 from typing import Any, Sequence, TYPE_CHECKING
 
+from smc_tracker import interface as ifc
 from smc_tracker.errors import BadBagError, BadConfigError, BadInputError
 from smc_tracker.tools import options
 
@@ -72,6 +77,9 @@ DIAGNOSTICS_TOPICS = {
     '/diagnostics': ('diagnostic_msgs/msg/DiagnosticArray', 'reliable,volatile,10'),
 }
 FLEET_MODULE = 'smc_tracker.ros.fleet'
+# --robot: the module that plays the robot (its process is the graph's 'sim_robot')
+ROBOTS = {'sim': 'smc_tracker.ros.robot_node', 'physical': 'smc_tracker.ros.physical_robot_node'}
+GROUND_TRUTH_TOPIC = {'ground_truth': (ifc.TOPIC_TYPES[ifc.ODOM], ifc.TOPIC_QOS[ifc.ODOM].text)}
 STOP_ORDER = ('sim_robot', 'smc_controller', 'reference_publisher', 'fleet', 'bag_recorder')
 STARTUP_TIMEOUT = 30.0   # [s] for a node to appear on the graph
 STOP_TIMEOUT = 10.0      # [s] after SIGINT before SIGTERM, then as long again before SIGKILL
@@ -130,6 +138,9 @@ def add_arguments(parser: argparse.ArgumentParser, shared: bool = True) -> None:
                              'work on the machine cannot delay a command past the next '
                              'control period; 0 = normal scheduling (default). Needs root, '
                              'CAP_SYS_NICE or an rtprio limit (README: real-time scheduling)')
+    parser.add_argument('--robot', choices=tuple(ROBOTS), default='sim',
+                        help='sim: sim_robot (the controller\'s own model); physical: '
+                             'physical_robot (MuJoCo, encoder odometry, ground_truth)')
     parser.add_argument('--quiet', action='store_true', help='no progress lines')
 
 
@@ -348,6 +359,7 @@ class Graph:
     params_file: Path
     procs: list[GraphProcess] = field(default_factory=list)
     rt_priority: int = 0     # SCHED_FIFO priority of the RT_NODES (0: normal scheduling)
+    robot: str = 'sim'       # which robot plays 'sim_robot' (ROBOTS)
 
     def topic(self, name: str) -> str:
         """Fully qualified name of a relative topic in the graph's namespace."""
@@ -365,6 +377,8 @@ class Graph:
         options; ``params_files``: more files after the graph's).
         """
         module = FLEET_MODULE if node == 'fleet' else NODES[node]
+        if node == 'sim_robot':
+            module = ROBOTS[self.robot]
         cmd = [sys.executable, '-m', module, *before, '--ros-args', '--params-file',
                str(self.params_file)]
         for extra in params_files:
@@ -707,11 +721,19 @@ def main(args: argparse.Namespace) -> int:
     cfg = options.load_config(str(config))  # fails early, naming the file and line
     overrides = node_overrides(args)
     namespaces, trajectories = _fleet_options(args)
+    robot = getattr(args, 'robot', 'sim') or 'sim'
+    if robot == 'physical':
+        if namespaces:
+            msg = '--robot physical is not available with --robots'
+            raise BadInputError(msg)
+        overrides['sim_robot']['input_mode'] = cfg.input_mode
     rec_cfg = dict(getattr(cfg, 'recorder', {}) or {})
     if not {'topics', 'types', 'qos'} & set(rec_cfg):
         # the package's topics plus the whole trajectories (what the controller tracked)
         from smc_tracker.ros.recorder_node import DEFAULT_TOPICS
         rec_topics = {**DEFAULT_TOPICS, **TRAJECTORY_TOPICS, **DIAGNOSTICS_TOPICS}
+        if robot == 'physical':
+            rec_topics.update(GROUND_TRUTH_TOPIC)
         if namespaces:
             rec_topics = recorder_topics(rec_topics, namespaces)
         overrides['bag_recorder']['topics'] = list(rec_topics)
@@ -760,6 +782,7 @@ def main(args: argparse.Namespace) -> int:
         else:
             graph = make_graph(config, bag, domain, args.namespace)
             graph.rt_priority = rt_priority
+            graph.robot = robot
             monitor.watch(graph)
             launch(graph, overrides, monitor.node, args.storage)
         failed = _supervise(graph, monitor, duration, args.quiet)
