@@ -21,6 +21,7 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 import math
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any, Collection, Mapping
 
 from smc_tracker import interface as ifc
@@ -29,7 +30,8 @@ from smc_tracker.core.disturbance import DISTRIBUTIONS, DisturbanceParams
 from smc_tracker.core.model import RobotParams
 from smc_tracker.core.ranges import (DISTURBANCE_RANGES, LIMIT_RANGES, PARAM_RANGES,
                                      ROBOT_RANGES)
-from smc_tracker.core.references import (arrive, Circle, condition1, condition2, FigureEight,
+from smc_tracker.core.references import (arrive, Circle, condition1, condition2, Excite,
+                                         FigureEight,
                                          load_waypoints_csv, parking, Trajectory)
 from smc_tracker.errors import BadConfigError
 
@@ -41,7 +43,7 @@ __all__ = [
 ]
 
 TRAJECTORIES = ('condition1', 'condition2', 'circle', 'figure8', 'arrive', 'parking',
-                'waypoints')
+                'waypoints', 'excite')
 OUTPUT_MODES = ('torque', 'cmd_vel')
 CMD_VEL_TYPES = ('stamped', 'unstamped')
 TRIGGERS = ('odom', 'timer')
@@ -360,6 +362,9 @@ def _robot_node_specs() -> tuple[ParamSpec, ...]:
     return tuple(out)
 
 
+# the field defaults of Excite, read without building its pose grid
+_EXCITE_DEFAULTS = SimpleNamespace(**{f.name: f.default for f in fields(Excite)})
+
 _PHYSICAL_DOC = {
     'body_mass': ('chassis mass, its centre of mass at the axle midpoint', 'kg'),
     'body_inertia_z': ('chassis moment of inertia about the vertical axis', 'kg m^2'),
@@ -428,6 +433,7 @@ def _physical_node_specs() -> tuple[ParamSpec, ...]:
 def _reference_specs() -> tuple[ParamSpec, ...]:
     c = Circle()
     f8 = FigureEight()
+    ex = _EXCITE_DEFAULTS
     ro = True
     return (
         ParamSpec('trajectory', 'string', 'condition2', 'trajectory type', '',
@@ -489,6 +495,24 @@ def _reference_specs() -> tuple[ParamSpec, ...]:
                   1e6, read_only=ro),
         ParamSpec('figure8.duration', 'double', float(f8.duration), 'duration of the eight',
                   's', 0.0, 1e6, True, read_only=ro),
+        ParamSpec('excite.duration', 'double', float(ex.duration),
+                  'duration of the identification chirps (excite)', 's', 0.0, 1e6, True,
+                  read_only=ro),
+        ParamSpec('excite.v_mean', 'double', float(ex.v_mean), 'mean of the v_r chirp', 'm/s',
+                  -100.0, 100.0, read_only=ro),
+        ParamSpec('excite.v_amp', 'double', float(ex.v_amp), 'amplitude of the v_r chirp', 'm/s',
+                  0.0, 100.0, read_only=ro),
+        ParamSpec('excite.w_amp', 'double', float(ex.w_amp), 'amplitude of the w_r chirp',
+                  'rad/s', 0.0, 100.0, read_only=ro),
+        ParamSpec('excite.f_min', 'double', float(ex.f_min),
+                  'lowest chirp frequency (v_r sweeps up from it, w_r down to it)', 'Hz',
+                  0.0, 100.0, True, read_only=ro),
+        ParamSpec('excite.f_max', 'double', float(ex.f_max),
+                  'highest chirp frequency: peak accelerations about amp 2 pi f_max', 'Hz',
+                  0.0, 100.0, True, read_only=ro),
+        ParamSpec('excite.ramp', 'double', float(ex.ramp),
+                  'the chirps ramp up (sin^2) over this at the start and down at the end', 's',
+                  0.0, 1e6, True, read_only=ro),
         ParamSpec('waypoints.file', 'string', '',
                   "waypoint CSV (t,x,y[,theta]); a relative path is taken from the YAML file's "
                   'folder (load_config) or the working directory (node)', read_only=ro),
@@ -726,6 +750,10 @@ def trajectory_from(flat: Mapping[str, Any], base_dir: str | Path | None = None)
         return arrive(start)
     if name == 'parking':
         return parking(start)
+    if name == 'excite':
+        return Excite(flat['excite.duration'], flat['excite.v_mean'], flat['excite.v_amp'],
+                      flat['excite.w_amp'], flat['excite.f_min'], flat['excite.f_max'],
+                      flat['excite.ramp'], start)
     if name == 'waypoints':
         fname = flat['waypoints.file']
         if not fname:

@@ -23,6 +23,7 @@ SUBCOMMANDS = {
     'analyze': ('smc_tracker.tools.analyze', 'metrics and figures from recorded bags'),
     'replay': ('smc_tracker.tools.replay', 'republish a bag, or re-evaluate a controller on it'),
     'tune': ('smc_tracker.tools.tune', 'gains for a robot and its trajectories, by simulation'),
+    'identify': ('smc_tracker.tools.identify', 'mass, inertia, friction and delay from bags'),
 }
 
 
