@@ -39,6 +39,13 @@
     figure8.center_x: 0.0  # centre x [m]
     figure8.center_y: 0.0  # centre y [m]
     figure8.duration: 20.0  # duration of the eight [s]
+    excite.duration: 60.0  # duration of the identification chirps (excite) [s]
+    excite.v_mean: 0.3  # mean of the v_r chirp [m/s]
+    excite.v_amp: 0.5  # amplitude of the v_r chirp [m/s]
+    excite.w_amp: 1.5  # amplitude of the w_r chirp [rad/s]
+    excite.f_min: 0.05  # lowest chirp frequency (v_r sweeps up from it, w_r down to it) [Hz]
+    excite.f_max: 0.5  # highest chirp frequency: peak accelerations about amp 2 pi f_max [Hz]
+    excite.ramp: 2.0  # the chirps ramp up (sin^2) over this at the start and down at the end [s]
     waypoints.file: ''  # waypoint CSV (t,x,y[,theta]); a relative path is taken from the YAML
     #   file's folder (load_config) or the working directory (node)
 
@@ -155,3 +162,67 @@
 /**/bag_recorder:
   ros__parameters:
     use_sim_time: false
+
+/**/physical_robot:
+  ros__parameters:
+    use_sim_time: false
+    physical.body_mass: 9.0  # chassis mass, its centre of mass at the axle midpoint [kg]
+    physical.body_inertia_z: 0.2443  # chassis moment of inertia about the vertical axis [kg m^2]
+    physical.body_inertia_x: 0.15  # chassis moment of inertia about the forward axis (roll) [kg
+    #   m^2]
+    physical.body_inertia_y: 0.12  # chassis moment of inertia about the axle (pitch) [kg m^2]
+    physical.wheel_radius: 0.05  # wheel radius r [m]
+    physical.half_axle: 0.2  # half the distance between the wheels b [m]
+    physical.wheel_mass: 0.5  # mass of each wheel [kg]
+    physical.wheel_inertia_axial: 0.000625  # moment of inertia of each wheel about its axle [kg
+    #   m^2]
+    physical.wheel_inertia_radial: 0.00035  # moment of inertia of each wheel about a diameter [kg
+    #   m^2]
+    physical.rotor_inertia: 0.00125  # motor rotor inertia reflected to the wheel (MuJoCo's
+    #   armature) [kg m^2]
+    physical.caster_offset: 0.15  # the two frictionless casters are this far ahead of and behind
+    #   the axle [m]
+    physical.caster_radius: 0.02  # caster sphere radius (below wheel_radius) [m]
+    physical.friction: 0.9  # wheel-ground friction coefficient mu
+    physical.viscous: 0.005  # viscous friction of each wheel joint (joint damping) [N m s/rad]
+    physical.coulomb: 0.02  # Coulomb friction of each wheel joint (joint frictionloss) [N m]
+    physical.tau_max: 2.0  # motor torque limit, each wheel [N m]
+    physical.timestep: 0.001  # physics step (a divisor of the encoder period) [s]
+    physical.contact_time: 0.004  # contact stiffness time constant (MuJoCo solref; at least 2
+    #   timestep) [s]
+    dt: 0.01  # odometry period: whole encoder periods [s]
+    input_mode: torque  # torque: apply wheel_torques to the motors; velocity: cmd_vel through a
+    #   per-wheel velocity PI loop
+    cmd_vel_type: stamped  # cmd_vel message type (velocity mode)
+    joint_order: [right, left]  # order of the wheels in the wheel_torques array
+    encoder.ticks_per_rev: 4096  # encoder resolution [ticks/rev]
+    encoder.rate: 100.0  # encoder reads per second: the dead reckoning and the PI loop run at it
+    #   [Hz]
+    encoder.velocity_window: 1  # encoder reads averaged into the odometry velocity
+    #   (diff_drive_controller velocity_rolling_window_size)
+    velocity.kp: 2.0  # velocity PI proportional gain, each wheel [N m s/rad]
+    velocity.ki: 20.0  # velocity PI integral gain, each wheel [N m/rad]
+    motor.delay: 0.0  # a command reaches the motors this long after it arrived (whole physics
+    #   steps) [s]
+    settle_time: 0.2  # zero-torque physics before t = 0, to let the contacts come to rest [s]
+    initial.x: 0.0  # initial x [m]
+    initial.y: 0.0  # initial y [m]
+    initial.theta: 0.0  # initial heading [rad]
+    frame_id: 'odom'  # odometry frame (header.frame_id)
+    child_frame_id: base_link  # robot frame (child_frame_id)
+    pose_variance: 1.0e-6  # variance on the diagonal of the pose covariance (x, y, yaw;
+    #   z/roll/pitch get 1e6) [m^2, rad^2]
+    twist_variance: 1.0e-6  # variance on the diagonal of the twist covariance (vx, wz; others get
+    #   1e6) [m^2/s^2, rad^2/s^2]
+    publish_clock: false  # publish /clock from the simulation time (run the graph on use_sim_time)
+    real_time_factor: 1.0  # simulation speed with publish_clock and no lockstep (0 = as fast as
+    #   possible)
+    lockstep: false  # step only once the command answering the last odometry has arrived
+    start_subscribers: 0  # free-running: wait for this many odom subscribers before the first step
+    #   (0 = start at once)
+    lockstep_subscribers: 2  # lockstep: wait for this many odom subscribers before the first step
+    lockstep_resend: 1.0  # lockstep: resend the odometry when no command answered it for this long
+    #   (wall time; 0 = never; commands carry the stamp they answer) [s]
+    command_timeout: 0.5  # stop (brake to rest) when no command came for this long (0 = never) [s]
+    max_duration: 0.0  # stop simulating after this simulated time (0 = never) [s]
+    diagnostics_period: 1.0  # period of the /diagnostics messages (0 = none) [s]

@@ -19,7 +19,7 @@ from smc_tracker.params import NODE_NAMES
 
 CORE = Path(__file__).resolve().parents[1] / 'smc_tracker' / 'core'
 
-NODES = ('smc_controller', 'sim_robot', 'reference_publisher', 'recorder')
+NODES = ('smc_controller', 'sim_robot', 'reference_publisher', 'recorder', 'physical_robot')
 # topic names that are also the core's own nouns (its Reference, Trajectory and the plan
 # of path_timing): a hit only where the text says it is a topic ("``trajectory`` topic")
 NOUNS = ('reference', 'trajectory', 'plan')
