@@ -45,7 +45,7 @@ NEEDS = {'mass': 'changes of the linear velocity v (linear accelerations)',
          'viscous': 'wheel speeds that vary independently of the accelerations',
          'coulomb': 'wheel speeds of both signs or of varied size'}
 Z95 = 1.959964             # two-sided 95 % normal quantile
-MAX_REL_CI = 0.25          # a mass or inertia known worse than this (95 % half-width) is refused
+MAX_REL_CI = 0.05          # a mass or inertia known worse than this (95 % half-width) is refused
 MIN_WINDOWS = 20
 
 
