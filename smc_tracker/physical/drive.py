@@ -23,7 +23,7 @@ from smc_tracker.core.controllers import ControllerParams
 from smc_tracker.core.model import yaw_roundtrip
 from smc_tracker.core.trajectory import SampledTrajectory
 from smc_tracker.interface import NS, sec_to_ns
-from smc_tracker.physical.loop import PhysicalLoop
+from smc_tracker.physical.loop import PhysicalLoop, PhysicalOut
 from smc_tracker.ros.controller_loop import ControllerLoop, LoopConfig
 from smc_tracker.ros.reference_loop import ReferenceScheduler, SchedulerConfig
 
@@ -65,8 +65,12 @@ def drive(robot: PhysicalLoop, params: ControllerParams, trajectory: Any, durati
     ctl = ControllerLoop(params, LoopConfig(dt=dt, lockstep=True, cmd_vel_mode=cmd_vel))
     ctl.on_trajectory(start, 'odom', SampledTrajectory.from_points(pts))
     n = int(round(duration / dt))
-    t, odom, truth, ref, cmd = [], [], [], [], []
-    out = robot.start(0, 0.0)
+    t: list[float] = []
+    odom: list[tuple[float, ...]] = []
+    truth: list[tuple[float, ...]] = []
+    ref: list[tuple[float, ...]] = []
+    cmd: list[tuple[float, ...]] = []
+    out: PhysicalOut | None = robot.start(0, 0.0)
     while out is not None:
         t.append(out.stamp / NS)
         odom.append(out.state)
@@ -83,9 +87,10 @@ def drive(robot: PhysicalLoop, params: ControllerParams, trajectory: Any, durati
             msg = f'the controller did not answer the odometry of t = {t[-1]} s'
             raise RuntimeError(msg)
         s = steps[0]
-        r = s.ref
-        ref.append((r.x, r.y, r.theta) if r is not None else (math.nan,) * 3)
-        c = (s.v, s.w) if cmd_vel else (s.cmd.tau_r, s.cmd.tau_l)
+        rf = s.ref
+        ref.append((rf.x, rf.y, rf.theta) if rf is not None else (math.nan,) * 3)
+        assert s.cmd is not None
+        c = (s.v, s.w) if cmd_vel else (float(s.cmd.tau_r), float(s.cmd.tau_l))
         cmd.append(c)
         out = robot.on_command(c, s.stamp, 0, 0.0)
     return DriveResult(np.array(t), np.array(odom), np.array(truth), np.array(ref),

@@ -29,8 +29,8 @@ from smc_tracker.errors import BadConfigError
 from smc_tracker.interface import sec_to_ns
 from smc_tracker.physical.model import EncoderOdometry, PhysicalModel, PhysicalParams, WheelPI
 
-__all__ = ['PhysicalConfig', 'PhysicalLoop', 'PhysicalOut', 'ABSURD', 'physical_params_from', 'check_timing',
-           'physical_loop_from_flat']
+__all__ = ['PhysicalConfig', 'PhysicalLoop', 'PhysicalOut', 'ABSURD', 'physical_params_from',
+           'check_timing', 'physical_loop_from_flat']
 
 ABSURD = 1e6       # [N m] or [m/s, rad/s]: a command beyond this is refused as absurd
 _THROTTLE = 1.0    # [s] wall: a repeated warning of one kind is logged once per this
@@ -207,7 +207,7 @@ class PhysicalLoop:
         return (v + p.half_axle * w) / p.wheel_radius, (v - p.half_axle * w) / p.wheel_radius
 
     def _set_torques(self) -> None:
-        """The motor torques [N m] until the next encoder read, from the command in force."""
+        """Set the motor torques [N m] until the next encoder read from the command in force."""
         act = self._active
         if act is None:   # stopped: hold zero wheel speed
             self._torques = self.pi.update((0.0, 0.0), self.odom.wheel_speed, 1.0 /

@@ -160,6 +160,10 @@ def mjcf(p: PhysicalParams, pose: tuple[float, float, float] = (0.0, 0.0, 0.0)) 
     joint = ('type="hinge" axis="0 1 0" damping="{c}" frictionloss="{fc}" '
              'armature="{ja}"').format(c=_f(p.viscous), fc=_f(p.coulomb),
                                        ja=_f(p.rotor_inertia))
+    ctrl = f'ctrllimited="true" ctrlrange="{_f(-p.tau_max)} {_f(p.tau_max)}"'
+    inertia = f'{_f(p.body_inertia_x)} {_f(p.body_inertia_y)} {_f(p.body_inertia_z)}'
+    front = f'{_f(p.caster_offset)} 0 {_f(cz)}'
+    back = f'{_f(-p.caster_offset)} 0 {_f(cz)}'
     return f"""<mujoco model="smc_tracker_diff_drive">
   <compiler angle="radian" inertiafromgeom="false"/>
   <option timestep="{_f(p.timestep)}" integrator="implicitfast" gravity="0 0 {-GRAVITY}"
@@ -169,12 +173,9 @@ def mjcf(p: PhysicalParams, pose: tuple[float, float, float] = (0.0, 0.0, 0.0)) 
     <geom name="floor" type="plane" size="0 0 1" condim="1" friction="0 0 0"/>
     <body name="chassis" pos="{_f(pose[0])} {_f(pose[1])} {_f(r)}" quat="{quat}">
       <freejoint name="base"/>
-      <inertial pos="0 0 0" mass="{_f(p.body_mass)}"
-                diaginertia="{_f(p.body_inertia_x)} {_f(p.body_inertia_y)} {_f(p.body_inertia_z)}"/>
-      <geom name="caster_front" type="sphere" size="{_f(rc)}" pos="{_f(p.caster_offset)} 0 {_f(cz)}"
-            condim="1"/>
-      <geom name="caster_back" type="sphere" size="{_f(rc)}" pos="{_f(-p.caster_offset)} 0 {_f(cz)}"
-            condim="1"/>
+      <inertial pos="0 0 0" mass="{_f(p.body_mass)}" diaginertia="{inertia}"/>
+      <geom name="caster_front" type="sphere" size="{_f(rc)}" pos="{front}" condim="1"/>
+      <geom name="caster_back" type="sphere" size="{_f(rc)}" pos="{back}" condim="1"/>
       <body name="wheel_right" pos="0 {_f(-b)} 0">
         <joint name="right" {joint}/>
         {wheel}
@@ -186,8 +187,8 @@ def mjcf(p: PhysicalParams, pose: tuple[float, float, float] = (0.0, 0.0, 0.0)) 
     </body>
   </worldbody>
   <actuator>
-    <motor name="right" joint="right" ctrllimited="true" ctrlrange="{_f(-p.tau_max)} {_f(p.tau_max)}"/>
-    <motor name="left" joint="left" ctrllimited="true" ctrlrange="{_f(-p.tau_max)} {_f(p.tau_max)}"/>
+    <motor name="right" joint="right" {ctrl}/>
+    <motor name="left" joint="left" {ctrl}/>
   </actuator>
 </mujoco>
 """

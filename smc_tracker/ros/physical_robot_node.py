@@ -30,13 +30,13 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from smc_tracker import interface as ifc
+from smc_tracker.physical.loop import physical_loop_from_flat, PhysicalOut
 from smc_tracker.ros import conversions as cv
 from smc_tracker.ros import diagnostics as dg
 from smc_tracker.ros import qos as rq
 from smc_tracker.ros.declaring import declaring
 from smc_tracker.ros.fastpath import now_ns
 from smc_tracker.ros.node_main import run_node
-from smc_tracker.physical.loop import physical_loop_from_flat, PhysicalOut
 from smc_tracker.ros.params import ParameterManager
 from std_msgs.msg import Float64MultiArray
 

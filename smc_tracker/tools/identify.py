@@ -215,7 +215,8 @@ def read_series(bag: str | Path, odom: str = 'odom', command: str = 'wheel_torqu
         assert ot is not None and ct is not None
         for topic, want in ((ot, ODOM_TYPE), (ct, ARRAY_TYPE)):
             if topics[topic] != want:
-                msg = f'topic {topic!r} of bag {str(bag)!r} has type {topics[topic]}, expected {want}'
+                msg = (f'topic {topic!r} of bag {str(bag)!r} has type {topics[topic]}, '
+                       f'expected {want}')
                 raise BadBagError(msg)
         store = make_typestore([c for c in reader.connections if c.topic in (ot, ct)])
         conns = [c for c in reader.connections if c.topic in (ot, ct)]

@@ -139,7 +139,7 @@ def add_arguments(parser: argparse.ArgumentParser, shared: bool = True) -> None:
                              'control period; 0 = normal scheduling (default). Needs root, '
                              'CAP_SYS_NICE or an rtprio limit (README: real-time scheduling)')
     parser.add_argument('--robot', choices=tuple(ROBOTS), default='sim',
-                        help='sim: sim_robot (the controller\'s own model); physical: '
+                        help="sim: sim_robot (the controller's own model); physical: "
                              'physical_robot (MuJoCo, encoder odometry, ground_truth)')
     parser.add_argument('--quiet', action='store_true', help='no progress lines')
 
