@@ -200,8 +200,9 @@
     #   [Hz]
     encoder.velocity_window: 1  # encoder reads averaged into the odometry velocity
     #   (diff_drive_controller velocity_rolling_window_size)
-    velocity.kp: 2.0  # velocity PI proportional gain, each wheel [N m s/rad]
-    velocity.ki: 20.0  # velocity PI integral gain, each wheel [N m/rad]
+    velocity.kp: 1.0  # velocity PI proportional gain, each wheel (kp dt over the wheel inertia
+    #   about 0.8 at the defaults: 2 is the bound of the sampled loop) [N m s/rad]
+    velocity.ki: 10.0  # velocity PI integral gain, each wheel [N m/rad]
     motor.delay: 0.0  # a command reaches the motors this long after it arrived (whole physics
     #   steps) [s]
     settle_time: 0.2  # zero-torque physics before t = 0, to let the contacts come to rest [s]

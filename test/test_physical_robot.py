@@ -218,6 +218,11 @@ def test_a_stale_command_holds_the_wheels_at_rest() -> None:
     for _ in range(50):
         loop.step(0, 0.0)
     assert ('warning', 'command timeout: braking to rest') in loop.log
+    xs = []
     for _ in range(200):
         out = loop.step(0, 0.0)
-    assert out is not None and abs(out.truth[3]) < 1e-3
+        assert out is not None
+        xs.append(out.truth[0])
+    # held: over the last second it moves less than a millimetre (the PI loop dithers by
+    # about a tick of wheel speed around zero)
+    assert abs(xs[-1] - xs[-101]) < 1e-3 and xs[-1] > 0.0

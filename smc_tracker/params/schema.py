@@ -390,8 +390,10 @@ _PHYSICAL_DOC = {
 
 
 def _physical_node_specs() -> tuple[ParamSpec, ...]:
+    from smc_tracker.physical.loop import PhysicalConfig
     from smc_tracker.physical.model import PHYSICAL_RANGES, PhysicalParams
     pp = PhysicalParams()
+    pc = PhysicalConfig()
     out = [ParamSpec(f'physical.{n}', 'double', float(getattr(pp, n)), d, u,
                      *PHYSICAL_RANGES[n], read_only=True)
            for n, (d, u) in _PHYSICAL_DOC.items()]
@@ -411,9 +413,11 @@ def _physical_node_specs() -> tuple[ParamSpec, ...]:
         ParamSpec('encoder.velocity_window', 'int', 1,
                   'encoder reads averaged into the odometry velocity (diff_drive_controller '
                   'velocity_rolling_window_size)', '', 1, 1000, read_only=True),
-        ParamSpec('velocity.kp', 'double', 2.0, 'velocity PI proportional gain, each wheel',
+        ParamSpec('velocity.kp', 'double', float(pc.kp),
+                  'velocity PI proportional gain, each wheel (kp dt over the wheel inertia '
+                  'about 0.8 at the defaults: 2 is the bound of the sampled loop)',
                   'N m s/rad', 0.0, 1e4, read_only=True),
-        ParamSpec('velocity.ki', 'double', 20.0, 'velocity PI integral gain, each wheel',
+        ParamSpec('velocity.ki', 'double', float(pc.ki), 'velocity PI integral gain, each wheel',
                   'N m/rad', 0.0, 1e6, read_only=True),
         ParamSpec('motor.delay', 'double', 0.0,
                   'a command reaches the motors this long after it arrived (whole physics '

@@ -61,8 +61,8 @@ class PhysicalConfig:
     encoder_ticks: int = 4096            # ticks per wheel revolution
     encoder_rate: float = 100.0          # [Hz] encoder reads (dead reckoning, PI loop)
     velocity_window: int = 1             # encoder reads averaged into the velocity
-    kp: float = 2.0                      # [N m s/rad] velocity PI, each wheel
-    ki: float = 20.0                     # [N m/rad]
+    kp: float = 1.0                      # [N m s/rad] velocity PI, each wheel
+    ki: float = 10.0                     # [N m/rad]
     motor_delay: float = 0.0             # [s] from a command's arrival to the motors
     settle: float = 0.2                  # [s] of zero torque before t = 0
 

@@ -1,0 +1,168 @@
+"""
+Benchmark: tracking on the physical (MuJoCo) robot, lockstep, the 1 m/s circle.
+
+The loops chained in-process as the lockstep nodes chain them
+(:func:`smc_tracker.physical.drive.drive`; test_physical_robot_dds checks
+that a DDS run equals it): ``physical_robot`` with its default parameters
+(m_eff 11.5 kg, I_eff 0.345 kg m^2, wheel friction; 15 % above the
+controller's nominal 10 kg and 0.3 kg m^2), the robot starting on the circle
+(radius 2 m, 1 m/s, 20 s) and 3 s at rest after it. Cases, with the limits
+set for the robot (v 1.5 m/s, vdot 2 m/s^2, tau 2 N m; the other limits the
+package defaults) unless named:
+
+- cmd_vel mode, smc (the robot's per-wheel velocity PI loop);
+- torque mode, smc, the nominal model;
+- torque mode, smc, the model identified (``identify``'s least squares)
+  from one 60 s ``excite`` run in torque mode with the nominal model;
+- torque mode, kanayama, the nominal model;
+- torque mode, smc, the shipped default limits.
+
+Per case: the RMS position error against the odometry over the second half
+of the circle, the position error 3 s after its end, and the encoder
+odometry's drift from the ground truth (at the end, and its maximum).
+Simulated time: the numbers are deterministic (no machine dependence; the
+machine is recorded with the wall time of each case).
+
+Run: ``python bench/bench_physical.py [--quick] [--out-dir DIR]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+from pathlib import Path
+import sys
+import time
+from typing import Any
+
+if __package__ in (None, ''):
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import common  # type: ignore[import-not-found]
+else:  # pragma: no cover - imported as bench.bench_physical
+    from bench import common
+
+import numpy as np  # noqa: E402
+
+from smc_tracker.core.controllers import ControllerParams, LimitParams  # noqa: E402
+from smc_tracker.core.model import RobotParams  # noqa: E402
+from smc_tracker.core.references import Circle  # noqa: E402
+from smc_tracker.params import defaults, load_config, trajectory_from  # noqa: E402
+from smc_tracker.physical.drive import drive, DriveResult  # noqa: E402
+from smc_tracker.physical.loop import physical_loop_from_flat, physical_params_from  # noqa: E402
+from smc_tracker.tools.identify import estimate, Series  # noqa: E402
+
+NAME = 'physical'
+CONFIG = common.REPO / 'config' / 'smc_tracker.yaml'
+ON_CIRCLE = {'initial.x': 2.0, 'initial.y': 0.0, 'initial.theta': math.pi / 2}
+REST = 3.0          # [s] after the end of the circle
+
+
+def robot_limits(base: LimitParams) -> LimitParams:
+    """Return the limits set for the robot (v 1.5 m/s, vdot 2 m/s^2, tau 2 N m)."""
+    return dataclasses.replace(base, v_max=1.5, vdot_max=2.0, tau_max=2.0)
+
+
+def _robot(velocity: bool, **kw: Any) -> Any:
+    flat = {**defaults('physical_robot'), 'lockstep': True,
+            'input_mode': 'velocity' if velocity else 'torque', **kw}
+    return physical_loop_from_flat(flat)
+
+
+def metrics(run: DriveResult, circle_end: float) -> dict[str, float]:
+    """RMS over the second half of the circle, the end error, the odometry's drift [m]."""
+    t = run.t
+    pos = run.odom[:, :2]
+    ref = run.ref[:, :2]
+    half = (t >= 0.5 * circle_end) & (t <= circle_end) & np.isfinite(ref).all(axis=1)
+    err = np.hypot(*(pos[half] - ref[half]).T)
+    end_ref = np.array([np.cos(circle_end / 2.0), np.sin(circle_end / 2.0)]) * 2.0
+    drift = np.hypot(*(run.odom[:, :2] - run.truth[:, :2]).T)
+    dth = np.abs(np.remainder(run.odom[:, 2] - run.truth[:, 2] + np.pi, 2 * np.pi) - np.pi)
+    return {
+        'rms_second_half_m': float(np.sqrt(np.mean(err ** 2))),
+        'max_second_half_m': float(np.max(err)),
+        'error_after_end_m': float(np.hypot(*(pos[-1] - end_ref))),
+        'true_error_after_end_m': float(np.hypot(*(run.truth[-1, :2] - end_ref))),
+        'odom_drift_end_m': float(drift[-1]),
+        'odom_drift_max_m': float(np.max(drift)),
+        'odom_heading_drift_end_rad': float(dth[-1]),
+        'max_abs_command': float(np.nanmax(np.abs(run.command))),
+    }
+
+
+def identify_model(prm: ControllerParams, duration: float) -> dict[str, Any]:
+    """Identify m_eff, I_eff, friction from one excite run (torque mode, nominal model)."""
+    ref = {**defaults('reference_publisher'), 'trajectory': 'excite', 'start.x': 0.0,
+           'start.y': 0.0, 'start.theta': 0.0, 'excite.duration': duration}
+    t0 = time.perf_counter()
+    run = drive(_robot(False), prm, trajectory_from(ref), duration)
+    est = estimate([Series(run.t, run.odom[:, 3], run.odom[:, 4], run.command)],
+                   prm.robot.wheel_radius, prm.robot.half_axle)
+    imp = physical_params_from(defaults('physical_robot')).implied()
+    return {'duration_s': duration, 'values': est.values, 'ci95': est.ci95,
+            'windows': est.windows, 'wall_s': time.perf_counter() - t0,
+            'implied': {'mass': imp.mass, 'inertia': imp.inertia, 'viscous': imp.viscous,
+                        'coulomb': imp.coulomb},
+            'relative_error': {k: est.values[k] / getattr(imp, k) - 1.0
+                               for k in ('mass', 'inertia', 'viscous', 'coulomb')}}
+
+
+def run(quick: bool = False, out_dir: Path | None = None) -> Path:
+    """Run every case; write ``physical.json``; return its path."""
+    cfg = load_config(CONFIG)
+    base = cfg.controller
+    circle_t = 4.0 if quick else 20.0
+    circle = Circle(duration=circle_t)
+    total = circle_t + REST
+    nominal = dataclasses.replace(base, limits=robot_limits(base.limits))
+    ident = identify_model(nominal, 20.0 if quick else 60.0)
+    fitted = dataclasses.replace(nominal, robot=RobotParams(
+        mass=ident['values']['mass'], inertia=ident['values']['inertia'],
+        wheel_radius=base.robot.wheel_radius, half_axle=base.robot.half_axle))
+    cases = [
+        ('cmd_vel, smc', nominal, True),
+        ('torque, smc, nominal model', nominal, False),
+        ('torque, smc, identified model', fitted, False),
+        ('torque, kanayama, nominal model', dataclasses.replace(nominal, controller='kanayama'),
+         False),
+        ('torque, smc, shipped default limits', base, False),
+    ]
+    rows = []
+    for label, prm, vel in cases:
+        t0 = time.perf_counter()
+        res = drive(_robot(vel, **ON_CIRCLE), prm, circle, total, cmd_vel=vel)
+        row = {'case': label, 'mode': 'cmd_vel' if vel else 'torque',
+               'controller': prm.controller, 'law': prm.law,
+               'model_mass': prm.robot.mass, 'model_inertia': prm.robot.inertia,
+               'limits': dataclasses.asdict(prm.limits), **metrics(res, circle_t),
+               'wall_s': time.perf_counter() - t0}
+        rows.append(row)
+        print(f'{label:38s} rms {row["rms_second_half_m"] * 1e3:8.3f} mm  after end '
+              f'{row["error_after_end_m"] * 1e3:8.3f} mm  drift {row["odom_drift_end_m"] * 1e3:8.3f}'
+              f' mm  ({row["wall_s"]:.1f} s)', flush=True)
+    data = {
+        'settings': {'quick': quick, 'trajectory': 'circle radius 2 m, 1 m/s',
+                     'circle_s': circle_t, 'rest_after_s': REST, 'dt': base.dt,
+                     'robot': 'physical_robot defaults (MuJoCo)', 'lockstep': True,
+                     'robot_limits': dataclasses.asdict(robot_limits(base.limits))},
+        'identification': ident,
+        'rows': rows,
+    }
+    path = common.write_json(NAME, data, out_dir)
+    print(f'wrote {path}')
+    return path
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point."""
+    ap = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
+    ap.add_argument('--quick', action='store_true', help='short runs (smoke test)')
+    ap.add_argument('--out-dir', type=Path, default=None, help='JSON directory')
+    a = ap.parse_args(argv)
+    run(a.quick, a.out_dir)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
