@@ -43,6 +43,7 @@ __all__ = ['PhysicalParams', 'Implied', 'mjcf', 'EncoderOdometry', 'WheelPI', 'P
            'PHYSICAL_RANGES', 'GRAVITY']
 
 GRAVITY = 9.81   # [m/s^2]
+CASTER_SOFTNESS = 5.0   # caster contact time constant over the wheels' (contact_time)
 
 # name -> (lo, hi, lo_open, hi_open), as core.ranges
 PHYSICAL_RANGES: dict[str, tuple[float, float, bool, bool]] = {
@@ -164,6 +165,9 @@ def mjcf(p: PhysicalParams, pose: tuple[float, float, float] = (0.0, 0.0, 0.0)) 
     inertia = f'{_f(p.body_inertia_x)} {_f(p.body_inertia_y)} {_f(p.body_inertia_z)}'
     front = f'{_f(p.caster_offset)} 0 {_f(cz)}'
     back = f'{_f(-p.caster_offset)} 0 {_f(cz)}'
+    # the casters' contacts are CASTER_SOFTNESS times slower (softer) than the wheels':
+    # the wheels carry most of the weight, as on a robot built for traction
+    caster = f'condim="1" solref="{_f(CASTER_SOFTNESS * p.contact_time)} 1"'
     return f"""<mujoco model="smc_tracker_diff_drive">
   <compiler angle="radian" inertiafromgeom="false"/>
   <option timestep="{_f(p.timestep)}" integrator="implicitfast" gravity="0 0 {-GRAVITY}"
@@ -174,8 +178,8 @@ def mjcf(p: PhysicalParams, pose: tuple[float, float, float] = (0.0, 0.0, 0.0)) 
     <body name="chassis" pos="{_f(pose[0])} {_f(pose[1])} {_f(r)}" quat="{quat}">
       <freejoint name="base"/>
       <inertial pos="0 0 0" mass="{_f(p.body_mass)}" diaginertia="{inertia}"/>
-      <geom name="caster_front" type="sphere" size="{_f(rc)}" pos="{front}" condim="1"/>
-      <geom name="caster_back" type="sphere" size="{_f(rc)}" pos="{back}" condim="1"/>
+      <geom name="caster_front" type="sphere" size="{_f(rc)}" pos="{front}" {caster}/>
+      <geom name="caster_back" type="sphere" size="{_f(rc)}" pos="{back}" {caster}/>
       <body name="wheel_right" pos="0 {_f(-b)} 0">
         <joint name="right" {joint}/>
         {wheel}
