@@ -139,8 +139,8 @@ def run(quick: bool = False, out_dir: Path | None = None) -> Path:
                'wall_s': time.perf_counter() - t0}
         rows.append(row)
         print(f'{label:38s} rms {row["rms_second_half_m"] * 1e3:8.3f} mm  after end '
-              f'{row["error_after_end_m"] * 1e3:8.3f} mm  drift {row["odom_drift_end_m"] * 1e3:8.3f}'
-              f' mm  ({row["wall_s"]:.1f} s)', flush=True)
+              f'{row["error_after_end_m"] * 1e3:8.3f} mm  drift '
+              f'{row["odom_drift_end_m"] * 1e3:8.3f} mm  ({row["wall_s"]:.1f} s)', flush=True)
     data = {
         'settings': {'quick': quick, 'trajectory': 'circle radius 2 m, 1 m/s',
                      'circle_s': circle_t, 'rest_after_s': REST, 'dt': base.dt,

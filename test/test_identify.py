@@ -104,3 +104,17 @@ def test_a_run_without_excitation_is_refused(tmp_path: Path,
     # the start from rest accelerates it (the mass is known), a steady turn does not
     assert 'do not excite inertia' in err and 'angular accelerations' in err
     assert '--trajectory excite' in err
+
+
+def test_a_motor_delay_is_found_on_top_of_the_encoder_lag() -> None:
+    ref = {**defaults('reference_publisher'), 'trajectory': 'excite', 'start.x': 0.0,
+           'start.y': 0.0, 'start.theta': 0.0}
+    loop = physical_loop_from_flat({**defaults('physical_robot'), 'lockstep': True,
+                                    'motor.delay': 0.02})
+    run = drive(loop, _params(), trajectory_from(ref), 60.0)
+    from smc_tracker.tools.identify import Series
+    est = estimate([Series(run.t, run.odom[:, 3], run.odom[:, 4], run.command)], 0.05, 0.2)
+    # 20 ms of the motors, and the encoder velocity's half period (at most 5 ms)
+    assert 0.02 <= est.values['delay'] <= 0.025
+    imp = physical_params_from(defaults('physical_robot')).implied()
+    assert est.values['mass'] == pytest.approx(imp.mass, rel=0.05)

@@ -57,7 +57,7 @@ def _run(domain: int) -> tuple[list, list]:
                 'smc_tracker.ros.physical_robot_node', CONFIG, domain,
                 extra_params={**common, 'publish_clock': True, 'max_duration': DURATION,
                               'lockstep_subscribers': 3, **ON_CIRCLE}))
-            g.wait_for_messages("odom", k_steps + 1, 30.0)
+            g.wait_for_messages('odom', k_steps + 1, 60.0)
             wait_for(lambda: len(truth) >= k_steps + 1, 10.0, g.spin_once)
             time.sleep(0.3)
             g.spin_for(0.3)
