@@ -33,7 +33,7 @@ LIBRARIES: dict[str, tuple[str | None, str]] = {
 VERIFIED_ROSDEP_KEYS = {'python3-numpy', 'python3-yaml', 'python3-matplotlib',
                         'python3-pytest'}
 # imported only by an optional feature, from an extra of setup.py
-OPTIONAL = {'cma': 'tune', 'numba': 'fast'}
+OPTIONAL = {'cma': 'tune', 'numba': 'fast', 'mujoco': 'physical'}
 
 
 def third_party_imports(root: Path) -> dict[str, set[str]]:
