@@ -141,7 +141,30 @@ def run(quick: bool = False, out_dir: Path | None = None) -> Path:
         print(f'{label:38s} rms {row["rms_second_half_m"] * 1e3:8.3f} mm  after end '
               f'{row["error_after_end_m"] * 1e3:8.3f} mm  drift '
               f'{row["odom_drift_end_m"] * 1e3:8.3f} mm  ({row["wall_s"]:.1f} s)', flush=True)
+    by = {r['case']: r for r in rows}
+    ident_t = by['torque, smc, identified model']
+    kan = by['torque, kanayama, nominal model']
+    vel = by['cmd_vel, smc']
+    rel = ident['relative_error']
+    goal = {
+        'torque_smc_identified_rms_at_most_m': 1e-3,
+        'torque_smc_identified_rms_met': ident_t['rms_second_half_m'] <= 1e-3,
+        'torque_smc_at_most_half_kanayama_met':
+            ident_t['rms_second_half_m'] <= 0.5 * kan['rms_second_half_m'],
+        'cmd_vel_rms_at_most_m': 0.5e-3,
+        'cmd_vel_rms_met': vel['rms_second_half_m'] <= 0.5e-3,
+        'torque_drift_at_most_twice_cmd_vel_met':
+            by['torque, smc, nominal model']['odom_drift_end_m'] <= 2 * vel['odom_drift_end_m'],
+        'default_limits_drift_at_most_twice_cmd_vel_met':
+            by['torque, smc, shipped default limits']['odom_drift_end_m']
+            <= 2 * vel['odom_drift_end_m'],
+        'identify_mass_inertia_within_5_percent_met':
+            abs(rel['mass']) <= 0.05 and abs(rel['inertia']) <= 0.05,
+        'identify_friction_within_20_percent_met':
+            abs(rel['viscous']) <= 0.2 and abs(rel['coulomb']) <= 0.2,
+    }
     data = {
+        'goal': goal,
         'settings': {'quick': quick, 'trajectory': 'circle radius 2 m, 1 m/s',
                      'circle_s': circle_t, 'rest_after_s': REST, 'dt': base.dt,
                      'robot': 'physical_robot defaults (MuJoCo)', 'lockstep': True,

@@ -1,0 +1,34 @@
+"""Smoke test of bench/bench_physical.py: short runs, the JSON's shape (no timing limits)."""
+
+from __future__ import annotations
+
+import importlib
+import math
+from pathlib import Path
+import sys
+
+from bench_json import load_result
+import pytest
+
+pytest.importorskip('mujoco')
+
+BENCH = Path(__file__).resolve().parent.parent / 'bench'
+sys.path.insert(0, str(BENCH))
+bench_physical = importlib.import_module('bench_physical')
+
+
+def test_physical_quick(tmp_path: Path) -> None:
+    bench_physical.run(quick=True, out_dir=tmp_path)
+    data = load_result(tmp_path, 'physical')
+    assert data['machine']['cpu_model'] and data['settings']['lockstep']
+    cases = [r['case'] for r in data['rows']]
+    assert cases == ['cmd_vel, smc', 'torque, smc, nominal model',
+                     'torque, smc, identified model', 'torque, kanayama, nominal model',
+                     'torque, smc, shipped default limits']
+    for r in data['rows']:
+        for k in ('rms_second_half_m', 'error_after_end_m', 'odom_drift_end_m'):
+            assert math.isfinite(r[k]) and r[k] >= 0.0, (r['case'], k)
+    ident = data['identification']
+    assert set(ident['values']) == {'mass', 'inertia', 'viscous', 'coulomb', 'delay'}
+    row = data['rows'][2]
+    assert row['model_mass'] == ident['values']['mass']
