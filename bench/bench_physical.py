@@ -15,7 +15,9 @@ package defaults) unless named:
 - torque mode, smc, the model identified (``identify``'s least squares)
   from one 60 s ``excite`` run in torque mode with the nominal model;
 - torque mode, kanayama, the nominal model;
-- torque mode, smc, the shipped default limits.
+- torque mode, smc, the shipped default limits;
+- torque mode, smc, the identified model, on the robot without its joint friction
+  (what the uncompensated friction costs).
 
 Per case: the RMS position error against the odometry over the second half
 of the circle, the position error 3 s after its end, and the encoder
@@ -128,17 +130,21 @@ def run(quick: bool = False, out_dir: Path | None = None) -> Path:
          False),
         ('torque, smc, shipped default limits', base, False),
     ]
+    # the same law and model on the robot without its joint friction: what the friction costs
+    no_friction = {'physical.viscous': 0.0, 'physical.coulomb': 0.0}
+    cases.append(('torque, smc, identified model, robot without friction', fitted, False))
     rows = []
     for label, prm, vel in cases:
         t0 = time.perf_counter()
-        res = drive(_robot(vel, **ON_CIRCLE), prm, circle, total, cmd_vel=vel)
+        extra = no_friction if label.endswith('without friction') else {}
+        res = drive(_robot(vel, **ON_CIRCLE, **extra), prm, circle, total, cmd_vel=vel)
         row = {'case': label, 'mode': 'cmd_vel' if vel else 'torque',
                'controller': prm.controller, 'law': prm.law,
                'model_mass': prm.robot.mass, 'model_inertia': prm.robot.inertia,
                'limits': dataclasses.asdict(prm.limits), **metrics(res, circle_t),
                'wall_s': time.perf_counter() - t0}
         rows.append(row)
-        print(f'{label:38s} rms {row["rms_second_half_m"] * 1e3:8.3f} mm  after end '
+        print(f'{label:54s} rms {row["rms_second_half_m"] * 1e3:8.3f} mm  after end '
               f'{row["error_after_end_m"] * 1e3:8.3f} mm  drift '
               f'{row["odom_drift_end_m"] * 1e3:8.3f} mm  ({row["wall_s"]:.1f} s)', flush=True)
     by = {r['case']: r for r in rows}

@@ -24,7 +24,8 @@ def test_physical_quick(tmp_path: Path) -> None:
     cases = [r['case'] for r in data['rows']]
     assert cases == ['cmd_vel, smc', 'torque, smc, nominal model',
                      'torque, smc, identified model', 'torque, kanayama, nominal model',
-                     'torque, smc, shipped default limits']
+                     'torque, smc, shipped default limits',
+                     'torque, smc, identified model, robot without friction']
     for r in data['rows']:
         for k in ('rms_second_half_m', 'error_after_end_m', 'odom_drift_end_m'):
             assert math.isfinite(r[k]) and r[k] >= 0.0, (r['case'], k)
