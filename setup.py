@@ -22,6 +22,8 @@ setup(
         'ros': ['ros-jazzy-rclpy[fastrtps]==7.1.6', 'ros-jazzy-common-interfaces==5.3.6'],
         # smc-tracker tune: CMA-ES (pure Python on numpy, BSD-3-Clause)
         'tune': ['cma>=4.0,<5'],
+        # physical_robot: the MuJoCo differential-drive robot (Apache-2.0)
+        'physical': ['mujoco>=3'],
         # pytest-xdist: the suite on both cores (-n 2); DDS tests hold private domains (flock)
         'test': ['pytest', 'pytest-xdist', 'cma>=4.0,<5', 'hypothesis',
                  'mypy', 'flake8',
@@ -30,7 +32,8 @@ setup(
                  # the flake8 plugins ament_flake8 uses on a ROS install
                  'flake8-builtins', 'flake8-comprehensions', 'flake8-docstrings',
                  'flake8-import-order', 'flake8-quotes',
-                 'colcon-common-extensions'],
+                 'colcon-common-extensions',
+                 'mujoco>=3'],
     },
     zip_safe=True,
     maintainer='smc_tracker developers',
@@ -44,6 +47,7 @@ setup(
             'reference_publisher = smc_tracker.ros.reference_node:main',
             'smc_controller = smc_tracker.ros.controller_node:main',
             'sim_robot = smc_tracker.ros.robot_node:main',
+            'physical_robot = smc_tracker.ros.physical_robot_node:main',
             'bag_recorder = smc_tracker.ros.recorder_node:main',
             'fleet = smc_tracker.ros.fleet:main',
         ],

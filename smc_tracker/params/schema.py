@@ -21,6 +21,7 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 import math
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any, Collection, Mapping
 
 from smc_tracker import interface as ifc
@@ -29,7 +30,8 @@ from smc_tracker.core.disturbance import DISTRIBUTIONS, DisturbanceParams
 from smc_tracker.core.model import RobotParams
 from smc_tracker.core.ranges import (DISTURBANCE_RANGES, LIMIT_RANGES, PARAM_RANGES,
                                      ROBOT_RANGES)
-from smc_tracker.core.references import (arrive, Circle, condition1, condition2, FigureEight,
+from smc_tracker.core.references import (arrive, Circle, condition1, condition2, Excite,
+                                         FigureEight,
                                          load_waypoints_csv, parking, Trajectory)
 from smc_tracker.errors import BadConfigError
 
@@ -41,7 +43,7 @@ __all__ = [
 ]
 
 TRAJECTORIES = ('condition1', 'condition2', 'circle', 'figure8', 'arrive', 'parking',
-                'waypoints')
+                'waypoints', 'excite')
 OUTPUT_MODES = ('torque', 'cmd_vel')
 CMD_VEL_TYPES = ('stamped', 'unstamped')
 TRIGGERS = ('odom', 'timer')
@@ -360,9 +362,82 @@ def _robot_node_specs() -> tuple[ParamSpec, ...]:
     return tuple(out)
 
 
+# the field defaults of Excite, read without building its pose grid
+_EXCITE_DEFAULTS = SimpleNamespace(**{f.name: f.default for f in fields(Excite)})
+
+_PHYSICAL_DOC = {
+    'body_mass': ('chassis mass, its centre of mass at the axle midpoint', 'kg'),
+    'body_inertia_z': ('chassis moment of inertia about the vertical axis', 'kg m^2'),
+    'body_inertia_x': ('chassis moment of inertia about the forward axis (roll)', 'kg m^2'),
+    'body_inertia_y': ('chassis moment of inertia about the axle (pitch)', 'kg m^2'),
+    'wheel_radius': ('wheel radius r', 'm'),
+    'half_axle': ('half the distance between the wheels b', 'm'),
+    'wheel_mass': ('mass of each wheel', 'kg'),
+    'wheel_inertia_axial': ('moment of inertia of each wheel about its axle', 'kg m^2'),
+    'wheel_inertia_radial': ('moment of inertia of each wheel about a diameter', 'kg m^2'),
+    'rotor_inertia': ("motor rotor inertia reflected to the wheel (MuJoCo's armature)",
+                      'kg m^2'),
+    'caster_offset': ('the two frictionless casters are this far ahead of and behind the axle',
+                      'm'),
+    'caster_radius': ('caster sphere radius (below wheel_radius)', 'm'),
+    'friction': ('wheel-ground friction coefficient mu', ''),
+    'viscous': ('viscous friction of each wheel joint (joint damping)', 'N m s/rad'),
+    'coulomb': ('Coulomb friction of each wheel joint (joint frictionloss)', 'N m'),
+    'tau_max': ('motor torque limit, each wheel', 'N m'),
+    'timestep': ('physics step (a divisor of the encoder period)', 's'),
+    'contact_time': ('contact stiffness time constant (MuJoCo solref; at least 2 timestep)', 's'),
+}
+
+
+def _physical_node_specs() -> tuple[ParamSpec, ...]:
+    from smc_tracker.physical.loop import PhysicalConfig
+    from smc_tracker.physical.model import PHYSICAL_RANGES, PhysicalParams
+    pp = PhysicalParams()
+    pc = PhysicalConfig()
+    out = [ParamSpec(f'physical.{n}', 'double', float(getattr(pp, n)), d, u,
+                     *PHYSICAL_RANGES[n], read_only=True)
+           for n, (d, u) in _PHYSICAL_DOC.items()]
+    sim = {s.name: s for s in _robot_node_specs()}
+    out += [
+        ParamSpec('dt', 'double', 0.01, 'odometry period: whole encoder periods', 's',
+                  1e-4, 1.0, read_only=True),
+        ParamSpec('input_mode', 'string', 'torque',
+                  'torque: apply wheel_torques to the motors; velocity: cmd_vel through a '
+                  'per-wheel velocity PI loop', choices=INPUT_MODES, read_only=True),
+        sim['cmd_vel_type'], _JOINT_ORDER,
+        ParamSpec('encoder.ticks_per_rev', 'int', 4096, 'encoder resolution', 'ticks/rev',
+                  1, 10 ** 9, read_only=True),
+        ParamSpec('encoder.rate', 'double', 100.0,
+                  'encoder reads per second: the dead reckoning and the PI loop run at it',
+                  'Hz', 0.0, 1e5, True, read_only=True),
+        ParamSpec('encoder.velocity_window', 'int', 1,
+                  'encoder reads averaged into the odometry velocity (diff_drive_controller '
+                  'velocity_rolling_window_size)', '', 1, 1000, read_only=True),
+        ParamSpec('velocity.kp', 'double', float(pc.kp),
+                  'velocity PI proportional gain, each wheel (kp dt over the wheel inertia '
+                  'about 0.8 at the defaults: 2 is the bound of the sampled loop)',
+                  'N m s/rad', 0.0, 1e4, read_only=True),
+        ParamSpec('velocity.ki', 'double', float(pc.ki), 'velocity PI integral gain, each wheel',
+                  'N m/rad', 0.0, 1e6, read_only=True),
+        ParamSpec('motor.delay', 'double', 0.0,
+                  'a command reaches the motors this long after it arrived (whole physics '
+                  'steps)', 's', 0.0, 1.0, read_only=True),
+        ParamSpec('settle_time', 'double', 0.2,
+                  'zero-torque physics before t = 0, to let the contacts come to rest', 's',
+                  0.0, 10.0, read_only=True),
+        sim['initial.x'], sim['initial.y'], sim['initial.theta'],
+        sim['frame_id'], sim['child_frame_id'], sim['pose_variance'], sim['twist_variance'],
+        sim['publish_clock'], sim['real_time_factor'], sim['lockstep'],
+        sim['start_subscribers'], sim['lockstep_subscribers'], sim['lockstep_resend'],
+        sim['command_timeout'], sim['max_duration'], _DIAGNOSTICS_PERIOD,
+    ]
+    return tuple(out)
+
+
 def _reference_specs() -> tuple[ParamSpec, ...]:
     c = Circle()
     f8 = FigureEight()
+    ex = _EXCITE_DEFAULTS
     ro = True
     return (
         ParamSpec('trajectory', 'string', 'condition2', 'trajectory type', '',
@@ -424,6 +499,24 @@ def _reference_specs() -> tuple[ParamSpec, ...]:
                   1e6, read_only=ro),
         ParamSpec('figure8.duration', 'double', float(f8.duration), 'duration of the eight',
                   's', 0.0, 1e6, True, read_only=ro),
+        ParamSpec('excite.duration', 'double', float(ex.duration),
+                  'duration of the identification chirps (excite)', 's', 0.0, 1e6, True,
+                  read_only=ro),
+        ParamSpec('excite.v_mean', 'double', float(ex.v_mean), 'mean of the v_r chirp', 'm/s',
+                  -100.0, 100.0, read_only=ro),
+        ParamSpec('excite.v_amp', 'double', float(ex.v_amp), 'amplitude of the v_r chirp', 'm/s',
+                  0.0, 100.0, read_only=ro),
+        ParamSpec('excite.w_amp', 'double', float(ex.w_amp), 'amplitude of the w_r chirp',
+                  'rad/s', 0.0, 100.0, read_only=ro),
+        ParamSpec('excite.f_min', 'double', float(ex.f_min),
+                  'lowest chirp frequency (v_r sweeps up from it, w_r down to it)', 'Hz',
+                  0.0, 100.0, True, read_only=ro),
+        ParamSpec('excite.f_max', 'double', float(ex.f_max),
+                  'highest chirp frequency: peak accelerations about amp 2 pi f_max', 'Hz',
+                  0.0, 100.0, True, read_only=ro),
+        ParamSpec('excite.ramp', 'double', float(ex.ramp),
+                  'the chirps ramp up (sin^2) over this at the start and down at the end', 's',
+                  0.0, 1e6, True, read_only=ro),
         ParamSpec('waypoints.file', 'string', '',
                   "waypoint CSV (t,x,y[,theta]); a relative path is taken from the YAML file's "
                   'folder (load_config) or the working directory (node)', read_only=ro),
@@ -467,6 +560,7 @@ SCHEMAS: dict[str, tuple[ParamSpec, ...]] = {
     'smc_controller': _controller_specs(),
     'sim_robot': _robot_node_specs(),
     'bag_recorder': _recorder_specs(),
+    'physical_robot': _physical_node_specs(),
 }
 NODE_NAMES = tuple(SCHEMAS)
 
@@ -596,6 +690,9 @@ def _cross_check(node: str, flat: Mapping[str, Any]) -> None:
     elif node == 'sim_robot':
         robot_params_from(flat)
         disturbance_params_from(flat)
+    elif node == 'physical_robot':
+        from smc_tracker.physical.loop import check_timing, physical_params_from, PhysicalConfig
+        check_timing(physical_params_from(flat), PhysicalConfig.from_flat(flat))
 
 
 def robot_params_from(flat: Mapping[str, Any]) -> RobotParams:
@@ -657,6 +754,10 @@ def trajectory_from(flat: Mapping[str, Any], base_dir: str | Path | None = None)
         return arrive(start)
     if name == 'parking':
         return parking(start)
+    if name == 'excite':
+        return Excite(flat['excite.duration'], flat['excite.v_mean'], flat['excite.v_amp'],
+                      flat['excite.w_amp'], flat['excite.f_min'], flat['excite.f_max'],
+                      flat['excite.ramp'], start)
     if name == 'waypoints':
         fname = flat['waypoints.file']
         if not fname:
