@@ -15,7 +15,8 @@
     # not set here (their defaults: docs/parameters.md): duration, start_mode, start_time,
     #   lockstep, child_frame_id, path_resolution, trajectory_resolution, start.x, start.y,
     #   start.theta, condition1.duration, condition2.w2, figure8.size, figure8.period,
-    #   figure8.center_x, figure8.center_y, figure8.duration, waypoints.file
+    #   figure8.center_x, figure8.center_y, figure8.duration, excite.duration, excite.v_mean,
+    #   excite.v_amp, excite.w_amp, excite.f_min, excite.f_max, excite.ramp, waypoints.file
     trajectory: 'circle'  # trajectory type
     dt: 0.02  # publication period; in lockstep the control period that snaps stamps to k dt [s]
     frame_id: 'odom'  # frame of the reference and the path
