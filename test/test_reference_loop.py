@@ -54,7 +54,9 @@ def test_a_duration_that_is_not_positive_is_refused() -> None:
 def test_odom_start_then_the_point_at_t_is_the_trajectory_at_t_minus_the_start() -> None:
     s = _sched()
     assert s.tick(5 * NS) == Emit()                    # no odometry yet: nothing
-    assert s.on_odometry(2 * NS) == Emit()             # starts the run, publishes nothing
+    # starts the run: no point yet, the trajectory (stamped with the start) and the path go out
+    assert s.on_odometry(2 * NS) == Emit(trajectory=True, path=True)
+    assert s.trajectory()[1] == 2 * NS
     assert s.t_start_ns == 2 * NS
     assert s.log == [('info', 'odometry seen: start at 2.000 s')]
     assert s.on_odometry(3 * NS) == Emit() and s.t_start_ns == 2 * NS   # once
@@ -101,12 +103,15 @@ def test_a_tick_without_readers_samples_nothing_and_ends_at_the_same_tick() -> N
         assert a.points, now
         assert a.finished == b.finished, now
     assert without.finished and without.log == with_points.log
-    assert without.log == [('info', 'reference finished at t = 2.000 s')]
+    assert without.log == [('info', 'first tick: start at 0.000 s'),
+                           ('info', 'reference finished at t = 2.000 s')]
 
 
 def test_lockstep_answers_each_odometry_at_k_dt() -> None:
     s = _sched(lockstep=True, dt=0.01, duration=0.05)
     assert s.tick(NS) == Emit()                        # the timer streams nothing
+    first = s.on_odometry(0)                           # the first odometry starts the run
+    assert first.trajectory and first.path and first.points[0].ref == condition2().sample(0.0)
     # a stamp 3 ns off k dt is snapped to k dt (the offline simulation's sample times)
     out = s.on_odometry(30 * MS + 3)
     assert out == Emit((RefPoint(30 * MS + 3, 30 * MS + 3, condition2().sample(3 * 0.01)),),
@@ -128,8 +133,8 @@ def test_a_non_finite_reference_or_a_negative_stamp_is_not_handed_out() -> None:
     s = ReferenceScheduler(Broken(), SchedulerConfig(start_mode='immediate'))
     assert len(s.tick(0).points) == 1
     assert s.tick(NS) == Emit() and not s.finished     # the end point is nan: not finished
-    assert s.log == [('error', 'reference not published: reference[2] = nan is not finite: '
-                               'message not published')]
+    assert s.log[1:] == [('error', 'reference not published: reference[2] = nan is not '
+                                   'finite: message not published')]
     s = ReferenceScheduler(condition2(), SchedulerConfig(lockstep=True))
     assert s.on_odometry(-10 * MS) == Emit()
     assert s.log[-1][0] == 'error' and 'stamp must be >= 0 ns' in s.log[-1][1]

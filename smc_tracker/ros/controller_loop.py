@@ -15,8 +15,14 @@ Reference input (``reference_input``):
     from the ``trajectory`` topic, or made from a ``plan`` (nav_msgs/Path) by
     :mod:`smc_tracker.core.path_timing`. Each is sampled at the stamp of every
     odometry message. A start stamp of 0 means "start on the controller's
-    first step with it" (the JointTrajectory "start now"); a later stamp is a
-    scheduled start. A new trajectory replaces the current one from its start;
+    first step with it" (the JointTrajectory "start now"); any other stamp is
+    the absolute start: a future one is waited for, one already past is
+    sampled at the odometry stamp (t = stamp - start: tracking joins the
+    trajectory where it is by then, it is not re-based to the step that first
+    sees it). The resolved start is announced (``on_activate``: the node
+    republishes the trajectory with it on ``active_trajectory``), and is the
+    one every streamed or recorded form of the reference follows
+    (``docs/interfaces.md``, "One start"). A new trajectory replaces the current one from its start;
     the controller memory and the cmd_vel integrator carry over, so the
     commands do not jump beyond what the new reference asks. After the end of a
     trajectory the reference is its last pose at rest: it is held, never stale.

@@ -3,13 +3,25 @@ The reference publisher's logic without rclpy: clock and odometry in, points out
 
 :class:`ReferenceScheduler` holds everything the ``reference_publisher``
 node decides: the run's duration, when the run starts (``start_mode``: at the
-first odometry, at ``start_time`` on the node's clock, or at the first tick),
-which reference holds at a time (after ``duration``: the final pose at rest),
-the streamed points (one per tick, or in lockstep one per odometry stamp with
-the time snapped to k dt as the offline simulation samples it), when the run
-is finished, the poses of ``reference_path`` and the sampled trajectory of
-the ``trajectory`` topic. The node (``ros/reference_node.py``) only converts
+first odometry, at ``start_time`` on the node's clock, or at the first tick;
+in lockstep the first odometry stands for the first tick), which reference
+holds at a time (after ``duration``: the final pose at rest), the streamed
+points (one per tick, or in lockstep one per odometry stamp with the time
+snapped to k dt as the offline simulation samples it), when the run is
+finished, the poses of ``reference_path`` and the sampled trajectory of the
+``trajectory`` topic. The node (``ros/reference_node.py``) only converts
 what this class returns into messages and publishes them.
+
+One start for every form of the reference (``docs/interfaces.md``): the
+start is decided once, and the trajectory goes out only then, with that
+absolute start as its header stamp, so that the controller tracks it from
+the same instant. The start the controller announces on
+``active_trajectory`` for this trajectory (:meth:`ReferenceScheduler.on_announced`)
+is the one truth: a start stamp of 0 ("start now", the decided start was
+clock time 0) is resolved by the controller, and a controller that re-times
+the trajectory announces the new start; the ``reference`` stream,
+``reference_path`` and ``reference_finished`` follow the announced start,
+also when it changes.
 
 A point that would carry a non-finite value or a negative stamp is not
 handed out (an ``error`` entry in ``log`` says why; the node logs errors
@@ -81,13 +93,27 @@ class RefPoint(NamedTuple):
 
 
 class Emit(NamedTuple):
-    """What one call publishes: points on ``reference``; ``finished``: the run just ended."""
+    """
+    What one call publishes.
+
+    ``points`` on ``reference``; ``finished``: the run just ended (``true`` on
+    ``reference_finished``); ``trajectory``: the start was just decided, the
+    trajectory goes out now (:meth:`ReferenceScheduler.trajectory`);
+    ``path``: ``reference_path`` again, stamped from the start
+    (:meth:`ReferenceScheduler.start_ns`); ``unfinished``: a later start made
+    the run not over any more (``false`` on ``reference_finished``).
+    """
 
     points: tuple[RefPoint, ...] = ()
     finished: bool = False
+    trajectory: bool = False
+    path: bool = False
+    unfinished: bool = False
 
 
 _NOTHING = Emit()
+_STARTED = Emit(trajectory=True, path=True)
+_MATCH_TOL = 1e-6        # [m, rad, s] a trajectory point equal to ours (after the round trip)
 
 
 class ReferenceScheduler:
@@ -101,11 +127,32 @@ class ReferenceScheduler:
         if not self.duration > 0.0:
             msg = 'parameter duration must be > 0 [s]'
             raise ValueError(msg)
-        self.t_start_ns: int | None = None   # [ns] clock time of the start
+        self.t_start_ns: int | None = None   # [ns] clock time of the start, decided here
+        self.announced_ns: int | None = None  # [ns] the start the controller announced
         if cfg.start_mode == 'time':
             self.t_start_ns = sec_to_ns(cfg.start_time)
         self.finished = False
         self.log: list[tuple[str, str]] = []
+        self._sampled: SampledTrajectory | None = None
+
+    @property
+    def start_ns(self) -> int | None:
+        """
+        Return the start [ns] every form of the reference follows (None: not decided).
+
+        The controller's announced start once there is one, else the start
+        decided here.
+        """
+        return self.announced_ns if self.announced_ns is not None else self.t_start_ns
+
+    def begin(self) -> Emit:
+        """At the node's start: the trajectory goes out now when its start is known already."""
+        return _STARTED if self.t_start_ns is not None else _NOTHING
+
+    def _decide(self, start_ns: int, why: str) -> Emit:
+        self.t_start_ns = start_ns
+        self.log.append(('info', f'{why}: start at {ns_to_sec(start_ns):.3f} s'))
+        return _STARTED
 
     # the whole trajectory ---------------------------------------------------------------
     def path(self) -> list[Reference]:
@@ -114,17 +161,68 @@ class ReferenceScheduler:
         n = max(1, int(math.ceil(self.duration / res)))
         return [self.traj.sample(min(i * res, self.duration)) for i in range(n + 1)]
 
+    def sampled(self) -> SampledTrajectory:
+        """Return the ``trajectory`` message's content (ValueError if it cannot be sampled)."""
+        if self._sampled is None:
+            self._sampled = from_reference(self.traj, self.duration,
+                                           self.cfg.trajectory_resolution)
+        return self._sampled
+
     def trajectory(self) -> tuple[SampledTrajectory, int]:
         """
         Return the ``trajectory`` message's content and its header stamp [ns].
 
-        Stamp 0 = "start when the controller first steps with it"; with
-        ``start_mode: time`` the start time. ValueError if it cannot be sampled.
+        The stamp is the decided start (absolute clock time); 0 while it is
+        not decided, or when it is clock time 0: "start when the controller
+        first steps with it", the start then being the one it announces.
+        ValueError if it cannot be sampled.
         """
-        c = self.cfg
-        sampled = from_reference(self.traj, self.duration, c.trajectory_resolution)
-        start = sec_to_ns(c.start_time) if c.start_mode == 'time' else 0
-        return sampled, start
+        return self.sampled(), self.t_start_ns or 0
+
+    def is_ours(self, traj: SampledTrajectory) -> bool:
+        """Say whether ``traj`` (as received back, e.g. on ``active_trajectory``) is ours."""
+        try:
+            mine = self.sampled().points
+        except ValueError:
+            return False
+        pts = traj.points
+        if len(pts) != len(mine):
+            return False
+        tol = _MATCH_TOL
+        return all(abs(a.t - b.t) <= tol and abs(a.x - b.x) <= tol and abs(a.y - b.y) <= tol
+                   and abs(math.remainder(a.theta - b.theta, 2.0 * math.pi)) <= tol
+                   for a, b in zip(pts, mine))
+
+    def on_announced(self, start_ns: int, ours: bool, now: int) -> Emit:
+        """
+        Take the start [ns] the controller announced on ``active_trajectory`` at clock ``now``.
+
+        ``ours``: the announced trajectory is this publisher's
+        (:meth:`is_ours`); another one (a plan, another client's) changes
+        nothing here. The stream, the path and ``reference_finished`` follow
+        the announced start from now on, also when it changes again. An
+        announcement before the trajectory was sent, or of a start before the
+        one sent, is an earlier run's (the topic is latched): ignored.
+        """
+        if not ours:
+            self.log.append(('info', 'active_trajectory is not this reference: its start '
+                                     'is not followed'))
+            return _NOTHING
+        if self.t_start_ns is None or start_ns < self.t_start_ns:
+            # not sent yet, or before the start sent: an earlier run's (latched) announcement
+            return _NOTHING
+        if start_ns == self.start_ns:
+            self.announced_ns = start_ns
+            return _NOTHING
+        old = self.start_ns
+        self.announced_ns = start_ns
+        was = 'undecided' if old is None else f'{ns_to_sec(old):.3f} s'
+        self.log.append(('info', f'the controller tracks from {ns_to_sec(start_ns):.3f} s '
+                                 f'(was {was}): the reference follows'))
+        unfinished = self.finished and ns_to_sec(now - start_ns) < self.duration
+        if unfinished:
+            self.finished = False
+        return Emit(path=True, unfinished=unfinished)
 
     def reference_at(self, t: float) -> Reference:
         """Return the reference at run time ``t`` [s]; after ``duration``: final pose, at rest."""
@@ -160,14 +258,26 @@ class ReferenceScheduler:
         Take the stamp [ns] of a valid odometry message.
 
         Lockstep: answer it with the reference at the same stamp, the time
-        snapped to k dt. Otherwise it starts the run with ``start_mode: odom``.
+        from the start snapped to k dt (nothing before the start); the first
+        odometry starts the run with ``start_mode`` odom and immediate.
+        Otherwise it starts the run with ``start_mode: odom``.
         """
         if self.cfg.lockstep:
-            k = int(round(stamp / (self.cfg.dt * NS)))
-            return self._emit(k * self.cfg.dt, stamp, stamp)
+            if stamp < 0:
+                return self._emit(0.0, stamp, 0)   # refused, the error logged
+            started = _NOTHING
+            if self.t_start_ns is None:
+                started = self._decide(stamp, 'odometry seen')
+            start = self.start_ns
+            assert start is not None
+            rel = stamp - start
+            if rel < 0:
+                return started
+            k = int(round(rel / (self.cfg.dt * NS)))
+            out = self._emit(k * self.cfg.dt, stamp, rel)
+            return out._replace(trajectory=started.trajectory, path=started.path)
         if self.t_start_ns is None and self.cfg.start_mode == 'odom':
-            self.t_start_ns = stamp
-            self.log.append(('info', f'odometry seen: start at {ns_to_sec(stamp):.3f} s'))
+            return self._decide(stamp, 'odometry seen')
         return _NOTHING
 
     def wants_odometry(self) -> bool:
@@ -181,16 +291,22 @@ class ReferenceScheduler:
         ``point`` False (nobody reads the points): no point is sampled, only
         the end is kept track of (``finished`` at the same tick as with points).
         """
+        started = _NOTHING
+        if self.cfg.lockstep:
+            return _NOTHING   # lockstep streams on odometry (on_odometry)
         if self.t_start_ns is None:
             if self.cfg.start_mode != 'immediate':
                 return _NOTHING
-            self.t_start_ns = now
-        if now < self.t_start_ns:
-            return _NOTHING
-        rel = now - self.t_start_ns
+            started = self._decide(now, 'first tick')
+        start = self.start_ns
+        assert start is not None
+        if now < start:
+            return started
+        rel = now - start
         if not point:
-            return Emit((), self._end(ns_to_sec(rel)))
-        return self._emit(ns_to_sec(rel), now, rel)
+            return Emit((), self._end(ns_to_sec(rel)), started.trajectory, started.path)
+        out = self._emit(ns_to_sec(rel), now, rel)
+        return out._replace(trajectory=started.trajectory, path=started.path)
 
 
 def scheduler_from_flat(f: Mapping[str, Any]) -> ReferenceScheduler:

@@ -4,19 +4,23 @@ Reference publisher node (``reference_publisher``).
 Publishes the whole configured trajectory once on ``trajectory``
 (``MultiDOFJointTrajectory``, transient local: points every
 ``trajectory_resolution`` plus the reference's velocity steps and knots, each
-with pose, (v_r, w_r) and (dv_r/dt, dw_r/dt); header stamp 0 = "start when
-the controller first steps with it", or ``start_time`` with ``start_mode:
-time``), which is what the controller tracks. For monitoring and bags it
-also streams the reference state at its own clock (one point stamped with
-the time at which it holds) every ``dt`` on ``reference``, the whole
-trajectory as ``reference_path`` (``nav_msgs/Path``, transient local) and
-``reference_finished`` (``std_msgs/Bool``, transient local: false, then true
-once the run's ``duration`` is over; afterwards the final pose is held at rest).
+with pose, (v_r, w_r) and (dv_r/dt, dw_r/dt)), which is what the controller
+tracks, as soon as the run's start is decided, with that absolute start as
+its header stamp (``docs/interfaces.md``, "One start"). For monitoring and
+bags it also streams the reference state at its own clock (one point stamped
+with the time at which it holds) every ``dt`` on ``reference``, the whole
+trajectory as ``reference_path`` (``nav_msgs/Path``, transient local, stamped
+with the start: pose stamps start + t; stamp 0 before the start is decided)
+and ``reference_finished`` (``std_msgs/Bool``, transient local: false, then
+true once the run's ``duration`` is over; afterwards the final pose is held
+at rest). All three follow the start the controller announces for this
+trajectory on ``active_trajectory``, also when it changes.
 
 Start: at the first odometry (``start_mode: odom``, the robot is ready), at
 ``start_time`` on the node's clock, or at once. With ``lockstep`` it answers
-every odometry message with the reference at the same stamp, the time
-snapped to k dt exactly as the offline simulation samples it. An odometry
+every odometry message with the reference at the same stamp, the time from
+the start snapped to k dt exactly as the offline simulation samples it (the
+first odometry starts the run unless ``start_mode`` is time). An odometry
 message with a bad field (``ros/safety.py``) is ignored; once the run started
 (not lockstep) the odometry changes nothing, so the node drops its ``odom``
 subscription at its next tick (``ros2 node info`` then lists none); a
@@ -92,10 +96,19 @@ class ReferencePublisher(Node):
             # lockstep) an odometry changes nothing here and the subscription goes (_tick)
             self.odom_sub: Any = rq.create_subscription(self, Odometry, ifc.ODOM,
                                                         self._on_odom, deep, raw=True)
+            # the start the controller tracks this trajectory from: the one every form follows
+            self.active_sub = rq.create_subscription(self, MultiDOFJointTrajectory,
+                                                     ifc.ACTIVE_TRAJECTORY, self._on_active,
+                                                     latched)
         rq.unused_overrides(self)
         self.fin_pub.publish(Bool(data=False))
+        try:   # a trajectory that cannot be sampled is a start-up error
+            self.sched.sampled()
+        except ValueError as exc:
+            text = f'node reference_publisher: trajectory not published: {exc}'
+            raise StartupError(text) from None
         self._publish_path()
-        self._publish_trajectory()
+        self._send(self.sched.begin())
         if self.lockstep:
             self.timer = self.create_timer(0.02, self._flush,
                                            clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -111,7 +124,8 @@ class ReferencePublisher(Node):
         return self.sched.finished
 
     def _publish_path(self) -> None:
-        self.path_pub.publish(cv.path_msg(self.sched.path(), self.get_clock().now().nanoseconds,
+        start = self.sched.start_ns
+        self.path_pub.publish(cv.path_msg(self.sched.path(), start or 0,
                                           self.pm.flat['frame_id']))
 
     def _publish_trajectory(self) -> None:
@@ -119,13 +133,22 @@ class ReferencePublisher(Node):
         try:
             sampled, start = self.sched.trajectory()
             msg = cv.trajectory_to_msg(sampled, start, f['frame_id'], f['child_frame_id'])
-        except ValueError as exc:
-            text = f'node reference_publisher: trajectory not published: {exc}'
-            raise StartupError(text) from None
+        except ValueError as exc:   # sampled at start-up already: a safety net
+            self.get_logger().error(f'trajectory not published: {exc}')
+            return
         self.traj_pub.publish(msg)
         self.get_logger().info(f'trajectory published: {len(sampled.points)} points, '
                                f'{sampled.duration:.3f} s, start '
                                f'{"on the controller" if start == 0 else f"at {start} ns"}')
+
+    def _on_active(self, msg: MultiDOFJointTrajectory) -> None:
+        try:
+            start, _, traj = cv.msg_to_trajectory(msg)
+        except ValueError as exc:
+            self.get_logger().warning(f'active_trajectory ignored: {exc}')
+            return
+        now = now_ns(self.get_clock())
+        self._send(self.sched.on_announced(start, self.sched.is_ours(traj), now))
 
     def reference_at(self, t: float) -> Reference:
         """Return the reference at run time ``t`` [s]; after ``duration``: final pose, at rest."""
@@ -144,6 +167,12 @@ class ReferencePublisher(Node):
 
     def _send(self, out: Emit) -> None:
         f = self.pm.flat
+        if out.trajectory:
+            self._publish_trajectory()
+        if out.path:
+            self._publish_path()
+        if out.unfinished:
+            self.fin_pub.publish(Bool(data=False))
         for p in out.points:
             try:   # serialized: no message object, no rclpy conversion (the fleet's cost)
                 msg = cv.reference_cdr(p.ref, p.stamp, p.from_start, f['frame_id'],
