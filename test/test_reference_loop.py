@@ -54,8 +54,9 @@ def test_a_duration_that_is_not_positive_is_refused() -> None:
 def test_odom_start_then_the_point_at_t_is_the_trajectory_at_t_minus_the_start() -> None:
     s = _sched()
     assert s.tick(5 * NS) == Emit()                    # no odometry yet: nothing
-    # starts the run: no point yet, the trajectory (stamped with the start) and the path go out
-    assert s.on_odometry(2 * NS) == Emit(trajectory=True, path=True)
+    # starts the run: the point at the start, the trajectory (stamped with it), the path
+    assert s.on_odometry(2 * NS) == Emit((RefPoint(2 * NS, 0, condition2().sample(0.0)),),
+                                         trajectory=True, path=True)
     assert s.trajectory()[1] == 2 * NS
     assert s.t_start_ns == 2 * NS
     assert s.log == [('info', 'odometry seen: start at 2.000 s')]

@@ -260,7 +260,8 @@ class ReferenceScheduler:
         Lockstep: answer it with the reference at the same stamp, the time
         from the start snapped to k dt (nothing before the start); the first
         odometry starts the run with ``start_mode`` odom and immediate.
-        Otherwise it starts the run with ``start_mode: odom``.
+        Otherwise it starts the run with ``start_mode: odom`` (and hands out
+        the point at the start, stamped with this odometry's stamp).
         """
         if self.cfg.lockstep:
             if stamp < 0:
@@ -277,7 +278,9 @@ class ReferenceScheduler:
             out = self._emit(k * self.cfg.dt, stamp, rel)
             return out._replace(trajectory=started.trajectory, path=started.path)
         if self.t_start_ns is None and self.cfg.start_mode == 'odom':
-            return self._decide(stamp, 'odometry seen')
+            self._decide(stamp, 'odometry seen')
+            # the point at the start itself: the stream covers this odometry too
+            return self._emit(0.0, stamp, 0)._replace(trajectory=True, path=True)
         return _NOTHING
 
     def wants_odometry(self) -> bool:

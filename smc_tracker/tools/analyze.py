@@ -7,8 +7,10 @@ with the keys and definitions of ``smc-tracker simulate --json``
 (``core.metrics``), computed from the recorded messages and their stamps:
 the posture errors (3) of each odometry sample against the recorded
 trajectory (``active_trajectory``) evaluated at its stamp when the bag has
-one, else the streamed reference of the same stamp (or the latest before
-it), as the output says; s1, s2, u1, u2 from
+one, else the streamed ``reference`` points interpolated at its stamp (the
+point of the same stamp in lockstep), as the output says: the run's one
+start either way, so a bag of only ``odom`` and ``reference`` gives the
+errors of the controller's ``controller_state``; s1, s2, u1, u2 from
 ``controller_state`` when the bag has it, else recomputed with the controller
 of ``--config`` / ``--controller`` / ``--law``.
 

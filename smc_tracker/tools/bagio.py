@@ -21,7 +21,14 @@ Reference: when the bag holds ``active_trajectory`` (the whole trajectories
 the controller tracked, each stamped with its start), the reference is that
 trajectory evaluated at every odometry stamp (the latest trajectory started
 by then, :mod:`smc_tracker.core.trajectory`); else the streamed ``reference``
-points, the latest at or before each odometry stamp.
+points interpolated at each odometry stamp between the points around it
+(:func:`smc_tracker.core.trajectory.interpolate`, as the controller's
+``points`` input does; the point itself when one has the stamp, as in
+lockstep), so that a bag of another recorder with only ``odom`` and
+``reference`` gives the tracking error the controller computed. Both carry
+the one start of the run (``docs/interfaces.md``, "One start"): the
+trajectory's header stamp, the points' stamp minus their
+``time_from_start``; ``RunData.t0`` is that start.
 ``RunData.reference_source`` says which.
 """
 
@@ -42,7 +49,7 @@ from smc_tracker.core.model import posture_error, quat_to_yaw
 from smc_tracker.core.ops import NUMPY
 from smc_tracker.core.records import RunRecord
 from smc_tracker.core.references import Reference
-from smc_tracker.core.trajectory import SampledTrajectory
+from smc_tracker.core.trajectory import interpolate, SampledTrajectory
 from smc_tracker.errors import BadBagError, BadInputError
 from smc_tracker.interface import (ARRAY_TYPE, COMMAND_TOPICS, CONTROLLER_STATE_FIELDS,
                                    ODOM_TYPE, STAMP_LABEL, STATUS_WAITING,
@@ -55,6 +62,7 @@ __all__ = ['RunData', 'read_run', 'metrics_from_run', 'aligned_series', 'Aligned
            'CONTROLLER_STATE_FIELDS', 'COMMAND_TOPICS']
 
 STAMP_MATCH_TOL = 1e-6  # [s] a controller_state row belongs to the odometry of this stamp
+STREAM_GAP = 0.5        # [s] streamed points further apart than this are not interpolated
 
 
 @dataclass
@@ -750,8 +758,8 @@ def _read_run(src: Any, path: str, bag: Path, odom: str, reference: str, command
             msg = (f'bag {path!r}: reference topic {ref_topic!r} holds no usable messages; '
                    f'its topics: {_describe_topics(topics, declared)}')
             raise BadBagError(msg)
-        ra = _by_stamp(ref_rows.array())
-        source = f'{ref_topic} (point stream, the latest at or before each odometry stamp)'
+        ra = _stream_rows(_by_stamp(ref_rows.array()), oa[:, 0])
+        source = f'{ref_topic} (point stream, interpolated at each odometry stamp)'
         used_ref = ref_topic
     if len(ra) == 0:
         msg = (f'bag {path!r}: no odometry sample after the start of the recorded '
@@ -824,6 +832,47 @@ def _trajectory_rows(trajs: list[tuple[float, SampledTrajectory]],
     return np.array(rows).reshape(-1, 9)
 
 
+def _row_ref(row: np.ndarray, t: float) -> Reference:
+    return Reference(t, *map(float, row[1:8]))
+
+
+def _stream_rows(ra: np.ndarray, odom_t: np.ndarray) -> np.ndarray:
+    """
+    Return the streamed reference rows at the odometry stamps ``odom_t`` (plus the last point).
+
+    A stamp equal to a point's (1 ns) takes that point; a stamp between two
+    points the reference interpolated between them in the stamps' time axis
+    (:func:`~smc_tracker.core.trajectory.interpolate`, the controller's
+    ``points`` input); between points further apart than :data:`STREAM_GAP`,
+    or of different starts (their ``time_from_start`` does not advance with
+    the stamp: the start moved), the earlier point's arc. Stamps before the
+    first point have no row; after the last one the last point holds (the
+    latest at or before, as :func:`aligned_series` looks it up).
+    """
+    if len(ra) < 2 or len(odom_t) == 0:
+        return ra
+    st = ra[:, 0]
+    tol = 1e-9
+    rows = []
+    idx = np.searchsorted(st, odom_t + tol, side='right') - 1
+    for s, i in zip(odom_t.tolist(), idx.tolist()):
+        if i < 0 or i >= len(ra) - 1:
+            continue   # before the first point; after the last one, the last point
+        p, q = ra[i], ra[i + 1]
+        if s - p[0] <= tol:
+            rows.append(p)
+            continue
+        h = float(q[0] - p[0])
+        rp = _row_ref(p, float(p[8]))
+        if h > STREAM_GAP or abs((q[8] - p[8]) - h) > 1e-6:
+            r = interpolate(rp, rp._replace(t=rp.t + 1.0), rp.t + (s - p[0]), 'arc')
+        else:
+            r = interpolate(rp, _row_ref(q, rp.t + h), rp.t + (s - p[0]))
+        rows.append(np.array((s, r.x, r.y, r.theta, r.v, r.w, r.a, r.alpha, r.t)))
+    rows.append(ra[-1])
+    return _by_stamp(np.array(rows).reshape(-1, 9))
+
+
 # ---------------------------------------------------------------- alignment & metrics
 
 def _latest_at_or_before(times: np.ndarray, query: np.ndarray, tol: float = 1e-9) -> np.ndarray:
@@ -844,7 +893,8 @@ def recompute_commands(run: RunData, params: ControllerParams | None = None,
     Feed the recorded odometry and reference through ``core.controllers.control``.
 
     One control step per odometry sample that has a reference (the one with
-    the same stamp, or the latest before it); the aim-point memory advances
+    the same stamp, or the latest before it: the point stream is interpolated at
+    the odometry stamps when the bag is read); the aim-point memory advances
     by the stamp difference to the next sample. Returns the
     :class:`~smc_tracker.core.controllers.Command` fields as arrays plus
     ``t`` [s] (odometry stamps) and ``odom_index``.
@@ -917,7 +967,8 @@ def aligned_series(run: RunData, params: ControllerParams | None = None) -> Alig
     Per control step: time, robot and reference pose, errors (3), s1, s2, u1, u2.
 
     Errors come from each odometry sample against the reference with the
-    same stamp (or the latest before it). When the bag holds
+    same stamp (or the latest before it; a point stream is interpolated at the
+    odometry stamps when the bag is read). When the bag holds
     ``controller_state``, the steps are the odometry samples the controller
     acted on (a row whose ``t`` equals the stamp to 1 us; rows of status 1,
     'waiting for inputs', answer none) and s1, s2, u1, u2 are the recorded

@@ -17,7 +17,8 @@ Needs rclpy; the domain is the environment's ``ROS_DOMAIN_ID``.
 
 Re-evaluation mode (``--reevaluate``, no rclpy): the recorded odometry and
 reference (the recorded ``active_trajectory`` evaluated at each odometry stamp
-when the bag has one, else the point stream; printed) are fed through
+when the bag has one, else the point stream interpolated at each odometry
+stamp, :mod:`smc_tracker.tools.bagio`; printed) are fed through
 ``core.controllers.control`` offline (one step per odometry sample; see
 :func:`smc_tracker.tools.bagio.recompute_commands`) with the controller of
 ``--config`` and/or ``--controller`` / ``--law``; the result is compared with
