@@ -371,8 +371,9 @@ def trajectory_to_msg(traj: SampledTrajectory, stamp_ns: int, frame_id: str = 'o
     """
     Convert a whole trajectory to ``MultiDOFJointTrajectory`` (a point per point).
 
-    ``stamp_ns`` is the start (0 = start on receipt, the JointTrajectory
-    convention); each point carries its pose, (v_r, w_r) in ``velocities``
+    ``stamp_ns`` is the absolute start [ns] (0 = start on receipt, the
+    JointTrajectory convention "start now"; ``docs/interfaces.md``, "One
+    start"); each point carries its pose, (v_r, w_r) in ``velocities``
     and (dv_r/dt, dw_r/dt) in ``accelerations``, as the one-point reference.
     """
     msg = MultiDOFJointTrajectory()
