@@ -243,3 +243,14 @@ def test_stream_and_tracked_reference_are_one_reference(mode: str) -> None:
     assert worst_stream < 1e-6, worst_stream
     assert worst_step < 1e-6, worst_step
     assert [a.start for a in active] == [sched.t_start_ns]   # tracked from the start sent
+
+
+def test_the_start_waits_for_odometry_only_where_the_first_odometry_decides_it() -> None:
+    assert _sched(start_mode='odom').waits_for_odometry()
+    assert not _sched(start_mode='time').waits_for_odometry()
+    assert not _sched(start_mode='immediate').waits_for_odometry()   # its first tick
+    assert _sched(start_mode='immediate', lockstep=True).waits_for_odometry()
+    assert not _sched(start_mode='time', lockstep=True).waits_for_odometry()
+    s = _sched(start_mode='odom')
+    s.on_odometry(NS)
+    assert not s.waits_for_odometry()

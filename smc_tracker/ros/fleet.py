@@ -16,9 +16,11 @@ refused: per-node values go in the file.
 
 Start: the simulated robots are created once every controller of the process
 holds a trajectory (at most ``--start-timeout`` s), so each robot's first
-odometry finds its controller ready. SIGINT / SIGTERM end the spin; every
-node's ``on_shutdown`` runs (the controllers' final stops), then the nodes are
-destroyed. Exit code 2 on invalid parameters (the node's message names them).
+odometry finds its controller ready; a controller whose reference publisher
+starts at the first odometry (its trajectory goes out then) is not waited
+for. SIGINT / SIGTERM end the spin; every node's ``on_shutdown`` runs (the
+controllers' final stops), then the nodes are destroyed. Exit code 2 on
+invalid parameters (the node's message names them).
 """
 
 from __future__ import annotations
@@ -164,7 +166,11 @@ class Fleet:
         self.executor.spin_until_future_complete(self._never(), timeout)
         if self.robots_pending:
             waited = time.monotonic() - self.created
-            if all(c.loop.trajs for c in self._controllers()) or waited > self.start_timeout:
+            # a reference publisher that starts at the first odometry sends its trajectory then
+            later = {n.get_namespace() for n in self.nodes
+                     if getattr(n, 'waits_for_odometry', False)}
+            if all(c.loop.trajs for c in self._controllers()
+                   if c.get_namespace() not in later) or waited > self.start_timeout:
                 if waited > self.start_timeout:
                     self.nodes[0].get_logger().warning(
                         f'fleet: not every controller has a trajectory after '

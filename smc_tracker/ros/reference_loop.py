@@ -283,6 +283,12 @@ class ReferenceScheduler:
             return self._emit(0.0, stamp, 0)._replace(trajectory=True, path=True)
         return _NOTHING
 
+    def waits_for_odometry(self) -> bool:
+        """Say whether the start (and so the trajectory) waits for the first odometry."""
+        c = self.cfg
+        return self.t_start_ns is None and (c.start_mode == 'odom'
+                                            or (c.lockstep and c.start_mode != 'time'))
+
     def wants_odometry(self) -> bool:
         """Say whether an odometry message can change anything (lockstep, or the start due)."""
         return self.cfg.lockstep or (self.t_start_ns is None and self.cfg.start_mode == 'odom')

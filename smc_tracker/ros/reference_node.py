@@ -123,6 +123,11 @@ class ReferencePublisher(Node):
         """Say whether the run's duration is over (``reference_finished`` true)."""
         return self.sched.finished
 
+    @property
+    def waits_for_odometry(self) -> bool:
+        """Say whether the trajectory waits for the robot: its start is the first odometry."""
+        return self.sched.waits_for_odometry()
+
     def _publish_path(self) -> None:
         start = self.sched.start_ns
         self.path_pub.publish(cv.path_msg(self.sched.path(), start or 0,
