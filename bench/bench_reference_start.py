@@ -22,7 +22,10 @@ nodes are started robot first, then the controller, then the reference
 publisher (so ``immediate`` starts with the robot ready; ``time`` starts 3 s
 after the publisher's launch). Localhost only, on one private domain.
 
-    python bench/bench_reference_start.py [--runs 5] [--domain 181]
+    python bench/bench_reference_start.py [--runs 5] [--domain 181] [--quick] [--out-dir DIR]
+
+About 30 s a run (15 runs: 8 minutes). ``--quick``: one run of ``odom`` on
+a 6 s circle (a smoke run; its numbers are not the measurement).
 """
 
 from __future__ import annotations
@@ -49,7 +52,7 @@ MODES = ('odom', 'time', 'immediate')
 SPEED = 1.0        # [m/s] of the circle
 RADIUS = 2.0       # [m]
 DURATION = 20.0    # [s] of the circle
-RESULT = REPO / 'bench' / 'results' / 'reference_start.json'
+RESULTS = REPO / 'bench' / 'results'
 
 
 # the recorder's own arithmetic (no package code) --------------------------------------------
@@ -100,13 +103,13 @@ def rms(values: list[float]) -> float:
 
 # one run ----------------------------------------------------------------------------------
 
-def _env(domain: int) -> dict[str, str]:
+def _env(domain: int, repo: Path) -> dict[str, str]:
     env = dict(os.environ)
     env.update({'ROS_DOMAIN_ID': str(domain), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
                 'PYTHONUNBUFFERED': '1'})
     env.pop('ROS_STATIC_PEERS', None)
     pp = env.get('PYTHONPATH', '')
-    env['PYTHONPATH'] = str(REPO) + (os.pathsep + pp if pp else '')
+    env['PYTHONPATH'] = str(repo) + (os.pathsep + pp if pp else '')
     return env
 
 
@@ -116,15 +119,15 @@ def _param(v: Any) -> str:
     return repr(v) if isinstance(v, float) else str(v)
 
 
-def _start(cmd: list[str], env: dict[str, str], log: Path) -> subprocess.Popen:
+def _start(cmd: list[str], env: dict[str, str], log: Path, repo: Path) -> subprocess.Popen:
     out = open(log, 'w')  # noqa: SIM115 (closed with the child)
     return subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT,
-                            stdin=subprocess.DEVNULL, cwd=str(REPO), start_new_session=True)
+                            stdin=subprocess.DEVNULL, cwd=str(repo), start_new_session=True)
 
 
-def _node(module: str, params: dict[str, Any]) -> list[str]:
+def _node(module: str, params: dict[str, Any], repo: Path) -> list[str]:
     cmd = [sys.executable, '-m', module, '--ros-args', '--params-file',
-           str(REPO / 'config' / 'smc_tracker.yaml')]
+           str(repo / 'config' / 'smc_tracker.yaml')]
     for k, v in params.items():
         cmd += ['-p', f'{k}:={_param(v)}']
     return cmd
@@ -145,15 +148,16 @@ def _stop(procs: list[subprocess.Popen]) -> list[int]:
     return codes
 
 
-def run_once(mode: str, domain: int, logs: Path) -> dict[str, Any]:
-    """One circle run with ``start_mode`` ``mode``; the recorder's numbers."""
+def run_once(mode: str, domain: int, logs: Path, repo: Path = REPO,
+             duration: float = DURATION) -> dict[str, Any]:
+    """One circle run with ``start_mode`` ``mode`` (the nodes of ``repo``); the numbers."""
     import rclpy
     from nav_msgs.msg import Odometry
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from trajectory_msgs.msg import MultiDOFJointTrajectory
-    env = _env(domain)
+    env = _env(domain, repo)
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain)
@@ -194,25 +198,25 @@ def run_once(mode: str, domain: int, logs: Path) -> dict[str, Any]:
         robot = [sys.executable, str(REPO / 'test' / 'independent_unicycle.py'), '--stamped',
                  '--rate', '50.0', '--x', repr(RADIUS), '--y', '0.0', '--theta',
                  repr(math.pi / 2)]
-        procs.append(_start(robot, env, logs / f'robot-{mode}.log'))
+        procs.append(_start(robot, env, logs / f'robot-{mode}.log', repo))
         assert spin_until(lambda: bool(odom), 60.0), 'no odometry'
         procs.append(_start(_node('smc_tracker.ros.controller_node',
-                                  {'output_mode': 'cmd_vel', 'cmd_vel_type': 'stamped'}),
-                            env, logs / f'controller-{mode}.log'))
+                                  {'output_mode': 'cmd_vel', 'cmd_vel_type': 'stamped'}, repo),
+                            env, logs / f'controller-{mode}.log', repo))
         assert spin_until(lambda: node.count_subscribers('trajectory') >= 1, 60.0), \
             'no controller'
         ref = {'trajectory': 'circle', 'circle.speed': SPEED, 'circle.radius': RADIUS,
-               'circle.duration': DURATION, 'start_mode': mode}
+               'circle.duration': duration, 'start_mode': mode}
         if mode == 'time':
             ref['start_time'] = time.time() + 3.0
-        procs.append(_start(_node('smc_tracker.ros.reference_node', ref), env,
-                            logs / f'reference-{mode}.log'))
+        procs.append(_start(_node('smc_tracker.ros.reference_node', ref, repo), env,
+                            logs / f'reference-{mode}.log', repo))
         assert spin_until(lambda: bool(active), 60.0), 'no active_trajectory'
         a = active[0]
         start = a.header.stamp.sec * NS + a.header.stamp.nanosec
         # until the end of the circle (odometry stamps) and 1 s more
-        spin_until(lambda: bool(odom) and odom[-1][0] > start + int((DURATION + 1.0) * NS),
-                   DURATION + 30.0)
+        spin_until(lambda: bool(odom) and odom[-1][0] > start + int((duration + 1.0) * NS),
+                   duration + 30.0)
     finally:
         codes = _stop(procs[::-1])
         ex.shutdown()
@@ -229,7 +233,7 @@ def run_once(mode: str, domain: int, logs: Path) -> dict[str, Any]:
     e_stream, e_active = [], []
     for stamp, x, y in odom:
         t = (stamp - start) / NS
-        if not 0.5 * DURATION <= t <= DURATION:
+        if not 0.5 * duration <= t <= duration:
             continue
         r_s = interpolate_at(st_t, st_p, stamp / NS)
         r_a = interpolate_at(traj_t, traj_p, t)
@@ -251,20 +255,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument('--runs', type=int, default=5)
     ap.add_argument('--domain', type=int, default=181, help='ROS_DOMAIN_ID of the runs')
     ap.add_argument('--modes', nargs='+', default=list(MODES), choices=MODES)
-    ap.add_argument('--out', type=Path, default=RESULT)
+    ap.add_argument('--quick', action='store_true', help='one odom run on a 6 s circle')
+    ap.add_argument('--out-dir', type=Path, default=RESULTS, help='JSON directory')
+    ap.add_argument('--repo', type=Path, default=REPO,
+                    help='run the nodes of this checkout (a baseline); default this one')
     a = ap.parse_args(argv)
+    runs_per_mode, modes, duration = a.runs, a.modes, DURATION
+    if a.quick:
+        runs_per_mode, modes, duration = 1, ['odom'], 6.0
     runs = []
     load_before = common.machine_info()['load_average_1_5_15']
     with tempfile.TemporaryDirectory(prefix='reference-start-') as tmp:
-        for mode in a.modes:
-            for i in range(a.runs):
-                r = run_once(mode, a.domain, Path(tmp))
+        for mode in modes:
+            for i in range(runs_per_mode):
+                r = run_once(mode, a.domain, Path(tmp), a.repo.resolve(), duration)
                 r['run'] = i
                 runs.append(r)
                 print(json.dumps(r), flush=True)
     rows = []
     summary: dict[str, Any] = {}
-    for mode in a.modes:
+    for mode in modes:
         mine = [r for r in runs if r['start_mode'] == mode]
         ok = [r['rms_vs_reference_mm'] < 3.0 and r['rms_vs_active_trajectory_mm'] < 3.0
               and r['difference_mm'] < 0.5 for r in mine]
@@ -285,16 +295,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     data = {'benchmark': 'reference_start',
             'command': ' '.join(['python', 'bench/bench_reference_start.py',
                                  *(argv if argv is not None else sys.argv[1:])]),
+            'goal': 'the reference stream and active_trajectory, compared with the odometry '
+                    'by an independent recorder, give the same RMS error (within 0.5 mm, '
+                    'both below 3 mm) in every run, for every start_mode',
             'machine': machine,
-            'setup': {'robot': 'test/independent_unicycle.py, 50 Hz, cmd_vel stamped',
-                      'circle': {'speed_m_s': SPEED, 'radius_m': RADIUS,
-                                 'duration_s': DURATION},
-                      'window': 'second half of the circle (10-20 s after the start)',
-                      'bound': 'both RMS < 3 mm and within 0.5 mm of each other'},
+            'settings': {'robot': 'test/independent_unicycle.py, 50 Hz, cmd_vel stamped',
+                         'circle': {'speed_m_s': SPEED, 'radius_m': RADIUS,
+                                    'duration_s': duration},
+                         'window': 'second half of the circle',
+                         'bound': 'both RMS < 3 mm and within 0.5 mm of each other',
+                         'runs_per_mode': runs_per_mode, 'quick': a.quick},
             'summary': summary, 'runs': runs}
-    a.out.parent.mkdir(parents=True, exist_ok=True)
-    a.out.write_text(json.dumps(data, indent=2) + '\n')
-    print(f'results: {a.out}')
+    a.out_dir.mkdir(parents=True, exist_ok=True)
+    out = a.out_dir / 'reference_start.json'
+    out.write_text(json.dumps(data, indent=2) + '\n')
+    print(f'results: {out}')
     return 0
 
 
