@@ -94,7 +94,7 @@ def test_stop_at_the_end_and_hold_10_s(stamped: bool) -> None:
 
 
 @pytest.mark.slow
-def test_every_start_up_order_starts_tracking_at_the_initial_offset() -> None:
+def test_every_start_up_order_tracks_from_the_one_start() -> None:
     offset = 0.3   # [m] the robot starts this far outside the circle's start point
     orders = list(itertools.permutations(('controller', 'reference', 'robot')))
     # the six graphs at once, each on its own domain (run_graphs): what is checked (the
@@ -109,15 +109,25 @@ def test_every_start_up_order_starts_tracking_at_the_initial_offset() -> None:
                            {'initial': (2.0 + offset, 0.0, math.pi / 2), 'order': order,
                             'gap': 1.0, 'latched_states': True, 'from_active': True})
                           for order in orders])
+    # one start (docs/interfaces.md): the reference publisher's, decided at the first odometry
+    # it heard; the controller joins the trajectory where it is at its first step (a start
+    # already past is not re-based), so the error there is the initial pose's against the
+    # reference at (first step - start), the offset itself when the step is the start
     for order, res in zip(orders, results):
         rows = [s for s in res.states if s['status'] == 0.0]
         assert rows, (order, res.outputs[0][-2000:])
-        assert res.start_ns is not None
+        assert res.start_ns is not None and res.traj is not None
+        assert res.point_origin_ns == res.start_ns, order   # the stream's start is the same
         first = rows[0]
-        assert first['t'] == pytest.approx(res.start_ns / 1e9, abs=1e-6), order   # float s
+        late = first['t'] - res.start_ns / 1e9
+        assert late >= -1e-6, order
+        ref = res.traj.sample(max(0.0, late))
+        want = math.hypot(2.0 + offset - ref.x, 0.0 - ref.y)
         e0 = math.hypot(first['xe'], first['ye'])
-        print(f'order {order}: error at the first tracking step {e0:.6f} m')
-        assert e0 == pytest.approx(offset, abs=1e-3), order
+        print(f'order {order}: first tracking step {late:.3f} s after the start, error there '
+              f'{e0:.6f} m')
+        assert e0 == pytest.approx(want, abs=1e-3), order
+        assert e0 >= offset - 1e-3
 
 
 def _plan_msg(poses: list[tuple[float, float, float]], frame: str = 'odom') -> Any:
