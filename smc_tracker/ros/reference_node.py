@@ -239,14 +239,18 @@ class ReferencePublisher(Node):
         self._send(self.sched.on_odometry(stamp))
 
     def _tick(self) -> None:
-        if self.odom_sub is not None and not self.sched.wants_odometry():
+        out = self.sched.tick(now_ns(self.get_clock()), point=self.ref_readers())
+        if self.odom_sub is not None and not self.sched.wants_odometry() and not out.trajectory:
             # started (or a start that needs no odometry): an odometry message can change
             # nothing any more, so the subscription goes; each message would cost its
             # delivery and a callback (a tenth of a fleet robot's step). Here, not in
-            # _on_odom: a subscription is not destroyed inside its own callback
+            # _on_odom: a subscription is not destroyed inside its own callback; nor in the
+            # tick that sends the trajectory (start_mode immediate): destroyed there, the
+            # subscription's QoS event handler was taken after its destruction in the same
+            # executor pass (InvalidHandle), 4 of 6 runs of a node given best-effort odometry
             self.destroy_subscription(self.odom_sub)
             self.odom_sub = None
-        self._send(self.sched.tick(now_ns(self.get_clock()), point=self.ref_readers()))
+        self._send(out)
 
 
 def main(args: list[str] | None = None) -> None:
