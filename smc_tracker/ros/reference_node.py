@@ -245,9 +245,9 @@ class ReferencePublisher(Node):
             # nothing any more, so the subscription goes; each message would cost its
             # delivery and a callback (a tenth of a fleet robot's step). Here, not in
             # _on_odom: a subscription is not destroyed inside its own callback; nor in the
-            # tick that sends the trajectory (start_mode immediate): destroyed there, the
-            # subscription's QoS event handler was taken after its destruction in the same
-            # executor pass (InvalidHandle), 4 of 6 runs of a node given best-effort odometry
+            # tick that sends the trajectory (start_mode immediate): its QoS event handler,
+            # ready in the same executor pass, would be taken after its destruction
+            # (rclpy InvalidHandle)
             self.destroy_subscription(self.odom_sub)
             self.odom_sub = None
         self._send(out)
