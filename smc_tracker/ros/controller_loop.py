@@ -22,8 +22,9 @@ Reference input (``reference_input``):
     sees it). The resolved start is announced (``on_activate``: the node
     republishes the trajectory with it on ``active_trajectory``), and is the
     one every streamed or recorded form of the reference follows
-    (``docs/interfaces.md``, "One start"). A new trajectory replaces the current one from its start;
-    the controller memory and the cmd_vel integrator carry over, so the
+    (``docs/interfaces.md``, "One start"). A new trajectory replaces the
+    current one from its start; the controller memory and the cmd_vel
+    integrator carry over, so the
     commands do not jump beyond what the new reference asks. After the end of a
     trajectory the reference is its last pose at rest: it is held, never stale.
 ``points``
