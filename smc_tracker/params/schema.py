@@ -249,6 +249,21 @@ def _controller_specs() -> tuple[ParamSpec, ...]:
         ParamSpec('measured_period', 'bool', True,
                   'integrate cmd_vel and the memory over the measured odometry period (median '
                   'of the last 8) instead of dt (not in lockstep)', read_only=True),
+        ParamSpec('stamp_tolerance', 'double', 1.0,
+                  'odometry stamped further than this ahead of or behind the node clock (a '
+                  'far-future stamp, a stale message, a stamp never set) is rejected, every '
+                  'message; in lockstep, further than this after the previous stamp', 's',
+                  0.0, 1e6, True, read_only=True),
+        ParamSpec('catch_up_margin', 'double', 1.0,
+                  'after a gap (no tracking step for odom_timeout of odometry time, a stop, '
+                  'a robot that did not follow its cmd_vel) the linear speed asked is at '
+                  'most |v_r| + this until the robot is within 0.1 m of the reference '
+                  '(0 = no bound but the limits)', 'm/s', 0.0, 1000.0, read_only=True),
+        ParamSpec('follow_tolerance', 'double', 0.5,
+                  'cmd_vel: the robot is not following (one log line, a diagnostics '
+                  'warning) while its measured speed stays further than this from the speed '
+                  'its commands asked for 0.2 s (0 = not watched)', 'm/s', 0.0, 1000.0,
+                  read_only=True),
         ParamSpec('plan.v_max', 'double', 1.0, 'speed limit of a timed plan', 'm/s',
                   0.0, 1000.0, True),
         ParamSpec('plan.a_max', 'double', 1.0, 'acceleration limit of a timed plan', 'm/s^2',

@@ -3,8 +3,8 @@ The controller node's logic without rclpy: inputs in, what to publish out (unit-
 
 :class:`ControllerLoop` holds everything the ``smc_controller`` node decides:
 which reference holds at an odometry stamp, when tracking starts, the
-aim-point memory, the cmd_vel integrator, the safety status (stale,
-rejected, clock reset) and the hold at rest. The node
+aim-point memory, the cmd_vel command, the safety status (stale,
+rejected, clock reset), the re-timing after a gap and the hold at rest. The node
 (``ros/controller_node.py``) only converts messages (``ros/conversions.py``)
 and publishes the :class:`Step` records this class returns.
 
@@ -17,8 +17,9 @@ Reference input (``reference_input``):
     odometry message. A start stamp of 0 means "start on the controller's
     first step with it" (the JointTrajectory "start now"); a later stamp is a
     scheduled start. A new trajectory replaces the current one from its start;
-    the controller memory and the cmd_vel integrator carry over, so the
-    commands do not jump beyond what the new reference asks. After the end of a
+    the controller memory carries over and the cmd_vel command starts from the
+    measured speed, so the commands do not jump beyond what the new reference
+    asks. After the end of a
     trajectory the reference is its last pose at rest: it is held, never stale.
 ``points``
     the streamed one-point ``reference`` messages of an external generator,
@@ -27,11 +28,33 @@ Reference input (``reference_input``):
     Once ``reference_finished`` is true, the last point is held at rest (the
     stream may stop: that is not a stale reference).
 
-The cmd_vel integrator and the memory advance by the measured odometry period
+The cmd_vel command and the memory advance by the measured odometry period
 (the median of the last stamp differences), not by the parameter ``dt``: a
 robot whose odometry comes at 50 Hz against ``dt`` = 0.01 s would otherwise
 get half the acceleration asked for (``docs/interfaces.md``). Lockstep keeps
 ``dt`` (the offline twin's period) and snaps the trajectory time to k dt.
+
+Guards (``docs/faults.md``):
+
+- the cmd_vel command is the measured speed (the odometry's v, w) plus the
+  law's acceleration times the period, within the limits: nothing integrates
+  the commands, so a blocked robot or a burst of odometry cannot wind them up.
+  A :class:`~smc_tracker.ros.safety.FollowWatch` says when the robot does not
+  follow them (one log line; ``not_following`` for the diagnostics).
+- every odometry message is judged against the node clock (``now``): more
+  than ``stamp_tolerance`` ahead of it (a far-future stamp) or behind it (a
+  stale message, a stamp never set) it is rejected before the stamp guard sees
+  it, so no single message can reject the later ones. Lockstep, where the
+  odometry is the clock, judges a stamp against the previous one. Its frame
+  must be the frame of the first odometry (the frame every trajectory was
+  checked against) on every message.
+- after a gap (no tracking step for more than ``odom_timeout`` of odometry
+  time: a stalled controller, lost or rejected odometry) the trajectory in
+  force is re-timed: its start moves by the gap and it is announced again
+  (``on_activate``), so the reference waits where the robot was. After any
+  gap and after a robot that did not follow, the linear speed asked is at most
+  ``|v_r| + catch_up_margin`` until the robot is back within
+  ``_CAUGHT_UP`` of the reference.
 """
 
 from __future__ import annotations
@@ -41,14 +64,15 @@ from dataclasses import dataclass
 import math
 from typing import Any, Callable, NamedTuple
 
-from smc_tracker.core.controllers import (advance_memory, Command, control, ControllerParams,
-                                          initial_memory)
+from smc_tracker.core.controllers import (advance_memory, apply_limits, Command, control,
+                                          ControllerParams, initial_memory, SAT_V)
 from smc_tracker.core.ops import SCALAR
 from smc_tracker.core.references import Reference
 from smc_tracker.core.trajectory import interpolate, SampledTrajectory
 from smc_tracker.ros import safety
-from smc_tracker.ros.safety import (STATUS_CLOCK_RESET, STATUS_NOT_FINITE, STATUS_ODOM_STALE,
-                                    STATUS_REFERENCE_STALE, STATUS_TRACKING, STATUS_WAITING)
+from smc_tracker.ros.safety import (STATUS_CLOCK_RESET, STATUS_INPUT_REJECTED, STATUS_NOT_FINITE,
+                                    STATUS_ODOM_STALE, STATUS_REFERENCE_STALE, STATUS_TRACKING,
+                                    STATUS_WAITING)
 
 __all__ = ['ControllerLoop', 'LoopConfig', 'Step', 'ActiveTrajectory', 'MODE_HELD']
 
@@ -56,6 +80,25 @@ NS = 1_000_000_000
 MODE_HELD = 2            # Command.mode: within the hold band at a resting reference (issue 9)
 _POINT_BUFFER = 200      # points kept by stamp (points input)
 _PERIODS = 8             # odometry periods in the median of the measured period
+_CAUGHT_UP = 0.1         # [m] position error below which the catch-up bound ends
+
+
+class _CapLimits(NamedTuple):
+    """The limits of :func:`apply_limits` with v_max lowered to the catch-up bound."""
+
+    v_max: float
+    w_max: float
+    vdot_max: float
+    wdot_max: float
+    tau_max: float
+
+
+class _CapParams(NamedTuple):
+    """What :func:`apply_limits` reads of the controller parameters."""
+
+    limits: _CapLimits
+    dt: float
+    robot: Any
 
 
 @dataclass(frozen=True)
@@ -70,6 +113,9 @@ class LoopConfig:
     reference_timeout: float = 0.5     # [s] wall (points input only)
     max_points: int = 100000           # bound on the points of one trajectory
     measured_period: bool = True       # integrate over the measured odometry period
+    stamp_tolerance: float = 1.0       # [s] odometry stamps this far from the clock: rejected
+    catch_up_margin: float = 1.0       # [m/s] after a gap: |v| asked <= |v_r| + this
+    follow_tolerance: float = 0.5      # [m/s] cmd_vel: not following beyond this deviation
 
 
 class Step(NamedTuple):
@@ -127,10 +173,12 @@ class ControllerLoop:
             newest[0].start = None
             kept.append(newest[0])
         self.memory: Any = None                        # opaque controller memory
-        self.v_cmd: float | None = None                # [m/s] cmd_vel integrator
-        self.w_cmd = 0.0                               # [rad/s]
+        self.follow = safety.FollowWatch(self.cfg.follow_tolerance)
+        self.last_tracked: int | None = None           # [ns] stamp of the last tracking step
+        self.catching_up = False                       # the catch-up bound holds (a gap)
+        self.cap_bound = False                         # ... and bound a command
         self.odom: tuple[int, tuple[float, ...]] | None = None
-        self.odom_frame = ''
+        self.odom_frame = ''                           # the first odometry's frame
         self.periods: deque[int] = deque(maxlen=_PERIODS)  # [ns] measured odometry periods
         self.trajs: list[ActiveTrajectory] = sorted(kept, key=lambda a: a.seq)
         self.seq = max((a.seq for a in self.trajs), default=0)
@@ -160,17 +208,51 @@ class ControllerLoop:
             self.odom_rejected = True
         else:
             self.ref_rejected = True
-        if first:
-            self.log.append(('warning', f'{what} rejected ({self.rejected} so far): {reason}'))
+        if first:   # the one line of a run (status 4 adds none)
+            self.log.append(('warning', f'{what} rejected ({self.rejected} so far): {reason};'
+                                        f' status {STATUS_INPUT_REJECTED}, commanding a stop '
+                                        f'until a valid {what} comes'))
 
     def answered(self, stamp: int) -> bool:
         """Say whether the odometry of this stamp [ns] got its answer already: a resend."""
         return (self.cfg.lockstep and self.last_answered is not None
                 and stamp <= self.last_answered)
 
+    def check_odometry(self, stamp: int, frame: str, now: int | None) -> str:
+        """
+        Judge an odometry's stamp [ns] and frame: '' when they hold, else the reason not.
+
+        The stamp against the node clock ``now`` [ns] (None: not judged), or
+        in lockstep against the previous stamp (the odometry is the clock);
+        the frame against the first odometry's frame, on every message.
+        """
+        tol = int(round(self.cfg.stamp_tolerance * NS))
+        if self.cfg.lockstep:
+            last = self.odom_guard.last
+            if last is not None and stamp > last + tol:
+                return (f'stamp {stamp} ns is {(stamp - last) / NS:.3f} s after the previous '
+                        f'one; valid: within {self.cfg.stamp_tolerance} s of it')
+        elif now is not None:
+            why = safety.stamp_against_clock(stamp, now, tol)
+            if why:
+                return why
+        if frame and self.odom_frame and frame != self.odom_frame:
+            return (f'frame_id {frame!r} is not the odometry frame {self.odom_frame!r} (the '
+                    'frame of the trajectories)')
+        return ''
+
     def on_odometry(self, stamp: int, state: tuple[float, ...], frame: str,
-                    wall: float) -> bool:
-        """Take a valid odometry; False when its stamp went backwards (rejected)."""
+                    wall: float, now: int | None = None) -> bool:
+        """
+        Take a valid odometry; False when it is rejected (with the reason logged once).
+
+        Rejected: a stamp or frame :meth:`check_odometry` refuses (``now`` [ns]:
+        the node clock), a stamp before the last accepted one.
+        """
+        why = self.check_odometry(stamp, frame, now)
+        if why:
+            self.reject('odom', why)
+            return False
         if not self.odom_guard.accept(stamp):
             self.reject('odom', f'stamp {stamp} ns before the last one ({self.odom_guard.last}'
                                 ' ns)')
@@ -186,7 +268,8 @@ class ControllerLoop:
             for a in bad:
                 self.trajectory_error(a.source, f'frame_id {a.frame!r} is not the odometry '
                                                 f'frame {frame!r}')
-        self.odom_frame = frame
+        if frame and not self.odom_frame:
+            self.odom_frame = frame
         self.odom_fresh.note(wall)
         if self.cfg.lockstep:
             self.odoms.append((stamp, state))
@@ -324,6 +407,8 @@ class ControllerLoop:
                 self.log.append(('info', f'status {status}: {text}'))
             elif status == STATUS_WAITING:
                 self.log.append(('info', f'status {status}: {text}{detail}'))
+            elif status == STATUS_INPUT_REJECTED:
+                pass   # the rejection's own line (reject) names it and the stop
             else:
                 self.log.append(('warning', f'status {status}: {text}{detail}; '
                                             'commanding a stop'))
@@ -350,9 +435,11 @@ class ControllerLoop:
         return status, detail
 
     def stop(self, stamp: int, status: int, detail: str = '') -> Step:
-        """Return a stop period: zero velocity / braking torque; the integrator forgets."""
+        """Return a stop period: zero velocity / braking torque; the follow watch forgets."""
         self._report(status, detail)
-        self.v_cmd, self.w_cmd = None, 0.0
+        self.follow.forget()
+        if self.last_tracked is not None:
+            self.catching_up = True   # tracking resumes bounded
         return Step(max(0, stamp), status, None, 0.0, 0.0, False, None)
 
     def period(self) -> float:
@@ -379,27 +466,74 @@ class ControllerLoop:
             self._prm_dt = (period, prm)
         return self._prm_dt[1]
 
+    def _catch_up(self, cmd: Command, state: tuple[float, ...], ref: Reference,
+                  prm: ControllerParams, period: float) -> Command:
+        """
+        Bound the speed asked to ``|v_r| + catch_up_margin`` while catching up after a gap.
+
+        The bound is the velocity limit of :func:`apply_limits` lowered for
+        this step (the accelerations and torques recomputed), so the speed
+        reached in one period is within it, or no faster than the robot is.
+        It holds until the position error is below ``_CAUGHT_UP``.
+        """
+        if math.hypot(float(cmd.xe), float(cmd.ye)) < _CAUGHT_UP:
+            self.catching_up = False
+            if self.cap_bound:
+                self.log.append(('info', 'caught up: the speed is bounded by the limits '
+                                         'again'))
+            self.cap_bound = False
+            return cmd
+        lim = prm.limits
+        cap = abs(ref.v) + self.cfg.catch_up_margin
+        if lim.v_max > 0.0:
+            cap = min(cap, lim.v_max)
+        if abs(state[3] + cmd.vdot * period) <= cap:
+            return cmd
+        if not self.cap_bound:
+            self.cap_bound = True
+            self.log.append(('info', f'catching up after a gap: speed bounded to |v_r| + '
+                                     f'{self.cfg.catch_up_margin} m/s'))
+        caps = _CapLimits(cap, lim.w_max, lim.vdot_max, lim.wdot_max, lim.tau_max)
+        vdot, wdot, tau_r, tau_l, sat = apply_limits(SCALAR, cmd.vdot, cmd.wdot, state[3],
+                                                     state[4], _CapParams(caps, period,
+                                                                          prm.robot))
+        return cmd._replace(vdot=vdot, wdot=wdot, tau_r=tau_r, tau_l=tau_l, u1=vdot - ref.a,
+                            u2=wdot - ref.alpha, saturation=int(cmd.saturation) | SAT_V)
+
     def compute(self, stamp: int, state: tuple[float, ...], ref: Reference) -> Step:
-        """One control step on (odometry, reference)."""
+        """
+        One control step on (odometry, reference).
+
+        cmd_vel: v = v_measured + vdot T, w = w_measured + wdot T (T the
+        period), within the limits: built from the measured state every step.
+        """
         period = self.period()
         prm = self._params_for(period)
         memory = initial_memory(ref, prm) if self.memory is None else self.memory
         cmd = control(state, ref, memory, prm, SCALAR)
+        if self.catching_up and self.cfg.catch_up_margin > 0.0:
+            cmd = self._catch_up(cmd, state, ref, prm, period)
         held = int(getattr(cmd, 'mode', 0)) == MODE_HELD
         v = w = 0.0
         if self.cfg.cmd_vel_mode:
-            if held:
-                v = w = 0.0
-            else:
-                v0, w0 = (state[3], state[4]) if self.v_cmd is None else (self.v_cmd,
-                                                                          self.w_cmd)
+            change = self.follow.update(stamp, state[3])
+            if change is not None:
+                self._follow_changed(change, state[3])
+            if not held:
                 lim = prm.limits
-                v = v0 + cmd.vdot * period
-                w = w0 + cmd.wdot * period
+                v = state[3] + cmd.vdot * period
+                w = state[4] + cmd.wdot * period
                 if lim.v_max > 0.0:
                     v = min(max(v, -lim.v_max), lim.v_max)
                 if lim.w_max > 0.0:
                     w = min(max(w, -lim.w_max), lim.w_max)
+                if self.catching_up and self.cfg.catch_up_margin > 0.0:
+                    cap = abs(ref.v) + self.cfg.catch_up_margin   # on the velocity itself
+                    if abs(v) > cap and not self.cap_bound:
+                        self.cap_bound = True
+                        self.log.append(('info', 'catching up after a gap: speed bounded to '
+                                                 f'|v_r| + {self.cfg.catch_up_margin} m/s'))
+                    v = min(max(v, -cap), cap)
         finite = all(map(math.isfinite, cmd)) and math.isfinite(v) and math.isfinite(w)
         bad = [] if finite else [n for n, val in zip(Command._fields, cmd)
                                  if isinstance(val, float) and not math.isfinite(val)]
@@ -410,16 +544,66 @@ class ControllerLoop:
         self._report(STATUS_TRACKING)
         self.memory = advance_memory(memory, cmd, period)
         if self.cfg.cmd_vel_mode:
-            self.v_cmd, self.w_cmd = v, w
+            self.follow.asked(v - state[3])
+        self.last_tracked = stamp
         self.steps += 1
         return Step(stamp, STATUS_TRACKING, cmd, v, w, held, ref)
+
+    def _follow_changed(self, not_following: bool, v: float) -> None:
+        if not_following:
+            self.catching_up = True
+            assert self.follow.expected is not None
+            self.log.append(('warning', f'robot not following the commands: measured v = '
+                                        f'{v:.3f} m/s, the commands asked '
+                                        f'{self.follow.expected:.3f} m/s (the command is '
+                                        'built from the measured speed; the speed is bounded '
+                                        'by the catch-up margin once it moves)'))
+        else:
+            self.log.append(('info', 'robot following the commands again'))
+
+    @property
+    def not_following(self) -> bool:
+        """Whether the robot is not following its cmd_vel commands (FollowWatch)."""
+        return self.follow.not_following
+
+    def _gap_ns(self) -> int:
+        """Return the odometry time [ns] without tracking after which the reference is re-timed."""
+        limit = self.cfg.odom_timeout if self.cfg.odom_timeout > 0.0 else 0.5
+        return int(round(max(limit, 3.0 * self.period()) * NS))
+
+    def _retime(self, stamp: int) -> None:
+        """After a gap up to ``stamp`` [ns]: move the trajectory in force by the gap."""
+        last = self.last_tracked
+        assert last is not None
+        gap = stamp - last
+        self.catching_up = True
+        if self.cfg.lockstep or self.cfg.reference_input != 'trajectory':
+            return
+        due = [a for a in self.trajs if a.start is not None and a.start <= last]
+        if not due:
+            return
+        cur = max(due, key=lambda a: a.seq)
+        assert cur.start is not None
+        if (last - cur.start) / NS > cur.traj.duration:
+            return   # over: its last pose, at rest, does not move
+        shift = gap - int(round(self.period() * NS))
+        cur.start += shift   # announced again by _current (announced != start)
+        self.log.append(('warning', f'no tracking for {gap / NS:.3f} s of odometry time: '
+                                    f'the {cur.source} is re-timed by {shift / NS:.3f} s'))
 
     def step_on(self, stamp: int, state: tuple[float, ...], wall: float,
                 now: int | None = None) -> Step:
         """Run a control step on odometry (``stamp``, ``state``), or return a stop."""
         status, detail = self.safety_status(wall)
+        if status == STATUS_TRACKING and now is not None and not self.cfg.lockstep:
+            why = safety.stamp_against_clock(stamp, now,
+                                             int(round(self.cfg.stamp_tolerance * NS)))
+            if why:   # the latest odometry grew old against the clock
+                status, detail = STATUS_ODOM_STALE, f': latest odometry {why}'
         if status != STATUS_TRACKING:
             return self.stop(stamp if now is None else now, status, detail)
+        if self.last_tracked is not None and stamp - self.last_tracked > self._gap_ns():
+            self._retime(stamp)
         ref = self.reference_at(stamp)
         if ref is None:
             return self.stop(stamp if now is None else now, STATUS_WAITING,

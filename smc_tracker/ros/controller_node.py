@@ -46,6 +46,7 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry, Path
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from smc_tracker import interface as ifc
@@ -92,8 +93,14 @@ class SmcController(Node):
             dt=self.dt, lockstep=self.lockstep, cmd_vel_mode=self.cmd_vel_mode,
             reference_input=f['reference_input'], odom_timeout=f['odom_timeout'],
             reference_timeout=f['reference_timeout'],
-            max_points=f['max_trajectory_points'], measured_period=f['measured_period']))
+            max_points=f['max_trajectory_points'], measured_period=f['measured_period'],
+            stamp_tolerance=f['stamp_tolerance'], catch_up_margin=f['catch_up_margin'],
+            follow_tolerance=f['follow_tolerance']))
         self.loop.on_activate = self._on_activate
+        # use_sim_time is fixed once running: a switch of clock would move every stamp
+        # (the trajectory would restart from its start); refused before rclpy's TimeSource
+        # acts on it (callbacks added later run first)
+        self.add_on_set_parameters_callback(self._refuse_clock_switch)
         self.outbox: list[tuple[Any, Any, bool]] = []   # (cmd, state, stop): messages or bytes
         self.stop_repeats: int = f['stop_repeats']
         self.stops_sent = self.stop_repeats   # idle: no command until it tracks
@@ -184,6 +191,20 @@ class SmcController(Node):
         self.get_logger().info(f'controller now {prm.controller}/{prm.law}, k1={prm.k1}, '
                                f'k2={prm.k2}, p={prm.p}')
 
+    def _refuse_clock_switch(self, params: list[Any]) -> SetParametersResult:
+        """Refuse a run-time change of ``use_sim_time`` (naming the value)."""
+        for p in params:
+            if p.name != 'use_sim_time':
+                continue
+            current = self.get_parameter('use_sim_time').value
+            if p.value != current:
+                return SetParametersResult(
+                    successful=False,
+                    reason=f'use_sim_time = {p.value!r} refused: it is fixed at start-up '
+                           f'(now {current!r}; a switch of clock would move the trajectory '
+                           'timing); restart the node with -p use_sim_time:=<value>')
+        return SetParametersResult(successful=True)
+
     def _drain_log(self) -> None:
         if not self.loop.log:   # the usual step: nothing to log
             return
@@ -200,6 +221,7 @@ class SmcController(Node):
     # inputs -----------------------------------------------------------------------------
     def _on_odom(self, msg: bytes) -> None:
         wall = time.monotonic()
+        now = now_ns(self.get_clock())
         try:   # a raw subscription: the serialized message
             stamp, state, frame = cv.odom_from_cdr(msg)
         except ValueError as exc:
@@ -214,7 +236,7 @@ class SmcController(Node):
                     and not self.outbox):
                 self.cmd_pub.publish(self.last_command)
             return
-        ok = self.loop.on_odometry(stamp, state, frame, wall)
+        ok = self.loop.on_odometry(stamp, state, frame, wall, now)
         if not ok:
             if self.odom_triggered:
                 self._tick()
@@ -457,6 +479,8 @@ class SmcController(Node):
         status, _detail = lp.safety_status(wall)
         tracking = status == STATUS_TRACKING and self.tracking_since_stop
         text = cv.STATUS_TEXT.get(status, str(status)) if not tracking else 'tracking'
+        if tracking and lp.not_following:   # cmd_vel: the robot does not follow (WARN)
+            text = 'robot not following'
         ages: dict[str, float | None] = {
             'odom': None if lp.odom_fresh.last is None else wall - lp.odom_fresh.last}
         if lp.cfg.reference_input == 'points':

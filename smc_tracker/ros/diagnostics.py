@@ -11,8 +11,8 @@ with the level rqt_robot_monitor and diagnostic_aggregator expect:
   at or above ``limits.tracking_error``, a rate below ``limits.rate_error`` of
   the nominal one, a non-finite value, or a status named in
   ``limits.error_statuses``;
-- ``WARN``: the same against the ``*_warn`` limits, or a saturated share at or
-  above ``limits.saturation_warn``;
+- ``WARN``: the same against the ``*_warn`` limits, a saturated share at or
+  above ``limits.saturation_warn``, or a status named in ``limits.warn_statuses``;
 - ``OK`` otherwise.
 
 The message lists every reason of the level; the values are in ``values``
@@ -54,6 +54,8 @@ class DiagnosticLimits:
     rate_warn: float = 0.95          # rate held / nominal below this: WARN
     rate_error: float = 0.5          # rate held / nominal below this: ERROR
     error_statuses: frozenset[str] = field(default_factory=lambda: frozenset({'fault'}))
+    warn_statuses: frozenset[str] = field(
+        default_factory=lambda: frozenset({'robot not following'}))
 
     def __post_init__(self) -> None:
         """Check the limits (positive, ordered)."""
@@ -155,6 +157,8 @@ def loop_status(name: str, hardware_id: str, status: str,
             raise_to(WARN, f'{inp} late ({age:.3g} s old)')
     if status in lim.error_statuses:
         raise_to(ERROR, f'status {status}')
+    elif status in lim.warn_statuses:
+        raise_to(WARN, f'status {status}')
     if tracking_error is not None:
         if not math.isfinite(tracking_error):
             raise_to(ERROR, f'tracking error not finite ({tracking_error!r})')

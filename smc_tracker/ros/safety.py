@@ -12,6 +12,10 @@ which the controller re-initialises. :class:`Freshness` measures the age of
 an input on a monotonic wall clock, so a frozen sim clock cannot hide a dead
 publisher, and :func:`decide_status` turns all that into a status code
 (``conversions.STATUS_*``). :class:`EventLatch` lets a node log once per event.
+:func:`stamp_against_clock` judges a stamp against the node clock (every
+message: a far-future or stale stamp is rejected before a :class:`StampGuard`
+could take it), and :class:`FollowWatch` sees a robot that does not follow its
+velocity commands.
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ from smc_tracker.interface import (STATUS_CLOCK_RESET, STATUS_INPUT_REJECTED, ST
 
 __all__ = ['InputError', 'Bounds', 'check_finite', 'check_odometry', 'check_reference',
            'StampGuard', 'ClockWatch', 'Freshness', 'EventLatch', 'decide_status',
+           'stamp_against_clock', 'FollowWatch',
            'STATUS_TRACKING', 'STATUS_WAITING', 'STATUS_ODOM_STALE', 'STATUS_REFERENCE_STALE',
            'STATUS_INPUT_REJECTED', 'STATUS_CLOCK_RESET', 'STATUS_SHUTDOWN',
            'STATUS_NOT_FINITE', 'STATUS_TEXT']
@@ -202,3 +207,84 @@ def decide_status(have_odom: bool, have_ref: bool, odom_stale: bool, ref_stale: 
     if not (have_odom and have_ref):
         return STATUS_WAITING
     return STATUS_TRACKING
+
+
+def stamp_against_clock(stamp_ns: int, now_ns: int, tolerance_ns: int) -> str:
+    """
+    Judge a stamp [ns] against the clock ``now_ns`` [ns]: '' if within ``tolerance_ns``.
+
+    Otherwise the reason it is refused: ahead of the clock (a far-future
+    stamp, which a :class:`StampGuard` would keep as its last one and so
+    reject every later message), or behind it (a stale message, or a stamp
+    never set: 0).
+    """
+    if stamp_ns > now_ns + tolerance_ns:
+        return (f'stamp {stamp_ns} ns is {(stamp_ns - now_ns) * 1e-9:.3f} s ahead of the '
+                f'clock ({now_ns} ns); valid: within {tolerance_ns * 1e-9} s of it')
+    if stamp_ns < now_ns - tolerance_ns:
+        unset = ' (a stamp never set)' if stamp_ns == 0 else ''
+        return (f'stamp {stamp_ns} ns{unset} is {(now_ns - stamp_ns) * 1e-9:.3f} s behind '
+                f'the clock ({now_ns} ns); valid: within {tolerance_ns * 1e-9} s of it')
+    return ''
+
+
+class FollowWatch:
+    """
+    See a robot that does not follow its linear velocity commands (cmd_vel).
+
+    Each command asks the measured speed plus a change (the law's acceleration
+    times the period). The watch keeps the shortfall [m/s]: the changes asked
+    and not made, forgotten with the time constant ``memory`` [s] (so a robot
+    that follows again is judged on what it does now). A robot that follows
+    keeps it near zero (its lag); a blocked or slipping one piles it up. The
+    robot is not following while the shortfall exceeds ``tolerance`` [m/s] for
+    ``min_time`` [s] of odometry time. The shortfall is kept within ``2
+    tolerance``, so the watch cannot wind up either.
+    """
+
+    def __init__(self, tolerance: float, min_time: float = 0.2, memory: float = 0.5) -> None:
+        """Count a shortfall over ``tolerance`` [m/s] held ``min_time`` [s] as not following."""
+        self.tolerance = tolerance
+        self.min_time_ns = int(round(min_time * 1e9))
+        self.memory = memory                  # [s] time constant of the forgetting
+        self.expected: float | None = None    # [m/s] speed had the robot followed
+        self.last: int | None = None          # [ns] stamp of the previous update
+        self.since: int | None = None         # [ns] odometry stamp the shortfall began
+        self.not_following = False
+
+    def update(self, stamp_ns: int, v_measured: float) -> bool | None:
+        """Take the measured speed [m/s]; the new state when it changed, else None."""
+        if self.tolerance <= 0.0:
+            return None
+        if self.expected is None or self.last is None:
+            self.expected, self.last = v_measured, stamp_ns
+            return None
+        short = self.expected - v_measured
+        off = abs(short) > self.tolerance
+        band = 2.0 * self.tolerance
+        keep = math.exp(-max(0, stamp_ns - self.last) * 1e-9 / self.memory)
+        self.expected = v_measured + keep * min(max(short, -band), band)
+        self.last = stamp_ns
+        if not off:
+            self.since = None
+            if self.not_following:
+                self.not_following = False
+                return False
+            return None
+        if self.since is None:
+            self.since = stamp_ns
+        if not self.not_following and stamp_ns - self.since >= self.min_time_ns:
+            self.not_following = True
+            return True
+        return None
+
+    def asked(self, dv: float) -> None:
+        """Add the change [m/s] the command just sent asks of the measured speed."""
+        if self.expected is not None:
+            self.expected += dv
+
+    def forget(self) -> None:
+        """Start again from the next measured speed (after a stop)."""
+        self.expected = None
+        self.last = None
+        self.since = None
