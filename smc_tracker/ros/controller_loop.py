@@ -474,9 +474,11 @@ class ControllerLoop:
         The bound is the velocity limit of :func:`apply_limits` lowered for
         this step (the accelerations and torques recomputed), so the speed
         reached in one period is within it, or no faster than the robot is.
-        It holds until the position error is below ``_CAUGHT_UP``.
+        It holds until the position error is below ``_CAUGHT_UP`` and the robot
+        follows its commands.
         """
-        if math.hypot(float(cmd.xe), float(cmd.ye)) < _CAUGHT_UP:
+        if math.hypot(float(cmd.xe), float(cmd.ye)) < _CAUGHT_UP \
+                and not self.follow.not_following:
             self.catching_up = False
             if self.cap_bound:
                 self.log.append(('info', 'caught up: the speed is bounded by the limits '
@@ -544,7 +546,7 @@ class ControllerLoop:
         self._report(STATUS_TRACKING)
         self.memory = advance_memory(memory, cmd, period)
         if self.cfg.cmd_vel_mode:
-            self.follow.asked(v - state[3])
+            self.follow.asked(stamp, state[3], v - state[3])
         self.last_tracked = stamp
         self.steps += 1
         return Step(stamp, STATUS_TRACKING, cmd, v, w, held, ref)
@@ -552,12 +554,14 @@ class ControllerLoop:
     def _follow_changed(self, not_following: bool, v: float) -> None:
         if not_following:
             self.catching_up = True
-            assert self.follow.expected is not None
-            self.log.append(('warning', f'robot not following the commands: measured v = '
-                                        f'{v:.3f} m/s, the commands asked '
-                                        f'{self.follow.expected:.3f} m/s (the command is '
-                                        'built from the measured speed; the speed is bounded '
-                                        'by the catch-up margin once it moves)'))
+            asked, made = self.follow.shortfall
+            self.log.append(('warning', f'robot not following the commands: over the last '
+                                        f'{self.follow.window_ns / NS:.2f} s they asked '
+                                        f'{asked:+.3f} m/s of speed change, it made '
+                                        f'{made:+.3f} m/s (measured v = {v:.3f} m/s; each '
+                                        'command is the measured speed plus one period of '
+                                        'acceleration, the speed bounded by the catch-up '
+                                        'margin once it moves)'))
         else:
             self.log.append(('info', 'robot following the commands again'))
 

@@ -20,6 +20,7 @@ velocity commands.
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 import math
 from typing import Iterable, Sequence
@@ -233,58 +234,59 @@ class FollowWatch:
     See a robot that does not follow its linear velocity commands (cmd_vel).
 
     Each command asks the measured speed plus a change (the law's acceleration
-    times the period). The watch keeps the shortfall [m/s]: the changes asked
-    and not made, forgotten with the time constant ``memory`` [s] (so a robot
-    that follows again is judged on what it does now). A robot that follows
-    keeps it near zero (its lag); a blocked or slipping one piles it up. The
-    robot is not following while the shortfall exceeds ``tolerance`` [m/s] for
-    ``min_time`` [s] of odometry time. The shortfall is kept within ``2
-    tolerance``, so the watch cannot wind up either.
+    times the period). Over the last ``window`` [s] of odometry time the watch
+    compares the changes asked with the change of the measured speed: the robot
+    is not following while more than ``tolerance`` [m/s] was asked and less
+    than ``share`` of it was made (a blocked or slipping robot makes none). A
+    robot that follows late makes the same changes a few periods later: with a
+    latency of n periods it makes about 1 / (n + 1) of what was asked in the
+    window's first periods, then all of it, so the default share (1/4) leaves
+    room for a latency of several periods. The window keeps at most
+    ``max_entries`` steps (a burst of odometry), with a running sum: constant
+    cost per step. It judges each window afresh, so it cannot wind up.
     """
 
-    def __init__(self, tolerance: float, min_time: float = 0.2, memory: float = 0.5) -> None:
-        """Count a shortfall over ``tolerance`` [m/s] held ``min_time`` [s] as not following."""
+    def __init__(self, tolerance: float, window: float = 0.3, share: float = 0.25,
+                 max_entries: int = 4096) -> None:
+        """Count a window asking over ``tolerance`` [m/s] and making < ``share``: not following."""
         self.tolerance = tolerance
-        self.min_time_ns = int(round(min_time * 1e9))
-        self.memory = memory                  # [s] time constant of the forgetting
-        self.expected: float | None = None    # [m/s] speed had the robot followed
-        self.last: int | None = None          # [ns] stamp of the previous update
-        self.since: int | None = None         # [ns] odometry stamp the shortfall began
+        self.window_ns = int(round(window * 1e9))
+        self.share = share
+        self.max_entries = max_entries
+        self.steps: deque[tuple[int, float, float]] = deque()   # stamp [ns], v, change asked
+        self.asked_sum = 0.0          # [m/s] sum of the changes asked in the window
         self.not_following = False
+        self.shortfall = (0.0, 0.0)   # [m/s] (asked, made) of the last judged window
 
     def update(self, stamp_ns: int, v_measured: float) -> bool | None:
         """Take the measured speed [m/s]; the new state when it changed, else None."""
-        if self.tolerance <= 0.0:
+        if self.tolerance <= 0.0 or not self.steps:
             return None
-        if self.expected is None or self.last is None:
-            self.expected, self.last = v_measured, stamp_ns
-            return None
-        short = self.expected - v_measured
-        off = abs(short) > self.tolerance
-        band = 2.0 * self.tolerance
-        keep = math.exp(-max(0, stamp_ns - self.last) * 1e-9 / self.memory)
-        self.expected = v_measured + keep * min(max(short, -band), band)
-        self.last = stamp_ns
-        if not off:
-            self.since = None
-            if self.not_following:
-                self.not_following = False
-                return False
-            return None
-        if self.since is None:
-            self.since = stamp_ns
-        if not self.not_following and stamp_ns - self.since >= self.min_time_ns:
-            self.not_following = True
-            return True
+        while len(self.steps) > 1 and self.steps[1][0] <= stamp_ns - self.window_ns:
+            self.asked_sum -= self.steps.popleft()[2]
+        first = self.steps[0]
+        if first[0] > stamp_ns - self.window_ns:
+            return None   # less than a window yet
+        asked = self.asked_sum
+        made = v_measured - first[1]
+        off = abs(asked) > self.tolerance and made * math.copysign(1.0, asked) \
+            < self.share * abs(asked)
+        if off != self.not_following:
+            self.not_following = off
+            self.shortfall = (asked, made)
+            return off
         return None
 
-    def asked(self, dv: float) -> None:
-        """Add the change [m/s] the command just sent asks of the measured speed."""
-        if self.expected is not None:
-            self.expected += dv
+    def asked(self, stamp_ns: int, v_measured: float, dv: float) -> None:
+        """Record the step at ``stamp_ns``: the measured speed and the change [m/s] asked."""
+        if self.tolerance <= 0.0:
+            return
+        self.steps.append((stamp_ns, v_measured, dv))
+        self.asked_sum += dv
+        if len(self.steps) > self.max_entries:
+            self.asked_sum -= self.steps.popleft()[2]
 
     def forget(self) -> None:
-        """Start again from the next measured speed (after a stop)."""
-        self.expected = None
-        self.last = None
-        self.since = None
+        """Start again from the next step (after a stop); the state stays until judged."""
+        self.steps.clear()
+        self.asked_sum = 0.0
