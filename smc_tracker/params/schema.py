@@ -198,8 +198,9 @@ def _controller_specs() -> tuple[ParamSpec, ...]:
                   'of the cmd_vel integration, and the timer period with trigger timer', 's',
                   *NODE_DT_RANGE, read_only=True),
         ParamSpec('output_mode', 'string', 'torque',
-                  'torque: publish wheel_torques; cmd_vel: integrate the accelerations into '
-                  'velocity commands', '', choices=OUTPUT_MODES, read_only=True),
+                  'torque: publish wheel_torques; cmd_vel: velocity commands, the measured '
+                  'speed plus the accelerations over one period', '', choices=OUTPUT_MODES,
+                  read_only=True),
         ParamSpec('cmd_vel_type', 'string', 'stamped',
                   'cmd_vel message type: stamped (geometry_msgs/TwistStamped) or unstamped '
                   '(geometry_msgs/Twist)', '', choices=CMD_VEL_TYPES, read_only=True),

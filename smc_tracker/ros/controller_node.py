@@ -10,9 +10,9 @@ the streamed one-point ``reference`` messages, interpolated by stamp. On the
 arrival of each odometry message (``trigger: odom``, the default) or at a
 fixed rate (``trigger: timer``) it samples the reference at the odometry
 stamp, runs :func:`smc_tracker.core.controllers.control` and publishes
-``wheel_torques`` or ``cmd_vel`` (the accelerations integrated over the
-measured odometry period, within ``limits.*``; zero while the robot is held
-at rest) plus ``controller_state`` every step (not published while it has no
+``wheel_torques`` or ``cmd_vel`` (the measured speed plus the accelerations
+over the measured odometry period, within ``limits.*``; zero while the robot
+is held at rest) plus ``controller_state`` every step (not published while it has no
 subscriber, unless its durability is overridden: a volatile topic would
 deliver it to no one). The torque commands and ``controller_state`` go out
 serialized (``conversions.torques_cdr``, ``controller_state_cdr``), the
