@@ -184,8 +184,18 @@ def _summary(res: dict[str, Any]) -> dict[str, Any]:
             'odometry published': res['published']}
 
 
-def _log_lines(res: dict[str, Any], text: str) -> int:
-    return sum(text in line for line in res['log'].splitlines())
+def _log_lines(res: dict[str, Any], text: str, since_fault: bool = False) -> int:
+    """Count the controller's log lines holding ``text`` (logged after the fault)."""
+    n = 0
+    for line in res['log'].splitlines():
+        if text not in line:
+            continue
+        if since_fault:   # '[WARN] [1797918381.879325785] [smc_controller]: ...'
+            t = float(line.split('] [', 1)[1].split(']', 1)[0])
+            if t < res['fault_rx']:
+                continue
+        n += 1
+    return n
 
 
 def _tracks_at_the_end(res: dict[str, Any]) -> bool:
@@ -252,8 +262,9 @@ def test_a_blocked_robot_does_not_wind_up_the_command_and_is_reported(ros_domain
     # from the measured speed (0): one period of the acceleration limit (20 m/s^2), no more
     assert during and max(abs(c[0]) for c in during) <= 0.5, _summary(res)
     _bounded(res)
-    assert _log_lines(res, 'robot not following the commands') == 1, res['log']
-    assert _log_lines(res, 'robot following the commands again') == 1, res['log']
+    # (before the fault the first commands may go out before the probe's reader matched)
+    assert _log_lines(res, 'robot not following the commands', True) == 1, res['log']
+    assert _log_lines(res, 'robot following the commands again', True) == 1, res['log']
     assert _tracks_at_the_end(res), _summary(res)
 
 
