@@ -18,7 +18,7 @@ from smc_tracker.core.references import Circle
 from smc_tracker.core.trajectory import from_reference
 from smc_tracker.params import controller_params_from, defaults
 from smc_tracker.ros.controller_loop import ActiveTrajectory, ControllerLoop, LoopConfig, Step
-from smc_tracker.ros.safety import stamp_against_clock
+from smc_tracker.ros.safety import FollowWatch, stamp_against_clock
 
 NS = 1_000_000_000
 P = 10_000_000          # [ns] odometry period (100 Hz)
@@ -229,3 +229,29 @@ def test_lockstep_judges_a_stamp_against_the_previous_one() -> None:
     assert not loop.on_odometry((2 ** 31 - 1) * NS, state, 'odom', 0.0, T0)
     assert loop.on_odometry(P, state, 'odom', 0.0, T0)
     assert [st.ref.t for st in loop.lockstep_steps(0.0) if st.ref] == [0.0, 0.01]
+
+
+def test_follow_watch_tells_a_late_robot_from_a_blocked_one() -> None:
+    def run(latency: int, blocked_from: int, n: int = 200) -> list[bool]:
+        watch = FollowWatch(0.5)
+        v, cmds, out = 0.0, [0.0] * (latency + 1), []
+        for k in range(n):
+            stamp = k * P
+            change = watch.update(stamp, v)
+            out.append(watch.not_following)
+            assert change is None or change == watch.not_following
+            cmd = v + 10.0 * P / NS           # 10 m/s^2 asked, from the measured speed
+            watch.asked(stamp, v, cmd - v)
+            cmds.append(cmd)
+            v = 0.0 if k >= blocked_from else cmds[-1 - latency]   # applied `latency` late
+        return out
+
+    for latency in (0, 1, 2, 4, 6):             # up to 60 ms late: following
+        assert not any(run(latency, 10 ** 9)), latency
+    blocked = run(1, 100)
+    assert not any(blocked[:100]) and all(blocked[135:])   # flagged within the 0.3 s window
+    # a burst: the window holds at most max_entries steps, the sum stays exact
+    watch = FollowWatch(0.5, max_entries=100)
+    for k in range(10_000):
+        watch.asked(k * 1000, 1.0, 0.001)
+    assert len(watch.steps) == 100 and watch.asked_sum == pytest.approx(0.1)

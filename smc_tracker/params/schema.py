@@ -262,8 +262,9 @@ def _controller_specs() -> tuple[ParamSpec, ...]:
                   '(0 = no bound but the limits)', 'm/s', 0.0, 1000.0, read_only=True),
         ParamSpec('follow_tolerance', 'double', 0.5,
                   'cmd_vel: the robot is not following (one log line, a diagnostics '
-                  'warning) while its measured speed stays further than this from the speed '
-                  'its commands asked for 0.2 s (0 = not watched)', 'm/s', 0.0, 1000.0,
+                  'warning) when over 0.3 s of odometry its commands asked more than this '
+                  'change of speed and it made less than a tenth of it (0 = not watched)',
+                  'm/s', 0.0, 1000.0,
                   read_only=True),
         ParamSpec('plan.v_max', 'double', 1.0, 'speed limit of a timed plan', 'm/s',
                   0.0, 1000.0, True),

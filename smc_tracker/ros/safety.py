@@ -236,17 +236,20 @@ class FollowWatch:
     Each command asks the measured speed plus a change (the law's acceleration
     times the period). Over the last ``window`` [s] of odometry time the watch
     compares the changes asked with the change of the measured speed: the robot
-    is not following while more than ``tolerance`` [m/s] was asked and less
-    than ``share`` of it was made (a blocked or slipping robot makes none). A
-    robot that follows late makes the same changes a few periods later: with a
-    latency of n periods it makes about 1 / (n + 1) of what was asked in the
-    window's first periods, then all of it, so the default share (1/4) leaves
-    room for a latency of several periods. The window keeps at most
+    is not following once more than ``tolerance`` [m/s] was asked and less
+    than ``share`` of it was made (a blocked or slipping robot makes none), and
+    follows again once it makes twice that share or is asked less than half
+    the tolerance (the hysteresis keeps a window near the bounds from
+    flapping). A
+    robot whose commands arrive n periods late makes 1 / (n + 1) of the change
+    asked (each command starts from a measured speed n periods old), so the
+    default share (1/10) leaves room for a latency of about 6 periods. The window
+    keeps at most
     ``max_entries`` steps (a burst of odometry), with a running sum: constant
     cost per step. It judges each window afresh, so it cannot wind up.
     """
 
-    def __init__(self, tolerance: float, window: float = 0.3, share: float = 0.25,
+    def __init__(self, tolerance: float, window: float = 0.3, share: float = 0.1,
                  max_entries: int = 4096) -> None:
         """Count a window asking over ``tolerance`` [m/s] and making < ``share``: not following."""
         self.tolerance = tolerance
@@ -268,12 +271,14 @@ class FollowWatch:
         if first[0] > stamp_ns - self.window_ns:
             return None   # less than a window yet
         asked = self.asked_sum
-        made = v_measured - first[1]
-        off = abs(asked) > self.tolerance and made * math.copysign(1.0, asked) \
-            < self.share * abs(asked)
+        made = v_measured - first[1] if asked >= 0.0 else first[1] - v_measured
+        if self.not_following:   # hysteresis: leave at twice the share, or half the asked
+            off = abs(asked) > 0.5 * self.tolerance and made < 2.0 * self.share * abs(asked)
+        else:
+            off = abs(asked) > self.tolerance and made < self.share * abs(asked)
         if off != self.not_following:
             self.not_following = off
-            self.shortfall = (asked, made)
+            self.shortfall = (asked, v_measured - first[1])
             return off
         return None
 
