@@ -136,6 +136,7 @@ def run_case(domain: int, fault: Callable[[TestGraph, ProbeRobot, Any], None] | 
     from smc_tracker.core.references import Circle
     from smc_tracker.core.trajectory import from_reference
     from smc_tracker.ros import conversions as cv
+    from diagnostic_msgs.msg import DiagnosticArray
     from std_msgs.msg import Float64MultiArray
     from trajectory_msgs.msg import MultiDOFJointTrajectory
     latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -146,6 +147,7 @@ def run_case(domain: int, fault: Callable[[TestGraph, ProbeRobot, Any], None] | 
     try:
         with TestGraph(domain) as g:
             states = g.subscribe('controller_state', Float64MultiArray)
+            diags = g.subscribe('/diagnostics', DiagnosticArray)
             active = g.subscribe('active_trajectory', MultiDOFJointTrajectory, latched)
             robot = ProbeRobot(g)
             if stamp is not None:
@@ -165,7 +167,9 @@ def run_case(domain: int, fault: Callable[[TestGraph, ProbeRobot, Any], None] | 
             g.spin_for(max(0.0, run - (time.monotonic() - t0)))
             out.update(cmds=list(robot.cmds), published=robot.published,
                        states=[_state(m) for m in states],
-                       active=[cv.msg_to_trajectory(m)[0] for m in active], robot=robot)
+                       active=[cv.msg_to_trajectory(m)[0] for m in active], robot=robot,
+                       diagnostics=[(int.from_bytes(st.level, 'little'), st.message)
+                                    for m in diags for st in m.status])
     finally:
         out['log'] = stop_all([proc])[0]
     out['returncode'] = proc.returncode
@@ -265,6 +269,9 @@ def test_a_blocked_robot_does_not_wind_up_the_command_and_is_reported(ros_domain
     # (before the fault the first commands may go out before the probe's reader matched)
     assert _log_lines(res, 'robot not following the commands', True) == 1, res['log']
     assert _log_lines(res, 'robot following the commands again', True) == 1, res['log']
+    # /diagnostics said so (WARN, 1 Hz: the 2 s of the block hold one at least)
+    assert any(lv == 1 and msg.startswith('robot not following') for lv, msg in
+               res['diagnostics']), res['diagnostics']
     assert _tracks_at_the_end(res), _summary(res)
 
 

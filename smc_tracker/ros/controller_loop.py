@@ -54,7 +54,8 @@ Guards (``docs/faults.md``):
   (``on_activate``), so the reference waits where the robot was. After any
   gap and after a robot that did not follow, the linear speed asked is at most
   ``|v_r| + catch_up_margin`` until the robot is back within
-  ``_CAUGHT_UP`` of the reference.
+  ``_CAUGHT_UP`` of the reference. Lockstep has no gaps (the robot waits for
+  each command) and no bound: it stays the offline simulation.
 """
 
 from __future__ import annotations
@@ -513,7 +514,7 @@ class ControllerLoop:
         prm = self._params_for(period)
         memory = initial_memory(ref, prm) if self.memory is None else self.memory
         cmd = control(state, ref, memory, prm, SCALAR)
-        if self.catching_up and self.cfg.catch_up_margin > 0.0:
+        if self.catching_up and self.cfg.catch_up_margin > 0.0 and not self.cfg.lockstep:
             cmd = self._catch_up(cmd, state, ref, prm, period)
         held = int(getattr(cmd, 'mode', 0)) == MODE_HELD
         v = w = 0.0
@@ -529,7 +530,7 @@ class ControllerLoop:
                     v = min(max(v, -lim.v_max), lim.v_max)
                 if lim.w_max > 0.0:
                     w = min(max(w, -lim.w_max), lim.w_max)
-                if self.catching_up and self.cfg.catch_up_margin > 0.0:
+                if self.catching_up and self.cfg.catch_up_margin > 0.0 and not self.cfg.lockstep:
                     cap = abs(ref.v) + self.cfg.catch_up_margin   # on the velocity itself
                     if abs(v) > cap and not self.cap_bound:
                         self.cap_bound = True
@@ -581,8 +582,8 @@ class ControllerLoop:
         assert last is not None
         gap = stamp - last
         self.catching_up = True
-        if self.cfg.lockstep or self.cfg.reference_input != 'trajectory':
-            return
+        if self.cfg.reference_input != 'trajectory':
+            return   # a stream is timed by its publisher: the bound holds
         due = [a for a in self.trajs if a.start is not None and a.start <= last]
         if not due:
             return
