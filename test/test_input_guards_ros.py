@@ -362,3 +362,73 @@ def main(argv: list[str]) -> int:
 
 if __name__ == '__main__':
     raise SystemExit(main(sys.argv[1:]))
+
+
+def test_lockstep_rejects_a_far_future_stamp_and_a_frame_and_stays_the_offline_run(
+        ros_domain: int) -> None:
+    """A lockstep run with two bad odometry messages injected mid-run equals the offline one."""
+    import numpy as np
+    from nav_msgs.msg import Odometry
+    from ros_helpers import stop_node, wait_for_controller
+    from smc_tracker.core.model import yaw_roundtrip
+    from smc_tracker.core.simulate import RunSpec, simulate
+    from smc_tracker.params import load_config
+    from smc_tracker.ros import conversions as cv
+    from std_msgs.msg import Float64MultiArray
+    duration, dt = 3.0, 0.01
+    k_steps = int(round(duration / dt))
+    i_status = cv.CONTROLLER_STATE_FIELDS.index('status')
+    common = {'lockstep': True, 'use_sim_time': True}
+    procs = [start_node(CONTROLLER, CONFIG, ros_domain, extra_params=common),
+             start_node('smc_tracker.ros.reference_node', CONFIG, ros_domain,
+                        extra_params={**common, 'duration': duration})]
+    try:
+        with TestGraph(ros_domain) as g:
+            states = g.subscribe('controller_state', Float64MultiArray)
+            odom = g.subscribe('odom', Odometry)
+            assert wait_for_controller(g, 30.0)
+            procs.append(start_node(
+                'smc_tracker.ros.robot_node', CONFIG, ros_domain,
+                extra_params={**common, 'publish_clock': True, 'max_duration': duration,
+                              'lockstep_subscribers': 3}))
+            assert wait_for(lambda: len(odom) >= 100, 60.0, g.spin_once)
+            pub = g.node.create_publisher(Odometry, 'odom', 10)
+            bad = Odometry()
+            bad.header.frame_id, bad.pose.pose.orientation.w = 'odom', 1.0
+            bad.header.stamp.sec = 2 ** 31 - 1          # 2038
+            pub.publish(bad)
+            # within stamp_tolerance of the last stamp (not a resend, not too far): the frame
+            later = cv.time_to_ns(odom[-1].header.stamp) + NS // 2
+            bad.header.stamp.sec, bad.header.stamp.nanosec = divmod(later, NS)
+            bad.header.frame_id = 'map'
+            pub.publish(bad)
+            wait_for(lambda: sum(m.data[i_status] == 0.0 for m in states) >= k_steps, 60.0,
+                     g.spin_once)
+            g.spin_for(0.3)
+    finally:
+        outs = []
+        for p in procs:
+            stop_node(p)
+            outs.append(p.communicate()[0])
+    for p, out in zip(procs, outs):
+        assert p.returncode == 0, out
+    rows = [cv.controller_state_from_msg(m) for m in states
+            if m.data[i_status] == float(cv.STATUS_TRACKING)]
+    assert len(rows) >= k_steps
+    assert int(cv.controller_state_from_msg(states[-1])['rejected']) == 2
+    assert 1 <= sum('odom rejected' in ln for ln in outs[0].splitlines()) <= 2
+    cfg = load_config(CONFIG)
+
+    class QuatReference:
+        def __init__(self, traj: Any) -> None:
+            self.traj, self.duration = traj, traj.duration
+
+        def sample(self, t: float) -> Any:
+            r = self.traj.sample(t)
+            return r._replace(theta=yaw_roundtrip(r.theta))
+
+    spec = RunSpec(cfg.controller, cfg.initial_pose, cfg.initial_velocity, cfg.disturbance)
+    off = simulate(QuatReference(cfg.trajectory), [spec], duration, dt, backend='scalar',
+                   yaw_through_quaternion=True)
+    s1 = np.array([r['s1'] for r in rows[:k_steps]])
+    assert np.max(np.abs(s1 - off.signals['s1'][0])) <= 1e-6
