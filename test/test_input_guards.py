@@ -158,6 +158,35 @@ def test_after_a_gap_torque_commands_ask_no_more_than_the_catch_up_bound() -> No
     assert max(v for v, _ in bound) > 1.5   # it catches up, bounded
 
 
+def test_a_gap_shorter_than_the_odometry_timeout_is_not_retimed_but_bounded() -> None:
+    loop = _loop(cmd_vel_mode=False)   # torque mode: no follow watch, the gap alone
+    announced: list[int | None] = []
+    loop.on_activate = lambda a: announced.append(a.start)   # type: ignore[func-returns-value]
+    loop.on_trajectory(0, 'odom', from_reference(Circle(duration=60.0), 60.0, 0.05))
+    s = [2.0, 0.0, math.pi / 2, 1.0, 0.5]
+
+    def step(stamp: int) -> tuple[Step, float]:
+        loop.on_odometry(stamp, tuple(s), 'odom', stamp / NS, stamp)
+        st = loop.tick(stamp, stamp / NS)
+        assert st.cmd is not None
+        v_next = s[3] + st.cmd.vdot * P / NS     # the speed the command reaches in a period
+        _arc(s, v_next, s[4] + st.cmd.wdot * P / NS, P / NS)
+        return st, v_next
+
+    for k in range(100):
+        step(T0 + k * P)
+    assert not loop.catching_up
+    # a 0.4 s freeze (under odom_timeout, 0.5 s): the robot stopped, pushed 1 m back meanwhile
+    s[0], s[1] = s[0] - math.cos(s[2]), s[1] - math.sin(s[2])
+    s[3] = s[4] = 0.0
+    after = [step(T0 + (140 + k) * P) for k in range(400)]
+    assert announced == [T0] and after[0][0].ref is not None
+    assert after[0][0].ref.t == pytest.approx(1.40, abs=1e-9)   # not re-timed: it went on
+    assert all(abs(v) <= _cap(loop, st) for st, v in after), max(abs(v) for _, v in after)
+    assert max(abs(v) for _, v in after) > 1.5   # it catches up, bounded
+    assert not loop.catching_up   # caught up within 0.1 m: the bound is off again
+
+
 def test_a_far_future_stamp_is_rejected_and_does_not_latch_the_guard() -> None:
     loop, s, _ = _on_circle()
     for k in range(10):

@@ -52,7 +52,8 @@ Guards (``docs/faults.md``):
   time: a stalled controller, lost or rejected odometry) the trajectory in
   force is re-timed: its start moves by the gap and it is announced again
   (``on_activate``), so the reference waits where the robot was. After any
-  gap and after a robot that did not follow, the linear speed asked is at most
+  gap (from three periods on), after a stop and after a robot that did not
+  follow, the linear speed asked is at most
   ``|v_r| + catch_up_margin`` until the robot is back within
   ``_CAUGHT_UP`` of the reference. Lockstep has no gaps (the robot waits for
   each command) and no bound: it stays the offline simulation.
@@ -607,8 +608,12 @@ class ControllerLoop:
                 status, detail = STATUS_ODOM_STALE, f': latest odometry {why}'
         if status != STATUS_TRACKING:
             return self.stop(stamp if now is None else now, status, detail)
-        if self.last_tracked is not None and stamp - self.last_tracked > self._gap_ns():
-            self._retime(stamp)
+        if self.last_tracked is not None:
+            gap = stamp - self.last_tracked
+            if gap > self._gap_ns():
+                self._retime(stamp)
+            elif gap > 3.0 * self.period() * NS:
+                self.catching_up = True   # a shorter gap: not re-timed, the speed bounded
         ref = self.reference_at(stamp)
         if ref is None:
             return self.stop(stamp if now is None else now, STATUS_WAITING,
