@@ -36,10 +36,11 @@
     #   hold_radius, hold_heading, limits.tau_max, robot.mass, robot.inertia, robot.wheel_radius,
     #   robot.half_axle, joint_order, lockstep, lockstep_command_subscribers,
     #   lockstep_state_subscribers, reference_timeout, stop_repeats, diagnostics_period,
-    #   reference_input, max_trajectory_points, measured_period, plan.v_max, plan.a_max,
-    #   plan.lateral_a_max, plan.w_max, plan.spacing, plan.smoothing, plan.join_distance
-    output_mode: 'cmd_vel'  # torque: publish wheel_torques; cmd_vel: integrate the accelerations
-    #   into velocity commands
+    #   reference_input, max_trajectory_points, measured_period, stamp_tolerance, catch_up_margin,
+    #   follow_tolerance, plan.v_max, plan.a_max, plan.lateral_a_max, plan.w_max, plan.spacing,
+    #   plan.smoothing, plan.join_distance
+    output_mode: 'cmd_vel'  # torque: publish wheel_torques; cmd_vel: velocity commands, the
+    #   measured speed plus the accelerations over one period
     cmd_vel_type: 'stamped'  # cmd_vel message type: stamped (geometry_msgs/TwistStamped) or
     #   unstamped (geometry_msgs/Twist)
     frame_id: 'base_link'  # frame id of the TwistStamped commands

@@ -58,8 +58,9 @@
     # not set here (their defaults: docs/parameters.md): lambda1, lambda2, rest_radius, rest_k_rho,
     #   rest_k_alpha, rest_k_phi, rest_kv, rest_kw, rest_boundary, rest_switch, hold_k_x,
     #   hold_k_theta, hold_radius, hold_heading, stop_repeats, diagnostics_period, at_end,
-    #   reference_input, max_trajectory_points, measured_period, plan.v_max, plan.a_max,
-    #   plan.lateral_a_max, plan.w_max, plan.spacing, plan.smoothing, plan.join_distance
+    #   reference_input, max_trajectory_points, measured_period, stamp_tolerance, catch_up_margin,
+    #   follow_tolerance, plan.v_max, plan.a_max, plan.lateral_a_max, plan.w_max, plan.spacing,
+    #   plan.smoothing, plan.join_distance
     use_sim_time: false
     controller: 'smc'  # controller type
     law: 'proposed'  # reaching law: sign (18), power (20), proposed (21)
@@ -97,8 +98,8 @@
     #   computed torque (9)) [m]
     dt: 0.01  # control period: the step of the aim-point memory and of the cmd_vel integration,
     #   and the timer period with trigger timer [s]
-    output_mode: 'torque'  # torque: publish wheel_torques; cmd_vel: integrate the accelerations
-    #   into velocity commands
+    output_mode: 'torque'  # torque: publish wheel_torques; cmd_vel: velocity commands, the
+    #   measured speed plus the accelerations over one period
     cmd_vel_type: 'stamped'  # cmd_vel message type: stamped (geometry_msgs/TwistStamped) or
     #   unstamped (geometry_msgs/Twist)
     joint_order: ['right', 'left']  # order of the wheels in the wheel_torques array

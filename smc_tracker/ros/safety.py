@@ -12,10 +12,15 @@ which the controller re-initialises. :class:`Freshness` measures the age of
 an input on a monotonic wall clock, so a frozen sim clock cannot hide a dead
 publisher, and :func:`decide_status` turns all that into a status code
 (``conversions.STATUS_*``). :class:`EventLatch` lets a node log once per event.
+:func:`stamp_against_clock` judges a stamp against the node clock (every
+message: a far-future or stale stamp is rejected before a :class:`StampGuard`
+could take it), and :class:`FollowWatch` sees a robot that does not follow its
+velocity commands.
 """
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 import math
 from typing import Iterable, Sequence
@@ -27,6 +32,7 @@ from smc_tracker.interface import (STATUS_CLOCK_RESET, STATUS_INPUT_REJECTED, ST
 
 __all__ = ['InputError', 'Bounds', 'check_finite', 'check_odometry', 'check_reference',
            'StampGuard', 'ClockWatch', 'Freshness', 'EventLatch', 'decide_status',
+           'stamp_against_clock', 'FollowWatch',
            'STATUS_TRACKING', 'STATUS_WAITING', 'STATUS_ODOM_STALE', 'STATUS_REFERENCE_STALE',
            'STATUS_INPUT_REJECTED', 'STATUS_CLOCK_RESET', 'STATUS_SHUTDOWN',
            'STATUS_NOT_FINITE', 'STATUS_TEXT']
@@ -202,3 +208,90 @@ def decide_status(have_odom: bool, have_ref: bool, odom_stale: bool, ref_stale: 
     if not (have_odom and have_ref):
         return STATUS_WAITING
     return STATUS_TRACKING
+
+
+def stamp_against_clock(stamp_ns: int, now_ns: int, tolerance_ns: int) -> str:
+    """
+    Judge a stamp [ns] against the clock ``now_ns`` [ns]: '' if within ``tolerance_ns``.
+
+    Otherwise the reason it is refused: ahead of the clock (a far-future
+    stamp, which a :class:`StampGuard` would keep as its last one and so
+    reject every later message), or behind it (a stale message, or a stamp
+    never set: 0).
+    """
+    if stamp_ns > now_ns + tolerance_ns:
+        return (f'stamp {stamp_ns} ns is {(stamp_ns - now_ns) * 1e-9:.3f} s ahead of the '
+                f'clock ({now_ns} ns); valid: within {tolerance_ns * 1e-9} s of it')
+    if stamp_ns < now_ns - tolerance_ns:
+        unset = ' (a stamp never set)' if stamp_ns == 0 else ''
+        return (f'stamp {stamp_ns} ns{unset} is {(now_ns - stamp_ns) * 1e-9:.3f} s behind '
+                f'the clock ({now_ns} ns); valid: within {tolerance_ns * 1e-9} s of it')
+    return ''
+
+
+class FollowWatch:
+    """
+    See a robot that does not follow its linear velocity commands (cmd_vel).
+
+    Each command asks the measured speed plus a change (the law's acceleration
+    times the period). Over the last ``window`` [s] of odometry time the watch
+    compares the changes asked with the change of the measured speed: the robot
+    is not following once more than ``tolerance`` [m/s] was asked and less
+    than ``share`` of it was made (a blocked or slipping robot makes none), and
+    follows again once it makes twice that share or is asked less than half
+    the tolerance (the hysteresis keeps a window near the bounds from
+    flapping). A
+    robot whose commands arrive n periods late makes 1 / (n + 1) of the change
+    asked (each command starts from a measured speed n periods old), so the
+    default share (1/10) leaves room for a latency of about 6 periods. The window
+    keeps at most
+    ``max_entries`` steps (a burst of odometry), with a running sum: constant
+    cost per step. It judges each window afresh, so it cannot wind up.
+    """
+
+    def __init__(self, tolerance: float, window: float = 0.3, share: float = 0.1,
+                 max_entries: int = 4096) -> None:
+        """Count a window asking over ``tolerance`` [m/s] and making < ``share``: not following."""
+        self.tolerance = tolerance
+        self.window_ns = int(round(window * 1e9))
+        self.share = share
+        self.max_entries = max_entries
+        self.steps: deque[tuple[int, float, float]] = deque()   # stamp [ns], v, change asked
+        self.asked_sum = 0.0          # [m/s] sum of the changes asked in the window
+        self.not_following = False
+        self.shortfall = (0.0, 0.0)   # [m/s] (asked, made) of the last judged window
+
+    def update(self, stamp_ns: int, v_measured: float) -> bool | None:
+        """Take the measured speed [m/s]; the new state when it changed, else None."""
+        if self.tolerance <= 0.0 or not self.steps:
+            return None
+        while len(self.steps) > 1 and self.steps[1][0] <= stamp_ns - self.window_ns:
+            self.asked_sum -= self.steps.popleft()[2]
+        first = self.steps[0]
+        if first[0] > stamp_ns - self.window_ns:
+            return None   # less than a window yet
+        asked = self.asked_sum
+        made = v_measured - first[1] if asked >= 0.0 else first[1] - v_measured
+        if self.not_following:   # hysteresis: leave at twice the share, or half the asked
+            off = abs(asked) > 0.5 * self.tolerance and made < 2.0 * self.share * abs(asked)
+        else:
+            off = abs(asked) > self.tolerance and made < self.share * abs(asked)
+        if off != self.not_following:
+            self.not_following = off
+            self.shortfall = (asked, v_measured - first[1])
+            return off
+        return None
+
+    def asked(self, stamp_ns: int, v_measured: float, dv: float) -> None:
+        """Record the step at ``stamp_ns``: the measured speed and the change [m/s] asked."""
+        if self.tolerance <= 0.0:
+            return
+        self.steps.append((stamp_ns, v_measured, dv))
+        self.asked_sum += dv
+        if len(self.steps) > self.max_entries:
+            self.asked_sum -= self.steps.popleft()[2]
+
+    def forget(self) -> None:
+        """Start again from the next step (after a stop); the state stays until judged."""
+        self.steps.clear()
+        self.asked_sum = 0.0
