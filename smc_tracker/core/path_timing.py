@@ -41,7 +41,7 @@ import numpy as np
 from smc_tracker.core.references import Reference
 from smc_tracker.core.trajectory import SampledTrajectory, TrajectoryError
 
-__all__ = ['PlanLimits', 'time_plan', 'plan_directions']
+__all__ = ['PlanLimits', 'time_plan', 'plan_directions', 'motion_cusps']
 
 _DENSE = 20   # spline samples per pose interval when measuring the arc length
 
@@ -71,20 +71,67 @@ class PlanLimits:
                 raise ValueError(msg)
 
 
+def _block_tridiagonal(sub: np.ndarray, diag: np.ndarray, sup: np.ndarray,
+                       rhs: np.ndarray) -> np.ndarray:
+    """
+    Solve a block-tridiagonal system by cyclic reduction: O(n) work, no Python loop over n.
+
+    ``sub``, ``diag``, ``sup``: (N, m, m) blocks, block row k reading
+    ``sub[k] X[k-1] + diag[k] X[k] + sup[k] X[k+1] = rhs[k]`` (``sub[0]``
+    and ``sup[-1]`` zero); ``rhs``: (N, m, r). Each level eliminates the odd
+    block rows with their even neighbours (halving the system), the odd
+    unknowns are solved recursively and the even ones substituted back.
+    Stable without pivoting for the symmetric positive definite and the
+    diagonally dominant matrices it is used for here.
+    """
+    big = len(diag)
+    if big == 1:
+        return np.linalg.solve(diag, rhs)
+    m = diag.shape[1]
+    eye, zero = np.eye(m)[None], np.zeros((1, m, m))
+    # one decoupled identity row at the end: every odd row has both neighbours
+    a = np.concatenate([sub, zero])
+    b = np.concatenate([diag, eye])
+    c = np.concatenate([sup, zero])
+    d = np.concatenate([rhs, np.zeros((1,) + rhs.shape[1:])])
+    odd = np.arange(1, big, 2)
+    inv_lo = np.linalg.inv(b[odd - 1])
+    inv_hi = np.linalg.inv(b[odd + 1])
+    alpha = -a[odd] @ inv_lo
+    gamma = -c[odd] @ inv_hi
+    x_odd = _block_tridiagonal(alpha @ a[odd - 1],
+                               b[odd] + alpha @ c[odd - 1] + gamma @ a[odd + 1],
+                               gamma @ c[odd + 1],
+                               d[odd] + alpha @ d[odd - 1] + gamma @ d[odd + 1])
+    x = np.zeros((big + 2,) + rhs.shape[1:])     # x[k + 1] = X[k], zeros around
+    x[odd + 1] = x_odd
+    even = np.arange(0, big, 2)
+    x[even + 1] = np.linalg.solve(b[even], d[even] - a[even] @ x[even] - c[even] @ x[even + 2])
+    return x[1:big + 1]
+
+
 def _natural_spline(u: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Second derivatives of the natural cubic spline through (u, y)."""
+    """
+    Second derivatives of the natural cubic spline through (u, y), each column of ``y``.
+
+    m_0 = m_{n-1} = 0 and h_{i-1} m_{i-1} + 2 (h_{i-1} + h_i) m_i + h_i m_{i+1}
+    = 6 ((y_{i+1} - y_i) / h_i - (y_i - y_{i-1}) / h_{i-1}): a tridiagonal
+    system (1 x 1 blocks), solved in O(n).
+    """
     n = len(u)
-    m = np.zeros(n)
+    m = np.zeros(y.shape)
     if n < 3:
         return m
     h = np.diff(u)
-    a = np.zeros((n - 2, n - 2))
-    rhs = 6.0 * (np.diff(y[1:]) / h[1:] - np.diff(y[:-1]) / h[:-1])
-    idx = np.arange(n - 2)
-    a[idx, idx] = 2.0 * (h[:-1] + h[1:])
-    a[idx[1:], idx[1:] - 1] = h[1:-1]
-    a[idx[:-1], idx[:-1] + 1] = h[1:-1]
-    m[1:-1] = np.linalg.solve(a, rhs)
+    dy = np.diff(y, axis=0) / h[:, None]
+    rhs = 6.0 * (dy[1:] - dy[:-1])
+    k = n - 2
+    sub = np.zeros((k, 1, 1))
+    sup = np.zeros((k, 1, 1))
+    sub[1:, 0, 0] = h[1:-1]
+    sup[:-1, 0, 0] = h[1:-1]
+    diag = (2.0 * (h[:-1] + h[1:]))[:, None, None]
+    m[1:-1] = _block_tridiagonal(sub, diag, sup, rhs[:, None, :])[:, 0, :]
     return m
 
 
@@ -102,15 +149,43 @@ def _spline_eval(u: np.ndarray, y: np.ndarray, m: np.ndarray,
 
 
 def _whittaker(p: np.ndarray, lam: float) -> np.ndarray:
-    """Whittaker-Henderson smoothing of the rows of ``p`` with fixed end points."""
+    """
+    Whittaker-Henderson smoothing of the rows of ``p`` with fixed end points.
+
+    Solves (I + lam D^T D) q = p, D the (n-2) x n second difference: the
+    matrix is symmetric positive definite and pentadiagonal, i.e. block
+    tridiagonal in 2 x 2 blocks, solved by cyclic reduction in O(n).
+    """
     n = len(p)
     if lam <= 0.0 or n < 4:
         return p
-    d = np.zeros((n - 2, n))
-    idx = np.arange(n - 2)
-    d[idx, idx], d[idx, idx + 1], d[idx, idx + 2] = 1.0, -2.0, 1.0
-    a = np.eye(n) + lam * d.T @ d
-    out = np.linalg.solve(a, p)
+    n2 = n + (n % 2)       # an even size: a decoupled identity row if n is odd
+    d0 = np.ones(n2)
+    d1 = np.zeros(n2)      # M[i, i+1]
+    d2 = np.zeros(n2)      # M[i, i+2]
+    dtd0, dtd1, dtd2 = np.zeros(n), np.zeros(n - 1), np.zeros(n - 2)
+    coef = (1.0, -2.0, 1.0)   # a row of D at the columns k, k+1, k+2
+    for a in range(3):
+        for b in range(a, 3):
+            band = (dtd0, dtd1, dtd2)[b - a]
+            band[a:a + n - 2] += coef[a] * coef[b]
+    d0[:n] = 1.0 + lam * dtd0
+    d1[:n - 1] = lam * dtd1
+    d2[:n - 2] = lam * dtd2
+    k = n2 // 2
+    e, o = np.arange(0, n2, 2), np.arange(1, n2, 2)
+    diag = np.empty((k, 2, 2))
+    diag[:, 0, 0], diag[:, 1, 1] = d0[e], d0[o]
+    diag[:, 0, 1] = diag[:, 1, 0] = d1[e]
+    sup = np.zeros((k, 2, 2))      # M[2j:2j+2, 2j+2:2j+4]
+    sup[:-1, 0, 0] = d2[e[:-1]]
+    sup[:-1, 1, 0] = d1[o[:-1]]
+    sup[:-1, 1, 1] = d2[o[:-1]]
+    sub = np.zeros((k, 2, 2))
+    sub[1:] = np.transpose(sup[:-1], (0, 2, 1))
+    rhs = np.zeros((n2, p.shape[1]))
+    rhs[:n] = p
+    out = _block_tridiagonal(sub, diag, sup, rhs.reshape(k, 2, p.shape[1])).reshape(n2, -1)[:n]
     out[0], out[-1] = p[0], p[-1]
     return out
 
@@ -119,57 +194,157 @@ def plan_directions(xy: np.ndarray, yaw: np.ndarray) -> np.ndarray:
     """+1 / -1 per segment: -1 where the given headings face against the travel."""
     seg = np.diff(xy, axis=0)
     phi = np.arctan2(seg[:, 1], seg[:, 0])
-    out = np.ones(len(seg))
-    for i, ph in enumerate(phi):
-        votes = [math.cos(yaw[j] - ph) for j in (i, i + 1) if math.isfinite(yaw[j])]
-        if votes and all(c < 0.0 for c in votes):
-            out[i] = -1.0
-    return out
+    with np.errstate(invalid='ignore'):
+        c0 = np.cos(yaw[:-1] - phi)      # NaN where the pose gives no heading
+        c1 = np.cos(yaw[1:] - phi)
+    has0, has1 = np.isfinite(c0), np.isfinite(c1)
+    against = ((has0 | has1) & (~has0 | (np.where(has0, c0, 1.0) < 0.0))
+               & (~has1 | (np.where(has1, c1, 1.0) < 0.0)))
+    return np.where(against, -1.0, 1.0)
 
 
-def _piece(xy: np.ndarray, sign: float, lim: PlanLimits, v_start: float,
-           t0: float) -> list[Reference]:
-    """Return the timed samples of one piece (one direction), from ``v_start`` to rest."""
+def motion_cusps(xy: np.ndarray) -> np.ndarray:
+    """
+    Indices of the poses where the motion reverses: consecutive displacements turn > 90 deg.
+
+    A pose ``i`` (0 < i < n-1) is a cusp when the displacement into it and
+    the one out of it point against each other (negative dot product),
+    whatever the headings say: a hairpin whose headings follow the travel.
+    """
+    seg = np.diff(xy, axis=0)
+    dot = np.einsum('ij,ij->i', seg[:-1], seg[1:])
+    return np.nonzero(dot < 0.0)[0] + 1
+
+
+def _arc_length(u: np.ndarray, xy: np.ndarray, mx: np.ndarray,
+                my: np.ndarray) -> np.ndarray:
+    """
+    Arc length s at _DENSE evenly spaced samples per interval of ``u`` and at its end.
+
+    Sample j lies in the interval i = min(j // _DENSE, n - 2) at
+    u_i + h_i (j - i _DENSE) / _DENSE. Evaluated in chunks of intervals, so
+    the memory beyond the result is bounded.
+    """
+    n_int = len(u) - 1
+    h = np.diff(u)
+    s = np.empty(n_int * _DENSE + 1)
+    s[0] = 0.0
+    frac = np.arange(1, _DENSE + 1) / _DENSE
+    chunk = 4096
+    for lo in range(0, n_int, chunk):
+        hi = min(n_int, lo + chunk)
+        i = np.arange(lo, hi)
+        ss = h[i, None] * frac[None, :]          # the local coordinate of each sample
+        cx = []
+        for yv, m in ((xy[:, 0], mx), (xy[:, 1], my)):
+            c = (yv[i + 1] - yv[i]) / h[i] - h[i] * (2.0 * m[i] + m[i + 1]) / 6.0
+            val = (yv[i, None] + ss * (c[:, None] + ss * (0.5 * m[i, None]
+                                                          + ss * ((m[i + 1] - m[i])
+                                                                  / (6.0 * h[i]))[:, None])))
+            cx.append(val)
+            del c
+        x0 = np.concatenate([[xy[lo, 0]], cx[0].ravel()])
+        y0 = np.concatenate([[xy[lo, 1]], cx[1].ravel()])
+        s[lo * _DENSE + 1:hi * _DENSE + 1] = (s[lo * _DENSE]
+                                              + np.cumsum(np.hypot(np.diff(x0), np.diff(y0))))
+    return s
+
+
+def _dense_u(u: np.ndarray, j: np.ndarray, frac: np.ndarray) -> np.ndarray:
+    """u at the fractional dense sample j + frac (0 <= frac <= 1) of :func:`_arc_length`."""
+    i = np.minimum(j // _DENSE, len(u) - 2)
+    h = u[i + 1] - u[i]
+    return np.minimum(u[i] + h * ((j - i * _DENSE) + frac) / _DENSE, u[-1])
+
+
+def _speed_profile(s: np.ndarray, v_lim: np.ndarray, v_start: float,
+                   a_max: float) -> np.ndarray:
+    """
+    The forward-backward pass on the squared speed q = v^2, in closed form.
+
+    Forward, q_{i+1} = min(v_lim_{i+1}^2, q_i + 2 a_max ds_i), unrolls to
+    q_i = S_i + min_{j <= i} (L_j - S_j) with S = cumulative 2 a_max ds and
+    L_j = v_lim_j^2 (L_0 = v_start^2 within the limit): a running minimum.
+    Backward, q_i = min(q_i, q_{i+1} + 2 a_max ds_i) with the end at rest,
+    is q_i = min_{j >= i} (q_j + S_j) - S_i. O(n), no loop in Python.
+    """
+    big_s = 2.0 * a_max * s
+    lq = v_lim * v_lim
+    lq[0] = min(max(v_start, 0.0), v_lim[0]) ** 2
+    q = big_s + np.minimum.accumulate(lq - big_s)
+    q[-1] = 0.0
+    q = np.minimum.accumulate((q + big_s)[::-1])[::-1] - big_s
+    q[-1] = 0.0
+    return np.sqrt(np.maximum(q, 0.0))
+
+
+def _piece(xy: np.ndarray, sign: float, lim: PlanLimits, v_start: float) -> np.ndarray:
+    """
+    Return the timed samples of one piece (one direction), from ``v_start`` to rest.
+
+    An (n, 8) array, one row per sample in the order of ``Reference``'s fields
+    (t from 0, x, y, theta, v, w, a, alpha).
+    """
     if lim.smoothing > 0.0 and len(xy) >= 4:
         spacing = float(np.mean(np.hypot(*np.diff(xy, axis=0).T)))
         xy = _whittaker(xy, (lim.smoothing / max(spacing, 1e-9)) ** 4)
     u = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
-    mx = _natural_spline(u, xy[:, 0])
-    my = _natural_spline(u, xy[:, 1])
-    dense = np.linspace(0.0, u[-1], max(2, (len(u) - 1) * _DENSE + 1))
-    dx, dy = _spline_eval(u, xy[:, 0], mx, dense), _spline_eval(u, xy[:, 1], my, dense)
-    s_dense = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(dx[0]), np.diff(dy[0])))])
+    mxy = _natural_spline(u, xy)
+    mx, my = mxy[:, 0], mxy[:, 1]
+    s_dense = _arc_length(u, xy, mx, my)
     length = float(s_dense[-1])
     n = max(2, int(math.ceil(length / lim.spacing)) + 1)
     s = np.linspace(0.0, length, n)
-    uq = np.interp(s, s_dense, dense)
+    # u at s: linear between the dense samples (as np.interp over them)
+    j = np.clip(np.searchsorted(s_dense, s, side='right') - 1, 0, len(s_dense) - 2)
+    gap = s_dense[j + 1] - s_dense[j]
+    frac = np.where(gap > 0.0, (s - s_dense[j]) / np.where(gap > 0.0, gap, 1.0), 0.0)
+    uq = _dense_u(u, j, np.clip(frac, 0.0, 1.0))
+    del s_dense, j, gap, frac
     x, x1, x2 = _spline_eval(u, xy[:, 0], mx, uq)
     y, y1, y2 = _spline_eval(u, xy[:, 1], my, uq)
     sp = np.hypot(x1, y1)
     kappa = (x1 * y2 - y1 * x2) / np.maximum(sp, 1e-12) ** 3
     heading = np.unwrap(np.arctan2(y1, x1)) + (0.0 if sign > 0 else math.pi)
+    del x1, x2, y1, y2, sp
     with np.errstate(divide='ignore'):
         v_lim = np.minimum.reduce([np.full(n, lim.v_max),
                                    np.sqrt(lim.lateral_a_max / np.abs(kappa)),
                                    lim.w_max / np.abs(kappa)])
     ds = np.diff(s)
-    v = np.empty(n)
-    v[0] = min(max(v_start, 0.0), v_lim[0])
-    for i in range(n - 1):
-        v[i + 1] = min(v_lim[i + 1], math.sqrt(v[i] ** 2 + 2.0 * lim.a_max * ds[i]))
-    v[-1] = 0.0
-    for i in range(n - 2, -1, -1):
-        v[i] = min(v[i], math.sqrt(v[i + 1] ** 2 + 2.0 * lim.a_max * ds[i]))
+    v = _speed_profile(s, v_lim, v_start, lim.a_max)
     dt = 2.0 * ds / np.maximum(v[:-1] + v[1:], 1e-12)
-    t = t0 + np.concatenate([[0.0], np.cumsum(dt)])
+    t = np.concatenate([[0.0], np.cumsum(dt)])
     w = kappa * v
     acc = np.gradient(v, t) if n > 2 else np.zeros(n)
     alpha = np.gradient(w, t) if n > 2 else np.zeros(n)
     acc[0] = acc[0] if v[0] > 0.0 or n <= 2 else (v[1] ** 2 - v[0] ** 2) / (2.0 * ds[0])
     acc[-1] = -(v[-2] ** 2) / (2.0 * ds[-1])
-    return [Reference(float(t[i]), float(x[i]), float(y[i]), float(heading[i]),
-                      float(sign * v[i]), float(w[i]), float(sign * acc[i]), float(alpha[i]))
-            for i in range(n)]
+    return np.stack([t, x, y, heading, sign * v, w, sign * acc, alpha], axis=1)
+
+
+_TURN_TOL = 1e-6   # [rad] a heading change at a cusp beyond this is turned on the spot
+_EPS = 1e-6        # [s] the interval from a piece's last point to the turn's start
+
+
+def _turn(end: np.ndarray, heading: float, w_max: float) -> np.ndarray:
+    """
+    Turn on the spot at ``end`` (a row at rest) to ``heading`` [rad], within ``w_max`` [rad/s].
+
+    Two rows at rest with zero accelerations: the interval between them is
+    a trajectory ``turn`` (quintic in the heading, zero rate at both ends),
+    whose peak rate is 15/8 |dtheta| / T, so T = 15/8 |dtheta| / w_max.
+    """
+    dur = 15.0 / 8.0 * abs(heading - end[3]) / w_max
+    t0 = end[0] + _EPS
+    return np.array([[t0, end[1], end[2], end[3], 0.0, 0.0, 0.0, 0.0],
+                     [t0 + dur, end[1], end[2], heading, 0.0, 0.0, 0.0, 0.0]])
+
+
+def _bad_point(arr: np.ndarray) -> int:
+    """Index of the first row of (x, y) with a non-finite value, or -1."""
+    bad = np.nonzero(~np.isfinite(arr[:, :2]).all(axis=1))[0]
+    return int(bad[0]) if len(bad) else -1
 
 
 def time_plan(poses: Sequence[tuple[float, float, float]], lim: PlanLimits,
@@ -180,48 +355,86 @@ def time_plan(poses: Sequence[tuple[float, float, float]], lim: PlanLimits,
 
     ``start_state`` (x, y, theta, v, w) of the robot, if known, gives the
     start (join) and the start speed. Raises TrajectoryError for a path
-    with fewer than 2 distinct poses, non-finite positions or too many points.
+    with fewer than 2 distinct poses, non-finite positions or too many points
+    (refused before the timing when the poses' polyline alone, at
+    ``lim.spacing``, gives more than ``max_points``). Time and memory are
+    linear in the number of poses.
     """
     if len(poses) < 2:
         msg = f'plan has {len(poses)} pose(s); a path needs at least 2'
         raise TrajectoryError(msg)
-    pts = [(float(x), float(y), float(th)) for x, y, th in poses]
-    for i, (x, y, _th) in enumerate(pts):
-        if not (math.isfinite(x) and math.isfinite(y)):
-            msg = f'plan poses[{i}].position = ({x!r}, {y!r}) is not finite'
-            raise TrajectoryError(msg)
+    arr = np.asarray(poses, dtype=float).reshape(len(poses), 3)
+    i_bad = _bad_point(arr)
+    if i_bad >= 0:
+        msg = (f'plan poses[{i_bad}].position = ({float(arr[i_bad, 0])!r}, '
+               f'{float(arr[i_bad, 1])!r}) is not finite')
+        raise TrajectoryError(msg)
     v_robot = 0.0
     if start_state is not None:
         rx, ry, rth, rv = (float(c) for c in start_state[:4])
-        if math.hypot(pts[0][0] - rx, pts[0][1] - ry) > lim.join_distance:
-            pts.insert(0, (rx, ry, rth))
+        if math.hypot(arr[0, 0] - rx, arr[0, 1] - ry) > lim.join_distance:
+            arr = np.concatenate([[[rx, ry, rth]], arr])
         v_robot = rv
-    kept = [pts[0]]
-    for p in pts[1:]:
-        if math.hypot(p[0] - kept[-1][0], p[1] - kept[-1][1]) > 1e-6:
-            kept.append(p)
-    if len(kept) < 2:
+    # drop the poses within 1e-6 m of the last kept one
+    xs, ys = arr[:, 0].tolist(), arr[:, 1].tolist()
+    keep = [0]
+    kx, ky = xs[0], ys[0]
+    for i in range(1, len(xs)):
+        if math.hypot(xs[i] - kx, ys[i] - ky) > 1e-6:
+            keep.append(i)
+            kx, ky = xs[i], ys[i]
+    if len(keep) < 2:
         msg = f'plan has {len(poses)} poses but fewer than 2 distinct positions'
         raise TrajectoryError(msg)
-    xy = np.array([[p[0], p[1]] for p in kept])
-    yaw = np.array([p[2] for p in kept])
+    xy = arr[keep, :2]
+    yaw = arr[keep, 2]
+    if max_points > 0 and lim.smoothing == 0.0:
+        # the curve through the poses is at least as long as their polyline
+        poly = float(np.sum(np.hypot(*np.diff(xy, axis=0).T)))
+        if poly / lim.spacing + 1.0 > max_points:
+            msg = (f'plan has at least {int(poly / lim.spacing) + 1} points ({poly:.6g} m at '
+                   f'plan.spacing = {lim.spacing!r} m), more than max_trajectory_points = '
+                   f'{max_points}')
+            raise TrajectoryError(msg)
     dirs = plan_directions(xy, yaw)
-    out: list[Reference] = []
-    start = 0
-    t0 = 0.0
-    for i in range(1, len(dirs) + 1):
-        if i == len(dirs) or dirs[i] != dirs[start]:
-            sign = float(dirs[start])
-            v0 = abs(v_robot) if (not out and v_robot * sign > 0.0) else 0.0
-            piece = _piece(xy[start:i + 1], sign, lim, v0, t0)
-            if out:
-                # the cusp: the previous piece's last point (at rest) starts this one too;
-                # headings unwrapped onward from it
-                shift = round((out[-1].theta - piece[0].theta) / (2.0 * math.pi))
-                tshift = out[-1].t - piece[0].t
-                piece = [r._replace(t=r.t + tshift, theta=r.theta + 2.0 * math.pi * shift)
-                         for r in piece[1:]]
-            out.extend(piece)
-            t0 = out[-1].t
-            start = i
-    return SampledTrajectory.from_points(out, max_points, 'plan')
+    # a piece starts at a change of the heading-given direction or a cusp of the motion
+    cuts = set(np.nonzero(dirs[1:] != dirs[:-1])[0] + 1) | set(motion_cusps(xy).tolist())
+    bounds = [0] + sorted(int(c) for c in cuts) + [len(dirs)]
+    out: list[np.ndarray] = []
+    for start, stop in zip(bounds[:-1], bounds[1:]):
+        sign = float(dirs[start])
+        v0 = abs(v_robot) if (not out and v_robot * sign > 0.0) else 0.0
+        piece = _piece(xy[start:stop + 1], sign, lim, v0)
+        if not out:
+            out.append(piece)
+            continue
+        # the cusp: the previous piece's last point (at rest) starts this one too;
+        # headings unwrapped onward from it, a turn on the spot between the two headings
+        end = out[-1][-1]
+        piece[:, 3] += 2.0 * math.pi * round((end[3] - piece[0, 3]) / (2.0 * math.pi))
+        if abs(piece[0, 3] - end[3]) > _TURN_TOL:
+            turn = _turn(end, float(piece[0, 3]), lim.w_max)
+            out.append(turn)
+            piece[:, 0] += turn[1, 0] + _EPS
+        else:
+            piece = piece[1:]
+            piece[:, 0] += end[0]
+        out.append(piece)
+    return _trajectory(np.concatenate(out), max_points)
+
+
+def _trajectory(rows: np.ndarray, max_points: int) -> SampledTrajectory:
+    """
+    The trajectory of the rows (n, 8), validated in bulk.
+
+    Rows that pass (finite, t >= 0 and increasing, at most ``max_points``)
+    become the trajectory directly; otherwise ``from_points`` names the bad
+    point and field.
+    """
+    t = rows[:, 0]
+    ok = (np.isfinite(rows).all() and t[0] >= 0.0 and bool(np.all(np.diff(t) > 0.0))
+          and not (max_points > 0 and len(rows) > max_points))
+    refs = list(map(Reference._make, rows.tolist()))
+    if not ok:
+        return SampledTrajectory.from_points(refs, max_points, 'plan')
+    return SampledTrajectory(tuple(refs))
