@@ -9,14 +9,21 @@ Time-parameterise a planner's path (poses, no timing) into a trackable trajector
    trajectory starts where the robot is.
 2. **Direction.** A pose whose heading faces against the direction of travel
    (``cos(yaw - chord direction) < 0`` at both ends of a segment that give a
-   heading) marks the segment as reversing. The path is cut at every change
-   of direction (a cusp) into pieces; each piece ends at rest there.
+   heading) marks the segment as reversing. A cusp is found from the motion
+   too: a pose where the displacements into and out of it point against each
+   other (negative dot product, a turn > 90 deg), whatever the headings say.
+   The path is cut at every change of direction and every such cusp into
+   pieces; each piece ends at rest there, and where the next piece starts
+   with another heading the robot turns on the spot (a quintic in the
+   heading with zero rate at both ends, duration 15/8 |dtheta| / w_max, so
+   the rate stays within ``w_max``).
 3. **Smoothing curve.** The poses of a piece are smoothed by a
    Whittaker-Henderson filter (minimise sum |p_i - q_i|^2 + lambda sum
    |second difference|^2, lambda = (``smoothing`` / mean spacing)^4; 0 keeps
    the poses) and joined by a natural cubic spline in x(u), y(u) over the
    chord length u: continuous curvature, so w_r is continuous.
-4. **Arc length.** The spline is sampled densely, its arc length s measured,
+4. **Arc length.** The spline is sampled densely (20 samples per interval), its
+   arc length s measured,
    and resampled every ``spacing`` metres; the curvature kappa(s) comes from
    the spline's derivatives.
 5. **Speed profile (forward-backward pass).** The speed limit at s is
@@ -28,6 +35,13 @@ Time-parameterise a planner's path (poses, no timing) into a trackable trajector
 6. **Points.** Each sample gives (t, x, y, theta, v, w = kappa |v|, a, alpha)
    with theta the tangent (plus pi when reversing) and v negative when
    reversing; a and alpha are central differences in time.
+
+Every step is linear in the number of poses, in time and memory: the
+spline's tridiagonal system and the filter's pentadiagonal one are solved
+by cyclic reduction (no n x n matrix), the arc length is measured in
+chunks and the forward-backward pass is a running minimum. A plan whose
+polyline alone, at ``spacing``, gives more than ``max_points`` points is
+refused before any of this.
 """
 
 from __future__ import annotations
@@ -205,7 +219,7 @@ def plan_directions(xy: np.ndarray, yaw: np.ndarray) -> np.ndarray:
 
 def motion_cusps(xy: np.ndarray) -> np.ndarray:
     """
-    Indices of the poses where the motion reverses: consecutive displacements turn > 90 deg.
+    Return the poses where the motion reverses: consecutive displacements turn > 90 deg.
 
     A pose ``i`` (0 < i < n-1) is a cusp when the displacement into it and
     the one out of it point against each other (negative dot product),
@@ -251,16 +265,17 @@ def _arc_length(u: np.ndarray, xy: np.ndarray, mx: np.ndarray,
 
 
 def _dense_u(u: np.ndarray, j: np.ndarray, frac: np.ndarray) -> np.ndarray:
-    """u at the fractional dense sample j + frac (0 <= frac <= 1) of :func:`_arc_length`."""
+    """Return u at the fractional dense sample j + frac (0 <= frac <= 1) of _arc_length."""
     i = np.minimum(j // _DENSE, len(u) - 2)
     h = u[i + 1] - u[i]
-    return np.minimum(u[i] + h * ((j - i * _DENSE) + frac) / _DENSE, u[-1])
+    out: np.ndarray = np.minimum(u[i] + h * ((j - i * _DENSE) + frac) / _DENSE, u[-1])
+    return out
 
 
 def _speed_profile(s: np.ndarray, v_lim: np.ndarray, v_start: float,
                    a_max: float) -> np.ndarray:
     """
-    The forward-backward pass on the squared speed q = v^2, in closed form.
+    Return the speeds of the forward-backward pass, on q = v^2 in closed form.
 
     Forward, q_{i+1} = min(v_lim_{i+1}^2, q_i + 2 a_max ds_i), unrolls to
     q_i = S_i + min_{j <= i} (L_j - S_j) with S = cumulative 2 a_max ds and
@@ -275,7 +290,8 @@ def _speed_profile(s: np.ndarray, v_lim: np.ndarray, v_start: float,
     q[-1] = 0.0
     q = np.minimum.accumulate((q + big_s)[::-1])[::-1] - big_s
     q[-1] = 0.0
-    return np.sqrt(np.maximum(q, 0.0))
+    v: np.ndarray = np.sqrt(np.maximum(q, 0.0))
+    return v
 
 
 def _piece(xy: np.ndarray, sign: float, lim: PlanLimits, v_start: float) -> np.ndarray:
@@ -425,7 +441,7 @@ def time_plan(poses: Sequence[tuple[float, float, float]], lim: PlanLimits,
 
 def _trajectory(rows: np.ndarray, max_points: int) -> SampledTrajectory:
     """
-    The trajectory of the rows (n, 8), validated in bulk.
+    Return the trajectory of the rows (n, 8), validated in bulk.
 
     Rows that pass (finite, t >= 0 and increasing, at most ``max_points``)
     become the trajectory directly; otherwise ``from_points`` names the bad
