@@ -11,20 +11,21 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+import re
+from typing import Any, Callable, Iterable, Mapping, Sequence
 
 from smc_tracker.core.controllers import ControllerParams
 from smc_tracker.core.disturbance import DisturbanceParams
 from smc_tracker.core.model import RobotParams
 from smc_tracker.core.references import Trajectory
 from smc_tracker.errors import BadConfigError
-from smc_tracker.params.schema import (BUILTIN_PARAMS, controller_params_from,
+from smc_tracker.params.schema import (BUILTIN_PARAMS, check_value, controller_params_from,
                                        disturbance_params_from, NODE_NAMES, ParameterError,
                                        robot_params_from, SCHEMAS, trajectory_from,
                                        validate_flat)
 import yaml
 
-__all__ = ['Config', 'flatten', 'load_config']
+__all__ = ['Config', 'flatten', 'load_config', 'node_sections', 'check_section_values']
 
 
 @dataclass(frozen=True)
@@ -62,6 +63,74 @@ def flatten(tree: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
         else:
             out[name] = v
     return out
+
+
+class _RclLoader(yaml.SafeLoader):
+    """
+    SafeLoader that reads numbers as rcl's parameter parser does (strtod).
+
+    YAML 1.1 (PyYAML) takes ``1e-3`` for a string; rcl reads it as a double.
+    """
+
+
+_RclLoader.add_implicit_resolver(
+    'tag:yaml.org,2002:float',
+    re.compile(r'^[-+]?(?:\d+\.\d*|\.\d+|\d+)[eE][-+]?\d+$'), list('-+0123456789.'))
+
+
+def node_sections(files: Sequence[Path], matches: Callable[[str], bool]
+                  ) -> list[tuple[str, str, dict[str, Any]]]:
+    """
+    Return ``(file, section key, flat values)`` of every section whose key ``matches``.
+
+    In the order rcl merges them (files in order, sections in file order). A
+    file that cannot be read or parsed is skipped (rcl has parsed it already,
+    or the node would not have started).
+    """
+    out: list[tuple[str, str, dict[str, Any]]] = []
+    for f in files:
+        try:
+            data = yaml.load(Path(f).read_text(), Loader=_RclLoader)
+        except (OSError, yaml.YAMLError):
+            continue
+        if not isinstance(data, dict):
+            continue
+        for key, block in data.items():
+            if not isinstance(block, dict) or not matches(str(key)):
+                continue
+            params = block.get('ros__parameters')
+            if isinstance(params, Mapping):
+                out.append((str(f), str(key), flatten(params)))
+    return out
+
+
+def check_section_values(schema: str, sections: Iterable[tuple[str, str, Mapping[str, Any]]],
+                         merged: Mapping[str, Any]) -> None:
+    """
+    Check every value the sections give a parameter of ``schema`` against the schema.
+
+    rcl merges the ``--params-file`` files silently keeping an earlier value
+    when a later file gives another type (a string, ``"true"``, a list for a
+    double): the later value would be lost without a word. A value that does
+    not pass :func:`~smc_tracker.params.schema.check_value` and is not the
+    value rcl kept (``merged``; that one the node's own check refuses with the
+    same message) raises BadConfigError naming the parameter, the value, the
+    section and the file, as the first file's value would.
+    """
+    specs = {s.name: s for s in SCHEMAS[schema]}
+    for fname, key, values in sections:
+        for name, val in values.items():
+            spec = specs.get(name)
+            if spec is None:
+                continue
+            try:
+                check_value(spec, val)
+            except ValueError as exc:
+                kept = merged.get(name)
+                if name in merged and type(kept) is type(val) and kept == val:
+                    continue
+                msg = f'{exc} (from section {key!r} of {fname})'
+                raise BadConfigError(msg) from None
 
 
 def _key_lines(node: yaml.Node, path: Path, prefix: str = '') -> dict[str, int]:

@@ -33,6 +33,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from smc_tracker.params import BUILTIN_PARAMS, check_value, ParamSpec, SCHEMAS, validate_flat
+from smc_tracker.params.loader import check_section_values, node_sections
 
 __all__ = ['StartupError', 'descriptor', 'ParameterManager', 'check_overrides',
            'set_process_args', 'params_files', 'section_matches', 'is_wildcard_section',
@@ -267,6 +268,11 @@ class ParameterManager(Generic[T]):
         self._on_change = on_change
         overrides = check_overrides(node, self.specs.__contains__, cli_args)
         try:
+            # a later --params-file's value of another type: rcl drops it without a word
+            fqn = node.get_fully_qualified_name()
+            check_section_values(schema, node_sections(
+                params_files(_process_args() + list(cli_args or [])),
+                lambda key: section_matches(key, fqn)), overrides)
             flat = validate_flat(schema, overrides)
             value = build(flat)
         except ValueError as exc:
