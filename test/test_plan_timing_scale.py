@@ -145,3 +145,25 @@ def test_a_hairpin_stops_at_its_cusp(turned: bool) -> None:
     else:
         assert np.min(v) < -0.5
     assert (refs[-1].x, refs[-1].y) == pytest.approx((0.0, 0.05), abs=1e-9)
+
+
+@pytest.mark.parametrize('n', [2, 3, 4, 9, 60])
+def test_waypoint_spline_solves_the_dense_clamped_system(n: int) -> None:
+    from smc_tracker.core.references import _clamped_spline_second_derivs
+    rng = np.random.default_rng(n)
+    t = np.cumsum(rng.uniform(0.1, 1.0, n))
+    y = rng.normal(size=n)
+    h = np.diff(t)
+    # clamped ends y'(t_0) = y'(t_n) = 0 and the interior continuity rows, written out
+    a = np.zeros((n, n))
+    rhs = np.zeros(n)
+    a[0, 0], a[0, 1] = 2.0 * h[0], h[0]
+    rhs[0] = 6.0 * (y[1] - y[0]) / h[0]
+    a[-1, -2], a[-1, -1] = h[-1], 2.0 * h[-1]
+    rhs[-1] = -6.0 * (y[-1] - y[-2]) / h[-1]
+    for i in range(1, n - 1):
+        a[i, i - 1], a[i, i], a[i, i + 1] = h[i - 1], 2.0 * (h[i - 1] + h[i]), h[i]
+        rhs[i] = 6.0 * ((y[i + 1] - y[i]) / h[i] - (y[i] - y[i - 1]) / h[i - 1])
+    want = np.linalg.solve(a, rhs)
+    assert np.max(np.abs(_clamped_spline_second_derivs(t, y) - want)) < 1e-9 * max(
+        1.0, float(np.max(np.abs(want))))

@@ -52,6 +52,7 @@ from typing import Sequence
 
 import numpy as np
 
+from smc_tracker.core.banded import block_tridiagonal
 from smc_tracker.core.references import Reference
 from smc_tracker.core.trajectory import SampledTrajectory, TrajectoryError
 
@@ -85,45 +86,6 @@ class PlanLimits:
                 raise ValueError(msg)
 
 
-def _block_tridiagonal(sub: np.ndarray, diag: np.ndarray, sup: np.ndarray,
-                       rhs: np.ndarray) -> np.ndarray:
-    """
-    Solve a block-tridiagonal system by cyclic reduction: O(n) work, no Python loop over n.
-
-    ``sub``, ``diag``, ``sup``: (N, m, m) blocks, block row k reading
-    ``sub[k] X[k-1] + diag[k] X[k] + sup[k] X[k+1] = rhs[k]`` (``sub[0]``
-    and ``sup[-1]`` zero); ``rhs``: (N, m, r). Each level eliminates the odd
-    block rows with their even neighbours (halving the system), the odd
-    unknowns are solved recursively and the even ones substituted back.
-    Stable without pivoting for the symmetric positive definite and the
-    diagonally dominant matrices it is used for here.
-    """
-    big = len(diag)
-    if big == 1:
-        return np.linalg.solve(diag, rhs)
-    m = diag.shape[1]
-    eye, zero = np.eye(m)[None], np.zeros((1, m, m))
-    # one decoupled identity row at the end: every odd row has both neighbours
-    a = np.concatenate([sub, zero])
-    b = np.concatenate([diag, eye])
-    c = np.concatenate([sup, zero])
-    d = np.concatenate([rhs, np.zeros((1,) + rhs.shape[1:])])
-    odd = np.arange(1, big, 2)
-    inv_lo = np.linalg.inv(b[odd - 1])
-    inv_hi = np.linalg.inv(b[odd + 1])
-    alpha = -a[odd] @ inv_lo
-    gamma = -c[odd] @ inv_hi
-    x_odd = _block_tridiagonal(alpha @ a[odd - 1],
-                               b[odd] + alpha @ c[odd - 1] + gamma @ a[odd + 1],
-                               gamma @ c[odd + 1],
-                               d[odd] + alpha @ d[odd - 1] + gamma @ d[odd + 1])
-    x = np.zeros((big + 2,) + rhs.shape[1:])     # x[k + 1] = X[k], zeros around
-    x[odd + 1] = x_odd
-    even = np.arange(0, big, 2)
-    x[even + 1] = np.linalg.solve(b[even], d[even] - a[even] @ x[even] - c[even] @ x[even + 2])
-    return x[1:big + 1]
-
-
 def _natural_spline(u: np.ndarray, y: np.ndarray) -> np.ndarray:
     """
     Second derivatives of the natural cubic spline through (u, y), each column of ``y``.
@@ -145,7 +107,7 @@ def _natural_spline(u: np.ndarray, y: np.ndarray) -> np.ndarray:
     sub[1:, 0, 0] = h[1:-1]
     sup[:-1, 0, 0] = h[1:-1]
     diag = (2.0 * (h[:-1] + h[1:]))[:, None, None]
-    m[1:-1] = _block_tridiagonal(sub, diag, sup, rhs[:, None, :])[:, 0, :]
+    m[1:-1] = block_tridiagonal(sub, diag, sup, rhs[:, None, :])[:, 0, :]
     return m
 
 
@@ -199,7 +161,7 @@ def _whittaker(p: np.ndarray, lam: float) -> np.ndarray:
     sub[1:] = np.transpose(sup[:-1], (0, 2, 1))
     rhs = np.zeros((n2, p.shape[1]))
     rhs[:n] = p
-    out = _block_tridiagonal(sub, diag, sup, rhs.reshape(k, 2, p.shape[1])).reshape(n2, -1)[:n]
+    out = block_tridiagonal(sub, diag, sup, rhs.reshape(k, 2, p.shape[1])).reshape(n2, -1)[:n]
     out[0], out[-1] = p[0], p[-1]
     return out
 

@@ -17,6 +17,8 @@ from typing import NamedTuple, Protocol, Sequence
 
 import numpy as np
 
+from smc_tracker.core.banded import block_tridiagonal
+
 __all__ = [
     'Reference', 'Trajectory', 'PiecewiseVelocity', 'Circle', 'FigureEight',
     'Waypoints', 'condition1', 'condition2', 'load_waypoints_csv', 'SmoothArcs', 'arrive',
@@ -335,16 +337,18 @@ def _clamped_spline_second_derivs(t: np.ndarray, y: np.ndarray) -> np.ndarray:
     """
     n = len(t)
     h = np.diff(t)
-    a = np.zeros((n, n))
-    rhs = np.zeros(n)
-    a[0, 0], a[0, 1] = 2.0 * h[0], h[0]
+    # the tridiagonal system, row 0 and n-1 the clamped ends (block_tridiagonal: O(n))
+    sub, diag, sup, rhs = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)
+    diag[0], sup[0] = 2.0 * h[0], h[0]
     rhs[0] = 6.0 * (y[1] - y[0]) / h[0]
-    a[-1, -2], a[-1, -1] = h[-1], 2.0 * h[-1]
+    sub[-1], diag[-1] = h[-1], 2.0 * h[-1]
     rhs[-1] = -6.0 * (y[-1] - y[-2]) / h[-1]
-    for i in range(1, n - 1):
-        a[i, i - 1], a[i, i], a[i, i + 1] = h[i - 1], 2.0 * (h[i - 1] + h[i]), h[i]
-        rhs[i] = 6.0 * ((y[i + 1] - y[i]) / h[i] - (y[i] - y[i - 1]) / h[i - 1])
-    return np.linalg.solve(a, rhs)
+    sub[1:-1], diag[1:-1], sup[1:-1] = h[:-1], 2.0 * (h[:-1] + h[1:]), h[1:]
+    dy = np.diff(y) / h
+    rhs[1:-1] = 6.0 * (dy[1:] - dy[:-1])
+    out: np.ndarray = block_tridiagonal(sub[:, None, None], diag[:, None, None],
+                                        sup[:, None, None], rhs[:, None, None])[:, 0, 0]
+    return out
 
 
 @dataclass(frozen=True)

@@ -35,7 +35,9 @@ def build_parser() -> argparse.ArgumentParser:
     its ``add_arguments`` adds the others.
     """
     parser = options.Parser(prog='smc-tracker', description=__doc__)
-    sub = parser.add_subparsers(dest='command', required=True)
+    # not 'command': analyze and replay have a --command option (the command topic), whose
+    # default would overwrite the subcommand's name in the namespace
+    sub = parser.add_subparsers(dest='subcommand', required=True, metavar='command')
     for name, (modname, help_text) in SUBCOMMANDS.items():
         mod = importlib.import_module(modname)
         shared = tuple(getattr(mod, 'SHARED', ()))
@@ -60,7 +62,7 @@ def main(argv: list[str] | None = None) -> int:
         print('interrupted', file=sys.stderr)
         return 130
     except SmcTrackerError as exc:  # the user's input, bag or config: the message, no traceback
-        print(f'smc-tracker {args.command}: error: {exc}', file=sys.stderr)
+        print(f'smc-tracker {args.subcommand}: error: {exc}', file=sys.stderr)
         return 2
 
 

@@ -71,9 +71,11 @@ def add_arguments(parser: argparse.ArgumentParser, shared: bool = True) -> None:
     if shared:
         options.add_groups(parser, SHARED)
     parser.add_argument('--duration', metavar='S', type=float, default=None,
-                        help='simulated time [s] (default: the trajectory duration)')
+                        help='simulated time [s] (default: the trajectory duration); at most '
+                             f'{MAX_STEPS} steps of --dt')
     parser.add_argument('--dt', metavar='S', type=float, default=None,
-                        help='control and integration step [s] (default 0.001)')
+                        help='control and integration step [s] (default 0.001), in '
+                             f'[{DT_RANGE[0]:g}, {DT_RANGE[1]:g}]')
     parser.add_argument('--seed', metavar='N', type=int, default=None,
                         help='disturbance seed (default 0)')
     parser.add_argument('--no-disturbance', action='store_true',
@@ -96,6 +98,26 @@ def add_arguments(parser: argparse.ArgumentParser, shared: bool = True) -> None:
                         help='write PNG figures (XY, errors, surfaces, controls) into DIR')
 
 
+MAX_STEPS = 1_000_000          # steps of one run (--duration / --dt): about 0.8 GB of records
+MAX_WAYPOINT_ROWS = 100_000    # data rows of a --waypoints file
+DT_RANGE = (1e-6, 0.1)         # [s] --dt: the core's smallest step, the largest offline step
+
+
+def _csv_rows(path: str) -> int:
+    """Return the data rows (lines after the header) of a CSV file, -1 if it cannot be read."""
+    try:
+        with open(path, 'rb') as fh:
+            lines = sum(chunk.count(b'\n') for chunk in iter(lambda: fh.read(1 << 20), b''))
+            fh.seek(0, 2)
+            size = fh.tell()
+            if size:
+                fh.seek(size - 1)
+                lines += fh.read(1) != b'\n'   # a last line without its newline
+    except OSError:
+        return -1   # the loader names the error
+    return max(0, lines - 1)
+
+
 # arrive and parking start at the origin offline, not at the conditions' [5, 3, pi/4]
 _OWN_START = {'arrive': (0.0, 0.0, 0.0), 'parking': (0.0, 0.0, 0.0)}
 
@@ -113,6 +135,12 @@ def make_trajectory(name: str, waypoints: str | None = None) -> Trajectory:
     if name == 'waypoints' and not waypoints:
         msg = '--waypoints FILE.csv is required with --trajectory waypoints'
         raise BadInputError(msg)
+    if waypoints:
+        rows = _csv_rows(waypoints)
+        if rows > MAX_WAYPOINT_ROWS:
+            msg = (f'--waypoints: file {waypoints!r} has {rows} rows, more than '
+                   f'{MAX_WAYPOINT_ROWS} (the bound of an offline run)')
+            raise BadInputError(msg)
     flat = config.defaults('reference_publisher')
     flat['trajectory'] = name
     flat['waypoints.file'] = waypoints or ''
@@ -159,11 +187,16 @@ def build_setup(args: argparse.Namespace) -> Setup:
         msg = f'--duration must be a finite number > 0 [s], got {duration!r}'
         raise BadInputError(msg)
     dt = args.dt if args.dt is not None else float(getattr(cfg, 'dt', None) or 0.001)
-    if not (math.isfinite(dt) and 0.0 < dt <= 0.1):
-        msg = f'--dt must be in (0, 0.1] [s], got {dt!r}'
+    if not (math.isfinite(dt) and DT_RANGE[0] <= dt <= DT_RANGE[1]):
+        msg = f'--dt must be in [{DT_RANGE[0]:g}, {DT_RANGE[1]:g}] [s], got {dt!r}'
         raise BadInputError(msg)
     if dt > duration:
         msg = f'--dt ({dt} s) must not exceed --duration ({duration} s)'
+        raise BadInputError(msg)
+    steps = duration / dt
+    if steps > MAX_STEPS:
+        msg = (f'--duration {duration:g} s at --dt {dt:g} s is {steps:.4g} steps, more than '
+               f'{MAX_STEPS} (the bound of one offline run); shorten --duration or raise --dt')
         raise BadInputError(msg)
     over: dict[str, Any] = {'dt': dt}
     if args.controller is not None:
@@ -175,7 +208,11 @@ def build_setup(args: argparse.Namespace) -> Setup:
         over['law'] = args.law
     if args.limits_off:
         over['limits'] = LimitParams.off()
-    params = params.with_(**over)
+    try:
+        params = params.with_(**over)
+    except ValueError as exc:   # the core's own checks of the combination
+        msg = f'the controller parameters are not valid: {exc}'
+        raise BadInputError(msg) from None
     if args.seed is not None:
         if args.seed < 0:
             msg = f'--seed must be an integer >= 0, got {args.seed}'
