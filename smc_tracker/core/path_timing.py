@@ -56,7 +56,7 @@ from smc_tracker.core.banded import block_tridiagonal
 from smc_tracker.core.references import Reference
 from smc_tracker.core.trajectory import SampledTrajectory, TrajectoryError
 
-__all__ = ['PlanLimits', 'time_plan', 'plan_directions', 'motion_cusps']
+__all__ = ['PlanLimits', 'time_plan', 'time_goto', 'plan_directions', 'motion_cusps']
 
 _DENSE = 20   # spline samples per pose interval when measuring the arc length
 
@@ -416,3 +416,38 @@ def _trajectory(rows: np.ndarray, max_points: int) -> SampledTrajectory:
     if not ok:
         return SampledTrajectory.from_points(refs, max_points, 'plan')
     return SampledTrajectory(tuple(refs))
+
+
+def time_goto(start_state: Sequence[float], goal: tuple[float, float, float],
+              lim: PlanLimits) -> SampledTrajectory:
+    """
+    Time an untimed go-to: from the robot to ``goal`` (x [m], y [m], theta [rad]).
+
+    A one-point trajectory names where to be, not when. It is timed as the
+    plan of the straight segment from the robot's position (``start_state``
+    = x, y, theta, v, w) to the goal under ``lim`` (so at most ``lim.v_max``,
+    ``lim.a_max`` and ``lim.w_max``; driven backwards when the goal's heading
+    faces against the segment, as a plan's pose would), then a turn on the
+    spot to the goal's heading (within ``lim.w_max``). A robot at rest facing
+    elsewhere turns on the spot to the segment first. A goal within 1e-6 m of
+    the robot is the turn alone, from the robot's heading.
+    """
+    rx, ry, rth = (float(c) for c in start_state[:3])
+    gx, gy, gth = (float(c) for c in goal)
+    if math.hypot(gx - rx, gy - ry) > 1e-6:
+        move = time_plan([(rx, ry, math.nan), (gx, gy, gth)], lim, start_state, 0)
+        rows = np.array(move.points, dtype=float)
+        rows[:, 3] += rth + math.remainder(rows[0, 3] - rth, 2.0 * math.pi) - rows[0, 3]
+        if abs(rows[0, 3] - rth) > _TURN_TOL and abs(float(start_state[3])) < 1e-3:
+            # at rest, facing elsewhere: turn on the spot to the segment first
+            here = np.array([0.0, rx, ry, rth, 0.0, 0.0, 0.0, 0.0])
+            turn = _turn(here, float(rows[0, 3]), lim.w_max)
+            rows[:, 0] += turn[1, 0] + _EPS
+            rows = np.concatenate([here[None], turn, rows])
+    else:
+        rows = np.array([[0.0, rx, ry, rth, 0.0, 0.0, 0.0, 0.0]])
+    end = rows[-1]
+    heading = end[3] + math.remainder(gth - end[3], 2.0 * math.pi)
+    if abs(heading - end[3]) > _TURN_TOL:
+        rows = np.concatenate([rows, _turn(end, heading, lim.w_max)])
+    return _trajectory(rows, 0)

@@ -266,6 +266,10 @@ def _controller_specs() -> tuple[ParamSpec, ...]:
         ParamSpec('plan.join_distance', 'double', 0.05,
                   'a plan starting further than this from the robot starts at the robot', 'm',
                   0.0, 1000.0),
+        ParamSpec('goto_speed', 'double', 0.5,
+                  'speed limit of a one-point trajectory (an untimed go-to): timed as the '
+                  'straight segment from the robot to the point, with plan.a_max and '
+                  'plan.w_max, then a turn to its heading', 'm/s', 0.0, 1000.0, True),
     ]
     return tuple(out)
 

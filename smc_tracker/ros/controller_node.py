@@ -50,7 +50,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from smc_tracker import interface as ifc
 from smc_tracker.core.controllers import Command, ControllerParams
-from smc_tracker.core.path_timing import PlanLimits, time_plan
+from smc_tracker.core.path_timing import PlanLimits, time_goto, time_plan
 from smc_tracker.core.references import Reference
 from smc_tracker.core.trajectory import TrajectoryError
 from smc_tracker.params import controller_params_from
@@ -240,9 +240,26 @@ class SmcController(Node):
         self.loop.on_finished(bool(msg.data))
         self._drain_log()
 
+    def _plan_limits(self, v_max: float | None = None) -> PlanLimits:
+        f = self.pm.flat
+        return PlanLimits(v_max=f['plan.v_max'] if v_max is None else v_max,
+                          a_max=f['plan.a_max'], lateral_a_max=f['plan.lateral_a_max'],
+                          w_max=f['plan.w_max'], spacing=f['plan.spacing'],
+                          smoothing=f['plan.smoothing'], join_distance=f['plan.join_distance'])
+
     def _on_trajectory(self, msg: MultiDOFJointTrajectory) -> None:
         try:
             start, frame, traj = cv.msg_to_trajectory(msg, self.pm.flat['max_trajectory_points'])
+            if len(traj.points) == 1:
+                # an untimed go-to: timed from the robot at goto_speed, starting now
+                if self.loop.odom is None:
+                    text = ('a one-point trajectory (an untimed go-to) needs odometry of '
+                            'the robot first')
+                    raise TrajectoryError(text)
+                goal = traj.points[0]
+                traj = time_goto(self.loop.odom[1], (goal.x, goal.y, goal.theta),
+                                 self._plan_limits(self.pm.flat['goto_speed']))
+                start = 0
         except ValueError as exc:
             self.loop.trajectory_error('trajectory', str(exc))
         else:
@@ -260,11 +277,8 @@ class SmcController(Node):
                         f'{f["max_trajectory_points"]}')
                 raise TrajectoryError(text)
             start_state = self.loop.odom[1] if self.loop.odom is not None else None
-            lim = PlanLimits(v_max=f['plan.v_max'], a_max=f['plan.a_max'],
-                             lateral_a_max=f['plan.lateral_a_max'], w_max=f['plan.w_max'],
-                             spacing=f['plan.spacing'], smoothing=f['plan.smoothing'],
-                             join_distance=f['plan.join_distance'])
-            traj = time_plan(poses, lim, start_state, f['max_trajectory_points'])
+            traj = time_plan(poses, self._plan_limits(), start_state,
+                             f['max_trajectory_points'])
         except ValueError as exc:
             self.loop.trajectory_error('plan', str(exc))
         else:
