@@ -48,6 +48,7 @@ from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from smc_tracker import interface as ifc
 from smc_tracker.core.controllers import Command, ControllerParams
 from smc_tracker.core.path_timing import PlanLimits, time_goto, time_plan
@@ -129,9 +130,13 @@ class SmcController(Node):
                 rq.create_subscription(self, Bool, ifc.REFERENCE_FINISHED, self._on_finished,
                                        latched)
             else:
+                # raw: the point / pose count is read from the bytes and a message over
+                # max_trajectory_points refused before rclpy deserializes it (seconds for
+                # 200,000 points, while no command, stop or status would go out)
                 rq.create_subscription(self, MultiDOFJointTrajectory, ifc.TRAJECTORY,
-                                       self._on_trajectory, latched)
-                rq.create_subscription(self, Path, ifc.PLAN, self._on_plan, latched)
+                                       self._on_trajectory_raw, latched, raw=True)
+                rq.create_subscription(self, Path, ifc.PLAN, self._on_plan_raw, latched,
+                                       raw=True)
             self.diag_pub: Any = None
             if f['diagnostics_period'] > 0.0:
                 self.diag_pub = rq.create_publisher(self, DiagnosticArray, ifc.DIAGNOSTICS,
@@ -239,6 +244,39 @@ class SmcController(Node):
     def _on_finished(self, msg: Bool) -> None:
         self.loop.on_finished(bool(msg.data))
         self._drain_log()
+
+    def _too_large(self, source: str, count: int | None, what: str) -> bool:
+        """Refuse (status, one log line) a serialized message of more than the point limit."""
+        limit = self.pm.flat['max_trajectory_points']
+        if count is None or count <= limit:
+            return False
+        self.loop.trajectory_error(
+            source, f'{source} has {count} {what}, more than max_trajectory_points = {limit}')
+        self._drain_log()
+        return True
+
+    def _deserialized(self, raw: bytes, msg_type: Any, source: str) -> Any:
+        """Return the message of ``raw``; None (refused with the reason) if it does not parse."""
+        try:
+            return deserialize_message(raw, msg_type)
+        except Exception as exc:  # noqa: BLE001 (any failure of the C conversion)
+            self.loop.trajectory_error(source, f'{source} does not deserialize: {exc}')
+            self._drain_log()
+            return None
+
+    def _on_trajectory_raw(self, raw: bytes) -> None:
+        if self._too_large('trajectory', cv.trajectory_points_cdr(raw), 'points'):
+            return
+        msg = self._deserialized(raw, MultiDOFJointTrajectory, 'trajectory')
+        if msg is not None:
+            self._on_trajectory(msg)
+
+    def _on_plan_raw(self, raw: bytes) -> None:
+        if self._too_large('plan', cv.path_poses_cdr(raw), 'poses'):
+            return
+        msg = self._deserialized(raw, Path, 'plan')
+        if msg is not None:
+            self._on_plan(msg)
 
     def _plan_limits(self, v_max: float | None = None) -> PlanLimits:
         f = self.pm.flat

@@ -49,6 +49,7 @@ __all__ = [
     'controller_state_msg', 'controller_state_from_msg', 'path_msg', 'stop_state_msg',
     'command_brake', 'NonFiniteError', 'InputError', 'trajectory_to_msg', 'msg_to_trajectory',
     'path_to_poses', 'frame_of', 'TrajectoryError', 'STATUS_TRACKING', 'STATUS_WAITING',
+    'trajectory_points_cdr', 'path_poses_cdr',
     'STATUS_ODOM_STALE', 'STATUS_REFERENCE_STALE', 'STATUS_INPUT_REJECTED',
     'STATUS_CLOCK_RESET', 'STATUS_SHUTDOWN', 'STATUS_NOT_FINITE', 'STATUS_TEXT',
 ]
@@ -595,6 +596,44 @@ def odom_from_cdr(raw: bytes) -> tuple[int, tuple[float, float, float, float, fl
     stamp = sec * NS + nsec
     safety.check_odometry(stamp, f[0:3], f[3:7], f[43:46], f[46:49], f[7:43] + f[49:85])
     return stamp, (f[0], f[1], quat_to_yaw(f[3], f[4], f[5], f[6]), f[43], f[48]), frame
+
+
+def _cdr_sequence_after_header(raw: bytes, string_sequences: int) -> int | None:
+    """
+    Return the length of the sequence that follows a Header and ``string_sequences`` string lists.
+
+    Read from the bytes, nothing deserialized: the encapsulation, the stamp,
+    the frame_id, then each ``sequence<string>`` skipped, then the count
+    (uint32, aligned to 4). None when the bytes are not little-endian CDR of
+    that shape (the caller then deserializes, so every check stays rclpy's).
+    """
+    try:
+        if raw[:2] != _CDR_LE[:2] or len(raw) < 16:
+            return None
+        _frame, o = _cdr_string_at(raw, 12)
+        for _ in range(string_sequences):
+            o += -(o - 4) % 4
+            (n,) = _U32.unpack_from(raw, o)
+            o += 4
+            if n > (len(raw) - o) // 5:     # a string takes at least 5 bytes
+                return None
+            for _ in range(n):
+                _s, o = _cdr_string_at(raw, o)
+        o += -(o - 4) % 4
+        (count,) = _U32.unpack_from(raw, o)
+    except struct.error:
+        return None
+    return int(count)
+
+
+def trajectory_points_cdr(raw: bytes) -> int | None:
+    """Return ``len(points)`` of a serialized ``MultiDOFJointTrajectory`` (None: not CDR)."""
+    return _cdr_sequence_after_header(raw, 1)   # header, joint_names, points
+
+
+def path_poses_cdr(raw: bytes) -> int | None:
+    """Return ``len(poses)`` of a serialized ``nav_msgs/Path`` (None: not CDR)."""
+    return _cdr_sequence_after_header(raw, 0)   # header, poses
 
 
 def odom_stamp_cdr(raw: bytes) -> int | None:

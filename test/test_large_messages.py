@@ -1,0 +1,166 @@
+"""
+A trajectory or plan over ``max_trajectory_points`` is refused from its bytes, undeserialized.
+
+rclpy took seconds to deserialize a 200,000-point trajectory before the
+controller could count its points; meanwhile no command, stop or status
+went out. The controller's trajectory and plan subscriptions are raw: the
+count is read from the CDR (``conversions.trajectory_points_cdr``,
+``path_poses_cdr``, checked here against rclpy's serialization), and an
+oversized message is refused (a status, one log line) without a call to
+``deserialize_message``. Over DDS in lockstep the command stream goes on
+across the refusal: one command per odometry stamp, none missing, all
+tracking.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Iterator
+
+from nav_msgs.msg import Odometry
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
+from ros_helpers import (claim_domain, CONFIG, start_node, stop_node, TestGraph, wait_for,
+                         wait_for_controller)
+from smc_tracker.core.references import Circle, condition2
+from smc_tracker.core.trajectory import from_reference
+from smc_tracker.ros import controller_node
+from smc_tracker.ros import conversions as cv
+from smc_tracker.ros.controller_node import SmcController
+from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+pytestmark = pytest.mark.ros
+
+BIG = 200_000
+
+
+def big_trajectory_cdr(n: int, frame: str = 'odom') -> bytes:
+    """Serialize a MultiDOFJointTrajectory of ``n`` points (x = k mm, 10 ms apart)."""
+    w = cv._CdrWriter()
+    w._put(cv._II.pack(0, 0))
+    w.string(frame)
+    w.u32(0)                 # joint_names
+    w.u32(n)                 # points
+    for k in range(n):
+        w.u32(1)
+        w.doubles((0.001 * k, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0))
+        w.u32(1)
+        w.doubles((0.1, 0.0, 0.0, 0.0, 0.0, 0.0))
+        w.u32(1)
+        w.doubles((0.0,) * 6)
+        w.align(4)
+        w._put(cv._II.pack(*divmod(10_000_000 * (k + 1), 1_000_000_000)))
+    return cv._CDR_LE + w.value()
+
+
+def test_counts_read_from_the_bytes_equal_rclpy() -> None:
+    from rclpy.serialization import deserialize_message
+    st = from_reference(Circle(), 2.0, 0.1)
+    for frame in ('', 'o', 'odom', 'odom_frame'):
+        msg = cv.trajectory_to_msg(st, 0, frame)
+        for names in ([], ['a'], ['base', 'xyz12']):
+            msg.joint_names = names
+            assert cv.trajectory_points_cdr(serialize_message(msg)) == len(st.points)
+        for n in (0, 1, 5):
+            path = cv.path_msg(list(st.points)[:n], 0, frame)
+            assert cv.path_poses_cdr(serialize_message(path)) == n
+    # the test's own writer makes what rclpy reads
+    small = deserialize_message(big_trajectory_cdr(3), MultiDOFJointTrajectory)
+    assert [p.transforms[0].translation.x for p in small.points] == [0.0, 0.001, 0.002]
+    assert cv.trajectory_points_cdr(big_trajectory_cdr(3)) == 3
+    # not CDR little endian, or cut short: None (the caller deserializes)
+    assert cv.trajectory_points_cdr(b'\x00\x00\x00\x00' + bytes(40)) is None
+    assert cv.trajectory_points_cdr(big_trajectory_cdr(3)[:14]) is None
+
+
+@pytest.fixture
+def node(ros_domain: int) -> Iterator[SmcController]:
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=ros_domain)
+    n = SmcController(context=ctx)
+    try:
+        yield n
+    finally:
+        n.destroy_node()
+        rclpy.shutdown(context=ctx)
+
+
+def test_oversized_trajectory_is_refused_before_deserialization(
+        node: SmcController, monkeypatch: pytest.MonkeyPatch) -> None:
+    subs = {s.topic_name: s for s in node.subscriptions}
+    assert subs['/trajectory'].raw and subs['/plan'].raw
+    calls = []
+    real = controller_node.deserialize_message
+
+    def counting(raw: bytes, msg_type: object) -> object:
+        calls.append(msg_type)
+        return real(raw, msg_type)
+
+    monkeypatch.setattr(controller_node, 'deserialize_message', counting)
+    logged: list[tuple[str, str]] = []
+    monkeypatch.setattr(node, '_drain_log', lambda: (logged.extend(node.loop.log),
+                                                     node.loop.log.clear()))
+    node._on_trajectory_raw(big_trajectory_cdr(BIG))
+    assert calls == [] and node.loop.rejected == 1 and not node.loop.trajs
+    assert logged == [('error', f'trajectory refused: trajectory has {BIG} points, more '
+                                f'than max_trajectory_points = 100000 (no motion)')]
+    # a plan of too many poses, the same way
+    poses = [cv.Reference(0.01 * k, 0.01 * k, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+             for k in range(100_001)]
+    node._on_plan_raw(serialize_message(cv.path_msg(poses, 0, 'odom')))
+    assert calls == [] and node.loop.rejected == 2
+    assert 'plan has 100001 poses, more than max_trajectory_points' in logged[-1][1]
+    # within the limit: deserialized once and tracked
+    node._on_trajectory_raw(big_trajectory_cdr(50))
+    assert calls == [MultiDOFJointTrajectory] and len(node.loop.trajs) == 1
+
+
+@pytest.mark.load_tolerant   # a lockstep run
+def test_command_stream_goes_on_across_the_refusal() -> None:
+    dt, k_steps, at = 0.01, 300, 100
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    common = {'lockstep': True, 'use_sim_time': True}
+    big = big_trajectory_cdr(BIG)
+    with claim_domain() as domain:
+        procs = [start_node('smc_tracker.ros.controller_node', CONFIG, domain,
+                            extra_params=common)]
+        try:
+            with TestGraph(domain) as g:
+                odom = g.subscribe('odom', Odometry)
+                cmds = g.subscribe('wheel_torques', Float64MultiArray)
+                g.subscribe('controller_state', Float64MultiArray)
+                pub = g.node.create_publisher(MultiDOFJointTrajectory, 'trajectory', latched)
+                pub.publish(cv.trajectory_to_msg(from_reference(condition2(), 17.0, 0.05), 0,
+                                                 'odom'))
+                assert wait_for_controller(g, 30.0)
+                procs.append(start_node(
+                    'smc_tracker.ros.robot_node', CONFIG, domain,
+                    extra_params={**common, 'publish_clock': True,
+                                  'max_duration': k_steps * dt, 'lockstep_subscribers': 2}))
+                g.wait_for_messages('odom', at, 120.0)
+                bad = g.node.create_publisher(MultiDOFJointTrajectory, 'trajectory', latched)
+                bad.publish(big)
+                g.wait_for_messages('odom', k_steps + 1, 180.0)
+                wait_for(lambda: len({cv.command_stamp(m) for m in cmds}) >= k_steps,
+                         20.0, g.spin_once)
+                time.sleep(0.3)
+                g.spin_for(0.3)
+        finally:
+            outs = []
+            for p in procs:
+                stop_node(p)
+                outs.append(p.communicate()[0])
+    ctl = outs[0]
+    assert ctl.count(f'trajectory has {BIG} points, more than max_trajectory_points') == 1, \
+        ctl[-3000:]
+    stamps = sorted({cv.command_stamp(m) for m in cmds} - {None})
+    odom_stamps = sorted({cv.time_to_ns(m.header.stamp) for m in odom})
+    # one command for every odometry stamp but the last (the run's end), none missing
+    assert stamps == odom_stamps[:len(stamps)] and len(stamps) >= k_steps, (
+        len(stamps), len(odom_stamps))
+    assert all(not cv.command_brake(m) for m in cmds), 'a stop in the stream'
