@@ -70,6 +70,7 @@ __all__ = ['SmcController', 'main']
 
 STATUS_TRACKING = cv.STATUS_TRACKING
 _WAIT_PERIOD = 0.05  # [s] wall: status period while the control timer does not run
+_SLOW_ODOM = 2.0     # a measured odometry period beyond this many dt is warned about (once)
 
 
 class SmcController(Node):
@@ -102,6 +103,7 @@ class SmcController(Node):
         self.tracking_since_stop = False
         self.last_command: Any = None
         self.readers_ready = False   # lockstep: the per-step topics' readers have matched
+        self.odom_slow = False       # the odometry period was last found beyond _SLOW_ODOM dt
         self.last_tick_wall = -1e9                      # [s] monotonic, last control tick
         self.last_wait_state = 0.0                      # [s] monotonic
         self.last_wait_status = STATUS_TRACKING         # status the watchdog last published
@@ -220,6 +222,8 @@ class SmcController(Node):
                 self.cmd_pub.publish(self.last_command)
             return
         ok = self.loop.on_odometry(stamp, state, frame, wall)
+        if ok:
+            self._check_odom_period()
         if not ok:
             if self.odom_triggered:
                 self._tick()
@@ -228,6 +232,28 @@ class SmcController(Node):
         elif self.odom_triggered:
             self._tick()
         self._drain_log()
+
+    def _check_odom_period(self) -> None:
+        """
+        Warn once when the odometry comes much slower than ``dt`` (median of the last periods).
+
+        The law's period follows the measured odometry period only up to
+        10 dt (``ControllerLoop.period``); a slower robot gets commands built
+        for a shorter period than they last. One warning when the median goes
+        beyond ``_SLOW_ODOM`` dt, another only after it came back below.
+        """
+        periods = self.loop.periods
+        if self.lockstep or len(periods) < (periods.maxlen or 0):
+            return
+        med = sorted(periods)[len(periods) // 2] / cv.NS   # [s]
+        slow = med > _SLOW_ODOM * self.dt
+        if slow and not self.odom_slow:
+            self.loop.log.append((
+                'warning', f'odometry period {med:.3g} s (median of the last {len(periods)}) '
+                           f'is more than {_SLOW_ODOM:g} x dt = {_SLOW_ODOM * self.dt:g} s: '
+                           f'the law integrates over at most {min(10.0 * self.dt, 1.0):g} s; '
+                           f'set dt near the odometry period'))
+        self.odom_slow = slow
 
     def _on_reference(self, msg: MultiDOFJointTrajectory) -> None:
         try:
