@@ -36,6 +36,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 pytestmark = pytest.mark.ros
 
 BIG = 200_000
+NS = 1_000_000_000
 
 
 def big_trajectory_cdr(n: int, frame: str = 'odom') -> bytes:
@@ -164,3 +165,36 @@ def test_command_stream_goes_on_across_the_refusal() -> None:
     assert stamps == odom_stamps[:len(stamps)] and len(stamps) >= k_steps, (
         len(stamps), len(odom_stamps))
     assert all(not cv.command_brake(m) for m in cmds), 'a stop in the stream'
+
+
+def test_a_large_trajectory_is_converted_off_the_control_thread(
+        node: SmcController, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Control steps go on while a worker deserializes; the trajectory is taken at a step."""
+    import threading
+    release = threading.Event()
+    order: list[str] = []
+    real = controller_node.deserialize_message
+
+    def held(raw: bytes, msg_type: object) -> object:
+        order.append(f'deserialize on {threading.current_thread().name}')
+        assert release.wait(30.0)
+        return real(raw, msg_type)
+
+    monkeypatch.setattr(controller_node, 'deserialize_message', held)
+    node._on_trajectory_raw(big_trajectory_cdr(5000))
+    order.append('callback returned')
+    # control steps while the worker is held: odometry taken, steps answered
+    for k in range(5):
+        node._on_odom(cv.odom_cdr((0.0, 0.0, 0.0, 0.0, 0.0), NS + k * 10_000_000))
+    assert node.loop.odom is not None and node.loop.odom[0] == NS + 40_000_000
+    assert not node.loop.trajs
+    release.set()
+    node._jobs.join()
+    assert order[0] == 'callback returned'
+    assert order[1] == 'deserialize on trajectory_worker'
+    assert not node.loop.trajs            # taken by the control thread, at its next step
+    node._on_odom(cv.odom_cdr((0.0, 0.0, 0.0, 0.0, 0.0), NS + 50_000_000))
+    assert len(node.loop.trajs) == 1 and len(node.loop.trajs[0].traj.points) == 5000
+    # a small one is taken at once, on the callback's thread
+    node._on_trajectory_raw(big_trajectory_cdr(10))
+    assert len(node.loop.trajs) >= 1 and order[-1] == 'deserialize on MainThread'

@@ -40,6 +40,8 @@ from __future__ import annotations
 
 from collections import deque
 import math
+import queue
+import threading
 import time
 from typing import Any
 
@@ -71,6 +73,7 @@ __all__ = ['SmcController', 'main']
 STATUS_TRACKING = cv.STATUS_TRACKING
 _WAIT_PERIOD = 0.05  # [s] wall: status period while the control timer does not run
 _SLOW_ODOM = 2.0     # a measured odometry period beyond this many dt is warned about (once)
+_ASYNC_POINTS = 1000  # a trajectory or plan of more points is converted off the control thread
 
 
 class SmcController(Node):
@@ -104,6 +107,10 @@ class SmcController(Node):
         self.last_command: Any = None
         self.readers_ready = False   # lockstep: the per-step topics' readers have matched
         self.odom_slow = False       # the odometry period was last found beyond _SLOW_ODOM dt
+        # large trajectories and plans: converted by a worker thread, taken by the control one
+        self._jobs: queue.Queue[tuple[str, bytes]] = queue.Queue()
+        self._ready: deque[tuple[str, Any, str]] = deque()
+        self._worker: threading.Thread | None = None
         self.last_tick_wall = -1e9                      # [s] monotonic, last control tick
         self.last_wait_state = 0.0                      # [s] monotonic
         self.last_wait_status = STATUS_TRACKING         # status the watchdog last published
@@ -206,6 +213,8 @@ class SmcController(Node):
 
     # inputs -----------------------------------------------------------------------------
     def _on_odom(self, msg: bytes) -> None:
+        if self._ready:
+            self._apply_ready()
         wall = time.monotonic()
         try:   # a raw subscription: the serialized message
             stamp, state, frame = cv.odom_from_cdr(msg)
@@ -281,28 +290,79 @@ class SmcController(Node):
         self._drain_log()
         return True
 
-    def _deserialized(self, raw: bytes, msg_type: Any, source: str) -> Any:
-        """Return the message of ``raw``; None (refused with the reason) if it does not parse."""
-        try:
-            return deserialize_message(raw, msg_type)
-        except Exception as exc:  # noqa: BLE001 (any failure of the C conversion)
-            self.loop.trajectory_error(source, f'{source} does not deserialize: {exc}')
-            self._drain_log()
-            return None
-
     def _on_trajectory_raw(self, raw: bytes) -> None:
-        if self._too_large('trajectory', cv.trajectory_points_cdr(raw), 'points'):
+        count = cv.trajectory_points_cdr(raw)
+        if self._too_large('trajectory', count, 'points'):
             return
-        msg = self._deserialized(raw, MultiDOFJointTrajectory, 'trajectory')
-        if msg is not None:
-            self._on_trajectory(msg)
+        self._receive('trajectory', raw, count)
 
     def _on_plan_raw(self, raw: bytes) -> None:
-        if self._too_large('plan', cv.path_poses_cdr(raw), 'poses'):
+        count = cv.path_poses_cdr(raw)
+        if self._too_large('plan', count, 'poses'):
             return
-        msg = self._deserialized(raw, Path, 'plan')
-        if msg is not None:
-            self._on_plan(msg)
+        self._receive('plan', raw, count)
+
+    def _receive(self, source: str, raw: bytes, count: int | None) -> None:
+        """
+        Deserialize and convert a trajectory or plan: here, or off the control thread.
+
+        A message of more than ``_ASYNC_POINTS`` points (or of unknown count)
+        outside lockstep goes to the worker thread, so the commands, stops
+        and statuses go on while rclpy deserializes it (it lets the other
+        threads run); the result is taken by the control thread at its next
+        step (:meth:`_apply_ready`). In lockstep it is taken at once, so the
+        step it starts on does not depend on the machine.
+        """
+        if self.lockstep or (count is not None and count <= _ASYNC_POINTS):
+            self._apply(self._convert(source, raw))
+            return
+        if self._worker is None:
+            self._worker = threading.Thread(target=self._work, name='trajectory_worker',
+                                            daemon=True)
+            self._worker.start()
+        self._jobs.put((source, raw))
+
+    def _work(self) -> None:
+        """Worker thread: convert the queued messages, in order, into ``_ready``."""
+        while True:
+            source, raw = self._jobs.get()
+            self._ready.append(self._convert(source, raw))
+            self._jobs.task_done()
+
+    def _convert(self, source: str, raw: bytes) -> tuple[str, Any, str]:
+        """
+        Return (source, (start, frame, trajectory) or None, error text) of a serialized message.
+
+        Touches nothing the control thread writes (it reads the latest
+        odometry for a plan's or a go-to's start).
+        """
+        msg_type = MultiDOFJointTrajectory if source == 'trajectory' else Path
+        try:
+            msg = deserialize_message(raw, msg_type)
+        except Exception as exc:  # noqa: BLE001 (any failure of the C conversion)
+            return source, None, f'{source} does not deserialize: {exc}'
+        try:
+            return source, (self._trajectory_of(msg) if source == 'trajectory'
+                            else self._plan_of(msg)), ''
+        except ValueError as exc:
+            return source, None, str(exc)
+
+    def _apply(self, result: tuple[str, Any, str]) -> None:
+        """Take a converted trajectory or plan (control thread), or refuse it with its reason."""
+        source, got, error = result
+        if got is None:
+            self.loop.trajectory_error(source, error)
+        else:
+            start, frame, traj = got
+            self.loop.on_trajectory(start, frame, traj, source)
+            if self.lockstep and source == 'trajectory':
+                self._emit(self.loop.lockstep_steps(time.monotonic()))
+        self._drain_log()
+
+    def _apply_ready(self) -> None:
+        """Take what the worker thread has converted (called by the control thread)."""
+        while self._ready:
+            self._apply(self._ready.popleft())
 
     def _plan_limits(self, v_max: float | None = None) -> PlanLimits:
         f = self.pm.flat
@@ -311,45 +371,52 @@ class SmcController(Node):
                           w_max=f['plan.w_max'], spacing=f['plan.spacing'],
                           smoothing=f['plan.smoothing'], join_distance=f['plan.join_distance'])
 
+    def _trajectory_of(self, msg: MultiDOFJointTrajectory) -> tuple[int, str, Any]:
+        """Return (start [ns], frame, trajectory) of a message; ValueError naming the problem."""
+        start, frame, traj = cv.msg_to_trajectory(msg, self.pm.flat['max_trajectory_points'])
+        if len(traj.points) == 1:
+            # an untimed go-to: timed from the robot at goto_speed, starting now
+            odom = self.loop.odom
+            if odom is None:
+                text = ('a one-point trajectory (an untimed go-to) needs odometry of the '
+                        'robot first')
+                raise TrajectoryError(text)
+            goal = traj.points[0]
+            traj = time_goto(odom[1], (goal.x, goal.y, goal.theta),
+                             self._plan_limits(self.pm.flat['goto_speed']))
+            start = 0
+        return start, frame, traj
+
+    def _plan_of(self, msg: Path) -> tuple[int, str, Any]:
+        """Return (0 = the next step, frame, timed plan) of a Path; ValueError naming it."""
+        f = self.pm.flat
+        _stamp, frame, poses = cv.path_to_poses(msg)   # its stamp is when it was planned
+        if len(poses) > f['max_trajectory_points']:
+            text = (f'plan has {len(poses)} poses, more than max_trajectory_points = '
+                    f'{f["max_trajectory_points"]}')
+            raise TrajectoryError(text)
+        odom = self.loop.odom
+        traj = time_plan(poses, self._plan_limits(), odom[1] if odom is not None else None,
+                         f['max_trajectory_points'])
+        return 0, frame, traj
+
     def _on_trajectory(self, msg: MultiDOFJointTrajectory) -> None:
+        """Take a trajectory message (deserialized), on this thread."""
         try:
-            start, frame, traj = cv.msg_to_trajectory(msg, self.pm.flat['max_trajectory_points'])
-            if len(traj.points) == 1:
-                # an untimed go-to: timed from the robot at goto_speed, starting now
-                if self.loop.odom is None:
-                    text = ('a one-point trajectory (an untimed go-to) needs odometry of '
-                            'the robot first')
-                    raise TrajectoryError(text)
-                goal = traj.points[0]
-                traj = time_goto(self.loop.odom[1], (goal.x, goal.y, goal.theta),
-                                 self._plan_limits(self.pm.flat['goto_speed']))
-                start = 0
+            got = self._trajectory_of(msg)
         except ValueError as exc:
-            self.loop.trajectory_error('trajectory', str(exc))
+            self._apply(('trajectory', None, str(exc)))
         else:
-            self.loop.on_trajectory(start, frame, traj, 'trajectory')
-            if self.lockstep:
-                self._emit(self.loop.lockstep_steps(time.monotonic()))
-        self._drain_log()
+            self._apply(('trajectory', got, ''))
 
     def _on_plan(self, msg: Path) -> None:
-        f = self.pm.flat
+        """Take a plan message (deserialized), on this thread."""
         try:
-            stamp, frame, poses = cv.path_to_poses(msg)
-            if len(poses) > f['max_trajectory_points']:
-                text = (f'plan has {len(poses)} poses, more than max_trajectory_points = '
-                        f'{f["max_trajectory_points"]}')
-                raise TrajectoryError(text)
-            start_state = self.loop.odom[1] if self.loop.odom is not None else None
-            traj = time_plan(poses, self._plan_limits(), start_state,
-                             f['max_trajectory_points'])
+            got = self._plan_of(msg)
         except ValueError as exc:
-            self.loop.trajectory_error('plan', str(exc))
+            self._apply(('plan', None, str(exc)))
         else:
-            # a plan starts on the next control step (its stamp is when it was planned)
-            del stamp
-            self.loop.on_trajectory(0, frame, traj, 'plan')
-        self._drain_log()
+            self._apply(('plan', got, ''))
 
     def _on_activate(self, act: ActiveTrajectory) -> None:
         assert act.start is not None
@@ -495,6 +562,8 @@ class SmcController(Node):
 
     def _tick(self) -> None:
         """Step on the latest odometry and reference, or a stop (timer tick or odom arrival)."""
+        if self._ready:
+            self._apply_ready()
         self.last_tick_wall = time.monotonic()
         now = now_ns(self.get_clock())
         step = self.loop.tick(now, self.last_tick_wall)
@@ -512,6 +581,8 @@ class SmcController(Node):
         (within ``max(dt, _WAIT_PERIOD / 2)`` of it), an unchanged one again
         every ``_WAIT_PERIOD`` of wall time.
         """
+        if self._ready:
+            self._apply_ready()
         wall = time.monotonic()
         if wall - self.last_tick_wall <= max(2.0 * self.dt, _WAIT_PERIOD):
             return
