@@ -16,7 +16,12 @@ at rest) plus ``controller_state`` every step (not published while it has no
 subscriber, unless its durability is overridden: a volatile topic would
 deliver it to no one). The torque commands and ``controller_state`` go out
 serialized (``conversions.torques_cdr``, ``controller_state_cdr``), the
-odometry is read from its bytes (``conversions.odom_from_cdr``). Every trajectory it starts
+odometry is read from its bytes (``conversions.odom_from_cdr``). The ``trajectory`` and
+``plan`` subscriptions are raw too: the point count is read from the bytes and a message
+over ``max_trajectory_points`` refused undeserialized; one of more than ``_ASYNC_POINTS``
+points is deserialized and converted by a worker thread outside lockstep and taken by the
+control thread at its next step. A one-point trajectory is an untimed go-to, timed from
+the robot at ``goto_speed`` (``path_timing.time_goto``). Every trajectory it starts
 tracking is republished, with its resolved start stamp, on
 ``active_trajectory`` (transient local) for RViz and bags.
 
