@@ -198,3 +198,25 @@ def test_a_large_trajectory_is_converted_off_the_control_thread(
     # a small one is taken at once, on the callback's thread
     node._on_trajectory_raw(big_trajectory_cdr(10))
     assert len(node.loop.trajs) >= 1 and order[-1] == 'deserialize on MainThread'
+
+
+def test_out_of_memory_refuses_the_message_and_nothing_else_breaks(
+        node: SmcController, monkeypatch: pytest.MonkeyPatch) -> None:
+    def no_memory(raw: bytes, msg_type: object) -> object:
+        raise MemoryError
+
+    monkeypatch.setattr(controller_node, 'deserialize_message', no_memory)
+    logged: list[tuple[str, str]] = []
+    monkeypatch.setattr(node, '_drain_log', lambda: (logged.extend(node.loop.log),
+                                                     node.loop.log.clear()))
+    raw = big_trajectory_cdr(20)
+    node._on_trajectory_raw(raw)
+    assert node.loop.rejected == 1 and not node.loop.trajs
+    assert logged == [('error', f'trajectory refused: trajectory of {len(raw)} bytes does not '
+                                'fit in memory (no motion)')]
+    monkeypatch.setattr(controller_node, 'time_plan', lambda *a, **k: no_memory(b'', None))
+    monkeypatch.setattr(controller_node, 'deserialize_message', rclpy.serialization.
+                        deserialize_message)
+    poses = [cv.Reference(0.0, 0.1 * k, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0) for k in range(5)]
+    node._on_plan_raw(serialize_message(cv.path_msg(poses, 0, 'odom')))
+    assert node.loop.rejected == 2 and 'does not fit in memory' in logged[-1][1]

@@ -344,6 +344,8 @@ class SmcController(Node):
         msg_type = MultiDOFJointTrajectory if source == 'trajectory' else Path
         try:
             msg = deserialize_message(raw, msg_type)
+        except MemoryError:
+            return source, None, f'{source} of {len(raw)} bytes does not fit in memory'
         except Exception as exc:  # noqa: BLE001 (any failure of the C conversion)
             return source, None, f'{source} does not deserialize: {exc}'
         try:
@@ -351,6 +353,9 @@ class SmcController(Node):
                             else self._plan_of(msg)), ''
         except ValueError as exc:
             return source, None, str(exc)
+        except MemoryError:   # linear in the points, but max_trajectory_points may be large
+            del msg
+            return source, None, f'{source} of {len(raw)} bytes does not fit in memory'
 
     def _apply(self, result: tuple[str, Any, str]) -> None:
         """Take a converted trajectory or plan (control thread), or refuse it with its reason."""
