@@ -60,7 +60,7 @@
     #   hold_k_theta, hold_radius, hold_heading, stop_repeats, diagnostics_period, at_end,
     #   reference_input, max_trajectory_points, measured_period, stamp_tolerance, catch_up_margin,
     #   follow_tolerance, plan.v_max, plan.a_max, plan.lateral_a_max, plan.w_max, plan.spacing,
-    #   plan.smoothing, plan.join_distance
+    #   plan.smoothing, plan.join_distance, goto_speed
     use_sim_time: false
     controller: 'smc'  # controller type
     law: 'proposed'  # reaching law: sign (18), power (20), proposed (21)

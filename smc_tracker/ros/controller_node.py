@@ -16,7 +16,12 @@ is held at rest) plus ``controller_state`` every step (not published while it ha
 subscriber, unless its durability is overridden: a volatile topic would
 deliver it to no one). The torque commands and ``controller_state`` go out
 serialized (``conversions.torques_cdr``, ``controller_state_cdr``), the
-odometry is read from its bytes (``conversions.odom_from_cdr``). Every trajectory it starts
+odometry is read from its bytes (``conversions.odom_from_cdr``). The ``trajectory`` and
+``plan`` subscriptions are raw too: the point count is read from the bytes and a message
+over ``max_trajectory_points`` refused undeserialized; one of more than ``_ASYNC_POINTS``
+points is deserialized and converted by a worker thread outside lockstep and taken by the
+control thread at its next step. A one-point trajectory is an untimed go-to, timed from
+the robot at ``goto_speed`` (``path_timing.time_goto``). Every trajectory it starts
 tracking is republished, with its resolved start stamp, on
 ``active_trajectory`` (transient local) for RViz and bags.
 
@@ -40,6 +45,8 @@ from __future__ import annotations
 
 from collections import deque
 import math
+import queue
+import threading
 import time
 from typing import Any
 
@@ -49,9 +56,10 @@ from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from smc_tracker import interface as ifc
 from smc_tracker.core.controllers import Command, ControllerParams
-from smc_tracker.core.path_timing import PlanLimits, time_plan
+from smc_tracker.core.path_timing import PlanLimits, time_goto, time_plan
 from smc_tracker.core.references import Reference
 from smc_tracker.core.trajectory import TrajectoryError
 from smc_tracker.params import controller_params_from
@@ -70,6 +78,8 @@ __all__ = ['SmcController', 'main']
 
 STATUS_TRACKING = cv.STATUS_TRACKING
 _WAIT_PERIOD = 0.05  # [s] wall: status period while the control timer does not run
+_SLOW_ODOM = 2.0     # a measured odometry period beyond this many dt is warned about (once)
+_ASYNC_POINTS = 1000  # a trajectory or plan of more points is converted off the control thread
 
 
 class SmcController(Node):
@@ -108,6 +118,11 @@ class SmcController(Node):
         self.tracking_since_stop = False
         self.last_command: Any = None
         self.readers_ready = False   # lockstep: the per-step topics' readers have matched
+        self.odom_slow = False       # the odometry period was last found beyond _SLOW_ODOM dt
+        # large trajectories and plans: converted by a worker thread, taken by the control one
+        self._jobs: queue.Queue[tuple[str, bytes]] = queue.Queue()
+        self._ready: deque[tuple[str, Any, str]] = deque()
+        self._worker: threading.Thread | None = None
         self.last_tick_wall = -1e9                      # [s] monotonic, last control tick
         self.last_wait_state = 0.0                      # [s] monotonic
         self.last_wait_status = STATUS_TRACKING         # status the watchdog last published
@@ -136,9 +151,13 @@ class SmcController(Node):
                 rq.create_subscription(self, Bool, ifc.REFERENCE_FINISHED, self._on_finished,
                                        latched)
             else:
+                # raw: the point / pose count is read from the bytes and a message over
+                # max_trajectory_points refused before rclpy deserializes it (seconds for
+                # 200,000 points, while no command, stop or status would go out)
                 rq.create_subscription(self, MultiDOFJointTrajectory, ifc.TRAJECTORY,
-                                       self._on_trajectory, latched)
-                rq.create_subscription(self, Path, ifc.PLAN, self._on_plan, latched)
+                                       self._on_trajectory_raw, latched, raw=True)
+                rq.create_subscription(self, Path, ifc.PLAN, self._on_plan_raw, latched,
+                                       raw=True)
             self.diag_pub: Any = None
             if f['diagnostics_period'] > 0.0:
                 self.diag_pub = rq.create_publisher(self, DiagnosticArray, ifc.DIAGNOSTICS,
@@ -220,6 +239,8 @@ class SmcController(Node):
 
     # inputs -----------------------------------------------------------------------------
     def _on_odom(self, msg: bytes) -> None:
+        if self._ready:
+            self._apply_ready()
         wall = time.monotonic()
         now = now_ns(self.get_clock())
         try:   # a raw subscription: the serialized message
@@ -237,6 +258,8 @@ class SmcController(Node):
                 self.cmd_pub.publish(self.last_command)
             return
         ok = self.loop.on_odometry(stamp, state, frame, wall, now)
+        if ok:
+            self._check_odom_period()
         if not ok:
             if self.odom_triggered:
                 self._tick()
@@ -245,6 +268,28 @@ class SmcController(Node):
         elif self.odom_triggered:
             self._tick()
         self._drain_log()
+
+    def _check_odom_period(self) -> None:
+        """
+        Warn once when the odometry comes much slower than ``dt`` (median of the last periods).
+
+        The law's period follows the measured odometry period only up to
+        10 dt (``ControllerLoop.period``); a slower robot gets commands built
+        for a shorter period than they last. One warning when the median goes
+        beyond ``_SLOW_ODOM`` dt, another only after it came back below.
+        """
+        periods = self.loop.periods
+        if self.lockstep or len(periods) < (periods.maxlen or 0):
+            return
+        med = sorted(periods)[len(periods) // 2] / cv.NS   # [s]
+        slow = med > _SLOW_ODOM * self.dt
+        if slow and not self.odom_slow:
+            self.loop.log.append((
+                'warning', f'odometry period {med:.3g} s (median of the last {len(periods)}) '
+                           f'is more than {_SLOW_ODOM:g} x dt = {_SLOW_ODOM * self.dt:g} s: '
+                           f'the law integrates over at most {min(10.0 * self.dt, 1.0):g} s; '
+                           f'set dt near the odometry period'))
+        self.odom_slow = slow
 
     def _on_reference(self, msg: MultiDOFJointTrajectory) -> None:
         try:
@@ -262,38 +307,148 @@ class SmcController(Node):
         self.loop.on_finished(bool(msg.data))
         self._drain_log()
 
-    def _on_trajectory(self, msg: MultiDOFJointTrajectory) -> None:
+    def _too_large(self, source: str, count: int | None, what: str) -> bool:
+        """Refuse (status, one log line) a serialized message of more than the point limit."""
+        limit = self.pm.flat['max_trajectory_points']
+        if count is None or count <= limit:
+            return False
+        self.loop.trajectory_error(
+            source, f'{source} has {count} {what}, more than max_trajectory_points = {limit}')
+        self._drain_log()
+        return True
+
+    def _on_trajectory_raw(self, raw: bytes) -> None:
+        count = cv.trajectory_points_cdr(raw)
+        if self._too_large('trajectory', count, 'points'):
+            return
+        self._receive('trajectory', raw, count)
+
+    def _on_plan_raw(self, raw: bytes) -> None:
+        count = cv.path_poses_cdr(raw)
+        if self._too_large('plan', count, 'poses'):
+            return
+        self._receive('plan', raw, count)
+
+    def _receive(self, source: str, raw: bytes, count: int | None) -> None:
+        """
+        Deserialize and convert a trajectory or plan: here, or off the control thread.
+
+        A message of more than ``_ASYNC_POINTS`` points (or of unknown count)
+        outside lockstep goes to the worker thread, so the commands, stops
+        and statuses go on while rclpy deserializes it (it lets the other
+        threads run); the result is taken by the control thread at its next
+        step (:meth:`_apply_ready`). In lockstep it is taken at once, so the
+        step it starts on does not depend on the machine.
+        """
+        if self.lockstep or (count is not None and count <= _ASYNC_POINTS):
+            self._apply(self._convert(source, raw))
+            return
+        if self._worker is None:
+            self._worker = threading.Thread(target=self._work, name='trajectory_worker',
+                                            daemon=True)
+            self._worker.start()
+        self._jobs.put((source, raw))
+
+    def _work(self) -> None:
+        """Worker thread: convert the queued messages, in order, into ``_ready``."""
+        while True:
+            source, raw = self._jobs.get()
+            self._ready.append(self._convert(source, raw))
+            self._jobs.task_done()
+
+    def _convert(self, source: str, raw: bytes) -> tuple[str, Any, str]:
+        """
+        Return (source, (start, frame, trajectory) or None, error text) of a serialized message.
+
+        Touches nothing the control thread writes (it reads the latest
+        odometry for a plan's or a go-to's start).
+        """
+        msg_type = MultiDOFJointTrajectory if source == 'trajectory' else Path
         try:
-            start, frame, traj = cv.msg_to_trajectory(msg, self.pm.flat['max_trajectory_points'])
+            msg = deserialize_message(raw, msg_type)
+        except MemoryError:
+            return source, None, f'{source} of {len(raw)} bytes does not fit in memory'
+        except Exception as exc:  # noqa: BLE001 (any failure of the C conversion)
+            return source, None, f'{source} does not deserialize: {exc}'
+        try:
+            return source, (self._trajectory_of(msg) if source == 'trajectory'
+                            else self._plan_of(msg)), ''
         except ValueError as exc:
-            self.loop.trajectory_error('trajectory', str(exc))
+            return source, None, str(exc)
+        except MemoryError:   # linear in the points, but max_trajectory_points may be large
+            del msg
+            return source, None, f'{source} of {len(raw)} bytes does not fit in memory'
+
+    def _apply(self, result: tuple[str, Any, str]) -> None:
+        """Take a converted trajectory or plan (control thread), or refuse it with its reason."""
+        source, got, error = result
+        if got is None:
+            self.loop.trajectory_error(source, error)
         else:
-            self.loop.on_trajectory(start, frame, traj, 'trajectory')
-            if self.lockstep:
+            start, frame, traj = got
+            self.loop.on_trajectory(start, frame, traj, source)
+            if self.lockstep and source == 'trajectory':
                 self._emit(self.loop.lockstep_steps(time.monotonic()))
         self._drain_log()
 
-    def _on_plan(self, msg: Path) -> None:
+    def _apply_ready(self) -> None:
+        """Take what the worker thread has converted (called by the control thread)."""
+        while self._ready:
+            self._apply(self._ready.popleft())
+
+    def _plan_limits(self, v_max: float | None = None) -> PlanLimits:
         f = self.pm.flat
-        try:
-            stamp, frame, poses = cv.path_to_poses(msg)
-            if len(poses) > f['max_trajectory_points']:
-                text = (f'plan has {len(poses)} poses, more than max_trajectory_points = '
-                        f'{f["max_trajectory_points"]}')
+        return PlanLimits(v_max=f['plan.v_max'] if v_max is None else v_max,
+                          a_max=f['plan.a_max'], lateral_a_max=f['plan.lateral_a_max'],
+                          w_max=f['plan.w_max'], spacing=f['plan.spacing'],
+                          smoothing=f['plan.smoothing'], join_distance=f['plan.join_distance'])
+
+    def _trajectory_of(self, msg: MultiDOFJointTrajectory) -> tuple[int, str, Any]:
+        """Return (start [ns], frame, trajectory) of a message; ValueError naming the problem."""
+        start, frame, traj = cv.msg_to_trajectory(msg, self.pm.flat['max_trajectory_points'])
+        if len(traj.points) == 1:
+            # an untimed go-to: timed from the robot at goto_speed, starting now
+            odom = self.loop.odom
+            if odom is None:
+                text = ('a one-point trajectory (an untimed go-to) needs odometry of the '
+                        'robot first')
                 raise TrajectoryError(text)
-            start_state = self.loop.odom[1] if self.loop.odom is not None else None
-            lim = PlanLimits(v_max=f['plan.v_max'], a_max=f['plan.a_max'],
-                             lateral_a_max=f['plan.lateral_a_max'], w_max=f['plan.w_max'],
-                             spacing=f['plan.spacing'], smoothing=f['plan.smoothing'],
-                             join_distance=f['plan.join_distance'])
-            traj = time_plan(poses, lim, start_state, f['max_trajectory_points'])
+            goal = traj.points[0]
+            traj = time_goto(odom[1], (goal.x, goal.y, goal.theta),
+                             self._plan_limits(self.pm.flat['goto_speed']))
+            start = 0
+        return start, frame, traj
+
+    def _plan_of(self, msg: Path) -> tuple[int, str, Any]:
+        """Return (0 = the next step, frame, timed plan) of a Path; ValueError naming it."""
+        f = self.pm.flat
+        _stamp, frame, poses = cv.path_to_poses(msg)   # its stamp is when it was planned
+        if len(poses) > f['max_trajectory_points']:
+            text = (f'plan has {len(poses)} poses, more than max_trajectory_points = '
+                    f'{f["max_trajectory_points"]}')
+            raise TrajectoryError(text)
+        odom = self.loop.odom
+        traj = time_plan(poses, self._plan_limits(), odom[1] if odom is not None else None,
+                         f['max_trajectory_points'])
+        return 0, frame, traj
+
+    def _on_trajectory(self, msg: MultiDOFJointTrajectory) -> None:
+        """Take a trajectory message (deserialized), on this thread."""
+        try:
+            got = self._trajectory_of(msg)
         except ValueError as exc:
-            self.loop.trajectory_error('plan', str(exc))
+            self._apply(('trajectory', None, str(exc)))
         else:
-            # a plan starts on the next control step (its stamp is when it was planned)
-            del stamp
-            self.loop.on_trajectory(0, frame, traj, 'plan')
-        self._drain_log()
+            self._apply(('trajectory', got, ''))
+
+    def _on_plan(self, msg: Path) -> None:
+        """Take a plan message (deserialized), on this thread."""
+        try:
+            got = self._plan_of(msg)
+        except ValueError as exc:
+            self._apply(('plan', None, str(exc)))
+        else:
+            self._apply(('plan', got, ''))
 
     def _on_activate(self, act: ActiveTrajectory) -> None:
         assert act.start is not None
@@ -439,6 +594,8 @@ class SmcController(Node):
 
     def _tick(self) -> None:
         """Step on the latest odometry and reference, or a stop (timer tick or odom arrival)."""
+        if self._ready:
+            self._apply_ready()
         self.last_tick_wall = time.monotonic()
         now = now_ns(self.get_clock())
         step = self.loop.tick(now, self.last_tick_wall)
@@ -456,6 +613,8 @@ class SmcController(Node):
         (within ``max(dt, _WAIT_PERIOD / 2)`` of it), an unchanged one again
         every ``_WAIT_PERIOD`` of wall time.
         """
+        if self._ready:
+            self._apply_ready()
         wall = time.monotonic()
         if wall - self.last_tick_wall <= max(2.0 * self.dt, _WAIT_PERIOD):
             return

@@ -31,7 +31,8 @@ from smc_tracker.core.references import Trajectory
 from smc_tracker.core.simulate import RunSpec, simulate
 from smc_tracker.errors import BadInputError
 from smc_tracker.tools import options
-from smc_tracker.tools.common import load_config as _load_config, make_trajectory
+from smc_tracker.tools.common import (_csv_rows, load_config as _load_config,  # noqa: F401
+                                      make_trajectory, MAX_WAYPOINT_ROWS)
 from smc_tracker.tools.options import parse_pose
 
 __all__ = ['TRAJECTORIES', 'Setup', 'add_arguments', 'main', 'parse_pose', 'build_setup',
@@ -72,9 +73,11 @@ def add_arguments(parser: argparse.ArgumentParser, shared: bool = True) -> None:
     if shared:
         options.add_groups(parser, SHARED)
     parser.add_argument('--duration', metavar='S', type=float, default=None,
-                        help='simulated time [s] (default: the trajectory duration)')
+                        help='simulated time [s] (default: the trajectory duration); at most '
+                             f'{MAX_STEPS} steps of --dt')
     parser.add_argument('--dt', metavar='S', type=float, default=None,
-                        help='control and integration step [s] (default 0.001)')
+                        help='control and integration step [s] (default 0.001), in '
+                             f'[{DT_RANGE[0]:g}, {DT_RANGE[1]:g}]')
     parser.add_argument('--seed', metavar='N', type=int, default=None,
                         help='disturbance seed (default 0)')
     parser.add_argument('--no-disturbance', action='store_true',
@@ -95,6 +98,10 @@ def add_arguments(parser: argparse.ArgumentParser, shared: bool = True) -> None:
                              'per-segment lists SEGMENT_KEYS; schema_version 2)')
     parser.add_argument('--plot', metavar='DIR', default=None,
                         help='write PNG figures (XY, errors, surfaces, controls) into DIR')
+
+
+MAX_STEPS = 1_000_000          # steps of one run (--duration / --dt): about 0.8 GB of records
+DT_RANGE = (1e-6, 0.1)         # [s] --dt: the core's smallest step, the largest offline step
 
 
 def build_setup(args: argparse.Namespace) -> Setup:
@@ -126,11 +133,16 @@ def build_setup(args: argparse.Namespace) -> Setup:
         msg = f'--duration must be a finite number > 0 [s], got {duration!r}'
         raise BadInputError(msg)
     dt = args.dt if args.dt is not None else float(getattr(cfg, 'dt', None) or 0.001)
-    if not (math.isfinite(dt) and 0.0 < dt <= 0.1):
-        msg = f'--dt must be in (0, 0.1] [s], got {dt!r}'
+    if not (math.isfinite(dt) and DT_RANGE[0] <= dt <= DT_RANGE[1]):
+        msg = f'--dt must be in [{DT_RANGE[0]:g}, {DT_RANGE[1]:g}] [s], got {dt!r}'
         raise BadInputError(msg)
     if dt > duration:
         msg = f'--dt ({dt} s) must not exceed --duration ({duration} s)'
+        raise BadInputError(msg)
+    steps = duration / dt
+    if steps > MAX_STEPS:
+        msg = (f'--duration {duration:g} s at --dt {dt:g} s is {steps:.4g} steps, more than '
+               f'{MAX_STEPS} (the bound of one offline run); shorten --duration or raise --dt')
         raise BadInputError(msg)
     over: dict[str, Any] = {'dt': dt}
     if args.controller is not None:
@@ -142,7 +154,11 @@ def build_setup(args: argparse.Namespace) -> Setup:
         over['law'] = args.law
     if args.limits_off:
         over['limits'] = LimitParams.off()
-    params = params.with_(**over)
+    try:
+        params = params.with_(**over)
+    except ValueError as exc:   # the core's own checks of the combination
+        msg = f'the controller parameters are not valid: {exc}'
+        raise BadInputError(msg) from None
     if args.seed is not None:
         if args.seed < 0:
             msg = f'--seed must be an integer >= 0, got {args.seed}'
