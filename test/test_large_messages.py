@@ -184,16 +184,18 @@ def test_a_large_trajectory_is_converted_off_the_control_thread(
     node._on_trajectory_raw(big_trajectory_cdr(5000))
     order.append('callback returned')
     # control steps while the worker is held: odometry taken, steps answered
+    # (stamps near the node clock: a stamp is judged against it)
+    t0 = node.get_clock().now().nanoseconds
     for k in range(5):
-        node._on_odom(cv.odom_cdr((0.0, 0.0, 0.0, 0.0, 0.0), NS + k * 10_000_000))
-    assert node.loop.odom is not None and node.loop.odom[0] == NS + 40_000_000
+        node._on_odom(cv.odom_cdr((0.0, 0.0, 0.0, 0.0, 0.0), t0 + k * 10_000_000))
+    assert node.loop.odom is not None and node.loop.odom[0] == t0 + 40_000_000
     assert not node.loop.trajs
     release.set()
     node._jobs.join()
     assert order[0] == 'callback returned'
     assert order[1] == 'deserialize on trajectory_worker'
     assert not node.loop.trajs            # taken by the control thread, at its next step
-    node._on_odom(cv.odom_cdr((0.0, 0.0, 0.0, 0.0, 0.0), NS + 50_000_000))
+    node._on_odom(cv.odom_cdr((0.0, 0.0, 0.0, 0.0, 0.0), t0 + 50_000_000))
     assert len(node.loop.trajs) == 1 and len(node.loop.trajs[0].traj.points) == 5000
     # a small one is taken at once, on the callback's thread
     node._on_trajectory_raw(big_trajectory_cdr(10))

@@ -24,7 +24,8 @@ NS = 1_000_000_000
 def node(ros_domain: int) -> Iterator[SmcController]:
     ctx = Context()
     rclpy.init(context=ctx, domain_id=ros_domain)
-    n = SmcController(context=ctx)
+    # the stamps run ahead of the wall clock (5 Hz for 6 s): the clock check is widened
+    n = SmcController(context=ctx, cli_args=['--ros-args', '-p', 'stamp_tolerance:=1000000.0'])
     try:
         yield n
     finally:
@@ -46,7 +47,8 @@ def test_slow_odometry_is_warned_once(node: SmcController,
     monkeypatch.setattr(node, '_drain_log', lambda: (logged.extend(node.loop.log),
                                                      node.loop.log.clear()))
     assert node.dt == 0.01
-    t = _feed(node, logged, NS, 10_000_000, 20)           # 100 Hz: no warning
+    t0 = node.get_clock().now().nanoseconds
+    t = _feed(node, logged, t0, 10_000_000, 20)           # 100 Hz: no warning
     assert not [w for w in logged if 'odometry period' in w[1]]
     t = _feed(node, logged, t, 200_000_000, 30)           # 5 Hz
     slow = [w for w in logged if 'odometry period' in w[1]]
