@@ -300,24 +300,23 @@ def test_fuzz_summary_the_controller_counted_rejections(fuzz_graph: dict[str, An
 
 # shutdown --------------------------------------------------------------------------------
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
-def test_signal_makes_the_controller_publish_a_final_stop(domain: int, sig: int) -> None:
+def test_signal_stops_an_idle_controller_quietly(domain: int, sig: int) -> None:
+    """A controller that never tracked exits 0 with no command and no warning."""
     proc = start_node(CONTROLLER, CONFIG, domain)
     try:
         with TestGraph(domain) as g:
-            states = g.subscribe('controller_state', Float64MultiArray)
+            g.subscribe('controller_state', Float64MultiArray)
             cmds = g.subscribe('wheel_torques', Float64MultiArray)
             assert wait_for_controller(g, 30.0)
-            g.spin_for(0.5)   # idle: no command (issue 12), but the writer has matched
+            g.spin_for(0.5)   # idle: no command, but the writer has matched
             proc.send_signal(sig)
             proc.wait(15)
             g.spin_for(0.3)
     finally:
         out = stop_all([proc])[0]
     assert proc.returncode == 0, out
-    last = _state(states[-1])
-    assert last['status'] == cv.STATUS_SHUTDOWN and last['brake'] == 1.0
-    assert cv.command_brake(cmds[-1]) and list(cmds[-1].data) == [0.0, 0.0]
-    assert 'final stop' in out
+    assert cmds == []
+    assert 'final stop' not in out and 'WARN' not in out, out
 
 
 # parameters ------------------------------------------------------------------------------

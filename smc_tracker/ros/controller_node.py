@@ -41,13 +41,14 @@ from __future__ import annotations
 from collections import deque
 import math
 import time
-from typing import Any
+from typing import Any, Callable
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from smc_tracker import interface as ifc
 from smc_tracker.core.controllers import Command, ControllerParams
 from smc_tracker.core.path_timing import PlanLimits, time_plan
@@ -62,6 +63,7 @@ from smc_tracker.ros.declaring import declaring
 from smc_tracker.ros.fastpath import now_ns, ReaderCheck
 from smc_tracker.ros.node_main import run_node
 from smc_tracker.ros.params import ParameterManager
+from smc_tracker.ros.twin_inputs import TwinFilter
 from std_msgs.msg import Bool, Float64MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
@@ -98,6 +100,7 @@ class SmcController(Node):
         self.stop_repeats: int = f['stop_repeats']
         self.stops_sent = self.stop_repeats   # idle: no command until it tracks
         self.commands_sent = 0
+        self.tracked = False            # a tracking command was ever sent
         self.tracking_since_stop = False
         self.last_command: Any = None
         self.readers_ready = False   # lockstep: the per-step topics' readers have matched
@@ -129,9 +132,10 @@ class SmcController(Node):
                 rq.create_subscription(self, Bool, ifc.REFERENCE_FINISHED, self._on_finished,
                                        latched)
             else:
-                rq.create_subscription(self, MultiDOFJointTrajectory, ifc.TRAJECTORY,
-                                       self._on_trajectory, latched)
-                rq.create_subscription(self, Path, ifc.PLAN, self._on_plan, latched)
+                # latched and volatile publishers alike (ros/twin_inputs.py)
+                self._twin_subscriptions(MultiDOFJointTrajectory, ifc.TRAJECTORY,
+                                         self._on_trajectory)
+                self._twin_subscriptions(Path, ifc.PLAN, self._on_plan)
             self.diag_pub: Any = None
             if f['diagnostics_period'] > 0.0:
                 self.diag_pub = rq.create_publisher(self, DiagnosticArray, ifc.DIAGNOSTICS,
@@ -180,9 +184,7 @@ class SmcController(Node):
 
     def _on_params(self, prm: ControllerParams) -> None:
         if hasattr(self, 'loop'):
-            self.loop.set_params(prm)
-        self.get_logger().info(f'controller now {prm.controller}/{prm.law}, k1={prm.k1}, '
-                               f'k2={prm.k2}, p={prm.p}')
+            self.loop.set_params(prm)   # the change is logged once (ParameterManager)
 
     def _drain_log(self) -> None:
         if not self.loop.log:   # the usual step: nothing to log
@@ -223,6 +225,26 @@ class SmcController(Node):
         elif self.odom_triggered:
             self._tick()
         self._drain_log()
+
+    def _twin_subscriptions(self, msg_type: Any, topic: str,
+                            handler: Callable[[Any], None]) -> None:
+        """
+        Read ``topic`` with a transient-local and a volatile subscription, each message once.
+
+        The volatile one has the entity id ``volatile`` (its overrides:
+        ``qos_overrides.<topic>.subscription_volatile.*``).
+        """
+        twins = TwinFilter()
+
+        def make(side: str) -> Callable[[bytes], None]:
+            def take(data: bytes) -> None:
+                if twins.accept(side, data, time.monotonic()):
+                    handler(deserialize_message(data, msg_type))
+            return take
+        rq.create_subscription(self, msg_type, topic, make('latched'), ifc.QOS_LATCHED,
+                               raw=True, tolerated=('DURABILITY',))
+        rq.create_subscription(self, msg_type, topic, make('volatile'), ifc.QosSpec(1),
+                               entity_id='volatile', raw=True)
 
     def _on_reference(self, msg: MultiDOFJointTrajectory) -> None:
         try:
@@ -345,6 +367,7 @@ class SmcController(Node):
             if not self.tracking_since_stop:
                 self.get_logger().info(f'tracking: commands on {self.cmd_pub.topic_name}')
             self.tracking_since_stop = True
+            self.tracked = True
             self.stops_sent = 0
         elif self.stops_sent >= self.stop_repeats:
             return
@@ -488,7 +511,11 @@ class SmcController(Node):
 
         The process then waits until it is acknowledged, as for every message of
         every node (``node_main.wait_for_acks``, from ``run_node`` or the fleet).
+        A controller that never sent a tracking command publishes nothing and
+        logs nothing here (quiet when idle: the robot was never moved by it).
         """
+        if not self.tracked:
+            return
         self.stops_sent = 0          # a final stop is sent even by an idle controller
         for _ in range(max(1, self.stop_repeats)):   # stop_repeats 0: the state only
             self.publish_stop(cv.STATUS_SHUTDOWN, ': final stop')

@@ -17,7 +17,7 @@ from rclpy.signals import SignalHandlerOptions
 from smc_tracker.ros.params import set_process_args, StartupError
 
 __all__ = ['ACK_WAIT', 'ACK_WAIT_LOCKSTEP', 'DRAIN_MAX', 'DRAIN_QUIET', 'ack_budget', 'drain',
-           'run_node', 'wait_for_acks']
+           'help_text', 'run_node', 'wait_for_acks', 'wants_help']
 
 
 class _StopRequest:
@@ -119,6 +119,39 @@ def drain(executor: Executor, taken: Callable[[], int], quiet: float = DRAIN_QUI
                 return
 
 
+def wants_help(args: Sequence[str]) -> bool:
+    """Whether the command line asks for help: ``-h`` or ``--help`` outside ``--ros-args``."""
+    in_ros = False
+    for a in list(args)[1:]:   # args[0]: the program
+        if a == '--ros-args':
+            in_ros = True
+        elif a == '--' and in_ros:
+            in_ros = False
+        elif not in_ros and a in ('-h', '--help'):
+            return True
+    return False
+
+
+def help_text(name: str, summary: str = '') -> str:
+    """Return the ``--help`` text of the node ``name``: usage, ROS arguments, parameters."""
+    from smc_tracker.params import SCHEMAS
+    lines = [f'usage: ros2 run smc_tracker {name} [-h] [--ros-args [-p NAME:=VALUE] '
+             '[--params-file FILE] [-r FROM:=TO] ...]', '']
+    if summary:
+        lines += [summary, '']
+    lines += ['options:', '  -h, --help  show this help and exit', '',
+              'ROS arguments (after --ros-args): -p name:=value, --params-file FILE, '
+              '-r topic:=new_topic, -r __ns:=/namespace, --log-level LEVEL', '']
+    specs = SCHEMAS.get(name, ())
+    if specs:
+        lines.append(f'parameters of {name} (type, default; docs/parameters.md):')
+        for spec in specs:
+            ro = ', read-only' if spec.read_only else ''
+            lines.append(f'  {spec.name} ({spec.ptype}{ro}, default {spec.default!r}): '
+                         f'{spec.full_description()}')
+    return '\n'.join(lines) + '\n'
+
+
 def run_node(factory: Callable[[], Node], name: str, args: Sequence[str] | None = None) -> int:
     """
     Init rclpy, build the node, spin it until Ctrl-C, SIGTERM or shutdown; return the exit code.
@@ -129,8 +162,15 @@ def run_node(factory: Callable[[], Node], name: str, args: Sequence[str] | None 
     :class:`StartupError` (invalid parameters) or a params file rcl cannot
     parse (malformed YAML) prints its message and gives exit code 2. The
     arguments are kept for :func:`smc_tracker.ros.params.check_overrides`
-    (which section of which ``--params-file`` gave a value).
+    (which section of which ``--params-file`` gave a value). ``-h`` or
+    ``--help`` (outside ``--ros-args``) prints :func:`help_text` and returns 0.
     """
+    argv = list(args) if args is not None else list(sys.argv)
+    if wants_help(argv):   # print and exit 0 without starting anything
+        doc = (getattr(factory, '__doc__', None) or '').strip().splitlines()
+        sys.stdout.write(help_text(name, doc[0] if doc else ''))
+        sys.stdout.flush()
+        return 0
     set_process_args(args)
     try:
         rclpy.init(args=list(args) if args is not None else None,

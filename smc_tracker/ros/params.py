@@ -23,6 +23,7 @@ shared by many nodes) is ignored with a debug line.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 import re
 import sys
@@ -32,7 +33,9 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
                                 ParameterType, SetParametersResult)
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from smc_tracker.params import BUILTIN_PARAMS, check_value, ParamSpec, SCHEMAS, validate_flat
+from smc_tracker.core.controllers import CONTROLLERS
+from smc_tracker.params import (BUILTIN_PARAMS, check_value, controller_defaults, ParamSpec,
+                                SCHEMAS, validate_flat)
 
 __all__ = ['StartupError', 'descriptor', 'ParameterManager', 'check_overrides',
            'set_process_args', 'params_files', 'section_matches', 'is_wildcard_section',
@@ -226,17 +229,33 @@ def descriptor(spec: ParamSpec) -> ParameterDescriptor:
     """
     Build the ParameterDescriptor of one schema entry.
 
-    The numeric range is closed; open bounds are enforced by the on-set callback.
+    A ROS range is closed: an open bound is advertised as the nearest
+    accepted value (for a double the next double inside: ``k1 > 0`` as
+    ``from_value = 5e-324``; for an integer the next integer), so every value
+    of the advertised range is accepted, and the description says it (``> 0.0``).
+    rclpy's own range check accepts values within a relative 1e-6 of a bound;
+    the on-set callback refuses the bound itself.
     """
+    text = spec.full_description()
+    bounds = []
+    if spec.lo is not None and spec.lo_open:
+        bounds.append(f'> {spec.lo}')
+    if spec.hi is not None and spec.hi_open:
+        bounds.append(f'< {spec.hi}')
+    if bounds and spec.ptype in ('double', 'int'):
+        text += f' ({" and ".join(bounds)})'
     d = ParameterDescriptor(name=spec.name, type=_TYPES[spec.ptype],
-                            description=spec.full_description(), read_only=spec.read_only)
+                            description=text, read_only=spec.read_only)
     if spec.choices:
         d.additional_constraints = f'one of: {", ".join(spec.choices)}'
     if spec.ptype == 'double' and spec.lo is not None and spec.hi is not None:
-        d.floating_point_range = [FloatingPointRange(from_value=float(spec.lo),
-                                                     to_value=float(spec.hi), step=0.0)]
+        lo, hi = float(spec.lo), float(spec.hi)
+        d.floating_point_range = [FloatingPointRange(
+            from_value=math.nextafter(lo, math.inf) if spec.lo_open else lo,
+            to_value=math.nextafter(hi, -math.inf) if spec.hi_open else hi, step=0.0)]
     elif spec.ptype == 'int' and spec.lo is not None and spec.hi is not None:
-        d.integer_range = [IntegerRange(from_value=int(spec.lo), to_value=int(spec.hi), step=0)]
+        d.integer_range = [IntegerRange(from_value=int(spec.lo) + int(spec.lo_open),
+                                        to_value=int(spec.hi) - int(spec.hi_open), step=0)]
     return d
 
 
@@ -275,6 +294,11 @@ class ParameterManager(Generic[T]):
         self.flat: dict[str, Any] = flat
         self.value: T = value
         self._pending: tuple[dict[str, Any], T] | None = None
+        # the names given explicitly (start-up overrides, then every run-time set): a
+        # controller switch sets the controller's defaults of the others (controller_defaults)
+        self.explicit: set[str] = {n for n in overrides if n in self.specs}
+        self._derived: dict[str, Any] = {}
+        node.add_pre_set_parameters_callback(self._pre_set)
         node.add_on_set_parameters_callback(self._on_set)
         node.add_post_set_parameters_callback(self._post_set)
         self._declaring = True
@@ -286,6 +310,28 @@ class ParameterManager(Generic[T]):
             raise StartupError(msg) from None
         finally:
             self._declaring = False
+
+    def _pre_set(self, params: list[Parameter]) -> list[Parameter]:
+        """
+        Add the controller's defaults to a set that switches ``controller``.
+
+        The rule of the start-up (:func:`smc_tracker.params.validate_flat`):
+        a controller-dependent parameter never given explicitly (at start-up
+        or in an earlier set) nor in this set takes the new controller's
+        default (``smc-paper``: lambda = 1), so ``ros2 param set ...
+        controller smc-paper`` equals ``-p controller:=smc-paper``.
+        """
+        self._derived = {}
+        if self.schema != 'smc_controller':
+            return params
+        ctrl = [p.value for p in params if p.name == 'controller']
+        if not ctrl or not isinstance(ctrl[-1], str) or ctrl[-1] not in CONTROLLERS:
+            return params   # no switch, or a bad name the on-set check refuses
+        given = self.explicit | {p.name for p in params}
+        for name, value in controller_defaults(ctrl[-1], given).items():
+            if self.flat.get(name) != value:
+                self._derived[name] = value
+        return list(params) + [Parameter(n, value=v) for n, v in self._derived.items()]
 
     def _on_set(self, params: list[Parameter]) -> SetParametersResult:
         """Check a set as a whole; refuse it with a reason if any value is invalid."""
@@ -314,10 +360,19 @@ class ParameterManager(Generic[T]):
         """Commit the set checked by :meth:`_on_set`."""
         if self._pending is None:
             return
+        old = self.flat
         self.flat, self.value = self._pending
         self._pending = None
         if not self._declaring:
-            names = ', '.join(f'{p.name}={_plain(p.value)!r}' for p in params)
-            self.node.get_logger().info(f'parameters set: {names}')
+            self.explicit |= {p.name for p in params
+                              if p.name in self.specs and p.name not in self._derived}
+            # one line per accepted set, naming the values that changed
+            note = " (the controller's default)"
+            changed = [f'{n}={self.flat[n]!r}' + (note if n in self._derived else '')
+                       for n in dict.fromkeys(p.name for p in params)
+                       if n in self.specs and old.get(n) != self.flat[n]]
+            self._derived = {}
+            if changed:
+                self.node.get_logger().info(f'parameters set: {", ".join(changed)}')
             if self._on_change is not None:
                 self._on_change(self.value)

@@ -33,7 +33,8 @@ from rclpy.qos_overriding_options import QoSOverridingOptions
 from rclpy.subscription import Subscription
 from smc_tracker.interface import QosSpec
 
-__all__ = ['POLICIES', 'profile', 'overriding_options', 'override_name', 'check_profile',
+__all__ = ['POLICIES', 'POLICY_HINTS', 'incompatible_text', 'profile', 'overriding_options',
+           'override_name', 'check_profile',
            'create_publisher', 'create_subscription', 'unused_overrides']
 
 # the policies a user may override (deadline, lifespan and liveliness stay the code's)
@@ -68,24 +69,40 @@ def override_name(node: Node, topic: str, kind: str, policy: str,
     return f'qos_overrides.{node.resolve_topic_name(topic)}.{kind}{suffix}.{policy}'
 
 
-def _incompatible_logger(node: Node, topic: str, kind: str,
-                         entity_id: str | None) -> Callable[[Any], None]:
+def _incompatible_logger(node: Node, topic: str, kind: str, entity_id: str | None,
+                         tolerated: Sequence[str] = ()) -> Callable[[Any], None]:
     warned: list[bool] = []
 
     def log(status: Any) -> None:
-        if warned:
+        policy = _policy_name(getattr(status, 'last_policy_kind', None))
+        if warned or policy in tolerated:
             return
         warned.append(True)
-        policy = _policy_name(getattr(status, 'last_policy_kind', None))
-        other = 'publisher offers' if kind == 'subscription' else 'subscription requests'
-        known = {p.name for p in POLICIES}
-        param = override_name(node, topic, kind,
-                              policy.lower() if policy in known else 'reliability', entity_id)
-        node.get_logger().warning(
-            f'{node.resolve_topic_name(topic)}: a {other} an incompatible QoS '
-            f'(policy {policy}); no messages will pass between them. Set the parameter '
-            f'{param} (e.g. best_effort for a sensor-data publisher)')
+        node.get_logger().warning(incompatible_text(node, topic, kind, policy, entity_id))
     return log
+
+
+# the values a user may give each overridable policy, and when each is the one to set
+POLICY_HINTS: dict[str, str] = {
+    'RELIABILITY': 'reliable or best_effort (best_effort for a sensor-data publisher)',
+    'DURABILITY': 'volatile or transient_local (volatile for a publisher that keeps no '
+                  'history)',
+    'HISTORY': 'keep_last or keep_all',
+    'DEPTH': 'an integer >= 1',
+}
+
+
+def incompatible_text(node: Node, topic: str, kind: str, policy: str,
+                      entity_id: str | None = None) -> str:
+    """Return the warning for an incompatible ``policy``: the parameter and its valid values."""
+    other = 'publisher offers' if kind == 'subscription' else 'subscription requests'
+    head = (f'{node.resolve_topic_name(topic)}: a {other} an incompatible QoS '
+            f'(policy {policy}); no messages will pass between them.')
+    if policy not in POLICY_HINTS:   # deadline, liveliness, ...: not overridable here
+        return (f'{head} The policy {policy} is not overridable; the overridable ones '
+                f'are {", ".join(p.lower() for p in POLICY_HINTS)}')
+    param = override_name(node, topic, kind, policy.lower(), entity_id)
+    return f'{head} Set the parameter {param} to {POLICY_HINTS[policy]}'
 
 
 def _policy_name(kind: Any) -> str:
@@ -100,17 +117,20 @@ def create_subscription(node: Node, msg_type: Any, topic: str, callback: Callabl
                         qos: QoSProfile | QosSpec, *, entity_id: str | None = None,
                         policies: Sequence[QoSPolicyKind] = POLICIES,
                         event_callbacks: SubscriptionEventCallbacks | None = None,
-                        **kwargs: Any) -> Subscription:
+                        tolerated: Sequence[str] = (), **kwargs: Any) -> Subscription:
     """
     ``node.create_subscription`` with QoS overrides and an incompatible-QoS warning.
 
     ``qos`` is the code's profile (a copy is overridden); ``kwargs`` go to
     rclpy (``raw=True``, ``callback_group``). Given ``event_callbacks`` keep
-    their own ``incompatible_qos`` handler if they have one.
+    their own ``incompatible_qos`` handler if they have one. ``tolerated``:
+    policy names (``'DURABILITY'``) whose incompatibility is not warned of
+    (another subscription of the node reads such publishers).
     """
     events = event_callbacks or SubscriptionEventCallbacks()
     if events.incompatible_qos is None:
-        events.incompatible_qos = _incompatible_logger(node, topic, 'subscription', entity_id)
+        events.incompatible_qos = _incompatible_logger(node, topic, 'subscription', entity_id,
+                                                       tolerated)
     return node.create_subscription(
         msg_type, topic, callback, _copy(qos),
         qos_overriding_options=overriding_options(entity_id, policies),
