@@ -17,14 +17,16 @@ from dataclasses import dataclass
 __all__ = [
     'NS', 'sec_to_ns', 'ns_to_sec',
     'ODOM', 'CMD_VEL', 'WHEEL_TORQUES', 'CONTROLLER_STATE', 'REFERENCE', 'REFERENCE_PATH',
-    'REFERENCE_FINISHED', 'TRAJECTORY', 'PLAN', 'ACTIVE_TRAJECTORY', 'DIAGNOSTICS', 'CLOCK',
+    'REFERENCE_FINISHED', 'TRAJECTORY', 'PLAN', 'ACTIVE_TRAJECTORY', 'GOAL_REACHED',
+    'DIAGNOSTICS', 'CLOCK',
     'COMMAND_TOPICS', 'TOPIC_TYPES',
     'ODOM_TYPE', 'ARRAY_TYPE', 'TRAJECTORY_TYPE', 'PATH_TYPE', 'BOOL_TYPE', 'TWIST_TYPE',
     'TWIST_STAMPED_TYPE', 'CLOCK_TYPE', 'DIAGNOSTICS_TYPE',
     'CONTROLLER_STATE_FIELDS', 'CONTROLLER_STATE_LABEL', 'STAMP_LABEL', 'BRAKE_LABEL',
     'STATUS_TRACKING', 'STATUS_WAITING', 'STATUS_ODOM_STALE', 'STATUS_REFERENCE_STALE',
     'STATUS_INPUT_REJECTED', 'STATUS_CLOCK_RESET', 'STATUS_SHUTDOWN', 'STATUS_NOT_FINITE',
-    'STATUS_TEXT', 'QosSpec', 'QOS_INPUT', 'QOS_LATCHED', 'QOS_CLOCK', 'QOS_DIAGNOSTICS',
+    'STATUS_NO_PROGRESS', 'STATUS_TEXT', 'QosSpec', 'QOS_INPUT', 'QOS_LATCHED', 'QOS_CLOCK',
+    'QOS_DIAGNOSTICS',
     'qos_stream', 'LOCKSTEP_RECORDER_DEPTH', 'TOPIC_QOS',
 ]
 
@@ -52,6 +54,7 @@ REFERENCE_FINISHED = 'reference_finished'  # reference -> controller: the stream
 TRAJECTORY = 'trajectory'                # anyone -> controller: a whole timed trajectory
 PLAN = 'plan'                            # a planner -> controller: nav_msgs/Path, timed here
 ACTIVE_TRAJECTORY = 'active_trajectory'  # controller -> anyone: what it tracks now, latched
+GOAL_REACHED = 'goal_reached'            # controller -> anyone: the trajectory's goal, latched
 DIAGNOSTICS = '/diagnostics'             # controller, robot -> diagnostic aggregators
 CLOCK = '/clock'                         # robot (use_sim_time runs) -> every node
 
@@ -76,6 +79,7 @@ TOPIC_TYPES: dict[str, str] = {
     CONTROLLER_STATE: ARRAY_TYPE, REFERENCE: TRAJECTORY_TYPE, REFERENCE_PATH: PATH_TYPE,
     REFERENCE_FINISHED: BOOL_TYPE, TRAJECTORY: TRAJECTORY_TYPE, PLAN: PATH_TYPE,
     ACTIVE_TRAJECTORY: TRAJECTORY_TYPE, DIAGNOSTICS: DIAGNOSTICS_TYPE, CLOCK: CLOCK_TYPE,
+    GOAL_REACHED: BOOL_TYPE,
 }
 
 # ---- controller_state: Float64MultiArray, one row per control period ----
@@ -96,6 +100,7 @@ CONTROLLER_STATE_FIELDS: tuple[str, ...] = (
     'mode',                       # 0 track, 1 park, 2 held (core.controllers.MODE_*)
     'direction',                  # +1 forward frame, -1 mirrored (reversing) frame
     'held',                       # 1.0 while held at a resting reference
+    'goal_reached',               # 1.0 once the goal of the trajectory is reached
 )
 CONTROLLER_STATE_LABEL = ','.join(CONTROLLER_STATE_FIELDS)  # layout.dim[0].label
 STAMP_LABEL = 'stamp_ns:'  # wheel_torques label prefix: the odometry stamp answered [ns]
@@ -110,6 +115,7 @@ STATUS_INPUT_REJECTED = 4    # the latest input was rejected (bad value / stamp)
 STATUS_CLOCK_RESET = 5       # the clock jumped back: stop, state re-initialised
 STATUS_SHUTDOWN = 6          # final stop command on shutdown (SIGINT / SIGTERM)
 STATUS_NOT_FINITE = 7        # the controller produced a non-finite value: stop instead
+STATUS_NO_PROGRESS = 8       # tracking, the robot stayed within progress.radius: stop
 STATUS_TEXT = {
     STATUS_TRACKING: 'tracking',
     STATUS_WAITING: 'waiting for inputs',
@@ -119,6 +125,7 @@ STATUS_TEXT = {
     STATUS_CLOCK_RESET: 'clock reset',
     STATUS_SHUTDOWN: 'shutdown',
     STATUS_NOT_FINITE: 'command not finite',
+    STATUS_NO_PROGRESS: 'no progress',
 }
 
 
@@ -172,4 +179,5 @@ TOPIC_QOS: dict[str, QosSpec] = {
     ODOM: QOS_INPUT, WHEEL_TORQUES: QOS_INPUT, CMD_VEL: QOS_INPUT,
     CONTROLLER_STATE: QOS_INPUT, CLOCK: QOS_CLOCK, TRAJECTORY: QOS_LATCHED,
     PLAN: QOS_LATCHED, ACTIVE_TRAJECTORY: QOS_LATCHED, DIAGNOSTICS: QOS_DIAGNOSTICS,
+    GOAL_REACHED: QOS_LATCHED,
 }

@@ -266,6 +266,26 @@ def _controller_specs() -> tuple[ParamSpec, ...]:
         ParamSpec('plan.join_distance', 'double', 0.05,
                   'a plan starting further than this from the robot starts at the robot', 'm',
                   0.0, 1000.0),
+        # goal and progress checks (ros/goal_checker.py, ros/progress_checker.py)
+        ParamSpec('goal.xy_tolerance', 'double', 0.25,
+                  'goal_reached: after the end, the robot within this distance of the final '
+                  'pose', 'm', 0.0, 1000.0, True),
+        ParamSpec('goal.yaw_tolerance', 'double', 0.25,
+                  'goal_reached: within this heading error of the final heading', 'rad',
+                  0.0, 10.0, True),
+        ParamSpec('goal.stateful', 'bool', True,
+                  'goal_reached: once within goal.xy_tolerance, only the heading and the '
+                  'velocities are checked'),
+        ParamSpec('goal.stopped_v', 'double', 0.25,
+                  'goal_reached: |v| at most this (stopped)', 'm/s', 0.0, 1000.0, True),
+        ParamSpec('goal.stopped_w', 'double', 0.25,
+                  'goal_reached: |w| at most this (stopped)', 'rad/s', 0.0, 1000.0, True),
+        ParamSpec('progress.radius', 'double', 0.5,
+                  'no progress: while tracking, the robot stayed within this distance of '
+                  'where it was progress.time before', 'm', 0.0, 1e6, True),
+        ParamSpec('progress.time', 'double', 10.0,
+                  'no progress after this long within progress.radius (stamp time): stop, '
+                  'status no progress (0 = no check)', 's', 0.0, 1e6),
     ]
     return tuple(out)
 

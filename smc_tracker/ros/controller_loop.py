@@ -127,6 +127,7 @@ class ControllerLoop:
             newest[0].start = None
             kept.append(newest[0])
         self.memory: Any = None                        # opaque controller memory
+        self.step_state: tuple[float, ...] = ()        # odometry state of the last step
         self.v_cmd: float | None = None                # [m/s] cmd_vel integrator
         self.w_cmd = 0.0                               # [rad/s]
         self.odom: tuple[int, tuple[float, ...]] | None = None
@@ -408,6 +409,7 @@ class ControllerLoop:
             self.steps += 1
             return self.stop(stamp, STATUS_NOT_FINITE, f': {what} not finite')
         self._report(STATUS_TRACKING)
+        self.step_state = state   # the odometry state of this step (goal / progress checks)
         self.memory = advance_memory(memory, cmd, period)
         if self.cfg.cmd_vel_mode:
             self.v_cmd, self.w_cmd = v, w

@@ -61,8 +61,10 @@ from smc_tracker.ros import qos as rq
 from smc_tracker.ros.controller_loop import ActiveTrajectory, ControllerLoop, LoopConfig, Step
 from smc_tracker.ros.declaring import declaring
 from smc_tracker.ros.fastpath import now_ns, ReaderCheck
+from smc_tracker.ros.goal_checker import GoalChecker, GoalTolerances
 from smc_tracker.ros.node_main import run_node
 from smc_tracker.ros.params import ParameterManager
+from smc_tracker.ros.progress_checker import ProgressChecker
 from smc_tracker.ros.twin_inputs import TwinFilter
 from std_msgs.msg import Bool, Float64MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -96,6 +98,9 @@ class SmcController(Node):
             reference_timeout=f['reference_timeout'],
             max_points=f['max_trajectory_points'], measured_period=f['measured_period']))
         self.loop.on_activate = self._on_activate
+        # goal and progress checks (ros/goal_checker.py, ros/progress_checker.py)
+        self.goal = GoalChecker(self._goal_tolerances())
+        self.progress = ProgressChecker(f['progress.radius'], f['progress.time'])
         self.outbox: list[tuple[Any, Any, bool]] = []   # (cmd, state, stop): messages or bytes
         self.stop_repeats: int = f['stop_repeats']
         self.stops_sent = self.stop_repeats   # idle: no command until it tracks
@@ -123,6 +128,7 @@ class SmcController(Node):
             self.state_readers = ReaderCheck(self.state_pub)
             self.active_pub = rq.create_publisher(self, MultiDOFJointTrajectory,
                                                   ifc.ACTIVE_TRAJECTORY, latched)
+            self.goal_pub = rq.create_publisher(self, Bool, ifc.GOAL_REACHED, latched)
             # raw: the odometry is read from its bytes (conversions.odom_from_cdr), not
             # converted to a Python message first (about 150 us a message in a fleet)
             rq.create_subscription(self, Odometry, ifc.ODOM, self._on_odom, rel, raw=True)
@@ -185,6 +191,14 @@ class SmcController(Node):
     def _on_params(self, prm: ControllerParams) -> None:
         if hasattr(self, 'loop'):
             self.loop.set_params(prm)   # the change is logged once (ParameterManager)
+            self.goal.tol = self._goal_tolerances()
+            self.progress.radius = self.pm.flat['progress.radius']
+            self.progress.time = self.pm.flat['progress.time']
+
+    def _goal_tolerances(self) -> GoalTolerances:
+        f = self.pm.flat
+        return GoalTolerances(f['goal.xy_tolerance'], f['goal.yaw_tolerance'],
+                              f['goal.stateful'], f['goal.stopped_v'], f['goal.stopped_w'])
 
     def _drain_log(self) -> None:
         if not self.loop.log:   # the usual step: nothing to log
@@ -297,6 +311,10 @@ class SmcController(Node):
 
     def _on_activate(self, act: ActiveTrajectory) -> None:
         assert act.start is not None
+        # a new trajectory (or plan): its goal is not reached, its progress starts now
+        self.goal.reset()
+        self.progress.reset()
+        self.goal_pub.publish(Bool(data=False))
         try:
             self.active_pub.publish(cv.trajectory_to_msg(act.traj, act.start, act.frame))
         except ValueError as exc:
@@ -318,7 +336,8 @@ class SmcController(Node):
         want_state = self.lockstep or self.state_readers()
         if cmd is None:
             return self.stop_command(stamp), (cv.stop_state_msg(t, step.status,
-                                                                self.loop.rejected)
+                                                                self.loop.rejected,
+                                                                self.goal.reached)
                                               if want_state else None), True
         try:
             if self.cmd_vel_mode:
@@ -328,7 +347,8 @@ class SmcController(Node):
             else:   # serialized: no message object, no rclpy conversion (the fleet's cost)
                 out = cv.torques_cdr(cmd.tau_r, cmd.tau_l, self.joint_order, stamp)
             state: Any = (cv.controller_state_cdr(t, cmd, step.status, False,
-                                                  self.loop.rejected, step.held)
+                                                  self.loop.rejected, step.held,
+                                                  self.goal.reached)
                           if want_state else None)
         except cv.NonFiniteError as exc:
             self.get_logger().warning(f'status {cv.STATUS_NOT_FINITE}: {exc}; stop')
@@ -339,6 +359,8 @@ class SmcController(Node):
 
     def _emit(self, steps: list[Step]) -> None:
         for step in steps:
+            if step.cmd is not None and self._check_step(step):
+                step = self._no_progress(step)
             out, state, stop = self._messages(step)
             if not stop:
                 self._note_step(step)
@@ -347,6 +369,30 @@ class SmcController(Node):
             self.last_command = out
             self.outbox.append((out, state, stop))
         self._flush()
+
+    def _check_step(self, step: Step) -> bool:
+        """Goal and progress checks of a tracking step; True: no progress (stop instead)."""
+        x, y, theta, v, w = self.loop.step_state[:5]
+        ref = step.ref
+        assert ref is not None
+        ended = self.loop.trajectory_over(step.stamp)
+        if self.goal.update(ended, math.hypot(ref.x - x, ref.y - y), ref.theta - theta, v, w):
+            self.goal_pub.publish(Bool(data=True))
+            self.get_logger().info(f'goal reached at {cv.ns_to_sec(step.stamp):.3f} s')
+        failed = self.progress.failed
+        stalled = self.progress.update(cv.ns_to_sec(step.stamp), x, y, not ended)
+        if stalled and not failed:
+            p = self.progress
+            self.get_logger().warning(
+                f'status {ifc.STATUS_NO_PROGRESS}: no progress: the robot stayed within '
+                f'{p.radius} m for more than {p.time} s while tracking; commanding a stop '
+                '(until a new trajectory or plan)')
+        return stalled
+
+    def _no_progress(self, step: Step) -> Step:
+        """Return the stop that replaces a tracking step without progress."""
+        self.loop.v_cmd, self.loop.w_cmd = None, 0.0   # the integrator restarts from rest
+        return Step(step.stamp, ifc.STATUS_NO_PROGRESS, None, 0.0, 0.0, False, step.ref)
 
     def _stop_at_end(self, step: Step) -> bool:
         """Whether ``at_end: stop`` turns this held step past the trajectory's end into a stop."""
@@ -480,6 +526,8 @@ class SmcController(Node):
         status, _detail = lp.safety_status(wall)
         tracking = status == STATUS_TRACKING and self.tracking_since_stop
         text = cv.STATUS_TEXT.get(status, str(status)) if not tracking else 'tracking'
+        if self.progress.failed:
+            text = cv.STATUS_TEXT[ifc.STATUS_NO_PROGRESS]
         ages: dict[str, float | None] = {
             'odom': None if lp.odom_fresh.last is None else wall - lp.odom_fresh.last}
         if lp.cfg.reference_input == 'points':
@@ -502,7 +550,9 @@ class SmcController(Node):
             tracking_error=self.last_error if tracking else None, saturation=sat,
             rate=rate, nominal_rate=(1.0 / self.dt) if rate is not None else None, limits=lim,
             extra={'steps': str(lp.steps), 'rejected': str(lp.rejected),
-                   'commands sent': str(self.commands_sent)})
+                   'commands sent': str(self.commands_sent),
+                   'goal reached': 'true' if self.goal.reached else 'false',
+                   'progress': 'none' if self.progress.failed else 'ok'})
         self.diag_pub.publish(dg.diagnostic_array(self.get_clock().now().to_msg(), [st]))
 
     def on_shutdown(self) -> None:

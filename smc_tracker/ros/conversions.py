@@ -303,7 +303,8 @@ def twist_to_velocity(msg: Twist | TwistStamped) -> tuple[float, float]:
 
 
 def controller_state_msg(t: float, cmd: Command | None, status: int = 0, brake: bool = False,
-                         rejected: int = 0, held: bool = False) -> Float64MultiArray:
+                         rejected: int = 0, held: bool = False,
+                         goal_reached: bool = False) -> Float64MultiArray:
     """
     One control step -> ``controller_state`` (fields ``CONTROLLER_STATE_FIELDS``).
 
@@ -312,9 +313,10 @@ def controller_state_msg(t: float, cmd: Command | None, status: int = 0, brake: 
     ``brake`` is 1.0 when the period commanded a stop, ``rejected`` the
     number of input messages rejected so far, ``held`` 1.0 when the robot is
     held at a resting reference (``mode`` 2; in cmd_vel mode zero velocity
-    is then commanded).
+    is then commanded), ``goal_reached`` 1.0 once the trajectory's goal is
+    reached (``ros/goal_checker.py``; cleared by a new trajectory).
     """
-    data = _controller_state_data(t, cmd, status, brake, rejected, held)
+    data = _controller_state_data(t, cmd, status, brake, rejected, held, goal_reached)
     msg = Float64MultiArray()
     msg.layout.dim = [MultiArrayDimension(label=CONTROLLER_STATE_LABEL,
                                           size=len(CONTROLLER_STATE_FIELDS),
@@ -323,9 +325,10 @@ def controller_state_msg(t: float, cmd: Command | None, status: int = 0, brake: 
     return msg
 
 
-def stop_state_msg(t: float, status: int, rejected: int = 0) -> Float64MultiArray:
+def stop_state_msg(t: float, status: int, rejected: int = 0,
+                   goal_reached: bool = False) -> Float64MultiArray:
     """``controller_state`` of a period that commanded a stop (no computed command)."""
-    return controller_state_msg(t, None, status, True, rejected)
+    return controller_state_msg(t, None, status, True, rejected, goal_reached=goal_reached)
 
 
 def controller_state_from_msg(msg: Float64MultiArray) -> dict[str, float]:
@@ -691,7 +694,7 @@ def torques_from_cdr(raw: bytes, joint_order: Sequence[str] = ('right', 'left')
 
 
 def _controller_state_data(t: float, cmd: Command | None, status: int, brake: bool,
-                           rejected: int, held: bool) -> list[float]:
+                           rejected: int, held: bool, goal_reached: bool = False) -> list[float]:
     vals: dict[str, Any] = (cmd._asdict() if cmd is not None
                             else dict.fromkeys(CONTROLLER_STATE_FIELDS, 0.0))
     vals.setdefault('mode', 0.0)
@@ -703,6 +706,7 @@ def _controller_state_data(t: float, cmd: Command | None, status: int, brake: bo
     vals['brake'] = 1.0 if brake else 0.0
     vals['rejected'] = rejected
     vals['held'] = 1.0 if held else 0.0
+    vals['goal_reached'] = 1.0 if goal_reached else 0.0
     data = [float(vals[k]) for k in CONTROLLER_STATE_FIELDS]
     _finite(CONTROLLER_STATE, *data)
     return data
@@ -715,9 +719,10 @@ _STATE_DATA = struct.Struct(f'<I{-(len(_STATE_PREFIX) - 4 + 4) % 8}x'
 
 
 def controller_state_cdr(t: float, cmd: Command | None, status: int = 0, brake: bool = False,
-                         rejected: int = 0, held: bool = False) -> bytes:
+                         rejected: int = 0, held: bool = False,
+                         goal_reached: bool = False) -> bytes:
     """:func:`controller_state_msg`, serialized (the same checks)."""
-    data = _controller_state_data(t, cmd, status, brake, rejected, held)
+    data = _controller_state_data(t, cmd, status, brake, rejected, held, goal_reached)
     return _STATE_PREFIX + _STATE_DATA.pack(len(data), *data)
 
 
