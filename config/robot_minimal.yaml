@@ -36,7 +36,7 @@
     #   robot.half_axle, joint_order, lockstep, lockstep_command_subscribers,
     #   lockstep_state_subscribers, reference_timeout, stop_repeats, diagnostics_period,
     #   reference_input, max_trajectory_points, measured_period, plan.v_max, plan.a_max,
-    #   plan.lateral_a_max, plan.w_max, plan.spacing, plan.smoothing, plan.join_distance,
+    #   plan.lateral_a_max, plan.w_max, plan.spacing, plan.smoothing, plan.join_distance, managed,
     #   goal.xy_tolerance, goal.yaw_tolerance, goal.stateful, goal.stopped_v, goal.stopped_w,
     #   progress.radius, progress.time
     output_mode: 'cmd_vel'  # torque: publish wheel_torques; cmd_vel: integrate the accelerations

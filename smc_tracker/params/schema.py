@@ -266,6 +266,10 @@ def _controller_specs() -> tuple[ParamSpec, ...]:
         ParamSpec('plan.join_distance', 'double', 0.05,
                   'a plan starting further than this from the robot starts at the robot', 'm',
                   0.0, 1000.0),
+        ParamSpec('managed', 'bool', False,
+                  'a lifecycle (managed) node: no odometry subscription, timers or output '
+                  'until activated, one zero command on deactivate (ros/managed.py)',
+                  read_only=True),
         # goal and progress checks (ros/goal_checker.py, ros/progress_checker.py)
         ParamSpec('goal.xy_tolerance', 'double', 0.25,
                   'goal_reached: after the end, the robot within this distance of the final '

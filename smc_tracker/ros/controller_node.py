@@ -572,8 +572,9 @@ class SmcController(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    """Entry point of ``smc_controller``."""
-    raise SystemExit(run_node(SmcController, 'smc_controller', args))
+    """Entry point of ``smc_controller`` (``managed: true``: the lifecycle node)."""
+    from smc_tracker.ros.managed import make_controller
+    raise SystemExit(run_node(make_controller, 'smc_controller', args))
 
 
 if __name__ == '__main__':
