@@ -129,9 +129,10 @@ class ManagedSmcController(SmcController, LifecycleNode):
 
 def make_controller(**kwargs: Any) -> Node:
     """
-    Build smc_controller: :class:`ManagedSmcController` if ``managed`` is true, else plain.
+    Sliding-mode trajectory tracking controller (managed: true makes it a lifecycle node).
 
-    ``managed`` is read from the node's parameter overrides (params file, ``-p``)
+    Returns :class:`ManagedSmcController` if ``managed`` is true, else the
+    plain :class:`SmcController` (this line heads ``--help``). ``managed`` is read from the node's parameter overrides (params file, ``-p``)
     by a short-lived node of the same name without services; the node made
     then checks every parameter as usual.
     """
