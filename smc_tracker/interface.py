@@ -101,6 +101,11 @@ CONTROLLER_STATE_FIELDS: tuple[str, ...] = (
     'direction',                  # +1 forward frame, -1 mirrored (reversing) frame
     'held',                       # 1.0 while held at a resting reference
     'goal_reached',               # 1.0 once the goal of the trajectory is reached
+    # tracking feedback (ros/tracking_feedback.py), 0 on a stop row
+    'cross_track', 'along_track',  # [m] error in the reference frame (> 0: left, ahead)
+    'heading_error',              # [rad] theta - theta_r, wrapped
+    'remaining_distance',         # [m] along the trajectory from the reference point
+    'remaining_time',             # [s] the trajectory's duration less the reference time
 )
 CONTROLLER_STATE_LABEL = ','.join(CONTROLLER_STATE_FIELDS)  # layout.dim[0].label
 STAMP_LABEL = 'stamp_ns:'  # wheel_torques label prefix: the odometry stamp answered [ns]

@@ -74,12 +74,12 @@ def test_controller_state_layout() -> None:
     back = cv.controller_state_from_msg(msg)
     assert back['t'] == 3.5 and back['status'] == 7.0
     shared = [k for k in Command._fields if k in cv.CONTROLLER_STATE_FIELDS]
-    # not t, status, brake, rejected, held, goal_reached
-    assert len(shared) == len(cv.CONTROLLER_STATE_FIELDS) - 6
+    # not t, status, brake, rejected, held, goal_reached and the five feedback values
+    assert len(shared) == len(cv.CONTROLLER_STATE_FIELDS) - 11
     for k in shared:
         assert back[k] == getattr(cmd, k)
     assert back['brake'] == 0.0 and back['rejected'] == 0.0 and back['held'] == 0.0
-    assert back['goal_reached'] == 0.0
+    assert back['goal_reached'] == 0.0 and back['cross_track'] == 0.0
     assert cv.controller_state_from_msg(cv.controller_state_msg(
         3.5, cmd, 0, goal_reached=True))['goal_reached'] == 1.0
 

@@ -9,6 +9,7 @@ whole trajectory (circle, arrive, parking) once and listens to ``goal_reached``
 
 from __future__ import annotations
 
+import math
 import time
 
 from nav_msgs.msg import Odometry
@@ -50,8 +51,9 @@ def test_goal_reached_once_after_the_end(name: str) -> None:
                             extra_params=common)]
         try:
             with TestGraph(domain) as g:
-                g.subscribe('odom', Odometry)
+                odom = g.subscribe('odom', Odometry)
                 states = g.subscribe('controller_state', Float64MultiArray)
+                active = g.subscribe('active_trajectory', MultiDOFJointTrajectory, latched)
                 goal = g.subscribe(ifc.GOAL_REACHED, Bool, latched)
                 pub = g.node.create_publisher(MultiDOFJointTrajectory, 'trajectory', latched)
                 pub.publish(cv.trajectory_to_msg(from_reference(ref, duration, 0.05), 0,
@@ -85,4 +87,22 @@ def test_goal_reached_once_after_the_end(name: str) -> None:
     # never before the reference ended (the state's t is the trajectory time in lockstep)
     assert rows[first]['t'] > duration, (rows[first]['t'], duration)
     assert outs[0].count('goal reached at') == 1
+    # tracking feedback against an independent computation: the odometry of each row's
+    # stamp and the package's reference sampled at the trajectory time
+    start_ns = cv.time_to_ns(active[0].header.stamp)
+    poses = {cv.odom_to_state(m)[0]: cv.odom_to_state(m)[1] for m in odom}
+    worst = 0.0
+    for r in rows:
+        stamp = int(round(r['t'] * 1e9))
+        x, y, theta = poses[stamp][:3]
+        rr = ref.sample((stamp - start_ns) / 1e9)
+        dx, dy = x - rr.x, y - rr.y
+        cross = -math.sin(rr.theta) * dx + math.cos(rr.theta) * dy
+        along = math.cos(rr.theta) * dx + math.sin(rr.theta) * dy
+        worst = max(worst, abs(r['cross_track'] - cross), abs(r['along_track'] - along))
+    assert worst < 1e-3, worst
+    assert rows[0]['remaining_time'] == pytest.approx(duration - (rows[0]['t'] - start_ns
+                                                                  / 1e9), abs=1e-6)
+    assert rows[-1]['remaining_distance'] == 0.0 and rows[-1]['remaining_time'] == 0.0
+    print(f'{name}: feedback agrees within {worst:.2e} m')
     print(f'{name}: duration {duration:.2f} s, goal reached at {rows[first]["t"]:.2f} s')

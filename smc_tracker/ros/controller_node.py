@@ -65,6 +65,7 @@ from smc_tracker.ros.goal_checker import GoalChecker, GoalTolerances
 from smc_tracker.ros.node_main import run_node
 from smc_tracker.ros.params import ParameterManager
 from smc_tracker.ros.progress_checker import ProgressChecker
+from smc_tracker.ros.tracking_feedback import Feedback, frame_errors, Remaining
 from smc_tracker.ros.twin_inputs import TwinFilter
 from std_msgs.msg import Bool, Float64MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -101,6 +102,8 @@ class SmcController(Node):
         # goal and progress checks (ros/goal_checker.py, ros/progress_checker.py)
         self.goal = GoalChecker(self._goal_tolerances())
         self.progress = ProgressChecker(f['progress.radius'], f['progress.time'])
+        self.remaining: Remaining | None = None   # of the trajectory tracked
+        self.feedback: Feedback | None = None     # of the last tracking step
         self.outbox: list[tuple[Any, Any, bool]] = []   # (cmd, state, stop): messages or bytes
         self.stop_repeats: int = f['stop_repeats']
         self.stops_sent = self.stop_repeats   # idle: no command until it tracks
@@ -314,6 +317,8 @@ class SmcController(Node):
         # a new trajectory (or plan): its goal is not reached, its progress starts now
         self.goal.reset()
         self.progress.reset()
+        pts = act.traj.points
+        self.remaining = Remaining([p.t for p in pts], [p.x for p in pts], [p.y for p in pts])
         self.goal_pub.publish(Bool(data=False))
         try:
             self.active_pub.publish(cv.trajectory_to_msg(act.traj, act.start, act.frame))
@@ -348,7 +353,7 @@ class SmcController(Node):
                 out = cv.torques_cdr(cmd.tau_r, cmd.tau_l, self.joint_order, stamp)
             state: Any = (cv.controller_state_cdr(t, cmd, step.status, False,
                                                   self.loop.rejected, step.held,
-                                                  self.goal.reached)
+                                                  self.goal.reached, self.feedback)
                           if want_state else None)
         except cv.NonFiniteError as exc:
             self.get_logger().warning(f'status {cv.STATUS_NOT_FINITE}: {exc}; stop')
@@ -376,6 +381,10 @@ class SmcController(Node):
         ref = step.ref
         assert ref is not None
         ended = self.loop.trajectory_over(step.stamp)
+        cross, along, heading = frame_errors(x, y, theta, ref.x, ref.y, ref.theta)
+        left = ((0.0, 0.0) if self.remaining is None or self.loop.cfg.reference_input ==
+                'points' else self.remaining.at(ref.t, ref.x, ref.y))
+        self.feedback = Feedback(cross, along, heading, *left)
         if self.goal.update(ended, math.hypot(ref.x - x, ref.y - y), ref.theta - theta, v, w):
             self.goal_pub.publish(Bool(data=True))
             self.get_logger().info(f'goal reached at {cv.ns_to_sec(step.stamp):.3f} s')
@@ -551,9 +560,21 @@ class SmcController(Node):
             rate=rate, nominal_rate=(1.0 / self.dt) if rate is not None else None, limits=lim,
             extra={'steps': str(lp.steps), 'rejected': str(lp.rejected),
                    'commands sent': str(self.commands_sent),
+                   **self._feedback_values(tracking),
                    'goal reached': 'true' if self.goal.reached else 'false',
                    'progress': 'none' if self.progress.failed else 'ok'})
         self.diag_pub.publish(dg.diagnostic_array(self.get_clock().now().to_msg(), [st]))
+
+    def _feedback_values(self, tracking: bool) -> dict[str, str]:
+        """Return the /diagnostics values of the last tracking step's feedback (none if idle)."""
+        fb = self.feedback
+        if fb is None or not tracking:
+            return {}
+        return {'cross-track error': f'{fb.cross_track:.4g} m',
+                'along-track error': f'{fb.along_track:.4g} m',
+                'heading error': f'{fb.heading_error:.4g} rad',
+                'remaining distance': f'{fb.remaining_distance:.4g} m',
+                'remaining time': f'{fb.remaining_time:.4g} s'}
 
     def on_shutdown(self) -> None:
         """

@@ -304,7 +304,8 @@ def twist_to_velocity(msg: Twist | TwistStamped) -> tuple[float, float]:
 
 def controller_state_msg(t: float, cmd: Command | None, status: int = 0, brake: bool = False,
                          rejected: int = 0, held: bool = False,
-                         goal_reached: bool = False) -> Float64MultiArray:
+                         goal_reached: bool = False,
+                         feedback: Sequence[float] | None = None) -> Float64MultiArray:
     """
     One control step -> ``controller_state`` (fields ``CONTROLLER_STATE_FIELDS``).
 
@@ -314,9 +315,11 @@ def controller_state_msg(t: float, cmd: Command | None, status: int = 0, brake: 
     number of input messages rejected so far, ``held`` 1.0 when the robot is
     held at a resting reference (``mode`` 2; in cmd_vel mode zero velocity
     is then commanded), ``goal_reached`` 1.0 once the trajectory's goal is
-    reached (``ros/goal_checker.py``; cleared by a new trajectory).
+    reached (``ros/goal_checker.py``; cleared by a new trajectory), ``feedback``
+    the five tracking-feedback values (``ros/tracking_feedback.py``; None: zeros).
     """
-    data = _controller_state_data(t, cmd, status, brake, rejected, held, goal_reached)
+    data = _controller_state_data(t, cmd, status, brake, rejected, held, goal_reached,
+                                  feedback)
     msg = Float64MultiArray()
     msg.layout.dim = [MultiArrayDimension(label=CONTROLLER_STATE_LABEL,
                                           size=len(CONTROLLER_STATE_FIELDS),
@@ -693,8 +696,13 @@ def torques_from_cdr(raw: bytes, joint_order: Sequence[str] = ('right', 'left')
     return (by['right'], by['left']), stamp, any(lb == _BRAKE_LABEL for lb in labels)
 
 
+_FEEDBACK = ('cross_track', 'along_track', 'heading_error', 'remaining_distance',
+             'remaining_time')
+
+
 def _controller_state_data(t: float, cmd: Command | None, status: int, brake: bool,
-                           rejected: int, held: bool, goal_reached: bool = False) -> list[float]:
+                           rejected: int, held: bool, goal_reached: bool = False,
+                           feedback: Sequence[float] | None = None) -> list[float]:
     vals: dict[str, Any] = (cmd._asdict() if cmd is not None
                             else dict.fromkeys(CONTROLLER_STATE_FIELDS, 0.0))
     vals.setdefault('mode', 0.0)
@@ -707,6 +715,7 @@ def _controller_state_data(t: float, cmd: Command | None, status: int, brake: bo
     vals['rejected'] = rejected
     vals['held'] = 1.0 if held else 0.0
     vals['goal_reached'] = 1.0 if goal_reached else 0.0
+    vals.update(zip(_FEEDBACK, feedback if feedback is not None else (0.0,) * 5))
     data = [float(vals[k]) for k in CONTROLLER_STATE_FIELDS]
     _finite(CONTROLLER_STATE, *data)
     return data
@@ -720,9 +729,11 @@ _STATE_DATA = struct.Struct(f'<I{-(len(_STATE_PREFIX) - 4 + 4) % 8}x'
 
 def controller_state_cdr(t: float, cmd: Command | None, status: int = 0, brake: bool = False,
                          rejected: int = 0, held: bool = False,
-                         goal_reached: bool = False) -> bytes:
+                         goal_reached: bool = False,
+                         feedback: Sequence[float] | None = None) -> bytes:
     """:func:`controller_state_msg`, serialized (the same checks)."""
-    data = _controller_state_data(t, cmd, status, brake, rejected, held, goal_reached)
+    data = _controller_state_data(t, cmd, status, brake, rejected, held, goal_reached,
+                                  feedback)
     return _STATE_PREFIX + _STATE_DATA.pack(len(data), *data)
 
 
