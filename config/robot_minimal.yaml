@@ -37,8 +37,8 @@
     #   lockstep_state_subscribers, reference_timeout, stop_repeats, diagnostics_period,
     #   reference_input, max_trajectory_points, measured_period, plan.v_max, plan.a_max,
     #   plan.lateral_a_max, plan.w_max, plan.spacing, plan.smoothing, plan.join_distance, managed,
-    #   goal.xy_tolerance, goal.yaw_tolerance, goal.stateful, goal.stopped_v, goal.stopped_w,
-    #   progress.radius, progress.time
+    #   speed_limit, goal.xy_tolerance, goal.yaw_tolerance, goal.stateful, goal.stopped_v,
+    #   goal.stopped_w, progress.radius, progress.time
     output_mode: 'cmd_vel'  # torque: publish wheel_torques; cmd_vel: integrate the accelerations
     #   into velocity commands
     cmd_vel_type: 'stamped'  # cmd_vel message type: stamped (geometry_msgs/TwistStamped) or

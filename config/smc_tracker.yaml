@@ -53,8 +53,8 @@
     #   hold_k_theta, hold_radius, hold_heading, stop_repeats, diagnostics_period, at_end,
     #   reference_input, max_trajectory_points, measured_period, plan.v_max, plan.a_max,
     #   plan.lateral_a_max, plan.w_max, plan.spacing, plan.smoothing, plan.join_distance, managed,
-    #   goal.xy_tolerance, goal.yaw_tolerance, goal.stateful, goal.stopped_v, goal.stopped_w,
-    #   progress.radius, progress.time
+    #   speed_limit, goal.xy_tolerance, goal.yaw_tolerance, goal.stateful, goal.stopped_v,
+    #   goal.stopped_w, progress.radius, progress.time
     use_sim_time: false
     controller: 'smc'  # controller type
     law: 'proposed'  # reaching law: sign (18), power (20), proposed (21)

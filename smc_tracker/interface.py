@@ -17,7 +17,7 @@ from dataclasses import dataclass
 __all__ = [
     'NS', 'sec_to_ns', 'ns_to_sec',
     'ODOM', 'CMD_VEL', 'WHEEL_TORQUES', 'CONTROLLER_STATE', 'REFERENCE', 'REFERENCE_PATH',
-    'REFERENCE_FINISHED', 'TRAJECTORY', 'PLAN', 'ACTIVE_TRAJECTORY', 'GOAL_REACHED',
+    'REFERENCE_FINISHED', 'TRAJECTORY', 'PLAN', 'ACTIVE_TRAJECTORY', 'GOAL_REACHED', 'SPEED_LIMIT',
     'DIAGNOSTICS', 'CLOCK',
     'COMMAND_TOPICS', 'TOPIC_TYPES',
     'ODOM_TYPE', 'ARRAY_TYPE', 'TRAJECTORY_TYPE', 'PATH_TYPE', 'BOOL_TYPE', 'TWIST_TYPE',
@@ -55,6 +55,7 @@ TRAJECTORY = 'trajectory'                # anyone -> controller: a whole timed t
 PLAN = 'plan'                            # a planner -> controller: nav_msgs/Path, timed here
 ACTIVE_TRAJECTORY = 'active_trajectory'  # controller -> anyone: what it tracks now, latched
 GOAL_REACHED = 'goal_reached'            # controller -> anyone: the trajectory's goal, latched
+SPEED_LIMIT = 'speed_limit'              # anyone -> controller: std_msgs/Float64 [m/s], <= 0 none
 DIAGNOSTICS = '/diagnostics'             # controller, robot -> diagnostic aggregators
 CLOCK = '/clock'                         # robot (use_sim_time runs) -> every node
 
@@ -79,7 +80,7 @@ TOPIC_TYPES: dict[str, str] = {
     CONTROLLER_STATE: ARRAY_TYPE, REFERENCE: TRAJECTORY_TYPE, REFERENCE_PATH: PATH_TYPE,
     REFERENCE_FINISHED: BOOL_TYPE, TRAJECTORY: TRAJECTORY_TYPE, PLAN: PATH_TYPE,
     ACTIVE_TRAJECTORY: TRAJECTORY_TYPE, DIAGNOSTICS: DIAGNOSTICS_TYPE, CLOCK: CLOCK_TYPE,
-    GOAL_REACHED: BOOL_TYPE,
+    GOAL_REACHED: BOOL_TYPE, SPEED_LIMIT: 'std_msgs/msg/Float64',
 }
 
 # ---- controller_state: Float64MultiArray, one row per control period ----
@@ -105,7 +106,8 @@ CONTROLLER_STATE_FIELDS: tuple[str, ...] = (
     'cross_track', 'along_track',  # [m] error in the reference frame (> 0: left, ahead)
     'heading_error',              # [rad] theta - theta_r, wrapped
     'remaining_distance',         # [m] along the trajectory from the reference point
-    'remaining_time',             # [s] the trajectory's duration less the reference time
+    'remaining_time',             # [s] to the end, at the time scale in force
+    'time_scale',                 # the speed limit's re-timing: 1 = the trajectory's own
 )
 CONTROLLER_STATE_LABEL = ','.join(CONTROLLER_STATE_FIELDS)  # layout.dim[0].label
 STAMP_LABEL = 'stamp_ns:'  # wheel_torques label prefix: the odometry stamp answered [ns]
@@ -184,5 +186,5 @@ TOPIC_QOS: dict[str, QosSpec] = {
     ODOM: QOS_INPUT, WHEEL_TORQUES: QOS_INPUT, CMD_VEL: QOS_INPUT,
     CONTROLLER_STATE: QOS_INPUT, CLOCK: QOS_CLOCK, TRAJECTORY: QOS_LATCHED,
     PLAN: QOS_LATCHED, ACTIVE_TRAJECTORY: QOS_LATCHED, DIAGNOSTICS: QOS_DIAGNOSTICS,
-    GOAL_REACHED: QOS_LATCHED,
+    GOAL_REACHED: QOS_LATCHED, SPEED_LIMIT: QOS_INPUT,
 }

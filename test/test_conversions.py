@@ -74,8 +74,8 @@ def test_controller_state_layout() -> None:
     back = cv.controller_state_from_msg(msg)
     assert back['t'] == 3.5 and back['status'] == 7.0
     shared = [k for k in Command._fields if k in cv.CONTROLLER_STATE_FIELDS]
-    # not t, status, brake, rejected, held, goal_reached and the five feedback values
-    assert len(shared) == len(cv.CONTROLLER_STATE_FIELDS) - 11
+    # not t, status, brake, rejected, held, goal_reached, the five feedback values, time_scale
+    assert len(shared) == len(cv.CONTROLLER_STATE_FIELDS) - 12
     for k in shared:
         assert back[k] == getattr(cmd, k)
     assert back['brake'] == 0.0 and back['rejected'] == 0.0 and back['held'] == 0.0

@@ -270,6 +270,11 @@ def _controller_specs() -> tuple[ParamSpec, ...]:
                   'a lifecycle (managed) node: no odometry subscription, timers or output '
                   'until activated, one zero command on deactivate (ros/managed.py)',
                   read_only=True),
+        ParamSpec('speed_limit', 'double', 0.0,
+                  'speed limit: the trajectory in force is re-timed from the current point so '
+                  'that its speed stays within it, and the cmd_vel command is bounded by it '
+                  '(the lower of this and the speed_limit topic; 0 = none)', 'm/s', 0.0,
+                  1000.0),
         # goal and progress checks (ros/goal_checker.py, ros/progress_checker.py)
         ParamSpec('goal.xy_tolerance', 'double', 0.25,
                   'goal_reached: after the end, the robot within this distance of the final '

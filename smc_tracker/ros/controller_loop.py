@@ -128,6 +128,8 @@ class ControllerLoop:
             kept.append(newest[0])
         self.memory: Any = None                        # opaque controller memory
         self.step_state: tuple[float, ...] = ()        # odometry state of the last step
+        self.warp: Any = None       # speed-limit re-timing of the trajectory in force
+        self.speed_limit = 0.0      # [m/s] cmd_vel command bound (0: none)
         self.v_cmd: float | None = None                # [m/s] cmd_vel integrator
         self.w_cmd = 0.0                               # [rad/s]
         self.odom: tuple[int, tuple[float, ...]] | None = None
@@ -279,6 +281,9 @@ class ControllerLoop:
             t = int(round(rel / dt_ns)) * self.cfg.dt
         else:
             t = rel / NS
+        if self.warp is not None:   # a speed limit re-timed it (ros/speed_limit.py)
+            tau, scale = self.warp.tau(t)
+            return self.warp.sample(cur.traj.sample(tau), scale)
         return cur.traj.sample(t)
 
     def trajectory_over(self, stamp: int) -> bool:
@@ -290,7 +295,8 @@ class ControllerLoop:
         cur = self.trajs[-1] if self.trajs[-1].start is not None else None
         if cur is None or cur.start is None or cur.start > stamp:
             return False
-        return (stamp - cur.start) / NS > cur.traj.duration
+        t = (stamp - cur.start) / NS
+        return (self.warp.tau(t)[0] if self.warp is not None else t) > cur.traj.duration
 
     def _point_at(self, stamp: int) -> Reference | None:
         pts = self.points
@@ -401,6 +407,8 @@ class ControllerLoop:
                     v = min(max(v, -lim.v_max), lim.v_max)
                 if lim.w_max > 0.0:
                     w = min(max(w, -lim.w_max), lim.w_max)
+                if self.speed_limit > 0.0:
+                    v = min(max(v, -self.speed_limit), self.speed_limit)
         finite = all(map(math.isfinite, cmd)) and math.isfinite(v) and math.isfinite(w)
         bad = [] if finite else [n for n, val in zip(Command._fields, cmd)
                                  if isinstance(val, float) and not math.isfinite(val)]

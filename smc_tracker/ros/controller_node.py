@@ -65,9 +65,10 @@ from smc_tracker.ros.goal_checker import GoalChecker, GoalTolerances
 from smc_tracker.ros.node_main import run_node
 from smc_tracker.ros.params import ParameterManager
 from smc_tracker.ros.progress_checker import ProgressChecker
+from smc_tracker.ros.speed_limit import peak_speed, TimeWarp
 from smc_tracker.ros.tracking_feedback import Feedback, frame_errors, Remaining
 from smc_tracker.ros.twin_inputs import TwinFilter
-from std_msgs.msg import Bool, Float64MultiArray
+from std_msgs.msg import Bool, Float64, Float64MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 __all__ = ['SmcController', 'main']
@@ -104,6 +105,8 @@ class SmcController(Node):
         self.progress = ProgressChecker(f['progress.radius'], f['progress.time'])
         self.remaining: Remaining | None = None   # of the trajectory tracked
         self.feedback: Feedback | None = None     # of the last tracking step
+        self.tracked_traj: ActiveTrajectory | None = None   # the trajectory tracked
+        self.topic_speed_limit = 0.0                  # [m/s] from the speed_limit topic
         self.outbox: list[tuple[Any, Any, bool]] = []   # (cmd, state, stop): messages or bytes
         self.stop_repeats: int = f['stop_repeats']
         self.stops_sent = self.stop_repeats   # idle: no command until it tracks
@@ -145,6 +148,9 @@ class SmcController(Node):
                 self._twin_subscriptions(MultiDOFJointTrajectory, ifc.TRAJECTORY,
                                          self._on_trajectory)
                 self._twin_subscriptions(Path, ifc.PLAN, self._on_plan)
+            if f['reference_input'] != 'points':
+                rq.create_subscription(self, Float64, ifc.SPEED_LIMIT, self._on_speed_limit,
+                                       rel)
             self.diag_pub: Any = None
             if f['diagnostics_period'] > 0.0:
                 self.diag_pub = rq.create_publisher(self, DiagnosticArray, ifc.DIAGNOSTICS,
@@ -197,6 +203,7 @@ class SmcController(Node):
             self.goal.tol = self._goal_tolerances()
             self.progress.radius = self.pm.flat['progress.radius']
             self.progress.time = self.pm.flat['progress.time']
+            self._apply_speed_limit()
 
     def _goal_tolerances(self) -> GoalTolerances:
         f = self.pm.flat
@@ -312,6 +319,46 @@ class SmcController(Node):
             self.loop.on_trajectory(0, frame, traj, 'plan')
         self._drain_log()
 
+    def _on_speed_limit(self, msg: Float64) -> None:
+        value = float(msg.data)
+        if not math.isfinite(value):   # refused and counted; the limit in force stays
+            self.loop.rejected += 1
+            self.get_logger().warning(f'speed_limit refused: data = {value!r} is not finite '
+                                      f'(the limit stays {self.loop.speed_limit:g} m/s)',
+                                      throttle_duration_sec=1.0)
+            return
+        if value != self.topic_speed_limit:
+            self.topic_speed_limit = value
+            self._apply_speed_limit()
+
+    def _apply_speed_limit(self, t: float | None = None) -> None:
+        """
+        Re-time the trajectory in force for the effective speed limit (ros/speed_limit.py).
+
+        ``t`` [s]: the clock time from the trajectory's start at which the
+        scale changes (None: the latest odometry's).
+        """
+        if not hasattr(self, 'topic_speed_limit'):
+            return
+        limits = [v for v in (self.pm.flat['speed_limit'], self.topic_speed_limit) if v > 0.0]
+        limit = min(limits) if limits else 0.0
+        self.loop.speed_limit = limit
+        act, warp = self.tracked_traj, self.loop.warp
+        if act is None or warp is None or act.start is None:
+            return
+        if t is None:
+            last = self.loop.odom[0] if self.loop.odom is not None else act.start
+            t = max(0.0, (last - act.start) / 1e9)
+        tau = warp.tau(t)[0]
+        pts = act.traj.points
+        peak = peak_speed([p.t for p in pts], [p.v for p in pts], tau)
+        scale = 1.0 if limit <= 0.0 or peak <= limit else limit / peak
+        if scale != warp.scale:
+            warp.set_scale(t, scale)
+            self.get_logger().info(
+                f'speed limit {limit:g} m/s: the {act.source} runs at {scale:.4g} of its '
+                f'timing from {t:.3f} s (peak {peak:.4g} m/s ahead)')
+
     def _on_activate(self, act: ActiveTrajectory) -> None:
         assert act.start is not None
         # a new trajectory (or plan): its goal is not reached, its progress starts now
@@ -319,6 +366,9 @@ class SmcController(Node):
         self.progress.reset()
         pts = act.traj.points
         self.remaining = Remaining([p.t for p in pts], [p.x for p in pts], [p.y for p in pts])
+        self.tracked_traj = act
+        self.loop.warp = TimeWarp()
+        self._apply_speed_limit(0.0)
         self.goal_pub.publish(Bool(data=False))
         try:
             self.active_pub.publish(cv.trajectory_to_msg(act.traj, act.start, act.frame))
@@ -384,7 +434,8 @@ class SmcController(Node):
         cross, along, heading = frame_errors(x, y, theta, ref.x, ref.y, ref.theta)
         left = ((0.0, 0.0) if self.remaining is None or self.loop.cfg.reference_input ==
                 'points' else self.remaining.at(ref.t, ref.x, ref.y))
-        self.feedback = Feedback(cross, along, heading, *left)
+        scale = self.loop.warp.scale if self.loop.warp is not None else 1.0
+        self.feedback = Feedback(cross, along, heading, left[0], left[1] / scale, scale)
         if self.goal.update(ended, math.hypot(ref.x - x, ref.y - y), ref.theta - theta, v, w):
             self.goal_pub.publish(Bool(data=True))
             self.get_logger().info(f'goal reached at {cv.ns_to_sec(step.stamp):.3f} s')

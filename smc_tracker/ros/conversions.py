@@ -316,7 +316,8 @@ def controller_state_msg(t: float, cmd: Command | None, status: int = 0, brake: 
     held at a resting reference (``mode`` 2; in cmd_vel mode zero velocity
     is then commanded), ``goal_reached`` 1.0 once the trajectory's goal is
     reached (``ros/goal_checker.py``; cleared by a new trajectory), ``feedback``
-    the five tracking-feedback values (``ros/tracking_feedback.py``; None: zeros).
+    the tracking-feedback values and the speed limit's time scale
+    (``ros/tracking_feedback.py``, ``ros/speed_limit.py``; None: zeros, scale 1).
     """
     data = _controller_state_data(t, cmd, status, brake, rejected, held, goal_reached,
                                   feedback)
@@ -697,7 +698,8 @@ def torques_from_cdr(raw: bytes, joint_order: Sequence[str] = ('right', 'left')
 
 
 _FEEDBACK = ('cross_track', 'along_track', 'heading_error', 'remaining_distance',
-             'remaining_time')
+             'remaining_time', 'time_scale')
+_NO_FEEDBACK = (0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
 
 
 def _controller_state_data(t: float, cmd: Command | None, status: int, brake: bool,
@@ -715,7 +717,7 @@ def _controller_state_data(t: float, cmd: Command | None, status: int, brake: bo
     vals['rejected'] = rejected
     vals['held'] = 1.0 if held else 0.0
     vals['goal_reached'] = 1.0 if goal_reached else 0.0
-    vals.update(zip(_FEEDBACK, feedback if feedback is not None else (0.0,) * 5))
+    vals.update(zip(_FEEDBACK, feedback if feedback is not None else _NO_FEEDBACK))
     data = [float(vals[k]) for k in CONTROLLER_STATE_FIELDS]
     _finite(CONTROLLER_STATE, *data)
     return data

@@ -31,7 +31,8 @@ class Feedback(NamedTuple):
     along_track: float         # [m] signed, > 0 ahead of the reference
     heading_error: float       # [rad] theta - theta_r, wrapped
     remaining_distance: float  # [m]
-    remaining_time: float      # [s]
+    remaining_time: float      # [s] at the time scale in force
+    time_scale: float = 1.0    # the speed limit's re-timing (ros/speed_limit.py)
 
 
 def frame_errors(x: float, y: float, theta: float, xr: float, yr: float,
