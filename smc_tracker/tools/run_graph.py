@@ -51,7 +51,8 @@ if TYPE_CHECKING:  # numpy and the bag reader are imported when a run's metrics 
 __all__ = ['NODES', 'GraphProcess', 'Graph', 'add_arguments', 'main', 'find_config',
            'node_overrides', 'make_graph', 'launch', 'start_graph', 'namespaced_params_file',
            'pick_domain_id', 'metrics_of_bag', 'read_bag_run', 'fleet_namespaces',
-           'fleet_params_file', 'recorder_topics', 'launch_fleet', 'FLEET_MODULE']
+           'fleet_params_file', 'recorder_topics', 'launch_fleet', 'FLEET_MODULE',
+           'activate_managed']
 
 # node name -> module (console script) in start order; the recorder is stopped last
 NODES = {
@@ -130,6 +131,9 @@ def add_arguments(parser: argparse.ArgumentParser, shared: bool = True) -> None:
                              'work on the machine cannot delay a command past the next '
                              'control period; 0 = normal scheduling (default). Needs root, '
                              'CAP_SYS_NICE or an rtprio limit (README: real-time scheduling)')
+    parser.add_argument('--managed', action='store_true',
+                        help='smc_controller as a lifecycle node (managed: true), configured '
+                             'and activated here before the robot starts (one robot)')
     parser.add_argument('--quiet', action='store_true', help='no progress lines')
 
 
@@ -165,6 +169,11 @@ def node_overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
     if getattr(args, 'initial_pose', None) is not None:   # the simulated robot's start
         x, y, theta = options.parse_pose(args.initial_pose)
         over['sim_robot'].update({'initial.x': x, 'initial.y': y, 'initial.theta': theta})
+    if getattr(args, 'managed', False):
+        if getattr(args, 'robots', None) is not None:
+            msg = '--managed starts one robot; it is not available with --robots'
+            raise BadInputError(msg)
+        over['smc_controller']['managed'] = True
     if getattr(args, 'lockstep', False):
         for n in ('sim_robot', 'smc_controller', 'reference_publisher'):
             over[n].update(lockstep=True, use_sim_time=True)
@@ -497,6 +506,8 @@ def launch(graph: Graph, overrides: dict[str, dict[str, Any]], monitor: Any,
     graph.start('bag_recorder', rec)
     _wait_graph(graph, monitor, {'odom': 1, 'controller_state': 1, 'reference': 1})
     graph.start('smc_controller', overrides.get('smc_controller', {}))
+    if overrides.get('smc_controller', {}).get('managed'):
+        activate_managed(monitor, graph.topic('smc_controller'))
     graph.start('reference_publisher', overrides.get('reference_publisher', {}))
     # the robot last: it makes time go; by then every reader of what it starts exists
     # (the controller reads the whole trajectory; the recorder also the point stream)
@@ -505,6 +516,38 @@ def launch(graph: Graph, overrides: dict[str, dict[str, Any]], monitor: Any,
     time.sleep(MATCH_SETTLE)
     graph.start('sim_robot', overrides.get('sim_robot', {}))
     _wait_graph(graph, monitor, {'wheel_torques': 1}, {'odom': 1})
+
+
+def activate_managed(node: Any, target: str, timeout: float = STARTUP_TIMEOUT) -> None:
+    """
+    Configure, then activate the lifecycle node ``target`` (its change_state service).
+
+    ``node``: an rclpy node in an executor (the run's monitor); RuntimeError
+    names the transition that failed or timed out.
+    """
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState
+    client = node.create_client(ChangeState, f'{target}/change_state')
+    try:
+        for tid, name in ((Transition.TRANSITION_CONFIGURE, 'configure'),
+                          (Transition.TRANSITION_ACTIVATE, 'activate')):
+            end = time.monotonic() + timeout
+            while not client.service_is_ready():
+                if time.monotonic() > end:
+                    msg = f'{target}/change_state did not come up within {timeout:g} s'
+                    raise RuntimeError(msg)
+                node.executor.spin_once(timeout_sec=0.05)
+            fut = client.call_async(ChangeState.Request(transition=Transition(id=tid)))
+            while not fut.done():
+                if time.monotonic() > end:
+                    msg = f'{target}: {name} not answered within {timeout:g} s'
+                    raise RuntimeError(msg)
+                node.executor.spin_once(timeout_sec=0.05)
+            if not fut.result().success:
+                msg = f'{target}: the {name} transition failed'
+                raise RuntimeError(msg)
+    finally:
+        node.destroy_client(client)
 
 
 def launch_fleet(graph: Graph, namespaces: Sequence[str],
