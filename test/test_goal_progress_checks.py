@@ -43,7 +43,8 @@ def test_goal_tolerances_refuse_bad_values(name: str) -> None:
 def test_progress_fails_after_time_within_the_radius() -> None:
     p = ProgressChecker(radius=0.5, time=10.0)
     dt = 0.01
-    ks = [k for k in range(1, 2000) if p.update(k * dt, 0.0, 0.0, True)]
+    # the reference moves on at 1 m/s, the robot stays
+    ks = [k for k in range(1, 2000) if p.update(k * dt, 0.0, 0.0, k * dt, 0.0, True)]
     # baseline at t = 0.01 s; the first step more than 10 s later: k = 1002 (t = 10.02 s)
     assert ks[0] == 1002 and ks == list(range(1002, 2000))
     assert p.failed
@@ -54,19 +55,36 @@ def test_progress_fails_after_time_within_the_radius() -> None:
 def test_progress_moving_robot_never_fails() -> None:
     p = ProgressChecker(radius=0.5, time=10.0)
     # 0.06 m/s: leaves the 0.5 m circle every 8.4 s, within the 10 s
-    assert not any(p.update(k * 0.1, 0.006 * k, 0.0, True) for k in range(2000))
+    assert not any(p.update(k * 0.1, 0.006 * k, 0.0, 0.1 * k, 0.0, True)
+                   for k in range(2000))
     # 0.04 m/s: 12.5 s to leave it: fails once 10 s have passed
     p = ProgressChecker(radius=0.5, time=10.0)
-    fails = [k for k in range(2000) if p.update(k * 0.1, 0.004 * k, 0.0, True)]
+    fails = [k for k in range(2000) if p.update(k * 0.1, 0.004 * k, 0.0, 0.1 * k, 0.0, True)]
     assert fails and abs(fails[0] * 0.1 - 10.1) < 1e-9
+
+
+def test_progress_not_asked_of_a_resting_or_turning_reference() -> None:
+    p = ProgressChecker(radius=0.5, time=10.0)
+    # the reference rests (or turns on the spot) for 100 s before its end: no failure
+    assert not any(p.update(k * 0.1, 0.0, 0.0, 1.0, 2.0, True) for k in range(1000))
+    # it creeps 0.4 m in 20 s: within the radius, still none
+    p = ProgressChecker(radius=0.5, time=10.0)
+    assert not any(p.update(k * 0.1, 0.0, 0.0, 0.002 * k, 0.0, True) for k in range(200))
+    # once it has moved more than the radius since the baseline, and 10 s have passed
+    p = ProgressChecker(radius=0.5, time=10.0)
+    fails = [k for k in range(400) if p.update(k * 0.1, 0.0, 0.0, 0.02 * k, 0.0, True)]
+    assert fails and fails[0] == 101    # 0.2 m/s: past 0.5 m at 2.6 s, 10 s at 10.1 s
+    p = ProgressChecker(radius=0.5, time=10.0)
+    fails = [k for k in range(400) if p.update(k * 0.1, 0.0, 0.0, 0.004 * k, 0.0, True)]
+    assert fails and fails[0] == 126   # 0.504 m > 0.5 m first at k = 126 (12.6 s > 10 s)
 
 
 def test_progress_not_checked_outside_tracking_or_disabled() -> None:
     p = ProgressChecker(radius=0.5, time=1.0)
-    assert not any(p.update(k * 0.1, 0.0, 0.0, False) for k in range(100))   # at rest
+    assert not any(p.update(k * 0.1, 0.0, 0.0, k, 0.0, False) for k in range(100))  # ended
     assert p.baseline is None
     p = ProgressChecker(radius=0.5, time=0.0)
-    assert not any(p.update(k * 0.1, 0.0, 0.0, True) for k in range(100))
+    assert not any(p.update(k * 0.1, 0.0, 0.0, k, 0.0, True) for k in range(100))
     with pytest.raises(ValueError, match='progress radius must be a finite number > 0 m'):
         ProgressChecker(radius=0.0)
     with pytest.raises(ValueError, match='progress time must be a finite number >= 0 s'):

@@ -291,7 +291,8 @@ def _controller_specs() -> tuple[ParamSpec, ...]:
                   'goal_reached: |w| at most this (stopped)', 'rad/s', 0.0, 1000.0, True),
         ParamSpec('progress.radius', 'double', 0.5,
                   'no progress: while tracking, the robot stayed within this distance of '
-                  'where it was progress.time before', 'm', 0.0, 1e6, True),
+                  'where it was progress.time before, and its reference moved more than it',
+                  'm', 0.0, 1e6, True),
         ParamSpec('progress.time', 'double', 10.0,
                   'no progress after this long within progress.radius (stamp time): stop, '
                   'status no progress (0 = no check)', 's', 0.0, 1e6),

@@ -440,12 +440,14 @@ class SmcController(Node):
             self.goal_pub.publish(Bool(data=True))
             self.get_logger().info(f'goal reached at {cv.ns_to_sec(step.stamp):.3f} s')
         failed = self.progress.failed
-        stalled = self.progress.update(cv.ns_to_sec(step.stamp), x, y, not ended)
+        stalled = self.progress.update(cv.ns_to_sec(step.stamp), x, y, ref.x, ref.y,
+                                       not ended)
         if stalled and not failed:
             p = self.progress
             self.get_logger().warning(
                 f'status {ifc.STATUS_NO_PROGRESS}: no progress: the robot stayed within '
-                f'{p.radius} m for more than {p.time} s while tracking; commanding a stop '
+                f'{p.radius} m for more than {p.time} s while its reference moved on; '
+                'commanding a stop '
                 '(until a new trajectory or plan)')
         return stalled
 

@@ -5,8 +5,11 @@ While a trajectory is being tracked (before its end), the robot must move
 ``radius`` [m] away from where it was ``time`` [s] before, in the time of the
 odometry stamps: each time it leaves the circle of ``radius`` around the
 last baseline pose, the baseline moves to the robot (and the time starts
-again). A robot that stays inside the circle for longer than ``time`` makes
-no progress: :meth:`ProgressChecker.update` returns True from that step on
+again). A robot that stays inside the circle for longer than ``time`` while
+its reference moved more than ``radius`` since the baseline makes no
+progress (a reference resting or turning on the spot asks for none, unlike
+Nav2's checker, which knows no reference): :meth:`ProgressChecker.update`
+returns True from that step on
 (the node then commands a stop, reports ``no progress`` and logs it once)
 until :meth:`ProgressChecker.reset` (a new trajectory or plan). After the
 trajectory's end the robot rests by design: no check. ``time`` 0 disables it.
@@ -32,7 +35,8 @@ class ProgressChecker:
             raise ValueError(msg)
         self.radius = radius
         self.time = time
-        self.baseline: tuple[float, float, float] | None = None   # (t [s], x [m], y [m])
+        # (t [s], x [m], y [m], x_r [m], y_r [m]): robot and reference at the baseline
+        self.baseline: tuple[float, float, float, float, float] | None = None
         self.failed = False
 
     def reset(self) -> None:
@@ -40,12 +44,14 @@ class ProgressChecker:
         self.baseline = None
         self.failed = False
 
-    def update(self, t: float, x: float, y: float, tracking: bool) -> bool:
+    def update(self, t: float, x: float, y: float, xr: float, yr: float,
+               tracking: bool) -> bool:
         """
         Take the robot at (``x``, ``y``) [m] at stamp time ``t`` [s]; True: no progress.
 
-        ``tracking``: the reference at ``t`` is before its end (after it, and
-        before the start, the baseline restarts).
+        (``xr``, ``yr``) [m]: the reference position at ``t``. ``tracking``:
+        the reference at ``t`` is before its end (after it, and before the
+        start, the baseline restarts).
         """
         if self.failed:
             return True
@@ -54,9 +60,9 @@ class ProgressChecker:
             return False
         b = self.baseline
         if b is None or math.hypot(x - b[1], y - b[2]) > self.radius or t < b[0]:
-            self.baseline = (t, x, y)
+            self.baseline = (t, x, y, xr, yr)
             return False
-        if t - b[0] > self.time:
+        if t - b[0] > self.time and math.hypot(xr - b[3], yr - b[4]) > self.radius:
             self.failed = True
         return self.failed
 
