@@ -1,6 +1,7 @@
 """
-A plain (volatile) one-shot Path publisher moves the robot along the plan, as
-``ros2 topic pub --once /plan nav_msgs/msg/Path ...`` does with its default QoS
+A plain (volatile) one-shot Path publisher moves the robot along the plan.
+
+As ``ros2 topic pub --once /plan nav_msgs/msg/Path ...`` does with its default QoS
 (reliable, volatile, depth 1). Controller and sim_robot in lockstep on /clock.
 """
 

@@ -132,9 +132,10 @@ def make_controller(**kwargs: Any) -> Node:
     Sliding-mode trajectory tracking controller (managed: true makes it a lifecycle node).
 
     Returns :class:`ManagedSmcController` if ``managed`` is true, else the
-    plain :class:`SmcController` (this line heads ``--help``). ``managed`` is read from the node's parameter overrides (params file, ``-p``)
-    by a short-lived node of the same name without services; the node made
-    then checks every parameter as usual.
+    plain :class:`SmcController` (the first line heads ``--help``).
+    ``managed`` is read from the node's parameter overrides (params file,
+    ``-p``) by a short-lived node of the same name without services; the
+    node made then checks every parameter as usual.
     """
     quiet = {**kwargs, 'start_parameter_services': False, 'enable_rosout': False}
     probe = Node('smc_controller', **quiet)
