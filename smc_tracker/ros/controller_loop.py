@@ -185,6 +185,9 @@ class ControllerLoop:
         self.last_tracked: int | None = None           # [ns] stamp of the last tracking step
         self.catching_up = False                       # the catch-up bound holds (a gap)
         self.cap_bound = False                         # ... and bound a command
+        self.step_state: tuple[float, ...] = ()        # odometry state of the last step
+        self.warp: Any = None       # speed-limit re-timing of the trajectory in force
+        self.speed_limit = 0.0      # [m/s] cmd_vel command bound (0: none)
         self.odom: tuple[int, tuple[float, ...]] | None = None
         self.odom_frame = ''                           # the first odometry's frame
         self.periods: deque[int] = deque(maxlen=_PERIODS)  # [ns] measured odometry periods
@@ -369,6 +372,9 @@ class ControllerLoop:
             t = int(round(rel / dt_ns)) * self.cfg.dt
         else:
             t = rel / NS
+        if self.warp is not None:   # a speed limit re-timed it (ros/speed_limit.py)
+            tau, scale = self.warp.tau(t)
+            return self.warp.sample(cur.traj.sample(tau), scale)
         return cur.traj.sample(t)
 
     def trajectory_over(self, stamp: int) -> bool:
@@ -380,7 +386,8 @@ class ControllerLoop:
         cur = self.trajs[-1] if self.trajs[-1].start is not None else None
         if cur is None or cur.start is None or cur.start > stamp:
             return False
-        return (stamp - cur.start) / NS > cur.traj.duration
+        t = (stamp - cur.start) / NS
+        return (self.warp.tau(t)[0] if self.warp is not None else t) > cur.traj.duration
 
     def _point_at(self, stamp: int) -> Reference | None:
         pts = self.points
@@ -544,6 +551,8 @@ class ControllerLoop:
                         self.log.append(('info', 'catching up after a gap: speed bounded to '
                                                  f'|v_r| + {self.cfg.catch_up_margin} m/s'))
                     v = min(max(v, -cap), cap)
+                if self.speed_limit > 0.0:
+                    v = min(max(v, -self.speed_limit), self.speed_limit)
         finite = all(map(math.isfinite, cmd)) and math.isfinite(v) and math.isfinite(w)
         bad = [] if finite else [n for n, val in zip(Command._fields, cmd)
                                  if isinstance(val, float) and not math.isfinite(val)]
@@ -552,6 +561,7 @@ class ControllerLoop:
             self.steps += 1
             return self.stop(stamp, STATUS_NOT_FINITE, f': {what} not finite')
         self._report(STATUS_TRACKING)
+        self.step_state = state   # the odometry state of this step (goal / progress checks)
         self.memory = advance_memory(memory, cmd, period)
         if self.cfg.cmd_vel_mode:
             self.follow.asked(stamp, state[3], v - state[3])

@@ -48,7 +48,7 @@ import math
 import queue
 import threading
 import time
-from typing import Any
+from typing import Any, Callable
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped
@@ -69,9 +69,14 @@ from smc_tracker.ros import qos as rq
 from smc_tracker.ros.controller_loop import ActiveTrajectory, ControllerLoop, LoopConfig, Step
 from smc_tracker.ros.declaring import declaring
 from smc_tracker.ros.fastpath import now_ns, ReaderCheck
+from smc_tracker.ros.goal_checker import GoalChecker, GoalTolerances
 from smc_tracker.ros.node_main import run_node
 from smc_tracker.ros.params import ParameterManager
-from std_msgs.msg import Bool, Float64MultiArray
+from smc_tracker.ros.progress_checker import ProgressChecker
+from smc_tracker.ros.speed_limit import peak_speed, TimeWarp
+from smc_tracker.ros.tracking_feedback import Feedback, frame_errors, Remaining
+from smc_tracker.ros.twin_inputs import TwinFilter
+from std_msgs.msg import Bool, Float64, Float64MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 __all__ = ['SmcController', 'main']
@@ -111,10 +116,18 @@ class SmcController(Node):
         # (the trajectory would restart from its start); refused before rclpy's TimeSource
         # acts on it (callbacks added later run first)
         self.add_on_set_parameters_callback(self._refuse_clock_switch)
+        # goal and progress checks (ros/goal_checker.py, ros/progress_checker.py)
+        self.goal = GoalChecker(self._goal_tolerances())
+        self.progress = ProgressChecker(f['progress.radius'], f['progress.time'])
+        self.remaining: Remaining | None = None   # of the trajectory tracked
+        self.feedback: Feedback | None = None     # of the last tracking step
+        self.tracked_traj: ActiveTrajectory | None = None   # the trajectory tracked
+        self.topic_speed_limit = 0.0                  # [m/s] from the speed_limit topic
         self.outbox: list[tuple[Any, Any, bool]] = []   # (cmd, state, stop): messages or bytes
         self.stop_repeats: int = f['stop_repeats']
         self.stops_sent = self.stop_repeats   # idle: no command until it tracks
         self.commands_sent = 0
+        self.tracked = False            # a tracking command was ever sent
         self.tracking_since_stop = False
         self.last_command: Any = None
         self.readers_ready = False   # lockstep: the per-step topics' readers have matched
@@ -142,6 +155,7 @@ class SmcController(Node):
             self.state_readers = ReaderCheck(self.state_pub)
             self.active_pub = rq.create_publisher(self, MultiDOFJointTrajectory,
                                                   ifc.ACTIVE_TRAJECTORY, latched)
+            self.goal_pub = rq.create_publisher(self, Bool, ifc.GOAL_REACHED, latched)
             # raw: the odometry is read from its bytes (conversions.odom_from_cdr), not
             # converted to a Python message first (about 150 us a message in a fleet)
             rq.create_subscription(self, Odometry, ifc.ODOM, self._on_odom, rel, raw=True)
@@ -153,11 +167,14 @@ class SmcController(Node):
             else:
                 # raw: the point / pose count is read from the bytes and a message over
                 # max_trajectory_points refused before rclpy deserializes it (seconds for
-                # 200,000 points, while no command, stop or status would go out)
-                rq.create_subscription(self, MultiDOFJointTrajectory, ifc.TRAJECTORY,
-                                       self._on_trajectory_raw, latched, raw=True)
-                rq.create_subscription(self, Path, ifc.PLAN, self._on_plan_raw, latched,
-                                       raw=True)
+                # 200,000 points, while no command, stop or status would go out); latched
+                # and volatile publishers alike (ros/twin_inputs.py)
+                self._twin_subscriptions(MultiDOFJointTrajectory, ifc.TRAJECTORY,
+                                         self._on_trajectory_raw)
+                self._twin_subscriptions(Path, ifc.PLAN, self._on_plan_raw)
+            if f['reference_input'] != 'points':
+                rq.create_subscription(self, Float64, ifc.SPEED_LIMIT, self._on_speed_limit,
+                                       rel)
             self.diag_pub: Any = None
             if f['diagnostics_period'] > 0.0:
                 self.diag_pub = rq.create_publisher(self, DiagnosticArray, ifc.DIAGNOSTICS,
@@ -206,9 +223,16 @@ class SmcController(Node):
 
     def _on_params(self, prm: ControllerParams) -> None:
         if hasattr(self, 'loop'):
-            self.loop.set_params(prm)
-        self.get_logger().info(f'controller now {prm.controller}/{prm.law}, k1={prm.k1}, '
-                               f'k2={prm.k2}, p={prm.p}')
+            self.loop.set_params(prm)   # the change is logged once (ParameterManager)
+            self.goal.tol = self._goal_tolerances()
+            self.progress.radius = self.pm.flat['progress.radius']
+            self.progress.time = self.pm.flat['progress.time']
+            self._apply_speed_limit()
+
+    def _goal_tolerances(self) -> GoalTolerances:
+        f = self.pm.flat
+        return GoalTolerances(f['goal.xy_tolerance'], f['goal.yaw_tolerance'],
+                              f['goal.stateful'], f['goal.stopped_v'], f['goal.stopped_w'])
 
     def _refuse_clock_switch(self, params: list[Any]) -> SetParametersResult:
         """Refuse a run-time change of ``use_sim_time`` (naming the value)."""
@@ -290,6 +314,28 @@ class SmcController(Node):
                            f'the law integrates over at most {min(10.0 * self.dt, 1.0):g} s; '
                            f'set dt near the odometry period'))
         self.odom_slow = slow
+
+    def _twin_subscriptions(self, msg_type: Any, topic: str,
+                            handler: Callable[[bytes], None]) -> None:
+        """
+        Read ``topic`` with a transient-local and a volatile subscription, each message once.
+
+        ``handler`` takes the serialized message (it checks the size first).
+
+        The volatile one has the entity id ``volatile`` (its overrides:
+        ``qos_overrides.<topic>.subscription_volatile.*``).
+        """
+        twins = TwinFilter()
+
+        def make(side: str) -> Callable[[bytes], None]:
+            def take(data: bytes) -> None:
+                if twins.accept(side, data, time.monotonic()):
+                    handler(data)
+            return take
+        rq.create_subscription(self, msg_type, topic, make('latched'), ifc.QOS_LATCHED,
+                               raw=True, tolerated=('DURABILITY',))
+        rq.create_subscription(self, msg_type, topic, make('volatile'), ifc.QosSpec(1),
+                               entity_id='volatile', raw=True)
 
     def _on_reference(self, msg: MultiDOFJointTrajectory) -> None:
         try:
@@ -450,8 +496,57 @@ class SmcController(Node):
         else:
             self._apply(('plan', got, ''))
 
+    def _on_speed_limit(self, msg: Float64) -> None:
+        value = float(msg.data)
+        if not math.isfinite(value):   # refused and counted; the limit in force stays
+            self.loop.rejected += 1
+            self.get_logger().warning(f'speed_limit refused: data = {value!r} is not finite '
+                                      f'(the limit stays {self.loop.speed_limit:g} m/s)',
+                                      throttle_duration_sec=1.0)
+            return
+        if value != self.topic_speed_limit:
+            self.topic_speed_limit = value
+            self._apply_speed_limit()
+
+    def _apply_speed_limit(self, t: float | None = None) -> None:
+        """
+        Re-time the trajectory in force for the effective speed limit (ros/speed_limit.py).
+
+        ``t`` [s]: the clock time from the trajectory's start at which the
+        scale changes (None: the latest odometry's).
+        """
+        if not hasattr(self, 'topic_speed_limit'):
+            return
+        limits = [v for v in (self.pm.flat['speed_limit'], self.topic_speed_limit) if v > 0.0]
+        limit = min(limits) if limits else 0.0
+        self.loop.speed_limit = limit
+        act, warp = self.tracked_traj, self.loop.warp
+        if act is None or warp is None or act.start is None:
+            return
+        if t is None:
+            last = self.loop.odom[0] if self.loop.odom is not None else act.start
+            t = max(0.0, (last - act.start) / 1e9)
+        tau = warp.tau(t)[0]
+        pts = act.traj.points
+        peak = peak_speed([p.t for p in pts], [p.v for p in pts], tau)
+        scale = 1.0 if limit <= 0.0 or peak <= limit else limit / peak
+        if scale != warp.scale:
+            warp.set_scale(t, scale)
+            self.get_logger().info(
+                f'speed limit {limit:g} m/s: the {act.source} runs at {scale:.4g} of its '
+                f'timing from {t:.3f} s (peak {peak:.4g} m/s ahead)')
+
     def _on_activate(self, act: ActiveTrajectory) -> None:
         assert act.start is not None
+        # a new trajectory (or plan): its goal is not reached, its progress starts now
+        self.goal.reset()
+        self.progress.reset()
+        pts = act.traj.points
+        self.remaining = Remaining([p.t for p in pts], [p.x for p in pts], [p.y for p in pts])
+        self.tracked_traj = act
+        self.loop.warp = TimeWarp()
+        self._apply_speed_limit(0.0)
+        self.goal_pub.publish(Bool(data=False))
         try:
             self.active_pub.publish(cv.trajectory_to_msg(act.traj, act.start, act.frame))
         except ValueError as exc:
@@ -473,7 +568,8 @@ class SmcController(Node):
         want_state = self.lockstep or self.state_readers()
         if cmd is None:
             return self.stop_command(stamp), (cv.stop_state_msg(t, step.status,
-                                                                self.loop.rejected)
+                                                                self.loop.rejected,
+                                                                self.goal.reached)
                                               if want_state else None), True
         try:
             if self.cmd_vel_mode:
@@ -483,7 +579,8 @@ class SmcController(Node):
             else:   # serialized: no message object, no rclpy conversion (the fleet's cost)
                 out = cv.torques_cdr(cmd.tau_r, cmd.tau_l, self.joint_order, stamp)
             state: Any = (cv.controller_state_cdr(t, cmd, step.status, False,
-                                                  self.loop.rejected, step.held)
+                                                  self.loop.rejected, step.held,
+                                                  self.goal.reached, self.feedback)
                           if want_state else None)
         except cv.NonFiniteError as exc:
             self.get_logger().warning(f'status {cv.STATUS_NOT_FINITE}: {exc}; stop')
@@ -494,6 +591,8 @@ class SmcController(Node):
 
     def _emit(self, steps: list[Step]) -> None:
         for step in steps:
+            if step.cmd is not None and self._check_step(step):
+                step = self._no_progress(step)
             out, state, stop = self._messages(step)
             if not stop:
                 self._note_step(step)
@@ -502,6 +601,37 @@ class SmcController(Node):
             self.last_command = out
             self.outbox.append((out, state, stop))
         self._flush()
+
+    def _check_step(self, step: Step) -> bool:
+        """Goal and progress checks of a tracking step; True: no progress (stop instead)."""
+        x, y, theta, v, w = self.loop.step_state[:5]
+        ref = step.ref
+        assert ref is not None
+        ended = self.loop.trajectory_over(step.stamp)
+        cross, along, heading = frame_errors(x, y, theta, ref.x, ref.y, ref.theta)
+        left = ((0.0, 0.0) if self.remaining is None or self.loop.cfg.reference_input ==
+                'points' else self.remaining.at(ref.t, ref.x, ref.y))
+        scale = self.loop.warp.scale if self.loop.warp is not None else 1.0
+        self.feedback = Feedback(cross, along, heading, left[0], left[1] / scale, scale)
+        if self.goal.update(ended, math.hypot(ref.x - x, ref.y - y), ref.theta - theta, v, w):
+            self.goal_pub.publish(Bool(data=True))
+            self.get_logger().info(f'goal reached at {cv.ns_to_sec(step.stamp):.3f} s')
+        failed = self.progress.failed
+        stalled = self.progress.update(cv.ns_to_sec(step.stamp), x, y, ref.x, ref.y,
+                                       not ended)
+        if stalled and not failed:
+            p = self.progress
+            self.get_logger().warning(
+                f'status {ifc.STATUS_NO_PROGRESS}: no progress: the robot stayed within '
+                f'{p.radius} m for more than {p.time} s while its reference moved on; '
+                'commanding a stop '
+                '(until a new trajectory or plan)')
+        return stalled
+
+    def _no_progress(self, step: Step) -> Step:
+        """Return the stop that replaces a tracking step without progress."""
+        self.loop.catching_up = True   # tracking resumes within the catch-up bound
+        return Step(step.stamp, ifc.STATUS_NO_PROGRESS, None, 0.0, 0.0, False, step.ref)
 
     def _stop_at_end(self, step: Step) -> bool:
         """Whether ``at_end: stop`` turns this held step past the trajectory's end into a stop."""
@@ -522,6 +652,7 @@ class SmcController(Node):
             if not self.tracking_since_stop:
                 self.get_logger().info(f'tracking: commands on {self.cmd_pub.topic_name}')
             self.tracking_since_stop = True
+            self.tracked = True
             self.stops_sent = 0
         elif self.stops_sent >= self.stop_repeats:
             return
@@ -640,6 +771,8 @@ class SmcController(Node):
         text = cv.STATUS_TEXT.get(status, str(status)) if not tracking else 'tracking'
         if tracking and lp.not_following:   # cmd_vel: the robot does not follow (WARN)
             text = 'robot not following'
+        if self.progress.failed:
+            text = cv.STATUS_TEXT[ifc.STATUS_NO_PROGRESS]
         ages: dict[str, float | None] = {
             'odom': None if lp.odom_fresh.last is None else wall - lp.odom_fresh.last}
         if lp.cfg.reference_input == 'points':
@@ -662,8 +795,22 @@ class SmcController(Node):
             tracking_error=self.last_error if tracking else None, saturation=sat,
             rate=rate, nominal_rate=(1.0 / self.dt) if rate is not None else None, limits=lim,
             extra={'steps': str(lp.steps), 'rejected': str(lp.rejected),
-                   'commands sent': str(self.commands_sent)})
+                   'commands sent': str(self.commands_sent),
+                   **self._feedback_values(tracking),
+                   'goal reached': 'true' if self.goal.reached else 'false',
+                   'progress': 'none' if self.progress.failed else 'ok'})
         self.diag_pub.publish(dg.diagnostic_array(self.get_clock().now().to_msg(), [st]))
+
+    def _feedback_values(self, tracking: bool) -> dict[str, str]:
+        """Return the /diagnostics values of the last tracking step's feedback (none if idle)."""
+        fb = self.feedback
+        if fb is None or not tracking:
+            return {}
+        return {'cross-track error': f'{fb.cross_track:.4g} m',
+                'along-track error': f'{fb.along_track:.4g} m',
+                'heading error': f'{fb.heading_error:.4g} rad',
+                'remaining distance': f'{fb.remaining_distance:.4g} m',
+                'remaining time': f'{fb.remaining_time:.4g} s'}
 
     def on_shutdown(self) -> None:
         """
@@ -671,15 +818,20 @@ class SmcController(Node):
 
         The process then waits until it is acknowledged, as for every message of
         every node (``node_main.wait_for_acks``, from ``run_node`` or the fleet).
+        A controller that never sent a tracking command publishes nothing and
+        logs nothing here (quiet when idle: the robot was never moved by it).
         """
+        if not self.tracked:
+            return
         self.stops_sent = 0          # a final stop is sent even by an idle controller
         for _ in range(max(1, self.stop_repeats)):   # stop_repeats 0: the state only
             self.publish_stop(cv.STATUS_SHUTDOWN, ': final stop')
 
 
 def main(args: list[str] | None = None) -> None:
-    """Entry point of ``smc_controller``."""
-    raise SystemExit(run_node(SmcController, 'smc_controller', args))
+    """Entry point of ``smc_controller`` (``managed: true``: the lifecycle node)."""
+    from smc_tracker.ros.managed import make_controller
+    raise SystemExit(run_node(make_controller, 'smc_controller', args))
 
 
 if __name__ == '__main__':
