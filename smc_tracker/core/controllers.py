@@ -52,7 +52,7 @@ __all__ = [
     'control', 'reaching_law', 'initial_memory', 'advance_memory', 'apply_limits',
     'approach_options',
     'SAT_V', 'SAT_W', 'SAT_VDOT', 'SAT_WDOT', 'SAT_TAU', 'SAT_DET',
-    'MODE_TRACK', 'MODE_PARK', 'MODE_HELD', 'MODE_NAMES', 'Memory', 'REST_EPS',
+    'MODE_TRACK', 'MODE_PARK', 'MODE_HELD', 'MODE_ALIGN', 'MODE_NAMES', 'Memory', 'REST_EPS',
     'rest_enabled', 'reference_at_rest', 'parking_velocity', 'as_memory',
 ]
 
@@ -61,9 +61,10 @@ LAWS = ('sign', 'power', 'proposed')
 
 # saturation bits reported in Command.saturation
 SAT_V, SAT_W, SAT_VDOT, SAT_WDOT, SAT_TAU, SAT_DET = 1, 2, 4, 8, 16, 32
-# Command.mode: tracking law, parking law (resting reference), held (inside the hold band)
-MODE_TRACK, MODE_PARK, MODE_HELD = 0, 1, 2
-MODE_NAMES = ('track', 'park', 'held')
+# Command.mode: tracking law, parking law (resting reference), held (inside the hold band:
+# position and heading), align (on the spot, turning to the rest heading under the hold law)
+MODE_TRACK, MODE_PARK, MODE_HELD, MODE_ALIGN = 0, 1, 2, 3
+MODE_NAMES = ('track', 'park', 'held', 'align')
 # a reference is at rest when |v_r|, |w_r|, |a_r|, |alpha_r| are all at most this
 REST_EPS = 1e-9
 
@@ -135,8 +136,8 @@ class ControllerParams:
     rest_switch: float = 0.5      # margin on V for a forward/backward frame switch
     hold_k_x: float = 10.0        # [1/s] hold law v_c = hold_k_x x_e
     hold_k_theta: float = 20.0    # [1/s] hold law w_c = hold_k_theta theta_e
-    hold_radius: float = 0.005    # [m] held within this distance (left at twice it)
-    hold_heading: float = 0.01    # [rad] held within this heading error (left at twice it)
+    hold_radius: float = 0.005    # [m] hold law within this distance (left at twice it)
+    hold_heading: float = 0.01    # [rad] held (not aligning) within it (left at twice it)
     dt: float = 0.001             # [s] control period (for velocity limits)
     limits: LimitParams = LimitParams()
     robot: RobotParams = RobotParams()
@@ -599,9 +600,12 @@ def _select_mode(ops: Any, mem: Memory, e: tuple[Any, ...], ang: tuple[Any, ...]
 
     Tracking while the reference moves (frame: the sign of v_r, at a cusp the
     sign of a_r). When it rests: parking from within ``rest_radius`` on
-    (latched while it rests), held inside the hold band (hysteresis: left at
-    twice the band). The parking frame is chosen on entry as the one with the
-    smaller V and changed only when the other is smaller by ``rest_switch``.
+    (latched while it rests). On the spot (within ``hold_radius``, left at
+    twice it) the polar parking law gives way to the hold law, whose
+    coordinates stay defined at rho = 0: ``align`` while the heading is
+    outside ``hold_heading``, ``held`` inside it (left at twice it). The
+    parking frame is chosen on entry as the one with the smaller V and changed
+    only when the other is smaller by ``rest_switch``.
     """
     rest = reference_at_rest(ops, ref) & rest_enabled(prm)
     rho, _, a_f, f_f = ang
@@ -611,19 +615,20 @@ def _select_mode(ops: Any, mem: Memory, e: tuple[Any, ...], ang: tuple[Any, ...]
     the = ops.abs(e[2])
     prev = mem.mode
     was_track = prev == MODE_TRACK
+    was_spot = (prev == MODE_HELD) | (prev == MODE_ALIGN)
     enter_park = was_track & (rho <= prm.rest_radius)
-    in_band = (rho <= prm.hold_radius) & (the <= prm.hold_heading)
-    keep_band = (rho <= 2.0 * prm.hold_radius) & (the <= 2.0 * prm.hold_heading)
     resting = (~was_track) | enter_park if ops is not SCALAR else (not was_track) or enter_park
-    held = resting & (in_band | ((prev == MODE_HELD) & keep_band))
-    mode = ops.where(rest & resting, ops.where(held, MODE_HELD, MODE_PARK), MODE_TRACK)
+    on_spot = resting & ((rho <= prm.hold_radius) | (was_spot & (rho <= 2.0 * prm.hold_radius)))
+    aligned = (the <= prm.hold_heading) | ((prev == MODE_HELD) & (the <= 2.0 * prm.hold_heading))
+    mode = ops.where(rest & resting, ops.where(on_spot, ops.where(aligned, MODE_HELD, MODE_ALIGN),
+                                               MODE_PARK), MODE_TRACK)
     v_f = _park_v(a_f, f_f, rho, prm)
     v_b = _park_v(wrap_angle(ops, a_f - ops.pi), wrap_angle(ops, f_f + ops.pi), rho, prm)
     best = ops.where(v_b < v_f, -1, 1)
     cur_v = ops.where(mem.direction < 0, v_b, v_f)
     oth_v = ops.where(mem.direction < 0, v_f, v_b)
     kept = ops.where(oth_v < cur_v - prm.rest_switch, -mem.direction, mem.direction)
-    park_dir = ops.where(was_track | (prev == MODE_HELD), best, kept)
+    park_dir = ops.where(was_track | was_spot, best, kept)
     direction = ops.where(mode == MODE_TRACK, track_dir, ops.where(
         mode == MODE_PARK, park_dir, mem.direction))
     return mode, direction
@@ -672,7 +677,7 @@ def control(robot: tuple[Any, ...], ref: Any, memory: Any, prm: Any,
     if not _all(ops, tracking):
         p_vd, p_wd, p_s1, p_s2, p_a = _park(ops, robot, ang, dirn, prm)
         h_vd, h_wd, h_s1, h_s2 = _hold(ops, robot, e, prm)
-        held = mode == MODE_HELD
+        held = (mode == MODE_HELD) | (mode == MODE_ALIGN)   # the hold law
         vdot_c = ops.where(tracking, vdot_c, ops.where(held, h_vd, p_vd))
         wdot_c = ops.where(tracking, wdot_c, ops.where(held, h_wd, p_wd))
         s1 = ops.where(tracking, s1, ops.where(held, h_s1, p_s1))

@@ -142,9 +142,11 @@ _CTRL_DOC = {
     'rest_switch': ('margin on V for a forward/backward switch while parking', ''),
     'hold_k_x': ('hold law gain: v_c = hold_k_x x_e', '1/s'),
     'hold_k_theta': ('hold law gain: w_c = hold_k_theta theta_e', '1/s'),
-    'hold_radius': ('held within this distance of the resting reference (left at twice it)',
-                    'm'),
-    'hold_heading': ('held within this heading error (left at twice it)', 'rad'),
+    'hold_radius': ('on the spot within this distance of the resting reference: the hold law '
+                    'turns the robot to the rest heading (align) and holds it (left at twice '
+                    'it)', 'm'),
+    'hold_heading': ('held (cmd_vel mode: zero velocity) within this heading error once on '
+                     'the spot (left at twice it)', 'rad'),
 }
 _LIMIT_DOC = {
     'v_max': ('linear velocity limit (0 disables)', 'm/s'),
