@@ -70,15 +70,24 @@
     kw: 20.0  # Kanayama velocity-loop gain kw [1/s]
     limits.v_max: 6.0  # linear velocity limit (0 disables) [m/s]
     limits.w_max: 10.0  # angular velocity limit (0 disables) [rad/s]
-    limits.vdot_max: 20.0  # linear acceleration limit (0 disables) [m/s^2]
-    limits.wdot_max: 60.0  # angular acceleration limit (0 disables) [rad/s^2]
-    limits.tau_max: 10.0  # wheel torque limit, per wheel (0 disables) [N m]
+    limits.vdot_max: 7.0  # linear acceleration limit (0 disables) [m/s^2]
+    limits.wdot_max: 40.0  # angular acceleration limit (0 disables) [rad/s^2]
+    limits.tau_max: 1.8  # wheel torque limit, per wheel (0 disables) [N m]
     robot.mass: 10.0  # robot mass m (model used by the computed torque (9)) [kg]
     robot.inertia: 0.3  # moment of inertia I about the vertical axis (model used by the computed
     #   torque (9)) [kg m^2]
     robot.wheel_radius: 0.05  # wheel radius r (model used by the computed torque (9)) [m]
     robot.half_axle: 0.2  # half the distance between the wheels (the paper's R) (model used by the
     #   computed torque (9)) [m]
+    robot.mu: 0.8  # wheel-ground friction coefficient: a wheel slips beyond m g mu / 2; at start
+    #   the controller warns when limits.tau_max, vdot_max or wdot_max ask more (model used by the
+    #   computed torque (9))
+    robot.friction_viscous: 0.0  # viscous friction c of each wheel joint, compensated in the
+    #   torque: F_j = c phi_j + f_c sgn(phi_j), phi_j the wheel speed (identify) (model used by the
+    #   computed torque (9)) [N m s/rad]
+    robot.friction_coulomb: 0.0  # Coulomb friction f_c of each wheel joint, compensated in the
+    #   torque (its sign smoothed over 0.05 rad/s of wheel speed; identify) (model used by the
+    #   computed torque (9)) [N m]
     dt: 0.01  # control period: the step of the aim-point memory and of the cmd_vel integration,
     #   and the timer period with trigger timer [s]
     output_mode: 'torque'  # torque: publish wheel_torques; cmd_vel: integrate the accelerations
@@ -115,8 +124,8 @@
     #   limits
     cmd_vel_type: 'stamped'  # cmd_vel message type (velocity mode)
     joint_order: ['right', 'left']  # order of the wheels in the wheel_torques array
-    velocity.vdot_max: 20.0  # acceleration limit of the velocity tracker and of the stop [m/s^2]
-    velocity.wdot_max: 60.0  # angular acceleration limit of the velocity tracker and of the stop
+    velocity.vdot_max: 7.0  # acceleration limit of the velocity tracker and of the stop [m/s^2]
+    velocity.wdot_max: 40.0  # angular acceleration limit of the velocity tracker and of the stop
     #   [rad/s^2]
     velocity.time_constant: 0.0  # time constant of the velocity tracker (0 = reach the command in
     #   one step) [s]

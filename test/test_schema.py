@@ -73,7 +73,9 @@ def _accepts(make: Callable[[], object]) -> bool:
 
 def test_the_core_backed_parameters_are_found() -> None:
     names = {(node, s.name) for node, s in CORE_BACKED}
-    assert len(names) == len(PARAM_RANGES) + len(LIMIT_RANGES) + 2 * len(ROBOT_RANGES) \
+    # the controller's model has every robot field; sim_robot the four of the simulated body
+    # (mu and the joint friction are the controller's model only)
+    assert len(names) == len(PARAM_RANGES) + len(LIMIT_RANGES) + 2 * len(ROBOT_RANGES) - 3 \
         + len(DISTURBANCE_RANGES)
     assert ('smc_controller', 'dt') in names and ('sim_robot', 'disturbance.seed') in names
 

@@ -33,7 +33,7 @@ def main(root: str) -> int:
                             ('condition2', condition2(), 17.0)):
         for law in ('sign', 'power', 'proposed'):
             for lim in ('on', 'off'):
-                limits = LimitParams() if lim == 'on' else LimitParams.off()
+                limits = LimitParams.experiment() if lim == 'on' else LimitParams.off()
                 specs = [RunSpec(ControllerParams(law=law, limits=limits),
                                  disturbance=DisturbanceParams(enabled=s >= 0, seed=max(s, 0)))
                          for s in (-1, 0, 1, 2)]

@@ -80,7 +80,7 @@ def study(n: int, limits: str, disturbance: str | None,
     """
     poses = random_starts(n)
     prm = params or ControllerParams()
-    prm = prm.with_(limits=LimitParams() if limits == 'on' else LimitParams.off())
+    prm = prm.with_(limits=LimitParams.experiment() if limits == 'on' else LimitParams.off())
     t0 = time.perf_counter()
     with np.errstate(all='ignore'):
         head = simulate(CIRCLE, [RunSpec(prm, initial_pose=p, disturbance=_dist(disturbance, i))

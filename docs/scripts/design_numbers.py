@@ -183,7 +183,8 @@ def floor_table() -> dict[tuple[int, str], str]:
     for si, st in enumerate(STARTS):
         for name, ctrl, dmin, lim in FLOOR_CONFIGS:
             prm = ControllerParams(controller=ctrl, det_min=dmin,
-                                   limits=LimitParams() if lim == 'on' else LimitParams.off())
+                                   limits=(LimitParams.experiment() if lim == 'on'
+                                           else LimitParams.off()))
             specs.append(RunSpec(prm, initial_pose=st, disturbance=NO_DIST))
             keys.append((si, name))
     with np.errstate(all='ignore'):
@@ -213,7 +214,7 @@ def numbers() -> dict[str, str]:
     fs = filter_step()
     out['f03_s2'], out['f03_wdot'] = _g(fs['f03_s2']), _g(fs['f03_wdot'])
     out['f0001_s2'], out['f0001_wdot'] = _g(fs['f0001_s2']), _g(fs['f0001_wdot'])
-    lims = {'on': LimitParams(), 'off': LimitParams.off()}
+    lims = {'on': LimitParams.experiment(), 'off': LimitParams.off()}
     c1 = seeded(condition1(), 10.0, {
         'smc': ControllerParams(), 'smc-lam1': ControllerParams(lambda1=1.0, lambda2=1.0),
         'paper': ControllerParams(controller='smc-paper', lambda1=1.0, lambda2=1.0)}, lims)

@@ -42,8 +42,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from smc_tracker.core.model import (accel_from_torque, posture_error_cs, RobotParams,
-                                    torque_from_accel)
+from smc_tracker.core.model import (accel_from_torque, friction_torque, G, posture_error_cs,
+                                    RobotParams, torque_from_accel, traction_force)
 from smc_tracker.core.ops import NUMPY, SCALAR, wrap_angle
 from smc_tracker.core.ranges import in_range, LIMIT_RANGES, PARAM_RANGES, range_text
 
@@ -54,6 +54,7 @@ __all__ = [
     'SAT_V', 'SAT_W', 'SAT_VDOT', 'SAT_WDOT', 'SAT_TAU', 'SAT_DET',
     'MODE_TRACK', 'MODE_PARK', 'MODE_HELD', 'MODE_ALIGN', 'MODE_NAMES', 'Memory', 'REST_EPS',
     'rest_enabled', 'reference_at_rest', 'parking_velocity', 'as_memory',
+    'traction_excess', 'traction_warning',
 ]
 
 CONTROLLERS = ('smc', 'smc-paper', 'smc-atan', 'kanayama')
@@ -74,15 +75,19 @@ class LimitParams:
     """
     Actuator limits applied after the law; 0 disables a limit.
 
-    The defaults fit the default robot (``RobotParams``) and the paper's
-    Condition 2, whose reference runs at 5 m/s.
+    The defaults are limits the default robot (``RobotParams``: 10 kg, 5 cm
+    wheels, mu 0.8) can obey: tau_max below the traction torque
+    r m g mu / 2 = 1.96 N m of a wheel, vdot_max below mu g = 7.85 m/s^2,
+    wdot_max below m g mu b / I = 52 rad/s^2 (:func:`traction_excess`).
+    v_max covers the paper's Condition 2, whose reference runs at 5 m/s;
+    :meth:`experiment` are the larger limits of the paper's experiment.
     """
 
     v_max: float = 6.0        # [m/s]
     w_max: float = 10.0       # [rad/s]
-    vdot_max: float = 20.0    # [m/s^2]
-    wdot_max: float = 60.0    # [rad/s^2]
-    tau_max: float = 10.0     # [N m] per wheel
+    vdot_max: float = 7.0     # [m/s^2]
+    wdot_max: float = 40.0    # [rad/s^2]
+    tau_max: float = 1.8      # [N m] per wheel
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -98,6 +103,17 @@ class LimitParams:
     def off(cls) -> LimitParams:
         """No limits at all."""
         return cls(0.0, 0.0, 0.0, 0.0, 0.0)
+
+    @classmethod
+    def experiment(cls) -> LimitParams:
+        """
+        Limits of the reproduced experiment: docs/experiment.md, design.md sections 1-2.
+
+        v 6 m/s, w 10 rad/s, vdot 20 m/s^2, wdot 60 rad/s^2, tau 10 N m: the
+        velocity steps of Condition 2 (5 -> 1.5 m/s) at 2 g. More than the
+        default robot's traction: an ideal robot, as the paper's simulation.
+        """
+        return cls(6.0, 10.0, 20.0, 60.0, 10.0)
 
 
 @dataclass(frozen=True)
@@ -384,7 +400,9 @@ def apply_limits(ops: Any, vdot: Any, wdot: Any, v: Any, w: Any,
         lo, hi = (-lim.w_max - w) / prm.dt, (lim.w_max - w) / prm.dt
         sat = sat + SAT_W * ((wdot < lo) | (wdot > hi))
         wdot = ops.clip(wdot, ops.minimum(lo, 0.0), ops.maximum(hi, 0.0))
-    tau_r, tau_l = torque_from_accel(vdot, wdot, prm.robot)
+    tau_r, tau_l = torque_from_accel(vdot, wdot, prm.robot)   # (9): tau = H a + F
+    f_r, f_l = friction_torque(v, w, prm.robot)
+    tau_r, tau_l = tau_r + f_r, tau_l + f_l
     if lim.tau_max > 0.0:
         tm = lim.tau_max
         over = ops.maximum(ops.abs(tau_r), ops.abs(tau_l))
@@ -393,8 +411,49 @@ def apply_limits(ops: Any, vdot: Any, wdot: Any, v: Any, w: Any,
         # scale both torques together: keeps the ratio (the curvature of the push)
         scale = ops.where(cut, ops.div(tm, over), 1.0)
         tau_r, tau_l = tau_r * scale, tau_l * scale
-        vdot, wdot = accel_from_torque(tau_r, tau_l, prm.robot)
+        vdot, wdot = accel_from_torque(tau_r - f_r, tau_l - f_l, prm.robot)
     return vdot, wdot, tau_r, tau_l, sat
+
+
+def traction_excess(limits: LimitParams, robot: RobotParams) -> tuple[str, ...]:
+    """
+    Return the limits that ask more than the traction of ``robot`` (empty: none).
+
+    A wheel slips when its ground force exceeds F = m g mu / 2 (centre of mass
+    on the axle, :func:`~smc_tracker.core.model.traction_force`). Checked,
+    each naming its parameters (a limit of 0, off, asks for any force):
+
+    - ``limits.tau_max`` <= r F (the torque of one wheel at its traction);
+    - ``limits.vdot_max`` <= 2 F / m = mu g (both wheels pushing);
+    - ``limits.wdot_max`` <= 2 F b / I (the wheels pushing against each other).
+
+    Joint friction is left out (it makes the ground force smaller than the
+    torque suggests: the check errs on the safe side), and so is the lateral
+    force of a turn (v w <= mu g is not checked).
+    """
+    f = traction_force(robot)
+    m, r, b, inertia = robot.mass, robot.wheel_radius, robot.half_axle, robot.inertia
+    out = []
+    for name, val, bound, unit, how in (
+            ('tau_max', limits.tau_max, r * f, 'N m',
+             'robot.wheel_radius * robot.mass * g * robot.mu / 2'),
+            ('vdot_max', limits.vdot_max, 2.0 * f / m, 'm/s^2', 'robot.mu * g'),
+            ('wdot_max', limits.wdot_max, 2.0 * f * b / inertia, 'rad/s^2',
+             'robot.mass * g * robot.mu * robot.half_axle / robot.inertia')):
+        if val <= 0.0 or val > bound:
+            got = 'off (0)' if val <= 0.0 else f'{val:g} {unit}'
+            out.append(f'limits.{name} = {got} > {bound:.3g} {unit} = {how}')
+    return tuple(out)
+
+
+def traction_warning(limits: LimitParams, robot: RobotParams) -> str:
+    """Return the one-line warning of :func:`traction_excess` ('' when the limits are within)."""
+    excess = traction_excess(limits, robot)
+    if not excess:
+        return ''
+    return (f'limits ask more than the traction of robot.mass = {robot.mass:g} kg with '
+            f'robot.mu = {robot.mu:g} (g = {G:g} m/s^2): ' + '; '.join(excess)
+            + ': the wheels may slip')
 
 
 def _any(ops: Any, cond: Any) -> bool:

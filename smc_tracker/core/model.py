@@ -7,12 +7,19 @@ torques ``tau = [tau_R, tau_L]`` [N m]. Disturbance ``f = [f1, f2]``
 [m/s^2, rad/s^2] enters as in Assumption 1: ``tau_d = H f``.
 
 Dynamic model (Fierro & Lewis 1997; docs/paper.md section 1): centre of mass on
-the wheel axle, ``M = diag(m, m, I)``, ``V = 0``, so ``F = 0`` and::
+the wheel axle, ``M = diag(m, m, I)``, ``V = 0``, and::
 
     H = [[m r / 2,  I r / (2 b)],
          [m r / 2, -I r / (2 b)]]
 
 with ``r`` the wheel radius and ``b`` half the axle length (the paper's R).
+``F`` of (7) is the wheel-joint friction (0 by default)::
+
+    F_j = c phi_j + f_c sat(phi_j / PHI_EPS),   phi_R = (v + b w) / r,  phi_L = (v - b w) / r
+
+(c ``friction_viscous`` [N m s/rad], f_c ``friction_coulomb`` [N m] per
+wheel; the sign of the Coulomb term is smoothed over PHI_EPS so that a wheel
+at rest does not chatter between +-f_c).
 
 Integrator: classic fourth-order Runge-Kutta with the inputs held over the
 step (zero-order hold, as a digital controller applies them). Over one step
@@ -35,10 +42,15 @@ from smc_tracker.core.ops import wrap_angle
 from smc_tracker.core.ranges import in_range, range_text, ROBOT_RANGES
 
 __all__ = [
-    'RobotParams', 'h_matrix', 'torque_from_accel', 'accel_from_torque',
+    'RobotParams', 'h_matrix', 'torque_from_accel', 'accel_from_torque', 'friction_torque',
+    'plant_accel', 'traction_force', 'G', 'PHI_EPS',
     'dynamics', 'step', 'posture_error', 'posture_error_cs', 'error_rates', 'yaw_to_quat',
     'quat_to_yaw', 'yaw_roundtrip',
 ]
+
+
+G = 9.81          # [m/s^2] gravity
+PHI_EPS = 0.05    # [rad/s] wheel speed over which the Coulomb friction's sign is smoothed
 
 
 @dataclass(frozen=True)
@@ -49,6 +61,9 @@ class RobotParams:
     inertia: float = 0.3          # [kg m^2] I about the vertical axis
     wheel_radius: float = 0.05    # [m] r
     half_axle: float = 0.2        # [m] b: half the distance between the wheels
+    mu: float = 0.8               # wheel-ground friction coefficient (traction m g mu)
+    friction_viscous: float = 0.0  # [N m s/rad] c: viscous friction of each wheel joint
+    friction_coulomb: float = 0.0  # [N m] f_c: Coulomb friction of each wheel joint
 
     def __post_init__(self) -> None:
         for name, rng in ROBOT_RANGES.items():
@@ -78,6 +93,34 @@ def accel_from_torque(tau_r: Any, tau_l: Any, p: RobotParams) -> tuple[Any, Any]
     vdot = (tau_r + tau_l) / (p.mass * p.wheel_radius)
     wdot = p.half_axle * (tau_r - tau_l) / (p.inertia * p.wheel_radius)
     return vdot, wdot
+
+
+def friction_torque(v: Any, w: Any, p: RobotParams) -> tuple[Any, Any]:
+    """Return F of (7), the wheel-joint friction [tau_R, tau_L] [N m] at (v, w) (module text)."""
+    if p.friction_viscous == 0.0 and p.friction_coulomb == 0.0:
+        return 0.0 * v, 0.0 * v
+    phi_r = (v + p.half_axle * w) / p.wheel_radius
+    phi_l = (v - p.half_axle * w) / p.wheel_radius
+    c, fc = p.friction_viscous, p.friction_coulomb
+    return c * phi_r + fc * _sat(phi_r / PHI_EPS), c * phi_l + fc * _sat(phi_l / PHI_EPS)
+
+
+def _sat(x: Any) -> Any:
+    """Clip to [-1, 1] (floats or arrays)."""
+    if isinstance(x, np.ndarray):
+        return np.clip(x, -1.0, 1.0)
+    return min(max(x, -1.0), 1.0)
+
+
+def plant_accel(tau_r: Any, tau_l: Any, v: Any, w: Any, p: RobotParams) -> tuple[Any, Any]:
+    """Accelerations (7) of a robot ``p`` under the torques: zdot = H^-1 (tau - F(v, w))."""
+    f_r, f_l = friction_torque(v, w, p)
+    return accel_from_torque(tau_r - f_r, tau_l - f_l, p)
+
+
+def traction_force(p: RobotParams) -> float:
+    """Largest ground force [N] of a wheel before it slips: m g mu / 2 (mass centre on axle)."""
+    return 0.5 * p.mass * G * p.mu
 
 
 def dynamics(t: float, x: np.ndarray, u: np.ndarray, p: RobotParams,

@@ -48,7 +48,11 @@ LIMIT_RANGES: dict[str, Range] = {
 }
 # RobotParams
 ROBOT_RANGES: dict[str, Range] = {
-    name: (0.0, 1e6, True, False) for name in ('mass', 'inertia', 'wheel_radius', 'half_axle')
+    **{name: (0.0, 1e6, True, False) for name in ('mass', 'inertia', 'wheel_radius',
+                                                  'half_axle')},
+    'mu': (0.0, 10.0, True, False),
+    'friction_viscous': (0.0, 1e3, False, False),
+    'friction_coulomb': (0.0, 1e3, False, False),
 }
 # DisturbanceParams (numeric fields; seed an integer)
 DISTURBANCE_RANGES: dict[str, Range] = {

@@ -13,7 +13,9 @@ docs/fast_kernel.md), which refuses what it does not cover.
 Per control step k (t_k = k dt): the controller sees the robot state (heading
 optionally through the quaternion round trip of an Odometry message), the
 reference at t_k and its memory; it returns torques (9); the robot turns them
-into accelerations (7), subtracts the disturbance held at t_k (8), and
+into accelerations (7) (its own mass, inertia and joint friction:
+``RunSpec.plant``, by default the controller's model ``params.robot``, so
+that a model mismatch can be simulated), subtracts the disturbance held at t_k (8), and
 :func:`~smc_tracker.core.model.step` integrates over dt.
 
 Actuation delay (``RunSpec.delay_steps`` = d, whole control periods, default
@@ -39,7 +41,7 @@ from smc_tracker.core.controllers import (advance_memory, approach_options, Comm
                                           ControllerParams, initial_memory, LAWS, Memory,
                                           rest_enabled)
 from smc_tracker.core.disturbance import DisturbanceParams, DisturbanceSequence
-from smc_tracker.core.model import accel_from_torque, step, yaw_roundtrip
+from smc_tracker.core.model import plant_accel, RobotParams, step, yaw_roundtrip
 from smc_tracker.core.ops import NUMPY, SCALAR
 from smc_tracker.core.records import RunRecord
 from smc_tracker.core.references import Reference, Trajectory
@@ -59,11 +61,19 @@ class RunSpec:
     initial_velocity: tuple[float, float] = (0.0, 0.0)            # [m/s, rad/s]
     disturbance: DisturbanceParams = DisturbanceParams()
     delay_steps: int = 0                                          # actuation delay [periods]
+    plant: RobotParams | None = None   # the simulated robot; None: the controller's model
+
+    def robot(self) -> RobotParams:
+        """Return the simulated robot: ``plant``, or the controller's model ``params.robot``."""
+        return self.params.robot if self.plant is None else self.plant
 
     def __post_init__(self) -> None:
         d = self.delay_steps
         if isinstance(d, bool) or not isinstance(d, (int, np.integer)) or d < 0:
             msg = f'delay_steps must be an integer >= 0 (control periods), got {d!r}'
+            raise ValueError(msg)
+        if self.plant is not None and not isinstance(self.plant, RobotParams):
+            msg = f'plant must be a RobotParams or None, got {self.plant!r}'
             raise ValueError(msg)
 
 
@@ -133,9 +143,10 @@ def _stack_params(group: list[ControllerParams]) -> Any:
     return ns
 
 
-def _group_key(p: ControllerParams) -> tuple[Any, ...]:
+def _group_key(r: RunSpec) -> tuple[Any, ...]:
+    p = r.params
     family = 'smc' if p.controller == 'smc-paper' else p.controller
-    return (family, p.limits, p.robot)
+    return (family, p.limits, p.robot, r.robot())
 
 
 def _disturbance_table(runs: Sequence[RunSpec], k_steps: int, dt: float) -> np.ndarray:
@@ -231,7 +242,7 @@ def simulate(trajectory: Trajectory, runs: Sequence[RunSpec], duration: float,
     else:
         by: dict[tuple[Any, ...], list[int]] = {}
         for i, r in enumerate(runs):
-            by.setdefault(_group_key(r.params), []).append(i)
+            by.setdefault(_group_key(r), []).append(i)
         groups = list(by.values())
     for idx in groups:
         _simulate_group(runs, idx, refs, dist, dt, k_steps, backend, yaw_through_quaternion,
@@ -256,13 +267,13 @@ def _simulate_group(runs: Sequence[RunSpec], idx: list[int], refs: np.ndarray, d
     x: Any = tuple(init[:, j].copy() for j in range(5))
     dist_g = np.ascontiguousarray(np.transpose(dist[ia], (1, 2, 0)))   # (K, 2, n): a row a step
     ref_rows = [Reference(*row) for row in refs]
-    robot = prm.robot
+    plant = runs[idx[0]].robot()
     mem = initial_memory(ref_rows[0], prm)
     mem = Memory(np.full(ng, float(mem.d)) if np.ndim(mem.d) == 0
                  else np.asarray(mem.d, dtype=float),
                  np.full(ng, mem.mode), np.full(ng, mem.direction))
     div_t = np.full(ng, np.nan)
-    # actuation delay: ring buffers of the accelerations of the last d_max + 1 commands
+    # actuation delay: ring buffers of the torques of the last d_max + 1 commands
     delay = np.asarray([runs[i].delay_steps for i in idx], dtype=np.int64)
     d_max = int(delay.max()) if ng else 0
     if d_max > 0:
@@ -279,12 +290,13 @@ def _simulate_group(runs: Sequence[RunSpec], idx: list[int], refs: np.ndarray, d
     for k in range(k_steps):
         meas = x if not yaw_q else (x[0], x[1], yaw_roundtrip(x[2]), x[3], x[4])
         cmd = control(meas, ref_rows[k], mem, prm, ops)
-        vdot, wdot = accel_from_torque(cmd.tau_r, cmd.tau_l, robot)
+        tau_r, tau_l = cmd.tau_r, cmd.tau_l
         if d_max > 0:
-            buf_v[k % slots] = vdot
-            buf_w[k % slots] = wdot
+            buf_v[k % slots] = tau_r
+            buf_w[k % slots] = tau_l
             back = (k - delay) % slots
-            vdot, wdot = buf_v[back, cols], buf_w[back, cols]
+            tau_r, tau_l = buf_v[back, cols], buf_w[back, cols]
+        vdot, wdot = plant_accel(tau_r, tau_l, x[3], x[4], plant)
         f_k = dist_g[k]
         x = step(x, (vdot - f_k[0], wdot - f_k[1]), dt)
         mem = advance_memory(mem, cmd, dt)
@@ -319,19 +331,20 @@ def _simulate_scalar(r0: RunSpec, i0: int, refs: np.ndarray, dist: np.ndarray, d
     x: Any = (*map(float, r0.initial_pose), *map(float, r0.initial_velocity))
     dist_g: Any = dist[i0].tolist()
     ref_rows = [Reference(*row) for row in refs.tolist()]
-    robot = prm.robot
+    plant = r0.robot()
     mem = initial_memory(ref_rows[0], prm)
     delay = int(r0.delay_steps)
-    sent: list[tuple[float, float]] = []   # accelerations of the commands computed so far
+    sent: list[tuple[float, float]] = []   # torques of the commands computed so far
     states: list[Any] = [x]
     cmds: list[Command] = []
     for k in range(k_steps):
         meas = x if not yaw_q else (x[0], x[1], yaw_roundtrip(x[2]), x[3], x[4])
         cmd = control(meas, ref_rows[k], mem, prm, SCALAR)
-        vdot, wdot = accel_from_torque(cmd.tau_r, cmd.tau_l, robot)
+        tau_r, tau_l = cmd.tau_r, cmd.tau_l
         if delay:
-            sent.append((vdot, wdot))
-            vdot, wdot = sent[k - delay] if k >= delay else (0.0, 0.0)
+            sent.append((tau_r, tau_l))
+            tau_r, tau_l = sent[k - delay] if k >= delay else (0.0, 0.0)
+        vdot, wdot = plant_accel(tau_r, tau_l, x[3], x[4], plant)
         f1, f2 = dist_g[k]
         x = step(x, (vdot - f1, wdot - f2), dt)
         mem = advance_memory(mem, cmd, dt)

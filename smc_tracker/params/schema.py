@@ -161,6 +161,16 @@ _ROBOT_DOC = {
     'wheel_radius': ('wheel radius r', 'm'),
     'half_axle': ("half the distance between the wheels (the paper's R)", 'm'),
 }
+# the controller's model only: traction (the warning at start) and the joint friction F of (7)
+_ROBOT_MODEL_DOC = {
+    'mu': ('wheel-ground friction coefficient: a wheel slips beyond m g mu / 2; at start the '
+           'controller warns when limits.tau_max, vdot_max or wdot_max ask more', ''),
+    'friction_viscous': ('viscous friction c of each wheel joint, compensated in the torque: '
+                         'F_j = c phi_j + f_c sgn(phi_j), phi_j the wheel speed (identify)',
+                         'N m s/rad'),
+    'friction_coulomb': ('Coulomb friction f_c of each wheel joint, compensated in the torque '
+                         '(its sign smoothed over 0.05 rad/s of wheel speed; identify)', 'N m'),
+}
 
 
 # the parameters smc_controller and sim_robot share, declared once
@@ -172,11 +182,12 @@ _DIAGNOSTICS_PERIOD = ParamSpec('diagnostics_period', 'double', 1.0,
                                 3600.0)
 
 
-def _robot_specs(what: str, read_only: bool) -> list[ParamSpec]:
+def _robot_specs(what: str, read_only: bool,
+                 docs: Mapping[str, tuple[str, str]] = _ROBOT_DOC) -> list[ParamSpec]:
     rp = RobotParams()
     return [ParamSpec(f'robot.{n}', 'double', float(getattr(rp, n)), f'{d} ({what})', u,
                       *ROBOT_RANGES[n], read_only=read_only)
-            for n, (d, u) in _ROBOT_DOC.items()]
+            for n, (d, u) in docs.items()]
 
 
 def _controller_specs() -> tuple[ParamSpec, ...]:
@@ -194,7 +205,8 @@ def _controller_specs() -> tuple[ParamSpec, ...]:
     for name, (doc, unit) in _LIMIT_DOC.items():
         out.append(ParamSpec(f'limits.{name}', 'double', float(getattr(lp, name)), doc, unit,
                              *LIMIT_RANGES[name]))
-    out += _robot_specs('model used by the computed torque (9)', False)
+    out += _robot_specs('model used by the computed torque (9)', False,
+                        {**_ROBOT_DOC, **_ROBOT_MODEL_DOC})
     out += [
         ParamSpec('dt', 'double', 0.01, 'control period: the step of the aim-point memory and '
                   'of the cmd_vel integration, and the timer period with trigger timer', 's',
@@ -601,8 +613,9 @@ def _cross_check(node: str, flat: Mapping[str, Any]) -> None:
 
 
 def robot_params_from(flat: Mapping[str, Any]) -> RobotParams:
-    """Build the RobotParams from the ``robot.*`` entries of a flat dict."""
-    return RobotParams(**{f.name: float(flat[f'robot.{f.name}']) for f in fields(RobotParams)})
+    """Build the RobotParams from the ``robot.*`` entries of a flat dict (others: defaults)."""
+    return RobotParams(**{f.name: float(flat[f'robot.{f.name}']) for f in fields(RobotParams)
+                          if f'robot.{f.name}' in flat})
 
 
 def controller_params_from(flat: Mapping[str, Any]) -> ControllerParams:

@@ -49,7 +49,7 @@ from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from smc_tracker import interface as ifc
-from smc_tracker.core.controllers import Command, ControllerParams
+from smc_tracker.core.controllers import Command, ControllerParams, traction_warning
 from smc_tracker.core.path_timing import PlanLimits, time_plan
 from smc_tracker.core.references import Reference
 from smc_tracker.core.trajectory import TrajectoryError
@@ -162,6 +162,9 @@ class SmcController(Node):
             f'lockstep={self.lockstep}, '
             f'trigger={self.trigger}, reference_input={f["reference_input"]}, '
             f'odom_timeout={f["odom_timeout"]} s, reference_timeout={f["reference_timeout"]} s')
+        traction = traction_warning(p.limits, p.robot)
+        if traction:
+            self.get_logger().warning(traction)
         self.get_logger().info(
             f'idle: no command on {self.cmd_pub.topic_name} until odometry and a '
             f'{f["reference_input"]} arrive; a stop sends {self.stop_repeats} zero commands')

@@ -8,7 +8,8 @@ reaching laws (18) sign, (20) power and (21) proposed of the regularised
 default 2 for law (21), the literal law ``smc-paper`` (the paper's gains and
 lambda = 1, all three laws) and the baselines ``kanayama`` and ``smc-atan``.
 Every condition runs with no actuator limits (the paper's setting) and with
-the package's default limits, and under two disturbances: the paper's
+the experiment's limits (``LimitParams.experiment()``: 2 g, an ideal robot,
+more than the default robot's traction), and under two disturbances: the paper's
 Gaussian N(0, 0.5) (unbounded, so Assumption 1 fails) and the same Gaussian
 truncated to |f_i| <= 0.5 < l = 0.6 (Assumption 1 holds). One batched
 :func:`~smc_tracker.core.simulate.simulate` call per condition, limit setting
@@ -147,7 +148,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     ros.add_argument('--conditions', nargs='+', choices=('condition1', 'condition2'),
                      default=['condition1', 'condition2'], help='conditions of --ros')
     ros.add_argument('--limits', choices=('on', 'off'), default='on',
-                     help="actuator limits of --ros: on = the package's defaults (default), "
+                     help="actuator limits of --ros: on = the experiment's "
+                          '(LimitParams.experiment, the default), '
                           "off = none (the paper's setting)")
     ros.add_argument('--config', metavar='FILE.yaml', default=None,
                      help='base parameter file of --ros (default: the package config)')
@@ -682,7 +684,7 @@ def run_experiment(out: Path, seeds: int, dt: float, test_duration: float | None
                      else duration_scale * float(v.duration))
                  for k, v in conds.items()}
     results: dict[tuple[str, str, str], ConditionResult] = {}
-    for lim, limits in (('on', LimitParams()), ('off', LimitParams.off())):
+    for lim, limits in (('on', LimitParams.experiment()), ('off', LimitParams.off())):
         for name, traj in conds.items():
             per = run_condition(name, traj, durations[name], limits, lim, seeds, dt,
                                 tuple(DISTURBANCES))
@@ -692,7 +694,7 @@ def run_experiment(out: Path, seeds: int, dt: float, test_duration: float | None
     out.mkdir(parents=True, exist_ok=True)
     figs = _figures(out, results)
     wall = time.perf_counter() - t_start
-    bound3 = position_bound(conds['condition2'], LimitParams().v_max,
+    bound3 = position_bound(conds['condition2'], LimitParams.experiment().v_max,
                             min(3.0, durations['condition2']))
     with np.errstate(all='ignore'):
         text = _report(results, figs, seeds, dt, durations, command, sim_wall, wall, bound3)
@@ -715,7 +717,7 @@ CTRL_KEYS = ('rms_position_error_m', 'steady_rms_position_error_m', 'final_posit
 def _report(results: dict[tuple[str, str, str], ConditionResult], figs: list[tuple[str, str]],
             seeds: int, dt: float, durations: dict[str, float], command: str,
             sim_wall: float, wall: float, bound3: float) -> str:
-    lim = LimitParams()
+    lim = LimitParams.experiment()
     p0 = ControllerParams()
     d0 = DisturbanceParams()
     n_cases = len(CASES) * seeds
@@ -845,9 +847,9 @@ def ros_config(base: Path, out: Path, condition: str, case: Case, seed: int, dur
     ctl.update(controller=case.controller, law=case.law, dt=float(dt))
     if case.lam is not None:
         ctl.update(lambda1=float(case.lam), lambda2=float(case.lam))
-    if limits_off:
-        for name in ('v_max', 'w_max', 'vdot_max', 'wdot_max', 'tau_max'):
-            ctl[f'limits.{name}'] = 0.0
+    lim = LimitParams.off() if limits_off else LimitParams.experiment()
+    for name in ('v_max', 'w_max', 'vdot_max', 'wdot_max', 'tau_max'):
+        ctl[f'limits.{name}'] = float(getattr(lim, name))
     rob.update({'dt': float(dt), 'disturbance.seed': int(seed)})
     # nested keys ('limits': {'v_max': ...}) and flat ones ('limits.v_max') must not both exist
     for blk in (ref, ctl, rob):
@@ -1041,7 +1043,7 @@ def ros_report(runs: Sequence[RosRun], figs: list[tuple[str, str]], command: str
           f'recorded to an MCAP bag (bags, configs and logs in `{bags}`, not committed)',
           f'- dt = {dt * 1e3:g} ms (control, integration and reference period); seeds: '
           f'{seeds} (disturbance seeds 0..{seeds - 1}); limits: '
-          + ("off (the paper's setting)" if limits_off else "the package's defaults"),
+          + ("off (the paper's setting)" if limits_off else "the experiment's (2 g)"),
           '- measured from each bag by the analyze code (`analyze.analyze_bags(bag, '
           'duration=D)`, as `smc-tracker analyze BAG --duration D`): the control steps '
           'stamped in [t0, t0 + D), s1, s2, u1, u2 from `controller_state`; the offline twin '

@@ -30,6 +30,7 @@ import numpy as np
 
 from smc_tracker.core.controllers import ControllerParams
 from smc_tracker.core.disturbance import DisturbanceParams
+from smc_tracker.core.model import RobotParams
 from smc_tracker.core.references import (arrive, Circle, condition2, load_waypoints_csv,
                                          parking, Trajectory)
 from smc_tracker.core.simulate import RunSpec, simulate
@@ -119,14 +120,20 @@ def _wrap(a: np.ndarray) -> np.ndarray:
 
 
 def hold_check(name: str, dt: float, distributions: Sequence[str], seeds: Sequence[int],
-               params: ControllerParams | None = None) -> HoldResult:
-    """Run ``name`` for every distribution and seed (one batch); measure the hold (module text)."""
+               params: ControllerParams | None = None,
+               plant: RobotParams | None = None) -> HoldResult:
+    """
+    Run ``name`` for every distribution and seed (one batch); measure the hold (module text).
+
+    ``plant``: the simulated robot when it differs from the controller's model.
+    """
     traj = track(name)
     prm = (params or ControllerParams()).with_(dt=dt)
     r0 = traj.sample(0.0)
     pairs = [(d, int(s)) for d in distributions for s in seeds]
     runs = [RunSpec(prm, (r0.x, r0.y, r0.theta),
-                    disturbance=DisturbanceParams(seed=s, distribution=d)) for d, s in pairs]
+                    disturbance=DisturbanceParams(seed=s, distribution=d), plant=plant)
+            for d, s in pairs]
     t_end = traj.duration
     with np.errstate(divide='ignore', invalid='ignore'):
         res = simulate(traj, runs, t_end + HOLD_FROM + HOLD_FOR + dt, signals=('mode',))
