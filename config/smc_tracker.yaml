@@ -63,6 +63,10 @@
     lookahead_filter: 0.3  # time constant of the first-order filter on d (smc) [s]
     arrival_radius: 0.005  # theta_a := theta_r within this distance of the aim point (13) [m]
     det_min: 0.05  # floor on |det| of the 2x2 acceleration system (smc)
+    observer_bandwidth: 0.0  # bandwidth L of the disturbance observer: f_hat follows the
+    #   difference of commanded and measured acceleration (model mismatch, friction left after
+    #   identification) through L / (s + L) and is added to the commanded acceleration; 0 = off
+    #   (every controller; meant for torque mode) [1/s]
     kx: 3.0  # Kanayama gain kx [1/s]
     ky: 9.0  # Kanayama gain ky [1/m^2]
     kth: 6.0  # Kanayama gain ktheta [1/m]

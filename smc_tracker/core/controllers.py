@@ -137,6 +137,7 @@ class ControllerParams:
     lookahead_filter: float = 0.3  # [s] time constant of the filter on d (> 0)
     arrival_radius: float = 0.005  # [m] theta_a := theta_r within this distance (smc)
     det_min: float = 0.05         # floor on |det| of the 2x2 acceleration system (smc)
+    observer_bandwidth: float = 0.0  # [1/s] L of the disturbance observer (0: off)
     kx: float = 3.0               # [1/s] Kanayama
     ky: float = 9.0               # [1/m^2] Kanayama
     kth: float = 6.0              # [1/m] Kanayama
@@ -205,6 +206,12 @@ class Command(NamedTuple):
     saturation: Any    # bitmask of SAT_* flags (int or int array)
     mode: Any          # MODE_TRACK, MODE_PARK or MODE_HELD (int or int array)
     direction: Any     # +1 driving forward, -1 reversing (the working frame)
+    f1_hat: Any = 0.0  # [m/s^2] disturbance observer: estimate of f1, added to vdot
+    f2_hat: Any = 0.0  # [rad/s^2] estimate of f2, added to wdot
+    q1: Any = 0.0      # [m/s^2] observer state q = f_hat + L v used this step
+    q2: Any = 0.0      # [rad/s^2] q = f_hat + L w
+    q1_dot: Any = 0.0  # [m/s^3] its rate L (vdot - f1_hat) (memory update)
+    q2_dot: Any = 0.0  # [rad/s^3]
 
 
 class Memory(NamedTuple):
@@ -213,6 +220,8 @@ class Memory(NamedTuple):
     d: Any             # [m] aim-point offset (approach-angle controllers)
     mode: Any          # MODE_* of the previous step
     direction: Any     # +1 / -1: working frame of the previous step
+    q1: Any = math.nan  # [m/s^2] disturbance observer state (nan: not started, f_hat = 0)
+    q2: Any = math.nan  # [rad/s^2]
 
 
 def reaching_law(ops: Any, s: Any, k: Any, robust: Any, prm: Any) -> tuple[Any, Any]:
@@ -304,7 +313,8 @@ def as_memory(memory: Any) -> Memory:
 def advance_memory(memory: Any, cmd: Command, dt: float) -> Memory:
     """Memory after one control period (explicit Euler of the aim-point filter)."""
     mem = as_memory(memory)
-    return Memory(mem.d + dt * cmd.d_dot, cmd.mode, cmd.direction)
+    return Memory(mem.d + dt * cmd.d_dot, cmd.mode, cmd.direction,
+                  cmd.q1 + dt * cmd.q1_dot, cmd.q2 + dt * cmd.q2_dot)
 
 
 def _surfaces_approach(ops: Any, e: tuple[Any, ...], robot: tuple[Any, ...], ref: Any,
@@ -746,9 +756,17 @@ def control(robot: tuple[Any, ...], ref: Any, memory: Any, prm: Any,
         r2 = ops.where(tracking, r2, 0.0)
         det = ops.where(tracking, det, 1.0)
         sat0 = ops.where(tracking, sat0, 0)
-    vdot, wdot, tau_r, tau_l, sat = apply_limits(ops, vdot_c, wdot_c, v, w, prm)
+    # disturbance observer (docs/design.md section 5): f_hat = q - L z, q_dot = L (a - f_hat)
+    # with a the commanded acceleration, so that f_hat_dot = L (f - f_hat); a = a_law + f_hat
+    gain = prm.observer_bandwidth
+    q1 = ops.where(mem.q1 != mem.q1, gain * v, mem.q1)   # nan: not started, f_hat = 0
+    q2 = ops.where(mem.q2 != mem.q2, gain * w, mem.q2)
+    f1_hat, f2_hat = q1 - gain * v, q2 - gain * w
+    vdot, wdot, tau_r, tau_l, sat = apply_limits(ops, vdot_c + f1_hat, wdot_c + f2_hat, v, w,
+                                                 prm)
     flip = ops.where(dirn < 0, ops.pi, 0.0)
     theta_a = wrap_angle(ops, tca + thc + flip)
     return Command(vdot, wdot, tau_r, tau_l, vdot - ref.a, wdot - ref.alpha,
                    xe, ye, the, theta_a, tca, s1, s2, r1, r2, det, d_d, sat + sat0,
-                   mode, dirn)
+                   mode, dirn, f1_hat, f2_hat, q1, q2, gain * (vdot - f1_hat),
+                   gain * (wdot - f2_hat))

@@ -124,6 +124,11 @@ _CTRL_DOC = {
     'lookahead_filter': ('time constant of the first-order filter on d (smc)', 's'),
     'arrival_radius': ('theta_a := theta_r within this distance of the aim point (13)', 'm'),
     'det_min': ('floor on |det| of the 2x2 acceleration system (smc)', ''),
+    'observer_bandwidth': ('bandwidth L of the disturbance observer: f_hat follows the '
+                           'difference of commanded and measured acceleration (model mismatch, '
+                           'friction left after identification) through L / (s + L) and is '
+                           'added to the commanded acceleration; 0 = off (every controller; '
+                           'meant for torque mode)', '1/s'),
     'kx': ('Kanayama gain kx', '1/s'),
     'ky': ('Kanayama gain ky', '1/m^2'),
     'kth': ('Kanayama gain ktheta', '1/m'),
