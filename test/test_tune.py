@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from smc_tracker.core.controllers import ControllerParams, PARAM_RANGES
+from smc_tracker.core.controllers import ControllerParams, LimitParams, PARAM_RANGES
 from smc_tracker.core.disturbance import DisturbanceParams
 from smc_tracker.core.references import Circle, condition2, FigureEight
 from smc_tracker.core.simulate import simulate
@@ -209,7 +209,9 @@ def test_delays_are_scenarios_like_seeds() -> None:
                   delays=(0, 2))
     assert sc.runs_per_candidate == 6 and sc.runs_per_case == 2
     ev = BatchEvaluator(sc, Weights())
-    prm = ControllerParams(dt=0.01).with_(k1=30.0, lambda1=15.0)
+    # condition2's 5 m/s start needs the experiment's 2 g limits to be feasible in 1 s
+    prm = ControllerParams(dt=0.01, limits=LimitParams.experiment()).with_(k1=30.0,
+                                                                           lambda1=15.0)
     (res,), where = ev.evaluate([prm])
     runs, index = ev._runs([prm])
     assert [r.delay_steps for r in runs] == [0, 2] * 3
