@@ -132,7 +132,9 @@ def test_reevaluate_other_law_differs(sign_bag: Path) -> None:
     run = bagio.read_run(sign_bag)
     rep = reevaluate(run, ControllerParams(law='proposed', dt=0.005), tolerance=1e-6)
     assert rep['signals']['tau_r']['max_abs'] > 0.1
-    assert rep['signals']['tau_r']['first_over_tolerance_s'] == pytest.approx(0.0, abs=1e-9)
+    # both laws ask more than tau_max = 1.8 N m while the robot accelerates towards the 5 m/s
+    # reference from rest (0.185 s): cut to the same torques there, they differ after it
+    assert 0.0 < rep['signals']['tau_r']['first_over_tolerance_s'] < 0.25
     # the surfaces are the same function of the state: s1 agrees even under another law
     assert rep['signals']['s1']['max_abs'] < 1e-9
 

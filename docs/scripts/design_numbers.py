@@ -104,8 +104,8 @@ def sdot_residuals() -> tuple[list[float], float]:
 def filter_step() -> dict[str, float]:
     """Max |s2| and |wdot| on [3, 3.5] s of Condition 2 (undisturbed, limits on), two filters."""
     out = {}
-    specs = [RunSpec(ControllerParams(lookahead_filter=tf), disturbance=NO_DIST)
-             for tf in (0.3, 0.001)]
+    specs = [RunSpec(ControllerParams(lookahead_filter=tf, limits=LimitParams.experiment()),
+                     disturbance=NO_DIST) for tf in (0.3, 0.001)]
     res = simulate(condition2(), specs, 3.5)
     t = res.t[:-1]
     win = (t >= 3.0) & (t <= 3.5)
