@@ -20,6 +20,7 @@ from rclpy.parameter import Parameter
 from ros_helpers import (claim_domain, CONFIG, start_node, stop_all, TestGraph,
                          wait_for, wait_for_controller)
 from smc_tracker.core.references import Reference
+from smc_tracker.params.schema import defaults
 from smc_tracker.ros import conversions as cv
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -166,7 +167,9 @@ def test_controller_killed_robot_stops_within_its_command_timeout(domain: int) -
     w0 = max(abs(a[2]) for a in after[:5])
     assert v0 > 0.5, after[:5]                          # it was moving when the controller died
     # braking starts within the timeout (+ one step) and ends at the robot's deceleration limits
-    rest_by = last_cmd + cv.sec_to_ns(timeout + v0 / 20.0 + w0 / 60.0 + 3 * DT)
+    rob = defaults('sim_robot')   # the braking limits of CONFIG's sim_robot (its defaults)
+    rest_by = last_cmd + cv.sec_to_ns(timeout + v0 / rob['velocity.vdot_max']
+                                      + w0 / rob['velocity.wdot_max'] + 3 * DT)
     resting = [a for a in after if a[0] >= rest_by]
     assert resting and all(a[1] == 0.0 and a[2] == 0.0 for a in resting)
     assert len({a[3] for a in resting}) == 1            # it does not move any more
