@@ -5,7 +5,7 @@ One case (``smc``, law (21)), Condition 2 cut to 2 s, one seed: one lockstep
 ROS run of the four nodes over DDS (localhost), recorded to a bag, measured
 by the analyze code. The test reads the report's metric table back and checks
 each bag value against an offline simulation the test runs itself (the
-package config, Condition 2, 2 s, ``backend='scalar',
+package config with the experiment's limits, Condition 2, 2 s, ``backend='scalar',
 yaw_through_quaternion=True``), and the report's own offline and difference
 columns.
 """
@@ -20,6 +20,7 @@ import sys
 from typing import Any
 
 import pytest
+from smc_tracker.core.controllers import LimitParams
 from smc_tracker.core.disturbance import DisturbanceParams
 from smc_tracker.core.metrics import METRIC_KEYS, metrics_of_run
 from smc_tracker.core.simulate import RunSpec, simulate
@@ -37,7 +38,9 @@ def _offline(seed: int) -> dict[str, Any]:
     d = cfg.disturbance
     dist = DisturbanceParams(enabled=d.enabled, variance=d.variance, period=d.period,
                              clip=d.clip, seed=seed)
-    spec = RunSpec(cfg.controller, cfg.initial_pose, cfg.initial_velocity, dist)
+    # the experiment's limits, as `experiment --ros` (limits on) writes them into the run
+    prm = cfg.controller.with_(limits=LimitParams.experiment())
+    spec = RunSpec(prm, cfg.initial_pose, cfg.initial_velocity, dist)
     run = simulate(cfg.trajectory, [spec], DURATION, cfg.dt, backend='scalar',
                    yaw_through_quaternion=True).run(0)
     return metrics_of_run(run)
