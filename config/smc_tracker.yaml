@@ -82,6 +82,10 @@
     lookahead_filter: 0.3  # time constant of the first-order filter on d (smc) [s]
     arrival_radius: 0.005  # theta_a := theta_r within this distance of the aim point (13) [m]
     det_min: 0.05  # floor on |det| of the 2x2 acceleration system (smc)
+    observer_bandwidth: 0.0  # bandwidth L of the disturbance observer: f_hat follows the
+    #   difference of commanded and measured acceleration (model mismatch, friction left after
+    #   identification) through L / (s + L) and is added to the commanded acceleration; 0 = off
+    #   (every controller; meant for torque mode) [1/s]
     kx: 3.0  # Kanayama gain kx [1/s]
     ky: 9.0  # Kanayama gain ky [1/m^2]
     kth: 6.0  # Kanayama gain ktheta [1/m]
@@ -89,15 +93,24 @@
     kw: 20.0  # Kanayama velocity-loop gain kw [1/s]
     limits.v_max: 6.0  # linear velocity limit (0 disables) [m/s]
     limits.w_max: 10.0  # angular velocity limit (0 disables) [rad/s]
-    limits.vdot_max: 20.0  # linear acceleration limit (0 disables) [m/s^2]
-    limits.wdot_max: 60.0  # angular acceleration limit (0 disables) [rad/s^2]
-    limits.tau_max: 10.0  # wheel torque limit, per wheel (0 disables) [N m]
+    limits.vdot_max: 7.0  # linear acceleration limit (0 disables) [m/s^2]
+    limits.wdot_max: 40.0  # angular acceleration limit (0 disables) [rad/s^2]
+    limits.tau_max: 1.8  # wheel torque limit, per wheel (0 disables) [N m]
     robot.mass: 10.0  # robot mass m (model used by the computed torque (9)) [kg]
     robot.inertia: 0.3  # moment of inertia I about the vertical axis (model used by the computed
     #   torque (9)) [kg m^2]
     robot.wheel_radius: 0.05  # wheel radius r (model used by the computed torque (9)) [m]
     robot.half_axle: 0.2  # half the distance between the wheels (the paper's R) (model used by the
     #   computed torque (9)) [m]
+    robot.mu: 0.8  # wheel-ground friction coefficient: a wheel slips beyond m g mu / 2; at start
+    #   the controller warns when limits.tau_max, vdot_max or wdot_max ask more (model used by the
+    #   computed torque (9))
+    robot.friction_viscous: 0.0  # viscous friction c of each wheel joint, compensated in the
+    #   torque: F_j = c phi_j + f_c sgn(phi_j), phi_j the wheel speed (identify) (model used by the
+    #   computed torque (9)) [N m s/rad]
+    robot.friction_coulomb: 0.0  # Coulomb friction f_c of each wheel joint, compensated in the
+    #   torque (its sign smoothed over 0.05 rad/s of wheel speed; identify) (model used by the
+    #   computed torque (9)) [N m]
     dt: 0.01  # control period: the step of the aim-point memory and of the cmd_vel integration,
     #   and the timer period with trigger timer [s]
     output_mode: 'torque'  # torque: publish wheel_torques; cmd_vel: velocity commands, the
@@ -135,8 +148,8 @@
     #   limits
     cmd_vel_type: 'stamped'  # cmd_vel message type (velocity mode)
     joint_order: ['right', 'left']  # order of the wheels in the wheel_torques array
-    velocity.vdot_max: 20.0  # acceleration limit of the velocity tracker and of the stop [m/s^2]
-    velocity.wdot_max: 60.0  # angular acceleration limit of the velocity tracker and of the stop
+    velocity.vdot_max: 7.0  # acceleration limit of the velocity tracker and of the stop [m/s^2]
+    velocity.wdot_max: 40.0  # angular acceleration limit of the velocity tracker and of the stop
     #   [rad/s^2]
     velocity.time_constant: 0.0  # time constant of the velocity tracker (0 = reach the command in
     #   one step) [s]

@@ -42,8 +42,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from smc_tracker.core.model import (accel_from_torque, posture_error_cs, RobotParams,
-                                    torque_from_accel)
+from smc_tracker.core.model import (accel_from_torque, friction_torque, G, posture_error_cs,
+                                    RobotParams, torque_from_accel, traction_force)
 from smc_tracker.core.ops import NUMPY, SCALAR, wrap_angle
 from smc_tracker.core.ranges import in_range, LIMIT_RANGES, PARAM_RANGES, range_text
 
@@ -52,8 +52,9 @@ __all__ = [
     'control', 'reaching_law', 'initial_memory', 'advance_memory', 'apply_limits',
     'approach_options',
     'SAT_V', 'SAT_W', 'SAT_VDOT', 'SAT_WDOT', 'SAT_TAU', 'SAT_DET',
-    'MODE_TRACK', 'MODE_PARK', 'MODE_HELD', 'MODE_NAMES', 'Memory', 'REST_EPS',
+    'MODE_TRACK', 'MODE_PARK', 'MODE_HELD', 'MODE_ALIGN', 'MODE_NAMES', 'Memory', 'REST_EPS',
     'rest_enabled', 'reference_at_rest', 'parking_velocity', 'as_memory',
+    'traction_excess', 'traction_warning',
 ]
 
 CONTROLLERS = ('smc', 'smc-paper', 'smc-atan', 'kanayama')
@@ -61,9 +62,10 @@ LAWS = ('sign', 'power', 'proposed')
 
 # saturation bits reported in Command.saturation
 SAT_V, SAT_W, SAT_VDOT, SAT_WDOT, SAT_TAU, SAT_DET = 1, 2, 4, 8, 16, 32
-# Command.mode: tracking law, parking law (resting reference), held (inside the hold band)
-MODE_TRACK, MODE_PARK, MODE_HELD = 0, 1, 2
-MODE_NAMES = ('track', 'park', 'held')
+# Command.mode: tracking law, parking law (resting reference), held (inside the hold band:
+# position and heading), align (on the spot, turning to the rest heading under the hold law)
+MODE_TRACK, MODE_PARK, MODE_HELD, MODE_ALIGN = 0, 1, 2, 3
+MODE_NAMES = ('track', 'park', 'held', 'align')
 # a reference is at rest when |v_r|, |w_r|, |a_r|, |alpha_r| are all at most this
 REST_EPS = 1e-9
 
@@ -73,15 +75,19 @@ class LimitParams:
     """
     Actuator limits applied after the law; 0 disables a limit.
 
-    The defaults fit the default robot (``RobotParams``) and the paper's
-    Condition 2, whose reference runs at 5 m/s.
+    The defaults are limits the default robot (``RobotParams``: 10 kg, 5 cm
+    wheels, mu 0.8) can obey: tau_max below the traction torque
+    r m g mu / 2 = 1.96 N m of a wheel, vdot_max below mu g = 7.85 m/s^2,
+    wdot_max below m g mu b / I = 52 rad/s^2 (:func:`traction_excess`).
+    v_max covers the paper's Condition 2, whose reference runs at 5 m/s;
+    :meth:`experiment` are the larger limits of the paper's experiment.
     """
 
     v_max: float = 6.0        # [m/s]
     w_max: float = 10.0       # [rad/s]
-    vdot_max: float = 20.0    # [m/s^2]
-    wdot_max: float = 60.0    # [rad/s^2]
-    tau_max: float = 10.0     # [N m] per wheel
+    vdot_max: float = 7.0     # [m/s^2]
+    wdot_max: float = 40.0    # [rad/s^2]
+    tau_max: float = 1.8      # [N m] per wheel
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -97,6 +103,17 @@ class LimitParams:
     def off(cls) -> LimitParams:
         """No limits at all."""
         return cls(0.0, 0.0, 0.0, 0.0, 0.0)
+
+    @classmethod
+    def experiment(cls) -> LimitParams:
+        """
+        Limits of the reproduced experiment: docs/experiment.md, design.md sections 1-2.
+
+        v 6 m/s, w 10 rad/s, vdot 20 m/s^2, wdot 60 rad/s^2, tau 10 N m: the
+        velocity steps of Condition 2 (5 -> 1.5 m/s) at 2 g. More than the
+        default robot's traction: an ideal robot, as the paper's simulation.
+        """
+        return cls(6.0, 10.0, 20.0, 60.0, 10.0)
 
 
 @dataclass(frozen=True)
@@ -120,6 +137,7 @@ class ControllerParams:
     lookahead_filter: float = 0.3  # [s] time constant of the filter on d (> 0)
     arrival_radius: float = 0.005  # [m] theta_a := theta_r within this distance (smc)
     det_min: float = 0.05         # floor on |det| of the 2x2 acceleration system (smc)
+    observer_bandwidth: float = 0.0  # [1/s] L of the disturbance observer (0: off)
     kx: float = 3.0               # [1/s] Kanayama
     ky: float = 9.0               # [1/m^2] Kanayama
     kth: float = 6.0              # [1/m] Kanayama
@@ -135,8 +153,8 @@ class ControllerParams:
     rest_switch: float = 0.5      # margin on V for a forward/backward frame switch
     hold_k_x: float = 10.0        # [1/s] hold law v_c = hold_k_x x_e
     hold_k_theta: float = 20.0    # [1/s] hold law w_c = hold_k_theta theta_e
-    hold_radius: float = 0.005    # [m] held within this distance (left at twice it)
-    hold_heading: float = 0.01    # [rad] held within this heading error (left at twice it)
+    hold_radius: float = 0.005    # [m] hold law within this distance (left at twice it)
+    hold_heading: float = 0.01    # [rad] held (not aligning) within it (left at twice it)
     dt: float = 0.001             # [s] control period (for velocity limits)
     limits: LimitParams = LimitParams()
     robot: RobotParams = RobotParams()
@@ -188,6 +206,12 @@ class Command(NamedTuple):
     saturation: Any    # bitmask of SAT_* flags (int or int array)
     mode: Any          # MODE_TRACK, MODE_PARK or MODE_HELD (int or int array)
     direction: Any     # +1 driving forward, -1 reversing (the working frame)
+    f1_hat: Any = 0.0  # [m/s^2] disturbance observer: estimate of f1, added to vdot
+    f2_hat: Any = 0.0  # [rad/s^2] estimate of f2, added to wdot
+    q1: Any = 0.0      # [m/s^2] observer state q = f_hat + L v used this step
+    q2: Any = 0.0      # [rad/s^2] q = f_hat + L w
+    q1_dot: Any = 0.0  # [m/s^3] its rate L (vdot - f1_hat) (memory update)
+    q2_dot: Any = 0.0  # [rad/s^3]
 
 
 class Memory(NamedTuple):
@@ -196,6 +220,8 @@ class Memory(NamedTuple):
     d: Any             # [m] aim-point offset (approach-angle controllers)
     mode: Any          # MODE_* of the previous step
     direction: Any     # +1 / -1: working frame of the previous step
+    q1: Any = math.nan  # [m/s^2] disturbance observer state (nan: not started, f_hat = 0)
+    q2: Any = math.nan  # [rad/s^2]
 
 
 def reaching_law(ops: Any, s: Any, k: Any, robust: Any, prm: Any) -> tuple[Any, Any]:
@@ -287,7 +313,8 @@ def as_memory(memory: Any) -> Memory:
 def advance_memory(memory: Any, cmd: Command, dt: float) -> Memory:
     """Memory after one control period (explicit Euler of the aim-point filter)."""
     mem = as_memory(memory)
-    return Memory(mem.d + dt * cmd.d_dot, cmd.mode, cmd.direction)
+    return Memory(mem.d + dt * cmd.d_dot, cmd.mode, cmd.direction,
+                  cmd.q1 + dt * cmd.q1_dot, cmd.q2 + dt * cmd.q2_dot)
 
 
 def _surfaces_approach(ops: Any, e: tuple[Any, ...], robot: tuple[Any, ...], ref: Any,
@@ -383,7 +410,9 @@ def apply_limits(ops: Any, vdot: Any, wdot: Any, v: Any, w: Any,
         lo, hi = (-lim.w_max - w) / prm.dt, (lim.w_max - w) / prm.dt
         sat = sat + SAT_W * ((wdot < lo) | (wdot > hi))
         wdot = ops.clip(wdot, ops.minimum(lo, 0.0), ops.maximum(hi, 0.0))
-    tau_r, tau_l = torque_from_accel(vdot, wdot, prm.robot)
+    tau_r, tau_l = torque_from_accel(vdot, wdot, prm.robot)   # (9): tau = H a + F
+    f_r, f_l = friction_torque(v, w, prm.robot)
+    tau_r, tau_l = tau_r + f_r, tau_l + f_l
     if lim.tau_max > 0.0:
         tm = lim.tau_max
         over = ops.maximum(ops.abs(tau_r), ops.abs(tau_l))
@@ -392,8 +421,49 @@ def apply_limits(ops: Any, vdot: Any, wdot: Any, v: Any, w: Any,
         # scale both torques together: keeps the ratio (the curvature of the push)
         scale = ops.where(cut, ops.div(tm, over), 1.0)
         tau_r, tau_l = tau_r * scale, tau_l * scale
-        vdot, wdot = accel_from_torque(tau_r, tau_l, prm.robot)
+        vdot, wdot = accel_from_torque(tau_r - f_r, tau_l - f_l, prm.robot)
     return vdot, wdot, tau_r, tau_l, sat
+
+
+def traction_excess(limits: LimitParams, robot: RobotParams) -> tuple[str, ...]:
+    """
+    Return the limits that ask more than the traction of ``robot`` (empty: none).
+
+    A wheel slips when its ground force exceeds F = m g mu / 2 (centre of mass
+    on the axle, :func:`~smc_tracker.core.model.traction_force`). Checked,
+    each naming its parameters (a limit of 0, off, asks for any force):
+
+    - ``limits.tau_max`` <= r F (the torque of one wheel at its traction);
+    - ``limits.vdot_max`` <= 2 F / m = mu g (both wheels pushing);
+    - ``limits.wdot_max`` <= 2 F b / I (the wheels pushing against each other).
+
+    Joint friction is left out (it makes the ground force smaller than the
+    torque suggests: the check errs on the safe side), and so is the lateral
+    force of a turn (v w <= mu g is not checked).
+    """
+    f = traction_force(robot)
+    m, r, b, inertia = robot.mass, robot.wheel_radius, robot.half_axle, robot.inertia
+    out = []
+    for name, val, bound, unit, how in (
+            ('tau_max', limits.tau_max, r * f, 'N m',
+             'robot.wheel_radius * robot.mass * g * robot.mu / 2'),
+            ('vdot_max', limits.vdot_max, 2.0 * f / m, 'm/s^2', 'robot.mu * g'),
+            ('wdot_max', limits.wdot_max, 2.0 * f * b / inertia, 'rad/s^2',
+             'robot.mass * g * robot.mu * robot.half_axle / robot.inertia')):
+        if val <= 0.0 or val > bound:
+            got = 'off (0)' if val <= 0.0 else f'{val:g} {unit}'
+            out.append(f'limits.{name} = {got} > {bound:.3g} {unit} = {how}')
+    return tuple(out)
+
+
+def traction_warning(limits: LimitParams, robot: RobotParams) -> str:
+    """Return the one-line warning of :func:`traction_excess` ('' when the limits are within)."""
+    excess = traction_excess(limits, robot)
+    if not excess:
+        return ''
+    return (f'limits ask more than the traction of robot.mass = {robot.mass:g} kg with '
+            f'robot.mu = {robot.mu:g} (g = {G:g} m/s^2): ' + '; '.join(excess)
+            + ': the wheels may slip')
 
 
 def _any(ops: Any, cond: Any) -> bool:
@@ -599,9 +669,12 @@ def _select_mode(ops: Any, mem: Memory, e: tuple[Any, ...], ang: tuple[Any, ...]
 
     Tracking while the reference moves (frame: the sign of v_r, at a cusp the
     sign of a_r). When it rests: parking from within ``rest_radius`` on
-    (latched while it rests), held inside the hold band (hysteresis: left at
-    twice the band). The parking frame is chosen on entry as the one with the
-    smaller V and changed only when the other is smaller by ``rest_switch``.
+    (latched while it rests). On the spot (within ``hold_radius``, left at
+    twice it) the polar parking law gives way to the hold law, whose
+    coordinates stay defined at rho = 0: ``align`` while the heading is
+    outside ``hold_heading``, ``held`` inside it (left at twice it). The
+    parking frame is chosen on entry as the one with the smaller V and changed
+    only when the other is smaller by ``rest_switch``.
     """
     rest = reference_at_rest(ops, ref) & rest_enabled(prm)
     rho, _, a_f, f_f = ang
@@ -611,19 +684,20 @@ def _select_mode(ops: Any, mem: Memory, e: tuple[Any, ...], ang: tuple[Any, ...]
     the = ops.abs(e[2])
     prev = mem.mode
     was_track = prev == MODE_TRACK
+    was_spot = (prev == MODE_HELD) | (prev == MODE_ALIGN)
     enter_park = was_track & (rho <= prm.rest_radius)
-    in_band = (rho <= prm.hold_radius) & (the <= prm.hold_heading)
-    keep_band = (rho <= 2.0 * prm.hold_radius) & (the <= 2.0 * prm.hold_heading)
     resting = (~was_track) | enter_park if ops is not SCALAR else (not was_track) or enter_park
-    held = resting & (in_band | ((prev == MODE_HELD) & keep_band))
-    mode = ops.where(rest & resting, ops.where(held, MODE_HELD, MODE_PARK), MODE_TRACK)
+    on_spot = resting & ((rho <= prm.hold_radius) | (was_spot & (rho <= 2.0 * prm.hold_radius)))
+    aligned = (the <= prm.hold_heading) | ((prev == MODE_HELD) & (the <= 2.0 * prm.hold_heading))
+    mode = ops.where(rest & resting, ops.where(on_spot, ops.where(aligned, MODE_HELD, MODE_ALIGN),
+                                               MODE_PARK), MODE_TRACK)
     v_f = _park_v(a_f, f_f, rho, prm)
     v_b = _park_v(wrap_angle(ops, a_f - ops.pi), wrap_angle(ops, f_f + ops.pi), rho, prm)
     best = ops.where(v_b < v_f, -1, 1)
     cur_v = ops.where(mem.direction < 0, v_b, v_f)
     oth_v = ops.where(mem.direction < 0, v_f, v_b)
     kept = ops.where(oth_v < cur_v - prm.rest_switch, -mem.direction, mem.direction)
-    park_dir = ops.where(was_track | (prev == MODE_HELD), best, kept)
+    park_dir = ops.where(was_track | was_spot, best, kept)
     direction = ops.where(mode == MODE_TRACK, track_dir, ops.where(
         mode == MODE_PARK, park_dir, mem.direction))
     return mode, direction
@@ -672,7 +746,7 @@ def control(robot: tuple[Any, ...], ref: Any, memory: Any, prm: Any,
     if not _all(ops, tracking):
         p_vd, p_wd, p_s1, p_s2, p_a = _park(ops, robot, ang, dirn, prm)
         h_vd, h_wd, h_s1, h_s2 = _hold(ops, robot, e, prm)
-        held = mode == MODE_HELD
+        held = (mode == MODE_HELD) | (mode == MODE_ALIGN)   # the hold law
         vdot_c = ops.where(tracking, vdot_c, ops.where(held, h_vd, p_vd))
         wdot_c = ops.where(tracking, wdot_c, ops.where(held, h_wd, p_wd))
         s1 = ops.where(tracking, s1, ops.where(held, h_s1, p_s1))
@@ -682,9 +756,17 @@ def control(robot: tuple[Any, ...], ref: Any, memory: Any, prm: Any,
         r2 = ops.where(tracking, r2, 0.0)
         det = ops.where(tracking, det, 1.0)
         sat0 = ops.where(tracking, sat0, 0)
-    vdot, wdot, tau_r, tau_l, sat = apply_limits(ops, vdot_c, wdot_c, v, w, prm)
+    # disturbance observer (docs/design.md section 5): f_hat = q - L z, q_dot = L (a - f_hat)
+    # with a the commanded acceleration, so that f_hat_dot = L (f - f_hat); a = a_law + f_hat
+    gain = prm.observer_bandwidth
+    q1 = ops.where(mem.q1 != mem.q1, gain * v, mem.q1)   # nan: not started, f_hat = 0
+    q2 = ops.where(mem.q2 != mem.q2, gain * w, mem.q2)
+    f1_hat, f2_hat = q1 - gain * v, q2 - gain * w
+    vdot, wdot, tau_r, tau_l, sat = apply_limits(ops, vdot_c + f1_hat, wdot_c + f2_hat, v, w,
+                                                 prm)
     flip = ops.where(dirn < 0, ops.pi, 0.0)
     theta_a = wrap_angle(ops, tca + thc + flip)
     return Command(vdot, wdot, tau_r, tau_l, vdot - ref.a, wdot - ref.alpha,
                    xe, ye, the, theta_a, tca, s1, s2, r1, r2, det, d_d, sat + sat0,
-                   mode, dirn)
+                   mode, dirn, f1_hat, f2_hat, q1, q2, gain * (vdot - f1_hat),
+                   gain * (wdot - f2_hat))

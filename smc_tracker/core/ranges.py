@@ -31,6 +31,7 @@ PARAM_RANGES: dict[str, Range] = {
     'lambda1': (0.0, 100.0, True, False), 'lambda2': (0.0, 100.0, True, False),
     'lookahead_time': (0.0, 10.0, False, False), 'lookahead_filter': (0.0, 10.0, True, False),
     'arrival_radius': (0.0, 10.0, False, False), 'det_min': (0.0, 1.0, False, False),
+    'observer_bandwidth': (0.0, 1e4, False, False),
     'kx': (0.0, 1e4, False, False), 'ky': (0.0, 1e4, False, False),
     'kth': (0.0, 1e4, False, False), 'kv': (0.0, 1e4, True, False),
     'kw': (0.0, 1e4, True, False), 'dt': (1e-6, 1.0, False, False),
@@ -48,7 +49,11 @@ LIMIT_RANGES: dict[str, Range] = {
 }
 # RobotParams
 ROBOT_RANGES: dict[str, Range] = {
-    name: (0.0, 1e6, True, False) for name in ('mass', 'inertia', 'wheel_radius', 'half_axle')
+    **{name: (0.0, 1e6, True, False) for name in ('mass', 'inertia', 'wheel_radius',
+                                                  'half_axle')},
+    'mu': (0.0, 10.0, True, False),
+    'friction_viscous': (0.0, 1e3, False, False),
+    'friction_coulomb': (0.0, 1e3, False, False),
 }
 # DisturbanceParams (numeric fields; seed an integer)
 DISTURBANCE_RANGES: dict[str, Range] = {

@@ -48,7 +48,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     ros.add_argument('--conditions', nargs='+', choices=('condition1', 'condition2'),
                      default=['condition1', 'condition2'], help='conditions of --ros')
     ros.add_argument('--limits', choices=('on', 'off'), default='on',
-                     help="actuator limits of --ros: on = the package's defaults (default), "
+                     help="actuator limits of --ros: on = the experiment's "
+                          '(LimitParams.experiment, the default), '
                           "off = none (the paper's setting)")
     ros.add_argument('--config', metavar='FILE.yaml', default=None,
                      help='base parameter file of --ros (default: the package config)')

@@ -70,7 +70,7 @@ def run_experiment(out: Path, seeds: int, dt: float, test_duration: float | None
                      else duration_scale * float(v.duration))
                  for k, v in conds.items()}
     results: dict[tuple[str, str, str], ConditionResult] = {}
-    for lim, limits in (('on', LimitParams()), ('off', LimitParams.off())):
+    for lim, limits in (('on', LimitParams.experiment()), ('off', LimitParams.off())):
         for name, traj in conds.items():
             per = run_condition(name, traj, durations[name], limits, lim, seeds, dt,
                                 tuple(DISTURBANCES))
@@ -80,7 +80,7 @@ def run_experiment(out: Path, seeds: int, dt: float, test_duration: float | None
     out.mkdir(parents=True, exist_ok=True)
     figs = offline_figures(out, results)
     wall = time.perf_counter() - t_start
-    bound3 = position_bound(conds['condition2'], LimitParams().v_max,
+    bound3 = position_bound(conds['condition2'], LimitParams.experiment().v_max,
                             min(3.0, durations['condition2']))
     with np.errstate(all='ignore'):
         text = offline_report(results, figs, seeds, dt, durations, command, sim_wall, wall, bound3)

@@ -237,7 +237,7 @@ def offline_report(results: dict[tuple[str, str, str], ConditionResult],
                    durations: dict[str, float], command: str, sim_wall: float, wall: float,
                    bound3: float) -> str:
     """Markdown of ``experiment``: provenance, the claims, every table, the figures."""
-    lim = LimitParams()
+    lim = LimitParams.experiment()
     p0 = ControllerParams()
     d0 = DisturbanceParams()
     n_cases = len(CASES) * seeds

@@ -23,6 +23,7 @@ from typing import Any, Sequence
 import numpy as np
 
 import smc_tracker
+from smc_tracker.core.controllers import LimitParams
 from smc_tracker.core.metrics import metrics_of_run
 from smc_tracker.core.records import RunRecord
 from smc_tracker.core.simulate import RunSpec, simulate
@@ -103,9 +104,9 @@ def ros_config(base: Path, out: Path, condition: str, case: Case, seed: int, dur
     ctl.update(controller=case.controller, law=case.law, dt=float(dt))
     if case.lam is not None:
         ctl.update(lambda1=float(case.lam), lambda2=float(case.lam))
-    if limits_off:
-        for name in ('v_max', 'w_max', 'vdot_max', 'wdot_max', 'tau_max'):
-            ctl[f'limits.{name}'] = 0.0
+    lim = LimitParams.off() if limits_off else LimitParams.experiment()
+    for name in ('v_max', 'w_max', 'vdot_max', 'wdot_max', 'tau_max'):
+        ctl[f'limits.{name}'] = float(getattr(lim, name))
     rob.update({'dt': float(dt), 'disturbance.seed': int(seed)})
     # nested keys ('limits': {'v_max': ...}) and flat ones ('limits.v_max') must not both exist
     for blk in (ref, ctl, rob):

@@ -113,7 +113,7 @@ def ros_report(runs: Sequence[RosRun], figs: list[tuple[str, str]], command: str
           f'recorded to an MCAP bag (bags, configs and logs in `{bags}`, not committed)',
           f'- dt = {dt * 1e3:g} ms (control, integration and reference period); seeds: '
           f'{seeds} (disturbance seeds 0..{seeds - 1}); limits: '
-          + ("off (the paper's setting)" if limits_off else "the package's defaults"),
+          + ("off (the paper's setting)" if limits_off else "the experiment's (2 g)"),
           '- measured from each bag by the analyze code (`analyze.analyze_bags(bag, '
           'duration=D)`, as `smc-tracker analyze BAG --duration D`): the control steps '
           'stamped in [t0, t0 + D), s1, s2, u1, u2 from `controller_state`; the offline twin '

@@ -126,6 +126,11 @@ _CTRL_DOC = {
     'lookahead_filter': ('time constant of the first-order filter on d (smc)', 's'),
     'arrival_radius': ('theta_a := theta_r within this distance of the aim point (13)', 'm'),
     'det_min': ('floor on |det| of the 2x2 acceleration system (smc)', ''),
+    'observer_bandwidth': ('bandwidth L of the disturbance observer: f_hat follows the '
+                           'difference of commanded and measured acceleration (model mismatch, '
+                           'friction left after identification) through L / (s + L) and is '
+                           'added to the commanded acceleration; 0 = off (every controller; '
+                           'meant for torque mode)', '1/s'),
     'kx': ('Kanayama gain kx', '1/s'),
     'ky': ('Kanayama gain ky', '1/m^2'),
     'kth': ('Kanayama gain ktheta', '1/m'),
@@ -144,9 +149,11 @@ _CTRL_DOC = {
     'rest_switch': ('margin on V for a forward/backward switch while parking', ''),
     'hold_k_x': ('hold law gain: v_c = hold_k_x x_e', '1/s'),
     'hold_k_theta': ('hold law gain: w_c = hold_k_theta theta_e', '1/s'),
-    'hold_radius': ('held within this distance of the resting reference (left at twice it)',
-                    'm'),
-    'hold_heading': ('held within this heading error (left at twice it)', 'rad'),
+    'hold_radius': ('on the spot within this distance of the resting reference: the hold law '
+                    'turns the robot to the rest heading (align) and holds it (left at twice '
+                    'it)', 'm'),
+    'hold_heading': ('held (cmd_vel mode: zero velocity) within this heading error once on '
+                     'the spot (left at twice it)', 'rad'),
 }
 _LIMIT_DOC = {
     'v_max': ('linear velocity limit (0 disables)', 'm/s'),
@@ -161,6 +168,16 @@ _ROBOT_DOC = {
     'wheel_radius': ('wheel radius r', 'm'),
     'half_axle': ("half the distance between the wheels (the paper's R)", 'm'),
 }
+# the controller's model only: traction (the warning at start) and the joint friction F of (7)
+_ROBOT_MODEL_DOC = {
+    'mu': ('wheel-ground friction coefficient: a wheel slips beyond m g mu / 2; at start the '
+           'controller warns when limits.tau_max, vdot_max or wdot_max ask more', ''),
+    'friction_viscous': ('viscous friction c of each wheel joint, compensated in the torque: '
+                         'F_j = c phi_j + f_c sgn(phi_j), phi_j the wheel speed (identify)',
+                         'N m s/rad'),
+    'friction_coulomb': ('Coulomb friction f_c of each wheel joint, compensated in the torque '
+                         '(its sign smoothed over 0.05 rad/s of wheel speed; identify)', 'N m'),
+}
 
 
 # the parameters smc_controller and sim_robot share, declared once
@@ -172,11 +189,12 @@ _DIAGNOSTICS_PERIOD = ParamSpec('diagnostics_period', 'double', 1.0,
                                 3600.0)
 
 
-def _robot_specs(what: str, read_only: bool) -> list[ParamSpec]:
+def _robot_specs(what: str, read_only: bool,
+                 docs: Mapping[str, tuple[str, str]] = _ROBOT_DOC) -> list[ParamSpec]:
     rp = RobotParams()
     return [ParamSpec(f'robot.{n}', 'double', float(getattr(rp, n)), f'{d} ({what})', u,
                       *ROBOT_RANGES[n], read_only=read_only)
-            for n, (d, u) in _ROBOT_DOC.items()]
+            for n, (d, u) in docs.items()]
 
 
 def _controller_specs() -> tuple[ParamSpec, ...]:
@@ -194,7 +212,8 @@ def _controller_specs() -> tuple[ParamSpec, ...]:
     for name, (doc, unit) in _LIMIT_DOC.items():
         out.append(ParamSpec(f'limits.{name}', 'double', float(getattr(lp, name)), doc, unit,
                              *LIMIT_RANGES[name]))
-    out += _robot_specs('model used by the computed torque (9)', False)
+    out += _robot_specs('model used by the computed torque (9)', False,
+                        {**_ROBOT_DOC, **_ROBOT_MODEL_DOC})
     out += [
         ParamSpec('dt', 'double', 0.01, 'control period: the step of the aim-point memory and '
                   'of the cmd_vel integration, and the timer period with trigger timer', 's',
@@ -747,8 +766,9 @@ def _cross_check(node: str, flat: Mapping[str, Any]) -> None:
 
 
 def robot_params_from(flat: Mapping[str, Any]) -> RobotParams:
-    """Build the RobotParams from the ``robot.*`` entries of a flat dict."""
-    return RobotParams(**{f.name: float(flat[f'robot.{f.name}']) for f in fields(RobotParams)})
+    """Build the RobotParams from the ``robot.*`` entries of a flat dict (others: defaults)."""
+    return RobotParams(**{f.name: float(flat[f'robot.{f.name}']) for f in fields(RobotParams)
+                          if f'robot.{f.name}' in flat})
 
 
 def controller_params_from(flat: Mapping[str, Any]) -> ControllerParams:
