@@ -33,6 +33,7 @@ HERE = Path(__file__).resolve().parent
 CONTROLLER = 'smc_tracker.ros.controller_node'
 REFERENCE = 'smc_tracker.ros.reference_node'
 NS = 1_000_000_000
+LOCKSTEP_DT = 0.02   # [s] lockstep: one step = one 50 Hz odometry period
 
 
 @dataclass
@@ -75,9 +76,16 @@ def run_graph(domain: int, ref_params: dict[str, Any], ctl_params: dict[str, Any
               gap: float = 0.0, log_dir: Path | None = None,
               repo: Path | None = None,
               actions: Sequence[tuple[float, Callable[[Any], None]]] = (),
-              from_active: bool = False, latched_states: bool = False) -> RunResult:
+              from_active: bool = False, latched_states: bool = False,
+              lockstep: int = 0) -> RunResult:
     """
     Start the nodes in ``order`` (``gap`` [s] apart), record ``run_time`` [s], stop.
+
+    ``lockstep`` > 0: the run is on simulated time, ``lockstep`` steps of
+    ``LOCKSTEP_DT`` (the controller's and the reference's period, the robot's
+    odometry period as in the real-time runs: the robot publishes /clock and
+    steps once the command answering its odometry arrived); it ends after that
+    many answered steps, whatever the wall time (``run_time``, ``actions`` unused).
 
     ``order`` names 'controller', 'reference' and 'robot' (leave one out to
     play it from the probe); ``actions`` are (time [s] after the first
@@ -103,6 +111,12 @@ def run_graph(domain: int, ref_params: dict[str, Any], ctl_params: dict[str, Any
         ctl.update({'qos_overrides./controller_state.publisher.durability': 'transient_local',
                     'qos_overrides./controller_state.publisher.depth': 1000})
     ref = {'trajectory': 'circle', **ref_params}
+    readers = 1 + sum(name != 'robot' for name in order)   # odom: the probe and the nodes
+    if lockstep:
+        sim = {'lockstep': True, 'use_sim_time': True, 'dt': LOCKSTEP_DT}
+        # the first command waits for the robot's reader and the probe's two
+        ctl.update(sim, lockstep_command_subscribers=3, lockstep_state_subscribers=1)
+        ref.update(sim)
     procs: dict[str, Any] = {}
     logs = log_dir or Path('/tmp')
     env = ros_env(domain)
@@ -112,7 +126,10 @@ def run_graph(domain: int, ref_params: dict[str, Any], ctl_params: dict[str, Any
     def start(name: str) -> None:
         log = str(logs / f'{name}-{domain}.log')
         if name == 'robot':
-            procs[name] = start_process(env, stamped=stamped, initial=initial, log_path=log)
+            procs[name] = start_process(env, stamped=stamped, initial=initial, log_path=log,
+                                        rate=1.0 / LOCKSTEP_DT if lockstep else 50.0,
+                                        lockstep=bool(lockstep), subscribers=readers,
+                                        steps=lockstep)
         else:
             module, params = (CONTROLLER, ctl) if name == 'controller' else (REFERENCE, ref)
             procs[name] = _start(module, domain, params, log, env, repo or HERE.parent)
@@ -136,6 +153,13 @@ def run_graph(domain: int, ref_params: dict[str, Any], ctl_params: dict[str, Any
                 start(name)
             # the run starts when the robot publishes
             assert wait_for(lambda: len(odom) > 0, 60.0, g.spin_once), 'no odometry'
+            if lockstep:   # ... and ends with the command answering the last step
+                def done() -> bool:
+                    return len({_stamp(m) for m in odom}) > lockstep and len(cmds) >= lockstep
+                assert wait_for(done, 60.0 + 0.1 * lockstep, g.spin_once), \
+                    f'lockstep stalled: {len(odom)} odometry, {len(cmds)} commands'
+                g.spin_for(0.2)   # anything after the end would show up here
+                actions, run_time = (), 0.0
             if from_active:   # ... or, asked for, when the controller starts tracking
                 assert wait_for(lambda: len(active) > 0, 60.0, g.spin_once), 'no tracking'
             t0 = time.monotonic()
@@ -152,6 +176,9 @@ def run_graph(domain: int, ref_params: dict[str, Any], ctl_params: dict[str, Any
         for name in ('controller', 'reference', 'robot'):
             path = logs / f'{name}-{domain}.log'
             outs.append(path.read_text() if path.exists() else '')
+        if lockstep:   # a resent odometry repeats a stamp: keep the first of each
+            seen: set[int] = set()
+            odom = [m for m in odom if not (_stamp(m) in seen or seen.add(_stamp(m)))]
         o = [cv.odom_to_state(m) for m in odom]
         start_ns = traj = None
         if active:
@@ -166,6 +193,11 @@ def run_graph(domain: int, ref_params: dict[str, Any], ctl_params: dict[str, Any
                          (cv.time_to_ns(points[0].header.stamp)
                           - cv.duration_to_ns(points[0].points[0].time_from_start))
                          if points else None, outs)
+
+
+def _stamp(msg: Any) -> int:
+    """Header stamp [ns] of a message."""
+    return int(msg.header.stamp.sec) * NS + int(msg.header.stamp.nanosec)
 
 
 def _start(module: str, domain: int, params: dict[str, Any], log: str, env: dict,

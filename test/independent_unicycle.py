@@ -18,7 +18,7 @@ Use it in a test either in the test process::
 or as a process (``python test/independent_unicycle.py --stamped``), which
 takes its domain from ``ROS_DOMAIN_ID``; :func:`start_process` builds that
 command line. ``--x --y --theta`` set the initial pose, ``--rate`` the
-odometry rate [Hz].
+odometry rate [Hz], ``--lockstep --subscribers N --steps N`` simulated time.
 """
 
 from __future__ import annotations
@@ -65,14 +65,18 @@ class UnicycleRobot:
 
     def __init__(self, context: Any = None, stamped: bool = True, rate: float = 50.0,
                  initial: tuple[float, float, float] = (0.0, 0.0, 0.0),
-                 command_timeout: float = 0.5, name: str = 'independent_unicycle') -> None:
+                 command_timeout: float = 0.5, name: str = 'independent_unicycle',
+                 lockstep: bool = False, subscribers: int = 1, steps: int = 0,
+                 resend: float = 1.0) -> None:
         """Create the node, its publisher, its subscription and its timer."""
         import rclpy
         from geometry_msgs.msg import Twist, TwistStamped
         from nav_msgs.msg import Odometry
         from rclpy.clock import Clock, ClockType
         from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from rosgraph_msgs.msg import Clock as ClockMsg
         self._odom_type = Odometry
+        self._clock_type = ClockMsg
         self.node = rclpy.create_node(name, context=context)
         self.stamped = stamped
         self.period = 1.0 / rate                     # [s]
@@ -85,22 +89,75 @@ class UnicycleRobot:
         self.published = 0                           # odometry messages sent
         self.last_ns: int | None = None              # [ns] stamp of the last odometry
         self.lock = threading.Lock()
+        self.lockstep = lockstep
+        self.subscribers = subscribers               # lockstep: odom readers to wait for
+        self.steps = steps                           # lockstep: steps to run (0 = no end)
+        self.resend = resend                         # [s] lockstep: resend after this long
+        self.period_ns = int(round(1e9 / rate))      # [ns] lockstep: simulated step
+        self.k = -1                                  # lockstep: index of the odometry out
+        self.sent_wall = 0.0                         # [s] monotonic send of odometry k
+        self.resent = 0                              # lockstep: odometry messages resent
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.pub = self.node.create_publisher(Odometry, 'odom', qos)
+        self.clock_pub = (self.node.create_publisher(ClockMsg, '/clock', qos)
+                          if lockstep else None)
         self.node.create_subscription(TwistStamped if stamped else Twist, 'cmd_vel',
                                       self._on_cmd, qos)
-        self.timer = self.node.create_timer(self.period, self._tick,
-                                            clock=Clock(clock_type=ClockType.STEADY_TIME))
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.timer = self.node.create_timer(0.02 if lockstep else self.period,
+                                            self._poll if lockstep else self._tick,
+                                            clock=steady)
 
     def _on_cmd(self, msg: Any) -> None:
         tw = msg.twist if self.stamped else msg
         v, w = float(tw.linear.x), float(tw.angular.z)
         if not (math.isfinite(v) and math.isfinite(w)):
             return
+        if self.lockstep:
+            self._answered(msg, v, w)
+            return
         with self.lock:
             self.v, self.w = v, w
             self.cmd_wall = time.monotonic()
             self.commands += 1
+
+    def _answered(self, msg: Any, v: float, w: float) -> None:
+        """Lockstep: drive (v, w) over one step once it answers odometry k."""
+        self.commands += 1
+        if self.k < 0 or (self.steps and self.k >= self.steps):
+            return
+        if self.stamped:
+            answers = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            if answers != self.k * self.period_ns:
+                return
+        elif self.commands != self.k + 1:
+            return
+        with self.lock:
+            self.v, self.w = v, w
+            self.x, self.y, self.theta = _arc(self.x, self.y, self.theta, v, w,
+                                              self.period_ns * 1e-9)
+        self._publish_step(self.k + 1)
+
+    def _poll(self) -> None:
+        """Lockstep: start once ``odom`` has its readers; resend an unanswered odometry."""
+        if self.k < 0:
+            if self.pub.get_subscription_count() >= self.subscribers:
+                self._publish_step(0)
+        elif (self.resend > 0.0 and time.monotonic() - self.sent_wall > self.resend
+              and not (self.steps and self.k >= self.steps)):
+            self.resent += 1
+            self._publish_step(self.k)
+
+    def _publish_step(self, k: int) -> None:
+        """Lockstep: publish /clock and the odometry of t_k = k / rate."""
+        now = k * self.period_ns
+        self.k = k
+        self.sent_wall = time.monotonic()
+        clock = self._clock_type()
+        clock.clock.sec, clock.clock.nanosec = now // 1_000_000_000, now % 1_000_000_000
+        assert self.clock_pub is not None
+        self.clock_pub.publish(clock)
+        self._publish_odom(now)
 
     def _tick(self) -> None:
         now = self.node.get_clock().now().nanoseconds   # [ns]
@@ -113,6 +170,11 @@ class UnicycleRobot:
                 self.x, self.y, self.theta = _arc(self.x, self.y, self.theta, self.v,
                                                   self.w, tau)
             self.last_ns = now
+        self._publish_odom(now)
+
+    def _publish_odom(self, now: int) -> None:
+        """Publish the pose and the command in force as the odometry of stamp ``now`` [ns]."""
+        with self.lock:
             x, y, th, v, w = self.x, self.y, self.theta, self.v, self.w
         msg = self._odom_type()
         msg.header.stamp.sec = now // 1_000_000_000
@@ -177,10 +239,13 @@ class UnicycleThread:
 
 def start_process(env: dict[str, str], stamped: bool = True, rate: float = 50.0,
                   initial: tuple[float, float, float] = (0.0, 0.0, 0.0),
-                  log_path: str | None = None) -> Any:
+                  log_path: str | None = None, lockstep: bool = False,
+                  subscribers: int = 1, steps: int = 0) -> Any:
     """Start the robot as its own process (``env`` carries ``ROS_DOMAIN_ID``)."""
     args = ['--stamped' if stamped else '--unstamped', '--rate', repr(rate),
             '--x', repr(initial[0]), '--y', repr(initial[1]), '--theta', repr(initial[2])]
+    if lockstep:
+        args += ['--lockstep', '--subscribers', str(subscribers), '--steps', str(steps)]
     if log_path:
         import zygote   # the launcher's side (test/zygote.py); the robot's code imports none
         if zygote.enabled():
@@ -201,6 +266,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument('--x', type=float, default=0.0, help='initial x [m]')
     ap.add_argument('--y', type=float, default=0.0, help='initial y [m]')
     ap.add_argument('--theta', type=float, default=0.0, help='initial heading [rad]')
+    ap.add_argument('--lockstep', action='store_true',
+                    help='simulated time: /clock, one step per answered odometry')
+    ap.add_argument('--subscribers', type=int, default=1,
+                    help='lockstep: odom readers to wait for before the first step')
+    ap.add_argument('--steps', type=int, default=0, help='lockstep: steps to run (0 = no end)')
     a = ap.parse_args(argv)
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -209,7 +279,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     stop = threading.Event()
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    robot = UnicycleRobot(None, stamped=a.stamped, rate=a.rate, initial=(a.x, a.y, a.theta))
+    robot = UnicycleRobot(None, stamped=a.stamped, rate=a.rate, initial=(a.x, a.y, a.theta),
+                          lockstep=a.lockstep, subscribers=a.subscribers, steps=a.steps,
+                          command_timeout=0.0 if a.lockstep else 0.5)
     ex = SingleThreadedExecutor()
     ex.add_node(robot.node)
     while not stop.is_set() and rclpy.ok():

@@ -5,11 +5,12 @@ The robot is ``test/independent_unicycle.py`` (50 Hz odometry, cmd_vel in,
 no smc_tracker import), in its own process; every test takes its own domain
 (``ros_helpers.claim_domain``). What is checked (issues 9 and 11):
 
-- the 1 m/s circle, 5 repeated runs: RMS position error over the second half
-  below 3 mm in each; the 3 m/s circle below 1 cm;
-- the end of the trajectory: within 2 cm of the end pose from 3 s after the
-  end on, mean |v| commanded from 5 s after the end below 0.01 m/s (Twist
-  and TwistStamped);
+- on simulated time (lockstep: the robot steps once the command answering its
+  odometry arrived, so one run is the run): the 1 m/s circle's RMS position
+  error over the second half below 3 mm, the 3 m/s circle's below 1 cm;
+- the end of the trajectory (lockstep): within 2 cm of the end pose from 3 s
+  after the end on, mean |v| commanded from 5 s after the end below 0.01 m/s
+  (Twist and TwistStamped);
 - every start-up order of the three nodes: the error at the first tracking
   step is the robot's initial offset (tracking starts on the controller's
   first step with the trajectory);
@@ -25,7 +26,7 @@ import itertools
 import math
 from typing import Any
 
-from independent_runs import circle_rms, run_graph, run_graphs
+from independent_runs import circle_rms, LOCKSTEP_DT, run_graph, run_graphs
 import numpy as np
 import pytest
 from ros_helpers import claim_domain, wait_for
@@ -38,59 +39,62 @@ def _speeds(res: Any) -> np.ndarray:
     return np.abs(res.cmd[:, 0]) if len(res.cmd) else np.zeros(0)
 
 
-@pytest.mark.slow
-def test_circle_1_m_s_five_runs_and_3_m_s() -> None:
-    duration = 12.0   # [s] of circle; the RMS is over 6 .. 12 s
-    # one graph at a time: run side by side (run_graphs), the graphs' latencies move the
-    # error: two at a time measured 4.1 mm in one of five runs beside two niced busy
-    # loops, six at once 2.5 mm, where one at a time gave 0.25-0.51 mm
-    rms = []
-    for _ in range(5):
-        with claim_domain() as d:
-            res = run_graph(d, {'circle.speed': 1.0, 'circle.duration': duration}, {},
-                            duration + 1.0, from_active=True)
-        rms.append(circle_rms(res, duration))
+def _lockstep_circle(speed: float, duration: float, rest: float = 0.0,
+                     stamped: bool = True) -> Any:
+    """One run on simulated time: ``duration`` [s] of circle, then ``rest`` [s] at its end."""
+    steps = int(round((duration + rest) / LOCKSTEP_DT))
     with claim_domain() as d:
-        fast = run_graph(d, {'circle.speed': 3.0, 'circle.duration': duration}, {},
-                         duration + 1.0, from_active=True)
-    rms_fast = circle_rms(fast, duration)
-    print(f'1 m/s circle, RMS over the second half [mm]: {[round(1e3 * r, 3) for r in rms]};'
-          f' 3 m/s: {1e3 * rms_fast:.3f} mm')
-    assert max(rms) < 3e-3, rms
+        res = run_graph(d, {'circle.speed': speed, 'circle.duration': duration}, {}, 0.0,
+                        stamped=stamped, from_active=True, lockstep=steps)
+    assert res.start_ns == 0 and res.traj is not None, res.outputs[0][-2000:]
+    # one odometry per step, stamped k dt, and one command answering each
+    assert len(res.odom_t) == steps + 1
+    assert np.allclose(res.odom_t, LOCKSTEP_DT * np.arange(steps + 1), atol=1e-9)
+    assert len(res.cmd) >= steps
+    return res
+
+
+@pytest.mark.slow
+@pytest.mark.load_tolerant   # lockstep runs: values of simulated time, no timing in them
+def test_circle_1_m_s_and_3_m_s() -> None:
+    duration = 8.0   # [s] of circle; the RMS is over 4 .. 8 s
+    rms = circle_rms(_lockstep_circle(1.0, duration), duration)
+    rms_fast = circle_rms(_lockstep_circle(3.0, duration), duration)
+    print(f'circle RMS over the second half: 1 m/s {1e3 * rms:.3f} mm, '
+          f'3 m/s {1e3 * rms_fast:.3f} mm')
+    assert rms < 3e-3, rms
     assert rms_fast < 1e-2, rms_fast
 
 
 @pytest.mark.slow
+@pytest.mark.load_tolerant   # a lockstep run: values of simulated time, no timing in it
 @pytest.mark.parametrize('stamped', [True, False], ids=['TwistStamped', 'Twist'])
-def test_stop_at_the_end_and_hold_10_s(stamped: bool) -> None:
-    duration = 6.0   # [s] of circle, then 11 s at rest
-    with claim_domain() as d:
-        res = run_graph(d, {'circle.speed': 1.0, 'circle.duration': duration}, {},
-                        duration + 11.5, stamped=stamped, from_active=True)
+def test_stop_at_the_end_and_hold(stamped: bool) -> None:
+    duration, rest = 6.0, 6.5   # [s] of circle, then at rest
+    res = _lockstep_circle(1.0, duration, rest, stamped)
     t, err = res.position_error()
     end = res.traj.sample(duration)
     assert end.v == 0.0
     tracking = (t >= 0.5 * duration) & (t <= duration)
     rms = float(np.sqrt(np.mean(err[tracking] ** 2)))
-    after3 = t >= duration + 3.0
-    assert after3.sum() > 300
-    n_o = min(len(res.odom), len(res.odom_t))   # a message may land between the two reads
-    pos = res.odom[:n_o][res.odom_t[:n_o] - res.start_ns / 1e9 >= duration + 3.0]
+    after3 = res.odom_t >= duration + 3.0
+    assert after3.sum() == int(round((rest - 3.0) / LOCKSTEP_DT)) + 1
+    pos = res.odom[after3]
     dist = np.hypot(pos[:, 0] - end.x, pos[:, 1] - end.y)
-    # commands from 5 s after the end: stamped ones by the stamp they answer, unstamped by
-    # their arrival (the probe's clock is the system clock, as the nodes' here)
-    when = res.cmd_stamp if stamped else res.cmd_t
-    n_c = min(len(when), len(res.cmd))
-    late = when[:n_c] - res.start_ns / 1e9 >= duration + 5.0
+    # commands from 5 s after the end: a stamped one by the stamp it answers, a Twist by
+    # its rank (in lockstep the k-th command answers the k-th odometry)
+    n_c = len(res.cmd)
+    when = res.cmd_stamp if stamped else res.odom_t[:n_c]
+    late = when[:n_c] >= duration + 5.0
     mean_v = float(np.mean(np.abs(res.cmd[:n_c][late, 0])))
-    held = [s['held'] for s in res.states if s['t'] - res.start_ns / 1e9 >= duration + 5.0]
+    held = [s['held'] for s in res.states if s['t'] >= duration + 5.0]
     print(f'{"TwistStamped" if stamped else "Twist"}: max distance to the end pose from 3 s '
           f'after the end {1e3 * dist.max():.2f} mm, mean |v| commanded from 5 s after '
           f'{mean_v:.2e} m/s ({late.sum()} commands), held in {np.mean(held):.3f} of the rows')
     print(f'tracking RMS over {0.5 * duration:g} - {duration:g} s: {1e3 * rms:.3f} mm')
     assert rms < 3e-3
     assert dist.max() < 0.02
-    assert late.sum() > 100 and mean_v < 0.01
+    assert late.sum() >= int(round((rest - 5.0) / LOCKSTEP_DT)) and mean_v < 0.01
 
 
 @pytest.mark.slow

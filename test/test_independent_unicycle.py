@@ -44,3 +44,49 @@ def test_robot_follows_cmd_vel_and_publishes_50_hz_odometry(stamped: bool) -> No
         p = last.pose.pose.position
         assert math.hypot(p.x, p.y - 2.0) == pytest.approx(2.0, abs=1e-9)
         assert math.hypot(p.x, p.y) > 1.0
+
+
+@pytest.mark.ros
+@pytest.mark.load_tolerant   # simulated time: counts and values, no timing
+@pytest.mark.parametrize('stamped', [True, False], ids=['TwistStamped', 'Twist'])
+def test_lockstep_robot_steps_once_per_answered_odometry(stamped: bool) -> None:
+    from geometry_msgs.msg import Twist, TwistStamped
+    from nav_msgs.msg import Odometry
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
+    steps, rate = 20, 50.0
+    qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+    with claim_domain() as dom, UnicycleThread(dom, stamped=stamped, rate=rate,
+                                               lockstep=True, subscribers=1, steps=steps,
+                                               command_timeout=0.0) as robot, \
+            TestGraph(dom) as g:
+        clocks = g.subscribe('/clock', Clock, qos)
+        pub = g.node.create_publisher(TwistStamped if stamped else Twist, 'cmd_vel', qos)
+        assert wait_for(lambda: pub.get_subscription_count() > 0, 20.0, g.spin_once)
+        odom: list = []
+
+        def answer(msg: Odometry) -> None:
+            odom.append(msg)
+            cmd = Twist()
+            cmd.linear.x, cmd.angular.z = 1.0, 0.5
+            if stamped:
+                if len(odom) == 1:   # a command answering another stamp moves nothing
+                    wrong = TwistStamped()   # (0, 0): a step on it would show
+                    wrong.header.stamp.sec, wrong.header.stamp.nanosec = 7, 0
+                    pub.publish(wrong)
+                pub.publish(TwistStamped(header=msg.header, twist=cmd))
+            else:
+                pub.publish(cmd)
+
+        g.node.create_subscription(Odometry, 'odom', answer, qos)
+        assert wait_for(lambda: len(odom) >= steps + 1, 60.0, g.spin_once), len(odom)
+        g.spin_for(0.3)   # no step after the last
+        stamps = sorted({m.header.stamp.sec * 10 ** 9 + m.header.stamp.nanosec for m in odom})
+        assert stamps == [k * 20_000_000 for k in range(steps + 1)]
+        ticks = {c.clock.sec * 10 ** 9 + c.clock.nanosec for c in clocks}
+        assert ticks == set(stamps)
+        # 20 steps of 0.02 s at (1 m/s, 0.5 rad/s): the arc of 0.4 s, exactly
+        x, y, th = _arc(0.0, 0.0, 0.0, 1.0, 0.5, 0.4)
+        assert robot.robot.pose() == pytest.approx((x, y, th), abs=1e-12)
+        last = odom[-1].pose.pose.position
+        assert (last.x, last.y) == pytest.approx((x, y), abs=1e-12)
