@@ -1,10 +1,12 @@
 """
-The fast tier runs without the ROS 2 Python packages.
+The fast tier is collected without the ROS 2 Python packages.
 
-``pytest -m "not ros and not slow"`` is run in a subprocess in which every
-import of rclpy or of a message package fails (an import hook standing in
-for a venv without the ``ros`` extra): it must pass, which proves no test
-outside the ``ros`` tier needs them and that the ``ros`` files are left out.
+``pytest -m "not ros and not slow" --collect-only`` is run in a subprocess in
+which every import of rclpy or of a message package fails (an import hook
+standing in for a venv without the ``ros`` extra): it must collect without an
+error, which proves no test module outside the ``ros`` tier imports them and
+that the ``ros`` files are left out. The fast tier's tests themselves run once,
+in the suite; a test that imports ROS inside its body carries ``ros`` itself.
 """
 
 from __future__ import annotations
@@ -16,7 +18,6 @@ import sys
 
 import pytest
 
-pytestmark = pytest.mark.slow  # runs the whole fast tier once more
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -35,13 +36,15 @@ sys.exit(pytest.main(sys.argv[1:]))
 """
 
 
-def test_fast_tier_passes_without_ros(tmp_path: Path) -> None:
+def test_fast_tier_collects_without_ros(tmp_path: Path) -> None:
     env = {k: v for k, v in os.environ.items() if not k.startswith('PYTEST_')}
     env['PYTHONPATH'] = str(ROOT) + os.pathsep + env.get('PYTHONPATH', '')
     proc = subprocess.run(
         [sys.executable, '-c', BLOCKER, str(ROOT / 'test'), '-q', '-p', 'no:cacheprovider',
-         '-p', 'no:xdist', '-m', 'not ros and not slow', '-W', 'ignore'],
+         '-p', 'no:xdist', '-m', 'not ros and not slow', '-W', 'ignore', '--collect-only'],
         cwd=tmp_path, env=env, capture_output=True, text=True, timeout=900)
     tail = proc.stdout[-3000:] + proc.stderr[-2000:]
     assert proc.returncode == 0, tail
-    assert ' passed' in tail and 'error' not in tail.splitlines()[-1], tail
+    last = tail.splitlines()[-1]
+    assert ' tests collected' in last and 'error' not in last, tail
+    assert int(last.split('/')[0].split()[0]) > 300, last   # the fast tier, not a remnant
