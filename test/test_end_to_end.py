@@ -9,10 +9,10 @@ localhost discovery, then reads the bag back with ``rosbags``.
   is gap-free (no gap longer than two control periods), every control step
   has its command, and the tracking error after the transient equals the
   offline simulation's.
-- ``test_run_real_time``: the default command (wall clock, timers): the bag
-  holds all four streams, the metrics JSON has the keys of ``simulate --json``,
-  and the error after the transient matches the offline simulation's within
-  the spread a different disturbance realisation and timing jitter give.
+- ``test_run_real_time_smoke_then_ctrl_c``: the default command (wall clock,
+  the only real-time run of the suite), stopped by Ctrl-C after 2 s: every node
+  exits 0, the bag is complete and holds every stream. How close a real-time
+  run comes to offline is a measurement: ``bench/realtime_check.py``.
 """
 
 from __future__ import annotations
@@ -130,45 +130,13 @@ def test_run_lockstep(tmp_path: Path, ros_domain: int) -> None:
 
 
 @pytest.mark.ros
-def test_run_real_time(tmp_path: Path, ros_domain: int) -> None:
-    cfg = load_config(CONFIG)
-    dt = cfg.dt
-    bag, metrics, out = run_cli(tmp_path, ros_domain)
-    assert set(metrics) == set(METRIC_KEYS + SEGMENT_KEYS)
-    assert metrics['finite'] is True
-    assert 'metrics from' in out
-    counts = bag_topics(bag)
-    for topic in ('/odom', '/reference', '/wheel_torques', '/controller_state',
-                  '/reference_path', '/reference_finished'):
-        assert counts.get(topic, 0) >= 1, (topic, counts)
-    run, t, err = recorded_error(bag, cfg.duration)
-    # a timer graph on a shared machine: steps are late at times, but it never stalls
-    # (controller_state: its tracking rows; once the robot is stopped first at the end, the
-    # controller reports the stale odometry and the final stop after odom_timeout)
-    tracking = run.state_field('t')[run.state_field('status') == 0]
-    for name, stamps in (('odom', run.odom_t), ('reference', run.ref_t),
-                         ('controller_state', tracking)):
-        assert max_gap(stamps) < 0.25, f'{name}: a gap of {max_gap(stamps):.3f} s'
-    assert len(run.state) >= 0.5 * cfg.duration / dt
-    t_off, e_off = offline_error()
-    m = t >= TRANSIENT
-    e_ref = np.interp(t[m], t_off, e_off)
-    rms_ros, rms_off = float(np.sqrt(np.mean(err[m] ** 2))), float(np.sqrt(np.mean(e_ref ** 2)))
-    # real time: late steps under load move the error (measured: RMS 0.0456 vs 0.0434 m on
-    # a quiet machine, 0.072 vs 0.044 m with other DDS benchmarks running); the exact match
-    # is asserted on the lockstep run
-    assert abs(rms_ros - rms_off) < 0.05, (rms_ros, rms_off)
-    # pointwise: a CI run (the other worker busy) had a 40 ms odometry gap at 11.1 s and then
-    # 0.195 m more error than offline for about 1 s (0.208 against 0.013 m), its RMS within
-    # the bound above; the bound is on such an excursion, not on a stall
-    diff = np.abs(err[m] - e_ref)
-    assert diff.max() < 0.3, (diff.max(), t[m][np.argmax(diff)])
-    assert err[-1] < 0.05
+def test_run_real_time_smoke_then_ctrl_c(tmp_path: Path, ros_domain: int) -> None:
+    """
+    The real-time path once: Ctrl-C mid-run, every node exits 0, every stream is in the bag.
 
-
-@pytest.mark.ros
-def test_run_ctrl_c(tmp_path: Path, ros_domain: int) -> None:
-    """Ctrl-C mid-run: every node stops cleanly, the bag is complete, metrics are printed."""
+    Its figures (the error against offline, gaps, rates) are measured by
+    ``bench/realtime_check.py`` (``bench/results/realtime_*.json``), not here.
+    """
     bag = tmp_path / 'bag'
     env = dict(os.environ)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -195,6 +163,9 @@ def test_run_ctrl_c(tmp_path: Path, ros_domain: int) -> None:
     info = (bag / 'metadata.yaml').read_text()
     assert "complete: 'true'" in info
     counts = bag_topics(bag)
+    for topic in ('/odom', '/reference', '/wheel_torques', '/controller_state',
+                  '/reference_path'):
+        assert counts.get(topic, 0) >= 1, (topic, counts)
     assert counts['/odom'] > 100 and counts['/controller_state'] > 100
     logs = tmp_path / 'bag_logs'
     assert {p.name for p in logs.glob('*.log')} == {

@@ -16,9 +16,6 @@ from pathlib import Path
 import subprocess
 import sys
 
-import pytest
-
-
 ROOT = Path(__file__).resolve().parents[1]
 
 BLOCKER = """
@@ -31,7 +28,6 @@ class Blocker:
             raise ModuleNotFoundError(f'No module named {name!r} (blocked: no ROS)')
         return None
 sys.meta_path.insert(0, Blocker())
-import pytest
 sys.exit(pytest.main(sys.argv[1:]))
 """
 
