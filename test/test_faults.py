@@ -106,8 +106,9 @@ def test_odometry_stopped_commands_a_stop_then_tracking_resumes(domain: int) -> 
     stale = [r for r in rows if last_odom < r['t'] < t_cont_sys and r['status'] != 0]
     assert stale, 'no stale period reported while the odometry was stopped'
     delay = stale[0]['t'] - last_odom
-    assert delay <= timeout + DT + 0.05, delay    # timeout + one period (+ 50 ms delivery)
-    assert delay >= timeout - 0.1, delay         # and not before it
+    # causal: not before the timeout (how late after it is a measurement:
+    # bench/bench_realtime_figures.py, watchdog; the boundary itself: test_watchdog_loop.py)
+    assert delay >= timeout - 0.1, delay
     assert all(r['status'] == cv.STATUS_ODOM_STALE and r['brake'] == 1.0 for r in stale)
     stops = [m for m in cmds if cv.command_brake(m)]
     assert stops, 'no stop command while the odometry was stopped'
