@@ -32,13 +32,6 @@ REFERENCE = 'smc_tracker.ros.reference_node'
 DT = 0.01  # [s] control period of the shipped config
 
 
-@pytest.fixture
-def domain() -> Iterator[int]:
-    """Return a ROS domain id held by this test alone."""
-    with claim_domain() as d:
-        yield d
-
-
 def _state(m: Float64MultiArray) -> dict[str, float]:
     return cv.controller_state_from_msg(m)
 
@@ -64,18 +57,18 @@ def _subscribe_timed(g: TestGraph, topic: str, mtype: Any) -> _Stamped:
     return box
 
 
-def test_odometry_stopped_commands_a_stop_then_tracking_resumes(domain: int) -> None:
+def test_odometry_stopped_commands_a_stop_then_tracking_resumes(ros_domain: int) -> None:
     timeout = 0.3  # [s] odom_timeout
     ctl = {'odom_timeout': timeout}   # wall time: the robot's SIGSTOP does not stop the clock
-    procs = [start_node(CONTROLLER, CONFIG, domain, extra_params=ctl),
-             start_node(REFERENCE, CONFIG, domain)]
+    procs = [start_node(CONTROLLER, CONFIG, ros_domain, extra_params=ctl),
+             start_node(REFERENCE, CONFIG, ros_domain)]
     try:
-        with TestGraph(domain) as g:
+        with TestGraph(ros_domain) as g:
             states = _subscribe_timed(g, 'controller_state', Float64MultiArray)
             cmds = _subscribe_timed(g, 'wheel_torques', Float64MultiArray)
             odom = _subscribe_timed(g, 'odom', Odometry)
             assert wait_for_controller(g, 30.0)
-            robot = start_node(ROBOT, CONFIG, domain)
+            robot = start_node(ROBOT, CONFIG, ros_domain)
             procs.append(robot)
             # the probe must hear the odometry itself (its own discovery of the robot can lag
             # the controller's) before the publisher is frozen
@@ -123,18 +116,18 @@ def test_odometry_stopped_commands_a_stop_then_tracking_resumes(domain: int) -> 
           f'error {max(err[:50]):.2f} m -> {max(err[-20:]):.3f} m after the resume')
 
 
-def test_controller_killed_robot_stops_within_its_command_timeout(domain: int) -> None:
+def test_controller_killed_robot_stops_within_its_command_timeout(ros_domain: int) -> None:
     timeout = 0.3  # [s] sim_robot command_timeout (sim time: the robot owns /clock)
     sim = {'use_sim_time': True}
-    procs = [start_node(CONTROLLER, CONFIG, domain, extra_params=sim),
-             start_node(REFERENCE, CONFIG, domain, extra_params=sim)]
+    procs = [start_node(CONTROLLER, CONFIG, ros_domain, extra_params=sim),
+             start_node(REFERENCE, CONFIG, ros_domain, extra_params=sim)]
     try:
-        with TestGraph(domain) as g:
+        with TestGraph(ros_domain) as g:
             states = g.subscribe('controller_state', Float64MultiArray)
             cmds = g.subscribe('wheel_torques', Float64MultiArray)
             odom = g.subscribe('odom', Odometry)
             assert wait_for_controller(g, 30.0)
-            procs.append(start_node(ROBOT, CONFIG, domain,
+            procs.append(start_node(ROBOT, CONFIG, ros_domain,
                                     extra_params={**sim, 'publish_clock': True,
                                                   'command_timeout': timeout}))
             assert wait_for(lambda: sum(_state(m)['status'] == 0 for m in states) >= 200, 40.0,
@@ -301,10 +294,10 @@ def test_fuzz_summary_the_controller_counted_rejections(fuzz_graph: dict[str, An
 
 # shutdown --------------------------------------------------------------------------------
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
-def test_signal_makes_the_controller_publish_a_final_stop(domain: int, sig: int) -> None:
-    proc = start_node(CONTROLLER, CONFIG, domain)
+def test_signal_makes_the_controller_publish_a_final_stop(ros_domain: int, sig: int) -> None:
+    proc = start_node(CONTROLLER, CONFIG, ros_domain)
     try:
-        with TestGraph(domain) as g:
+        with TestGraph(ros_domain) as g:
             states = g.subscribe('controller_state', Float64MultiArray)
             cmds = g.subscribe('wheel_torques', Float64MultiArray)
             assert wait_for_controller(g, 30.0)
@@ -339,7 +332,7 @@ INVALID = [   # (node, parameter, value, words the message must hold)
 ]
 
 
-def test_invalid_parameters_are_refused_at_start_up(tmp_path: Path, domain: int) -> None:
+def test_invalid_parameters_are_refused_at_start_up(tmp_path: Path, ros_domain: int) -> None:
     unknown = tmp_path / 'unknown.yaml'
     unknown.write_text(CONFIG.read_text().replace(
         'smc_controller:\n  ros__parameters:\n',
@@ -354,7 +347,8 @@ def test_invalid_parameters_are_refused_at_start_up(tmp_path: Path, domain: int)
               (CONTROLLER, {}, malformed, 'malformed.yaml')]
     results = []
     for i in range(0, len(cases), 4):     # four at a time: two shared cores
-        procs = [start_node(node, f, domain, extra_params=p) for node, p, f, _ in cases[i:i + 4]]
+        procs = [start_node(node, f, ros_domain, extra_params=p)
+                 for node, p, f, _ in cases[i:i + 4]]
         for p in procs:
             out, _ = p.communicate(timeout=60)
             results.append((p.returncode, out))
@@ -363,10 +357,10 @@ def test_invalid_parameters_are_refused_at_start_up(tmp_path: Path, domain: int)
         assert code == 2 and words in out and named, (node, p, f, code, out)
 
 
-def test_invalid_parameters_are_refused_at_run_time(domain: int) -> None:
-    proc = start_node(CONTROLLER, CONFIG, domain)
+def test_invalid_parameters_are_refused_at_run_time(ros_domain: int) -> None:
+    proc = start_node(CONTROLLER, CONFIG, ros_domain)
     try:
-        with TestGraph(domain) as g:
+        with TestGraph(ros_domain) as g:
             res = []
             for node, name, value, words in INVALID:
                 if node != CONTROLLER:

@@ -5,14 +5,13 @@ from __future__ import annotations
 import math
 from pathlib import Path
 import time
-from typing import Iterator
 
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry, Path as PathMsg
 import pytest
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from ros_helpers import (claim_domain, CONFIG, start_node, stop_all, TestGraph,
+from ros_helpers import (CONFIG, start_node, stop_all, TestGraph,
                          wait_for, wait_for_controller)
 from rosgraph_msgs.msg import Clock
 from smc_tracker.params import load_config
@@ -29,23 +28,16 @@ LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-@pytest.fixture
-def domain() -> Iterator[int]:
-    """Return a ROS domain id held by this test alone (``ros_helpers.claim_domain``)."""
-    with claim_domain() as d:
-        yield d
-
-
-def test_invalid_parameters_stop_the_node(tmp_path: Path, domain: int) -> None:
+def test_invalid_parameters_stop_the_node(tmp_path: Path, ros_domain: int) -> None:
     bad_file = tmp_path / 'bad.yaml'
     bad_file.write_text(CONFIG.read_text().replace(
         'smc_controller:\n  ros__parameters:\n',
         'smc_controller:\n  ros__parameters:\n    bogus_gain: 1.0\n'))
     procs = [
-        start_node(CONTROLLER, CONFIG, domain, extra_params={'p': 1.0}),
-        start_node(CONTROLLER, bad_file, domain),
-        start_node(ROBOT, CONFIG, domain, extra_params={'robot.mass': -2.0}),
-        start_node(CONTROLLER, CONFIG, domain, extra_params={'law': 'bogus'}),
+        start_node(CONTROLLER, CONFIG, ros_domain, extra_params={'p': 1.0}),
+        start_node(CONTROLLER, bad_file, ros_domain),
+        start_node(ROBOT, CONFIG, ros_domain, extra_params={'robot.mass': -2.0}),
+        start_node(CONTROLLER, CONFIG, ros_domain, extra_params={'law': 'bogus'}),
     ]
     outs = []
     for p in procs:
@@ -57,14 +49,14 @@ def test_invalid_parameters_stop_the_node(tmp_path: Path, domain: int) -> None:
     assert outs[3][0] == 2 and "'law' = 'bogus'" in outs[3][1] and 'proposed' in outs[3][1]
 
 
-def test_reference_publisher_publishes_path_reference_and_finished(domain: int) -> None:
+def test_reference_publisher_publishes_path_reference_and_finished(ros_domain: int) -> None:
     cfg = load_config(CONFIG)
-    with TestGraph(domain) as g:
+    with TestGraph(ros_domain) as g:
         # the probe exists first and the start is 4 s (wall clock) after the node's launch,
         # so the first references reach the probe
         refs = g.subscribe('reference', MultiDOFJointTrajectory)
         fin = g.subscribe('reference_finished', Bool, LATCHED)
-        proc = start_node(REFERENCE, CONFIG, domain,
+        proc = start_node(REFERENCE, CONFIG, ros_domain,
                           extra_params={'start_mode': 'time', 'start_time': time.time() + 4.0,
                                         'duration': 1.0, 'frame_id': 'map'})
         try:
@@ -92,12 +84,12 @@ def test_reference_publisher_publishes_path_reference_and_finished(domain: int) 
         assert m.header.frame_id == 'map'
 
 
-def test_reference_publisher_drops_its_odometry_subscription_once_started(domain: int) -> None:
+def test_reference_publisher_drops_its_odometry_subscription_once_started(ros_domain: int) -> None:
     """Started by the first odometry, the node no longer reads /odom (nor matches it)."""
-    with TestGraph(domain) as g:
+    with TestGraph(ros_domain) as g:
         refs = g.subscribe('reference', MultiDOFJointTrajectory)
         odom_pub = g.node.create_publisher(Odometry, 'odom', 10)
-        proc = start_node(REFERENCE, CONFIG, domain, extra_params={'duration': 30.0})
+        proc = start_node(REFERENCE, CONFIG, ros_domain, extra_params={'duration': 30.0})
         try:
             # before the start: the reference publisher reads the odometry
             assert wait_for(lambda: odom_pub.get_subscription_count() >= 1, 30.0, g.spin_once)
@@ -117,15 +109,15 @@ def test_reference_publisher_drops_its_odometry_subscription_once_started(domain
     assert cv.msg_to_reference(refs[0])[1].t < 0.5   # the run started at an odometry
 
 
-def test_robot_publishes_odom_and_clock_and_stops_without_commands(domain: int) -> None:
+def test_robot_publishes_odom_and_clock_and_stops_without_commands(ros_domain: int) -> None:
     procs = []
     try:
-        with TestGraph(domain) as g:
+        with TestGraph(ros_domain) as g:
             odom = g.subscribe('odom', Odometry)
             clock = g.subscribe('/clock', Clock,
                                 QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
             procs.append(start_node(
-                ROBOT, CONFIG, domain,
+                ROBOT, CONFIG, ros_domain,
                 extra_params={'publish_clock': True, 'frame_id': 'world',
                               'child_frame_id': 'chassis', 'initial.v': 1.0,
                               'command_timeout': 0.2, 'velocity.vdot_max': 0.25}))
@@ -150,19 +142,19 @@ def test_robot_publishes_odom_and_clock_and_stops_without_commands(domain: int) 
     assert set(stamps[1:]) & clocks
 
 
-def _closed_loop(domain: int, ctl: dict, rob: dict, seconds: float,
+def _closed_loop(ros_domain: int, ctl: dict, rob: dict, seconds: float,
                  during=None) -> tuple[list, list]:
     """Run the graph on sim time (the robot's /clock, real time factor 1) for ``seconds``."""
     sim = {'use_sim_time': True}
-    procs = [start_node(CONTROLLER, CONFIG, domain, extra_params={**ctl, **sim}),
-             start_node(REFERENCE, CONFIG, domain, extra_params=sim)]
+    procs = [start_node(CONTROLLER, CONFIG, ros_domain, extra_params={**ctl, **sim}),
+             start_node(REFERENCE, CONFIG, ros_domain, extra_params=sim)]
     try:
-        with TestGraph(domain) as g:
+        with TestGraph(ros_domain) as g:
             states = g.subscribe('controller_state', Float64MultiArray)
             # the robot (and so the run) starts once the probe has heard the controller
             # (status 1, waiting): its writer has matched the probe, no step is missed
             assert wait_for_controller(g, 30.0)
-            procs.append(start_node(ROBOT, CONFIG, domain,
+            procs.append(start_node(ROBOT, CONFIG, ros_domain,
                                     extra_params={**rob, **sim, 'publish_clock': True}))
             # count control steps, not wall time: a loaded machine slows the whole graph
             n = int(seconds / 0.01)
@@ -190,13 +182,13 @@ def _assert_converges(states: list[dict]) -> None:
 
 
 @pytest.mark.parametrize('cmd_type', ['stamped', 'unstamped'])
-def test_cmd_vel_mode_closes_the_loop(cmd_type: str, domain: int) -> None:
-    states, _ = _closed_loop(domain, {'output_mode': 'cmd_vel', 'cmd_vel_type': cmd_type},
+def test_cmd_vel_mode_closes_the_loop(cmd_type: str, ros_domain: int) -> None:
+    states, _ = _closed_loop(ros_domain, {'output_mode': 'cmd_vel', 'cmd_vel_type': cmd_type},
                              {'input_mode': 'velocity', 'cmd_vel_type': cmd_type}, 5.0)
     _assert_converges(states)
 
 
-def test_torque_mode_closes_the_loop_and_parameters_change_at_run_time(domain: int) -> None:
+def test_torque_mode_closes_the_loop_and_parameters_change_at_run_time(ros_domain: int) -> None:
     def during(g: TestGraph, states: list) -> dict:
         ok = g.set_parameters('smc_controller', [Parameter('law', value='sign'),
                                                  Parameter('k1', value=6.0)])
@@ -209,7 +201,7 @@ def test_torque_mode_closes_the_loop_and_parameters_change_at_run_time(domain: i
         now = g.get_parameters('smc_controller', ['law', 'k1', 'p', 'dt'])
         return {'ok': ok, 'bad': bad, 'now': now, 'n_before': n_before}
 
-    states, res = _closed_loop(domain, {}, {}, 5.0, during)
+    states, res = _closed_loop(ros_domain, {}, {}, 5.0, during)
     _assert_converges(states[:500])
     assert all(r.successful for r in res['ok'])
     assert [r.successful for r in res['bad']] == [False] * 4

@@ -19,13 +19,13 @@ from __future__ import annotations
 import math
 import signal
 import time
-from typing import Any, Iterator
+from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from nav_msgs.msg import Odometry
 import pytest
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from ros_helpers import (claim_domain, CONFIG, start_node, stop_all, TestGraph, wait_for,
+from ros_helpers import (CONFIG, start_node, stop_all, TestGraph, wait_for,
                          wait_for_controller)
 from smc_tracker.ros import conversions as cv
 from std_msgs.msg import Float64MultiArray
@@ -35,13 +35,6 @@ pytestmark = pytest.mark.ros
 CONTROLLER = 'smc_tracker.ros.controller_node'
 REFERENCE = 'smc_tracker.ros.reference_node'
 ROBOT = 'smc_tracker.ros.robot_node'
-
-
-@pytest.fixture
-def domain() -> Iterator[int]:
-    """Return a ROS domain id held by this test alone."""
-    with claim_domain() as d:
-        yield d
 
 
 class _Timed(list):
@@ -94,13 +87,13 @@ def _status(m: Float64MultiArray) -> int:
     return int(cv.controller_state_from_msg(m)['status'])
 
 
-def test_idle_is_silent_a_stop_is_sent_n_times_then_silence(domain: int) -> None:
+def test_idle_is_silent_a_stop_is_sent_n_times_then_silence(ros_domain: int) -> None:
     repeats = 4
     ctl = {'odom_timeout': 0.3, 'stop_repeats': repeats}
-    procs = [start_node(CONTROLLER, CONFIG, domain, extra_params=ctl),
-             start_node(REFERENCE, CONFIG, domain)]
+    procs = [start_node(CONTROLLER, CONFIG, ros_domain, extra_params=ctl),
+             start_node(REFERENCE, CONFIG, ros_domain)]
     try:
-        with TestGraph(domain) as g:
+        with TestGraph(ros_domain) as g:
             states = _timed(g, 'controller_state', Float64MultiArray)
             cmds = _timed(g, 'wheel_torques', Float64MultiArray)
             assert wait_for_controller(g, 30.0)
@@ -144,15 +137,15 @@ def test_idle_is_silent_a_stop_is_sent_n_times_then_silence(domain: int) -> None
 
 
 @pytest.mark.parametrize('override', [True, False])
-def test_best_effort_odometry_needs_the_documented_override(domain: int,
+def test_best_effort_odometry_needs_the_documented_override(ros_domain: int,
                                                             override: bool) -> None:
     ctl: dict[str, Any] = {'odom_timeout': 0.0}
     if override:
         ctl['qos_overrides./odom.subscription.reliability'] = 'best_effort'
-    procs = [start_node(CONTROLLER, CONFIG, domain, extra_params=ctl),
-             start_node(REFERENCE, CONFIG, domain, extra_params={'start_mode': 'immediate'})]
+    procs = [start_node(CONTROLLER, CONFIG, ros_domain, extra_params=ctl),
+             start_node(REFERENCE, CONFIG, ros_domain, extra_params={'start_mode': 'immediate'})]
     try:
-        with TestGraph(domain) as g:
+        with TestGraph(ros_domain) as g:
             states = _timed(g, 'controller_state', Float64MultiArray)
             assert wait_for_controller(g, 30.0)
             odom = _FakeOdometry(g, ReliabilityPolicy.BEST_EFFORT)
@@ -174,17 +167,17 @@ def test_best_effort_odometry_needs_the_documented_override(domain: int,
 
 
 @pytest.mark.parametrize('at_end', ['hold', 'stop'])
-def test_at_end_stop_goes_silent_once_held_at_the_end(domain: int, at_end: str) -> None:
+def test_at_end_stop_goes_silent_once_held_at_the_end(ros_domain: int, at_end: str) -> None:
     from smc_tracker.core.references import Circle
     end = Circle().sample(0.5)        # a 0.5 s trajectory; the robot stands at its end
     repeats = 2
-    procs = [start_node(CONTROLLER, CONFIG, domain,
+    procs = [start_node(CONTROLLER, CONFIG, ros_domain,
                         extra_params={'at_end': at_end, 'stop_repeats': repeats,
                                       'odom_timeout': 0.0}),
-             start_node(REFERENCE, CONFIG, domain,
+             start_node(REFERENCE, CONFIG, ros_domain,
                         extra_params={'trajectory': 'circle', 'duration': 0.5})]
     try:
-        with TestGraph(domain) as g:
+        with TestGraph(ros_domain) as g:
             states = _timed(g, 'controller_state', Float64MultiArray)
             cmds = _timed(g, 'wheel_torques', Float64MultiArray)
             assert wait_for_controller(g, 30.0)
@@ -225,19 +218,19 @@ OK, WARN, ERROR, STALE = (_lv(DiagnosticStatus.OK), _lv(DiagnosticStatus.WARN),
                           _lv(DiagnosticStatus.ERROR), _lv(DiagnosticStatus.STALE))
 
 
-def test_diagnostics_change_level_when_the_odometry_goes_stale(domain: int) -> None:
+def test_diagnostics_change_level_when_the_odometry_goes_stale(ros_domain: int) -> None:
     circle = {'trajectory': 'circle'}
     on_circle = {'initial.x': 2.0, 'initial.theta': math.pi / 2}
-    procs = [start_node(CONTROLLER, CONFIG, domain, extra_params={'odom_timeout': 0.3}),
-             start_node(REFERENCE, CONFIG, domain, extra_params=circle)]
+    procs = [start_node(CONTROLLER, CONFIG, ros_domain, extra_params={'odom_timeout': 0.3}),
+             start_node(REFERENCE, CONFIG, ros_domain, extra_params=circle)]
     try:
-        with TestGraph(domain) as g:
+        with TestGraph(ros_domain) as g:
             diags = _timed(g, '/diagnostics', DiagnosticArray)
             states = _timed(g, 'controller_state', Float64MultiArray)
             assert wait_for_controller(g, 30.0)
             g.spin_for(1.5)                       # one diagnostics period without inputs
             t_robot = time.monotonic()
-            robot = start_node(ROBOT, CONFIG, domain, extra_params=on_circle)
+            robot = start_node(ROBOT, CONFIG, ros_domain, extra_params=on_circle)
             procs.append(robot)
             assert wait_for(lambda: sum(_status(m) == 0 for m in states) >= 300, 40.0,
                             g.spin_once)
@@ -278,10 +271,10 @@ def test_diagnostics_change_level_when_the_odometry_goes_stale(domain: int) -> N
 
 
 @pytest.mark.parametrize('module', [CONTROLLER, ROBOT, REFERENCE])
-def test_an_invalid_qos_override_stops_the_node_with_a_message(domain: int,
+def test_an_invalid_qos_override_stops_the_node_with_a_message(ros_domain: int,
                                                                module: str) -> None:
     topic = '/wheel_torques' if module == ROBOT else '/odom'
-    proc = start_node(module, CONFIG, domain,
+    proc = start_node(module, CONFIG, ros_domain,
                       extra_params={f'qos_overrides.{topic}.subscription.depth': 0})
     out = proc.communicate(timeout=60)[0]
     assert proc.returncode == 2, out[-2000:]
