@@ -40,12 +40,12 @@ def _hold_run(th0: float, x0: float, seconds: float) -> list[tuple[float, float,
 def test_first_hold_step_turns_towards_the_held_heading() -> None:
     prm = ControllerParams().with_(dt=DT)
     the = 0.05   # [rad] theta_e = theta_r - theta: the robot must turn left
-    _vdot, wdot, _sv, s_w = controllers._hold(SCALAR, (0.0, 0.0, -the, 0.0, 0.0),
-                                             (0.0, 0.0, the), prm)
+    robot = (0.0, 0.0, -the, 0.0, 0.0)
+    _vdot, wdot, _sv, s_w = controllers._hold(SCALAR, robot, (0.0, 0.0, the), prm)
     # at rest: w_c = k_theta theta_e, its rate -k_theta w = 0, s_w = w_c
     b2 = 4.0 * prm.l2 * DT
-    by_hand = prm.rest_kw * prm.hold_k_theta * the + prm.l2 * min(1.0, prm.hold_k_theta
-                                                                  * the / b2)
+    by_hand = (prm.rest_kw * prm.hold_k_theta * the
+               + prm.l2 * min(1.0, prm.hold_k_theta * the / b2))
     assert s_w == pytest.approx(prm.hold_k_theta * the, rel=1e-12)
     assert wdot == pytest.approx(by_hand, rel=1e-12) and wdot > 0.0
 
