@@ -25,8 +25,8 @@ from typing import Any, Callable, Sequence
 
 from independent_unicycle import start_process
 import numpy as np
-from ros_helpers import claim_domain, ros_env, stop_node, TestGraph, wait_for
-import zygote
+from ros_helpers import (claim_domain, CONFIG, ros_env, start_node, stop_node, TestGraph,
+                         wait_for)
 
 HERE = Path(__file__).resolve().parent
 
@@ -202,15 +202,15 @@ def _stamp(msg: Any) -> int:
 
 def _start(module: str, domain: int, params: dict[str, Any], log: str, env: dict,
            repo: Path) -> Any:
+    """Start a node of this checkout as every test does (start_node), or of another one."""
+    if repo == HERE.parent:
+        return start_node(module, CONFIG, domain, extra_params=params, log_path=log)
     import subprocess
     from ros_helpers import _param_arg
-    config = repo / 'config' / 'smc_tracker.yaml'
-    args = ['--ros-args', '--params-file', str(config)]
+    args = ['--ros-args', '--params-file', str(repo / 'config' / 'smc_tracker.yaml')]
     for k, v in params.items():
         args += ['-p', _param_arg(k, v)]
-    if zygote.enabled() and repo == HERE.parent:   # another checkout: its own interpreter
-        return zygote.ForkedNode(module, args, env, repo, log)
-    cmd = [sys.executable, '-m', module, *args]
+    cmd = [sys.executable, '-m', module, *args]   # another checkout: its own interpreter
     out = open(log, 'w')  # noqa: SIM115 (closed with the child)
     return subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT,
                             cwd=str(repo), start_new_session=True)
