@@ -28,6 +28,7 @@ class Blocker:
             raise ModuleNotFoundError(f'No module named {name!r} (blocked: no ROS)')
         return None
 sys.meta_path.insert(0, Blocker())
+import pytest
 sys.exit(pytest.main(sys.argv[1:]))
 """
 
