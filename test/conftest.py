@@ -126,24 +126,3 @@ def _numerical_tests_yield_the_cpu(request: pytest.FixtureRequest) -> Iterator[N
         yield
     finally:
         os.setpriority(os.PRIO_PROCESS, 0, 0)
-
-
-# ---- signal dispositions: a test leaves the worker's SIGINT / SIGTERM as it found them ----
-@pytest.fixture(autouse=True)
-def _signal_dispositions_restored() -> Iterator[None]:
-    """
-    Restore SIGINT's and SIGTERM's handlers after each test.
-
-    ``node_main.run_node`` ignores both once its spin ends (a second signal must
-    not skip the clean-up); run in the test process, it would leave them
-    ignored, and every process a later test starts inherits an ignored SIGINT:
-    ``smc-tracker run`` then does not stop on Ctrl-C.
-    """
-    import signal
-    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        yield
-    finally:
-        for sig, handler in saved.items():
-            if signal.getsignal(sig) is not handler and handler is not None:
-                signal.signal(sig, handler)
