@@ -19,7 +19,8 @@ REPO = Path(__file__).resolve().parents[1]
 
 # ROS packages imported as Python modules: the same name in package.xml
 ROS_PACKAGES = {'rclpy', 'rcl_interfaces', 'builtin_interfaces', 'std_msgs', 'geometry_msgs',
-                'nav_msgs', 'trajectory_msgs', 'rosgraph_msgs', 'diagnostic_msgs'}
+                'nav_msgs', 'trajectory_msgs', 'rosgraph_msgs', 'diagnostic_msgs',
+                'lifecycle_msgs'}
 # Python module -> (rosdep key, pip distribution); the keys were checked in
 # ros/rosdistro rosdep/python.yaml (commit 000730dc5f91): python3-numpy,
 # python3-yaml, python3-matplotlib exist; no key installs rosbags (no

@@ -38,6 +38,7 @@ def _graph(tmp_path: Path, priority: int, monkeypatch: pytest.MonkeyPatch) -> ru
     nodes = dict.fromkeys(run_graph.NODES, 'sched_probe')
     monkeypatch.setattr(run_graph, 'NODES', nodes)
     monkeypatch.setattr(run_graph, 'FLEET_MODULE', 'sched_probe')
+    monkeypatch.setattr(run_graph, 'ROBOTS', dict.fromkeys(run_graph.ROBOTS, 'sched_probe'))
     env = dict(os.environ, PYTHONPATH=str(tmp_path))
     params = tmp_path / 'params.yaml'
     params.write_text('{}\n')
