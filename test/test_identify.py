@@ -72,6 +72,9 @@ def test_identify_finds_what_the_physical_model_implies(excite_run: DriveResult,
     cfg = load_config(out)     # a params file of the controller
     assert cfg.controller.robot.mass == pytest.approx(imp.mass, rel=0.05)
     assert cfg.controller.robot.inertia == pytest.approx(imp.inertia, rel=0.05)
+    # the friction as parameters: the file switches on the compensation of (7)
+    assert cfg.controller.robot.friction_viscous == pytest.approx(imp.viscous, rel=0.2)
+    assert cfg.controller.robot.friction_coulomb == pytest.approx(imp.coulomb, rel=0.2)
     est = estimate([read_series(bag)], 0.05, 0.2)
     assert est.values['viscous'] == pytest.approx(imp.viscous, rel=0.2)
     assert est.values['coulomb'] == pytest.approx(imp.coulomb, rel=0.2)
@@ -118,3 +121,16 @@ def test_a_motor_delay_is_found_on_top_of_the_encoder_lag() -> None:
     assert 0.02 <= est.values['delay'] <= 0.025
     imp = physical_params_from(defaults('physical_robot')).implied()
     assert est.values['mass'] == pytest.approx(imp.mass, rel=0.05)
+
+
+def test_a_negative_friction_estimate_is_written_as_zero(tmp_path: Path) -> None:
+    from smc_tracker.tools.identify import Estimate, write_params_file
+    vals = {'mass': 11.0, 'inertia': 0.33, 'viscous': -1e-4, 'coulomb': 0.03, 'delay': 0.0}
+    est = Estimate(vals, {k: 0.01 for k in vals}, 30, np.zeros(60), np.zeros(30),
+                   np.zeros(1), np.zeros(1))
+    out = tmp_path / 'robot.yaml'
+    write_params_file(out, est, 0.05, 0.2, ['run'])
+    robot = load_config(out).controller.robot
+    assert robot.friction_viscous == 0.0     # the range of the parameter: >= 0
+    assert robot.friction_coulomb == 0.03
+    assert (robot.mass, robot.inertia) == (11.0, 0.33)

@@ -14,7 +14,8 @@ over the delay (the one of least residual). Gives the effective mass m and
 yaw inertia I (wheel and rotor inertia included), the viscous c and Coulomb
 f_c friction of each wheel, the delay, 95 % confidence intervals, and writes
 a ``--params-file`` for ``smc_controller`` (``robot.mass``,
-``robot.inertia``, the geometry used; friction and delay in its comments).
+``robot.inertia``, ``robot.friction_viscous``, ``robot.friction_coulomb``
+(compensated in the torque), the geometry used; the delay in its comments).
 ``--figure PATH``: the residuals per window. Record an excitation with
 ``--trajectory excite`` (chirps in v and w). A bag without the odometry or
 the torque commands, or whose motion does not excite a parameter, is
@@ -253,7 +254,12 @@ def read_series(bag: str | Path, odom: str = 'odom', command: str = 'wheel_torqu
 
 def write_params_file(path: str | Path, est: Estimate, wheel_radius: float, half_axle: float,
                       sources: Sequence[str], implied: dict[str, float] | None = None) -> None:
-    """Write the ``smc_controller`` params file of an estimate (friction, delay in comments)."""
+    """
+    Write the ``smc_controller`` params file of an estimate.
+
+    Mass, inertia and the joint friction (clipped at 0: a negative friction
+    estimate is noise, not a motor) as parameters, the delay in a comment.
+    """
     v, h = est.values, est.ci95
     lines = ['# Identified by smc-tracker identify from: ' + ', '.join(sources),
              f'# least squares over {est.windows} windows; 95 % confidence intervals:']
@@ -265,6 +271,8 @@ def write_params_file(path: str | Path, est: Estimate, wheel_radius: float, half
     lines += ['smc_controller:', '  ros__parameters:',
               f'    robot.mass: {v["mass"]!r}',
               f'    robot.inertia: {v["inertia"]!r}',
+              f'    robot.friction_viscous: {max(0.0, v["viscous"])!r}',
+              f'    robot.friction_coulomb: {max(0.0, v["coulomb"])!r}',
               f'    robot.wheel_radius: {float(wheel_radius)!r}',
               f'    robot.half_axle: {float(half_axle)!r}', '']
     Path(path).write_text('\n'.join(lines))
