@@ -11,13 +11,14 @@ set for the robot (v 1.5 m/s, vdot 2 m/s^2, tau 2 N m; the other limits the
 package defaults) unless named:
 
 - cmd_vel mode, smc (the robot's per-wheel velocity PI loop);
-- torque mode, smc, the nominal model;
-- torque mode, smc, the model identified (``identify``'s least squares)
-  from one 60 s ``excite`` run in torque mode with the nominal model;
-- torque mode, kanayama, the nominal model;
-- torque mode, smc, the shipped default limits;
-- torque mode, smc, the identified model, on the robot without its joint friction
-  (what the uncompensated friction costs).
+- torque mode, smc and kanayama: the nominal model; the model identified
+  (``identify``'s least squares: mass, inertia and the joint friction, which
+  the torque then compensates) from one 60 s ``excite`` run in torque mode
+  with the nominal model; the identified model with the disturbance observer
+  (``observer_bandwidth`` 20 1/s); smc also the nominal model with it;
+- cmd_vel and torque mode, smc, the shipped default limits (the nominal
+  model): the odometry's drift from the ground truth tells whether the
+  wheels slip.
 
 Per case: the RMS position error against the odometry over the second half
 of the circle, the position error 3 s after its end, and the encoder
@@ -58,6 +59,7 @@ NAME = 'physical'
 CONFIG = common.REPO / 'config' / 'smc_tracker.yaml'
 ON_CIRCLE = {'initial.x': 2.0, 'initial.y': 0.0, 'initial.theta': math.pi / 2}
 REST = 3.0          # [s] after the end of the circle
+OBSERVER = 20.0     # [1/s] observer_bandwidth of the '+ observer' cases
 
 
 def robot_limits(base: LimitParams) -> LimitParams:
@@ -119,28 +121,37 @@ def run(quick: bool = False, out_dir: Path | None = None) -> Path:
     total = circle_t + REST
     nominal = dataclasses.replace(base, limits=robot_limits(base.limits))
     ident = identify_model(nominal, 20.0 if quick else 60.0)
-    fitted = dataclasses.replace(nominal, robot=RobotParams(
-        mass=ident['values']['mass'], inertia=ident['values']['inertia'],
-        wheel_radius=base.robot.wheel_radius, half_axle=base.robot.half_axle))
+    vals = ident['values']
+    fitted = dataclasses.replace(nominal, robot=dataclasses.replace(
+        base.robot, mass=vals['mass'], inertia=vals['inertia'],
+        friction_viscous=max(0.0, vals['viscous']),
+        friction_coulomb=max(0.0, vals['coulomb'])))
+    observed = dataclasses.replace(fitted, observer_bandwidth=OBSERVER)
+    nominal_obs = dataclasses.replace(nominal, observer_bandwidth=OBSERVER)
+    kan = {'controller': 'kanayama'}
     cases = [
         ('cmd_vel, smc', nominal, True),
         ('torque, smc, nominal model', nominal, False),
+        ('torque, smc, nominal model + observer', nominal_obs, False),
         ('torque, smc, identified model', fitted, False),
-        ('torque, kanayama, nominal model', dataclasses.replace(nominal, controller='kanayama'),
-         False),
+        ('torque, smc, identified model + observer', observed, False),
+        ('torque, kanayama, nominal model', dataclasses.replace(nominal, **kan), False),
+        ('torque, kanayama, identified model', dataclasses.replace(fitted, **kan), False),
+        ('torque, kanayama, identified model + observer',
+         dataclasses.replace(observed, **kan), False),
+        ('cmd_vel, smc, shipped default limits', base, True),
         ('torque, smc, shipped default limits', base, False),
     ]
-    # the same law and model on the robot without its joint friction: what the friction costs
-    no_friction = {'physical.viscous': 0.0, 'physical.coulomb': 0.0}
-    cases.append(('torque, smc, identified model, robot without friction', fitted, False))
     rows = []
     for label, prm, vel in cases:
         t0 = time.perf_counter()
-        extra = no_friction if label.endswith('without friction') else {}
-        res = drive(_robot(vel, **ON_CIRCLE, **extra), prm, circle, total, cmd_vel=vel)
+        res = drive(_robot(vel, **ON_CIRCLE), prm, circle, total, cmd_vel=vel)
         row = {'case': label, 'mode': 'cmd_vel' if vel else 'torque',
                'controller': prm.controller, 'law': prm.law,
                'model_mass': prm.robot.mass, 'model_inertia': prm.robot.inertia,
+               'model_friction_viscous': prm.robot.friction_viscous,
+               'model_friction_coulomb': prm.robot.friction_coulomb,
+               'observer_bandwidth': prm.observer_bandwidth,
                'limits': dataclasses.asdict(prm.limits), **metrics(res, circle_t),
                'wall_s': time.perf_counter() - t0}
         rows.append(row)
@@ -149,13 +160,20 @@ def run(quick: bool = False, out_dir: Path | None = None) -> Path:
               f'{row["odom_drift_end_m"] * 1e3:8.3f} mm  ({row["wall_s"]:.1f} s)', flush=True)
     by = {r['case']: r for r in rows}
     ident_t = by['torque, smc, identified model']
-    kan = by['torque, kanayama, nominal model']
+    ident_o = by['torque, smc, identified model + observer']
+    kan = by['torque, kanayama, identified model']
+    kan_nom = by['torque, kanayama, nominal model']
     vel = by['cmd_vel, smc']
     rel = ident['relative_error']
     goal = {
         'torque_smc_identified_rms_at_most_m': 1e-3,
         'torque_smc_identified_rms_met': ident_t['rms_second_half_m'] <= 1e-3,
-        'torque_smc_at_most_half_kanayama_met':
+        'torque_smc_identified_observer_rms_met': ident_o['rms_second_half_m'] <= 1e-3,
+        # kanayama with the model the controller has without identification, and with the
+        # identified one (the same model as the smc row)
+        'torque_smc_at_most_half_kanayama_nominal_met':
+            ident_t['rms_second_half_m'] <= 0.5 * kan_nom['rms_second_half_m'],
+        'torque_smc_at_most_half_kanayama_identified_met':
             ident_t['rms_second_half_m'] <= 0.5 * kan['rms_second_half_m'],
         'cmd_vel_rms_at_most_m': 0.5e-3,
         'cmd_vel_rms_met': vel['rms_second_half_m'] <= 0.5e-3,
@@ -163,7 +181,7 @@ def run(quick: bool = False, out_dir: Path | None = None) -> Path:
             by['torque, smc, nominal model']['odom_drift_end_m'] <= 2 * vel['odom_drift_end_m'],
         'default_limits_drift_at_most_twice_cmd_vel_met':
             by['torque, smc, shipped default limits']['odom_drift_end_m']
-            <= 2 * vel['odom_drift_end_m'],
+            <= 2 * by['cmd_vel, smc, shipped default limits']['odom_drift_end_m'],
         'identify_mass_inertia_within_5_percent_met':
             abs(rel['mass']) <= 0.05 and abs(rel['inertia']) <= 0.05,
         'identify_friction_within_20_percent_met':

@@ -23,13 +23,18 @@ def test_physical_quick(tmp_path: Path) -> None:
     assert data['machine']['cpu_model'] and data['settings']['lockstep']
     cases = [r['case'] for r in data['rows']]
     assert cases == ['cmd_vel, smc', 'torque, smc, nominal model',
-                     'torque, smc, identified model', 'torque, kanayama, nominal model',
-                     'torque, smc, shipped default limits',
-                     'torque, smc, identified model, robot without friction']
+                     'torque, smc, nominal model + observer', 'torque, smc, identified model',
+                     'torque, smc, identified model + observer',
+                     'torque, kanayama, nominal model', 'torque, kanayama, identified model',
+                     'torque, kanayama, identified model + observer',
+                     'cmd_vel, smc, shipped default limits',
+                     'torque, smc, shipped default limits']
     for r in data['rows']:
         for k in ('rms_second_half_m', 'error_after_end_m', 'odom_drift_end_m'):
             assert math.isfinite(r[k]) and r[k] >= 0.0, (r['case'], k)
     ident = data['identification']
     assert set(ident['values']) == {'mass', 'inertia', 'viscous', 'coulomb', 'delay'}
-    row = data['rows'][2]
+    row = data['rows'][3]
     assert row['model_mass'] == ident['values']['mass']
+    assert row['model_friction_viscous'] == max(0.0, ident['values']['viscous'])
+    assert data['rows'][4]['observer_bandwidth'] > 0.0
