@@ -178,6 +178,7 @@ def test_lockstep_snaps_the_trajectory_time_to_k_dt() -> None:
 
 
 def test_end_of_trajectory_is_held_with_zero_velocity() -> None:
+    """Held: the hold law's velocities v = hold_k_x x_e, w = hold_k_theta theta_e (to 0)."""
     loop = _loop(cmd_vel_mode=True)
     loop.on_trajectory(0, 'odom', from_reference(Circle(duration=4.0), 4.0, 0.05))
     state = [2.0, 0.0, math.pi / 2, 0.0, 0.0]
@@ -188,8 +189,13 @@ def test_end_of_trajectory_is_held_with_zero_velocity() -> None:
     assert math.hypot(state[0] - end.x, state[1] - end.y) < 0.02
     held = [s.held for s in late]
     assert sum(held) > 0.9 * len(held), sum(held)
-    assert all(s.v == 0.0 and s.w == 0.0 for s in late if s.held)
+    prm = loop.prm
+    for s in late:
+        if s.held:
+            assert s.v == prm.hold_k_x * s.cmd.xe and s.w == prm.hold_k_theta * s.cmd.the
     assert np.mean([abs(s.v) for s in late]) < 0.01
+    # the velocity loop pulls the pose in: not left where it entered the band (hold_radius)
+    assert math.hypot(state[0] - end.x, state[1] - end.y) < 0.05 * prm.hold_radius
 
 
 def test_plan_is_timed_within_its_limits_and_ends_at_rest() -> None:

@@ -536,7 +536,13 @@ class ControllerLoop:
             change = self.follow.update(stamp, state[3])
             if change is not None:
                 self._follow_changed(change, state[3])
-            if not held:
+            if held:
+                # the hold law's velocity targets (core _hold): v_c = hold_k_x x_e,
+                # w_c = hold_k_theta theta_e, so the robot's velocity loop pulls the pose in
+                # (a zero command would leave it where it entered the band)
+                v = prm.hold_k_x * float(cmd.xe)
+                w = prm.hold_k_theta * float(cmd.the)
+            else:
                 lim = prm.limits
                 v = state[3] + cmd.vdot * period
                 w = state[4] + cmd.wdot * period

@@ -314,8 +314,8 @@ def controller_state_msg(t: float, cmd: Command | None, status: int = 0, brake: 
     stop) gives zeros for the controller's signals (``direction`` +1).
     ``brake`` is 1.0 when the period commanded a stop, ``rejected`` the
     number of input messages rejected so far, ``held`` 1.0 when the robot is
-    held at a resting reference (``mode`` 2; in cmd_vel mode zero velocity
-    is then commanded), ``goal_reached`` 1.0 once the trajectory's goal is
+    held at a resting reference (``mode`` 2; in cmd_vel mode the hold law's
+    velocity targets are then commanded), ``goal_reached`` 1.0 once the trajectory's goal is
     reached (``ros/goal_checker.py``; cleared by a new trajectory), ``feedback``
     the tracking-feedback values and the speed limit's time scale
     (``ros/tracking_feedback.py``, ``ros/speed_limit.py``; None: zeros, scale 1).

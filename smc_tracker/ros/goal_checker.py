@@ -14,8 +14,8 @@ The checker reports the goal once per trajectory (:meth:`GoalChecker.update`
 returns True at that step only); :meth:`GoalChecker.reset` starts over (a new
 trajectory or plan). Reaching the goal changes no command: the hold at rest
 goes on (``hold_radius`` / ``hold_heading``: inside that band the robot is
-held with the hold law's small gains, and in cmd_vel mode commanded zero
-velocity; ``at_end: stop`` stops publishing instead).
+held with the hold law's small gains, in cmd_vel mode commanded its velocity
+targets; ``at_end: stop`` stops publishing instead).
 """
 
 from __future__ import annotations
