@@ -20,6 +20,13 @@ package defaults) unless named:
   model): the odometry's drift from the ground truth tells whether the
   wheels slip.
 
+The hold (``smc_tracker.physical.hold``, the bounds of ``park_checks``):
+circle, condition2, arrive, parking and the bay track, torque and cmd_vel
+mode, the shipped configuration, from 3 s to 13 s after the end: the
+distance and heading error from the end pose, the heading's swing from the
+rest heading once inside the hold band (and once inside it at rest),
+against the odometry and the ground truth.
+
 Per case: the RMS position error against the odometry over the second half
 of the circle, the position error 3 s after its end, and the encoder
 odometry's drift from the ground truth (at the end, and its maximum).
@@ -48,12 +55,14 @@ else:  # pragma: no cover - imported as bench.bench_physical
 import numpy as np  # noqa: E402
 
 from smc_tracker.core.controllers import ControllerParams, LimitParams  # noqa: E402
-from smc_tracker.core.model import RobotParams  # noqa: E402
 from smc_tracker.core.references import Circle  # noqa: E402
 from smc_tracker.params import defaults, load_config, trajectory_from  # noqa: E402
 from smc_tracker.physical.drive import drive, DriveResult  # noqa: E402
+from smc_tracker.physical.hold import physical_hold  # noqa: E402
 from smc_tracker.physical.loop import physical_loop_from_flat, physical_params_from  # noqa: E402
 from smc_tracker.tools.identify import estimate, Series  # noqa: E402
+from smc_tracker.tools.park_checks import (HEAD_TOL, POS_TOL, SWING_TOL,  # noqa: E402
+                                           TRACKS)
 
 NAME = 'physical'
 CONFIG = common.REPO / 'config' / 'smc_tracker.yaml'
@@ -158,6 +167,16 @@ def run(quick: bool = False, out_dir: Path | None = None) -> Path:
         print(f'{label:54s} rms {row["rms_second_half_m"] * 1e3:8.3f} mm  after end '
               f'{row["error_after_end_m"] * 1e3:8.3f} mm  drift '
               f'{row["odom_drift_end_m"] * 1e3:8.3f} mm  ({row["wall_s"]:.1f} s)', flush=True)
+    holds = []
+    for name in (('bay',) if quick else TRACKS):
+        for vel in (False, True):
+            t0 = time.perf_counter()
+            h = {**physical_hold(name, base, vel).as_dict(), 'wall_s': time.perf_counter() - t0}
+            holds.append(h)
+            print(f'hold {name:10s} {h["mode"]:7s} passed {h["passed"]!s:5s} pos '
+                  f'{h["pos_max_m"] * 1e3:7.3f} mm head {h["head_max_rad"]:.4f} swing '
+                  f'{h["swing_max_rad"]:.4f} (at rest {h["rest_swing_max_rad"]:.4f}) rad; '
+                  f'truth {h["true_pos_max_m"] * 1e3:.3f} mm', flush=True)
     by = {r['case']: r for r in rows}
     ident_t = by['torque, smc, identified model']
     ident_o = by['torque, smc, identified model + observer']
@@ -186,6 +205,8 @@ def run(quick: bool = False, out_dir: Path | None = None) -> Path:
             abs(rel['mass']) <= 0.05 and abs(rel['inertia']) <= 0.05,
         'identify_friction_within_20_percent_met':
             abs(rel['viscous']) <= 0.2 and abs(rel['coulomb']) <= 0.2,
+        'hold_passed': sum(h['passed'] for h in holds),
+        'hold_runs': len(holds),
     }
     data = {
         'goal': goal,
@@ -195,6 +216,9 @@ def run(quick: bool = False, out_dir: Path | None = None) -> Path:
                      'robot_limits': dataclasses.asdict(robot_limits(base.limits))},
         'identification': ident,
         'rows': rows,
+        'hold': {'bounds': {'pos_m': POS_TOL, 'head_rad': HEAD_TOL, 'swing_rad': SWING_TOL,
+                            'hold_s': [3.0, 13.0]},
+                 'config': 'shipped (config/smc_tracker.yaml), nominal model', 'runs': holds},
     }
     path = common.write_json(NAME, data, out_dir)
     print(f'wrote {path}')

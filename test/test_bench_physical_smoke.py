@@ -38,3 +38,6 @@ def test_physical_quick(tmp_path: Path) -> None:
     assert row['model_mass'] == ident['values']['mass']
     assert row['model_friction_viscous'] == max(0.0, ident['values']['viscous'])
     assert data['rows'][4]['observer_bandwidth'] > 0.0
+    holds = data['hold']['runs']
+    assert [(h['track'], h['mode']) for h in holds] == [('bay', 'torque'), ('bay', 'cmd_vel')]
+    assert all(math.isfinite(h['pos_max_m']) for h in holds)

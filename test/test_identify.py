@@ -126,7 +126,7 @@ def test_a_motor_delay_is_found_on_top_of_the_encoder_lag() -> None:
 def test_a_negative_friction_estimate_is_written_as_zero(tmp_path: Path) -> None:
     from smc_tracker.tools.identify import Estimate, write_params_file
     vals = {'mass': 11.0, 'inertia': 0.33, 'viscous': -1e-4, 'coulomb': 0.03, 'delay': 0.0}
-    est = Estimate(vals, {k: 0.01 for k in vals}, 30, np.zeros(60), np.zeros(30),
+    est = Estimate(vals, dict.fromkeys(vals, 0.01), 30, np.zeros(60), np.zeros(30),
                    np.zeros(1), np.zeros(1))
     out = tmp_path / 'robot.yaml'
     write_params_file(out, est, 0.05, 0.2, ['run'])

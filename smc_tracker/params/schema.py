@@ -152,8 +152,9 @@ _CTRL_DOC = {
     'hold_radius': ('on the spot within this distance of the resting reference: the hold law '
                     'turns the robot to the rest heading (align) and holds it (left at twice '
                     'it)', 'm'),
-    'hold_heading': ('held (cmd_vel mode: the hold law\'s velocities hold_k_x x_e, hold_k_theta '
-                     'theta_e) within this heading error once on the spot (left at twice it)', 'rad'),
+    'hold_heading': ('held (cmd_vel mode: the hold law velocities hold_k_x x_e, hold_k_theta '
+                     'theta_e) within this heading error once on the spot (left at twice it)',
+                     'rad'),
 }
 _LIMIT_DOC = {
     'v_max': ('linear velocity limit (0 disables)', 'm/s'),
