@@ -211,8 +211,9 @@ class ReferencePublisher(Node):
         as the robot's odometry readers have matched, the recorder's reader of
         this topic can match later) wait in the outbox. Published at once, a
         backlog longer than the history depth (KEEP_LAST) would overwrite its
-        oldest points before the reader had them. So a backlog goes out half a history at a time, the next burst only once the
-        readers acknowledged the last (reliable); nothing blocks: until then the
+        oldest points before the reader had them. So a backlog goes out half a
+        history at a time, the next burst only once the readers acknowledged the
+        last (reliable); nothing blocks: until then the
         points wait in the outbox and the 20 ms timer looks again. One step's
         point, the usual case, goes out at once.
         """
