@@ -144,9 +144,10 @@ def test_plain_controller_has_no_lifecycle(ros_domain: int) -> None:
     try:
         node = make_controller(context=ctx, enable_rosout=False)
         assert type(node) is SmcController
-        names = [n for n, _t in node.get_service_names_and_types_by_node(
-            'smc_controller', '/')]
-        assert not any(n.endswith('/change_state') for n in names)
+        # the node's own services (the graph of a reused domain can still list another
+        # test's lifecycle node of the same name)
+        names = [srv.srv_name for srv in node.services]
+        assert names and not any(n.endswith('/change_state') for n in names), names
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)

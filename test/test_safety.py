@@ -82,7 +82,7 @@ def test_decide_status_order() -> None:
     assert d(True, True, False, True, False) == cv.STATUS_REFERENCE_STALE
     assert d(True, True, True, True, False) == cv.STATUS_ODOM_STALE
     assert d(True, True, True, True, True) == cv.STATUS_INPUT_REJECTED
-    assert len(set(safety.STATUS_TEXT)) == 8
+    assert sorted(safety.STATUS_TEXT) == list(range(9))   # 0 tracking ... 8 no progress
 
 
 def test_outgoing_messages_refuse_non_finite_values() -> None:

@@ -6,7 +6,7 @@ import signal
 import sys
 import time
 from types import FrameType
-from typing import Callable, Iterable, Sequence
+from typing import Any, Callable, Iterable, Sequence
 
 import rclpy
 from rclpy.duration import Duration
@@ -16,7 +16,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from smc_tracker.ros.params import set_process_args, StartupError
 
-__all__ = ['ACK_WAIT', 'ACK_WAIT_LOCKSTEP', 'DRAIN_MAX', 'DRAIN_QUIET', 'ack_budget', 'drain',
+__all__ = ['log_lines', 'ACK_WAIT', 'ACK_WAIT_LOCKSTEP', 'DRAIN_MAX', 'DRAIN_QUIET', 'ack_budget', 'drain',
            'help_text', 'run_node', 'wait_for_acks', 'wants_help']
 
 
@@ -56,6 +56,23 @@ DRAIN_MAX = 3.0
 # [s] drain once no recorded topic has a publisher left (the graph stopped before the
 # recorder): what is queued is all there is, taken until quiet; this bounds only a stall
 DRAIN_MAX_NO_SOURCE = 60.0
+
+
+def log_lines(logger: Any, lines: list[tuple[str, str]]) -> None:
+    """
+    Log a loop's (level, text) lines and clear them.
+
+    One call site per severity: rclpy's logger refuses a call site whose
+    severity changes between calls ("Logger severity cannot be changed").
+    """
+    for level, text in lines:
+        if level == 'error':
+            logger.error(text)
+        elif level == 'warning':
+            logger.warning(text)
+        else:
+            logger.info(text)
+    lines.clear()
 
 
 def ack_budget(nodes: Iterable[Node]) -> float:

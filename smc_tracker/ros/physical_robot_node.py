@@ -36,7 +36,7 @@ from smc_tracker.ros import diagnostics as dg
 from smc_tracker.ros import qos as rq
 from smc_tracker.ros.declaring import declaring
 from smc_tracker.ros.fastpath import now_ns
-from smc_tracker.ros.node_main import run_node
+from smc_tracker.ros.node_main import log_lines, run_node
 from smc_tracker.ros.params import ParameterManager
 from std_msgs.msg import Float64MultiArray
 
@@ -112,10 +112,7 @@ class PhysicalRobot(Node):
     def _drain_log(self) -> None:
         if not self.loop.log:   # the usual step: nothing to log
             return
-        log = self.get_logger()
-        for level, text in self.loop.log:
-            {'info': log.info, 'warning': log.warning, 'error': log.error}[level](text)
-        self.loop.log.clear()
+        log_lines(self.get_logger(), self.loop.log)
 
     # inputs -----------------------------------------------------------------------------
     def _on_torques(self, msg: bytes) -> None:
