@@ -56,7 +56,7 @@ from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.serialization import deserialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 from smc_tracker import interface as ifc
 from smc_tracker.core.controllers import Command, ControllerParams, traction_warning
 from smc_tracker.core.path_timing import PlanLimits, time_goto, time_plan
@@ -85,6 +85,7 @@ STATUS_TRACKING = cv.STATUS_TRACKING
 _WAIT_PERIOD = 0.05  # [s] wall: status period while the control timer does not run
 _SLOW_ODOM = 2.0     # a measured odometry period beyond this many dt is warned about (once)
 _ASYNC_POINTS = 1000  # a trajectory or plan of more points is converted off the control thread
+_WIRES_KEPT = 4       # serialized trajectories kept for their announcements on active_trajectory
 
 
 class SmcController(Node):
@@ -122,6 +123,7 @@ class SmcController(Node):
         self.remaining: Remaining | None = None   # of the trajectory tracked
         self.feedback: Feedback | None = None     # of the last tracking step
         self.tracked_traj: ActiveTrajectory | None = None   # the trajectory tracked
+        self._wires: list[tuple[Any, bytes]] = []   # trajectories' serialized forms
         self.topic_speed_limit = 0.0                  # [m/s] from the speed_limit topic
         self.outbox: list[tuple[Any, Any, bool]] = []   # (cmd, state, stop): messages or bytes
         self.stop_repeats: int = f['stop_repeats']
@@ -420,8 +422,10 @@ class SmcController(Node):
         except Exception as exc:  # noqa: BLE001 (any failure of the C conversion)
             return source, None, f'{source} does not deserialize: {exc}'
         try:
-            return source, (self._trajectory_of(msg) if source == 'trajectory'
-                            else self._plan_of(msg)), ''
+            got = self._trajectory_of(msg) if source == 'trajectory' else self._plan_of(msg)
+            if source == 'trajectory' and len(msg.points) > 1:   # not a go-to: as received
+                self._keep_wire(got[2], raw)
+            return source, got, ''
         except ValueError as exc:
             return source, None, str(exc)
         except MemoryError:   # linear in the points, but max_trajectory_points may be large
@@ -540,20 +544,49 @@ class SmcController(Node):
                 f'timing from {t:.3f} s (peak {peak:.4g} m/s ahead)')
 
     def _on_activate(self, act: ActiveTrajectory) -> None:
+        """
+        Announce the trajectory tracked (a new one, or a new start of the one in force).
+
+        A new trajectory (or plan) resets the goal, the progress and the speed
+        limit's re-timing; a re-timed one (a gap moved its start) keeps them.
+        """
         assert act.start is not None
-        # a new trajectory (or plan): its goal is not reached, its progress starts now
-        self.goal.reset()
-        self.progress.reset()
-        pts = act.traj.points
-        self.remaining = Remaining([p.t for p in pts], [p.x for p in pts], [p.y for p in pts])
-        self.tracked_traj = act
-        self.loop.warp = TimeWarp()
-        self._apply_speed_limit(0.0)
-        self.goal_pub.publish(Bool(data=False))
-        try:
-            self.active_pub.publish(cv.trajectory_to_msg(act.traj, act.start, act.frame))
-        except ValueError as exc:
-            self.get_logger().error(f'active_trajectory not published: {exc}')
+        if act is not self.tracked_traj:
+            # a new trajectory (or plan): its goal is not reached, its progress starts now
+            self.goal.reset()
+            self.progress.reset()
+            pts = act.traj.points
+            self.remaining = Remaining([p.t for p in pts], [p.x for p in pts],
+                                       [p.y for p in pts])
+            self.tracked_traj = act
+            self.loop.warp = TimeWarp()
+            self._apply_speed_limit(0.0)
+            self.goal_pub.publish(Bool(data=False))
+        self._announce(act)
+
+    def _announce(self, act: ActiveTrajectory) -> None:
+        """
+        Publish ``act`` on ``active_trajectory`` with its resolved start.
+
+        The message is serialized once per trajectory (a received trajectory's
+        own bytes are kept, so even a large one costs no conversion); a new
+        start only rewrites the header stamp in the bytes.
+        """
+        assert act.start is not None
+        wire = next((w for t, w in self._wires if t is act.traj), None)
+        if wire is None:
+            try:
+                wire = serialize_message(cv.trajectory_to_msg(act.traj, act.start, act.frame))
+            except ValueError as exc:
+                self.get_logger().error(f'active_trajectory not published: {exc}')
+                return
+            self._keep_wire(act.traj, wire)
+        self.active_pub.publish(cv.with_header_stamp_cdr(wire, act.start))
+
+    def _keep_wire(self, traj: Any, wire: bytes) -> None:
+        """Remember the serialized form of a trajectory (the last few)."""
+        self._wires.append((traj, wire))
+        del self._wires[:-_WIRES_KEPT]
 
     # outputs --------------------------------------------------------------------------------
     def stop_command(self, stamp: int) -> Any:

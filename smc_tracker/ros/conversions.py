@@ -652,6 +652,21 @@ def odom_stamp_cdr(raw: bytes) -> int | None:
     return sec * NS + nsec
 
 
+def with_header_stamp_cdr(raw: bytes, stamp_ns: int) -> bytes:
+    """
+    Return serialized bytes that start with a Header, with ``header.stamp`` set to ``stamp_ns``.
+
+    The message itself is not deserialized (the stamp is the first field,
+    at a fixed offset): a re-announced trajectory of any size costs a copy.
+    ValueError when the bytes are not little-endian CDR.
+    """
+    if raw[:2] != _CDR_LE[:2] or len(raw) < 12:
+        msg = 'not a little-endian CDR message that starts with a Header'
+        raise ValueError(msg)
+    sec, nsec = divmod(int(stamp_ns), NS)
+    return raw[:4] + _II.pack(sec, nsec) + raw[12:]
+
+
 def _multi_array_cdr(dims: Sequence[tuple[str, int, int]], data: Sequence[float]) -> bytes:
     w = _CdrWriter()
     w.u32(len(dims))

@@ -16,8 +16,8 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from smc_tracker.ros.params import set_process_args, StartupError
 
-__all__ = ['log_lines', 'ACK_WAIT', 'ACK_WAIT_LOCKSTEP', 'DRAIN_MAX', 'DRAIN_QUIET', 'ack_budget', 'drain',
-           'help_text', 'run_node', 'wait_for_acks', 'wants_help']
+__all__ = ['ACK_WAIT', 'ACK_WAIT_LOCKSTEP', 'DRAIN_MAX', 'DRAIN_QUIET', 'ack_budget', 'drain',
+           'help_text', 'log_lines', 'run_node', 'wait_for_acks', 'wants_help']
 
 
 class _StopRequest:

@@ -43,6 +43,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy
+from rclpy.serialization import deserialize_message, serialize_message
 from smc_tracker import interface as ifc
 from smc_tracker.core.references import Reference
 from smc_tracker.ros import conversions as cv
@@ -99,11 +100,14 @@ class ReferencePublisher(Node):
             # the start the controller tracks this trajectory from: the one every form follows
             self.active_sub = rq.create_subscription(self, MultiDOFJointTrajectory,
                                                      ifc.ACTIVE_TRAJECTORY, self._on_active,
-                                                     latched)
+                                                     latched, raw=True)
         rq.unused_overrides(self)
         self.fin_pub.publish(Bool(data=False))
         try:   # a trajectory that cannot be sampled is a start-up error
-            self.sched.sampled()
+            sampled = self.sched.sampled()
+            # serialized once, here: sending it at the start only writes the start stamp
+            self.wire: bytes = serialize_message(cv.trajectory_to_msg(
+                sampled, 0, f['frame_id'], f['child_frame_id']))
         except ValueError as exc:
             text = f'node reference_publisher: trajectory not published: {exc}'
             raise StartupError(text) from None
@@ -134,25 +138,32 @@ class ReferencePublisher(Node):
                                           self.pm.flat['frame_id']))
 
     def _publish_trajectory(self) -> None:
-        f = self.pm.flat
-        try:
-            sampled, start = self.sched.trajectory()
-            msg = cv.trajectory_to_msg(sampled, start, f['frame_id'], f['child_frame_id'])
-        except ValueError as exc:   # sampled at start-up already: a safety net
-            self.get_logger().error(f'trajectory not published: {exc}')
-            return
-        self.traj_pub.publish(msg)
+        sampled, start = self.sched.trajectory()
+        self.traj_pub.publish(cv.with_header_stamp_cdr(self.wire, start))
         self.get_logger().info(f'trajectory published: {len(sampled.points)} points, '
                                f'{sampled.duration:.3f} s, start '
                                f'{"on the controller" if start == 0 else f"at {start} ns"}')
 
-    def _on_active(self, msg: MultiDOFJointTrajectory) -> None:
+    def _on_active(self, raw: bytes) -> None:
+        """
+        Follow the start the controller announces for this publisher's trajectory.
+
+        The controller republishes a received trajectory's own bytes with its
+        start: the same bytes after the stamp are this trajectory (no
+        deserialization, whatever its size); other bytes are compared point by
+        point (a controller that built its own message).
+        """
+        now = now_ns(self.get_clock())
+        stamp = cv.odom_stamp_cdr(raw)
+        if stamp is not None and raw[12:] == self.wire[12:]:
+            self._send(self.sched.on_announced(stamp, True, now))
+            return
         try:
-            start, _, traj = cv.msg_to_trajectory(msg)
+            start, _, traj = cv.msg_to_trajectory(
+                deserialize_message(raw, MultiDOFJointTrajectory))
         except ValueError as exc:
             self.get_logger().warning(f'active_trajectory ignored: {exc}')
             return
-        now = now_ns(self.get_clock())
         self._send(self.sched.on_announced(start, self.sched.is_ours(traj), now))
 
     def reference_at(self, t: float) -> Reference:
