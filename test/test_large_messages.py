@@ -222,3 +222,94 @@ def test_out_of_memory_refuses_the_message_and_nothing_else_breaks(
     poses = [cv.Reference(0.0, 0.1 * k, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0) for k in range(5)]
     node._on_plan_raw(serialize_message(cv.path_msg(poses, 0, 'odom')))
     assert node.loop.rejected == 2 and 'does not fit in memory' in logged[-1][1]
+
+
+def _twin_callbacks(node: SmcController, topic: str) -> dict[str, object]:
+    """Return the (latched, volatile) callbacks of the twin subscriptions of ``topic``."""
+    subs = [s for s in node.subscriptions if s.topic_name == topic]
+    assert len(subs) == 2
+    by = {('latched' if s.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+           else 'volatile'): s.callback for s in subs}
+    assert set(by) == {'latched', 'volatile'}
+    return by
+
+
+def test_the_twin_filter_reads_no_large_message_whole_on_the_control_thread(
+        node: SmcController, monkeypatch: pytest.MonkeyPatch) -> None:
+    """
+    A copy on both subscriptions: one refusal or one trajectory; no whole digest on this thread.
+
+    The digest of a whole 37 MB message held the control thread some 75 ms per
+    copy. Here every digest is recorded with its thread and the bytes it read.
+    """
+    import hashlib
+    import threading
+    from smc_tracker.ros import twin_inputs
+    hashed: list[tuple[str, int]] = []
+    real = hashlib.blake2b
+
+    class Recording:
+        """hashlib's blake2b, recording (thread, bytes read)."""
+
+        def __init__(self, data: bytes = b'', digest_size: int = 64) -> None:
+            self.h = real(data, digest_size=digest_size)
+            hashed.append((threading.current_thread().name, len(data)))
+
+        def update(self, data: bytes) -> None:
+            hashed.append((threading.current_thread().name, len(data)))
+            self.h.update(data)
+
+        def digest(self) -> bytes:
+            return self.h.digest()
+
+    monkeypatch.setattr(twin_inputs, 'hashlib', type('H', (), {'blake2b': Recording}))
+    logged: list[tuple[str, str]] = []
+    monkeypatch.setattr(node, '_drain_log', lambda: (logged.extend(node.loop.log),
+                                                     node.loop.log.clear()))
+    cb = _twin_callbacks(node, '/trajectory')
+    main = threading.current_thread().name
+
+    def read_here() -> int:
+        return sum(n for t, n in hashed if t == main)
+
+    big = big_trajectory_cdr(BIG)
+    cb['latched'](big)
+    cb['volatile'](big)   # its copy: dropped
+    assert node.loop.rejected == 1 and len(logged) == 1 and 'refused' in logged[0][1]
+    assert read_here() == 2 * (8 + 2 * twin_inputs.SAMPLE_BYTES)   # its length and ends, twice
+    cb['latched'](big)    # the same message sent again: a new one, refused again
+    assert node.loop.rejected == 2 and len(logged) == 2
+    # within the limit, converted by the worker: its digest too
+    hashed.clear()
+    large = big_trajectory_cdr(5000)
+    cb['latched'](large)
+    cb['volatile'](large)
+    node._jobs.join()
+    assert read_here() == 0
+    assert sum(n for t, n in hashed if t == 'trajectory_worker') == 2 * len(large)
+    t0 = node.get_clock().now().nanoseconds
+    node._on_odom(cv.odom_cdr((0.0, 0.0, 0.0, 0.0, 0.0), t0))   # taken at the next step
+    assert node.loop.seq == 1 and len(node.loop.trajs) == 1
+    assert node.loop.rejected == 2
+    # a small one is judged here, whole (it costs what its conversion here costs)
+    hashed.clear()
+    small = big_trajectory_cdr(10)
+    cb['volatile'](small)
+    cb['latched'](small)
+    assert read_here() == 2 * len(small) and node.loop.seq == 2
+
+
+def test_sampled_digest_tells_length_and_ends() -> None:
+    from smc_tracker.ros.twin_inputs import digest, SAMPLE_BYTES, sampled_digest
+    a = bytes(range(256)) * 1000
+    assert sampled_digest(a) == sampled_digest(bytes(a)) and len(sampled_digest(a)) == 17
+    assert sampled_digest(a) != sampled_digest(a + b'\x00')              # the length
+    assert sampled_digest(a) != sampled_digest(b'\x01' + a[1:])          # the first bytes
+    assert sampled_digest(a) != sampled_digest(a[:-1] + b'\x00')         # the last bytes
+    mid = len(a) // 2   # outside both ends: not read
+    assert sampled_digest(a) == sampled_digest(a[:mid] + b'\x07' + a[mid + 1:])
+    assert digest(a) != digest(a[:mid] + b'\x07' + a[mid + 1:])
+    short = b'abc'      # shorter than the ends: all of it, once
+    assert sampled_digest(short) != sampled_digest(b'abd')
+    assert mid > SAMPLE_BYTES and len(a) - mid > SAMPLE_BYTES
+    assert sampled_digest(a) != digest(a)

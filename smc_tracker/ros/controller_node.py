@@ -75,7 +75,7 @@ from smc_tracker.ros.params import ParameterManager
 from smc_tracker.ros.progress_checker import ProgressChecker
 from smc_tracker.ros.speed_limit import peak_speed, TimeWarp
 from smc_tracker.ros.tracking_feedback import Feedback, frame_errors, Remaining
-from smc_tracker.ros.twin_inputs import TwinFilter
+from smc_tracker.ros.twin_inputs import sampled_digest, TwinFilter
 from std_msgs.msg import Bool, Float64, Float64MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
@@ -85,6 +85,7 @@ STATUS_TRACKING = cv.STATUS_TRACKING
 _WAIT_PERIOD = 0.05  # [s] wall: status period while the control timer does not run
 _SLOW_ODOM = 2.0     # a measured odometry period beyond this many dt is warned about (once)
 _ASYNC_POINTS = 1000  # a trajectory or plan of more points is converted off the control thread
+_Twin = tuple[TwinFilter, str, float]   # twin filter, side, arrival [s] monotonic
 
 
 class SmcController(Node):
@@ -133,7 +134,7 @@ class SmcController(Node):
         self.readers_ready = False   # lockstep: the per-step topics' readers have matched
         self.odom_slow = False       # the odometry period was last found beyond _SLOW_ODOM dt
         # large trajectories and plans: converted by a worker thread, taken by the control one
-        self._jobs: queue.Queue[tuple[str, bytes]] = queue.Queue()
+        self._jobs: queue.Queue[tuple[str, bytes, _Twin | None]] = queue.Queue()
         self._ready: deque[tuple[str, Any, str]] = deque()
         self._worker: threading.Thread | None = None
         self.last_tick_wall = -1e9                      # [s] monotonic, last control tick
@@ -169,9 +170,8 @@ class SmcController(Node):
                 # max_trajectory_points refused before rclpy deserializes it (seconds for
                 # 200,000 points, while no command, stop or status would go out); latched
                 # and volatile publishers alike (ros/twin_inputs.py)
-                self._twin_subscriptions(MultiDOFJointTrajectory, ifc.TRAJECTORY,
-                                         self._on_trajectory_raw)
-                self._twin_subscriptions(Path, ifc.PLAN, self._on_plan_raw)
+                self._twin_subscriptions(MultiDOFJointTrajectory, ifc.TRAJECTORY, 'trajectory')
+                self._twin_subscriptions(Path, ifc.PLAN, 'plan')
             if f['reference_input'] != 'points':
                 rq.create_subscription(self, Float64, ifc.SPEED_LIMIT, self._on_speed_limit,
                                        rel)
@@ -315,22 +315,20 @@ class SmcController(Node):
                            f'set dt near the odometry period'))
         self.odom_slow = slow
 
-    def _twin_subscriptions(self, msg_type: Any, topic: str,
-                            handler: Callable[[bytes], None]) -> None:
+    def _twin_subscriptions(self, msg_type: Any, topic: str, source: str) -> None:
         """
         Read ``topic`` with a transient-local and a volatile subscription, each message once.
 
-        ``handler`` takes the serialized message (it checks the size first).
-
-        The volatile one has the entity id ``volatile`` (its overrides:
-        ``qos_overrides.<topic>.subscription_volatile.*``).
+        Both take the serialized message to :meth:`_on_raw` (the size checked
+        first, the copy on the other subscription dropped by a
+        :class:`TwinFilter`). The volatile one has the entity id ``volatile``
+        (its overrides: ``qos_overrides.<topic>.subscription_volatile.*``).
         """
         twins = TwinFilter()
 
         def make(side: str) -> Callable[[bytes], None]:
             def take(data: bytes) -> None:
-                if twins.accept(side, data, time.monotonic()):
-                    handler(data)
+                self._on_raw(source, data, (twins, side, time.monotonic()))
             return take
         rq.create_subscription(self, msg_type, topic, make('latched'), ifc.QOS_LATCHED,
                                raw=True, tolerated=('DURABILITY',))
@@ -364,42 +362,62 @@ class SmcController(Node):
         return True
 
     def _on_trajectory_raw(self, raw: bytes) -> None:
-        count = cv.trajectory_points_cdr(raw)
-        if self._too_large('trajectory', count, 'points'):
-            return
-        self._receive('trajectory', raw, count)
+        """Take a serialized trajectory (no twin filter: one subscription)."""
+        self._on_raw('trajectory', raw, None)
 
     def _on_plan_raw(self, raw: bytes) -> None:
-        count = cv.path_poses_cdr(raw)
-        if self._too_large('plan', count, 'poses'):
-            return
-        self._receive('plan', raw, count)
+        """Take a serialized plan (no twin filter: one subscription)."""
+        self._on_raw('plan', raw, None)
 
-    def _receive(self, source: str, raw: bytes, count: int | None) -> None:
+    def _on_raw(self, source: str, raw: bytes, twin: _Twin | None) -> None:
+        """
+        Take a serialized trajectory or plan: refuse it from its size, or receive it.
+
+        ``twin``: (filter, side, arrival [s] monotonic) of a twin subscription
+        (ros/twin_inputs.py). Nothing here reads the whole message on this
+        thread but a small one: a refused message is known to the twin filter
+        by its length and ends (``sampled_digest``), a large one by the digest
+        of all its bytes, computed by the worker thread (some 75 ms for 37 MB).
+        """
+        if source == 'trajectory':
+            count, what = cv.trajectory_points_cdr(raw), 'points'
+        else:
+            count, what = cv.path_poses_cdr(raw), 'poses'
+        if count is not None and count > self.pm.flat['max_trajectory_points']:
+            if twin is None or twin[0].accept(twin[1], raw, twin[2], sampled_digest(raw)):
+                self._too_large(source, count, what)
+            return
+        self._receive(source, raw, count, twin)
+
+    def _receive(self, source: str, raw: bytes, count: int | None,
+                 twin: _Twin | None = None) -> None:
         """
         Deserialize and convert a trajectory or plan: here, or off the control thread.
 
         A message of more than ``_ASYNC_POINTS`` points (or of unknown count)
         outside lockstep goes to the worker thread, so the commands, stops
-        and statuses go on while rclpy deserializes it (it lets the other
-        threads run); the result is taken by the control thread at its next
-        step (:meth:`_apply_ready`). In lockstep it is taken at once, so the
-        step it starts on does not depend on the machine.
+        and statuses go on while its digest is computed (``twin``) and rclpy
+        deserializes it (both let the other threads run); the result is
+        taken by the control thread at its next step (:meth:`_apply_ready`).
+        In lockstep it is taken at once, so the step it starts on does not
+        depend on the machine.
         """
         if self.lockstep or (count is not None and count <= _ASYNC_POINTS):
-            self._apply(self._convert(source, raw))
+            if twin is None or twin[0].accept(twin[1], raw, twin[2]):
+                self._apply(self._convert(source, raw))
             return
         if self._worker is None:
             self._worker = threading.Thread(target=self._work, name='trajectory_worker',
                                             daemon=True)
             self._worker.start()
-        self._jobs.put((source, raw))
+        self._jobs.put((source, raw, twin))
 
     def _work(self) -> None:
         """Worker thread: convert the queued messages, in order, into ``_ready``."""
         while True:
-            source, raw = self._jobs.get()
-            self._ready.append(self._convert(source, raw))
+            source, raw, twin = self._jobs.get()
+            if twin is None or twin[0].accept(twin[1], raw, twin[2]):
+                self._ready.append(self._convert(source, raw))
             self._jobs.task_done()
 
     def _convert(self, source: str, raw: bytes) -> tuple[str, Any, str]:
