@@ -92,7 +92,7 @@ def node(ros_domain: int) -> Iterator[SmcController]:
 
 def test_oversized_trajectory_is_refused_before_deserialization(
         node: SmcController, monkeypatch: pytest.MonkeyPatch) -> None:
-    subs = {s.topic_name: s for s in node.subscriptions}
+    subs = {s.topic_name: s for s in node._raw_subs}   # taken by node.raw_taker's thread
     assert subs['/trajectory'].raw and subs['/plan'].raw
     calls = []
     real = controller_node.deserialize_message
@@ -226,7 +226,7 @@ def test_out_of_memory_refuses_the_message_and_nothing_else_breaks(
 
 def _twin_callbacks(node: SmcController, topic: str) -> dict[str, object]:
     """Return the (latched, volatile) callbacks of the twin subscriptions of ``topic``."""
-    subs = [s for s in node.subscriptions if s.topic_name == topic]
+    subs = [s for s in node._raw_subs if s.topic_name == topic]
     assert len(subs) == 2
     by = {('latched' if s.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
            else 'volatile'): s.callback for s in subs}

@@ -66,6 +66,7 @@ from smc_tracker.params import controller_params_from
 from smc_tracker.ros import conversions as cv
 from smc_tracker.ros import diagnostics as dg
 from smc_tracker.ros import qos as rq
+from smc_tracker.ros import raw_take
 from smc_tracker.ros.controller_loop import ActiveTrajectory, ControllerLoop, LoopConfig, Step
 from smc_tracker.ros.declaring import declaring
 from smc_tracker.ros.fastpath import now_ns, ReaderCheck
@@ -86,6 +87,8 @@ _WAIT_PERIOD = 0.05  # [s] wall: status period while the control timer does not 
 _SLOW_ODOM = 2.0     # a measured odometry period beyond this many dt is warned about (once)
 _ASYNC_POINTS = 1000  # a trajectory or plan of more points is converted off the control thread
 _Twin = tuple[TwinFilter, str, float]   # twin filter, side, arrival [s] monotonic
+_Raw = bytes | memoryview   # a serialized message (a view: rcl's buffer, ros/raw_take.py)
+_HEAD_BYTES = 65536   # [bytes] read for a point or pose count (header, frame, joint names)
 
 
 class SmcController(Node):
@@ -134,7 +137,9 @@ class SmcController(Node):
         self.readers_ready = False   # lockstep: the per-step topics' readers have matched
         self.odom_slow = False       # the odometry period was last found beyond _SLOW_ODOM dt
         # large trajectories and plans: converted by a worker thread, taken by the control one
-        self._jobs: queue.Queue[tuple[str, bytes, _Twin | None]] = queue.Queue()
+        self._jobs: queue.Queue[tuple[str, _Raw, _Twin | None]] = queue.Queue()
+        self._raw_subs: list[Any] = []        # trajectory and plan (raw)
+        self.raw_taker: raw_take.RawTaker | None = None
         self._ready: deque[tuple[str, Any, str]] = deque()
         self._worker: threading.Thread | None = None
         self.last_tick_wall = -1e9                      # [s] monotonic, last control tick
@@ -172,6 +177,11 @@ class SmcController(Node):
                 # and volatile publishers alike (ros/twin_inputs.py)
                 self._twin_subscriptions(MultiDOFJointTrajectory, ifc.TRAJECTORY, 'trajectory')
                 self._twin_subscriptions(Path, ifc.PLAN, 'plan')
+                # taken by a thread of their own, rcl's take with the interpreter lock
+                # released (ros/raw_take.py): rclpy's holds it (0.1 to 0.2 s for 37 MB, in
+                # which no step runs); lockstep keeps the executor's take (its order)
+                if not self.lockstep and raw_take.available():
+                    self.raw_taker = raw_take.RawTaker(self, self._raw_subs)
             if f['reference_input'] != 'points':
                 rq.create_subscription(self, Float64, ifc.SPEED_LIMIT, self._on_speed_limit,
                                        rel)
@@ -263,6 +273,8 @@ class SmcController(Node):
 
     # inputs -----------------------------------------------------------------------------
     def _on_odom(self, msg: bytes) -> None:
+        if self.raw_taker is not None and self.raw_taker.pending:
+            self.raw_taker.deliver()   # trajectories and plans taken by its thread
         if self._ready:
             self._apply_ready()
         wall = time.monotonic()
@@ -326,14 +338,15 @@ class SmcController(Node):
         """
         twins = TwinFilter()
 
-        def make(side: str) -> Callable[[bytes], None]:
-            def take(data: bytes) -> None:
+        def make(side: str) -> Callable[[_Raw], None]:
+            def take(data: _Raw) -> None:
                 self._on_raw(source, data, (twins, side, time.monotonic()))
             return take
-        rq.create_subscription(self, msg_type, topic, make('latched'), ifc.QOS_LATCHED,
-                               raw=True, tolerated=('DURABILITY',))
-        rq.create_subscription(self, msg_type, topic, make('volatile'), ifc.QosSpec(1),
-                               entity_id='volatile', raw=True)
+        self._raw_subs += [
+            rq.create_subscription(self, msg_type, topic, make('latched'), ifc.QOS_LATCHED,
+                                   raw=True, tolerated=('DURABILITY',)),
+            rq.create_subscription(self, msg_type, topic, make('volatile'), ifc.QosSpec(1),
+                                   entity_id='volatile', raw=True)]
 
     def _on_reference(self, msg: MultiDOFJointTrajectory) -> None:
         try:
@@ -369,7 +382,7 @@ class SmcController(Node):
         """Take a serialized plan (no twin filter: one subscription)."""
         self._on_raw('plan', raw, None)
 
-    def _on_raw(self, source: str, raw: bytes, twin: _Twin | None) -> None:
+    def _on_raw(self, source: str, raw: _Raw, twin: _Twin | None) -> None:
         """
         Take a serialized trajectory or plan: refuse it from its size, or receive it.
 
@@ -379,17 +392,20 @@ class SmcController(Node):
         by its length and ends (``sampled_digest``), a large one by the digest
         of all its bytes, computed by the worker thread (some 75 ms for 37 MB).
         """
+        # the count from the first bytes (a view of rcl's buffer is not copied whole here;
+        # None when they do not hold it: converted by the worker, which deserializes all)
+        head = raw if isinstance(raw, bytes) else bytes(raw[:_HEAD_BYTES])
         if source == 'trajectory':
-            count, what = cv.trajectory_points_cdr(raw), 'points'
+            count, what = cv.trajectory_points_cdr(head), 'points'
         else:
-            count, what = cv.path_poses_cdr(raw), 'poses'
+            count, what = cv.path_poses_cdr(head), 'poses'
         if count is not None and count > self.pm.flat['max_trajectory_points']:
             if twin is None or twin[0].accept(twin[1], raw, twin[2], sampled_digest(raw)):
                 self._too_large(source, count, what)
             return
         self._receive(source, raw, count, twin)
 
-    def _receive(self, source: str, raw: bytes, count: int | None,
+    def _receive(self, source: str, raw: _Raw, count: int | None,
                  twin: _Twin | None = None) -> None:
         """
         Deserialize and convert a trajectory or plan: here, or off the control thread.
@@ -420,7 +436,7 @@ class SmcController(Node):
                 self._ready.append(self._convert(source, raw))
             self._jobs.task_done()
 
-    def _convert(self, source: str, raw: bytes) -> tuple[str, Any, str]:
+    def _convert(self, source: str, raw: _Raw) -> tuple[str, Any, str]:
         """
         Return (source, (start, frame, trajectory) or None, error text) of a serialized message.
 
@@ -429,7 +445,7 @@ class SmcController(Node):
         """
         msg_type = MultiDOFJointTrajectory if source == 'trajectory' else Path
         try:
-            msg = deserialize_message(raw, msg_type)
+            msg = deserialize_message(raw if isinstance(raw, bytes) else bytes(raw), msg_type)
         except MemoryError:
             return source, None, f'{source} of {len(raw)} bytes does not fit in memory'
         except Exception as exc:  # noqa: BLE001 (any failure of the C conversion)
@@ -743,6 +759,8 @@ class SmcController(Node):
 
     def _tick(self) -> None:
         """Step on the latest odometry and reference, or a stop (timer tick or odom arrival)."""
+        if self.raw_taker is not None and self.raw_taker.pending:
+            self.raw_taker.deliver()   # trajectories and plans taken by its thread
         if self._ready:
             self._apply_ready()
         self.last_tick_wall = time.monotonic()
@@ -762,6 +780,8 @@ class SmcController(Node):
         (within ``max(dt, _WAIT_PERIOD / 2)`` of it), an unchanged one again
         every ``_WAIT_PERIOD`` of wall time.
         """
+        if self.raw_taker is not None and self.raw_taker.pending:
+            self.raw_taker.deliver()   # trajectories and plans taken by its thread
         if self._ready:
             self._apply_ready()
         wall = time.monotonic()
@@ -829,6 +849,13 @@ class SmcController(Node):
                 'heading error': f'{fb.heading_error:.4g} rad',
                 'remaining distance': f'{fb.remaining_distance:.4g} m',
                 'remaining time': f'{fb.remaining_time:.4g} s'}
+
+    def destroy_node(self) -> None:
+        """Stop the raw-take thread and destroy its subscriptions, then the node."""
+        if self.raw_taker is not None:
+            self.raw_taker.close()
+            self.raw_taker = None
+        super().destroy_node()
 
     def on_shutdown(self) -> None:
         """

@@ -34,12 +34,12 @@ TWIN_WINDOW = 2.0   # [s] wall: a copy arrives within this time of the first (lo
 SAMPLE_BYTES = 65536   # [bytes] read from each end of a message by sampled_digest
 
 
-def digest(data: bytes) -> bytes:
+def digest(data: bytes | memoryview) -> bytes:
     """Return the digest of all of ``data`` (16 bytes; hashlib lets other threads run)."""
     return b'a' + hashlib.blake2b(data, digest_size=16).digest()
 
 
-def sampled_digest(data: bytes) -> bytes:
+def sampled_digest(data: bytes | memoryview) -> bytes:
     """Return a digest of the length and the first and last ``SAMPLE_BYTES`` of ``data``."""
     h = hashlib.blake2b(len(data).to_bytes(8, 'little'), digest_size=16)
     view = memoryview(data)
@@ -66,7 +66,8 @@ class TwinFilter:
         self._lock = threading.Lock()
         self.dropped = 0
 
-    def accept(self, side: str, data: bytes, wall: float, key: bytes | None = None) -> bool:
+    def accept(self, side: str, data: bytes | memoryview, wall: float,
+               key: bytes | None = None) -> bool:
         """
         Return whether the message ``data`` that arrived on ``side`` is new.
 

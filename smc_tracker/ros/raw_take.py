@@ -1,0 +1,148 @@
+"""
+Raw subscriptions taken on a thread of their own, the interpreter lock released.
+
+rclpy takes a raw subscription's message (``take_message(type, raw=True)``)
+holding the interpreter lock: for a 37 MB message some 100 to 180 ms in
+which no other Python thread runs, whichever executor or thread takes it
+(``bench/bench_large_message_take.py``). :class:`RawTaker` removes its
+subscriptions from the node's list (no executor takes them) and takes them
+from a thread that polls them every ``poll`` seconds with rcl's
+``rcl_take_serialized_message`` called through ctypes, which releases the
+lock for the call. Each message, a ``memoryview`` of the buffer rcl filled
+(no copy; freed when the last reference goes), waits in an inbox until the
+node's own thread calls :meth:`RawTaker.deliver` (at its control steps and
+watchdog checks: the events executor has no guard conditions), which runs
+the subscriptions' callbacks there, in the order taken.
+
+:func:`available` says whether rcl can be reached through ctypes (the
+library rclpy loaded); without it the node keeps the executor's take.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+import ctypes
+import threading
+from typing import Any, Callable
+import weakref
+
+from rclpy.node import Node
+from rclpy.subscription import Subscription
+
+__all__ = ['POLL', 'RawTaker', 'available']
+
+POLL = 0.005   # [s] wall: the reader thread's polling period (the latency it adds)
+_RCL_RET_OK = 0
+
+
+class _Allocator(ctypes.Structure):   # rcutils_allocator_t
+    _fields_ = [('allocate', ctypes.c_void_p), ('deallocate', ctypes.c_void_p),
+                ('reallocate', ctypes.c_void_p), ('zero_allocate', ctypes.c_void_p),
+                ('state', ctypes.c_void_p)]
+
+
+class _Uint8Array(ctypes.Structure):   # rcutils_uint8_array_t = rcl_serialized_message_t
+    _fields_ = [('buffer', ctypes.c_void_p), ('buffer_length', ctypes.c_size_t),
+                ('buffer_capacity', ctypes.c_size_t), ('allocator', _Allocator)]
+
+
+_LIBS: tuple[Any, Any] | None = None
+
+
+def _libs() -> tuple[Any, Any] | None:
+    """Return (rcutils, rcl) as loaded by rclpy, or None."""
+    global _LIBS
+    if _LIBS is None:
+        try:
+            rcutils = ctypes.CDLL('librcutils.so')
+            rcl = ctypes.CDLL('librcl.so')
+            rcutils.rcutils_get_default_allocator.restype = _Allocator
+            rcutils.rcutils_uint8_array_init.argtypes = [
+                ctypes.POINTER(_Uint8Array), ctypes.c_size_t, ctypes.POINTER(_Allocator)]
+            rcutils.rcutils_uint8_array_fini.argtypes = [ctypes.POINTER(_Uint8Array)]
+            rcl.rcl_take_serialized_message.argtypes = [
+                ctypes.c_void_p, ctypes.POINTER(_Uint8Array), ctypes.c_void_p, ctypes.c_void_p]
+        except (OSError, AttributeError):
+            return None
+        _LIBS = (rcutils, rcl)
+    return _LIBS
+
+
+def available() -> bool:
+    """Whether rcl's serialized take can be called through ctypes in this process."""
+    return _libs() is not None
+
+
+def _fini(rcutils: Any, arr: _Uint8Array) -> None:
+    rcutils.rcutils_uint8_array_fini(ctypes.byref(arr))
+
+
+class RawTaker:
+    """Take the given raw subscriptions on a thread; run their callbacks on the executor's."""
+
+    def __init__(self, node: Node, subs: list[Subscription], poll: float = POLL) -> None:
+        """Take ``subs`` (raw subscriptions of ``node``) away from the executor and start."""
+        libs = _libs()
+        if libs is None:
+            msg = 'rcl is not reachable through ctypes'
+            raise RuntimeError(msg)
+        self._rcutils, self._rcl = libs
+        self.subs = list(subs)
+        for sub in self.subs:
+            if not sub.raw:
+                msg = f'{sub.topic_name}: RawTaker takes raw subscriptions only'
+                raise ValueError(msg)
+            node._subscriptions.remove(sub)   # no executor takes it
+        self.poll = poll
+        self.taken = 0
+        self._inbox: deque[tuple[Callable[[Any], None], memoryview]] = deque()
+        self._stop = threading.Event()
+        self._lock = threading.Lock()   # the handles are destroyed only between takes
+        self._thread = threading.Thread(target=self._run, name='raw_take', daemon=True)
+        self._thread.start()
+
+    def _take(self, sub: Subscription) -> memoryview | None:
+        """Take one message of ``sub`` (the lock released in rcl), or None."""
+        arr = _Uint8Array()
+        alloc = self._rcutils.rcutils_get_default_allocator()
+        self._rcutils.rcutils_uint8_array_init(ctypes.byref(arr), 0, ctypes.byref(alloc))
+        info = ctypes.create_string_buffer(512)   # rmw_message_info_t (smaller)
+        ret = self._rcl.rcl_take_serialized_message(ctypes.c_void_p(sub.handle.pointer),
+                                                    ctypes.byref(arr), info, None)
+        if ret != _RCL_RET_OK or not arr.buffer:
+            _fini(self._rcutils, arr)
+            return None
+        data = (ctypes.c_char * arr.buffer_length).from_address(arr.buffer)
+        weakref.finalize(data, _fini, self._rcutils, arr)   # freed with the last view
+        return memoryview(data).cast('B')
+
+    def _run(self) -> None:
+        while not self._stop.wait(self.poll):
+            for sub in self.subs:
+                with self._lock:
+                    if self._stop.is_set():
+                        return
+                    view = self._take(sub)
+                if view is not None:
+                    self.taken += 1
+                    self._inbox.append((sub.callback, view))
+
+    @property
+    def pending(self) -> bool:
+        """Whether messages wait for :meth:`deliver`."""
+        return bool(self._inbox)
+
+    def deliver(self) -> None:
+        """Run the callbacks of the messages taken (call it from the node's thread), in order."""
+        while self._inbox:
+            callback, view = self._inbox.popleft()
+            callback(view)
+
+    def close(self) -> None:
+        """Stop the thread and destroy the subscriptions."""
+        self._stop.set()
+        with self._lock:
+            for sub in self.subs:
+                sub.destroy()
+        self._thread.join(5.0)
+        self._inbox.clear()
