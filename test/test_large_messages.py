@@ -313,3 +313,87 @@ def test_sampled_digest_tells_length_and_ends() -> None:
     assert sampled_digest(short) != sampled_digest(b'abd')
     assert mid > SAMPLE_BYTES and len(a) - mid > SAMPLE_BYTES
     assert sampled_digest(a) != digest(a)
+
+
+def test_trajectories_are_taken_by_their_own_thread_and_handled_by_the_node_s(
+        ros_domain: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    """
+    No executor takes the trajectory and plan subscriptions: rclpy's take holds the GIL.
+
+    They are taken by ``raw_take``'s thread (rcl through ctypes: the bytes
+    rclpy serializes, as a view of rcl's buffer) and handled on the thread
+    that spins the node, at its next check; lockstep keeps the executor's take.
+    """
+    import threading
+    from rclpy.experimental import EventsExecutor
+    from smc_tracker.ros import raw_take
+    assert raw_take.available()
+    seen: list[tuple[str, str, bytes]] = []
+    real_on_raw = SmcController._on_raw
+    real_take = raw_take.RawTaker._take
+
+    def on_raw(self: SmcController, source: str, raw: object, twin: object) -> None:
+        seen.append(('handled', threading.current_thread().name, bytes(raw)))  # type: ignore
+        real_on_raw(self, source, raw, twin)  # type: ignore[arg-type]
+
+    def take(self: raw_take.RawTaker, sub: object) -> object:
+        view = real_take(self, sub)  # type: ignore[arg-type]
+        if view is not None:
+            seen.append(('taken', threading.current_thread().name, b''))
+        return view
+
+    monkeypatch.setattr(SmcController, '_on_raw', on_raw)
+    monkeypatch.setattr(raw_take.RawTaker, '_take', take)
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=ros_domain)
+    node = SmcController(context=ctx)
+    src = rclpy.create_node('trajectory_source', context=ctx)
+    ex = EventsExecutor(context=ctx)
+    try:
+        assert getattr(node, 'raw_taker', None) is not None
+        topics = [s.topic_name for s in node.subscriptions]
+        assert '/trajectory' not in topics and '/plan' not in topics and '/odom' in topics
+        raw_topics = sorted(s.topic_name for s in node._raw_subs)
+        assert raw_topics == ['/plan', '/plan', '/trajectory', '/trajectory']
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        pub = src.create_publisher(MultiDOFJointTrajectory, 'trajectory', latched)
+        msg = cv.trajectory_to_msg(from_reference(Circle(), 2.0, 0.05), 0, 'odom')
+        pub.publish(msg)
+        ex.add_node(node)
+        ex.add_node(src)
+        wait_for(lambda: len(node.loop.trajs) == 1 and len(seen) >= 4, 20.0,
+                 lambda: ex.spin_once(timeout_sec=0.05))
+        ex.spin_once(timeout_sec=0.2)
+        main = threading.current_thread().name
+        # two copies (latched and volatile subscription), each taken there, handled here
+        assert sorted((k, t) for k, t, _ in seen) == [('handled', main), ('handled', main),
+                                                      ('taken', 'raw_take'),
+                                                      ('taken', 'raw_take')]
+        # the message published (its alignment padding is the writer's: not compared)
+        from rclpy.serialization import deserialize_message
+        copies = [raw for k, _, raw in seen if k == 'handled']
+        assert copies[0] == copies[1]
+        assert deserialize_message(copies[0], MultiDOFJointTrajectory) == msg
+        assert node.loop.seq == 1 and node.raw_taker is not None
+        assert node.raw_taker.taken == 2
+    finally:
+        ex.shutdown()
+        taker = node.raw_taker
+        node.destroy_node()
+        src.destroy_node()
+        rclpy.shutdown(context=ctx)
+    assert taker is not None and not taker._thread.is_alive()
+
+
+def test_lockstep_keeps_the_executor_s_take(ros_domain: int) -> None:
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=ros_domain)
+    try:
+        node = SmcController(context=ctx, parameter_overrides=[
+            rclpy.parameter.Parameter('lockstep', value=True)])
+        assert node.raw_taker is None
+        assert [s.topic_name for s in node.subscriptions].count('/trajectory') == 2
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)
