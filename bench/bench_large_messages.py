@@ -11,7 +11,8 @@ publication, as a multiple of the control period and against the largest
 gap before it and the largest odometry gap after it (same run: the machine's
 own jitter). A command gap the odometry does not share is the controller's.
 
-Run: ``python bench/bench_large_messages.py [--points N] [--domain ID] [--wait S]``.
+Run: ``python bench/bench_large_messages.py [--points N] [--domain ID] [--wait S]
+[--name NAME]``.
 """
 
 from __future__ import annotations
@@ -82,8 +83,9 @@ def publish(points: int, delay: float) -> None:
     rclpy.shutdown()
 
 
-def run(points: int, domain: int, wait: float, out_dir: Path | None = None) -> dict[str, Any]:
-    """One run; writes ``large_messages.json``."""
+def run(points: int, domain: int, wait: float, out_dir: Path | None = None,
+        name: str = NAME) -> dict[str, Any]:
+    """One run; writes ``<name>.json`` (default ``large_messages.json``)."""
     import rclpy
     from nav_msgs.msg import Odometry
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -169,7 +171,7 @@ def run(points: int, domain: int, wait: float, out_dir: Path | None = None) -> d
         'median_command_gap_after_s': float(np.median(np.diff(after))) if len(after) > 1
         else float('nan'),
     }
-    path = common.write_json(NAME, data, out_dir)
+    path = common.write_json(name, data, out_dir)
     print(f'{points} points: {len(refused)} refusal line(s); largest command gap after the '
           f'publication {gap_after * 1e3:.1f} ms ({gap_after / DT:.1f} periods), before '
           f'{gap_before * 1e3:.1f} ms; largest odometry gap after {odom_gap * 1e3:.1f} ms; '
@@ -184,13 +186,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--domain', type=int, default=186, help='ROS_DOMAIN_ID of the run')
     ap.add_argument('--wait', type=float, default=20.0, help='seconds recorded after it')
     ap.add_argument('--out-dir', type=Path, default=None, help='results directory')
+    ap.add_argument('--name', default=NAME, help='results file name (without .json)')
     ap.add_argument('--publish', type=int, default=None, help=argparse.SUPPRESS)
     ap.add_argument('--delay', type=float, default=3.0, help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.publish is not None:
         publish(a.publish, a.delay)
         return 0
-    run(a.points, a.domain, a.wait, a.out_dir)
+    run(a.points, a.domain, a.wait, a.out_dir, a.name)
     return 0
 
 
