@@ -383,7 +383,7 @@ def test_trajectories_are_taken_by_their_own_thread_and_handled_by_the_node_s(
         node.destroy_node()
         src.destroy_node()
         rclpy.shutdown(context=ctx)
-    assert taker is not None and not taker._thread.is_alive()
+    assert taker is not None and taker.closed and taker.thread is None
 
 
 def test_lockstep_keeps_the_executor_s_take(ros_domain: int) -> None:

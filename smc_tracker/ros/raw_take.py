@@ -8,8 +8,9 @@ which no other Python thread runs, whichever executor or thread takes it
 subscriptions from the node's list (no executor takes them) and takes them
 from a thread that polls them every ``poll`` seconds with rcl's
 ``rcl_take_serialized_message`` called through ctypes, which releases the
-lock for the call. Each message, a ``memoryview`` of the buffer rcl filled
-(no copy; freed when the last reference goes), waits in an inbox until the
+lock for the call (one thread in the process for all the nodes' takers, a
+fleet's too). Each message, a ``memoryview`` of the buffer rcl filled (no
+copy; freed when the last reference goes), waits in an inbox until the
 node's own thread calls :meth:`RawTaker.deliver` (at its control steps and
 watchdog checks: the events executor has no guard conditions), which runs
 the subscriptions' callbacks there, in the order taken.
@@ -23,6 +24,7 @@ from __future__ import annotations
 from collections import deque
 import ctypes
 import threading
+import time
 from typing import Any, Callable
 import weakref
 
@@ -31,7 +33,7 @@ from rclpy.subscription import Subscription
 
 __all__ = ['POLL', 'RawTaker', 'available']
 
-POLL = 0.005   # [s] wall: the reader thread's polling period (the latency it adds)
+POLL = 0.01   # [s] wall: the polling period of the taking thread (the latency it adds)
 _RCL_RET_OK = 0
 
 
@@ -77,8 +79,49 @@ def _fini(rcutils: Any, arr: _Uint8Array) -> None:
     rcutils.rcutils_uint8_array_fini(ctypes.byref(arr))
 
 
+class _Poller:
+    """The one thread of the process that takes every RawTaker's subscriptions."""
+
+    def __init__(self) -> None:
+        self.takers: list[RawTaker] = []
+        self.lock = threading.Lock()   # the list, and the handles between takes
+        self.thread: threading.Thread | None = None
+        self.poll = POLL
+
+    def add(self, taker: RawTaker) -> None:
+        with self.lock:
+            self.takers.append(taker)
+            self.poll = min(t.poll for t in self.takers)
+            if self.thread is None or not self.thread.is_alive():
+                self.thread = threading.Thread(target=self._run, name='raw_take', daemon=True)
+                self.thread.start()
+
+    def remove(self, taker: RawTaker) -> None:
+        with self.lock:
+            if taker in self.takers:
+                self.takers.remove(taker)
+            for sub in taker.subs:
+                sub.destroy()
+            thread = self.thread if not self.takers else None
+        if thread is not None and thread is not threading.current_thread():
+            thread.join(5.0)
+
+    def _run(self) -> None:
+        while True:
+            time.sleep(self.poll)
+            with self.lock:
+                if not self.takers:
+                    self.thread = None
+                    return
+                for taker in self.takers:
+                    taker._take_all()
+
+
+_POLLER = _Poller()
+
+
 class RawTaker:
-    """Take the given raw subscriptions on a thread; run their callbacks on the executor's."""
+    """Take the given raw subscriptions on a thread; run their callbacks on the node's."""
 
     def __init__(self, node: Node, subs: list[Subscription], poll: float = POLL) -> None:
         """Take ``subs`` (raw subscriptions of ``node``) away from the executor and start."""
@@ -96,19 +139,22 @@ class RawTaker:
         self.poll = poll
         self.taken = 0
         self._inbox: deque[tuple[Callable[[Any], None], memoryview]] = deque()
-        self._stop = threading.Event()
-        self._lock = threading.Lock()   # the handles are destroyed only between takes
-        self._thread = threading.Thread(target=self._run, name='raw_take', daemon=True)
-        self._thread.start()
+        self._alloc = self._rcutils.rcutils_get_default_allocator()
+        self._info = ctypes.create_string_buffer(512)   # rmw_message_info_t (smaller)
+        self.closed = False
+        _POLLER.add(self)
+
+    @property
+    def thread(self) -> threading.Thread | None:
+        """The thread that takes the messages (one in the process, while any taker is open)."""
+        return _POLLER.thread
 
     def _take(self, sub: Subscription) -> memoryview | None:
         """Take one message of ``sub`` (the lock released in rcl), or None."""
         arr = _Uint8Array()
-        alloc = self._rcutils.rcutils_get_default_allocator()
-        self._rcutils.rcutils_uint8_array_init(ctypes.byref(arr), 0, ctypes.byref(alloc))
-        info = ctypes.create_string_buffer(512)   # rmw_message_info_t (smaller)
+        self._rcutils.rcutils_uint8_array_init(ctypes.byref(arr), 0, ctypes.byref(self._alloc))
         ret = self._rcl.rcl_take_serialized_message(ctypes.c_void_p(sub.handle.pointer),
-                                                    ctypes.byref(arr), info, None)
+                                                    ctypes.byref(arr), self._info, None)
         if ret != _RCL_RET_OK or not arr.buffer:
             _fini(self._rcutils, arr)
             return None
@@ -116,16 +162,14 @@ class RawTaker:
         weakref.finalize(data, _fini, self._rcutils, arr)   # freed with the last view
         return memoryview(data).cast('B')
 
-    def _run(self) -> None:
-        while not self._stop.wait(self.poll):
-            for sub in self.subs:
-                with self._lock:
-                    if self._stop.is_set():
-                        return
-                    view = self._take(sub)
-                if view is not None:
-                    self.taken += 1
-                    self._inbox.append((sub.callback, view))
+    def _take_all(self) -> None:
+        """Take what each subscription has (the poller's thread, under its lock)."""
+        for sub in self.subs:
+            view = self._take(sub)
+            while view is not None:
+                self.taken += 1
+                self._inbox.append((sub.callback, view))
+                view = self._take(sub)
 
     @property
     def pending(self) -> bool:
@@ -139,10 +183,8 @@ class RawTaker:
             callback(view)
 
     def close(self) -> None:
-        """Stop the thread and destroy the subscriptions."""
-        self._stop.set()
-        with self._lock:
-            for sub in self.subs:
-                sub.destroy()
-        self._thread.join(5.0)
+        """Stop taking (the thread ends with the last taker) and destroy the subscriptions."""
+        if not self.closed:
+            self.closed = True
+            _POLLER.remove(self)
         self._inbox.clear()
