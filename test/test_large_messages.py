@@ -397,3 +397,45 @@ def test_lockstep_keeps_the_executor_s_take(ros_domain: int) -> None:
         node.destroy_node()
     finally:
         rclpy.shutdown(context=ctx)
+
+
+def test_a_large_active_trajectory_is_published_off_the_control_thread(
+        node: SmcController, monkeypatch: pytest.MonkeyPatch) -> None:
+    """
+    ``active_trajectory`` of more than 1000 points is built by the worker; steps go on.
+
+    Built on the control thread it held it 4.9 s for 50,000 points, and the gap
+    re-timed the trajectory, which announced it again (a second hold).
+    """
+    import threading
+    release = threading.Event()
+    built: list[str] = []
+    real = cv.trajectory_to_msg
+
+    def held(*args: object) -> object:
+        built.append(threading.current_thread().name)
+        assert threading.current_thread() is not threading.main_thread(), \
+            'active_trajectory built on the control thread'
+        assert release.wait(30.0)
+        return real(*args)  # type: ignore[arg-type]
+
+    def odom() -> None:   # stamped by the node clock (a stamp is judged against it)
+        node._on_odom(cv.odom_cdr((0.0, 0.0, 0.0, 0.0, 0.0), node.get_clock().now().nanoseconds))
+
+    odom()
+    node._on_trajectory_raw(big_trajectory_cdr(5000))
+    node._jobs.join()
+    monkeypatch.setattr(cv, 'trajectory_to_msg', held)
+    sent = node.commands_sent
+    for _ in range(5):   # the first step starts it; the worker is held meanwhile
+        odom()
+    assert node.loop.seq == 1 and node.tracked_traj is not None
+    assert node.commands_sent == sent + 5 and node.steps >= 5
+    assert built == ['trajectory_worker'] and not release.is_set()
+    release.set()
+    node._jobs.join()
+    # a small one: at once, on the control thread
+    monkeypatch.setattr(cv, 'trajectory_to_msg', lambda *a: built.append('small') or real(*a))
+    node._on_trajectory_raw(big_trajectory_cdr(10))
+    odom()
+    assert built[-1] == 'small' and node.loop.seq == 2

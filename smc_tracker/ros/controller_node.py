@@ -137,7 +137,8 @@ class SmcController(Node):
         self.readers_ready = False   # lockstep: the per-step topics' readers have matched
         self.odom_slow = False       # the odometry period was last found beyond _SLOW_ODOM dt
         # large trajectories and plans: converted by a worker thread, taken by the control one
-        self._jobs: queue.Queue[tuple[str, _Raw, _Twin | None]] = queue.Queue()
+        # (source, serialized message, twin) or ('active', (trajectory, start, frame), None)
+        self._jobs: queue.Queue[tuple[str, Any, _Twin | None]] = queue.Queue()
         self._raw_subs: list[Any] = []        # trajectory and plan (raw)
         self.raw_taker: raw_take.RawTaker | None = None
         self._ready: deque[tuple[str, Any, str]] = deque()
@@ -422,17 +423,22 @@ class SmcController(Node):
             if twin is None or twin[0].accept(twin[1], raw, twin[2]):
                 self._apply(self._convert(source, raw))
             return
+        self._start_worker()
+        self._jobs.put((source, raw, twin))
+
+    def _start_worker(self) -> None:
         if self._worker is None:
             self._worker = threading.Thread(target=self._work, name='trajectory_worker',
                                             daemon=True)
             self._worker.start()
-        self._jobs.put((source, raw, twin))
 
     def _work(self) -> None:
-        """Worker thread: convert the queued messages, in order, into ``_ready``."""
+        """Worker thread: convert the queued messages, in order, into ``_ready``; publish."""
         while True:
             source, raw, twin = self._jobs.get()
-            if twin is None or twin[0].accept(twin[1], raw, twin[2]):
+            if source == 'active':   # the trajectory to publish on active_trajectory
+                self._publish_active(raw)
+            elif twin is None or twin[0].accept(twin[1], raw, twin[2]):
                 self._ready.append(self._convert(source, raw))
             self._jobs.task_done()
 
@@ -581,8 +587,16 @@ class SmcController(Node):
         self.loop.warp = TimeWarp()
         self._apply_speed_limit(0.0)
         self.goal_pub.publish(Bool(data=False))
+        if self.lockstep or len(pts) <= _ASYNC_POINTS:
+            self._publish_active((act.traj, act.start, act.frame))
+        else:   # built and published by the worker: seconds of this thread for 50,000 points
+            self._start_worker()
+            self._jobs.put(('active', (act.traj, act.start, act.frame), None))
+
+    def _publish_active(self, what: tuple[Any, int, str]) -> None:
+        """Publish ``active_trajectory``: (trajectory, start [ns], frame)."""
         try:
-            self.active_pub.publish(cv.trajectory_to_msg(act.traj, act.start, act.frame))
+            self.active_pub.publish(cv.trajectory_to_msg(*what))
         except ValueError as exc:
             self.get_logger().error(f'active_trajectory not published: {exc}')
 
