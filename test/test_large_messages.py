@@ -92,7 +92,7 @@ def node(ros_domain: int) -> Iterator[SmcController]:
 
 def test_oversized_trajectory_is_refused_before_deserialization(
         node: SmcController, monkeypatch: pytest.MonkeyPatch) -> None:
-    subs = {s.topic_name: s for s in node.subscriptions}
+    subs = {s.topic_name: s for s in node._raw_subs}   # taken by node.raw_taker's thread
     assert subs['/trajectory'].raw and subs['/plan'].raw
     calls = []
     real = controller_node.deserialize_message
@@ -222,3 +222,222 @@ def test_out_of_memory_refuses_the_message_and_nothing_else_breaks(
     poses = [cv.Reference(0.0, 0.1 * k, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0) for k in range(5)]
     node._on_plan_raw(serialize_message(cv.path_msg(poses, 0, 'odom')))
     assert node.loop.rejected == 2 and 'does not fit in memory' in logged[-1][1]
+
+
+def _twin_callbacks(node: SmcController, topic: str) -> dict[str, object]:
+    """Return the (latched, volatile) callbacks of the twin subscriptions of ``topic``."""
+    subs = [s for s in node._raw_subs if s.topic_name == topic]
+    assert len(subs) == 2
+    by = {('latched' if s.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+           else 'volatile'): s.callback for s in subs}
+    assert set(by) == {'latched', 'volatile'}
+    return by
+
+
+def test_the_twin_filter_reads_no_large_message_whole_on_the_control_thread(
+        node: SmcController, monkeypatch: pytest.MonkeyPatch) -> None:
+    """
+    A copy on both subscriptions: one refusal or one trajectory; no whole digest on this thread.
+
+    The digest of a whole 37 MB message held the control thread some 75 ms per
+    copy. Here every digest is recorded with its thread and the bytes it read.
+    """
+    import hashlib
+    import threading
+    from smc_tracker.ros import twin_inputs
+    hashed: list[tuple[str, int]] = []
+    real = hashlib.blake2b
+
+    class Recording:
+        """hashlib's blake2b, recording (thread, bytes read)."""
+
+        def __init__(self, data: bytes = b'', digest_size: int = 64) -> None:
+            self.h = real(data, digest_size=digest_size)
+            hashed.append((threading.current_thread().name, len(data)))
+
+        def update(self, data: bytes) -> None:
+            hashed.append((threading.current_thread().name, len(data)))
+            self.h.update(data)
+
+        def digest(self) -> bytes:
+            return self.h.digest()
+
+    monkeypatch.setattr(twin_inputs, 'hashlib', type('H', (), {'blake2b': Recording}))
+    logged: list[tuple[str, str]] = []
+    monkeypatch.setattr(node, '_drain_log', lambda: (logged.extend(node.loop.log),
+                                                     node.loop.log.clear()))
+    cb = _twin_callbacks(node, '/trajectory')
+    main = threading.current_thread().name
+
+    def read_here() -> int:
+        return sum(n for t, n in hashed if t == main)
+
+    big = big_trajectory_cdr(BIG)
+    cb['latched'](big)
+    cb['volatile'](big)   # its copy: dropped
+    assert node.loop.rejected == 1 and len(logged) == 1 and 'refused' in logged[0][1]
+    assert read_here() == 2 * (8 + 2 * twin_inputs.SAMPLE_BYTES)   # its length and ends, twice
+    cb['latched'](big)    # the same message sent again: a new one, refused again
+    assert node.loop.rejected == 2 and len(logged) == 2
+    # within the limit, converted by the worker: its digest too
+    hashed.clear()
+    large = big_trajectory_cdr(5000)
+    cb['latched'](large)
+    cb['volatile'](large)
+    node._jobs.join()
+    assert read_here() == 0
+    assert sum(n for t, n in hashed if t == 'trajectory_worker') == 2 * len(large)
+    t0 = node.get_clock().now().nanoseconds
+    node._on_odom(cv.odom_cdr((0.0, 0.0, 0.0, 0.0, 0.0), t0))   # taken at the next step
+    assert node.loop.seq == 1 and len(node.loop.trajs) == 1
+    assert node.loop.rejected == 2
+    # a small one is judged here, whole (it costs what its conversion here costs)
+    hashed.clear()
+    small = big_trajectory_cdr(10)
+    cb['volatile'](small)
+    cb['latched'](small)
+    assert read_here() == 2 * len(small) and node.loop.seq == 2
+
+
+def test_sampled_digest_tells_length_and_ends() -> None:
+    from smc_tracker.ros.twin_inputs import digest, SAMPLE_BYTES, sampled_digest
+    a = bytes(range(256)) * 1000
+    assert sampled_digest(a) == sampled_digest(bytes(a)) and len(sampled_digest(a)) == 17
+    assert sampled_digest(a) != sampled_digest(a + b'\x00')              # the length
+    assert sampled_digest(a) != sampled_digest(b'\x01' + a[1:])          # the first bytes
+    assert sampled_digest(a) != sampled_digest(a[:-1] + b'\x00')         # the last bytes
+    mid = len(a) // 2   # outside both ends: not read
+    assert sampled_digest(a) == sampled_digest(a[:mid] + b'\x07' + a[mid + 1:])
+    assert digest(a) != digest(a[:mid] + b'\x07' + a[mid + 1:])
+    short = b'abc'      # shorter than the ends: all of it, once
+    assert sampled_digest(short) != sampled_digest(b'abd')
+    assert mid > SAMPLE_BYTES and len(a) - mid > SAMPLE_BYTES
+    assert sampled_digest(a) != digest(a)
+
+
+def test_trajectories_are_taken_by_their_own_thread_and_handled_by_the_node_s(
+        ros_domain: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    """
+    No executor takes the trajectory and plan subscriptions: rclpy's take holds the GIL.
+
+    They are taken by ``raw_take``'s thread (rcl through ctypes: the bytes
+    rclpy serializes, as a view of rcl's buffer) and handled on the thread
+    that spins the node, at its next check; lockstep keeps the executor's take.
+    """
+    import threading
+    from rclpy.experimental import EventsExecutor
+    from smc_tracker.ros import raw_take
+    assert raw_take.available()
+    seen: list[tuple[str, str, bytes]] = []
+    real_on_raw = SmcController._on_raw
+    real_take = raw_take.RawTaker._take
+
+    def on_raw(self: SmcController, source: str, raw: object, twin: object) -> None:
+        seen.append(('handled', threading.current_thread().name, bytes(raw)))  # type: ignore
+        real_on_raw(self, source, raw, twin)  # type: ignore[arg-type]
+
+    def take(self: raw_take.RawTaker, sub: object) -> object:
+        view = real_take(self, sub)  # type: ignore[arg-type]
+        if view is not None:
+            seen.append(('taken', threading.current_thread().name, b''))
+        return view
+
+    monkeypatch.setattr(SmcController, '_on_raw', on_raw)
+    monkeypatch.setattr(raw_take.RawTaker, '_take', take)
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=ros_domain)
+    node = SmcController(context=ctx)
+    src = rclpy.create_node('trajectory_source', context=ctx)
+    ex = EventsExecutor(context=ctx)
+    try:
+        assert getattr(node, 'raw_taker', None) is not None
+        topics = [s.topic_name for s in node.subscriptions]
+        assert '/trajectory' not in topics and '/plan' not in topics and '/odom' in topics
+        raw_topics = sorted(s.topic_name for s in node._raw_subs)
+        assert raw_topics == ['/plan', '/plan', '/trajectory', '/trajectory']
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        pub = src.create_publisher(MultiDOFJointTrajectory, 'trajectory', latched)
+        msg = cv.trajectory_to_msg(from_reference(Circle(), 2.0, 0.05), 0, 'odom')
+        pub.publish(msg)
+        ex.add_node(node)
+        ex.add_node(src)
+        wait_for(lambda: len(node.loop.trajs) == 1 and len(seen) >= 4, 20.0,
+                 lambda: ex.spin_once(timeout_sec=0.05))
+        ex.spin_once(timeout_sec=0.2)
+        main = threading.current_thread().name
+        # two copies (latched and volatile subscription), each taken there, handled here
+        assert sorted((k, t) for k, t, _ in seen) == [('handled', main), ('handled', main),
+                                                      ('taken', 'raw_take'),
+                                                      ('taken', 'raw_take')]
+        # the message published (its alignment padding is the writer's: not compared)
+        from rclpy.serialization import deserialize_message
+        copies = [raw for k, _, raw in seen if k == 'handled']
+        assert copies[0] == copies[1]
+        assert deserialize_message(copies[0], MultiDOFJointTrajectory) == msg
+        assert node.loop.seq == 1 and node.raw_taker is not None
+        assert node.raw_taker.taken == 2
+    finally:
+        ex.shutdown()
+        taker = node.raw_taker
+        node.destroy_node()
+        src.destroy_node()
+        rclpy.shutdown(context=ctx)
+    assert taker is not None and taker.closed and taker.thread is None
+
+
+def test_lockstep_keeps_the_executor_s_take(ros_domain: int) -> None:
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=ros_domain)
+    try:
+        node = SmcController(context=ctx, parameter_overrides=[
+            rclpy.parameter.Parameter('lockstep', value=True)])
+        assert node.raw_taker is None
+        assert [s.topic_name for s in node.subscriptions].count('/trajectory') == 2
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)
+
+
+def test_a_large_active_trajectory_is_published_off_the_control_thread(
+        node: SmcController, monkeypatch: pytest.MonkeyPatch) -> None:
+    """
+    ``active_trajectory`` of more than 1000 points is built by the worker; steps go on.
+
+    Built on the control thread it held it 4.9 s for 50,000 points, and the gap
+    re-timed the trajectory, which announced it again (a second hold).
+    """
+    import threading
+    release = threading.Event()
+    built: list[str] = []
+    real = cv.trajectory_to_msg
+
+    def held(*args: object) -> object:
+        built.append(threading.current_thread().name)
+        assert threading.current_thread() is not threading.main_thread(), \
+            'active_trajectory built on the control thread'
+        assert release.wait(30.0)
+        return real(*args)  # type: ignore[arg-type]
+
+    def odom() -> None:   # stamped by the node clock (a stamp is judged against it)
+        node._on_odom(cv.odom_cdr((0.0, 0.0, 0.0, 0.0, 0.0), node.get_clock().now().nanoseconds))
+
+    odom()
+    node._on_trajectory_raw(big_trajectory_cdr(5000))
+    node._jobs.join()
+    node._wires.clear()   # as a plan's: no received bytes to announce again
+    monkeypatch.setattr(cv, 'trajectory_to_msg', held)
+    sent = node.commands_sent
+    for _ in range(5):   # the first step starts it; the worker is held meanwhile
+        odom()
+    assert node.loop.seq == 1 and node.tracked_traj is not None
+    assert node.commands_sent == sent + 5 and node.steps >= 5
+    assert built == ['trajectory_worker'] and not release.is_set()
+    release.set()
+    node._jobs.join()
+    # a small one: at once, on the control thread
+    monkeypatch.setattr(cv, 'trajectory_to_msg', lambda *a: built.append('small') or real(*a))
+    node._on_trajectory_raw(big_trajectory_cdr(10))
+    node._wires.clear()
+    odom()
+    assert built[-1] == 'small' and node.loop.seq == 2

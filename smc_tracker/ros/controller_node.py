@@ -66,6 +66,7 @@ from smc_tracker.params import controller_params_from
 from smc_tracker.ros import conversions as cv
 from smc_tracker.ros import diagnostics as dg
 from smc_tracker.ros import qos as rq
+from smc_tracker.ros import raw_take
 from smc_tracker.ros.controller_loop import ActiveTrajectory, ControllerLoop, LoopConfig, Step
 from smc_tracker.ros.declaring import declaring
 from smc_tracker.ros.fastpath import now_ns, ReaderCheck
@@ -75,7 +76,7 @@ from smc_tracker.ros.params import ParameterManager
 from smc_tracker.ros.progress_checker import ProgressChecker
 from smc_tracker.ros.speed_limit import peak_speed, TimeWarp
 from smc_tracker.ros.tracking_feedback import Feedback, frame_errors, Remaining
-from smc_tracker.ros.twin_inputs import TwinFilter
+from smc_tracker.ros.twin_inputs import sampled_digest, TwinFilter
 from std_msgs.msg import Bool, Float64, Float64MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
@@ -86,6 +87,9 @@ _WAIT_PERIOD = 0.05  # [s] wall: status period while the control timer does not 
 _SLOW_ODOM = 2.0     # a measured odometry period beyond this many dt is warned about (once)
 _ASYNC_POINTS = 1000  # a trajectory or plan of more points is converted off the control thread
 _WIRES_KEPT = 4       # serialized trajectories kept for their announcements on active_trajectory
+_Twin = tuple[TwinFilter, str, float]   # twin filter, side, arrival [s] monotonic
+_Raw = bytes | memoryview   # a serialized message (a view: rcl's buffer, ros/raw_take.py)
+_HEAD_BYTES = 65536   # [bytes] read for a point or pose count (header, frame, joint names)
 
 
 class SmcController(Node):
@@ -135,7 +139,10 @@ class SmcController(Node):
         self.readers_ready = False   # lockstep: the per-step topics' readers have matched
         self.odom_slow = False       # the odometry period was last found beyond _SLOW_ODOM dt
         # large trajectories and plans: converted by a worker thread, taken by the control one
-        self._jobs: queue.Queue[tuple[str, bytes]] = queue.Queue()
+        # (source, serialized message, twin) or ('active', (trajectory, start, frame), None)
+        self._jobs: queue.Queue[tuple[str, Any, _Twin | None]] = queue.Queue()
+        self._raw_subs: list[Any] = []        # trajectory and plan (raw)
+        self.raw_taker: raw_take.RawTaker | None = None
         self._ready: deque[tuple[str, Any, str]] = deque()
         self._worker: threading.Thread | None = None
         self.last_tick_wall = -1e9                      # [s] monotonic, last control tick
@@ -171,9 +178,13 @@ class SmcController(Node):
                 # max_trajectory_points refused before rclpy deserializes it (seconds for
                 # 200,000 points, while no command, stop or status would go out); latched
                 # and volatile publishers alike (ros/twin_inputs.py)
-                self._twin_subscriptions(MultiDOFJointTrajectory, ifc.TRAJECTORY,
-                                         self._on_trajectory_raw)
-                self._twin_subscriptions(Path, ifc.PLAN, self._on_plan_raw)
+                self._twin_subscriptions(MultiDOFJointTrajectory, ifc.TRAJECTORY, 'trajectory')
+                self._twin_subscriptions(Path, ifc.PLAN, 'plan')
+                # taken by a thread of their own, rcl's take with the interpreter lock
+                # released (ros/raw_take.py): rclpy's holds it (0.1 to 0.2 s for 37 MB, in
+                # which no step runs); lockstep keeps the executor's take (its order)
+                if not self.lockstep and raw_take.available():
+                    self.raw_taker = raw_take.RawTaker(self, self._raw_subs)
             if f['reference_input'] != 'points':
                 rq.create_subscription(self, Float64, ifc.SPEED_LIMIT, self._on_speed_limit,
                                        rel)
@@ -268,6 +279,8 @@ class SmcController(Node):
 
     # inputs -----------------------------------------------------------------------------
     def _on_odom(self, msg: bytes) -> None:
+        if self.raw_taker is not None and self.raw_taker.pending:
+            self.raw_taker.deliver()   # trajectories and plans taken by its thread
         if self._ready:
             self._apply_ready()
         wall = time.monotonic()
@@ -320,27 +333,26 @@ class SmcController(Node):
                            f'set dt near the odometry period'))
         self.odom_slow = slow
 
-    def _twin_subscriptions(self, msg_type: Any, topic: str,
-                            handler: Callable[[bytes], None]) -> None:
+    def _twin_subscriptions(self, msg_type: Any, topic: str, source: str) -> None:
         """
         Read ``topic`` with a transient-local and a volatile subscription, each message once.
 
-        ``handler`` takes the serialized message (it checks the size first).
-
-        The volatile one has the entity id ``volatile`` (its overrides:
-        ``qos_overrides.<topic>.subscription_volatile.*``).
+        Both take the serialized message to :meth:`_on_raw` (the size checked
+        first, the copy on the other subscription dropped by a
+        :class:`TwinFilter`). The volatile one has the entity id ``volatile``
+        (its overrides: ``qos_overrides.<topic>.subscription_volatile.*``).
         """
         twins = TwinFilter()
 
-        def make(side: str) -> Callable[[bytes], None]:
-            def take(data: bytes) -> None:
-                if twins.accept(side, data, time.monotonic()):
-                    handler(data)
+        def make(side: str) -> Callable[[_Raw], None]:
+            def take(data: _Raw) -> None:
+                self._on_raw(source, data, (twins, side, time.monotonic()))
             return take
-        rq.create_subscription(self, msg_type, topic, make('latched'), ifc.QOS_LATCHED,
-                               raw=True, tolerated=('DURABILITY',))
-        rq.create_subscription(self, msg_type, topic, make('volatile'), ifc.QosSpec(1),
-                               entity_id='volatile', raw=True)
+        self._raw_subs += [
+            rq.create_subscription(self, msg_type, topic, make('latched'), ifc.QOS_LATCHED,
+                                   raw=True, tolerated=('DURABILITY',)),
+            rq.create_subscription(self, msg_type, topic, make('volatile'), ifc.QosSpec(1),
+                                   entity_id='volatile', raw=True)]
 
     def _on_reference(self, msg: MultiDOFJointTrajectory) -> None:
         try:
@@ -369,45 +381,73 @@ class SmcController(Node):
         return True
 
     def _on_trajectory_raw(self, raw: bytes) -> None:
-        count = cv.trajectory_points_cdr(raw)
-        if self._too_large('trajectory', count, 'points'):
-            return
-        self._receive('trajectory', raw, count)
+        """Take a serialized trajectory (no twin filter: one subscription)."""
+        self._on_raw('trajectory', raw, None)
 
     def _on_plan_raw(self, raw: bytes) -> None:
-        count = cv.path_poses_cdr(raw)
-        if self._too_large('plan', count, 'poses'):
-            return
-        self._receive('plan', raw, count)
+        """Take a serialized plan (no twin filter: one subscription)."""
+        self._on_raw('plan', raw, None)
 
-    def _receive(self, source: str, raw: bytes, count: int | None) -> None:
+    def _on_raw(self, source: str, raw: _Raw, twin: _Twin | None) -> None:
+        """
+        Take a serialized trajectory or plan: refuse it from its size, or receive it.
+
+        ``twin``: (filter, side, arrival [s] monotonic) of a twin subscription
+        (ros/twin_inputs.py). Nothing here reads the whole message on this
+        thread but a small one: a refused message is known to the twin filter
+        by its length and ends (``sampled_digest``), a large one by the digest
+        of all its bytes, computed by the worker thread (some 75 ms for 37 MB).
+        """
+        # the count from the first bytes (a view of rcl's buffer is not copied whole here;
+        # None when they do not hold it: converted by the worker, which deserializes all)
+        head = raw if isinstance(raw, bytes) else bytes(raw[:_HEAD_BYTES])
+        if source == 'trajectory':
+            count, what = cv.trajectory_points_cdr(head), 'points'
+        else:
+            count, what = cv.path_poses_cdr(head), 'poses'
+        if count is not None and count > self.pm.flat['max_trajectory_points']:
+            if twin is None or twin[0].accept(twin[1], raw, twin[2], sampled_digest(raw)):
+                self._too_large(source, count, what)
+            return
+        self._receive(source, raw, count, twin)
+
+    def _receive(self, source: str, raw: _Raw, count: int | None,
+                 twin: _Twin | None = None) -> None:
         """
         Deserialize and convert a trajectory or plan: here, or off the control thread.
 
         A message of more than ``_ASYNC_POINTS`` points (or of unknown count)
         outside lockstep goes to the worker thread, so the commands, stops
-        and statuses go on while rclpy deserializes it (it lets the other
-        threads run); the result is taken by the control thread at its next
-        step (:meth:`_apply_ready`). In lockstep it is taken at once, so the
-        step it starts on does not depend on the machine.
+        and statuses go on while its digest is computed (``twin``) and rclpy
+        deserializes it (both let the other threads run); the result is
+        taken by the control thread at its next step (:meth:`_apply_ready`).
+        In lockstep it is taken at once, so the step it starts on does not
+        depend on the machine.
         """
         if self.lockstep or (count is not None and count <= _ASYNC_POINTS):
-            self._apply(self._convert(source, raw))
+            if twin is None or twin[0].accept(twin[1], raw, twin[2]):
+                self._apply(self._convert(source, raw))
             return
+        self._start_worker()
+        self._jobs.put((source, raw, twin))
+
+    def _start_worker(self) -> None:
         if self._worker is None:
             self._worker = threading.Thread(target=self._work, name='trajectory_worker',
                                             daemon=True)
             self._worker.start()
-        self._jobs.put((source, raw))
 
     def _work(self) -> None:
-        """Worker thread: convert the queued messages, in order, into ``_ready``."""
+        """Worker thread: convert the queued messages, in order, into ``_ready``; publish."""
         while True:
-            source, raw = self._jobs.get()
-            self._ready.append(self._convert(source, raw))
+            source, raw, twin = self._jobs.get()
+            if source == 'active':   # the trajectory to publish on active_trajectory
+                self._publish_active(raw)
+            elif twin is None or twin[0].accept(twin[1], raw, twin[2]):
+                self._ready.append(self._convert(source, raw))
             self._jobs.task_done()
 
-    def _convert(self, source: str, raw: bytes) -> tuple[str, Any, str]:
+    def _convert(self, source: str, raw: _Raw) -> tuple[str, Any, str]:
         """
         Return (source, (start, frame, trajectory) or None, error text) of a serialized message.
 
@@ -416,7 +456,7 @@ class SmcController(Node):
         """
         msg_type = MultiDOFJointTrajectory if source == 'trajectory' else Path
         try:
-            msg = deserialize_message(raw, msg_type)
+            msg = deserialize_message(raw if isinstance(raw, bytes) else bytes(raw), msg_type)
         except MemoryError:
             return source, None, f'{source} of {len(raw)} bytes does not fit in memory'
         except Exception as exc:  # noqa: BLE001 (any failure of the C conversion)
@@ -424,7 +464,7 @@ class SmcController(Node):
         try:
             got = self._trajectory_of(msg) if source == 'trajectory' else self._plan_of(msg)
             if source == 'trajectory' and len(msg.points) > 1:   # not a go-to: as received
-                self._keep_wire(got[2], raw)
+                self._keep_wire(got[2], bytes(raw))   # a view of a reused buffer: copied
             return source, got, ''
         except ValueError as exc:
             return source, None, str(exc)
@@ -569,24 +609,35 @@ class SmcController(Node):
         Publish ``act`` on ``active_trajectory`` with its resolved start.
 
         The message is serialized once per trajectory (a received trajectory's
-        own bytes are kept, so even a large one costs no conversion); a new
-        start only rewrites the header stamp in the bytes.
+        own bytes are kept, so even a large one costs no conversion; a large
+        plan is serialized by the worker thread); a new start only rewrites
+        the header stamp in the bytes.
         """
         assert act.start is not None
         wire = next((w for t, w in self._wires if t is act.traj), None)
-        if wire is None:
-            try:
-                wire = serialize_message(cv.trajectory_to_msg(act.traj, act.start, act.frame))
-            except ValueError as exc:
-                self.get_logger().error(f'active_trajectory not published: {exc}')
-                return
-            self._keep_wire(act.traj, wire)
-        self.active_pub.publish(cv.with_header_stamp_cdr(wire, act.start))
+        if wire is not None:
+            self.active_pub.publish(cv.with_header_stamp_cdr(wire, act.start))
+        elif self.lockstep or len(act.traj.points) <= _ASYNC_POINTS:
+            self._publish_active((act.traj, act.start, act.frame))
+        else:   # built by the worker: seconds of this thread for 50,000 points
+            self._start_worker()
+            self._jobs.put(('active', (act.traj, act.start, act.frame), None))
 
     def _keep_wire(self, traj: Any, wire: bytes) -> None:
         """Remember the serialized form of a trajectory (the last few)."""
         self._wires.append((traj, wire))
         del self._wires[:-_WIRES_KEPT]
+
+    def _publish_active(self, what: tuple[Any, int, str]) -> None:
+        """Serialize (trajectory, start [ns], frame), keep it, publish on ``active_trajectory``."""
+        traj, start, frame = what
+        try:
+            wire = serialize_message(cv.trajectory_to_msg(traj, start, frame))
+        except ValueError as exc:
+            self.get_logger().error(f'active_trajectory not published: {exc}')
+            return
+        self._keep_wire(traj, wire)
+        self.active_pub.publish(cv.with_header_stamp_cdr(wire, start))
 
     # outputs --------------------------------------------------------------------------------
     def stop_command(self, stamp: int) -> Any:
@@ -761,6 +812,8 @@ class SmcController(Node):
 
     def _tick(self) -> None:
         """Step on the latest odometry and reference, or a stop (timer tick or odom arrival)."""
+        if self.raw_taker is not None and self.raw_taker.pending:
+            self.raw_taker.deliver()   # trajectories and plans taken by its thread
         if self._ready:
             self._apply_ready()
         self.last_tick_wall = time.monotonic()
@@ -780,6 +833,8 @@ class SmcController(Node):
         (within ``max(dt, _WAIT_PERIOD / 2)`` of it), an unchanged one again
         every ``_WAIT_PERIOD`` of wall time.
         """
+        if self.raw_taker is not None and self.raw_taker.pending:
+            self.raw_taker.deliver()   # trajectories and plans taken by its thread
         if self._ready:
             self._apply_ready()
         wall = time.monotonic()
@@ -847,6 +902,13 @@ class SmcController(Node):
                 'heading error': f'{fb.heading_error:.4g} rad',
                 'remaining distance': f'{fb.remaining_distance:.4g} m',
                 'remaining time': f'{fb.remaining_time:.4g} s'}
+
+    def destroy_node(self) -> None:
+        """Stop the raw-take thread and destroy its subscriptions, then the node."""
+        if self.raw_taker is not None:
+            self.raw_taker.close()
+            self.raw_taker = None
+        super().destroy_node()
 
     def on_shutdown(self) -> None:
         """
