@@ -42,9 +42,11 @@ get half the acceleration asked for (``docs/interfaces.md``). Lockstep keeps
 
 Guards (``docs/faults.md``):
 
-- the cmd_vel command is the measured speed (the odometry's v, w) plus the
-  law's acceleration times the period, within the limits: nothing integrates
-  the commands, so a blocked robot or a burst of odometry cannot wind them up.
+- the cmd_vel command is the last command plus the law's acceleration times
+  the period, kept within ``vdot_max * cmd_vel_window`` (``wdot_max * ...``)
+  of the measured speed (the odometry's v, w), within the limits: a robot
+  whose velocity loop lags gets the acceleration asked, and a blocked robot or
+  a burst of odometry gets at most that window above the measured speed.
   A :class:`~smc_tracker.ros.safety.FollowWatch` says when the robot does not
   follow them (one log line; ``not_following`` for the diagnostics).
 - every odometry message is judged against the node clock (``now``): more
@@ -124,6 +126,7 @@ class LoopConfig:
     stamp_tolerance: float = 1.0       # [s] odometry stamps this far from the clock: rejected
     catch_up_margin: float = 1.0       # [m/s] after a gap: |v| asked <= |v_r| + this
     follow_tolerance: float = 0.5      # [m/s] cmd_vel: not following beyond this deviation
+    cmd_vel_window: float = 0.05       # [s] cmd_vel: |v_c - v_measured| <= vdot_max * this
 
 
 class Step(NamedTuple):
@@ -188,6 +191,7 @@ class ControllerLoop:
         self.step_state: tuple[float, ...] = ()        # odometry state of the last step
         self.warp: Any = None       # speed-limit re-timing of the trajectory in force
         self.speed_limit = 0.0      # [m/s] cmd_vel command bound (0: none)
+        self.last_cmd: tuple[float, float] | None = None   # [m/s, rad/s] last cmd_vel sent
         self.odom: tuple[int, tuple[float, ...]] | None = None
         self.odom_frame = ''                           # the first odometry's frame
         self.periods: deque[int] = deque(maxlen=_PERIODS)  # [ns] measured odometry periods
@@ -453,6 +457,7 @@ class ControllerLoop:
         """Return a stop period: zero velocity / braking torque; the follow watch forgets."""
         self._report(status, detail)
         self.follow.forget()
+        self.last_cmd = None      # the next command starts from the measured speed
         if self.last_tracked is not None:
             self.catching_up = True   # tracking resumes bounded
         return Step(max(0, stamp), status, None, 0.0, 0.0, False, None)
@@ -521,8 +526,9 @@ class ControllerLoop:
         """
         One control step on (odometry, reference).
 
-        cmd_vel: v = v_measured + vdot T, w = w_measured + wdot T (T the
-        period), within the limits: built from the measured state every step.
+        cmd_vel: v = v_c,prev + vdot T, w = w_c,prev + wdot T (T the period)
+        within a window of the measured v, w (:meth:`_integrated`), within the
+        limits.
         """
         period = self.period()
         prm = self._params_for(period)
@@ -544,8 +550,7 @@ class ControllerLoop:
                 w = prm.hold_k_theta * float(cmd.the)
             else:
                 lim = prm.limits
-                v = state[3] + cmd.vdot * period
-                w = state[4] + cmd.wdot * period
+                v, w = self._integrated(state, cmd, period)
                 if lim.v_max > 0.0:
                     v = min(max(v, -lim.v_max), lim.v_max)
                 if lim.w_max > 0.0:
@@ -570,10 +575,44 @@ class ControllerLoop:
         self.step_state = state   # the odometry state of this step (goal / progress checks)
         self.memory = advance_memory(memory, cmd, period)
         if self.cfg.cmd_vel_mode:
-            self.follow.asked(stamp, state[3], v - state[3])
+            self.last_cmd = (v, w)
+            # the change asked: the law's, one period of its acceleration (the command
+            # itself leads a lagging robot's speed, and stays pinned at the window's edge
+            # on a blocked one)
+            self.follow.asked(stamp, state[3], v - state[3] if held else float(cmd.vdot) * period)
         self.last_tracked = stamp
         self.steps += 1
         return Step(stamp, STATUS_TRACKING, cmd, v, w, held, ref)
+
+    def _integrated(self, state: tuple[float, ...], cmd: Command,
+                    period: float) -> tuple[float, float]:
+        """
+        Return the cmd_vel (v, w): integrated from the last command, near the measured speed.
+
+        v_c = v_c,prev + vdot T, then |v_c - v_measured| <= a_v T_w (and the
+        same for w with a_w): T the period, T_w = ``cmd_vel_window``, a_v, a_w
+        the acceleration limits ``vdot_max``, ``wdot_max`` (where a limit is
+        off, the law's |vdot|, |wdot| of the step). A robot whose velocity
+        loop lags its command by less than T_w gets the acceleration the law
+        asks (the command leads the measured speed by a tau, the lag tau); a
+        blocked robot or a burst of odometry gets at most a_v T_w above the
+        measured speed (no wind-up). The first command (and the first after
+        a stop) starts from the measured speed. T_w = 0: the measured speed
+        plus one period of acceleration.
+        """
+        vdot, wdot = float(cmd.vdot), float(cmd.wdot)
+        v_m, w_m = state[3], state[4]
+        win = self.cfg.cmd_vel_window
+        if self.last_cmd is None or win <= 0.0:
+            return v_m + vdot * period, w_m + wdot * period
+        lim = self.prm.limits
+        dv = (lim.vdot_max if lim.vdot_max > 0.0 else abs(vdot)) * win
+        dw = (lim.wdot_max if lim.wdot_max > 0.0 else abs(wdot)) * win
+        dv = max(dv, abs(vdot) * period)   # never less than one period of the law's
+        dw = max(dw, abs(wdot) * period)
+        v = min(max(self.last_cmd[0] + vdot * period, v_m - dv), v_m + dv)
+        w = min(max(self.last_cmd[1] + wdot * period, w_m - dw), w_m + dw)
+        return v, w
 
     def _follow_changed(self, not_following: bool, v: float) -> None:
         if not_following:
@@ -583,8 +622,8 @@ class ControllerLoop:
                                         f'{self.follow.window_ns / NS:.2f} s they asked '
                                         f'{asked:+.3f} m/s of speed change, it made '
                                         f'{made:+.3f} m/s (measured v = {v:.3f} m/s; each '
-                                        'command is the measured speed plus one period of '
-                                        'acceleration, the speed bounded by the catch-up '
+                                        'command is within vdot_max * cmd_vel_window of the '
+                                        'measured speed, the speed bounded by the catch-up '
                                         'margin once it moves)'))
         else:
             self.log.append(('info', 'robot following the commands again'))

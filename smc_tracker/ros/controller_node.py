@@ -110,7 +110,7 @@ class SmcController(Node):
             reference_timeout=f['reference_timeout'],
             max_points=f['max_trajectory_points'], measured_period=f['measured_period'],
             stamp_tolerance=f['stamp_tolerance'], catch_up_margin=f['catch_up_margin'],
-            follow_tolerance=f['follow_tolerance']))
+            follow_tolerance=f['follow_tolerance'], cmd_vel_window=f['cmd_vel_window']))
         self.loop.on_activate = self._on_activate
         # use_sim_time is fixed once running: a switch of clock would move every stamp
         # (the trajectory would restart from its start); refused before rclpy's TimeSource
