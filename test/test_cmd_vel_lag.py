@@ -5,8 +5,9 @@ In-process on ``ControllerLoop`` (no rclpy): a robot at 1 m/s on a straight
 line whose reference stops at once (the end of a trajectory at speed); the law
 asks the deceleration limit, and the robot's speed follows its command through
 dv/dt = (v_c - v) / tau. A command built as the measured speed plus one period
-of acceleration asks that robot only T / tau of the deceleration; integrated
-within the window it gets what is asked.
+of acceleration (``cmd_vel_window`` 0, the default) asks that robot only T /
+tau of the deceleration; integrated within the window it gets what is asked,
+and a blocked robot gets at most vdot_max times the window above its speed.
 """
 
 from __future__ import annotations
@@ -22,7 +23,8 @@ from smc_tracker.ros.controller_loop import ControllerLoop, LoopConfig
 NS = 1_000_000_000
 P = 10_000_000            # [ns] odometry period (100 Hz)
 T0 = 1_700_000_000 * NS   # [ns]
-TAU = 0.03                # [s] the robot's velocity lag (< cmd_vel_window, 0.05 s)
+TAU = 0.03                # [s] the robot's velocity lag (< WINDOW)
+WINDOW = 0.05             # [s] cmd_vel_window
 DECEL = 3.0               # [m/s^2] the reference's deceleration (< vdot_max)
 
 
@@ -68,7 +70,7 @@ def _braking(window: float) -> tuple[float, float]:
 
 
 def test_a_lagging_robot_brakes_at_the_deceleration_asked() -> None:
-    made, asked = _braking(0.05)
+    made, asked = _braking(WINDOW)
     assert asked == pytest.approx(DECEL, rel=0.10), asked   # the law asks the reference's
     assert made == pytest.approx(asked, rel=0.05), (made, asked)
 
@@ -76,3 +78,21 @@ def test_a_lagging_robot_brakes_at_the_deceleration_asked() -> None:
 def test_without_the_window_the_lagging_robot_brakes_at_a_fraction() -> None:
     made, asked = _braking(0.0)   # measured speed + one period: the robot lags behind
     assert made < 0.8 * asked, (made, asked)
+
+
+def test_with_the_window_a_blocked_robot_gets_at_most_the_window_above_its_speed() -> None:
+    flat = defaults('smc_controller')
+    prm = controller_params_from(flat).with_(dt=0.01)
+    loop = ControllerLoop(prm, LoopConfig(dt=0.01, cmd_vel_mode=True, cmd_vel_window=WINDOW))
+    loop.on_trajectory(0, 'odom', _braking_line())
+    vs, ws = [], []
+    for k in range(300):          # blocked from the start: the odometry says v = w = 0
+        stamp = T0 + k * P
+        loop.on_odometry(stamp, (0.0, 0.0, 0.0, 0.0, 0.0), 'odom', stamp / NS, stamp)
+        st = loop.tick(stamp, stamp / NS)
+        vs.append(st.v)
+        ws.append(st.w)
+    lim = prm.limits
+    assert max(abs(v) for v in vs) == pytest.approx(lim.vdot_max * WINDOW)   # reached, held
+    assert max(abs(w) for w in ws) <= lim.wdot_max * WINDOW + 1e-12
+    assert loop.not_following     # the law's change asked, none made

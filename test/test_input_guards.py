@@ -79,10 +79,8 @@ def test_a_blocked_robot_does_not_wind_the_command_up_and_is_reported() -> None:
     for k in range(100):                       # 1 s of tracking
         _step(loop, s, T0 + k * P)
     blocked = [_step(loop, s, T0 + (100 + k) * P, blocked=True) for k in range(200)]   # 2 s
-    # each command within the window of the measured speed (0): no wind-up
-    win = loop.cfg.cmd_vel_window
-    assert 0.0 < win <= 0.1
-    assert max(abs(st.v) for st in blocked[1:]) <= lim.vdot_max * win + 1e-12
+    # each command is the measured speed (0) plus one period of acceleration: no wind-up
+    assert max(abs(st.v) for st in blocked[1:]) <= lim.vdot_max * P / NS + 1e-12
     assert loop.not_following
     warn = [t for lv, t in loop.log if lv == 'warning' and 'not following' in t]
     assert len(warn) == 1, loop.log
@@ -107,12 +105,11 @@ def test_a_burst_of_odometry_does_not_wind_the_command_up() -> None:
         stamp = T0 + 100 * P + k * 1000
         loop.on_odometry(stamp, tuple(s), 'odom', stamp / NS, stamp)
         out.append(loop.tick(stamp, stamp / NS))
-    # each within the window (vdot_max cmd_vel_window) of the measured speed (the
+    # each at most one period of the acceleration limit from the measured speed (the
     # median period falls from 10 ms to its floor, 1 ms, within the first messages)
-    win = loop.cfg.cmd_vel_window
-    assert 0.0 < win <= 0.1
-    assert max(abs(st.v - v0) for st in out) <= lim.vdot_max * win + 1e-12
+    assert max(abs(st.v - v0) for st in out) <= lim.vdot_max * 0.01 + 1e-12
     assert loop.period() == 0.001
+    assert max(abs(st.v - v0) for st in out[100:]) <= lim.vdot_max * 0.001 + 1e-12
 
 
 def test_after_a_gap_the_trajectory_is_retimed_and_announced_without_a_sprint() -> None:

@@ -236,7 +236,9 @@ def from_reference(traj: Any, duration: float, resolution: float,
     Sample a reference (anything with ``sample(t)``) into points on [0, ``duration``] [s].
 
     Points every ``resolution`` [s], plus the reference's knots
-    (:func:`reference_knots`) and the end, so piecewise references are exact.
+    (:func:`reference_knots`), its own end (``traj.duration``, where a
+    reference stopping at speed jumps to rest) and the end, so piecewise
+    references are exact.
     """
     if not (duration > 0.0 and resolution > 0.0):
         msg = f'duration ({duration!r} s) and resolution ({resolution!r} s) must be > 0'
@@ -244,7 +246,11 @@ def from_reference(traj: Any, duration: float, resolution: float,
     n = int(math.floor(duration / resolution + 1e-9))
     times = {round(k * resolution, 12) for k in range(n + 1)}
     times.add(float(duration))
-    for k in (reference_knots(traj) if knots is None else knots):
+    ks = list(reference_knots(traj) if knots is None else knots)
+    end = getattr(traj, 'duration', None)
+    if knots is None and isinstance(end, (int, float)) and 0.0 < end < duration:
+        ks.append(float(end))   # the reference's own end: it stops there (v may jump to 0)
+    for k in ks:
         if 0.0 <= k <= duration:
             times.add(float(k))
             # a jump of the velocities at a knot (a waypoint track leaving rest): one more

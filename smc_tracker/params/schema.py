@@ -288,13 +288,13 @@ def _controller_specs() -> tuple[ParamSpec, ...]:
                   'change of speed and it made less than a tenth of it (0 = not watched)',
                   'm/s', 0.0, 1000.0,
                   read_only=True),
-        ParamSpec('cmd_vel_window', 'double', 0.05,
-                  'cmd_vel: each command is the last one plus one period of the law acceleration, '
-                  'kept within vdot_max (wdot_max) times this of the measured '
-                  'speed: a robot whose velocity loop lags by less than this gets the '
+        ParamSpec('cmd_vel_window', 'double', 0.0,
+                  'cmd_vel: 0 = each command is the measured speed plus one period of the '
+                  'law acceleration; > 0 = the last command plus that change, kept within '
+                  'vdot_max (wdot_max) times this of the measured speed: a robot whose '
+                  'velocity loop lags by less than this (without integral action) gets the '
                   'acceleration asked, a blocked one at most vdot_max times this above its '
-                  'speed (0 = the measured speed plus one period of acceleration)', 's',
-                  0.0, 1.0, read_only=True),
+                  'speed', 's', 0.0, 1.0, read_only=True),
         ParamSpec('plan.v_max', 'double', 1.0, 'speed limit of a timed plan', 'm/s',
                   0.0, 1000.0, True),
         ParamSpec('plan.a_max', 'double', 1.0, 'acceleration limit of a timed plan', 'm/s^2',

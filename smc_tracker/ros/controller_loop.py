@@ -42,11 +42,14 @@ get half the acceleration asked for (``docs/interfaces.md``). Lockstep keeps
 
 Guards (``docs/faults.md``):
 
-- the cmd_vel command is the last command plus the law's acceleration times
-  the period, kept within ``vdot_max * cmd_vel_window`` (``wdot_max * ...``)
-  of the measured speed (the odometry's v, w), within the limits: a robot
-  whose velocity loop lags gets the acceleration asked, and a blocked robot or
-  a burst of odometry gets at most that window above the measured speed.
+- the cmd_vel command is the measured speed (the odometry's v, w) plus the
+  law's acceleration times the period, within the limits (``cmd_vel_window``
+  0, the default): nothing integrates the commands, so a blocked robot or a
+  burst of odometry cannot wind them up. With ``cmd_vel_window`` > 0 it is
+  the last command plus that change, kept within ``vdot_max *
+  cmd_vel_window`` (``wdot_max * ...``) of the measured speed: a robot whose
+  velocity loop lags (without integral action) gets the acceleration asked,
+  and a blocked robot or a burst at most that window above its speed.
   A :class:`~smc_tracker.ros.safety.FollowWatch` says when the robot does not
   follow them (one log line; ``not_following`` for the diagnostics).
 - every odometry message is judged against the node clock (``now``): more
@@ -126,7 +129,7 @@ class LoopConfig:
     stamp_tolerance: float = 1.0       # [s] odometry stamps this far from the clock: rejected
     catch_up_margin: float = 1.0       # [m/s] after a gap: |v| asked <= |v_r| + this
     follow_tolerance: float = 0.5      # [m/s] cmd_vel: not following beyond this deviation
-    cmd_vel_window: float = 0.05       # [s] cmd_vel: |v_c - v_measured| <= vdot_max * this
+    cmd_vel_window: float = 0.0        # [s] cmd_vel: |v_c - v_measured| <= vdot_max * this
 
 
 class Step(NamedTuple):
@@ -526,9 +529,9 @@ class ControllerLoop:
         """
         One control step on (odometry, reference).
 
-        cmd_vel: v = v_c,prev + vdot T, w = w_c,prev + wdot T (T the period)
-        within a window of the measured v, w (:meth:`_integrated`), within the
-        limits.
+        cmd_vel: v = v_measured + vdot T, w = w_measured + wdot T (T the
+        period), or with ``cmd_vel_window`` > 0 from the last command within a
+        window of the measured v, w (:meth:`_integrated`), within the limits.
         """
         period = self.period()
         prm = self._params_for(period)
@@ -576,10 +579,12 @@ class ControllerLoop:
         self.memory = advance_memory(memory, cmd, period)
         if self.cfg.cmd_vel_mode:
             self.last_cmd = (v, w)
-            # the change asked: the law's, one period of its acceleration (the command
-            # itself leads a lagging robot's speed, and stays pinned at the window's edge
-            # on a blocked one)
-            self.follow.asked(stamp, state[3], v - state[3] if held else float(cmd.vdot) * period)
+            # the change asked; with a window, the law's (one period of its acceleration:
+            # the command leads a lagging robot's speed, and stays at the window's edge on
+            # a blocked one)
+            integrated = self.cfg.cmd_vel_window > 0.0 and not held
+            self.follow.asked(stamp, state[3],
+                              float(cmd.vdot) * period if integrated else v - state[3])
         self.last_tracked = stamp
         self.steps += 1
         return Step(stamp, STATUS_TRACKING, cmd, v, w, held, ref)
@@ -622,8 +627,8 @@ class ControllerLoop:
                                         f'{self.follow.window_ns / NS:.2f} s they asked '
                                         f'{asked:+.3f} m/s of speed change, it made '
                                         f'{made:+.3f} m/s (measured v = {v:.3f} m/s; each '
-                                        'command is within vdot_max * cmd_vel_window of the '
-                                        'measured speed, the speed bounded by the catch-up '
+                                        'command is the measured speed plus one period of '
+                                        'acceleration, the speed bounded by the catch-up '
                                         'margin once it moves)'))
         else:
             self.log.append(('info', 'robot following the commands again'))
