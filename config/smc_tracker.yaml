@@ -59,10 +59,10 @@
     #   rest_k_alpha, rest_k_phi, rest_kv, rest_kw, rest_boundary, rest_switch, hold_k_x,
     #   hold_k_theta, hold_radius, hold_heading, stop_repeats, diagnostics_period, at_end,
     #   reference_input, max_trajectory_points, measured_period, stamp_tolerance, catch_up_margin,
-    #   follow_tolerance, plan.v_max, plan.a_max, plan.lateral_a_max, plan.w_max, plan.spacing,
-    #   plan.smoothing, plan.join_distance, goto_speed, managed, speed_limit, goal.xy_tolerance,
-    #   goal.yaw_tolerance, goal.stateful, goal.stopped_v, goal.stopped_w, progress.radius,
-    #   progress.time
+    #   follow_tolerance, cmd_vel_window, plan.v_max, plan.a_max, plan.lateral_a_max, plan.w_max,
+    #   plan.spacing, plan.smoothing, plan.join_distance, goto_speed, managed, speed_limit,
+    #   goal.xy_tolerance, goal.yaw_tolerance, goal.stateful, goal.stopped_v, goal.stopped_w,
+    #   progress.radius, progress.time
     use_sim_time: false
     controller: 'smc'  # controller type
     law: 'proposed'  # reaching law: sign (18), power (20), proposed (21)
@@ -96,6 +96,8 @@
     limits.vdot_max: 7.0  # linear acceleration limit (0 disables) [m/s^2]
     limits.wdot_max: 40.0  # angular acceleration limit (0 disables) [rad/s^2]
     limits.tau_max: 1.8  # wheel torque limit, per wheel (0 disables) [N m]
+    limits.a_lat_max: 6.0  # lateral (centripetal) acceleration limit |v w| of the velocities
+    #   reached in one period, met by cutting the turn rate w (0 disables) [m/s^2]
     robot.mass: 10.0  # robot mass m (model used by the computed torque (9)) [kg]
     robot.inertia: 0.3  # moment of inertia I about the vertical axis (model used by the computed
     #   torque (9)) [kg m^2]
@@ -103,8 +105,8 @@
     robot.half_axle: 0.2  # half the distance between the wheels (the paper's R) (model used by the
     #   computed torque (9)) [m]
     robot.mu: 0.8  # wheel-ground friction coefficient: a wheel slips beyond m g mu / 2; at start
-    #   the controller warns when limits.tau_max, vdot_max or wdot_max ask more (model used by the
-    #   computed torque (9))
+    #   the controller warns when limits.tau_max, vdot_max, wdot_max or a_lat_max ask more (model
+    #   used by the computed torque (9))
     robot.friction_viscous: 0.0  # viscous friction c of each wheel joint, compensated in the
     #   torque: F_j = c phi_j + f_c sgn(phi_j), phi_j the wheel speed (identify) (model used by the
     #   computed torque (9)) [N m s/rad]

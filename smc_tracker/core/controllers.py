@@ -51,7 +51,7 @@ __all__ = [
     'CONTROLLERS', 'LAWS', 'ControllerParams', 'LimitParams', 'Command',
     'control', 'reaching_law', 'initial_memory', 'advance_memory', 'apply_limits',
     'approach_options',
-    'SAT_V', 'SAT_W', 'SAT_VDOT', 'SAT_WDOT', 'SAT_TAU', 'SAT_DET',
+    'SAT_V', 'SAT_W', 'SAT_VDOT', 'SAT_WDOT', 'SAT_TAU', 'SAT_DET', 'SAT_LAT',
     'MODE_TRACK', 'MODE_PARK', 'MODE_HELD', 'MODE_ALIGN', 'MODE_NAMES', 'Memory', 'REST_EPS',
     'rest_enabled', 'reference_at_rest', 'parking_velocity', 'as_memory',
     'traction_excess', 'traction_warning',
@@ -62,6 +62,7 @@ LAWS = ('sign', 'power', 'proposed')
 
 # saturation bits reported in Command.saturation
 SAT_V, SAT_W, SAT_VDOT, SAT_WDOT, SAT_TAU, SAT_DET = 1, 2, 4, 8, 16, 32
+SAT_LAT = 64   # the lateral acceleration |v w| (limits.a_lat_max)
 # Command.mode: tracking law, parking law (resting reference), held (inside the hold band:
 # position and heading), align (on the spot, turning to the rest heading under the hold law)
 MODE_TRACK, MODE_PARK, MODE_HELD, MODE_ALIGN = 0, 1, 2, 3
@@ -78,7 +79,8 @@ class LimitParams:
     The defaults are limits the default robot (``RobotParams``: 10 kg, 5 cm
     wheels, mu 0.8) can obey: tau_max below the traction torque
     r m g mu / 2 = 1.96 N m of a wheel, vdot_max below mu g = 7.85 m/s^2,
-    wdot_max below m g mu b / I = 52 rad/s^2 (:func:`traction_excess`).
+    wdot_max below m g mu b / I = 52 rad/s^2, a_lat_max (|v w|, the
+    centripetal acceleration of a turn) below mu g (:func:`traction_excess`).
     v_max covers the paper's Condition 2, whose reference runs at 5 m/s;
     :meth:`experiment` are the larger limits of the paper's experiment.
     """
@@ -88,6 +90,7 @@ class LimitParams:
     vdot_max: float = 7.0     # [m/s^2]
     wdot_max: float = 40.0    # [rad/s^2]
     tau_max: float = 1.8      # [N m] per wheel
+    a_lat_max: float = 6.0    # [m/s^2] |v w| reached in one period
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -102,7 +105,7 @@ class LimitParams:
     @classmethod
     def off(cls) -> LimitParams:
         """No limits at all."""
-        return cls(0.0, 0.0, 0.0, 0.0, 0.0)
+        return cls(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
     @classmethod
     def experiment(cls) -> LimitParams:
@@ -110,10 +113,11 @@ class LimitParams:
         Limits of the reproduced experiment: docs/experiment.md, design.md sections 1-2.
 
         v 6 m/s, w 10 rad/s, vdot 20 m/s^2, wdot 60 rad/s^2, tau 10 N m: the
-        velocity steps of Condition 2 (5 -> 1.5 m/s) at 2 g. More than the
-        default robot's traction: an ideal robot, as the paper's simulation.
+        velocity steps of Condition 2 (5 -> 1.5 m/s) at 2 g, no lateral
+        acceleration limit. More than the default robot's traction: an ideal
+        robot, as the paper's simulation.
         """
-        return cls(6.0, 10.0, 20.0, 60.0, 10.0)
+        return cls(6.0, 10.0, 20.0, 60.0, 10.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -399,13 +403,22 @@ def apply_limits(ops: Any, vdot: Any, wdot: Any, v: Any, w: Any,
     if lim.vdot_max > 0.0:
         sat = sat + SAT_VDOT * (ops.abs(vdot) > lim.vdot_max)
         vdot = ops.clip(vdot, -lim.vdot_max, lim.vdot_max)
-    if lim.wdot_max > 0.0:
-        sat = sat + SAT_WDOT * (ops.abs(wdot) > lim.wdot_max)
-        wdot = ops.clip(wdot, -lim.wdot_max, lim.wdot_max)
     if lim.v_max > 0.0:
         lo, hi = (-lim.v_max - v) / prm.dt, (lim.v_max - v) / prm.dt
         sat = sat + SAT_V * ((vdot < lo) | (vdot > hi))
         vdot = ops.clip(vdot, ops.minimum(lo, 0.0), ops.maximum(hi, 0.0))
+    a_lat = getattr(lim, 'a_lat_max', 0.0)
+    if a_lat > 0.0:
+        # |v' w'| <= a_lat with v' = v + vdot dt (vdot within its limits): the turn rate is
+        # cut, |w'| <= a_lat / |v'|, the speed along the path kept; beyond it (v grew) w is
+        # brought back, at most at wdot_max (clipped next)
+        w_lat = a_lat / ops.maximum(ops.abs(v + vdot * prm.dt), 1e-9)
+        lo, hi = (-w_lat - w) / prm.dt, (w_lat - w) / prm.dt
+        sat = sat + SAT_LAT * ((wdot < lo) | (wdot > hi))
+        wdot = ops.clip(wdot, lo, hi)
+    if lim.wdot_max > 0.0:
+        sat = sat + SAT_WDOT * (ops.abs(wdot) > lim.wdot_max)
+        wdot = ops.clip(wdot, -lim.wdot_max, lim.wdot_max)
     if lim.w_max > 0.0:
         lo, hi = (-lim.w_max - w) / prm.dt, (lim.w_max - w) / prm.dt
         sat = sat + SAT_W * ((wdot < lo) | (wdot > hi))
@@ -437,9 +450,10 @@ def traction_excess(limits: LimitParams, robot: RobotParams) -> tuple[str, ...]:
     - ``limits.vdot_max`` <= 2 F / m = mu g (both wheels pushing);
     - ``limits.wdot_max`` <= 2 F b / I (the wheels pushing against each other).
 
+    - ``limits.a_lat_max`` <= 2 F / m = mu g (the lateral force of a turn).
+
     Joint friction is left out (it makes the ground force smaller than the
-    torque suggests: the check errs on the safe side), and so is the lateral
-    force of a turn (v w <= mu g is not checked).
+    torque suggests: the check errs on the safe side).
     """
     f = traction_force(robot)
     m, r, b, inertia = robot.mass, robot.wheel_radius, robot.half_axle, robot.inertia
@@ -449,7 +463,8 @@ def traction_excess(limits: LimitParams, robot: RobotParams) -> tuple[str, ...]:
              'robot.wheel_radius * robot.mass * g * robot.mu / 2'),
             ('vdot_max', limits.vdot_max, 2.0 * f / m, 'm/s^2', 'robot.mu * g'),
             ('wdot_max', limits.wdot_max, 2.0 * f * b / inertia, 'rad/s^2',
-             'robot.mass * g * robot.mu * robot.half_axle / robot.inertia')):
+             'robot.mass * g * robot.mu * robot.half_axle / robot.inertia'),
+            ('a_lat_max', limits.a_lat_max, 2.0 * f / m, 'm/s^2', 'robot.mu * g')):
         if val <= 0.0 or val > bound:
             got = 'off (0)' if val <= 0.0 else f'{val:g} {unit}'
             out.append(f'limits.{name} = {got} > {bound:.3g} {unit} = {how}')

@@ -45,7 +45,7 @@ PARAM_RANGES: dict[str, Range] = {
 # LimitParams (0 disables a limit)
 LIMIT_RANGES: dict[str, Range] = {
     name: (0.0, 1e6, False, False) for name in ('v_max', 'w_max', 'vdot_max', 'wdot_max',
-                                                'tau_max')
+                                                'tau_max', 'a_lat_max')
 }
 # RobotParams
 ROBOT_RANGES: dict[str, Range] = {

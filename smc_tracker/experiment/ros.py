@@ -105,7 +105,7 @@ def ros_config(base: Path, out: Path, condition: str, case: Case, seed: int, dur
     if case.lam is not None:
         ctl.update(lambda1=float(case.lam), lambda2=float(case.lam))
     lim = LimitParams.off() if limits_off else LimitParams.experiment()
-    for name in ('v_max', 'w_max', 'vdot_max', 'wdot_max', 'tau_max'):
+    for name in ('v_max', 'w_max', 'vdot_max', 'wdot_max', 'tau_max', 'a_lat_max'):
         ctl[f'limits.{name}'] = float(getattr(lim, name))
     rob.update({'dt': float(dt), 'disturbance.seed': int(seed)})
     # nested keys ('limits': {'v_max': ...}) and flat ones ('limits.v_max') must not both exist

@@ -162,6 +162,8 @@ _LIMIT_DOC = {
     'vdot_max': ('linear acceleration limit (0 disables)', 'm/s^2'),
     'wdot_max': ('angular acceleration limit (0 disables)', 'rad/s^2'),
     'tau_max': ('wheel torque limit, per wheel (0 disables)', 'N m'),
+    'a_lat_max': ('lateral (centripetal) acceleration limit |v w| of the velocities reached in '
+                  'one period, met by cutting the turn rate w (0 disables)', 'm/s^2'),
 }
 _ROBOT_DOC = {
     'mass': ('robot mass m', 'kg'),
@@ -172,7 +174,7 @@ _ROBOT_DOC = {
 # the controller's model only: traction (the warning at start) and the joint friction F of (7)
 _ROBOT_MODEL_DOC = {
     'mu': ('wheel-ground friction coefficient: a wheel slips beyond m g mu / 2; at start the '
-           'controller warns when limits.tau_max, vdot_max or wdot_max ask more', ''),
+           'controller warns when limits.tau_max, vdot_max, wdot_max or a_lat_max ask more', ''),
     'friction_viscous': ('viscous friction c of each wheel joint, compensated in the torque: '
                          'F_j = c phi_j + f_c sgn(phi_j), phi_j the wheel speed (identify)',
                          'N m s/rad'),

@@ -104,6 +104,7 @@ class _CapLimits(NamedTuple):
     vdot_max: float
     wdot_max: float
     tau_max: float
+    a_lat_max: float
 
 
 class _CapParams(NamedTuple):
@@ -518,7 +519,8 @@ class ControllerLoop:
             self.cap_bound = True
             self.log.append(('info', f'catching up after a gap: speed bounded to |v_r| + '
                                      f'{self.cfg.catch_up_margin} m/s'))
-        caps = _CapLimits(cap, lim.w_max, lim.vdot_max, lim.wdot_max, lim.tau_max)
+        caps = _CapLimits(cap, lim.w_max, lim.vdot_max, lim.wdot_max, lim.tau_max,
+                          lim.a_lat_max)
         vdot, wdot, tau_r, tau_l, sat = apply_limits(SCALAR, cmd.vdot, cmd.wdot, state[3],
                                                      state[4], _CapParams(caps, period,
                                                                           prm.robot))
