@@ -46,7 +46,11 @@ def test_beyond_the_limit_the_turn_rate_comes_back_at_most_at_wdot_max() -> None
     vdot, wdot, _, _, sat = apply_limits(SCALAR, 0.0, 5.0, 2.3, 7.9,
                                          _prm(a_lat_max=7.0, wdot_max=40.0))
     assert (vdot, wdot) == (0.0, -40.0)
-    assert sat == SAT_LAT | SAT_WDOT
+    assert sat == SAT_LAT   # the law's 5 rad/s^2 within wdot_max: the lateral cut's bit
+    # the law asking beyond wdot_max: that bit too
+    _, wdot, _, _, sat = apply_limits(SCALAR, 0.0, 50.0, 2.3, 7.9,
+                                      _prm(a_lat_max=7.0, wdot_max=40.0))
+    assert wdot == -40.0 and sat == SAT_LAT | SAT_WDOT
     # reversing: |v'| counts, the sign of w kept
     _, wdot, _, _, _ = apply_limits(SCALAR, 0.0, -5.0, -2.0, -3.0, _prm(a_lat_max=4.0))
     assert wdot == pytest.approx((-2.0 + 3.0) / DT, rel=1e-12)     # w' = -4 / 2 = -2

@@ -403,26 +403,28 @@ def apply_limits(ops: Any, vdot: Any, wdot: Any, v: Any, w: Any,
     if lim.vdot_max > 0.0:
         sat = sat + SAT_VDOT * (ops.abs(vdot) > lim.vdot_max)
         vdot = ops.clip(vdot, -lim.vdot_max, lim.vdot_max)
+    if lim.wdot_max > 0.0:
+        sat = sat + SAT_WDOT * (ops.abs(wdot) > lim.wdot_max)
+        wdot = ops.clip(wdot, -lim.wdot_max, lim.wdot_max)
     if lim.v_max > 0.0:
         lo, hi = (-lim.v_max - v) / prm.dt, (lim.v_max - v) / prm.dt
         sat = sat + SAT_V * ((vdot < lo) | (vdot > hi))
         vdot = ops.clip(vdot, ops.minimum(lo, 0.0), ops.maximum(hi, 0.0))
-    a_lat = getattr(lim, 'a_lat_max', 0.0)
-    if a_lat > 0.0:
-        # |v' w'| <= a_lat with v' = v + vdot dt (vdot within its limits): the turn rate is
-        # cut, |w'| <= a_lat / |v'|, the speed along the path kept; beyond it (v grew) w is
-        # brought back, at most at wdot_max (clipped next)
-        w_lat = a_lat / ops.maximum(ops.abs(v + vdot * prm.dt), 1e-9)
-        lo, hi = (-w_lat - w) / prm.dt, (w_lat - w) / prm.dt
-        sat = sat + SAT_LAT * ((wdot < lo) | (wdot > hi))
-        wdot = ops.clip(wdot, lo, hi)
-    if lim.wdot_max > 0.0:
-        sat = sat + SAT_WDOT * (ops.abs(wdot) > lim.wdot_max)
-        wdot = ops.clip(wdot, -lim.wdot_max, lim.wdot_max)
     if lim.w_max > 0.0:
         lo, hi = (-lim.w_max - w) / prm.dt, (lim.w_max - w) / prm.dt
         sat = sat + SAT_W * ((wdot < lo) | (wdot > hi))
         wdot = ops.clip(wdot, ops.minimum(lo, 0.0), ops.maximum(hi, 0.0))
+    a_lat = getattr(lim, 'a_lat_max', 0.0)
+    if a_lat > 0.0:
+        # |v' w'| <= a_lat with v' = v + vdot dt (vdot within its limits): the turn rate is
+        # cut, |w'| <= a_lat / |v'| (|w'| never grows), the speed along the path kept;
+        # beyond it (v grew) w is brought back, at most at wdot_max
+        w_lat = a_lat / ops.maximum(ops.abs(v + vdot * prm.dt), 1e-9)
+        lo, hi = (-w_lat - w) / prm.dt, (w_lat - w) / prm.dt
+        sat = sat + SAT_LAT * ((wdot < lo) | (wdot > hi))
+        wdot = ops.clip(wdot, lo, hi)
+        if lim.wdot_max > 0.0:
+            wdot = ops.clip(wdot, -lim.wdot_max, lim.wdot_max)
     tau_r, tau_l = torque_from_accel(vdot, wdot, prm.robot)   # (9): tau = H a + F
     f_r, f_l = friction_torque(v, w, prm.robot)
     tau_r, tau_l = tau_r + f_r, tau_l + f_l
