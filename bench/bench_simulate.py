@@ -38,7 +38,7 @@ else:  # pragma: no cover - imported as bench.bench_simulate
 import numpy as np  # noqa: E402
 
 from smc_tracker.core.controllers import (  # noqa: E402
-    apply_limits, ControllerParams, SAT_TAU, SAT_V, SAT_VDOT, SAT_W, SAT_WDOT)
+    apply_limits, ControllerParams, SAT_LAT, SAT_TAU, SAT_V, SAT_VDOT, SAT_W, SAT_WDOT)
 from smc_tracker.core.disturbance import DisturbanceParams  # noqa: E402
 from smc_tracker.core.model import accel_from_torque, step, torque_from_accel  # noqa: E402
 from smc_tracker.core.ops import NUMPY  # noqa: E402
@@ -189,6 +189,13 @@ def proto_apply_limits(vdot: Any, wdot: Any, v: Any, w: Any, prm: Any) -> tuple[
         lo, hi = (-lim.w_max - w) / prm.dt, (lim.w_max - w) / prm.dt
         sat += SAT_W * ((wdot < lo) | (wdot > hi))
         wdot = mn(mx(wdot, mn(lo, 0.0)), mx(hi, 0.0))
+    if lim.a_lat_max > 0.0:   # |v' w'| <= a_lat_max: the turn rate cut
+        w_lat = lim.a_lat_max / mx(np.abs(v + vdot * prm.dt), 1e-9)
+        lo, hi = (-w_lat - w) / prm.dt, (w_lat - w) / prm.dt
+        sat += SAT_LAT * ((wdot < lo) | (wdot > hi))
+        wdot = mn(mx(wdot, lo), hi)
+        if lim.wdot_max > 0.0:
+            wdot = mn(mx(wdot, -lim.wdot_max), lim.wdot_max)
     tau_r, tau_l = torque_from_accel(vdot, wdot, prm.robot)
     if lim.tau_max > 0.0:
         over = mx(np.abs(tau_r), np.abs(tau_l))

@@ -40,6 +40,22 @@ def node(ros_domain: int) -> Iterator[SmcController]:
         rclpy.shutdown(context=ctx)
 
 
+def _watch(node: SmcController,
+           monkeypatch: pytest.MonkeyPatch) -> tuple[list[Any], list[int]]:
+    """Return (what active_trajectory published, one entry per message built)."""
+    sent: list[Any] = []
+    monkeypatch.setattr(node.active_pub, 'publish', sent.append)
+    built: list[int] = []
+    real = cv.trajectory_to_msg
+
+    def counting(*args: Any, **kw: Any) -> Any:
+        built.append(1)
+        return real(*args, **kw)
+
+    monkeypatch.setattr(controller_node.cv, 'trajectory_to_msg', counting)
+    return sent, built
+
+
 def test_header_stamp_rewritten_in_the_bytes() -> None:
     raw = big_trajectory_cdr(3)
     out = cv.with_header_stamp_cdr(raw, 12 * NS + 345)
@@ -52,16 +68,7 @@ def test_header_stamp_rewritten_in_the_bytes() -> None:
 
 def test_a_retimed_trajectory_is_announced_without_a_conversion(
         node: SmcController, monkeypatch: pytest.MonkeyPatch) -> None:
-    sent: list[Any] = []
-    monkeypatch.setattr(node.active_pub, 'publish', sent.append)
-    built: list[int] = []
-    real = cv.trajectory_to_msg
-
-    def counting(*args: Any, **kw: Any) -> Any:
-        built.append(1)
-        return real(*args, **kw)
-
-    monkeypatch.setattr(controller_node.cv, 'trajectory_to_msg', counting)
+    sent, built = _watch(node, monkeypatch)
     raw = big_trajectory_cdr(500)
     node._on_trajectory_raw(raw)
     act = node.loop.trajs[-1]
@@ -77,16 +84,7 @@ def test_a_retimed_trajectory_is_announced_without_a_conversion(
 
 def test_a_plan_is_serialized_once_for_all_its_announcements(
         node: SmcController, monkeypatch: pytest.MonkeyPatch) -> None:
-    sent: list[Any] = []
-    monkeypatch.setattr(node.active_pub, 'publish', sent.append)
-    built: list[int] = []
-    real = cv.trajectory_to_msg
-
-    def counting(*args: Any, **kw: Any) -> Any:
-        built.append(1)
-        return real(*args, **kw)
-
-    monkeypatch.setattr(controller_node.cv, 'trajectory_to_msg', counting)
+    sent, built = _watch(node, monkeypatch)
     node._on_trajectory_raw(big_trajectory_cdr(200))
     act = node.loop.trajs[-1]
     node._wires.clear()                      # as a plan: no received bytes to reuse

@@ -49,8 +49,9 @@ def test_default_limits_within_the_traction_of_the_default_robot() -> None:
 def test_traction_excess_names_each_limit_beyond_traction() -> None:
     rob = RobotParams()
     out = traction_excess(LimitParams.experiment(), rob)
+    # the experiment's limits: beyond traction, and no lateral limit (off)
     assert [m.split(' ')[0] for m in out] == ['limits.tau_max', 'limits.vdot_max',
-                                              'limits.wdot_max']
+                                              'limits.wdot_max', 'limits.a_lat_max']
     assert '> 1.96 N m' in out[0] and '> 7.85 m/s^2' in out[1] and '> 52.3 rad/s^2' in out[2]
     # only the one beyond: 2 N m > 1.962, the others within
     one = traction_excess(LimitParams(tau_max=2.0), rob)

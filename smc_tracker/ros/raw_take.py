@@ -146,7 +146,7 @@ class RawTaker:
 
     @property
     def thread(self) -> threading.Thread | None:
-        """The thread that takes the messages (one in the process, while any taker is open)."""
+        """Return the thread that takes the messages (one a process, while a taker is open)."""
         return _POLLER.thread
 
     def _take(self, sub: Subscription) -> memoryview | None:
