@@ -5,7 +5,7 @@ Three measurements, each repeated ``--runs`` times, on localhost DDS in the
 benchmarks' domain range (160-179):
 
 - ``unicycle_rate``: the odometry rate [Hz] of the independent test robot
-  (``test/independent_unicycle.py``, nominal 50 Hz, steady-clock timer) while a
+  (``test/support/independent_unicycle.py``, nominal 50 Hz, steady-clock timer) while a
   probe commands it at 50 Hz for 2 s, from the odometry stamps;
 - ``watchdog``: the controller's reaction to odometry that stops (the sim robot
   frozen with SIGSTOP, ``odom_timeout`` 0.3 s): the time from the last odometry
@@ -14,7 +14,7 @@ benchmarks' domain range (160-179):
 - ``circle``: the RMS position error [mm] over the second half of a 12 s,
   1 m/s circle of the package's reference_publisher + smc_controller driving the
   independent robot in real time (50 Hz odometry, cmd_vel), as
-  ``test/independent_runs.py`` measures it.
+  ``test/support/independent_runs.py`` measures it.
 
 Run: ``python bench/bench_realtime_figures.py [--runs 5] [--only NAME ...]
 [--name realtime_figures] [--domains 160-179]``; writes ``bench/results/NAME.json`` with the
@@ -33,7 +33,7 @@ from typing import Any, Callable
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
-sys.path.insert(0, str(HERE.parent / 'test'))
+sys.path.insert(0, str(HERE.parent / 'test' / 'support'))
 import common  # type: ignore[import-not-found]  # noqa: E402
 import numpy as np  # noqa: E402
 import ros_common  # type: ignore[import-not-found]  # noqa: E402

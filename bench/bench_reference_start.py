@@ -2,7 +2,7 @@
 One start for every form of the reference, measured from outside the package (real time).
 
 The package's ``reference_publisher`` and ``smc_controller`` (cmd_vel mode)
-drive an independent 50 Hz kinematic unicycle (``test/independent_unicycle.py``,
+drive an independent 50 Hz kinematic unicycle (``test/support/independent_unicycle.py``,
 written without the package) around the 1 m/s circle (radius 2 m, 20 s);
 an independent recorder in this process (plain rclpy, its own message
 parsing and interpolation, no package code) compares every odometry pose
@@ -195,7 +195,7 @@ def run_once(mode: str, domain: int, logs: Path, repo: Path = REPO,
 
     procs: list[subprocess.Popen] = []
     try:
-        robot = [sys.executable, str(REPO / 'test' / 'independent_unicycle.py'), '--stamped',
+        robot = [sys.executable, str(REPO / 'test' / 'support' / 'independent_unicycle.py'), '--stamped',
                  '--rate', '50.0', '--x', repr(RADIUS), '--y', '0.0', '--theta',
                  repr(math.pi / 2)]
         procs.append(_start(robot, env, logs / f'robot-{mode}.log', repo))
@@ -299,7 +299,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                     'by an independent recorder, give the same RMS error (within 0.5 mm, '
                     'both below 3 mm) in every run, for every start_mode',
             'machine': machine,
-            'settings': {'robot': 'test/independent_unicycle.py, 50 Hz, cmd_vel stamped',
+            'settings': {'robot': 'test/support/independent_unicycle.py, 50 Hz, cmd_vel stamped',
                          'circle': {'speed_m_s': SPEED, 'radius_m': RADIUS,
                                     'duration_s': duration},
                          'window': 'second half of the circle',

@@ -14,6 +14,10 @@ os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 _ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if _ROOT not in sys.path:
     sys.path.insert(0, _ROOT)
+# the test helpers (test/support/: the independent robot, the DDS helpers, the bag factory)
+_SUPPORT = os.path.join(_ROOT, 'test', 'support')
+if _SUPPORT not in sys.path:
+    sys.path.insert(0, _SUPPORT)
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402

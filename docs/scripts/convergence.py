@@ -5,7 +5,7 @@ Run from the repository root: ``python docs/scripts/convergence.py`` (options:
 ``--starts N``, default 500; ``--out DIR``, default docs). One study per
 setting: the paper's setting (no actuator limits) without disturbance, with the
 paper's Gaussian and with the truncated one (Assumption 1 holds), and the
-package's default limits without and with the Gaussian. ``test/test_convergence.py``
+package's default limits without and with the Gaussian. ``test/unit/core/test_convergence.py``
 imports :func:`study` and :func:`random_starts` from this file.
 """
 

@@ -3,7 +3,7 @@ Every measured number of docs/design.md sections 1 and 2, from the committed cod
 
 Run from the repository root: ``python docs/scripts/design_numbers.py`` prints
 ``name: value`` for each number as design.md writes it (about 3-6 minutes on 2
-loaded cores). ``test/test_design_numbers.py`` runs :func:`numbers` and checks
+loaded cores). ``test/unit/docs/test_design_numbers.py`` runs :func:`numbers` and checks
 that every measured number in those sections is one of them.
 """
 

@@ -1,7 +1,7 @@
 """
 A private rclpy context and node for watching a graph from a test or a benchmark.
 
-Tests (``test/ros_helpers.py``) and benchmarks (``bench/ros_common.py``) both
+Tests (``test/support/ros_helpers.py``) and benchmarks (``bench/ros_common.py``) both
 need an in-process node on a domain of their own, spun by hand between checks;
 :class:`GraphProbe` is that node, and a context manager that shuts it down.
 Discovery stays on this machine (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``).

@@ -2,7 +2,7 @@
 Measurements of stopping, holding, halting and reversing (docs/design.md section 4).
 
 ``python -m smc_tracker.tools.rest_checks`` prints every number that section
-quotes; ``test/test_rest.py`` asserts the same quantities. All runs are
+quotes; ``test/unit/core/test_rest.py`` asserts the same quantities. All runs are
 offline (core simulator; single runs on the float backend, the computation of
 a node, 13x faster than a numpy batch of one; the grid as one numpy batch),
 default limits, 1 ms control period, the Gaussian disturbance of the paper

@@ -1,0 +1,43 @@
+"""Smoke test of bench/bench_physical.py: short runs, the JSON's shape (no timing limits)."""
+
+from __future__ import annotations
+
+import importlib
+import math
+from pathlib import Path
+import sys
+
+from bench_json import load_result
+import pytest
+
+pytest.importorskip('mujoco')
+
+BENCH = Path(__file__).resolve().parents[2] / 'bench'
+sys.path.insert(0, str(BENCH))
+bench_physical = importlib.import_module('bench_physical')
+
+
+def test_physical_quick(tmp_path: Path) -> None:
+    bench_physical.run(quick=True, out_dir=tmp_path)
+    data = load_result(tmp_path, 'physical')
+    assert data['machine']['cpu_model'] and data['settings']['lockstep']
+    cases = [r['case'] for r in data['rows']]
+    assert cases == ['cmd_vel, smc', 'torque, smc, nominal model',
+                     'torque, smc, nominal model + observer', 'torque, smc, identified model',
+                     'torque, smc, identified model + observer',
+                     'torque, kanayama, nominal model', 'torque, kanayama, identified model',
+                     'torque, kanayama, identified model + observer',
+                     'cmd_vel, smc, shipped default limits',
+                     'torque, smc, shipped default limits']
+    for r in data['rows']:
+        for k in ('rms_second_half_m', 'error_after_end_m', 'odom_drift_end_m'):
+            assert math.isfinite(r[k]) and r[k] >= 0.0, (r['case'], k)
+    ident = data['identification']
+    assert set(ident['values']) == {'mass', 'inertia', 'viscous', 'coulomb', 'delay'}
+    row = data['rows'][3]
+    assert row['model_mass'] == ident['values']['mass']
+    assert row['model_friction_viscous'] == max(0.0, ident['values']['viscous'])
+    assert data['rows'][4]['observer_bandwidth'] > 0.0
+    holds = data['hold']['runs']
+    assert [(h['track'], h['mode']) for h in holds] == [('bay', 'torque'), ('bay', 'cmd_vel')]
+    assert all(math.isfinite(h['pos_max_m']) for h in holds)

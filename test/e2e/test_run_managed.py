@@ -1,0 +1,52 @@
+"""smc-tracker run --managed: the lifecycle controller, configured and activated by the run."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+import subprocess
+import sys
+
+import pytest
+from ros_helpers import claim_domain, ros_env
+from smc_tracker.errors import BadInputError
+from smc_tracker.tools import run_graph
+
+pytestmark = pytest.mark.ros
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _run(tmp_path: Path, name: str, domain: int, extra: list[str]) -> dict[str, object]:
+    out = tmp_path / f'{name}.json'
+    proc = subprocess.run(
+        [sys.executable, '-m', 'smc_tracker.tools.cli', 'run', '--lockstep', '--duration',
+         '1', '--domain-id', str(domain), '--bag', str(tmp_path / name), '--json', str(out),
+         '--quiet', *extra],
+        cwd=ROOT, env={**os.environ, **ros_env(domain)}, capture_output=True, text=True,
+        timeout=240)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    return dict(json.loads(out.read_text()))
+
+
+@pytest.mark.load_tolerant   # two lockstep runs
+def test_run_managed_equals_the_plain_run(tmp_path: Path) -> None:
+    with claim_domain() as domain:
+        plain = _run(tmp_path, 'plain', domain, [])
+        managed = _run(tmp_path, 'managed', domain, ['--managed'])
+    assert managed == plain      # lockstep: the same run, step for step
+    log = tmp_path / 'managed_logs' / 'smc_controller.log'
+    assert 'managed: active' in log.read_text()
+    assert 'managed: active' not in (tmp_path / 'plain_logs' / 'smc_controller.log').read_text()
+
+
+def test_managed_is_refused_with_robots() -> None:
+    import argparse
+    parser = argparse.ArgumentParser()
+    run_graph.add_arguments(parser)
+    args = parser.parse_args(['--managed', '--robots', '2'])
+    with pytest.raises(BadInputError, match='--managed starts one robot'):
+        run_graph.node_overrides(args)
+    args = parser.parse_args(['--managed'])
+    assert run_graph.node_overrides(args)['smc_controller']['managed'] is True

@@ -1,0 +1,160 @@
+"""
+``smc-tracker replay``: republish over DDS (checked by a subscriber), and re-evaluation.
+
+The republish test runs replay as a separate process on a private domain
+(a claimed ROS_DOMAIN_ID, localhost discovery only) and subscribes, raw, to every
+topic of the bag from this process.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+import subprocess
+import sys
+import time
+from typing import Any
+
+import bagfactory as bf
+import numpy as np
+import pytest
+
+from smc_tracker.tools import bagio
+from smc_tracker.tools.cli import main as cli_main
+from smc_tracker.tools.replay import reevaluate
+
+pytestmark = pytest.mark.ros  # every test here talks over rclpy/DDS
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _replay_bag(path: Path) -> list[tuple[str, str, int, Any]]:
+    """Every 300 ms: odometry, the reference 100 ms later, /battery 200 ms later; 3 s."""
+    run, _ = bf.simulated_run(duration=3.0, dt=0.3)
+    msgs = []
+    for k in range(len(run.t)):
+        ns = bf.T0_NS + k * 300_000_000
+        msgs.append(('/odom', 'nav_msgs/msg/Odometry', ns,
+                     bf.odom_msg(ns, *(float(c) for c in run.state[k]))))
+        msgs.append(('/reference', 'trajectory_msgs/msg/MultiDOFJointTrajectory', ns + 100_000_000,
+                     bf.reference_msg(ns, 0.3 * k, run.ref[k])))
+        msgs.append(('/battery', 'std_msgs/msg/Float64MultiArray', ns + 200_000_000,
+                     bf.array_msg([12.0 - 0.01 * k])))
+    bf.write_bag(path, msgs, 'mcap')
+    return sorted(msgs, key=lambda m: m[2])
+
+
+def test_replay_publishes_same_messages_with_recorded_timing(
+        tmp_path: Path, ros_domain: int) -> None:
+    import rclpy
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    msgs = _replay_bag(tmp_path / 'bag')
+    expect = [(topic, bf.TS.serialize_cdr(m, typ), ns) for topic, typ, ns, m in msgs]
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain),
+               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get('PYTHONPATH', ''))
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=ros_domain)
+    got: list[tuple[str, bytes, float, float]] = []
+    try:
+        node = rclpy.create_node('replay_test_listener', context=ctx)
+        from nav_msgs.msg import Odometry
+        from std_msgs.msg import Float64MultiArray
+        from trajectory_msgs.msg import MultiDOFJointTrajectory
+        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+
+        def listener(topic: str) -> Any:
+            def callback(raw: bytes, info: Any) -> None:
+                got.append((topic, raw, 1e-9 * info['source_timestamp'],
+                            1e-9 * info['received_timestamp']))
+            return callback
+
+        for topic, cls in (('/odom', Odometry), ('/reference', MultiDOFJointTrajectory),
+                           ('/battery', Float64MultiArray)):
+            node.create_subscription(cls, topic, listener(topic), qos, raw=True)
+        proc = subprocess.Popen(
+            [sys.executable, '-m', 'smc_tracker.tools.cli', 'replay', str(tmp_path / 'bag'),
+             '--rate', '1', '--wait-for-subscribers', '20'],
+            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        from rclpy.executors import SingleThreadedExecutor
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        deadline = time.monotonic() + 40.0
+        while time.monotonic() < deadline and (proc.poll() is None or len(got) < len(expect)):
+            ex.spin_once(timeout_sec=0.002)
+            if proc.poll() is not None and len(got) >= len(expect):
+                break
+        out, err = proc.communicate(timeout=20)
+        assert proc.returncode == 0, err
+    finally:
+        rclpy.shutdown(context=ctx)
+    assert 'published %d messages' % len(expect) in out
+    assert len(got) == len(expect)
+    assert [(t, bytes(raw)) for t, raw, _, _ in got] == [(t, raw) for t, raw, _ in expect]
+    rec_gap = np.diff([ns for _, _, ns in expect]) * 1e-9
+    assert rec_gap.min() > 0.004  # the bag has no simultaneous messages
+    # publish times as the subscriber's DDS reader reports them (source timestamps)
+    pub_gap = np.diff([ts for _, _, ts, _ in got])
+    rel = np.abs(pub_gap - rec_gap) / rec_gap
+    # arrival times at the subscriber (include this process's scheduling on a shared CPU)
+    arr_gap = np.diff([tr for _, _, _, tr in got])
+    rel_arr = np.abs(arr_gap - rec_gap) / rec_gap
+    print(f'{len(got)} messages; recorded gaps {rec_gap.min():.4f}..{rec_gap.max():.4f} s; '
+          f'publish-gap relative error median {np.median(rel):.4f} max {rel.max():.4f}; '
+          f'arrival-gap relative error median {np.median(rel_arr):.4f} max {rel_arr.max():.4f}')
+    assert rel.max() < 0.10
+    assert np.median(rel_arr) < 0.10
+    span = got[-1][2] - got[0][2]
+    assert abs(span - (expect[-1][2] - expect[0][2]) * 1e-9) < 0.01
+
+
+@pytest.fixture(scope='module')
+def sign_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Return a bag of a run recorded with the sign law (18)."""
+    run, _ = bf.simulated_run(law='sign', duration=1.5, dt=0.005)
+    return bf.write_bag(tmp_path_factory.mktemp('re') / 'sign', bf.run_messages(run), 'sqlite3')
+
+
+def test_reevaluate_same_law_is_zero(sign_bag: Path) -> None:
+    from smc_tracker.core.controllers import ControllerParams
+    run = bagio.read_run(sign_bag)
+    rep = reevaluate(run, ControllerParams(law='sign', dt=0.005), tolerance=1e-6)
+    assert rep['compared_with'] == '/controller_state'
+    assert rep['steps'] == len(run.state)
+    for name in ('tau_r', 'tau_l', 'u1', 'u2', 's1', 's2'):
+        assert rep['signals'][name]['max_abs'] < 1e-9, name
+        assert rep['signals'][name]['first_over_tolerance_s'] is None
+
+
+def test_reevaluate_other_law_differs(sign_bag: Path) -> None:
+    from smc_tracker.core.controllers import ControllerParams
+    run = bagio.read_run(sign_bag)
+    rep = reevaluate(run, ControllerParams(law='proposed', dt=0.005), tolerance=1e-6)
+    assert rep['signals']['tau_r']['max_abs'] > 0.1
+    # both laws ask more than tau_max = 1.8 N m while the robot accelerates towards the 5 m/s
+    # reference from rest (0.185 s): cut to the same torques there, they differ after it
+    assert 0.0 < rep['signals']['tau_r']['first_over_tolerance_s'] < 0.25
+    # the surfaces are the same function of the state: s1 agrees even under another law
+    assert rep['signals']['s1']['max_abs'] < 1e-9
+
+
+def test_reevaluate_without_controller_state_uses_torques(tmp_path: Path) -> None:
+    run, _ = bf.simulated_run(law='power', duration=1.0, dt=0.005)
+    bag = bf.write_bag(tmp_path / 'nostate', bf.run_messages(run, state=False), 'mcap')
+    rc = cli_main(['replay', str(bag), '--reevaluate', '--law', 'power', '--json',
+                   str(tmp_path / 're.json')])
+    assert rc == 0
+    import json
+    rep = json.loads((tmp_path / 're.json').read_text())
+    assert rep['compared_with'] == '/wheel_torques'
+    assert rep['signals']['tau_l']['max_abs'] < 1e-9
+    rc = cli_main(['replay', str(bag), '--reevaluate', '--law', 'sign', '--json',
+                   str(tmp_path / 're2.json')])
+    rep = json.loads((tmp_path / 're2.json').read_text())
+    assert rep['signals']['tau_l']['max_abs'] > 0.01
+
+
+def test_replay_bad_rate_is_exit_code_2(sign_bag: Path, capsys: pytest.CaptureFixture) -> None:
+    assert cli_main(['replay', str(sign_bag), '--rate', '0']) == 2
+    assert '--rate' in capsys.readouterr().err
