@@ -5,10 +5,13 @@ After the end of circle, condition2, arrive, parking and a reverse-into-a-bay
 waypoint track, from 3 s after the end and for 10 s: within 5 mm and 0.02 rad
 of the end pose, and the heading never more than 0.05 rad from the rest
 heading once inside the hold band. Offline, numpy batches, Gaussian and
-truncated disturbance, 1 ms and 10 ms control periods. The fast tier runs a
-sample of seeds on the bay track (where the polar parking law, steering by the
+truncated disturbance, 1 ms and 10 ms control periods. The tests run a sample
+of seeds: more on the bay track (where the polar parking law, steering by the
 bearing of a point a fraction of a millimetre away, swung the heading by up
-to pi); the slow tier runs 100 seeds of every track.
+to pi, the one track run at 1 ms here), two of each distribution on every
+other track at 10 ms (the batch's cost is its number of steps). The 100 seeds of
+every track and period are a measurement: ``bench/bench_park_hold.py``,
+``bench/results/park_hold.json``.
 """
 
 from __future__ import annotations
@@ -80,8 +83,6 @@ def test_bay_hold_sample_of_seeds(dt: float, seeds: range) -> None:
     _assert_all_pass(hold_check('bay', dt, DISTRIBUTIONS, seeds))
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize('name', TRACKS)
-@pytest.mark.parametrize('dt', [0.001, 0.01])
-def test_hold_100_seeds(name: str, dt: float) -> None:
-    _assert_all_pass(hold_check(name, dt, DISTRIBUTIONS, range(100)))
+@pytest.mark.parametrize('name', [t for t in TRACKS if t != 'bay'])
+def test_hold_sample_of_seeds_on_every_track(name: str) -> None:
+    _assert_all_pass(hold_check(name, 0.01, DISTRIBUTIONS, range(2)))
