@@ -39,8 +39,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import common  # type: ignore[import-not-found]  # noqa: E402
 import numpy as np  # noqa: E402
 
+from smc_tracker.bag.access import make_typestore, open_reader  # noqa: E402
 from smc_tracker.interface import STAMP_LABEL  # noqa: E402
-from smc_tracker.tools.bagio import make_typestore, open_reader  # noqa: E402
 
 REPO = common.REPO
 DEFAULT_CONFIGS = ['docs/figures_tuning/smc_delays01/tuned.yaml',

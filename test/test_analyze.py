@@ -15,8 +15,8 @@ import bagfactory as bf
 import pytest
 
 from smc_tracker.core.metrics import METRIC_KEYS, metrics_of_run, SEGMENT_KEYS
-from smc_tracker.tools.analyze import json_metrics
 from smc_tracker.tools.cli import main as cli_main
+from smc_tracker.tools.simulate_cmd import json_metrics
 
 ROOT = Path(__file__).resolve().parents[1]
 

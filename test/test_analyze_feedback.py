@@ -8,17 +8,17 @@ from pathlib import Path
 import bagfactory as bf
 import numpy as np
 import pytest
+from smc_tracker.analysis.feedback import feedback_summary, format_feedback
+from smc_tracker.bag.run_data import RunData
 from smc_tracker.interface import CONTROLLER_STATE_FIELDS
-from smc_tracker.tools import bagio
-from smc_tracker.tools.analyze import feedback_summary, format_feedback
 from smc_tracker.tools.cli import main as cli_main
 
 
-def _run(rows: list[dict[str, float]]) -> bagio.RunData:
+def _run(rows: list[dict[str, float]]) -> RunData:
     state = np.array([[r.get(f, 0.0) for f in CONTROLLER_STATE_FIELDS] for r in rows])
-    return bagio.RunData(path='x', storage='mcap', topics={}, counts={}, odom_topic='odom',
-                         reference_topic='reference', state_topic='controller_state',
-                         state_fields=CONTROLLER_STATE_FIELDS, state=state, t0=10.0)
+    return RunData(path='x', storage='mcap', topics={}, counts={}, odom_topic='odom',
+                   reference_topic='reference', state_topic='controller_state',
+                   state_fields=CONTROLLER_STATE_FIELDS, state=state, t0=10.0)
 
 
 def test_feedback_summary_by_hand() -> None:

@@ -30,11 +30,11 @@ from typing import Any
 
 import numpy as np
 import pytest
+from smc_tracker.analysis.bags import analyze_bags
 from smc_tracker.core.disturbance import DisturbanceParams
 from smc_tracker.core.metrics import METRIC_KEYS, metrics_of_run, SEGMENT_KEYS
 from smc_tracker.core.simulate import RunSpec, simulate
 from smc_tracker.params import load_config
-from smc_tracker.tools import analyze
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / 'config' / 'smc_tracker.yaml'
@@ -91,7 +91,7 @@ def test_analyze_lockstep_equals_offline(tmp_path: Path, ros_domain: int) -> Non
     k_steps = int(round(DURATION / cfg.dt))
 
     # the same control steps: t = stamp - t0 = k dt, k < K (as offline)
-    res = analyze.analyze_bags([str(bag)], duration=DURATION)[0]
+    res = analyze_bags([str(bag)], duration=DURATION)[0]
     t = res['series'].t
     rd = res['run']
     st_t = rd.state_field('t') if rd.has_state and 't' in rd.state_fields else None
@@ -121,7 +121,8 @@ def test_analyze_lockstep_equals_offline(tmp_path: Path, ros_domain: int) -> Non
 
 def _synthetic_run(n: int = 50, dt: float = 0.01) -> Any:
     """Build the RunData of n steps k dt and 3 later 'waiting' controller_state rows at t = 0."""
-    from smc_tracker.tools.bagio import CONTROLLER_STATE_FIELDS, RunData
+    from smc_tracker.bag.run_data import RunData
+    from smc_tracker.interface import CONTROLLER_STATE_FIELDS
     t = np.arange(n) * dt
     pose = np.column_stack([t, 0.1 + 0 * t, 0 * t])
     ref = np.column_stack([t + 0.05, 0 * t, 0 * t])
@@ -142,7 +143,8 @@ def _synthetic_run(n: int = 50, dt: float = 0.01) -> Any:
 
 
 def test_trim_is_half_open_and_waiting_rows_answer_nothing() -> None:
-    from smc_tracker.tools.bagio import aligned_series, trim_run
+    from smc_tracker.analysis.align import aligned_series
+    from smc_tracker.bag.run_data import trim_run
     run = _synthetic_run()
     s = aligned_series(run)
     assert len(s['t']) == 50
@@ -156,7 +158,7 @@ def test_trim_is_half_open_and_waiting_rows_answer_nothing() -> None:
 
 
 def test_rows_block_grows_past_the_declared_count() -> None:
-    from smc_tracker.tools.bagio import _Rows
+    from smc_tracker.bag.read import _Rows
     rows = _Rows(3, capacity=2)
     for i in range(100):
         rows.append((i, 2 * i, 3 * i))

@@ -20,12 +20,13 @@ from pathlib import Path
 from bagfactory import odom_msg, reference_msg, run_messages, T0_NS, trajectory_msg, write_bag
 import numpy as np
 import pytest
+from smc_tracker.analysis.bags import analyze_bags
+from smc_tracker.bag.read import read_run
+from smc_tracker.bag.reference import stream_rows
 from smc_tracker.core.controllers import ControllerParams
 from smc_tracker.core.references import Circle
 from smc_tracker.core.simulate import RunSpec, simulate_one
 from smc_tracker.core.trajectory import from_reference
-from smc_tracker.tools import bagio
-from smc_tracker.tools.analyze import analyze_bags
 
 DT = 0.02          # [s] odometry and control period (a 50 Hz robot)
 DURATION = 4.0     # [s]
@@ -102,7 +103,7 @@ def test_stream_rows_take_a_point_of_the_same_stamp_and_do_not_bridge_a_moved_st
         pts.append((stamp, r.x, r.y, r.theta, r.v, r.w, r.a, r.alpha, tfs))
         del j
     ra = np.array(pts)
-    rows = bagio._stream_rows(ra, np.array([0.99, 1.01, 1.015, 1.025, 1.04]))
+    rows = stream_rows(ra, np.array([0.99, 1.01, 1.015, 1.025, 1.04]))
     assert rows[:, 0].tolist() == [1.01, 1.015, 1.025, 1.03]   # none before the first point
     np.testing.assert_array_equal(rows[0], ra[1])              # the point of the same stamp
     mid = TRAJ.sample(0.515)
@@ -116,11 +117,11 @@ def test_stream_rows_take_a_point_of_the_same_stamp_and_do_not_bridge_a_moved_st
 
 def test_replay_reevaluates_on_the_same_reference(tmp_path: Path) -> None:
     """``replay --reevaluate`` of the stream bag: the controller's s1, s2, u as recorded."""
-    from smc_tracker.tools.replay import reevaluate
+    from smc_tracker.analysis.reevaluate import reevaluate
     run, prm = _run()
     state = [m for m in run_messages(run, state=True, command=False) if m[0] != '/reference']
     bag = write_bag(tmp_path / 'stream_and_state', state + _stream())
-    data = bagio.read_run(str(bag))
+    data = read_run(str(bag))
     assert data.reference_source.startswith('/reference (point stream')
     rep = reevaluate(data, prm)
     assert rep['steps'] == run.steps

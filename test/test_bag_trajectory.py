@@ -18,9 +18,10 @@ from bagfactory import (array_msg, odom_msg, reference_msg, simulated_run, T0_NS
                         trajectory_msg, write_bag)
 import numpy as np
 import pytest
+from smc_tracker.analysis.align import aligned_series
+from smc_tracker.bag.read import read_run
 from smc_tracker.core.references import condition2
 from smc_tracker.core.trajectory import from_reference
-from smc_tracker.tools import bagio
 
 LAG = 0.005  # [s] the point stream's lag
 
@@ -53,24 +54,24 @@ def _bag(tmp_path: Path, with_trajectory: bool) -> tuple[Path, dict]:
 
 def test_recorded_trajectory_is_evaluated_at_each_odometry_stamp(tmp_path: Path) -> None:
     bag, run = _bag(tmp_path, True)
-    rd = bagio.read_run(bag)
+    rd = read_run(bag)
     assert rd.reference_source.startswith('/active_trajectory (1 trajectory message(s)')
-    s = bagio.aligned_series(rd)
+    s = aligned_series(rd)
     n = len(s['t'])
     # the same errors as the simulation that made the run (it sampled condition 2 exactly)
     assert np.max(np.abs(s['xe'] - run.signal('xe')[:n])) < 1e-9
     assert np.max(np.abs(s['ye'] - run.signal('ye')[:n])) < 1e-9
     # read from the (late) points instead: the lag shows, about v_r * LAG = 5 m/s * 5 ms
-    pts = bagio.read_run(bag, trajectory=None)
+    pts = read_run(bag, trajectory=None)
     assert pts.reference_source.startswith('/reference (point stream')
-    sp = bagio.aligned_series(pts)
+    sp = aligned_series(pts)
     lagged = np.hypot(sp['xr'] - s['xr'], sp['yr'] - s['yr'])
     assert np.median(lagged[10:]) == pytest.approx(5.0 * LAG, rel=1e-3)
 
 
 def test_a_bag_without_trajectory_uses_the_points(tmp_path: Path) -> None:
     bag, _run = _bag(tmp_path, False)
-    rd = bagio.read_run(bag)
+    rd = read_run(bag)
     assert rd.reference_source.startswith('/reference (point stream')
 
 

@@ -11,8 +11,12 @@ import bagfactory as bf
 import numpy as np
 import pytest
 
+from smc_tracker.analysis.align import aligned_series
+from smc_tracker.analysis.metrics import metrics_from_run
+from smc_tracker.bag.access import match_topic
+from smc_tracker.bag.read import read_run
 from smc_tracker.core.metrics import METRIC_KEYS, metrics_of_run, SEGMENT_KEYS
-from smc_tracker.tools import bagio
+from smc_tracker.interface import CONTROLLER_STATE_FIELDS
 
 
 def _close(a: Any, b: Any) -> bool:
@@ -37,20 +41,20 @@ def bags(sim: tuple[dict[str, Any], Any], tmp_path_factory: pytest.TempPathFacto
 
 
 def test_sqlite3_and_mcap_read_identically(bags: dict[str, Path]) -> None:
-    a, b = bagio.read_run(bags['sqlite3']), bagio.read_run(bags['mcap'])
+    a, b = read_run(bags['sqlite3']), read_run(bags['mcap'])
     assert (a.storage, b.storage) == ('sqlite3', 'mcap')
     for name in ('odom_t', 'odom_pose', 'odom_twist', 'ref_t', 'ref_pose', 'ref_vel',
                  'ref_accel', 'state', 'command_t', 'command'):
         assert np.array_equal(getattr(a, name), getattr(b, name)), name
     assert a.counts == b.counts
-    assert bagio.metrics_from_run(a) == bagio.metrics_from_run(b)
+    assert metrics_from_run(a) == metrics_from_run(b)
 
 
 def test_bag_metrics_equal_offline_metrics(sim: tuple[dict[str, Any], Any],
                                            bags: dict[str, Path]) -> None:
     run, _ = sim
     want = metrics_of_run(run)
-    got = bagio.metrics_from_run(bagio.read_run(bags['mcap']))
+    got = metrics_from_run(read_run(bags['mcap']))
     assert set(got) == set(METRIC_KEYS + SEGMENT_KEYS)
     for k in METRIC_KEYS:
         assert _close(got[k], want[k]), (k, got[k], want[k])
@@ -61,22 +65,22 @@ def test_bag_metrics_equal_offline_metrics(sim: tuple[dict[str, Any], Any],
 def test_counts_and_times_of_the_run(sim: tuple[dict[str, Any], Any],
                                      bags: dict[str, Path]) -> None:
     run, _ = sim
-    r = bagio.read_run(bags['sqlite3'])
+    r = read_run(bags['sqlite3'])
     assert len(r.odom_t) == len(run.t)
     assert len(r.state) == len(run.signal('s1'))
     assert r.t0 == pytest.approx(bf.T0_NS * 1e-9)
     assert np.allclose(r.odom_t - r.t0, run.t, atol=1e-9)
     assert np.allclose(r.odom_pose[:, :2], run.state[:, :2])
-    assert r.state_fields == bagio.CONTROLLER_STATE_FIELDS
+    assert r.state_fields == CONTROLLER_STATE_FIELDS
     assert np.allclose(r.command, np.column_stack([run.signal('tau_r'), run.signal('tau_l')]))
 
 
 def test_recomputed_surfaces_match_recorded(bags: dict[str, Path],
                                             sim: tuple[dict[str, Any], Any]) -> None:
     run, prm = sim
-    r = bagio.read_run(bags['sqlite3'], state=None)
+    r = read_run(bags['sqlite3'], state=None)
     assert not r.has_state
-    s = bagio.aligned_series(r, prm)
+    s = aligned_series(r, prm)
     assert s['source'] == 'recomputed'
     k = len(run.signal('s1'))
     for name in ('s1', 's2', 'u1', 'u2'):
@@ -89,13 +93,13 @@ def test_extra_and_renamed_topics(sim: tuple[dict[str, Any], Any], tmp_path: Pat
              'controller_state': '/robot1/controller_state', 'wheel_torques': '/robot1/tq'}
     msgs = bf.run_messages(run, names) + bf.extra_messages(2.0)
     bag = bf.write_bag(tmp_path / 'renamed', msgs, 'mcap')
-    r = bagio.read_run(bag, reference='ref_traj', command='tq')
+    r = read_run(bag, reference='ref_traj', command='tq')
     assert r.odom_topic == '/robot1/odom'  # relative 'odom' matched the namespaced topic
     assert r.reference_topic == '/planner/ref_traj'
     assert r.command_topic == '/robot1/tq'
     assert '/rosout' in r.topics and '/rosout' not in r.counts
     want = metrics_of_run(run)
-    got = bagio.metrics_from_run(r)
+    got = metrics_from_run(r)
     for k in METRIC_KEYS:
         assert _close(got[k], want[k]), k
 
@@ -104,7 +108,7 @@ def test_missing_odometry_lists_topics(sim: tuple[dict[str, Any], Any], tmp_path
     msgs = [m for m in bf.run_messages(sim[0]) if m[0] != '/odom'] + bf.extra_messages(1.0)
     bag = bf.write_bag(tmp_path / 'noodom', msgs, 'sqlite3')
     with pytest.raises(ValueError, match='no odometry topic') as exc:
-        bagio.read_run(bag)
+        read_run(bag)
     text = str(exc.value)
     for topic in ('/reference', '/controller_state', '/rosout', '/tf', '/battery'):
         assert topic in text
@@ -118,7 +122,7 @@ def test_truncated_bag_says_what_was_read(bags: dict[str, Path], tmp_path: Path,
     shutil.copytree(bags[storage], bag)
     bf.truncate(bag, fraction)
     with pytest.raises(ValueError, match='truncated or corrupt') as exc:
-        bagio.read_run(bag)
+        read_run(bag)
     text = str(exc.value)
     assert str(bag) in text
     assert 'what could be read' in text and '/odom: ' in text
@@ -134,45 +138,45 @@ def test_corrupt_bag_is_an_error(bags: dict[str, Path], tmp_path: Path) -> None:
         data[n:n + 4000] = bytes([0xA5]) * 4000
         f.write_bytes(bytes(data))
         with pytest.raises(ValueError, match='truncated or corrupt'):
-            bagio.read_run(bag)
+            read_run(bag)
 
 
 def test_not_a_bag(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match='does not exist'):
-        bagio.read_run(tmp_path / 'nothing')
+        read_run(tmp_path / 'nothing')
     (tmp_path / 'empty').mkdir()
     with pytest.raises(ValueError, match='no metadata.yaml'):
-        bagio.read_run(tmp_path / 'empty')
+        read_run(tmp_path / 'empty')
 
 
 def test_storage_file_without_metadata(bags: dict[str, Path], tmp_path: Path) -> None:
     bag = tmp_path / 'nometa'
     shutil.copytree(bags['mcap'], bag)
     (bag / 'metadata.yaml').unlink()
-    r = bagio.read_run(bag)
-    assert len(r.odom_t) == len(bagio.read_run(bags['mcap']).odom_t)
+    r = read_run(bag)
+    assert len(r.odom_t) == len(read_run(bags['mcap']).odom_t)
 
 
 def test_match_topic() -> None:
     topics = ['/odom', '/robot1/odom_filtered', '/a/reference', '/b/reference', '/rosout']
-    assert bagio.match_topic('odom', topics) == '/odom'
-    assert bagio.match_topic('/odom', topics) == '/odom'
-    assert bagio.match_topic('odom_filtered', topics) == '/robot1/odom_filtered'
-    assert bagio.match_topic('/odom_filtered', topics) is None
-    assert bagio.match_topic('cmd_vel', topics) is None
+    assert match_topic('odom', topics) == '/odom'
+    assert match_topic('/odom', topics) == '/odom'
+    assert match_topic('odom_filtered', topics) == '/robot1/odom_filtered'
+    assert match_topic('/odom_filtered', topics) is None
+    assert match_topic('cmd_vel', topics) is None
     with pytest.raises(ValueError, match='ambiguous'):
-        bagio.match_topic('reference', topics)
-    assert bagio.match_topic('a/reference', topics) == '/a/reference'
+        match_topic('reference', topics)
+    assert match_topic('a/reference', topics) == '/a/reference'
 
 
 @pytest.mark.parametrize('storage', ['sqlite3', 'mcap'])
 def test_salvage_reads_the_intact_prefix(bags: dict[str, Path], tmp_path: Path,
                                          storage: str) -> None:
-    full = bagio.read_run(bags[storage])
+    full = read_run(bags[storage])
     bag = tmp_path / 'cut'
     shutil.copytree(bags[storage], bag)
     bf.truncate(bag, 0.6)
-    part = bagio.read_run(bag, allow_salvage=True)
+    part = read_run(bag, allow_salvage=True)
     n = len(part.odom_t)
     assert 0.3 * len(full.odom_t) < n < len(full.odom_t)
     assert np.array_equal(part.odom_t, full.odom_t[:n])
@@ -196,9 +200,9 @@ def test_a_resent_stamp_is_read_once_the_first_kept(sim: tuple[dict[str, Any], A
            ('/reference', 'trajectory_msgs/msg/MultiDOFJointTrajectory',
             ns0 + 1_000_000_000 + 8, first['/reference'])]
     bag = bf.write_bag(tmp_path / 'resent', msgs + dup, 'mcap')
-    got, want = bagio.read_run(bag), bagio.read_run(bags['mcap'])
+    got, want = read_run(bag), read_run(bags['mcap'])
     assert got.counts['/odom'] == want.counts['/odom'] + 1   # the copy is in the bag
     assert np.array_equal(got.odom_t, want.odom_t)
     assert np.array_equal(got.odom_pose, want.odom_pose)
     assert np.array_equal(got.ref_t, want.ref_t)
-    assert bagio.metrics_from_run(got) == bagio.metrics_from_run(want)
+    assert metrics_from_run(got) == metrics_from_run(want)

@@ -28,11 +28,11 @@ from typing import Any
 import numpy as np
 import pytest
 from rosbags.rosbag2 import Reader
+from smc_tracker.analysis.align import aligned_series
 from smc_tracker.core.metrics import METRIC_KEYS, SEGMENT_KEYS
 from smc_tracker.core.simulate import RunSpec, simulate
 from smc_tracker.interface import CONTROLLER_STATE_FIELDS
 from smc_tracker.params import load_config
-from smc_tracker.tools.bagio import aligned_series
 from smc_tracker.tools.run_graph import read_bag_run
 
 ROOT = Path(__file__).resolve().parents[1]

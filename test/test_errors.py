@@ -7,8 +7,9 @@ import re
 
 import pytest
 
+from smc_tracker.bag.read import read_run
 from smc_tracker.errors import BadBagError, BadConfigError, BadInputError, SmcTrackerError
-from smc_tracker.tools import bagio, cli, simulate_cmd
+from smc_tracker.tools import cli, simulate_cmd
 from smc_tracker.tools.options import parse_pose
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -25,11 +26,11 @@ def test_the_tools_raise_the_class_of_the_failure(tmp_path: Path) -> None:
     with pytest.raises(BadInputError, match='--initial-pose'):
         parse_pose('1,2')
     with pytest.raises(BadBagError, match='does not exist'):
-        bagio.read_run(tmp_path / 'nobag')
+        read_run(tmp_path / 'nobag')
     junk = tmp_path / 'junk.mcap'
     junk.write_bytes(b'not a bag at all')
     with pytest.raises(BadBagError, match='junk.mcap'):
-        bagio.read_run(junk)
+        read_run(junk)
     bad = tmp_path / 'bad.yaml'
     bad.write_text('smc_controller:\n  ros__parameters:\n    k1: -1.0\n')
     with pytest.raises(BadConfigError, match='k1'):
@@ -92,7 +93,7 @@ def test_every_broad_except_says_why() -> None:
 
 def test_a_bag_whose_odometry_step_is_no_control_period_is_a_bad_bag() -> None:
     from smc_tracker.core.controllers import ControllerParams
-    from smc_tracker.tools.analyze import _with_bag_period
-    assert _with_bag_period(ControllerParams(), 0.02, 'b').dt == 0.02
+    from smc_tracker.analysis.bags import with_bag_period
+    assert with_bag_period(ControllerParams(), 0.02, 'b').dt == 0.02
     with pytest.raises(BadBagError, match="bag 'b'.*--dt"):
-        _with_bag_period(ControllerParams(), 5.0, 'b')
+        with_bag_period(ControllerParams(), 5.0, 'b')

@@ -7,14 +7,14 @@ from pathlib import Path
 
 import pytest
 from smc_tracker import interface as ifc
-from smc_tracker.tools import bagio
+from smc_tracker.bag import read
 
 REPO = Path(__file__).resolve().parents[1]
 
 
 def test_bag_reader_uses_the_interface_layout() -> None:
-    assert bagio.CONTROLLER_STATE_FIELDS is ifc.CONTROLLER_STATE_FIELDS
-    assert bagio.COMMAND_TOPICS == (ifc.WHEEL_TORQUES, ifc.CMD_VEL)
+    assert read.CONTROLLER_STATE_FIELDS is ifc.CONTROLLER_STATE_FIELDS
+    assert read.COMMAND_TOPICS == (ifc.WHEEL_TORQUES, ifc.CMD_VEL)
     assert ifc.CONTROLLER_STATE_LABEL.split(',') == list(ifc.CONTROLLER_STATE_FIELDS)
     assert len(set(ifc.CONTROLLER_STATE_FIELDS)) == len(ifc.CONTROLLER_STATE_FIELDS)
     assert set(ifc.STATUS_TEXT) == set(range(len(ifc.STATUS_TEXT)))

@@ -20,9 +20,9 @@ import sys
 import numpy as np
 import pytest
 from rosbags.rosbag2 import Reader
+from smc_tracker.analysis.align import aligned_series
 from smc_tracker.core.references import Circle
 from smc_tracker.params import load_config
-from smc_tracker.tools.bagio import aligned_series
 from smc_tracker.tools.run_graph import read_bag_run
 
 ROOT = Path(__file__).resolve().parents[1]

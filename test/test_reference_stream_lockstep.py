@@ -28,10 +28,10 @@ from ros_helpers import (claim_domain, CONFIG, start_node, stop_node, TestGraph,
                          wait_for_controller)
 from rosbags.rosbag2 import StoragePlugin, Writer
 from smc_tracker import interface as ifc
+from smc_tracker.analysis.bags import analyze_bags
 from smc_tracker.core.model import posture_error
 from smc_tracker.core.ops import SCALAR
 from smc_tracker.ros import conversions as cv
-from smc_tracker.tools.analyze import analyze_bags
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 

@@ -19,9 +19,9 @@ import bagfactory as bf
 import numpy as np
 import pytest
 
-from smc_tracker.tools import bagio
+from smc_tracker.analysis.reevaluate import reevaluate
+from smc_tracker.bag.read import read_run
 from smc_tracker.tools.cli import main as cli_main
-from smc_tracker.tools.replay import reevaluate
 
 pytestmark = pytest.mark.ros  # every test here talks over rclpy/DDS
 
@@ -118,7 +118,7 @@ def sign_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def test_reevaluate_same_law_is_zero(sign_bag: Path) -> None:
     from smc_tracker.core.controllers import ControllerParams
-    run = bagio.read_run(sign_bag)
+    run = read_run(sign_bag)
     rep = reevaluate(run, ControllerParams(law='sign', dt=0.005), tolerance=1e-6)
     assert rep['compared_with'] == '/controller_state'
     assert rep['steps'] == len(run.state)
@@ -129,7 +129,7 @@ def test_reevaluate_same_law_is_zero(sign_bag: Path) -> None:
 
 def test_reevaluate_other_law_differs(sign_bag: Path) -> None:
     from smc_tracker.core.controllers import ControllerParams
-    run = bagio.read_run(sign_bag)
+    run = read_run(sign_bag)
     rep = reevaluate(run, ControllerParams(law='proposed', dt=0.005), tolerance=1e-6)
     assert rep['signals']['tau_r']['max_abs'] > 0.1
     # both laws ask more than tau_max = 1.8 N m while the robot accelerates towards the 5 m/s

@@ -8,7 +8,7 @@ A run of K control steps: step k acts at ``t[k]`` on ``state[k]`` and
 
 A simulated run also holds the state the last step leads to: ``t``,
 ``state`` and ``ref`` then have K+1 rows. A recorded run (a bag,
-``tools.bagio.as_sim_run``) has one row per control step: K rows. Either
+``analysis.metrics.as_sim_run``) has one row per control step: K rows. Either
 way :attr:`RunRecord.step_t` is the K step times.
 """
 

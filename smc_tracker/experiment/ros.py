@@ -72,7 +72,7 @@ class RosRun:
     config: Path
     ros: RunMetrics       # from the bag (analyze)
     offline: RunMetrics   # of the offline twin (simulate)
-    series: RunRecord     # the bag's control steps (bagio.as_sim_run)
+    series: RunRecord     # the bag's control steps (as_sim_run)
     steps: int
     source: str
     wall_s: float
@@ -143,7 +143,7 @@ def ros_run(bags: Path, condition: str, case: Case, seed: int, duration: float, 
     The bag is read and measured by the analyze code (``analyze_bags``,
     trimmed to ``duration``: the control steps in [t0, t0 + duration)).
     """
-    from smc_tracker.tools import analyze
+    from smc_tracker.analysis.bags import analyze_bags
     name = f'{condition}-{case.key}-s{seed}'
     bag = bags / name
     if bag.exists():
@@ -170,7 +170,7 @@ def ros_run(bags: Path, condition: str, case: Case, seed: int, duration: float, 
         tail = '\n'.join(log.read_text(errors='replace').splitlines()[-15:])
         msg = f'ROS run {name} failed (exit {proc.returncode}); {log}:\n{tail}'
         raise RuntimeError(msg)
-    res = analyze.analyze_bags([str(bag)], duration=duration, progress=False)[0]
+    res = analyze_bags([str(bag)], duration=duration, progress=False)[0]
     k_steps = int(round(duration / dt))
     if res['samples'] != k_steps:
         msg = (f'ROS run {name}: the bag holds {res["samples"]} control steps in the first '

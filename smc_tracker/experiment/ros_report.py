@@ -90,7 +90,8 @@ def ros_report(runs: Sequence[RosRun], figs: list[tuple[str, str]], command: str
                dt: float, limits_off: bool, domains: Sequence[int], wall: float, base: Path,
                bags: Path) -> str:
     """Markdown of ``experiment --ros``: paper claims, bag vs offline, runs, figures."""
-    from smc_tracker.tools import analyze
+    from smc_tracker.analysis.bags import MeasuredBag
+    from smc_tracker.analysis.report import paper_table
     L: list[str] = []
     ros_wall = sum(r.wall_s for r in runs)
     worst = max_rel_difference(runs)
@@ -114,7 +115,7 @@ def ros_report(runs: Sequence[RosRun], figs: list[tuple[str, str]], command: str
           f'- dt = {dt * 1e3:g} ms (control, integration and reference period); seeds: '
           f'{seeds} (disturbance seeds 0..{seeds - 1}); limits: '
           + ("off (the paper's setting)" if limits_off else "the experiment's (2 g)"),
-          '- measured from each bag by the analyze code (`analyze.analyze_bags(bag, '
+          '- measured from each bag by the analyze code (`analysis.bags.analyze_bags(bag, '
           'duration=D)`, as `smc-tracker analyze BAG --duration D`): the control steps '
           'stamped in [t0, t0 + D), s1, s2, u1, u2 from `controller_state`; the offline twin '
           "of the same parameter file: `simulate(..., backend='scalar', "
@@ -136,11 +137,11 @@ def ros_report(runs: Sequence[RosRun], figs: list[tuple[str, str]], command: str
               'below agrees as lockstep promises.', '']
     c2 = [r for r in runs if r.condition == 'condition2']
     if c2:
-        res: list[analyze.MeasuredBag] = [{'bag': str(r.bag), 'metrics': r.ros} for r in c2]
+        res: list[MeasuredBag] = [{'bag': str(r.bag), 'metrics': r.ros} for r in c2]
         L += ["## Condition 2: the paper's claims beside the bags", '',
-              'The table of `smc-tracker analyze --report` (`analyze.paper_table`) over the '
-              'Condition 2 bags:', '']
-        L += analyze.paper_table(res, [f'{r.label} ({r.case.label})' for r in c2])
+              'The table of `smc-tracker analyze --report` (`analysis.report.paper_table`) '
+              'over the Condition 2 bags:', '']
+        L += paper_table(res, [f'{r.label} ({r.case.label})' for r in c2])
         L += ['', 'Reaching time (first entry of S into the band, the reaching time of '
               'sliding-mode control) from the bags: '
               + ', '.join(f'{r.case.key} seed {r.seed}: '

@@ -34,31 +34,20 @@ import argparse
 import json
 import math
 from pathlib import Path
-from typing import Any, Sequence, TypedDict
+from typing import Any, Sequence
 
-import numpy as np
-
-from smc_tracker.core.controllers import ControllerParams, LAWS
-from smc_tracker.core.metrics import METRIC_KEYS, METRIC_UNITS, Metrics, metrics_of_run
-from smc_tracker.core.records import RunRecord
-from smc_tracker.errors import BadBagError, BadInputError
-from smc_tracker.tools import bagio, options
+from smc_tracker.analysis.bags import analyze_bags, BagResult
+from smc_tracker.analysis.feedback import feedback_summary, format_feedback
+from smc_tracker.analysis.report import describe_bag, format_side_by_side, paper_report
+from smc_tracker.core.controllers import ControllerParams
+from smc_tracker.errors import BadInputError
+from smc_tracker.tools import options
 from smc_tracker.tools.simulate_cmd import json_metrics
 
-__all__ = ['add_arguments', 'main', 'analyze_bags', 'BagResult', 'MeasuredBag',
-           'format_side_by_side',
-           'json_metrics', 'paper_report', 'paper_table', 'PAPER_CLAIMS']
+__all__ = ['add_arguments', 'main', 'controller_params', 'plot_bags']
 
-_UNITS = METRIC_UNITS
 # the option groups of smc_tracker.tools.options this command has
 SHARED = ('controller', 'topics')
-
-# docs/paper.md section 4: Condition 2 claims per reaching law
-PAPER_CLAIMS = {
-    'sign': 'about 6.8 s to converge, severe chattering',
-    'power': 'about 1.0 s, but heading error remains after convergence',
-    'proposed': 'about 1.0 s, no large chattering, no heading error',
-}
 
 
 def add_arguments(parser: argparse.ArgumentParser, shared: bool = True) -> None:
@@ -91,22 +80,6 @@ def add_arguments(parser: argparse.ArgumentParser, shared: bool = True) -> None:
                         help='progress bar on stderr even when it is not a terminal')
 
 
-class MeasuredBag(TypedDict):
-    """A bag and its metrics: what :func:`paper_table` needs of a :class:`BagResult`."""
-
-    bag: str                 # the bag as given
-    metrics: Metrics         # core.metrics of its control steps
-
-
-class BagResult(MeasuredBag):
-    """One bag read and measured (:func:`analyze_bags`)."""
-
-    run: bagio.RunData       # its numbers as read (trimmed to --duration)
-    series: RunRecord        # the control steps (bagio.as_sim_run), K rows
-    source: str              # where s and u come from (``series.source``)
-    samples: int             # K, the control steps measured
-
-
 def controller_params(args: argparse.Namespace) -> ControllerParams:
     """Build the ControllerParams of ``--config``, then ``--controller`` / ``--law`` over it."""
     prm = ControllerParams()
@@ -126,23 +99,6 @@ def controller_params(args: argparse.Namespace) -> ControllerParams:
         raise BadInputError(msg) from None
 
 
-def bag_period(run: bagio.RunData) -> float | None:
-    """Median odometry step [s] of a bag (None with fewer than two samples)."""
-    steps = np.diff(run.odom_t)
-    steps = steps[steps > 0]
-    return float(np.median(steps)) if len(steps) else None
-
-
-def _with_bag_period(prm: ControllerParams, period: float, bag: str) -> ControllerParams:
-    """Return ``prm`` at the control period of a bag (BadBagError when it is not one)."""
-    try:
-        return prm.with_(dt=period)
-    except ValueError as exc:  # ControllerParams refuses the median odometry step
-        msg = (f'bag {bag!r}: its odometry step {period:g} s is no control period ({exc}); '
-               'give --dt')
-        raise BadBagError(msg) from None
-
-
 def _labels(bags: Sequence[str], labels: Sequence[str] | None) -> list[str]:
     if labels:
         if len(labels) != len(bags):
@@ -153,121 +109,6 @@ def _labels(bags: Sequence[str], labels: Sequence[str] | None) -> list[str]:
     if len(set(names)) < len(names):
         names = [str(b) for b in bags]
     return names
-
-
-def analyze_bags(bags: Sequence[str], odom: str = 'odom', reference: str = 'reference',
-                 command: str | None = None, state: str | None = 'controller_state',
-                 params: ControllerParams | None = None,
-                 progress: bool | None = None, salvage: bool = False,
-                 auto_dt: bool = True, duration: float | None = None) -> list[BagResult]:
-    """
-    Read and measure each bag; one :class:`BagResult` per bag.
-
-    ``auto_dt``: when s and u are recomputed, the control period (which
-    scales the velocity limits) is the bag's median odometry step.
-    ``duration``: only the first ``duration`` [s] after the run start
-    (:func:`bagio.trim_run`).
-
-    Keys: ``bag``, ``metrics``, ``run`` (:class:`bagio.RunData`), ``series``
-    (:func:`bagio.as_sim_run`), ``source`` of s and u, ``samples``.
-    """
-    out: list[BagResult] = []
-    for bag in bags:
-        run = bagio.read_run(bag, odom=odom, reference=reference, command=command, state=state,
-                             progress=progress, allow_salvage=salvage)
-        if duration is not None:
-            run = bagio.trim_run(run, duration)
-        prm = params or ControllerParams()
-        period = bag_period(run)
-        if auto_dt and not run.has_state and period is not None:
-            prm = _with_bag_period(prm, period, str(bag))
-        series = bagio.as_sim_run(run, prm)
-        m = metrics_of_run(series, prm)
-        out.append({'bag': str(bag), 'run': run, 'series': series, 'metrics': m,
-                    'source': series.source, 'samples': series.steps})
-    return out
-
-
-def _fmt(v: Any) -> str:
-    if v is None:
-        return 'null'
-    if isinstance(v, (bool, np.bool_)):
-        return 'true' if v else 'false'
-    return f'{v:.6g}'
-
-
-def format_side_by_side(results: Sequence[BagResult], labels: Sequence[str]) -> str:
-    """Metrics of several bags as an aligned text table, one column per bag."""
-    width = max(len(k) for k in METRIC_KEYS)
-    cols = [max(12, len(lab)) for lab in labels]
-    head = ' ' * width + '  ' + '  '.join(f'{lab:>{c}}' for lab, c in zip(labels, cols))
-    lines = [head]
-    for k in METRIC_KEYS:
-        vals = '  '.join(f'{_fmt(r["metrics"].get(k)):>{c}}' for r, c in zip(results, cols))
-        lines.append(f'{k:<{width}}  {vals}  {_UNITS.get(k, "")}'.rstrip())
-    return '\n'.join(lines)
-
-
-def _describe(res: BagResult, label: str) -> str:
-    run = res['run']
-    used = [f'odom={run.odom_topic} ({run.counts.get(run.odom_topic, 0)})',
-            f'reference={run.reference_topic} ({run.counts.get(run.reference_topic, 0)})']
-    if run.state_topic:
-        used.append(f'controller_state={run.state_topic} ({run.counts.get(run.state_topic, 0)})')
-    if run.command_topic:
-        used.append(f'command={run.command_topic} ({run.counts.get(run.command_topic, 0)})')
-    other = sorted(set(run.topics) - {run.odom_topic, run.reference_topic, run.state_topic,
-                                      run.command_topic})
-    txt = (f'{label}: {run.storage}, {res["samples"]} control steps over '
-           f'{res["series"].t[-1] - res["series"].t[0]:.3f} s; s, u: {res["source"]}; '
-           f'reference: {run.reference_source}; ' + ', '.join(used))
-    if other:
-        txt += f'; ignored: {", ".join(other)}'
-    return txt
-
-
-def _law_of(label: str, bag: str) -> str | None:
-    for text in (label.lower(), Path(bag).name.lower()):
-        hits = [law for law in LAWS if law in text]
-        if len(hits) == 1:
-            return hits[0]
-    return None
-
-
-def paper_table(results: Sequence[MeasuredBag], labels: Sequence[str]) -> list[str]:
-    """Markdown table lines of :func:`paper_report`: one row per bag, with the law's claim."""
-    lines = ['| run | law | reaching time, first entry [s] | worst segment reaching time [s] '
-             '| chattering RMS u1 [m/s^2] | u total variation [1/s] | final heading error [rad] '
-             '| steady RMS position error [m] | paper claim |',
-             '|---|---|---|---|---|---|---|---|---|']
-    for res, lab in zip(results, labels):
-        m = res['metrics']
-        law = _law_of(lab, res['bag'])
-        claim = PAPER_CLAIMS.get(law or '', '')
-        cells = [lab, law or '?'] + [_fmt(m.get(k)) for k in (
-            'reaching_time_first_entry_s', 'worst_segment_reaching_time_s',
-            'chattering_rms_u1_m_s2', 'u_total_variation_per_s', 'final_heading_error_rad',
-            'steady_rms_position_error_m')] + [claim]
-        lines.append('| ' + ' | '.join(cells) + ' |')
-    return lines
-
-
-def paper_report(results: Sequence[BagResult], labels: Sequence[str]) -> str:
-    """
-    Markdown: the paper's section 4 claims next to what the bags measure.
-
-    One row per bag: reaching time (first entry) [s], worst segment reaching
-    time [s], chattering RMS of u1 [m/s^2], total variation of u per second,
-    final heading error [rad], steady RMS position error [m], and the claim of
-    the law the label names (the paper's section 4).
-    """
-    lines = ['# Paper reproduction from recorded ROS runs', '',
-             'Metrics computed by `smc-tracker analyze` from the bags (definitions: '
-             '`smc_tracker.core.metrics`).', '']
-    lines += paper_table(results, labels)
-    lines += ['', 'Bags:', '']
-    lines += [f'- {_describe(r, lab)}' for r, lab in zip(results, labels)]
-    return '\n'.join(lines) + '\n'
 
 
 def _write(path: str, text: str, opt: str) -> None:
@@ -303,47 +144,6 @@ def plot_bags(out_dir: str, results: Sequence[BagResult],
         raise BadInputError(msg) from None
 
 
-FEEDBACK_FIELDS = ('cross_track', 'along_track', 'heading_error', 'remaining_distance',
-                   'remaining_time')
-
-
-def feedback_summary(run: bagio.RunData) -> dict[str, float] | None:
-    """
-    Tracking feedback of the controller_state rows that tracked (status 0), or None.
-
-    Keys: ``cross_track_rms_m``, ``cross_track_max_m``, ``along_track_max_m``
-    (largest magnitudes), ``heading_error_max_rad``, ``goal_reached_s`` (the
-    first row with goal_reached, NaN if none), ``rows``. None when the bag's
-    controller_state has no feedback fields (recorded before they existed).
-    """
-    if not run.has_state or not all(f in run.state_fields for f in FEEDBACK_FIELDS):
-        return None
-    track = run.state_field('status') == 0.0
-    if not track.any():
-        return None
-    cross = run.state_field('cross_track')[track]
-    goal = (run.state_field('goal_reached')[track] > 0.5 if 'goal_reached' in run.state_fields
-            else np.zeros(int(track.sum()), dtype=bool))
-    t = run.state_field('t')[track]
-    return {'cross_track_rms_m': float(np.sqrt(np.mean(cross ** 2))),
-            'cross_track_max_m': float(np.max(np.abs(cross))),
-            'along_track_max_m': float(np.max(np.abs(run.state_field('along_track')[track]))),
-            'heading_error_max_rad': float(np.max(np.abs(
-                run.state_field('heading_error')[track]))),
-            'goal_reached_s': float(t[np.argmax(goal)] - run.t0) if goal.any() else math.nan,
-            'rows': float(track.sum())}
-
-
-def format_feedback(fb: dict[str, float], label: str) -> str:
-    """One line of :func:`feedback_summary` for the bag ``label``."""
-    goal = ('not reached' if math.isnan(fb['goal_reached_s'])
-            else f'reached at {fb["goal_reached_s"]:.3f} s')
-    return (f'{label}: tracking feedback (controller_state, {int(fb["rows"])} rows): '
-            f'cross-track RMS {fb["cross_track_rms_m"]:.4g} m, max {fb["cross_track_max_m"]:.4g}'
-            f' m; along-track max {fb["along_track_max_m"]:.4g} m; heading error max '
-            f'{fb["heading_error_max_rad"]:.4g} rad; goal {goal}')
-
-
 def main(args: argparse.Namespace) -> int:
     """Run ``smc-tracker analyze``; returns the exit code."""
     labels = _labels(args.bags, args.labels)
@@ -358,7 +158,7 @@ def main(args: argparse.Namespace) -> int:
                            auto_dt=not (args.config or args.dt is not None),
                            duration=args.duration)
     for res, lab in zip(results, labels):
-        print(_describe(res, lab))
+        print(describe_bag(res, lab))
     print()
     print(format_side_by_side(results, labels))
     for res, lab in zip(results, labels):

@@ -195,7 +195,7 @@ def _check_excitation(x: np.ndarray, values: dict[str, float], ci: dict[str, flo
 def read_series(bag: str | Path, odom: str = 'odom', command: str = 'wheel_torques') -> Series:
     """Read the odometry and the torque commands of a bag; BadBagError naming what is missing."""
     from smc_tracker.interface import ARRAY_TYPE, ODOM_TYPE, STAMP_LABEL
-    from smc_tracker.tools.bagio import bag_topics, make_typestore, match_topic, open_reader
+    from smc_tracker.bag.access import bag_topics, make_typestore, match_topic, open_reader
     reader = open_reader(bag)
     try:
         topics = bag_topics(reader)

@@ -3,7 +3,7 @@ PNG figures of offline runs and recorded runs (matplotlib, Agg backend).
 
 Every function takes :class:`~smc_tracker.core.records.RunRecord` runs (a
 simulation's :meth:`~smc_tracker.core.simulate.SimResult.run`, a bag's
-``bagio.as_sim_run``): ``state`` and ``ref`` (in
+``analysis.metrics.as_sim_run``): ``state`` and ``ref`` (in
 :class:`~smc_tracker.core.references.Reference` field order) for the paths,
 the controller signals (``xe``, ``ye``, ``the``, ``s1``, ``s2``, ``u1``,
 ``u2``, ``tau_r``, ``tau_l``) against the step times. A diverged run holds

@@ -704,8 +704,9 @@ class _Monitor:
 
 
 def read_bag_run(bag: Path, namespace: str = '', duration: float | None = None) -> Any:
-    """Read a run of this package from ``bag`` (``bagio.read_run``), trimmed to ``duration``."""
-    from smc_tracker.tools.bagio import read_run, trim_run
+    """Read a run of this package from ``bag`` (``bag.read.read_run``), trimmed to ``duration``."""
+    from smc_tracker.bag.read import read_run
+    from smc_tracker.bag.run_data import trim_run
     ns = namespace.strip('/')
     pre = f'/{ns}/' if ns else ''
     command = None
@@ -724,7 +725,7 @@ def read_bag_run(bag: Path, namespace: str = '', duration: float | None = None) 
 def metrics_of_bag(bag: Path, namespace: str = '', duration: float | None = None
                    ) -> Metrics:
     """Metrics (``METRIC_KEYS``) of a recorded run over its first ``duration`` [s]."""
-    from smc_tracker.tools.bagio import metrics_from_run
+    from smc_tracker.analysis.metrics import metrics_from_run
     return metrics_from_run(read_bag_run(bag, namespace, duration))
 
 

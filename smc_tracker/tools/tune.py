@@ -197,7 +197,7 @@ def _bag_case(path: str, duration: float | None) -> Case:
     """Build a case from the reference recorded in a bag (its points, by time from start)."""
     from smc_tracker.core.references import Reference
     from smc_tracker.core.trajectory import SampledTrajectory
-    from smc_tracker.tools.bagio import read_run
+    from smc_tracker.bag.read import read_run
     try:
         run = read_run(path, state=None)
     except ValueError as exc:
