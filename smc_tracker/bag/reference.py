@@ -5,7 +5,9 @@ The rows (stamp, x, y, theta, v, w, a, alpha, time from start) of either
 source of :func:`smc_tracker.bag.read.read_run`: the trajectories the
 controller tracked (``active_trajectory``) each evaluated from its start
 (:func:`trajectory_rows`), or the streamed ``reference`` points interpolated
-between the points around each stamp (:func:`stream_rows`).
+between the points around each stamp (:func:`stream_rows`). Rows of a
+topic are put in stamp order, one per stamp, by :func:`by_stamp` (the
+odometry's too).
 """
 
 from __future__ import annotations
