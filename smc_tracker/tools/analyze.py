@@ -85,18 +85,7 @@ def controller_params(args: argparse.Namespace) -> ControllerParams:
     prm = ControllerParams()
     if getattr(args, 'config', None):
         prm = options.load_config(args.config).controller
-    kw: dict[str, Any] = {}
-    if getattr(args, 'controller', None):
-        kw['controller'] = args.controller
-    if getattr(args, 'law', None):
-        kw['law'] = args.law
-    if getattr(args, 'dt', None) is not None:
-        kw['dt'] = args.dt
-    try:
-        return prm.with_(**kw) if kw else prm
-    except ValueError as exc:  # ControllerParams refuses the --dt
-        msg = f'--dt: {exc}'
-        raise BadInputError(msg) from None
+    return options.controller_overrides(prm, args)
 
 
 def _labels(bags: Sequence[str], labels: Sequence[str] | None) -> list[str]:

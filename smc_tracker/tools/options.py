@@ -19,11 +19,12 @@ import math
 import re
 from typing import Any, Callable, Sequence
 
+from smc_tracker.core.controllers import ControllerParams
 from smc_tracker.errors import BadConfigError, BadInputError
 
 __all__ = ['Parser', 'parent', 'GROUPS', 'controller_options', 'topic_options',
            'trajectory_options', 'initial_pose_option', 'add_groups', 'parse_pose',
-           'load_config']
+           'load_config', 'controller_overrides']
 
 # argparse's own negative numbers (-1, -.5), with an exponent (-1e-3), and comma-separated
 # lists that start with a minus sign and a digit (-1,1,1.0): never an option of this package
@@ -126,3 +127,19 @@ def load_config(path: str, option: str = '--config') -> Any:
     except ValueError as exc:  # load_config's message names the file and line
         msg = f'{option} {str(path)!r}: {exc}'
         raise BadConfigError(msg) from None
+
+
+def controller_overrides(prm: ControllerParams, args: argparse.Namespace) -> ControllerParams:
+    """Return ``prm`` with ``--controller``, ``--law`` and ``--dt`` of ``args`` (when given)."""
+    kw: dict[str, Any] = {}
+    if getattr(args, 'controller', None):
+        kw['controller'] = args.controller
+    if getattr(args, 'law', None):
+        kw['law'] = args.law
+    if getattr(args, 'dt', None) is not None:
+        kw['dt'] = args.dt
+    try:
+        return prm.with_(**kw) if kw else prm
+    except ValueError as exc:  # ControllerParams refuses the --dt
+        msg = f'--dt: {exc}'
+        raise BadInputError(msg) from None

@@ -35,7 +35,6 @@ import argparse
 import json
 import math
 import os
-from typing import Any
 
 from smc_tracker.analysis.bags import bag_period, with_bag_period
 from smc_tracker.analysis.reevaluate import format_reevaluation, reevaluate
@@ -84,18 +83,7 @@ def _params(args: argparse.Namespace, run: RunData) -> ControllerParams:
         period = bag_period(run)
         if args.dt is None and period is not None:
             prm = with_bag_period(prm, period, run.path)
-    kw: dict[str, Any] = {}
-    if args.controller:
-        kw['controller'] = args.controller
-    if args.law:
-        kw['law'] = args.law
-    if args.dt is not None:
-        kw['dt'] = args.dt
-    try:
-        return prm.with_(**kw) if kw else prm
-    except ValueError as exc:  # ControllerParams refuses the --dt
-        msg = f'--dt: {exc}'
-        raise BadInputError(msg) from None
+    return options.controller_overrides(prm, args)
 
 
 def main(args: argparse.Namespace) -> int:
