@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-import signal
 import struct
 import subprocess
 import sys
@@ -27,6 +26,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import common  # type: ignore[import-not-found]  # noqa: E402
 import numpy as np  # noqa: E402
 from smc_tracker import interface as ifc  # noqa: E402
+from smc_tracker.launcher.params import namespaced_params_file  # noqa: E402
+from smc_tracker.launcher.processes import (node_command, start_node_process,  # noqa: E402
+                                            stop_in_groups)
 from smc_tracker.ros.probe import GraphProbe  # noqa: E402
 
 REPO = common.REPO
@@ -56,25 +58,9 @@ def ros_env(domain_id: int, extra: Mapping[str, str] | None = None) -> dict[str,
     return env
 
 
-def _param_text(value: Any) -> str:
-    if isinstance(value, bool):
-        return 'true' if value else 'false'
-    if isinstance(value, float):
-        return repr(value)
-    if isinstance(value, (list, tuple)):
-        return '[' + ','.join(f"'{v}'" if isinstance(v, str) else repr(v) for v in value) + ']'
-    if isinstance(value, str):
-        return "'" + value.replace("'", "''") + "'"
-    return str(value)
-
-
 def namespaced_config(out: Path, config: Path = CONFIG) -> Path:
     """Copy the package config with node keys ``/**/<node>`` (matches in any namespace)."""
-    import yaml
-    data = yaml.safe_load(config.read_text())
-    out.write_text(yaml.safe_dump({f'/**/{str(k).lstrip("/")}': v for k, v in data.items()},
-                                  sort_keys=False))
-    return out
+    return namespaced_params_file(config, out)
 
 
 class NodeProcs:
@@ -112,28 +98,12 @@ class NodeProcs:
         ``profile_to``: run it under ``python -m cProfile -o FILE`` (the stats
         are written when the node exits on SIGINT).
         """
-        cmd = [sys.executable]
-        if profile_to is not None:
-            cmd += ['-m', 'cProfile', '-o', str(profile_to)]
-        cmd += [target] if target.endswith('.py') else ['-m', target]
-        cmd += list(args)
-        cmd.append('--ros-args')
-        if self.params_file is not None:
-            cmd += ['--params-file', str(self.params_file)]
-        for k, v in (params or {}).items():
-            cmd += ['-p', f'{k}:={_param_text(v)}']
-        for src, dst in remaps:
-            cmd += ['-r', f'{src}:={dst}']
-        if ns.strip('/'):
-            cmd += ['-r', f'__ns:=/{ns.strip("/")}']
+        cmd = node_command(target, [] if self.params_file is None else [self.params_file],
+                           params, ns, remaps, args,
+                           ['-m', 'cProfile', '-o', str(profile_to)] if profile_to else [])
         env = ros_env(self.domain_id, {**self.env_extra, **(env_extra or {})})
         log = self.log_dir / f'{name.replace("/", "_")}.log'
-        with open(log, 'w') as out:
-            out.write(' '.join(cmd) + '\n')
-            out.flush()
-            proc = subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT,
-                                    stdin=subprocess.DEVNULL, cwd=str(REPO),
-                                    start_new_session=True)
+        proc = start_node_process(name, cmd, env, log, cwd=REPO).proc
         self.procs.append((name, proc))
         return proc
 
@@ -142,22 +112,11 @@ class NodeProcs:
         return [n for n, p in self.procs if p.poll() is not None]
 
     def stop(self, timeout: float = 10.0, names: Iterable[str] | None = None) -> dict[str, int]:
-        """SIGINT the processes (all, or ``names``), then SIGKILL late ones; exit codes."""
+        """SIGINT the processes (all, or ``names``), then SIGTERM / SIGKILL late ones; codes."""
         want = None if names is None else set(names)
         chosen = [(n, p) for n, p in self.procs if want is None or n in want]
-        for _, p in chosen:
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-        end = time.monotonic() + timeout
-        codes = {}
-        for n, p in chosen:
-            try:
-                p.wait(max(0.1, end - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(5.0)
-            codes[n] = int(p.returncode)
-        return codes
+        stop_in_groups([[p for _n, p in chosen]], timeout)
+        return {n: int(p.returncode) for n, p in chosen}
 
     def main_thread_seconds(self, name: str) -> float | None:
         """CPU time (user + system) [s] of the main thread of process ``name`` (/proc)."""

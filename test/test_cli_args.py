@@ -10,9 +10,9 @@ import pytest
 
 from smc_tracker.core import references as refs
 from smc_tracker.errors import BadInputError
+from smc_tracker.launcher.params import node_overrides
 from smc_tracker.params import defaults, TRAJECTORIES, trajectory_from
 from smc_tracker.tools import cli, simulate_cmd
-from smc_tracker.tools.run_graph import node_overrides
 
 POSE_FORMS = [['--initial-pose', '-1,1,1.0'], ['--initial-pose=-1,1,1.0']]
 

@@ -31,9 +31,9 @@ from rosbags.rosbag2 import Reader
 from smc_tracker.core.metrics import METRIC_KEYS, SEGMENT_KEYS
 from smc_tracker.core.simulate import RunSpec, simulate
 from smc_tracker.interface import CONTROLLER_STATE_FIELDS
+from smc_tracker.launcher.bag import read_bag_run
 from smc_tracker.params import load_config
 from smc_tracker.tools.bagio import aligned_series
-from smc_tracker.tools.run_graph import read_bag_run
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / 'config' / 'smc_tracker.yaml'

@@ -3,8 +3,8 @@
 
 The report names the git commit only of a checkout that holds the imported
 package (never of a repository the package happens to be installed inside),
-and the ``--ros`` runs start ``smc-tracker run`` on the same package without
-assuming a source tree.
+and the node processes of the ``--ros`` runs (the launcher's) import the same
+package without assuming a source tree.
 """
 
 from __future__ import annotations
@@ -16,7 +16,8 @@ import subprocess
 
 import pytest
 import smc_tracker
-from smc_tracker.experiment import provenance, ros
+from smc_tracker.experiment import provenance
+from smc_tracker.launcher import system
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -57,17 +58,17 @@ def test_installed_package_names_no_foreign_commit(tmp_path: Path, where: str,
     assert 'git commit' not in line
 
 
-def test_child_env_adds_a_source_tree_only(tmp_path: Path,
-                                           monkeypatch: pytest.MonkeyPatch) -> None:
-    """The run's process: localhost, its domain; PYTHONPATH gets a source tree, not a site dir."""
+def test_node_env_adds_a_source_tree_only(tmp_path: Path,
+                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    """A node process: localhost, its domain; PYTHONPATH gets a source tree, not a site dir."""
     monkeypatch.setenv('PYTHONPATH', 'elsewhere')
     sp = Path(site.getsitepackages()[0])
     monkeypatch.setattr(smc_tracker, '__file__', str(sp / 'smc_tracker' / '__init__.py'))
-    env = ros.child_env(207)
+    env = system.node_env(207)
     assert (env['ROS_DOMAIN_ID'], env['ROS_AUTOMATIC_DISCOVERY_RANGE']) == ('207', 'LOCALHOST')
     assert env['PYTHONPATH'] == 'elsewhere'
     tree = tmp_path / 'src'
     monkeypatch.setattr(smc_tracker, '__file__', str(tree / 'smc_tracker' / '__init__.py'))
-    assert ros.child_env(207)['PYTHONPATH'] == str(tree.resolve()) + os.pathsep + 'elsewhere'
+    assert system.node_env(207)['PYTHONPATH'] == str(tree.resolve()) + os.pathsep + 'elsewhere'
     monkeypatch.delenv('PYTHONPATH')
-    assert ros.child_env(208)['PYTHONPATH'] == str(tree.resolve())
+    assert system.node_env(208)['PYTHONPATH'] == str(tree.resolve())

@@ -24,10 +24,11 @@ from rclpy.parameter import Parameter
 from ros_helpers import claim_domain, CONFIG, REPO, ros_env, stop_all, TestGraph, wait_for
 from rosbags.rosbag2 import Reader
 from smc_tracker.core.references import Circle
+from smc_tracker.launcher.bag import read_bag_run
+from smc_tracker.launcher.params import namespaced_params_file
 from smc_tracker.params import load_config
 from smc_tracker.ros import fleet
 from smc_tracker.tools.bagio import aligned_series
-from smc_tracker.tools.run_graph import namespaced_params_file, read_bag_run
 
 # needs the ROS 2 Python packages (rclpy, messages); DDS only on localhost
 pytestmark = pytest.mark.ros

@@ -21,9 +21,9 @@ import numpy as np
 import pytest
 from rosbags.rosbag2 import Reader
 from smc_tracker.core.references import Circle
+from smc_tracker.launcher.bag import read_bag_run
 from smc_tracker.params import load_config
 from smc_tracker.tools.bagio import aligned_series
-from smc_tracker.tools.run_graph import read_bag_run
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / 'config' / 'smc_tracker.yaml'

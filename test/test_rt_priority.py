@@ -1,7 +1,7 @@
 """
 ``smc-tracker run --rt-priority N``: the control loop's processes under SCHED_FIFO.
 
-The node processes are started by :meth:`run_graph.Graph.start`; here the
+The node processes are started by :meth:`launcher.graph.Graph.start`; here the
 node modules are replaced by a probe module that prints the scheduling
 policy and priority it runs with, so the test needs no ROS: the controller,
 reference publisher, robot and fleet get SCHED_FIFO N, the recorder keeps
@@ -18,6 +18,9 @@ from pathlib import Path
 import pytest
 
 from smc_tracker.errors import BadInputError
+from smc_tracker.launcher import graph as launcher_graph
+from smc_tracker.launcher.params import NODES
+from smc_tracker.launcher.system import check_rt_priority
 from smc_tracker.tools import run_graph
 
 PROBE = ('import os\n'
@@ -27,27 +30,28 @@ PROBE = ('import os\n'
 
 def _fifo_allowed() -> bool:
     try:
-        run_graph.check_rt_priority(1)
+        check_rt_priority(1)
     except BadInputError:
         return False
     return True
 
 
-def _graph(tmp_path: Path, priority: int, monkeypatch: pytest.MonkeyPatch) -> run_graph.Graph:
+def _graph(tmp_path: Path, priority: int,
+           monkeypatch: pytest.MonkeyPatch) -> launcher_graph.Graph:
     (tmp_path / 'sched_probe.py').write_text(PROBE)
-    nodes = dict.fromkeys(run_graph.NODES, 'sched_probe')
-    monkeypatch.setattr(run_graph, 'NODES', nodes)
-    monkeypatch.setattr(run_graph, 'FLEET_MODULE', 'sched_probe')
-    monkeypatch.setattr(run_graph, 'ROBOTS', dict.fromkeys(run_graph.ROBOTS, 'sched_probe'))
+    monkeypatch.setattr(launcher_graph, 'NODES', dict.fromkeys(NODES, 'sched_probe'))
+    monkeypatch.setattr(launcher_graph, 'FLEET_MODULE', 'sched_probe')
+    monkeypatch.setattr(launcher_graph, 'ROBOTS',
+                        dict.fromkeys(launcher_graph.ROBOTS, 'sched_probe'))
     env = dict(os.environ, PYTHONPATH=str(tmp_path))
     params = tmp_path / 'params.yaml'
     params.write_text('{}\n')
     logs = tmp_path / 'logs'
     logs.mkdir()
-    return run_graph.Graph(0, '', tmp_path / 'bag', logs, env, params, rt_priority=priority)
+    return launcher_graph.Graph(0, '', tmp_path / 'bag', logs, env, params, rt_priority=priority)
 
 
-def _policies(graph: run_graph.Graph) -> dict[str, tuple[int, int]]:
+def _policies(graph: launcher_graph.Graph) -> dict[str, tuple[int, int]]:
     out = {}
     for gp in graph.procs:
         assert gp.proc.wait(timeout=30) == 0, gp.tail()
@@ -62,10 +66,10 @@ def test_control_loop_runs_under_fifo_and_the_recorder_does_not(
     if not _fifo_allowed():
         pytest.skip('this process may not use SCHED_FIFO (not root, no CAP_SYS_NICE)')
     graph = _graph(tmp_path, 12, monkeypatch)
-    for name in [*run_graph.NODES, 'fleet']:
+    for name in [*NODES, 'fleet']:
         graph.start(name, {})
     got = _policies(graph)
-    for name in run_graph.RT_NODES:
+    for name in launcher_graph.RT_NODES:
         assert got[name] == (os.SCHED_FIFO, 12), name
     assert got['bag_recorder'] == (os.SCHED_OTHER, 0)
     # the check restored this process's own scheduling
@@ -83,7 +87,7 @@ def test_priority_zero_keeps_normal_scheduling(tmp_path: Path,
 @pytest.mark.parametrize('bad', [-1, 100, 1000])
 def test_out_of_range_priority_is_refused_naming_it(bad: int) -> None:
     with pytest.raises(BadInputError, match=rf'--rt-priority.*{bad}'):
-        run_graph.check_rt_priority(bad)
+        check_rt_priority(bad)
 
 
 def test_the_option_parses_and_defaults_to_off() -> None:

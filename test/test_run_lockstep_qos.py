@@ -19,26 +19,29 @@ from typing import Any
 import pytest
 
 from smc_tracker.interface import LOCKSTEP_RECORDER_DEPTH, qos_stream
+from smc_tracker.launcher import params
+from smc_tracker.launcher import run as launcher_run
 from smc_tracker.tools import run_graph
 
 
 def test_streams_get_the_lockstep_depth_latched_topics_do_not() -> None:
     deep = LOCKSTEP_RECORDER_DEPTH
     assert deep > qos_stream(True).depth   # deeper than the writers (a late reader's backlog)
-    assert run_graph.lockstep_depth('reliable,volatile,10') == f'reliable,volatile,{deep}'
-    assert run_graph.lockstep_depth('best_effort,volatile,10') == f'best_effort,volatile,{deep}'
-    assert run_graph.lockstep_depth('reliable,transient_local,1') == 'reliable,transient_local,1'
-    assert run_graph.lockstep_depth(f'reliable,volatile,{deep * 2}') == \
+    assert params.lockstep_depth('reliable,volatile,10') == f'reliable,volatile,{deep}'
+    assert params.lockstep_depth('best_effort,volatile,10') == f'best_effort,volatile,{deep}'
+    assert params.lockstep_depth('reliable,transient_local,1') == 'reliable,transient_local,1'
+    assert params.lockstep_depth(f'reliable,volatile,{deep * 2}') == \
         f'reliable,volatile,{deep * 2}'
 
 
 class _NoMonitor:
     node = None
+    state_count = 0
 
     def __init__(self, domain_id: int) -> None:
         self.domain_id = domain_id
 
-    def watch(self, graph: Any, namespaces: Any = ()) -> None:
+    def watch(self, prefixes: Any) -> None:
         pass
 
     def close(self) -> None:
@@ -56,8 +59,8 @@ def _launched(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, extra: list[str]
         msg = 'stopped by the test'
         raise RuntimeError(msg)
 
-    monkeypatch.setattr(run_graph, '_Monitor', _NoMonitor)
-    monkeypatch.setattr(run_graph, 'launch', fake_launch)
+    monkeypatch.setattr(launcher_run, 'GraphMonitor', _NoMonitor)
+    monkeypatch.setattr(launcher_run, 'launch', fake_launch)
     parser = argparse.ArgumentParser()
     run_graph.add_arguments(parser)
     args = parser.parse_args(['--bag', str(tmp_path / 'bag'), '--domain-id', '7', '--quiet',
@@ -76,11 +79,11 @@ def test_lockstep_readers_count_what_is_recorded() -> None:
     # the first command waits for the robot (+ the recorder of the command topic) and for
     # the monitor (+ the recorder of controller_state); a topic not recorded is not waited for
     want = {'lockstep_command_subscribers': 2, 'lockstep_state_subscribers': 2}
-    assert run_graph.lockstep_readers(None, 'torque') == want
-    assert run_graph.lockstep_readers(['/r1/cmd_vel', 'controller_state'], 'cmd_vel') == want
-    assert run_graph.lockstep_readers(['odom', 'cmd_vel'], 'torque') == {
+    assert params.lockstep_readers(None, 'torque') == want
+    assert params.lockstep_readers(['/r1/cmd_vel', 'controller_state'], 'cmd_vel') == want
+    assert params.lockstep_readers(['odom', 'cmd_vel'], 'torque') == {
         'lockstep_command_subscribers': 1, 'lockstep_state_subscribers': 1}
-    assert run_graph.lockstep_readers(['odom', 'wheel_torques'], 'torque') == {
+    assert params.lockstep_readers(['odom', 'wheel_torques'], 'torque') == {
         'lockstep_command_subscribers': 2, 'lockstep_state_subscribers': 1}
 
 

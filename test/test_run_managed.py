@@ -11,6 +11,7 @@ import sys
 import pytest
 from ros_helpers import claim_domain, ros_env
 from smc_tracker.errors import BadInputError
+from smc_tracker.launcher.params import node_overrides
 from smc_tracker.tools import run_graph
 
 pytestmark = pytest.mark.ros
@@ -47,6 +48,6 @@ def test_managed_is_refused_with_robots() -> None:
     run_graph.add_arguments(parser)
     args = parser.parse_args(['--managed', '--robots', '2'])
     with pytest.raises(BadInputError, match='--managed starts one robot'):
-        run_graph.node_overrides(args)
+        node_overrides(args)
     args = parser.parse_args(['--managed'])
-    assert run_graph.node_overrides(args)['smc_controller']['managed'] is True
+    assert node_overrides(args)['smc_controller']['managed'] is True

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import pytest
-from smc_tracker.tools import cli, run_graph
+from smc_tracker.launcher.graph import ROBOTS
+from smc_tracker.tools import cli
 
 
 def test_the_physical_robot_plays_the_robot() -> None:
-    assert run_graph.ROBOTS['physical'] == 'smc_tracker.ros.physical_robot_node'
+    assert ROBOTS['physical'] == 'smc_tracker.ros.physical_robot_node'
     args = cli.build_parser().parse_args(['run', '--robot', 'physical'])
     assert args.robot == 'physical'
     assert cli.build_parser().parse_args(['run']).robot == 'sim'

@@ -64,7 +64,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _main_ros(args: argparse.Namespace, out: Path, scale: float, td: float | None) -> int:
-    from smc_tracker.tools.run_graph import find_config, pick_domain_id
+    from smc_tracker.launcher.params import find_config
+    from smc_tracker.launcher.system import pick_domain_id
     by_key = {c.key: c for c in CASES}
     keys = list(args.cases or ROS_DEFAULT_CASES)
     if keys == ['all']:

@@ -1,28 +1,23 @@
 """
 The ``--ros`` experiment: each case and seed as a lockstep ROS run, beside its offline twin.
 
-:func:`ros_run` writes the run's parameter file (:func:`ros_config`), starts
-``smc-tracker run --lockstep`` with the interpreter and the ``smc_tracker``
-package of this process (a checkout or an installed wheel alike), measures the
-bag with the analyze code and simulates the same parameter file offline
-(:func:`offline_twin`); :func:`run_ros_experiment` runs the plan and writes
-the report (:mod:`.ros_report`) and figures.
+:func:`ros_run` writes the run's parameter file (:func:`ros_config`), runs
+the graph of ``smc-tracker run --lockstep`` in this process with the
+launcher (:mod:`smc_tracker.launcher`; the nodes run with the interpreter
+and the ``smc_tracker`` package of this process, a checkout or an installed
+wheel alike), measures the bag with the analyze code and simulates the same
+parameter file offline (:func:`offline_twin`); :func:`run_ros_experiment`
+runs the plan and writes the report (:mod:`.ros_report`) and figures.
 """
-
 from __future__ import annotations
 
 from dataclasses import dataclass
-import os
 from pathlib import Path
-import site
-import subprocess
-import sys
 import time
 from typing import Any, Sequence
 
 import numpy as np
 
-import smc_tracker
 from smc_tracker.core.controllers import LimitParams
 from smc_tracker.core.metrics import metrics_of_run
 from smc_tracker.core.records import RunRecord
@@ -33,31 +28,7 @@ from smc_tracker.experiment.figures import ros_figures
 from smc_tracker.experiment.measure import extra_metrics, RunMetrics
 from smc_tracker.experiment.ros_report import ros_report
 
-__all__ = ['RosRun', 'ros_config', 'offline_twin', 'ros_run', 'run_ros_experiment',
-           'ROS_RUN_TIMEOUT', 'child_env']
-
-ROS_RUN_TIMEOUT = 60.0   # [s] of wall time per run beyond 3x its duration
-
-
-def child_env(domain_id: int) -> dict[str, str]:
-    """
-    Return the environment of a run's ``smc-tracker run`` process (localhost, ``domain_id``).
-
-    The child runs ``python -m smc_tracker.tools.cli`` with this process's
-    interpreter; it must import the same ``smc_tracker``. An installed
-    package is on that interpreter's path already; a package imported from
-    elsewhere (a source tree, by ``PYTHONPATH`` or the current directory)
-    has the directory holding it put first on the child's ``PYTHONPATH``.
-    """
-    env = dict(os.environ)
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    env['ROS_DOMAIN_ID'] = str(domain_id)
-    root = Path(smc_tracker.__file__).resolve().parents[1]
-    sites = {Path(p).resolve() for p in [*site.getsitepackages(), site.getusersitepackages()]}
-    if root not in sites:
-        old = env.get('PYTHONPATH')
-        env['PYTHONPATH'] = str(root) + (os.pathsep + old if old else '')
-    return env
+__all__ = ['RosRun', 'ros_config', 'offline_twin', 'ros_run', 'run_ros_experiment']
 
 
 @dataclass
@@ -143,6 +114,7 @@ def ros_run(bags: Path, condition: str, case: Case, seed: int, duration: float, 
     The bag is read and measured by the analyze code (``analyze_bags``,
     trimmed to ``duration``: the control steps in [t0, t0 + duration)).
     """
+    from smc_tracker.launcher import GraphSpec, run_graph
     from smc_tracker.tools import analyze
     name = f'{condition}-{case.key}-s{seed}'
     bag = bags / name
@@ -151,24 +123,16 @@ def ros_run(bags: Path, condition: str, case: Case, seed: int, duration: float, 
         raise BadInputError(msg)
     cfg = ros_config(base_config, bags / f'{name}.yaml', condition, case, seed, duration, dt,
                      limits_off)
-    env = child_env(domain_id)
-    cmd = [sys.executable, '-m', 'smc_tracker.tools.cli', 'run', '--lockstep', '--config',
-           str(cfg), '--duration', repr(float(duration)), '--bag', str(bag), '--domain-id',
-           str(domain_id), '--quiet']
     t0 = time.perf_counter()
-    log = bags / f'{name}.log'
-    with open(log, 'w') as fh:
-        try:
-            proc = subprocess.run(cmd, env=env, stdout=fh, stderr=subprocess.STDOUT,
-                                  stdin=subprocess.DEVNULL, check=False,
-                                  timeout=3.0 * duration + ROS_RUN_TIMEOUT)
-        except subprocess.TimeoutExpired:
-            msg = f'ROS run {name} timed out; its output: {log}'
-            raise RuntimeError(msg) from None
+    result = run_graph(GraphSpec(config=cfg, duration=float(duration), bag=bag,
+                                 domain_id=domain_id, lockstep=True))
     wall = time.perf_counter() - t0
-    if proc.returncode != 0:
-        tail = '\n'.join(log.read_text(errors='replace').splitlines()[-15:])
-        msg = f'ROS run {name} failed (exit {proc.returncode}); {log}:\n{tail}'
+    if result.interrupted:
+        raise KeyboardInterrupt
+    bad = result.bad_codes
+    if result.failed or bad or not bag.exists():
+        why = result.failed or (f'nodes exited with errors: {bad}' if bad else f'no bag at {bag}')
+        msg = f'ROS run {name} failed; logs in {result.log_dir}: {why}'
         raise RuntimeError(msg)
     res = analyze.analyze_bags([str(bag)], duration=duration, progress=False)[0]
     k_steps = int(round(duration / dt))
@@ -209,7 +173,7 @@ def run_ros_experiment(out: Path, bags: Path, cases: Sequence[Case], conditions:
             # one more attempt, on the next domain; the report lists the discarded attempt
             first = bags / f'{cond}-{case.key}-s{seed}'
             kept = first.with_name(first.name + '-failed')
-            for suffix in ('', '.yaml', '.log', '_logs'):
+            for suffix in ('', '.yaml', '_logs'):
                 src = Path(str(first) + suffix)
                 if src.exists():
                     src.rename(Path(str(kept) + suffix))

@@ -47,7 +47,7 @@ ACK_WAIT = 2.0
 # DDS's default: a likely cause, not measured apart). Measured: 3000 messages to a reader
 # at nice 10 beside two busy loops were acknowledged after 0.4 to 5.9 s (6 runs); with 2 s,
 # a lockstep bag on a loaded machine held 1574 odometry messages for at least 1700 steps.
-# Below run_graph.STOP_TIMEOUT (10 s), after which a node is sent SIGTERM
+# Below launcher.processes.STOP_TIMEOUT (10 s), after which a node is sent SIGTERM
 ACK_WAIT_LOCKSTEP = 8.0
 DRAIN_QUIET = 0.2   # [s] drain: a backlog is taken until none came for this long
 # [s] drain: at most this long in all (a backlog of thousands of messages is written in well

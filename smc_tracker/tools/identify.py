@@ -320,7 +320,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     """Run ``smc-tracker identify``; returns the exit code."""
     from smc_tracker.tools import options
-    from smc_tracker.tools.run_graph import find_config
+    from smc_tracker.launcher.params import find_config
     if not (math.isfinite(args.window) and args.window > 0.0):
         msg = f'--window must be a number > 0 [s], got {args.window!r}'
         raise BadInputError(msg)
