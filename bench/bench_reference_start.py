@@ -35,7 +35,6 @@ import json
 import math
 import os
 from pathlib import Path
-import signal
 import subprocess
 import sys
 import tempfile
@@ -46,6 +45,8 @@ HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
 sys.path.insert(0, str(HERE))
 import common  # type: ignore[import-not-found]  # noqa: E402
+from smc_tracker.launcher.processes import (node_command, start_node_process,  # noqa: E402
+                                            stop_in_groups)
 
 NS = 1_000_000_000
 MODES = ('odom', 'time', 'immediate')
@@ -113,39 +114,17 @@ def _env(domain: int, repo: Path) -> dict[str, str]:
     return env
 
 
-def _param(v: Any) -> str:
-    if isinstance(v, bool):
-        return 'true' if v else 'false'
-    return repr(v) if isinstance(v, float) else str(v)
+def _node(module: str, params: dict[str, Any], repo: Path) -> list[str]:
+    return node_command(module, [repo / 'config' / 'smc_tracker.yaml'], params)
 
 
 def _start(cmd: list[str], env: dict[str, str], log: Path, repo: Path) -> subprocess.Popen:
-    out = open(log, 'w')  # noqa: SIM115 (closed with the child)
-    return subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT,
-                            stdin=subprocess.DEVNULL, cwd=str(repo), start_new_session=True)
-
-
-def _node(module: str, params: dict[str, Any], repo: Path) -> list[str]:
-    cmd = [sys.executable, '-m', module, '--ros-args', '--params-file',
-           str(repo / 'config' / 'smc_tracker.yaml')]
-    for k, v in params.items():
-        cmd += ['-p', f'{k}:={_param(v)}']
-    return cmd
+    return start_node_process(Path(log).stem, cmd, env, log, cwd=repo).proc
 
 
 def _stop(procs: list[subprocess.Popen]) -> list[int]:
-    for p in procs:
-        if p.poll() is None:
-            p.send_signal(signal.SIGINT)
-    codes = []
-    for p in procs:
-        try:
-            p.wait(10.0)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait(5.0)
-        codes.append(int(p.returncode))
-    return codes
+    stop_in_groups([procs])
+    return [int(p.returncode) for p in procs]
 
 
 def run_once(mode: str, domain: int, logs: Path, repo: Path = REPO,
