@@ -25,7 +25,7 @@ from smc_tracker.tools import run_graph
 
 READY = 'READY'   # printed as 'ready'.upper(): the log's first lines (the command) lack it
 # a child that says it is ready, then sleeps; on SIGINT it prints whether pid argv[1] exists
-WATCHER = f'''
+WATCHER = f"""
 import os, signal, sys, time
 def on_int(*_):
     try:
@@ -37,21 +37,21 @@ def on_int(*_):
 signal.signal(signal.SIGINT, on_int)
 print("{READY.lower()}".upper(), flush=True)
 time.sleep(120)
-'''
-DEAF = f'''
+"""
+DEAF = f"""
 import signal, time
 signal.signal(signal.SIGINT, signal.SIG_IGN)
 print("{READY.lower()}".upper(), flush=True)
 time.sleep(120)
-'''
-POLITE = f'''
+"""
+POLITE = f"""
 import sys, time
 print("{READY.lower()}".upper(), flush=True)
 try:
     time.sleep(120)
 except KeyboardInterrupt:
     sys.exit(0)
-'''
+"""
 
 
 def _start(tmp_path: Path, name: str, code: str, *args: str) -> subprocess.Popen:
