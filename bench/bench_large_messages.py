@@ -22,12 +22,15 @@ import os
 from pathlib import Path
 import subprocess
 import sys
+import tempfile
 import time
 from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import common  # type: ignore[import-not-found]  # noqa: E402
 import numpy as np  # noqa: E402
+from smc_tracker.launcher.processes import (node_command, NodeProcess,  # noqa: E402
+                                            start_node_process, stop_in_groups)
 
 NAME = 'large_messages'
 CONFIG = common.REPO / 'config' / 'smc_tracker.yaml'
@@ -95,10 +98,13 @@ def run(points: int, domain: int, wait: float, out_dir: Path | None = None,
     from std_msgs.msg import Float64MultiArray
     from trajectory_msgs.msg import MultiDOFJointTrajectory
     env = _env(domain)
-    node_cmd = [sys.executable, '-m', 'smc_tracker.ros.{}', '--ros-args', '--params-file',
-                str(CONFIG)]
-    procs = [subprocess.Popen([a.format('controller_node') for a in node_cmd], env=env,
-                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)]
+    logs = Path(tempfile.mkdtemp(prefix='large_messages_logs_'))
+
+    def start(name: str, module: str, params: dict[str, Any] | None = None) -> NodeProcess:
+        return start_node_process(name, node_command(module, [CONFIG], params), env,
+                                  logs / f'{name}.log')
+
+    procs = [start('smc_controller', 'smc_tracker.ros.controller_node')]
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=domain)
     probe = rclpy.create_node('large_messages_probe', context=ctx)
@@ -119,9 +125,7 @@ def run(points: int, domain: int, wait: float, out_dir: Path | None = None,
         end = time.monotonic() + 10.0
         while time.monotonic() < end and pub.get_subscription_count() < 1:
             executor.spin_once(timeout_sec=0.05)
-        procs.append(subprocess.Popen(
-            [a.format('robot_node') for a in node_cmd] + ['-p', 'max_duration:=60.0'], env=env,
-            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True))
+        procs.append(start('sim_robot', 'smc_tracker.ros.robot_node', {'max_duration': 60.0}))
         end = time.monotonic() + 60.0   # tracking first: 3 s of commands
         while time.monotonic() < end and len(cmds) < 300:
             executor.spin_once(timeout_sec=0.01)
@@ -142,14 +146,8 @@ def run(points: int, domain: int, wait: float, out_dir: Path | None = None,
         if helper is not None:
             helper.kill()
             helper.wait()
-        outs = []
-        for p in procs:
-            p.send_signal(2)
-            try:
-                outs.append(p.communicate(timeout=20.0)[0])
-            except subprocess.TimeoutExpired:
-                p.kill()
-                outs.append(p.communicate()[0])
+        stop_in_groups([[p.proc for p in procs]], 20.0)
+        outs = [p.log.read_text(errors='replace') for p in procs]
         probe.destroy_node()
         rclpy.shutdown(context=ctx)
     c, o = np.array(cmds), np.array(odom)
