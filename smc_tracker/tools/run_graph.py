@@ -1,9 +1,6 @@
 """
 ``smc-tracker run``: the nodes as separate processes over DDS, recorded to a bag.
 
-The command line of :mod:`smc_tracker.launcher`: it parses the options, runs
-the graph with :func:`~smc_tracker.launcher.run_plan` and prints.
-
 Starts, as a launch file would, ``bag_recorder`` first, then ``smc_controller``
 and ``reference_publisher``, and ``sim_robot`` last (each ``python -m
 smc_tracker.ros.<module> --ros-args --params-file <config> -p ...``): the robot
@@ -31,8 +28,10 @@ turn. ``/diagnostics`` is recorded in every run.
 ``--robot physical`` runs ``physical_robot`` (MuJoCo physics, encoder
 odometry; its ``physical_robot`` section of the config) in the robot's place,
 in the config's input mode, and records its ``ground_truth`` too.
-"""
 
+This module is the command line only (options, output); the run itself is
+``smc_tracker.launcher``'s, which other code calls in-process.
+"""
 
 from __future__ import annotations
 
