@@ -3,9 +3,10 @@ Node processes, supervised: started with a log file each, checked for exit, stop
 
 :func:`node_command` is the command line of one node (``python -m module
 --ros-args --params-file ... -r __ns:=... -p name:=value``),
-:func:`start_node_process` runs it in a session of its own with its output
-in a log file, and :func:`stop_in_groups` stops processes group after group:
-SIGINT, then SIGTERM, then SIGKILL to one that does not exit.
+:func:`start_node_process` runs it detached from the terminal (``setsid``)
+with its output in a log file, and :func:`stop_in_groups` stops processes
+group after group: SIGINT, then SIGTERM, then SIGKILL to one that does not
+exit.
 """
 
 from __future__ import annotations
@@ -73,9 +74,9 @@ def node_command(target: str, params_files: Sequence[Path | str] = (),
 def start_node_process(name: str, cmd: Sequence[str], env: Mapping[str, str], log: Path,
                        preexec: Any = None, cwd: Path | str | None = None) -> NodeProcess:
     """
-    Start ``cmd`` in a session of its own; its output (after the command line) goes to ``log``.
+    Start ``cmd`` detached from the terminal, its output (after the command) in ``log``.
 
-    A session of its own: Ctrl-C at the terminal reaches the supervisor only,
+    Detached (``setsid``): Ctrl-C at the terminal reaches the supervisor only,
     which stops the nodes in its order. ``preexec``: a ``preexec_fn``.
     """
     with open(log, 'w') as out:
