@@ -29,6 +29,7 @@ from smc_tracker import interface as ifc  # noqa: E402
 from smc_tracker.launcher.params import namespaced_params_file  # noqa: E402
 from smc_tracker.launcher.processes import (node_command, start_node_process,  # noqa: E402
                                             stop_in_groups)
+from smc_tracker.launcher.system import node_env  # noqa: E402
 from smc_tracker.ros.probe import GraphProbe  # noqa: E402
 
 REPO = common.REPO
@@ -47,13 +48,8 @@ def ros_env(domain_id: int, extra: Mapping[str, str] | None = None) -> dict[str,
     if not DOMAIN_FIRST <= domain_id <= DOMAIN_LAST:
         msg = f'domain id {domain_id} outside this benchmark range {DOMAIN_FIRST}-{DOMAIN_LAST}'
         raise ValueError(msg)
-    env = dict(os.environ)
-    env['ROS_DOMAIN_ID'] = str(domain_id)
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env = node_env(domain_id)   # this checkout's smc_tracker (common puts it on sys.path)
     env.pop('ROS_STATIC_PEERS', None)
-    env['PYTHONUNBUFFERED'] = '1'
-    pp = env.get('PYTHONPATH', '')
-    env['PYTHONPATH'] = str(REPO) + (os.pathsep + pp if pp else '')
     env.update(extra or {})
     return env
 
