@@ -22,8 +22,8 @@ import pytest
 from rosbags.rosbag2 import Reader
 from smc_tracker.analysis.align import aligned_series
 from smc_tracker.core.references import Circle
+from smc_tracker.launcher.bag import read_bag_run
 from smc_tracker.params import load_config
-from smc_tracker.tools.run_graph import read_bag_run
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / 'config' / 'smc_tracker.yaml'
