@@ -29,7 +29,12 @@ def test_mypy_package():
 
 
 def test_core_is_checked_with_every_strict_flag():
-    """The [mypy-smc_tracker.core.*] section turns on every flag ``mypy --strict`` sets."""
+    """
+    The [mypy-smc_tracker.core.*] section turns on every per-module flag of ``mypy --strict``.
+
+    ``test_mypy_package`` runs mypy with that configuration, so the core is
+    checked with them in the same run as the rest of the package.
+    """
     cfg = configparser.ConfigParser()
     cfg.read(CONFIG)
     core = cfg['mypy-smc_tracker.core.*']
@@ -38,6 +43,3 @@ def test_core_is_checked_with_every_strict_flag():
               'check_untyped_defs', 'warn_return_any', 'no_implicit_reexport', 'strict_equality',
               'extra_checks')
     assert {k: core.get(k) for k in strict} == dict.fromkeys(strict, 'True')
-    out, err, rc = api.run(['--strict', '--follow-imports', 'silent',
-                            str(ROOT / 'smc_tracker' / 'core')])
-    assert rc == 0, out + err
