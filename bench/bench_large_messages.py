@@ -36,9 +36,9 @@ DT = 0.01   # [s] the config's control period
 
 def trajectory_cdr(n: int) -> bytes:
     """Serialize a MultiDOFJointTrajectory of ``n`` points (x = k mm, 10 ms apart)."""
-    from smc_tracker.ros import conversions as cv
-    w = cv._CdrWriter()
-    w._put(cv._II.pack(0, 0))
+    from smc_tracker.wire import cdr
+    w = cdr._CdrWriter()
+    w._put(cdr._II.pack(0, 0))
     w.string('odom')
     w.u32(0)
     w.u32(n)
@@ -50,8 +50,8 @@ def trajectory_cdr(n: int) -> bytes:
         w.u32(1)
         w.doubles((0.0,) * 6)
         w.align(4)
-        w._put(cv._II.pack(*divmod(10_000_000 * (k + 1), 1_000_000_000)))
-    return cv._CDR_LE + w.value()
+        w._put(cdr._II.pack(*divmod(10_000_000 * (k + 1), 1_000_000_000)))
+    return cdr._CDR_LE + w.value()
 
 
 def _env(domain: int) -> dict[str, str]:
@@ -91,7 +91,7 @@ def run(points: int, domain: int, wait: float, out_dir: Path | None = None,
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from smc_tracker.core.references import Circle
     from smc_tracker.core.trajectory import from_reference
-    from smc_tracker.ros import conversions as cv
+    from smc_tracker.wire import encode
     from std_msgs.msg import Float64MultiArray
     from trajectory_msgs.msg import MultiDOFJointTrajectory
     env = _env(domain)
@@ -112,7 +112,7 @@ def run(points: int, domain: int, wait: float, out_dir: Path | None = None,
     latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
     pub = probe.create_publisher(MultiDOFJointTrajectory, 'trajectory', latched)
-    pub.publish(cv.trajectory_to_msg(from_reference(Circle(), 120.0, 0.05), 0, 'odom'))
+    pub.publish(encode.trajectory_to_msg(from_reference(Circle(), 120.0, 0.05), 0, 'odom'))
     helper = None
     t_pub = float('nan')
     try:

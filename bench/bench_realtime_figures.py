@@ -74,7 +74,7 @@ def watchdog(domain: int) -> dict[str, Any]:
     from nav_msgs.msg import Odometry
     from ros_helpers import CONFIG, start_node, stop_all, TestGraph, wait_for, \
         wait_for_controller
-    from smc_tracker.ros import conversions as cv
+    from smc_tracker.wire import decode
     from std_msgs.msg import Float64MultiArray
     procs = [start_node('smc_tracker.ros.controller_node', CONFIG, domain,
                         extra_params={'odom_timeout': ODOM_TIMEOUT}),
@@ -96,9 +96,9 @@ def watchdog(domain: int) -> dict[str, Any]:
             g.spin_for(0.5)
     finally:
         stop_all(procs)
-    stamps = sorted(cv.time_to_ns(o.header.stamp) * 1e-9 for o in odom[:n_paused])
+    stamps = sorted(decode.time_to_ns(o.header.stamp) * 1e-9 for o in odom[:n_paused])
     last = max(t for t in stamps if t <= t_stop + 0.05)
-    rows = [cv.controller_state_from_msg(m) for m in states]
+    rows = [decode.controller_state_from_msg(m) for m in states]
     stale = [r for r in rows if last < r['t'] < t_cont and r['status'] != 0]
     delay = stale[0]['t'] - last if stale else math.nan
     return {'odom_timeout_s': ODOM_TIMEOUT, 'stop_after_last_odometry_s': delay,

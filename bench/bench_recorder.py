@@ -47,9 +47,9 @@ BASELINE = 'node (EventsExecutor)'
 def odom_bytes() -> bytes:
     """One odometry message of the robot (``conversions.state_to_odom``), serialized."""
     from rclpy.serialization import serialize_message
-    from smc_tracker.ros import conversions as cv
-    return bytes(serialize_message(cv.state_to_odom((1.0, 2.0, 0.3, 0.5, 0.1),
-                                                    1_700_000_000_123_456_789)))
+    from smc_tracker.wire import encode
+    return bytes(serialize_message(encode.state_to_odom((1.0, 2.0, 0.3, 0.5, 0.1),
+                                                        1_700_000_000_123_456_789)))
 
 
 def publisher_main(domain: int, rate: float, count: int, depth: int) -> int:

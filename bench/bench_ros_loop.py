@@ -124,7 +124,7 @@ def hot_path_costs(n: int = 2000, domain: int | None = None) -> list[dict[str, A
     from smc_tracker.core.controllers import control, initial_memory
     from smc_tracker.core.ops import SCALAR
     from smc_tracker.core.references import Reference
-    from smc_tracker.ros import conversions as cv
+    from smc_tracker.wire import decode, encode
     domain = DOMAIN if domain is None else domain
     prm = load_config(rc.CONFIG).controller
     ref = Reference(1.0, 2.0, 1.0, 0.5, 1.0, 0.5, 0.0, 0.0)
@@ -132,16 +132,16 @@ def hot_path_costs(n: int = 2000, domain: int | None = None) -> list[dict[str, A
     mem = initial_memory(ref, prm)
     cmd = control(state, ref, mem, prm, SCALAR)
     stamp = 1_700_000_000_000_000_000
-    odom = cv.state_to_odom(state, stamp)
-    torq = cv.torques_to_msg(cmd.tau_r, cmd.tau_l, ('right', 'left'), stamp)
+    odom = encode.state_to_odom(state, stamp)
+    torq = encode.torques_to_msg(cmd.tau_r, cmd.tau_l, ('right', 'left'), stamp)
     odom_raw = bytes(serialize_message(odom))
     rows = [
         ('core control() step (float backend)', lambda: control(state, ref, mem, prm, SCALAR)),
-        ('odom_to_state (controller input)', lambda: cv.odom_to_state(odom)),
-        ('state_to_odom (robot output)', lambda: cv.state_to_odom(state, stamp)),
+        ('odom_to_state (controller input)', lambda: decode.odom_to_state(odom)),
+        ('state_to_odom (robot output)', lambda: encode.state_to_odom(state, stamp)),
         ('torques_to_msg + controller_state_msg (controller output)',
-         lambda: (cv.torques_to_msg(cmd.tau_r, cmd.tau_l, ('right', 'left'), stamp),
-                  cv.controller_state_msg(1.0, cmd, 0))),
+         lambda: (encode.torques_to_msg(cmd.tau_r, cmd.tau_l, ('right', 'left'), stamp),
+                  encode.controller_state_msg(1.0, cmd, 0))),
         ('serialize_message(Odometry)', lambda: serialize_message(odom)),
     ]
     out = [{'what': w, 'cpu_us': _cpu_us(f, n)} for w, f in rows]

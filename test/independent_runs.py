@@ -100,7 +100,7 @@ def run_graph(domain: int, ref_params: dict[str, Any], ctl_params: dict[str, Any
     from geometry_msgs.msg import Twist, TwistStamped
     from nav_msgs.msg import Odometry
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-    from smc_tracker.ros import conversions as cv
+    from smc_tracker.wire import decode
     from std_msgs.msg import Float64MultiArray
     from trajectory_msgs.msg import MultiDOFJointTrajectory
     latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -179,19 +179,19 @@ def run_graph(domain: int, ref_params: dict[str, Any], ctl_params: dict[str, Any
         if lockstep:   # a resent odometry repeats a stamp: keep the first of each
             seen: set[int] = set()
             odom = [m for m in odom if not (_stamp(m) in seen or seen.add(_stamp(m)))]
-        o = [cv.odom_to_state(m) for m in odom]
+        o = [decode.odom_to_state(m) for m in odom]
         start_ns = traj = None
         if active:
-            start_ns, _frame, traj = cv.msg_to_trajectory(active[-1])
-        cmd_v = np.array([cv.twist_to_velocity(m) for m in cmds]).reshape(-1, 2)
-        cmd_stamp = np.array([cv.time_to_ns(m.header.stamp) / NS for m in cmds]) if stamped \
+            start_ns, _frame, traj = decode.msg_to_trajectory(active[-1])
+        cmd_v = np.array([decode.twist_to_velocity(m) for m in cmds]).reshape(-1, 2)
+        cmd_stamp = np.array([decode.time_to_ns(m.header.stamp) / NS for m in cmds]) if stamped \
             else np.zeros(len(cmds))
         return RunResult(np.array([s / NS for s, _ in o]), np.array([st for _, st in o]),
                          np.array(cmd_rx), cmd_v, cmd_stamp,
-                         [cv.controller_state_from_msg(m) for m in states], start_ns, traj,
-                         np.array([cv.time_to_ns(m.header.stamp) / NS for m in points]),
-                         (cv.time_to_ns(points[0].header.stamp)
-                          - cv.duration_to_ns(points[0].points[0].time_from_start))
+                         [decode.controller_state_from_msg(m) for m in states], start_ns, traj,
+                         np.array([decode.time_to_ns(m.header.stamp) / NS for m in points]),
+                         (decode.time_to_ns(points[0].header.stamp)
+                          - decode.duration_to_ns(points[0].points[0].time_from_start))
                          if points else None, outs)
 
 

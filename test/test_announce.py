@@ -18,8 +18,8 @@ import rclpy
 from rclpy.context import Context
 from rclpy.serialization import deserialize_message
 from smc_tracker.ros import controller_node
-from smc_tracker.ros import conversions as cv
 from smc_tracker.ros.controller_node import SmcController
+from smc_tracker.wire import cdr, encode
 from test_large_messages import big_trajectory_cdr
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
@@ -46,24 +46,24 @@ def _watch(node: SmcController,
     sent: list[Any] = []
     monkeypatch.setattr(node.active_pub, 'publish', sent.append)
     built: list[int] = []
-    real = cv.trajectory_to_msg
+    real = encode.trajectory_to_msg
 
     def counting(*args: Any, **kw: Any) -> Any:
         built.append(1)
         return real(*args, **kw)
 
-    monkeypatch.setattr(controller_node.cv, 'trajectory_to_msg', counting)
+    monkeypatch.setattr(controller_node.encode, 'trajectory_to_msg', counting)
     return sent, built
 
 
 def test_header_stamp_rewritten_in_the_bytes() -> None:
     raw = big_trajectory_cdr(3)
-    out = cv.with_header_stamp_cdr(raw, 12 * NS + 345)
+    out = cdr.with_header_stamp_cdr(raw, 12 * NS + 345)
     msg = deserialize_message(out, MultiDOFJointTrajectory)
     assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (12, 345)
     assert out[12:] == raw[12:] and len(out) == len(raw)
     with pytest.raises(ValueError, match='little-endian CDR'):
-        cv.with_header_stamp_cdr(b'\x00\x00\x00\x00' + raw[4:], 1)
+        cdr.with_header_stamp_cdr(b'\x00\x00\x00\x00' + raw[4:], 1)
 
 
 def test_a_retimed_trajectory_is_announced_without_a_conversion(
@@ -76,7 +76,7 @@ def test_a_retimed_trajectory_is_announced_without_a_conversion(
         act.start = start
         node._on_activate(act)
     assert built == []                       # the received bytes were kept
-    assert [cv.odom_stamp_cdr(b) for b in sent] == [5 * NS, 7 * NS + 1]
+    assert [cdr.odom_stamp_cdr(b) for b in sent] == [5 * NS, 7 * NS + 1]
     assert all(b[12:] == raw[12:] for b in sent)
     # a re-announcement is not a new trajectory: the goal is not reset to false again
     assert node.tracked_traj is act
@@ -92,4 +92,4 @@ def test_a_plan_is_serialized_once_for_all_its_announcements(
         act.start = start
         node._on_activate(act)
     assert built == [1]
-    assert [cv.odom_stamp_cdr(b) for b in sent] == [NS, 2 * NS, 3 * NS]
+    assert [cdr.odom_stamp_cdr(b) for b in sent] == [NS, 2 * NS, 3 * NS]

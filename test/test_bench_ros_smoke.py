@@ -64,14 +64,14 @@ def _check_loop(r: dict[str, Any], rate: float) -> None:
 def test_stamp_parsers() -> None:
     """The raw parsers read the odometry stamp and the torque label the nodes write."""
     from rclpy.serialization import serialize_message
-    from smc_tracker.ros import conversions as cv
+    from smc_tracker.wire import encode
     stamp = 1_234_567_890_123_456_789
-    raw = bytes(serialize_message(cv.state_to_odom((1.0, 2.0, 0.3, 0.4, 0.5), stamp)))
+    raw = bytes(serialize_message(encode.state_to_odom((1.0, 2.0, 0.3, 0.4, 0.5), stamp)))
     assert ros_common.odom_stamp_ns(raw) == stamp
-    traw = bytes(serialize_message(cv.torques_to_msg(1.5, -2.0, ('right', 'left'), stamp)))
+    traw = bytes(serialize_message(encode.torques_to_msg(1.5, -2.0, ('right', 'left'), stamp)))
     assert ros_common.torque_stamp_ns(traw) == stamp
     assert ros_common.torque_stamp_ns(bytes(serialize_message(
-        cv.torques_to_msg(1.5, -2.0)))) is None
+        encode.torques_to_msg(1.5, -2.0)))) is None
 
 
 def test_loop_stats_counts_missed_periods() -> None:

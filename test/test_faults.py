@@ -19,9 +19,10 @@ import pytest
 from rclpy.parameter import Parameter
 from ros_helpers import (claim_domain, CONFIG, start_node, stop_all, TestGraph,
                          wait_for, wait_for_controller)
+from smc_tracker import interface as ifc
 from smc_tracker.core.references import Reference
 from smc_tracker.params.schema import defaults
-from smc_tracker.ros import conversions as cv
+from smc_tracker.wire import decode, encode
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
@@ -34,7 +35,7 @@ DT = 0.01  # [s] control period of the shipped config
 
 
 def _state(m: Float64MultiArray) -> dict[str, float]:
-    return cv.controller_state_from_msg(m)
+    return decode.controller_state_from_msg(m)
 
 
 class _Stamped(list):
@@ -92,7 +93,7 @@ def test_odometry_stopped_commands_a_stop_then_tracking_resumes(ros_domain: int)
     # the last odometry published before the pause, and the controller's first stale period.
     # (only what arrived before SIGCONT: on resuming, the real-time robot publishes the
     # steps it missed, stamped inside the pause)
-    stamps = sorted(cv.time_to_ns(o.header.stamp) * 1e-9 for o, t in zip(odom, odom.t)
+    stamps = sorted(decode.time_to_ns(o.header.stamp) * 1e-9 for o, t in zip(odom, odom.t)
                     if t < t_cont)
     last_odom = max(t for t in stamps if t <= t_stop_sys + 0.05)
     assert not [t for t in stamps if t_stop_sys + 0.1 < t < t_cont_sys], 'odometry in the pause'
@@ -103,8 +104,8 @@ def test_odometry_stopped_commands_a_stop_then_tracking_resumes(ros_domain: int)
     # causal: not before the timeout (how late after it is a measurement:
     # bench/bench_realtime_figures.py, watchdog; the boundary itself: test_watchdog_loop.py)
     assert delay >= timeout - 0.1, delay
-    assert all(r['status'] == cv.STATUS_ODOM_STALE and r['brake'] == 1.0 for r in stale)
-    stops = [m for m in cmds if cv.command_brake(m)]
+    assert all(r['status'] == ifc.STATUS_ODOM_STALE and r['brake'] == 1.0 for r in stale)
+    stops = [m for m in cmds if decode.command_brake(m)]
     assert stops, 'no stop command while the odometry was stopped'
     assert all(m.data[0] == 0.0 and m.data[1] == 0.0 for m in stops)
     # resumed: tracking again, and the error (grown while paused) converges
@@ -145,25 +146,26 @@ def test_controller_killed_robot_stops_within_its_command_timeout(ros_domain: in
             def past_the_stop() -> bool:
                 # odometry stamped 2 s (sim) past the last command heard: the probe, maybe
                 # behind under load, holds the whole braking and the rest after it
-                stamps = [cv.command_stamp(m) for m in cmds if not cv.command_brake(m)]
+                stamps = [decode.command_stamp(m) for m in cmds if not decode.command_brake(m)]
                 last = max((x for x in stamps if x is not None), default=None)
                 return bool(odom) and last is not None and (
-                    cv.time_to_ns(odom[-1].header.stamp) > last + cv.sec_to_ns(2.0))
+                    decode.time_to_ns(odom[-1].header.stamp) > last + ifc.sec_to_ns(2.0))
             assert wait_for(past_the_stop, 60.0, g.spin_once)
     finally:
         outs = stop_all(procs)
     assert procs[0].returncode == -signal.SIGKILL
     assert all(p.returncode == 0 for p in procs[1:]), outs
-    last_cmd = max(cv.command_stamp(m) for m in cmds if not cv.command_brake(m))
-    after = [(cv.time_to_ns(o.header.stamp), o.twist.twist.linear.x, o.twist.twist.angular.z,
-              o.pose.pose.position.x) for o in odom if cv.time_to_ns(o.header.stamp) > last_cmd]
+    last_cmd = max(decode.command_stamp(m) for m in cmds if not decode.command_brake(m))
+    after = [(decode.time_to_ns(o.header.stamp), o.twist.twist.linear.x,
+              o.twist.twist.angular.z, o.pose.pose.position.x)
+             for o in odom if decode.time_to_ns(o.header.stamp) > last_cmd]
     v0 = max(abs(a[1]) for a in after[:5])
     w0 = max(abs(a[2]) for a in after[:5])
     assert v0 > 0.5, after[:5]                          # it was moving when the controller died
     # braking starts within the timeout (+ one step) and ends at the robot's deceleration limits
     rob = defaults('sim_robot')   # the braking limits of CONFIG's sim_robot (its defaults)
-    rest_by = last_cmd + cv.sec_to_ns(timeout + v0 / rob['velocity.vdot_max']
-                                      + w0 / rob['velocity.wdot_max'] + 3 * DT)
+    rest_by = last_cmd + ifc.sec_to_ns(timeout + v0 / rob['velocity.vdot_max']
+                                       + w0 / rob['velocity.wdot_max'] + 3 * DT)
     resting = [a for a in after if a[0] >= rest_by]
     assert resting and all(a[1] == 0.0 and a[2] == 0.0 for a in resting)
     assert len({a[3] for a in resting}) == 1            # it does not move any more
@@ -193,7 +195,7 @@ def _odom_msgs(draw: Any) -> Odometry:
 @st.composite
 def _reference_msgs(draw: Any) -> MultiDOFJointTrajectory:
     ref = Reference(0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
-    m = cv.reference_to_msg(ref, 0, 0)
+    m = encode.reference_to_msg(ref, 0, 0)
     m.header.stamp.sec = draw(st.integers(0, 2 ** 31 - 1))
     tf = m.points[0].transforms[0]
     tf.translation.x, tf.translation.y = draw(_WILD), draw(_WILD)
@@ -288,7 +290,7 @@ def test_fuzz_summary_the_controller_counted_rejections(fuzz_graph: dict[str, An
                     10.0, g.spin_once)
     assert all(p.poll() is None for p in fuzz_graph['procs'])
     states = [_state(m) for m in heard['controller_state']]
-    assert any(s['status'] == cv.STATUS_INPUT_REJECTED for s in states)
+    assert any(s['status'] == ifc.STATUS_INPUT_REJECTED for s in states)
     n_own = sum(m.header.frame_id == '' for m in heard['odom'])
     print(f'{fuzz_graph["sent"][0] + 5} fuzzed messages sent, {int(states[-1]["rejected"])} '
           f'rejected by the controller, {len(heard["odom"]) - n_own} robot odometry and '

@@ -21,7 +21,7 @@ from smc_tracker import interface as ifc
 from smc_tracker.core.trajectory import from_reference
 from smc_tracker.params import trajectory_from
 from smc_tracker.params.schema import defaults
-from smc_tracker.ros import conversions as cv
+from smc_tracker.wire import decode, encode
 from std_msgs.msg import Bool, Float64MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
@@ -56,8 +56,8 @@ def test_goal_reached_once_after_the_end(name: str) -> None:
                 active = g.subscribe('active_trajectory', MultiDOFJointTrajectory, latched)
                 goal = g.subscribe(ifc.GOAL_REACHED, Bool, latched)
                 pub = g.node.create_publisher(MultiDOFJointTrajectory, 'trajectory', latched)
-                pub.publish(cv.trajectory_to_msg(from_reference(ref, duration, 0.05), 0,
-                                                 'odom'))
+                pub.publish(encode.trajectory_to_msg(from_reference(ref, duration, 0.05), 0,
+                                                     'odom'))
                 assert wait_for_controller(g, 30.0)
                 procs.append(start_node(
                     'smc_tracker.ros.robot_node', CONFIG, domain,
@@ -67,8 +67,8 @@ def test_goal_reached_once_after_the_end(name: str) -> None:
                                   'initial.y': float(start.y),
                                   'initial.theta': float(start.theta)}))
                 g.wait_for_messages('odom', k_steps + 1, 240.0)
-                wait_for(lambda: sum(cv.controller_state_from_msg(m)['status']
-                                     == cv.STATUS_TRACKING for m in states) >= k_steps,
+                wait_for(lambda: sum(decode.controller_state_from_msg(m)['status']
+                                     == ifc.STATUS_TRACKING for m in states) >= k_steps,
                          10.0, g.spin_once)
                 time.sleep(0.3)
                 g.spin_for(0.3)
@@ -77,8 +77,8 @@ def test_goal_reached_once_after_the_end(name: str) -> None:
             for p in procs:
                 stop_node(p)
                 outs.append(p.communicate()[0])
-    rows = [cv.controller_state_from_msg(m) for m in states]
-    rows = [r for r in rows if r['status'] == cv.STATUS_TRACKING]
+    rows = [decode.controller_state_from_msg(m) for m in states]
+    rows = [r for r in rows if r['status'] == ifc.STATUS_TRACKING]
     assert len(rows) >= k_steps, (len(rows), k_steps, outs[0][-2000:])
     assert [m.data for m in goal] == [False, True], outs[0][-2000:]   # once, after a clear
     flags = [r['goal_reached'] for r in rows]
@@ -89,8 +89,8 @@ def test_goal_reached_once_after_the_end(name: str) -> None:
     assert outs[0].count('goal reached at') == 1
     # tracking feedback against an independent computation: the odometry of each row's
     # stamp and the package's reference sampled at the trajectory time
-    start_ns = cv.time_to_ns(active[0].header.stamp)
-    poses = {cv.odom_to_state(m)[0]: cv.odom_to_state(m)[1] for m in odom}
+    start_ns = decode.time_to_ns(active[0].header.stamp)
+    poses = {decode.odom_to_state(m)[0]: decode.odom_to_state(m)[1] for m in odom}
     worst = 0.0
     for r in rows:
         stamp = int(round(r['t'] * 1e9))

@@ -22,9 +22,9 @@ from smc_tracker.core.path_timing import PlanLimits, time_goto
 from smc_tracker.core.references import Reference
 from smc_tracker.core.trajectory import SampledTrajectory
 from smc_tracker.params import controller_params_from, defaults
-from smc_tracker.ros import conversions as cv
 from smc_tracker.ros.controller_loop import ControllerLoop, LoopConfig
 from smc_tracker.ros.controller_node import SmcController
+from smc_tracker.wire import encode
 
 pytestmark = pytest.mark.ros
 
@@ -74,7 +74,7 @@ def node(ros_domain: int) -> Iterator[SmcController]:
 
 def test_node_times_a_one_point_trajectory_at_goto_speed(node: SmcController) -> None:
     node.loop.on_odometry(NS, (0.0, 0.0, 0.0, 0.0, 0.0), 'odom', 1.0)
-    node._on_trajectory(cv.trajectory_to_msg(_one_point(4.0, 0.0, 0.0), 0, 'odom'))
+    node._on_trajectory(encode.trajectory_to_msg(_one_point(4.0, 0.0, 0.0), 0, 'odom'))
     assert len(node.loop.trajs) == 1
     st = node.loop.trajs[-1].traj
     refs = _samples(st)
@@ -85,7 +85,7 @@ def test_node_times_a_one_point_trajectory_at_goto_speed(node: SmcController) ->
 
 
 def test_node_refuses_a_go_to_before_odometry(node: SmcController) -> None:
-    node._on_trajectory(cv.trajectory_to_msg(_one_point(4.0, 0.0, 0.0), 0, 'odom'))
+    node._on_trajectory(encode.trajectory_to_msg(_one_point(4.0, 0.0, 0.0), 0, 'odom'))
     assert not node.loop.trajs
 
 

@@ -165,10 +165,10 @@ def _publish(topic: str, msg: Any, refused: bool = False) -> Any:
         wait_for(lambda: pubs[topic].get_subscription_count() > 0, 20.0, g.spin_once)
         pubs[topic].publish(msg)
         if refused:   # until controller_state counts the refusal (its log line is written then)
-            from smc_tracker.ros import conversions as cv
+            from smc_tracker.wire import decode
 
             def counted() -> bool:
-                return any(cv.controller_state_from_msg(m)['rejected'] >= 1
+                return any(decode.controller_state_from_msg(m)['rejected'] >= 1
                            for m in g.messages['controller_state'])
             wait_for(counted, 30.0, g.spin_once)
         g.spin_for(1.0)
@@ -225,8 +225,8 @@ def test_a_planners_path_and_a_second_one_mid_run() -> None:
     second: list[tuple[float, float, float]] = []
 
     def replan(g: Any) -> None:
-        from smc_tracker.ros import conversions as cv
-        _s, (x, y, th, _v, _w) = cv.odom_to_state(g.messages['odom'][-1])
+        from smc_tracker.wire import decode
+        _s, (x, y, th, _v, _w) = decode.odom_to_state(g.messages['odom'][-1])
         c, s_ = math.cos(th), math.sin(th)
         pts = [(x + 0.1 * i * c, y + 0.1 * i * s_, th) for i in range(11)]
         ex, ey = pts[-1][0], pts[-1][1]
@@ -259,11 +259,11 @@ def test_a_planners_path_and_a_second_one_mid_run() -> None:
 def test_bad_trajectories_and_plans_are_refused_with_no_motion() -> None:
     from smc_tracker.core.references import Circle
     from smc_tracker.core.trajectory import from_reference
-    from smc_tracker.ros import conversions as cv
+    from smc_tracker.wire import encode
     good = from_reference(Circle(), 5.0, 0.05)
 
     def traj(edit: Any) -> Any:
-        m = cv.trajectory_to_msg(good, 0, 'odom')
+        m = encode.trajectory_to_msg(good, 0, 'odom')
         edit(m)
         return m
 
@@ -284,7 +284,7 @@ def test_bad_trajectories_and_plans_are_refused_with_no_motion() -> None:
         ('trajectory', traj(_back), 'points[4].time_from_start', 1000),
         ('trajectory', traj(_nan), 'points[7]: velocity[0] = nan', 1000),
         ('trajectory', traj(_frame), "frame_id 'map' is not the odometry frame 'odom'", 1000),
-        ('trajectory', cv.trajectory_to_msg(good, 0, 'odom'),
+        ('trajectory', encode.trajectory_to_msg(good, 0, 'odom'),
          'more than max_trajectory_points = 50', 50),
         ('plan', _plan_msg([(1.0, 1.0, 0.0)]), 'a path needs at least 2', 1000),
     ]

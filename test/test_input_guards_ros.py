@@ -34,6 +34,7 @@ from typing import Any, Callable
 
 import pytest
 from ros_helpers import claim_domain, CONFIG, start_node, stop_all, TestGraph, wait_for
+from smc_tracker import interface as ifc
 
 pytestmark = pytest.mark.ros
 
@@ -120,8 +121,8 @@ class ProbeRobot:
 
 
 def _state(msg: Any) -> dict[str, float]:
-    from smc_tracker.ros import conversions as cv
-    return cv.controller_state_from_msg(msg)
+    from smc_tracker.wire import decode
+    return decode.controller_state_from_msg(msg)
 
 
 def run_case(domain: int, fault: Callable[[TestGraph, ProbeRobot, Any], None] | None,
@@ -135,7 +136,7 @@ def run_case(domain: int, fault: Callable[[TestGraph, ProbeRobot, Any], None] | 
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from smc_tracker.core.references import Circle
     from smc_tracker.core.trajectory import from_reference
-    from smc_tracker.ros import conversions as cv
+    from smc_tracker.wire import decode, encode
     from diagnostic_msgs.msg import DiagnosticArray
     from std_msgs.msg import Float64MultiArray
     from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -154,7 +155,7 @@ def run_case(domain: int, fault: Callable[[TestGraph, ProbeRobot, Any], None] | 
                 robot.stamp = stamp
             traj = from_reference(Circle(speed=SPEED, duration=60.0), 60.0, 0.05)
             tpub = g.node.create_publisher(MultiDOFJointTrajectory, 'trajectory', latched)
-            tpub.publish(cv.trajectory_to_msg(traj, 0, 'odom'))
+            tpub.publish(encode.trajectory_to_msg(traj, 0, 'odom'))
             if wait_tracking:
                 assert wait_for(lambda: len(active) > 0, 60.0, g.spin_once), 'no tracking'
             else:
@@ -167,7 +168,7 @@ def run_case(domain: int, fault: Callable[[TestGraph, ProbeRobot, Any], None] | 
             g.spin_for(max(0.0, run - (time.monotonic() - t0)))
             out.update(cmds=list(robot.cmds), published=robot.published,
                        states=[_state(m) for m in states],
-                       active=[cv.msg_to_trajectory(m)[0] for m in active], robot=robot,
+                       active=[decode.msg_to_trajectory(m)[0] for m in active], robot=robot,
                        diagnostics=[(int.from_bytes(st.level, 'little'), st.message)
                                     for m in diags for st in m.status])
     finally:
@@ -373,11 +374,11 @@ def test_lockstep_rejects_a_far_future_stamp_and_a_frame_and_stays_the_offline_r
     from smc_tracker.core.model import yaw_roundtrip
     from smc_tracker.core.simulate import RunSpec, simulate
     from smc_tracker.params import load_config
-    from smc_tracker.ros import conversions as cv
+    from smc_tracker.wire import decode
     from std_msgs.msg import Float64MultiArray
     duration, dt = 3.0, 0.01
     k_steps = int(round(duration / dt))
-    i_status = cv.CONTROLLER_STATE_FIELDS.index('status')
+    i_status = ifc.CONTROLLER_STATE_FIELDS.index('status')
     common = {'lockstep': True, 'use_sim_time': True}
     procs = [start_node(CONTROLLER, CONFIG, ros_domain, extra_params=common),
              start_node('smc_tracker.ros.reference_node', CONFIG, ros_domain,
@@ -398,7 +399,7 @@ def test_lockstep_rejects_a_far_future_stamp_and_a_frame_and_stays_the_offline_r
             bad.header.stamp.sec = 2 ** 31 - 1          # 2038
             pub.publish(bad)
             # within stamp_tolerance of the last stamp (not a resend, not too far): the frame
-            later = cv.time_to_ns(odom[-1].header.stamp) + NS // 2
+            later = decode.time_to_ns(odom[-1].header.stamp) + NS // 2
             bad.header.stamp.sec, bad.header.stamp.nanosec = divmod(later, NS)
             bad.header.frame_id = 'map'
             pub.publish(bad)
@@ -412,10 +413,10 @@ def test_lockstep_rejects_a_far_future_stamp_and_a_frame_and_stays_the_offline_r
             outs.append(p.communicate()[0])
     for p, out in zip(procs, outs):
         assert p.returncode == 0, out
-    rows = [cv.controller_state_from_msg(m) for m in states
-            if m.data[i_status] == float(cv.STATUS_TRACKING)]
+    rows = [decode.controller_state_from_msg(m) for m in states
+            if m.data[i_status] == float(ifc.STATUS_TRACKING)]
     assert len(rows) >= k_steps
-    assert int(cv.controller_state_from_msg(states[-1])['rejected']) == 2
+    assert int(decode.controller_state_from_msg(states[-1])['rejected']) == 2
     assert 1 <= sum('odom rejected' in ln for ln in outs[0].splitlines()) <= 2
     cfg = load_config(CONFIG)
 

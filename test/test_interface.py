@@ -33,11 +33,13 @@ def _string_constants(path: Path) -> list[tuple[int, str]]:
             if isinstance(n, ast.Constant) and isinstance(n.value, str)]
 
 
-@pytest.mark.parametrize('module', ['conversions.py', 'controller_node.py',
-                                    'reference_node.py', 'robot_node.py'])
+@pytest.mark.parametrize('module', ['wire/decode.py', 'wire/encode.py', 'wire/cdr.py',
+                                    'wire/outgoing.py', 'wire/received.py',
+                                    'ros/controller_node.py', 'ros/reference_node.py',
+                                    'ros/robot_node.py'])
 def test_nodes_do_not_write_the_layout_or_topic_names_again(module: str) -> None:
     """No second copy of the controller_state label, the stamp label or a topic name."""
-    path = REPO / 'smc_tracker' / 'ros' / module
+    path = REPO / 'smc_tracker' / module
     forbidden = {ifc.CONTROLLER_STATE_LABEL, ifc.STAMP_LABEL,
                  ifc.CONTROLLER_STATE, ifc.WHEEL_TORQUES, ifc.REFERENCE_FINISHED,
                  ifc.ACTIVE_TRAJECTORY, ifc.DIAGNOSTICS, ifc.CLOCK}
@@ -47,12 +49,12 @@ def test_nodes_do_not_write_the_layout_or_topic_names_again(module: str) -> None
 
 @pytest.mark.ros
 def test_messages_carry_the_interface_labels() -> None:
-    from smc_tracker.ros import conversions as cv
     from smc_tracker.ros import qos as rq
-    msg = cv.stop_state_msg(1.0, ifc.STATUS_ODOM_STALE)
+    from smc_tracker.wire import encode
+    msg = encode.stop_state_msg(1.0, ifc.STATUS_ODOM_STALE)
     assert msg.layout.dim[0].label == ifc.CONTROLLER_STATE_LABEL
     assert len(msg.data) == len(ifc.CONTROLLER_STATE_FIELDS)
-    tq = cv.torques_to_msg(1.0, 2.0, stamp_ns=42)
+    tq = encode.torques_to_msg(1.0, 2.0, stamp_ns=42)
     assert tq.layout.dim[1].label == f'{ifc.STAMP_LABEL}42'
     p = rq.profile(ifc.QOS_LATCHED)
     assert (p.depth, p.reliability.name, p.durability.name) == (

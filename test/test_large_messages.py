@@ -25,11 +25,11 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from ros_helpers import (claim_domain, CONFIG, start_node, stop_node, TestGraph, wait_for,
                          wait_for_controller)
-from smc_tracker.core.references import Circle, condition2
+from smc_tracker.core.references import Circle, condition2, Reference
 from smc_tracker.core.trajectory import from_reference
 from smc_tracker.ros import controller_node
-from smc_tracker.ros import conversions as cv
 from smc_tracker.ros.controller_node import SmcController
+from smc_tracker.wire import cdr, decode, encode
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
@@ -41,8 +41,8 @@ NS = 1_000_000_000
 
 def big_trajectory_cdr(n: int, frame: str = 'odom') -> bytes:
     """Serialize a MultiDOFJointTrajectory of ``n`` points (x = k mm, 10 ms apart)."""
-    w = cv._CdrWriter()
-    w._put(cv._II.pack(0, 0))
+    w = cdr._CdrWriter()
+    w._put(cdr._II.pack(0, 0))
     w.string(frame)
     w.u32(0)                 # joint_names
     w.u32(n)                 # points
@@ -54,28 +54,28 @@ def big_trajectory_cdr(n: int, frame: str = 'odom') -> bytes:
         w.u32(1)
         w.doubles((0.0,) * 6)
         w.align(4)
-        w._put(cv._II.pack(*divmod(10_000_000 * (k + 1), 1_000_000_000)))
-    return cv._CDR_LE + w.value()
+        w._put(cdr._II.pack(*divmod(10_000_000 * (k + 1), 1_000_000_000)))
+    return cdr._CDR_LE + w.value()
 
 
 def test_counts_read_from_the_bytes_equal_rclpy() -> None:
     from rclpy.serialization import deserialize_message
     st = from_reference(Circle(), 2.0, 0.1)
     for frame in ('', 'o', 'odom', 'odom_frame'):
-        msg = cv.trajectory_to_msg(st, 0, frame)
+        msg = encode.trajectory_to_msg(st, 0, frame)
         for names in ([], ['a'], ['base', 'xyz12']):
             msg.joint_names = names
-            assert cv.trajectory_points_cdr(serialize_message(msg)) == len(st.points)
+            assert cdr.trajectory_points_cdr(serialize_message(msg)) == len(st.points)
         for n in (0, 1, 5):
-            path = cv.path_msg(list(st.points)[:n], 0, frame)
-            assert cv.path_poses_cdr(serialize_message(path)) == n
+            path = encode.path_msg(list(st.points)[:n], 0, frame)
+            assert cdr.path_poses_cdr(serialize_message(path)) == n
     # the test's own writer makes what rclpy reads
     small = deserialize_message(big_trajectory_cdr(3), MultiDOFJointTrajectory)
     assert [p.transforms[0].translation.x for p in small.points] == [0.0, 0.001, 0.002]
-    assert cv.trajectory_points_cdr(big_trajectory_cdr(3)) == 3
+    assert cdr.trajectory_points_cdr(big_trajectory_cdr(3)) == 3
     # not CDR little endian, or cut short: None (the caller deserializes)
-    assert cv.trajectory_points_cdr(b'\x00\x00\x00\x00' + bytes(40)) is None
-    assert cv.trajectory_points_cdr(big_trajectory_cdr(3)[:14]) is None
+    assert cdr.trajectory_points_cdr(b'\x00\x00\x00\x00' + bytes(40)) is None
+    assert cdr.trajectory_points_cdr(big_trajectory_cdr(3)[:14]) is None
 
 
 @pytest.fixture
@@ -110,9 +110,9 @@ def test_oversized_trajectory_is_refused_before_deserialization(
     assert logged == [('error', f'trajectory refused: trajectory has {BIG} points, more '
                                 f'than max_trajectory_points = 100000 (no motion)')]
     # a plan of too many poses, the same way
-    poses = [cv.Reference(0.01 * k, 0.01 * k, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    poses = [Reference(0.01 * k, 0.01 * k, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
              for k in range(100_001)]
-    node._on_plan_raw(serialize_message(cv.path_msg(poses, 0, 'odom')))
+    node._on_plan_raw(serialize_message(encode.path_msg(poses, 0, 'odom')))
     assert calls == [] and node.loop.rejected == 2
     assert 'plan has 100001 poses, more than max_trajectory_points' in logged[-1][1]
     # within the limit: deserialized once and tracked
@@ -136,8 +136,8 @@ def test_command_stream_goes_on_across_the_refusal() -> None:
                 cmds = g.subscribe('wheel_torques', Float64MultiArray)
                 g.subscribe('controller_state', Float64MultiArray)
                 pub = g.node.create_publisher(MultiDOFJointTrajectory, 'trajectory', latched)
-                pub.publish(cv.trajectory_to_msg(from_reference(condition2(), 17.0, 0.05), 0,
-                                                 'odom'))
+                pub.publish(encode.trajectory_to_msg(from_reference(condition2(), 17.0, 0.05), 0,
+                                                     'odom'))
                 assert wait_for_controller(g, 30.0)
                 procs.append(start_node(
                     'smc_tracker.ros.robot_node', CONFIG, domain,
@@ -147,7 +147,7 @@ def test_command_stream_goes_on_across_the_refusal() -> None:
                 bad = g.node.create_publisher(MultiDOFJointTrajectory, 'trajectory', latched)
                 bad.publish(big)
                 g.wait_for_messages('odom', k_steps + 1, 180.0)
-                wait_for(lambda: len({cv.command_stamp(m) for m in cmds}) >= k_steps,
+                wait_for(lambda: len({decode.command_stamp(m) for m in cmds}) >= k_steps,
                          20.0, g.spin_once)
                 time.sleep(0.3)
                 g.spin_for(0.3)
@@ -159,12 +159,12 @@ def test_command_stream_goes_on_across_the_refusal() -> None:
     ctl = outs[0]
     assert ctl.count(f'trajectory has {BIG} points, more than max_trajectory_points') == 1, \
         ctl[-3000:]
-    stamps = sorted({cv.command_stamp(m) for m in cmds} - {None})
-    odom_stamps = sorted({cv.time_to_ns(m.header.stamp) for m in odom})
+    stamps = sorted({decode.command_stamp(m) for m in cmds} - {None})
+    odom_stamps = sorted({decode.time_to_ns(m.header.stamp) for m in odom})
     # one command for every odometry stamp but the last (the run's end), none missing
     assert stamps == odom_stamps[:len(stamps)] and len(stamps) >= k_steps, (
         len(stamps), len(odom_stamps))
-    assert all(not cv.command_brake(m) for m in cmds), 'a stop in the stream'
+    assert all(not decode.command_brake(m) for m in cmds), 'a stop in the stream'
 
 
 def test_a_large_trajectory_is_converted_off_the_control_thread(
@@ -187,7 +187,7 @@ def test_a_large_trajectory_is_converted_off_the_control_thread(
     # (stamps near the node clock: a stamp is judged against it)
     t0 = node.get_clock().now().nanoseconds
     for k in range(5):
-        node._on_odom(cv.odom_cdr((0.0, 0.0, 0.0, 0.0, 0.0), t0 + k * 10_000_000))
+        node._on_odom(cdr.odom_cdr((0.0, 0.0, 0.0, 0.0, 0.0), t0 + k * 10_000_000))
     assert node.loop.odom is not None and node.loop.odom[0] == t0 + 40_000_000
     assert not node.loop.trajs
     release.set()
@@ -195,7 +195,7 @@ def test_a_large_trajectory_is_converted_off_the_control_thread(
     assert order[0] == 'callback returned'
     assert order[1] == 'deserialize on trajectory_worker'
     assert not node.loop.trajs            # taken by the control thread, at its next step
-    node._on_odom(cv.odom_cdr((0.0, 0.0, 0.0, 0.0, 0.0), t0 + 50_000_000))
+    node._on_odom(cdr.odom_cdr((0.0, 0.0, 0.0, 0.0, 0.0), t0 + 50_000_000))
     assert len(node.loop.trajs) == 1 and len(node.loop.trajs[0].traj.points) == 5000
     # a small one is taken at once, on the callback's thread
     node._on_trajectory_raw(big_trajectory_cdr(10))
@@ -219,8 +219,8 @@ def test_out_of_memory_refuses_the_message_and_nothing_else_breaks(
     monkeypatch.setattr(controller_node, 'time_plan', lambda *a, **k: no_memory(b'', None))
     monkeypatch.setattr(controller_node, 'deserialize_message', rclpy.serialization.
                         deserialize_message)
-    poses = [cv.Reference(0.0, 0.1 * k, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0) for k in range(5)]
-    node._on_plan_raw(serialize_message(cv.path_msg(poses, 0, 'odom')))
+    poses = [Reference(0.0, 0.1 * k, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0) for k in range(5)]
+    node._on_plan_raw(serialize_message(encode.path_msg(poses, 0, 'odom')))
     assert node.loop.rejected == 2 and 'does not fit in memory' in logged[-1][1]
 
 
@@ -288,7 +288,7 @@ def test_the_twin_filter_reads_no_large_message_whole_on_the_control_thread(
     assert read_here() == 0
     assert sum(n for t, n in hashed if t == 'trajectory_worker') == 2 * len(large)
     t0 = node.get_clock().now().nanoseconds
-    node._on_odom(cv.odom_cdr((0.0, 0.0, 0.0, 0.0, 0.0), t0))   # taken at the next step
+    node._on_odom(cdr.odom_cdr((0.0, 0.0, 0.0, 0.0, 0.0), t0))   # taken at the next step
     assert node.loop.seq == 1 and len(node.loop.trajs) == 1
     assert node.loop.rejected == 2
     # a small one is judged here, whole (it costs what its conversion here costs)
@@ -358,7 +358,7 @@ def test_trajectories_are_taken_by_their_own_thread_and_handled_by_the_node_s(
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         pub = src.create_publisher(MultiDOFJointTrajectory, 'trajectory', latched)
-        msg = cv.trajectory_to_msg(from_reference(Circle(), 2.0, 0.05), 0, 'odom')
+        msg = encode.trajectory_to_msg(from_reference(Circle(), 2.0, 0.05), 0, 'odom')
         pub.publish(msg)
         ex.add_node(node)
         ex.add_node(src)
@@ -410,7 +410,7 @@ def test_a_large_active_trajectory_is_published_off_the_control_thread(
     import threading
     release = threading.Event()
     built: list[str] = []
-    real = cv.trajectory_to_msg
+    real = encode.trajectory_to_msg
 
     def held(*args: object) -> object:
         built.append(threading.current_thread().name)
@@ -420,13 +420,13 @@ def test_a_large_active_trajectory_is_published_off_the_control_thread(
         return real(*args)  # type: ignore[arg-type]
 
     def odom() -> None:   # stamped by the node clock (a stamp is judged against it)
-        node._on_odom(cv.odom_cdr((0.0, 0.0, 0.0, 0.0, 0.0), node.get_clock().now().nanoseconds))
+        node._on_odom(cdr.odom_cdr((0.0, 0.0, 0.0, 0.0, 0.0), node.get_clock().now().nanoseconds))
 
     odom()
     node._on_trajectory_raw(big_trajectory_cdr(5000))
     node._jobs.join()
     node._wires.clear()   # as a plan's: no received bytes to announce again
-    monkeypatch.setattr(cv, 'trajectory_to_msg', held)
+    monkeypatch.setattr(encode, 'trajectory_to_msg', held)
     sent = node.commands_sent
     for _ in range(5):   # the first step starts it; the worker is held meanwhile
         odom()
@@ -436,7 +436,7 @@ def test_a_large_active_trajectory_is_published_off_the_control_thread(
     release.set()
     node._jobs.join()
     # a small one: at once, on the control thread
-    monkeypatch.setattr(cv, 'trajectory_to_msg', lambda *a: built.append('small') or real(*a))
+    monkeypatch.setattr(encode, 'trajectory_to_msg', lambda *a: built.append('small') or real(*a))
     node._on_trajectory_raw(big_trajectory_cdr(10))
     node._wires.clear()
     odom()

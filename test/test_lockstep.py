@@ -17,11 +17,12 @@ import numpy as np
 import pytest
 from ros_helpers import (claim_domain, CONFIG, start_node, stop_all, stop_node, TestGraph,
                          wait_for, wait_for_controller)
+from smc_tracker import interface as ifc
 from smc_tracker.core.model import yaw_roundtrip
 from smc_tracker.core.references import Reference, Trajectory
 from smc_tracker.core.simulate import RunSpec, simulate
 from smc_tracker.params import load_config
-from smc_tracker.ros import conversions as cv
+from smc_tracker.wire import decode, encode
 from std_msgs.msg import Float64MultiArray
 
 pytestmark = pytest.mark.ros  # every test here talks over rclpy/DDS
@@ -45,8 +46,8 @@ class QuatReference:
 
 def _tracking(states: list) -> list:
     """Keep the controller_state messages of computed steps (status 0, not the waiting ones)."""
-    i = cv.CONTROLLER_STATE_FIELDS.index('status')
-    return [m for m in states if m.data[i] == float(cv.STATUS_TRACKING)]
+    i = ifc.CONTROLLER_STATE_FIELDS.index('status')
+    return [m for m in states if m.data[i] == float(ifc.STATUS_TRACKING)]
 
 
 def _run_lockstep(domain: int, duration: float) -> tuple[list, list]:
@@ -91,12 +92,12 @@ def test_lockstep_equals_offline_condition2() -> None:
     k_steps = int(round(DURATION / cfg.dt))
     # a resent odometry (robot's lockstep_resend) repeats a stamp: keep the first of each
     seen: set[int] = set()
-    odom = [m for m in odom if not (cv.time_to_ns(m.header.stamp) in seen
-                                    or seen.add(cv.time_to_ns(m.header.stamp)))]
+    odom = [m for m in odom if not (decode.time_to_ns(m.header.stamp) in seen
+                                    or seen.add(decode.time_to_ns(m.header.stamp)))]
     assert len(odom) == k_steps + 1
-    stamps = [cv.odom_to_state(m)[0] for m in odom]
-    assert stamps == [cv.sec_to_ns(k * cfg.dt) for k in range(k_steps + 1)]
-    ros = np.array([cv.odom_to_state(m)[1] for m in odom])
+    stamps = [decode.odom_to_state(m)[0] for m in odom]
+    assert stamps == [ifc.sec_to_ns(k * cfg.dt) for k in range(k_steps + 1)]
+    ros = np.array([decode.odom_to_state(m)[1] for m in odom])
     spec = RunSpec(cfg.controller, cfg.initial_pose, cfg.initial_velocity, cfg.disturbance)
     off = simulate(QuatReference(cfg.trajectory), [spec], DURATION, cfg.dt, backend='scalar',
                    yaw_through_quaternion=True)
@@ -105,7 +106,7 @@ def test_lockstep_equals_offline_condition2() -> None:
     assert np.all(np.isfinite(x))
     assert pos_err.max() <= 1e-6
     # the controller's signals too: one state per odometry it answered, same values
-    sig = [cv.controller_state_from_msg(m) for m in states]
+    sig = [decode.controller_state_from_msg(m) for m in states]
     assert len(sig) >= k_steps
     s1 = np.array([s['s1'] for s in sig[:k_steps]])
     tau = np.array([s['tau_r'] for s in sig[:k_steps]])
@@ -146,7 +147,7 @@ def test_points_answered_before_the_reader_matched_all_reach_it(history: dict) -
                 pub = g.node.create_publisher(Odometry, 'odom', qos)
                 assert wait_for(lambda: pub.get_subscription_count() >= 1, 30.0, g.spin_once)
                 for k in range(n):
-                    pub.publish(cv.state_to_odom((0.0, 0.0, 0.0, 0.0, 0.0), k * dt_ns))
+                    pub.publish(encode.state_to_odom((0.0, 0.0, 0.0, 0.0, 0.0), k * dt_ns))
                     if k % 100 == 99:   # paced, well within the node's odometry reader
                         g.spin_for(0.05)
                 g.spin_for(1.0)
@@ -158,7 +159,7 @@ def test_points_answered_before_the_reader_matched_all_reach_it(history: dict) -
         finally:
             stop_node(proc)
             out = proc.communicate()[0]
-        stamps = [cv.time_to_ns(m.header.stamp) for m in points]
+        stamps = [decode.time_to_ns(m.header.stamp) for m in points]
         assert stamps == [k * dt_ns for k in range(n)], (len(stamps), out[-2000:])
 
 
@@ -181,7 +182,7 @@ def test_first_command_waits_for_the_state_readers() -> None:
                 assert wait_for(lambda: pub.get_subscription_count() >= 2, 30.0, g.spin_once)
                 assert g.wait_for_publishers('wheel_torques', 1, 30.0)
                 g.spin_for(1.0)   # the trajectory (latched) reaches the controller
-                odom0 = cv.state_to_odom((0.0, 0.0, 0.0, 0.0, 0.0), 0)
+                odom0 = encode.state_to_odom((0.0, 0.0, 0.0, 0.0, 0.0), 0)
                 pub.publish(odom0)
                 g.spin_for(1.5)
                 pub.publish(odom0)   # as the robot resends an unanswered odometry
@@ -197,5 +198,5 @@ def test_first_command_waits_for_the_state_readers() -> None:
     assert len(cmds) == 1, (len(cmds), outs[0][-2000:])
     assert 'first command held for the readers' in outs[0], outs[0][-2000:]
     rows = _tracking(states)
-    assert len(rows) == 1, [cv.controller_state_from_msg(m) for m in states]
-    assert cv.controller_state_from_msg(rows[0])['t'] == 0.0
+    assert len(rows) == 1, [decode.controller_state_from_msg(m) for m in states]
+    assert decode.controller_state_from_msg(rows[0])['t'] == 0.0

@@ -22,7 +22,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile
 from smc_tracker import interface as ifc
 from smc_tracker.core.references import Circle
 from smc_tracker.core.trajectory import from_reference
-from smc_tracker.ros import conversions as cv
+from smc_tracker.wire import decode, encode
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
@@ -83,16 +83,16 @@ def test_managed_controller_lifecycle(ros_domain: int) -> None:
             for _ in range(n):
                 stamp[0] += 1
                 k = len(cmds)
-                odom_pub.publish(cv.state_to_odom((start.x, start.y, start.theta, 0.0, 0.0),
-                                                  stamp[0] * int(DT * NS)))
+                odom_pub.publish(encode.state_to_odom((start.x, start.y, start.theta, 0.0, 0.0),
+                                                      stamp[0] * int(DT * NS)))
                 if answered:
                     assert spin_until(lambda: len(cmds) > k, 10.0), stamp[0]
                 else:
                     spin_until(lambda: False, 0.01)
             spin_until(lambda: False, 0.3)
 
-        traj_pub.publish(cv.trajectory_to_msg(from_reference(circle, circle.duration, 0.05),
-                                              0, 'odom'))
+        traj_pub.publish(encode.trajectory_to_msg(from_reference(circle, circle.duration, 0.05),
+                                                  0, 'odom'))
         assert spin_until(lambda: node.loop.seq == 1, 20.0)   # kept while unconfigured
         assert state() == State.PRIMARY_STATE_UNCONFIGURED
         assert odom_pub.get_subscription_count() == 0          # nothing that steps it
@@ -106,26 +106,26 @@ def test_managed_controller_lifecycle(ros_domain: int) -> None:
         assert state() == State.PRIMARY_STATE_ACTIVE
         assert spin_until(lambda: odom_pub.get_subscription_count() == 1, 10.0)
         run(50, answered=True)                                  # tracking: one per stamp
-        assert len(cmds) == 50 and not any(cv.command_brake(c) for c in cmds)
-        assert [cv.command_stamp(c) for c in cmds] == [
+        assert len(cmds) == 50 and not any(decode.command_brake(c) for c in cmds)
+        assert [decode.command_stamp(c) for c in cmds] == [
             k * int(DT * NS) for k in range(61, 111)]
         assert transition(Transition.TRANSITION_DEACTIVATE)
         assert state() == State.PRIMARY_STATE_INACTIVE
         spin_until(lambda: len(cmds) > 50, 5.0)
         run(30, answered=False)                                 # odometry goes unanswered
         assert len(cmds) == 51                                  # one zero command
-        assert cv.command_brake(cmds[50]) and list(cmds[50].data) == [0.0, 0.0]
+        assert decode.command_brake(cmds[50]) and list(cmds[50].data) == [0.0, 0.0]
         assert spin_until(lambda: odom_pub.get_subscription_count() == 0, 10.0)
         n_states = len(states)
         assert transition(Transition.TRANSITION_ACTIVATE)
         assert spin_until(lambda: odom_pub.get_subscription_count() == 1, 10.0)
         run(20, answered=True)                                  # resumes
-        assert len(cmds) == 71 and not any(cv.command_brake(c) for c in cmds[51:])
+        assert len(cmds) == 71 and not any(decode.command_brake(c) for c in cmds[51:])
         assert len(states) > n_states
         assert transition(Transition.TRANSITION_ACTIVE_SHUTDOWN)
         assert state() == State.PRIMARY_STATE_FINALIZED
         spin_until(lambda: len(cmds) > 71, 5.0)
-        assert len(cmds) == 72 and cv.command_brake(cmds[71])
+        assert len(cmds) == 72 and decode.command_brake(cmds[71])
         node.on_shutdown()                    # the process's exit: inactive, nothing more
         spin_until(lambda: False, 0.3)
         assert len(cmds) == 72

@@ -20,7 +20,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile
 from smc_tracker import interface as ifc
 from smc_tracker.core.references import Circle
 from smc_tracker.core.trajectory import from_reference
-from smc_tracker.ros import conversions as cv
+from smc_tracker.wire import decode, encode
 from std_msgs.msg import Bool, Float64MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
@@ -57,7 +57,7 @@ def test_frozen_odometry_is_no_progress_and_a_stop(ros_domain: int) -> None:
         goal: list[bool] = []
         probe.create_subscription(Float64MultiArray, ifc.WHEEL_TORQUES, cmds.append, deep)
         probe.create_subscription(Float64MultiArray, ifc.CONTROLLER_STATE,
-                                  lambda m: states.append(cv.controller_state_from_msg(m)),
+                                  lambda m: states.append(decode.controller_state_from_msg(m)),
                                   deep)
         probe.create_subscription(Bool, ifc.GOAL_REACHED, lambda m: goal.append(m.data),
                                   latched)
@@ -73,14 +73,14 @@ def test_frozen_odometry_is_no_progress_and_a_stop(ros_domain: int) -> None:
                 ex.spin_once(timeout_sec=0.01)
             return bool(cond())
         circle = Circle()
-        traj_pub.publish(cv.trajectory_to_msg(from_reference(circle, circle.duration, 0.05),
-                                              0, 'odom'))
+        traj_pub.publish(encode.trajectory_to_msg(from_reference(circle, circle.duration, 0.05),
+                                                  0, 'odom'))
         assert spin_until(lambda: node.loop.seq == 1, 30.0)
         start = circle.sample(0.0)
         frozen = (start.x, start.y, start.theta, 0.0, 0.0)
         steps = int(round((limit + 1.0) / DT))
         for k in range(1, steps + 1):
-            odom_pub.publish(cv.state_to_odom(frozen, k * int(DT * NS)))
+            odom_pub.publish(encode.state_to_odom(frozen, k * int(DT * NS)))
             # each command answers its stamp; after the stops the controller is silent
             spin_until(lambda: len(states) >= k, 5.0)
         spin_until(lambda: False, 0.3)
@@ -89,25 +89,25 @@ def test_frozen_odometry_is_no_progress_and_a_stop(ros_domain: int) -> None:
         probe.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)
-    states = [s for s in states if s['status'] != cv.STATUS_WAITING]   # before the start
+    states = [s for s in states if s['status'] != ifc.STATUS_WAITING]   # before the start
     assert len(states) == steps, (len(states), steps)     # one row per stamp
     assert [round(s['t'] / DT) for s in states] == list(range(1, steps + 1))
     status = [int(s['status']) for s in states]
     t = [s['t'] for s in states]
-    first_track = status.index(cv.STATUS_TRACKING)
+    first_track = status.index(ifc.STATUS_TRACKING)
     first_fail = status.index(ifc.STATUS_NO_PROGRESS)
     elapsed = t[first_fail] - t[first_track]
     # reported after progress.time (not before) and within progress.time + one period
     assert limit < elapsed <= limit + DT + 1e-9, elapsed
-    assert all(s == cv.STATUS_TRACKING for s in status[first_track:first_fail])
+    assert all(s == ifc.STATUS_TRACKING for s in status[first_track:first_fail])
     assert all(s == ifc.STATUS_NO_PROGRESS for s in status[first_fail:])   # until a new one
     assert all(s['brake'] == 1.0 for s in states[first_fail:])
     # commanded to stop: the commands from the failure on are the zero braking command,
     # stop_repeats of them
-    stamps = [cv.command_stamp(c) for c in cmds]
+    stamps = [decode.command_stamp(c) for c in cmds]
     fail_ns = int(round(t[first_fail] * NS))
     after = [c for c, s in zip(cmds, stamps) if s is not None and s >= fail_ns]
     assert len(after) == 3
-    assert all(cv.command_brake(c) and list(c.data) == [0.0, 0.0] for c in after)
+    assert all(decode.command_brake(c) and list(c.data) == [0.0, 0.0] for c in after)
     assert [w for w in warnings if 'no progress' in w] == [warnings[-1]]   # logged once
     assert goal == [False]    # cleared at the start, never reached

@@ -14,8 +14,9 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from ros_helpers import (CONFIG, start_node, stop_all, TestGraph,
                          wait_for, wait_for_controller)
 from rosgraph_msgs.msg import Clock
+from smc_tracker import interface as ifc
 from smc_tracker.params import load_config
-from smc_tracker.ros import conversions as cv
+from smc_tracker.wire import decode, encode
 from std_msgs.msg import Bool, Float64MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
@@ -72,12 +73,12 @@ def test_reference_publisher_publishes_path_reference_and_finished(ros_domain: i
     p0 = path[0].poses[0].pose.position
     assert (p0.x, p0.y) == pytest.approx((5.0, 3.0))
     assert fin[-1].data is True   # latched: the last state is 'finished'
-    stamps = [cv.time_to_ns(m.header.stamp) for m in refs]
+    stamps = [decode.time_to_ns(m.header.stamp) for m in refs]
     assert all(b > a for a, b in zip(stamps, stamps[1:]))
     # content: the trajectory at time_from_start (condition 2: 5 m/s straight at pi/4)
-    assert cv.msg_to_reference(refs[0])[1].t < 0.5   # the start was heard
+    assert decode.msg_to_reference(refs[0])[1].t < 0.5   # the start was heard
     for m in refs[:10]:
-        _, r = cv.msg_to_reference(m)
+        _, r = decode.msg_to_reference(m)
         want = cfg.trajectory.sample(r.t)
         assert (r.x, r.y, r.theta, r.v, r.w) == pytest.approx(
             (want.x, want.y, want.theta, want.v, want.w), abs=1e-9)
@@ -96,7 +97,7 @@ def test_reference_publisher_drops_its_odometry_subscription_once_started(ros_do
             assert not refs
             deadline = time.monotonic() + 40.0
             while not refs:   # until the start was heard (the first point arrives)
-                odom_pub.publish(cv.state_to_odom((0.0, 0.0, 0.0, 0.0, 0.0), time.time_ns()))
+                odom_pub.publish(encode.state_to_odom((0.0, 0.0, 0.0, 0.0, 0.0), time.time_ns()))
                 g.spin_for(0.05)
                 assert time.monotonic() < deadline, 'no reference after 40 s of odometry'
             # started: the subscription is gone, the points keep coming
@@ -106,7 +107,7 @@ def test_reference_publisher_drops_its_odometry_subscription_once_started(ros_do
             assert len(refs) > n
         finally:
             stop_all([proc])
-    assert cv.msg_to_reference(refs[0])[1].t < 0.5   # the run started at an odometry
+    assert decode.msg_to_reference(refs[0])[1].t < 0.5   # the run started at an odometry
 
 
 def test_robot_publishes_odom_and_clock_and_stops_without_commands(ros_domain: int) -> None:
@@ -131,14 +132,14 @@ def test_robot_publishes_odom_and_clock_and_stops_without_commands(ros_domain: i
     assert m.twist.covariance[35] == pytest.approx(1e-6)
     # no command at all: the robot brakes from 1 m/s to rest at 0.25 m/s^2 (4 s)
     v = [o.twist.twist.linear.x for o in odom]
-    t = [cv.time_to_ns(o.header.stamp) * 1e-9 for o in odom]
+    t = [decode.time_to_ns(o.header.stamp) * 1e-9 for o in odom]
     moving = [(ti, vi) for ti, vi in zip(t, v) if vi > 0.0]
     assert moving and all(vi == pytest.approx(1.0 - 0.25 * ti, abs=1e-9) for ti, vi in moving)
     assert all(b <= a for a, b in zip(v, v[1:])) and v[-1] == 0.0
     # stamps are the simulation time k dt of /clock
-    stamps = [cv.time_to_ns(o.header.stamp) for o in odom[:5]]
+    stamps = [decode.time_to_ns(o.header.stamp) for o in odom[:5]]
     assert [b - a for a, b in zip(stamps, stamps[1:])] == [10_000_000] * 4
-    clocks = {cv.time_to_ns(c.clock) for c in clock}
+    clocks = {decode.time_to_ns(c.clock) for c in clock}
     assert set(stamps[1:]) & clocks
 
 
@@ -164,13 +165,13 @@ def _closed_loop(ros_domain: int, ctl: dict, rob: dict, seconds: float,
         outs = stop_all(procs)
     for proc, out in zip(procs, outs):
         assert proc.returncode == 0, out
-    return [cv.controller_state_from_msg(m) for m in _tracking(states)], extra
+    return [decode.controller_state_from_msg(m) for m in _tracking(states)], extra
 
 
 def _tracking(states: list) -> list:
     """Keep the controller_state messages of computed steps (status 0, not waiting or stops)."""
-    i = cv.CONTROLLER_STATE_FIELDS.index('status')
-    return [m for m in states if m.data[i] == float(cv.STATUS_TRACKING)]
+    i = ifc.CONTROLLER_STATE_FIELDS.index('status')
+    return [m for m in states if m.data[i] == float(ifc.STATUS_TRACKING)]
 
 
 def _assert_converges(states: list[dict]) -> None:

@@ -37,10 +37,10 @@ from rclpy.qos import QoSProfile
 from ros_helpers import claim_domain, start_node, stop_node, TestGraph, wait_for
 from rosbags.highlevel import AnyReader
 from smc_tracker.interface import LOCKSTEP_RECORDER_DEPTH
-from smc_tracker.ros.conversions import time_to_ns
 from smc_tracker.ros.node_main import (ack_budget, ACK_WAIT, ACK_WAIT_LOCKSTEP, drain,
                                        DRAIN_QUIET)
 from smc_tracker.tools.run_graph import STOP_TIMEOUT
+from smc_tracker.wire.decode import time_to_ns
 from std_msgs.msg import Float64MultiArray
 
 # needs the ROS 2 Python packages (rclpy, messages); DDS only on localhost

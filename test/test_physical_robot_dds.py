@@ -15,9 +15,10 @@ from nav_msgs.msg import Odometry
 import pytest
 from ros_helpers import (claim_domain, CONFIG, start_node, stop_node, TestGraph, wait_for,
                          wait_for_controller)
+from smc_tracker import interface as ifc
 from smc_tracker.core.references import Circle
 from smc_tracker.params import defaults, load_config
-from smc_tracker.ros import conversions as cv
+from smc_tracker.wire import decode
 from std_msgs.msg import Float64MultiArray
 
 pytest.importorskip('mujoco')
@@ -32,7 +33,7 @@ def _first_per_stamp(msgs: list) -> list:
     seen: set[int] = set()
     out = []
     for m in msgs:
-        ns = cv.time_to_ns(m.header.stamp)
+        ns = decode.time_to_ns(m.header.stamp)
         if ns not in seen:
             seen.add(ns)
             out.append(m)
@@ -72,7 +73,7 @@ def _run(domain: int) -> tuple[list, list]:
 
 
 def _rows(msgs: list) -> list[tuple[int, tuple[float, ...]]]:
-    return [cv.odom_to_state(m) for m in msgs]
+    return [decode.odom_to_state(m) for m in msgs]
 
 
 @pytest.mark.load_tolerant   # a lockstep run: no timing in it
@@ -83,7 +84,7 @@ def test_two_lockstep_runs_are_identical_and_equal_the_in_process_chain() -> Non
     k_steps = int(round(DURATION / 0.01))
     assert len(odom_a) == k_steps + 1 and len(truth_a) == k_steps + 1
     stamps = [s for s, _ in _rows(odom_a)]
-    assert stamps == [cv.sec_to_ns(k * 0.01) for k in range(k_steps + 1)]
+    assert stamps == [ifc.sec_to_ns(k * 0.01) for k in range(k_steps + 1)]
     assert _rows(odom_a) == _rows(odom_b)
     assert _rows(truth_a) == _rows(truth_b)
     # the same loops chained in-process (the messages' quaternions included)

@@ -15,7 +15,7 @@ import pytest
 from rclpy.qos import QoSProfile
 from ros_helpers import (claim_domain, CONFIG, start_node, stop_node, TestGraph, wait_for,
                          wait_for_controller)
-from smc_tracker.ros import conversions as cv
+from smc_tracker.wire import decode
 from std_msgs.msg import Float64MultiArray
 
 pytestmark = pytest.mark.ros
@@ -60,6 +60,6 @@ def test_volatile_plan_publisher_moves_the_robot_along_the_plan() -> None:
                 stop_node(p)
                 outs.append(p.communicate()[0])
     assert 'plan: ' in outs[0] and 'tracking the plan' in outs[0], outs[0][-2000:]
-    last = cv.odom_to_state(odom[-1])[1]
+    last = decode.odom_to_state(odom[-1])[1]
     assert abs(last[0] - 1.5) < 0.05 and abs(last[1]) < 0.05, last
-    assert max(abs(cv.odom_to_state(m)[1][1]) for m in odom) < 0.05   # along the plan's line
+    assert max(abs(decode.odom_to_state(m)[1][1]) for m in odom) < 0.05   # along the plan's line

@@ -27,7 +27,8 @@ import pytest
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from ros_helpers import (CONFIG, start_node, stop_all, TestGraph, wait_for,
                          wait_for_controller)
-from smc_tracker.ros import conversions as cv
+from smc_tracker import interface as ifc
+from smc_tracker.wire import decode, encode
 from std_msgs.msg import Float64MultiArray
 
 pytestmark = pytest.mark.ros
@@ -79,12 +80,12 @@ class _FakeOdometry:
 
     def _send(self) -> None:
         now = self.g.node.get_clock().now().nanoseconds
-        self.pub.publish(cv.state_to_odom(self.state, now))
+        self.pub.publish(encode.state_to_odom(self.state, now))
         self.sent += 1
 
 
 def _status(m: Float64MultiArray) -> int:
-    return int(cv.controller_state_from_msg(m)['status'])
+    return int(decode.controller_state_from_msg(m)['status'])
 
 
 def test_idle_is_silent_a_stop_is_sent_n_times_then_silence(ros_domain: int) -> None:
@@ -111,7 +112,7 @@ def test_idle_is_silent_a_stop_is_sent_n_times_then_silence(ros_domain: int) -> 
             stale_states = [_status(m) for m, t in zip(states, states.t) if t > t_stop + 1.5]
             odom.start()                                      # back: tracking again
             n = len(cmds)
-            assert wait_for(lambda: sum(not cv.command_brake(m) for m in cmds[n:]) >= 50, 30.0,
+            assert wait_for(lambda: sum(not decode.command_brake(m) for m in cmds[n:]) >= 50, 30.0,
                             g.spin_once)
             odom.stop()
             procs[0].send_signal(signal.SIGINT)               # final stop, N times
@@ -122,14 +123,14 @@ def test_idle_is_silent_a_stop_is_sent_n_times_then_silence(ros_domain: int) -> 
         outs = stop_all(procs)
     assert all(p.returncode == 0 for p in procs), outs
     assert idle_cmds == 0, f'{idle_cmds} commands from an idle controller in 5 s'
-    assert idle_states and set(idle_states) == {cv.STATUS_WAITING}, set(idle_states)
+    assert idle_states and set(idle_states) == {ifc.STATUS_WAITING}, set(idle_states)
     # the commands still coming right after t_stop were computed before it (tracking ones)
-    stops = [m for m in after_stop if cv.command_brake(m)]
-    assert len(stops) == repeats, [cv.command_brake(m) for m in after_stop]
+    stops = [m for m in after_stop if decode.command_brake(m)]
+    assert len(stops) == repeats, [decode.command_brake(m) for m in after_stop]
     assert all(list(m.data) == [0.0, 0.0] for m in stops)
-    assert not [m for m in after_stop[after_stop.index(stops[0]):] if not cv.command_brake(m)]
-    assert stale_states and set(stale_states) == {cv.STATUS_ODOM_STALE}, set(stale_states)
-    assert [cv.command_brake(m) for m in final] == [False] + [True] * repeats
+    assert not [m for m in after_stop[after_stop.index(stops[0]):] if not decode.command_brake(m)]
+    assert stale_states and set(stale_states) == {ifc.STATUS_ODOM_STALE}, set(stale_states)
+    assert [decode.command_brake(m) for m in final] == [False] + [True] * repeats
     assert 'idle: no command on /wheel_torques' in outs[0]
     assert f'stop sent {repeats} times: no command on /wheel_torques' in outs[0]
     print(f'idle 5 s: {idle_cmds} commands; stale: {len(stops)} stops then silence; '
@@ -192,12 +193,12 @@ def test_at_end_stop_goes_silent_once_held_at_the_end(ros_domain: int, at_end: s
     finally:
         outs = stop_all(procs)
     assert all(p.returncode == 0 for p in procs), outs
-    rows = [cv.controller_state_from_msg(m) for m, t in zip(states, states.t) if t > t_late]
+    rows = [decode.controller_state_from_msg(m) for m, t in zip(states, states.t) if t > t_late]
     assert rows and all(r['status'] == 0 and r['held'] == 1.0 for r in rows)
     late = [m for m, t in zip(cmds, cmds.t) if t > t_late]
-    brakes = [cv.command_brake(m) for m in cmds]
+    brakes = [decode.command_brake(m) for m in cmds]
     if at_end == 'hold':
-        assert len(late) > 50 and not any(cv.command_brake(m) for m in late)
+        assert len(late) > 50 and not any(decode.command_brake(m) for m in late)
     else:
         assert not late, f'{len(late)} commands once stopped at the end'
         first = brakes.index(True)

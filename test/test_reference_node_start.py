@@ -20,7 +20,7 @@ from ros_helpers import claim_domain, CONFIG, start_node, stop_all, TestGraph, w
 from smc_tracker import interface as ifc
 from smc_tracker.core.references import Circle
 from smc_tracker.core.trajectory import from_reference
-from smc_tracker.ros import conversions as cv
+from smc_tracker.wire import decode, encode
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 pytestmark = pytest.mark.ros  # every test here talks over rclpy/DDS
@@ -32,7 +32,7 @@ LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
 def _start_of(m: MultiDOFJointTrajectory) -> int:
     """Stamp minus time_from_start [ns] of a streamed point: the start it counts from."""
     tfs = m.points[0].time_from_start
-    return cv.time_to_ns(m.header.stamp) - (int(tfs.sec) * ifc.NS + int(tfs.nanosec))
+    return decode.time_to_ns(m.header.stamp) - (int(tfs.sec) * ifc.NS + int(tfs.nanosec))
 
 
 def test_the_publisher_sends_its_start_and_follows_the_announced_one() -> None:
@@ -50,29 +50,29 @@ def test_the_publisher_sends_its_start_and_follows_the_announced_one() -> None:
             start = time.time_ns()                   # the stamp of the robot's odometry
             deadline = time.monotonic() + 40.0
             while not trajs:
-                odom_pub.publish(cv.state_to_odom((0.0, 0.0, 0.0, 0.0, 0.0), start))
+                odom_pub.publish(encode.state_to_odom((0.0, 0.0, 0.0, 0.0, 0.0), start))
                 g.spin_for(0.05)
                 assert time.monotonic() < deadline, 'no trajectory after 40 s of odometry'
-            assert cv.time_to_ns(trajs[0].header.stamp) == start   # the absolute start
+            assert decode.time_to_ns(trajs[0].header.stamp) == start   # the absolute start
             assert wait_for(lambda: len(refs) >= 10, 20.0, g.spin_once)
             assert {_start_of(m) for m in refs} == {start}
             assert wait_for(lambda: bool(paths)
-                            and cv.time_to_ns(paths[-1].header.stamp) == start,
+                            and decode.time_to_ns(paths[-1].header.stamp) == start,
                             10.0, g.spin_once)
             p = paths[-1].poses[3]
-            assert cv.time_to_ns(p.header.stamp) - start == cv.sec_to_ns(3 * 0.05)
+            assert decode.time_to_ns(p.header.stamp) - start == ifc.sec_to_ns(3 * 0.05)
             # the controller re-timed it 0.3 s later: stream and path follow
-            later = start + cv.sec_to_ns(0.3)
+            later = start + ifc.sec_to_ns(0.3)
             moved = trajs[0]
-            moved.header.stamp = cv.ns_to_time(later)
+            moved.header.stamp = encode.ns_to_time(later)
             active_pub.publish(moved)
             assert wait_for(lambda: _start_of(refs[-1]) == later, 20.0, g.spin_once)
             first = next(i for i, m in enumerate(refs) if _start_of(m) == later)
-            assert wait_for(lambda: cv.time_to_ns(paths[-1].header.stamp) == later, 10.0,
+            assert wait_for(lambda: decode.time_to_ns(paths[-1].header.stamp) == later, 10.0,
                             g.spin_once)
             # another trajectory announced (a plan): not followed
-            other = cv.trajectory_to_msg(from_reference(Circle(), 5.0, 0.05),
-                                         start + cv.sec_to_ns(1.0), 'odom')
+            other = encode.trajectory_to_msg(from_reference(Circle(), 5.0, 0.05),
+                                             start + ifc.sec_to_ns(1.0), 'odom')
             active_pub.publish(other)
             n = len(refs)
             assert wait_for(lambda: len(refs) >= n + 30, 20.0, g.spin_once)

@@ -30,8 +30,8 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from smc_tracker import interface as ifc
 from smc_tracker.core.model import posture_error
 from smc_tracker.core.ops import SCALAR
-from smc_tracker.ros import conversions as cv
 from smc_tracker.tools.analyze import analyze_bags
+from smc_tracker.wire import decode
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
@@ -44,7 +44,7 @@ DT_NS = 10_000_000
 def _first_of_each_stamp(msgs: list) -> dict[int, object]:
     out: dict[int, object] = {}
     for m in msgs:   # a resent odometry is answered again: the first answer counts
-        out.setdefault(cv.time_to_ns(m.header.stamp), m)
+        out.setdefault(decode.time_to_ns(m.header.stamp), m)
     return out
 
 
@@ -87,16 +87,16 @@ def _errors_against(odom: dict, points: dict, states: list, lag_ns: int) -> tupl
     """Largest difference of the controller's errors and odometry vs the point lag_ns earlier."""
     worst, n = 0.0, 0
     for m in states:
-        row = cv.controller_state_from_msg(m)
+        row = decode.controller_state_from_msg(m)
         if row['status'] != ifc.STATUS_TRACKING:
             continue
-        stamp = cv.sec_to_ns(row['t'])
+        stamp = ifc.sec_to_ns(row['t'])
         o, p = odom.get(stamp), points.get(stamp - lag_ns)
         assert o is not None, stamp
         if p is None:
             continue
-        _, (x, y, th, _, _) = cv.odom_to_state(o)
-        _, r = cv.msg_to_reference(p)
+        _, (x, y, th, _, _) = decode.odom_to_state(o)
+        _, r = decode.msg_to_reference(p)
         xe, ye, the = posture_error(SCALAR, x, y, th, r.x, r.y, r.theta)
         worst = max(worst, abs(xe - row['xe']), abs(ye - row['ye']),
                     abs(math.remainder(the - row['the'], 2.0 * math.pi)))
@@ -110,7 +110,7 @@ def _bag(path: Path, odom: list, refs: list) -> Path:
         conns = {t: w.add_connection(f'/{t}', typ, typestore=TS)
                  for t, typ in (('odom', ifc.ODOM_TYPE), ('reference', ifc.TRAJECTORY_TYPE))}
         msgs = [('odom', m) for m in odom] + [('reference', m) for m in refs]
-        msgs.sort(key=lambda tm: cv.time_to_ns(tm[1].header.stamp))
+        msgs.sort(key=lambda tm: decode.time_to_ns(tm[1].header.stamp))
         for i, (topic, m) in enumerate(msgs):
             w.write(conns[topic], i + 1, serialize_message(m))
     return path
@@ -131,17 +131,17 @@ def test_reference_stream_is_the_tracked_reference(start: dict, tmp_path: Path) 
     assert sorted(points) == sorted(odom), (len(points), len(odom))
     # the trajectory tracked, with the start the controller announced
     assert len(active) == 1, len(active)
-    s0, _, tracked = cv.msg_to_trajectory(active[0])
+    s0, _, tracked = decode.msg_to_trajectory(active[0])
     assert s0 == 0   # the robot's clock starts at 0: the first odometry's stamp
     worst_traj = 0.0
     for stamp, p in points.items():
-        st, r = cv.msg_to_reference(p)
+        st, r = decode.msg_to_reference(p)
         k = int(round((stamp - s0) / DT_NS))
         want = tracked.sample(k * 0.01)
         worst_traj = max(worst_traj, math.hypot(r.x - want.x, r.y - want.y),
                          abs(math.remainder(r.theta - want.theta, 2.0 * math.pi)))
-        assert cv.sec_to_ns(float(p.points[0].time_from_start.sec)
-                            + 1e-9 * p.points[0].time_from_start.nanosec) == stamp - s0
+        assert ifc.sec_to_ns(float(p.points[0].time_from_start.sec)
+                             + 1e-9 * p.points[0].time_from_start.nanosec) == stamp - s0
     assert worst_traj < 1e-9, worst_traj
     # the controller's errors are the odometry's against the streamed point of its stamp
     worst, n = _errors_against(odom, points, states, 0)
@@ -154,10 +154,10 @@ def test_reference_stream_is_the_tracked_reference(start: dict, tmp_path: Path) 
     bag = _bag(tmp_path / 'stream_only', odom_msgs, ref_msgs)
     res = analyze_bags([str(bag)])[0]
     assert res['run'].reference_source.startswith('/reference (point stream')
-    rows = {cv.sec_to_ns(row['t']): row for row in map(cv.controller_state_from_msg, states)
+    rows = {ifc.sec_to_ns(row['t']): row for row in map(decode.controller_state_from_msg, states)
             if row['status'] == ifc.STATUS_TRACKING}
     series = res['series']
-    ts = [cv.sec_to_ns(t) + cv.sec_to_ns(res['run'].t0) for t in series.t]
+    ts = [ifc.sec_to_ns(t) + ifc.sec_to_ns(res['run'].t0) for t in series.t]
     both = [i for i, t in enumerate(ts) if t in rows]
     assert len(both) == n
     for name in ('xe', 'ye', 'the'):

@@ -7,10 +7,11 @@ import math
 from hypothesis import given, settings, strategies as st
 from nav_msgs.msg import Odometry
 import pytest
+from smc_tracker import interface as ifc
 from smc_tracker.core.controllers import Command
 from smc_tracker.core.references import Reference
-from smc_tracker.ros import conversions as cv
 from smc_tracker.ros import safety
+from smc_tracker.wire import decode, encode, outgoing
 
 # needs the ROS 2 Python packages (rclpy, messages); DDS only on localhost
 pytestmark = pytest.mark.ros
@@ -77,32 +78,32 @@ def test_stamp_guard_clock_watch_freshness_latch() -> None:
 
 def test_decide_status_order() -> None:
     d = safety.decide_status
-    assert d(True, True, False, False, False) == cv.STATUS_TRACKING
-    assert d(False, True, False, False, False) == cv.STATUS_WAITING
-    assert d(True, True, False, True, False) == cv.STATUS_REFERENCE_STALE
-    assert d(True, True, True, True, False) == cv.STATUS_ODOM_STALE
-    assert d(True, True, True, True, True) == cv.STATUS_INPUT_REJECTED
+    assert d(True, True, False, False, False) == ifc.STATUS_TRACKING
+    assert d(False, True, False, False, False) == ifc.STATUS_WAITING
+    assert d(True, True, False, True, False) == ifc.STATUS_REFERENCE_STALE
+    assert d(True, True, True, True, False) == ifc.STATUS_ODOM_STALE
+    assert d(True, True, True, True, True) == ifc.STATUS_INPUT_REJECTED
     assert sorted(safety.STATUS_TEXT) == list(range(9))   # 0 tracking ... 8 no progress
 
 
 def test_outgoing_messages_refuse_non_finite_values() -> None:
-    with pytest.raises(cv.NonFiniteError):
-        cv.torques_to_msg(math.nan, 0.0)
-    with pytest.raises(cv.NonFiniteError):
-        cv.velocity_to_twist(0.0, math.inf)
-    with pytest.raises(cv.NonFiniteError):
-        cv.velocity_to_twist_stamped(math.nan, 0.0, 0)
-    with pytest.raises(cv.NonFiniteError):
-        cv.state_to_odom((0.0, math.nan, 0.0, 0.0, 0.0), 0)
-    with pytest.raises(cv.NonFiniteError):
-        cv.reference_to_msg(Reference(0.0, math.nan, 0, 0, 0, 0, 0, 0), 0, 0)
+    with pytest.raises(outgoing.NonFiniteError):
+        encode.torques_to_msg(math.nan, 0.0)
+    with pytest.raises(outgoing.NonFiniteError):
+        encode.velocity_to_twist(0.0, math.inf)
+    with pytest.raises(outgoing.NonFiniteError):
+        encode.velocity_to_twist_stamped(math.nan, 0.0, 0)
+    with pytest.raises(outgoing.NonFiniteError):
+        encode.state_to_odom((0.0, math.nan, 0.0, 0.0, 0.0), 0)
+    with pytest.raises(outgoing.NonFiniteError):
+        encode.reference_to_msg(Reference(0.0, math.nan, 0, 0, 0, 0, 0, 0), 0, 0)
     cmd = Command(*[0.0] * len(Command._fields))._replace(s1=math.nan)
-    with pytest.raises(cv.NonFiniteError):
-        cv.controller_state_msg(0.0, cmd)
-    stop = cv.torques_to_msg(0.0, 0.0, stamp_ns=7, brake=True)
-    assert cv.command_brake(stop) and cv.command_stamp(stop) == 7
-    assert not cv.command_brake(cv.torques_to_msg(1.0, 2.0, stamp_ns=7))
-    s = cv.controller_state_from_msg(cv.stop_state_msg(1.5, cv.STATUS_ODOM_STALE, 3))
+    with pytest.raises(outgoing.NonFiniteError):
+        encode.controller_state_msg(0.0, cmd)
+    stop = encode.torques_to_msg(0.0, 0.0, stamp_ns=7, brake=True)
+    assert decode.command_brake(stop) and decode.command_stamp(stop) == 7
+    assert not decode.command_brake(encode.torques_to_msg(1.0, 2.0, stamp_ns=7))
+    s = decode.controller_state_from_msg(encode.stop_state_msg(1.5, ifc.STATUS_ODOM_STALE, 3))
     got = (s['status'], s['brake'], s['rejected'], s['t'], s['tau_r'])
     assert got == (2.0, 1.0, 3.0, 1.5, 0.0)
 
@@ -121,7 +122,7 @@ def test_odom_to_state_returns_only_finite_states_or_raises(vals: list[float],
     p.x, p.y, p.z, q.x, q.y, q.z, q.w = vals[:7]
     tw.linear.x, tw.linear.y, tw.linear.z, tw.angular.x, tw.angular.y, tw.angular.z = vals[7:]
     try:
-        stamp, state = cv.odom_to_state(m)
+        stamp, state = decode.odom_to_state(m)
     except safety.InputError:
         return
     assert stamp >= 0 and all(math.isfinite(c) for c in state)

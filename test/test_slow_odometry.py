@@ -12,8 +12,8 @@ from typing import Iterator
 import pytest
 import rclpy
 from rclpy.context import Context
-from smc_tracker.ros import conversions as cv
 from smc_tracker.ros.controller_node import SmcController
+from smc_tracker.wire import cdr
 
 pytestmark = pytest.mark.ros
 
@@ -37,7 +37,7 @@ def _feed(node: SmcController, logged: list[tuple[str, str]], t0: int, period_ns
           count: int) -> int:
     for k in range(count):
         stamp = t0 + k * period_ns
-        node._on_odom(cv.odom_cdr((0.0, 0.0, 0.0, 0.0, 0.0), stamp))
+        node._on_odom(cdr.odom_cdr((0.0, 0.0, 0.0, 0.0, 0.0), stamp))
     return t0 + count * period_ns
 
 

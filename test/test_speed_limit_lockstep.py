@@ -19,9 +19,10 @@ import pytest
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from ros_helpers import (claim_domain, CONFIG, start_node, stop_node, TestGraph, wait_for,
                          wait_for_controller)
+from smc_tracker import interface as ifc
 from smc_tracker.core.references import Circle
 from smc_tracker.core.trajectory import from_reference
-from smc_tracker.ros import conversions as cv
+from smc_tracker.wire import decode, encode
 from std_msgs.msg import Float64, Float64MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
@@ -47,7 +48,7 @@ def _run(limit: bool, sim: float) -> tuple[list[dict[str, float]], list[Any], st
                 cmds = g.subscribe('cmd_vel', TwistStamped)
                 pub = g.node.create_publisher(MultiDOFJointTrajectory, 'trajectory', latched)
                 lim = g.node.create_publisher(Float64, 'speed_limit', QoSProfile(depth=1))
-                pub.publish(cv.trajectory_to_msg(
+                pub.publish(encode.trajectory_to_msg(
                     from_reference(CIRCLE, CIRCLE.duration, 0.05), 0, 'odom'))
                 assert wait_for_controller(g, 30.0)
                 procs.append(start_node(
@@ -71,8 +72,8 @@ def _run(limit: bool, sim: float) -> tuple[list[dict[str, float]], list[Any], st
             for p in procs:
                 stop_node(p)
                 outs.append(p.communicate()[0])
-    rows = [cv.controller_state_from_msg(m) for m in states]
-    return [r for r in rows if r['status'] == cv.STATUS_TRACKING], list(cmds), outs[0]
+    rows = [decode.controller_state_from_msg(m) for m in states]
+    return [r for r in rows if r['status'] == ifc.STATUS_TRACKING], list(cmds), outs[0]
 
 
 @pytest.mark.load_tolerant   # two lockstep runs
@@ -86,7 +87,7 @@ def test_speed_limit_re_times_the_trajectory() -> None:
     assert rows[applied]['time_scale'] == pytest.approx(LIMIT / CIRCLE.speed, rel=1e-3)
     assert all(r['time_scale'] == rows[applied]['time_scale'] for r in rows[applied:])
     # the commanded speed from then on
-    after = [c for c in cmds if cv.time_to_ns(c.header.stamp) >= int(round(t_apply * 1e9))]
+    after = [c for c in cmds if decode.time_to_ns(c.header.stamp) >= int(round(t_apply * 1e9))]
     assert after and max(abs(c.twist.linear.x) for c in after) <= LIMIT * 1.02
     # the path error: within the largest of the run without the limit (after its start-up)
     worst_base = max(abs(r['cross_track']) for r in base if r['t'] - base[0]['t'] > 1.0)

@@ -17,10 +17,11 @@ import pytest
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from ros_helpers import (claim_domain, CONFIG, start_node, stop_node, TestGraph, wait_for,
                          wait_for_controller)
+from smc_tracker import interface as ifc
 from smc_tracker.core.simulate import RunSpec, simulate
 from smc_tracker.core.trajectory import from_reference
 from smc_tracker.params import load_config
-from smc_tracker.ros import conversions as cv
+from smc_tracker.wire import decode, encode
 from std_msgs.msg import Float64MultiArray
 from test_lockstep import QuatReference
 from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -50,21 +51,21 @@ def test_lockstep_through_the_trajectory_topic_equals_offline() -> None:
                 active = g.subscribe('active_trajectory', MultiDOFJointTrajectory, latched)
                 pub = g.node.create_publisher(MultiDOFJointTrajectory, 'trajectory', latched)
                 sampled = from_reference(cfg.trajectory, 17.0, 0.05)
-                pub.publish(cv.trajectory_to_msg(sampled, 0, 'odom'))
+                pub.publish(encode.trajectory_to_msg(sampled, 0, 'odom'))
                 assert wait_for_controller(g, 30.0)
                 procs.append(start_node(
                     'smc_tracker.ros.robot_node', CONFIG, domain,
                     extra_params={**common, 'publish_clock': True, 'max_duration': DURATION,
                                   'lockstep_subscribers': 2}))
                 g.wait_for_messages('odom', k_steps + 1, 120.0)
-                wait_for(lambda: len([m for m in states if cv.controller_state_from_msg(m)
-                                      ['status'] == cv.STATUS_TRACKING]) >= k_steps,
+                wait_for(lambda: len([m for m in states if decode.controller_state_from_msg(m)
+                                      ['status'] == ifc.STATUS_TRACKING]) >= k_steps,
                          10.0, g.spin_once)
                 time.sleep(0.3)
                 g.spin_for(0.3)
                 track = [m for m in states
-                         if cv.controller_state_from_msg(m)['status'] == cv.STATUS_TRACKING]
-                assert active and cv.time_to_ns(active[0].header.stamp) == 0
+                         if decode.controller_state_from_msg(m)['status'] == ifc.STATUS_TRACKING]
+                assert active and decode.time_to_ns(active[0].header.stamp) == 0
         finally:
             outs = []
             for p in procs:
@@ -72,20 +73,20 @@ def test_lockstep_through_the_trajectory_topic_equals_offline() -> None:
                 outs.append(p.communicate()[0])
     assert 'tracking the trajectory from 0.000 s' in outs[0], outs[0][-2000:]
     seen: set[int] = set()
-    odom = [m for m in odom if not (cv.time_to_ns(m.header.stamp) in seen
-                                    or seen.add(cv.time_to_ns(m.header.stamp)))]
+    odom = [m for m in odom if not (decode.time_to_ns(m.header.stamp) in seen
+                                    or seen.add(decode.time_to_ns(m.header.stamp)))]
     # (seen once in CI beside other load: no odometry at all reached the probe although the
     # controller tracked; not reproduced in six runs, three beside two busy loops): the
     # counts and the robot's log say which side stopped
     assert len(odom) == k_steps + 1, (len(odom), len(states), len(active),
                                       outs[-1][-2000:] if len(outs) > 1 else 'no robot')
-    ros = np.array([cv.odom_to_state(m)[1] for m in odom])
+    ros = np.array([decode.odom_to_state(m)[1] for m in odom])
     spec = RunSpec(cfg.controller, cfg.initial_pose, cfg.initial_velocity, cfg.disturbance)
     off = simulate(QuatReference(cfg.trajectory), [spec], DURATION, cfg.dt, backend='scalar',
                    yaw_through_quaternion=True)
     x = off.state[0]
     pos_err = np.hypot(ros[:, 0] - x[:, 0], ros[:, 1] - x[:, 1])
-    s1 = np.array([cv.controller_state_from_msg(m)['s1'] for m in track[:k_steps]])
+    s1 = np.array([decode.controller_state_from_msg(m)['s1'] for m in track[:k_steps]])
     print(f'lockstep via trajectory: max position difference {pos_err.max():.3e} m, max s1 '
           f'difference {np.max(np.abs(s1 - off.signals["s1"][0])):.3e} over {k_steps} steps')
     assert pos_err.max() <= 1e-9

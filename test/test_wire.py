@@ -8,8 +8,8 @@ from hypothesis import given, settings, strategies as st
 import pytest
 from smc_tracker.core.controllers import Command
 from smc_tracker.core.references import Reference
-from smc_tracker.ros import conversions as cv
 from smc_tracker.ros.safety import InputError
+from smc_tracker.wire import cdr, decode, encode, outgoing, received
 
 # needs the ROS 2 message packages (no DDS traffic)
 pytestmark = pytest.mark.ros
@@ -37,18 +37,18 @@ def _same(raw: bytes, msg: object) -> bool:
        st.floats(0.0, 1.0), st.floats(0.0, 1.0))
 def test_odometry_bytes_are_rclpys(x: float, y: float, th: float, v: float, w: float,
                                    ns: int, f1: str, f2: str, pv: float, tv: float) -> None:
-    raw = cv.odom_cdr((x, y, th, v, w), ns, f1, f2, pv, tv)
-    msg = cv.state_to_odom((x, y, th, v, w), ns, f1, f2, pv, tv)
+    raw = cdr.odom_cdr((x, y, th, v, w), ns, f1, f2, pv, tv)
+    msg = encode.state_to_odom((x, y, th, v, w), ns, f1, f2, pv, tv)
     assert _same(raw, msg)
-    assert cv.odom_from_cdr(raw) == (*cv.odom_to_state(msg), f1)
-    assert cv.odom_stamp_cdr(raw) == ns
+    assert received.odom_from_cdr(raw) == (*decode.odom_to_state(msg), f1)
+    assert cdr.odom_stamp_cdr(raw) == ns
 
 
 def test_odometry_refusals_are_the_messages() -> None:
-    with pytest.raises(cv.NonFiniteError):
-        cv.odom_cdr((0.0, math.nan, 0.0, 0.0, 0.0), 1)
+    with pytest.raises(outgoing.NonFiniteError):
+        cdr.odom_cdr((0.0, math.nan, 0.0, 0.0, 0.0), 1)
     with pytest.raises(ValueError, match='>= 0'):
-        cv.odom_cdr((0.0, 0.0, 0.0, 0.0, 0.0), -1)
+        cdr.odom_cdr((0.0, 0.0, 0.0, 0.0, 0.0), -1)
 
 
 @settings(max_examples=100, deadline=None)
@@ -58,7 +58,7 @@ def test_odometry_checks_as_the_message_path(pos: list[float], quat: list[float]
                                              twist: list[float], ns: int) -> None:
     from nav_msgs.msg import Odometry
     msg = Odometry()
-    msg.header.stamp = cv.ns_to_time(ns)
+    msg.header.stamp = encode.ns_to_time(ns)
     msg.header.frame_id = 'odom'
     p, q = msg.pose.pose.position, msg.pose.pose.orientation
     p.x, p.y, p.z = pos
@@ -67,23 +67,23 @@ def test_odometry_checks_as_the_message_path(pos: list[float], quat: list[float]
     tw.linear.x, tw.linear.y, tw.linear.z, tw.angular.x, tw.angular.y, tw.angular.z = twist
     raw = _ser(msg)
     try:
-        want = (*cv.odom_to_state(msg), 'odom')
+        want = (*decode.odom_to_state(msg), 'odom')
     except InputError as exc:
         with pytest.raises(InputError) as got:
-            cv.odom_from_cdr(raw)
+            received.odom_from_cdr(raw)
         assert str(got.value).split(' = ')[0] == str(exc).split(' = ')[0]
     else:
-        got_ = cv.odom_from_cdr(raw)
+        got_ = received.odom_from_cdr(raw)
         assert got_[0] == want[0] and got_[2] == want[2]
         assert all(a == b or (math.isnan(a) and math.isnan(b)) for a, b in zip(got_[1], want[1]))
 
 
 def test_odometry_that_does_not_parse_is_refused() -> None:
     with pytest.raises(InputError):
-        cv.odom_from_cdr(b'\x00\x01\x00\x00\x01')
-    good = cv.odom_cdr((1.0, 2.0, 0.5, 0.0, 0.0), 7)
+        received.odom_from_cdr(b'\x00\x01\x00\x00\x01')
+    good = cdr.odom_cdr((1.0, 2.0, 0.5, 0.0, 0.0), 7)
     with pytest.raises(InputError):
-        cv.odom_from_cdr(good[:100])
+        received.odom_from_cdr(good[:100])
 
 
 @settings(max_examples=100, deadline=None)
@@ -91,11 +91,12 @@ def test_odometry_that_does_not_parse_is_refused() -> None:
        st.sampled_from([('right', 'left'), ('left', 'right')]))
 def test_torque_bytes_are_rclpys(r: float, left: float, ns: int | None, brake: bool,
                                  order: tuple[str, str]) -> None:
-    raw = cv.torques_cdr(r, left, order, ns, brake)
-    msg = cv.torques_to_msg(r, left, order, ns, brake)
+    raw = cdr.torques_cdr(r, left, order, ns, brake)
+    msg = encode.torques_to_msg(r, left, order, ns, brake)
     assert _same(raw, msg)
-    assert cv.torques_from_cdr(raw, order) == (cv.msg_to_torques(msg, order),
-                                               cv.command_stamp(msg), cv.command_brake(msg))
+    assert received.torques_from_cdr(raw, order) == (decode.msg_to_torques(msg, order),
+                                                     decode.command_stamp(msg),
+                                                     decode.command_brake(msg))
 
 
 def test_foreign_torque_messages_read_as_the_message_path() -> None:
@@ -103,13 +104,13 @@ def test_foreign_torque_messages_read_as_the_message_path() -> None:
     msg = Float64MultiArray()
     msg.data = [1.0, 2.0, 3.0]
     with pytest.raises(ValueError, match='2 values'):
-        cv.torques_from_cdr(_ser(msg))
+        received.torques_from_cdr(_ser(msg))
     msg.data = [1.0, 2.0]           # ros2_control style: no layout at all
-    assert cv.torques_from_cdr(_ser(msg)) == ((1.0, 2.0), None, False)
+    assert received.torques_from_cdr(_ser(msg)) == ((1.0, 2.0), None, False)
     msg.layout.dim = [MultiArrayDimension(label='stamp_ns:x', size=1, stride=1),
                       MultiArrayDimension(label='brake', size=1, stride=1)]
     msg.layout.data_offset = 3
-    assert cv.torques_from_cdr(_ser(msg)) == ((1.0, 2.0), None, True)
+    assert received.torques_from_cdr(_ser(msg)) == ((1.0, 2.0), None, True)
 
 
 def _command(vals: list[float]) -> Command:
@@ -122,13 +123,13 @@ def _command(vals: list[float]) -> Command:
 def test_controller_state_bytes_are_rclpys(vals: list[float], status: int, brake: bool,
                                            rejected: int, held: bool, none: bool) -> None:
     cmd = None if none else _command(vals)
-    raw = cv.controller_state_cdr(vals[0], cmd, status, brake, rejected, held)
-    assert _same(raw, cv.controller_state_msg(vals[0], cmd, status, brake, rejected, held))
+    raw = cdr.controller_state_cdr(vals[0], cmd, status, brake, rejected, held)
+    assert _same(raw, encode.controller_state_msg(vals[0], cmd, status, brake, rejected, held))
 
 
 def test_controller_state_refuses_nan() -> None:
-    with pytest.raises(cv.NonFiniteError):
-        cv.controller_state_cdr(math.nan, None)
+    with pytest.raises(outgoing.NonFiniteError):
+        cdr.controller_state_cdr(math.nan, None)
 
 
 @settings(max_examples=100, deadline=None)
@@ -137,10 +138,10 @@ def test_controller_state_refuses_nan() -> None:
 def test_reference_bytes_are_rclpys(vals: list[float], ns: int, from_start: int, f1: str,
                                     f2: str) -> None:
     ref = Reference(*vals)
-    raw = cv.reference_cdr(ref, ns, from_start, f1, f2)
-    assert _same(raw, cv.reference_to_msg(ref, ns, from_start, f1, f2))
+    raw = cdr.reference_cdr(ref, ns, from_start, f1, f2)
+    assert _same(raw, encode.reference_to_msg(ref, ns, from_start, f1, f2))
 
 
 def test_reference_refuses_nan() -> None:
-    with pytest.raises(cv.NonFiniteError):
-        cv.reference_cdr(Reference(0.0, math.inf, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), 0, 0)
+    with pytest.raises(outgoing.NonFiniteError):
+        cdr.reference_cdr(Reference(0.0, math.inf, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), 0, 0)

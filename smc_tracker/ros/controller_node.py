@@ -63,7 +63,6 @@ from smc_tracker.core.path_timing import PlanLimits, time_goto, time_plan
 from smc_tracker.core.references import Reference
 from smc_tracker.core.trajectory import TrajectoryError
 from smc_tracker.params import controller_params_from
-from smc_tracker.ros import conversions as cv
 from smc_tracker.ros import diagnostics as dg
 from smc_tracker.ros import qos as rq
 from smc_tracker.ros import raw_take
@@ -77,12 +76,13 @@ from smc_tracker.ros.progress_checker import ProgressChecker
 from smc_tracker.ros.speed_limit import peak_speed, TimeWarp
 from smc_tracker.ros.tracking_feedback import Feedback, frame_errors, Remaining
 from smc_tracker.ros.twin_inputs import sampled_digest, TwinFilter
+from smc_tracker.wire import cdr, decode, encode, outgoing, received
 from std_msgs.msg import Bool, Float64, Float64MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 __all__ = ['SmcController', 'main']
 
-STATUS_TRACKING = cv.STATUS_TRACKING
+STATUS_TRACKING = ifc.STATUS_TRACKING
 _WAIT_PERIOD = 0.05  # [s] wall: status period while the control timer does not run
 _SLOW_ODOM = 2.0     # a measured odometry period beyond this many dt is warned about (once)
 _ASYNC_POINTS = 1000  # a trajectory or plan of more points is converted off the control thread
@@ -286,7 +286,7 @@ class SmcController(Node):
         wall = time.monotonic()
         now = now_ns(self.get_clock())
         try:   # a raw subscription: the serialized message
-            stamp, state, frame = cv.odom_from_cdr(msg)
+            stamp, state, frame = received.odom_from_cdr(msg)
         except ValueError as exc:
             self.loop.reject('odom', str(exc))
             if self.odom_triggered:
@@ -323,7 +323,7 @@ class SmcController(Node):
         periods = self.loop.periods
         if self.lockstep or len(periods) < (periods.maxlen or 0):
             return
-        med = sorted(periods)[len(periods) // 2] / cv.NS   # [s]
+        med = sorted(periods)[len(periods) // 2] / ifc.NS   # [s]
         slow = med > _SLOW_ODOM * self.dt
         if slow and not self.odom_slow:
             self.loop.log.append((
@@ -356,7 +356,7 @@ class SmcController(Node):
 
     def _on_reference(self, msg: MultiDOFJointTrajectory) -> None:
         try:
-            stamp, ref = cv.msg_to_reference(msg)
+            stamp, ref = decode.msg_to_reference(msg)
         except ValueError as exc:
             self.loop.reject('reference', str(exc))
             self._drain_log()
@@ -402,9 +402,9 @@ class SmcController(Node):
         # None when they do not hold it: converted by the worker, which deserializes all)
         head = raw if isinstance(raw, bytes) else bytes(raw[:_HEAD_BYTES])
         if source == 'trajectory':
-            count, what = cv.trajectory_points_cdr(head), 'points'
+            count, what = cdr.trajectory_points_cdr(head), 'points'
         else:
-            count, what = cv.path_poses_cdr(head), 'poses'
+            count, what = cdr.path_poses_cdr(head), 'poses'
         if count is not None and count > self.pm.flat['max_trajectory_points']:
             if twin is None or twin[0].accept(twin[1], raw, twin[2], sampled_digest(raw)):
                 self._too_large(source, count, what)
@@ -498,7 +498,7 @@ class SmcController(Node):
 
     def _trajectory_of(self, msg: MultiDOFJointTrajectory) -> tuple[int, str, Any]:
         """Return (start [ns], frame, trajectory) of a message; ValueError naming the problem."""
-        start, frame, traj = cv.msg_to_trajectory(msg, self.pm.flat['max_trajectory_points'])
+        start, frame, traj = decode.msg_to_trajectory(msg, self.pm.flat['max_trajectory_points'])
         if len(traj.points) == 1:
             # an untimed go-to: timed from the robot at goto_speed, starting now
             odom = self.loop.odom
@@ -515,7 +515,7 @@ class SmcController(Node):
     def _plan_of(self, msg: Path) -> tuple[int, str, Any]:
         """Return (0 = the next step, frame, timed plan) of a Path; ValueError naming it."""
         f = self.pm.flat
-        _stamp, frame, poses = cv.path_to_poses(msg)   # its stamp is when it was planned
+        _stamp, frame, poses = decode.path_to_poses(msg)   # its stamp is when it was planned
         if len(poses) > f['max_trajectory_points']:
             text = (f'plan has {len(poses)} poses, more than max_trajectory_points = '
                     f'{f["max_trajectory_points"]}')
@@ -616,7 +616,7 @@ class SmcController(Node):
         assert act.start is not None
         wire = next((w for t, w in self._wires if t is act.traj), None)
         if wire is not None:
-            self.active_pub.publish(cv.with_header_stamp_cdr(wire, act.start))
+            self.active_pub.publish(cdr.with_header_stamp_cdr(wire, act.start))
         elif self.lockstep or len(act.traj.points) <= _ASYNC_POINTS:
             self._publish_active((act.traj, act.start, act.frame))
         else:   # built by the worker: seconds of this thread for 50,000 points
@@ -632,47 +632,47 @@ class SmcController(Node):
         """Serialize (trajectory, start [ns], frame), keep it, publish on ``active_trajectory``."""
         traj, start, frame = what
         try:
-            wire = serialize_message(cv.trajectory_to_msg(traj, start, frame))
+            wire = serialize_message(encode.trajectory_to_msg(traj, start, frame))
         except ValueError as exc:
             self.get_logger().error(f'active_trajectory not published: {exc}')
             return
         self._keep_wire(traj, wire)
-        self.active_pub.publish(cv.with_header_stamp_cdr(wire, start))
+        self.active_pub.publish(cdr.with_header_stamp_cdr(wire, start))
 
     # outputs --------------------------------------------------------------------------------
     def stop_command(self, stamp: int) -> Any:
         """Return the stop command: zero velocity, or zero torque with the brake flag."""
         if self.cmd_vel_mode:
-            return (cv.velocity_to_twist_stamped(0.0, 0.0, stamp, self.pm.flat['frame_id'])
-                    if self.stamped else cv.velocity_to_twist(0.0, 0.0))
-        return cv.torques_to_msg(0.0, 0.0, self.joint_order, stamp, brake=True)
+            return (encode.velocity_to_twist_stamped(0.0, 0.0, stamp, self.pm.flat['frame_id'])
+                    if self.stamped else encode.velocity_to_twist(0.0, 0.0))
+        return encode.torques_to_msg(0.0, 0.0, self.joint_order, stamp, brake=True)
 
     def _messages(self, step: Step) -> tuple[Any, Any, bool]:
         """Return the command, the controller_state (messages or bytes), and if it is a stop."""
         stamp, cmd = step.stamp, step.cmd
-        t = cv.ns_to_sec(stamp)
+        t = ifc.ns_to_sec(stamp)
         # the controller_state is built only when it can reach a reader (None otherwise)
         want_state = self.lockstep or self.state_readers()
         if cmd is None:
-            return self.stop_command(stamp), (cv.stop_state_msg(t, step.status,
-                                                                self.loop.rejected,
-                                                                self.goal.reached)
+            return self.stop_command(stamp), (encode.stop_state_msg(t, step.status,
+                                                                    self.loop.rejected,
+                                                                    self.goal.reached)
                                               if want_state else None), True
         try:
             if self.cmd_vel_mode:
-                out: Any = (cv.velocity_to_twist_stamped(step.v, step.w, stamp,
-                                                         self.pm.flat['frame_id'])
-                            if self.stamped else cv.velocity_to_twist(step.v, step.w))
+                out: Any = (encode.velocity_to_twist_stamped(step.v, step.w, stamp,
+                                                             self.pm.flat['frame_id'])
+                            if self.stamped else encode.velocity_to_twist(step.v, step.w))
             else:   # serialized: no message object, no rclpy conversion (the fleet's cost)
-                out = cv.torques_cdr(cmd.tau_r, cmd.tau_l, self.joint_order, stamp)
-            state: Any = (cv.controller_state_cdr(t, cmd, step.status, False,
-                                                  self.loop.rejected, step.held,
-                                                  self.goal.reached, self.feedback)
+                out = cdr.torques_cdr(cmd.tau_r, cmd.tau_l, self.joint_order, stamp)
+            state: Any = (cdr.controller_state_cdr(t, cmd, step.status, False,
+                                                   self.loop.rejected, step.held,
+                                                   self.goal.reached, self.feedback)
                           if want_state else None)
-        except cv.NonFiniteError as exc:
-            self.get_logger().warning(f'status {cv.STATUS_NOT_FINITE}: {exc}; stop')
-            return self.stop_command(stamp), (cv.stop_state_msg(t, cv.STATUS_NOT_FINITE,
-                                                                self.loop.rejected)
+        except outgoing.NonFiniteError as exc:
+            self.get_logger().warning(f'status {ifc.STATUS_NOT_FINITE}: {exc}; stop')
+            return self.stop_command(stamp), (encode.stop_state_msg(t, ifc.STATUS_NOT_FINITE,
+                                                                    self.loop.rejected)
                                               if want_state else None), True
         return out, state, False
 
@@ -702,9 +702,9 @@ class SmcController(Node):
         self.feedback = Feedback(cross, along, heading, left[0], left[1] / scale, scale)
         if self.goal.update(ended, math.hypot(ref.x - x, ref.y - y), ref.theta - theta, v, w):
             self.goal_pub.publish(Bool(data=True))
-            self.get_logger().info(f'goal reached at {cv.ns_to_sec(step.stamp):.3f} s')
+            self.get_logger().info(f'goal reached at {ifc.ns_to_sec(step.stamp):.3f} s')
         failed = self.progress.failed
-        stalled = self.progress.update(cv.ns_to_sec(step.stamp), x, y, ref.x, ref.y,
+        stalled = self.progress.update(ifc.ns_to_sec(step.stamp), x, y, ref.x, ref.y,
                                        not ended)
         if stalled and not failed:
             p = self.progress
@@ -760,11 +760,11 @@ class SmcController(Node):
             if now - self.last_wait_state >= _WAIT_PERIOD:  # alive, waiting for inputs
                 self.last_wait_state = now
                 status, detail = self.loop.safety_status(now)
-                self.loop._report(cv.STATUS_WAITING, detail)
+                self.loop._report(ifc.STATUS_WAITING, detail)
                 self._drain_log()
-                self.state_pub.publish(cv.controller_state_msg(
-                    cv.ns_to_sec(max(0, self.get_clock().now().nanoseconds)), None,
-                    cv.STATUS_WAITING, False, self.loop.rejected))
+                self.state_pub.publish(encode.controller_state_msg(
+                    ifc.ns_to_sec(max(0, self.get_clock().now().nanoseconds)), None,
+                    ifc.STATUS_WAITING, False, self.loop.rejected))
         if self.lockstep and self.outbox and not self._lockstep_readers():
             return
         for out, state_msg, stop in self.outbox:
@@ -859,11 +859,11 @@ class SmcController(Node):
         lp = self.loop
         status, _detail = lp.safety_status(wall)
         tracking = status == STATUS_TRACKING and self.tracking_since_stop
-        text = cv.STATUS_TEXT.get(status, str(status)) if not tracking else 'tracking'
+        text = ifc.STATUS_TEXT.get(status, str(status)) if not tracking else 'tracking'
         if tracking and lp.not_following:   # cmd_vel: the robot does not follow (WARN)
             text = 'robot not following'
         if self.progress.failed:
-            text = cv.STATUS_TEXT[ifc.STATUS_NO_PROGRESS]
+            text = ifc.STATUS_TEXT[ifc.STATUS_NO_PROGRESS]
         ages: dict[str, float | None] = {
             'odom': None if lp.odom_fresh.last is None else wall - lp.odom_fresh.last}
         if lp.cfg.reference_input == 'points':
@@ -923,7 +923,7 @@ class SmcController(Node):
             return
         self.stops_sent = 0          # a final stop is sent even by an idle controller
         for _ in range(max(1, self.stop_repeats)):   # stop_repeats 0: the state only
-            self.publish_stop(cv.STATUS_SHUTDOWN, ': final stop')
+            self.publish_stop(ifc.STATUS_SHUTDOWN, ': final stop')
 
 
 def main(args: list[str] | None = None) -> None:

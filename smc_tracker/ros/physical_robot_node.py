@@ -31,13 +31,13 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from smc_tracker import interface as ifc
 from smc_tracker.physical.loop import physical_loop_from_flat, PhysicalOut
-from smc_tracker.ros import conversions as cv
 from smc_tracker.ros import diagnostics as dg
 from smc_tracker.ros import qos as rq
 from smc_tracker.ros.declaring import declaring
 from smc_tracker.ros.fastpath import now_ns
 from smc_tracker.ros.node_main import log_lines, run_node
 from smc_tracker.ros.params import ParameterManager
+from smc_tracker.wire import cdr, decode, encode, outgoing, received
 from std_msgs.msg import Float64MultiArray
 
 __all__ = ['PhysicalRobot', 'main', 'GROUND_TRUTH']
@@ -117,14 +117,14 @@ class PhysicalRobot(Node):
     # inputs -----------------------------------------------------------------------------
     def _on_torques(self, msg: bytes) -> None:
         try:   # a raw subscription: the serialized message
-            cmd, stamp, brake = cv.torques_from_cdr(msg, self.joint_order)
+            cmd, stamp, brake = received.torques_from_cdr(msg, self.joint_order)
         except ValueError as exc:
             self.get_logger().warning(f'wheel_torques ignored: {exc}')
             return
         self._accept(cmd, stamp, brake)
 
     def _on_cmd_vel(self, msg: Twist | TwistStamped) -> None:
-        self._accept(cv.twist_to_velocity(msg), cv.command_stamp(msg))
+        self._accept(decode.twist_to_velocity(msg), decode.command_stamp(msg))
 
     def _accept(self, cmd: tuple[float, float], stamp: int | None, brake: bool = False) -> None:
         out = self.loop.on_command(cmd, stamp, self._now(), time.monotonic(), brake)
@@ -136,14 +136,14 @@ class PhysicalRobot(Node):
         if out is None:
             return
         if self.clock_pub is not None:
-            self.clock_pub.publish(cv.clock_msg(out.stamp))
+            self.clock_pub.publish(encode.clock_msg(out.stamp))
         f = self.pm.flat
         try:   # serialized: no message object, no rclpy conversion (the fleet's cost)
-            msg = cv.odom_cdr(out.state, out.stamp, f['frame_id'], f['child_frame_id'],
-                              f['pose_variance'], f['twist_variance'])
-            truth = cv.odom_cdr(out.truth, out.stamp, f['frame_id'], f['child_frame_id'],
-                                0.0, 0.0)
-        except cv.NonFiniteError as exc:
+            msg = cdr.odom_cdr(out.state, out.stamp, f['frame_id'], f['child_frame_id'],
+                               f['pose_variance'], f['twist_variance'])
+            truth = cdr.odom_cdr(out.truth, out.stamp, f['frame_id'], f['child_frame_id'],
+                                 0.0, 0.0)
+        except outgoing.NonFiniteError as exc:
             self.get_logger().error(f'odometry not published: {exc}', throttle_duration_sec=1.0)
             return
         # the truth first: a reader of the odometry (the controller) makes time go on

@@ -46,13 +46,13 @@ from rclpy.qos import HistoryPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 from smc_tracker import interface as ifc
 from smc_tracker.core.references import Reference
-from smc_tracker.ros import conversions as cv
 from smc_tracker.ros import qos as rq
 from smc_tracker.ros.declaring import declaring
 from smc_tracker.ros.fastpath import now_ns, ReaderCheck
 from smc_tracker.ros.node_main import run_node
 from smc_tracker.ros.params import ParameterManager, StartupError
 from smc_tracker.ros.reference_loop import Emit, scheduler_from_flat
+from smc_tracker.wire import cdr, decode, encode, received
 from std_msgs.msg import Bool
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
@@ -106,7 +106,7 @@ class ReferencePublisher(Node):
         try:   # a trajectory that cannot be sampled is a start-up error
             sampled = self.sched.sampled()
             # serialized once, here: sending it at the start only writes the start stamp
-            self.wire: bytes = serialize_message(cv.trajectory_to_msg(
+            self.wire: bytes = serialize_message(encode.trajectory_to_msg(
                 sampled, 0, f['frame_id'], f['child_frame_id']))
         except ValueError as exc:
             text = f'node reference_publisher: trajectory not published: {exc}'
@@ -134,12 +134,12 @@ class ReferencePublisher(Node):
 
     def _publish_path(self) -> None:
         start = self.sched.start_ns
-        self.path_pub.publish(cv.path_msg(self.sched.path(), start or 0,
-                                          self.pm.flat['frame_id']))
+        self.path_pub.publish(encode.path_msg(self.sched.path(), start or 0,
+                                              self.pm.flat['frame_id']))
 
     def _publish_trajectory(self) -> None:
         sampled, start = self.sched.trajectory()
-        self.traj_pub.publish(cv.with_header_stamp_cdr(self.wire, start))
+        self.traj_pub.publish(cdr.with_header_stamp_cdr(self.wire, start))
         self.get_logger().info(f'trajectory published: {len(sampled.points)} points, '
                                f'{sampled.duration:.3f} s, start '
                                f'{"on the controller" if start == 0 else f"at {start} ns"}')
@@ -154,12 +154,12 @@ class ReferencePublisher(Node):
         point (a controller that built its own message).
         """
         now = now_ns(self.get_clock())
-        stamp = cv.odom_stamp_cdr(raw)
+        stamp = cdr.odom_stamp_cdr(raw)
         if stamp is not None and raw[12:] == self.wire[12:]:
             self._send(self.sched.on_announced(stamp, True, now))
             return
         try:
-            start, _, traj = cv.msg_to_trajectory(
+            start, _, traj = decode.msg_to_trajectory(
                 deserialize_message(raw, MultiDOFJointTrajectory))
         except ValueError as exc:
             self.get_logger().warning(f'active_trajectory ignored: {exc}')
@@ -191,8 +191,8 @@ class ReferencePublisher(Node):
             self.fin_pub.publish(Bool(data=False))
         for p in out.points:
             try:   # serialized: no message object, no rclpy conversion (the fleet's cost)
-                msg = cv.reference_cdr(p.ref, p.stamp, p.from_start, f['frame_id'],
-                                       f['child_frame_id'])
+                msg = cdr.reference_cdr(p.ref, p.stamp, p.from_start, f['frame_id'],
+                                        f['child_frame_id'])
             except ValueError as exc:   # checked by the scheduler; a safety net
                 self.get_logger().error(f'reference not published: {exc}',
                                         throttle_duration_sec=1.0)
@@ -243,7 +243,7 @@ class ReferencePublisher(Node):
         if not self.sched.wants_odometry():
             return
         try:   # serialized (a raw subscription); a corrupt odometry neither starts nor steps
-            stamp = cv.odom_from_cdr(msg)[0]
+            stamp = received.odom_from_cdr(msg)[0]
         except ValueError as exc:
             self.get_logger().warning(f'odometry ignored: {exc}', throttle_duration_sec=1.0)
             return

@@ -55,6 +55,7 @@ from smc_tracker.interface import (ARRAY_TYPE, COMMAND_TOPICS, CONTROLLER_STATE_
                                    ODOM_TYPE, STAMP_LABEL, STATUS_WAITING,
                                    TRAJECTORY_TYPE as REFERENCE_TYPE, TWIST_STAMPED_TYPE,
                                    TWIST_TYPE)
+from smc_tracker.wire import decode
 
 __all__ = ['RunData', 'read_run', 'metrics_from_run', 'aligned_series', 'AlignedSeries',
            'recompute_commands', 'as_sim_run', 'trim_run',
@@ -788,24 +789,9 @@ def _read_run(src: Any, path: str, bag: Path, odom: str, reference: str, command
 
 def _trajectory_of(msg: Any) -> tuple[float, SampledTrajectory] | None:
     """(start [s], trajectory) of a recorded MultiDOFJointTrajectory, or None if unusable."""
-    refs = []
-    prev: float | None = None
-    for pt in msg.points:
-        if not len(pt.transforms):
-            return None
-        tr = pt.transforms[0]
-        q = tr.rotation
-        th = quat_to_yaw(q.x, q.y, q.z, q.w)
-        if prev is not None:
-            th = prev + math.remainder(th - prev, 2.0 * math.pi)
-        prev = th
-        vel = pt.velocities[0] if len(pt.velocities) else None
-        acc = pt.accelerations[0] if len(pt.accelerations) else None
-        refs.append(Reference(_dur(pt.time_from_start), tr.translation.x, tr.translation.y,
-                              th, vel.linear.x if vel else 0.0, vel.angular.z if vel else 0.0,
-                              acc.linear.x if acc else 0.0, acc.angular.z if acc else 0.0))
-    try:
-        return _stamp(msg.header), SampledTrajectory.from_points(refs)
+    try:   # the nodes' decoder, unchecked: the bag holds what was recorded
+        return _stamp(msg.header), SampledTrajectory.from_points(
+            decode.trajectory_references(msg, check=False))
     except ValueError:
         return None
 
