@@ -45,7 +45,7 @@ BASELINE = 'node (EventsExecutor)'
 
 
 def odom_bytes() -> bytes:
-    """One odometry message of the robot (``conversions.state_to_odom``), serialized."""
+    """One odometry message of the robot (``wire.encode.state_to_odom``), serialized."""
     from rclpy.serialization import serialize_message
     from smc_tracker.wire import encode
     return bytes(serialize_message(encode.state_to_odom((1.0, 2.0, 0.3, 0.5, 0.1),

@@ -5,7 +5,7 @@ Topic names (relative, so a namespace or a remap applies), their message
 types, the field layout of ``controller_state``, the labels carried in
 ``layout.dim[0].label``, the status codes, and the QoS each topic is
 published with. The nodes (through :mod:`smc_tracker.ros.qos` and
-:mod:`smc_tracker.ros.conversions`), the recorder, the bag reader
+:mod:`smc_tracker.wire`), the recorder, the bag reader
 (:mod:`smc_tracker.tools.bagio`), the tests and the benchmarks import these
 names instead of writing them again; ``docs/interfaces.md`` describes them.
 """

@@ -4,7 +4,7 @@ A trajectory or plan over ``max_trajectory_points`` is refused from its bytes, u
 rclpy took seconds to deserialize a 200,000-point trajectory before the
 controller could count its points; meanwhile no command, stop or status
 went out. The controller's trajectory and plan subscriptions are raw: the
-count is read from the CDR (``conversions.trajectory_points_cdr``,
+count is read from the CDR (``wire.cdr.trajectory_points_cdr``,
 ``path_poses_cdr``, checked here against rclpy's serialization), and an
 oversized message is refused (a status, one log line) without a call to
 ``deserialize_message``. Over DDS in lockstep the command stream goes on

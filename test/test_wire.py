@@ -1,4 +1,4 @@
-"""The serialized per-step messages (conversions ``*_cdr``): rclpy's bytes (padding aside)."""
+"""The serialized per-step messages (``wire.cdr``): rclpy's bytes (padding aside)."""
 
 from __future__ import annotations
 

@@ -179,10 +179,9 @@ def test_a_trajectory_decodes_alike_from_rclpy_and_rosbags(ns: int, frame_id: st
     assert start == pytest.approx(ns * 1e-9, rel=1e-15, abs=1e-12)
 
 
-
 @pytest.mark.ros
 def test_the_bag_reader_times_points_as_the_controller() -> None:
-    """300 points 10 ms apart: ``time_from_start`` [s] to the last bit, as the controller has it."""
+    """300 points 10 ms apart: each ``time_from_start`` [s] to the bit the controller's."""
     from smc_tracker.tools import bagio
     from smc_tracker.wire import decode
     msg = _trajectory_msg(3 * 10 ** 9, 'odom', [(10 ** 7, 0.01 * k, 0.0, 0.0, 0.0, 1.0, 0.0,
@@ -192,13 +191,17 @@ def test_the_bag_reader_times_points_as_the_controller() -> None:
     assert [r.t for r in recorded.points] == [r.t for r in traj.points]
     assert traj.points[-1].t == 3.0 and traj.points[6].t == 0.07
 
+
+# a point 100 ms after its predecessor, at the origin, 0.1 m/s along x
+ONE_POINT = (10 ** 8, 0.0, 0.0, 0.0, 0.0, 0.1, 0.0, 0.0, 0.0, True, True)
+
+
 @pytest.mark.ros
 @pytest.mark.parametrize('field, value', [('x', math.nan), ('z', 1e9), ('qw', 0.5),
                                           ('v', math.inf), ('alpha', -1e7)])
 def test_a_bad_point_is_refused_alike(field: str, value: float) -> None:
     from smc_tracker.wire import decode
-    msg = _trajectory_msg(10 ** 9, 'odom', [(10 ** 8, 0.0, 0.0, 0.0, 0.0, 0.1, 0.0, 0.0, 0.0,
-                                              True, True)] * 3)
+    msg = _trajectory_msg(10 ** 9, 'odom', [ONE_POINT] * 3)
     pt = msg.points[1]
     if field in ('x', 'z'):
         setattr(pt.transforms[0].translation, field, value)
@@ -212,8 +215,7 @@ def test_a_bad_point_is_refused_alike(field: str, value: float) -> None:
     got = _outcome(decode.msg_to_trajectory, rb)
     assert got.startswith('TrajectoryError: trajectory points[1]'), got
     assert got == _outcome(decode.msg_to_trajectory, msg)
-    one = _trajectory_msg(10 ** 9, 'odom', [(10 ** 8, 0.0, 0.0, 0.0, 0.0, 0.1, 0.0, 0.0, 0.0,
-                                              True, True)])
+    one = _trajectory_msg(10 ** 9, 'odom', [ONE_POINT])
     one.points = [pt]
     got = _outcome(decode.msg_to_reference, _via_rosbags(one))
     assert got.startswith('InputError: reference.'), got

@@ -5,7 +5,7 @@ The controller node's logic without rclpy: inputs in, what to publish out (unit-
 which reference holds at an odometry stamp, when tracking starts, the
 aim-point memory, the cmd_vel command, the safety status (stale,
 rejected, clock reset), the re-timing after a gap and the hold at rest. The node
-(``ros/controller_node.py``) only converts messages (``ros/conversions.py``)
+(``ros/controller_node.py``) only converts messages (``smc_tracker/wire/``)
 and publishes the :class:`Step` records this class returns.
 
 Reference input (``reference_input``):

@@ -15,8 +15,8 @@ over the measured odometry period, within ``limits.*``; zero while the robot
 is held at rest) plus ``controller_state`` every step (not published while it has no
 subscriber, unless its durability is overridden: a volatile topic would
 deliver it to no one). The torque commands and ``controller_state`` go out
-serialized (``conversions.torques_cdr``, ``controller_state_cdr``), the
-odometry is read from its bytes (``conversions.odom_from_cdr``). The ``trajectory`` and
+serialized (``wire.cdr.torques_cdr``, ``controller_state_cdr``), the
+odometry is read from its bytes (``wire.received.odom_from_cdr``). The ``trajectory`` and
 ``plan`` subscriptions are raw too: the point count is read from the bytes and a message
 over ``max_trajectory_points`` refused undeserialized; one of more than ``_ASYNC_POINTS``
 points is deserialized and converted by a worker thread outside lockstep and taken by the
@@ -165,7 +165,7 @@ class SmcController(Node):
             self.active_pub = rq.create_publisher(self, MultiDOFJointTrajectory,
                                                   ifc.ACTIVE_TRAJECTORY, latched)
             self.goal_pub = rq.create_publisher(self, Bool, ifc.GOAL_REACHED, latched)
-            # raw: the odometry is read from its bytes (conversions.odom_from_cdr), not
+            # raw: the odometry is read from its bytes (wire.received.odom_from_cdr), not
             # converted to a Python message first (about 150 us a message in a fleet)
             rq.create_subscription(self, Odometry, ifc.ODOM, self._on_odom, rel, raw=True)
             if f['reference_input'] == 'points':

@@ -76,7 +76,7 @@ class PhysicalRobot(Node):
                 self.cmd_sub = rq.create_subscription(self, mtype, ifc.CMD_VEL,
                                                       self._on_cmd_vel, rel)
             else:
-                # raw: read from the bytes (conversions.torques_from_cdr), no message object
+                # raw: read from the bytes (wire.received.torques_from_cdr), no message object
                 self.cmd_sub = rq.create_subscription(self, Float64MultiArray,
                                                       ifc.WHEEL_TORQUES, self._on_torques, rel,
                                                       raw=True)

@@ -25,7 +25,7 @@ message with a bad field (``ros/safety.py``) is ignored; once the run started
 (not lockstep) the odometry changes nothing, so the node drops its ``odom``
 subscription at its next tick (``ros2 node info`` then lists none); a
 reference that would carry a non-finite value is not published. The streamed
-points are published serialized (``conversions.reference_cdr``), and neither
+points are published serialized (``wire.cdr.reference_cdr``), and neither
 built nor published while ``reference`` has no subscriber (unless its
 durability is overridden: a volatile topic would deliver them to no one).
 
@@ -93,7 +93,7 @@ class ReferencePublisher(Node):
             self.fin_pub = rq.create_publisher(self, Bool, ifc.REFERENCE_FINISHED, latched)
             self.traj_pub = rq.create_publisher(self, MultiDOFJointTrajectory, ifc.TRAJECTORY,
                                                 latched)
-            # raw: only its bytes are read (conversions.odom_from_cdr); after the start (not
+            # raw: only its bytes are read (wire.received.odom_from_cdr); after the start (not
             # lockstep) an odometry changes nothing here and the subscription goes (_tick)
             self.odom_sub: Any = rq.create_subscription(self, Odometry, ifc.ODOM,
                                                         self._on_odom, deep, raw=True)

@@ -2,7 +2,7 @@
 Input validation, staleness and clock-jump logic of the nodes (no rclpy: unit-testable).
 
 The controller node feeds every received message through :func:`check_odometry`
-or :func:`check_reference` (plain values, extracted by ``ros/conversions.py``):
+or :func:`check_reference` (plain values, extracted by ``wire/decode.py``):
 a non-finite value in any field, an absurd magnitude (beyond :class:`Bounds`),
 a quaternion that is not unit (or zero) or a negative stamp raises
 :class:`InputError`, and the message is rejected and counted. A
@@ -11,7 +11,7 @@ a quaternion that is not unit (or zero) or a negative stamp raises
 which the controller re-initialises. :class:`Freshness` measures the age of
 an input on a monotonic wall clock, so a frozen sim clock cannot hide a dead
 publisher, and :func:`decide_status` turns all that into a status code
-(``conversions.STATUS_*``). :class:`EventLatch` lets a node log once per event.
+(``interface.STATUS_*``). :class:`EventLatch` lets a node log once per event.
 :func:`stamp_against_clock` judges a stamp against the node clock (every
 message: a far-future or stale stamp is rejected before a :class:`StampGuard`
 could take it), and :class:`FollowWatch` sees a robot that does not follow its
