@@ -1,5 +1,5 @@
 """
-Messages <-> core records: the only package that touches message fields.
+Messages <-> core records: the only code of the nodes that touches message fields.
 
 Nodes turn a received message into core records here, call the core, and
 turn the result back into a message here (``docs/interfaces.md`` gives the
