@@ -29,7 +29,6 @@ points' stamp minus their ``time_from_start``; ``RunData.t0`` is that start.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Any, Iterator, Sequence
 
@@ -42,13 +41,13 @@ from smc_tracker.bag.reference import by_stamp, stream_rows, trajectory_rows
 from smc_tracker.bag.run_data import RunData
 from smc_tracker.bag.salvage import damage_report, Salvage, salvage
 from smc_tracker.core.model import quat_to_yaw
-from smc_tracker.core.references import Reference
 from smc_tracker.core.trajectory import SampledTrajectory
 from smc_tracker.errors import BadBagError
 from smc_tracker.interface import (ARRAY_TYPE, COMMAND_TOPICS, CONTROLLER_STATE_FIELDS,
                                    ODOM_TYPE, STAMP_LABEL,
                                    TRAJECTORY_TYPE as REFERENCE_TYPE, TWIST_STAMPED_TYPE,
                                    TWIST_TYPE)
+from smc_tracker.wire import decode
 
 __all__ = ['read_run']
 
@@ -283,19 +282,11 @@ def _read_run(src: Any, path: str, bag: Path, odom: str, reference: str, command
             elif topic == ref_topic:
                 if not msg.points:
                     continue
-                pt = msg.points[0]
-                if not pt.transforms:
+                r = decode.point_to_reference(msg.points[0])   # the nodes' decoder
+                if r is None:
                     continue
-                tr = pt.transforms[0]
-                q = tr.rotation
-                vel = pt.velocities[0] if len(pt.velocities) else None
-                acc = pt.accelerations[0] if len(pt.accelerations) else None
-                ref_rows.append((
-                    _stamp(msg.header), tr.translation.x, tr.translation.y,
-                    quat_to_yaw(q.x, q.y, q.z, q.w),
-                    vel.linear.x if vel else 0.0, vel.angular.z if vel else 0.0,
-                    acc.linear.x if acc else 0.0, acc.angular.z if acc else 0.0,
-                    _dur(pt.time_from_start)))
+                ref_rows.append((_stamp(msg.header), r.x, r.y, r.theta, r.v, r.w, r.a, r.alpha,
+                                 r.t))
             elif topic == state_topic:
                 f = _fields_of(msg)
                 if state_fields is None:
@@ -372,23 +363,8 @@ def _read_run(src: Any, path: str, bag: Path, odom: str, reference: str, command
 
 def _trajectory_of(msg: Any) -> tuple[float, SampledTrajectory] | None:
     """(start [s], trajectory) of a recorded MultiDOFJointTrajectory, or None if unusable."""
-    refs = []
-    prev: float | None = None
-    for pt in msg.points:
-        if not len(pt.transforms):
-            return None
-        tr = pt.transforms[0]
-        q = tr.rotation
-        th = quat_to_yaw(q.x, q.y, q.z, q.w)
-        if prev is not None:
-            th = prev + math.remainder(th - prev, 2.0 * math.pi)
-        prev = th
-        vel = pt.velocities[0] if len(pt.velocities) else None
-        acc = pt.accelerations[0] if len(pt.accelerations) else None
-        refs.append(Reference(_dur(pt.time_from_start), tr.translation.x, tr.translation.y,
-                              th, vel.linear.x if vel else 0.0, vel.angular.z if vel else 0.0,
-                              acc.linear.x if acc else 0.0, acc.angular.z if acc else 0.0))
-    try:
-        return _stamp(msg.header), SampledTrajectory.from_points(refs)
+    try:   # the nodes' decoder, unchecked: the bag holds what was recorded
+        return _stamp(msg.header), SampledTrajectory.from_points(
+            decode.trajectory_references(msg, check=False))
     except ValueError:
         return None
