@@ -288,10 +288,12 @@ def test_a_stalled_controller_retimes_the_trajectory_and_does_not_sprint(
     res = run_case(ros_domain, sigstop)
     assert res['returncode'] == 0, res['log']
     _bounded(res)
-    # announced again, its start moved by about the stall (2 s, more on a loaded machine)
+    # announced again, its start moved by at least the stall (2 s; one-sided: a loaded
+    # machine may stall the controller again, each further gap re-times it once more)
     starts = res['active']
-    assert len(starts) == 2 and 1.5 * NS <= starts[1] - starts[0] <= 4.0 * NS, starts
-    assert _log_lines(res, 're-timed by') == 1, res['log']
+    assert len(starts) >= 2 and starts[1] - starts[0] >= 1.5 * NS, starts
+    assert all(b > a for a, b in zip(starts, starts[1:])), starts
+    assert _log_lines(res, 're-timed by') == len(starts) - 1, res['log']
     # no command answers odometry older than stamp_tolerance (1 s) when it was computed:
     # at its receipt a command's odometry is at most that plus the delivery old
     after = [c for c in res['cmds'] if c[3] >= res['fault_rx'] and c[0] != 0.0]

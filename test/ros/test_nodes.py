@@ -145,8 +145,14 @@ def test_robot_publishes_odom_and_clock_and_stops_without_commands(ros_domain: i
 
 def _closed_loop(ros_domain: int, ctl: dict, rob: dict, seconds: float,
                  during=None) -> tuple[list, list]:
-    """Run the graph on sim time (the robot's /clock, real time factor 1) for ``seconds``."""
-    sim = {'use_sim_time': True}
+    """
+    Run the graph in lockstep on simulated time for ``seconds`` of it.
+
+    The robot publishes /clock and steps once the command answering its odometry
+    has arrived and its two odometry readers (controller, reference publisher)
+    have matched: the run is the same whatever the machine's load.
+    """
+    sim = {'use_sim_time': True, 'lockstep': True}
     procs = [start_node(CONTROLLER, CONFIG, ros_domain, extra_params={**ctl, **sim}),
              start_node(REFERENCE, CONFIG, ros_domain, extra_params=sim)]
     try:
@@ -156,7 +162,8 @@ def _closed_loop(ros_domain: int, ctl: dict, rob: dict, seconds: float,
             # (status 1, waiting): its writer has matched the probe, no step is missed
             assert wait_for_controller(g, 30.0)
             procs.append(start_node(ROBOT, CONFIG, ros_domain,
-                                    extra_params={**rob, **sim, 'publish_clock': True}))
+                                    extra_params={**rob, **sim, 'publish_clock': True,
+                                                  'lockstep_subscribers': 2}))
             # count control steps, not wall time: a loaded machine slows the whole graph
             n = int(seconds / 0.01)
             wait_for(lambda: len(_tracking(states)) >= n, 6.0 * seconds, g.spin_once)
@@ -212,9 +219,15 @@ def test_torque_mode_closes_the_loop_and_parameters_change_at_run_time(ros_domai
     assert "'law' = 'bogus'" in reasons[2]
     assert 'read-only' in reasons[3]
     assert res['now'] == ['sign', 6.0, 0.3, 0.01]   # old values kept
-    # the change is applied: law (18) has R(s) = 1, law (21) does not
-    assert any(s['r1'] != 1.0 for s in states[:50])
-    assert all(s['r1'] == 1.0 and s['r2'] == 1.0 for s in states[res['n_before'] + 5:])
+    # the change is applied once and stays: law (18) has R(s) = 1, law (21) does not. In
+    # lockstep the probe hears the rows later than the graph computes them: the switch is
+    # found by order, after the rows heard before the change was set
+    # found by order, after the rows heard before the change was set (up to 15 s of
+    # Condition 2: at its end the hold law takes over)
+    sign = [s['r1'] == 1.0 and s['r2'] == 1.0 for s in states[:1500]]
+    assert len(sign) == 1500 and any(not x for x in sign[:50])
+    switch = len(sign) - sign[::-1].index(False)
+    assert res['n_before'] <= switch <= 1400, (res['n_before'], switch)
 
 
 def test_twist_types_match_modes() -> None:
