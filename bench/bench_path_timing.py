@@ -35,7 +35,7 @@ else:  # pragma: no cover - imported as bench.bench_path_timing
 import numpy as np  # noqa: E402
 
 from smc_tracker.core.path_timing import PlanLimits, time_plan  # noqa: E402
-from smc_tracker.core.trajectory import TrajectoryError  # noqa: E402
+from smc_tracker.errors import TrajectoryError  # noqa: E402
 
 NAME = 'path_timing'
 GOAL_S = 1.0          # [s] CPU time of 100,000 poses

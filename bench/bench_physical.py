@@ -54,7 +54,8 @@ else:  # pragma: no cover - imported as bench.bench_physical
 
 import numpy as np  # noqa: E402
 
-from smc_tracker.core.controllers import ControllerParams, LimitParams  # noqa: E402
+from smc_tracker.core.controllers import ControllerParams  # noqa: E402
+from smc_tracker.core.limits import LimitParams  # noqa: E402
 from smc_tracker.core.references import Circle  # noqa: E402
 from smc_tracker.params import defaults, load_config, trajectory_from  # noqa: E402
 from smc_tracker.physical.drive import drive, DriveResult  # noqa: E402

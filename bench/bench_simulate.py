@@ -37,9 +37,10 @@ else:  # pragma: no cover - imported as bench.bench_simulate
 
 import numpy as np  # noqa: E402
 
-from smc_tracker.core.controllers import (  # noqa: E402
-    apply_limits, ControllerParams, SAT_LAT, SAT_TAU, SAT_V, SAT_VDOT, SAT_W, SAT_WDOT)
+from smc_tracker.core.controllers import ControllerParams  # noqa: E402
 from smc_tracker.core.disturbance import DisturbanceParams  # noqa: E402
+from smc_tracker.core.limits import (  # noqa: E402
+    apply_limits, SAT_LAT, SAT_TAU, SAT_V, SAT_VDOT, SAT_W, SAT_WDOT)
 from smc_tracker.core.model import accel_from_torque, step, torque_from_accel  # noqa: E402
 from smc_tracker.core.ops import NUMPY  # noqa: E402
 from smc_tracker.core.references import Circle, condition1, condition2, Trajectory  # noqa: E402

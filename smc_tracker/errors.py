@@ -1,16 +1,29 @@
 """
 Error types of smc_tracker: one per class of failure that the user causes.
 
+The tree::
+
+    SmcTrackerError
+    ├── BadInputError        a command-line option or a file it names
+    ├── BadBagError          a bag that cannot be read or lacks what is needed
+    ├── BadConfigError       a parameter file or a parameter value
+    │   └── ParameterError   one named parameter (its name in ``name``)
+    ├── TrajectoryError      a trajectory, plan or waypoint set that cannot be tracked
+    ├── InputError           an incoming message with a field that is not valid
+    └── NonFiniteError       an outgoing message that would carry NaN or inf
+
 ``smc-tracker`` (:mod:`smc_tracker.tools.cli`) turns these, and only these,
 into exit code 2 with their message and no traceback; any other exception is
 a bug and shows its traceback. Each is also a ``ValueError``, so callers that
 catch ``ValueError`` (and the nodes, which refuse a bad parameter the same
-way) keep working.
+way) keep working. A bare ``ValueError`` in the package is a programming
+error: arguments that the calling code, not the user, got wrong.
 """
 
 from __future__ import annotations
 
-__all__ = ['SmcTrackerError', 'BadInputError', 'BadBagError', 'BadConfigError']
+__all__ = ['SmcTrackerError', 'BadInputError', 'BadBagError', 'BadConfigError',
+           'ParameterError', 'TrajectoryError', 'InputError', 'NonFiniteError']
 
 
 class SmcTrackerError(Exception):
@@ -27,3 +40,23 @@ class BadBagError(SmcTrackerError, ValueError):
 
 class BadConfigError(SmcTrackerError, ValueError):
     """A parameter file (YAML) or a parameter value that is not valid."""
+
+
+class ParameterError(BadConfigError):
+    """One parameter's value (or name) is not valid; :attr:`name` is the parameter."""
+
+    def __init__(self, msg: str, name: str) -> None:
+        super().__init__(msg)
+        self.name = name
+
+
+class TrajectoryError(SmcTrackerError, ValueError):
+    """A trajectory, plan or waypoint set that cannot be tracked (names the point and field)."""
+
+
+class InputError(SmcTrackerError, ValueError):
+    """A received message holds a value the controller must not use (names the field)."""
+
+
+class NonFiniteError(SmcTrackerError, ValueError):
+    """An outgoing message would carry a NaN or an infinity: it is not built (names the field)."""

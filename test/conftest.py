@@ -18,8 +18,9 @@ if _ROOT not in sys.path:
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from smc_tracker.core.controllers import ControllerParams, LimitParams  # noqa: E402
+from smc_tracker.core.controllers import ControllerParams  # noqa: E402
 from smc_tracker.core.disturbance import DisturbanceParams  # noqa: E402
+from smc_tracker.core.limits import LimitParams  # noqa: E402
 
 
 @pytest.fixture

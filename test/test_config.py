@@ -7,8 +7,9 @@ import math
 from pathlib import Path
 
 import pytest
-from smc_tracker.core.controllers import ControllerParams, LimitParams
+from smc_tracker.core.controllers import ControllerParams
 from smc_tracker.core.disturbance import DisturbanceParams
+from smc_tracker.core.limits import LimitParams
 from smc_tracker.core.model import RobotParams
 from smc_tracker.core.references import Waypoints
 from smc_tracker.params import defaults, load_config, SCHEMAS, validate_flat

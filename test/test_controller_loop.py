@@ -16,7 +16,8 @@ import pytest
 from smc_tracker import interface as cv
 from smc_tracker.core.path_timing import PlanLimits, time_plan
 from smc_tracker.core.references import Circle, condition2, FigureEight, Reference, Waypoints
-from smc_tracker.core.trajectory import from_reference, SampledTrajectory, TrajectoryError
+from smc_tracker.core.trajectory import from_reference, SampledTrajectory
+from smc_tracker.errors import TrajectoryError
 from smc_tracker.params import controller_params_from, defaults
 from smc_tracker.ros.controller_loop import ControllerLoop, LoopConfig
 

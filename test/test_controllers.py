@@ -8,11 +8,10 @@ from typing import Any
 import numpy as np
 import pytest
 
-from smc_tracker.core.controllers import (
-    control, ControllerParams, CONTROLLERS, initial_memory, LAWS, LimitParams, reaching_law,
-    SAT_DET, SAT_TAU, SAT_V, SAT_VDOT, SAT_W, SAT_WDOT,
-)
+from smc_tracker.core.controllers import (control, ControllerParams, CONTROLLERS, initial_memory,
+                                          LAWS, reaching_law)
 from smc_tracker.core.disturbance import DisturbanceParams
+from smc_tracker.core.limits import LimitParams, SAT_DET, SAT_TAU, SAT_V, SAT_VDOT, SAT_W, SAT_WDOT
 from smc_tracker.core.model import step
 from smc_tracker.core.ops import NUMPY, SCALAR
 from smc_tracker.core.references import Circle, condition1, Reference

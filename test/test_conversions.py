@@ -10,7 +10,8 @@ import pytest
 from smc_tracker.core.controllers import Command
 from smc_tracker.core.model import yaw_roundtrip
 from smc_tracker.core.references import Circle, Reference
-from smc_tracker.core.trajectory import from_reference, TrajectoryError
+from smc_tracker.core.trajectory import from_reference
+from smc_tracker.errors import TrajectoryError
 from smc_tracker.ros import conversions as cv
 
 # needs the ROS 2 message packages (no DDS traffic)

@@ -55,12 +55,13 @@ def test_paper_page_states_where_r_of_21_crosses_one() -> None:
 
 
 def test_design_page_states_the_boundary_layer_gain_of_the_code() -> None:
-    """docs/design.md 4.3: kv + l/B with B = 4 l dt (core.controllers._boundary)."""
-    from smc_tracker.core.controllers import _boundary, ControllerParams
+    """docs/design.md 4.3: kv + l/B with B = 4 l dt (core.rest.boundary_layers)."""
+    from smc_tracker.core.controllers import ControllerParams
     from smc_tracker.core.ops import SCALAR
+    from smc_tracker.core.rest import boundary_layers
     text = ' '.join((ROOT / 'docs' / 'design.md').read_text().split())
     for dt, total in ((0.001, 290), (0.01, 65)):
         prm = ControllerParams(dt=dt)
-        b1, _ = _boundary(SCALAR, prm)
+        b1, _ = boundary_layers(SCALAR, prm)
         assert round(prm.rest_kv + prm.l1 / b1) == total
         assert f'|s| <= f_m / {total}' in text

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from smc_tracker.core.references import Excite
+from smc_tracker.core.excite import Excite
 from smc_tracker.params import defaults, trajectory_from
 
 H = 1e-4   # [s] central differences

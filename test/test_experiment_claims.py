@@ -8,7 +8,7 @@ import re
 
 import pytest
 
-from smc_tracker.core.controllers import LimitParams
+from smc_tracker.core.limits import LimitParams
 from smc_tracker.core.references import condition2
 from smc_tracker.tools import experiment as ex
 from smc_tracker.tools.cli import main

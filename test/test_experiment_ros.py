@@ -20,8 +20,8 @@ import sys
 from typing import Any
 
 import pytest
-from smc_tracker.core.controllers import LimitParams
 from smc_tracker.core.disturbance import DisturbanceParams
+from smc_tracker.core.limits import LimitParams
 from smc_tracker.core.metrics import METRIC_KEYS, metrics_of_run
 from smc_tracker.core.simulate import RunSpec, simulate
 from smc_tracker.params import load_config

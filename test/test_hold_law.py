@@ -1,5 +1,5 @@
 """
-The hold law (``controllers._hold``, docs/design.md section 4) against a hand-written closed loop.
+The hold law (``core.rest.hold_law``, docs/design.md section 4) against a hand-written closed loop.
 
 Inside the hold band the law commands v_c = k_x x_e, w_c = k_theta theta_e and
 a velocity loop makes (v, w) follow them. Integrated here by hand (explicit
@@ -15,10 +15,10 @@ from __future__ import annotations
 import math
 
 import pytest
-from smc_tracker.core import controllers
 from smc_tracker.core.controllers import ControllerParams
 from smc_tracker.core.model import posture_error
 from smc_tracker.core.ops import SCALAR
+from smc_tracker.core.rest import hold_law
 
 DT = 0.001   # [s] integration step
 
@@ -31,7 +31,7 @@ def _hold_run(th0: float, x0: float, seconds: float) -> list[tuple[float, float,
     for k in range(int(round(seconds / DT))):
         e = posture_error(SCALAR, x, y, th, 0.0, 0.0, 0.0)
         out.append((k * DT, e[0], e[2]))
-        vdot, wdot, _sv, _sw = controllers._hold(SCALAR, (x, y, th, v, w), e, prm)
+        vdot, wdot, _sv, _sw = hold_law(SCALAR, (x, y, th, v, w), e, prm)
         x, y, th = x + DT * v * math.cos(th), y + DT * v * math.sin(th), th + DT * w
         v, w = v + DT * vdot, w + DT * wdot
     return out
@@ -41,7 +41,7 @@ def test_first_hold_step_turns_towards_the_held_heading() -> None:
     prm = ControllerParams().with_(dt=DT)
     the = 0.05   # [rad] theta_e = theta_r - theta: the robot must turn left
     robot = (0.0, 0.0, -the, 0.0, 0.0)
-    _vdot, wdot, _sv, s_w = controllers._hold(SCALAR, robot, (0.0, 0.0, the), prm)
+    _vdot, wdot, _sv, s_w = hold_law(SCALAR, robot, (0.0, 0.0, the), prm)
     # at rest: w_c = k_theta theta_e, its rate -k_theta w = 0, s_w = w_c
     b2 = 4.0 * prm.l2 * DT
     by_hand = (prm.rest_kw * prm.hold_k_theta * the

@@ -11,8 +11,8 @@ from __future__ import annotations
 import dataclasses
 
 import pytest
-from smc_tracker.core.controllers import (apply_limits, ControllerParams, LimitParams, SAT_LAT,
-                                          SAT_WDOT, traction_excess)
+from smc_tracker.core.controllers import ControllerParams
+from smc_tracker.core.limits import apply_limits, LimitParams, SAT_LAT, SAT_WDOT, traction_excess
 from smc_tracker.core.model import RobotParams
 from smc_tracker.core.ops import SCALAR
 

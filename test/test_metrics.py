@@ -7,8 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from smc_tracker.core.controllers import ControllerParams, LimitParams
+from smc_tracker.core.controllers import ControllerParams
 from smc_tracker.core.disturbance import DisturbanceParams
+from smc_tracker.core.limits import LimitParams
 from smc_tracker.core.metrics import (
     chattering_rms, compute_metrics, control_effort, last_entry_time, METRIC_KEYS,
     metrics_of_run, moving_average, reach_band, reaching_time, rms, SCHEMA_VERSION,

@@ -14,9 +14,9 @@ import math
 import numpy as np
 import pytest
 
-from smc_tracker.core.controllers import (advance_memory, control, ControllerParams,
-                                          initial_memory, LimitParams)
+from smc_tracker.core.controllers import advance_memory, control, ControllerParams, initial_memory
 from smc_tracker.core.disturbance import DisturbanceParams
+from smc_tracker.core.limits import LimitParams
 from smc_tracker.core.model import RobotParams, step
 from smc_tracker.core.references import Circle
 from smc_tracker.core.simulate import RunSpec, simulate

@@ -7,7 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from smc_tracker.core.controllers import ControllerParams, LimitParams
+from smc_tracker.core.controllers import ControllerParams
+from smc_tracker.core.limits import LimitParams
 from smc_tracker.params import controller_defaults, load_config, validate_flat
 from smc_tracker.tools import experiment as ex
 from smc_tracker.tools.simulate_cmd import add_arguments, build_setup

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 from smc_tracker.core import path_timing as pt
 from smc_tracker.core.path_timing import PlanLimits, time_plan
-from smc_tracker.core.trajectory import TrajectoryError
+from smc_tracker.errors import TrajectoryError
 
 
 def _meander(n: int, step: float = 0.02) -> list[tuple[float, float, float]]:

@@ -15,13 +15,13 @@ import math
 import numpy as np
 import pytest
 
-from smc_tracker.core.controllers import (control, ControllerParams, initial_memory,
-                                          LimitParams, Memory, MODE_HELD, MODE_PARK,
-                                          MODE_TRACK, parking_velocity)
+from smc_tracker.core.controllers import control, ControllerParams, initial_memory, Memory
 from smc_tracker.core.disturbance import DisturbanceParams
+from smc_tracker.core.limits import LimitParams
 from smc_tracker.core.model import step
 from smc_tracker.core.ops import NUMPY, SCALAR
 from smc_tracker.core.references import Circle, condition1, condition2, parking, Reference
+from smc_tracker.core.rest import MODE_HELD, MODE_PARK, MODE_TRACK, parking_velocity
 from smc_tracker.core.simulate import RunSpec, simulate
 from smc_tracker.tools import rest_checks
 

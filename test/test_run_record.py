@@ -8,8 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from smc_tracker.core.controllers import ControllerParams, LimitParams
+from smc_tracker.core.controllers import ControllerParams
 from smc_tracker.core.disturbance import DisturbanceParams
+from smc_tracker.core.limits import LimitParams
 from smc_tracker.core.metrics import METRIC_KEYS, Metrics, metrics_of_run, SEGMENT_KEYS
 from smc_tracker.core.records import MissingSignalError, RunRecord
 from smc_tracker.core.references import condition1, condition2

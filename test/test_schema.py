@@ -17,15 +17,17 @@ from typing import Any, Callable
 
 import pytest
 from smc_tracker import interface as ifc
-from smc_tracker.core.controllers import ControllerParams, LimitParams
+from smc_tracker.core.controllers import ControllerParams
 from smc_tracker.core.disturbance import DisturbanceParams
+from smc_tracker.core.limits import LimitParams
 from smc_tracker.core.model import RobotParams
 from smc_tracker.core.ranges import (DISTURBANCE_RANGES, in_range, LIMIT_RANGES, PARAM_RANGES,
                                      range_text, ROBOT_RANGES)
 from smc_tracker.errors import BadConfigError
 from smc_tracker.params import check_value, load_config, ParamSpec, SCHEMAS
-from smc_tracker.params.schema import (NODE_DT_RANGE, NODE_SEED_RANGE, RECORDED_TOPICS,
-                                       STORAGES)
+from smc_tracker.params.recorder_schema import RECORDED_TOPICS, STORAGES
+from smc_tracker.params.robot_schema import NODE_SEED_RANGE
+from smc_tracker.params.spec import NODE_DT_RANGE
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / 'config' / 'smc_tracker.yaml'

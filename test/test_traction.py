@@ -17,9 +17,9 @@ import math
 import numpy as np
 import pytest
 
-from smc_tracker.core.controllers import (apply_limits, ControllerParams, LimitParams,
-                                          traction_excess, traction_warning)
+from smc_tracker.core.controllers import ControllerParams
 from smc_tracker.core.disturbance import DisturbanceParams
+from smc_tracker.core.limits import apply_limits, LimitParams, traction_excess, traction_warning
 from smc_tracker.core.model import (accel_from_torque, friction_torque, plant_accel,
                                     RobotParams, torque_from_accel)
 from smc_tracker.core.ops import SCALAR

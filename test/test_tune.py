@@ -15,8 +15,10 @@ from typing import Any
 import numpy as np
 import pytest
 
-from smc_tracker.core.controllers import ControllerParams, LimitParams, PARAM_RANGES
+from smc_tracker.core.controllers import ControllerParams
 from smc_tracker.core.disturbance import DisturbanceParams
+from smc_tracker.core.limits import LimitParams
+from smc_tracker.core.ranges import PARAM_RANGES
 from smc_tracker.core.references import Circle, condition2, FigureEight
 from smc_tracker.core.simulate import simulate
 from smc_tracker.params import load_config

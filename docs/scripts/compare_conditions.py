@@ -23,8 +23,9 @@ import numpy as np
 def main(root: str) -> int:
     """Print the table for the package found under ``root``."""
     sys.path.insert(0, os.path.abspath(root))
-    from smc_tracker.core.controllers import ControllerParams, LimitParams
+    from smc_tracker.core.controllers import ControllerParams
     from smc_tracker.core.disturbance import DisturbanceParams
+    from smc_tracker.core.limits import LimitParams
     from smc_tracker.core.references import condition1, condition2
     from smc_tracker.core.simulate import RunSpec, simulate
     import smc_tracker

@@ -25,8 +25,9 @@ ROOT = Path(__file__).resolve().parents[2]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from smc_tracker.core.controllers import ControllerParams, LimitParams  # noqa: E402
+from smc_tracker.core.controllers import ControllerParams  # noqa: E402
 from smc_tracker.core.disturbance import DisturbanceParams  # noqa: E402
+from smc_tracker.core.limits import LimitParams  # noqa: E402
 from smc_tracker.core.references import Circle  # noqa: E402
 from smc_tracker.core.simulate import RunSpec, simulate  # noqa: E402
 

@@ -20,10 +20,9 @@ ROOT = Path(__file__).resolve().parents[2]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from smc_tracker.core.controllers import (  # noqa: E402
-    control, ControllerParams, initial_memory, LimitParams, SAT_DET,
-)
+from smc_tracker.core.controllers import control, ControllerParams, initial_memory  # noqa: E402
 from smc_tracker.core.disturbance import DisturbanceParams  # noqa: E402
+from smc_tracker.core.limits import LimitParams, SAT_DET  # noqa: E402
 from smc_tracker.core.metrics import metrics_of_run  # noqa: E402
 from smc_tracker.core.references import (  # noqa: E402
     Circle, condition1, condition2, PiecewiseVelocity, Reference,

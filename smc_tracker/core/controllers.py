@@ -32,6 +32,10 @@ Controllers (``ControllerParams.controller``):
     v_c = v_r cos th_e + kx x_e, w_c = w_r + v_r (ky y_e + kth sin th_e),
     vdot = dv_r/dt + kv (v_c - v), wdot = dw_r/dt + kw (w_c - w).
     Its "surfaces" s1, s2 are the velocity errors (v_c - v, w_c - w).
+
+The actuator limits applied after the law are :mod:`smc_tracker.core.limits`;
+the laws for a resting reference (parking, hold) and the choice of mode are
+:mod:`smc_tracker.core.rest`.
 """
 
 from __future__ import annotations
@@ -42,82 +46,28 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from smc_tracker.core.model import (accel_from_torque, friction_torque, G, posture_error_cs,
-                                    RobotParams, torque_from_accel, traction_force)
-from smc_tracker.core.ops import NUMPY, SCALAR, wrap_angle
-from smc_tracker.core.ranges import in_range, LIMIT_RANGES, PARAM_RANGES, range_text
+from smc_tracker.core.limits import apply_limits, LimitParams, SAT_DET, SAT_V, traction_warning
+from smc_tracker.core.model import posture_error_cs, RobotParams
+from smc_tracker.core.ops import all_true, any_true, NUMPY, SCALAR, wrap_angle
+from smc_tracker.core.ranges import in_range, PARAM_RANGES, range_text
+from smc_tracker.core.rest import (hold_law, MODE_ALIGN, MODE_HELD, MODE_TRACK, park_angles,
+                                   park_law, rest_enabled, select_mode, travel_direction)
+from smc_tracker.errors import BadConfigError
 
 __all__ = [
-    'CONTROLLERS', 'LAWS', 'ControllerParams', 'LimitParams', 'Command',
-    'control', 'reaching_law', 'initial_memory', 'advance_memory', 'apply_limits',
-    'approach_options',
-    'SAT_V', 'SAT_W', 'SAT_VDOT', 'SAT_WDOT', 'SAT_TAU', 'SAT_DET', 'SAT_LAT',
-    'MODE_TRACK', 'MODE_PARK', 'MODE_HELD', 'MODE_ALIGN', 'MODE_NAMES', 'Memory', 'REST_EPS',
-    'rest_enabled', 'reference_at_rest', 'parking_velocity', 'as_memory',
-    'traction_excess', 'traction_warning',
+    'CONTROLLERS', 'LAWS', 'SIM_DT', 'ControllerParams', 'Command', 'Memory',
+    'control', 'reaching_law', 'initial_memory', 'advance_memory', 'approach_options',
+    'as_memory',
+    # defined in core.limits and core.rest; named here too for the modules of ros/ and
+    # tools/ that import them from this one
+    'LimitParams', 'apply_limits', 'MODE_TRACK', 'SAT_V', 'traction_warning',
 ]
 
 CONTROLLERS = ('smc', 'smc-paper', 'smc-atan', 'kanayama')
 LAWS = ('sign', 'power', 'proposed')
-
-# saturation bits reported in Command.saturation
-SAT_V, SAT_W, SAT_VDOT, SAT_WDOT, SAT_TAU, SAT_DET = 1, 2, 4, 8, 16, 32
-SAT_LAT = 64   # the lateral acceleration |v w| (limits.a_lat_max)
-# Command.mode: tracking law, parking law (resting reference), held (inside the hold band:
-# position and heading), align (on the spot, turning to the rest heading under the hold law)
-MODE_TRACK, MODE_PARK, MODE_HELD, MODE_ALIGN = 0, 1, 2, 3
-MODE_NAMES = ('track', 'park', 'held', 'align')
-# a reference is at rest when |v_r|, |w_r|, |a_r|, |alpha_r| are all at most this
-REST_EPS = 1e-9
-
-
-@dataclass(frozen=True)
-class LimitParams:
-    """
-    Actuator limits applied after the law; 0 disables a limit.
-
-    The defaults are limits the default robot (``RobotParams``: 10 kg, 5 cm
-    wheels, mu 0.8) can obey: tau_max below the traction torque
-    r m g mu / 2 = 1.96 N m of a wheel, vdot_max below mu g = 7.85 m/s^2,
-    wdot_max below m g mu b / I = 52 rad/s^2, a_lat_max (|v w|, the
-    centripetal acceleration of a turn) below mu g (:func:`traction_excess`).
-    v_max covers the paper's Condition 2, whose reference runs at 5 m/s;
-    :meth:`experiment` are the larger limits of the paper's experiment.
-    """
-
-    v_max: float = 6.0        # [m/s]
-    w_max: float = 10.0       # [rad/s]
-    vdot_max: float = 7.0     # [m/s^2]
-    wdot_max: float = 40.0    # [rad/s^2]
-    tau_max: float = 1.8      # [N m] per wheel
-    a_lat_max: float = 6.0    # [m/s^2] |v w| reached in one period
-
-    def __post_init__(self) -> None:
-        for f in fields(self):
-            val = getattr(self, f.name)
-            rng = LIMIT_RANGES[f.name]
-            if isinstance(val, bool) or not isinstance(val, (int, float)) \
-                    or not in_range(val, rng):
-                msg = (f'limits.{f.name} must be a finite number in {range_text(rng)} '
-                       f'(0 disables), got {val!r}')
-                raise ValueError(msg)
-
-    @classmethod
-    def off(cls) -> LimitParams:
-        """No limits at all."""
-        return cls(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-
-    @classmethod
-    def experiment(cls) -> LimitParams:
-        """
-        Limits of the reproduced experiment: docs/experiment.md, design.md sections 1-2.
-
-        v 6 m/s, w 10 rad/s, vdot 20 m/s^2, wdot 60 rad/s^2, tau 10 N m: the
-        velocity steps of Condition 2 (5 -> 1.5 m/s) at 2 g, no lateral
-        acceleration limit. More than the default robot's traction: an ideal
-        robot, as the paper's simulation.
-        """
-        return cls(6.0, 10.0, 20.0, 60.0, 10.0, 0.0)
+# [s] the default control period of ControllerParams and of the offline simulation (the
+# paper's 1 kHz; a node's default period is the parameter schema's, 0.01 s)
+SIM_DT = 0.001
 
 
 @dataclass(frozen=True)
@@ -159,17 +109,17 @@ class ControllerParams:
     hold_k_theta: float = 20.0    # [1/s] hold law w_c = hold_k_theta theta_e
     hold_radius: float = 0.005    # [m] hold law within this distance (left at twice it)
     hold_heading: float = 0.01    # [rad] held (not aligning) within it (left at twice it)
-    dt: float = 0.001             # [s] control period (for velocity limits)
+    dt: float = SIM_DT            # [s] control period (for velocity limits)
     limits: LimitParams = LimitParams()
     robot: RobotParams = RobotParams()
 
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLERS:
             msg = f'controller must be one of {", ".join(CONTROLLERS)}; got {self.controller!r}'
-            raise ValueError(msg)
+            raise BadConfigError(msg)
         if self.law not in LAWS:
             msg = f'law must be one of {", ".join(LAWS)}; got {self.law!r}'
-            raise ValueError(msg)
+            raise BadConfigError(msg)
         for f in fields(self):
             if f.name in ('controller', 'law', 'limits', 'robot'):
                 continue
@@ -177,10 +127,10 @@ class ControllerParams:
             if isinstance(val, bool) or not isinstance(val, (int, float)) \
                     or not math.isfinite(val):
                 msg = f'{f.name} must be a finite number, got {val!r}'
-                raise ValueError(msg)
+                raise BadConfigError(msg)
             if not in_range(val, PARAM_RANGES[f.name]):
                 msg = f'{f.name} must be in {range_text(PARAM_RANGES[f.name])}, got {val!r}'
-                raise ValueError(msg)
+                raise BadConfigError(msg)
 
     def with_(self, **kw: Any) -> ControllerParams:
         """Copy with some fields replaced (validated again)."""
@@ -271,32 +221,6 @@ def approach_options(prm: Any) -> tuple[Any, Any, Any]:
     return prm.lookahead_time, prm.arrival_radius, prm.det_min
 
 
-def rest_enabled(prm: Any) -> Any:
-    """
-    Whether the rest/reverse logic is on: ``smc`` and ``kanayama`` (docs/design.md section 4).
-
-    ``smc-paper`` and ``smc-atan`` stay the laws as published. A batch may
-    carry an array ``rest_on`` (set by the simulator for mixed batches).
-    """
-    on = getattr(prm, 'rest_on', None)
-    if on is not None:
-        return on
-    return prm.controller in ('smc', 'kanayama')
-
-
-def reference_at_rest(ops: Any, ref: Any) -> Any:
-    """Return where the reference stands still: v_r, w_r, a_r, alpha_r within REST_EPS."""
-    return ((ops.abs(ref.v) <= REST_EPS) & (ops.abs(ref.w) <= REST_EPS)
-            & (ops.abs(ref.a) <= REST_EPS) & (ops.abs(ref.alpha) <= REST_EPS))
-
-
-def _travel_direction(ops: Any, ref: Any, prev: Any) -> Any:
-    """+1 / -1 from the sign of v_r; at a cusp (v_r = 0) from a_r; else the previous one."""
-    return ops.where(ref.v > REST_EPS, 1, ops.where(
-        ref.v < -REST_EPS, -1, ops.where(ref.a > REST_EPS, 1, ops.where(
-            ref.a < -REST_EPS, -1, prev))))
-
-
 def initial_memory(ref: Any, prm: Any) -> Memory:
     """Memory at the start: aim-point offset d = lookahead_time * |v_r| [m], tracking."""
     if prm.controller not in ('smc', 'smc-paper'):
@@ -304,7 +228,7 @@ def initial_memory(ref: Any, prm: Any) -> Memory:
     else:
         d = approach_options(prm)[0] * abs(ref.v)
     ops = NUMPY if isinstance(ref.v, np.ndarray) else SCALAR   # a batch of references too
-    return Memory(d, MODE_TRACK, _travel_direction(ops, ref, 1))
+    return Memory(d, MODE_TRACK, travel_direction(ops, ref, 1))
 
 
 def as_memory(memory: Any) -> Memory:
@@ -388,239 +312,6 @@ def _surfaces_atan(ops: Any, e: tuple[Any, ...], robot: tuple[Any, ...], ref: An
     return s1, s2, c1, c2, 0.0 * a22, a22, sig, 0.0 * a22
 
 
-def apply_limits(ops: Any, vdot: Any, wdot: Any, v: Any, w: Any,
-                 prm: Any) -> tuple[Any, Any, Any, Any, Any]:
-    """
-    Saturate the accelerations, the velocities reached in one period and the torques.
-
-    Returns (vdot, wdot, tau_r, tau_l, saturation bits). The torques are the
-    computed torque (9) of the saturated accelerations; if a torque limit cuts
-    them, the accelerations are recomputed from the cut torques, so the record
-    says what the robot will be asked for.
-    """
-    lim = prm.limits
-    sat = 0 * (vdot == vdot)
-    if lim.vdot_max > 0.0:
-        sat = sat + SAT_VDOT * (ops.abs(vdot) > lim.vdot_max)
-        vdot = ops.clip(vdot, -lim.vdot_max, lim.vdot_max)
-    if lim.wdot_max > 0.0:
-        sat = sat + SAT_WDOT * (ops.abs(wdot) > lim.wdot_max)
-        wdot = ops.clip(wdot, -lim.wdot_max, lim.wdot_max)
-    if lim.v_max > 0.0:
-        lo, hi = (-lim.v_max - v) / prm.dt, (lim.v_max - v) / prm.dt
-        sat = sat + SAT_V * ((vdot < lo) | (vdot > hi))
-        vdot = ops.clip(vdot, ops.minimum(lo, 0.0), ops.maximum(hi, 0.0))
-    if lim.w_max > 0.0:
-        lo, hi = (-lim.w_max - w) / prm.dt, (lim.w_max - w) / prm.dt
-        sat = sat + SAT_W * ((wdot < lo) | (wdot > hi))
-        wdot = ops.clip(wdot, ops.minimum(lo, 0.0), ops.maximum(hi, 0.0))
-    a_lat = getattr(lim, 'a_lat_max', 0.0)
-    if a_lat > 0.0:
-        # |v' w'| <= a_lat with v' = v + vdot dt (vdot within its limits): the turn rate is
-        # cut, |w'| <= a_lat / |v'| (|w'| never grows), the speed along the path kept;
-        # beyond it (v grew) w is brought back, at most at wdot_max
-        w_lat = a_lat / ops.maximum(ops.abs(v + vdot * prm.dt), 1e-9)
-        lo, hi = (-w_lat - w) / prm.dt, (w_lat - w) / prm.dt
-        sat = sat + SAT_LAT * ((wdot < lo) | (wdot > hi))
-        wdot = ops.clip(wdot, lo, hi)
-        if lim.wdot_max > 0.0:
-            wdot = ops.clip(wdot, -lim.wdot_max, lim.wdot_max)
-    tau_r, tau_l = torque_from_accel(vdot, wdot, prm.robot)   # (9): tau = H a + F
-    f_r, f_l = friction_torque(v, w, prm.robot)
-    tau_r, tau_l = tau_r + f_r, tau_l + f_l
-    if lim.tau_max > 0.0:
-        tm = lim.tau_max
-        over = ops.maximum(ops.abs(tau_r), ops.abs(tau_l))
-        cut = over > tm
-        sat = sat + SAT_TAU * cut
-        # scale both torques together: keeps the ratio (the curvature of the push)
-        scale = ops.where(cut, ops.div(tm, over), 1.0)
-        tau_r, tau_l = tau_r * scale, tau_l * scale
-        vdot, wdot = accel_from_torque(tau_r - f_r, tau_l - f_l, prm.robot)
-    return vdot, wdot, tau_r, tau_l, sat
-
-
-def traction_excess(limits: LimitParams, robot: RobotParams) -> tuple[str, ...]:
-    """
-    Return the limits that ask more than the traction of ``robot`` (empty: none).
-
-    A wheel slips when its ground force exceeds F = m g mu / 2 (centre of mass
-    on the axle, :func:`~smc_tracker.core.model.traction_force`). Checked,
-    each naming its parameters (a limit of 0, off, asks for any force):
-
-    - ``limits.tau_max`` <= r F (the torque of one wheel at its traction);
-    - ``limits.vdot_max`` <= 2 F / m = mu g (both wheels pushing);
-    - ``limits.wdot_max`` <= 2 F b / I (the wheels pushing against each other).
-
-    - ``limits.a_lat_max`` <= 2 F / m = mu g (the lateral force of a turn).
-
-    Joint friction is left out (it makes the ground force smaller than the
-    torque suggests: the check errs on the safe side).
-    """
-    f = traction_force(robot)
-    m, r, b, inertia = robot.mass, robot.wheel_radius, robot.half_axle, robot.inertia
-    out = []
-    for name, val, bound, unit, how in (
-            ('tau_max', limits.tau_max, r * f, 'N m',
-             'robot.wheel_radius * robot.mass * g * robot.mu / 2'),
-            ('vdot_max', limits.vdot_max, 2.0 * f / m, 'm/s^2', 'robot.mu * g'),
-            ('wdot_max', limits.wdot_max, 2.0 * f * b / inertia, 'rad/s^2',
-             'robot.mass * g * robot.mu * robot.half_axle / robot.inertia'),
-            ('a_lat_max', limits.a_lat_max, 2.0 * f / m, 'm/s^2', 'robot.mu * g')):
-        if val <= 0.0 or val > bound:
-            got = 'off (0)' if val <= 0.0 else f'{val:g} {unit}'
-            out.append(f'limits.{name} = {got} > {bound:.3g} {unit} = {how}')
-    return tuple(out)
-
-
-def traction_warning(limits: LimitParams, robot: RobotParams) -> str:
-    """Return the one-line warning of :func:`traction_excess` ('' when the limits are within)."""
-    excess = traction_excess(limits, robot)
-    if not excess:
-        return ''
-    return (f'limits ask more than the traction of robot.mass = {robot.mass:g} kg with '
-            f'robot.mu = {robot.mu:g} (g = {G:g} m/s^2): ' + '; '.join(excess)
-            + ': the wheels may slip')
-
-
-def _any(ops: Any, cond: Any) -> bool:
-    """Whether ``cond`` holds anywhere (a float backend's bool, or any element of a batch)."""
-    if ops is SCALAR:
-        return bool(cond)
-    return bool(cond.any()) if isinstance(cond, np.ndarray) else bool(np.any(cond))
-
-
-def _all(ops: Any, cond: Any) -> bool:
-    """Whether ``cond`` holds everywhere."""
-    if ops is SCALAR:
-        return bool(cond)
-    return bool(cond.all()) if isinstance(cond, np.ndarray) else bool(np.all(cond))
-
-
-def _sinc_terms(ops: Any, a: Any) -> tuple[Any, Any]:
-    """Return sin(a)/a and its derivative, with the series below |a| = 1e-4."""
-    small = ops.abs(a) < 1e-4
-    a_s = ops.where(small, 1.0, a)  # any non-zero value: the branch is not taken
-    sinc = ops.where(small, 1.0 - a * a / 6.0, ops.sin(a_s) / a_s)
-    dsinc = ops.where(small, -a / 3.0, (a_s * ops.cos(a_s) - ops.sin(a_s)) / (a_s * a_s))
-    return sinc, dsinc
-
-
-def _park_angles(ops: Any, robot: tuple[Any, ...], ref: Any) -> tuple[Any, ...]:
-    """
-    Polar coordinates of the resting reference seen from the robot, forward frame.
-
-    Returns (rho [m], psi [rad], alpha_f, phi_f): psi the bearing of the
-    reference, alpha_f = psi - theta, phi_f = theta_r - psi (both wrapped), so
-    that theta_e = alpha_f + phi_f. In the backward frame (theta + pi,
-    theta_r + pi) alpha_b = alpha_f - pi and phi_b = phi_f + pi.
-    """
-    ex, ey = ref.x - robot[0], ref.y - robot[1]
-    rho = ops.sqrt(ex * ex + ey * ey)
-    psi = ops.atan2(ey, ex)
-    return (rho, psi, wrap_angle(ops, psi - robot[2]), wrap_angle(ops, ref.theta - psi))
-
-
-def _park_v(a: Any, f: Any, rho: Any, prm: Any) -> Any:
-    """Lyapunov function V = rho^2 / 2 + (alpha^2 + h phi^2) / 2 of the parking law."""
-    return 0.5 * rho * rho + 0.5 * (a * a + prm.rest_k_phi * f * f)
-
-
-def _park(ops: Any, robot: tuple[Any, ...], ang: tuple[Any, ...], frame: Any,
-          prm: Any) -> tuple[Any, ...]:
-    """
-    Parking law towards a resting reference (docs/design.md section 4).
-
-    Kinematic law in the working frame (``frame`` +1 forward, -1 backward:
-    heading theta' = theta + pi, speed v' = -v)::
-
-        v_c = gamma rho cos(a)
-        w_c = k a + gamma cos(a) sin(a) / a (a - h phi)
-
-    gives Vdot = -gamma rho^2 cos^2(a) - k a^2 <= 0 for V of :func:`_park_v`.
-    A velocity loop with a boundary-layer robust term makes (v', w) follow it:
-    ``vdot' = vdot_c + kv s_v + l1 sat(s_v / B)`` with s_v = v_c - v', and the
-    same for w. Returns (vdot, wdot, s_v, s_w, alpha) with vdot in the robot's
-    real frame.
-    """
-    rho, _, a_f, f_f = ang
-    back = frame < 0
-    a = ops.where(back, wrap_angle(ops, a_f - ops.pi), a_f)
-    f = ops.where(back, wrap_angle(ops, f_f + ops.pi), f_f)
-    v = frame * robot[3]
-    w = robot[4]
-    g_rho, g_a, h = prm.rest_k_rho, prm.rest_k_alpha, prm.rest_k_phi
-    ca, sa = ops.cos(a), ops.sin(a)
-    sinc, dsinc = _sinc_terms(ops, a)
-    g = ca * sinc                      # cos(a) sin(a) / a
-    dg = -sa * sinc + ca * dsinc
-    v_c = g_rho * rho * ca
-    w_c = g_a * a + g_rho * g * (a - h * f)
-    # derivatives along the measured motion: rho_dot = -v cos a, a_dot = v sin a / rho - w,
-    # phi_dot = -v sin a / rho (rho regularised by the hold radius in the feed-forward only)
-    rho_s = ops.sqrt(rho * rho + prm.hold_radius * prm.hold_radius)
-    psi_d = v * sa / rho_s
-    a_d = psi_d - w
-    f_d = -psi_d
-    v_c_d = g_rho * (-v + rho * w * sa)
-    w_c_d = g_a * a_d + g_rho * (dg * a_d * (a - h * f) + g * (a_d - h * f_d))
-    s_v, s_w = v_c - v, w_c - w
-    b1, b2 = _boundary(ops, prm)
-    vdot_w = v_c_d + prm.rest_kv * s_v + prm.l1 * ops.clip(s_v / b1, -1.0, 1.0)
-    wdot = w_c_d + prm.rest_kw * s_w + prm.l2 * ops.clip(s_w / b2, -1.0, 1.0)
-    return frame * vdot_w, wdot, s_v, s_w, a
-
-
-def _boundary(ops: Any, prm: Any) -> tuple[Any, Any]:
-    """
-    Boundary layers (B1 [m/s], B2 [rad/s]) of the parking and hold robust terms.
-
-    ``rest_boundary`` > 0 sets both; 0 (default) takes B_i = 4 l_i dt, so that
-    the layer's gain l_i / B_i = 1 / (4 dt) is a quarter of the control rate:
-    stiff at 1 kHz, still a well-damped discrete loop at 50-100 Hz.
-    """
-    auto = prm.rest_boundary <= 0.0
-    b1 = ops.where(auto, ops.maximum(4.0 * prm.l1 * prm.dt, 1e-12), prm.rest_boundary)
-    b2 = ops.where(auto, ops.maximum(4.0 * prm.l2 * prm.dt, 1e-12), prm.rest_boundary)
-    return b1, b2
-
-
-def parking_velocity(robot: tuple[Any, ...], ref: Any, frame: int, prm: Any,
-                     ops: Any = SCALAR) -> tuple[Any, Any, Any]:
-    """
-    Return the kinematic parking law alone: (v_c [m/s], w_c [rad/s], V), real frame.
-
-    v_c is the signed speed the robot should drive (negative: backwards in
-    ``frame`` = -1), V the Lyapunov function of docs/design.md section 4.
-    """
-    ang = _park_angles(ops, robot, ref)
-    still = (robot[0], robot[1], robot[2], 0.0 * robot[3], 0.0 * robot[4])
-    _, _, s_v, s_w, a = _park(ops, still, ang, frame, prm)
-    rho, _, a_f, f_f = ang
-    f = ops.where(frame < 0, wrap_angle(ops, f_f + ops.pi), f_f)
-    return frame * s_v, s_w, _park_v(a, f, rho, prm)
-
-
-def _hold(ops: Any, robot: tuple[Any, ...], e: tuple[Any, ...], prm: Any) -> tuple[Any, ...]:
-    """
-    Hold law inside the hold band: v_c = kx x_e, w_c = kth theta_e (real frame).
-
-    Linear in the posture error (3), so a held robot does not react to the
-    bearing of a point millimetres away; same velocity loop as :func:`_park`.
-    """
-    xe, ye, the = e[0], e[1], e[2]
-    v, w = robot[3], robot[4]
-    v_c = prm.hold_k_x * xe
-    w_c = prm.hold_k_theta * the
-    v_c_d = prm.hold_k_x * (ye * w - v)        # xe_dot of (4) with v_r = 0
-    w_c_d = -prm.hold_k_theta * w              # the_dot = w_r - w
-    s_v, s_w = v_c - v, w_c - w
-    b1, b2 = _boundary(ops, prm)
-    vdot = v_c_d + prm.rest_kv * s_v + prm.l1 * ops.clip(s_v / b1, -1.0, 1.0)
-    wdot = w_c_d + prm.rest_kw * s_w + prm.l2 * ops.clip(s_w / b2, -1.0, 1.0)
-    return vdot, wdot, s_v, s_w
-
-
 def _track(ops: Any, e: tuple[Any, ...], robot: tuple[Any, ...], ref: Any, d: Any,
            prm: Any) -> tuple[Any, ...]:
     """
@@ -679,47 +370,6 @@ class _RefView:
         self.a = dirn * ref.a
 
 
-def _select_mode(ops: Any, mem: Memory, e: tuple[Any, ...], ang: tuple[Any, ...], ref: Any,
-                 prm: Any) -> tuple[Any, Any]:
-    """
-    Mode and working frame of this step (docs/design.md section 4).
-
-    Tracking while the reference moves (frame: the sign of v_r, at a cusp the
-    sign of a_r). When it rests: parking from within ``rest_radius`` on
-    (latched while it rests). On the spot (within ``hold_radius``, left at
-    twice it) the polar parking law gives way to the hold law, whose
-    coordinates stay defined at rho = 0: ``align`` while the heading is
-    outside ``hold_heading``, ``held`` inside it (left at twice it). The
-    parking frame is chosen on entry as the one with the smaller V and changed
-    only when the other is smaller by ``rest_switch``.
-    """
-    rest = reference_at_rest(ops, ref) & rest_enabled(prm)
-    rho, _, a_f, f_f = ang
-    track_dir = _travel_direction(ops, ref, mem.direction)
-    if not _any(ops, rest):
-        return MODE_TRACK + 0 * mem.mode, track_dir
-    the = ops.abs(e[2])
-    prev = mem.mode
-    was_track = prev == MODE_TRACK
-    was_spot = (prev == MODE_HELD) | (prev == MODE_ALIGN)
-    enter_park = was_track & (rho <= prm.rest_radius)
-    resting = (~was_track) | enter_park if ops is not SCALAR else (not was_track) or enter_park
-    on_spot = resting & ((rho <= prm.hold_radius) | (was_spot & (rho <= 2.0 * prm.hold_radius)))
-    aligned = (the <= prm.hold_heading) | ((prev == MODE_HELD) & (the <= 2.0 * prm.hold_heading))
-    mode = ops.where(rest & resting, ops.where(on_spot, ops.where(aligned, MODE_HELD, MODE_ALIGN),
-                                               MODE_PARK), MODE_TRACK)
-    v_f = _park_v(a_f, f_f, rho, prm)
-    v_b = _park_v(wrap_angle(ops, a_f - ops.pi), wrap_angle(ops, f_f + ops.pi), rho, prm)
-    best = ops.where(v_b < v_f, -1, 1)
-    cur_v = ops.where(mem.direction < 0, v_b, v_f)
-    oth_v = ops.where(mem.direction < 0, v_f, v_b)
-    kept = ops.where(oth_v < cur_v - prm.rest_switch, -mem.direction, mem.direction)
-    park_dir = ops.where(was_track | was_spot, best, kept)
-    direction = ops.where(mode == MODE_TRACK, track_dir, ops.where(
-        mode == MODE_PARK, park_dir, mem.direction))
-    return mode, direction
-
-
 def control(robot: tuple[Any, ...], ref: Any, memory: Any, prm: Any,
             ops: Any = SCALAR) -> Command:
     """
@@ -746,23 +396,23 @@ def control(robot: tuple[Any, ...], ref: Any, memory: Any, prm: Any,
     e = posture_error_cs(ops, xc, yc, thc, ref.x, ref.y, ref.theta)
     xe, ye, the = e[0], e[1], e[2]
     rest_on = rest_enabled(prm)
-    if _any(ops, rest_on):
-        ang = _park_angles(ops, robot, ref)
-        mode, dirn = _select_mode(ops, mem, e, ang, ref, prm)
+    if any_true(ops, rest_on):
+        ang = park_angles(ops, robot, ref)
+        mode, dirn = select_mode(ops, mem, e, ang, ref, prm)
     else:
         mode, dirn = MODE_TRACK + 0 * mem.mode, 1 + 0 * mem.mode
     tracking = mode == MODE_TRACK
     # the tracking law, where some run tracks (the aim-point filter runs always)
-    if _all(ops, dirn > 0):
+    if all_true(ops, dirn > 0):
         rob_w, ref_w, e_w = robot, ref, e
     else:
         rob_w, ref_w, e_w = _mirror(ops, robot, ref, e, dirn)
     vdot_w, wdot_c, s1, s2, tca, r1, r2, det, d_d, sat0 = _track(ops, e_w, rob_w, ref_w,
                                                                  mem.d, prm)
     vdot_c = dirn * vdot_w
-    if not _all(ops, tracking):
-        p_vd, p_wd, p_s1, p_s2, p_a = _park(ops, robot, ang, dirn, prm)
-        h_vd, h_wd, h_s1, h_s2 = _hold(ops, robot, e, prm)
+    if not all_true(ops, tracking):
+        p_vd, p_wd, p_s1, p_s2, p_a = park_law(ops, robot, ang, dirn, prm)
+        h_vd, h_wd, h_s1, h_s2 = hold_law(ops, robot, e, prm)
         held = (mode == MODE_HELD) | (mode == MODE_ALIGN)   # the hold law
         vdot_c = ops.where(tracking, vdot_c, ops.where(held, h_vd, p_vd))
         wdot_c = ops.where(tracking, wdot_c, ops.where(held, h_wd, p_wd))

@@ -30,6 +30,7 @@ import numbers
 import numpy as np
 
 from smc_tracker.core.ranges import DISTURBANCE_RANGES, in_range, range_text
+from smc_tracker.errors import BadConfigError
 
 __all__ = ['DisturbanceParams', 'DisturbanceSequence', 'DISTRIBUTIONS']
 
@@ -52,7 +53,7 @@ class DisturbanceParams:
         if self.distribution not in DISTRIBUTIONS:
             msg = (f'disturbance.distribution must be one of {", ".join(DISTRIBUTIONS)}, '
                    f'got {self.distribution!r}')
-            raise ValueError(msg)
+            raise BadConfigError(msg)
         for name, rng in DISTURBANCE_RANGES.items():
             val = getattr(self, name)
             kind, what = ((int, 'an integer') if name == 'seed' else
@@ -60,7 +61,7 @@ class DisturbanceParams:
             if isinstance(val, bool) or not isinstance(val, kind) \
                     or not in_range(float(val), rng):
                 msg = f'disturbance.{name} must be {what} in {range_text(rng)}, got {val!r}'
-                raise ValueError(msg)
+                raise BadConfigError(msg)
 
 
 class DisturbanceSequence:

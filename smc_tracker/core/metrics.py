@@ -41,6 +41,7 @@ from typing import Any, cast, Sequence, TypedDict
 
 import numpy as np
 
+from smc_tracker.core.controllers import ControllerParams
 from smc_tracker.core.records import RunRecord
 
 __all__ = ['METRIC_KEYS', 'SEGMENT_KEYS', 'METRIC_UNITS', 'SCHEMA_VERSION', 'Metrics',
@@ -119,7 +120,9 @@ SETTLE_POSITION = 0.05   # [m]
 SETTLE_HEADING = 0.05    # [rad]
 REACH_BAND_MIN = 0.05    # [m/s, rad/s] smallest band on |s1|, |s2|
 REACH_BAND_MARGIN = 2.0  # band >= this times the switching band dt (k + l)
-DEFAULT_GAINS = (5.0, 5.0, 0.6, 0.6)   # k1, k2 [1/s^2], l1 [m/s^2], l2 [rad/s^2] (section 4)
+# k1, k2 [1/s^2], l1 [m/s^2], l2 [rad/s^2]: the ControllerParams defaults (section 4)
+_DEFAULT_PARAMS = ControllerParams()
+DEFAULT_GAINS = (_DEFAULT_PARAMS.k1, _DEFAULT_PARAMS.k2, _DEFAULT_PARAMS.l1, _DEFAULT_PARAMS.l2)
 # [s] a sample within this of a window edge is on the edge, inside (a bag's t = stamp / 1e9
 # and a simulation's k dt differ by rounding: a tie must not be decided by it)
 TIME_TIE = 1e-9

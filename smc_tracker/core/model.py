@@ -40,6 +40,7 @@ import numpy as np
 
 from smc_tracker.core.ops import wrap_angle
 from smc_tracker.core.ranges import in_range, range_text, ROBOT_RANGES
+from smc_tracker.errors import BadConfigError
 
 __all__ = [
     'RobotParams', 'h_matrix', 'torque_from_accel', 'accel_from_torque', 'friction_torque',
@@ -71,7 +72,7 @@ class RobotParams:
             if isinstance(val, bool) or not isinstance(val, (int, float)) \
                     or not in_range(val, rng):
                 msg = f'robot.{name} must be a finite number in {range_text(rng)}, got {val!r}'
-                raise ValueError(msg)
+                raise BadConfigError(msg)
 
 
 def h_matrix(p: RobotParams) -> np.ndarray:

@@ -141,3 +141,17 @@ def _floor(ops: Any, x: Num) -> Num:
     if ops is SCALAR:
         return math.floor(x) if math.isfinite(x) else x
     return np.floor(x)
+
+
+def any_true(ops: Any, cond: Any) -> bool:
+    """Whether ``cond`` holds anywhere (a float backend's bool, or any element of a batch)."""
+    if ops is SCALAR:
+        return bool(cond)
+    return bool(cond.any()) if isinstance(cond, np.ndarray) else bool(np.any(cond))
+
+
+def all_true(ops: Any, cond: Any) -> bool:
+    """Whether ``cond`` holds everywhere."""
+    if ops is SCALAR:
+        return bool(cond)
+    return bool(cond.all()) if isinstance(cond, np.ndarray) else bool(np.all(cond))

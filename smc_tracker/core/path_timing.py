@@ -54,7 +54,8 @@ import numpy as np
 
 from smc_tracker.core.banded import block_tridiagonal
 from smc_tracker.core.references import Reference
-from smc_tracker.core.trajectory import SampledTrajectory, TrajectoryError
+from smc_tracker.core.trajectory import SampledTrajectory
+from smc_tracker.errors import BadConfigError, TrajectoryError
 
 __all__ = ['PlanLimits', 'time_plan', 'time_goto', 'plan_directions', 'motion_cusps']
 
@@ -78,12 +79,12 @@ class PlanLimits:
             val = getattr(self, name)
             if not (math.isfinite(val) and val > 0.0):
                 msg = f'plan.{name} must be a finite number > 0, got {val!r}'
-                raise ValueError(msg)
+                raise BadConfigError(msg)
         for name in ('smoothing', 'join_distance'):
             val = getattr(self, name)
             if not (math.isfinite(val) and val >= 0.0):
                 msg = f'plan.{name} must be a finite number >= 0, got {val!r}'
-                raise ValueError(msg)
+                raise BadConfigError(msg)
 
 
 def _natural_spline(u: np.ndarray, y: np.ndarray) -> np.ndarray:

@@ -3,7 +3,10 @@ Reference trajectories: pose, velocity and acceleration at any time t.
 
 Every trajectory is integrated with the kinematics (2) in closed form or built
 from analytic curves, so no numeric differentiation is needed downstream.
-``sample(t)`` takes a float and returns a :class:`Reference` of floats.
+``sample(t)`` takes a float and returns a :class:`Reference` of floats. A
+trajectory that cannot be built (bad segments, waypoints, a CSV file) raises
+:class:`~smc_tracker.errors.TrajectoryError` naming the field. The
+identification chirps are :mod:`smc_tracker.core.excite`.
 """
 
 from __future__ import annotations
@@ -18,11 +21,12 @@ from typing import NamedTuple, Protocol, Sequence
 import numpy as np
 
 from smc_tracker.core.banded import block_tridiagonal
+from smc_tracker.errors import TrajectoryError
 
 __all__ = [
     'Reference', 'Trajectory', 'PiecewiseVelocity', 'Circle', 'FigureEight',
     'Waypoints', 'condition1', 'condition2', 'load_waypoints_csv', 'SmoothArcs', 'arrive',
-    'parking', 'Excite',
+    'parking',
 ]
 
 
@@ -88,10 +92,10 @@ class PiecewiseVelocity:
         for i, (t_end, v, w) in enumerate(self.segments):
             if not (math.isfinite(t_end) and t_end > last):
                 msg = f'segments[{i}].t_end must be finite and > {last}, got {t_end!r}'
-                raise ValueError(msg)
+                raise TrajectoryError(msg)
             if not (math.isfinite(v) and math.isfinite(w)):
                 msg = f'segments[{i}] velocities must be finite, got v={v!r}, w={w!r}'
-                raise ValueError(msg)
+                raise TrajectoryError(msg)
             last = t_end
         x0, y0, th0 = (float(c) for c in self.start)
         poses: list[tuple[float, float, float]] = [(x0, y0, th0)]
@@ -181,15 +185,15 @@ class SmoothArcs:
         for i, seg in enumerate(self.segments):
             if len(seg) != 4 or not all(math.isfinite(c) for c in seg):
                 msg = f'segments[{i}] must be 4 finite numbers (T, v0, v1, kappa), got {seg!r}'
-                raise ValueError(msg)
+                raise TrajectoryError(msg)
             dur, v0, v1, kappa = seg
             if dur <= 0.0:
                 msg = f'segments[{i}] duration must be > 0 [s], got {dur!r}'
-                raise ValueError(msg)
+                raise TrajectoryError(msg)
             if i and v0 != self.segments[i - 1][2]:
                 msg = (f'segments[{i}] starts at v0={v0!r} m/s but segments[{i - 1}] ends at '
                        f'v1={self.segments[i - 1][2]!r} m/s: speed must be continuous')
-                raise ValueError(msg)
+                raise TrajectoryError(msg)
             s_len = 0.5 * (v0 + v1) * dur
             px, py, pth = poses[-1]
             poses.append(_arc_s(px, py, pth, s_len, kappa))
@@ -257,10 +261,10 @@ class Circle:
     def __post_init__(self) -> None:
         if not (math.isfinite(self.radius) and self.radius > 0.0):
             msg = f'circle radius must be > 0 [m], got {self.radius!r}'
-            raise ValueError(msg)
+            raise TrajectoryError(msg)
         if not math.isfinite(self.speed):
             msg = f'circle speed must be finite [m/s], got {self.speed!r}'
-            raise ValueError(msg)
+            raise TrajectoryError(msg)
 
     def sample(self, t: float) -> Reference:
         """Return the reference at ``t`` [s]; it stops at ``duration`` and rests there."""
@@ -272,103 +276,6 @@ class Circle:
         return Reference(t, self.center[0] + self.radius * math.cos(ang),
                          self.center[1] + self.radius * math.sin(ang),
                          ang + math.pi / 2, self.speed, om, 0.0, 0.0)
-
-
-@dataclass(frozen=True)
-class Excite:
-    """
-    Identification excitation: linear chirps in v_r and w_r, integrated with (2).
-
-    ``v_r(t) = e(t) (v_mean + v_amp sin phi_v(t))``, ``w_r(t) = e(t) w_amp
-    sin phi_w(t)``: phi_v sweeps f_min -> f_max over the duration, phi_w
-    f_max -> f_min (the two inputs stay uncorrelated), and e(t) = sin^2 ramps
-    up over the first ``ramp`` seconds and down over the last (the reference
-    starts and ends at rest). Peak accelerations about v_amp 2 pi f_max
-    [m/s^2] and w_amp 2 pi f_max [rad/s^2]: keep them inside the robot's
-    limits. The pose is integrated by RK4 on a 5 ms grid (v_r, w_r analytic)
-    and within a grid step by one RK4 step from the grid point.
-    """
-
-    duration: float = 60.0      # [s]
-    v_mean: float = 0.3         # [m/s]
-    v_amp: float = 0.5          # [m/s]
-    w_amp: float = 1.5          # [rad/s]
-    f_min: float = 0.05         # [Hz]
-    f_max: float = 0.5          # [Hz]
-    ramp: float = 2.0           # [s]
-    start: tuple[float, float, float] = (0.0, 0.0, 0.0)   # [m, m, rad]
-
-    def __post_init__(self) -> None:
-        for name in ('duration', 'f_min', 'f_max', 'ramp'):
-            val = getattr(self, name)
-            if not (math.isfinite(val) and val > 0.0):
-                msg = f'excite {name} must be > 0, got {val!r}'
-                raise ValueError(msg)
-        if 2.0 * self.ramp > self.duration:
-            msg = f'excite ramp = {self.ramp!r} s must be at most half the duration'
-            raise ValueError(msg)
-        h = 0.005
-        n = int(math.ceil(self.duration / h))
-        grid = [self.start]
-        x = self.start
-        for k in range(n):
-            x = self._rk4(x, k * h, h)
-            grid.append(x)
-        object.__setattr__(self, '_h', h)
-        object.__setattr__(self, '_grid', tuple(grid))
-
-    def _phase(self, t: float, f0: float, f1: float) -> tuple[float, float]:
-        """Chirp phase [rad] and its rate [rad/s] at t."""
-        k = (f1 - f0) / self.duration
-        return 2.0 * math.pi * (f0 * t + 0.5 * k * t * t), 2.0 * math.pi * (f0 + k * t)
-
-    def _envelope(self, t: float) -> tuple[float, float]:
-        """e(t) and de/dt [1/s]."""
-        rp = self.ramp
-        if t < rp:
-            a = 0.5 * math.pi / rp
-            return math.sin(a * t) ** 2, a * math.sin(2.0 * a * t)
-        if t > self.duration - rp:
-            u = self.duration - t
-            a = 0.5 * math.pi / rp
-            return math.sin(a * u) ** 2, -a * math.sin(2.0 * a * u)
-        return 1.0, 0.0
-
-    def velocities(self, t: float) -> tuple[float, float, float, float]:
-        """Return (v_r [m/s], w_r [rad/s], dv_r/dt [m/s^2], dw_r/dt [rad/s^2]) at t."""
-        if t < 0.0 or t > self.duration:
-            return 0.0, 0.0, 0.0, 0.0
-        e, de = self._envelope(t)
-        pv, rv = self._phase(t, self.f_min, self.f_max)
-        pw, rw = self._phase(t, self.f_max, self.f_min)
-        cv = self.v_mean + self.v_amp * math.sin(pv)
-        cw = self.w_amp * math.sin(pw)
-        return (e * cv, e * cw, de * cv + e * self.v_amp * math.cos(pv) * rv,
-                de * cw + e * self.w_amp * math.cos(pw) * rw)
-
-    def _rk4(self, x: tuple[float, float, float], t: float, h: float
-             ) -> tuple[float, float, float]:
-        def f(s: tuple[float, float, float], tt: float) -> tuple[float, float, float]:
-            v, w, _, _ = self.velocities(tt)
-            return v * math.cos(s[2]), v * math.sin(s[2]), w
-        k1 = f(x, t)
-        k2 = f(tuple(a + 0.5 * h * b for a, b in zip(x, k1)), t + 0.5 * h)  # type: ignore
-        k3 = f(tuple(a + 0.5 * h * b for a, b in zip(x, k2)), t + 0.5 * h)  # type: ignore
-        k4 = f(tuple(a + h * b for a, b in zip(x, k3)), t + h)  # type: ignore
-        return tuple(a + h / 6.0 * (b + 2.0 * c + 2.0 * d + e)   # type: ignore
-                     for a, b, c, d, e in zip(x, k1, k2, k3, k4))
-
-    def sample(self, t: float) -> Reference:
-        """Return the reference at ``t`` [s]; at rest at its final pose after the duration."""
-        grid: tuple[tuple[float, float, float], ...] = getattr(self, '_grid')
-        h: float = getattr(self, '_h')
-        tc = min(max(t, 0.0), self.duration)
-        k = min(int(tc // h), len(grid) - 1)
-        x = grid[k]
-        if tc - k * h > 0.0:
-            x = self._rk4(x, k * h, tc - k * h)
-        v, w, a, al = self.velocities(t)
-        return Reference(t, x[0], x[1], x[2], v, w, a, al)
 
 
 def _curve_reference(t: float, d1: tuple[float, float], d2: tuple[float, float],
@@ -408,7 +315,7 @@ class FigureEight:
             val = getattr(self, name)
             if not (math.isfinite(val) and val > 0.0):
                 msg = f'figure8 {name} must be > 0, got {val!r}'
-                raise ValueError(msg)
+                raise TrajectoryError(msg)
 
     def sample(self, t: float) -> Reference:
         """Return the reference at ``t`` [s]; it stops at ``duration`` and rests there."""
@@ -487,16 +394,16 @@ class Waypoints:
         n = len(self.t)
         if n < 2:
             msg = f'waypoints need at least 2 rows, got {n}'
-            raise ValueError(msg)
+            raise TrajectoryError(msg)
         if len(self.x) != n or len(self.y) != n or (
                 self.theta is not None and len(self.theta) != n):
             msg = 'waypoints columns t, x, y (and theta) must have the same length'
-            raise ValueError(msg)
+            raise TrajectoryError(msg)
         for i in range(1, n):
             if not self.t[i] > self.t[i - 1]:
                 msg = (f'waypoints t must increase strictly: row {i + 1} has t={self.t[i]!r}'
                        f' after {self.t[i - 1]!r}')
-                raise ValueError(msg)
+                raise TrajectoryError(msg)
         same = [self.x[i] == self.x[i + 1] and self.y[i] == self.y[i + 1] for i in range(n - 1)]
         motions: list[_Motion] = []
         i = 0
@@ -625,44 +532,44 @@ def load_waypoints_csv(path: str | Path) -> Waypoints:
         text = path.read_text()
     except OSError as exc:
         msg = f'waypoints file {str(path)!r} cannot be read: {exc.strerror}'
-        raise ValueError(msg) from exc
+        raise TrajectoryError(msg) from exc
     rows = list(csv.reader(text.splitlines()))
     rows = [r for r in rows if r and any(c.strip() for c in r)]
     if not rows:
         msg = f'waypoints file {str(path)!r} is empty'
-        raise ValueError(msg)
+        raise TrajectoryError(msg)
     header = [c.strip().lower() for c in rows[0]]
     for need in ('t', 'x', 'y'):
         if need not in header:
             msg = (f'waypoints file {str(path)!r}: header {rows[0]!r} lacks column {need!r}'
                    ' (need t,x,y[,theta])')
-            raise ValueError(msg)
+            raise TrajectoryError(msg)
     cols: dict[str, list[float]] = {k: [] for k in header}
     for lineno, row in enumerate(rows[1:], start=2):
         if len(row) != len(header):
             msg = (f'waypoints file {str(path)!r} row {lineno}: {len(row)} fields,'
                    f' header has {len(header)}')
-            raise ValueError(msg)
+            raise TrajectoryError(msg)
         for name, cell in zip(header, row):
             try:
                 val = float(cell)
             except ValueError:
                 msg = (f'waypoints file {str(path)!r} row {lineno} column {name!r}:'
                        f' {cell!r} is not a number')
-                raise ValueError(msg) from None
+                raise TrajectoryError(msg) from None
             if not math.isfinite(val):
                 msg = (f'waypoints file {str(path)!r} row {lineno} column {name!r}:'
                        f' {cell!r} is not finite')
-                raise ValueError(msg)
+                raise TrajectoryError(msg)
             cols[name].append(val)
         if len(cols['t']) > 1 and not cols['t'][-1] > cols['t'][-2]:
             msg = (f'waypoints file {str(path)!r} row {lineno}: t={cols["t"][-1]!r} must be'
                    f' greater than the previous row\'s t={cols["t"][-2]!r} (t must increase)')
-            raise ValueError(msg)
+            raise TrajectoryError(msg)
     theta: Sequence[float] | None = cols.get('theta')
     try:
         return Waypoints(tuple(cols['t']), tuple(cols['x']), tuple(cols['y']),
                          tuple(theta) if theta is not None else None)
-    except ValueError as exc:
+    except TrajectoryError as exc:
         msg = f'waypoints file {str(path)!r}: {exc}'
-        raise ValueError(msg) from None
+        raise TrajectoryError(msg) from None

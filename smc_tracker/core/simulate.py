@@ -39,13 +39,14 @@ from typing import Any, Sequence
 import numpy as np
 
 from smc_tracker.core.controllers import (advance_memory, approach_options, Command, control,
-                                          ControllerParams, initial_memory, LAWS, Memory,
-                                          rest_enabled)
+                                          ControllerParams, initial_memory, LAWS, Memory)
 from smc_tracker.core.disturbance import DisturbanceParams, DisturbanceSequence
 from smc_tracker.core.model import plant_accel, RobotParams, step, yaw_roundtrip
 from smc_tracker.core.ops import NUMPY, SCALAR
 from smc_tracker.core.records import RunRecord
 from smc_tracker.core.references import Reference, Trajectory
+from smc_tracker.core.rest import rest_enabled
+from smc_tracker.errors import BadConfigError
 
 __all__ = ['RunSpec', 'SimResult', 'RunRecord', 'simulate', 'simulate_one', 'control_period',
            'SIGNALS']
@@ -72,7 +73,7 @@ class RunSpec:
         d = self.delay_steps
         if isinstance(d, bool) or not isinstance(d, (int, np.integer)) or d < 0:
             msg = f'delay_steps must be an integer >= 0 (control periods), got {d!r}'
-            raise ValueError(msg)
+            raise BadConfigError(msg)
         if self.plant is not None and not isinstance(self.plant, RobotParams):
             msg = f'plant must be a RobotParams or None, got {self.plant!r}'
             raise ValueError(msg)

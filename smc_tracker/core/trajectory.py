@@ -39,6 +39,7 @@ import math
 from typing import Any, Iterable, Sequence
 
 from smc_tracker.core.references import Reference
+from smc_tracker.errors import TrajectoryError
 
 __all__ = ['SampledTrajectory', 'TrajectoryError', 'from_reference', 'reference_knots',
            'ARC_TOL', 'REST_SPEED']
@@ -46,10 +47,6 @@ __all__ = ['SampledTrajectory', 'TrajectoryError', 'from_reference', 'reference_
 ARC_TOL = 1e-9      # [m, rad] an arc must land this close on the next point
 REST_SPEED = 1e-9   # [m/s] |v| below this is at rest
 _JUMP = 1e-6        # [s] width of the interval that carries a velocity jump at a knot
-
-
-class TrajectoryError(ValueError):
-    """A trajectory that cannot be tracked (the message names the point and the field)."""
 
 
 def _wrap(a: float) -> float:

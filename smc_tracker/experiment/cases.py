@@ -11,7 +11,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from smc_tracker.core.controllers import ControllerParams, LimitParams
+from smc_tracker.core.controllers import ControllerParams
+from smc_tracker.core.limits import LimitParams
 from smc_tracker.params import controller_defaults
 
 __all__ = ['PAPER_LAMBDA', 'DISTURBANCES', 'Case', 'CASES', 'ROS_DEFAULT_CASES']

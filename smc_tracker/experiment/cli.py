@@ -13,12 +13,14 @@ import math
 from pathlib import Path
 import sys
 
+from smc_tracker.core.controllers import SIM_DT
 from smc_tracker.core.references import condition1, condition2
 from smc_tracker.errors import BadConfigError, BadInputError
 from smc_tracker.experiment.cases import CASES, ROS_DEFAULT_CASES
 from smc_tracker.experiment.offline import run_experiment
 from smc_tracker.experiment.ros import run_ros_experiment
 from smc_tracker.experiment.ros_report import max_rel_difference
+from smc_tracker.params.spec import NODE_DT
 
 __all__ = ['add_arguments', 'main']
 
@@ -31,8 +33,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--seeds', metavar='N', type=int, default=None,
                         help='disturbance seeds per case (default 20; with --ros 1)')
     parser.add_argument('--dt', metavar='S', type=float, default=None,
-                        help='control and integration step [s] (default 0.001; with --ros the '
-                             "config's, 0.01)")
+                        help=f'control and integration step [s] (default {SIM_DT:g}; with '
+                             f"--ros the config's, {NODE_DT:g})")
     parser.add_argument('--duration-scale', metavar='X', type=float, default=1.0,
                         help='run each condition for X times its duration (default 1)')
     ros = parser.add_argument_group(
@@ -91,7 +93,7 @@ def _main_ros(args: argparse.Namespace, out: Path, scale: float, td: float | Non
         command += ' --conditions ' + ' '.join(args.conditions)
     if args.limits != 'on':
         command += f' --limits {args.limits}'
-    if args.dt != 0.01:
+    if args.dt != NODE_DT:
         command += f' --dt {args.dt:g}'
     if scale != 1.0:
         command += f' --duration-scale {scale:g}'
@@ -123,7 +125,7 @@ def main(args: argparse.Namespace) -> int:
     if args.seeds is None:
         args.seeds = 1 if ros_mode else 20
     if args.dt is None:
-        args.dt = 0.01 if ros_mode else 0.001
+        args.dt = NODE_DT if ros_mode else SIM_DT
     if args.seeds < 1:
         msg = f'--seeds must be an integer >= 1, got {args.seeds}'
         raise BadInputError(msg)
@@ -145,7 +147,7 @@ def main(args: argparse.Namespace) -> int:
     if ros_mode:
         return _main_ros(args, out, scale, td)
     command = f'smc-tracker experiment --out {args.out} --seeds {args.seeds}'
-    if args.dt != 0.001:
+    if args.dt != SIM_DT:
         command += f' --dt {args.dt:g}'
     if scale != 1.0:
         command += f' --duration-scale {scale:g}'

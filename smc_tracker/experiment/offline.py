@@ -15,8 +15,8 @@ from typing import Sequence
 
 import numpy as np
 
-from smc_tracker.core.controllers import LimitParams
 from smc_tracker.core.disturbance import DisturbanceParams
+from smc_tracker.core.limits import LimitParams
 from smc_tracker.core.metrics import metrics_of_run
 from smc_tracker.core.references import condition1, condition2, PiecewiseVelocity
 from smc_tracker.core.simulate import RunSpec, simulate

@@ -12,8 +12,9 @@ from __future__ import annotations
 import datetime
 from typing import Sequence
 
-from smc_tracker.core.controllers import ControllerParams, LimitParams
+from smc_tracker.core.controllers import ControllerParams
 from smc_tracker.core.disturbance import DisturbanceParams
+from smc_tracker.core.limits import LimitParams
 from smc_tracker.core.metrics import (CHATTER_WINDOW, METRIC_KEYS, SETTLE_HEADING,
                                       SETTLE_POSITION)
 from smc_tracker.experiment.cases import Case, CASES, DISTURBANCES, PAPER_LAMBDA

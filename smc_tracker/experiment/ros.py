@@ -23,7 +23,7 @@ from typing import Any, Sequence
 import numpy as np
 
 import smc_tracker
-from smc_tracker.core.controllers import LimitParams
+from smc_tracker.core.limits import LimitParams
 from smc_tracker.core.metrics import metrics_of_run
 from smc_tracker.core.records import RunRecord
 from smc_tracker.core.simulate import RunSpec, simulate

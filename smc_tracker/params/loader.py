@@ -18,11 +18,11 @@ from smc_tracker.core.controllers import ControllerParams
 from smc_tracker.core.disturbance import DisturbanceParams
 from smc_tracker.core.model import RobotParams
 from smc_tracker.core.references import Trajectory
-from smc_tracker.errors import BadConfigError
-from smc_tracker.params.schema import (BUILTIN_PARAMS, check_value, controller_params_from,
-                                       disturbance_params_from, NODE_NAMES, ParameterError,
-                                       robot_params_from, SCHEMAS, trajectory_from,
-                                       validate_flat)
+from smc_tracker.errors import BadConfigError, ParameterError
+from smc_tracker.params.builders import (controller_params_from, disturbance_params_from,
+                                         robot_params_from, trajectory_from)
+from smc_tracker.params.schema import BUILTIN_PARAMS, NODE_NAMES, SCHEMAS, validate_flat
+from smc_tracker.params.spec import check_value
 import yaml
 
 __all__ = ['Config', 'flatten', 'load_config', 'node_sections', 'check_section_values']
@@ -112,7 +112,7 @@ def check_section_values(schema: str, sections: Iterable[tuple[str, str, Mapping
     rcl merges the ``--params-file`` files silently keeping an earlier value
     when a later file gives another type (a string, ``"true"``, a list for a
     double): the later value would be lost without a word. A value that does
-    not pass :func:`~smc_tracker.params.schema.check_value` and is not the
+    not pass :func:`~smc_tracker.params.spec.check_value` and is not the
     value rcl kept (``merged``; that one the node's own check refuses with the
     same message) raises BadConfigError naming the parameter, the value, the
     section and the file, as the first file's value would.

@@ -37,6 +37,7 @@ from smc_tracker.core.disturbance import DisturbanceParams
 from smc_tracker.core.metrics import compute_metrics
 from smc_tracker.core.references import Reference, Trajectory
 from smc_tracker.core.simulate import RunSpec, SimResult, simulate
+from smc_tracker.errors import BadConfigError
 from smc_tracker.tuning.objective import (aggregate_runs, run_cost, run_terms, run_terms_rows,
                                           Weights)
 
@@ -134,14 +135,14 @@ class BatchEvaluator:
                  max_final_error: float = 1.0) -> None:
         if not scenario.cases:
             msg = 'a tune needs at least one trajectory'
-            raise ValueError(msg)
+            raise BadConfigError(msg)
         if not (math.isfinite(scenario.dt) and scenario.dt > 0.0):
             msg = f'dt must be > 0 [s], got {scenario.dt!r}'
-            raise ValueError(msg)
+            raise BadConfigError(msg)
         if not scenario.delays or any(isinstance(d, bool) or int(d) != d or d < 0
                                       for d in scenario.delays):
             msg = f'delays must be integers >= 0 (control periods), got {scenario.delays!r}'
-            raise ValueError(msg)
+            raise BadConfigError(msg)
         self.scenario = scenario
         self.weights = weights
         self.aggregate = aggregate
@@ -151,7 +152,7 @@ class BatchEvaluator:
         if min(self.k_case) < 2:
             bad = scenario.cases[int(np.argmin(self.k_case))].name
             msg = f'trajectory {bad!r}: duration must be at least 2 control periods'
-            raise ValueError(msg)
+            raise BadConfigError(msg)
         self.k_steps = max(self.k_case)
         times = np.arange(self.k_steps + 1) * dt
         self.tables = np.array([[tuple(c.trajectory.sample(float(t))) for t in times]
@@ -169,7 +170,7 @@ class BatchEvaluator:
             if prm.dt != sc.dt:
                 msg = (f'ControllerParams.dt = {prm.dt!r} s differs from the simulation step '
                        f'{sc.dt!r} s: tune at the rate the controller runs')
-                raise ValueError(msg)
+                raise BadConfigError(msg)
             for j, _ in enumerate(sc.cases):
                 r0 = self.tables[j, 0]
                 c, s = math.cos(r0[3]), math.sin(r0[3])

@@ -31,8 +31,9 @@ from typing import Any, Mapping
 import numpy as np
 
 from smc_tracker.core import metrics as core_metrics
-from smc_tracker.core.controllers import SAT_TAU, SAT_V, SAT_VDOT, SAT_W, SAT_WDOT
+from smc_tracker.core.limits import SAT_TAU, SAT_V, SAT_VDOT, SAT_W, SAT_WDOT
 from smc_tracker.core.metrics import control_effort, rms
+from smc_tracker.errors import BadInputError
 
 # the chattering measure of core.metrics in force: the period-independent RMS of the
 # high-pass-filtered command where the core has it, else schema 1's total
@@ -84,19 +85,19 @@ class Weights:
             if not sep or name not in TERMS:
                 msg = (f'--weight must be NAME=VALUE with NAME one of {", ".join(TERMS)}, '
                        f'got {item!r}')
-                raise ValueError(msg)
+                raise BadInputError(msg)
             try:
                 w = float(val)
             except ValueError:
                 msg = f'--weight {item!r}: VALUE must be a number'
-                raise ValueError(msg) from None
+                raise BadInputError(msg) from None
             if not (math.isfinite(w) and w >= 0.0):
                 msg = f'--weight {item!r}: VALUE must be a finite number >= 0'
-                raise ValueError(msg)
+                raise BadInputError(msg)
             vals[name] = w
         if not any(v > 0.0 for v in vals.values()):
             msg = '--weight: at least one weight must be > 0'
-            raise ValueError(msg)
+            raise BadInputError(msg)
         return cls(vals)
 
     def formula(self) -> str:
@@ -275,7 +276,7 @@ def parse_aggregate(text: str) -> str | float:
         q = math.nan
     if not 0.0 < q < 1.0:
         msg = f'--aggregate must be worst, mean or a quantile in (0, 1), got {text!r}'
-        raise ValueError(msg)
+        raise BadInputError(msg)
     return q
 
 

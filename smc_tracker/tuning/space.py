@@ -18,6 +18,7 @@ import numpy as np
 
 from smc_tracker.core.controllers import ControllerParams
 from smc_tracker.core.ranges import PARAM_RANGES
+from smc_tracker.errors import BadInputError
 
 __all__ = ['ParamBox', 'ParamSpace', 'DEFAULT_BOXES', 'DEFAULT_TUNED', 'TUNABLE',
            'parse_range', 'build_space']
@@ -91,16 +92,16 @@ def _check_box(name: str, lo: float, hi: float, source: str) -> ParamBox:
     if name not in PARAM_RANGES or name not in TUNABLE:
         msg = (f'{source}: unknown parameter to tune {name!r}; '
                f'tunable: {", ".join(TUNABLE)}')
-        raise ValueError(msg)
+        raise BadInputError(msg)
     slo, shi, lo_open, hi_open = PARAM_RANGES[name]
     if not (math.isfinite(lo) and math.isfinite(hi)) or not lo < hi:
         msg = f'{source}: range of {name!r} must be LO:HI with LO < HI, got {lo!r}:{hi!r}'
-        raise ValueError(msg)
+        raise BadInputError(msg)
     lb, rb = '(' if lo_open else '[', ')' if hi_open else ']'
     if lo < slo or hi > shi or (lo_open and lo == slo) or (hi_open and hi == shi):
         msg = (f'{source}: range {lo!r}:{hi!r} of {name!r} is outside the schema range '
                f'{lb}{slo}, {shi}{rb}')
-        raise ValueError(msg)
+        raise BadInputError(msg)
     return ParamBox(name, float(lo), float(hi))
 
 
@@ -110,12 +111,12 @@ def parse_range(text: str) -> tuple[str, float, float]:
     lo_t, sep2, hi_t = rest.partition(':')
     if not (sep and sep2 and name.strip()):
         msg = f'--range must be NAME=LO:HI, got {text!r}'
-        raise ValueError(msg)
+        raise BadInputError(msg)
     try:
         return name.strip(), float(lo_t), float(hi_t)
     except ValueError:
         msg = f'--range {text!r}: LO and HI must be numbers'
-        raise ValueError(msg) from None
+        raise BadInputError(msg) from None
 
 
 @dataclass(frozen=True)
@@ -155,14 +156,14 @@ def build_space(controller: str, law: str, tune: Sequence[str] | None,
     for name in names:
         if name not in TUNABLE:
             msg = f'--tune: unknown parameter to tune {name!r}; tunable: {", ".join(TUNABLE)}'
-            raise ValueError(msg)
+            raise BadInputError(msg)
         if name in seen:
             msg = f'--tune: parameter {name!r} named twice'
-            raise ValueError(msg)
+            raise BadInputError(msg)
         seen.add(name)
         if (controller == 'kanayama') != (name in kan):
             msg = f'--tune: parameter {name!r} has no effect on controller {controller!r}'
-            raise ValueError(msg)
+            raise BadInputError(msg)
         source = f'--range {name}' if name in ranges else 'default box'
         lo, hi = ranges.pop(name, DEFAULT_BOXES[name])
         boxes.append(_check_box(name, lo, hi, source))
@@ -172,5 +173,5 @@ def build_space(controller: str, law: str, tune: Sequence[str] | None,
             msg = f'--range: unknown parameter to tune {bad!r}; tunable: {", ".join(TUNABLE)}'
         else:
             msg = f'--range: parameter {bad!r} is not tuned (add it to --tune)'
-        raise ValueError(msg)
+        raise BadInputError(msg)
     return ParamSpace(tuple(boxes))
