@@ -98,7 +98,7 @@ CONTROLLER_STATE_FIELDS: tuple[str, ...] = (
     'status',                     # STATUS_* below
     'brake',                      # 1.0 when the period commanded a stop
     'rejected',                   # input messages rejected so far
-    'mode',                       # 0 track, 1 park, 2 held, 3 align (core.controllers.MODE_*)
+    'mode',                       # 0 track, 1 park, 2 held, 3 align (core.rest.MODE_*)
     'direction',                  # +1 forward frame, -1 mirrored (reversing) frame
     'held',                       # 1.0 while held at a resting reference
     'goal_reached',               # 1.0 once the goal of the trajectory is reached

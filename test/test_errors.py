@@ -1,24 +1,155 @@
-"""One error type per failure class; the CLI turns only those into exit 2 (issue 10)."""
+"""One error type per failure class, in one tree; the CLI turns only those into exit 2."""
 
 from __future__ import annotations
 
+import ast
+from collections import Counter
 from pathlib import Path
 import re
+from typing import Any, Callable
 
 import pytest
 
-from smc_tracker.errors import BadBagError, BadConfigError, BadInputError, SmcTrackerError
+from smc_tracker import errors
+from smc_tracker.errors import (BadBagError, BadConfigError, BadInputError, SmcTrackerError,
+                                TrajectoryError)
 from smc_tracker.tools import bagio, cli, simulate_cmd
 from smc_tracker.tools.options import parse_pose
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-@pytest.mark.parametrize('cls', [BadInputError, BadBagError, BadConfigError])
+TREE = [getattr(errors, name) for name in errors.__all__ if name != 'SmcTrackerError']
+
+
+@pytest.mark.parametrize('cls', TREE, ids=[c.__name__ for c in TREE])
 def test_each_error_is_a_package_error_and_a_value_error(cls: type) -> None:
     assert issubclass(cls, SmcTrackerError) and issubclass(cls, ValueError)
+    args = ('why', 'k1') if cls is errors.ParameterError else ('why',)
     with pytest.raises(ValueError, match='why'):   # old `except ValueError` callers still work
-        raise cls('why')
+        raise cls(*args)
+
+
+def test_the_tree_holds_the_classes_the_package_raises() -> None:
+    """The core's trajectory error and the schema's parameter error are the tree's own."""
+    assert {c.__name__ for c in TREE} >= {'BadInputError', 'BadBagError', 'BadConfigError',
+                                          'ParameterError', 'TrajectoryError', 'InputError',
+                                          'NonFiniteError'}
+    from smc_tracker.core import trajectory
+    from smc_tracker.params import loader, schema
+    assert trajectory.TrajectoryError is TrajectoryError
+    assert schema.ParameterError is loader.ParameterError is errors.ParameterError
+    assert issubclass(errors.ParameterError, BadConfigError)
+
+
+def _core_cases() -> list[tuple[str, Callable[[], Any], type, str]]:
+    from smc_tracker.core.controllers import ControllerParams
+    from smc_tracker.core.disturbance import DisturbanceParams
+    from smc_tracker.core.excite import Excite
+    from smc_tracker.core.limits import LimitParams
+    from smc_tracker.core.model import RobotParams
+    from smc_tracker.core.path_timing import PlanLimits
+    from smc_tracker.core.references import Circle, FigureEight, PiecewiseVelocity, SmoothArcs
+    from smc_tracker.core.references import Waypoints
+    from smc_tracker.core.simulate import RunSpec
+    from smc_tracker.tuning.objective import parse_aggregate, Weights
+    from smc_tracker.tuning.space import build_space, parse_range
+    return [
+        ('gain', lambda: ControllerParams(k1=-1.0), BadConfigError, r'k1 .*-1\.0'),
+        ('law', lambda: ControllerParams(law='bogus'), BadConfigError, "law .*'bogus'"),
+        ('limit', lambda: LimitParams(v_max=-1.0), BadConfigError, r'limits\.v_max .*-1\.0'),
+        ('robot', lambda: RobotParams(mass=0.0), BadConfigError, r'robot\.mass .*0\.0'),
+        ('disturbance', lambda: DisturbanceParams(distribution='x'), BadConfigError,
+         "disturbance.distribution .*'x'"),
+        ('plan', lambda: PlanLimits(v_max=0.0), BadConfigError, r'plan\.v_max .*0\.0'),
+        ('delay', lambda: RunSpec(delay_steps=-1), BadConfigError, 'delay_steps .*-1'),
+        ('segments', lambda: PiecewiseVelocity((0.0, 0.0, 0.0), ((-1.0, 1.0, 0.0),)),
+         TrajectoryError, r'segments\[0\]\.t_end .*-1\.0'),
+        ('arcs', lambda: SmoothArcs((0.0, 0.0, 0.0), ((0.0, 0.0, 1.0, 0.0),)),
+         TrajectoryError, r'segments\[0\] duration .*0\.0'),
+        ('circle', lambda: Circle(radius=0.0), TrajectoryError, r'radius .*0\.0'),
+        ('figure8', lambda: FigureEight(period=0.0), TrajectoryError, r'period .*0\.0'),
+        ('excite', lambda: Excite(duration=0.0), TrajectoryError, r'duration .*0\.0'),
+        ('waypoints', lambda: Waypoints((0.0,), (0.0,), (0.0,)), TrajectoryError, '2 rows'),
+        ('--range', lambda: parse_range('k1'), BadInputError, "--range .*'k1'"),
+        ('--weight', lambda: Weights.parse(['bogus=1']), BadInputError, "'bogus=1'"),
+        ('--aggregate', lambda: parse_aggregate('2'), BadInputError, "--aggregate .*'2'"),
+        ('--tune', lambda: build_space('smc', 'proposed', ['kx']), BadInputError,
+         "--tune: .*'kx'"),
+    ]
+
+
+CORE_CASES = _core_cases()
+
+
+@pytest.mark.parametrize('make,cls,words', [c[1:] for c in CORE_CASES],
+                         ids=[c[0] for c in CORE_CASES])
+def test_the_core_raises_the_class_of_the_failure(make: Callable[[], Any], cls: type,
+                                                  words: str) -> None:
+    """A bad value gets the class of its failure, its message naming the field and the value."""
+    with pytest.raises(cls, match=words):
+        make()
+
+
+def test_a_waypoint_file_that_cannot_be_used_is_a_trajectory_error(tmp_path: Path) -> None:
+    from smc_tracker.core.references import load_waypoints_csv
+    with pytest.raises(TrajectoryError, match='nofile.csv.*cannot be read'):
+        load_waypoints_csv(tmp_path / 'nofile.csv')
+    bad = tmp_path / 'bad.csv'
+    bad.write_text('t,x,y\n0,0,0\n1,x,0\n')
+    with pytest.raises(TrajectoryError, match=r"bad\.csv.* row 3 column 'x'"):
+        load_waypoints_csv(bad)
+    one = tmp_path / 'one.csv'
+    one.write_text('t,x,y\n0,0,0\n')
+    with pytest.raises(TrajectoryError, match=r'one\.csv.*2 rows'):
+        load_waypoints_csv(one)
+
+
+# the bare ValueErrors left in these packages: each an argument the calling code got wrong
+# (a shape, a backend name, a period that disagrees with the runs'), not the user's input
+PROGRAMMING_ERRORS = {
+    ('core/metrics.py', 'reach_band'): 2,
+    ('core/records.py', 'RunRecord.__post_init__'): 4,
+    ('core/simulate.py', 'RunSpec.__post_init__'): 1,      # plant is not a RobotParams
+    ('core/simulate.py', 'SimResult.run'): 1,
+    ('core/simulate.py', 'checked_signals'): 1,
+    ('core/simulate.py', 'control_period'): 3,
+    ('core/simulate.py', 'simulate'): 2,
+    ('tuning/batch.py', 'BatchEvaluator.simulate'): 1,
+}
+
+
+def _bare_value_errors(root: Path) -> Counter[tuple[str, str]]:
+    found: Counter[tuple[str, str]] = Counter()
+    for pkg in ('core', 'params', 'physical', 'tuning', 'experiment'):
+        for path in sorted((root / pkg).rglob('*.py')):
+            rel = f'{pkg}/{path.relative_to(root / pkg)}'
+
+            def walk(node: ast.AST, where: tuple[str, ...]) -> None:
+                for child in ast.iter_child_nodes(node):
+                    if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+                        walk(child, where + (child.name,))
+                        continue
+                    if isinstance(child, ast.Raise) and child.exc is not None:
+                        exc = child.exc.func if isinstance(child.exc, ast.Call) else child.exc
+                        if isinstance(exc, ast.Name) and exc.id == 'ValueError':
+                            found[(rel, '.'.join(where))] += 1
+                    walk(child, where)
+            walk(ast.parse(path.read_text()), ())
+    return found
+
+
+def test_a_bare_value_error_is_only_a_programming_error() -> None:
+    """Outside ros/ and tools/, ``raise ValueError`` only where the list above says why."""
+    assert dict(_bare_value_errors(ROOT / 'smc_tracker')) == PROGRAMMING_ERRORS
+
+
+def test_the_scan_finds_a_bare_value_error(tmp_path: Path) -> None:
+    (tmp_path / 'core').mkdir()
+    (tmp_path / 'core' / 'x.py').write_text(
+        'class A:\n    def f(self):\n        raise ValueError("bad")\n'
+        'def g():\n    raise BadConfigError("fine")\n')
+    assert _bare_value_errors(tmp_path) == Counter({('core/x.py', 'A.f'): 1})
 
 
 def test_the_tools_raise_the_class_of_the_failure(tmp_path: Path) -> None:

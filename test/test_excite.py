@@ -1,4 +1,4 @@
-"""The ``excite`` trajectory (core.references.Excite) against finite differences."""
+"""The ``excite`` trajectory (core.excite.Excite) against finite differences."""
 
 from __future__ import annotations
 

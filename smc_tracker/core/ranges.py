@@ -3,7 +3,7 @@ The valid range of every numeric field of the core's frozen parameter dataclasse
 
 A range is ``(low, high, low open, high open)``. The dataclasses check their
 fields against these tables (:class:`~smc_tracker.core.controllers.ControllerParams`,
-:class:`~smc_tracker.core.controllers.LimitParams`,
+:class:`~smc_tracker.core.limits.LimitParams`,
 :class:`~smc_tracker.core.model.RobotParams`,
 :class:`~smc_tracker.core.disturbance.DisturbanceParams`), and the parameter
 schema (:mod:`smc_tracker.params.schema`) takes the range of each parameter

@@ -4,7 +4,7 @@ Parameter table of the reference publisher: which trajectory, its shape, when it
 The shapes' defaults come from the core trajectories
 (:class:`~smc_tracker.core.references.Circle`,
 :class:`~smc_tracker.core.references.FigureEight`,
-:class:`~smc_tracker.core.references.Excite`); the builder of the trajectory
+:class:`~smc_tracker.core.excite.Excite`); the builder of the trajectory
 from a node's values is :func:`smc_tracker.params.builders.trajectory_from`.
 """
 

@@ -77,7 +77,7 @@ class Weights:
 
     @classmethod
     def parse(cls, items: list[str] | None) -> Weights:
-        """``NAME=VALUE`` items over the defaults; ValueError naming a bad one."""
+        """``NAME=VALUE`` items over the defaults; BadInputError naming a bad one."""
         vals = dict(DEFAULT_WEIGHTS)
         for item in items or []:
             name, sep, val = item.partition('=')

@@ -2,7 +2,7 @@
 The search space of a tune: which gains, over which box, on which scale.
 
 Every tuned gain gets a box ``[lo, hi]`` that must lie inside the range of the
-parameter schema (``smc_tracker.core.controllers.PARAM_RANGES``, the ranges
+parameter schema (``smc_tracker.core.ranges.PARAM_RANGES``, the ranges
 the nodes enforce; an open end of the schema range must not be reached). The
 optimiser works on the unit cube: a gain whose box has ``lo > 0`` is mapped on
 a log scale (gains span decades), one whose box starts at 0 linearly.
@@ -88,7 +88,7 @@ class ParamBox:
 
 
 def _check_box(name: str, lo: float, hi: float, source: str) -> ParamBox:
-    """Check one box against the schema range of ``name``; ValueError naming it."""
+    """Check one box against the schema range of ``name``; BadInputError naming it."""
     if name not in PARAM_RANGES or name not in TUNABLE:
         msg = (f'{source}: unknown parameter to tune {name!r}; '
                f'tunable: {", ".join(TUNABLE)}')
@@ -144,7 +144,7 @@ def build_space(controller: str, law: str, tune: Sequence[str] | None,
     """
     Build the space of a tune: ``tune`` names (default: DEFAULT_TUNED), ``ranges`` overrides.
 
-    Raises ValueError naming an unknown gain, a gain of another controller, a
+    Raises BadInputError naming an unknown gain, a gain of another controller, a
     range outside the schema, or a ``--range`` of a gain that is not tuned.
     """
     key = 'kanayama' if controller == 'kanayama' else f'smc:{law}'
