@@ -178,3 +178,22 @@ def test_a_bad_recorder_value_is_refused_offline(tmp_path: Path) -> None:
     assert cfg.recorder == {'use_sim_time': False, 'flush_interval': 0.5}
     assert cfg.params['bag_recorder']['flush_interval'] == 0.5
     assert cfg.params['bag_recorder']['queue_depth'] == 1000
+
+
+def test_each_default_period_and_the_default_gains_are_written_once() -> None:
+    """A node's dt is NODE_DT, the offline one ControllerParams' SIM_DT; the metrics' gains its."""
+    import re
+    from smc_tracker.core import metrics
+    from smc_tracker.core.controllers import SIM_DT
+    from smc_tracker.params.spec import NODE_DT
+    assert ControllerParams().dt == SIM_DT
+    assert {node: {s.name: s.default for s in specs}['dt'] for node, specs in SCHEMAS.items()
+            if node != 'bag_recorder'} == dict.fromkeys(
+                ('reference_publisher', 'smc_controller', 'sim_robot', 'physical_robot'), NODE_DT)
+    literal = re.compile(r"ParamSpec\('dt', 'double', [0-9]")
+    for path in sorted((ROOT / 'smc_tracker' / 'params').glob('*.py')):
+        assert not literal.search(path.read_text()), path.name
+    cp = ControllerParams()
+    assert metrics.DEFAULT_GAINS == (cp.k1, cp.k2, cp.l1, cp.l2)
+    src = (ROOT / 'smc_tracker' / 'core' / 'metrics.py').read_text()
+    assert not re.search(r'DEFAULT_GAINS = \(\s*[0-9]', src)

@@ -41,8 +41,10 @@ from typing import Any, Iterable, Sequence
 from smc_tracker.core.references import Reference
 from smc_tracker.errors import TrajectoryError
 
-__all__ = ['SampledTrajectory', 'TrajectoryError', 'from_reference', 'reference_knots',
-           'ARC_TOL', 'REST_SPEED']
+__all__ = ['SampledTrajectory', 'from_reference', 'reference_knots', 'ARC_TOL', 'REST_SPEED',
+           # smc_tracker.errors' class, raised here; named here too for the modules of ros/
+           # that import it from this one
+           'TrajectoryError']
 
 ARC_TOL = 1e-9      # [m, rad] an arc must land this close on the next point
 REST_SPEED = 1e-9   # [m/s] |v| below this is at rest
