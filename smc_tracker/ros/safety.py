@@ -26,6 +26,7 @@ import math
 from typing import Iterable, Sequence
 
 # controller_state.status: defined in the interface module, re-exported here
+from smc_tracker.errors import InputError
 from smc_tracker.interface import (STATUS_CLOCK_RESET, STATUS_INPUT_REJECTED, STATUS_NOT_FINITE,
                                    STATUS_ODOM_STALE, STATUS_REFERENCE_STALE, STATUS_SHUTDOWN,
                                    STATUS_TEXT, STATUS_TRACKING, STATUS_WAITING)
@@ -36,10 +37,6 @@ __all__ = ['InputError', 'Bounds', 'check_finite', 'check_odometry', 'check_refe
            'STATUS_TRACKING', 'STATUS_WAITING', 'STATUS_ODOM_STALE', 'STATUS_REFERENCE_STALE',
            'STATUS_INPUT_REJECTED', 'STATUS_CLOCK_RESET', 'STATUS_SHUTDOWN',
            'STATUS_NOT_FINITE', 'STATUS_TEXT']
-
-
-class InputError(ValueError):
-    """A received message holds a value the controller must not use."""
 
 
 @dataclass(frozen=True)

@@ -14,6 +14,7 @@ import math
 from typing import Any, Sequence
 
 from smc_tracker.core.controllers import Command
+from smc_tracker.errors import NonFiniteError
 from smc_tracker.interface import (BRAKE_LABEL, CONTROLLER_STATE, CONTROLLER_STATE_FIELDS,
                                    STAMP_LABEL, WHEEL_TORQUES)
 
@@ -26,10 +27,6 @@ UNOBSERVED = 1e6
 _FEEDBACK = ('cross_track', 'along_track', 'heading_error', 'remaining_distance',
              'remaining_time', 'time_scale')
 _NO_FEEDBACK = (0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
-
-
-class NonFiniteError(ValueError):
-    """An outgoing message would carry a NaN or an infinity: it is not built."""
 
 
 def finite(what: str, *values: float) -> None:

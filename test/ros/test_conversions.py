@@ -11,7 +11,8 @@ from smc_tracker import interface as ifc
 from smc_tracker.core.controllers import Command
 from smc_tracker.core.model import yaw_roundtrip
 from smc_tracker.core.references import Circle, Reference
-from smc_tracker.core.trajectory import from_reference, TrajectoryError
+from smc_tracker.core.trajectory import from_reference
+from smc_tracker.errors import TrajectoryError
 from smc_tracker.wire import decode, encode
 
 # needs the ROS 2 message packages (no DDS traffic)

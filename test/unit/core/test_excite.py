@@ -1,4 +1,4 @@
-"""The ``excite`` trajectory (core.references.Excite) against finite differences."""
+"""The ``excite`` trajectory (core.excite.Excite) against finite differences."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from smc_tracker.core.references import Excite
+from smc_tracker.core.excite import Excite
 from smc_tracker.params import defaults, trajectory_from
 
 H = 1e-4   # [s] central differences
