@@ -23,7 +23,7 @@ from smc_tracker.wire import cdr, encode
 from test_large_messages import big_trajectory_cdr
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.load_tolerant]
 
 NS = 1_000_000_000
 

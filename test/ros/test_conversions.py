@@ -16,7 +16,7 @@ from smc_tracker.errors import TrajectoryError
 from smc_tracker.wire import decode, encode
 
 # needs the ROS 2 message packages (no DDS traffic)
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.load_tolerant]
 
 finite = st.floats(-1e3, 1e3, allow_nan=False)
 angle = st.floats(-math.pi, math.pi, allow_nan=False)

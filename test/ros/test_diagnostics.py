@@ -8,7 +8,7 @@ from smc_tracker.ros.diagnostics import (diagnostic_array, DiagnosticLimits, ERR
                                          LEVEL_NAMES, loop_status, OK, RateMeter, STALE, WARN)
 
 # needs the ROS 2 Python packages (rclpy, messages); DDS only on localhost
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.load_tolerant]
 
 
 def _level(**kw: object) -> str:

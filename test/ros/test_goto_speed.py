@@ -26,7 +26,7 @@ from smc_tracker.ros.controller_loop import ControllerLoop, LoopConfig
 from smc_tracker.ros.controller_node import SmcController
 from smc_tracker.wire import encode
 
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.load_tolerant]
 
 NS = 1_000_000_000
 

@@ -189,6 +189,7 @@ def _assert_converges(states: list[dict]) -> None:
     assert all(math.isfinite(e) for e in err)
 
 
+@pytest.mark.load_tolerant   # lockstep: the same run under any load
 @pytest.mark.parametrize('cmd_type', ['stamped', 'unstamped'])
 def test_cmd_vel_mode_closes_the_loop(cmd_type: str, ros_domain: int) -> None:
     states, _ = _closed_loop(ros_domain, {'output_mode': 'cmd_vel', 'cmd_vel_type': cmd_type},
@@ -196,6 +197,7 @@ def test_cmd_vel_mode_closes_the_loop(cmd_type: str, ros_domain: int) -> None:
     _assert_converges(states)
 
 
+@pytest.mark.load_tolerant   # lockstep: the same run under any load
 def test_torque_mode_closes_the_loop_and_parameters_change_at_run_time(ros_domain: int) -> None:
     def during(g: TestGraph, states: list) -> dict:
         ok = g.set_parameters('smc_controller', [Parameter('law', value='sign'),

@@ -18,7 +18,7 @@ from rclpy.context import Context
 from smc_tracker.ros.controller_node import SmcController
 from smc_tracker.ros.params import StartupError
 
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.load_tolerant]
 
 SECTION = '/**/smc_controller:\n  ros__parameters:\n'
 

@@ -12,7 +12,7 @@ from ros_helpers import claim_domain
 from smc_tracker.ros import qos
 
 # needs the ROS 2 Python packages (rclpy, messages); DDS only on localhost
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.load_tolerant]
 
 
 @pytest.mark.ros

@@ -14,7 +14,7 @@ from smc_tracker.ros import safety
 from smc_tracker.wire import decode, encode, outgoing
 
 # needs the ROS 2 Python packages (rclpy, messages); DDS only on localhost
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.load_tolerant]
 
 GOOD_Q = (0.0, 0.0, math.sin(0.3), math.cos(0.3))
 

@@ -12,7 +12,7 @@ from smc_tracker.ros.safety import InputError
 from smc_tracker.wire import cdr, decode, encode, outgoing, received
 
 # needs the ROS 2 message packages (no DDS traffic)
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.load_tolerant]
 
 finite = st.floats(-1e3, 1e3, allow_nan=False)
 anyfloat = st.floats(allow_nan=True, allow_infinity=True)
