@@ -54,7 +54,9 @@ def _claims_rows(text: str) -> list[str]:
 
 def test_report_verdicts_agree_with_their_numbers(tmp_path: Path) -> None:
     out = tmp_path / 'exp'
-    assert main(['experiment', '--out', str(out), '--seeds', '3', '--test-duration', '4.0']) == 0
+    # a short run at 5 ms: the rule that a verdict follows from its numbers holds at any size
+    assert main(['experiment', '--out', str(out), '--seeds', '2', '--dt', '0.005',
+                 '--test-duration', '4.0']) == 0
     text = (out / 'experiment.md').read_text()
     rows = _claims_rows(text)
     assert len(rows) == 5
