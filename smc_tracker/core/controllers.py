@@ -141,6 +141,7 @@ class ControllerParams:
     lookahead_filter: float = 0.3  # [s] time constant of the filter on d (> 0)
     arrival_radius: float = 0.005  # [m] theta_a := theta_r within this distance (smc)
     det_min: float = 0.05         # floor on |det| of the 2x2 acceleration system (smc)
+    boundary_layer: float = 0.0   # [periods] n: sgn(s) -> sat(s / B), B = n dt (k + l) (0: sgn)
     observer_bandwidth: float = 0.0  # [1/s] L of the disturbance observer (0: off)
     kx: float = 3.0               # [1/s] Kanayama
     ky: float = 9.0               # [1/m^2] Kanayama
@@ -236,8 +237,26 @@ def reaching_law(ops: Any, s: Any, k: Any, robust: Any, prm: Any) -> tuple[Any, 
     (20) ``power``: R = |s|^alpha_power.
     (21) ``proposed`` (corrected, docs/paper.md section 3):
          R = |s|^alpha / (P + (1 - P) exp(-beta |s|^gamma)).
+
+    With ``boundary_layer`` n > 0 (not for ``smc-paper``) the switching is
+    linear inside a layer of B = n dt (k + l):
+    D = -(k R(max(|s|, B)) + l) sat(s / B). Outside it D is the law above;
+    inside, D = -g s with g = (k R(B) + l) / B <= 1 / (n dt) while R(B) <= 1
+    (docs/design.md section 5.5), so the sampled loop does not chatter.
     """
     a = ops.abs(s)
+    n = 0.0 if prm.controller == 'smc-paper' else prm.boundary_layer
+    if not _any(ops, n > 0.0):   # sgn(s), as published
+        r = _r_law(ops, a, prm)
+        return -(k * r + robust) * ops.sign(s), r
+    layer = n > 0.0
+    b = ops.where(layer, n * prm.dt * (k + robust), 1.0)
+    r = _r_law(ops, ops.where(layer, ops.maximum(a, b), a), prm)
+    return -(k * r + robust) * ops.where(layer, ops.clip(s / b, -1.0, 1.0), ops.sign(s)), r
+
+
+def _r_law(ops: Any, a: Any, prm: Any) -> Any:
+    """Return R(|s|) of the law ``prm.law`` (a string, or law codes in a mixed batch)."""
     law = prm.law
     if isinstance(law, str):
         if law == 'sign':
@@ -249,7 +268,7 @@ def reaching_law(ops: Any, s: Any, k: Any, robust: Any, prm: Any) -> tuple[Any, 
     else:  # a batch mixing laws: law codes are indices into LAWS
         r = ops.where(law == 0, 1.0,
                       ops.where(law == 1, ops.power(a, prm.alpha_power), _r_proposed(ops, a, prm)))
-    return -(k * r + robust) * ops.sign(s), r
+    return r
 
 
 def _r_proposed(ops: Any, a: Any, prm: Any) -> Any:

@@ -31,6 +31,7 @@ PARAM_RANGES: dict[str, Range] = {
     'lambda1': (0.0, 100.0, True, False), 'lambda2': (0.0, 100.0, True, False),
     'lookahead_time': (0.0, 10.0, False, False), 'lookahead_filter': (0.0, 10.0, True, False),
     'arrival_radius': (0.0, 10.0, False, False), 'det_min': (0.0, 1.0, False, False),
+    'boundary_layer': (0.0, 100.0, False, False),
     'observer_bandwidth': (0.0, 1e4, False, False),
     'kx': (0.0, 1e4, False, False), 'ky': (0.0, 1e4, False, False),
     'kth': (0.0, 1e4, False, False), 'kv': (0.0, 1e4, True, False),

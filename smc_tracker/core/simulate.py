@@ -118,7 +118,8 @@ def _stack_params(group: list[ControllerParams]) -> Any:
     Return one params object whose numeric fields are arrays (N,) where they differ.
 
     ``smc-paper`` runs join ``smc`` runs as ``smc`` with their regularisations
-    set to zero (:func:`~smc_tracker.core.controllers.approach_options`), and
+    set to zero (:func:`~smc_tracker.core.controllers.approach_options`, and no
+    ``boundary_layer``), and
     differing reaching laws become an array of indices into ``LAWS``: the
     same arithmetic, one batch.
     """
@@ -128,7 +129,7 @@ def _stack_params(group: list[ControllerParams]) -> Any:
         if p.controller == 'smc-paper':
             tl, r_arr, det_min = approach_options(p)
             p = replace(p, controller='smc', lookahead_time=tl, arrival_radius=r_arr,
-                        det_min=det_min)
+                        det_min=det_min, boundary_layer=0.0)
         eff.append(p)
     ns = SimpleNamespace()
     for f in fields(eff[0]):

@@ -126,6 +126,10 @@ _CTRL_DOC = {
     'lookahead_filter': ('time constant of the first-order filter on d (smc)', 's'),
     'arrival_radius': ('theta_a := theta_r within this distance of the aim point (13)', 'm'),
     'det_min': ('floor on |det| of the 2x2 acceleration system (smc)', ''),
+    'boundary_layer': ('boundary layer n of the tracking law\'s switching term: sgn(s_i) '
+                       'becomes sat(s_i / B_i), B_i = n dt (k_i + l_i), a layer gain of at '
+                       'most 1 / (n dt) (smc, smc-atan; 0 = sgn, the paper\'s law; for torque '
+                       'mode at 10 ms, docs/design.md section 5.5)', 'periods'),
     'observer_bandwidth': ('bandwidth L of the disturbance observer: f_hat follows the '
                            'difference of commanded and measured acceleration (model mismatch, '
                            'friction left after identification) through L / (s + L) and is '
@@ -463,7 +467,8 @@ _PHYSICAL_DOC = {
     'friction': ('wheel-ground friction coefficient mu', ''),
     'viscous': ('viscous friction of each wheel joint (joint damping)', 'N m s/rad'),
     'coulomb': ('Coulomb friction of each wheel joint (joint frictionloss)', 'N m'),
-    'tau_max': ('motor torque limit, each wheel', 'N m'),
+    'tau_max': ('motor torque limit, each wheel (the default 1.3 is below the 1.51 N m at '
+                'which a slipping wheel grips again, docs/design.md section 6.4)', 'N m'),
     'timestep': ('physics step (a divisor of the encoder period)', 's'),
     'contact_time': ('contact stiffness time constant (MuJoCo solref; at least 2 timestep)', 's'),
 }
