@@ -7,7 +7,7 @@ that a DDS run equals it): ``physical_robot`` with its default parameters
 (m_eff 11.5 kg, I_eff 0.345 kg m^2, wheel friction; 15 % above the
 controller's nominal 10 kg and 0.3 kg m^2), the robot starting on the circle
 (radius 2 m, 1 m/s, 20 s) and 3 s at rest after it. Cases, with the limits
-set for the robot (v 1.5 m/s, vdot 2 m/s^2, tau 2 N m; the other limits the
+set for the robot (v 1.5 m/s, vdot 2 m/s^2, tau 1.3 N m, its motors; the other limits the
 package defaults) unless named:
 
 - cmd_vel mode, smc (the robot's per-wheel velocity PI loop);
@@ -16,6 +16,15 @@ package defaults) unless named:
   the torque then compensates) from one 60 s ``excite`` run in torque mode
   with the nominal model; the identified model with the disturbance observer
   (``observer_bandwidth`` 20 1/s); smc also the nominal model with it;
+- torque mode, smc with the boundary layer (``boundary_layer`` 1: the
+  switching term linear within B = dt (k + l), docs/design.md section 5.5):
+  the identified model, and the nominal model with the observer;
+- the same identified smc (boundary layer) and kanayama on encoders of
+  2^22 ticks per revolution: the comparison where the odometry resolves it
+  (at 4096 ticks a tick is 0.077 mm of wheel travel, and the error against
+  the odometry cannot be smaller than its quantisation);
+- (``boundary_sweep``) the identified smc with ``boundary_layer`` 0.5 and 2,
+  on both encoders;
 - cmd_vel and torque mode, smc, the shipped default limits (the nominal
   model): the odometry's drift from the ground truth tells whether the
   wheels slip.
@@ -28,8 +37,10 @@ rest heading once inside the hold band (and once inside it at rest),
 against the odometry and the ground truth.
 
 Per case: the RMS position error against the odometry over the second half
-of the circle, the position error 3 s after its end, and the encoder
-odometry's drift from the ground truth (at the end, and its maximum).
+of the circle, the position error 3 s after its end, the encoder odometry's
+drift from the ground truth (at the end, and its maximum), and the mean
+change of the command from one period to the next over the second half
+(wheel torques [N m] or v, w: the chattering).
 Simulated time: the numbers are deterministic (no machine dependence; the
 machine is recorded with the wall time of each case).
 
@@ -69,11 +80,14 @@ CONFIG = common.REPO / 'config' / 'smc_tracker.yaml'
 ON_CIRCLE = {'initial.x': 2.0, 'initial.y': 0.0, 'initial.theta': math.pi / 2}
 REST = 3.0          # [s] after the end of the circle
 OBSERVER = 20.0     # [1/s] observer_bandwidth of the '+ observer' cases
+BOUNDARY = 1.0      # [periods] boundary_layer of the '+ boundary layer' cases
+FINE_TICKS = 2 ** 22   # encoder.ticks_per_rev of the 'fine encoders' cases
 
 
 def robot_limits(base: LimitParams) -> LimitParams:
-    """Return the limits set for the robot (v 1.5 m/s, vdot 2 m/s^2, tau 2 N m)."""
-    return dataclasses.replace(base, v_max=1.5, vdot_max=2.0, tau_max=2.0)
+    """Return the limits set for the robot (v 1.5 m/s, vdot 2 m/s^2, tau 1.3 N m: its motors)."""
+    return dataclasses.replace(base, v_max=1.5, vdot_max=2.0,
+                               tau_max=defaults('physical_robot')['physical.tau_max'])
 
 
 def _robot(velocity: bool, **kw: Any) -> Any:
@@ -101,6 +115,8 @@ def metrics(run: DriveResult, circle_end: float) -> dict[str, float]:
         'odom_drift_max_m': float(np.max(drift)),
         'odom_heading_drift_end_rad': float(dth[-1]),
         'max_abs_command': float(np.nanmax(np.abs(run.command))),
+        # chattering: the mean change of the command from one period to the next
+        'command_step_mean': float(np.mean(np.abs(np.diff(run.command[half], axis=0)))),
     }
 
 
@@ -121,6 +137,12 @@ def identify_model(prm: ControllerParams, duration: float) -> dict[str, Any]:
                                for k in ('mass', 'inertia', 'viscous', 'coulomb')}}
 
 
+def _truth(holds: list[dict[str, Any]], name: str, mode: str) -> float:
+    """Return the ground truth's largest distance [m] of a hold run (inf: not run)."""
+    return next((h['true_pos_max_m'] for h in holds if (h['track'], h['mode']) == (name, mode)),
+                math.inf)
+
+
 def run(quick: bool = False, out_dir: Path | None = None) -> Path:
     """Run every case; write ``physical.json``; return its path."""
     cfg = load_config(CONFIG)
@@ -137,26 +159,38 @@ def run(quick: bool = False, out_dir: Path | None = None) -> Path:
         friction_coulomb=max(0.0, vals['coulomb'])))
     observed = dataclasses.replace(fitted, observer_bandwidth=OBSERVER)
     nominal_obs = dataclasses.replace(nominal, observer_bandwidth=OBSERVER)
+    layer = dataclasses.replace(fitted, boundary_layer=BOUNDARY)
     kan = {'controller': 'kanayama'}
-    cases = [
-        ('cmd_vel, smc', nominal, True),
-        ('torque, smc, nominal model', nominal, False),
-        ('torque, smc, nominal model + observer', nominal_obs, False),
-        ('torque, smc, identified model', fitted, False),
-        ('torque, smc, identified model + observer', observed, False),
-        ('torque, kanayama, nominal model', dataclasses.replace(nominal, **kan), False),
-        ('torque, kanayama, identified model', dataclasses.replace(fitted, **kan), False),
+    fine = {'encoder.ticks_per_rev': FINE_TICKS}
+    cases: list[tuple[str, ControllerParams, bool, dict[str, Any]]] = [
+        ('cmd_vel, smc', nominal, True, {}),
+        ('torque, smc, nominal model', nominal, False, {}),
+        ('torque, smc, nominal model + observer', nominal_obs, False, {}),
+        ('torque, smc, identified model', fitted, False, {}),
+        ('torque, smc, identified model + observer', observed, False, {}),
+        ('torque, smc, identified model + boundary layer', layer, False, {}),
+        ('torque, smc, nominal model + observer + boundary layer',
+         dataclasses.replace(nominal_obs, boundary_layer=BOUNDARY), False, {}),
+        ('torque, kanayama, nominal model', dataclasses.replace(nominal, **kan), False, {}),
+        ('torque, kanayama, identified model', dataclasses.replace(fitted, **kan), False, {}),
         ('torque, kanayama, identified model + observer',
-         dataclasses.replace(observed, **kan), False),
-        ('cmd_vel, smc, shipped default limits', base, True),
-        ('torque, smc, shipped default limits', base, False),
+         dataclasses.replace(observed, **kan), False, {}),
+        ('torque, smc, identified model + boundary layer, fine encoders', layer, False, fine),
+        ('torque, kanayama, identified model, fine encoders',
+         dataclasses.replace(fitted, **kan), False, fine),
+        ('cmd_vel, smc, shipped default limits', base, True, {}),
+        ('torque, smc, shipped default limits', base, False, {}),
     ]
     rows = []
-    for label, prm, vel in cases:
+    for label, prm, vel, enc in cases:
         t0 = time.perf_counter()
-        res = drive(_robot(vel, **ON_CIRCLE), prm, circle, total, cmd_vel=vel)
+        res = drive(_robot(vel, **ON_CIRCLE, **enc), prm, circle, total, cmd_vel=vel)
         row = {'case': label, 'mode': 'cmd_vel' if vel else 'torque',
                'controller': prm.controller, 'law': prm.law,
+               'boundary_layer': prm.boundary_layer,
+               'encoder_ticks_per_rev': enc.get('encoder.ticks_per_rev',
+                                                defaults('physical_robot')[
+                                                    'encoder.ticks_per_rev']),
                'model_mass': prm.robot.mass, 'model_inertia': prm.robot.inertia,
                'model_friction_viscous': prm.robot.friction_viscous,
                'model_friction_coulomb': prm.robot.friction_coulomb,
@@ -167,6 +201,14 @@ def run(quick: bool = False, out_dir: Path | None = None) -> Path:
         print(f'{label:54s} rms {row["rms_second_half_m"] * 1e3:8.3f} mm  after end '
               f'{row["error_after_end_m"] * 1e3:8.3f} mm  drift '
               f'{row["odom_drift_end_m"] * 1e3:8.3f} mm  ({row["wall_s"]:.1f} s)', flush=True)
+    sweep = []   # the layer's width: identified smc, boundary_layer n, both encoders
+    for n in (() if quick else (0.5, 2.0)):
+        for enc in ({}, fine):
+            prm = dataclasses.replace(fitted, boundary_layer=n)
+            res = drive(_robot(False, **ON_CIRCLE, **enc), prm, circle, total)
+            sweep.append({'boundary_layer': n, 'encoder_ticks_per_rev': enc.get(
+                'encoder.ticks_per_rev', defaults('physical_robot')['encoder.ticks_per_rev']),
+                **metrics(res, circle_t)})
     holds = []
     for name in (('bay',) if quick else TRACKS):
         for vel in (False, True):
@@ -182,8 +224,15 @@ def run(quick: bool = False, out_dir: Path | None = None) -> Path:
     ident_o = by['torque, smc, identified model + observer']
     kan = by['torque, kanayama, identified model']
     kan_nom = by['torque, kanayama, nominal model']
+    ident_b = by['torque, smc, identified model + boundary layer']
+    fine_b = by['torque, smc, identified model + boundary layer, fine encoders']
+    fine_k = by['torque, kanayama, identified model, fine encoders']
     vel = by['cmd_vel, smc']
     rel = ident['relative_error']
+    # the odometry's resolution: a tick of wheel travel q = 2 pi r / ticks, its quantisation
+    # uniform over a tick on each wheel, (q / sqrt 12) / sqrt 2 along the track
+    ticks = defaults('physical_robot')['encoder.ticks_per_rev']
+    tick_m = 2.0 * math.pi * base.robot.wheel_radius / ticks
     goal = {
         'torque_smc_identified_rms_at_most_m': 1e-3,
         'torque_smc_identified_rms_met': ident_t['rms_second_half_m'] <= 1e-3,
@@ -194,6 +243,12 @@ def run(quick: bool = False, out_dir: Path | None = None) -> Path:
             ident_t['rms_second_half_m'] <= 0.5 * kan_nom['rms_second_half_m'],
         'torque_smc_at_most_half_kanayama_identified_met':
             ident_t['rms_second_half_m'] <= 0.5 * kan['rms_second_half_m'],
+        'torque_smc_boundary_at_most_half_kanayama_identified_met':
+            ident_b['rms_second_half_m'] <= 0.5 * kan['rms_second_half_m'],
+        'encoder_tick_m': tick_m,
+        'encoder_quantisation_rms_m': tick_m / math.sqrt(24.0),
+        'torque_smc_boundary_at_most_half_kanayama_fine_encoders_met':
+            fine_b['rms_second_half_m'] <= 0.5 * fine_k['rms_second_half_m'],
         'cmd_vel_rms_at_most_m': 0.5e-3,
         'cmd_vel_rms_met': vel['rms_second_half_m'] <= 0.5e-3,
         'torque_drift_at_most_twice_cmd_vel_met':
@@ -205,6 +260,10 @@ def run(quick: bool = False, out_dir: Path | None = None) -> Path:
             abs(rel['mass']) <= 0.05 and abs(rel['inertia']) <= 0.05,
         'identify_friction_within_20_percent_met':
             abs(rel['viscous']) <= 0.2 and abs(rel['coulomb']) <= 0.2,
+        # condition2 (its braking steps at up to 6 m/s): the ground truth over the hold,
+        # torque mode against cmd_vel mode, the shipped configuration
+        'condition2_truth_torque_at_most_twice_cmd_vel_met':
+            _truth(holds, 'condition2', 'torque') <= 2.0 * _truth(holds, 'condition2', 'cmd_vel'),
         'hold_passed': sum(h['passed'] for h in holds),
         'hold_runs': len(holds),
     }
@@ -216,6 +275,7 @@ def run(quick: bool = False, out_dir: Path | None = None) -> Path:
                      'robot_limits': dataclasses.asdict(robot_limits(base.limits))},
         'identification': ident,
         'rows': rows,
+        'boundary_sweep': sweep,
         'hold': {'bounds': {'pos_m': POS_TOL, 'head_rad': HEAD_TOL, 'swing_rad': SWING_TOL,
                             'hold_s': [3.0, 13.0]},
                  'config': 'shipped (config/smc_tracker.yaml), nominal model', 'runs': holds},

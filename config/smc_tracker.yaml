@@ -55,14 +55,14 @@
 
 /**/smc_controller:
   ros__parameters:
-    # not set here (their defaults: docs/parameters.md): lambda1, lambda2, rest_radius, rest_k_rho,
-    #   rest_k_alpha, rest_k_phi, rest_kv, rest_kw, rest_boundary, rest_switch, hold_k_x,
-    #   hold_k_theta, hold_radius, hold_heading, stop_repeats, diagnostics_period, at_end,
-    #   reference_input, max_trajectory_points, measured_period, stamp_tolerance, catch_up_margin,
-    #   follow_tolerance, cmd_vel_window, plan.v_max, plan.a_max, plan.lateral_a_max, plan.w_max,
-    #   plan.spacing, plan.smoothing, plan.join_distance, goto_speed, managed, speed_limit,
-    #   goal.xy_tolerance, goal.yaw_tolerance, goal.stateful, goal.stopped_v, goal.stopped_w,
-    #   progress.radius, progress.time
+    # not set here (their defaults: docs/parameters.md): lambda1, lambda2, boundary_layer,
+    #   rest_radius, rest_k_rho, rest_k_alpha, rest_k_phi, rest_kv, rest_kw, rest_boundary,
+    #   rest_switch, hold_k_x, hold_k_theta, hold_radius, hold_heading, stop_repeats,
+    #   diagnostics_period, at_end, reference_input, max_trajectory_points, measured_period,
+    #   stamp_tolerance, catch_up_margin, follow_tolerance, cmd_vel_window, plan.v_max, plan.a_max,
+    #   plan.lateral_a_max, plan.w_max, plan.spacing, plan.smoothing, plan.join_distance,
+    #   goto_speed, managed, speed_limit, goal.xy_tolerance, goal.yaw_tolerance, goal.stateful,
+    #   goal.stopped_v, goal.stopped_w, progress.radius, progress.time
     use_sim_time: false
     controller: 'smc'  # controller type
     law: 'proposed'  # reaching law: sign (18), power (20), proposed (21)
@@ -95,7 +95,7 @@
     limits.w_max: 10.0  # angular velocity limit (0 disables) [rad/s]
     limits.vdot_max: 7.0  # linear acceleration limit (0 disables) [m/s^2]
     limits.wdot_max: 40.0  # angular acceleration limit (0 disables) [rad/s^2]
-    limits.tau_max: 1.8  # wheel torque limit, per wheel (0 disables) [N m]
+    limits.tau_max: 1.3  # wheel torque limit, per wheel (0 disables) [N m]
     limits.a_lat_max: 6.0  # lateral (centripetal) acceleration limit |v w| of the velocities
     #   reached in one period, met by cutting the turn rate w (0 disables) [m/s^2]
     robot.mass: 10.0  # robot mass m (model used by the computed torque (9)) [kg]
@@ -216,7 +216,8 @@
     physical.friction: 0.9  # wheel-ground friction coefficient mu
     physical.viscous: 0.005  # viscous friction of each wheel joint (joint damping) [N m s/rad]
     physical.coulomb: 0.02  # Coulomb friction of each wheel joint (joint frictionloss) [N m]
-    physical.tau_max: 2.0  # motor torque limit, each wheel [N m]
+    physical.tau_max: 1.3  # motor torque limit, each wheel (the default 1.3 is below the 1.51 N m
+    #   at which a slipping wheel grips again, docs/design.md section 6.4) [N m]
     physical.timestep: 0.001  # physics step (a divisor of the encoder period) [s]
     physical.contact_time: 0.004  # contact stiffness time constant (MuJoCo solref; at least 2
     #   timestep) [s]

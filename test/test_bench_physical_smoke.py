@@ -25,8 +25,12 @@ def test_physical_quick(tmp_path: Path) -> None:
     assert cases == ['cmd_vel, smc', 'torque, smc, nominal model',
                      'torque, smc, nominal model + observer', 'torque, smc, identified model',
                      'torque, smc, identified model + observer',
+                     'torque, smc, identified model + boundary layer',
+                     'torque, smc, nominal model + observer + boundary layer',
                      'torque, kanayama, nominal model', 'torque, kanayama, identified model',
                      'torque, kanayama, identified model + observer',
+                     'torque, smc, identified model + boundary layer, fine encoders',
+                     'torque, kanayama, identified model, fine encoders',
                      'cmd_vel, smc, shipped default limits',
                      'torque, smc, shipped default limits']
     for r in data['rows']:
@@ -38,6 +42,11 @@ def test_physical_quick(tmp_path: Path) -> None:
     assert row['model_mass'] == ident['values']['mass']
     assert row['model_friction_viscous'] == max(0.0, ident['values']['viscous'])
     assert data['rows'][4]['observer_bandwidth'] > 0.0
+    by = {r['case']: r for r in data['rows']}
+    assert by['torque, smc, identified model']['boundary_layer'] == 0.0
+    assert by['torque, smc, identified model + boundary layer']['boundary_layer'] > 0.0
+    assert by['torque, kanayama, identified model, fine encoders']['encoder_ticks_per_rev'] \
+        > by['torque, kanayama, identified model']['encoder_ticks_per_rev']
     holds = data['hold']['runs']
     assert [(h['track'], h['mode']) for h in holds] == [('bay', 'torque'), ('bay', 'cmd_vel')]
     assert all(math.isfinite(h['pos_max_m']) for h in holds)

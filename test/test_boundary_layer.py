@@ -80,7 +80,7 @@ def test_sampled_recursion_chatters_with_sgn_and_settles_in_the_layer(law: str) 
 
 
 def _torque_steps(n: float) -> tuple[float, float]:
-    """Closed loop on the circle at 10 ms, exact model: mean |tau_k - tau_k-1| and final error."""
+    """Return mean |tau_k - tau_k-1| and the final error: the circle at 10 ms, exact model."""
     prm = ControllerParams(boundary_layer=n, dt=0.01)
     circle = Circle(radius=2.0, speed=1.0)
     ref0 = circle.sample(0.0)

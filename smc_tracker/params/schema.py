@@ -126,9 +126,9 @@ _CTRL_DOC = {
     'lookahead_filter': ('time constant of the first-order filter on d (smc)', 's'),
     'arrival_radius': ('theta_a := theta_r within this distance of the aim point (13)', 'm'),
     'det_min': ('floor on |det| of the 2x2 acceleration system (smc)', ''),
-    'boundary_layer': ('boundary layer n of the tracking law\'s switching term: sgn(s_i) '
+    'boundary_layer': ('boundary layer n of the switching term of the tracking law: sgn(s_i) '
                        'becomes sat(s_i / B_i), B_i = n dt (k_i + l_i), a layer gain of at '
-                       'most 1 / (n dt) (smc, smc-atan; 0 = sgn, the paper\'s law; for torque '
+                       'most 1 / (n dt) (smc, smc-atan; 0 = sgn, as in the paper; for torque '
                        'mode at 10 ms, docs/design.md section 5.5)', 'periods'),
     'observer_bandwidth': ('bandwidth L of the disturbance observer: f_hat follows the '
                            'difference of commanded and measured acceleration (model mismatch, '

@@ -109,7 +109,7 @@ class PhysicalParams:
     friction: float = 0.9                  # wheel-ground friction coefficient mu
     viscous: float = 0.005                 # [N m s/rad] viscous friction of each wheel joint
     coulomb: float = 0.02                  # [N m] Coulomb friction of each wheel joint
-    tau_max: float = 2.0                   # [N m] motor torque limit, each wheel
+    tau_max: float = 1.3                   # [N m] motor torque limit, each wheel (below grip)
     timestep: float = 0.001                # [s] physics step
     contact_time: float = 0.004            # [s] contact stiffness time constant (solref)
 
