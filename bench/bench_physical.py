@@ -29,6 +29,10 @@ package defaults) unless named:
   model): the odometry's drift from the ground truth tells whether the
   wheels slip.
 
+The brake (``brake``): the robot driven straight to 2, 4 and 6 m/s, then a
+step of the wheel torques to -1.8, -1.5 and -1.3 N m: the wheels' smallest
+ground normal force and the largest slip (whether they keep their grip).
+
 The hold (``smc_tracker.physical.hold``, the bounds of ``park_checks``):
 circle, condition2, arrive, parking and the bay track, torque and cmd_vel
 mode, the shipped configuration, from 3 s to 13 s after the end: the
@@ -71,6 +75,7 @@ from smc_tracker.params import defaults, load_config, trajectory_from  # noqa: E
 from smc_tracker.physical.drive import drive, DriveResult  # noqa: E402
 from smc_tracker.physical.hold import physical_hold  # noqa: E402
 from smc_tracker.physical.loop import physical_loop_from_flat, physical_params_from  # noqa: E402
+from smc_tracker.physical.model import PhysicalModel, PhysicalParams  # noqa: E402
 from smc_tracker.tools.identify import estimate, Series  # noqa: E402
 from smc_tracker.tools.park_checks import (HEAD_TOL, POS_TOL, SWING_TOL,  # noqa: E402
                                            TRACKS)
@@ -135,6 +140,44 @@ def identify_model(prm: ControllerParams, duration: float) -> dict[str, Any]:
                         'coulomb': imp.coulomb},
             'relative_error': {k: est.values[k] / getattr(imp, k) - 1.0
                                for k in ('mass', 'inertia', 'viscous', 'coulomb')}}
+
+
+def brake(speed: float, torque: float, p: PhysicalParams | None = None) -> dict[str, float]:
+    """
+    Brake the robot in a straight line: from ``speed`` [m/s], a step to -``torque`` [N m].
+
+    Driven up at 1.2 N m per wheel and held 0.5 s at the joint friction's
+    torque (its speed then, ``speed_m_s``), then 0.5 s of the braking torque
+    on both wheels (the motors' limit raised to it). Returns the smallest sum
+    of the two wheels' ground normal forces [N] (0: both off the ground at
+    once) and the largest slip |v - r (phi_R + phi_L) / 2| [m/s].
+    """
+    import mujoco
+    p = dataclasses.replace(PhysicalParams() if p is None else p,
+                            tau_max=max(torque, PhysicalParams().tau_max))
+    m = PhysicalModel(p)
+    while m.truth()[3] < speed:
+        m.advance((1.2, 1.2), 10)
+    cruise = p.viscous * speed / p.wheel_radius + p.coulomb   # the joint friction at speed
+    m.advance((cruise, cruise), 500)
+    v0 = m.truth()[3]
+    wheels = {g for g in range(m.model.ngeom)
+              if m.model.body(int(m.model.geom_bodyid[g])).name.startswith('wheel')}
+    force = np.zeros(6)
+    normal, slip = math.inf, 0.0
+    for _ in range(500):
+        m.advance((-torque, -torque), 1)
+        d = m.data
+        total = 0.0
+        for i in range(d.ncon):
+            if {int(d.contact[i].geom1), int(d.contact[i].geom2)} & wheels:
+                mujoco.mj_contactForce(m.model, d, i, force)
+                total += float(force[0])
+        normal = min(normal, total)
+        wr, wl = m.wheel_speeds()
+        slip = max(slip, abs(m.truth()[3] - 0.5 * (wr + wl) * p.wheel_radius))
+    return {'speed_m_s': v0, 'torque_n_m': torque, 'min_wheel_normal_n': normal,
+            'max_slip_m_s': slip}
 
 
 def _truth(holds: list[dict[str, Any]], name: str, mode: str) -> float:
@@ -209,6 +252,12 @@ def run(quick: bool = False, out_dir: Path | None = None) -> Path:
             sweep.append({'boundary_layer': n, 'encoder_ticks_per_rev': enc.get(
                 'encoder.ticks_per_rev', defaults('physical_robot')['encoder.ticks_per_rev']),
                 **metrics(res, circle_t)})
+    brakes = [brake(v, tau) for tau in (1.8, 1.5, 1.3) for v in (2.0, 4.0, 6.0)] \
+        if not quick else [brake(2.0, 1.3)]
+    for b in brakes:
+        print(f'brake from {b["speed_m_s"]:.2f} m/s at {b["torque_n_m"]} N m: wheel normal '
+              f'{b["min_wheel_normal_n"]:.1f} N at least, slip {b["max_slip_m_s"]:.3f} m/s',
+              flush=True)
     holds = []
     for name in (('bay',) if quick else TRACKS):
         for vel in (False, True):
@@ -276,6 +325,7 @@ def run(quick: bool = False, out_dir: Path | None = None) -> Path:
         'identification': ident,
         'rows': rows,
         'boundary_sweep': sweep,
+        'brake': brakes,
         'hold': {'bounds': {'pos_m': POS_TOL, 'head_rad': HEAD_TOL, 'swing_rad': SWING_TOL,
                             'hold_s': [3.0, 13.0]},
                  'config': 'shipped (config/smc_tracker.yaml), nominal model', 'runs': holds},

@@ -47,6 +47,8 @@ def test_physical_quick(tmp_path: Path) -> None:
     assert by['torque, smc, identified model + boundary layer']['boundary_layer'] > 0.0
     assert by['torque, kanayama, identified model, fine encoders']['encoder_ticks_per_rev'] \
         > by['torque, kanayama, identified model']['encoder_ticks_per_rev']
+    (b,) = data['brake']
+    assert b['min_wheel_normal_n'] > 0.0 and b['max_slip_m_s'] < 0.01   # 1.3 N m: grip kept
     holds = data['hold']['runs']
     assert [(h['track'], h['mode']) for h in holds] == [('bay', 'torque'), ('bay', 'cmd_vel')]
     assert all(math.isfinite(h['pos_max_m']) for h in holds)
