@@ -38,8 +38,10 @@ def _with(tmp_path: Path, node: str, line: str) -> Path:
 
 def test_shipped_yaml_gives_the_core_defaults() -> None:
     cfg = load_config(CONFIG)
-    assert cfg.controller == ControllerParams(dt=0.01)
-    assert cfg.controller.limits == LimitParams()
+    # but for limits.tau_max: the motors of physical_robot (docs/design.md sections 5.1, 6.4)
+    motors = defaults('physical_robot')['physical.tau_max']
+    assert motors == 1.3 < LimitParams().tau_max
+    assert cfg.controller == ControllerParams(dt=0.01, limits=LimitParams(tau_max=motors))
     assert cfg.robot == RobotParams() and cfg.disturbance == DisturbanceParams()
     assert cfg.trajectory_name == 'condition2' and cfg.duration == 17.0 and cfg.dt == 0.01
     assert cfg.initial_pose == (0.0, 0.0, 0.0) and cfg.trajectory.sample(0.0).theta == math.pi / 4
