@@ -163,7 +163,8 @@ _PHYSICAL_DOC = {
     'friction': ('wheel-ground friction coefficient mu', ''),
     'viscous': ('viscous friction of each wheel joint (joint damping)', 'N m s/rad'),
     'coulomb': ('Coulomb friction of each wheel joint (joint frictionloss)', 'N m'),
-    'tau_max': ('motor torque limit, each wheel', 'N m'),
+    'tau_max': ('motor torque limit, each wheel (the default 1.3 is below the 1.51 N m at '
+                'which a slipping wheel grips again, docs/design.md section 6.4)', 'N m'),
     'timestep': ('physics step (a divisor of the encoder period)', 's'),
     'contact_time': ('contact stiffness time constant (MuJoCo solref; at least 2 timestep)', 's'),
 }
