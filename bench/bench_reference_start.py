@@ -174,7 +174,8 @@ def run_once(mode: str, domain: int, logs: Path, repo: Path = REPO,
 
     procs: list[subprocess.Popen] = []
     try:
-        robot = [sys.executable, str(REPO / 'test' / 'support' / 'independent_unicycle.py'), '--stamped',
+        robot = [sys.executable, str(REPO / 'test' / 'support' / 'independent_unicycle.py'),
+                 '--stamped',
                  '--rate', '50.0', '--x', repr(RADIUS), '--y', '0.0', '--theta',
                  repr(math.pi / 2)]
         procs.append(_start(robot, env, logs / f'robot-{mode}.log', repo))

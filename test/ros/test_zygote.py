@@ -1,4 +1,4 @@
-"""The forked node processes of the DDS tests (test/support/zygote.py) behave as subprocess.Popen does."""
+"""The forked node processes of the DDS tests (test/support/zygote.py) behave as Popen does."""
 
 from __future__ import annotations
 

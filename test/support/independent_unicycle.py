@@ -247,7 +247,7 @@ def start_process(env: dict[str, str], stamped: bool = True, rate: float = 50.0,
     if lockstep:
         args += ['--lockstep', '--subscribers', str(subscribers), '--steps', str(steps)]
     if log_path:
-        import zygote   # the launcher's side (test/support/zygote.py); the robot's code imports none
+        import zygote   # the launcher's side (zygote.py beside this file); the robot imports none
         if zygote.enabled():
             return zygote.ForkedNode('independent_unicycle', args, env, os.getcwd(), log_path)
     cmd = [sys.executable, os.path.abspath(__file__), *args]

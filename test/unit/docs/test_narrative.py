@@ -164,7 +164,8 @@ def test_planted_missing_file_and_test_are_detected(tmp_path: Path) -> None:
     before = missing_references(root)
     doc = root / 'docs' / 'faults.md'
     doc.write_text(doc.read_text() + '\nSee `test/test_no_such_file.py`, '
-                   '`test/unit/docs/test_docs.py::test_no_such_test`, `bench/results/none.json` and '
+                   '`test/unit/docs/test_docs.py::test_no_such_test`, '
+                   '`bench/results/none.json` and '
                    '[a figure](figures/none.png).\n')
     missing = [m for m in missing_references(root) if m not in before]
     assert len(missing) == 4, missing
