@@ -27,7 +27,7 @@ from ros_helpers import (claim_domain, CONFIG, start_node, stop_node, TestGraph,
                          wait_for_controller)
 from smc_tracker.core.references import Circle, condition2
 from smc_tracker.core.trajectory import from_reference
-from smc_tracker.ros import controller_node
+from smc_tracker.ros import trajectory_intake
 from smc_tracker.ros import conversions as cv
 from smc_tracker.ros.controller_node import SmcController
 from std_msgs.msg import Float64MultiArray
@@ -95,13 +95,13 @@ def test_oversized_trajectory_is_refused_before_deserialization(
     subs = {s.topic_name: s for s in node._raw_subs}   # taken by node.raw_taker's thread
     assert subs['/trajectory'].raw and subs['/plan'].raw
     calls = []
-    real = controller_node.deserialize_message
+    real = trajectory_intake.deserialize_message
 
     def counting(raw: bytes, msg_type: object) -> object:
         calls.append(msg_type)
         return real(raw, msg_type)
 
-    monkeypatch.setattr(controller_node, 'deserialize_message', counting)
+    monkeypatch.setattr(trajectory_intake, 'deserialize_message', counting)
     logged: list[tuple[str, str]] = []
     monkeypatch.setattr(node, '_drain_log', lambda: (logged.extend(node.loop.log),
                                                      node.loop.log.clear()))
@@ -173,14 +173,14 @@ def test_a_large_trajectory_is_converted_off_the_control_thread(
     import threading
     release = threading.Event()
     order: list[str] = []
-    real = controller_node.deserialize_message
+    real = trajectory_intake.deserialize_message
 
     def held(raw: bytes, msg_type: object) -> object:
         order.append(f'deserialize on {threading.current_thread().name}')
         assert release.wait(30.0)
         return real(raw, msg_type)
 
-    monkeypatch.setattr(controller_node, 'deserialize_message', held)
+    monkeypatch.setattr(trajectory_intake, 'deserialize_message', held)
     node._on_trajectory_raw(big_trajectory_cdr(5000))
     order.append('callback returned')
     # control steps while the worker is held: odometry taken, steps answered
@@ -207,7 +207,7 @@ def test_out_of_memory_refuses_the_message_and_nothing_else_breaks(
     def no_memory(raw: bytes, msg_type: object) -> object:
         raise MemoryError
 
-    monkeypatch.setattr(controller_node, 'deserialize_message', no_memory)
+    monkeypatch.setattr(trajectory_intake, 'deserialize_message', no_memory)
     logged: list[tuple[str, str]] = []
     monkeypatch.setattr(node, '_drain_log', lambda: (logged.extend(node.loop.log),
                                                      node.loop.log.clear()))
@@ -216,8 +216,8 @@ def test_out_of_memory_refuses_the_message_and_nothing_else_breaks(
     assert node.loop.rejected == 1 and not node.loop.trajs
     assert logged == [('error', f'trajectory refused: trajectory of {len(raw)} bytes does not '
                                 'fit in memory (no motion)')]
-    monkeypatch.setattr(controller_node, 'time_plan', lambda *a, **k: no_memory(b'', None))
-    monkeypatch.setattr(controller_node, 'deserialize_message', rclpy.serialization.
+    monkeypatch.setattr(trajectory_intake, 'time_plan', lambda *a, **k: no_memory(b'', None))
+    monkeypatch.setattr(trajectory_intake, 'deserialize_message', rclpy.serialization.
                         deserialize_message)
     poses = [cv.Reference(0.0, 0.1 * k, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0) for k in range(5)]
     node._on_plan_raw(serialize_message(cv.path_msg(poses, 0, 'odom')))

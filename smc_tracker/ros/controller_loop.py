@@ -8,31 +8,8 @@ rejected, clock reset), the re-timing after a gap and the hold at rest. The node
 (``ros/controller_node.py``) only converts messages (``ros/conversions.py``)
 and publishes the :class:`Step` records this class returns.
 
-Reference input (``reference_input``):
-
-``trajectory`` (default)
-    whole trajectories (:class:`~smc_tracker.core.trajectory.SampledTrajectory`)
-    from the ``trajectory`` topic, or made from a ``plan`` (nav_msgs/Path) by
-    :mod:`smc_tracker.core.path_timing`. Each is sampled at the stamp of every
-    odometry message. A start stamp of 0 means "start on the controller's
-    first step with it" (the JointTrajectory "start now"); any other stamp is
-    the absolute start: a future one is waited for, one already past is
-    sampled at the odometry stamp (t = stamp - start: tracking joins the
-    trajectory where it is by then, it is not re-based to the step that first
-    sees it). The resolved start is announced (``on_activate``: the node
-    republishes the trajectory with it on ``active_trajectory``), and is the
-    one every streamed or recorded form of the reference follows
-    (``docs/interfaces.md``, "One start"). A new trajectory replaces the
-    current one from its start; the controller memory carries over and the
-    cmd_vel command starts from the measured speed, so the commands do not jump
-    beyond what the new reference asks. After the end of a
-    trajectory the reference is its last pose at rest: it is held, never stale.
-``points``
-    the streamed one-point ``reference`` messages of an external generator,
-    kept by stamp in a short buffer and interpolated at the odometry stamp
-    (:func:`smc_tracker.core.trajectory.interpolate`), never "the latest".
-    Once ``reference_finished`` is true, the last point is held at rest (the
-    stream may stop: that is not a stale reference).
+The reference inputs (``reference_input``) and their sampling at a stamp:
+:mod:`smc_tracker.ros.loop_reference`.
 
 The cmd_vel command and the memory advance by the measured odometry period
 (the median of the last stamp differences), not by the parameter ``dt``: a
@@ -81,8 +58,8 @@ from smc_tracker.core.controllers import (advance_memory, apply_limits, Command,
                                           ControllerParams, initial_memory, SAT_V)
 from smc_tracker.core.ops import SCALAR
 from smc_tracker.core.references import Reference
-from smc_tracker.core.trajectory import interpolate, SampledTrajectory
 from smc_tracker.ros import safety
+from smc_tracker.ros.loop_reference import ActiveTrajectory, ReferenceSelection
 from smc_tracker.ros.safety import (STATUS_CLOCK_RESET, STATUS_INPUT_REJECTED, STATUS_NOT_FINITE,
                                     STATUS_ODOM_STALE, STATUS_REFERENCE_STALE, STATUS_TRACKING,
                                     STATUS_WAITING)
@@ -91,9 +68,9 @@ __all__ = ['ControllerLoop', 'LoopConfig', 'Step', 'ActiveTrajectory', 'MODE_HEL
 
 NS = 1_000_000_000
 MODE_HELD = 2            # Command.mode: within the hold band at a resting reference
-_POINT_BUFFER = 200      # points kept by stamp (points input)
 _PERIODS = 8             # odometry periods in the median of the measured period
 _CAUGHT_UP = 0.1         # [m] position error below which the catch-up bound ends
+_SLOW_ODOM = 2.0         # a measured odometry period beyond this many dt is warned about (once)
 
 
 class _CapLimits(NamedTuple):
@@ -145,20 +122,7 @@ class Step(NamedTuple):
     ref: Reference | None              # the reference of the step
 
 
-@dataclass
-class ActiveTrajectory:
-    """A received trajectory: its start [ns] (None = at the first step with it)."""
-
-    traj: SampledTrajectory
-    start: int | None
-    frame: str
-    source: str                        # 'trajectory' or 'plan'
-    seq: int                           # order of arrival
-    on_receipt: bool = False           # header stamp 0: starts on the first step with it
-    announced: int | None = None       # start [ns] last reported (and republished)
-
-
-class ControllerLoop:
+class ControllerLoop(ReferenceSelection):
     """The smc_controller's decisions; ``log`` collects (level, text) for the node to log."""
 
     def __init__(self, prm: ControllerParams, cfg: LoopConfig) -> None:
@@ -171,6 +135,7 @@ class ControllerLoop:
         self.status_latch = safety.EventLatch()
         self.clock_watch = safety.ClockWatch()
         self.on_activate: Callable[[ActiveTrajectory], None] | None = None
+        self.odom_slow = False   # the odometry period was last found beyond _SLOW_ODOM dt
         self.reset()
 
     # state --------------------------------------------------------------------------------
@@ -292,135 +257,31 @@ class ControllerLoop:
         self.odom_fresh.note(wall)
         if self.cfg.lockstep:
             self.odoms.append((stamp, state))
+        else:
+            self._check_period()
         return True
 
-    def on_trajectory(self, start: int, frame: str, traj: SampledTrajectory,
-                      source: str = 'trajectory') -> None:
-        """Take a valid trajectory starting at ``start`` [ns] (0: on the first step with it)."""
-        if self.odom_frame and frame and frame != self.odom_frame:
-            self.trajectory_error(source, f'frame_id {frame!r} is not the odometry frame '
-                                          f'{self.odom_frame!r}')
+    def _check_period(self) -> None:
+        """
+        Warn once when the odometry comes much slower than ``dt`` (median of the last periods).
+
+        The law's period follows the measured odometry period only up to
+        10 dt (:meth:`period`); a slower robot gets commands built for a
+        shorter period than they last. One warning when the median goes
+        beyond ``_SLOW_ODOM`` dt, another only after it came back below.
+        """
+        periods = self.periods
+        if len(periods) < (periods.maxlen or 0):
             return
-        self.seq += 1
-        at = None if start == 0 else start
-        self.trajs.append(ActiveTrajectory(traj, at, frame, source, self.seq, at is None))
-        when = ('on the next control step' if at is None
-                else f'at {at / NS:.3f} s')
-        self.log.append(('info', f'{source}: {len(traj.points)} points, {traj.duration:.3f} s,'
-                                 f' frame {frame!r}, starts {when}'))
-
-    def trajectory_error(self, source: str, reason: str) -> None:
-        """Log a trajectory that is refused (it is not tracked)."""
-        self.rejected += 1
-        keep = ' (the current one goes on)' if self.trajs else ' (no motion)'
-        self.log.append(('error', f'{source} refused: {reason}{keep}'))
-
-    def on_reference_point(self, stamp: int, ref: Reference, wall: float) -> None:
-        """Take a valid streamed reference point (points input)."""
-        if self.cfg.lockstep and self.last_answered is not None and stamp <= self.last_answered:
-            return
-        if not self.ref_guard.accept(stamp):
-            self.reject('reference', f'stamp {stamp} ns before the last one '
-                                     f'({self.ref_guard.last} ns)')
-            return
-        self.ref_rejected = False
-        self.points.append((stamp, ref))
-        if len(self.points) > _POINT_BUFFER:
-            del self.points[:len(self.points) - _POINT_BUFFER]
-        self.ref_fresh.note(wall)
-
-    def on_finished(self, finished: bool) -> None:
-        """Take ``reference_finished`` (points input): the last point is then held at rest."""
-        if finished and not self.finished:
-            self.log.append(('info', 'reference finished: holding its last pose'))
-        self.finished = finished
-
-    # reference at a stamp ---------------------------------------------------------------
-    def _current(self, stamp: int) -> ActiveTrajectory | None:
-        """Return the trajectory in force at ``stamp`` [ns]; start the pending one if due."""
-        if not self.trajs:
-            return None
-        newest = self.trajs[-1]
-        if (len(self.trajs) == 1 and newest.start is not None and newest.start <= stamp
-                and newest.announced == newest.start):
-            return newest   # the usual step: one trajectory, started and announced
-        if newest.start is None:
-            newest.start = stamp
-        due = [a for a in self.trajs if a.start is not None and a.start <= stamp]
-        if not due:
-            return None
-        cur = max(due, key=lambda a: a.seq)
-        changed = self.trajs[0] is not cur
-        self.trajs = [a for a in self.trajs if a.seq >= cur.seq]
-        if changed or cur.announced != cur.start:
-            cur.announced = cur.start
-            assert cur.start is not None
-            self.log.append(('info', f'tracking the {cur.source} from {cur.start / NS:.3f} s'))
-            if self.on_activate is not None:
-                self.on_activate(cur)
-        return cur
-
-    def have_reference(self) -> bool:
-        """Say whether a reference input arrived (a trajectory or points)."""
-        if self.cfg.reference_input == 'points':
-            return bool(self.points)
-        return bool(self.trajs)
-
-    def reference_at(self, stamp: int) -> Reference | None:
-        """Return the reference at odometry stamp ``stamp`` [ns] (None: none holds yet)."""
-        if self.cfg.reference_input == 'points':
-            return self._point_at(stamp)
-        cur = self._current(stamp)
-        if cur is None:
-            return None
-        assert cur.start is not None
-        rel = stamp - cur.start
-        if self.cfg.lockstep:
-            dt_ns = self.cfg.dt * NS
-            t = int(round(rel / dt_ns)) * self.cfg.dt
-        else:
-            t = rel / NS
-        if self.warp is not None:   # a speed limit re-timed it (ros/speed_limit.py)
-            tau, scale = self.warp.tau(t)
-            return self.warp.sample(cur.traj.sample(tau), scale)
-        return cur.traj.sample(t)
-
-    def trajectory_over(self, stamp: int) -> bool:
-        """Say whether the reference at ``stamp`` [ns] is past its end (its last pose, at rest)."""
-        if self.cfg.reference_input == 'points':
-            return self.finished and bool(self.points) and self.points[-1][0] <= stamp
-        if not self.trajs:
-            return False
-        cur = self.trajs[-1] if self.trajs[-1].start is not None else None
-        if cur is None or cur.start is None or cur.start > stamp:
-            return False
-        t = (stamp - cur.start) / NS
-        return (self.warp.tau(t)[0] if self.warp is not None else t) > cur.traj.duration
-
-    def _point_at(self, stamp: int) -> Reference | None:
-        pts = self.points
-        if not pts:
-            return None
-        if self.cfg.lockstep and pts[-1][0] < stamp:
-            return None   # wait for the point of this stamp
-        for i in range(len(pts) - 1, -1, -1):
-            if pts[i][0] <= stamp:
-                s0, p = pts[i]
-                if s0 == stamp:
-                    return p
-                if i + 1 < len(pts):
-                    s1, q = pts[i + 1]
-                    # interpolate in the buffer's own time axis (the stamps)
-                    t = p.t + (stamp - s0) / NS
-                    q_t = p.t + (s1 - s0) / NS
-                    return interpolate(p, q._replace(t=q_t), t)
-                if self.finished:   # the generator is done: its last pose, at rest
-                    return Reference(p.t + (stamp - s0) / NS, p.x, p.y, p.theta,
-                                     0.0, 0.0, 0.0, 0.0)
-                # newer than the newest point: the arc of its velocities (short, stale-guarded)
-                return interpolate(p, p._replace(t=p.t + 1.0), p.t + (stamp - s0) / NS, 'arc')
-        s1, q = pts[0]
-        return q._replace(t=q.t + (stamp - s1) / NS)
+        med = sorted(periods)[len(periods) // 2] / NS   # [s]
+        slow = med > _SLOW_ODOM * self.cfg.dt
+        if slow and not self.odom_slow:
+            self.log.append((
+                'warning', f'odometry period {med:.3g} s (median of the last {len(periods)}) '
+                           f'is more than {_SLOW_ODOM:g} x dt = {_SLOW_ODOM * self.cfg.dt:g} s: '
+                           f'the law integrates over at most {min(10.0 * self.cfg.dt, 1.0):g} '
+                           's; set dt near the odometry period'))
+        self.odom_slow = slow
 
     # control --------------------------------------------------------------------------------
     def _report(self, status: int, detail: str = '') -> None:

@@ -17,13 +17,12 @@ subscriber, unless its durability is overridden: a volatile topic would
 deliver it to no one). The torque commands and ``controller_state`` go out
 serialized (``conversions.torques_cdr``, ``controller_state_cdr``), the
 odometry is read from its bytes (``conversions.odom_from_cdr``). The ``trajectory`` and
-``plan`` subscriptions are raw too: the point count is read from the bytes and a message
-over ``max_trajectory_points`` refused undeserialized; one of more than ``_ASYNC_POINTS``
-points is deserialized and converted by a worker thread outside lockstep and taken by the
-control thread at its next step. A one-point trajectory is an untimed go-to, timed from
+``plan`` subscriptions are raw too: a message over ``max_trajectory_points`` is refused
+undeserialized, a large one converted by a worker thread outside lockstep
+(``ros/trajectory_intake.py``). A one-point trajectory is an untimed go-to, timed from
 the robot at ``goto_speed`` (``path_timing.time_goto``). Every trajectory it starts
 tracking is republished, with its resolved start stamp, on
-``active_trajectory`` (transient local) for RViz and bags.
+``active_trajectory`` (transient local) for RViz and bags (``ros/announce.py``).
 
 With ``lockstep`` it computes exactly once per odometry stamp, the
 trajectory time snapped to k dt, so that the lockstep run equals the offline
@@ -35,20 +34,16 @@ motion if there is no other), and on SIGINT / SIGTERM it publishes a final stop.
 Quiet when idle: no command is published before the controller tracks (it
 says so in ``controller_state``, status 1, and in the log). A stop publishes
 the zero command ``stop_repeats`` times (one per status period), then the
-command topic stays silent until tracking resumes, so a teleop or navigation
-stack sharing the topic is not fought. Every endpoint is made through
-:mod:`smc_tracker.ros.qos` (``qos_overrides.*`` parameters), and
+command topic stays silent until tracking resumes (``ros/command_gate.py``). Every
+endpoint is made through :mod:`smc_tracker.ros.qos` (``qos_overrides.*`` parameters), and
 ``/diagnostics`` carries the loop's health every ``diagnostics_period``.
 """
 
 from __future__ import annotations
 
-from collections import deque
 import math
-import queue
-import threading
 import time
-from typing import Any, Callable
+from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped
@@ -56,40 +51,34 @@ from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.serialization import deserialize_message, serialize_message
 from smc_tracker import interface as ifc
 from smc_tracker.core.controllers import Command, ControllerParams, traction_warning
-from smc_tracker.core.path_timing import PlanLimits, time_goto, time_plan
 from smc_tracker.core.references import Reference
-from smc_tracker.core.trajectory import TrajectoryError
 from smc_tracker.params import controller_params_from
 from smc_tracker.ros import conversions as cv
 from smc_tracker.ros import diagnostics as dg
 from smc_tracker.ros import qos as rq
 from smc_tracker.ros import raw_take
+from smc_tracker.ros.announce import Announcer
+from smc_tracker.ros.command_gate import CommandGate, ReaderGate
+from smc_tracker.ros.controller_health import ControllerHealth
 from smc_tracker.ros.controller_loop import ActiveTrajectory, ControllerLoop, LoopConfig, Step
 from smc_tracker.ros.declaring import declaring
 from smc_tracker.ros.fastpath import now_ns, ReaderCheck
 from smc_tracker.ros.goal_checker import GoalChecker, GoalTolerances
-from smc_tracker.ros.node_main import run_node
+from smc_tracker.ros.node_main import log_lines, run_node
 from smc_tracker.ros.params import ParameterManager
 from smc_tracker.ros.progress_checker import ProgressChecker
-from smc_tracker.ros.speed_limit import peak_speed, TimeWarp
+from smc_tracker.ros.speed_limit import limit_scale, TimeWarp
 from smc_tracker.ros.tracking_feedback import Feedback, frame_errors, Remaining
-from smc_tracker.ros.twin_inputs import sampled_digest, TwinFilter
+from smc_tracker.ros.trajectory_intake import Raw, TrajectoryIntake, Twin, Worker
+from smc_tracker.ros.watchdog import Beat, Watchdog
 from std_msgs.msg import Bool, Float64, Float64MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 __all__ = ['SmcController', 'main']
 
 STATUS_TRACKING = cv.STATUS_TRACKING
-_WAIT_PERIOD = 0.05  # [s] wall: status period while the control timer does not run
-_SLOW_ODOM = 2.0     # a measured odometry period beyond this many dt is warned about (once)
-_ASYNC_POINTS = 1000  # a trajectory or plan of more points is converted off the control thread
-_WIRES_KEPT = 4       # serialized trajectories kept for their announcements on active_trajectory
-_Twin = tuple[TwinFilter, str, float]   # twin filter, side, arrival [s] monotonic
-_Raw = bytes | memoryview   # a serialized message (a view: rcl's buffer, ros/raw_take.py)
-_HEAD_BYTES = 65536   # [bytes] read for a point or pose count (header, frame, joint names)
 
 
 class SmcController(Node):
@@ -109,6 +98,7 @@ class SmcController(Node):
         self.cmd_vel_mode = f['output_mode'] == 'cmd_vel'
         self.stamped = f['cmd_vel_type'] == 'stamped'
         self.joint_order = tuple(f['joint_order'])
+        self.wall = time.monotonic   # the steady clock of the freshness and watchdog [s]
         self.loop = ControllerLoop(self.pm.value, LoopConfig(
             dt=self.dt, lockstep=self.lockstep, cmd_vel_mode=self.cmd_vel_mode,
             reference_input=f['reference_input'], odom_timeout=f['odom_timeout'],
@@ -127,27 +117,20 @@ class SmcController(Node):
         self.remaining: Remaining | None = None   # of the trajectory tracked
         self.feedback: Feedback | None = None     # of the last tracking step
         self.tracked_traj: ActiveTrajectory | None = None   # the trajectory tracked
-        self._wires: list[tuple[Any, bytes]] = []   # trajectories' serialized forms
         self.topic_speed_limit = 0.0                  # [m/s] from the speed_limit topic
         self.outbox: list[tuple[Any, Any, bool]] = []   # (cmd, state, stop): messages or bytes
-        self.stop_repeats: int = f['stop_repeats']
-        self.stops_sent = self.stop_repeats   # idle: no command until it tracks
-        self.commands_sent = 0
-        self.tracked = False            # a tracking command was ever sent
-        self.tracking_since_stop = False
         self.last_command: Any = None
-        self.readers_ready = False   # lockstep: the per-step topics' readers have matched
-        self.odom_slow = False       # the odometry period was last found beyond _SLOW_ODOM dt
-        # large trajectories and plans: converted by a worker thread, taken by the control one
-        # (source, serialized message, twin) or ('active', (trajectory, start, frame), None)
-        self._jobs: queue.Queue[tuple[str, Any, _Twin | None]] = queue.Queue()
-        self._raw_subs: list[Any] = []        # trajectory and plan (raw)
+        # the output policies (rclpy-free): ros/command_gate.py, ros/watchdog.py
+        self.reader_gate = ReaderGate(f['lockstep_command_subscribers'],
+                                      f['lockstep_state_subscribers'])
+        self.watchdog_timing = Watchdog(self.dt, self.wall)
+        self.wait_beat = Beat(clock=self.wall)
+        self.health = ControllerHealth()
+        # large trajectories and plans, large announcements: a worker thread
+        # (ros/trajectory_intake.py, ros/announce.py)
+        self.worker = Worker()
+        self._jobs = self.worker.jobs
         self.raw_taker: raw_take.RawTaker | None = None
-        self._ready: deque[tuple[str, Any, str]] = deque()
-        self._worker: threading.Thread | None = None
-        self.last_tick_wall = -1e9                      # [s] monotonic, last control tick
-        self.last_wait_state = 0.0                      # [s] monotonic
-        self.last_wait_status = STATUS_TRACKING         # status the watchdog last published
         rel, latched = ifc.QOS_INPUT, ifc.QOS_LATCHED
         # lockstep runs as fast as the robot and the controller answer each other: a deeper
         # history keeps every message for a slower reader (the recorder)
@@ -159,11 +142,17 @@ class SmcController(Node):
             else:
                 self.cmd_pub = rq.create_publisher(self, Float64MultiArray, ifc.WHEEL_TORQUES,
                                                    out)
+            self.gate = CommandGate(f['stop_repeats'], self.cmd_pub.topic_name)
             self.state_pub = rq.create_publisher(self, Float64MultiArray, ifc.CONTROLLER_STATE,
                                                  out)
             self.state_readers = ReaderCheck(self.state_pub)
             self.active_pub = rq.create_publisher(self, MultiDOFJointTrajectory,
                                                   ifc.ACTIVE_TRAJECTORY, latched)
+            self.announcer = Announcer(self.active_pub, self.worker, self.lockstep,
+                                       self.get_logger())
+            self._wires = self.announcer.wires
+            self.intake = TrajectoryIntake(self, self.worker, self.announcer.keep)
+            self._raw_subs = self.intake.subs
             self.goal_pub = rq.create_publisher(self, Bool, ifc.GOAL_REACHED, latched)
             # raw: the odometry is read from its bytes (conversions.odom_from_cdr), not
             # converted to a Python message first (about 150 us a message in a fleet)
@@ -175,42 +164,37 @@ class SmcController(Node):
                                        latched)
             else:
                 # raw: the point / pose count is read from the bytes and a message over
-                # max_trajectory_points refused before rclpy deserializes it (seconds for
-                # 200,000 points, while no command, stop or status would go out); latched
-                # and volatile publishers alike (ros/twin_inputs.py)
-                self._twin_subscriptions(MultiDOFJointTrajectory, ifc.TRAJECTORY, 'trajectory')
-                self._twin_subscriptions(Path, ifc.PLAN, 'plan')
+                # max_trajectory_points refused before rclpy deserializes it; latched and
+                # volatile publishers alike (ros/trajectory_intake.py)
+                self.intake.twin_subscriptions(MultiDOFJointTrajectory, ifc.TRAJECTORY,
+                                               'trajectory')
+                self.intake.twin_subscriptions(Path, ifc.PLAN, 'plan')
                 # taken by a thread of their own, rcl's take with the interpreter lock
                 # released (ros/raw_take.py): rclpy's holds it (0.1 to 0.2 s for 37 MB, in
                 # which no step runs); lockstep keeps the executor's take (its order)
                 if not self.lockstep and raw_take.available():
                     self.raw_taker = raw_take.RawTaker(self, self._raw_subs)
-            if f['reference_input'] != 'points':
                 rq.create_subscription(self, Float64, ifc.SPEED_LIMIT, self._on_speed_limit,
                                        rel)
             self.diag_pub: Any = None
             if f['diagnostics_period'] > 0.0:
                 self.diag_pub = rq.create_publisher(self, DiagnosticArray, ifc.DIAGNOSTICS,
                                                     ifc.QOS_DIAGNOSTICS)
-        # diagnostics: the rate held, the share of saturated steps, the last tracking error
-        self.rate_meter = dg.RateMeter(1.0)
-        self.saturated: deque[bool] = deque(maxlen=100)   # the last 100 steps
-        self.last_error: float | None = None
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
         if self.diag_pub is not None:
             self.diag_timer = self.create_timer(f['diagnostics_period'], self.publish_diagnostics,
-                                                clock=Clock(clock_type=ClockType.STEADY_TIME))
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
+                                                clock=steady)
         self.timer: Any = None
         if self.lockstep:
             self.timer = self.create_timer(0.02, self._flush, clock=steady)
-        elif self.odom_triggered:
-            # steps run in _on_odom; the watchdog covers odometry that stopped coming
-            self.watchdog = self.create_timer(max(self.dt, _WAIT_PERIOD / 2), self._watchdog,
-                                              clock=steady)
         else:
-            self.timer = self.create_timer(self.dt, self._tick)
-            # a frozen node clock (sim time without /clock) must not hide dead inputs
-            self.watchdog = self.create_timer(max(self.dt, 0.01), self._watchdog, clock=steady)
+            if not self.odom_triggered:
+                self.timer = self.create_timer(self.dt, self._tick)
+            # with trigger odom the steps run in _on_odom: the watchdog covers odometry that
+            # stopped coming; a frozen node clock (sim time without /clock) must not hide
+            # dead inputs
+            self.watchdog = self.create_timer(
+                self.watchdog_timing.period(self.odom_triggered), self._watchdog, clock=steady)
         p = self.pm.value
         self.get_logger().info(
             f'smc_controller: {p.controller}/{p.law}, dt={self.dt} s, output '
@@ -223,10 +207,11 @@ class SmcController(Node):
             self.get_logger().warning(traction)
         self.get_logger().info(
             f'idle: no command on {self.cmd_pub.topic_name} until odometry and a '
-            f'{f["reference_input"]} arrive; a stop sends {self.stop_repeats} zero commands')
+            f'{f["reference_input"]} arrive; a stop sends {self.gate.stop_repeats} zero '
+            'commands')
         rq.unused_overrides(self)
 
-    # compatibility with the previous node's attributes (tests, benches) ---------------------
+    # the output policy's state under the node's names (tests, benches, the managed node) ----
     @property
     def steps(self) -> int:
         """Control steps computed so far."""
@@ -236,6 +221,25 @@ class SmcController(Node):
     def rejected(self) -> int:
         """Input messages rejected so far."""
         return self.loop.rejected
+
+    @property
+    def stop_repeats(self) -> int:
+        """Zero commands a stop publishes (``stop_repeats``)."""
+        return self.gate.stop_repeats
+
+    @property
+    def commands_sent(self) -> int:
+        """Commands published so far."""
+        return self.gate.sent
+
+    @property
+    def tracked(self) -> bool:
+        """Whether a tracking command was ever published."""
+        return self.gate.tracked
+
+    @tracked.setter
+    def tracked(self, value: bool) -> None:
+        self.gate.tracked = value
 
     def _on_params(self, prm: ControllerParams) -> None:
         if hasattr(self, 'loop'):
@@ -265,25 +269,20 @@ class SmcController(Node):
         return SetParametersResult(successful=True)
 
     def _drain_log(self) -> None:
-        if not self.loop.log:   # the usual step: nothing to log
-            return
-        log = self.get_logger()
-        for level, text in self.loop.log:
-            if level == 'error':
-                log.error(text)
-            elif level == 'warning':
-                log.warning(text)
-            else:
-                log.info(text)
-        self.loop.log.clear()
+        if self.loop.log:   # the usual step: nothing to log
+            log_lines(self.get_logger(), self.loop.log)
 
     # inputs -----------------------------------------------------------------------------
-    def _on_odom(self, msg: bytes) -> None:
+    def _take_inputs(self) -> None:
+        """Take the trajectories and plans the raw-take and worker threads have for this one."""
         if self.raw_taker is not None and self.raw_taker.pending:
             self.raw_taker.deliver()   # trajectories and plans taken by its thread
-        if self._ready:
-            self._apply_ready()
-        wall = time.monotonic()
+        if self.intake.ready:
+            self.intake.take_ready()
+
+    def _on_odom(self, msg: bytes) -> None:
+        self._take_inputs()
+        wall = self.wall()
         now = now_ns(self.get_clock())
         try:   # a raw subscription: the serialized message
             stamp, state, frame = cv.odom_from_cdr(msg)
@@ -300,8 +299,6 @@ class SmcController(Node):
                 self.cmd_pub.publish(self.last_command)
             return
         ok = self.loop.on_odometry(stamp, state, frame, wall, now)
-        if ok:
-            self._check_odom_period()
         if not ok:
             if self.odom_triggered:
                 self._tick()
@@ -311,49 +308,6 @@ class SmcController(Node):
             self._tick()
         self._drain_log()
 
-    def _check_odom_period(self) -> None:
-        """
-        Warn once when the odometry comes much slower than ``dt`` (median of the last periods).
-
-        The law's period follows the measured odometry period only up to
-        10 dt (``ControllerLoop.period``); a slower robot gets commands built
-        for a shorter period than they last. One warning when the median goes
-        beyond ``_SLOW_ODOM`` dt, another only after it came back below.
-        """
-        periods = self.loop.periods
-        if self.lockstep or len(periods) < (periods.maxlen or 0):
-            return
-        med = sorted(periods)[len(periods) // 2] / cv.NS   # [s]
-        slow = med > _SLOW_ODOM * self.dt
-        if slow and not self.odom_slow:
-            self.loop.log.append((
-                'warning', f'odometry period {med:.3g} s (median of the last {len(periods)}) '
-                           f'is more than {_SLOW_ODOM:g} x dt = {_SLOW_ODOM * self.dt:g} s: '
-                           f'the law integrates over at most {min(10.0 * self.dt, 1.0):g} s; '
-                           f'set dt near the odometry period'))
-        self.odom_slow = slow
-
-    def _twin_subscriptions(self, msg_type: Any, topic: str, source: str) -> None:
-        """
-        Read ``topic`` with a transient-local and a volatile subscription, each message once.
-
-        Both take the serialized message to :meth:`_on_raw` (the size checked
-        first, the copy on the other subscription dropped by a
-        :class:`TwinFilter`). The volatile one has the entity id ``volatile``
-        (its overrides: ``qos_overrides.<topic>.subscription_volatile.*``).
-        """
-        twins = TwinFilter()
-
-        def make(side: str) -> Callable[[_Raw], None]:
-            def take(data: _Raw) -> None:
-                self._on_raw(source, data, (twins, side, time.monotonic()))
-            return take
-        self._raw_subs += [
-            rq.create_subscription(self, msg_type, topic, make('latched'), ifc.QOS_LATCHED,
-                                   raw=True, tolerated=('DURABILITY',)),
-            rq.create_subscription(self, msg_type, topic, make('volatile'), ifc.QosSpec(1),
-                                   entity_id='volatile', raw=True)]
-
     def _on_reference(self, msg: MultiDOFJointTrajectory) -> None:
         try:
             stamp, ref = cv.msg_to_reference(msg)
@@ -361,24 +315,18 @@ class SmcController(Node):
             self.loop.reject('reference', str(exc))
             self._drain_log()
             return
-        self.loop.on_reference_point(stamp, ref, time.monotonic())
+        self.loop.on_reference_point(stamp, ref, self.wall())
         if self.lockstep:
-            self._emit(self.loop.lockstep_steps(time.monotonic()))
+            self._emit(self.loop.lockstep_steps(self.wall()))
         self._drain_log()
 
     def _on_finished(self, msg: Bool) -> None:
         self.loop.on_finished(bool(msg.data))
         self._drain_log()
 
-    def _too_large(self, source: str, count: int | None, what: str) -> bool:
-        """Refuse (status, one log line) a serialized message of more than the point limit."""
-        limit = self.pm.flat['max_trajectory_points']
-        if count is None or count <= limit:
-            return False
-        self.loop.trajectory_error(
-            source, f'{source} has {count} {what}, more than max_trajectory_points = {limit}')
-        self._drain_log()
-        return True
+    def _on_raw(self, source: str, raw: Raw, twin: Twin | None) -> None:
+        """Take a serialized trajectory or plan (``ros/trajectory_intake.py``)."""
+        self.intake.on_raw(source, raw, twin)
 
     def _on_trajectory_raw(self, raw: bytes) -> None:
         """Take a serialized trajectory (no twin filter: one subscription)."""
@@ -388,160 +336,13 @@ class SmcController(Node):
         """Take a serialized plan (no twin filter: one subscription)."""
         self._on_raw('plan', raw, None)
 
-    def _on_raw(self, source: str, raw: _Raw, twin: _Twin | None) -> None:
-        """
-        Take a serialized trajectory or plan: refuse it from its size, or receive it.
-
-        ``twin``: (filter, side, arrival [s] monotonic) of a twin subscription
-        (ros/twin_inputs.py). Nothing here reads the whole message on this
-        thread but a small one: a refused message is known to the twin filter
-        by its length and ends (``sampled_digest``), a large one by the digest
-        of all its bytes, computed by the worker thread (some 75 ms for 37 MB).
-        """
-        # the count from the first bytes (a view of rcl's buffer is not copied whole here;
-        # None when they do not hold it: converted by the worker, which deserializes all)
-        head = raw if isinstance(raw, bytes) else bytes(raw[:_HEAD_BYTES])
-        if source == 'trajectory':
-            count, what = cv.trajectory_points_cdr(head), 'points'
-        else:
-            count, what = cv.path_poses_cdr(head), 'poses'
-        if count is not None and count > self.pm.flat['max_trajectory_points']:
-            if twin is None or twin[0].accept(twin[1], raw, twin[2], sampled_digest(raw)):
-                self._too_large(source, count, what)
-            return
-        self._receive(source, raw, count, twin)
-
-    def _receive(self, source: str, raw: _Raw, count: int | None,
-                 twin: _Twin | None = None) -> None:
-        """
-        Deserialize and convert a trajectory or plan: here, or off the control thread.
-
-        A message of more than ``_ASYNC_POINTS`` points (or of unknown count)
-        outside lockstep goes to the worker thread, so the commands, stops
-        and statuses go on while its digest is computed (``twin``) and rclpy
-        deserializes it (both let the other threads run); the result is
-        taken by the control thread at its next step (:meth:`_apply_ready`).
-        In lockstep it is taken at once, so the step it starts on does not
-        depend on the machine.
-        """
-        if self.lockstep or (count is not None and count <= _ASYNC_POINTS):
-            if twin is None or twin[0].accept(twin[1], raw, twin[2]):
-                self._apply(self._convert(source, raw))
-            return
-        self._start_worker()
-        self._jobs.put((source, raw, twin))
-
-    def _start_worker(self) -> None:
-        if self._worker is None:
-            self._worker = threading.Thread(target=self._work, name='trajectory_worker',
-                                            daemon=True)
-            self._worker.start()
-
-    def _work(self) -> None:
-        """Worker thread: convert the queued messages, in order, into ``_ready``; publish."""
-        while True:
-            source, raw, twin = self._jobs.get()
-            if source == 'active':   # the trajectory to publish on active_trajectory
-                self._publish_active(raw)
-            elif twin is None or twin[0].accept(twin[1], raw, twin[2]):
-                self._ready.append(self._convert(source, raw))
-            self._jobs.task_done()
-
-    def _convert(self, source: str, raw: _Raw) -> tuple[str, Any, str]:
-        """
-        Return (source, (start, frame, trajectory) or None, error text) of a serialized message.
-
-        Touches nothing the control thread writes (it reads the latest
-        odometry for a plan's or a go-to's start).
-        """
-        msg_type = MultiDOFJointTrajectory if source == 'trajectory' else Path
-        try:
-            msg = deserialize_message(raw if isinstance(raw, bytes) else bytes(raw), msg_type)
-        except MemoryError:
-            return source, None, f'{source} of {len(raw)} bytes does not fit in memory'
-        except Exception as exc:  # noqa: BLE001 (any failure of the C conversion)
-            return source, None, f'{source} does not deserialize: {exc}'
-        try:
-            got = self._trajectory_of(msg) if source == 'trajectory' else self._plan_of(msg)
-            if source == 'trajectory' and len(msg.points) > 1:   # not a go-to: as received
-                self._keep_wire(got[2], bytes(raw))   # a view of a reused buffer: copied
-            return source, got, ''
-        except ValueError as exc:
-            return source, None, str(exc)
-        except MemoryError:   # linear in the points, but max_trajectory_points may be large
-            del msg
-            return source, None, f'{source} of {len(raw)} bytes does not fit in memory'
-
-    def _apply(self, result: tuple[str, Any, str]) -> None:
-        """Take a converted trajectory or plan (control thread), or refuse it with its reason."""
-        source, got, error = result
-        if got is None:
-            self.loop.trajectory_error(source, error)
-        else:
-            start, frame, traj = got
-            self.loop.on_trajectory(start, frame, traj, source)
-            if self.lockstep and source == 'trajectory':
-                self._emit(self.loop.lockstep_steps(time.monotonic()))
-        self._drain_log()
-
-    def _apply_ready(self) -> None:
-        """Take what the worker thread has converted (called by the control thread)."""
-        while self._ready:
-            self._apply(self._ready.popleft())
-
-    def _plan_limits(self, v_max: float | None = None) -> PlanLimits:
-        f = self.pm.flat
-        return PlanLimits(v_max=f['plan.v_max'] if v_max is None else v_max,
-                          a_max=f['plan.a_max'], lateral_a_max=f['plan.lateral_a_max'],
-                          w_max=f['plan.w_max'], spacing=f['plan.spacing'],
-                          smoothing=f['plan.smoothing'], join_distance=f['plan.join_distance'])
-
-    def _trajectory_of(self, msg: MultiDOFJointTrajectory) -> tuple[int, str, Any]:
-        """Return (start [ns], frame, trajectory) of a message; ValueError naming the problem."""
-        start, frame, traj = cv.msg_to_trajectory(msg, self.pm.flat['max_trajectory_points'])
-        if len(traj.points) == 1:
-            # an untimed go-to: timed from the robot at goto_speed, starting now
-            odom = self.loop.odom
-            if odom is None:
-                text = ('a one-point trajectory (an untimed go-to) needs odometry of the '
-                        'robot first')
-                raise TrajectoryError(text)
-            goal = traj.points[0]
-            traj = time_goto(odom[1], (goal.x, goal.y, goal.theta),
-                             self._plan_limits(self.pm.flat['goto_speed']))
-            start = 0
-        return start, frame, traj
-
-    def _plan_of(self, msg: Path) -> tuple[int, str, Any]:
-        """Return (0 = the next step, frame, timed plan) of a Path; ValueError naming it."""
-        f = self.pm.flat
-        _stamp, frame, poses = cv.path_to_poses(msg)   # its stamp is when it was planned
-        if len(poses) > f['max_trajectory_points']:
-            text = (f'plan has {len(poses)} poses, more than max_trajectory_points = '
-                    f'{f["max_trajectory_points"]}')
-            raise TrajectoryError(text)
-        odom = self.loop.odom
-        traj = time_plan(poses, self._plan_limits(), odom[1] if odom is not None else None,
-                         f['max_trajectory_points'])
-        return 0, frame, traj
-
     def _on_trajectory(self, msg: MultiDOFJointTrajectory) -> None:
         """Take a trajectory message (deserialized), on this thread."""
-        try:
-            got = self._trajectory_of(msg)
-        except ValueError as exc:
-            self._apply(('trajectory', None, str(exc)))
-        else:
-            self._apply(('trajectory', got, ''))
+        self.intake.on_message('trajectory', msg)
 
     def _on_plan(self, msg: Path) -> None:
         """Take a plan message (deserialized), on this thread."""
-        try:
-            got = self._plan_of(msg)
-        except ValueError as exc:
-            self._apply(('plan', None, str(exc)))
-        else:
-            self._apply(('plan', got, ''))
+        self.intake.on_message('plan', msg)
 
     def _on_speed_limit(self, msg: Float64) -> None:
         value = float(msg.data)
@@ -573,10 +374,7 @@ class SmcController(Node):
         if t is None:
             last = self.loop.odom[0] if self.loop.odom is not None else act.start
             t = max(0.0, (last - act.start) / 1e9)
-        tau = warp.tau(t)[0]
-        pts = act.traj.points
-        peak = peak_speed([p.t for p in pts], [p.v for p in pts], tau)
-        scale = 1.0 if limit <= 0.0 or peak <= limit else limit / peak
+        scale, peak = limit_scale(limit, act.traj.points, warp, t)
         if scale != warp.scale:
             warp.set_scale(t, scale)
             self.get_logger().info(
@@ -602,42 +400,7 @@ class SmcController(Node):
             self.loop.warp = TimeWarp()
             self._apply_speed_limit(0.0)
             self.goal_pub.publish(Bool(data=False))
-        self._announce(act)
-
-    def _announce(self, act: ActiveTrajectory) -> None:
-        """
-        Publish ``act`` on ``active_trajectory`` with its resolved start.
-
-        The message is serialized once per trajectory (a received trajectory's
-        own bytes are kept, so even a large one costs no conversion; a large
-        plan is serialized by the worker thread); a new start only rewrites
-        the header stamp in the bytes.
-        """
-        assert act.start is not None
-        wire = next((w for t, w in self._wires if t is act.traj), None)
-        if wire is not None:
-            self.active_pub.publish(cv.with_header_stamp_cdr(wire, act.start))
-        elif self.lockstep or len(act.traj.points) <= _ASYNC_POINTS:
-            self._publish_active((act.traj, act.start, act.frame))
-        else:   # built by the worker: seconds of this thread for 50,000 points
-            self._start_worker()
-            self._jobs.put(('active', (act.traj, act.start, act.frame), None))
-
-    def _keep_wire(self, traj: Any, wire: bytes) -> None:
-        """Remember the serialized form of a trajectory (the last few)."""
-        self._wires.append((traj, wire))
-        del self._wires[:-_WIRES_KEPT]
-
-    def _publish_active(self, what: tuple[Any, int, str]) -> None:
-        """Serialize (trajectory, start [ns], frame), keep it, publish on ``active_trajectory``."""
-        traj, start, frame = what
-        try:
-            wire = serialize_message(cv.trajectory_to_msg(traj, start, frame))
-        except ValueError as exc:
-            self.get_logger().error(f'active_trajectory not published: {exc}')
-            return
-        self._keep_wire(traj, wire)
-        self.active_pub.publish(cv.with_header_stamp_cdr(wire, start))
+        self.announcer.announce(act)
 
     # outputs --------------------------------------------------------------------------------
     def stop_command(self, stamp: int) -> Any:
@@ -682,8 +445,11 @@ class SmcController(Node):
                 step = self._no_progress(step)
             out, state, stop = self._messages(step)
             if not stop:
-                self._note_step(step)
-                if self._stop_at_end(step):   # at_end stop: held at the end, a stop instead
+                assert step.cmd is not None
+                self.health.note(step.cmd, self.wall())
+                # at_end stop: held at the end, a stop instead (ros/command_gate.py)
+                if self.gate.stops_at_end(self.pm.flat['at_end'], self.lockstep, step.held,
+                                          step.held and self.loop.trajectory_over(step.stamp)):
                     out, stop = self.stop_command(step.stamp), True
             self.last_command = out
             self.outbox.append((out, state, stop))
@@ -711,8 +477,7 @@ class SmcController(Node):
             self.get_logger().warning(
                 f'status {ifc.STATUS_NO_PROGRESS}: no progress: the robot stayed within '
                 f'{p.radius} m for more than {p.time} s while its reference moved on; '
-                'commanding a stop '
-                '(until a new trajectory or plan)')
+                'commanding a stop (until a new trajectory or plan)')
         return stalled
 
     def _no_progress(self, step: Step) -> Step:
@@ -720,47 +485,19 @@ class SmcController(Node):
         self.loop.catching_up = True   # tracking resumes within the catch-up bound
         return Step(step.stamp, ifc.STATUS_NO_PROGRESS, None, 0.0, 0.0, False, step.ref)
 
-    def _stop_at_end(self, step: Step) -> bool:
-        """Whether ``at_end: stop`` turns this held step past the trajectory's end into a stop."""
-        return (step.held and not self.lockstep and self.pm.flat['at_end'] == 'stop'
-                and self.loop.trajectory_over(step.stamp))
-
-    def _note_step(self, step: Step) -> None:
-        """Diagnostics: count a tracking step, its saturation and its error."""
-        cmd = step.cmd
-        assert cmd is not None
-        self.rate_meter.tick(time.monotonic())
-        self.saturated.append(bool(int(cmd.saturation)))
-        self.last_error = math.hypot(float(cmd.xe), float(cmd.ye))
-
     def _send_command(self, out: Any, stop: bool) -> None:
-        """Publish a command; a stop only ``stop_repeats`` times in a row."""
-        if not stop:
-            if not self.tracking_since_stop:
-                self.get_logger().info(f'tracking: commands on {self.cmd_pub.topic_name}')
-            self.tracking_since_stop = True
-            self.tracked = True
-            self.stops_sent = 0
-        elif self.stops_sent >= self.stop_repeats:
-            return
-        else:
-            self.stops_sent += 1
-            if self.stops_sent == self.stop_repeats:
-                self.tracking_since_stop = False
-                self.get_logger().info(
-                    f'stop sent {self.stop_repeats} times: no command on '
-                    f'{self.cmd_pub.topic_name} until tracking resumes')
-        self.cmd_pub.publish(out)
-        self.commands_sent += 1
+        """Publish a command if the gate lets it through (a stop only ``stop_repeats`` times)."""
+        if self.gate.admit(stop):
+            self.cmd_pub.publish(out)
+        if self.gate.log:
+            log_lines(self.get_logger(), self.gate.log)
 
     def _flush(self) -> None:
         """Publish queued commands once the command topic has a subscriber (lockstep start)."""
         if self.lockstep and not self.outbox and self.loop.steps == 0:
-            now = time.monotonic()
-            if now - self.last_wait_state >= _WAIT_PERIOD:  # alive, waiting for inputs
-                self.last_wait_state = now
-                status, detail = self.loop.safety_status(now)
-                self.loop._report(cv.STATUS_WAITING, detail)
+            now = self.wait_beat.due()
+            if now is not None:  # alive, waiting for inputs
+                self.loop._report(cv.STATUS_WAITING, self.loop.safety_status(now)[1])
                 self._drain_log()
                 self.state_pub.publish(cv.controller_state_msg(
                     cv.ns_to_sec(max(0, self.get_clock().now().nanoseconds)), None,
@@ -774,26 +511,17 @@ class SmcController(Node):
         self.outbox.clear()
 
     def _lockstep_readers(self) -> bool:
-        """
-        Say whether the lockstep run may start: its per-step topics have their readers.
-
-        The loop waits for the first command, so holding it holds the run: a
-        recorder whose readers matched late would otherwise miss the first rows
-        (volatile topics keep nothing for a reader that comes later).
-        """
-        if not self.readers_ready:
-            f = self.pm.flat
-            have = (self.cmd_pub.get_subscription_count(),
-                    self.state_pub.get_subscription_count())
-            need = (f['lockstep_command_subscribers'], f['lockstep_state_subscribers'])
-            self.readers_ready = have[0] >= need[0] and have[1] >= need[1]
-            if not self.readers_ready:
-                self.get_logger().info(
-                    f'lockstep: first command held for the readers (have, need): '
-                    f'{self.cmd_pub.topic_name} {have[0]}/{need[0]}, '
-                    f'{self.state_pub.topic_name} {have[1]}/{need[1]}',
-                    throttle_duration_sec=2.0)
-        return self.readers_ready
+        """Say whether the lockstep run may start: its per-step topics have their readers."""
+        gate = self.reader_gate
+        if gate.check(lambda: (self.cmd_pub.get_subscription_count(),
+                               self.state_pub.get_subscription_count())):
+            return True
+        self.get_logger().info(
+            f'lockstep: first command held for the readers (have, need): '
+            f'{self.cmd_pub.topic_name} {gate.have[0]}/{gate.need[0]}, '
+            f'{self.state_pub.topic_name} {gate.have[1]}/{gate.need[1]}',
+            throttle_duration_sec=2.0)
+        return False
 
     def publish_stop(self, status: int, detail: str = '') -> None:
         """Publish a stop command and its controller_state (status ``status``)."""
@@ -812,96 +540,34 @@ class SmcController(Node):
 
     def _tick(self) -> None:
         """Step on the latest odometry and reference, or a stop (timer tick or odom arrival)."""
-        if self.raw_taker is not None and self.raw_taker.pending:
-            self.raw_taker.deliver()   # trajectories and plans taken by its thread
-        if self._ready:
-            self._apply_ready()
-        self.last_tick_wall = time.monotonic()
-        now = now_ns(self.get_clock())
-        step = self.loop.tick(now, self.last_tick_wall)
+        self._take_inputs()
+        wall = self.watchdog_timing.ticked()
+        step = self.loop.tick(now_ns(self.get_clock()), wall)
         self._emit([step])
         self._drain_log()
 
     def _watchdog(self) -> None:
         """
-        Steady-clock check while no control step runs.
+        Steady-clock check while no control step runs (ros/watchdog.py).
 
-        On sim time the control timer stands still without /clock (before the
-        robot starts, or when it died); with ``trigger: odom`` no step runs
-        while no odometry comes. The status (waiting, stale) and a stop are
-        then published from here: a new status at the first check that sees it
-        (within ``max(dt, _WAIT_PERIOD / 2)`` of it), an unchanged one again
-        every ``_WAIT_PERIOD`` of wall time.
+        On sim time the control timer stands still without /clock; with
+        ``trigger: odom`` no step runs while no odometry comes. The status
+        (waiting, stale) and a stop are then published from here.
         """
-        if self.raw_taker is not None and self.raw_taker.pending:
-            self.raw_taker.deliver()   # trajectories and plans taken by its thread
-        if self._ready:
-            self._apply_ready()
-        wall = time.monotonic()
-        if wall - self.last_tick_wall <= max(2.0 * self.dt, _WAIT_PERIOD):
+        self._take_inputs()
+        wall = self.watchdog_timing.idle()
+        if wall is None:
             return
         status, detail = self.loop.watchdog_status(wall)
-        if status == STATUS_TRACKING:
-            return
-        # a new status (odometry just went stale) is published at this tick; an unchanged
-        # one is repeated every _WAIT_PERIOD
-        if status == self.last_wait_status and wall - self.last_wait_state < _WAIT_PERIOD:
-            return
-        self.last_wait_state = wall
-        self.last_wait_status = status
-        self.publish_stop(status, detail)
+        if self.watchdog_timing.due(wall, status):
+            self.publish_stop(status, detail)
 
     def publish_diagnostics(self) -> None:
-        """Publish the loop's health on ``/diagnostics`` (status, input ages, error, rate)."""
+        """Publish the loop's health on ``/diagnostics`` (ros/controller_health.py)."""
         if self.diag_pub is None:
             return
-        wall = time.monotonic()
-        lp = self.loop
-        status, _detail = lp.safety_status(wall)
-        tracking = status == STATUS_TRACKING and self.tracking_since_stop
-        text = cv.STATUS_TEXT.get(status, str(status)) if not tracking else 'tracking'
-        if tracking and lp.not_following:   # cmd_vel: the robot does not follow (WARN)
-            text = 'robot not following'
-        if self.progress.failed:
-            text = cv.STATUS_TEXT[ifc.STATUS_NO_PROGRESS]
-        ages: dict[str, float | None] = {
-            'odom': None if lp.odom_fresh.last is None else wall - lp.odom_fresh.last}
-        if lp.cfg.reference_input == 'points':
-            ages['reference'] = (None if lp.ref_fresh.last is None
-                                 else wall - lp.ref_fresh.last)
-            if lp.finished:
-                ages.pop('reference')
-        elif not lp.trajs:
-            ages['trajectory'] = None
-        if lp.cfg.lockstep or lp.cfg.odom_timeout <= 0.0:
-            lim = dg.DiagnosticLimits(input_warn_age=1e6, input_error_age=1e6)
-        else:
-            to = lp.cfg.odom_timeout
-            lim = dg.DiagnosticLimits(input_warn_age=min(0.1, to), input_error_age=to)
-        rate = self.rate_meter.rate(wall) if tracking and not lp.cfg.lockstep else None
-        sat = (sum(self.saturated) / len(self.saturated)) if self.saturated else None
-        st = dg.loop_status(
-            f'{self.get_fully_qualified_name()}: control loop',
-            self.get_namespace().strip('/') or 'smc_tracker', text, ages,
-            tracking_error=self.last_error if tracking else None, saturation=sat,
-            rate=rate, nominal_rate=(1.0 / self.dt) if rate is not None else None, limits=lim,
-            extra={'steps': str(lp.steps), 'rejected': str(lp.rejected),
-                   'commands sent': str(self.commands_sent),
-                   **self._feedback_values(tracking),
-                   'goal reached': 'true' if self.goal.reached else 'false',
-                   'progress': 'none' if self.progress.failed else 'ok'})
+        st = self.health.status(self, self.wall())
         self.diag_pub.publish(dg.diagnostic_array(self.get_clock().now().to_msg(), [st]))
-
-    def _feedback_values(self, tracking: bool) -> dict[str, str]:
-        """Return the /diagnostics values of the last tracking step's feedback (none if idle)."""
-        fb = self.feedback
-        if fb is None or not tracking:
-            return {}
-        return {'cross-track error': f'{fb.cross_track:.4g} m',
-                'along-track error': f'{fb.along_track:.4g} m',
-                'heading error': f'{fb.heading_error:.4g} rad',
-                'remaining distance': f'{fb.remaining_distance:.4g} m',
-                'remaining time': f'{fb.remaining_time:.4g} s'}
 
     def destroy_node(self) -> None:
         """Stop the raw-take thread and destroy its subscriptions, then the node."""
@@ -919,10 +585,7 @@ class SmcController(Node):
         A controller that never sent a tracking command publishes nothing and
         logs nothing here (quiet when idle: the robot was never moved by it).
         """
-        if not self.tracked:
-            return
-        self.stops_sent = 0          # a final stop is sent even by an idle controller
-        for _ in range(max(1, self.stop_repeats)):   # stop_repeats 0: the state only
+        for _ in range(self.gate.final_stops()):   # stop_repeats 0: the state only
             self.publish_stop(cv.STATUS_SHUTDOWN, ': final stop')
 
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Any
+from typing import Any, Callable
 
 from rclpy.clock import Clock
 from rclpy.qos import DurabilityPolicy
@@ -44,16 +44,19 @@ class ReaderCheck:
     publisher (a ``qos_overrides`` durability) keeps every publication. The
     matched count is asked again after ``period`` [s] of wall time, so a reader
     that matched is served from at most ``period`` after its match, as if its
-    discovery had taken that much longer.
+    discovery had taken that much longer. The time is read from ``clock``
+    [s] (``time.monotonic`` by default).
     """
 
-    def __init__(self, pub: Any, period: float = READER_CHECK_PERIOD) -> None:
+    def __init__(self, pub: Any, period: float = READER_CHECK_PERIOD,
+                 clock: Callable[[], float] = time.monotonic) -> None:
         """Check ``pub`` (an rclpy Publisher); ``period`` [s] > 0 between two counts."""
         if not period > 0.0:
             msg = f'ReaderCheck period must be > 0 s, got {period!r}'
             raise ValueError(msg)
         self.pub = pub
         self.period = period
+        self.clock = clock
         self.always = pub.qos_profile.durability != DurabilityPolicy.VOLATILE
         self.value = False
         self.next_check = -math.inf   # [s] monotonic
@@ -62,7 +65,7 @@ class ReaderCheck:
         """Return whether a message published now can reach a reader."""
         if self.always:
             return True
-        now = time.monotonic()
+        now = self.clock()
         if now >= self.next_check:
             self.value = self.pub.get_subscription_count() > 0
             self.next_check = now + self.period

@@ -120,10 +120,9 @@ class ManagedSmcController(SmcController, LifecycleNode):
         self.outbox.clear()
         now = max(0, self.get_clock().now().nanoseconds)
         self.cmd_pub.publish(self.stop_command(now))
-        self.commands_sent += 1
+        self.gate.sent += 1
         self.loop.catching_up = True   # tracking resumes within the catch-up bound
-        self.stops_sent = self.stop_repeats              # silent until tracking resumes
-        self.tracking_since_stop = False
+        self.gate.silence()            # silent until tracking resumes
         self.last_command = None
 
 

@@ -106,7 +106,8 @@ def wait_for_acks(nodes: Sequence[Node], budget: float | None = None) -> bool:
 def drain(executor: Executor, taken: Callable[[], int], quiet: float = DRAIN_QUIET,
           most: float = DRAIN_MAX, ok: Callable[[], bool] = rclpy.ok,
           sources: Callable[[], bool] = lambda: True,
-          most_no_source: float = DRAIN_MAX_NO_SOURCE) -> None:
+          most_no_source: float = DRAIN_MAX_NO_SOURCE,
+          clock: Callable[[], float] = time.monotonic) -> None:
     """
     Spin until no message was taken for ``quiet`` [s] (at most ``most`` [s] in all).
 
@@ -118,13 +119,14 @@ def drain(executor: Executor, taken: Callable[[], int], quiet: float = DRAIN_QUI
     ``sources()`` says whether any publisher is still matched: once none is,
     nothing new can come, and the backlog is taken whole, to quiet (at most
     ``most_no_source`` [s]); a starved recorder takes longer than ``most``.
+    Every time is read from ``clock`` [s].
     """
-    start = last_change = time.monotonic()
+    start = last_change = clock()
     last = taken()
     gone = False   # no publisher left: asked once, at the limit (publishers do not come back)
     while ok():
         executor.spin_once(timeout_sec=0.01)
-        now = time.monotonic()
+        now = clock()
         n = taken()
         if n != last:
             last, last_change = n, now

@@ -19,17 +19,30 @@ transient). A new trajectory starts at scale 1 (the limit then applies to it).
 from __future__ import annotations
 
 import bisect
-from typing import Sequence
+from typing import Any, Sequence
 
 from smc_tracker.core.references import Reference
 
-__all__ = ['TimeWarp', 'peak_speed']
+__all__ = ['TimeWarp', 'limit_scale', 'peak_speed']
 
 
 def peak_speed(times: Sequence[float], speeds: Sequence[float], tau: float) -> float:
     """Return the largest |v| [m/s] of the points at or after ``tau`` (and the one before)."""
     i = max(0, bisect.bisect_right(times, tau) - 1)
     return max((abs(v) for v in speeds[i:]), default=0.0)
+
+
+def limit_scale(limit: float, points: Sequence[Any], warp: 'TimeWarp',
+                t: float) -> tuple[float, float]:
+    """
+    Return (scale, peak |v| [m/s]) of a trajectory's ``points`` from clock time ``t`` [s] on.
+
+    The scale is ``min(1, limit / peak)`` (1 without a limit: ``limit`` <= 0),
+    the peak taken from the trajectory time ``warp`` maps ``t`` to.
+    """
+    tau = warp.tau(t)[0]
+    peak = peak_speed([p.t for p in points], [p.v for p in points], tau)
+    return (1.0 if limit <= 0.0 or peak <= limit else limit / peak), peak
 
 
 class TimeWarp:
