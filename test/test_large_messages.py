@@ -27,8 +27,8 @@ from ros_helpers import (claim_domain, CONFIG, start_node, stop_node, TestGraph,
                          wait_for_controller)
 from smc_tracker.core.references import Circle, condition2
 from smc_tracker.core.trajectory import from_reference
-from smc_tracker.ros import trajectory_intake
 from smc_tracker.ros import conversions as cv
+from smc_tracker.ros import trajectory_intake
 from smc_tracker.ros.controller_node import SmcController
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory
