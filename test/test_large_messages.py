@@ -427,11 +427,11 @@ def test_a_large_active_trajectory_is_published_off_the_control_thread(
     node._jobs.join()
     node._wires.clear()   # as a plan's: no received bytes to announce again
     monkeypatch.setattr(cv, 'trajectory_to_msg', held)
-    sent = node.commands_sent
+    sent = node.gate.sent
     for _ in range(5):   # the first step starts it; the worker is held meanwhile
         odom()
     assert node.loop.seq == 1 and node.tracked_traj is not None
-    assert node.commands_sent == sent + 5 and node.steps >= 5
+    assert node.gate.sent == sent + 5 and node.steps >= 5
     assert built == ['trajectory_worker'] and not release.is_set()
     release.set()
     node._jobs.join()

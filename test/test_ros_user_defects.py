@@ -245,9 +245,9 @@ def test_idle_controller_exits_without_command_or_warning(ctx: rclpy.Context) ->
         assert sent == [] and states == []
         assert [ln for ln in log.lines if ln[0] in ('warning', 'error')] == []
         # once it has tracked, the final stop is sent (stop_repeats times)
-        node.tracked = True
+        node.gate.tracked = True
         node.on_shutdown()
-        assert len(sent) == node.stop_repeats == 3
+        assert len(sent) == node.gate.stop_repeats == 3
         assert all(isinstance(m, Float64MultiArray) for m in sent)
     finally:
         node.destroy_node()

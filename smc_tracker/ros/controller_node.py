@@ -211,7 +211,7 @@ class SmcController(Node):
             'commands')
         rq.unused_overrides(self)
 
-    # the output policy's state under the node's names (tests, benches, the managed node) ----
+    # the loop's counts under the node's names (tests, benches) ------------------------------
     @property
     def steps(self) -> int:
         """Control steps computed so far."""
@@ -221,25 +221,6 @@ class SmcController(Node):
     def rejected(self) -> int:
         """Input messages rejected so far."""
         return self.loop.rejected
-
-    @property
-    def stop_repeats(self) -> int:
-        """Zero commands a stop publishes (``stop_repeats``)."""
-        return self.gate.stop_repeats
-
-    @property
-    def commands_sent(self) -> int:
-        """Commands published so far."""
-        return self.gate.sent
-
-    @property
-    def tracked(self) -> bool:
-        """Whether a tracking command was ever published."""
-        return self.gate.tracked
-
-    @tracked.setter
-    def tracked(self, value: bool) -> None:
-        self.gate.tracked = value
 
     def _on_params(self, prm: ControllerParams) -> None:
         if hasattr(self, 'loop'):
