@@ -266,3 +266,29 @@ def test_params_for_a_measured_period_equal_the_validated_ones() -> None:
         fast = loop._params_for(period)
         assert fast == loop.prm.with_(dt=period) and fast.dt == period
     assert loop.prm.dt == 0.01   # the loop's own params are not touched
+
+
+def test_slow_odometry_is_warned_once_per_slow_spell_and_never_in_lockstep() -> None:
+    def spell(loop: ControllerLoop, t: int, period: int, n: int) -> int:
+        for _ in range(n):
+            assert loop.on_odometry(t, (0.0, 0.0, 0.0, 0.0, 0.0), 'odom', t / NS)
+            t += period
+        return t
+
+    def warned(loop: ControllerLoop) -> int:
+        return sum('odometry period' in text for _level, text in loop.log)
+
+    loop = _loop()
+    t = spell(loop, 0, 10_000_000, 20)                     # 100 Hz against dt 0.01 s
+    assert warned(loop) == 0
+    t = spell(loop, t, 20_000_000, 20)                     # 2 dt exactly: not beyond it
+    assert warned(loop) == 0
+    t = spell(loop, t, 200_000_000, 30)                    # 5 Hz: one warning
+    assert warned(loop) == 1
+    assert 'odometry period 0.2 s (median of the last 8) is more than 2 x dt' in loop.log[-1][1]
+    t = spell(loop, t, 10_000_000, 20)                     # back, then slow again: one more
+    spell(loop, t, 200_000_000, 30)
+    assert warned(loop) == 2
+    lockstep = _loop(lockstep=True)
+    spell(lockstep, 0, 200_000_000, 30)
+    assert warned(lockstep) == 0
