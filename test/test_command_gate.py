@@ -217,6 +217,7 @@ def test_the_policy_modules_import_no_ros() -> None:
         'import smc_tracker.ros.command_gate, smc_tracker.ros.watchdog\n'
         'import smc_tracker.ros.controller_loop, smc_tracker.ros.loop_reference\n'
         'import smc_tracker.ros.bag_topics, smc_tracker.ros.speed_limit\n'
+        'import smc_tracker.ros.topic_watch\n'
         "print('imported', flush=True)\n"
         'import rclpy\n')
     root = Path(__file__).resolve().parents[1]

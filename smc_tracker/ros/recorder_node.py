@@ -14,8 +14,8 @@ Nothing received is dropped: every message a callback receives is written;
 counts received / written (and messages the middleware reports lost) are
 logged at close, per topic, and kept in the bag's ``custom_data``.
 
-Types and QoS from the graph: each topic is subscribed with its configured
-type (``types``, else the package default) and, as soon as the graph shows
+Types and QoS from the graph (``ros/topic_watch.py``): each topic is subscribed
+with its configured type (``types``, else the package default) and, as soon as the graph shows
 its publishers (checked every 0.25 s), with the type they publish if that
 differs (one warning; the unused subscription is destroyed, so the graph
 keeps one type per topic). A topic with no publisher after
@@ -37,7 +37,6 @@ is closed after the loop).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from datetime import datetime
 from functools import partial
 import os
@@ -54,8 +53,9 @@ from smc_tracker.params.schema import SCHEMAS, validate_flat
 from smc_tracker.ros import qos as qos_helper
 from smc_tracker.ros.bag_sink import bag_qos_from_profile, BagSink, ros_distro
 from smc_tracker.ros.bag_topics import DEFAULT_TOPICS, parse_qos, topic_specs, TopicSpec
-from smc_tracker.ros.node_main import run_node
+from smc_tracker.ros.node_main import log_lines, run_node
 from smc_tracker.ros.params import check_overrides, descriptor, StartupError
+from smc_tracker.ros.topic_watch import TopicState
 
 __all__ = ['DEFAULT_TOPICS', 'TopicSpec', 'BagSink', 'RecorderNode', 'parse_qos', 'main',
            'ros_distro', 'bag_qos_from_profile']
@@ -71,20 +71,6 @@ def _default_bag_path() -> str:
 
 
 _GRAPH_PERIOD = 0.25  # [s] how often the graph is read for the topics' publishers
-
-
-@dataclass
-class _Topic:
-    """State of one recorded topic."""
-
-    spec: TopicSpec
-    name: str                 # resolved
-    msgtype: str              # type of the current subscription
-    sub: Any = None
-    pending: str = ''         # type to subscribe with at the next graph check
-    publishers_seen: bool = False
-    warned_no_publisher: bool = False
-    warned_types: frozenset[str] = frozenset()
 
 
 class RecorderNode(Node):
@@ -113,10 +99,11 @@ class RecorderNode(Node):
         self.sink = BagSink(Path(bag_path), gp('storage').value, self.specs, self.resolved)
         self._depth = int(gp('queue_depth').value)
         self._no_pub_after = float(gp('no_publisher_warning').value)
-        self._t0 = time.monotonic()
-        self.topics: dict[str, _Topic] = {}
+        self.steady = time.monotonic   # [s]: the no-publisher warning's time
+        self._t0 = self.steady()
+        self.topics: dict[str, TopicState] = {}
         for spec, topic in zip(self.specs, self.resolved):
-            st = _Topic(spec, topic, spec.msgtype)
+            st = TopicState(spec, topic, spec.msgtype)
             self.topics[topic] = st
             self._subscribe(st, spec.msgtype)
         qos_helper.unused_overrides(self)
@@ -131,7 +118,7 @@ class RecorderNode(Node):
             f'recording {len(self.resolved)} topics to {self.sink.path} '
             f'({self.sink.storage}, ros_distro {self.sink.distro}): {", ".join(self.resolved)}')
 
-    def _subscribe(self, st: _Topic, msgtype: str) -> None:
+    def _subscribe(self, st: TopicState, msgtype: str) -> None:
         """
         Subscribe ``st`` with ``msgtype``.
 
@@ -166,26 +153,10 @@ class RecorderNode(Node):
                     self.get_logger().debug(f'{st.name}: subscribing again later: {exc}')
                     continue
             infos = self.get_publishers_info_by_topic(st.name)
-            if not infos:
-                if (not st.publishers_seen and not st.warned_no_publisher
-                        and self._no_pub_after > 0.0
-                        and time.monotonic() - self._t0 >= self._no_pub_after):
-                    st.warned_no_publisher = True
-                    self.get_logger().warning(
-                        f'{st.name}: no publisher after {self._no_pub_after:g} s; nothing '
-                        f'is recorded on it until one appears (subscribed as {st.msgtype})')
-                continue
-            if st.warned_no_publisher and not st.publishers_seen:
-                self.get_logger().info(f'{st.name}: a publisher appeared; recording it')
-            st.publishers_seen = True
-            types = [i.topic_type for i in infos]
-            if st.msgtype not in types:
-                want = max(set(types), key=types.count)
-                if frozenset(types) != st.warned_types:
-                    st.warned_types = frozenset(types)
-                    self.get_logger().warning(
-                        f'{st.name}: published as {", ".join(sorted(set(types)))}, not '
-                        f'{st.msgtype} (configured): recording it as {want}')
+            want = st.on_graph([i.topic_type for i in infos], self.steady() - self._t0,
+                               self._no_pub_after)   # ros/topic_watch.py
+            log_lines(self.get_logger(), st.log)
+            if want is not None:
                 try:
                     self.sink.check_type(want, st.name)
                     _message_class(want)
@@ -196,15 +167,10 @@ class RecorderNode(Node):
                     self.destroy_subscription(st.sub)
                     st.sub = None
                 st.pending = want
-                continue
-            elif len(set(types)) > 1 and frozenset(types) != st.warned_types:
-                st.warned_types = frozenset(types)
-                self.get_logger().warning(
-                    f'{st.name}: published with several types ({", ".join(sorted(set(types)))})'
-                    f'; recording {st.msgtype} only')
-            self._update_route(st, infos)
+            elif infos:
+                self._update_route(st, infos)
 
-    def _update_route(self, st: _Topic, infos: Sequence[Any]) -> None:
+    def _update_route(self, st: TopicState, infos: Sequence[Any]) -> None:
         """Offered QoS and type hash of the publishers of ``st``'s type, for its connection."""
         mine = [i for i in infos if i.topic_type == st.msgtype]
         if not mine:
