@@ -145,7 +145,7 @@ def recorder_overrides(recorder_cfg: Mapping[str, Any], cmd_vel_type: str, outpu
     over: dict[str, dict[str, Any]] = {'bag_recorder': {}, 'smc_controller': {}}
     rec = over['bag_recorder']
     if not {'topics', 'types', 'qos'} & set(recorder_cfg):
-        from smc_tracker.ros.recorder_node import DEFAULT_TOPICS, PACKAGE_TOPICS
+        from smc_tracker.ros.bag_topics import DEFAULT_TOPICS, PACKAGE_TOPICS
         topics = {**DEFAULT_TOPICS, **{n: PACKAGE_TOPICS[n] for n in RUN_RECORDED}}
         if robot == 'physical':
             from smc_tracker.ros.physical_robot_node import GROUND_TRUTH
