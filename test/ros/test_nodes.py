@@ -207,7 +207,8 @@ def test_torque_mode_closes_the_loop_and_parameters_change_at_run_time(ros_domai
         bad += g.set_parameters('smc_controller', [Parameter('k1', value=-1.0)])
         bad += g.set_parameters('smc_controller', [Parameter('law', value='bogus')])
         bad += g.set_parameters('smc_controller', [Parameter('dt', value=0.02)])
-        g.spin_for(1.0)
+        # rows counted, not time: 15 s of Condition 2 (the checks below read 1500 rows)
+        wait_for(lambda: len(_tracking(states)) >= 1500, 120.0, g.spin_once)
         now = g.get_parameters('smc_controller', ['law', 'k1', 'p', 'dt'])
         return {'ok': ok, 'bad': bad, 'now': now, 'n_before': n_before}
 
