@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from typing import Sequence
 
 from smc_tracker import interface as ifc
+from smc_tracker.errors import BadConfigError
 from smc_tracker.params.schema import RECORDED_TOPICS
 
 __all__ = ['DEFAULT_TOPICS', 'DURABILITIES', 'PACKAGE_TOPICS', 'RELIABILITIES', 'TopicSpec',
@@ -50,23 +51,23 @@ def parse_qos(text: str, field: str = 'qos') -> tuple[str, str, int]:
     parts = [p.strip().lower() for p in text.split(',') if p.strip()]
     if not parts or len(parts) > 3:
         msg = f"{field}: expected 'reliability[,durability[,depth]]', got {text!r}"
-        raise ValueError(msg)
+        raise BadConfigError(msg)
     rel = parts[0]
     dur = parts[1] if len(parts) > 1 else 'volatile'
     if rel not in RELIABILITIES:
         msg = f'{field}: reliability must be one of {sorted(RELIABILITIES)}, got {rel!r}'
-        raise ValueError(msg)
+        raise BadConfigError(msg)
     if dur not in DURABILITIES:
         msg = f'{field}: durability must be one of {sorted(DURABILITIES)}, got {dur!r}'
-        raise ValueError(msg)
+        raise BadConfigError(msg)
     try:
         depth = int(parts[2]) if len(parts) > 2 else 10
     except ValueError:
         msg = f'{field}: depth must be an integer, got {parts[2]!r}'
-        raise ValueError(msg) from None
+        raise BadConfigError(msg) from None
     if depth < 1:
         msg = f'{field}: depth must be >= 1, got {depth}'
-        raise ValueError(msg)
+        raise BadConfigError(msg)
     return rel, dur, depth
 
 
@@ -75,25 +76,25 @@ def topic_specs(topics: Sequence[str], types: Sequence[str],
     """Topic specs from the parameter lists; empty entries take the package's (PACKAGE_TOPICS)."""
     if len(types) not in (0, len(topics)):
         msg = f'types: must be empty or have one entry per topic ({len(topics)}), got {len(types)}'
-        raise ValueError(msg)
+        raise BadConfigError(msg)
     if len(qos) not in (0, len(topics)):
         msg = f'qos: must be empty or have one entry per topic ({len(topics)}), got {len(qos)}'
-        raise ValueError(msg)
+        raise BadConfigError(msg)
     specs: list[TopicSpec] = []
     seen: set[str] = set()
     for i, name in enumerate(topics):
         if not name:
             msg = f'topics[{i}]: empty topic name'
-            raise ValueError(msg)
+            raise BadConfigError(msg)
         if name in seen:
             msg = f'topics[{i}]: {name!r} listed twice'
-            raise ValueError(msg)
+            raise BadConfigError(msg)
         seen.add(name)
         default = PACKAGE_TOPICS.get(name)
         msgtype = types[i] if types and types[i] else (default[0] if default else '')
         if not msgtype:
             msg = f'types[{i}]: no message type for topic {name!r} (not a package topic)'
-            raise ValueError(msg)
+            raise BadConfigError(msg)
         qtext = qos[i] if qos and qos[i] else (default[1] if default else 'reliable')
         rel, dur, depth = parse_qos(qtext, f'qos[{i}]')
         specs.append(TopicSpec(name, msgtype, rel, dur, depth))

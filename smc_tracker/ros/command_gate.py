@@ -18,6 +18,8 @@ from __future__ import annotations
 
 from typing import Callable
 
+from smc_tracker.errors import BadConfigError
+
 __all__ = ['CommandGate', 'ReaderGate']
 
 AT_END = ('hold', 'stop')
@@ -31,7 +33,7 @@ class CommandGate:
         if isinstance(stop_repeats, bool) or not isinstance(stop_repeats, int) \
                 or stop_repeats < 0:
             msg = f'stop_repeats must be an integer >= 0, got {stop_repeats!r}'
-            raise ValueError(msg)
+            raise BadConfigError(msg)
         self.stop_repeats = stop_repeats
         self.topic = topic
         self.stops_sent = stop_repeats   # idle: no command until it tracks
@@ -70,7 +72,7 @@ class CommandGate:
         """
         if at_end not in AT_END:
             msg = f'at_end must be one of {AT_END}, got {at_end!r}'
-            raise ValueError(msg)
+            raise BadConfigError(msg)
         return held and over and not lockstep and at_end == 'stop'
 
     def silence(self) -> None:
@@ -107,7 +109,7 @@ class ReaderGate:
                             ('lockstep_state_subscribers', state)):
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
                 msg = f'{name} must be an integer >= 0, got {value!r}'
-                raise ValueError(msg)
+                raise BadConfigError(msg)
         self.need = (command, state)
         self.have = (0, 0)
         self.open = False

@@ -30,6 +30,7 @@ from typing import Iterable, Mapping
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from smc_tracker.errors import BadConfigError
 
 __all__ = ['OK', 'WARN', 'ERROR', 'STALE', 'LEVEL_NAMES', 'DiagnosticLimits', 'RateMeter',
            'loop_status', 'diagnostic_array']
@@ -63,24 +64,24 @@ class DiagnosticLimits:
             val = getattr(self, name)
             if not (math.isfinite(val) and val > 0.0):
                 msg = f'DiagnosticLimits.{name} must be finite and > 0, got {val!r}'
-                raise ValueError(msg)
+                raise BadConfigError(msg)
         if self.input_error_age < self.input_warn_age:
             msg = (f'DiagnosticLimits.input_error_age ({self.input_error_age!r}) must be >= '
                    f'input_warn_age ({self.input_warn_age!r})')
-            raise ValueError(msg)
+            raise BadConfigError(msg)
         if self.tracking_error < self.tracking_warn:
             msg = (f'DiagnosticLimits.tracking_error ({self.tracking_error!r}) must be >= '
                    f'tracking_warn ({self.tracking_warn!r})')
-            raise ValueError(msg)
+            raise BadConfigError(msg)
         for name in ('saturation_warn', 'rate_warn', 'rate_error'):
             val = getattr(self, name)
             if not 0.0 <= val <= 1.0:
                 msg = f'DiagnosticLimits.{name} must be in [0, 1], got {val!r}'
-                raise ValueError(msg)
+                raise BadConfigError(msg)
         if self.rate_error > self.rate_warn:
             msg = (f'DiagnosticLimits.rate_error ({self.rate_error!r}) must be <= rate_warn '
                    f'({self.rate_warn!r})')
-            raise ValueError(msg)
+            raise BadConfigError(msg)
 
 
 class RateMeter:
@@ -90,7 +91,7 @@ class RateMeter:
         """Measure over ``window`` [s] (> 0)."""
         if not (math.isfinite(window) and window > 0.0):
             msg = f'RateMeter window must be finite and > 0 [s], got {window!r}'
-            raise ValueError(msg)
+            raise BadConfigError(msg)
         self.window = float(window)
         self._times: deque[float] = deque()
         self._first: float | None = None

@@ -24,6 +24,7 @@ from typing import Sequence
 from smc_tracker.core.controllers import Command
 from smc_tracker.core.model import quat_to_yaw, yaw_to_quat
 from smc_tracker.core.references import Reference
+from smc_tracker.errors import InputError
 from smc_tracker.interface import (BRAKE_LABEL, CONTROLLER_STATE_FIELDS, CONTROLLER_STATE_LABEL,
                                    NS)
 from smc_tracker.ros import safety
@@ -210,7 +211,7 @@ def with_header_stamp_cdr(raw: bytes, stamp_ns: int) -> bytes:
     """
     if raw[:2] != _CDR_LE[:2] or len(raw) < 12:
         msg = 'not a little-endian CDR message that starts with a Header'
-        raise ValueError(msg)
+        raise InputError(msg)
     sec, nsec = divmod(int(stamp_ns), NS)
     return raw[:4] + _II.pack(sec, nsec) + raw[12:]
 
@@ -276,7 +277,7 @@ def parse_torques(raw: bytes, joint_order: Sequence[str] = ('right', 'left')
     labels, data = parsed
     if len(data) != 2:
         msg_ = f'wheel_torques must hold 2 values, got {len(data)}'
-        raise ValueError(msg_)
+        raise InputError(msg_)
     by = dict(zip(joint_order, (float(data[0]), float(data[1]))))
     return ((by['right'], by['left']), stamp_of_labels(labels),
             any(lb == BRAKE_LABEL for lb in labels))

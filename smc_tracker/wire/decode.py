@@ -143,7 +143,7 @@ def msg_to_reference(msg: Any) -> tuple[int, Reference]:
     ref = point_to_reference(msg.points[0], stamp) if len(msg.points) else None
     if ref is None:
         text = 'reference message needs one point with one transform'
-        raise ValueError(text)
+        raise InputError(text)
     return stamp, ref
 
 
@@ -203,7 +203,7 @@ def msg_to_torques(msg: Any, joint_order: Sequence[str] = ('right', 'left')
     """``Float64MultiArray`` in ``joint_order`` -> (tau_R, tau_L) [N m]."""
     if len(msg.data) != 2:
         text = f'wheel_torques must hold 2 values, got {len(msg.data)}'
-        raise ValueError(text)
+        raise InputError(text)
     by = dict(zip(joint_order, (float(msg.data[0]), float(msg.data[1]))))
     return by['right'], by['left']
 
@@ -250,9 +250,9 @@ def controller_state_from_msg(msg: Any) -> dict[str, float]:
     """``controller_state`` -> {field: value}, using the labels the message carries."""
     if not len(msg.layout.dim):
         text = 'controller_state needs layout.dim[0].label with the field names'
-        raise ValueError(text)
+        raise InputError(text)
     names = msg.layout.dim[0].label.split(',')
     if len(names) != len(msg.data):
         text = f'controller_state has {len(names)} labels but {len(msg.data)} values'
-        raise ValueError(text)
+        raise InputError(text)
     return dict(zip(names, (float(v) for v in msg.data)))

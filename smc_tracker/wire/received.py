@@ -57,6 +57,6 @@ def torques_from_cdr(raw: bytes, joint_order: Sequence[str] = ('right', 'left')
         msg = deserialize_message(raw, Float64MultiArray)
     except Exception as exc:  # noqa: BLE001 (any failure of the C conversion)
         text = f'wheel_torques does not deserialize: {exc}'
-        raise ValueError(text) from None
+        raise InputError(text) from None
     return (decode.msg_to_torques(msg, joint_order), decode.command_stamp(msg),
             decode.command_brake(msg))
