@@ -200,9 +200,9 @@ def test_cmd_vel_mode_closes_the_loop(cmd_type: str, ros_domain: int) -> None:
 @pytest.mark.load_tolerant   # lockstep: the same run under any load
 def test_torque_mode_closes_the_loop_and_parameters_change_at_run_time(ros_domain: int) -> None:
     def during(g: TestGraph, states: list) -> dict:
+        n_before = len(_tracking(states))   # rows heard before the change was asked
         ok = g.set_parameters('smc_controller', [Parameter('law', value='sign'),
                                                  Parameter('k1', value=6.0)])
-        n_before = len(_tracking(states))
         bad = g.set_parameters('smc_controller', [Parameter('p', value=1.0)])
         bad += g.set_parameters('smc_controller', [Parameter('k1', value=-1.0)])
         bad += g.set_parameters('smc_controller', [Parameter('law', value='bogus')])
