@@ -27,10 +27,8 @@ from __future__ import annotations
 
 import argparse
 import re
-import signal
 import sys
 import time
-from types import FrameType
 from typing import Any, Callable, Sequence
 
 __all__ = ['NODE_CLASSES', 'parse_args', 'namespaces_of', 'Fleet', 'main']
@@ -95,16 +93,6 @@ def _factory(name: str) -> Callable[..., Any]:
     import importlib
     module, cls = NODE_CLASSES[name].split(':')
     return getattr(importlib.import_module(module), cls)
-
-
-class _StopRequest:
-    """SIGINT / SIGTERM handler that only sets a flag (as ``node_main``)."""
-
-    def __init__(self) -> None:
-        self.requested = False
-
-    def __call__(self, signum: int, frame: FrameType | None) -> None:
-        self.requested = True
 
 
 class Fleet:
@@ -179,21 +167,8 @@ class Fleet:
 
     def shutdown(self) -> None:
         """Run every node's ``on_shutdown`` (final stops), wait for the acks, destroy them."""
-        for node in self.nodes:
-            hook = getattr(node, 'on_shutdown', None)
-            if hook is not None:
-                try:
-                    hook()
-                except Exception as exc:  # noqa: BLE001 (report, still exit cleanly)
-                    print(f'[fleet] {node.get_fully_qualified_name()}: shutdown hook failed: '
-                          f'{exc}', file=sys.stderr, flush=True)
-        import rclpy
-        from smc_tracker.ros.node_main import wait_for_acks
-        if rclpy.ok():   # what the nodes published reaches its readers before they go
-            wait_for_acks(self.nodes)
-        for node in self.nodes:
-            self.executor.remove_node(node)
-            node.destroy_node()
+        from smc_tracker.ros.node_main import close_nodes
+        close_nodes(self.nodes, 'fleet', self.executor)
         self.nodes.clear()
 
 
@@ -204,11 +179,16 @@ def main(args: list[str] | None = None) -> int:
 
 
 def run(argv: Sequence[str]) -> int:
-    """Run the fleet on ``argv`` (program name first, as ``sys.argv``); return the exit code."""
+    """
+    Run the fleet on ``argv`` (program name first, as ``sys.argv``); return the exit code.
+
+    Started, stopped and closed as one node is
+    (:func:`smc_tracker.ros.node_main.run_process`): every node of the fleet
+    is closed at exit.
+    """
     import rclpy
-    from rclpy.signals import SignalHandlerOptions
     from rclpy.utilities import remove_ros_args
-    from smc_tracker.ros.params import set_process_args, StartupError
+    from smc_tracker.ros.node_main import Process, run_process
     argv = list(argv)
     try:
         opts = parse_args(remove_ros_args(argv)[1:])
@@ -221,44 +201,26 @@ def run(argv: Sequence[str]) -> int:
         print('[fleet] error: -r __ns:= / __node:= would rename every node of the fleet; '
               'use --namespaces', file=sys.stderr, flush=True)
         return 2
-    set_process_args(argv)
-    try:
-        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    except RuntimeError as exc:   # a malformed --params-file or bad --ros-args
-        print(f'[fleet] error: cannot start: {exc}', file=sys.stderr, flush=True)
-        return 2
-    stop = _StopRequest()
-    signal.signal(signal.SIGINT, stop)
-    signal.signal(signal.SIGTERM, stop)
-    fleet: Fleet | None = None
-    code = 0
-    try:
+
+    def serve(process: Process) -> None:
         fleet = Fleet(namespaces, nodes, start_timeout=opts.start_timeout)
+        process.nodes = fleet.nodes            # the robots join this list once created
+        process.executor = fleet.executor
         fleet.nodes[0].get_logger().info(
             f'fleet: {len(namespaces)} robots ({", ".join(namespaces)}), nodes '
             f'{", ".join(nodes)}, one EventsExecutor')
         # rclpy.ok() (a lock and a C call) at most every _WAIT, not after every event: at
         # 16 robots there are about 10,000 events a second, and it took 8 % of the thread
         next_check = 0.0
-        while not stop.requested:
+        while not process.stop.requested:
             fleet.spin_once()
             now = time.monotonic()
             if now >= next_check:
                 if not rclpy.ok():
                     break
                 next_check = now + _WAIT
-    except StartupError as exc:
-        print(f'[fleet] error: {exc}', file=sys.stderr, flush=True)
-        code = 2
-    except KeyboardInterrupt:
-        pass
-    finally:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
-        if fleet is not None and rclpy.ok():
-            fleet.shutdown()
-        rclpy.try_shutdown()
-    return code
+
+    return run_process('fleet', argv, serve)
 
 
 if __name__ == '__main__':

@@ -1,4 +1,11 @@
-"""The Jazzy ``main()`` pattern shared by the nodes."""
+"""
+The Jazzy ``main()`` pattern shared by the nodes and the fleet: start, stop on a signal, exit.
+
+:func:`run_process` is a process's one start and exit protocol (rclpy
+initialised without its signal handlers, SIGINT / SIGTERM only set a flag,
+then every node's ``on_shutdown``, the readers' acknowledgements, the nodes
+destroyed); :func:`run_node` runs one node in it, ``ros/fleet.py`` many.
+"""
 
 from __future__ import annotations
 
@@ -16,24 +23,27 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from smc_tracker.ros.params import set_process_args, StartupError
 
-__all__ = ['ACK_WAIT', 'ACK_WAIT_LOCKSTEP', 'DRAIN_MAX', 'DRAIN_QUIET', 'ack_budget', 'drain',
-           'help_text', 'log_lines', 'run_node', 'wait_for_acks', 'wants_help']
+__all__ = ['ACK_WAIT', 'ACK_WAIT_LOCKSTEP', 'DRAIN_MAX', 'DRAIN_QUIET', 'Process', 'StopRequest',
+           'ack_budget', 'close_nodes', 'drain', 'help_text', 'log_lines', 'run_node',
+           'run_process', 'wait_for_acks', 'wants_help']
 
 
-class _StopRequest:
+class StopRequest:
     """
     SIGINT / SIGTERM handler that only sets a flag.
 
     Raising KeyboardInterrupt from the handler (as rclpy's default does) can
     land inside a C++ call of the executor (``take_message``) and surface as a
-    TypeError instead, which made a node exit with code 1 at shutdown. The spin
-    loop below checks the flag between short waits instead.
+    TypeError instead, which made a node exit with code 1 at shutdown. A
+    process's spin loop checks the flag between short waits instead.
     """
 
     def __init__(self) -> None:
+        """No stop requested yet."""
         self.requested = False
 
     def __call__(self, signum: int, frame: FrameType | None) -> None:
+        """Handle the signal ``signum``: request the stop."""
         self.requested = True
 
 
@@ -171,25 +181,55 @@ def help_text(name: str, summary: str = '') -> str:
     return '\n'.join(lines) + '\n'
 
 
-def run_node(factory: Callable[[], Node], name: str, args: Sequence[str] | None = None) -> int:
-    """
-    Init rclpy, build the node, spin it until Ctrl-C, SIGTERM or shutdown; return the exit code.
+class Process:
+    """A process's nodes from start to exit: its stop request, its nodes, their executor."""
 
+    def __init__(self) -> None:
+        """No stop requested, no node yet."""
+        self.stop = StopRequest()
+        self.nodes: list[Node] = []               # closed at exit, in this order
+        self.executor: Executor | None = None     # set: the nodes are removed from it at exit
+
+
+def close_nodes(nodes: Sequence[Node], name: str, executor: Executor | None = None) -> None:
+    """
+    Exit ``nodes``: each one's ``on_shutdown``, the readers' acknowledgements, destroyed.
+
+    While the context is valid every node's ``on_shutdown()`` (if it has one;
+    the controller publishes its final stop there) runs, a failure reported
+    under the process ``name``, and nothing published is lost by the exit: a
+    slow reader acknowledges it (:func:`wait_for_acks`). Then each node leaves
+    ``executor`` (if given) and is destroyed.
+    """
+    for node in nodes:
+        hook = getattr(node, 'on_shutdown', None)
+        if hook is not None and rclpy.ok():
+            try:
+                hook()
+            except Exception as exc:  # noqa: BLE001 (report, still exit cleanly)
+                print(f'[{name}] {node.get_fully_qualified_name()}: shutdown hook failed: '
+                      f'{exc}', file=sys.stderr, flush=True)
+    if rclpy.ok():
+        wait_for_acks(nodes)
+    for node in nodes:
+        if executor is not None:
+            executor.remove_node(node)
+        node.destroy_node()
+
+
+def run_process(name: str, args: Sequence[str] | None, serve: Callable[[Process], None]) -> int:
+    """
+    Init rclpy, ``serve`` the process until a stop, close its nodes; return the exit code.
+
+    ``serve`` creates the nodes (into the :class:`Process` it is given) and
+    spins them until ``process.stop.requested`` or ``rclpy.ok()`` fails.
     SIGINT and SIGTERM are handled alike: the spin loop ends while the context
-    is still valid, so a node's ``on_shutdown()`` (if it has one; the
-    controller publishes its final stop there) can still publish. A
+    is still valid, so :func:`close_nodes` can still publish. A
     :class:`StartupError` (invalid parameters) or a params file rcl cannot
     parse (malformed YAML) prints its message and gives exit code 2. The
     arguments are kept for :func:`smc_tracker.ros.params.check_overrides`
-    (which section of which ``--params-file`` gave a value). ``-h`` or
-    ``--help`` (outside ``--ros-args``) prints :func:`help_text` and returns 0.
+    (which section of which ``--params-file`` gave a value).
     """
-    argv = list(args) if args is not None else list(sys.argv)
-    if wants_help(argv):   # print and exit 0 without starting anything
-        doc = (getattr(factory, '__doc__', None) or '').strip().splitlines()
-        sys.stdout.write(help_text(name, doc[0] if doc else ''))
-        sys.stdout.flush()
-        return 0
     set_process_args(args)
     try:
         rclpy.init(args=list(args) if args is not None else None,
@@ -197,23 +237,12 @@ def run_node(factory: Callable[[], Node], name: str, args: Sequence[str] | None 
     except RuntimeError as exc:   # RCLError: a malformed --params-file or bad --ros-args
         print(f'[{name}] error: cannot start: {exc}', file=sys.stderr, flush=True)
         return 2
-    stop = _StopRequest()
-    signal.signal(signal.SIGINT, stop)
-    signal.signal(signal.SIGTERM, stop)
-    node: Node | None = None
+    process = Process()
+    signal.signal(signal.SIGINT, process.stop)
+    signal.signal(signal.SIGTERM, process.stop)
     code = 0
     try:
-        node = factory()
-        executor = EventsExecutor()
-        executor.add_node(node)
-        while not stop.requested and rclpy.ok():
-            executor.spin_once(timeout_sec=_WAIT)
-        # a node that must not lose what is already on its way (the recorder) takes the
-        # messages still queued before it stops
-        taken = getattr(node, 'messages_taken', None)
-        if taken is not None:
-            drain(executor, taken, sources=getattr(node, 'has_publishers', lambda: True))
-        executor.remove_node(node)
+        serve(process)
     except StartupError as exc:
         print(f'[{name}] error: {exc}', file=sys.stderr, flush=True)
         code = 2
@@ -223,15 +252,37 @@ def run_node(factory: Callable[[], Node], name: str, args: Sequence[str] | None 
         # a second signal during the final publication must not skip the clean-up
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
-        if node is not None:
-            hook = getattr(node, 'on_shutdown', None)
-            if hook is not None and rclpy.ok():
-                try:
-                    hook()
-                except Exception as exc:  # noqa: BLE001 (report, still exit cleanly)
-                    print(f'[{name}] shutdown hook failed: {exc}', file=sys.stderr, flush=True)
-            if rclpy.ok():   # nothing published may be lost by the exit: a slow reader acks
-                wait_for_acks([node])
-            node.destroy_node()
+        close_nodes(process.nodes, name, process.executor)
         rclpy.try_shutdown()
     return code
+
+
+def run_node(factory: Callable[[], Node], name: str, args: Sequence[str] | None = None) -> int:
+    """
+    Run the node ``factory`` builds in :func:`run_process` until a stop; return the exit code.
+
+    The node spins on an ``EventsExecutor``; a node that must not lose what
+    is already on its way (the recorder: ``messages_taken``) takes the
+    messages still queued before it stops (:func:`drain`). ``-h`` or
+    ``--help`` (outside ``--ros-args``) prints :func:`help_text` and returns 0.
+    """
+    argv = list(args) if args is not None else list(sys.argv)
+    if wants_help(argv):   # print and exit 0 without starting anything
+        doc = (getattr(factory, '__doc__', None) or '').strip().splitlines()
+        sys.stdout.write(help_text(name, doc[0] if doc else ''))
+        sys.stdout.flush()
+        return 0
+
+    def serve(process: Process) -> None:
+        node = factory()
+        process.nodes.append(node)
+        executor = EventsExecutor()
+        executor.add_node(node)
+        while not process.stop.requested and rclpy.ok():
+            executor.spin_once(timeout_sec=_WAIT)
+        taken = getattr(node, 'messages_taken', None)
+        if taken is not None:
+            drain(executor, taken, sources=getattr(node, 'has_publishers', lambda: True))
+        executor.remove_node(node)
+
+    return run_process(name, args, serve)
