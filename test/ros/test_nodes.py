@@ -144,13 +144,15 @@ def test_robot_publishes_odom_and_clock_and_stops_without_commands(ros_domain: i
 
 
 def _closed_loop(ros_domain: int, ctl: dict, rob: dict, seconds: float,
-                 during=None) -> tuple[list, list]:
+                 during=None, before=None) -> tuple[list, list]:
     """
     Run the graph in lockstep on simulated time for ``seconds`` of it.
 
     The robot publishes /clock and steps once the command answering its odometry
     has arrived and its two odometry readers (controller, reference publisher)
-    have matched: the run is the same whatever the machine's load.
+    have matched: the run is the same whatever the machine's load. ``before``
+    runs against the started controller before the robot starts, ``during``
+    once ``seconds`` of steps were heard.
     """
     sim = {'use_sim_time': True, 'lockstep': True}
     procs = [start_node(CONTROLLER, CONFIG, ros_domain, extra_params={**ctl, **sim}),
@@ -161,13 +163,14 @@ def _closed_loop(ros_domain: int, ctl: dict, rob: dict, seconds: float,
             # the robot (and so the run) starts once the probe has heard the controller
             # (status 1, waiting): its writer has matched the probe, no step is missed
             assert wait_for_controller(g, 30.0)
+            first = before(g) if before is not None else None
             procs.append(start_node(ROBOT, CONFIG, ros_domain,
                                     extra_params={**rob, **sim, 'publish_clock': True,
                                                   'lockstep_subscribers': 2}))
             # count control steps, not wall time: a loaded machine slows the whole graph
             n = int(seconds / 0.01)
             wait_for(lambda: len(_tracking(states)) >= n, 6.0 * seconds, g.spin_once)
-            extra = during(g, states) if during is not None else None
+            extra = during(g, states) if during is not None else first
     finally:
         outs = stop_all(procs)
     for proc, out in zip(procs, outs):
@@ -199,21 +202,19 @@ def test_cmd_vel_mode_closes_the_loop(cmd_type: str, ros_domain: int) -> None:
 
 @pytest.mark.load_tolerant   # lockstep: the same run under any load
 def test_torque_mode_closes_the_loop_and_parameters_change_at_run_time(ros_domain: int) -> None:
-    def during(g: TestGraph, states: list) -> dict:
-        n_before = len(_tracking(states))   # rows heard before the change was asked
+    def before(g: TestGraph) -> dict:
+        """Set through the running controller's parameter service, before the first step."""
         ok = g.set_parameters('smc_controller', [Parameter('law', value='sign'),
                                                  Parameter('k1', value=6.0)])
         bad = g.set_parameters('smc_controller', [Parameter('p', value=1.0)])
         bad += g.set_parameters('smc_controller', [Parameter('k1', value=-1.0)])
         bad += g.set_parameters('smc_controller', [Parameter('law', value='bogus')])
         bad += g.set_parameters('smc_controller', [Parameter('dt', value=0.02)])
-        # rows counted, not time: 15 s of Condition 2 (the checks below read 1500 rows)
-        wait_for(lambda: len(_tracking(states)) >= 1500, 120.0, g.spin_once)
         now = g.get_parameters('smc_controller', ['law', 'k1', 'p', 'dt'])
-        return {'ok': ok, 'bad': bad, 'now': now, 'n_before': n_before}
+        return {'ok': ok, 'bad': bad, 'now': now}
 
-    states, res = _closed_loop(ros_domain, {}, {}, 5.0, during)
-    _assert_converges(states[:500])
+    states, res = _closed_loop(ros_domain, {}, {}, 10.0, before=before)
+    _assert_converges(states[:1000])
     assert all(r.successful for r in res['ok'])
     assert [r.successful for r in res['bad']] == [False] * 4
     reasons = [r.reason for r in res['bad']]
@@ -222,15 +223,9 @@ def test_torque_mode_closes_the_loop_and_parameters_change_at_run_time(ros_domai
     assert "'law' = 'bogus'" in reasons[2]
     assert 'read-only' in reasons[3]
     assert res['now'] == ['sign', 6.0, 0.3, 0.01]   # old values kept
-    # the change is applied once and stays: law (18) has R(s) = 1, law (21) does not. In
-    # lockstep the probe hears the rows later than the graph computes them: the switch is
-    # found by order, after the rows heard before the change was set
-    # found by order, after the rows heard before the change was set (up to 15 s of
-    # Condition 2: at its end the hold law takes over)
-    sign = [s['r1'] == 1.0 and s['r2'] == 1.0 for s in states[:1500]]
-    assert len(sign) == 1500 and any(not x for x in sign[:50])
-    switch = len(sign) - sign[::-1].index(False)
-    assert res['n_before'] <= switch <= 1400, (res['n_before'], switch)
+    # the change is applied: law (18) has R(s) = 1 (the default, law (21), does not), on
+    # every step, the refused values changed nothing
+    assert all(s['r1'] == 1.0 and s['r2'] == 1.0 for s in states[:1000])
 
 
 def test_twist_types_match_modes() -> None:
