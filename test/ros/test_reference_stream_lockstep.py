@@ -52,8 +52,12 @@ def _run(domain: int, start: dict) -> tuple[list, list, list, list, list[str]]:
     common = {'lockstep': True, 'use_sim_time': True}
     latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    # the first command waits for two readers of it: the robot's and the probe's, which
+    # subscribes once it has heard the robot's first odometry (resent until answered), so
+    # the probe's reader of odom has matched before the first step
     procs = [
-        start_node('smc_tracker.ros.controller_node', CONFIG, domain, extra_params=common),
+        start_node('smc_tracker.ros.controller_node', CONFIG, domain,
+                   extra_params={**common, 'lockstep_command_subscribers': 2}),
         start_node('smc_tracker.ros.reference_node', CONFIG, domain,
                    extra_params={**common, 'duration': DURATION, **start}),
     ]
@@ -71,6 +75,8 @@ def _run(domain: int, start: dict) -> tuple[list, list, list, list, list[str]]:
                 'smc_tracker.ros.robot_node', CONFIG, domain,
                 extra_params={**common, 'publish_clock': True, 'max_duration': DURATION,
                               'lockstep_subscribers': 3}))
+            g.wait_for_messages('odom', 1, 60.0)
+            g.subscribe('wheel_torques', Float64MultiArray)
             g.wait_for_messages('odom', k_steps + 1, 90.0)
             wait_for(lambda: len(_first_of_each_stamp(refs)) >= k_steps + 1, 20.0,
                      g.spin_once)
