@@ -92,11 +92,15 @@ def _run(domain: int, start: dict) -> tuple[list, list, list, list, list[str]]:
 def _errors_against(odom: dict, points: dict, states: list, lag_ns: int) -> tuple[float, int]:
     """Largest difference of the controller's errors and odometry vs the point lag_ns earlier."""
     worst, n = 0.0, 0
+    seen: set[int] = set()
     for m in states:
         row = decode.controller_state_from_msg(m)
         if row['status'] != ifc.STATUS_TRACKING:
             continue
         stamp = ifc.sec_to_ns(row['t'])
+        if stamp in seen:   # a resent odometry answered again: the first answer counts
+            continue
+        seen.add(stamp)
         o, p = odom.get(stamp), points.get(stamp - lag_ns)
         assert o is not None, stamp
         if p is None:
