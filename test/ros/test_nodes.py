@@ -224,7 +224,7 @@ def test_torque_mode_closes_the_loop_and_parameters_change_at_run_time(ros_domai
     assert 'read-only' in reasons[3]
     assert res['now'] == ['sign', 6.0, 0.3, 0.01]   # old values kept
     # the change is applied: law (18) has R(s) = 1 (the default, law (21), never exactly);
-    # the refused values changed nothing. A CI run once saw rows off it; they are named
+    # the refused values changed nothing (rows off it are named in the failure)
     odd = [(i, s['r1'], s['r2'], s['mode']) for i, s in enumerate(states[:1000])
            if not (s['r1'] == 1.0 and s['r2'] == 1.0)]
     assert len(odd) <= 50 and not [o for o in odd if o[0] >= 900], odd[:10]
