@@ -35,22 +35,6 @@ import numpy as np  # noqa: E402
 import ros_common  # type: ignore[import-not-found]  # noqa: E402
 
 
-def replay_bag(path: Path) -> list[tuple[str, str, int, Any]]:
-    """Write the bag (module text); return its messages in stamp order."""
-    run, _ = bf.simulated_run(duration=3.0, dt=0.3)
-    msgs = []
-    for k in range(len(run.t)):
-        ns = bf.T0_NS + k * 300_000_000
-        msgs.append(('/odom', 'nav_msgs/msg/Odometry', ns,
-                     bf.odom_msg(ns, *(float(c) for c in run.state[k]))))
-        msgs.append(('/reference', 'trajectory_msgs/msg/MultiDOFJointTrajectory',
-                     ns + 100_000_000, bf.reference_msg(ns, 0.3 * k, run.ref[k])))
-        msgs.append(('/battery', 'std_msgs/msg/Float64MultiArray', ns + 200_000_000,
-                     bf.array_msg([12.0 - 0.01 * k])))
-    bf.write_bag(path, msgs, 'mcap')
-    return sorted(msgs, key=lambda m: m[2])
-
-
 def one_run(bag: Path, expect: list[tuple[str, str, int, Any]], domain: int) -> dict[str, Any]:
     """Replay ``bag`` once; return the pacing figures of the messages received."""
     import rclpy
@@ -115,7 +99,7 @@ def main() -> int:
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         bag = Path(tmp) / 'bag'
-        expect = replay_bag(bag)
+        expect = bf.replay_bag(bag)
         for i in range(args.runs):
             rows.append(one_run(bag, expect, domain))
             r = rows[-1]

@@ -28,27 +28,11 @@ pytestmark = pytest.mark.ros  # every test here talks over rclpy/DDS
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def _replay_bag(path: Path) -> list[tuple[str, str, int, Any]]:
-    """Every 300 ms: odometry, the reference 100 ms later, /battery 200 ms later; 3 s."""
-    run, _ = bf.simulated_run(duration=3.0, dt=0.3)
-    msgs = []
-    for k in range(len(run.t)):
-        ns = bf.T0_NS + k * 300_000_000
-        msgs.append(('/odom', 'nav_msgs/msg/Odometry', ns,
-                     bf.odom_msg(ns, *(float(c) for c in run.state[k]))))
-        msgs.append(('/reference', 'trajectory_msgs/msg/MultiDOFJointTrajectory', ns + 100_000_000,
-                     bf.reference_msg(ns, 0.3 * k, run.ref[k])))
-        msgs.append(('/battery', 'std_msgs/msg/Float64MultiArray', ns + 200_000_000,
-                     bf.array_msg([12.0 - 0.01 * k])))
-    bf.write_bag(path, msgs, 'mcap')
-    return sorted(msgs, key=lambda m: m[2])
-
-
 def test_replay_publishes_the_same_messages_none_before_its_recorded_time(
         tmp_path: Path, ros_domain: int) -> None:
     import rclpy
     from rclpy.qos import QoSProfile, ReliabilityPolicy
-    msgs = _replay_bag(tmp_path / 'bag')
+    msgs = bf.replay_bag(tmp_path / 'bag')
     expect = [(topic, bf.TS.serialize_cdr(m, typ), ns) for topic, typ, ns, m in msgs]
     env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain),
                ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',

@@ -195,3 +195,23 @@ def truncate(bag: Path, fraction: float) -> int:
     n = int(math.floor(len(data) * fraction))
     f.write_bytes(data[:n])
     return n
+
+
+def replay_bag(path: str | Path) -> list[tuple[str, str, int, Any]]:
+    """
+    Write a 3 s bag: odometry every 300 ms, the reference 100 ms and /battery 200 ms later.
+
+    Returns its messages in stamp order (the replay test's and bench_replay's input).
+    """
+    run, _ = simulated_run(duration=3.0, dt=0.3)
+    msgs = []
+    for k in range(len(run.t)):
+        ns = T0_NS + k * 300_000_000
+        msgs.append(('/odom', 'nav_msgs/msg/Odometry', ns,
+                     odom_msg(ns, *(float(c) for c in run.state[k]))))
+        msgs.append(('/reference', 'trajectory_msgs/msg/MultiDOFJointTrajectory',
+                     ns + 100_000_000, reference_msg(ns, 0.3 * k, run.ref[k])))
+        msgs.append(('/battery', 'std_msgs/msg/Float64MultiArray', ns + 200_000_000,
+                     array_msg([12.0 - 0.01 * k])))
+    write_bag(path, msgs, 'mcap')
+    return sorted(msgs, key=lambda m: m[2])
