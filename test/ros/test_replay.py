@@ -75,6 +75,9 @@ def test_replay_publishes_the_same_messages_none_before_its_recorded_time(
         rclpy.shutdown(context=ctx)
     assert 'published %d messages' % len(expect) in out
     assert len(got) == len(expect)
+    # in the order replay published them (DDS source timestamps): callbacks of three topics
+    # may run in another order in the listener's executor
+    got.sort(key=lambda g: g[2])
     assert [(t, bytes(raw)) for t, raw, _, _ in got] == [(t, raw) for t, raw, _ in expect]
     # causal, one-sided: no message is published before its recorded offset from the first
     # (a loaded machine may publish late; how close the pacing is, is bench/bench_replay.py's)
