@@ -87,7 +87,8 @@ def publish(points: int, delay: float) -> None:
 
 
 def run(points: int, domain: int, wait: float, out_dir: Path | None = None,
-        name: str = NAME) -> dict[str, Any]:
+        name: str = NAME, trigger: str | None = None,
+        intake_participant: bool = True) -> dict[str, Any]:
     """One run; writes ``<name>.json`` (default ``large_messages.json``)."""
     import rclpy
     from nav_msgs.msg import Odometry
@@ -104,7 +105,10 @@ def run(points: int, domain: int, wait: float, out_dir: Path | None = None,
         return start_node_process(name, node_command(module, [CONFIG], params), env,
                                   logs / f'{name}.log')
 
-    procs = [start('smc_controller', 'smc_tracker.ros.controller_node')]
+    params: dict[str, Any] = {'intake_participant': intake_participant}
+    if trigger is not None:
+        params['trigger'] = trigger
+    procs = [start('smc_controller', 'smc_tracker.ros.controller_node', params)]
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=domain)
     probe = rclpy.create_node('large_messages_probe', context=ctx)
@@ -153,17 +157,21 @@ def run(points: int, domain: int, wait: float, out_dir: Path | None = None,
     c, o = np.array(cmds), np.array(odom)
     after, before = c[c > t_pub], c[(c <= t_pub) & (c > t_pub - 3.0)]
     gap_after = float(np.max(np.diff(after))) if len(after) > 1 else float('nan')
+    gap_at = (float(after[int(np.argmax(np.diff(after)))] - t_pub) if len(after) > 1
+              else float('nan'))
     gap_before = float(np.max(np.diff(before))) if len(before) > 1 else float('nan')
     oa = o[o > t_pub]
     odom_gap = float(np.max(np.diff(oa))) if len(oa) > 1 else float('nan')
     refused = [ln for ln in outs[0].splitlines() if 'trajectory refused' in ln]
     data = {
         'settings': {'points': points, 'dt_s': DT, 'wait_after_s': wait,
-                     'trigger': 'odom (config default)', 'domain_id': domain},
+                     'trigger': trigger or 'odom (config default)',
+                     'intake_participant': intake_participant, 'domain_id': domain},
         'refusal_log_lines': len(refused),
         'commands_after': int(len(after)),
         'max_command_gap_after_s': gap_after,
         'max_command_gap_after_periods': gap_after / DT,
+        'max_command_gap_starts_after_publication_s': gap_at,
         'max_command_gap_before_s': gap_before,
         'max_odometry_gap_after_s': odom_gap,
         'median_command_gap_after_s': float(np.median(np.diff(after))) if len(after) > 1
@@ -185,13 +193,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--wait', type=float, default=20.0, help='seconds recorded after it')
     ap.add_argument('--out-dir', type=Path, default=None, help='results directory')
     ap.add_argument('--name', default=NAME, help='results file name (without .json)')
+    ap.add_argument('--trigger', choices=('odom', 'timer'), default=None,
+                    help="the controller's trigger (default: the config's)")
+    ap.add_argument('--intake', choices=('own', 'node'), default='own',
+                    help="the controller's trajectory readers on a participant of their own "
+                         "(intake_participant true, the default) or on the node's")
     ap.add_argument('--publish', type=int, default=None, help=argparse.SUPPRESS)
     ap.add_argument('--delay', type=float, default=3.0, help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.publish is not None:
         publish(a.publish, a.delay)
         return 0
-    run(a.points, a.domain, a.wait, a.out_dir, a.name)
+    run(a.points, a.domain, a.wait, a.out_dir, a.name, a.trigger, a.intake == 'own')
     return 0
 
 

@@ -37,11 +37,12 @@
     #   limits.a_lat_max, robot.mass, robot.inertia, robot.wheel_radius, robot.half_axle, robot.mu,
     #   robot.friction_viscous, robot.friction_coulomb, joint_order, lockstep,
     #   lockstep_command_subscribers, lockstep_state_subscribers, reference_timeout, stop_repeats,
-    #   diagnostics_period, reference_input, max_trajectory_points, measured_period,
-    #   stamp_tolerance, catch_up_margin, follow_tolerance, cmd_vel_window, plan.v_max, plan.a_max,
-    #   plan.lateral_a_max, plan.w_max, plan.spacing, plan.smoothing, plan.join_distance,
-    #   goto_speed, managed, speed_limit, goal.xy_tolerance, goal.yaw_tolerance, goal.stateful,
-    #   goal.stopped_v, goal.stopped_w, progress.radius, progress.time
+    #   diagnostics_period, reference_input, max_trajectory_points, intake_participant,
+    #   measured_period, stamp_tolerance, catch_up_margin, follow_tolerance, cmd_vel_window,
+    #   plan.v_max, plan.a_max, plan.lateral_a_max, plan.w_max, plan.spacing, plan.smoothing,
+    #   plan.join_distance, goto_speed, managed, speed_limit, goal.xy_tolerance,
+    #   goal.yaw_tolerance, goal.stateful, goal.stopped_v, goal.stopped_w, progress.radius,
+    #   progress.time
     output_mode: 'cmd_vel'  # torque: publish wheel_torques; cmd_vel: velocity commands, the
     #   measured speed plus the accelerations over one period
     cmd_vel_type: 'stamped'  # cmd_vel message type: stamped (geometry_msgs/TwistStamped) or

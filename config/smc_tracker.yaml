@@ -58,11 +58,12 @@
     # not set here (their defaults: docs/parameters.md): lambda1, lambda2, boundary_layer,
     #   rest_radius, rest_k_rho, rest_k_alpha, rest_k_phi, rest_kv, rest_kw, rest_boundary,
     #   rest_switch, hold_k_x, hold_k_theta, hold_radius, hold_heading, stop_repeats,
-    #   diagnostics_period, at_end, reference_input, max_trajectory_points, measured_period,
-    #   stamp_tolerance, catch_up_margin, follow_tolerance, cmd_vel_window, plan.v_max, plan.a_max,
-    #   plan.lateral_a_max, plan.w_max, plan.spacing, plan.smoothing, plan.join_distance,
-    #   goto_speed, managed, speed_limit, goal.xy_tolerance, goal.yaw_tolerance, goal.stateful,
-    #   goal.stopped_v, goal.stopped_w, progress.radius, progress.time
+    #   diagnostics_period, at_end, reference_input, max_trajectory_points, intake_participant,
+    #   measured_period, stamp_tolerance, catch_up_margin, follow_tolerance, cmd_vel_window,
+    #   plan.v_max, plan.a_max, plan.lateral_a_max, plan.w_max, plan.spacing, plan.smoothing,
+    #   plan.join_distance, goto_speed, managed, speed_limit, goal.xy_tolerance,
+    #   goal.yaw_tolerance, goal.stateful, goal.stopped_v, goal.stopped_w, progress.radius,
+    #   progress.time
     use_sim_time: false
     controller: 'smc'  # controller type
     law: 'proposed'  # reaching law: sign (18), power (20), proposed (21)

@@ -168,6 +168,10 @@ def controller_specs() -> tuple[ParamSpec, ...]:
                   'stamp', '', choices=REFERENCE_INPUTS, read_only=True),
         ParamSpec('max_trajectory_points', 'int', 100000,
                   'a trajectory or plan with more points is refused', '', 2, 10000000),
+        ParamSpec('intake_participant', 'bool', True,
+                  'read trajectory and plan on a DDS participant of their own (one per '
+                  'process, not in lockstep): a large message is reassembled there, not on '
+                  'the threads that bring the odometry', read_only=True),
         ParamSpec('measured_period', 'bool', True,
                   'integrate cmd_vel and the memory over the measured odometry period (median '
                   'of the last 8) instead of dt (not in lockstep)', read_only=True),

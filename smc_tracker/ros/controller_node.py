@@ -56,8 +56,8 @@ from smc_tracker.core.controllers import Command, ControllerParams, traction_war
 from smc_tracker.core.references import Reference
 from smc_tracker.params import controller_params_from
 from smc_tracker.ros import diagnostics as dg
+from smc_tracker.ros import intake_participant, raw_take
 from smc_tracker.ros import qos as rq
-from smc_tracker.ros import raw_take
 from smc_tracker.ros.announce import Announcer
 from smc_tracker.ros.command_gate import CommandGate, ReaderGate
 from smc_tracker.ros.controller_health import ControllerHealth
@@ -131,6 +131,7 @@ class SmcController(Node):
         self.worker = Worker()
         self._jobs = self.worker.jobs
         self.raw_taker: raw_take.RawTaker | None = None
+        self.intake_host: intake_participant.Intake | None = None
         rel, latched = ifc.QOS_INPUT, ifc.QOS_LATCHED
         # lockstep runs as fast as the robot and the controller answer each other: a deeper
         # history keeps every message for a slower reader (the recorder)
@@ -166,14 +167,22 @@ class SmcController(Node):
                 # raw: the point / pose count is read from the bytes and a message over
                 # max_trajectory_points refused before rclpy deserializes it; latched and
                 # volatile publishers alike (ros/trajectory_intake.py)
-                self.intake.twin_subscriptions(MultiDOFJointTrajectory, ifc.TRAJECTORY,
-                                               'trajectory')
-                self.intake.twin_subscriptions(Path, ifc.PLAN, 'plan')
                 # taken by a thread of their own, rcl's take with the interpreter lock
                 # released (ros/raw_take.py): rclpy's holds it (0.1 to 0.2 s for 37 MB, in
-                # which no step runs); lockstep keeps the executor's take (its order)
-                if not self.lockstep and raw_take.available():
-                    self.raw_taker = raw_take.RawTaker(self, self._raw_subs)
+                # which no step runs); lockstep keeps the executor's take (its order).
+                # Outside lockstep on a participant of their own (ros/intake_participant.py):
+                # a large message is not reassembled on the threads that bring the odometry
+                taken = not self.lockstep and raw_take.available()
+                if taken and f['intake_participant']:
+                    self.intake_host = intake_participant.acquire(self)
+                host = self.intake_host
+                self.intake.twin_subscriptions(MultiDOFJointTrajectory, ifc.TRAJECTORY,
+                                               'trajectory', host)
+                self.intake.twin_subscriptions(Path, ifc.PLAN, 'plan', host)
+                if taken:
+                    self.raw_taker = raw_take.RawTaker(
+                        self if host is None else host.node, self._raw_subs,
+                        destroy=None if host is None else host.destroy_subscription)
                 rq.create_subscription(self, Float64, ifc.SPEED_LIMIT, self._on_speed_limit,
                                        rel)
             self.diag_pub: Any = None
@@ -555,6 +564,9 @@ class SmcController(Node):
         if self.raw_taker is not None:
             self.raw_taker.close()
             self.raw_taker = None
+        if self.intake_host is not None:
+            self.intake_host.release()
+            self.intake_host = None
         super().destroy_node()
 
     def on_shutdown(self) -> None:

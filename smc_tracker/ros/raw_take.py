@@ -101,7 +101,7 @@ class _Poller:
             if taker in self.takers:
                 self.takers.remove(taker)
             for sub in taker.subs:
-                sub.destroy()
+                taker.destroy(sub)
             thread = self.thread if not self.takers else None
         if thread is not None and thread is not threading.current_thread():
             thread.join(5.0)
@@ -123,8 +123,14 @@ _POLLER = _Poller()
 class RawTaker:
     """Take the given raw subscriptions on a thread; run their callbacks on the node's."""
 
-    def __init__(self, node: Node, subs: list[Subscription], poll: float = POLL) -> None:
-        """Take ``subs`` (raw subscriptions of ``node``) away from the executor and start."""
+    def __init__(self, node: Node, subs: list[Subscription], poll: float = POLL,
+                 destroy: Callable[[Subscription], None] | None = None) -> None:
+        """
+        Take ``subs`` (raw subscriptions of ``node``) away from the executor and start.
+
+        ``destroy(sub)`` ends a subscription at :meth:`close` (default
+        ``sub.destroy()``; a node spun by another thread needs its own).
+        """
         libs = _libs()
         if libs is None:
             msg = 'rcl is not reachable through ctypes'
@@ -137,6 +143,7 @@ class RawTaker:
                 raise ValueError(msg)
             node._subscriptions.remove(sub)   # no executor takes it
         self.poll = poll
+        self.destroy: Callable[[Subscription], None] = destroy or Subscription.destroy
         self.taken = 0
         self._inbox: deque[tuple[Callable[[Any], None], memoryview]] = deque()
         self._alloc = self._rcutils.rcutils_get_default_allocator()

@@ -76,7 +76,8 @@ class TrajectoryIntake:
         self.ready: deque[Converted] = deque()   # converted by the worker, not yet taken
         self.subs: list[Any] = []                # the raw subscriptions
 
-    def twin_subscriptions(self, msg_type: Any, topic: str, source: str) -> None:
+    def twin_subscriptions(self, msg_type: Any, topic: str, source: str,
+                           host: Any = None) -> None:
         """
         Read ``topic`` with a transient-local and a volatile subscription, each message once.
 
@@ -84,6 +85,8 @@ class TrajectoryIntake:
         checked first, the copy on the other subscription dropped by a
         :class:`TwinFilter`). The volatile one has the entity id ``volatile``
         (its overrides: ``qos_overrides.<topic>.subscription_volatile.*``).
+        ``host``: an :class:`~smc_tracker.ros.intake_participant.Intake` to
+        make them on (its participant), else the node.
         """
         twins = TwinFilter()
         node = self.node
@@ -92,6 +95,13 @@ class TrajectoryIntake:
             def take(data: Raw) -> None:
                 node._on_raw(source, data, (twins, side, time.monotonic()))
             return take
+        if host is not None:   # an Intake (ros/intake_participant.py): its participant
+            self.subs += [
+                host.subscribe(node, msg_type, topic, make('latched'), ifc.QOS_LATCHED,
+                               tolerated=('DURABILITY',)),
+                host.subscribe(node, msg_type, topic, make('volatile'), ifc.QosSpec(1),
+                               entity_id='volatile')]
+            return
         self.subs += [
             rq.create_subscription(node, msg_type, topic, make('latched'), ifc.QOS_LATCHED,
                                    raw=True, tolerated=('DURABILITY',)),
