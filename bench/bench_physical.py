@@ -25,6 +25,16 @@ package defaults) unless named:
   the odometry cannot be smaller than its quantisation);
 - (``boundary_sweep``) the identified smc with ``boundary_layer`` 0.5 and 2,
   on both encoders;
+- (``encoder_sweep``) ``encoder.ticks_per_rev`` 2^12 to 2^22 (2^16..2^18: a
+  motor-shaft encoder behind the gear): smc (``boundary_layer`` 0 and 1) and
+  kanayama, with the model identified on that encoder and with the main
+  cases' model, and the ratios smc / kanayama;
+- (``lateral_sweep``) Condition 2's hold with ``limits.a_lat_max`` off, 7, 6,
+  5 and 4 m/s^2 (the shipped configuration otherwise), both modes, and the
+  largest |v w| of the run;
+- (``cmd_vel_window_sweep``) cmd_vel mode with ``cmd_vel_window`` 0, 0.01 and
+  0.05 s: the circle's RMS (the robot's limits and the shipped ones), and
+  the circle track's stop (overshoot past the end pose) and hold;
 - cmd_vel and torque mode, smc, the shipped default limits (the nominal
   model): the odometry's drift from the ground truth tells whether the
   wheels slip.
@@ -78,8 +88,8 @@ from smc_tracker.physical.hold import physical_hold  # noqa: E402
 from smc_tracker.physical.loop import physical_loop_from_flat, physical_params_from  # noqa: E402
 from smc_tracker.physical.model import PhysicalModel, PhysicalParams  # noqa: E402
 from smc_tracker.tools.identify import estimate, Series  # noqa: E402
-from smc_tracker.tools.park_checks import (HEAD_TOL, POS_TOL, SWING_TOL,  # noqa: E402
-                                           TRACKS)
+from smc_tracker.tools.park_checks import (HEAD_TOL, HOLD_FOR, HOLD_FROM,  # noqa: E402
+                                           POS_TOL, SWING_TOL, track, TRACKS)
 
 NAME = 'physical'
 CONFIG = common.REPO / 'config' / 'smc_tracker.yaml'
@@ -88,6 +98,12 @@ REST = 3.0          # [s] after the end of the circle
 OBSERVER = 20.0     # [1/s] observer_bandwidth of the '+ observer' cases
 BOUNDARY = 1.0      # [periods] boundary_layer of the '+ boundary layer' cases
 FINE_TICKS = 2 ** 22   # encoder.ticks_per_rev of the 'fine encoders' cases
+# encoder.ticks_per_rev of the encoder sweep; a motor-shaft encoder behind the gear gives
+# 2^16..2^18 counts per wheel revolution (4096 counts x 16:1 to 64:1)
+SWEEP_TICKS = (2 ** 12, 2 ** 14, 2 ** 16, 2 ** 17, 2 ** 18, 2 ** 20, 2 ** 22)
+MOTOR_TICKS = (2 ** 16, 2 ** 17, 2 ** 18)
+A_LAT = (0.0, 7.0, 6.0, 5.0, 4.0)     # [m/s^2] limits.a_lat_max of the lateral sweep (0: off)
+WINDOWS = (0.0, 0.01, 0.05)           # [s] cmd_vel_window of the cmd_vel window sweep
 
 
 def robot_limits(base: LimitParams) -> LimitParams:
@@ -126,12 +142,13 @@ def metrics(run: DriveResult, circle_end: float) -> dict[str, float]:
     }
 
 
-def identify_model(prm: ControllerParams, duration: float) -> dict[str, Any]:
+def identify_model(prm: ControllerParams, duration: float,
+                   robot: dict[str, Any] | None = None) -> dict[str, Any]:
     """Identify m_eff, I_eff, friction from one excite run (torque mode, nominal model)."""
     ref = {**defaults('reference_publisher'), 'trajectory': 'excite', 'start.x': 0.0,
            'start.y': 0.0, 'start.theta': 0.0, 'excite.duration': duration}
     t0 = time.perf_counter()
-    run = drive(_robot(False), prm, trajectory_from(ref), duration)
+    run = drive(_robot(False, **(robot or {})), prm, trajectory_from(ref), duration)
     est = estimate([Series(run.t, run.odom[:, 3], run.odom[:, 4], run.command)],
                    prm.robot.wheel_radius, prm.robot.half_axle)
     imp = physical_params_from(defaults('physical_robot')).implied()
@@ -141,6 +158,111 @@ def identify_model(prm: ControllerParams, duration: float) -> dict[str, Any]:
                         'coulomb': imp.coulomb},
             'relative_error': {k: est.values[k] / getattr(imp, k) - 1.0
                                for k in ('mass', 'inertia', 'viscous', 'coulomb')}}
+
+
+def fitted_model(prm: ControllerParams, vals: dict[str, float]) -> ControllerParams:
+    """Return ``prm`` with the identified mass, inertia and friction (negative friction: 0)."""
+    return dataclasses.replace(prm, robot=dataclasses.replace(
+        prm.robot, mass=vals['mass'], inertia=vals['inertia'],
+        friction_viscous=max(0.0, vals['viscous']),
+        friction_coulomb=max(0.0, vals['coulomb'])))
+
+
+def encoder_sweep(nominal: ControllerParams, fitted: ControllerParams, ticks: tuple[int, ...],
+                  circle: Circle, total: float, ident_s: float) -> list[dict[str, Any]]:
+    """
+    The identified smc (``boundary_layer`` 0 and 1) against kanayama over encoder resolutions.
+
+    Per resolution two models: the one identified on that encoder (its own
+    ``excite`` run; what a robot identified with its own encoders has), and
+    ``fitted`` (identified on the default encoder, the model of the main
+    cases). Per model the RMS of the three and the ratios smc / kanayama.
+    """
+    out = []
+    for n in ticks:
+        enc = {'encoder.ticks_per_rev': n}
+        ident = identify_model(nominal, ident_s, enc)
+        row: dict[str, Any] = {'encoder_ticks_per_rev': n,
+                               'tick_m': 2.0 * math.pi * nominal.robot.wheel_radius / n,
+                               'identification': {k: ident[k] for k in (
+                                   'values', 'relative_error')}}
+        for key, model in (('own_model', fitted_model(nominal, ident['values'])),
+                           ('default_encoder_model', fitted)):
+            rms = {}
+            for label, prm in (('smc', model),
+                               ('smc_boundary_layer', dataclasses.replace(
+                                   model, boundary_layer=BOUNDARY)),
+                               ('kanayama', dataclasses.replace(model, controller='kanayama'))):
+                res = drive(_robot(False, **ON_CIRCLE, **enc), prm, circle, total)
+                rms[label] = metrics(res, circle.duration)['rms_second_half_m']
+            row[key] = {'rms_second_half_m': rms,
+                        'smc_over_kanayama': rms['smc'] / rms['kanayama'],
+                        'smc_boundary_layer_over_kanayama':
+                            rms['smc_boundary_layer'] / rms['kanayama']}
+        out.append(row)
+        print(f'encoder {n:8d} ticks: smc / kanayama (boundary layer 1) '
+              f'{row["own_model"]["smc_boundary_layer_over_kanayama"]:.3f} own model, '
+              f'{row["default_encoder_model"]["smc_boundary_layer_over_kanayama"]:.3f} '
+              f'default-encoder model', flush=True)
+    return out
+
+
+def lateral_sweep(base: ControllerParams, a_lats: tuple[float, ...]) -> list[dict[str, Any]]:
+    """
+    Condition 2's hold over ``limits.a_lat_max`` (0: off), both modes, shipped limits.
+
+    With the hold, the largest lateral acceleration |v w| of the odometry
+    over the run (whether the limit binds).
+    """
+    out = []
+    traj = track('condition2')
+    r0 = traj.sample(0.0)
+    start = {'initial.x': r0.x, 'initial.y': r0.y, 'initial.theta': r0.theta}
+    for a in a_lats:
+        prm = dataclasses.replace(base, limits=dataclasses.replace(base.limits, a_lat_max=a))
+        for vel in (False, True):
+            h = physical_hold('condition2', prm, vel).as_dict()
+            res = drive(_robot(vel, **start), prm, traj, traj.duration + HOLD_FROM + HOLD_FOR, cmd_vel=vel)
+            lat = float(np.max(np.abs(res.odom[:, 3] * res.odom[:, 4])))
+            out.append({'a_lat_max': a, 'lateral_max_m_s2': lat, **h})
+            print(f'a_lat_max {a:3.1f} {h["mode"]:7s} truth {h["true_pos_max_m"] * 1e3:9.1f} '
+                  f'mm, passed {h["passed"]}, |v w| at most {lat:.2f} m/s^2', flush=True)
+    return out
+
+
+def window_sweep(nominal: ControllerParams, base: ControllerParams, windows: tuple[float, ...],
+                 circle: Circle, total: float) -> list[dict[str, Any]]:
+    """
+    cmd_vel mode over ``cmd_vel_window``: the circle's RMS and the stop at its end.
+
+    The RMS over the second half of the circle with the limits set for the
+    robot and with the shipped ones; the hold of the circle track (shipped
+    configuration) and its overshoot: the odometry's largest distance from
+    the end pose after the end.
+    """
+    out = []
+    traj = track('circle')
+    r0 = traj.sample(0.0)
+    end = traj.sample(traj.duration + 1e3)
+    for win in windows:
+        row: dict[str, Any] = {'cmd_vel_window': win}
+        for key, prm in (('robot_limits', nominal), ('shipped_limits', base)):
+            res = drive(_robot(True, **ON_CIRCLE), prm, circle, total, cmd_vel=True,
+                        cmd_vel_window=win)
+            row[f'rms_second_half_m_{key}'] = metrics(res, circle.duration)['rms_second_half_m']
+        run_ = drive(_robot(True, **{'initial.x': r0.x, 'initial.y': r0.y,
+                                     'initial.theta': r0.theta}),
+                     base, traj, traj.duration + HOLD_FROM + HOLD_FOR, cmd_vel=True, cmd_vel_window=win)
+        after = run_.t >= traj.duration - 1e-9
+        row['overshoot_m'] = float(np.max(np.hypot(run_.odom[after, 0] - end.x,
+                                                   run_.odom[after, 1] - end.y)))
+        row['hold'] = physical_hold('circle', base, True, cmd_vel_window=win).as_dict()
+        out.append(row)
+        print(f'cmd_vel_window {win:4.2f} s: rms {row["rms_second_half_m_robot_limits"] * 1e3:.3f}'
+              f' / {row["rms_second_half_m_shipped_limits"] * 1e3:.3f} mm, overshoot '
+              f'{row["overshoot_m"] * 1e2:.1f} cm, swing {row["hold"]["swing_max_rad"]:.4f} rad',
+              flush=True)
+    return out
 
 
 def brake(speed: float, torque: float, p: PhysicalParams | None = None) -> dict[str, float]:
@@ -195,12 +317,9 @@ def run(quick: bool = False, out_dir: Path | None = None) -> Path:
     circle = Circle(duration=circle_t)
     total = circle_t + REST
     nominal = dataclasses.replace(base, limits=robot_limits(base.limits))
-    ident = identify_model(nominal, 20.0 if quick else 60.0)
-    vals = ident['values']
-    fitted = dataclasses.replace(nominal, robot=dataclasses.replace(
-        base.robot, mass=vals['mass'], inertia=vals['inertia'],
-        friction_viscous=max(0.0, vals['viscous']),
-        friction_coulomb=max(0.0, vals['coulomb'])))
+    ident_s = 20.0 if quick else 60.0
+    ident = identify_model(nominal, ident_s)
+    fitted = fitted_model(nominal, ident['values'])
     observed = dataclasses.replace(fitted, observer_bandwidth=OBSERVER)
     nominal_obs = dataclasses.replace(nominal, observer_bandwidth=OBSERVER)
     layer = dataclasses.replace(fitted, boundary_layer=BOUNDARY)
@@ -253,6 +372,10 @@ def run(quick: bool = False, out_dir: Path | None = None) -> Path:
             sweep.append({'boundary_layer': n, 'encoder_ticks_per_rev': enc.get(
                 'encoder.ticks_per_rev', defaults('physical_robot')['encoder.ticks_per_rev']),
                 **metrics(res, circle_t)})
+    enc_sweep = encoder_sweep(nominal, fitted, (2 ** 16,) if quick else SWEEP_TICKS, circle,
+                              total, ident_s)
+    lat_sweep = lateral_sweep(base, (6.0,) if quick else A_LAT)
+    win_sweep = window_sweep(nominal, base, (0.0, 0.05) if quick else WINDOWS, circle, total)
     brakes = [brake(v, tau) for tau in (1.8, 1.5, 1.3) for v in (2.0, 4.0, 6.0)] \
         if not quick else [brake(2.0, 1.3)]
     for b in brakes:
@@ -314,6 +437,11 @@ def run(quick: bool = False, out_dir: Path | None = None) -> Path:
         # torque mode against cmd_vel mode, the shipped configuration
         'condition2_truth_torque_at_most_twice_cmd_vel_met':
             _truth(holds, 'condition2', 'torque') <= 2.0 * _truth(holds, 'condition2', 'cmd_vel'),
+        # the encoder sweep, the model identified on each encoder: the motor encoders
+        'encoder_sweep_motor_encoder_ticks': list(MOTOR_TICKS),
+        'torque_smc_boundary_at_most_half_kanayama_motor_encoders_met': any(
+            e['own_model']['smc_boundary_layer_over_kanayama'] <= 0.5 for e in enc_sweep
+            if e['encoder_ticks_per_rev'] in MOTOR_TICKS),
         'hold_passed': sum(h['passed'] for h in holds),
         'hold_runs': len(holds),
     }
@@ -326,6 +454,10 @@ def run(quick: bool = False, out_dir: Path | None = None) -> Path:
         'identification': ident,
         'rows': rows,
         'boundary_sweep': sweep,
+        'encoder_sweep': enc_sweep,
+        'lateral_sweep': {'track': 'condition2', 'config': 'shipped (config/smc_tracker.yaml), '
+                          'limits.a_lat_max varied (0: off)', 'runs': lat_sweep},
+        'cmd_vel_window_sweep': win_sweep,
         'brake': brakes,
         'hold': {'bounds': {'pos_m': POS_TOL, 'head_rad': HEAD_TOL, 'swing_rad': SWING_TOL,
                             'hold_s': [3.0, 13.0]},

@@ -42,13 +42,15 @@ class DriveResult:
 
 
 def drive(robot: PhysicalLoop, params: ControllerParams, trajectory: Any, duration: float,
-          cmd_vel: bool = False, resolution: float = 0.05) -> DriveResult:
+          cmd_vel: bool = False, resolution: float = 0.05,
+          cmd_vel_window: float = 0.0) -> DriveResult:
     """
     Run ``duration`` [s] of lockstep control of ``robot`` on ``trajectory``.
 
     ``cmd_vel``: the controller publishes velocity commands (the robot must
     be in velocity mode), else wheel torques. ``resolution`` [s]: the
     spacing of the trajectory points the reference publisher sends.
+    ``cmd_vel_window`` [s]: the controller's ``cmd_vel_window``.
     """
     dt = params.dt
     flat = {'lockstep': True, 'duration': duration, 'dt': dt, 'start_mode': 'odom',
@@ -62,7 +64,8 @@ def drive(robot: PhysicalLoop, params: ControllerParams, trajectory: Any, durati
         th = th if prev is None else prev + math.remainder(th - prev, 2.0 * math.pi)
         prev = th
         pts.append(r._replace(t=sec_to_ns(r.t) / NS, theta=th))
-    ctl = ControllerLoop(params, LoopConfig(dt=dt, lockstep=True, cmd_vel_mode=cmd_vel))
+    ctl = ControllerLoop(params, LoopConfig(dt=dt, lockstep=True, cmd_vel_mode=cmd_vel,
+                                            cmd_vel_window=cmd_vel_window))
     ctl.on_trajectory(start, 'odom', SampledTrajectory.from_points(pts))
     n = int(round(duration / dt))
     t: list[float] = []

@@ -87,13 +87,15 @@ def _measure(t: np.ndarray, pose: np.ndarray, end: Any, t_end: float,
 
 
 def physical_hold(name: str, params: ControllerParams, cmd_vel: bool,
-                  robot: Mapping[str, Any] | None = None) -> PhysicalHold:
+                  robot: Mapping[str, Any] | None = None,
+                  cmd_vel_window: float = 0.0) -> PhysicalHold:
     """
     Drive track ``name`` on the physical robot and measure its hold (module text).
 
     ``params``: the controller (its ``dt`` the robot's period); ``robot``:
     ``physical_robot`` parameters over its defaults (``lockstep``, the input
-    mode and the initial pose are set here).
+    mode and the initial pose are set here); ``cmd_vel_window`` [s]: the
+    controller's ``cmd_vel_window``.
     """
     from smc_tracker.params import defaults
     traj = track(name)
@@ -103,7 +105,7 @@ def physical_hold(name: str, params: ControllerParams, cmd_vel: bool,
             'initial.x': r0.x, 'initial.y': r0.y, 'initial.theta': r0.theta}
     t_end = traj.duration
     run = drive(physical_loop_from_flat(flat), params, traj, t_end + HOLD_FROM + HOLD_FOR,
-                cmd_vel=cmd_vel)
+                cmd_vel=cmd_vel, cmd_vel_window=cmd_vel_window)
     end = traj.sample(t_end + 1e3)
     odo = _measure(run.t, run.odom, end, t_end, params)
     tru = _measure(run.t, run.truth, end, t_end, params)
