@@ -52,3 +52,21 @@ def test_physical_quick(tmp_path: Path) -> None:
     holds = data['hold']['runs']
     assert [(h['track'], h['mode']) for h in holds] == [('bay', 'torque'), ('bay', 'cmd_vel')]
     assert all(math.isfinite(h['pos_max_m']) for h in holds)
+    (enc,) = data['encoder_sweep']
+    assert enc['encoder_ticks_per_rev'] == 2 ** 16
+    # identified on its own encoder: another model than the rows'
+    assert enc['identification']['values'] != ident['values']
+    for key in ('own_model', 'default_encoder_model'):
+        r = enc[key]
+        rms = r['rms_second_half_m']
+        assert r['smc_boundary_layer_over_kanayama'] == rms['smc_boundary_layer'] / rms['kanayama']
+        assert r['smc_over_kanayama'] == rms['smc'] / rms['kanayama']
+    lat = data['lateral_sweep']['runs']
+    assert [(r['a_lat_max'], r['mode']) for r in lat] == [(6.0, 'torque'), (6.0, 'cmd_vel')]
+    assert all(r['lateral_max_m_s2'] > 0.0 and math.isfinite(r['true_pos_max_m']) for r in lat)
+    win = data['cmd_vel_window_sweep']
+    assert [w['cmd_vel_window'] for w in win] == [0.0, 0.05]
+    # the window reaches the controller of both the circle and the hold: the runs differ
+    assert win[0]['rms_second_half_m_robot_limits'] != win[1]['rms_second_half_m_robot_limits']
+    assert win[0]['hold']['swing_max_rad'] != win[1]['hold']['swing_max_rad']
+    assert all(w['overshoot_m'] > 0.0 for w in win)
