@@ -171,7 +171,7 @@ def fitted_model(prm: ControllerParams, vals: dict[str, float]) -> ControllerPar
 def encoder_sweep(nominal: ControllerParams, fitted: ControllerParams, ticks: tuple[int, ...],
                   circle: Circle, total: float, ident_s: float) -> list[dict[str, Any]]:
     """
-    The identified smc (``boundary_layer`` 0 and 1) against kanayama over encoder resolutions.
+    Run the identified smc (``boundary_layer`` 0 and 1) and kanayama over encoder resolutions.
 
     Per resolution two models: the one identified on that encoder (its own
     ``excite`` run; what a robot identified with its own encoders has), and
@@ -222,7 +222,8 @@ def lateral_sweep(base: ControllerParams, a_lats: tuple[float, ...]) -> list[dic
         prm = dataclasses.replace(base, limits=dataclasses.replace(base.limits, a_lat_max=a))
         for vel in (False, True):
             h = physical_hold('condition2', prm, vel).as_dict()
-            res = drive(_robot(vel, **start), prm, traj, traj.duration + HOLD_FROM + HOLD_FOR, cmd_vel=vel)
+            res = drive(_robot(vel, **start), prm, traj, traj.duration + HOLD_FROM + HOLD_FOR,
+                        cmd_vel=vel)
             lat = float(np.max(np.abs(res.odom[:, 3] * res.odom[:, 4])))
             out.append({'a_lat_max': a, 'lateral_max_m_s2': lat, **h})
             print(f'a_lat_max {a:3.1f} {h["mode"]:7s} truth {h["true_pos_max_m"] * 1e3:9.1f} '
@@ -252,7 +253,8 @@ def window_sweep(nominal: ControllerParams, base: ControllerParams, windows: tup
             row[f'rms_second_half_m_{key}'] = metrics(res, circle.duration)['rms_second_half_m']
         run_ = drive(_robot(True, **{'initial.x': r0.x, 'initial.y': r0.y,
                                      'initial.theta': r0.theta}),
-                     base, traj, traj.duration + HOLD_FROM + HOLD_FOR, cmd_vel=True, cmd_vel_window=win)
+                     base, traj, traj.duration + HOLD_FROM + HOLD_FOR, cmd_vel=True,
+                     cmd_vel_window=win)
         after = run_.t >= traj.duration - 1e-9
         row['overshoot_m'] = float(np.max(np.hypot(run_.odom[after, 0] - end.x,
                                                    run_.odom[after, 1] - end.y)))
