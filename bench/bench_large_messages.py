@@ -11,8 +11,12 @@ publication, as a multiple of the control period and against the largest
 gap before it and the largest odometry gap after it (same run: the machine's
 own jitter). A command gap the odometry does not share is the controller's.
 
+With ``--runs N`` it alternates N runs with the controller's trajectory
+readers on the controller's own participant (``intake_participant: false``,
+the baseline) and N on their own (the default), in one results file.
+
 Run: ``python bench/bench_large_messages.py [--points N] [--domain ID] [--wait S]
-[--name NAME]``.
+[--runs N] [--intake own|node] [--trigger odom|timer] [--name NAME]``.
 """
 
 from __future__ import annotations
@@ -198,14 +202,49 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--intake', choices=('own', 'node'), default='own',
                     help="the controller's trajectory readers on a participant of their own "
                          "(intake_participant true, the default) or on the node's")
+    ap.add_argument('--runs', type=int, default=0,
+                    help='compare: this many runs of each --intake, alternated, one results '
+                         'file with every run and the medians')
     ap.add_argument('--publish', type=int, default=None, help=argparse.SUPPRESS)
     ap.add_argument('--delay', type=float, default=3.0, help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.publish is not None:
         publish(a.publish, a.delay)
         return 0
+    if a.runs > 0:
+        compare(a.points, a.domain, a.wait, a.runs, a.out_dir, a.name, a.trigger)
+        return 0
     run(a.points, a.domain, a.wait, a.out_dir, a.name, a.trigger, a.intake == 'own')
     return 0
+
+
+def compare(points: int, domain: int, wait: float, runs: int, out_dir: Path | None,
+            name: str, trigger: str | None) -> dict[str, Any]:
+    """Run ``runs`` times with the readers on the node's participant, then their own."""
+    keys = ('max_command_gap_after_s', 'max_command_gap_before_s', 'max_odometry_gap_after_s')
+    per: dict[str, list[dict[str, Any]]] = {'node': [], 'own': []}
+    with tempfile.TemporaryDirectory() as tmp:
+        for _ in range(runs):
+            for mode in ('node', 'own'):
+                d = run(points, domain, wait, Path(tmp), 'one', trigger, mode == 'own')
+                per[mode].append({k: d[k] for k in ('refusal_log_lines', *keys)})
+    summary = {mode: {f'{k}_median': float(np.median([r[k] for r in rs])) for k in keys}
+               | {'max_command_gap_after_s_max': max(r['max_command_gap_after_s'] for r in rs),
+                  'runs_within_two_periods': sum(r['max_command_gap_after_s'] <= 2 * DT
+                                                 for r in rs)}
+               for mode, rs in per.items()}
+    data = {'settings': {'points': points, 'dt_s': DT, 'wait_after_s': wait, 'runs': runs,
+                         'trigger': trigger or 'odom (config default)', 'domain_id': domain},
+            'summary': summary, 'runs': per}
+    path = common.write_json(name, data, out_dir)
+    for mode, sm in summary.items():
+        gap_median = sm['max_command_gap_after_s_median'] * 1e3
+        gap_max = sm['max_command_gap_after_s_max'] * 1e3
+        within = sm['runs_within_two_periods']
+        print(f'readers on the {mode} participant: command gap after median '
+              f'{gap_median:.1f} ms, max {gap_max:.1f} ms, {within} of {runs} within two periods')
+    print(f'written {path.name}')
+    return data
 
 
 if __name__ == '__main__':
