@@ -44,7 +44,7 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'smc-tracker = smc_tracker.tools.cli:main',
+            'smc-tracker = smc_tracker.cli.main:main',
             'reference_publisher = smc_tracker.ros.reference_node:main',
             'smc_controller = smc_tracker.ros.controller_node:main',
             'sim_robot = smc_tracker.ros.robot_node:main',

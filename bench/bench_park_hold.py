@@ -2,7 +2,7 @@
 A parked robot stays parked: the hold after the end of five tracks, 100 seeds.
 
 For circle, condition2, arrive, parking and the reverse-into-a-bay waypoint
-track (``smc_tracker.tools.park_checks``), 1 ms and 10 ms control periods,
+track (``smc_tracker.analysis.park_hold``), 1 ms and 10 ms control periods,
 Gaussian and truncated disturbance, seeds 0..N-1 (default 100): how many runs
 stay within 5 mm and 0.02 rad of the end pose from 3 s to 13 s after the end
 and keep the heading within 0.05 rad of the rest heading once inside the hold
@@ -28,9 +28,9 @@ else:  # pragma: no cover - imported as bench.bench_park_hold
 
 import numpy as np  # noqa: E402
 
-from smc_tracker.core.controllers import ControllerParams  # noqa: E402
-from smc_tracker.tools.park_checks import (  # noqa: E402
+from smc_tracker.analysis.park_hold import (  # noqa: E402
     DISTRIBUTIONS, HEAD_TOL, hold_check, POS_TOL, SWING_TOL, TRACKS)
+from smc_tracker.core.controllers import ControllerParams  # noqa: E402
 
 NAME = 'park_hold'
 

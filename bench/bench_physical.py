@@ -69,6 +69,9 @@ else:  # pragma: no cover - imported as bench.bench_physical
 
 import numpy as np  # noqa: E402
 
+from smc_tracker.analysis.identify import estimate, Series  # noqa: E402
+from smc_tracker.analysis.park_hold import (HEAD_TOL, POS_TOL, SWING_TOL,  # noqa: E402
+                                            TRACKS)
 from smc_tracker.core.controllers import ControllerParams  # noqa: E402
 from smc_tracker.core.limits import LimitParams  # noqa: E402
 from smc_tracker.core.references import Circle  # noqa: E402
@@ -77,9 +80,6 @@ from smc_tracker.physical.drive import drive, DriveResult  # noqa: E402
 from smc_tracker.physical.hold import physical_hold  # noqa: E402
 from smc_tracker.physical.loop import physical_loop_from_flat, physical_params_from  # noqa: E402
 from smc_tracker.physical.model import PhysicalModel, PhysicalParams  # noqa: E402
-from smc_tracker.tools.identify import estimate, Series  # noqa: E402
-from smc_tracker.tools.park_checks import (HEAD_TOL, POS_TOL, SWING_TOL,  # noqa: E402
-                                           TRACKS)
 
 NAME = 'physical'
 CONFIG = common.REPO / 'config' / 'smc_tracker.yaml'

@@ -60,7 +60,7 @@ def one_run(bag: Path, expect: list[tuple[str, str, int, Any]], domain: int) -> 
                            ('/battery', Float64MultiArray)):
             node.create_subscription(cls, topic, listener(topic), qos, raw=True)
         proc = subprocess.Popen(
-            [sys.executable, '-m', 'smc_tracker.tools.cli', 'replay', str(bag), '--rate', '1',
+            [sys.executable, '-m', 'smc_tracker.cli', 'replay', str(bag), '--rate', '1',
              '--wait-for-subscribers', '20'],
             env=ros_common.ros_env(domain), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
             text=True)

@@ -30,8 +30,10 @@ if __package__ in (None, ''):
 else:  # pragma: no cover - imported as bench.bench_tune
     from bench import common
 
-from smc_tracker.tools import tune  # noqa: E402
-from smc_tracker.tools.cli import build_parser  # noqa: E402
+from smc_tracker.cli.main import build_parser  # noqa: E402
+from smc_tracker.tuning.outputs import write_outputs  # noqa: E402
+from smc_tracker.tuning.search import run_search  # noqa: E402
+from smc_tracker.tuning.setup import build_setup  # noqa: E402
 
 NAME = 'tune'
 GOAL_SECONDS = 180.0   # [s] the 1,000-evaluation tune
@@ -52,10 +54,10 @@ def run(quick: bool = False, controller: str = 'smc', out_dir: Path | None = Non
         args = build_parser().parse_args(argv)
         load_before = list(os.getloadavg())
         t0 = time.perf_counter()
-        setup = tune.build_setup(args, argv)
-        res = tune.run_search(setup, quiet=True)
+        setup = build_setup(args, argv)
+        res = run_search(setup, quiet=True)
         t_search = time.perf_counter() - t0
-        tune.write_outputs(setup, res)
+        write_outputs(setup, res)
         t_total = time.perf_counter() - t0
         load_after = list(os.getloadavg())
     rate = res.robot_steps / res.sim_seconds if res.sim_seconds > 0 else None

@@ -33,7 +33,7 @@ import numpy as np  # noqa: E402
 
 from smc_tracker.core.controllers import ControllerParams  # noqa: E402
 from smc_tracker.core.disturbance import DisturbanceParams  # noqa: E402
-from smc_tracker.tools import tune  # noqa: E402
+from smc_tracker.tuning import setup as tune  # noqa: E402
 from smc_tracker.tuning.batch import BatchEvaluator, Scenario  # noqa: E402
 from smc_tracker.tuning.objective import Weights  # noqa: E402
 from smc_tracker.tuning.space import build_space  # noqa: E402
@@ -53,7 +53,7 @@ def population(n: int = 32, seed: int = 0) -> list[ControllerParams]:
 
 def evaluator(duration: float, seeds: int, delays: tuple[int, ...]) -> BatchEvaluator:
     """Return the evaluator of the goal's tune (condition2, circle, figure8)."""
-    cases = tuple(tune._case(n, '--trajectory', duration)
+    cases = tuple(tune.trajectory_case(n, '--trajectory', duration)
                   for n in ('condition2', 'circle', 'figure8'))
     sc = Scenario(cases, tuple(range(seeds)), ((0.0, 0.0, 0.0),), DisturbanceParams(), 0.01,
                   delays)

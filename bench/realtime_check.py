@@ -53,7 +53,7 @@ TOLERANCE = 0.20      # the criterion: within 20 % of the offline error
 def _cli() -> list[str]:
     """Return the smc-tracker command of this interpreter's environment."""
     exe = Path(sys.executable).with_name('smc-tracker')
-    return [str(exe)] if exe.exists() else [sys.executable, '-m', 'smc_tracker.tools.cli']
+    return [str(exe)] if exe.exists() else [sys.executable, '-m', 'smc_tracker.cli']
 
 
 def _load() -> float:

@@ -26,11 +26,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import common  # type: ignore[import-not-found]  # noqa: E402
 import numpy as np  # noqa: E402
 from smc_tracker import interface as ifc  # noqa: E402
+from smc_tracker.launcher.graph_probe import GraphProbe  # noqa: E402
 from smc_tracker.launcher.params import namespaced_params_file  # noqa: E402
 from smc_tracker.launcher.processes import (node_command, start_node_process,  # noqa: E402
                                             stop_in_groups)
 from smc_tracker.launcher.system import node_env  # noqa: E402
-from smc_tracker.ros.probe import GraphProbe  # noqa: E402
 
 REPO = common.REPO
 CONFIG = REPO / 'config' / 'smc_tracker.yaml'

@@ -12,7 +12,7 @@ The tree::
     ├── InputError           an incoming message with a field that is not valid
     └── NonFiniteError       an outgoing message that would carry NaN or inf
 
-``smc-tracker`` (:mod:`smc_tracker.tools.cli`) turns these, and only these,
+``smc-tracker`` (:mod:`smc_tracker.cli.main`) turns these, and only these,
 into exit code 2 with their message and no traceback; any other exception is
 a bug and shows its traceback. Each is also a ``ValueError``, so callers that
 catch ``ValueError`` (and the nodes, which refuse a bad parameter the same

@@ -59,7 +59,7 @@ __all__ = [
     'control', 'reaching_law', 'initial_memory', 'advance_memory', 'approach_options',
     'as_memory',
     # defined in core.limits and core.rest; named here too for the modules of ros/ and
-    # tools/ that import them from this one
+    # cli/ that import them from this one
     'LimitParams', 'apply_limits', 'MODE_TRACK', 'SAT_V', 'traction_warning',
 ]
 

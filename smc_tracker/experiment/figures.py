@@ -3,7 +3,7 @@ The figures of the experiment: the paper's Figs. 3-9 offline, and the same views
 
 :func:`offline_figures` draws the seed-0 runs of the offline experiment;
 :func:`ros_figures` the bags' series of ``--ros`` (matplotlib through
-:mod:`smc_tracker.tools.plotting`, imported on use).
+:mod:`smc_tracker.analysis.plotting`, imported on use).
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ __all__ = ['offline_figures', 'ros_figures']
 def offline_figures(out: Path, results: dict[tuple[str, str, str], ConditionResult]
                     ) -> list[tuple[str, str]]:
     """Write the PNGs (Gaussian disturbance, seed 0); returns (file name, caption) pairs."""
-    from smc_tracker.tools import plotting as pl
+    from smc_tracker.analysis import plotting as pl
     figs: list[tuple[str, str]] = []
     fd = out / 'figures'
     lab = {c.key: c.label for c in CASES}
@@ -85,7 +85,7 @@ def offline_figures(out: Path, results: dict[tuple[str, str, str], ConditionResu
 
 def ros_figures(out: Path, runs: Sequence[RosRun]) -> list[tuple[str, str]]:
     """Write PNGs from the bags (first seed, cases overlaid per condition) to figures_ros."""
-    from smc_tracker.tools import plotting as pl
+    from smc_tracker.analysis import plotting as pl
     fd = out / 'figures_ros'
     figs: list[tuple[str, str]] = []
     for cond in ('condition1', 'condition2'):

@@ -1,8 +1,8 @@
 """
 The launcher's own node on the graph: start-up waits, lifecycle transitions, the run's progress.
 
-:class:`GraphMonitor` is a :class:`~smc_tracker.ros.probe.GraphProbe` that
-reads ``reference_finished`` (the end of the run) and ``controller_state``
+:class:`GraphMonitor` is a :class:`~smc_tracker.launcher.graph_probe.GraphProbe`
+that reads ``reference_finished`` (the end of the run) and ``controller_state``
 (the progress); :func:`wait_graph` waits for endpoint counts on the graph
 while the node processes start, and :func:`activate_managed` configures and
 activates a lifecycle controller.
@@ -16,8 +16,8 @@ import time
 from typing import Any, Callable, Mapping, Sequence
 
 from smc_tracker import interface as ifc
+from smc_tracker.launcher.graph_probe import GraphProbe
 from smc_tracker.launcher.processes import NodeProcess
-from smc_tracker.ros.probe import GraphProbe
 
 __all__ = ['GraphMonitor', 'wait_graph', 'activate_managed', 'STARTUP_TIMEOUT']
 

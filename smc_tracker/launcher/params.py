@@ -70,15 +70,15 @@ def param_text(value: Any) -> str:
 
 def _initial_pose(value: Any) -> tuple[float, float, float]:
     """Return ``--initial-pose`` as (x, y, theta): text 'X,Y,THETA' or three numbers."""
-    from smc_tracker.tools import options
+    from smc_tracker.params import inputs
     if isinstance(value, str):
-        return options.parse_pose(value)
+        return inputs.parse_pose(value)
     try:
         x, y, theta = (float(v) for v in value)
     except (TypeError, ValueError):
         msg = f'--initial-pose expects X,Y,THETA, got {value!r}'
         raise BadInputError(msg) from None
-    return options.parse_pose(f'{x!r},{y!r},{theta!r}')
+    return inputs.parse_pose(f'{x!r},{y!r},{theta!r}')
 
 
 def node_overrides(spec: Any) -> dict[str, dict[str, Any]]:

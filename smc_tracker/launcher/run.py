@@ -112,10 +112,10 @@ class GraphResult:
 
 def plan_graph(spec: GraphSpec) -> GraphPlan:
     """Check ``spec`` and work out the run (BadInputError / BadConfigError name the option)."""
-    from smc_tracker.tools import options
+    from smc_tracker.params import inputs
     check_rt_priority(spec.rt_priority)   # before anything else: nothing starts if refused
     config = Path(spec.config) if spec.config else find_config()
-    cfg = options.load_config(str(config))  # fails early, naming the file and line
+    cfg = inputs.load_config(str(config))  # fails early, naming the file and line
     overrides = node_overrides(spec)
     namespaces, trajectories = fleet_options(spec)
     if spec.robot not in ROBOTS:

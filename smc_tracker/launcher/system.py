@@ -31,7 +31,7 @@ QUIET_WAIT = 0.6         # [s] a domain is free when no node is seen on it this 
 
 def _domain_is_quiet(domain_id: int, wait: float = QUIET_WAIT) -> bool:
     """Whether no ROS node is seen on ``domain_id`` (localhost discovery) within ``wait``."""
-    from smc_tracker.ros.probe import GraphProbe
+    from smc_tracker.launcher.graph_probe import GraphProbe
     name = 'smc_tracker_domain_probe'
     with GraphProbe(domain_id, name, enable_rosout=False,
                     start_parameter_services=False) as probe:

@@ -32,7 +32,7 @@ __all__ = [
     'SCHEMAS', 'NODE_NAMES', 'BUILTIN_PARAMS', 'defaults', 'validate_flat',
     'CONTROLLER_DEFAULTS', 'controller_defaults',
     # the recorder's default topics (recorder_schema's): ros/recorder_node.py and
-    # tools/run_graph.py import them from here
+    # cli/run.py import them from here
     'RECORDED_TOPICS',
 ]
 

@@ -1,7 +1,7 @@
 """
 A parked robot stays parked on the physical robot: the hold after the end of a track.
 
-The tracks of :mod:`smc_tracker.tools.park_checks` (circle, condition2,
+The tracks of :mod:`smc_tracker.analysis.park_hold` (circle, condition2,
 arrive, parking, bay) driven on ``physical_robot`` in lockstep
 (:func:`~smc_tracker.physical.drive.drive`), in torque or cmd_vel mode, the
 robot starting at rest on the start pose of the track and running to 13 s
@@ -29,11 +29,11 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from smc_tracker.analysis.park_hold import (HEAD_TOL, HOLD_FOR, HOLD_FROM, POS_TOL, SWING_TOL,
+                                            track)
 from smc_tracker.core.controllers import ControllerParams
 from smc_tracker.physical.drive import drive
 from smc_tracker.physical.loop import physical_loop_from_flat
-from smc_tracker.tools.park_checks import (HEAD_TOL, HOLD_FOR, HOLD_FROM, POS_TOL, SWING_TOL,
-                                           track)
 
 __all__ = ['PhysicalHold', 'physical_hold', 'REST_SPEED']
 

@@ -48,7 +48,7 @@ def run_cli(tmp_path: Path, domain_id: int, *extra: str) -> tuple[Path, dict[str
     env.pop('ROS_DOMAIN_ID', None)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env['PYTHONPATH'] = str(ROOT) + os.pathsep + env.get('PYTHONPATH', '')
-    cmd = [sys.executable, '-m', 'smc_tracker.tools.cli', 'run', '--bag', str(bag),
+    cmd = [sys.executable, '-m', 'smc_tracker.cli', 'run', '--bag', str(bag),
            '--json', str(out_json), '--domain-id', str(domain_id), '--quiet', *extra]
     proc = subprocess.run(cmd, env=env, cwd=tmp_path, capture_output=True, text=True,
                           timeout=240)
@@ -141,7 +141,7 @@ def test_run_real_time_smoke_then_ctrl_c(tmp_path: Path, ros_domain: int) -> Non
     env = dict(os.environ)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env['PYTHONPATH'] = str(ROOT) + os.pathsep + env.get('PYTHONPATH', '')
-    cmd = [sys.executable, '-u', '-m', 'smc_tracker.tools.cli', 'run', '--bag', str(bag),
+    cmd = [sys.executable, '-u', '-m', 'smc_tracker.cli', 'run', '--bag', str(bag),
            '--domain-id', str(ros_domain)]
     proc = subprocess.Popen(cmd, env=env, cwd=tmp_path, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)

@@ -79,7 +79,7 @@ def test_experiment_ros_tiny(tmp_path: Path, ros_domain: int) -> None:
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env['ROS_DOMAIN_ID'] = str(ros_domain)
     env['PYTHONPATH'] = str(ROOT) + os.pathsep + env.get('PYTHONPATH', '')
-    cmd = [sys.executable, '-m', 'smc_tracker.tools.cli', 'experiment', '--ros', '--out',
+    cmd = [sys.executable, '-m', 'smc_tracker.cli', 'experiment', '--ros', '--out',
            str(out), '--cases', 'smc-proposed', '--conditions', 'condition2',
            '--test-duration', str(DURATION), '--domain-id', str(ros_domain),
            '--bags', str(tmp_path / 'bags')]

@@ -10,9 +10,9 @@ import sys
 
 import pytest
 from ros_helpers import claim_domain, ros_env
+from smc_tracker.cli import run as run_graph
 from smc_tracker.errors import BadInputError
 from smc_tracker.launcher.params import node_overrides
-from smc_tracker.tools import run_graph
 
 pytestmark = pytest.mark.ros
 
@@ -22,7 +22,7 @@ ROOT = Path(__file__).resolve().parents[2]
 def _run(tmp_path: Path, name: str, domain: int, extra: list[str]) -> dict[str, object]:
     out = tmp_path / f'{name}.json'
     proc = subprocess.run(
-        [sys.executable, '-m', 'smc_tracker.tools.cli', 'run', '--lockstep', '--duration',
+        [sys.executable, '-m', 'smc_tracker.cli', 'run', '--lockstep', '--duration',
          '1', '--domain-id', str(domain), '--bag', str(tmp_path / name), '--json', str(out),
          '--quiet', *extra],
         cwd=ROOT, env={**os.environ, **ros_env(domain)}, capture_output=True, text=True,

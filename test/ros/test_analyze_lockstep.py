@@ -47,7 +47,7 @@ def _cli(tmp_path: Path, domain: int, *args: str) -> subprocess.CompletedProcess
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env['ROS_DOMAIN_ID'] = str(domain)
     env['PYTHONPATH'] = str(ROOT) + os.pathsep + env.get('PYTHONPATH', '')
-    proc = subprocess.run([sys.executable, '-m', 'smc_tracker.tools.cli', *args], env=env,
+    proc = subprocess.run([sys.executable, '-m', 'smc_tracker.cli', *args], env=env,
                           cwd=tmp_path, capture_output=True, text=True, timeout=240)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     return proc

@@ -41,7 +41,7 @@ def test_two_robots_in_one_process_track_without_crosstalk(tmp_path: Path) -> No
     bag = tmp_path / 'bag'
     with claim_domain() as domain:
         env = ros_env(domain)
-        cmd = [sys.executable, '-m', 'smc_tracker.tools.cli', 'run', '--robots', '2',
+        cmd = [sys.executable, '-m', 'smc_tracker.cli', 'run', '--robots', '2',
                '--trajectories', 'condition2,circle', '--domain-id', str(domain),
                '--duration', str(DURATION), '--quiet', '--bag', str(bag),
                '--json', str(tmp_path / 'm.json')]

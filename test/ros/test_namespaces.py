@@ -35,7 +35,7 @@ def start_run(tmp_path: Path, domain: int, ns: str, *extra: str) -> subprocess.P
     env.pop('ROS_DOMAIN_ID', None)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env['PYTHONPATH'] = str(ROOT) + os.pathsep + env.get('PYTHONPATH', '')
-    cmd = [sys.executable, '-m', 'smc_tracker.tools.cli', 'run', '--namespace', ns,
+    cmd = [sys.executable, '-m', 'smc_tracker.cli', 'run', '--namespace', ns,
            '--domain-id', str(domain), '--duration', str(DURATION), '--quiet',
            '--bag', str(tmp_path / ns), '--json', str(tmp_path / f'{ns}.json'), *extra]
     return subprocess.Popen(cmd, env=env, cwd=tmp_path, stdout=subprocess.PIPE,

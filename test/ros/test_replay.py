@@ -21,7 +21,7 @@ import pytest
 
 from smc_tracker.analysis.reevaluate import reevaluate
 from smc_tracker.bag.read import read_run
-from smc_tracker.tools.cli import main as cli_main
+from smc_tracker.cli.main import main as cli_main
 
 pytestmark = pytest.mark.ros  # every test here talks over rclpy/DDS
 
@@ -58,7 +58,7 @@ def test_replay_publishes_the_same_messages_none_before_its_recorded_time(
                            ('/battery', Float64MultiArray)):
             node.create_subscription(cls, topic, listener(topic), qos, raw=True)
         proc = subprocess.Popen(
-            [sys.executable, '-m', 'smc_tracker.tools.cli', 'replay', str(tmp_path / 'bag'),
+            [sys.executable, '-m', 'smc_tracker.cli', 'replay', str(tmp_path / 'bag'),
              '--rate', '1', '--wait-for-subscribers', '20'],
             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         from rclpy.executors import SingleThreadedExecutor

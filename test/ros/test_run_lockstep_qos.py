@@ -18,10 +18,10 @@ from typing import Any
 
 import pytest
 
+from smc_tracker.cli import run as run_graph
 from smc_tracker.interface import LOCKSTEP_RECORDER_DEPTH, qos_stream
 from smc_tracker.launcher import params
 from smc_tracker.launcher import run as launcher_run
-from smc_tracker.tools import run_graph
 
 
 def test_streams_get_the_lockstep_depth_latched_topics_do_not() -> None:

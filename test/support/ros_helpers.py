@@ -24,7 +24,7 @@ import tempfile
 import time
 from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
-from smc_tracker.ros.probe import GraphProbe
+from smc_tracker.launcher.graph_probe import GraphProbe
 import zygote
 
 REPO = Path(__file__).resolve().parents[2]

@@ -114,7 +114,7 @@ def test_no_steady_error_on_a_heavier_robot_with_friction() -> None:
 
 def test_rest_laws_hold_with_the_observer_on_a_heavier_robot() -> None:
     """Bay track, 10 ms, L = 20 1/s, mass +15 %, inertia +20 %, joint friction uncompensated."""
-    from smc_tracker.tools.park_checks import DISTRIBUTIONS, hold_check
+    from smc_tracker.analysis.park_hold import DISTRIBUTIONS, hold_check
     plant = RobotParams(mass=11.5, inertia=0.36, friction_viscous=0.005,
                         friction_coulomb=0.02)
     r = hold_check('bay', 0.01, DISTRIBUTIONS, range(5), ControllerParams(observer_bandwidth=20.0),

@@ -21,12 +21,12 @@ import math
 import numpy as np
 import pytest
 
+from smc_tracker.analysis.park_hold import (BAY_ROWS, bay_track, DISTRIBUTIONS, hold_check,
+                                            HoldResult, TRACKS)
 from smc_tracker.core.controllers import control, ControllerParams, Memory
 from smc_tracker.core.ops import SCALAR
 from smc_tracker.core.references import Reference
 from smc_tracker.core.rest import MODE_ALIGN, MODE_HELD, MODE_PARK
-from smc_tracker.tools.park_checks import (BAY_ROWS, bay_track, DISTRIBUTIONS, hold_check,
-                                           HoldResult, TRACKS)
 
 
 def test_bay_track_is_the_described_manoeuvre() -> None:

@@ -5,7 +5,7 @@ Stop, hold, halt and reverse (docs/design.md section 4), checked against mathema
   along the kinematic motion it commands);
 - its velocity loop: the measured sdot equals -kv s - l sat(s / B);
 - the mirrored frame: reversing is the forward law of the mirrored robot;
-- and the closed-loop figures of the issue (tools/rest_checks.py computes them).
+- and the closed-loop figures of the issue (test/support/rest_checks.py computes them).
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ import math
 import numpy as np
 import pytest
 
+import rest_checks
 from smc_tracker.core.controllers import control, ControllerParams, initial_memory, Memory
 from smc_tracker.core.disturbance import DisturbanceParams
 from smc_tracker.core.limits import LimitParams
@@ -23,7 +24,6 @@ from smc_tracker.core.ops import NUMPY, SCALAR
 from smc_tracker.core.references import Circle, condition1, condition2, parking, Reference
 from smc_tracker.core.rest import MODE_HELD, MODE_PARK, MODE_TRACK, parking_velocity
 from smc_tracker.core.simulate import RunSpec, simulate
-from smc_tracker.tools import rest_checks
 
 OFF = LimitParams.off()
 REST = Reference(0.0, 0.3, -0.2, 0.4, 0.0, 0.0, 0.0, 0.0)

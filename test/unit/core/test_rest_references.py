@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
+from rest_checks import halt_track
 from smc_tracker.core.references import arrive, parking, SmoothArcs, Waypoints
-from smc_tracker.tools.rest_checks import halt_track
 from test_references import _away_from as _away, _check_derivatives
 
 

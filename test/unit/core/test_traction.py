@@ -17,6 +17,7 @@ import math
 import numpy as np
 import pytest
 
+from smc_tracker.analysis.park_hold import DISTRIBUTIONS, hold_check
 from smc_tracker.core.controllers import ControllerParams
 from smc_tracker.core.disturbance import DisturbanceParams
 from smc_tracker.core.limits import apply_limits, LimitParams, traction_excess, traction_warning
@@ -26,7 +27,6 @@ from smc_tracker.core.ops import SCALAR
 from smc_tracker.core.references import Circle
 from smc_tracker.core.simulate import RunSpec, simulate
 from smc_tracker.params.schema import defaults
-from smc_tracker.tools.park_checks import DISTRIBUTIONS, hold_check
 
 FRICTION = {'friction_viscous': 0.005, 'friction_coulomb': 0.02}   # [N m s/rad], [N m]
 

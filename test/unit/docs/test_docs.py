@@ -2,8 +2,8 @@
 
 from pathlib import Path
 
+from docgen import render
 from smc_tracker.params import SCHEMAS
-from smc_tracker.tools.docgen import render
 
 ROOT = Path(__file__).resolve().parents[3]
 PAGE = ROOT / 'docs' / 'parameters.md'
@@ -12,7 +12,7 @@ PAGE = ROOT / 'docs' / 'parameters.md'
 def test_parameter_page_matches_schema():
     page = PAGE.read_text()
     assert render(page) == page, (
-        'docs/parameters.md is stale: run python -m smc_tracker.tools.docgen '
+        'docs/parameters.md is stale: run python test/support/docgen.py '
         '--write docs/parameters.md')
 
 

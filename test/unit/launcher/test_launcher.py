@@ -18,10 +18,10 @@ import sys
 import time
 
 import pytest
+from smc_tracker.cli import run as run_graph
 from smc_tracker.errors import BadInputError
 from smc_tracker.launcher import GraphResult, GraphSpec, plan_graph
 from smc_tracker.launcher.processes import node_command, start_node_process, stop_in_groups
-from smc_tracker.tools import run_graph
 
 READY = 'READY'   # printed as 'ready'.upper(): the log's first lines (the command) lack it
 # a child that says it is ready, then sleeps; on SIGINT it prints whether pid argv[1] exists

@@ -12,10 +12,11 @@ import pytest
 
 from smc_tracker import errors
 from smc_tracker.bag.read import read_run
+from smc_tracker.cli import main as cli, simulate as simulate_cmd
 from smc_tracker.errors import (BadBagError, BadConfigError, BadInputError, SmcTrackerError,
                                 TrajectoryError)
-from smc_tracker.tools import cli, simulate_cmd
-from smc_tracker.tools.options import parse_pose
+from smc_tracker.params import inputs
+from smc_tracker.params.inputs import parse_pose
 
 ROOT = Path(__file__).resolve().parents[3]
 
@@ -165,9 +166,9 @@ def test_the_tools_raise_the_class_of_the_failure(tmp_path: Path) -> None:
     bad = tmp_path / 'bad.yaml'
     bad.write_text('smc_controller:\n  ros__parameters:\n    k1: -1.0\n')
     with pytest.raises(BadConfigError, match='k1'):
-        simulate_cmd._load_config(str(bad))
+        inputs.load_config(str(bad))
     with pytest.raises(BadInputError, match='--waypoints'):
-        simulate_cmd.make_trajectory('waypoints')
+        inputs.make_trajectory('waypoints')
     from smc_tracker.params import load_config, validate_flat
     with pytest.raises(BadConfigError, match=r"bad\.yaml:3: .*'k1'"):
         load_config(bad)

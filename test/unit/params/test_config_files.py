@@ -14,9 +14,9 @@ import json
 from pathlib import Path
 import re
 
+from docgen import render_yaml, unset_comment
+from smc_tracker.cli.main import main
 from smc_tracker.params import load_config, SCHEMAS
-from smc_tracker.tools.cli import main
-from smc_tracker.tools.docgen import render_yaml, unset_comment
 import yaml
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -54,7 +54,7 @@ def test_shipped_files_are_in_step_with_the_schema() -> None:
     for path in FILES:
         text = path.read_text()
         assert render_yaml(text) == text, (
-            f'{path.name} comments are stale: run python -m smc_tracker.tools.docgen '
+            f'{path.name} comments are stale: run python test/support/docgen.py '
             f'--yaml config/{path.name}')
 
 

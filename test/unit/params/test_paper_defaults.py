@@ -7,11 +7,11 @@ from pathlib import Path
 
 import pytest
 
+from smc_tracker.cli.simulate import add_arguments, build_setup
 from smc_tracker.core.controllers import ControllerParams
 from smc_tracker.core.limits import LimitParams
+from smc_tracker.experiment import cases as ex
 from smc_tracker.params import controller_defaults, load_config, validate_flat
-from smc_tracker.tools import experiment as ex
-from smc_tracker.tools.simulate_cmd import add_arguments, build_setup
 
 ROOT = Path(__file__).resolve().parents[3]
 CONFIG = ROOT / 'config' / 'smc_tracker.yaml'

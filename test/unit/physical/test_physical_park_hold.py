@@ -19,9 +19,9 @@ import pytest
 
 pytest.importorskip('mujoco')
 
+from smc_tracker.analysis.park_hold import HEAD_TOL, POS_TOL, SWING_TOL  # noqa: E402
 from smc_tracker.params import load_config  # noqa: E402
 from smc_tracker.physical.hold import physical_hold  # noqa: E402
-from smc_tracker.tools.park_checks import HEAD_TOL, POS_TOL, SWING_TOL  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[3]
 

@@ -79,7 +79,7 @@ def test_a_bag_without_trajectory_uses_the_points(tmp_path: Path) -> None:
 def test_analyze_and_replay_say_which_reference_they_used(tmp_path: Path) -> None:
     bag, _run = _bag(tmp_path, True)
     for cmd in (['analyze', str(bag)], ['replay', str(bag), '--reevaluate']):
-        out = subprocess.run([sys.executable, '-m', 'smc_tracker.tools.cli', *cmd],
+        out = subprocess.run([sys.executable, '-m', 'smc_tracker.cli', *cmd],
                              capture_output=True, text=True, timeout=120,
                              cwd=Path(__file__).resolve().parents[3])
         assert out.returncode == 0, out.stdout + out.stderr

@@ -1,9 +1,11 @@
 """
-A private rclpy context and node for watching a graph from a test or a benchmark.
+A private rclpy context and node for watching a graph: the launcher's eye on its run.
 
-Tests (``test/support/ros_helpers.py``) and benchmarks (``bench/ros_common.py``) both
-need an in-process node on a domain of their own, spun by hand between checks;
-:class:`GraphProbe` is that node, and a context manager that shuts it down.
+The launcher (:mod:`.monitor`'s node, :mod:`.system`'s look for a free
+domain), the tests (``test/support/ros_helpers.py``) and the benchmarks
+(``bench/ros_common.py``) need an in-process node on a domain of their own,
+spun by hand between checks; :class:`GraphProbe` is that node, and a context
+manager that shuts it down.
 Discovery stays on this machine (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``).
 """
 

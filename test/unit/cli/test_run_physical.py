@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import pytest
+from smc_tracker.cli import main as cli
 from smc_tracker.launcher.graph import ROBOTS
-from smc_tracker.tools import cli
 
 
 def test_the_physical_robot_plays_the_robot() -> None:

@@ -3,7 +3,7 @@ Command-line options shared by the ``smc-tracker`` subcommands, and their parser
 
 Each group of options is written once, as a function that adds it to a
 parser. :func:`parent` makes an ``argparse`` parent parser of groups, which
-``smc-tracker`` (:mod:`smc_tracker.tools.cli`) gives to a subcommand through
+``smc-tracker`` (:mod:`smc_tracker.cli.main`) gives to a subcommand through
 ``parents=``; the subcommand's ``add_arguments(parser, shared=True)`` adds
 the same groups itself when called on a parser built without them.
 
@@ -15,16 +15,14 @@ the same groups itself when called on a parser built without them.
 from __future__ import annotations
 
 import argparse
-import math
 import re
 from typing import Any, Callable, Sequence
 
 from smc_tracker.core.controllers import ControllerParams
-from smc_tracker.errors import BadConfigError, BadInputError
+from smc_tracker.errors import BadInputError
 
 __all__ = ['Parser', 'parent', 'GROUPS', 'controller_options', 'topic_options',
-           'trajectory_options', 'initial_pose_option', 'add_groups', 'parse_pose',
-           'load_config', 'controller_overrides']
+           'trajectory_options', 'initial_pose_option', 'add_groups', 'controller_overrides']
 
 # argparse's own negative numbers (-1, -.5), with an exponent (-1e-3), and comma-separated
 # lists that start with a minus sign and a digit (-1,1,1.0): never an option of this package
@@ -97,36 +95,6 @@ def add_groups(parser: argparse.ArgumentParser, names: Sequence[str]) -> None:
     """Add the groups ``names`` to ``parser`` (a parser built without their parent)."""
     for name in names:
         GROUPS[name](parser)
-
-
-def parse_pose(text: str, name: str = '--initial-pose') -> tuple[float, float, float]:
-    """Parse ``X,Y,THETA`` [m, m, rad] into three finite floats (BadInputError if not)."""
-    parts = [p.strip() for p in str(text).split(',')]
-    msg = f'{name} must be X,Y,THETA (three comma-separated numbers), got {text!r}'
-    if len(parts) != 3:
-        raise BadInputError(msg)
-    try:
-        vals = tuple(float(p) for p in parts)
-    except ValueError:
-        raise BadInputError(msg) from None
-    if not all(math.isfinite(v) for v in vals):
-        msg = f'{name} values must be finite, got {text!r}'
-        raise BadInputError(msg)
-    return vals[0], vals[1], vals[2]
-
-
-def load_config(path: str, option: str = '--config') -> Any:
-    """Read a parameter file (``params.load_config``); BadConfigError naming ``option``."""
-    from pathlib import Path
-    from smc_tracker.params import load_config as _load
-    if not Path(path).is_file():
-        msg = f'{option}: file {str(path)!r} does not exist'
-        raise BadConfigError(msg)
-    try:
-        return _load(path)
-    except ValueError as exc:  # load_config's message names the file and line
-        msg = f'{option} {str(path)!r}: {exc}'
-        raise BadConfigError(msg) from None
 
 
 def controller_overrides(prm: ControllerParams, args: argparse.Namespace) -> ControllerParams:

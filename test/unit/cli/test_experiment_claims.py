@@ -8,10 +8,10 @@ import re
 
 import pytest
 
+from smc_tracker.cli.main import main
 from smc_tracker.core.limits import LimitParams
 from smc_tracker.core.references import condition2
-from smc_tracker.tools import experiment as ex
-from smc_tracker.tools.cli import main
+from smc_tracker.experiment import measure as ex
 
 pytestmark = pytest.mark.slow  # every test here takes more than a few seconds
 

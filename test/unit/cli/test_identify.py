@@ -22,14 +22,14 @@ import pytest
 
 pytest.importorskip('mujoco')
 
+from smc_tracker.analysis.identify import estimate, read_series  # noqa: E402
+from smc_tracker.cli import main as cli  # noqa: E402
 from smc_tracker.core.controllers import ControllerParams  # noqa: E402
 from smc_tracker.core.limits import LimitParams  # noqa: E402
 from smc_tracker.core.references import Circle  # noqa: E402
 from smc_tracker.params import defaults, load_config, trajectory_from  # noqa: E402
 from smc_tracker.physical.drive import drive, DriveResult  # noqa: E402
 from smc_tracker.physical.loop import physical_loop_from_flat, physical_params_from  # noqa: E402
-from smc_tracker.tools import cli  # noqa: E402
-from smc_tracker.tools.identify import estimate, read_series  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[3]
 LIMITS = LimitParams(v_max=1.5, w_max=10.0, vdot_max=2.0, wdot_max=60.0, tau_max=2.0)
@@ -116,7 +116,7 @@ def test_a_motor_delay_is_found_on_top_of_the_encoder_lag() -> None:
     loop = physical_loop_from_flat({**defaults('physical_robot'), 'lockstep': True,
                                     'motor.delay': 0.02})
     run = drive(loop, _params(), trajectory_from(ref), 60.0)
-    from smc_tracker.tools.identify import Series
+    from smc_tracker.analysis.identify import Series
     est = estimate([Series(run.t, run.odom[:, 3], run.odom[:, 4], run.command)], 0.05, 0.2)
     # 20 ms of the motors, and the encoder velocity's half period (at most 5 ms)
     assert 0.02 <= est.values['delay'] <= 0.025
@@ -125,7 +125,7 @@ def test_a_motor_delay_is_found_on_top_of_the_encoder_lag() -> None:
 
 
 def test_a_negative_friction_estimate_is_written_as_zero(tmp_path: Path) -> None:
-    from smc_tracker.tools.identify import Estimate, write_params_file
+    from smc_tracker.analysis.identify import Estimate, write_params_file
     vals = {'mass': 11.0, 'inertia': 0.33, 'viscous': -1e-4, 'coulomb': 0.03, 'delay': 0.0}
     est = Estimate(vals, dict.fromkeys(vals, 0.01), 30, np.zeros(60), np.zeros(30),
                    np.zeros(1), np.zeros(1))

@@ -14,36 +14,28 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import dataclass, replace
-import json
 import math
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from smc_tracker import params as config
+from smc_tracker.analysis.metrics_text import format_metrics, write_metrics_json
+from smc_tracker.cli import options
 from smc_tracker.core.controllers import ControllerParams, LimitParams
 from smc_tracker.core.disturbance import DISTRIBUTIONS, DisturbanceParams
-from smc_tracker.core.metrics import (METRIC_KEYS, METRIC_UNITS, Metrics, metrics_of_run,
-                                      SEGMENT_KEYS)
+from smc_tracker.core.metrics import Metrics, metrics_of_run
 from smc_tracker.core.records import RunRecord
 from smc_tracker.core.references import Trajectory
 from smc_tracker.core.simulate import RunSpec, simulate
 from smc_tracker.errors import BadInputError
-from smc_tracker.tools import options
-from smc_tracker.tools.common import (_csv_rows, load_config as _load_config,  # noqa: F401
-                                      make_trajectory, MAX_WAYPOINT_ROWS)
-from smc_tracker.tools.options import parse_pose
+from smc_tracker.params.inputs import load_config, make_trajectory, parse_pose
 
-__all__ = ['TRAJECTORIES', 'Setup', 'add_arguments', 'main', 'parse_pose', 'build_setup',
-           'make_trajectory', 'json_metrics', 'format_metrics', 'write_metrics_json']
+__all__ = ['TRAJECTORIES', 'Setup', 'add_arguments', 'main', 'build_setup', 'run_setup']
 
 TRAJECTORIES = config.TRAJECTORIES
-# the option groups of smc_tracker.tools.options this command has
+# the option groups of smc_tracker.cli.options this command has
 SHARED = ('trajectory', 'controller', 'initial_pose')
-
-# units of the metrics, for the printed table (one source: core.metrics)
-_UNITS = METRIC_UNITS
 
 
 @dataclass(frozen=True)
@@ -106,7 +98,7 @@ DT_RANGE = (1e-6, 0.1)         # [s] --dt: the core's smallest step, the largest
 
 def build_setup(args: argparse.Namespace) -> Setup:
     """Merge ``--config`` (if any) and the command-line options into one run."""
-    cfg = _load_config(args.config) if args.config else None
+    cfg = load_config(args.config) if args.config else None
     params: ControllerParams = cfg.controller if cfg is not None else ControllerParams()
     dist: DisturbanceParams = cfg.disturbance if cfg is not None else DisturbanceParams()
     robot = getattr(cfg, 'robot', None)
@@ -185,63 +177,6 @@ def build_setup(args: argparse.Namespace) -> Setup:
     return Setup(trajectory, traj_name, spec, float(duration), float(dt))
 
 
-def _json_value(v: Any) -> Any:
-    if isinstance(v, (list, tuple)):
-        return [_json_value(x) for x in v]
-    if isinstance(v, (float, np.floating)):
-        return float(v) if math.isfinite(v) else None
-    if isinstance(v, np.bool_):
-        return bool(v)
-    if isinstance(v, np.integer):
-        return int(v)
-    return v
-
-
-def json_metrics(metrics: Metrics) -> dict[str, object]:
-    """Return the keys of ``METRIC_KEYS`` then ``SEGMENT_KEYS``; non-finite floats as null."""
-    return {k: _json_value(metrics.get(k)) for k in METRIC_KEYS + SEGMENT_KEYS}
-
-
-def write_metrics_json(path_text: str, metrics: Metrics) -> None:
-    """Write the ``--json`` file (:func:`json_metrics`); BadInputError if it cannot be written."""
-    path = Path(path_text)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(json_metrics(metrics), indent=2, allow_nan=False) + '\n')
-    except OSError as exc:
-        msg = f'--json: cannot write {str(path)!r}: {exc.strerror}'
-        raise BadInputError(msg) from None
-
-
-def _txt(v: Any) -> str:
-    if v is None:
-        return 'null'
-    if isinstance(v, (bool, np.bool_)):
-        return 'true' if v else 'false'
-    if isinstance(v, (int, np.integer)):
-        return str(int(v))
-    return f'{v:.6g}'
-
-
-def format_metrics(metrics: Metrics, title: str = '') -> str:
-    """Metrics as an aligned two-column text table, then one line per reference segment."""
-    lines = [title] if title else []
-    width = max(len(k) for k in METRIC_KEYS)
-    for k in METRIC_KEYS:
-        unit = _UNITS.get(k, '')
-        lines.append(f'{k:<{width}}  {_txt(metrics.get(k)):>12}  {unit}'.rstrip())
-    starts = metrics.get('segment_starts_s') or []
-    if len(starts) > 1:
-        reach = metrics.get('segment_reaching_times_s') or [None] * len(starts)
-        settle = metrics.get('segment_settling_times_s') or [None] * len(starts)
-        lines.append(f'{"per segment":<{width}}  {"start [s]":>12}  {"reaching [s]":>12}  '
-                     f'{"settling [s]":>12}')
-        for i, (a, r, st) in enumerate(zip(starts, reach, settle)):
-            lines.append(f'{"  segment " + str(i):<{width}}  {_txt(a):>12}  {_txt(r):>12}  '
-                         f'{_txt(st):>12}')
-    return '\n'.join(lines)
-
-
 def run_setup(setup: Setup) -> tuple[RunRecord, Metrics]:
     """Simulate one setup; returns (its run, its metrics)."""
     with np.errstate(all='ignore'):  # a diverging run is detected and reported, not warned
@@ -266,7 +201,7 @@ def main(args: argparse.Namespace) -> int:
     if args.json:
         write_metrics_json(args.json, metrics)
     if args.plot:
-        from smc_tracker.tools.plotting import save_run_figures
+        from smc_tracker.analysis.plotting import save_run_figures
         try:
             paths = save_run_figures(args.plot, run, label=setup.label())
         except OSError as exc:

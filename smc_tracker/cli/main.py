@@ -12,18 +12,18 @@ import argparse
 import importlib
 import sys
 
+from smc_tracker.cli import options
 from smc_tracker.errors import SmcTrackerError
-from smc_tracker.tools import options
 
 # subcommand -> (module, one-line help)
 SUBCOMMANDS = {
-    'simulate': ('smc_tracker.tools.simulate_cmd', 'one offline closed-loop run; prints metrics'),
-    'experiment': ('smc_tracker.tools.experiment', "the paper's section 4 as a report"),
-    'run': ('smc_tracker.tools.run_graph', 'the three nodes over DDS, recorded to a bag'),
-    'analyze': ('smc_tracker.tools.analyze', 'metrics and figures from recorded bags'),
-    'replay': ('smc_tracker.tools.replay', 'republish a bag, or re-evaluate a controller on it'),
-    'tune': ('smc_tracker.tools.tune', 'gains for a robot and its trajectories, by simulation'),
-    'identify': ('smc_tracker.tools.identify', 'mass, inertia, friction and delay from bags'),
+    'simulate': ('smc_tracker.cli.simulate', 'one offline closed-loop run; prints metrics'),
+    'experiment': ('smc_tracker.cli.experiment', "the paper's section 4 as a report"),
+    'run': ('smc_tracker.cli.run', 'the three nodes over DDS, recorded to a bag'),
+    'analyze': ('smc_tracker.cli.analyze', 'metrics and figures from recorded bags'),
+    'replay': ('smc_tracker.cli.replay', 'republish a bag, or re-evaluate a controller on it'),
+    'tune': ('smc_tracker.cli.tune', 'gains for a robot and its trajectories, by simulation'),
+    'identify': ('smc_tracker.cli.identify', 'mass, inertia, friction and delay from bags'),
 }
 
 
@@ -32,7 +32,7 @@ def build_parser() -> argparse.ArgumentParser:
     Parser of every subcommand.
 
     A module's ``SHARED`` names the option groups of
-    :mod:`smc_tracker.tools.options` it takes (given through ``parents=``);
+    :mod:`smc_tracker.cli.options` it takes (given through ``parents=``);
     its ``add_arguments`` adds the others.
     """
     parser = options.Parser(prog='smc-tracker', description=__doc__)

@@ -1,7 +1,7 @@
 """
 Measurements of stopping, holding, halting and reversing (docs/design.md section 4).
 
-``python -m smc_tracker.tools.rest_checks`` prints every number that section
+``python test/support/rest_checks.py`` prints every number that section
 quotes; ``test/unit/core/test_rest.py`` asserts the same quantities. All runs are
 offline (core simulator; single runs on the float backend, the computation of
 a node, 13x faster than a numpy batch of one; the grid as one numpy batch),

@@ -14,7 +14,7 @@ batch a track, :func:`~smc_tracker.core.simulate.simulate`):
   inside the hold band (``hold_radius`` and ``hold_heading`` of the
   controller) after the end.
 
-``python -m smc_tracker.tools.park_checks`` prints the table for 100 seeds;
+``python -m smc_tracker.analysis.park_hold`` prints the table for 100 seeds;
 ``bench/bench_park_hold.py`` writes it to ``bench/results/park_hold.json``.
 """
 

@@ -2,7 +2,7 @@
 Generate docs/parameters.md and the YAML comments from the schema.
 
 The schema is ``SCHEMAS`` of :mod:`smc_tracker.params.schema`.
-``python -m smc_tracker.tools.docgen`` prints the tables;
+``python test/support/docgen.py`` prints the tables;
 ``--write docs/parameters.md`` rewrites that page: its text before the
 ``<!-- params:begin -->`` marker and after ``<!-- params:end -->`` stays, the
 tables between are generated. ``test_docs`` checks that the page is in step

@@ -1,9 +1,22 @@
 """
-The command line of ``smc-tracker experiment``: its options, their checks, and the two modes.
+``smc-tracker experiment``: the paper's section 4 as a report.
 
-:func:`add_arguments` declares the options; :func:`main` checks them and
-runs the offline experiment (:mod:`.offline`) or, with ``--ros``, the ROS
-runs (:mod:`.ros`).
+Condition 1 (reference at rest at [5, 3, pi/4]) and Condition 2 (the
+'complicated line'), robot from [0, 0, 0], over N disturbance seeds, for the
+reaching laws (18) sign, (20) power and (21) proposed of the regularised
+``smc`` controller, the paper's surface gain lambda = 1 next to the package's
+default 2 for law (21), the literal law ``smc-paper`` (the paper's gains and
+lambda = 1, all three laws) and the baselines ``kanayama`` and ``smc-atan``.
+Every condition runs with no actuator limits (the paper's setting) and with
+the package's default limits, and under two disturbances: the paper's
+Gaussian N(0, 0.5) (unbounded, so Assumption 1 fails) and the same Gaussian
+truncated to |f_i| <= 0.5 < l = 0.6 (Assumption 1 holds). One batched
+:func:`~smc_tracker.core.simulate.simulate` call per condition, limit setting
+and disturbance. Writes ``OUT/experiment.md`` (the paper's claims beside the
+same quantities measured here, with a verdict argued from the numbers, then
+tables of every metric) and ``OUT/figures/*.png`` (the paper's Figs. 3-9).
+Metric definitions: :mod:`smc_tracker.core.metrics`; the paper's equations and
+the bounds used in the verdicts: ``docs/paper.md``.
 """
 
 from __future__ import annotations

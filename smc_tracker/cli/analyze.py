@@ -38,15 +38,16 @@ from typing import Any, Sequence
 
 from smc_tracker.analysis.bags import analyze_bags, BagResult
 from smc_tracker.analysis.feedback import feedback_summary, format_feedback
+from smc_tracker.analysis.metrics_text import json_metrics
 from smc_tracker.analysis.report import describe_bag, format_side_by_side, paper_report
+from smc_tracker.cli import options
 from smc_tracker.core.controllers import ControllerParams
 from smc_tracker.errors import BadInputError
-from smc_tracker.tools import options
-from smc_tracker.tools.simulate_cmd import json_metrics
+from smc_tracker.params import inputs
 
 __all__ = ['add_arguments', 'main', 'controller_params', 'plot_bags']
 
-# the option groups of smc_tracker.tools.options this command has
+# the option groups of smc_tracker.cli.options this command has
 SHARED = ('controller', 'topics')
 
 
@@ -84,7 +85,7 @@ def controller_params(args: argparse.Namespace) -> ControllerParams:
     """Build the ControllerParams of ``--config``, then ``--controller`` / ``--law`` over it."""
     prm = ControllerParams()
     if getattr(args, 'config', None):
-        prm = options.load_config(args.config).controller
+        prm = inputs.load_config(args.config).controller
     return options.controller_overrides(prm, args)
 
 
@@ -113,7 +114,7 @@ def _write(path: str, text: str, opt: str) -> None:
 def plot_bags(out_dir: str, results: Sequence[BagResult],
               labels: Sequence[str]) -> list[Path]:
     """Write xy, errors, surfaces and controls PNGs of the bags (overlaid) into ``out_dir``."""
-    from smc_tracker.tools import plotting
+    from smc_tracker.analysis import plotting
     out = Path(out_dir)
     try:
         out.mkdir(parents=True, exist_ok=True)

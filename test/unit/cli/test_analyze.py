@@ -14,9 +14,9 @@ from typing import Any
 import bagfactory as bf
 import pytest
 
+from smc_tracker.analysis.metrics_text import json_metrics
+from smc_tracker.cli.main import main as cli_main
 from smc_tracker.core.metrics import METRIC_KEYS, metrics_of_run, SEGMENT_KEYS
-from smc_tracker.tools.cli import main as cli_main
-from smc_tracker.tools.simulate_cmd import json_metrics
 
 ROOT = Path(__file__).resolve().parents[3]
 
@@ -116,14 +116,14 @@ def test_truncated_bag_cli_no_traceback(law_bags: dict[str, Any], tmp_path: Path
     shutil.copytree(src, bag)
     bf.truncate(bag, 0.5)
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get('PYTHONPATH', ''))
-    proc = subprocess.run([sys.executable, '-m', 'smc_tracker.tools.cli', 'analyze', str(bag)],
+    proc = subprocess.run([sys.executable, '-m', 'smc_tracker.cli', 'analyze', str(bag)],
                           capture_output=True, text=True, env=env, timeout=120)
     assert proc.returncode == 2
     assert 'Traceback' not in proc.stderr
     assert 'truncated or corrupt' in proc.stderr
     assert 'what could be read' in proc.stderr and 'messages could be read' in proc.stderr
     # --salvage analyzes the part that could be read
-    proc = subprocess.run([sys.executable, '-m', 'smc_tracker.tools.cli', 'analyze', str(bag),
+    proc = subprocess.run([sys.executable, '-m', 'smc_tracker.cli', 'analyze', str(bag),
                            '--salvage'], capture_output=True, text=True, env=env, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert 'rms_position_error_m' in proc.stdout

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from smc_tracker.analysis.feedback import feedback_summary, format_feedback
 from smc_tracker.bag.run_data import RunData
+from smc_tracker.cli.main import main as cli_main
 from smc_tracker.interface import CONTROLLER_STATE_FIELDS
-from smc_tracker.tools.cli import main as cli_main
 
 
 def _run(rows: list[dict[str, float]]) -> RunData:

@@ -41,13 +41,14 @@ from smc_tracker.analysis.reevaluate import format_reevaluation, reevaluate
 from smc_tracker.bag.read import read_run
 from smc_tracker.bag.republish import republish
 from smc_tracker.bag.run_data import RunData
+from smc_tracker.cli import options
 from smc_tracker.core.controllers import ControllerParams
 from smc_tracker.errors import BadInputError
-from smc_tracker.tools import options
+from smc_tracker.params import inputs
 
 __all__ = ['add_arguments', 'main']
 
-# the option groups of smc_tracker.tools.options this command has
+# the option groups of smc_tracker.cli.options this command has
 SHARED = ('controller', 'topics')
 
 
@@ -77,7 +78,7 @@ def add_arguments(parser: argparse.ArgumentParser, shared: bool = True) -> None:
 
 def _params(args: argparse.Namespace, run: RunData) -> ControllerParams:
     if args.config:
-        prm = options.load_config(args.config).controller
+        prm = inputs.load_config(args.config).controller
     else:
         prm = ControllerParams()
         period = bag_period(run)

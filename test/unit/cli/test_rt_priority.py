@@ -17,11 +17,11 @@ from pathlib import Path
 
 import pytest
 
+from smc_tracker.cli import run as run_graph
 from smc_tracker.errors import BadInputError
 from smc_tracker.launcher import graph as launcher_graph
 from smc_tracker.launcher.params import NODES
 from smc_tracker.launcher.system import check_rt_priority
-from smc_tracker.tools import run_graph
 
 PROBE = ('import os\n'
          'print("policy", os.sched_getscheduler(0), "priority", '

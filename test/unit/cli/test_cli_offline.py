@@ -10,8 +10,8 @@ import sys
 
 import pytest
 
+from smc_tracker.cli.main import main
 from smc_tracker.core.metrics import METRIC_KEYS, SEGMENT_KEYS
-from smc_tracker.tools.cli import main
 
 ROOT = Path(__file__).resolve().parents[3]
 PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
@@ -136,7 +136,7 @@ def test_plot_writes_png_files(tmp_path):
 
 def test_subprocess_bad_pose_exit_code_and_stderr():
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get('PYTHONPATH', ''))
-    proc = subprocess.run([sys.executable, '-m', 'smc_tracker.tools.cli', 'simulate',
+    proc = subprocess.run([sys.executable, '-m', 'smc_tracker.cli', 'simulate',
                            '--trajectory', 'condition1', '--initial-pose', 'oops'],
                           capture_output=True, text=True, env=env, timeout=120)
     assert proc.returncode == 2
@@ -178,10 +178,10 @@ def test_experiment_rejects_bad_seeds(tmp_path, capsys):
 
 def test_shipped_yaml_comments_are_the_whole_schema_descriptions():
     """config/smc_tracker.yaml's comments are generated (none cut off mid-sentence)."""
-    from smc_tracker.tools.docgen import comment_of, render_yaml, unset_comment
+    from docgen import comment_of, render_yaml, unset_comment
     text = (ROOT / 'config' / 'smc_tracker.yaml').read_text()
     assert render_yaml(text) == text, (
-        'config/smc_tracker.yaml comments are stale: run python -m smc_tracker.tools.docgen '
+        'config/smc_tracker.yaml comments are stale: run python test/support/docgen.py '
         '--yaml config/smc_tracker.yaml')
     assert '# offset P of (21), 0 < P < 1' in text
     assert max(len(line) for line in text.splitlines()) <= 99

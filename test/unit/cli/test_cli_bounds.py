@@ -13,8 +13,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from smc_tracker.tools import cli
-from smc_tracker.tools import simulate_cmd
+from smc_tracker.cli import main as cli
+from smc_tracker.cli import simulate as simulate_cmd
+from smc_tracker.params import inputs
 
 
 def _run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str]:
@@ -43,24 +44,24 @@ def test_simulate_too_many_steps_exits_2(capsys: pytest.CaptureFixture[str]) -> 
 
 def test_simulate_waypoint_file_beyond_the_bound_exits_2(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    n = simulate_cmd.MAX_WAYPOINT_ROWS + 1
+    n = inputs.MAX_WAYPOINT_ROWS + 1
     t = 0.01 * np.arange(n)
     path = tmp_path / 'many.csv'
     np.savetxt(path, np.c_[t, np.cos(t), np.sin(t)], delimiter=',', header='t,x,y',
                comments='', fmt='%.3f')
-    assert simulate_cmd._csv_rows(str(path)) == n
+    assert inputs.csv_rows(str(path)) == n
     code, err = _run(capsys, 'simulate', '--waypoints', str(path))
     assert code == 2
-    assert f'has {n} rows, more than {simulate_cmd.MAX_WAYPOINT_ROWS}' in err, err
+    assert f'has {n} rows, more than {inputs.MAX_WAYPOINT_ROWS}' in err, err
 
 
 def test_csv_rows_counts_a_last_line_without_newline(tmp_path: Path) -> None:
     path = tmp_path / 'w.csv'
     path.write_text('t,x,y\n0,0,0\n1,1,0')
-    assert simulate_cmd._csv_rows(str(path)) == 2
+    assert inputs.csv_rows(str(path)) == 2
     path.write_text('t,x,y\n0,0,0\n1,1,0\n')
-    assert simulate_cmd._csv_rows(str(path)) == 2
-    assert simulate_cmd._csv_rows(str(tmp_path / 'missing.csv')) == -1
+    assert inputs.csv_rows(str(path)) == 2
+    assert inputs.csv_rows(str(tmp_path / 'missing.csv')) == -1
 
 
 @pytest.mark.parametrize('command', [['analyze'], ['replay', '--reevaluate']])

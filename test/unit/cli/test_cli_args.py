@@ -8,11 +8,11 @@ import math
 import numpy as np
 import pytest
 
+from smc_tracker.cli import main as cli, simulate as simulate_cmd
 from smc_tracker.core import references as refs
 from smc_tracker.errors import BadInputError
 from smc_tracker.launcher.params import node_overrides
-from smc_tracker.params import defaults, TRAJECTORIES, trajectory_from
-from smc_tracker.tools import cli, simulate_cmd
+from smc_tracker.params import defaults, inputs, TRAJECTORIES, trajectory_from
 
 POSE_FORMS = [['--initial-pose', '-1,1,1.0'], ['--initial-pose=-1,1,1.0']]
 
@@ -101,7 +101,7 @@ OLD = {'condition1': refs.condition1, 'condition2': refs.condition2, 'circle': r
 @pytest.mark.parametrize('name', sorted(OLD))
 def test_make_trajectory_is_the_config_factory(name: str) -> None:
     """The references of simulate are trajectory_from's, and the same as before (defaults)."""
-    traj = simulate_cmd.make_trajectory(name)
+    traj = inputs.make_trajectory(name)
     old = OLD[name]()
     ts = np.linspace(0.0, float(old.duration) + 1.0, 57)
     assert math.isclose(traj.duration, old.duration)

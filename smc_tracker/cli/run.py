@@ -41,15 +41,16 @@ from pathlib import Path
 import sys
 from typing import Sequence
 
+from smc_tracker.analysis.metrics_text import format_metrics, json_metrics, write_metrics_json
+from smc_tracker.cli import options
 from smc_tracker.errors import BadBagError, BadInputError
 from smc_tracker.launcher import GraphSpec, plan_graph, run_plan
 from smc_tracker.launcher.bag import metrics_of_bag
 from smc_tracker.launcher.graph import ROBOTS
-from smc_tracker.tools import options
 
 __all__ = ['add_arguments', 'main', 'SHARED']
 
-# the option groups of smc_tracker.tools.options this command has
+# the option groups of smc_tracker.cli.options this command has
 SHARED = ('trajectory', 'controller', 'initial_pose')
 
 
@@ -114,8 +115,6 @@ class _Progress:
 
 def main(args: argparse.Namespace) -> int:
     """Run ``smc-tracker run``; returns the exit code."""
-    from smc_tracker.tools.simulate_cmd import format_metrics, json_metrics, write_metrics_json
-
     if args.json is not None and not str(args.json).strip():
         msg = f'--json needs a path, got {args.json!r}'
         raise BadInputError(msg)
@@ -163,7 +162,7 @@ def main(args: argparse.Namespace) -> int:
 
 
 def _main_argv(argv: Sequence[str] | None = None) -> int:
-    from smc_tracker.tools.cli import main as cli_main
+    from smc_tracker.cli.main import main as cli_main
     return cli_main(['run', *(sys.argv[1:] if argv is None else argv)])
 
 

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from smc_tracker.cli.main import main as cli_main
 from smc_tracker.core.controllers import ControllerParams
 from smc_tracker.core.disturbance import DisturbanceParams
 from smc_tracker.core.limits import LimitParams
@@ -22,8 +23,7 @@ from smc_tracker.core.ranges import PARAM_RANGES
 from smc_tracker.core.references import Circle, condition2, FigureEight
 from smc_tracker.core.simulate import simulate
 from smc_tracker.params import load_config
-from smc_tracker.tools import tune
-from smc_tracker.tools.cli import main as cli_main
+from smc_tracker.tuning import outputs, setup as tune_setup
 from smc_tracker.tuning.batch import BatchEvaluator, Case, MultiplexedTrajectory, Scenario
 from smc_tracker.tuning.objective import (aggregate_runs, run_cost, run_terms, run_terms_rows,
                                           TERMS, Weights)
@@ -337,7 +337,7 @@ def test_yaml_values_roundtrip() -> None:
     """Doubles keep a decimal point and read back exactly (tiny, huge and integral values)."""
     import yaml
     for v in (1e-5, 3.0, 0.1, 123456789.0, 2.5e-12, 1e22, 0.30000000000000004):
-        text = tune.format_yaml_value(v)
+        text = outputs.format_yaml_value(v)
         back = yaml.safe_load(f'a: {text}')['a']
         assert isinstance(back, float) and back == v, (v, text)
 
@@ -378,7 +378,7 @@ def test_dt_mismatch_with_config(tmp_path: Path, capsys: pytest.CaptureFixture[s
 def test_ctrl_c_keeps_best_and_writes(tmp_path: Path) -> None:
     """SIGINT during the search: the outputs are written with the best so far, exit 130."""
     out = tmp_path / 'int'
-    cmd = [sys.executable, '-m', 'smc_tracker.tools.cli', *_tune_args(out)]
+    cmd = [sys.executable, '-m', 'smc_tracker.cli', *_tune_args(out)]
     cmd[cmd.index('--budget') + 1] = '100000'
     cmd.remove('--quiet')
     env = dict(os.environ, PYTHONPATH=str(ROOT))
@@ -432,7 +432,7 @@ def test_tune_on_recorded_reference(tmp_path: Path) -> None:
     import bagfactory as bf
     run, _ = bf.simulated_run(duration=2.0, dt=0.01)
     bag = bf.write_bag(tmp_path / 'rec', bf.run_messages(run), 'mcap')
-    case = tune._bag_case(str(bag), None)
+    case = tune_setup.bag_case(str(bag), None)
     for t in (0.0, 0.5, 1.23, 1.9):   # the recorded Condition 2 reference, re-sampled
         got, want = case.trajectory.sample(t), condition2().sample(t)
         assert math.hypot(got.x - want.x, got.y - want.y) < 1e-6, t
