@@ -10,7 +10,8 @@ The tree::
     │   └── ParameterError   one named parameter (its name in ``name``)
     ├── TrajectoryError      a trajectory, plan or waypoint set that cannot be tracked
     ├── InputError           an incoming message with a field that is not valid
-    └── NonFiniteError       an outgoing message that would carry NaN or inf
+    ├── NonFiniteError       an outgoing message that would carry NaN or inf
+    └── OutOfRangeError      an outgoing message with a stamp its type cannot hold
 
 ``smc-tracker`` (:mod:`smc_tracker.cli.main`) turns these, and only these,
 into exit code 2 with their message and no traceback; any other exception is
@@ -23,7 +24,8 @@ error: arguments that the calling code, not the user, got wrong.
 from __future__ import annotations
 
 __all__ = ['SmcTrackerError', 'BadInputError', 'BadBagError', 'BadConfigError',
-           'ParameterError', 'TrajectoryError', 'InputError', 'NonFiniteError']
+           'ParameterError', 'TrajectoryError', 'InputError', 'NonFiniteError',
+           'OutOfRangeError']
 
 
 class SmcTrackerError(Exception):
@@ -60,3 +62,7 @@ class InputError(SmcTrackerError, ValueError):
 
 class NonFiniteError(SmcTrackerError, ValueError):
     """An outgoing message would carry a NaN or an infinity: it is not built (names the field)."""
+
+
+class OutOfRangeError(SmcTrackerError, ValueError):
+    """An outgoing message would carry a stamp its type cannot hold (below 0, past 32 bits)."""

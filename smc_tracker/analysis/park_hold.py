@@ -34,6 +34,7 @@ from smc_tracker.core.model import RobotParams
 from smc_tracker.core.references import (arrive, Circle, condition2, load_waypoints_csv,
                                          parking, Trajectory)
 from smc_tracker.core.simulate import RunSpec, simulate
+from smc_tracker.errors import BadInputError
 
 __all__ = ['BAY_ROWS', 'bay_csv', 'bay_track', 'TRACKS', 'track', 'HoldResult', 'hold_check',
            'DISTRIBUTIONS', 'POS_TOL', 'HEAD_TOL', 'SWING_TOL', 'main']
@@ -92,7 +93,7 @@ def track(name: str) -> Trajectory:
     if name == 'bay':
         return bay_track()
     msg = f'track must be one of {", ".join(TRACKS)}, got {name!r}'
-    raise ValueError(msg)
+    raise BadInputError(msg)
 
 
 @dataclass(frozen=True)

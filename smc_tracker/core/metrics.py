@@ -155,10 +155,10 @@ def reach_band(dt: float, gains: Sequence[float] = DEFAULT_GAINS) -> tuple[float
     """
     if not (math.isfinite(dt) and dt > 0.0):
         msg = f'reach_band: dt must be a finite number > 0 [s], got {dt!r}'
-        raise ValueError(msg)
+        raise ValueError(msg)  # programming error: the caller's run period
     if len(gains) != 4 or not all(math.isfinite(g) and g >= 0.0 for g in gains):
         msg = f'reach_band: gains must be four finite numbers >= 0 (k1, k2, l1, l2), got {gains!r}'
-        raise ValueError(msg)
+        raise ValueError(msg)  # programming error: the caller's checked gains
     k1, k2, l1, l2 = (float(g) for g in gains)
     return (max(REACH_BAND_MIN, REACH_BAND_MARGIN * dt * (k1 + l1)),
             max(REACH_BAND_MIN, REACH_BAND_MARGIN * dt * (k2 + l2)))

@@ -80,25 +80,25 @@ class RunRecord:
         put(self, 'diverged_at', float(self.diverged_at))
         if self.disturbance.ndim != 2:
             msg = f'RunRecord: disturbance has shape {self.disturbance.shape}, expected (K, 2)'
-            raise ValueError(msg)
+            raise ValueError(msg)  # programming error: arrays of a run
         k = len(self.disturbance)
         n = len(self.t) if self.t.ndim == 1 else -1
         if n not in (k, k + 1):
             msg = (f'RunRecord: t has shape {self.t.shape}, expected ({k + 1},) (a simulated '
                    f'run) or ({k},) (a recorded one) for K = {k} steps (len(disturbance))')
-            raise ValueError(msg)
+            raise ValueError(msg)  # programming error: arrays of a run
         want = {'state': (n, STATE_COLUMNS), 'ref': (n, REF_COLUMNS), 'disturbance': (k, 2)}
         for name, shape in want.items():
             got = getattr(self, name).shape
             if got != shape:
                 msg = f'RunRecord: {name} has shape {got}, expected {shape} (K = {k} steps)'
-                raise ValueError(msg)
+                raise ValueError(msg)  # programming error: arrays of a run
         sig: dict[str, np.ndarray] = {}
         for name, arr in self.signals.items():
             a = _frozen(arr)
             if a.shape != (k,):
                 msg = f'RunRecord: signal {name!r} has shape {a.shape}, expected ({k},)'
-                raise ValueError(msg)
+                raise ValueError(msg)  # programming error: arrays of a run
             sig[str(name)] = a
         put(self, 'signals', MappingProxyType(sig))
 

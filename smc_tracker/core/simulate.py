@@ -76,7 +76,7 @@ class RunSpec:
             raise BadConfigError(msg)
         if self.plant is not None and not isinstance(self.plant, RobotParams):
             msg = f'plant must be a RobotParams or None, got {self.plant!r}'
-            raise ValueError(msg)
+            raise ValueError(msg)  # programming error: a type
 
 
 @dataclass
@@ -109,7 +109,7 @@ class SimResult:
         if self.state.shape[1] != len(self.t):
             msg = (f'SimResult.run({i}): the simulation kept only the final states '
                    '(record=False); simulate with record=True for its series')
-            raise ValueError(msg)
+            raise ValueError(msg)  # programming error: the call
         return RunRecord(self.t, self.state[i], self.ref, self.disturbance[i],
                          float(self.diverged_at[i]), {k: v[i] for k, v in self.signals.items()})
 
@@ -177,7 +177,7 @@ def checked_signals(signals: Sequence[str] | None) -> tuple[str, ...]:
     unknown = [nm for nm in names if nm not in SIGNALS]
     if unknown:
         msg = f'unknown signal(s) {", ".join(map(repr, unknown))}; valid: {", ".join(SIGNALS)}'
-        raise ValueError(msg)
+        raise ValueError(msg)  # programming error: a signal name
     return names
 
 
@@ -220,12 +220,12 @@ def simulate(trajectory: Trajectory, runs: Sequence[RunSpec], duration: float,
     """
     if not (math.isfinite(duration) and duration > 0.0):
         msg = f'duration must be > 0 [s], got {duration!r}'
-        raise ValueError(msg)
+        raise ValueError(msg)  # programming error: commands check it
     runs = list(runs)
     dt = control_period(runs, dt)
     if backend not in ('numpy', 'scalar'):
         msg = f'backend must be numpy or scalar, got {backend!r}'
-        raise ValueError(msg)
+        raise ValueError(msg)  # programming error: a backend name
     names = checked_signals(signals)
     n = len(runs)
     k_steps, t, refs, dist = shared_tables(trajectory, runs, duration, dt,
@@ -377,17 +377,17 @@ def control_period(runs: Sequence[RunSpec], dt: float | None = None) -> float:
     if len(periods) > 1:
         msg = (f'the runs have different control periods params.dt = '
                f'{", ".join(map(repr, periods))} [s]: one simulate call runs one period')
-        raise ValueError(msg)
+        raise ValueError(msg)  # programming error: the runs
     own = periods[0] if periods else ControllerParams().dt
     if dt is None:
         return own
     if not (math.isfinite(dt) and dt > 0.0):
         msg = f'dt must be > 0 [s], got {dt!r}'
-        raise ValueError(msg)
+        raise ValueError(msg)  # programming error: commands check it
     if periods and dt != own:
         msg = (f'dt = {dt!r} s differs from the control period params.dt = {own!r} s of the '
                f'runs: set params.dt (ControllerParams(dt=...)) instead, or leave dt out')
-        raise ValueError(msg)
+        raise ValueError(msg)  # programming error: the call
     return float(dt)
 
 

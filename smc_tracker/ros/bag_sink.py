@@ -34,6 +34,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.rosbag2.metadata import dump_qos_v9
 from rosbags.typesys import get_typestore, Stores
 from rosbags.typesys.store import Typestore
+from smc_tracker.errors import ParameterError
 from smc_tracker.ros.bag_topics import TopicSpec
 import yaml
 
@@ -102,10 +103,10 @@ class BagSink:
         plugins = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
         if storage not in plugins:
             msg = f'storage: must be one of {sorted(plugins)}, got {storage!r}'
-            raise ValueError(msg)
+            raise ParameterError(msg, 'storage')
         if path.exists():
             msg = f'bag_path: {str(path)!r} exists already; a bag is never overwritten'
-            raise ValueError(msg)
+            raise ParameterError(msg, 'bag_path')
         self.typestore = typestore or get_typestore(Stores.ROS2_JAZZY)
         for spec, topic in zip(specs, resolved):
             self.check_type(spec.msgtype, topic)
@@ -133,10 +134,10 @@ class BagSink:
             hasattr(st, a) for a in ('chunk', 'close_chunk', 'bio')))
 
     def check_type(self, msgtype: str, topic: str) -> None:
-        """Raise ValueError if ``msgtype`` is not a type the bag can describe."""
+        """Raise ParameterError (``types``) if ``msgtype`` is not a type the bag can describe."""
         if msgtype not in self.typestore.fielddefs:
             msg = f'types: message type {msgtype!r} of topic {topic!r} is unknown'
-            raise ValueError(msg)
+            raise ParameterError(msg, 'types')
 
     @staticmethod
     def _patch_mcap_channels(st: Any) -> bool:

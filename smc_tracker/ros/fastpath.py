@@ -53,7 +53,7 @@ class ReaderCheck:
         """Check ``pub`` (an rclpy Publisher); ``period`` [s] > 0 between two counts."""
         if not period > 0.0:
             msg = f'ReaderCheck period must be > 0 s, got {period!r}'
-            raise ValueError(msg)
+            raise ValueError(msg)  # programming error: the period is the node's constant
         self.pub = pub
         self.period = period
         self.clock = clock

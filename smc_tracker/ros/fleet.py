@@ -31,6 +31,8 @@ import sys
 import time
 from typing import Any, Callable, Sequence
 
+from smc_tracker.errors import BadInputError
+
 __all__ = ['NODE_CLASSES', 'parse_args', 'namespaces_of', 'Fleet', 'main']
 
 # node name -> 'module:Class', in creation order (the robot last)
@@ -60,22 +62,22 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
 
 
 def namespaces_of(args: argparse.Namespace) -> list[str]:
-    """Return the robots' namespaces (absolute), checked; ValueError names the bad one."""
+    """Return the robots' namespaces (absolute), checked; BadInputError names the bad one."""
     if args.namespaces:
         names = [n.strip().strip('/') for n in args.namespaces.split(',')]
     else:
         if not 1 <= args.robots <= 1000:
             msg = f'--robots must be in [1, 1000], got {args.robots}'
-            raise ValueError(msg)
+            raise BadInputError(msg)
         names = [f'{args.prefix.strip("/")}{i}' for i in range(1, args.robots + 1)]
     for n in names:
         if not _NS_TOKEN.fullmatch(n):
             msg = (f'namespace {n!r} is not a valid ROS namespace (letters, digits, _ and /, '
                    'not starting with a digit)')
-            raise ValueError(msg)
+            raise BadInputError(msg)
     if len(set(names)) != len(names):
         msg = f'--namespaces: a namespace is listed twice: {",".join(names)}'
-        raise ValueError(msg)
+        raise BadInputError(msg)
     return [f'/{n}' for n in names]
 
 
@@ -85,7 +87,7 @@ def _node_names(text: str) -> list[str]:
     if bad or not names:
         msg = (f'--nodes: unknown node {bad[0]!r}' if bad else '--nodes: empty') + (
             f'; valid: {", ".join(NODE_CLASSES)}')
-        raise ValueError(msg)
+        raise BadInputError(msg)
     return [n for n in NODE_CLASSES if n in names]   # the robot last
 
 

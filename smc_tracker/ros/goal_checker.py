@@ -23,6 +23,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
+from smc_tracker.errors import ParameterError
+
 __all__ = ['GoalTolerances', 'GoalChecker']
 
 
@@ -42,7 +44,7 @@ class GoalTolerances:
             val = getattr(self, name)
             if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0.0):
                 msg = f'goal {name} must be a finite number > 0, got {val!r}'
-                raise ValueError(msg)
+                raise ParameterError(msg, f'goal.{name}')
 
 
 def _wrap(a: float) -> float:

@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import math
 
+from smc_tracker.errors import ParameterError
+
 __all__ = ['ProgressChecker']
 
 
@@ -29,10 +31,10 @@ class ProgressChecker:
         """``radius`` [m] > 0; ``time`` [s] >= 0 (0: never report)."""
         if not (math.isfinite(radius) and radius > 0.0):
             msg = f'progress radius must be a finite number > 0 m, got {radius!r}'
-            raise ValueError(msg)
+            raise ParameterError(msg, 'progress.radius')
         if not (math.isfinite(time) and time >= 0.0):
             msg = f'progress time must be a finite number >= 0 s, got {time!r}'
-            raise ValueError(msg)
+            raise ParameterError(msg, 'progress.time')
         self.radius = radius
         self.time = time
         # (t [s], x [m], y [m], x_r [m], y_r [m]): robot and reference at the baseline

@@ -64,7 +64,7 @@ def override_name(node: Node, topic: str, kind: str, policy: str,
     """Return the parameter overriding ``policy`` of the ``kind`` endpoint on ``topic``."""
     if kind not in ('publisher', 'subscription'):
         msg = f"kind must be 'publisher' or 'subscription', got {kind!r}"
-        raise ValueError(msg)
+        raise ValueError(msg)  # programming error: the calling node names the endpoint kind
     suffix = '' if entity_id is None else f'_{entity_id}'
     return f'qos_overrides.{node.resolve_topic_name(topic)}.{kind}{suffix}.{policy}'
 

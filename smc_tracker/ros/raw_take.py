@@ -134,7 +134,7 @@ class RawTaker:
         for sub in self.subs:
             if not sub.raw:
                 msg = f'{sub.topic_name}: RawTaker takes raw subscriptions only'
-                raise ValueError(msg)
+                raise ValueError(msg)  # programming error: the node made the subscription
             node._subscriptions.remove(sub)   # no executor takes it
         self.poll = poll
         self.taken = 0

@@ -49,6 +49,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from smc_tracker.errors import ParameterError
 from smc_tracker.params.schema import SCHEMAS, validate_flat
 from smc_tracker.ros import qos as qos_helper
 from smc_tracker.ros.bag_sink import bag_qos_from_profile, BagSink, ros_distro
@@ -232,7 +233,7 @@ def _message_class(msgtype: str) -> type:
         return getattr(mod, name)
     except (ValueError, ImportError, AttributeError):
         msg = f'types: cannot import message type {msgtype!r}'
-        raise ValueError(msg) from None
+        raise ParameterError(msg, 'types') from None
 
 
 def _make_recorder() -> RecorderNode:

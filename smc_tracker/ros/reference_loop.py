@@ -37,6 +37,7 @@ from typing import Any, Mapping, NamedTuple
 
 from smc_tracker.core.references import Reference, Trajectory
 from smc_tracker.core.trajectory import from_reference, SampledTrajectory
+from smc_tracker.errors import ParameterError
 from smc_tracker.interface import NS, ns_to_sec, sec_to_ns
 from smc_tracker.params import trajectory_from
 
@@ -73,7 +74,7 @@ class SchedulerConfig:
     def __post_init__(self) -> None:
         if self.start_mode not in START_MODES:
             msg = f'start_mode must be one of {", ".join(START_MODES)}, got {self.start_mode!r}'
-            raise ValueError(msg)
+            raise ParameterError(msg, 'start_mode')
 
     @classmethod
     def from_flat(cls, f: Mapping[str, Any]) -> SchedulerConfig:
@@ -120,13 +121,13 @@ class ReferenceScheduler:
     """The reference_publisher's decisions; ``log`` collects (level, text) for the node."""
 
     def __init__(self, traj: Trajectory, cfg: SchedulerConfig) -> None:
-        """Schedule ``traj``; ValueError when the run's duration is not > 0."""
+        """Schedule ``traj``; ParameterError (``duration``) when the run's duration is not > 0."""
         self.traj = traj
         self.cfg = cfg
         self.duration: float = cfg.duration if cfg.duration > 0.0 else float(traj.duration)
         if not self.duration > 0.0:
             msg = 'parameter duration must be > 0 [s]'
-            raise ValueError(msg)
+            raise ParameterError(msg, 'duration')
         self.t_start_ns: int | None = None   # [ns] clock time of the start, decided here
         self.announced_ns: int | None = None  # [ns] the start the controller announced
         if cfg.start_mode == 'time':

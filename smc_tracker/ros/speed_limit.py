@@ -69,7 +69,7 @@ class TimeWarp:
         """From clock time ``t`` [s] on, run the trajectory at ``scale`` (0 < scale <= 1)."""
         if not 0.0 < scale <= 1.0:
             msg = f'scale must be in (0, 1], got {scale!r}'
-            raise ValueError(msg)
+            raise ValueError(msg)  # programming error: limit_scale computes the scale
         if abs(scale - self.scale) <= 1e-12:
             return
         tau, _s = self.tau(t)

@@ -53,7 +53,7 @@ class Remaining:
         if not (len(times) == len(xs) == len(ys) and len(times) >= 1):
             msg = (f'times, xs, ys must have one equal length >= 1, got {len(times)}, '
                    f'{len(xs)}, {len(ys)}')
-            raise ValueError(msg)
+            raise ValueError(msg)  # programming error: the node passes one trajectory's points
         self.times = list(times)
         self.xs, self.ys = list(xs), list(ys)
         # tail[i]: the length from point i to the end, along the chords

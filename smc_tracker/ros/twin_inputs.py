@@ -59,7 +59,7 @@ class TwinFilter:
         """``window`` [s]: how long a passed message waits for its copy on the other side."""
         if not window > 0.0:
             msg = f'window must be > 0 s, got {window!r}'
-            raise ValueError(msg)
+            raise ValueError(msg)  # programming error: the window is the node's constant
         self.window = window
         # (wall time [s], digest, side that passed it): copies still expected on the other side
         self._expected: deque[tuple[float, bytes, str]] = deque()

@@ -27,7 +27,7 @@ WAIT_PERIOD = 0.05   # [s] steady: status period while no control step runs
 def _positive(name: str, value: float) -> float:
     if not (isinstance(value, (int, float)) and value > 0.0):
         msg = f'{name} must be > 0 s, got {value!r}'
-        raise ValueError(msg)
+        raise ValueError(msg)  # programming error: the node passes its checked periods
     return float(value)
 
 

@@ -198,7 +198,7 @@ class BatchEvaluator:
         keys = {(r.params.controller, r.params.limits, r.params.robot) for r in runs}
         if len(keys) > 1:
             msg = 'the candidates of one batch must share controller, limits and robot'
-            raise ValueError(msg)
+            raise ValueError(msg)  # programming error: the batch
         dt = self.scenario.dt
         t0 = time.perf_counter()
         where: list[tuple[SimResult, int]] = []

@@ -24,7 +24,7 @@ from typing import Sequence
 from smc_tracker.core.controllers import Command
 from smc_tracker.core.model import quat_to_yaw, yaw_to_quat
 from smc_tracker.core.references import Reference
-from smc_tracker.errors import InputError
+from smc_tracker.errors import InputError, OutOfRangeError
 from smc_tracker.interface import (BRAKE_LABEL, CONTROLLER_STATE_FIELDS, CONTROLLER_STATE_LABEL,
                                    NS)
 from smc_tracker.ros import safety
@@ -84,7 +84,7 @@ class _CdrWriter:
 def _split_time(ns: int, what: str = 'stamp') -> tuple[int, int]:
     if ns < 0:
         msg = f'{what} must be >= 0 ns, got {ns!r}'
-        raise ValueError(msg)
+        raise OutOfRangeError(msg)
     return divmod(int(ns), NS)
 
 
@@ -104,7 +104,11 @@ def _odom_blobs(frame_id: str, child_frame_id: str, pose_variance: float,
 def odom_cdr(state: Sequence[float], stamp_ns: int, frame_id: str = 'odom',
              child_frame_id: str = 'base_link', pose_variance: float = 1e-6,
              twist_variance: float = 1e-6) -> bytes:
-    """:func:`~smc_tracker.wire.encode.state_to_odom`, serialized (NonFiniteError, ValueError)."""
+    """
+    Serialize :func:`~smc_tracker.wire.encode.state_to_odom`'s message.
+
+    NonFiniteError for a NaN or inf, OutOfRangeError for a stamp Time cannot hold.
+    """
     x, y, th, v, w = (float(c) for c in state)
     finite('odom state', x, y, th, v, w, pose_variance, twist_variance)
     sec, nsec = _split_time(stamp_ns)
@@ -115,7 +119,7 @@ def odom_cdr(state: Sequence[float], stamp_ns: int, frame_id: str = 'odom',
         stamp = _II.pack(sec, nsec)
     except struct.error:
         msg = f'stamp {stamp_ns!r} ns does not fit builtin_interfaces/Time'
-        raise ValueError(msg) from None
+        raise OutOfRangeError(msg) from None
     return b''.join((_CDR_LE, stamp, frames, _D7.pack(x, y, 0.0, qx, qy, qz, qw), pc,
                      _D6.pack(v, 0.0, 0.0, 0.0, 0.0, w), tc))
 
@@ -324,5 +328,5 @@ def reference_cdr(ref: Reference, stamp_ns: int, time_from_start_ns: int,
         w._put(_II.pack(dsec, dnsec))
     except struct.error:
         msg = f'stamp {stamp_ns!r} / time_from_start {time_from_start_ns!r} ns out of range'
-        raise ValueError(msg) from None
+        raise OutOfRangeError(msg) from None
     return _CDR_LE + w.value()

@@ -22,6 +22,7 @@ from smc_tracker.core.controllers import Command
 from smc_tracker.core.model import yaw_to_quat
 from smc_tracker.core.references import Reference
 from smc_tracker.core.trajectory import SampledTrajectory
+from smc_tracker.errors import OutOfRangeError
 from smc_tracker.interface import CONTROLLER_STATE_FIELDS, CONTROLLER_STATE_LABEL, NS, sec_to_ns
 from smc_tracker.wire.outgoing import (controller_state_data, covariances, finite,
                                        torque_layout)
@@ -39,7 +40,7 @@ def ns_to_time(ns: int) -> Time:
     """Integer nanoseconds -> ``builtin_interfaces/Time``."""
     if ns < 0:
         msg = f'stamp must be >= 0 ns, got {ns!r}'
-        raise ValueError(msg)
+        raise OutOfRangeError(msg)
     return Time(sec=ns // NS, nanosec=ns % NS)
 
 

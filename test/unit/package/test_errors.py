@@ -107,8 +107,9 @@ def test_a_waypoint_file_that_cannot_be_used_is_a_trajectory_error(tmp_path: Pat
         load_waypoints_csv(one)
 
 
-# the bare ValueErrors left in these packages: each an argument the calling code got wrong
-# (a shape, a backend name, a period that disagrees with the runs'), not the user's input
+# the bare ValueErrors left in the package: each an argument the calling code got wrong (a
+# shape, a backend name, a period that disagrees with the runs', a node's own constant), not
+# the user's input; each raise line says so in a comment
 PROGRAMMING_ERRORS = {
     ('core/metrics.py', 'reach_band'): 2,
     ('core/records.py', 'RunRecord.__post_init__'): 4,
@@ -117,41 +118,98 @@ PROGRAMMING_ERRORS = {
     ('core/simulate.py', 'checked_signals'): 1,
     ('core/simulate.py', 'control_period'): 3,
     ('core/simulate.py', 'simulate'): 2,
+    ('ros/fastpath.py', 'ReaderCheck.__init__'): 1,
+    ('ros/qos.py', 'override_name'): 1,
+    ('ros/raw_take.py', 'RawTaker.__init__'): 1,
+    ('ros/speed_limit.py', 'TimeWarp.set_scale'): 1,
+    ('ros/tracking_feedback.py', 'Remaining.__init__'): 1,
+    ('ros/twin_inputs.py', 'TwinFilter.__init__'): 1,
+    ('ros/watchdog.py', '_positive'): 1,
     ('tuning/batch.py', 'BatchEvaluator.simulate'): 1,
 }
+SAYS_WHY = '# programming error'
 
 
-def _bare_value_errors(root: Path) -> Counter[tuple[str, str]]:
+def _bare_value_errors(root: Path) -> tuple[Counter[tuple[str, str]], list[str]]:
+    """Every ``raise ValueError`` below ``root``: (file, scope) counts, and the uncommented."""
     found: Counter[tuple[str, str]] = Counter()
-    for pkg in ('core', 'params', 'physical', 'tuning', 'experiment'):
-        for path in sorted((root / pkg).rglob('*.py')):
-            rel = f'{pkg}/{path.relative_to(root / pkg)}'
+    silent: list[str] = []
+    for path in sorted(root.rglob('*.py')):
+        rel = str(path.relative_to(root))
+        lines = path.read_text().splitlines()
 
-            def walk(node: ast.AST, where: tuple[str, ...]) -> None:
-                for child in ast.iter_child_nodes(node):
-                    if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
-                        walk(child, where + (child.name,))
-                        continue
-                    if isinstance(child, ast.Raise) and child.exc is not None:
-                        exc = child.exc.func if isinstance(child.exc, ast.Call) else child.exc
-                        if isinstance(exc, ast.Name) and exc.id == 'ValueError':
-                            found[(rel, '.'.join(where))] += 1
-                    walk(child, where)
-            walk(ast.parse(path.read_text()), ())
-    return found
+        def walk(node: ast.AST, where: tuple[str, ...]) -> None:
+            for child in ast.iter_child_nodes(node):
+                if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+                    walk(child, where + (child.name,))
+                    continue
+                if isinstance(child, ast.Raise) and child.exc is not None:
+                    exc = child.exc.func if isinstance(child.exc, ast.Call) else child.exc
+                    if isinstance(exc, ast.Name) and exc.id == 'ValueError':
+                        found[(rel, '.'.join(where))] += 1
+                        if SAYS_WHY not in lines[child.end_lineno - 1]:
+                            silent.append(f'{rel}:{child.lineno}')
+                walk(child, where)
+        walk(ast.parse('\n'.join(lines)), ())
+    return found, silent
 
 
 def test_a_bare_value_error_is_only_a_programming_error() -> None:
-    """Outside ros/ and tools/, ``raise ValueError`` only where the list above says why."""
-    assert dict(_bare_value_errors(ROOT / 'smc_tracker')) == PROGRAMMING_ERRORS
+    """In the whole package, ``raise ValueError`` only where the list above says why."""
+    found, silent = _bare_value_errors(ROOT / 'smc_tracker')
+    assert dict(found) == PROGRAMMING_ERRORS
+    assert not silent, f'bare ValueErrors without "{SAYS_WHY}: why": {silent}'
 
 
 def test_the_scan_finds_a_bare_value_error(tmp_path: Path) -> None:
+    """A new bare raise anywhere (ros/, cli/ too) is found, and one without a reason named."""
     (tmp_path / 'core').mkdir()
     (tmp_path / 'core' / 'x.py').write_text(
         'class A:\n    def f(self):\n        raise ValueError("bad")\n'
         'def g():\n    raise BadConfigError("fine")\n')
-    assert _bare_value_errors(tmp_path) == Counter({('core/x.py', 'A.f'): 1})
+    (tmp_path / 'cli').mkdir()
+    (tmp_path / 'cli' / 'y.py').write_text(
+        'def h():\n    raise ValueError("x")  # programming error: a shape\n')
+    found, silent = _bare_value_errors(tmp_path)
+    assert found == Counter({('core/x.py', 'A.f'): 1, ('cli/y.py', 'h'): 1})
+    assert silent == ['core/x.py:3']
+
+
+def _node_cases(tmp_path: Path) -> list[tuple[str, Callable[[], Any], type, str]]:
+    from smc_tracker.ros.bag_sink import BagSink
+    from smc_tracker.ros.fleet import namespaces_of, parse_args
+    from smc_tracker.ros.goal_checker import GoalTolerances
+    from smc_tracker.ros.progress_checker import ProgressChecker
+    from smc_tracker.ros.reference_loop import SchedulerConfig
+    from smc_tracker.wire import cdr
+    (tmp_path / 'bag').mkdir()
+    return [
+        ('storage', lambda: BagSink(tmp_path / 'new', 'zip', [], []), 'storage',
+         "storage: .*'zip'"),
+        ('bag_path', lambda: BagSink(tmp_path / 'bag', 'mcap', [], []), 'bag_path',
+         'bag_path: .*exists already'),
+        ('goal', lambda: GoalTolerances(xy_tolerance=0.0), 'goal.xy_tolerance',
+         'goal xy_tolerance .*0.0'),
+        ('progress', lambda: ProgressChecker(radius=-1.0), 'progress.radius',
+         r'progress radius .*-1\.0'),
+        ('start_mode', lambda: SchedulerConfig(start_mode='soon'), 'start_mode',
+         "start_mode .*'soon'"),
+        ('--robots', lambda: namespaces_of(parse_args(['--robots', '0'])), '',
+         r'--robots must be in \[1, 1000\], got 0'),
+        ('stamp', lambda: cdr.odom_cdr((0.0,) * 5, -1), '', 'stamp must be >= 0 ns, got -1'),
+    ]
+
+
+@pytest.mark.parametrize('case', range(7))
+def test_the_nodes_raise_the_class_of_the_failure(tmp_path: Path, case: int) -> None:
+    """A node's bad parameter is a ParameterError naming it; a fleet option, a stamp: theirs."""
+    name, make, param, words = _node_cases(tmp_path)[case]
+    cls = {'--robots': BadInputError, 'stamp': errors.OutOfRangeError}.get(name,
+                                                                           errors.ParameterError)
+    with pytest.raises(cls, match=words) as info:
+        make()
+    if cls is errors.ParameterError:
+        assert info.value.name == param
 
 
 def test_the_tools_raise_the_class_of_the_failure(tmp_path: Path) -> None:
