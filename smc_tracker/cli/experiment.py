@@ -78,6 +78,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--test-duration', type=float, default=None, help=argparse.SUPPRESS)
 
 
+def _timing_words(dt: float, default_dt: float, scale: float, td: float | None) -> str:
+    """Return the ``--dt``, ``--duration-scale``, ``--test-duration`` words a report names."""
+    words = ''
+    if dt != default_dt:
+        words += f' --dt {dt:g}'
+    if scale != 1.0:
+        words += f' --duration-scale {scale:g}'
+    if td is not None:
+        words += f' --test-duration {td:g}'
+    return words
+
+
 def _main_ros(args: argparse.Namespace, out: Path, scale: float, td: float | None) -> int:
     from smc_tracker.launcher.params import find_config
     from smc_tracker.launcher.system import pick_domain_id
@@ -107,12 +119,7 @@ def _main_ros(args: argparse.Namespace, out: Path, scale: float, td: float | Non
         command += ' --conditions ' + ' '.join(args.conditions)
     if args.limits != 'on':
         command += f' --limits {args.limits}'
-    if args.dt != NODE_DT:
-        command += f' --dt {args.dt:g}'
-    if scale != 1.0:
-        command += f' --duration-scale {scale:g}'
-    if td is not None:
-        command += f' --test-duration {td:g}'
+    command += _timing_words(args.dt, NODE_DT, scale, td)
     if args.config:
         command += f' --config {args.config}'
     if args.bags:
@@ -161,12 +168,7 @@ def main(args: argparse.Namespace) -> int:
     if ros_mode:
         return _main_ros(args, out, scale, td)
     command = f'smc-tracker experiment --out {args.out} --seeds {args.seeds}'
-    if args.dt != SIM_DT:
-        command += f' --dt {args.dt:g}'
-    if scale != 1.0:
-        command += f' --duration-scale {scale:g}'
-    if td is not None:
-        command += f' --test-duration {td:g}'
+    command += _timing_words(args.dt, SIM_DT, scale, td)
     try:
         path = run_experiment(out, args.seeds, args.dt, td, command, scale)
     except OSError as exc:

@@ -10,7 +10,7 @@ check and error text is the decoder's.
 
 from __future__ import annotations
 
-from typing import Sequence
+from typing import Any, Sequence
 
 from nav_msgs.msg import Odometry
 from smc_tracker.ros.safety import InputError
@@ -18,6 +18,16 @@ from smc_tracker.wire import cdr, decode
 from std_msgs.msg import Float64MultiArray
 
 __all__ = ['odom_from_cdr', 'torques_from_cdr']
+
+
+def _deserialize(raw: bytes, msg_type: type, what: str) -> Any:
+    """Deserialize ``raw`` with rclpy; InputError naming ``what`` if it does not."""
+    from rclpy.serialization import deserialize_message
+    try:
+        return deserialize_message(raw, msg_type)
+    except Exception as exc:  # noqa: BLE001 (any failure of the C conversion)
+        text = f'{what} does not deserialize: {exc}'
+        raise InputError(text) from None
 
 
 def odom_from_cdr(raw: bytes) -> tuple[int, tuple[float, float, float, float, float], str]:
@@ -30,12 +40,7 @@ def odom_from_cdr(raw: bytes) -> tuple[int, tuple[float, float, float, float, fl
     got = cdr.parse_odom(raw)
     if got is not None:
         return got
-    from rclpy.serialization import deserialize_message
-    try:
-        msg = deserialize_message(raw, Odometry)
-    except Exception as exc:  # noqa: BLE001 (any failure of the C conversion)
-        text = f'odometry does not deserialize: {exc}'
-        raise InputError(text) from None
+    msg = _deserialize(raw, Odometry, 'odometry')
     stamp, state = decode.odom_to_state(msg)
     return stamp, state, decode.frame_of(msg)
 
@@ -47,16 +52,11 @@ def torques_from_cdr(raw: bytes, joint_order: Sequence[str] = ('right', 'left')
 
     :func:`~smc_tracker.wire.decode.msg_to_torques`, ``command_stamp`` and
     ``command_brake`` on the bytes (ValueError as ``msg_to_torques``; bytes
-    that do not deserialize raise ValueError too).
+    that do not deserialize raise InputError).
     """
     got = cdr.parse_torques(raw, joint_order)
     if got is not None:
         return got
-    from rclpy.serialization import deserialize_message
-    try:
-        msg = deserialize_message(raw, Float64MultiArray)
-    except Exception as exc:  # noqa: BLE001 (any failure of the C conversion)
-        text = f'wheel_torques does not deserialize: {exc}'
-        raise InputError(text) from None
+    msg = _deserialize(raw, Float64MultiArray, 'wheel_torques')
     return (decode.msg_to_torques(msg, joint_order), decode.command_stamp(msg),
             decode.command_brake(msg))
