@@ -13,6 +13,7 @@ from __future__ import annotations
 from typing import Any, Sequence
 
 from nav_msgs.msg import Odometry
+from smc_tracker.interface import WHEEL_TORQUES
 from smc_tracker.ros.safety import InputError
 from smc_tracker.wire import cdr, decode
 from std_msgs.msg import Float64MultiArray
@@ -57,6 +58,6 @@ def torques_from_cdr(raw: bytes, joint_order: Sequence[str] = ('right', 'left')
     got = cdr.parse_torques(raw, joint_order)
     if got is not None:
         return got
-    msg = _deserialize(raw, Float64MultiArray, 'wheel_torques')
+    msg = _deserialize(raw, Float64MultiArray, WHEEL_TORQUES)
     return (decode.msg_to_torques(msg, joint_order), decode.command_stamp(msg),
             decode.command_brake(msg))
