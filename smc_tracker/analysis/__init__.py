@@ -7,5 +7,9 @@ reference), :mod:`.recompute` (the controller fed the recorded inputs),
 metrics), :mod:`.bags` (bags read and measured), :mod:`.report` (their text:
 metrics side by side, the paper-claims report), :mod:`.feedback` (the
 tracking feedback of controller_state) and :mod:`.reevaluate` (recomputed
-commands against the recorded ones).
+commands against the recorded ones); besides, :mod:`.metrics_text` (a run's
+metrics as the ``--json`` object and the printed table), :mod:`.plotting`
+(PNG figures of runs), :mod:`.identify` (the robot's dynamics from
+torque-mode bags) and :mod:`.park_hold` (the park-and-hold tracks, their
+bounds and the offline hold check).
 """

@@ -8,7 +8,10 @@ parameters (type, unit, range, description, default; declared once, by
 :mod:`smc_tracker.params.spec`, one module per component) and checks a node's
 values; :mod:`smc_tracker.params.builders` builds the core's frozen
 dataclasses from them; :mod:`smc_tracker.params.loader` reads
-``config/smc_tracker.yaml``. The names below are the package's public API.
+``config/smc_tracker.yaml``; :mod:`smc_tracker.params.inputs` turns what a
+user types (a parameter file named by an option, a pose, a named reference)
+into those objects, each error naming the option. The names below are the
+package's public API.
 """
 
 from smc_tracker.params.builders import (controller_params_from, disturbance_params_from,
