@@ -43,7 +43,7 @@ The brake (``brake``): the robot driven straight to 2, 4 and 6 m/s, then a
 step of the wheel torques to -1.8, -1.5 and -1.3 N m: the wheels' smallest
 ground normal force and the largest slip (whether they keep their grip).
 
-The hold (``smc_tracker.physical.hold``, the bounds of ``park_checks``):
+The hold (``smc_tracker.physical.hold``, the bounds of ``analysis.park_hold``):
 circle, condition2, arrive, parking and the bay track, torque and cmd_vel
 mode, the shipped configuration, from 3 s to 13 s after the end: the
 distance and heading error from the end pose, the heading's swing from the
@@ -79,6 +79,9 @@ else:  # pragma: no cover - imported as bench.bench_physical
 
 import numpy as np  # noqa: E402
 
+from smc_tracker.analysis.identify import estimate, Series  # noqa: E402
+from smc_tracker.analysis.park_hold import (HEAD_TOL, HOLD_FOR, HOLD_FROM,  # noqa: E402
+                                            POS_TOL, SWING_TOL, track, TRACKS)
 from smc_tracker.core.controllers import ControllerParams  # noqa: E402
 from smc_tracker.core.limits import LimitParams  # noqa: E402
 from smc_tracker.core.references import Circle  # noqa: E402
@@ -87,9 +90,6 @@ from smc_tracker.physical.drive import drive, DriveResult  # noqa: E402
 from smc_tracker.physical.hold import physical_hold  # noqa: E402
 from smc_tracker.physical.loop import physical_loop_from_flat, physical_params_from  # noqa: E402
 from smc_tracker.physical.model import PhysicalModel, PhysicalParams  # noqa: E402
-from smc_tracker.tools.identify import estimate, Series  # noqa: E402
-from smc_tracker.tools.park_checks import (HEAD_TOL, HOLD_FOR, HOLD_FROM,  # noqa: E402
-                                           POS_TOL, SWING_TOL, track, TRACKS)
 
 NAME = 'physical'
 CONFIG = common.REPO / 'config' / 'smc_tracker.yaml'

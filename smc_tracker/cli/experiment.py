@@ -1,9 +1,22 @@
 """
-The command line of ``smc-tracker experiment``: its options, their checks, and the two modes.
+``smc-tracker experiment``: the paper's section 4 as a report.
 
-:func:`add_arguments` declares the options; :func:`main` checks them and
-runs the offline experiment (:mod:`.offline`) or, with ``--ros``, the ROS
-runs (:mod:`.ros`).
+Condition 1 (reference at rest at [5, 3, pi/4]) and Condition 2 (the
+'complicated line'), robot from [0, 0, 0], over N disturbance seeds, for the
+reaching laws (18) sign, (20) power and (21) proposed of the regularised
+``smc`` controller, the paper's surface gain lambda = 1 next to the package's
+default 2 for law (21), the literal law ``smc-paper`` (the paper's gains and
+lambda = 1, all three laws) and the baselines ``kanayama`` and ``smc-atan``.
+Every condition runs with no actuator limits (the paper's setting) and with
+the package's default limits, and under two disturbances: the paper's
+Gaussian N(0, 0.5) (unbounded, so Assumption 1 fails) and the same Gaussian
+truncated to |f_i| <= 0.5 < l = 0.6 (Assumption 1 holds). One batched
+:func:`~smc_tracker.core.simulate.simulate` call per condition, limit setting
+and disturbance. Writes ``OUT/experiment.md`` (the paper's claims beside the
+same quantities measured here, with a verdict argued from the numbers, then
+tables of every metric) and ``OUT/figures/*.png`` (the paper's Figs. 3-9).
+Metric definitions: :mod:`smc_tracker.core.metrics`; the paper's equations and
+the bounds used in the verdicts: ``docs/paper.md``.
 """
 
 from __future__ import annotations
@@ -65,6 +78,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--test-duration', type=float, default=None, help=argparse.SUPPRESS)
 
 
+def _timing_words(dt: float, default_dt: float, scale: float, td: float | None) -> str:
+    """Return the ``--dt``, ``--duration-scale``, ``--test-duration`` words a report names."""
+    words = ''
+    if dt != default_dt:
+        words += f' --dt {dt:g}'
+    if scale != 1.0:
+        words += f' --duration-scale {scale:g}'
+    if td is not None:
+        words += f' --test-duration {td:g}'
+    return words
+
+
 def _main_ros(args: argparse.Namespace, out: Path, scale: float, td: float | None) -> int:
     from smc_tracker.launcher.params import find_config
     from smc_tracker.launcher.system import pick_domain_id
@@ -94,12 +119,7 @@ def _main_ros(args: argparse.Namespace, out: Path, scale: float, td: float | Non
         command += ' --conditions ' + ' '.join(args.conditions)
     if args.limits != 'on':
         command += f' --limits {args.limits}'
-    if args.dt != NODE_DT:
-        command += f' --dt {args.dt:g}'
-    if scale != 1.0:
-        command += f' --duration-scale {scale:g}'
-    if td is not None:
-        command += f' --test-duration {td:g}'
+    command += _timing_words(args.dt, NODE_DT, scale, td)
     if args.config:
         command += f' --config {args.config}'
     if args.bags:
@@ -148,12 +168,7 @@ def main(args: argparse.Namespace) -> int:
     if ros_mode:
         return _main_ros(args, out, scale, td)
     command = f'smc-tracker experiment --out {args.out} --seeds {args.seeds}'
-    if args.dt != SIM_DT:
-        command += f' --dt {args.dt:g}'
-    if scale != 1.0:
-        command += f' --duration-scale {scale:g}'
-    if td is not None:
-        command += f' --test-duration {td:g}'
+    command += _timing_words(args.dt, SIM_DT, scale, td)
     try:
         path = run_experiment(out, args.seeds, args.dt, td, command, scale)
     except OSError as exc:
