@@ -14,8 +14,9 @@ from ros_helpers import claim_domain
 from smc_tracker.ros.fastpath import now_ns, ReaderCheck
 from std_msgs.msg import Bool
 
-# needs the ROS 2 Python packages (rclpy, messages); DDS only on localhost
-pytestmark = pytest.mark.ros
+# needs the ROS 2 Python packages (rclpy, messages); DDS only on localhost; the check's
+# period runs on an injected clock: load-tolerant
+pytestmark = [pytest.mark.ros, pytest.mark.load_tolerant]
 
 
 @pytest.fixture
@@ -44,8 +45,10 @@ def test_now_ns_reads_the_clock_now_reads(clock_type: ClockType) -> None:
 
 def test_now_ns_follows_the_sim_time_override() -> None:
     clock = ROSClock()
+    before = time.time_ns()
     wall = now_ns(clock)
-    assert abs(wall - time.time_ns()) < 1e8   # no override: ROS time is the system time
+    after = time.time_ns()
+    assert before <= wall <= after   # no override: ROS time is the system time
     clock._set_ros_time_is_active(True)   # what a TimeSource does with use_sim_time
     clock.set_ros_time_override(Time(nanoseconds=12_345_678_901, clock_type=ClockType.ROS_TIME))
     assert now_ns(clock) == clock.now().nanoseconds == 12_345_678_901
@@ -66,29 +69,26 @@ class _Counting:
 
 def test_reader_check_sees_a_reader_within_its_period_and_asks_once_per_period(node: Any) -> None:
     pub = _Counting(node.create_publisher(Bool, 'topic', 10))
-    check = ReaderCheck(pub, period=0.2)
+    now = [100.0]   # [s] the check's clock, moved by hand
+    check = ReaderCheck(pub, period=0.25, clock=lambda: now[0])   # binary-exact times
     assert check() is False
     assert pub.calls == 1
     sub = node.create_subscription(Bool, 'topic', lambda m: None, 10)
-    deadline = time.monotonic() + 10.0
+    deadline = time.monotonic() + 60.0   # a hang
     while pub.pub.get_subscription_count() < 1:   # matched (the writer sees it)
         assert time.monotonic() < deadline, 'the reader never matched'
         time.sleep(0.01)
-    matched = time.monotonic()
-    calls = pub.calls
-    seen = None
-    while seen is None:
-        if check():
-            seen = time.monotonic()
-        assert time.monotonic() < matched + 1.0, 'a matched reader was not seen in 1 s'
-        time.sleep(0.005)
-    assert seen - matched <= 0.2 + 0.05   # within one period of the match
-    # between two asks the answer is cached: about one ask per 0.2 s, not per call
-    t0, n0 = time.monotonic(), pub.calls
-    while time.monotonic() - t0 < 0.5:
-        assert check() is True
-    assert pub.calls - n0 <= 4
-    assert pub.calls - calls >= 1
+    # within the period the cached answer stands, however often it is asked
+    now[0] += 0.125
+    assert [check() for _ in range(100)] == [False] * 100 and pub.calls == 1
+    # one period after the last ask: asked again, the matched reader seen
+    now[0] += 0.125
+    assert check() is True and pub.calls == 2
+    # between two asks the answer is cached: one ask per period, not per call
+    for _ in range(5):
+        assert [check() for _ in range(50)] == [True] * 50
+        now[0] += 0.25
+    assert pub.calls == 2 + 4
     node.destroy_subscription(sub)
 
 

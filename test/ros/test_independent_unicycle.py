@@ -18,32 +18,41 @@ def test_arc_is_the_exact_unicycle_motion() -> None:
 
 
 @pytest.mark.ros
-@pytest.mark.parametrize('stamped', [True, False], ids=['TwistStamped', 'Twist'])
-def test_robot_follows_cmd_vel_in_real_time(stamped: bool) -> None:
-    # its rate is a measurement: bench/bench_realtime_figures.py (unicycle_rate)
-    from geometry_msgs.msg import Twist, TwistStamped
+@pytest.mark.load_tolerant   # the pose reached, not when: no rate, no wall-clock bound
+def test_robot_follows_cmd_vel_in_real_time() -> None:
+    """
+    On its timer the robot integrates the last command (Twist; TwistStamped: the lockstep test).
+
+    ``command_timeout`` 0 (never): a command that arrives late under load does not stop
+    it. Its rate is a measurement: bench/bench_realtime_figures.py (unicycle_rate).
+    """
+    from geometry_msgs.msg import Twist
     from nav_msgs.msg import Odometry
-    with claim_domain() as dom, UnicycleThread(dom, stamped=stamped) as robot, \
+    with claim_domain() as dom, UnicycleThread(dom, stamped=False,
+                                               command_timeout=0.0) as robot, \
             TestGraph(dom) as g:
         odom = g.subscribe('odom', Odometry)
-        pub = g.node.create_publisher(TwistStamped if stamped else Twist, 'cmd_vel', 10)
-        assert wait_for(lambda: pub.get_subscription_count() > 0, 20.0, g.spin_once)
-        g.wait_for_messages('odom', 5, 10.0)
+        pub = g.node.create_publisher(Twist, 'cmd_vel', 10)
+        assert wait_for(lambda: pub.get_subscription_count() > 0, 60.0, g.spin_once)
+        g.wait_for_messages('odom', 5, 60.0)
         odom.clear()
         cmd = Twist()
         cmd.linear.x, cmd.angular.z = 1.0, 0.5
-        for _ in range(100):   # 2 s of commands at 50 Hz
-            pub.publish(TwistStamped(twist=cmd) if stamped else cmd)
-            g.spin_for(0.02)
-        assert robot.robot.commands > 50
+        pub.publish(cmd)
+
+        def far() -> bool:
+            p = odom[-1].pose.pose.position if odom else None
+            return p is not None and math.hypot(p.x, p.y) > 1.0
+        assert wait_for(far, 120.0, g.spin_once), 'the robot did not move 1 m'
+        assert robot.robot.commands == 1
         stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in odom]
         assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)
         last = odom[-1]
         assert last.twist.twist.linear.x == 1.0 and last.twist.twist.angular.z == 0.5
         # the robot moved along an arc of radius 2 m around (0, 2)
-        p = last.pose.pose.position
-        assert math.hypot(p.x, p.y - 2.0) == pytest.approx(2.0, abs=1e-9)
-        assert math.hypot(p.x, p.y) > 1.0
+        for m in odom:
+            p = m.pose.pose.position
+            assert math.hypot(p.x, p.y - 2.0) == pytest.approx(2.0, abs=1e-9), (p.x, p.y)
 
 
 @pytest.mark.ros
@@ -62,7 +71,7 @@ def test_lockstep_robot_steps_once_per_answered_odometry(stamped: bool) -> None:
             TestGraph(dom) as g:
         clocks = g.subscribe('/clock', Clock, qos)
         pub = g.node.create_publisher(TwistStamped if stamped else Twist, 'cmd_vel', qos)
-        assert wait_for(lambda: pub.get_subscription_count() > 0, 20.0, g.spin_once)
+        assert wait_for(lambda: pub.get_subscription_count() > 0, 60.0, g.spin_once)
         odom: list = []
 
         def answer(msg: Odometry) -> None:

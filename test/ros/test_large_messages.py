@@ -14,7 +14,10 @@ tracking.
 
 from __future__ import annotations
 
-import time
+import functools
+import os
+from pathlib import Path
+import signal
 from typing import Iterator
 
 from nav_msgs.msg import Odometry
@@ -23,7 +26,7 @@ import rclpy
 from rclpy.context import Context
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
-from ros_helpers import (claim_domain, CONFIG, start_node, stop_node, TestGraph, wait_for,
+from ros_helpers import (claim_domain, CONFIG, start_node, stop_all, TestGraph, wait_for,
                          wait_for_controller)
 from smc_tracker.core.references import Circle, condition2, Reference
 from smc_tracker.core.trajectory import from_reference
@@ -33,12 +36,15 @@ from smc_tracker.wire import cdr, decode, encode
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-pytestmark = pytest.mark.ros
+# in-process nodes driven by hand, and one lockstep run: load-tolerant
+pytestmark = [pytest.mark.ros, pytest.mark.load_tolerant]
 
 BIG = 200_000
 NS = 1_000_000_000
+HANG = 120.0   # [s] only a hang takes this long
 
 
+@functools.lru_cache(maxsize=8)   # bytes: the 37 MB one is built once for the module
 def big_trajectory_cdr(n: int, frame: str = 'odom') -> bytes:
     """Serialize a MultiDOFJointTrajectory of ``n`` points (x = k mm, 10 ms apart)."""
     w = cdr._CdrWriter()
@@ -82,7 +88,10 @@ def test_counts_read_from_the_bytes_equal_rclpy() -> None:
 def node(ros_domain: int) -> Iterator[SmcController]:
     ctx = Context()
     rclpy.init(context=ctx, domain_id=ros_domain)
-    n = SmcController(context=ctx)
+    # the tests stamp odometry by the node clock: a wide stamp tolerance keeps a test
+    # held up by the machine's load from seeing it as stale
+    n = SmcController(context=ctx, parameter_overrides=[
+        rclpy.parameter.Parameter('stamp_tolerance', value=3600.0)])
     try:
         yield n
     finally:
@@ -120,50 +129,62 @@ def test_oversized_trajectory_is_refused_before_deserialization(
     assert calls == [MultiDOFJointTrajectory] and len(node.loop.trajs) == 1
 
 
-@pytest.mark.load_tolerant   # a lockstep run
-def test_command_stream_goes_on_across_the_refusal() -> None:
-    dt, k_steps, at = 0.01, 300, 100
+def test_command_stream_goes_on_across_the_refusal(tmp_path: Path) -> None:
+    """
+    Lockstep: the refusal falls between two steps, the commands go on, none missing.
+
+    The robot is held (SIGSTOP) from the publication of the large trajectory until the
+    controller has logged its refusal, so the refusal comes mid-run however slow the
+    machine; on simulated time the held robot is no gap.
+    """
+    dt, k_steps, at = 0.01, 100, 50
     latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
     common = {'lockstep': True, 'use_sim_time': True}
     big = big_trajectory_cdr(BIG)
+    refused = f'trajectory has {BIG} points, more than max_trajectory_points'
+    log = tmp_path / 'controller.log'
     with claim_domain() as domain:
         procs = [start_node('smc_tracker.ros.controller_node', CONFIG, domain,
-                            extra_params=common)]
+                            extra_params=common, log_path=log)]
         try:
             with TestGraph(domain) as g:
                 odom = g.subscribe('odom', Odometry)
                 cmds = g.subscribe('wheel_torques', Float64MultiArray)
                 g.subscribe('controller_state', Float64MultiArray)
                 pub = g.node.create_publisher(MultiDOFJointTrajectory, 'trajectory', latched)
-                pub.publish(encode.trajectory_to_msg(from_reference(condition2(), 17.0, 0.05), 0,
+                pub.publish(encode.trajectory_to_msg(from_reference(condition2(), 3.0, 0.05), 0,
                                                      'odom'))
-                assert wait_for_controller(g, 30.0)
-                procs.append(start_node(
+                assert wait_for_controller(g, HANG)
+                robot = start_node(
                     'smc_tracker.ros.robot_node', CONFIG, domain,
                     extra_params={**common, 'publish_clock': True,
-                                  'max_duration': k_steps * dt, 'lockstep_subscribers': 2}))
-                g.wait_for_messages('odom', at, 120.0)
-                bad = g.node.create_publisher(MultiDOFJointTrajectory, 'trajectory', latched)
-                bad.publish(big)
-                g.wait_for_messages('odom', k_steps + 1, 180.0)
-                wait_for(lambda: len({decode.command_stamp(m) for m in cmds}) >= k_steps,
-                         20.0, g.spin_once)
-                time.sleep(0.3)
-                g.spin_for(0.3)
+                                  'max_duration': k_steps * dt, 'lockstep_subscribers': 2})
+                procs.append(robot)
+                assert len(g.wait_for_messages('odom', at, HANG)) >= at
+                os.kill(robot.pid, signal.SIGSTOP)
+                try:
+                    held = len({decode.time_to_ns(m.header.stamp) for m in odom})
+                    bad = g.node.create_publisher(MultiDOFJointTrajectory, 'trajectory', latched)
+                    bad.publish(big)
+                    assert wait_for(lambda: refused in log.read_text(), HANG, g.spin_once), \
+                        log.read_text()[-3000:]
+                finally:
+                    os.kill(robot.pid, signal.SIGCONT)
+                g.wait_for_messages('odom', k_steps + 1, HANG)
+                assert wait_for(lambda: len({decode.command_stamp(m) for m in cmds}) >= k_steps,
+                                HANG, g.spin_once)
         finally:
-            outs = []
-            for p in procs:
-                stop_node(p)
-                outs.append(p.communicate()[0])
-    ctl = outs[0]
-    assert ctl.count(f'trajectory has {BIG} points, more than max_trajectory_points') == 1, \
-        ctl[-3000:]
+            stop_all(procs)
+    ctl = log.read_text()
+    assert ctl.count(refused) == 1, ctl[-3000:]
     stamps = sorted({decode.command_stamp(m) for m in cmds} - {None})
     odom_stamps = sorted({decode.time_to_ns(m.header.stamp) for m in odom})
-    # one command for every odometry stamp but the last (the run's end), none missing
+    # one command for every odometry stamp but the last (the run's end), none missing,
+    # before the refusal and after it
     assert stamps == odom_stamps[:len(stamps)] and len(stamps) >= k_steps, (
         len(stamps), len(odom_stamps))
+    assert held < k_steps and stamps[-1] >= k_steps * 10_000_000 - 10_000_000, (held, stamps[-1])
     assert all(not decode.command_brake(m) for m in cmds), 'a stop in the stream'
 
 
@@ -362,7 +383,7 @@ def test_trajectories_are_taken_by_their_own_thread_and_handled_by_the_node_s(
         pub.publish(msg)
         ex.add_node(node)
         ex.add_node(src)
-        wait_for(lambda: len(node.loop.trajs) == 1 and len(seen) >= 4, 20.0,
+        wait_for(lambda: len(node.loop.trajs) == 1 and len(seen) >= 4, 60.0,
                  lambda: ex.spin_once(timeout_sec=0.05))
         ex.spin_once(timeout_sec=0.2)
         main = threading.current_thread().name

@@ -29,6 +29,10 @@ LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
+HANG = 120.0   # [s] only a hang takes this long
+
+
+@pytest.mark.load_tolerant   # exit codes and messages
 def test_invalid_parameters_stop_the_node(tmp_path: Path, ros_domain: int) -> None:
     bad_file = tmp_path / 'bad.yaml'
     bad_file.write_text(CONFIG.read_text().replace(
@@ -42,7 +46,7 @@ def test_invalid_parameters_stop_the_node(tmp_path: Path, ros_domain: int) -> No
     ]
     outs = []
     for p in procs:
-        out, _ = p.communicate(timeout=30)
+        out, _ = p.communicate(timeout=HANG)
         outs.append((p.returncode, out))
     assert outs[0][0] == 2 and "'p' = 1.0" in outs[0][1] and '(0.0, 1.0)' in outs[0][1]
     assert outs[1][0] == 2 and "unknown parameter 'bogus_gain'" in outs[1][1]
@@ -50,41 +54,62 @@ def test_invalid_parameters_stop_the_node(tmp_path: Path, ros_domain: int) -> No
     assert outs[3][0] == 2 and "'law' = 'bogus'" in outs[3][1] and 'proposed' in outs[3][1]
 
 
+@pytest.mark.load_tolerant   # simulated time, driven by the test's /clock
 def test_reference_publisher_publishes_path_reference_and_finished(ros_domain: int) -> None:
+    """
+    ``start_mode time`` on simulated time: the start at ``start_time``, the points, the end.
+
+    The test publishes /clock in 10 ms steps, the next one once the point of the last
+    arrived (a second at most: a point the node's reader check skipped); every point's
+    stamp is its clock time, so ``stamp - start_time`` is its trajectory time.
+    """
     cfg = load_config(CONFIG)
+    start, dt = 1_000_000_000, 10_000_000   # [ns] start_time 1 s, the node's period
     with TestGraph(ros_domain) as g:
-        # the probe exists first and the start is 4 s (wall clock) after the node's launch,
-        # so the first references reach the probe
         refs = g.subscribe('reference', MultiDOFJointTrajectory)
         fin = g.subscribe('reference_finished', Bool, LATCHED)
+        clock = g.node.create_publisher(Clock, '/clock', 10)
         proc = start_node(REFERENCE, CONFIG, ros_domain,
-                          extra_params={'start_mode': 'time', 'start_time': time.time() + 4.0,
-                                        'duration': 1.0, 'frame_id': 'map'})
+                          extra_params={'use_sim_time': True, 'start_mode': 'time',
+                                        'start_time': 1e-9 * start, 'duration': 1.0,
+                                        'frame_id': 'map'})
         try:
-            g.wait_for_messages('reference', 20, 20.0)
-            wait_for(lambda: any(m.data for m in fin), 10.0, g.spin_once)
+            assert wait_for(lambda: clock.get_subscription_count() >= 1, HANG, g.spin_once)
+            assert g.wait_for_publishers('reference', 1, HANG)
+            end = time.monotonic() + HANG
+            k = 0
+            while not any(m.data for m in fin):
+                assert time.monotonic() < end, f'not finished at clock {k * dt} ns'
+                k += 1
+                n = len(refs)
+                clock.publish(Clock(clock=encode.ns_to_time(k * dt)))
+                if k * dt >= start:   # a point of this step: wait for it (or a second)
+                    wait_for(lambda: len(refs) > n, 1.0, g.spin_once)
             # transient local: a late subscriber still gets the path
             path = g.subscribe('reference_path', PathMsg, LATCHED)
-            g.wait_for_messages('reference_path', 1, 10.0)
+            g.wait_for_messages('reference_path', 1, HANG)
         finally:
             stop_all([proc])
-    assert len(refs) >= 20
+    assert len(refs) >= 20, len(refs)   # of the 101 steps of 1 s
     assert path and path[0].header.frame_id == 'map' and len(path[0].poses) > 10
     p0 = path[0].poses[0].pose.position
     assert (p0.x, p0.y) == pytest.approx((5.0, 3.0))
     assert fin[-1].data is True   # latched: the last state is 'finished'
     stamps = [decode.time_to_ns(m.header.stamp) for m in refs]
     assert all(b > a for a, b in zip(stamps, stamps[1:]))
-    # content: the trajectory at time_from_start (condition 2: 5 m/s straight at pi/4)
-    assert decode.msg_to_reference(refs[0])[1].t < 0.5   # the start was heard
-    for m in refs[:10]:
+    # content: the trajectory at time_from_start (condition 2: 5 m/s straight at pi/4),
+    # started at start_time: a point's trajectory time is its stamp less the start
+    for stamp, m in zip(stamps, refs):
         _, r = decode.msg_to_reference(m)
+        assert stamp % dt == 0 and start <= stamp <= start + 1_000_000_000 + dt, stamp
+        assert r.t == pytest.approx(1e-9 * (stamp - start), abs=1e-9), (stamp, r.t)
         want = cfg.trajectory.sample(r.t)
         assert (r.x, r.y, r.theta, r.v, r.w) == pytest.approx(
             (want.x, want.y, want.theta, want.v, want.w), abs=1e-9)
         assert m.header.frame_id == 'map'
 
 
+@pytest.mark.load_tolerant   # causal bounds: the start between the odometry sent and heard
 def test_reference_publisher_drops_its_odometry_subscription_once_started(ros_domain: int) -> None:
     """Started by the first odometry, the node no longer reads /odom (nor matches it)."""
     with TestGraph(ros_domain) as g:
@@ -93,23 +118,28 @@ def test_reference_publisher_drops_its_odometry_subscription_once_started(ros_do
         proc = start_node(REFERENCE, CONFIG, ros_domain, extra_params={'duration': 30.0})
         try:
             # before the start: the reference publisher reads the odometry
-            assert wait_for(lambda: odom_pub.get_subscription_count() >= 1, 30.0, g.spin_once)
+            assert wait_for(lambda: odom_pub.get_subscription_count() >= 1, HANG, g.spin_once)
             assert not refs
-            deadline = time.monotonic() + 40.0
+            deadline = time.monotonic() + HANG
+            first_sent = time.time_ns()
             while not refs:   # until the start was heard (the first point arrives)
                 odom_pub.publish(encode.state_to_odom((0.0, 0.0, 0.0, 0.0, 0.0), time.time_ns()))
                 g.spin_for(0.05)
-                assert time.monotonic() < deadline, 'no reference after 40 s of odometry'
+                assert time.monotonic() < deadline, f'no reference after {HANG} s of odometry'
+            heard = time.time_ns()
             # started: the subscription is gone, the points keep coming
-            assert wait_for(lambda: odom_pub.get_subscription_count() == 0, 10.0, g.spin_once)
+            assert wait_for(lambda: odom_pub.get_subscription_count() == 0, HANG, g.spin_once)
             n = len(refs)
-            g.spin_for(0.5)
-            assert len(refs) > n
+            assert wait_for(lambda: len(refs) > n, HANG, g.spin_once)
         finally:
             stop_all([proc])
-    assert decode.msg_to_reference(refs[0])[1].t < 0.5   # the run started at an odometry
+    # the run started at an odometry: after the first was sent, before a point was heard
+    stamp, r = decode.msg_to_reference(refs[0])
+    began = decode.time_to_ns(refs[0].header.stamp) - round(r.t * 1e9)
+    assert first_sent <= began + 1_000 and began <= heard, (first_sent, began, heard)
 
 
+@pytest.mark.load_tolerant   # values on the robot's own simulated time, no rate
 def test_robot_publishes_odom_and_clock_and_stops_without_commands(ros_domain: int) -> None:
     procs = []
     try:
@@ -121,26 +151,29 @@ def test_robot_publishes_odom_and_clock_and_stops_without_commands(ros_domain: i
                 ROBOT, CONFIG, ros_domain,
                 extra_params={'publish_clock': True, 'frame_id': 'world',
                               'child_frame_id': 'chassis', 'initial.v': 1.0,
-                              'command_timeout': 0.2, 'velocity.vdot_max': 0.25}))
-            g.wait_for_messages('odom', 500, 40.0)
+                              'command_timeout': 0.2, 'velocity.vdot_max': 1.0}))
+            # at rest (1 s of braking) and some clock heard
+            assert wait_for(lambda: len(odom) > 10 and odom[-1].twist.twist.linear.x == 0.0
+                            and len(clock) > 0, HANG, g.spin_once), len(odom)
     finally:
         stop_all(procs)
-    assert len(odom) >= 500 and len(clock) > 50
     m = odom[-1]
     assert m.header.frame_id == 'world' and m.child_frame_id == 'chassis'
     assert m.pose.covariance[0] == pytest.approx(1e-6) and m.pose.covariance[14] == 1e6
     assert m.twist.covariance[35] == pytest.approx(1e-6)
-    # no command at all: the robot brakes from 1 m/s to rest at 0.25 m/s^2 (4 s)
+    # no command at all: the robot brakes from 1 m/s to rest at 1 m/s^2 (1 s)
     v = [o.twist.twist.linear.x for o in odom]
     t = [decode.time_to_ns(o.header.stamp) * 1e-9 for o in odom]
     moving = [(ti, vi) for ti, vi in zip(t, v) if vi > 0.0]
-    assert moving and all(vi == pytest.approx(1.0 - 0.25 * ti, abs=1e-9) for ti, vi in moving)
+    assert moving and all(vi == pytest.approx(1.0 - 1.0 * ti, abs=1e-9) for ti, vi in moving)
     assert all(b <= a for a, b in zip(v, v[1:])) and v[-1] == 0.0
-    # stamps are the simulation time k dt of /clock
-    stamps = [decode.time_to_ns(o.header.stamp) for o in odom[:5]]
-    assert [b - a for a, b in zip(stamps, stamps[1:])] == [10_000_000] * 4
+    # stamps are the simulation time k dt of /clock (the probe may miss some: no gap check)
+    stamps = [decode.time_to_ns(o.header.stamp) for o in odom]
+    assert all(b > a for a, b in zip(stamps, stamps[1:]))
+    assert all(s % 10_000_000 == 0 for s in stamps)
     clocks = {decode.time_to_ns(c.clock) for c in clock}
-    assert set(stamps[1:]) & clocks
+    assert all(c % 10_000_000 == 0 for c in clocks)
+    assert set(stamps) & clocks
 
 
 def _closed_loop(ros_domain: int, ctl: dict, rob: dict, seconds: float,
@@ -162,14 +195,14 @@ def _closed_loop(ros_domain: int, ctl: dict, rob: dict, seconds: float,
             states = g.subscribe('controller_state', Float64MultiArray)
             # the robot (and so the run) starts once the probe has heard the controller
             # (status 1, waiting): its writer has matched the probe, no step is missed
-            assert wait_for_controller(g, 30.0)
+            assert wait_for_controller(g, HANG)
             first = before(g) if before is not None else None
             procs.append(start_node(ROBOT, CONFIG, ros_domain,
                                     extra_params={**rob, **sim, 'publish_clock': True,
                                                   'lockstep_subscribers': 2}))
             # count control steps, not wall time: a loaded machine slows the whole graph
             n = int(seconds / 0.01)
-            wait_for(lambda: len(_tracking(states)) >= n, 6.0 * seconds, g.spin_once)
+            wait_for(lambda: len(_tracking(states)) >= n, HANG, g.spin_once)
             extra = during(g, states) if during is not None else first
     finally:
         outs = stop_all(procs)
@@ -230,6 +263,7 @@ def test_torque_mode_closes_the_loop_and_parameters_change_at_run_time(ros_domai
     assert len(odd) <= 50 and not [o for o in odd if o[0] >= 900], odd[:10]
 
 
+@pytest.mark.load_tolerant   # no DDS
 def test_twist_types_match_modes() -> None:
     # sanity of the message classes the modes use (guards a swapped import)
     assert TwistStamped().twist.__class__ is Twist

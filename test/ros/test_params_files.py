@@ -26,8 +26,9 @@ from smc_tracker.params import defaults, load_config
 from smc_tracker.ros.params import (is_wildcard_section, override_sources, params_files,
                                     section_matches)
 
-# needs the ROS 2 Python packages (rclpy, messages); DDS only on localhost
-pytestmark = pytest.mark.ros
+# needs the ROS 2 Python packages (rclpy, messages); DDS only on localhost; parameter values
+# read through the services and exit codes only, hang time-outs: load-tolerant
+pytestmark = [pytest.mark.ros, pytest.mark.load_tolerant]
 
 SECTIONS = ['/**', '/**/n', 'n', '/n', '/robot1/n', '/*/n', '/robot1/*', '/**/*', '/a/b/n',
             '/robot2/n', 'm', '/**/m']
@@ -176,7 +177,7 @@ def test_bringup_file_with_foreign_keys_starts_every_node(tmp_path: Path,
     try:
         values = {name: graph.get_parameters(f'/robot1/{name}', ['use_sim_time'],
                                              timeout=60.0) for name in NODES}
-        k1 = graph.get_parameters('/robot1/smc_controller', ['k1'], timeout=30.0)
+        k1 = graph.get_parameters('/robot1/smc_controller', ['k1'], timeout=60.0)
         alive = {name: p.poll() is None for name, p in procs.items()}
     finally:
         outs = {}

@@ -25,8 +25,11 @@ from rosbags.rosbag2 import Reader
 from rosbags.typesys import get_typestore, Stores
 import yaml
 
-# needs the ROS 2 Python packages (rclpy, messages); DDS only on localhost
-pytestmark = pytest.mark.ros
+# needs the ROS 2 Python packages (rclpy, messages); DDS only on localhost; counts, QoS and
+# log lines waited for (hang time-outs only): load-tolerant
+pytestmark = [pytest.mark.ros, pytest.mark.load_tolerant]
+
+HANG = 120.0   # [s] only a hang takes this long
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
@@ -129,26 +132,34 @@ def test_unstamped_cmd_vel_recorded_as_twist(tmp_path: Path, peer: tuple[int, Pe
     bag = tmp_path / 'bag'
     env = ros_env(domain)
     env.pop('ROS_DISTRO', None)
-    qos = QoSProfile(depth=10, deadline=Duration(seconds=2), lifespan=Duration(seconds=3))
+    # lifespan: long enough that no sample expires while a loaded recorder lags
+    qos = QoSProfile(depth=10, deadline=Duration(seconds=2), lifespan=Duration(seconds=600))
     pub = p.node.create_publisher(Twist, 'cmd_vel', qos)
     proc = start_recorder(bag, domain, "topics:=['cmd_vel','nobody']",
                           "types:=['','std_msgs/msg/Bool']", 'no_publisher_warning:=1.0',
-                          env=env)
+                          # a reader deep enough for the whole run: a message acknowledged
+                          # is not overwritten before a loaded recorder takes it
+                          'qos_overrides./cmd_vel.subscription.depth:=1000', env=env)
+    log_file = bag.with_suffix('.log')
     try:
         # the recorder's Twist subscription (not a TwistStamped one) matched the publisher
-        assert wait_for(lambda: pub.get_subscription_count() > 0, 30.0), \
-            bag.with_suffix('.log').read_text()
+        assert wait_for(lambda: pub.get_subscription_count() > 0, HANG), log_file.read_text()
         graph_types = dict(p.node.get_topic_names_and_types())
         assert wait_for(lambda: dict(p.node.get_topic_names_and_types()).get('/cmd_vel')
-                        == ['geometry_msgs/msg/Twist'], 10.0), graph_types
+                        == ['geometry_msgs/msg/Twist'], HANG), graph_types
         n = 300
         for i in range(n):
             m = Twist()
             m.linear.x = 0.01 * i
             m.angular.z = -float(i)
             pub.publish(m)
-            time.sleep(0.002)
-        time.sleep(2.0)   # the last messages; the no-publisher warning (1 s)
+            # the writer keeps 10: each batch of 10 acknowledged before the next (none
+            # overwritten unread)
+            if i % 10 == 9:
+                assert pub.wait_for_all_acked(Duration(seconds=HANG)), i
+        # the no-publisher warning (after 1 s of the recorder's wall clock)
+        assert wait_for(lambda: '/nobody: no publisher after' in log_file.read_text(), HANG), \
+            log_file.read_text()
         rc = _stop(proc)
     finally:
         if proc.poll() is None:
@@ -178,7 +189,7 @@ def test_unstamped_cmd_vel_recorded_as_twist(tmp_path: Path, peer: tuple[int, Pe
     offered = meta['offered_qos_profiles']
     assert len(offered) == 1, offered
     assert offered[0]['deadline'] == {'sec': 2, 'nsec': 0}, offered
-    assert offered[0]['lifespan'] == {'sec': 3, 'nsec': 0}, offered
+    assert offered[0]['lifespan'] == {'sec': 600, 'nsec': 0}, offered
     assert offered[0]['reliability'] == 'reliable', offered
     # as the graph (DDS discovery) reports it: depth and history are not discovered
     from rosbags.rosbag2.metadata import dump_qos_v9
@@ -204,15 +215,17 @@ def test_best_effort_odom_needs_the_override(tmp_path: Path, peer: tuple[int, Pe
     over = start_recorder(tmp_path / 'over', domain, "topics:=['odom']",
                           'qos_overrides./odom.subscription.reliability:=best_effort')
     try:
-        assert wait_for(lambda: pub.get_subscription_count() > 0, 30.0)
-        time.sleep(1.0)
+        # the override's reader matched; the plain one refused the writer (its log says so)
+        assert wait_for(lambda: pub.get_subscription_count() > 0, HANG)
+        assert wait_for(lambda: 'incompatible QoS' in (tmp_path / 'plain.log').read_text(),
+                        HANG), (tmp_path / 'plain.log').read_text()
+        assert pub.get_subscription_count() == 1
         n = 200
         for i in range(n):
             m = Odometry()
             m.header.stamp.sec = i
             pub.publish(m)
             time.sleep(0.005)
-        time.sleep(1.0)
         rcs = [_stop(plain), _stop(over)]
     finally:
         for proc in (plain, over):
@@ -221,13 +234,16 @@ def test_best_effort_odom_needs_the_override(tmp_path: Path, peer: tuple[int, Pe
     logs = {k: (tmp_path / f'{k}.log').read_text() for k in ('plain', 'over')}
     assert rcs == [0, 0], logs
 
-    def count(name: str) -> int:
+    def recorded(name: str) -> list[int]:
         with Reader(tmp_path / name) as r:
-            return sum(1 for c, _t, _d in r.messages() if c.topic == '/odom')
-    got = count('over')
-    print(f'best effort odometry: sent {n}, recorded with the override {got}')
-    assert got >= 0.95 * n, logs['over']
-    assert count('plain') == 0
+            return [TYPESTORE.deserialize_cdr(d, c.msgtype).header.stamp.sec
+                    for c, _t, d in r.messages() if c.topic == '/odom']
+    got = recorded('over')
+    # best effort may lose some under load (how many is not the test's): those recorded are
+    # messages sent, in the order sent
+    print(f'best effort odometry: sent {n}, recorded with the override {len(got)}')
+    assert got and got == sorted(set(got)) and set(got) <= set(range(n)), logs['over']
+    assert recorded('plain') == []
     assert 'qos_overrides./odom.subscription.reliability' in logs['plain'], logs['plain']
     assert 'incompatible QoS' in logs['plain'], logs['plain']
     assert 'incompatible QoS' not in logs['over'], logs['over']

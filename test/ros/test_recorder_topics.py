@@ -10,7 +10,7 @@ from smc_tracker import interface as ifc
 from smc_tracker.ros.recorder_node import topic_specs
 
 # needs the ROS 2 Python packages (rclpy, messages); no DDS traffic
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.load_tolerant]
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -23,7 +23,8 @@ from smc_tracker.analysis.reevaluate import reevaluate
 from smc_tracker.bag.read import read_run
 from smc_tracker.tools.cli import main as cli_main
 
-pytestmark = pytest.mark.ros  # every test here talks over rclpy/DDS
+# every test here talks over rclpy/DDS; counts, order and a one-sided bound only
+pytestmark = [pytest.mark.ros, pytest.mark.load_tolerant]
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -59,17 +60,17 @@ def test_replay_publishes_the_same_messages_none_before_its_recorded_time(
             node.create_subscription(cls, topic, listener(topic), qos, raw=True)
         proc = subprocess.Popen(
             [sys.executable, '-m', 'smc_tracker.tools.cli', 'replay', str(tmp_path / 'bag'),
-             '--rate', '1', '--wait-for-subscribers', '20'],
+             '--rate', '1', '--wait-for-subscribers', '60'],
             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         from rclpy.executors import SingleThreadedExecutor
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(node)
-        deadline = time.monotonic() + 40.0
+        deadline = time.monotonic() + 120.0   # a hang
         while time.monotonic() < deadline and (proc.poll() is None or len(got) < len(expect)):
             ex.spin_once(timeout_sec=0.002)
             if proc.poll() is not None and len(got) >= len(expect):
                 break
-        out, err = proc.communicate(timeout=20)
+        out, err = proc.communicate(timeout=60)
         assert proc.returncode == 0, err
     finally:
         rclpy.shutdown(context=ctx)

@@ -24,7 +24,7 @@ from smc_tracker.ros import qos as rq
 from smc_tracker.ros.node_main import run_node
 from smc_tracker.ros.params import descriptor
 
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.load_tolerant]   # in-process nodes, counts
 
 
 class _Log:
@@ -84,10 +84,26 @@ def _spin(ex: SingleThreadedExecutor, cond: Any, timeout: float) -> bool:
 
 
 # plan / trajectory from a volatile and from a latched publisher ---------------------------
+HANG = 60.0   # [s] only a hang takes this long
+
+
+def _count_copies(node: Any) -> list[str]:
+    """Record the side of every copy the node's twin subscriptions hand on (before the filter)."""
+    sides: list[str] = []
+    real = node._on_raw
+
+    def on_raw(source: str, raw: Any, twin: Any) -> None:
+        sides.append(twin[1] if twin is not None else 'none')
+        real(source, raw, twin)
+    node._on_raw = on_raw
+    return sides
+
+
 @pytest.mark.parametrize('durability', ['volatile', 'transient_local'])
 def test_plan_from_a_volatile_or_latched_publisher_is_taken_once(
         ctx: rclpy.Context, durability: str) -> None:
     node = _controller(ctx)
+    copies = _count_copies(node)
     src = rclpy.create_node('planner', context=ctx, enable_rosout=False)
     qos = QoSProfile(depth=1, durability=(DurabilityPolicy.VOLATILE if durability == 'volatile'
                                           else DurabilityPolicy.TRANSIENT_LOCAL))
@@ -98,15 +114,15 @@ def test_plan_from_a_volatile_or_latched_publisher_is_taken_once(
     try:
         # a latched publisher matches both subscriptions, a volatile one only the volatile
         want = 2 if durability == 'transient_local' else 1
-        assert _spin(ex, lambda: pub.get_subscription_count() >= want, 20.0)
-        pub.publish(_path())
-        assert _spin(ex, lambda: node.loop.seq >= 1, 10.0)
-        _spin(ex, lambda: False, 0.5)       # a second copy would arrive within this
-        assert node.loop.seq == 1
-        pub.publish(_path(6))               # a new plan: taken
-        assert _spin(ex, lambda: node.loop.seq >= 2, 10.0)
-        _spin(ex, lambda: False, 0.5)
-        assert node.loop.seq == 2
+        assert _spin(ex, lambda: pub.get_subscription_count() >= want, HANG)
+        assert pub.get_subscription_count() == want
+        for k, n in enumerate((5, 6), start=1):   # a new plan: taken
+            pub.publish(_path(n))
+            # every copy of it handed on (one per matched subscription): the filter has
+            # judged them all, so a second copy cannot come later
+            assert _spin(ex, lambda: len(copies) >= k * want and node.loop.seq >= k, HANG), \
+                (copies, node.loop.seq)
+            assert node.loop.seq == k and len(copies) == k * want, (copies, node.loop.seq)
     finally:
         ex.shutdown()
         node.destroy_node()
@@ -119,13 +135,15 @@ def test_latched_plan_published_before_the_controller_reaches_it(ctx: rclpy.Cont
                                QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
     pub.publish(_path())
     node = _controller(ctx)
+    copies = _count_copies(node)
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
     ex.add_node(src)
     try:
-        assert _spin(ex, lambda: node.loop.seq >= 1, 20.0)   # the history, on the latched side
-        _spin(ex, lambda: False, 0.5)
-        assert node.loop.seq == 1
+        # the history, on the latched side (a volatile reader gets no past sample): one copy
+        assert _spin(ex, lambda: node.loop.seq >= 1, HANG)
+        assert _spin(ex, lambda: pub.get_subscription_count() >= 2, HANG)
+        assert node.loop.seq == 1 and copies == ['latched'], copies
     finally:
         ex.shutdown()
         node.destroy_node()

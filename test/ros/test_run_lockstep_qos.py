@@ -23,6 +23,8 @@ from smc_tracker.launcher import params
 from smc_tracker.launcher import run as launcher_run
 from smc_tracker.tools import run_graph
 
+pytestmark = pytest.mark.load_tolerant   # no DDS: the overrides run hands to launch
+
 
 def test_streams_get_the_lockstep_depth_latched_topics_do_not() -> None:
     deep = LOCKSTEP_RECORDER_DEPTH

@@ -11,7 +11,9 @@ import time
 import pytest
 from zygote import ForkedNode
 
-pytestmark = pytest.mark.ros   # the fork server preloads rclpy
+# the fork server preloads rclpy; exit codes and output only (the 0.1 s wait is one-sided:
+# the child sleeps 60 s)
+pytestmark = [pytest.mark.ros, pytest.mark.load_tolerant]
 
 SCRIPT = """
 import os, sys, time
@@ -35,7 +37,7 @@ def test_own_environment_argv_output_session_and_exit_code(tmp_path: Path) -> No
     script.write_text(SCRIPT)
     env = {**os.environ, 'ROS_DOMAIN_ID': '117'}
     p = ForkedNode(str(script), ['3', '-x'], env, tmp_path, is_path=True)
-    out, _ = p.communicate(timeout=30)
+    out, _ = p.communicate(timeout=60)
     assert p.returncode == 3
     assert out.strip() == f"domain 117 argv ['3', '-x'] cwd {tmp_path} session True", out
 
@@ -45,19 +47,19 @@ def test_sigint_is_a_keyboard_interrupt_and_kill_gives_minus_9(tmp_path: Path) -
     script.write_text(SCRIPT)
     log = tmp_path / 'out.log'
     p = ForkedNode(str(script), ['sleep'], dict(os.environ), tmp_path, log, is_path=True)
-    end = time.monotonic() + 30
+    end = time.monotonic() + 60
     while 'domain' not in (log.read_text() if log.exists() else '') and time.monotonic() < end:
         time.sleep(0.05)
     assert p.poll() is None
     with pytest.raises(subprocess.TimeoutExpired):
         p.wait(0.1)
     p.send_signal(signal.SIGINT)
-    assert p.wait(30) == 0
+    assert p.wait(60) == 0
     assert 'interrupted' in log.read_text()
     q = ForkedNode(str(script), ['sleep'], dict(os.environ), tmp_path, tmp_path / 'q.log',
                    is_path=True)
     q.kill()
-    assert q.wait(30) == -signal.SIGKILL
+    assert q.wait(60) == -signal.SIGKILL
 
 
 @pytest.mark.parametrize('nice', [10, 0])
@@ -71,7 +73,7 @@ def test_the_child_has_the_callers_priority(tmp_path: Path, nice: int) -> None:
     os.setpriority(os.PRIO_PROCESS, 0, nice)
     try:
         p = ForkedNode(str(script), ['nice'], dict(os.environ), tmp_path, is_path=True)
-        out, _ = p.communicate(timeout=30)
+        out, _ = p.communicate(timeout=60)
     finally:
         os.setpriority(os.PRIO_PROCESS, 0, before)
     assert p.returncode == 0, out

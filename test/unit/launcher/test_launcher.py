@@ -111,6 +111,7 @@ def test_spec_from_the_cli_namespace_keeps_every_option() -> None:
 
 
 @pytest.mark.ros   # the plan reads the recorder's topic table (rclpy)
+@pytest.mark.load_tolerant   # no DDS, no node started
 def test_plan_refuses_bad_input_naming_it(tmp_path: Path) -> None:
     with pytest.raises(BadInputError, match="--robot must be one of sim, physical, got 'toy'"):
         plan_graph(GraphSpec(robot='toy', bag=tmp_path / 'b', domain_id=5))
@@ -122,6 +123,7 @@ def test_plan_refuses_bad_input_naming_it(tmp_path: Path) -> None:
 
 
 @pytest.mark.ros
+@pytest.mark.load_tolerant   # no DDS, no node started
 def test_plan_takes_a_pose_as_numbers(tmp_path: Path) -> None:
     plan = plan_graph(GraphSpec(initial_pose=(1.0, -2.0, 0.5), bag=tmp_path / 'b',
                                 domain_id=5, duration=3.0))

@@ -48,6 +48,7 @@ def test_nodes_do_not_write_the_layout_or_topic_names_again(module: str) -> None
 
 
 @pytest.mark.ros
+@pytest.mark.load_tolerant   # messages built in-process, no DDS
 def test_messages_carry_the_interface_labels() -> None:
     from smc_tracker.ros import qos as rq
     from smc_tracker.wire import encode
