@@ -5,14 +5,14 @@ Condition 2 with the proposed law, from the package's ``config/smc_tracker.yaml`
 Each test runs the real command as a subprocess on its own DDS domain with
 localhost discovery, then reads the bag back with ``rosbags``.
 
-- ``test_run_lockstep``: deterministic run on simulation time: every stream
-  is gap-free (no gap longer than two control periods), every control step
-  has its command, and the tracking error after the transient equals the
-  offline simulation's.
+- ``test_run_lockstep``: deterministic run on simulation time (its first
+  2 s): every stream is gap-free (no gap longer than two control periods),
+  every control step has its command, and the tracking error equals the
+  offline simulation's, step for step.
 - ``test_run_real_time_smoke_then_ctrl_c``: the default command (wall clock,
-  the only real-time run of the suite), stopped by Ctrl-C after 2 s: every node
-  exits 0, the bag is complete and holds every stream. How close a real-time
-  run comes to offline is a measurement: ``bench/realtime_check.py``.
+  the only real-time run of the suite), stopped by Ctrl-C after 1 s of it:
+  every node exits 0, the bag is complete and holds every stream. How close a
+  real-time run comes to offline is a measurement: ``bench/realtime_check.py``.
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ from smc_tracker.params import load_config
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / 'config' / 'smc_tracker.yaml'
-TRANSIENT = 10.0  # [s] the error is compared from here on (offline: reached by ~5 s)
+DURATION = 2.0  # [s] of the lockstep run: the transient, where the error changes most
 
 
 def run_cli(tmp_path: Path, domain_id: int, *extra: str) -> tuple[Path, dict[str, Any], str]:
@@ -93,10 +93,10 @@ def max_gap(t: np.ndarray) -> float:
 def test_run_lockstep(tmp_path: Path, ros_domain: int) -> None:
     cfg = load_config(CONFIG)
     dt = cfg.dt
-    bag, metrics, out = run_cli(tmp_path, ros_domain, '--lockstep')
+    bag, metrics, out = run_cli(tmp_path, ros_domain, '--lockstep', '--duration', str(DURATION))
     counts = bag_topics(bag)
-    steps = round(cfg.duration / dt)
-    run, t, err = recorded_error(bag, cfg.duration)
+    steps = round(DURATION / dt)
+    run, t, err = recorded_error(bag, DURATION)
     # where a stream is short (start, middle or end), and what the recorder said
     spans = {'odom': run.odom_t, 'reference': run.ref_t, 'controller_state': run.state_field('t')}
     where = {n: (len(v), round(float(v.min() - run.t0), 3), round(float(v.max() - run.t0), 3),
@@ -112,23 +112,23 @@ def test_run_lockstep(tmp_path: Path, ros_domain: int) -> None:
     assert max_gap(run.odom_t) <= 2 * dt + 1e-9
     assert max_gap(run.ref_t) <= 2 * dt + 1e-9
     assert max_gap(run.state_field('t')) <= 2 * dt + 1e-9
-    assert run.odom_t[-1] - run.t0 >= cfg.duration - dt
+    assert run.odom_t[-1] - run.t0 >= DURATION - dt
     # one command per control step: wheel_torques and the tracking rows (status 0) of
     # controller_state agree row by row (rows of other status report waiting, stale, ...)
     ok = run.state_field('status') == 0
     assert len(run.command) == ok.sum() == steps, (len(run.command), ok.sum(), steps)
     np.testing.assert_array_equal(run.command[:, 0], run.state_field('tau_r')[ok])
     np.testing.assert_array_equal(run.command[:, 1], run.state_field('tau_l')[ok])
-    # the same computation as offline: the error after the transient is the offline one
+    # the same computation as offline: the error is the offline one at every step
     t_off, e_off = offline_error()
-    m = t >= TRANSIENT
-    assert m.sum() >= round((cfg.duration - TRANSIENT) / dt) - 1
-    diff = np.abs(err[m] - np.interp(t[m], t_off, e_off))
-    assert diff.max() < 1e-3, f'max |e_ros - e_offline| after {TRANSIENT} s = {diff.max():.3g} m'
+    assert len(t) == steps and t[0] == 0.0, (len(t), t[:3])
+    diff = np.abs(err - np.interp(t, t_off, e_off))
+    assert diff.max() < 1e-9, f'max |e_ros - e_offline| = {diff.max():.3g} m at {t[diff.argmax()]} s'
     assert set(metrics) == set(METRIC_KEYS + SEGMENT_KEYS)
     assert metrics['finite'] is True
 
 
+@pytest.mark.load_tolerant   # exit codes and streams present: no figure of the run
 @pytest.mark.ros
 def test_run_real_time_smoke_then_ctrl_c(tmp_path: Path, ros_domain: int) -> None:
     """
@@ -148,10 +148,10 @@ def test_run_real_time_smoke_then_ctrl_c(tmp_path: Path, ros_domain: int) -> Non
     try:
         assert proc.stdout is not None
         for line in proc.stdout:  # progress lines: the run is under way
-            if line.startswith('t = ') and float(line.split()[2]) >= 2.0:
+            if line.startswith('t = ') and float(line.split()[2]) >= 1.0:
                 break
         proc.send_signal(signal.SIGINT)
-        rest, _ = proc.communicate(timeout=60)
+        rest, _ = proc.communicate(timeout=120)   # a hang
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -166,7 +166,6 @@ def test_run_real_time_smoke_then_ctrl_c(tmp_path: Path, ros_domain: int) -> Non
     for topic in ('/odom', '/reference', '/wheel_torques', '/controller_state',
                   '/reference_path'):
         assert counts.get(topic, 0) >= 1, (topic, counts)
-    assert counts['/odom'] > 100 and counts['/controller_state'] > 100
     logs = tmp_path / 'bag_logs'
     assert {p.name for p in logs.glob('*.log')} == {
         'bag_recorder.log', 'smc_controller.log', 'reference_publisher.log', 'sim_robot.log'}

@@ -19,23 +19,34 @@ pytestmark = pytest.mark.ros
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def _run(tmp_path: Path, name: str, domain: int, extra: list[str]) -> dict[str, object]:
+def _start(tmp_path: Path, name: str, domain: int, extra: list[str]) -> subprocess.Popen:
     out = tmp_path / f'{name}.json'
-    proc = subprocess.run(
+    return subprocess.Popen(
         [sys.executable, '-m', 'smc_tracker.tools.cli', 'run', '--lockstep', '--duration',
-         '1', '--domain-id', str(domain), '--bag', str(tmp_path / name), '--json', str(out),
+         '0.5', '--domain-id', str(domain), '--bag', str(tmp_path / name), '--json', str(out),
          '--quiet', *extra],
-        cwd=ROOT, env={**os.environ, **ros_env(domain)}, capture_output=True, text=True,
-        timeout=240)
-    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
-    return dict(json.loads(out.read_text()))
+        cwd=ROOT, env={**os.environ, **ros_env(domain)}, stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT, text=True)
+
+
+def _result(tmp_path: Path, name: str, proc: subprocess.Popen) -> dict[str, object]:
+    out, _ = proc.communicate(timeout=240)   # a hang
+    assert proc.returncode == 0, out[-4000:]
+    return dict(json.loads((tmp_path / f'{name}.json').read_text()))
 
 
 @pytest.mark.load_tolerant   # two lockstep runs
 def test_run_managed_equals_the_plain_run(tmp_path: Path) -> None:
-    with claim_domain() as domain:
-        plain = _run(tmp_path, 'plain', domain, [])
-        managed = _run(tmp_path, 'managed', domain, ['--managed'])
+    # side by side, each on its own domain (their start-ups are mostly waits)
+    with claim_domain() as d1, claim_domain() as d2:
+        procs = {'plain': _start(tmp_path, 'plain', d1, []),
+                 'managed': _start(tmp_path, 'managed', d2, ['--managed'])}
+        try:
+            plain, managed = (_result(tmp_path, n, p) for n, p in procs.items())
+        finally:
+            for p in procs.values():
+                if p.poll() is None:
+                    p.kill()
     assert managed == plain      # lockstep: the same run, step for step
     log = tmp_path / 'managed_logs' / 'smc_controller.log'
     assert 'managed: active' in log.read_text()
