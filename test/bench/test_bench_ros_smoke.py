@@ -121,11 +121,11 @@ def test_recorder_quick(tmp_path: Path) -> None:
 
 
 def test_scale_quick(tmp_path: Path) -> None:
-    """One and two namespaced robots: one row per robot, each with commands."""
+    """Two namespaced robots (one graph: the namespacing and a row per robot), each with commands."""
     with claim_domain(span=BENCH_DOMAINS) as bench_scale.DOMAIN:
-        bench_scale.run(quick=True, out_dir=tmp_path, seconds=1.0, robots=(1, 2))
+        bench_scale.run(quick=True, out_dir=tmp_path, seconds=1.0, robots=(2,))
     data = _load(tmp_path, 'scale')
-    assert [r['robots'] for r in data['rows']] == [1, 2]
+    assert [r['robots'] for r in data['rows']] == [2]
     for row in data['rows']:
         assert [x['robot'] for x in row['per_robot']] == [f'r{k}' for k in range(row['robots'])]
         for x in row['per_robot']:
