@@ -19,7 +19,10 @@ from typing import Any
 
 import pytest
 
-pytestmark = pytest.mark.slow  # every test here takes more than a few seconds
+# every test here takes more than a few seconds; both read the one computation of
+# _numbers() (about 40 s of CPU): one xdist group keeps them in one worker (--dist
+# loadgroup), where the cache serves the second
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group('design_numbers')]
 
 ROOT = Path(__file__).resolve().parents[3]
 DESIGN = ROOT / 'docs' / 'design.md'
