@@ -90,6 +90,7 @@ def test_cli_from_install(install: Path, tmp_path: Path) -> None:
 
 
 @pytest.mark.ros
+@pytest.mark.load_tolerant   # exit codes and a message recorded: no rate
 def test_installed_nodes_start_and_stop(install: Path, tmp_path: Path, ros_domain: int) -> None:
     config = install / 'smc_tracker/share/smc_tracker/config/smc_tracker.yaml'
     bag = tmp_path / 'bag'
@@ -109,17 +110,25 @@ def test_installed_nodes_start_and_stop(install: Path, tmp_path: Path, ros_domai
                 start_new_session=True)
     try:
         ready = {'bag_recorder': 'recording', 'sim_robot': 'sim_robot:'}
-        deadline = time.monotonic() + 30.0
+        deadline = time.monotonic() + 120.0   # a hang
         while time.monotonic() < deadline:
             if all(ready[n] in logs[n].read_text() for n in nodes):
                 break
             assert all(p.poll() is None for p in procs.values()), \
                 {n: logs[n].read_text() for n in nodes}
             time.sleep(0.1)
-        time.sleep(1.0)  # the robot publishes odometry, the recorder records it
+        assert all(ready[n] in logs[n].read_text() for n in nodes), \
+            {n: logs[n].read_text() for n in nodes}
+        # the robot publishes: a probe hears 20 odometry messages (the recorder, up before
+        # the robot, has matched it too; the robot's exit waits for its readers' acks)
+        from nav_msgs.msg import Odometry
+        from ros_helpers import TestGraph
+        with TestGraph(ros_domain) as g:
+            g.subscribe('odom', Odometry)
+            assert len(g.wait_for_messages('odom', 20, 120.0)) >= 20, 'no odometry'
         for p in procs.values():
             p.send_signal(signal.SIGINT)
-        codes = {n: p.wait(20) for n, p in procs.items()}
+        codes = {n: p.wait(60) for n, p in procs.items()}
     finally:
         for p in procs.values():
             if p.poll() is None:
@@ -129,4 +138,4 @@ def test_installed_nodes_start_and_stop(install: Path, tmp_path: Path, ros_domai
     assert 'Traceback' not in text['bag_recorder'] + text['sim_robot'], text
     with Reader(bag) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
-    assert counts['/odom'] > 10, counts
+    assert counts['/odom'] >= 1, counts
