@@ -53,6 +53,7 @@ def test_run_managed_equals_the_plain_run(tmp_path: Path) -> None:
     assert 'managed: active' not in (tmp_path / 'plain_logs' / 'smc_controller.log').read_text()
 
 
+@pytest.mark.load_tolerant   # no node started
 def test_managed_is_refused_with_robots() -> None:
     import argparse
     parser = argparse.ArgumentParser()
