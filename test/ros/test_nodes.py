@@ -99,13 +99,15 @@ def test_reference_publisher_publishes_path_reference_and_finished(ros_domain: i
     assert all(b > a for a, b in zip(stamps, stamps[1:]))
     # content: the trajectory at time_from_start (condition 2: 5 m/s straight at pi/4),
     # started at start_time: a point's trajectory time is its stamp less the start
+    end = cfg.trajectory.sample(1.0)   # after the 1 s of the run: its end pose, at rest
     for stamp, m in zip(stamps, refs):
         _, r = decode.msg_to_reference(m)
         assert stamp % dt == 0 and start <= stamp <= start + 1_000_000_000 + dt, stamp
         assert r.t == pytest.approx(1e-9 * (stamp - start), abs=1e-9), (stamp, r.t)
-        want = cfg.trajectory.sample(r.t)
-        assert (r.x, r.y, r.theta, r.v, r.w) == pytest.approx(
-            (want.x, want.y, want.theta, want.v, want.w), abs=1e-9)
+        at = cfg.trajectory.sample(r.t)
+        want = ((end.x, end.y, end.theta, 0.0, 0.0) if stamp > start + 1_000_000_000
+                else (at.x, at.y, at.theta, at.v, at.w))
+        assert (r.x, r.y, r.theta, r.v, r.w) == pytest.approx(want, abs=1e-9), (stamp, r)
         assert m.header.frame_id == 'map'
 
 
