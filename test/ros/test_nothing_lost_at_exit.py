@@ -71,7 +71,9 @@ def _check_bag(bag: Path, last: int, log: Path, least: int) -> None:
     print(f'bag: {len(stamps)} odometry messages, {1e-9 * (stamps[-1] - stamps[0]):.2f} s, '
           f'gaps {len(gaps)}; last stamp: the probe {last}, the bag {stamps[-1]}')
     assert len(stamps) > least, (len(stamps), least)   # more than before the stall
-    assert stamps[0] == 0, f'the bag starts at {stamps[0]} ns, not at the first step'
+    # (its first stamp is not checked: the robot starts once it has matched the recorder's
+    # reader, and that reader may learn of the robot's writer some steps later, on a loaded
+    # machine; the exit is what is checked here)
     assert not len(gaps), [(int(stamps[i]), int(stamps[i + 1])) for i in gaps[:5]]
     assert stamps[-1] == last, 'the bag ends before the last odometry the robot sent'
 

@@ -80,12 +80,16 @@ def test_replay_publishes_the_same_messages_none_before_its_recorded_time(
     # may run in another order in the listener's executor
     got.sort(key=lambda g: g[2])
     assert [(t, bytes(raw)) for t, raw, _, _ in got] == [(t, raw) for t, raw, _ in expect]
-    # causal, one-sided: no message is published before its recorded offset from the first
-    # (a loaded machine may publish late; how close the pacing is, is bench/bench_replay.py's)
+    # one-sided: no message is published before its recorded offset from the first, less the
+    # first one's own delay after replay's start (unseen here, a few ms on a loaded machine:
+    # the slack is half the bag's shortest gap, 100 ms; a replay that ignored the recorded
+    # times would be up to 2.9 s early). A loaded machine may publish late; how close the
+    # pacing is, is bench/bench_replay.py's
     rec_off = (np.array([ns for _, _, ns in expect]) - expect[0][2]) * 1e-9
     pub_off = np.array([ts for _, _, ts, _ in got]) - got[0][2]
     early = rec_off - pub_off
-    assert early.max() < 1e-3, (int(np.argmax(early)), float(early.max()))
+    assert np.diff(rec_off).min() == pytest.approx(0.1)
+    assert early.max() < 0.05, (int(np.argmax(early)), float(early.max()))
 
 
 @pytest.fixture(scope='module')
