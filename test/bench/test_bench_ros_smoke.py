@@ -121,7 +121,7 @@ def test_recorder_quick(tmp_path: Path) -> None:
 
 
 def test_scale_quick(tmp_path: Path) -> None:
-    """Two namespaced robots (one graph: the namespacing and a row per robot), each with commands."""
+    """Two namespaced robots (one graph: the namespaces, a row per robot), each with commands."""
     with claim_domain(span=BENCH_DOMAINS) as bench_scale.DOMAIN:
         bench_scale.run(quick=True, out_dir=tmp_path, seconds=1.0, robots=(2,))
     data = _load(tmp_path, 'scale')

@@ -123,7 +123,8 @@ def test_run_lockstep(tmp_path: Path, ros_domain: int) -> None:
     t_off, e_off = offline_error()
     assert len(t) == steps and t[0] == 0.0, (len(t), t[:3])
     diff = np.abs(err - np.interp(t, t_off, e_off))
-    assert diff.max() < 1e-9, f'max |e_ros - e_offline| = {diff.max():.3g} m at {t[diff.argmax()]} s'
+    worst = int(diff.argmax())
+    assert diff.max() < 1e-9, f'max |e_ros - e_offline| = {diff[worst]:.3g} m at {t[worst]} s'
     assert set(metrics) == set(METRIC_KEYS + SEGMENT_KEYS)
     assert metrics['finite'] is True
 

@@ -169,8 +169,11 @@ class _Clock:
 
 
 class _Backlog:
-    """An executor stand-in: each spin takes one queued message (``cost`` [s] of the clock),
-    then ``more`` new ones come; an empty spin waits its whole timeout."""
+    """
+    An executor stand-in: each spin takes one queued message, then ``more`` new ones come.
+
+    Taking one moves the clock by ``cost`` [s]; an empty spin waits its whole timeout.
+    """
 
     def __init__(self, clock: _Clock, queued: int, more: int = 0, cost: float = 0.0) -> None:
         self.clock, self.queued, self.more, self.cost, self.taken = clock, queued, more, cost, 0
