@@ -112,10 +112,13 @@ def test_plan_from_a_volatile_or_latched_publisher_is_taken_once(
     ex.add_node(node)
     ex.add_node(src)
     try:
-        # a latched publisher matches both subscriptions, a volatile one only the volatile
+        # a latched publisher matches both subscriptions, a volatile one only the volatile;
+        # matched seen from both ends (the publisher's count alone may include the readers
+        # a previous user of the domain left in discovery for their lease time)
         want = 2 if durability == 'transient_local' else 1
-        assert _spin(ex, lambda: pub.get_subscription_count() >= want, HANG)
-        assert pub.get_subscription_count() == want
+        mine = [s for s in node._raw_subs if s.topic_name == '/plan']
+        assert _spin(ex, lambda: pub.get_subscription_count() >= want
+                     and sum(s.get_publisher_count() for s in mine) >= want, HANG)
         for k, n in enumerate((5, 6), start=1):   # a new plan: taken
             pub.publish(_path(n))
             # every copy of it handed on (one per matched subscription): the filter has
@@ -142,7 +145,8 @@ def test_latched_plan_published_before_the_controller_reaches_it(ctx: rclpy.Cont
     try:
         # the history, on the latched side (a volatile reader gets no past sample): one copy
         assert _spin(ex, lambda: node.loop.seq >= 1, HANG)
-        assert _spin(ex, lambda: pub.get_subscription_count() >= 2, HANG)
+        mine = [s for s in node._raw_subs if s.topic_name == '/plan']
+        assert _spin(ex, lambda: sum(s.get_publisher_count() for s in mine) >= 2, HANG)
         assert node.loop.seq == 1 and copies == ['latched'], copies
     finally:
         ex.shutdown()
