@@ -65,8 +65,9 @@ def claim_domain(timeout: float = 120.0, span: tuple[int, int] | None = None) ->
     _LOCK_DIR.mkdir(exist_ok=True)
     end = time.monotonic() + timeout
     while True:
-        for d in range(first, last + 1):
-            fd = os.open(_LOCK_DIR / f'{d}.lock', os.O_CREAT | os.O_RDWR, 0o666)
+        for d in _least_recently_used(first, last):
+            path = _LOCK_DIR / f'{d}.lock'
+            fd = os.open(path, os.O_CREAT | os.O_RDWR, 0o666)
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError:
@@ -75,6 +76,8 @@ def claim_domain(timeout: float = 120.0, span: tuple[int, int] | None = None) ->
             try:
                 yield d
             finally:
+                with contextlib.suppress(OSError):
+                    os.utime(path)   # released now: the last choice of the next claims
                 fcntl.flock(fd, fcntl.LOCK_UN)
                 os.close(fd)
             return
@@ -82,6 +85,24 @@ def claim_domain(timeout: float = 120.0, span: tuple[int, int] | None = None) ->
             msg = f'no free ROS domain id in {first}-{last} after {timeout} s'
             raise TimeoutError(msg)
         time.sleep(0.5)
+
+
+def _least_recently_used(first: int, last: int) -> list[int]:
+    """
+    Return the ids ``first..last``, the one released longest ago first (lock file mtime).
+
+    A process that exits without a clean shutdown (a killed node) leaves its
+    endpoints in the other participants' discovery for its lease time (Fast DDS:
+    20 s), and a writer counts such a reader as matched. Taking the id released
+    longest ago, not the lowest free one, keeps a test away from its
+    predecessor's leftovers.
+    """
+    def released(d: int) -> float:
+        try:
+            return (_LOCK_DIR / f'{d}.lock').stat().st_mtime
+        except OSError:
+            return 0.0
+    return sorted(range(first, last + 1), key=released)
 
 
 def ros_env(domain_id: int) -> dict[str, str]:
