@@ -449,7 +449,9 @@ def test_a_large_active_trajectory_is_published_off_the_control_thread(
     node._wires.clear()   # as a plan's: no received bytes to announce again
     monkeypatch.setattr(encode, 'trajectory_to_msg', held)
     sent = node.gate.sent
-    for _ in range(5):   # the first step starts it; the worker is held meanwhile
+    odom()   # the first step starts it: the worker builds active_trajectory, held there
+    assert wait_for(lambda: bool(built), HANG), 'active_trajectory never built'
+    for _ in range(4):   # steps while the worker is held
         odom()
     assert node.loop.seq == 1 and node.tracked_traj is not None
     assert node.gate.sent == sent + 5 and node.steps >= 5

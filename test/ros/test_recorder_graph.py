@@ -30,6 +30,11 @@ import yaml
 pytestmark = [pytest.mark.ros, pytest.mark.load_tolerant]
 
 HANG = 120.0   # [s] only a hang takes this long
+# the recorders run in a namespace of their own: an endpoint of /cmd_vel or /odom that
+# another user of the domain left in discovery (a killed node, for its lease time) does
+# not meet them
+NS = '/recorder_graph_test'
+CMD, NOBODY, ODOM = f'{NS}/cmd_vel', f'{NS}/nobody', f'{NS}/odom'
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
@@ -60,7 +65,8 @@ def peer() -> Iterator[tuple[int, Peer]]:
 def start_recorder(bag: Path, domain: int, *params: str, env: dict[str, str] | None = None
                    ) -> subprocess.Popen:
     cmd = [sys.executable, '-m', 'smc_tracker.ros.recorder_node', '--ros-args',
-           '--log-level', 'bag_recorder:=debug', '-p', f'bag_path:={bag}']
+           '--log-level', f'{NS[1:]}.bag_recorder:=debug', '-r', f'__ns:={NS}',
+           '-p', f'bag_path:={bag}']
     for p in params:
         cmd += ['-p', p]
     out = open(bag.with_suffix('.log'), 'w')  # noqa: SIM115 (closed by the child's exit)
@@ -134,18 +140,18 @@ def test_unstamped_cmd_vel_recorded_as_twist(tmp_path: Path, peer: tuple[int, Pe
     env.pop('ROS_DISTRO', None)
     # lifespan: long enough that no sample expires while a loaded recorder lags
     qos = QoSProfile(depth=10, deadline=Duration(seconds=2), lifespan=Duration(seconds=600))
-    pub = p.node.create_publisher(Twist, 'cmd_vel', qos)
+    pub = p.node.create_publisher(Twist, CMD, qos)
     proc = start_recorder(bag, domain, "topics:=['cmd_vel','nobody']",
                           "types:=['','std_msgs/msg/Bool']", 'no_publisher_warning:=1.0',
                           # a reader deep enough for the whole run: a message acknowledged
                           # is not overwritten before a loaded recorder takes it
-                          'qos_overrides./cmd_vel.subscription.depth:=1000', env=env)
+                          f'qos_overrides.{CMD}.subscription.depth:=1000', env=env)
     log_file = bag.with_suffix('.log')
     try:
         # the recorder's Twist subscription (not a TwistStamped one) matched the publisher
         assert wait_for(lambda: pub.get_subscription_count() > 0, HANG), log_file.read_text()
         graph_types = dict(p.node.get_topic_names_and_types())
-        assert wait_for(lambda: dict(p.node.get_topic_names_and_types()).get('/cmd_vel')
+        assert wait_for(lambda: dict(p.node.get_topic_names_and_types()).get(CMD)
                         == ['geometry_msgs/msg/Twist'], HANG), graph_types
         n = 300
         for i in range(n):
@@ -158,7 +164,7 @@ def test_unstamped_cmd_vel_recorded_as_twist(tmp_path: Path, peer: tuple[int, Pe
             if i % 10 == 9:
                 assert pub.wait_for_all_acked(Duration(seconds=HANG)), i
         # the no-publisher warning (after 1 s of the recorder's wall clock)
-        assert wait_for(lambda: '/nobody: no publisher after' in log_file.read_text(), HANG), \
+        assert wait_for(lambda: f'{NOBODY}: no publisher after' in log_file.read_text(), HANG), \
             log_file.read_text()
         rc = _stop(proc)
     finally:
@@ -168,20 +174,20 @@ def test_unstamped_cmd_vel_recorded_as_twist(tmp_path: Path, peer: tuple[int, Pe
     assert rc == 0, log
     with Reader(bag) as reader:
         conns = {c.topic: c for c in reader.connections}
-        assert sorted(conns) == ['/cmd_vel', '/nobody'], conns
-        assert conns['/cmd_vel'].msgtype == 'geometry_msgs/msg/Twist'
+        assert sorted(conns) == [CMD, NOBODY], conns
+        assert conns[CMD].msgtype == 'geometry_msgs/msg/Twist'
         msgs = [TYPESTORE.deserialize_cdr(d, c.msgtype) for c, _t, d in reader.messages()
-                if c.topic == '/cmd_vel']
+                if c.topic == CMD]
         assert reader.ros_distro == 'jazzy'
     assert len(msgs) == n, log
     assert [m.angular.z for m in msgs] == [-float(i) for i in range(n)]
     info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
     assert info['ros_distro'] == 'jazzy'
     tm = {t['topic_metadata']['name']: t for t in info['topics_with_message_count']}
-    assert tm['/cmd_vel']['message_count'] == n
-    meta = tm['/cmd_vel']['topic_metadata']
+    assert tm[CMD]['message_count'] == n
+    meta = tm[CMD]['topic_metadata']
     # the hash the publisher's type support reports on the graph, and rosbags' own
-    graph_info = p.node.get_publishers_info_by_topic('/cmd_vel')[0]
+    graph_info = p.node.get_publishers_info_by_topic(CMD)[0]
     graph_hash = str(graph_info.topic_type_hash)
     assert graph_hash.startswith('RIHS01_')
     assert meta['type_description_hash'] == graph_hash
@@ -196,13 +202,13 @@ def test_unstamped_cmd_vel_recorded_as_twist(tmp_path: Path, peer: tuple[int, Pe
     from smc_tracker.ros.recorder_node import bag_qos_from_profile
     assert offered == dump_qos_v9([bag_qos_from_profile(graph_info.qos_profile)])
     channels = _channel_metadata(next(bag.glob('*.mcap')))
-    assert channels['/cmd_vel']['topic_type_hash'] == graph_hash, channels
-    assert 'offered_qos_profiles' in channels['/cmd_vel']
+    assert channels[CMD]['topic_type_hash'] == graph_hash, channels
+    assert 'offered_qos_profiles' in channels[CMD]
     # warnings and the per-topic counts at exit
-    assert log.count('/cmd_vel: published as geometry_msgs/msg/Twist') == 1, log
-    assert log.count('/nobody: no publisher after 1 s') == 1, log
-    assert f'/cmd_vel {n}/{n} (geometry_msgs/msg/Twist)' in log, log
-    assert '/nobody 0/0 (std_msgs/msg/Bool, no publisher seen)' in log, log
+    assert log.count(f'{CMD}: published as geometry_msgs/msg/Twist') == 1, log
+    assert log.count(f'{NOBODY}: no publisher after 1 s') == 1, log
+    assert f'{CMD} {n}/{n} (geometry_msgs/msg/Twist)' in log, log
+    assert f'{NOBODY} 0/0 (std_msgs/msg/Bool, no publisher seen)' in log, log
 
 
 @pytest.mark.ros
@@ -210,10 +216,10 @@ def test_best_effort_odom_needs_the_override(tmp_path: Path, peer: tuple[int, Pe
     """A best-effort odometry publisher: recorded with the QoS override, refused without it."""
     domain, p = peer
     be = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
-    pub = p.node.create_publisher(Odometry, 'odom', be)
+    pub = p.node.create_publisher(Odometry, ODOM, be)
     plain = start_recorder(tmp_path / 'plain', domain, "topics:=['odom']")
     over = start_recorder(tmp_path / 'over', domain, "topics:=['odom']",
-                          'qos_overrides./odom.subscription.reliability:=best_effort')
+                          f'qos_overrides.{ODOM}.subscription.reliability:=best_effort')
     try:
         # the override's reader matched; the plain one refused the writer (its log says so)
         assert wait_for(lambda: pub.get_subscription_count() > 0, HANG)
@@ -237,14 +243,14 @@ def test_best_effort_odom_needs_the_override(tmp_path: Path, peer: tuple[int, Pe
     def recorded(name: str) -> list[int]:
         with Reader(tmp_path / name) as r:
             return [TYPESTORE.deserialize_cdr(d, c.msgtype).header.stamp.sec
-                    for c, _t, d in r.messages() if c.topic == '/odom']
+                    for c, _t, d in r.messages() if c.topic == ODOM]
     got = recorded('over')
     # best effort may lose some under load (how many is not the test's): those recorded are
     # messages sent, in the order sent
     print(f'best effort odometry: sent {n}, recorded with the override {len(got)}')
     assert got and got == sorted(set(got)) and set(got) <= set(range(n)), logs['over']
     assert recorded('plain') == []
-    assert 'qos_overrides./odom.subscription.reliability' in logs['plain'], logs['plain']
+    assert f'qos_overrides.{ODOM}.subscription.reliability' in logs['plain'], logs['plain']
     assert 'incompatible QoS' in logs['plain'], logs['plain']
     assert 'incompatible QoS' not in logs['over'], logs['over']
     assert 'match no endpoint' not in logs['over'], logs['over']
