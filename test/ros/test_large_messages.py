@@ -64,6 +64,20 @@ def big_trajectory_cdr(n: int, frame: str = 'odom') -> bytes:
     return cdr._CDR_LE + w.value()
 
 
+def big_path_cdr(n: int, frame: str = 'odom') -> bytes:
+    """Serialize a nav_msgs Path of ``n`` poses (x = k cm, stamped k 10 ms), as rclpy would."""
+    w = cdr._CdrWriter()
+    w._put(cdr._II.pack(0, 0))
+    w.string(frame)
+    w.u32(n)                 # poses
+    for k in range(n):
+        w.align(4)
+        w._put(cdr._II.pack(*divmod(10_000_000 * k, NS)))
+        w.string(frame)
+        w.doubles((0.01 * k, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0))
+    return cdr._CDR_LE + w.value()
+
+
 def test_counts_read_from_the_bytes_equal_rclpy() -> None:
     from rclpy.serialization import deserialize_message
     st = from_reference(Circle(), 2.0, 0.1)
@@ -79,6 +93,10 @@ def test_counts_read_from_the_bytes_equal_rclpy() -> None:
     small = deserialize_message(big_trajectory_cdr(3), MultiDOFJointTrajectory)
     assert [p.transforms[0].translation.x for p in small.points] == [0.0, 0.001, 0.002]
     assert cdr.trajectory_points_cdr(big_trajectory_cdr(3)) == 3
+    poses = [Reference(0.01 * k, 0.01 * k, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0) for k in range(4)]
+    from nav_msgs.msg import Path as PathMsg   # (rclpy's padding bytes are not zeroed)
+    assert deserialize_message(big_path_cdr(4), PathMsg) == encode.path_msg(poses, 0, 'odom')
+    assert cdr.path_poses_cdr(big_path_cdr(4)) == 4
     # not CDR little endian, or cut short: None (the caller deserializes)
     assert cdr.trajectory_points_cdr(b'\x00\x00\x00\x00' + bytes(40)) is None
     assert cdr.trajectory_points_cdr(big_trajectory_cdr(3)[:14]) is None
@@ -119,9 +137,7 @@ def test_oversized_trajectory_is_refused_before_deserialization(
     assert logged == [('error', f'trajectory refused: trajectory has {BIG} points, more '
                                 f'than max_trajectory_points = 100000 (no motion)')]
     # a plan of too many poses, the same way
-    poses = [Reference(0.01 * k, 0.01 * k, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-             for k in range(100_001)]
-    node._on_plan_raw(serialize_message(encode.path_msg(poses, 0, 'odom')))
+    node._on_plan_raw(big_path_cdr(100_001))
     assert calls == [] and node.loop.rejected == 2
     assert 'plan has 100001 poses, more than max_trajectory_points' in logged[-1][1]
     # within the limit: deserialized once and tracked
