@@ -86,13 +86,12 @@ def pytest_ignore_collect(collection_path: pathlib.Path,
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """
-    Put every ``ros`` test but the ``load_tolerant`` ones in one xdist group.
+    Put every ``ros`` test not marked ``load_tolerant`` in one xdist group.
 
-    Under ``-n 2 --dist loadgroup`` they run one after the other in one worker
-    (a real-time graph never shares the machine with another graph), while the
-    other worker takes the numerical tests and the ``load_tolerant`` DDS tests
-    (lockstep runs, message counts: their checks hold under any CPU load), at
-    nice 10 like the numerical ones.
+    Such a test (its checks would depend on the CPU's latency) then runs one
+    after the other with the others of its kind, in one worker. Every test of
+    the suite is ``load_tolerant`` (docs/testing.md, the rule); the group is
+    the fallback for a new test that is not.
     """
     group = pytest.mark.xdist_group('ros')
     for item in items:
@@ -104,30 +103,3 @@ def _realtime(item: pytest.Item) -> bool:
     """Say whether ``item`` is a ``ros`` test whose checks depend on the CPU's latency."""
     return (item.get_closest_marker('ros') is not None
             and item.get_closest_marker('load_tolerant') is None)
-
-
-# ---- real-time tests first: under -n 2 the numerical worker yields the CPU to DDS graphs ----
-_RENICE = hasattr(os, 'setpriority') and os.geteuid() == 0   # lowering back needs root
-_NUMERIC_NICE = 10
-
-
-@pytest.fixture(autouse=True)
-def _numerical_tests_yield_the_cpu(request: pytest.FixtureRequest) -> Iterator[None]:
-    """
-    Run a real-time ``ros`` test at the normal priority, any other at nice 10.
-
-    A real-time graph (nodes at 100 Hz, a probe) beside a numerical or a
-    ``load_tolerant`` test in the other xdist worker then gets the CPU when it
-    needs it; the other test (and the nodes it starts: they inherit the value)
-    takes what is left. Only where the priority can be restored (root);
-    elsewhere nothing changes.
-    """
-    if not _RENICE:
-        yield
-        return
-    nice = 0 if _realtime(request.node) else _NUMERIC_NICE
-    os.setpriority(os.PRIO_PROCESS, 0, nice)
-    try:
-        yield
-    finally:
-        os.setpriority(os.PRIO_PROCESS, 0, 0)

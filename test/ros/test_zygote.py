@@ -67,7 +67,7 @@ def test_the_child_has_the_callers_priority(tmp_path: Path, nice: int) -> None:
     """A forked node runs at its caller's nice, as a Popen child does, not at the server's."""
     script = tmp_path / 'child.py'
     script.write_text(SCRIPT)
-    if os.geteuid() != 0:   # the conftest renices only as root (it must restore the value)
+    if os.geteuid() != 0:   # the test sets the value back, which needs root
         pytest.skip('setting the nice value back needs root')
     before = os.getpriority(os.PRIO_PROCESS, 0)
     os.setpriority(os.PRIO_PROCESS, 0, nice)

@@ -56,7 +56,7 @@ def _child(target: str, is_path: bool, argv: list[str], env: dict[str, str], cwd
     import runpy
     os.setsid()
     # the caller's priority, as a Popen child inherits it (the server's is the one it had
-    # when it started): a test run at nice 10 (conftest) starts its nodes at nice 10
+    # when it started): a test run at a nice value starts its nodes at that value
     if os.getpriority(os.PRIO_PROCESS, 0) != nice:
         try:
             os.setpriority(os.PRIO_PROCESS, 0, nice)
