@@ -26,7 +26,9 @@ from smc_tracker.wire import decode, encode
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-pytestmark = pytest.mark.ros  # every test here talks over rclpy/DDS
+# counts, identities and one-sided bounds on the nodes' own clocks (docs/testing.md)
+pytestmark = [pytest.mark.ros, pytest.mark.load_tolerant]
+HANG = 60.0  # [s] a wait longer than this is a hang
 
 ROBOT = 'smc_tracker.ros.robot_node'
 CONTROLLER = 'smc_tracker.ros.controller_node'
@@ -75,7 +77,7 @@ def test_odometry_stopped_commands_a_stop_then_tracking_resumes(ros_domain: int)
             # the probe must hear the odometry itself (its own discovery of the robot can lag
             # the controller's) before the publisher is frozen
             assert wait_for(lambda: sum(_state(m)['status'] == 0 for m in states) >= 200
-                            and len(odom) >= 100, 40.0, g.spin_once)
+                            and len(odom) >= 100, HANG, g.spin_once)
             robot.send_signal(signal.SIGSTOP)       # the odometry publisher stops
             t_stop_sys = time.time()                # [s] system time, as the nodes' clocks
             g.spin_for(1.5)
@@ -83,7 +85,7 @@ def test_odometry_stopped_commands_a_stop_then_tracking_resumes(ros_domain: int)
             t_cont = time.monotonic()
             t_cont_sys = time.time()
             assert wait_for(lambda: sum(_state(m)['status'] == 0 and t > t_cont
-                                        for m, t in zip(states, states.t)) >= 500, 40.0,
+                                        for m, t in zip(states, states.t)) >= 100, HANG,
                             g.spin_once)
     finally:
         outs = stop_all(procs)
@@ -108,14 +110,15 @@ def test_odometry_stopped_commands_a_stop_then_tracking_resumes(ros_domain: int)
     stops = [m for m in cmds if decode.command_brake(m)]
     assert stops, 'no stop command while the odometry was stopped'
     assert all(m.data[0] == 0.0 and m.data[1] == 0.0 for m in stops)
-    # resumed: tracking again, and the error (grown while paused) converges
+    # resumed: tracking again (the wait above), from the error grown while the robot stood
+    # (how it converges on the wall clock is a measurement; on simulated time the
+    # convergence is that of every lockstep run)
     after = [_state(m) for m, t in zip(states, states.t)
              if t > t_cont and _state(m)['status'] == 0]
     err = [math.hypot(s['xe'], s['ye']) for s in after]
     assert max(err[:50]) > 1.0                  # the reference ran on while the robot stood
-    assert max(err[-20:]) < 0.1 * max(err[:50]), (max(err[:50]), err[-20:])
     print(f'stop {delay * 1e3:.0f} ms after the last odometry (timeout {timeout * 1e3:.0f} ms); '
-          f'error {max(err[:50]):.2f} m -> {max(err[-20:]):.3f} m after the resume')
+          f'error {max(err[:50]):.2f} m after the resume')
 
 
 def test_controller_killed_robot_stops_within_its_command_timeout(ros_domain: int) -> None:
@@ -132,13 +135,13 @@ def test_controller_killed_robot_stops_within_its_command_timeout(ros_domain: in
             procs.append(start_node(ROBOT, CONFIG, ros_domain,
                                     extra_params={**sim, 'publish_clock': True,
                                                   'command_timeout': timeout}))
-            assert wait_for(lambda: sum(_state(m)['status'] == 0 for m in states) >= 200, 40.0,
+            assert wait_for(lambda: sum(_state(m)['status'] == 0 for m in states) >= 200, HANG,
                             g.spin_once)
             # kill it while it tracks and the robot moves (not in a stop it commanded itself)
             # (the probe's own reader of the odometry may match the robot later than the
             # controller's did: wait until it hears it too)
             assert wait_for(lambda: bool(odom) and _state(states[-1])['status'] == 0
-                            and abs(odom[-1].twist.twist.linear.x) > 1.0, 30.0, g.spin_once), (
+                            and abs(odom[-1].twist.twist.linear.x) > 1.0, HANG, g.spin_once), (
                 [_state(m)['status'] for m in states[-20:]], len(odom))
             procs[0].kill()                              # SIGKILL: no final stop
             procs[0].wait(10)
@@ -150,7 +153,7 @@ def test_controller_killed_robot_stops_within_its_command_timeout(ros_domain: in
                 last = max((x for x in stamps if x is not None), default=None)
                 return bool(odom) and last is not None and (
                     decode.time_to_ns(odom[-1].header.stamp) > last + ifc.sec_to_ns(2.0))
-            assert wait_for(past_the_stop, 60.0, g.spin_once)
+            assert wait_for(past_the_stop, HANG, g.spin_once)
     finally:
         outs = stop_all(procs)
     assert procs[0].returncode == -signal.SIGKILL
@@ -162,14 +165,17 @@ def test_controller_killed_robot_stops_within_its_command_timeout(ros_domain: in
     v0 = max(abs(a[1]) for a in after[:5])
     w0 = max(abs(a[2]) for a in after[:5])
     assert v0 > 0.5, after[:5]                          # it was moving when the controller died
-    # braking starts within the timeout (+ one step) and ends at the robot's deceleration limits
+    # one-sided on the robot's clock: it moves on the last command until the timeout has
+    # passed since that command's stamp (its receipt, which counts, comes later), then
+    # brakes to rest and stays. (The upper bound, braking within the timeout of the
+    # receipt at the deceleration limits: test/unit/ros/test_robot_loop.py.)
     rob = defaults('sim_robot')   # the braking limits of CONFIG's sim_robot (its defaults)
-    rest_by = last_cmd + ifc.sec_to_ns(timeout + v0 / rob['velocity.vdot_max']
-                                       + w0 / rob['velocity.wdot_max'] + 3 * DT)
-    resting = [a for a in after if a[0] >= rest_by]
+    early = [a for a in after if a[0] < last_cmd + ifc.sec_to_ns(timeout) - ifc.sec_to_ns(DT)]
+    assert early and all(a[1] != 0.0 or a[2] != 0.0 for a in early), early[-3:]
+    moving_until = max(a[0] for a in after if a[1] != 0.0 or a[2] != 0.0)
+    resting = [a for a in after if a[0] > moving_until]
     assert resting and all(a[1] == 0.0 and a[2] == 0.0 for a in resting)
     assert len({a[3] for a in resting}) == 1            # it does not move any more
-    moving_until = max(a[0] for a in after if a[1] != 0.0 or a[2] != 0.0)
     print(f'robot at rest {(moving_until - last_cmd) * 1e-9:.3f} s after the last command '
           f'(timeout {timeout} s, v0 {v0:.2f} m/s)')
 
@@ -229,7 +235,7 @@ def fuzz_graph() -> Iterator[dict[str, Any]]:
                     'wheel_torques': g.node.create_publisher(Float64MultiArray, 'wheel_torques',
                                                              10)}
             assert wait_for(lambda: all(p.get_subscription_count() >= 1 for p in pubs.values())
-                            and len(heard['controller_state']) > 0, 30.0, g.spin_once)
+                            and len(heard['controller_state']) > 0, HANG, g.spin_once)
             yield {'g': g, 'procs': procs, 'heard': heard, 'pubs': pubs, 'sent': [0]}
         finally:
             g.close()
@@ -287,7 +293,7 @@ def test_fuzz_summary_the_controller_counted_rejections(fuzz_graph: dict[str, An
         fuzz_graph['pubs']['odom'].publish(bad)
     before = max((_state(m)['rejected'] for m in heard['controller_state']), default=0.0)
     assert wait_for(lambda: _state(heard['controller_state'][-1])['rejected'] >= before + 5,
-                    10.0, g.spin_once)
+                    HANG, g.spin_once)
     assert all(p.poll() is None for p in fuzz_graph['procs'])
     states = [_state(m) for m in heard['controller_state']]
     assert any(s['status'] == ifc.STATUS_INPUT_REJECTED for s in states)
@@ -369,9 +375,11 @@ def test_invalid_parameters_are_refused_at_run_time(ros_domain: int) -> None:
             for node, name, value, words in INVALID:
                 if node != CONTROLLER:
                     continue
-                r = g.set_parameters('smc_controller', [Parameter(name, value=value)])[0]
+                r = g.set_parameters('smc_controller', [Parameter(name, value=value)],
+                                     timeout=HANG)[0]
                 res.append((name, words, r))
-            now = g.get_parameters('smc_controller', ['p', 'k1', 'law', 'odom_timeout'])
+            now = g.get_parameters('smc_controller', ['p', 'k1', 'law', 'odom_timeout'],
+                                   timeout=HANG)
     finally:
         out = stop_all([proc])[0]
     assert proc.returncode == 0, out

@@ -98,6 +98,7 @@ def test_stop_at_the_end_and_hold(stamped: bool) -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.load_tolerant   # the start stamp and the error there: no timing in them
 def test_every_start_up_order_tracks_from_the_one_start() -> None:
     offset = 0.3   # [m] the robot starts this far outside the circle's start point
     orders = list(itertools.permutations(('controller', 'reference', 'robot')))
@@ -106,12 +107,12 @@ def test_every_start_up_order_tracks_from_the_one_start() -> None:
     # controller_state is kept for a late reader (latched_states): a controller started
     # last tracks at once, before the probe's reader has matched it (a CI run heard its
     # first row 0.76 s after the start when the rows were volatile)
-    # The recording runs 3 s from the controller's first tracking step (from_active): from
+    # The recording runs 1 s from the controller's first tracking step (from_active): from
     # the first odometry it missed the controller's start once, when the six graphs' 18
     # processes started beside two busy loops
-    results = run_graphs([(({'circle.speed': 1.0, 'circle.duration': 10.0}, {}, 3.0),
+    results = run_graphs([(({'circle.speed': 1.0, 'circle.duration': 10.0}, {}, 1.0),
                            {'initial': (2.0 + offset, 0.0, math.pi / 2), 'order': order,
-                            'gap': 1.0, 'latched_states': True, 'from_active': True})
+                            'gap': 0.5, 'latched_states': True, 'from_active': True})
                           for order in orders])
     # one start (docs/interfaces.md): the reference publisher's, decided at the first odometry
     # it heard; the controller joins the trajectory where it is at its first step (a start
@@ -151,7 +152,7 @@ def _plan_msg(poses: list[tuple[float, float, float]], frame: str = 'odom') -> A
     return m
 
 
-def _publish(topic: str, msg: Any, refused: bool = False) -> Any:
+def _publish(topic: str, msg: Any, refused: int = 0) -> Any:
     def act(g: Any) -> None:
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
         qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -162,16 +163,17 @@ def _publish(topic: str, msg: Any, refused: bool = False) -> Any:
             pubs[topic] = g.node.create_publisher(type(msg), topic, qos)
         # under load the controller's reader can match late: publish once it has
         # (latched either way), then leave it time to refuse and log
-        wait_for(lambda: pubs[topic].get_subscription_count() > 0, 20.0, g.spin_once)
+        wait_for(lambda: pubs[topic].get_subscription_count() > 0, 60.0, g.spin_once)
         pubs[topic].publish(msg)
         if refused:   # until controller_state counts the refusal (its log line is written then)
             from smc_tracker.wire import decode
 
             def counted() -> bool:
-                return any(decode.controller_state_from_msg(m)['rejected'] >= 1
-                           for m in g.messages['controller_state'])
-            wait_for(counted, 30.0, g.spin_once)
-        g.spin_for(1.0)
+                return any(decode.controller_state_from_msg(m)['rejected'] >= refused
+                           for m in g.messages['controller_state'][-20:])
+            wait_for(counted, 60.0, g.spin_once)
+        else:
+            g.spin_for(1.0)
     return act
 
 
@@ -198,15 +200,15 @@ def _lateral(res: Any, t_from: float = 0.0, traj: Any = None) -> np.ndarray:
     return np.array(out)
 
 
-@pytest.mark.slow
+@pytest.mark.load_tolerant   # lockstep runs: values of simulated time
 def test_a_planners_path_and_a_second_one_mid_run() -> None:
     poses = _poses()
     assert len(poses) == 30
     lim = defaults('smc_controller')
     with claim_domain() as d:
-        res = run_graph(d, {}, {}, 14.0, initial=(0.0, 0.0, 0.0),
-                        order=('controller', 'robot'),
-                        actions=[(1.0, _publish('plan', _plan_msg(poses)))])
+        res = run_graph(d, {}, {}, 0.0, initial=(0.0, 0.0, 0.0),
+                        order=('controller', 'robot'), lockstep=int(round(14.0 / LOCKSTEP_DT)),
+                        actions=[(0.0, _publish('plan', _plan_msg(poses)))])
     assert res.traj is not None, res.outputs[0][-3000:]
     lat = _lateral(res)
     last = res.odom[-1]
@@ -221,7 +223,8 @@ def test_a_planners_path_and_a_second_one_mid_run() -> None:
     assert end_err < 0.01 and abs(last[3]) < 1e-3
     assert np.abs(v).max() <= lim['limits.v_max'] and np.abs(w).max() <= lim['limits.w_max']
     # a second plan while the robot drives the first, planned from where the robot is (as a
-    # planner does): 1 m ahead, a left turn, 1 m; published 5 s into the run
+    # planner does): 1 m ahead, a left turn, 1 m; published once the probe heard the odometry
+    # of 5 s (the robot steps on meanwhile: the bounds below hold wherever it takes it)
     second: list[tuple[float, float, float]] = []
 
     def replan(g: Any) -> None:
@@ -235,9 +238,9 @@ def test_a_planners_path_and_a_second_one_mid_run() -> None:
         _publish('plan', _plan_msg(pts))(g)
 
     with claim_domain() as d:
-        res2 = run_graph(d, {}, {}, 13.0, initial=(0.0, 0.0, 0.0),
-                         order=('controller', 'robot'),
-                         actions=[(1.0, _publish('plan', _plan_msg(poses))), (5.0, replan)])
+        res2 = run_graph(d, {}, {}, 0.0, initial=(0.0, 0.0, 0.0),
+                         order=('controller', 'robot'), lockstep=int(round(13.0 / LOCKSTEP_DT)),
+                         actions=[(0.0, _publish('plan', _plan_msg(poses))), (4.0, replan)])
     assert res2.traj is not None and second
     assert res2.traj.points[0].v > 0.1   # it starts from the robot's speed, not from rest
     lat2 = _lateral(res2)
@@ -255,12 +258,13 @@ def test_a_planners_path_and_a_second_one_mid_run() -> None:
     assert spike <= lim['limits.vdot_max'] * 0.04
 
 
-@pytest.mark.slow
+@pytest.mark.load_tolerant   # refusals counted, log lines, no motion: no timing in them
 def test_bad_trajectories_and_plans_are_refused_with_no_motion() -> None:
     from smc_tracker.core.references import Circle
     from smc_tracker.core.trajectory import from_reference
     from smc_tracker.wire import encode
-    good = from_reference(Circle(), 5.0, 0.05)
+    good = from_reference(Circle(), 2.0, 0.05)     # 41 points, within max_trajectory_points
+    long = from_reference(Circle(), 5.0, 0.05)     # 101 points, beyond it
 
     def traj(edit: Any) -> Any:
         m = encode.trajectory_to_msg(good, 0, 'odom')
@@ -280,22 +284,26 @@ def test_bad_trajectories_and_plans_are_refused_with_no_motion() -> None:
         m.header.frame_id = 'map'
 
     cases = [
-        ('trajectory', traj(_empty), 'trajectory is empty', 1000),
-        ('trajectory', traj(_back), 'points[4].time_from_start', 1000),
-        ('trajectory', traj(_nan), 'points[7]: velocity[0] = nan', 1000),
-        ('trajectory', traj(_frame), "frame_id 'map' is not the odometry frame 'odom'", 1000),
-        ('trajectory', encode.trajectory_to_msg(good, 0, 'odom'),
-         'more than max_trajectory_points = 50', 50),
-        ('plan', _plan_msg([(1.0, 1.0, 0.0)]), 'a path needs at least 2', 1000),
+        ('trajectory', traj(_empty), 'trajectory is empty'),
+        ('trajectory', traj(_back), 'points[4].time_from_start'),
+        ('trajectory', traj(_nan), 'points[7]: velocity[0] = nan'),
+        ('trajectory', traj(_frame), "frame_id 'map' is not the odometry frame 'odom'"),
+        ('trajectory', encode.trajectory_to_msg(long, 0, 'odom'),
+         'more than max_trajectory_points = 50'),
+        ('plan', _plan_msg([(1.0, 1.0, 0.0)]), 'a path needs at least 2'),
     ]
-    for topic, msg, text, max_points in cases:
-        with claim_domain() as d:
-            res = run_graph(d, {}, {'max_trajectory_points': max_points}, 2.5,
-                            initial=(0.0, 0.0, 0.0), order=('controller', 'robot'),
-                            actions=[(0.5, _publish(topic, msg, refused=True))])
-        log = res.outputs[0]
-        assert text in log and 'refused' in log and 'no motion' in log, (text, log[-2000:])
-        assert np.abs(res.cmd).max() == 0.0 if len(res.cmd) else True
-        moved = np.hypot(res.odom[:, 0], res.odom[:, 1]).max()
-        assert moved == 0.0, (text, moved)
-        assert all(s['status'] != 0.0 for s in res.states), text
+    # one graph, the six one after the other: each waits for its own refusal (the count)
+    with claim_domain() as d:
+        res = run_graph(d, {}, {'max_trajectory_points': 50}, 0.0,
+                        initial=(0.0, 0.0, 0.0), order=('controller', 'robot'),
+                        actions=[(0.0, _publish(topic, msg, refused=i + 1))
+                                 for i, (topic, msg, _text) in enumerate(cases)])
+    log = res.outputs[0]
+    for _topic, _msg, text in cases:
+        assert text in log, (text, log[-3000:])
+    assert log.count('refused') >= len(cases) and 'no motion' in log, log[-3000:]
+    assert max(s['rejected'] for s in res.states) == len(cases), res.states[-1:]
+    assert np.abs(res.cmd).max() == 0.0 if len(res.cmd) else True
+    moved = np.hypot(res.odom[:, 0], res.odom[:, 1]).max()
+    assert moved == 0.0, moved
+    assert all(s['status'] != 0.0 for s in res.states)

@@ -163,6 +163,7 @@ def test_points_answered_before_the_reader_matched_all_reach_it(history: dict) -
         assert stamps == [k * dt_ns for k in range(n)], (len(stamps), out[-2000:])
 
 
+@pytest.mark.load_tolerant   # message counts of a lockstep controller
 def test_first_command_waits_for_the_state_readers() -> None:
     # lockstep_state_subscribers: the first command (which lets the robot step) is held until
     # controller_state has its reader, so that reader gets every row from the first step on

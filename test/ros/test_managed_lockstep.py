@@ -26,7 +26,7 @@ from smc_tracker.wire import decode, encode
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.load_tolerant]   # lockstep: stamps and counts
 
 DT = 0.01
 NS = 1_000_000_000
@@ -63,9 +63,9 @@ def test_managed_controller_lifecycle(ros_domain: int) -> None:
             return bool(cond())
 
         def call(client: Any, req: Any) -> Any:
-            assert client.wait_for_service(timeout_sec=20.0)
+            assert client.wait_for_service(timeout_sec=60.0)
             fut = client.call_async(req)
-            assert spin_until(fut.done, 20.0)
+            assert spin_until(fut.done, 60.0)
             return fut.result()
 
         def state() -> int:
@@ -86,14 +86,14 @@ def test_managed_controller_lifecycle(ros_domain: int) -> None:
                 odom_pub.publish(encode.state_to_odom((start.x, start.y, start.theta, 0.0, 0.0),
                                                       stamp[0] * int(DT * NS)))
                 if answered:
-                    assert spin_until(lambda: len(cmds) > k, 10.0), stamp[0]
+                    assert spin_until(lambda: len(cmds) > k, 60.0), stamp[0]
                 else:
                     spin_until(lambda: False, 0.01)
             spin_until(lambda: False, 0.3)
 
         traj_pub.publish(encode.trajectory_to_msg(from_reference(circle, circle.duration, 0.05),
                                                   0, 'odom'))
-        assert spin_until(lambda: node.loop.seq == 1, 20.0)   # kept while unconfigured
+        assert spin_until(lambda: node.loop.seq == 1, 60.0)   # kept while unconfigured
         assert state() == State.PRIMARY_STATE_UNCONFIGURED
         assert odom_pub.get_subscription_count() == 0          # nothing that steps it
         run(30, answered=False)
@@ -104,7 +104,7 @@ def test_managed_controller_lifecycle(ros_domain: int) -> None:
         assert cmds == [] and states == []
         assert transition(Transition.TRANSITION_ACTIVATE)
         assert state() == State.PRIMARY_STATE_ACTIVE
-        assert spin_until(lambda: odom_pub.get_subscription_count() == 1, 10.0)
+        assert spin_until(lambda: odom_pub.get_subscription_count() == 1, 60.0)
         run(50, answered=True)                                  # tracking: one per stamp
         assert len(cmds) == 50 and not any(decode.command_brake(c) for c in cmds)
         assert [decode.command_stamp(c) for c in cmds] == [
@@ -115,10 +115,10 @@ def test_managed_controller_lifecycle(ros_domain: int) -> None:
         run(30, answered=False)                                 # odometry goes unanswered
         assert len(cmds) == 51                                  # one zero command
         assert decode.command_brake(cmds[50]) and list(cmds[50].data) == [0.0, 0.0]
-        assert spin_until(lambda: odom_pub.get_subscription_count() == 0, 10.0)
+        assert spin_until(lambda: odom_pub.get_subscription_count() == 0, 60.0)
         n_states = len(states)
         assert transition(Transition.TRANSITION_ACTIVATE)
-        assert spin_until(lambda: odom_pub.get_subscription_count() == 1, 10.0)
+        assert spin_until(lambda: odom_pub.get_subscription_count() == 1, 60.0)
         run(20, answered=True)                                  # resumes
         assert len(cmds) == 71 and not any(decode.command_brake(c) for c in cmds[51:])
         assert len(states) > n_states

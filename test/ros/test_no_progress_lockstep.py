@@ -24,7 +24,7 @@ from smc_tracker.wire import decode, encode
 from std_msgs.msg import Bool, Float64MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.load_tolerant]   # lockstep: stamp time only
 
 DT = 0.01   # [s]
 NS = 1_000_000_000
@@ -82,7 +82,7 @@ def test_frozen_odometry_is_no_progress_and_a_stop(ros_domain: int) -> None:
         for k in range(1, steps + 1):
             odom_pub.publish(encode.state_to_odom(frozen, k * int(DT * NS)))
             # each command answers its stamp; after the stops the controller is silent
-            spin_until(lambda: len(states) >= k, 5.0)
+            spin_until(lambda: len(states) >= k, 60.0)
         spin_until(lambda: False, 0.3)
         ex.shutdown()
         node.destroy_node()

@@ -23,7 +23,7 @@ from smc_tracker.core.trajectory import from_reference
 from smc_tracker.wire import decode, encode
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-pytestmark = pytest.mark.ros  # every test here talks over rclpy/DDS
+pytestmark = [pytest.mark.ros, pytest.mark.load_tolerant]   # stamps and identities
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -54,11 +54,11 @@ def test_the_publisher_sends_its_start_and_follows_the_announced_one() -> None:
                 g.spin_for(0.05)
                 assert time.monotonic() < deadline, 'no trajectory after 40 s of odometry'
             assert decode.time_to_ns(trajs[0].header.stamp) == start   # the absolute start
-            assert wait_for(lambda: len(refs) >= 10, 20.0, g.spin_once)
+            assert wait_for(lambda: len(refs) >= 10, 60.0, g.spin_once)
             assert {_start_of(m) for m in refs} == {start}
             assert wait_for(lambda: bool(paths)
                             and decode.time_to_ns(paths[-1].header.stamp) == start,
-                            10.0, g.spin_once)
+                            60.0, g.spin_once)
             p = paths[-1].poses[3]
             assert decode.time_to_ns(p.header.stamp) - start == ifc.sec_to_ns(3 * 0.05)
             # the controller re-timed it 0.3 s later: stream and path follow
@@ -66,7 +66,7 @@ def test_the_publisher_sends_its_start_and_follows_the_announced_one() -> None:
             moved = trajs[0]
             moved.header.stamp = encode.ns_to_time(later)
             active_pub.publish(moved)
-            assert wait_for(lambda: _start_of(refs[-1]) == later, 20.0, g.spin_once)
+            assert wait_for(lambda: _start_of(refs[-1]) == later, 60.0, g.spin_once)
             first = next(i for i, m in enumerate(refs) if _start_of(m) == later)
             assert wait_for(lambda: decode.time_to_ns(paths[-1].header.stamp) == later, 10.0,
                             g.spin_once)
@@ -75,7 +75,7 @@ def test_the_publisher_sends_its_start_and_follows_the_announced_one() -> None:
                                              start + ifc.sec_to_ns(1.0), 'odom')
             active_pub.publish(other)
             n = len(refs)
-            assert wait_for(lambda: len(refs) >= n + 30, 20.0, g.spin_once)
+            assert wait_for(lambda: len(refs) >= n + 30, 60.0, g.spin_once)
         finally:
             out = stop_all([proc])[0]
     assert {_start_of(m) for m in refs[:first]} == {start}

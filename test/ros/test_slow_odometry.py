@@ -15,7 +15,7 @@ from rclpy.context import Context
 from smc_tracker.ros.controller_node import SmcController
 from smc_tracker.wire import cdr
 
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.load_tolerant]   # fed in-process: no timing
 
 NS = 1_000_000_000
 

@@ -8,7 +8,7 @@ import time
 import pytest
 from ros_helpers import CONFIG, start_node, stop_node
 
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.load_tolerant]   # a start-up log line
 
 CONTROLLER = 'smc_tracker.ros.controller_node'
 

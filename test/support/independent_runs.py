@@ -85,7 +85,10 @@ def run_graph(domain: int, ref_params: dict[str, Any], ctl_params: dict[str, Any
     ``LOCKSTEP_DT`` (the controller's and the reference's period, the robot's
     odometry period as in the real-time runs: the robot publishes /clock and
     steps once the command answering its odometry arrived); it ends after that
-    many answered steps, whatever the wall time (``run_time``, ``actions`` unused).
+    many answered steps, whatever the wall time (``run_time`` unused), and each
+    action runs once the probe has heard an odometry stamped at or after its
+    time (simulated [s]; at 0: before the controller's first step, which waits
+    for a trajectory).
 
     ``order`` names 'controller', 'reference' and 'robot' (leave one out to
     play it from the probe); ``actions`` are (time [s] after the first
@@ -154,8 +157,13 @@ def run_graph(domain: int, ref_params: dict[str, Any], ctl_params: dict[str, Any
             # the run starts when the robot publishes
             assert wait_for(lambda: len(odom) > 0, 60.0, g.spin_once), 'no odometry'
             if lockstep:   # ... and ends with the command answering the last step
+                pending = sorted(actions, key=lambda a: a[0])
+
                 def done() -> bool:
-                    return len({_stamp(m) for m in odom}) > lockstep and len(cmds) >= lockstep
+                    while pending and _stamp(odom[-1]) >= pending[0][0] * NS:
+                        pending.pop(0)[1](g)
+                    return (not pending and len({_stamp(m) for m in odom}) > lockstep
+                            and len(cmds) >= lockstep)
                 assert wait_for(done, 60.0 + 0.1 * lockstep, g.spin_once), \
                     f'lockstep stalled: {len(odom)} odometry, {len(cmds)} commands'
                 g.spin_for(0.2)   # anything after the end would show up here
