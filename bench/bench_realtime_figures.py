@@ -14,7 +14,11 @@ benchmarks' domain range (160-179):
 - ``circle``: the RMS position error [mm] over the second half of a 12 s,
   1 m/s circle of the package's reference_publisher + smc_controller driving the
   independent robot in real time (50 Hz odometry, cmd_vel), as
-  ``test/support/independent_runs.py`` measures it.
+  ``test/support/independent_runs.py`` measures it;
+- ``fleet_tracking``: two robots of one fleet process on the wall clock
+  (``smc-tracker run --robots 2 --trajectories condition2,circle --duration 7``,
+  as ``test/ros/test_fleet.py`` runs them for 5 s): each robot's largest position
+  error [m] over the last 0.5 s and its final error (the run's metrics).
 
 Run: ``python bench/bench_realtime_figures.py [--runs 5] [--only NAME ...]
 [--name realtime_figures] [--domains 160-179]``; writes ``bench/results/NAME.json`` with the
@@ -117,8 +121,38 @@ def circle(domain: int) -> dict[str, Any]:
                                            1e3 * float(period.max())]}
 
 
+def fleet_tracking(domain: int) -> dict[str, Any]:
+    """Measure the two robots' errors [m] at the end of a 7 s fleet run on the wall clock."""
+    import json
+    import os
+    import subprocess
+    import tempfile
+    from ros_helpers import ros_env
+    from smc_tracker.analysis.align import aligned_series
+    from smc_tracker.launcher.bag import read_bag_run
+    duration = 7.0
+    with tempfile.TemporaryDirectory() as tmp:
+        bag, metrics = Path(tmp) / 'bag', Path(tmp) / 'm.json'
+        env = ros_env(domain)
+        env['PYTHONPATH'] = str(HERE.parent) + os.pathsep + env['PYTHONPATH']
+        subprocess.run([sys.executable, '-m', 'smc_tracker.tools.cli', 'run', '--robots', '2',
+                        '--trajectories', 'condition2,circle', '--domain-id', str(domain),
+                        '--duration', str(duration), '--quiet', '--bag', str(bag),
+                        '--json', str(metrics)], env=env, cwd=tmp, check=True,
+                       stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT, timeout=240)
+        m = json.loads(metrics.read_text())
+        out: dict[str, Any] = {}
+        for ns in ('robot1', 'robot2'):
+            s = aligned_series(read_bag_run(bag, ns, duration))
+            late = s['t'] >= duration - 0.5
+            out[f'{ns}_max_error_last_0_5_s_m'] = float(np.hypot(s['xe'], s['ye'])[late].max())
+            out[f'{ns}_final_position_error_m'] = float(m[ns]['final_position_error_m'])
+    return out
+
+
 FIGURES: dict[str, Callable[[int], dict[str, Any]]] = {
-    'unicycle_rate': unicycle_rate, 'watchdog': watchdog, 'circle': circle}
+    'unicycle_rate': unicycle_rate, 'watchdog': watchdog, 'circle': circle,
+    'fleet_tracking': fleet_tracking}
 
 
 def main(argv: list[str] | None = None) -> int:

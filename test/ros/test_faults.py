@@ -21,7 +21,6 @@ from ros_helpers import (claim_domain, CONFIG, start_node, stop_all, TestGraph,
                          wait_for, wait_for_controller)
 from smc_tracker import interface as ifc
 from smc_tracker.core.references import Reference
-from smc_tracker.params.schema import defaults
 from smc_tracker.wire import decode, encode
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -163,13 +162,11 @@ def test_controller_killed_robot_stops_within_its_command_timeout(ros_domain: in
               o.twist.twist.angular.z, o.pose.pose.position.x)
              for o in odom if decode.time_to_ns(o.header.stamp) > last_cmd]
     v0 = max(abs(a[1]) for a in after[:5])
-    w0 = max(abs(a[2]) for a in after[:5])
     assert v0 > 0.5, after[:5]                          # it was moving when the controller died
     # one-sided on the robot's clock: it moves on the last command until the timeout has
     # passed since that command's stamp (its receipt, which counts, comes later), then
     # brakes to rest and stays. (The upper bound, braking within the timeout of the
     # receipt at the deceleration limits: test/unit/ros/test_robot_loop.py.)
-    rob = defaults('sim_robot')   # the braking limits of CONFIG's sim_robot (its defaults)
     early = [a for a in after if a[0] < last_cmd + ifc.sec_to_ns(timeout) - ifc.sec_to_ns(DT)]
     assert early and all(a[1] != 0.0 or a[2] != 0.0 for a in early), early[-3:]
     moving_until = max(a[0] for a in after if a[1] != 0.0 or a[2] != 0.0)

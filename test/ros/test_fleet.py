@@ -34,7 +34,7 @@ from smc_tracker.ros import fleet
 # needs the ROS 2 Python packages (rclpy, messages); DDS only on localhost
 pytestmark = [pytest.mark.ros, pytest.mark.load_tolerant]   # topics, identities, counts
 
-DURATION = 3.0  # [s] the two trajectories' ends 19 m apart
+DURATION = 5.0  # [s] the two trajectories' ends 24 m apart
 
 
 @pytest.mark.ros

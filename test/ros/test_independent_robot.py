@@ -11,13 +11,16 @@ no smc_tracker import), in its own process; every test takes its own domain
 - the end of the trajectory (lockstep): within 2 cm of the end pose from 3 s
   after the end on, mean |v| commanded from 5 s after the end below 0.01 m/s
   (Twist and TwistStamped);
-- every start-up order of the three nodes: the error at the first tracking
-  step is the robot's initial offset (tracking starts on the controller's
-  first step with the trajectory);
-- a planner's Path (30 poses, a corner, an S-bend) is followed within 2 cm,
-  within the limits, ending at rest within 1 cm of its last pose; a second
-  Path mid-run is followed from where the robot is, without a command spike;
-- bad trajectories and plans: an error naming the problem, and no motion.
+- every start-up order of the three nodes (on the wall clock; what is checked
+  has no timing in it): the error at the first tracking step is the robot's
+  initial offset (tracking starts on the controller's first step with the
+  trajectory);
+- a planner's Path (30 poses, a corner, an S-bend; lockstep) is followed within
+  2 cm, within the limits, ending at rest within 1 cm of its last pose; a
+  second Path mid-run is followed from where the robot is, without a command
+  spike;
+- bad trajectories and plans, one after the other in one graph: an error
+  naming each problem, and no motion.
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ import itertools
 import math
 from typing import Any
 
-from independent_runs import circle_rms, LOCKSTEP_DT, run_graph, run_graphs
+from independent_runs import circle_rms, heard_tracking, LOCKSTEP_DT, run_graph, run_graphs
 import numpy as np
 import pytest
 from ros_helpers import claim_domain, wait_for
@@ -107,12 +110,14 @@ def test_every_start_up_order_tracks_from_the_one_start() -> None:
     # controller_state is kept for a late reader (latched_states): a controller started
     # last tracks at once, before the probe's reader has matched it (a CI run heard its
     # first row 0.76 s after the start when the rows were volatile)
-    # The recording runs 1 s from the controller's first tracking step (from_active): from
+    # The recording runs from the controller's first tracking step (from_active) until the
+    # probe heard a tracking row (heard_tracking; 0.5 s at least): from
     # the first odometry it missed the controller's start once, when the six graphs' 18
     # processes started beside two busy loops
-    results = run_graphs([(({'circle.speed': 1.0, 'circle.duration': 10.0}, {}, 1.0),
+    results = run_graphs([(({'circle.speed': 1.0, 'circle.duration': 10.0}, {}, 0.5),
                            {'initial': (2.0 + offset, 0.0, math.pi / 2), 'order': order,
-                            'gap': 0.5, 'latched_states': True, 'from_active': True})
+                            'gap': 0.5, 'latched_states': True, 'from_active': True,
+                            'until': heard_tracking})
                           for order in orders])
     # one start (docs/interfaces.md): the reference publisher's, decided at the first odometry
     # it heard; the controller joins the trajectory where it is at its first step (a start

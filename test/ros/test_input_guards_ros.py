@@ -88,7 +88,7 @@ def _arc(s: list[float], v: float, w: float, tau: float) -> None:
 
 
 class ProbeRobot:
-    """An ideal unicycle on the probe node at 100 Hz (wall clock); ``blocked``, ``stamp`` as set."""
+    """An ideal unicycle on the probe node at 100 Hz (wall clock); ``stamp`` as the case sets."""
 
     def __init__(self, g: TestGraph) -> None:
         """Create the odometry publisher, the cmd_vel subscription and the 100 Hz timer."""
@@ -166,9 +166,10 @@ def run_case(domain: int, fault: Callable[[TestGraph, ProbeRobot, Any], None] | 
     try:
         with TestGraph(domain) as g:
             states: list[dict[str, float]] = []
-            g.node.create_subscription(Float64MultiArray, 'controller_state',
-                                       lambda m: states.append(decode.controller_state_from_msg(m)),
-                                       QoSProfile(depth=1000))
+            g.node.create_subscription(
+                Float64MultiArray, 'controller_state',
+                lambda m: states.append(decode.controller_state_from_msg(m)),
+                QoSProfile(depth=1000))
             diags = g.subscribe('/diagnostics', DiagnosticArray)
             active = g.subscribe('active_trajectory', MultiDOFJointTrajectory, latched)
             robot = ProbeRobot(g)
@@ -246,7 +247,7 @@ def sim_time(g: TestGraph, robot: ProbeRobot, proc: Any) -> None:
 
 
 def _re_timed(res: dict[str, Any]) -> bool:
-    """The stalled controller announced the trajectory again and tracks after that."""
+    """Say whether the stalled controller announced the trajectory again and tracks after."""
     return len(res['active']) >= 2 and _streak(res['after'])
 
 
@@ -488,6 +489,7 @@ def test_lockstep_rejects_a_far_future_stamp_and_a_frame_and_stays_the_offline_r
                    yaw_through_quaternion=True)
     s1 = np.array([r['s1'] for r in rows[:k_steps]])
     assert np.max(np.abs(s1 - off.signals['s1'][0])) <= 1e-6
+
 
 CASES = {'burst': burst, 'sigstop': sigstop, 'sim_time': sim_time}
 DONE = {'sigstop': _re_timed}

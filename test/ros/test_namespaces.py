@@ -6,7 +6,7 @@ Two robots on one graph: two ``smc-tracker run --namespace`` at once, same DDS d
 (a controller taking the other robot's odometry or reference, a robot taking
 the other's torques) would show: each bag must hold only its own namespace's
 topics, its reference must be its own trajectory, and its robot must end
-nearer its own trajectory's end than the other's (19 m apart after 3 s). The
+nearer its own trajectory's end than the other's (24 m apart after 5 s). The
 graphs run on the wall clock (two lockstep graphs on one domain would share
 ``/clock``): how closely each tracks is a measurement, not checked here.
 """
@@ -29,7 +29,7 @@ from smc_tracker.params import load_config
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / 'config' / 'smc_tracker.yaml'
-DURATION = 3.0  # [s] the two trajectories' ends 19 m apart
+DURATION = 5.0  # [s] the two trajectories' ends 24 m apart
 
 
 def start_run(tmp_path: Path, domain: int, ns: str, *extra: str) -> subprocess.Popen:

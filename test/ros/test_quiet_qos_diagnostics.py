@@ -1,7 +1,7 @@
 """
 Issue 12 on the real nodes over DDS: a quiet idle controller, QoS overrides, /diagnostics.
 
-- idle: 0 messages on the command topic during 5 s without inputs; after the
+- idle: 0 messages on the command topic during 2 s without inputs; after the
   odometry goes stale exactly ``stop_repeats`` zero commands, then silence;
   tracking again when it comes back, and ``stop_repeats`` final stops on SIGINT;
 - a robot publishing best-effort odometry is tracked once
@@ -11,7 +11,10 @@ Issue 12 on the real nodes over DDS: a quiet idle controller, QoS overrides, /di
   while the odometry is stale.
 
 The odometry of the first two tests comes from the test process (a robot that
-stands still), so that the test decides when it stops.
+stands still), so that the test decides when it stops. Every check is a count,
+an order or a one-sided bound: each phase ends once what it waits for was heard
+(a time-out only detects a hang); a silence is checked over a window, which a
+slow machine can only make shorter in periods, never louder.
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ from __future__ import annotations
 import math
 import signal
 import time
-from typing import Any
+from typing import Any, Callable
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from nav_msgs.msg import Odometry
@@ -31,7 +34,8 @@ from smc_tracker import interface as ifc
 from smc_tracker.wire import decode, encode
 from std_msgs.msg import Float64MultiArray
 
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.load_tolerant]   # counts, order, one-sided bounds
+HANG = 60.0   # [s] a wait longer than this is a hang
 
 CONTROLLER = 'smc_tracker.ros.controller_node'
 REFERENCE = 'smc_tracker.ros.reference_node'
@@ -97,32 +101,44 @@ def test_idle_is_silent_a_stop_is_sent_n_times_then_silence(ros_domain: int) -> 
         with TestGraph(ros_domain) as g:
             states = _timed(g, 'controller_state', Float64MultiArray)
             cmds = _timed(g, 'wheel_torques', Float64MultiArray)
-            assert wait_for_controller(g, 30.0)
-            assert g.wait_for_publishers('wheel_torques', 1, 10.0)
-            g.spin_for(5.0)                                   # no inputs: no command
+            assert wait_for_controller(g, HANG)
+            assert g.wait_for_publishers('wheel_torques', 1, HANG)
+            g.spin_for(2.0)                                   # no inputs: no command
             idle_cmds, idle_states = len(cmds), [_status(m) for m in states]
             odom = _FakeOdometry(g, ReliabilityPolicy.RELIABLE)
             odom.start()
-            assert wait_for(lambda: sum(_status(m) == 0 for m in states) >= 100, 30.0,
+            assert wait_for(lambda: sum(_status(m) == 0 for m in states) >= 100, HANG,
                             g.spin_once)
             odom.stop()
             t_stop = time.monotonic()
-            g.spin_for(2.5)                                   # stale: N stops, then silence
+            n_states = len(states)
+
+            def stale_heard() -> bool:   # N stops, and stale rows after the first stale one
+                st = [_status(m) for m in states[n_states:]]
+                first = st.index(ifc.STATUS_ODOM_STALE) if ifc.STATUS_ODOM_STALE in st else None
+                return (sum(decode.command_brake(m) for m in cmds) >= repeats
+                        and first is not None and len(st) - first >= 20)
+            assert wait_for(stale_heard, HANG, g.spin_once)
+            g.spin_for(0.5)                                   # ... then silence
             after_stop = [m for m, t in zip(cmds, cmds.t) if t > t_stop]
-            stale_states = [_status(m) for m, t in zip(states, states.t) if t > t_stop + 1.5]
+            st = [_status(m) for m in states[n_states:]]
+            stale_states = st[st.index(ifc.STATUS_ODOM_STALE):]
             odom.start()                                      # back: tracking again
             n = len(cmds)
-            assert wait_for(lambda: sum(not decode.command_brake(m) for m in cmds[n:]) >= 50, 30.0,
-                            g.spin_once)
+            assert wait_for(lambda: sum(not decode.command_brake(m) for m in cmds[n:]) >= 50,
+                            HANG, g.spin_once)
             odom.stop()
+            n = len(cmds)
             procs[0].send_signal(signal.SIGINT)               # final stop, N times
-            procs[0].wait(15)
-            g.spin_for(0.5)
+            procs[0].wait(HANG)
+            assert wait_for(lambda: sum(decode.command_brake(m) for m in cmds[n:]) >= repeats,
+                            HANG, g.spin_once)
+            g.spin_for(0.2)
             final = cmds[-repeats - 1:]
     finally:
         outs = stop_all(procs)
     assert all(p.returncode == 0 for p in procs), outs
-    assert idle_cmds == 0, f'{idle_cmds} commands from an idle controller in 5 s'
+    assert idle_cmds == 0, f'{idle_cmds} commands from an idle controller in 2 s'
     assert idle_states and set(idle_states) == {ifc.STATUS_WAITING}, set(idle_states)
     # the commands still coming right after t_stop were computed before it (tracking ones)
     stops = [m for m in after_stop if decode.command_brake(m)]
@@ -133,29 +149,37 @@ def test_idle_is_silent_a_stop_is_sent_n_times_then_silence(ros_domain: int) -> 
     assert [decode.command_brake(m) for m in final] == [False] + [True] * repeats
     assert 'idle: no command on /wheel_torques' in outs[0]
     assert f'stop sent {repeats} times: no command on /wheel_torques' in outs[0]
-    print(f'idle 5 s: {idle_cmds} commands; stale: {len(stops)} stops then silence; '
+    print(f'idle 2 s: {idle_cmds} commands; stale: {len(stops)} stops then silence; '
           f'shutdown: {len(final) - 1} final stops')
 
 
 @pytest.mark.parametrize('override', [True, False])
-def test_best_effort_odometry_needs_the_documented_override(ros_domain: int,
+def test_best_effort_odometry_needs_the_documented_override(ros_domain: int, tmp_path: Any,
                                                             override: bool) -> None:
     ctl: dict[str, Any] = {'odom_timeout': 0.0}
     if override:
         ctl['qos_overrides./odom.subscription.reliability'] = 'best_effort'
-    procs = [start_node(CONTROLLER, CONFIG, ros_domain, extra_params=ctl),
+    log = tmp_path / 'controller.log'
+    procs = [start_node(CONTROLLER, CONFIG, ros_domain, extra_params=ctl, log_path=log),
              start_node(REFERENCE, CONFIG, ros_domain, extra_params={'start_mode': 'immediate'})]
     try:
         with TestGraph(ros_domain) as g:
             states = _timed(g, 'controller_state', Float64MultiArray)
-            assert wait_for_controller(g, 30.0)
+            assert wait_for_controller(g, HANG)
             odom = _FakeOdometry(g, ReliabilityPolicy.BEST_EFFORT)
             odom.start()
-            tracked = wait_for(lambda: sum(_status(m) == 0 for m in states) >= 50,
-                               15.0 if override else 5.0, g.spin_once)
+            if override:
+                tracked = wait_for(lambda: sum(_status(m) == 0 for m in states) >= 50, HANG,
+                                   g.spin_once)
+            else:   # until the controller said why (the match refused), then a while more
+                assert wait_for(lambda: 'incompatible QoS' in log.read_text(), HANG,
+                                g.spin_once)
+                tracked = wait_for(lambda: sum(_status(m) == 0 for m in states) >= 50, 1.0,
+                                   g.spin_once)
             odom.stop()
     finally:
         outs = stop_all(procs)
+    outs[0] = log.read_text()
     assert all(p.returncode == 0 for p in procs), outs
     hint = 'qos_overrides./odom.subscription.reliability'
     if override:
@@ -181,14 +205,19 @@ def test_at_end_stop_goes_silent_once_held_at_the_end(ros_domain: int, at_end: s
         with TestGraph(ros_domain) as g:
             states = _timed(g, 'controller_state', Float64MultiArray)
             cmds = _timed(g, 'wheel_torques', Float64MultiArray)
-            assert wait_for_controller(g, 30.0)
+            assert wait_for_controller(g, HANG)
             odom = _FakeOdometry(g, ReliabilityPolicy.RELIABLE, (end.x, end.y, end.theta,
                                                                  0.0, 0.0))
             odom.start()
-            assert wait_for(lambda: sum(_status(m) == 0 for m in states) >= 250, 30.0,
+            assert wait_for(lambda: sum(_status(m) == 0 for m in states) >= 250, HANG,
                             g.spin_once)
             t_late = time.monotonic()
-            g.spin_for(1.5)
+            n = len(states)
+            if at_end == 'hold':   # holding: a command per period goes on
+                n_cmds = len(cmds)
+                assert wait_for(lambda: len(cmds) > n_cmds + 50, HANG, g.spin_once)
+            else:                  # stopped: a window of 50 more rows without a command
+                assert wait_for(lambda: len(states) > n + 50, HANG, g.spin_once)
             odom.stop()
     finally:
         outs = stop_all(procs)
@@ -198,7 +227,7 @@ def test_at_end_stop_goes_silent_once_held_at_the_end(ros_domain: int, at_end: s
     late = [m for m, t in zip(cmds, cmds.t) if t > t_late]
     brakes = [decode.command_brake(m) for m in cmds]
     if at_end == 'hold':
-        assert len(late) > 50 and not any(decode.command_brake(m) for m in late)
+        assert not any(decode.command_brake(m) for m in late)
     else:
         assert not late, f'{len(late)} commands once stopped at the end'
         first = brakes.index(True)
@@ -222,46 +251,54 @@ OK, WARN, ERROR, STALE = (_lv(DiagnosticStatus.OK), _lv(DiagnosticStatus.WARN),
 def test_diagnostics_change_level_when_the_odometry_goes_stale(ros_domain: int) -> None:
     circle = {'trajectory': 'circle'}
     on_circle = {'initial.x': 2.0, 'initial.theta': math.pi / 2}
-    procs = [start_node(CONTROLLER, CONFIG, ros_domain, extra_params={'odom_timeout': 0.3}),
+    # odom_timeout 1 s: a gap of a loaded machine is not a stale period; the pause is
+    procs = [start_node(CONTROLLER, CONFIG, ros_domain, extra_params={'odom_timeout': 1.0}),
              start_node(REFERENCE, CONFIG, ros_domain, extra_params=circle)]
+
+    def rows(who: str, t0: float, t1: float = 1e18) -> list[DiagnosticStatus]:
+        return [s for m, t in zip(diags, diags.t) if t0 < t < t1 for s in m.status
+                if s.name.startswith(who)]
+
+    def heard(who: str, t0: float, n: int, level: Any = None) -> Callable[[], bool]:
+        return lambda: len([s for s in rows(who, t0)
+                            if level is None or _level(s) in level]) >= n
     try:
         with TestGraph(ros_domain) as g:
             diags = _timed(g, '/diagnostics', DiagnosticArray)
             states = _timed(g, 'controller_state', Float64MultiArray)
-            assert wait_for_controller(g, 30.0)
-            g.spin_for(1.5)                       # one diagnostics period without inputs
+            assert wait_for_controller(g, HANG)
+            # diagnostics without inputs
+            assert wait_for(heard('/smc_controller', 0.0, 1), HANG, g.spin_once)
             t_robot = time.monotonic()
             robot = start_node(ROBOT, CONFIG, ros_domain, extra_params=on_circle)
             procs.append(robot)
-            assert wait_for(lambda: sum(_status(m) == 0 for m in states) >= 300, 40.0,
+            assert wait_for(lambda: sum(_status(m) == 0 for m in states) >= 300, HANG,
                             g.spin_once)
-            t_track = time.monotonic()
-            g.spin_for(2.2)
+            t_track = time.monotonic()   # two diagnostics while tracking, the robot's too
+            assert wait_for(lambda: heard('/smc_controller', t_track, 2)()
+                            and heard('/sim_robot', t_track, 1)(), HANG, g.spin_once)
             robot.send_signal(signal.SIGSTOP)
-            t_stop = time.monotonic()
-            g.spin_for(2.5)
+            t_stop = time.monotonic()    # stale: until two ERROR rows were heard
+            assert wait_for(heard('/smc_controller', t_stop, 2, (ERROR,)), HANG, g.spin_once)
             robot.send_signal(signal.SIGCONT)
-            t_cont = time.monotonic()
-            assert wait_for(lambda: bool(diags) and diags.t[-1] > t_cont + 2.2, 20.0,
-                            g.spin_once)
+            t_cont = time.monotonic()    # back: until an OK or WARN row
+            assert wait_for(heard('/smc_controller', t_cont, 1, (OK, WARN)), HANG, g.spin_once)
     finally:
         outs = stop_all(procs)
     assert all(p.returncode == 0 for p in procs), outs
-
-    def rows(who: str, t0: float, t1: float) -> list[DiagnosticStatus]:
-        return [s for m, t in zip(diags, diags.t) if t0 < t < t1 for s in m.status
-                if s.name.startswith(who)]
     ctl_idle = rows('/smc_controller', 0.0, t_robot)
-    ctl_track = rows('/smc_controller', t_track + 1.1, t_stop)
-    ctl_stale = rows('/smc_controller', t_stop + 1.1, t_cont)
-    ctl_back = rows('/smc_controller', t_cont + 1.1, 1e18)
+    ctl_track = rows('/smc_controller', t_track, t_stop)
+    after_stop = rows('/smc_controller', t_stop, t_cont)
+    first = next(i for i, s in enumerate(after_stop) if _level(s) == ERROR)
+    ctl_stale = after_stop[first:]   # in order: once stale, stale until the robot is back
+    ctl_back = rows('/smc_controller', t_cont)
     robot_rows = rows('/sim_robot', t_track, t_stop)
     assert ctl_idle and ctl_track and ctl_stale and ctl_back and robot_rows
     assert _level(ctl_idle[-1]) == STALE, ctl_idle[-1].message
     assert all(_level(s) in (OK, WARN) for s in ctl_track), [s.message for s in ctl_track]
     assert all(_level(s) == ERROR and 'odom stale' in s.message
                for s in ctl_stale), [s.message for s in ctl_stale]
-    assert _level(ctl_back[-1]) in (OK, WARN), ctl_back[-1].message
+    assert any(_level(s) in (OK, WARN) for s in ctl_back), [s.message for s in ctl_back]
     keys = {kv.key for kv in ctl_track[-1].values}
     assert {'status', 'odom age', 'tracking error', 'saturation', 'rate'} <= keys, keys
     assert ctl_track[-1].hardware_id

@@ -77,7 +77,7 @@ def run_graph(domain: int, ref_params: dict[str, Any], ctl_params: dict[str, Any
               repo: Path | None = None,
               actions: Sequence[tuple[float, Callable[[Any], None]]] = (),
               from_active: bool = False, latched_states: bool = False,
-              lockstep: int = 0) -> RunResult:
+              lockstep: int = 0, until: Callable[[Any], bool] | None = None) -> RunResult:
     """
     Start the nodes in ``order`` (``gap`` [s] apart), record ``run_time`` [s], stop.
 
@@ -98,7 +98,9 @@ def run_graph(domain: int, ref_params: dict[str, Any], ctl_params: dict[str, Any
     ``active_trajectory`` (tracking started) instead of the first odometry.
     ``latched_states``: the controller keeps its last 1000 ``controller_state`` rows
     for a late reader (a transient-local override) and the probe reads them so, so
-    the rows before the probe matched are heard too.
+    the rows before the probe matched are heard too. ``until`` (a function of
+    the probe): after ``run_time``, the recording goes on until it holds (a
+    time-out of 60 s only detects a hang).
     """
     from geometry_msgs.msg import Twist, TwistStamped
     from nav_msgs.msg import Odometry
@@ -175,6 +177,8 @@ def run_graph(domain: int, ref_params: dict[str, Any], ctl_params: dict[str, Any
                 g.spin_for(max(0.0, at - (time.monotonic() - t0)))
                 act(g)
             g.spin_for(max(0.0, run_time - (time.monotonic() - t0)))
+            if until is not None:
+                assert wait_for(lambda: until(g), 60.0, g.spin_once), 'run: until never held'
         finally:
             outs = []
             for name in ('robot', 'reference', 'controller'):
@@ -201,6 +205,13 @@ def run_graph(domain: int, ref_params: dict[str, Any], ctl_params: dict[str, Any
                          (decode.time_to_ns(points[0].header.stamp)
                           - decode.duration_to_ns(points[0].points[0].time_from_start))
                          if points else None, outs)
+
+
+def heard_tracking(g: Any) -> bool:
+    """Say whether the probe ``g`` heard a tracking row (status 0) of ``controller_state``."""
+    from smc_tracker import interface as ifc
+    i = ifc.CONTROLLER_STATE_FIELDS.index('status')
+    return any(m.data[i] == 0.0 for m in g.messages.get('controller_state', ()))
 
 
 def _stamp(msg: Any) -> int:
