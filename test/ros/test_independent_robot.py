@@ -229,7 +229,8 @@ def test_a_planners_path_and_a_second_one_mid_run() -> None:
     assert np.abs(v).max() <= lim['limits.v_max'] and np.abs(w).max() <= lim['limits.w_max']
     # a second plan while the robot drives the first, planned from where the robot is (as a
     # planner does): 1 m ahead, a left turn, 1 m; published once the probe heard the odometry
-    # of 5 s (the robot steps on meanwhile: the bounds below hold wherever it takes it)
+    # of 1 s, on the first straight leg at speed (the robot steps on meanwhile: on a straight
+    # line the plan's start a few steps behind it is still on its path)
     second: list[tuple[float, float, float]] = []
 
     def replan(g: Any) -> None:
@@ -245,7 +246,7 @@ def test_a_planners_path_and_a_second_one_mid_run() -> None:
     with claim_domain() as d:
         res2 = run_graph(d, {}, {}, 0.0, initial=(0.0, 0.0, 0.0),
                          order=('controller', 'robot'), lockstep=int(round(13.0 / LOCKSTEP_DT)),
-                         actions=[(0.0, _publish('plan', _plan_msg(poses))), (4.0, replan)])
+                         actions=[(0.0, _publish('plan', _plan_msg(poses))), (1.0, replan)])
     assert res2.traj is not None and second
     assert res2.traj.points[0].v > 0.1   # it starts from the robot's speed, not from rest
     lat2 = _lateral(res2)
