@@ -25,8 +25,7 @@ from smc_tracker.wire import decode, encode
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-# counts, identities and one-sided bounds on the nodes' own clocks (docs/testing.md)
-pytestmark = [pytest.mark.ros, pytest.mark.load_tolerant]
+pytestmark = pytest.mark.ros  # every test here talks over rclpy/DDS
 HANG = 60.0  # [s] a wait longer than this is a hang
 
 ROBOT = 'smc_tracker.ros.robot_node'
@@ -60,6 +59,8 @@ def _subscribe_timed(g: TestGraph, topic: str, mtype: Any) -> _Stamped:
     return box
 
 
+# not load_tolerant: beside two busy loops it failed (the stale period / the odometry
+# before the timeout not heard): a real-time graph, for the ros group
 def test_odometry_stopped_commands_a_stop_then_tracking_resumes(ros_domain: int) -> None:
     timeout = 0.3  # [s] odom_timeout
     ctl = {'odom_timeout': timeout}   # wall time: the robot's SIGSTOP does not stop the clock
@@ -120,6 +121,8 @@ def test_odometry_stopped_commands_a_stop_then_tracking_resumes(ros_domain: int)
           f'error {max(err[:50]):.2f} m after the resume')
 
 
+# not load_tolerant: beside two busy loops it failed (the stale period / the odometry
+# before the timeout not heard): a real-time graph, for the ros group
 def test_controller_killed_robot_stops_within_its_command_timeout(ros_domain: int) -> None:
     timeout = 0.3  # [s] sim_robot command_timeout (sim time: the robot owns /clock)
     sim = {'use_sim_time': True}
@@ -259,6 +262,7 @@ def _finite_values(m: Any) -> list[float]:
     return []
 
 
+@pytest.mark.load_tolerant   # counts, messages, exit codes
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.lists(st.one_of(st.tuples(st.just('odom'), _odom_msgs()),
                           st.tuples(st.just('reference'), _reference_msgs()),
@@ -283,6 +287,7 @@ def test_fuzzed_messages_never_crash_a_node_nor_leave_it_non_finite(
     assert rejected == sorted(rejected)
 
 
+@pytest.mark.load_tolerant   # counts, messages, exit codes
 def test_fuzz_summary_the_controller_counted_rejections(fuzz_graph: dict[str, Any]) -> None:
     g, heard = fuzz_graph['g'], fuzz_graph['heard']
     bad = Odometry()   # zero quaternion: always rejected
@@ -301,6 +306,7 @@ def test_fuzz_summary_the_controller_counted_rejections(fuzz_graph: dict[str, An
 
 
 # shutdown --------------------------------------------------------------------------------
+@pytest.mark.load_tolerant   # counts, messages, exit codes
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
 def test_signal_stops_an_idle_controller_quietly(ros_domain: int, sig: int) -> None:
     """A controller that never tracked exits 0 with no command and no warning."""
@@ -339,6 +345,7 @@ INVALID = [   # (node, parameter, value, words the message must hold)
 ]
 
 
+@pytest.mark.load_tolerant   # counts, messages, exit codes
 def test_invalid_parameters_are_refused_at_start_up(tmp_path: Path, ros_domain: int) -> None:
     unknown = tmp_path / 'unknown.yaml'
     unknown.write_text(CONFIG.read_text().replace(
@@ -364,6 +371,7 @@ def test_invalid_parameters_are_refused_at_start_up(tmp_path: Path, ros_domain: 
         assert code == 2 and words in out and named, (node, p, f, code, out)
 
 
+@pytest.mark.load_tolerant   # counts, messages, exit codes
 def test_invalid_parameters_are_refused_at_run_time(ros_domain: int) -> None:
     proc = start_node(CONTROLLER, CONFIG, ros_domain)
     try:

@@ -205,7 +205,9 @@ def _lateral(res: Any, t_from: float = 0.0, traj: Any = None) -> np.ndarray:
     return np.array(out)
 
 
-@pytest.mark.load_tolerant   # lockstep runs: values of simulated time
+# not load_tolerant: lockstep, but the second plan is planned from the odometry the probe
+# heard at 1 s; beside two busy loops the probe lagged the robot by seconds (it was past the
+# straight leg) and the plan started behind it at rest
 def test_a_planners_path_and_a_second_one_mid_run() -> None:
     poses = _poses()
     assert len(poses) == 30

@@ -40,7 +40,7 @@ import pytest
 from ros_helpers import claim_domain, CONFIG, start_node, stop_all, TestGraph, wait_for
 from smc_tracker import interface as ifc
 
-pytestmark = [pytest.mark.ros, pytest.mark.load_tolerant]   # lockstep, counts, one-sided bounds
+pytestmark = pytest.mark.ros
 
 NS = 1_000_000_000
 CONTROLLER = 'smc_tracker.ros.controller_node'
@@ -256,6 +256,8 @@ def _zero_rejected(res: dict[str, Any]) -> bool:
 
 
 # the tests --------------------------------------------------------------------------------
+# not load_tolerant: beside two busy loops the probe robot's wall-clock odometry came
+# late enough that the controller did not track for 60 s (stamps behind its clock)
 def test_a_burst_of_odometry_does_not_wind_up_the_command(ros_domain: int) -> None:
     res = run_case(ros_domain, burst)
     assert res['returncode'] == 0, res['log']
@@ -263,6 +265,7 @@ def test_a_burst_of_odometry_does_not_wind_up_the_command(ros_domain: int) -> No
     _bounded(res)
 
 
+@pytest.mark.load_tolerant   # counts and one-sided bounds
 def test_a_stalled_controller_retimes_the_trajectory_and_does_not_sprint(
         ros_domain: int) -> None:
     res = run_case(ros_domain, sigstop, _re_timed)
@@ -272,13 +275,14 @@ def test_a_stalled_controller_retimes_the_trajectory_and_does_not_sprint(
     # announced again, its start moved by at least the stall (2 s; one-sided: a loaded
     # machine may stall the controller again, each further gap re-times it once more)
     starts = res['active']
-    assert len(starts) >= 2 and starts[1] - starts[0] >= 1.5 * NS, starts
+    assert len(starts) >= 2 and max(b - a for a, b in zip(starts, starts[1:])) >= 1.5 * NS, starts
     assert all(b > a for a, b in zip(starts, starts[1:])), starts
     # one line per re-timing; the latched announcement keeps the last, so a re-timing close
     # behind another may not be heard
     assert _log_lines(res, 're-timed by') >= len(starts) - 1, res['log']
 
 
+@pytest.mark.load_tolerant   # counts and one-sided bounds
 def test_odometry_stamped_zero_is_rejected_not_tracked(ros_domain: int) -> None:
     res = _run_zero(ros_domain)
     assert res['returncode'] == 0, res['log']
@@ -294,6 +298,7 @@ def _run_zero(domain: int) -> dict[str, Any]:
     return run_case(domain, None, _zero_rejected, wait_tracking=False, stamp=lambda now: 0)
 
 
+@pytest.mark.load_tolerant   # counts and one-sided bounds
 def test_use_sim_time_at_run_time_is_refused_and_tracking_goes_on(ros_domain: int) -> None:
     res = run_case(ros_domain, sim_time)
     assert res['returncode'] == 0, res['log']
@@ -356,6 +361,7 @@ class LockstepRobot:
         self.k += 1
 
 
+@pytest.mark.load_tolerant   # counts and one-sided bounds
 def test_a_blocked_robot_does_not_wind_up_the_command_and_is_reported(
         ros_domain: int) -> None:
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -406,6 +412,7 @@ def test_a_blocked_robot_does_not_wind_up_the_command_and_is_reported(
     assert all(r['status'] == 0.0 for r in rows[-100:]), rows[-100:]
 
 
+@pytest.mark.load_tolerant   # counts and one-sided bounds
 def test_lockstep_rejects_a_far_future_stamp_and_a_frame_and_stays_the_offline_run(
         ros_domain: int) -> None:
     """A lockstep run with a far-future stamp mid-run equals the offline one; a frame refused."""

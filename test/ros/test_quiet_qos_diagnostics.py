@@ -34,7 +34,7 @@ from smc_tracker import interface as ifc
 from smc_tracker.wire import decode, encode
 from std_msgs.msg import Float64MultiArray
 
-pytestmark = [pytest.mark.ros, pytest.mark.load_tolerant]   # counts, order, one-sided bounds
+pytestmark = pytest.mark.ros
 HANG = 60.0   # [s] a wait longer than this is a hang
 
 CONTROLLER = 'smc_tracker.ros.controller_node'
@@ -92,6 +92,7 @@ def _status(m: Float64MultiArray) -> int:
     return int(decode.controller_state_from_msg(m)['status'])
 
 
+@pytest.mark.load_tolerant   # counts, order, one-sided bounds
 def test_idle_is_silent_a_stop_is_sent_n_times_then_silence(ros_domain: int) -> None:
     repeats = 4
     ctl = {'odom_timeout': 0.3, 'stop_repeats': repeats}
@@ -153,6 +154,7 @@ def test_idle_is_silent_a_stop_is_sent_n_times_then_silence(ros_domain: int) -> 
           f'shutdown: {len(final) - 1} final stops')
 
 
+@pytest.mark.load_tolerant   # counts, order, one-sided bounds
 @pytest.mark.parametrize('override', [True, False])
 def test_best_effort_odometry_needs_the_documented_override(ros_domain: int, tmp_path: Any,
                                                             override: bool) -> None:
@@ -191,6 +193,7 @@ def test_best_effort_odometry_needs_the_documented_override(ros_domain: int, tmp
         assert 'RELIABILITY' in outs[0]
 
 
+@pytest.mark.load_tolerant   # counts, order, one-sided bounds
 @pytest.mark.parametrize('at_end', ['hold', 'stop'])
 def test_at_end_stop_goes_silent_once_held_at_the_end(ros_domain: int, at_end: str) -> None:
     from smc_tracker.core.references import Circle
@@ -248,6 +251,8 @@ OK, WARN, ERROR, STALE = (_lv(DiagnosticStatus.OK), _lv(DiagnosticStatus.WARN),
                           _lv(DiagnosticStatus.ERROR), _lv(DiagnosticStatus.STALE))
 
 
+# not load_tolerant: beside two busy loops the controller ran at 13 Hz and its odometry
+# went stale while tracking (the levels are judged on the wall clock)
 def test_diagnostics_change_level_when_the_odometry_goes_stale(ros_domain: int) -> None:
     circle = {'trajectory': 'circle'}
     on_circle = {'initial.x': 2.0, 'initial.theta': math.pi / 2}
@@ -308,6 +313,7 @@ def test_diagnostics_change_level_when_the_odometry_goes_stale(ros_domain: int) 
           {_level(s) for s in ctl_stale}, '|', ctl_stale[-1].message)
 
 
+@pytest.mark.load_tolerant   # counts, order, one-sided bounds
 @pytest.mark.parametrize('module', [CONTROLLER, ROBOT, REFERENCE])
 def test_an_invalid_qos_override_stops_the_node_with_a_message(ros_domain: int,
                                                                module: str) -> None:
