@@ -256,8 +256,8 @@ def _zero_rejected(res: dict[str, Any]) -> bool:
 
 
 # the tests --------------------------------------------------------------------------------
-# not load_tolerant: beside two busy loops the probe robot's wall-clock odometry came
-# late enough that the controller did not track for 60 s (stamps behind its clock)
+# not load_tolerant (nor the two below): beside two busy loops the wall-clock graph of the
+# probe robot and the controller did not reach BEFORE tracking rows in 60 s
 def test_a_burst_of_odometry_does_not_wind_up_the_command(ros_domain: int) -> None:
     res = run_case(ros_domain, burst)
     assert res['returncode'] == 0, res['log']
@@ -265,7 +265,7 @@ def test_a_burst_of_odometry_does_not_wind_up_the_command(ros_domain: int) -> No
     _bounded(res)
 
 
-@pytest.mark.load_tolerant   # counts and one-sided bounds
+# not load_tolerant: a wall-clock graph (see the burst)
 def test_a_stalled_controller_retimes_the_trajectory_and_does_not_sprint(
         ros_domain: int) -> None:
     res = run_case(ros_domain, sigstop, _re_timed)
@@ -298,7 +298,7 @@ def _run_zero(domain: int) -> dict[str, Any]:
     return run_case(domain, None, _zero_rejected, wait_tracking=False, stamp=lambda now: 0)
 
 
-@pytest.mark.load_tolerant   # counts and one-sided bounds
+# not load_tolerant: a wall-clock graph (see the burst)
 def test_use_sim_time_at_run_time_is_refused_and_tracking_goes_on(ros_domain: int) -> None:
     res = run_case(ros_domain, sim_time)
     assert res['returncode'] == 0, res['log']
@@ -361,7 +361,7 @@ class LockstepRobot:
         self.k += 1
 
 
-@pytest.mark.load_tolerant   # counts and one-sided bounds
+@pytest.mark.load_tolerant   # lockstep: stamps, counts, log lines
 def test_a_blocked_robot_does_not_wind_up_the_command_and_is_reported(
         ros_domain: int) -> None:
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -412,7 +412,7 @@ def test_a_blocked_robot_does_not_wind_up_the_command_and_is_reported(
     assert all(r['status'] == 0.0 for r in rows[-100:]), rows[-100:]
 
 
-@pytest.mark.load_tolerant   # counts and one-sided bounds
+@pytest.mark.load_tolerant   # a lockstep run against the offline one
 def test_lockstep_rejects_a_far_future_stamp_and_a_frame_and_stays_the_offline_run(
         ros_domain: int) -> None:
     """A lockstep run with a far-future stamp mid-run equals the offline one; a frame refused."""
