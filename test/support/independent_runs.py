@@ -77,7 +77,7 @@ def run_graph(domain: int, ref_params: dict[str, Any], ctl_params: dict[str, Any
               repo: Path | None = None,
               actions: Sequence[tuple[float, Callable[[Any], None]]] = (),
               from_active: bool = False, latched_states: bool = False,
-              lockstep: int = 0) -> RunResult:
+              lockstep: int = 0, until: Callable[[Any], bool] | None = None) -> RunResult:
     """
     Start the nodes in ``order`` (``gap`` [s] apart), record ``run_time`` [s], stop.
 
@@ -85,7 +85,10 @@ def run_graph(domain: int, ref_params: dict[str, Any], ctl_params: dict[str, Any
     ``LOCKSTEP_DT`` (the controller's and the reference's period, the robot's
     odometry period as in the real-time runs: the robot publishes /clock and
     steps once the command answering its odometry arrived); it ends after that
-    many answered steps, whatever the wall time (``run_time``, ``actions`` unused).
+    many answered steps, whatever the wall time (``run_time`` unused), and each
+    action runs once the probe has heard an odometry stamped at or after its
+    time (simulated [s]; at 0: before the controller's first step, which waits
+    for a trajectory).
 
     ``order`` names 'controller', 'reference' and 'robot' (leave one out to
     play it from the probe); ``actions`` are (time [s] after the first
@@ -95,7 +98,9 @@ def run_graph(domain: int, ref_params: dict[str, Any], ctl_params: dict[str, Any
     ``active_trajectory`` (tracking started) instead of the first odometry.
     ``latched_states``: the controller keeps its last 1000 ``controller_state`` rows
     for a late reader (a transient-local override) and the probe reads them so, so
-    the rows before the probe matched are heard too.
+    the rows before the probe matched are heard too. ``until`` (a function of
+    the probe): after ``run_time``, the recording goes on until it holds (a
+    time-out of 60 s only detects a hang).
     """
     from geometry_msgs.msg import Twist, TwistStamped
     from nav_msgs.msg import Odometry
@@ -154,8 +159,13 @@ def run_graph(domain: int, ref_params: dict[str, Any], ctl_params: dict[str, Any
             # the run starts when the robot publishes
             assert wait_for(lambda: len(odom) > 0, 60.0, g.spin_once), 'no odometry'
             if lockstep:   # ... and ends with the command answering the last step
+                pending = sorted(actions, key=lambda a: a[0])
+
                 def done() -> bool:
-                    return len({_stamp(m) for m in odom}) > lockstep and len(cmds) >= lockstep
+                    while pending and _stamp(odom[-1]) >= pending[0][0] * NS:
+                        pending.pop(0)[1](g)
+                    return (not pending and len({_stamp(m) for m in odom}) > lockstep
+                            and len(cmds) >= lockstep)
                 assert wait_for(done, 60.0 + 0.1 * lockstep, g.spin_once), \
                     f'lockstep stalled: {len(odom)} odometry, {len(cmds)} commands'
                 g.spin_for(0.2)   # anything after the end would show up here
@@ -167,6 +177,8 @@ def run_graph(domain: int, ref_params: dict[str, Any], ctl_params: dict[str, Any
                 g.spin_for(max(0.0, at - (time.monotonic() - t0)))
                 act(g)
             g.spin_for(max(0.0, run_time - (time.monotonic() - t0)))
+            if until is not None:
+                assert wait_for(lambda: until(g), 60.0, g.spin_once), 'run: until never held'
         finally:
             outs = []
             for name in ('robot', 'reference', 'controller'):
@@ -193,6 +205,13 @@ def run_graph(domain: int, ref_params: dict[str, Any], ctl_params: dict[str, Any
                          (decode.time_to_ns(points[0].header.stamp)
                           - decode.duration_to_ns(points[0].points[0].time_from_start))
                          if points else None, outs)
+
+
+def heard_tracking(g: Any) -> bool:
+    """Say whether the probe ``g`` heard a tracking row (status 0) of ``controller_state``."""
+    from smc_tracker import interface as ifc
+    i = ifc.CONTROLLER_STATE_FIELDS.index('status')
+    return any(m.data[i] == 0.0 for m in g.messages.get('controller_state', ()))
 
 
 def _stamp(msg: Any) -> int:
