@@ -135,7 +135,7 @@ def fleet_tracking(domain: int) -> dict[str, Any]:
         bag, metrics = Path(tmp) / 'bag', Path(tmp) / 'm.json'
         env = ros_env(domain)
         env['PYTHONPATH'] = str(HERE.parent) + os.pathsep + env['PYTHONPATH']
-        subprocess.run([sys.executable, '-m', 'smc_tracker.tools.cli', 'run', '--robots', '2',
+        subprocess.run([sys.executable, '-m', 'smc_tracker.cli', 'run', '--robots', '2',
                         '--trajectories', 'condition2,circle', '--domain-id', str(domain),
                         '--duration', str(duration), '--quiet', '--bag', str(bag),
                         '--json', str(metrics)], env=env, cwd=tmp, check=True,
