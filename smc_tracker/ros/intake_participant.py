@@ -22,6 +22,7 @@ handlers (the incompatible-QoS warning); its messages are taken by
 
 from __future__ import annotations
 
+import queue
 import threading
 from typing import Any, Callable, Sequence
 
@@ -57,19 +58,35 @@ class Intake:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.stopping = threading.Event()
-        self.lock = threading.Lock()   # held by the thread while it waits: no removal under it
+        # readers to destroy, each with the event set once done: the thread destroys them
+        # between two waits (no handle of the executor's wait set goes under it)
+        self.doomed: queue.SimpleQueue[tuple[Subscription, threading.Event]] = (
+            queue.SimpleQueue())
+        self.wake = self.node.create_guard_condition(lambda: None)
         self.thread = threading.Thread(target=self._spin, name='intake_events', daemon=True)
         self.thread.start()
 
     def _spin(self) -> None:
         while not self.stopping.is_set() and self.context.ok():
             try:
-                with self.lock:
-                    self.executor.spin_once(timeout_sec=_SPIN)
+                self.executor.spin_once(timeout_sec=_SPIN)
             except Exception:  # noqa: BLE001 (the context shut down under the wait)
                 if self.context.ok():
                     raise
                 return
+            finally:
+                self._destroy_doomed()
+
+    def _destroy_doomed(self) -> None:
+        while not self.doomed.empty():
+            sub, done = self.doomed.get()
+            mine = list(self.node.waitables)
+            handlers: list[Any] = list(getattr(sub, 'event_handlers', ()))
+            for handler in handlers:
+                if handler in mine:
+                    self.node.remove_waitable(handler)
+            sub.destroy()
+            done.set()
 
     def subscribe(self, owner: Node, msg_type: Any, topic: str,
                   callback: Callable[[Any], None], qos: QosSpec, *,
@@ -92,14 +109,14 @@ class Intake:
                                              event_callbacks=events, raw=True)
 
     def destroy_subscription(self, sub: Subscription) -> None:
-        """Destroy a reader made by :meth:`subscribe` (between two waits of the thread)."""
-        with self.lock:
-            mine = list(self.node.waitables)
-            handlers: list[Any] = list(getattr(sub, 'event_handlers', ()))
-            for handler in handlers:
-                if handler in mine:
-                    self.node.remove_waitable(handler)
-            sub.destroy()
+        """Destroy a reader made by :meth:`subscribe` (by the thread, between two waits)."""
+        done = threading.Event()
+        self.doomed.put((sub, done))
+        if self.thread.is_alive() and self.thread is not threading.current_thread():
+            self.wake.trigger()
+            if done.wait(_SPIN * 50):
+                return
+        self._destroy_doomed()   # no thread (ended, or this one)
 
     def release(self) -> None:
         """Drop one user; the last one ends the node, the context and the thread."""

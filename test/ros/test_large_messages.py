@@ -396,6 +396,9 @@ def test_trajectories_are_taken_by_their_own_thread_and_handled_by_the_node_s(
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         pub = src.create_publisher(MultiDOFJointTrajectory, 'trajectory', latched)
         msg = encode.trajectory_to_msg(from_reference(Circle(), 2.0, 0.05), 0, 'odom')
+        # both readers matched first: on the intake participant (another participant than
+        # the publisher's) the volatile one gets only what is published after its match
+        assert wait_for(lambda: pub.get_subscription_count() >= 2, 60.0)
         pub.publish(msg)
         ex.add_node(node)
         ex.add_node(src)
