@@ -47,8 +47,9 @@ def test_goal_reached_once_after_the_end(name: str) -> None:
     latched = QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL)
     common = {'lockstep': True, 'use_sim_time': True, 'dt': DT}
     with claim_domain() as domain:
+        # the first command waits for the probe's controller_state reader: every row heard
         procs = [start_node('smc_tracker.ros.controller_node', CONFIG, domain,
-                            extra_params=common)]
+                            extra_params={**common, 'lockstep_state_subscribers': 1})]
         try:
             with TestGraph(domain) as g:
                 odom = g.subscribe('odom', Odometry)
@@ -69,7 +70,7 @@ def test_goal_reached_once_after_the_end(name: str) -> None:
                 g.wait_for_messages('odom', k_steps + 1, 240.0)
                 wait_for(lambda: sum(decode.controller_state_from_msg(m)['status']
                                      == ifc.STATUS_TRACKING for m in states) >= k_steps,
-                         10.0, g.spin_once)
+                         120.0, g.spin_once)   # a hang
                 time.sleep(0.3)
                 g.spin_for(0.3)
         finally:

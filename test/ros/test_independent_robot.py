@@ -29,7 +29,8 @@ import itertools
 import math
 from typing import Any
 
-from independent_runs import circle_rms, heard_tracking, LOCKSTEP_DT, run_graph, run_graphs
+from independent_runs import (circle_rms, heard_tracking_and_points, LOCKSTEP_DT, run_graph,
+                              run_graphs)
 import numpy as np
 import pytest
 from ros_helpers import claim_domain, wait_for
@@ -111,13 +112,14 @@ def test_every_start_up_order_tracks_from_the_one_start() -> None:
     # last tracks at once, before the probe's reader has matched it (a CI run heard its
     # first row 0.76 s after the start when the rows were volatile)
     # The recording runs from the controller's first tracking step (from_active) until the
-    # probe heard a tracking row (heard_tracking; 0.5 s at least): from
+    # probe heard a tracking row and a reference point (heard_tracking_and_points; 0.5 s at
+    # least; beside two busy loops a tracking row once came before any point): from
     # the first odometry it missed the controller's start once, when the six graphs' 18
     # processes started beside two busy loops
     results = run_graphs([(({'circle.speed': 1.0, 'circle.duration': 10.0}, {}, 0.5),
                            {'initial': (2.0 + offset, 0.0, math.pi / 2), 'order': order,
                             'gap': 0.5, 'latched_states': True, 'from_active': True,
-                            'until': heard_tracking})
+                            'until': heard_tracking_and_points})
                           for order in orders])
     # one start (docs/interfaces.md): the reference publisher's, decided at the first odometry
     # it heard; the controller joins the trajectory where it is at its first step (a start

@@ -214,6 +214,11 @@ def heard_tracking(g: Any) -> bool:
     return any(m.data[i] == 0.0 for m in g.messages.get('controller_state', ()))
 
 
+def heard_tracking_and_points(g: Any) -> bool:
+    """Say whether ``g`` heard a tracking row and a streamed ``reference`` point."""
+    return heard_tracking(g) and bool(g.messages.get('reference', ()))
+
+
 def _stamp(msg: Any) -> int:
     """Header stamp [ns] of a message."""
     return int(msg.header.stamp.sec) * NS + int(msg.header.stamp.nanosec)
