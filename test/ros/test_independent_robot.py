@@ -239,6 +239,10 @@ def test_a_planners_path_and_a_second_one_mid_run() -> None:
 
     def replan(g: Any) -> None:
         from smc_tracker.wire import decode
+        # the robot under way on the first plan first: in lockstep the first plan may reach
+        # the controller some steps after the run began (the robot waits at rest till then)
+        assert wait_for(lambda: decode.odom_to_state(g.messages['odom'][-1])[1][3] > 0.3,
+                        60.0, g.spin_once), 'the first plan never moved the robot'
         _s, (x, y, th, _v, _w) = decode.odom_to_state(g.messages['odom'][-1])
         c, s_ = math.cos(th), math.sin(th)
         pts = [(x + 0.1 * i * c, y + 0.1 * i * s_, th) for i in range(11)]
