@@ -24,12 +24,14 @@ import pytest
 from rclpy.parameter import Parameter
 from ros_helpers import claim_domain, CONFIG, REPO, ros_env, stop_all, TestGraph, wait_for
 from rosbags.rosbag2 import Reader
+from smc_tracker import interface as ifc
 from smc_tracker.analysis.align import aligned_series
 from smc_tracker.core.references import Circle
 from smc_tracker.launcher.bag import read_bag_run
 from smc_tracker.launcher.params import namespaced_params_file
 from smc_tracker.params import load_config
 from smc_tracker.ros import fleet
+from std_msgs.msg import Float64MultiArray
 
 # needs the ROS 2 Python packages (rclpy, messages); DDS only on localhost
 pytestmark = [pytest.mark.ros, pytest.mark.load_tolerant]   # topics, identities, counts
@@ -93,6 +95,8 @@ def test_each_robot_of_the_fleet_has_its_own_parameters(tmp_path: Path) -> None:
                                 start_new_session=True)
         try:
             with TestGraph(domain) as g:
+                rows = {ns: g.subscribe(f'/{ns}/controller_state', Float64MultiArray)
+                        for ns in ('robot1', 'robot2')}
                 assert wait_for(lambda: '/robot2/sim_robot' in
                                 {f'{ns.rstrip("/")}/{n}' for n, ns in
                                  g.node.get_node_names_and_namespaces()}, 60.0, g.spin_once)
@@ -102,6 +106,12 @@ def test_each_robot_of_the_fleet_has_its_own_parameters(tmp_path: Path) -> None:
                                        60.0)
                 laws = [g.get_parameters(f'/{ns}/smc_controller', ['law'], 60.0)[0]
                         for ns in ('robot1', 'robot2')]
+                # both controllers tracking before the Ctrl-C: only a controller that sent a
+                # tracking command sends (and logs) the final stop
+                status = ifc.CONTROLLER_STATE_FIELDS.index('status')
+                assert wait_for(lambda: all(any(m.data[status] == ifc.STATUS_TRACKING
+                                                for m in box) for box in rows.values()),
+                                120.0, g.spin_once)
         finally:
             out = stop_all([proc])[0]
     assert proc.returncode == 0, out[-3000:]

@@ -59,7 +59,7 @@ def _lockstep_circle(speed: float, duration: float, rest: float = 0.0,
 
 
 @pytest.mark.slow
-@pytest.mark.load_tolerant   # lockstep runs: values of simulated time, no timing in them
+# in the ros group: beside three other workers its lockstep graphs stalled or lagged
 def test_circle_1_m_s_and_3_m_s() -> None:
     duration = 8.0   # [s] of circle; the RMS is over 4 .. 8 s
     rms = circle_rms(_lockstep_circle(1.0, duration), duration)
@@ -71,7 +71,7 @@ def test_circle_1_m_s_and_3_m_s() -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.load_tolerant   # a lockstep run: values of simulated time, no timing in it
+# in the ros group: beside three other workers its lockstep graphs stalled or lagged
 @pytest.mark.parametrize('stamped', [True, False], ids=['TwistStamped', 'Twist'])
 def test_stop_at_the_end_and_hold(stamped: bool) -> None:
     duration, rest = 6.0, 6.5   # [s] of circle, then at rest
@@ -102,7 +102,7 @@ def test_stop_at_the_end_and_hold(stamped: bool) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.load_tolerant   # the start stamp and the error there: no timing in them
+# in the ros group: beside three other workers its lockstep graphs stalled or lagged
 def test_every_start_up_order_tracks_from_the_one_start() -> None:
     offset = 0.3   # [m] the robot starts this far outside the circle's start point
     orders = list(itertools.permutations(('controller', 'reference', 'robot')))
@@ -245,7 +245,9 @@ def test_a_planners_path_and_a_second_one_mid_run() -> None:
                         60.0, g.spin_once), 'the first plan never moved the robot'
         _s, (x, y, th, _v, _w) = decode.odom_to_state(g.messages['odom'][-1])
         c, s_ = math.cos(th), math.sin(th)
-        pts = [(x + 0.1 * i * c, y + 0.1 * i * s_, th) for i in range(11)]
+        # from 0.5 m ahead of the pose the probe heard last (it may lag the robot: the robot
+        # steps on while the plan goes out), as a planner plans from a look-ahead point
+        pts = [(x + (0.5 + 0.1 * i) * c, y + (0.5 + 0.1 * i) * s_, th) for i in range(11)]
         ex, ey = pts[-1][0], pts[-1][1]
         pts += [(ex - 0.1 * i * s_, ey + 0.1 * i * c, th + math.pi / 2) for i in range(1, 11)]
         second.extend(pts)
