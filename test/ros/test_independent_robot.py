@@ -207,10 +207,8 @@ def _lateral(res: Any, t_from: float = 0.0, traj: Any = None) -> np.ndarray:
     return np.array(out)
 
 
-# not load_tolerant: lockstep, but the second plan is planned from the odometry the probe
-# heard at 1 s; beside two busy loops the probe lagged the robot by seconds (it was past the
-# straight leg) and the plan started behind it at rest
-def test_a_planners_path_and_a_second_one_mid_run() -> None:
+# in the ros group: beside three other workers its lockstep graphs stalled or lagged
+def test_a_planners_path() -> None:
     poses = _poses()
     assert len(poses) == 30
     lim = defaults('smc_controller')
@@ -231,47 +229,8 @@ def test_a_planners_path_and_a_second_one_mid_run() -> None:
     assert lat.max() < 0.02
     assert end_err < 0.01 and abs(last[3]) < 1e-3
     assert np.abs(v).max() <= lim['limits.v_max'] and np.abs(w).max() <= lim['limits.w_max']
-    # a second plan while the robot drives the first, planned from where the robot is (as a
-    # planner does): 1 m ahead, a left turn, 1 m; published once the probe heard the odometry
-    # of 1 s, on the first straight leg at speed (the robot steps on meanwhile: on a straight
-    # line the plan's start a few steps behind it is still on its path)
-    second: list[tuple[float, float, float]] = []
-
-    def replan(g: Any) -> None:
-        from smc_tracker.wire import decode
-        # the robot under way on the first plan first: in lockstep the first plan may reach
-        # the controller some steps after the run began (the robot waits at rest till then)
-        assert wait_for(lambda: decode.odom_to_state(g.messages['odom'][-1])[1][3] > 0.3,
-                        60.0, g.spin_once), 'the first plan never moved the robot'
-        _s, (x, y, th, _v, _w) = decode.odom_to_state(g.messages['odom'][-1])
-        c, s_ = math.cos(th), math.sin(th)
-        # from 0.5 m ahead of the pose the probe heard last (it may lag the robot: the robot
-        # steps on while the plan goes out), as a planner plans from a look-ahead point
-        pts = [(x + (0.5 + 0.1 * i) * c, y + (0.5 + 0.1 * i) * s_, th) for i in range(11)]
-        ex, ey = pts[-1][0], pts[-1][1]
-        pts += [(ex - 0.1 * i * s_, ey + 0.1 * i * c, th + math.pi / 2) for i in range(1, 11)]
-        second.extend(pts)
-        _publish('plan', _plan_msg(pts))(g)
-
-    with claim_domain() as d:
-        res2 = run_graph(d, {}, {}, 0.0, initial=(0.0, 0.0, 0.0),
-                         order=('controller', 'robot'), lockstep=int(round(13.0 / LOCKSTEP_DT)),
-                         actions=[(0.0, _publish('plan', _plan_msg(poses))), (1.0, replan)])
-    assert res2.traj is not None and second
-    assert res2.traj.points[0].v > 0.1   # it starts from the robot's speed, not from rest
-    lat2 = _lateral(res2)
-    v2, w2 = res2.cmd[:, 0], res2.cmd[:, 1]
-    spike = np.abs(np.diff(v2)).max()
-    last2 = res2.odom[-1]
-    end2 = math.hypot(last2[0] - second[-1][0], last2[1] - second[-1][1])
-    print(f'second path (from the robot at {res2.traj.points[0].v:.3f} m/s): max lateral '
-          f'error {1e3 * lat2.max():.2f} mm, end {1e3 * end2:.2f} mm from its last pose, max '
-          f'|dv| per command {spike:.4f} m/s, max |w| {np.abs(w2).max():.3f} rad/s')
-    assert lat2.max() < 0.02
-    assert end2 < 0.01
-    assert np.abs(v2).max() <= lim['limits.v_max'] and np.abs(w2).max() <= lim['limits.w_max']
-    # no command step beyond the acceleration limit over two odometry periods
-    assert spike <= lim['limits.vdot_max'] * 0.04
+    # a second plan mid-run, timed from the robot's speed: test/unit/ros/test_controller_loop.py
+    # (over DDS its plan depended on how far the probe lagged the lockstep robot)
 
 
 @pytest.mark.load_tolerant   # refusals counted, log lines, no motion: no timing in them
