@@ -35,6 +35,7 @@ import common  # type: ignore[import-not-found]  # noqa: E402
 import numpy as np  # noqa: E402
 from smc_tracker.launcher.processes import (node_command, NodeProcess,  # noqa: E402
                                             start_node_process, stop_in_groups)
+from smc_tracker.launcher.system import check_rt_priority, fifo_preexec  # noqa: E402
 
 NAME = 'large_messages'
 CONFIG = common.REPO / 'config' / 'smc_tracker.yaml'
@@ -92,7 +93,7 @@ def publish(points: int, delay: float) -> None:
 
 def run(points: int, domain: int, wait: float, out_dir: Path | None = None,
         name: str = NAME, trigger: str | None = None,
-        intake_participant: bool = True) -> dict[str, Any]:
+        intake_participant: bool = True, rt_priority: int = 0) -> dict[str, Any]:
     """One run; writes ``<name>.json`` (default ``large_messages.json``)."""
     import rclpy
     from nav_msgs.msg import Odometry
@@ -103,11 +104,14 @@ def run(points: int, domain: int, wait: float, out_dir: Path | None = None,
     from std_msgs.msg import Float64MultiArray
     from trajectory_msgs.msg import MultiDOFJointTrajectory
     env = _env(domain)
+    check_rt_priority(rt_priority)
+    if rt_priority:   # the probe too: its arrival times are the measurement
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(rt_priority))
     logs = Path(tempfile.mkdtemp(prefix='large_messages_logs_'))
 
     def start(name: str, module: str, params: dict[str, Any] | None = None) -> NodeProcess:
         return start_node_process(name, node_command(module, [CONFIG], params), env,
-                                  logs / f'{name}.log')
+                                  logs / f'{name}.log', preexec=fifo_preexec(rt_priority))
 
     params: dict[str, Any] = {'intake_participant': intake_participant}
     if trigger is not None:
@@ -170,7 +174,8 @@ def run(points: int, domain: int, wait: float, out_dir: Path | None = None,
     data = {
         'settings': {'points': points, 'dt_s': DT, 'wait_after_s': wait,
                      'trigger': trigger or 'odom (config default)',
-                     'intake_participant': intake_participant, 'domain_id': domain},
+                     'intake_participant': intake_participant, 'domain_id': domain,
+                     'rt_priority': rt_priority},
         'refusal_log_lines': len(refused),
         'commands_after': int(len(after)),
         'max_command_gap_after_s': gap_after,
@@ -205,6 +210,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--runs', type=int, default=0,
                     help='compare: this many runs of each --intake, alternated, one results '
                          'file with every run and the medians')
+    ap.add_argument('--rt-priority', type=int, default=0,
+                    help='SCHED_FIFO priority of the controller, the robot and the probe '
+                         '(0: normal scheduling; the publisher of the large message keeps it)')
     ap.add_argument('--publish', type=int, default=None, help=argparse.SUPPRESS)
     ap.add_argument('--delay', type=float, default=3.0, help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
@@ -212,21 +220,23 @@ def main(argv: list[str] | None = None) -> int:
         publish(a.publish, a.delay)
         return 0
     if a.runs > 0:
-        compare(a.points, a.domain, a.wait, a.runs, a.out_dir, a.name, a.trigger)
+        compare(a.points, a.domain, a.wait, a.runs, a.out_dir, a.name, a.trigger, a.rt_priority)
         return 0
-    run(a.points, a.domain, a.wait, a.out_dir, a.name, a.trigger, a.intake == 'own')
+    run(a.points, a.domain, a.wait, a.out_dir, a.name, a.trigger, a.intake == 'own',
+        a.rt_priority)
     return 0
 
 
 def compare(points: int, domain: int, wait: float, runs: int, out_dir: Path | None,
-            name: str, trigger: str | None) -> dict[str, Any]:
+            name: str, trigger: str | None, rt_priority: int = 0) -> dict[str, Any]:
     """Run ``runs`` times with the readers on the node's participant, then their own."""
     keys = ('max_command_gap_after_s', 'max_command_gap_before_s', 'max_odometry_gap_after_s')
     per: dict[str, list[dict[str, Any]]] = {'node': [], 'own': []}
     with tempfile.TemporaryDirectory() as tmp:
         for _ in range(runs):
             for mode in ('node', 'own'):
-                d = run(points, domain, wait, Path(tmp), 'one', trigger, mode == 'own')
+                d = run(points, domain, wait, Path(tmp), 'one', trigger, mode == 'own',
+                        rt_priority)
                 per[mode].append({k: d[k] for k in ('refusal_log_lines', *keys)})
     summary = {mode: {f'{k}_median': float(np.median([r[k] for r in rs])) for k in keys}
                | {'max_command_gap_after_s_max': max(r['max_command_gap_after_s'] for r in rs),
@@ -234,7 +244,8 @@ def compare(points: int, domain: int, wait: float, runs: int, out_dir: Path | No
                                                  for r in rs)}
                for mode, rs in per.items()}
     data = {'settings': {'points': points, 'dt_s': DT, 'wait_after_s': wait, 'runs': runs,
-                         'trigger': trigger or 'odom (config default)', 'domain_id': domain},
+                         'trigger': trigger or 'odom (config default)', 'domain_id': domain,
+                         'rt_priority': rt_priority},
             'summary': summary, 'runs': per}
     path = common.write_json(name, data, out_dir)
     for mode, sm in summary.items():
