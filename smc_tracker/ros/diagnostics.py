@@ -15,6 +15,13 @@ with the level rqt_robot_monitor and diagnostic_aggregator expect:
   above ``limits.saturation_warn``, or a status named in ``limits.warn_statuses``;
 - ``OK`` otherwise.
 
+The rate is judged over the part of its window (``rate_window``) before the
+oldest input's last message: a loop paced by an input that stopped holds no
+step after it, which the input's age judges already (late, then stale at
+``limits.input_error_age``); counted against the rate too, the gap would
+raise an ERROR before the input is stale. An age as long as the window
+leaves the rate unjudged.
+
 The message lists every reason of the level; the values are in ``values``
 (ages and errors with their units). :func:`diagnostic_array` wraps statuses
 into the ``DiagnosticArray`` to publish (1 Hz), :class:`RateMeter` measures
@@ -126,7 +133,8 @@ def loop_status(name: str, hardware_id: str, status: str,
                 saturation: float | None = None, rate: float | None = None,
                 nominal_rate: float | None = None,
                 limits: DiagnosticLimits | None = None,
-                extra: Mapping[str, str] | None = None) -> DiagnosticStatus:
+                extra: Mapping[str, str] | None = None,
+                rate_window: float = 1.0) -> DiagnosticStatus:
     """
     Build the DiagnosticStatus of one node's loop.
 
@@ -135,9 +143,14 @@ def loop_status(name: str, hardware_id: str, status: str,
     ``input_ages``: input -> age of its last message [s], None if never
     received; ``tracking_error`` [m]; ``saturation``: share of the recent
     steps whose command was saturated (0-1); ``rate`` / ``nominal_rate``
-    [Hz]: the rate held and the one configured. None = not known (not judged).
+    [Hz]: the rate held and the one configured, ``rate_window`` [s] the span
+    ``rate`` was counted over (:class:`RateMeter`'s window). None = not known
+    (not judged).
     """
     lim = limits or DiagnosticLimits()
+    if not (math.isfinite(rate_window) and rate_window > 0.0):
+        msg = f'loop_status rate_window must be finite and > 0 [s], got {rate_window!r}'
+        raise BadConfigError(msg)
     level = OK
     reasons: list[str] = []
 
@@ -169,12 +182,15 @@ def loop_status(name: str, hardware_id: str, status: str,
             raise_to(WARN, f'tracking error {tracking_error:.3g} m')
     if saturation is not None and saturation >= lim.saturation_warn:
         raise_to(WARN, f'saturated {100.0 * saturation:.0f} % of the steps')
-    if rate is not None and nominal_rate:
-        held = rate / nominal_rate
+    gap = max((age for age in input_ages.values()
+               if age is not None and math.isfinite(age) and age > 0.0), default=0.0)
+    if rate is not None and nominal_rate and gap < rate_window:
+        before = rate * rate_window / (rate_window - gap)   # [Hz] before the gap
+        held = before / nominal_rate
         if held < lim.rate_error:
-            raise_to(ERROR, f'rate {rate:.4g} Hz of {nominal_rate:.4g} Hz')
+            raise_to(ERROR, f'rate {before:.4g} Hz of {nominal_rate:.4g} Hz')
         elif held < lim.rate_warn:
-            raise_to(WARN, f'rate {rate:.4g} Hz of {nominal_rate:.4g} Hz')
+            raise_to(WARN, f'rate {before:.4g} Hz of {nominal_rate:.4g} Hz')
     values = [KeyValue(key='status', value=status)]
     values += [KeyValue(key=f'{inp} age', value=_fmt(age, 's')) for inp, age in input_ages.items()]
     if tracking_error is not None:

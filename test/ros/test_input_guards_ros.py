@@ -15,7 +15,10 @@ frame and timer, no package code) on a 1 m/s circle (radius 2 m) sent on
 - on the wall clock, where the guard is about it (the robot publishes at
   100 Hz on its own timer and drops a command older than 0.3 s): a burst of
   10,000 odometry messages, the controller stopped with SIGSTOP for 2 s,
-  odometry stamped 0 from the start, ``use_sim_time`` set true at run time;
+  odometry stamped 0 from the start, ``use_sim_time`` set true at run time
+  (the guards' timing on injected clocks is the unit test's; here what a
+  loaded machine cannot change: the bound, the statuses, the re-timings each
+  with its log line, the refusal);
 - a far-future stamp and a frame switch injected into a lockstep run, which
   still equals the offline simulation.
 
@@ -240,10 +243,12 @@ def sigstop(g: TestGraph, robot: ProbeRobot, proc: Any) -> None:
 
 
 def sim_time(g: TestGraph, robot: ProbeRobot, proc: Any) -> None:
-    """Set use_sim_time true on the running controller."""
+    """Set use_sim_time true on the running controller; read it back."""
     from rclpy.parameter import Parameter
     robot.sim_result = g.set_parameters(   # type: ignore[attr-defined]
         'smc_controller', [Parameter('use_sim_time', value=True)], timeout=HANG)[0]
+    robot.sim_after = g.get_parameters(   # type: ignore[attr-defined]
+        'smc_controller', ['use_sim_time'], timeout=HANG)
 
 
 def _re_timed(res: dict[str, Any]) -> bool:
@@ -256,8 +261,7 @@ def _zero_rejected(res: dict[str, Any]) -> bool:
 
 
 # the tests --------------------------------------------------------------------------------
-# not load_tolerant (nor the two below): beside two busy loops the wall-clock graph of the
-# probe robot and the controller did not reach BEFORE tracking rows in 60 s
+@pytest.mark.load_tolerant   # counts and one-sided bounds
 def test_a_burst_of_odometry_does_not_wind_up_the_command(ros_domain: int) -> None:
     res = run_case(ros_domain, burst)
     assert res['returncode'] == 0, res['log']
@@ -265,7 +269,7 @@ def test_a_burst_of_odometry_does_not_wind_up_the_command(ros_domain: int) -> No
     _bounded(res)
 
 
-# not load_tolerant: a wall-clock graph (see the burst)
+@pytest.mark.load_tolerant   # counts and one-sided bounds
 def test_a_stalled_controller_retimes_the_trajectory_and_does_not_sprint(
         ros_domain: int) -> None:
     res = run_case(ros_domain, sigstop, _re_timed)
@@ -298,14 +302,20 @@ def _run_zero(domain: int) -> dict[str, Any]:
     return run_case(domain, None, _zero_rejected, wait_tracking=False, stamp=lambda now: 0)
 
 
-# not load_tolerant: a wall-clock graph (see the burst)
+@pytest.mark.load_tolerant   # counts and one-sided bounds
 def test_use_sim_time_at_run_time_is_refused_and_tracking_goes_on(ros_domain: int) -> None:
     res = run_case(ros_domain, sim_time)
     assert res['returncode'] == 0, res['log']
     assert res['done'], _summary(res)           # tracking after the refusal
     r = res['robot'].sim_result
     assert not r.successful and 'use_sim_time' in r.reason and 'True' in r.reason, r
-    assert len(res['active']) == 1, _summary(res)          # not restarted
+    assert res['robot'].sim_after == [False]
+    # not restarted: on sim time without /clock the trajectory would start again at 0; an
+    # announcement after the first is a re-timing (a gap of a loaded machine), its start
+    # later, one log line each
+    starts = res['active']
+    assert starts and all(b > a for a, b in zip(starts, starts[1:])), _summary(res)
+    assert _log_lines(res, 're-timed by') >= len(starts) - 1, res['log']
     _bounded(res)
 
 

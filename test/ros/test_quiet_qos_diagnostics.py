@@ -8,7 +8,8 @@ Issue 12 on the real nodes over DDS: a quiet idle controller, QoS overrides, /di
   ``qos_overrides./odom.subscription.reliability: best_effort`` is set; without
   it the controller's log says why nothing arrives;
 - ``/diagnostics`` from the controller and the robot, whose level goes to ERROR
-  while the odometry is stale.
+  while the odometry is stale; the ladder's timing (OK, WARN while late, ERROR
+  from ``odom_timeout`` on, never before) in-process on an injected clock.
 
 The odometry of the first two tests comes from the test process (a robot that
 stands still), so that the test decides when it stops. Every check is a count,
@@ -251,9 +252,53 @@ OK, WARN, ERROR, STALE = (_lv(DiagnosticStatus.OK), _lv(DiagnosticStatus.WARN),
                           _lv(DiagnosticStatus.ERROR), _lv(DiagnosticStatus.STALE))
 
 
-# not load_tolerant: beside two busy loops the controller ran at 13 Hz and its odometry
-# went stale while tracking (the levels are judged on the wall clock)
+@pytest.mark.load_tolerant   # in-process: an injected clock, no DDS
+@pytest.mark.parametrize('timeout', [0.3, 1.0])
+def test_a_stopped_odometry_is_late_then_stale_at_odom_timeout_never_error_before(
+        timeout: float) -> None:
+    """The controller's ladder (ros/controller_health.py) on an injected clock: OK, WARN, ERROR."""
+    from smc_tracker.ros.diagnostics import DiagnosticLimits, loop_status, RateMeter
+    lim = DiagnosticLimits(input_warn_age=min(0.1, timeout), input_error_age=timeout)
+    meter = RateMeter(1.0)
+    last = 0.0
+    for k in range(300):                     # 3 s of tracking steps at 100 Hz
+        last = k * 0.01
+        meter.tick(last)
+    ladder = []
+    for i in range(1, 200):                  # then no odometry: ages 0.01 .. 1.99 s
+        age = i * 0.01
+        st = loop_status('n', 'hw', 'tracking', {'odom': age}, rate=meter.rate(last + age),
+                         nominal_rate=100.0, limits=lim)
+        ladder.append((age, _level(st), st.message))
+    assert all(lv == OK for a, lv, _ in ladder if a < lim.input_warn_age - 1e-9), ladder
+    late = [(a, lv, m) for a, lv, m in ladder if lim.input_warn_age + 1e-9 < a < timeout - 1e-9]
+    assert late and all(lv == WARN and 'odom late' in m for a, lv, m in late), late
+    stale = [(a, lv, m) for a, lv, m in ladder if a >= timeout + 1e-9]
+    assert stale and all(lv == ERROR and 'odom stale' in m for a, lv, m in stale), stale
+    # a loop slow with its input on time is still an ERROR (the gap is not a pass)
+    slow = RateMeter(1.0)
+    for k in range(40):                      # 13 Hz for 3 s
+        slow.tick(k / 13.0)
+    for age in (0.0, 0.05, 0.07):
+        st = loop_status('n', 'hw', 'tracking', {'odom': age}, rate=slow.rate(39 / 13.0 + age),
+                         nominal_rate=100.0, limits=lim)
+        assert _level(st) == ERROR and 'rate' in st.message, st.message
+
+
+def _stale(s: DiagnosticStatus) -> bool:
+    """Say whether a controller row reports the odometry stale (ERROR, its reason)."""
+    return 'odom stale' in s.message
+
+
+@pytest.mark.load_tolerant   # reasons, order, counts (the ladder's timing: the test above)
 def test_diagnostics_change_level_when_the_odometry_goes_stale(ros_domain: int) -> None:
+    """
+    Over DDS: idle STALE, tracking, then ERROR 'odom stale' while the robot is stopped, back.
+
+    Judged by the reasons a row gives, in the order heard: a loaded machine may
+    lower the rate held while tracking (a rate WARN or ERROR is a true report of
+    it), never make the odometry stale before the pause nor fresh inside it.
+    """
     circle = {'trajectory': 'circle'}
     on_circle = {'initial.x': 2.0, 'initial.theta': math.pi / 2}
     # odom_timeout 1 s: a gap of a loaded machine is not a stale period; the pause is
@@ -264,9 +309,9 @@ def test_diagnostics_change_level_when_the_odometry_goes_stale(ros_domain: int) 
         return [s for m, t in zip(diags, diags.t) if t0 < t < t1 for s in m.status
                 if s.name.startswith(who)]
 
-    def heard(who: str, t0: float, n: int, level: Any = None) -> Callable[[], bool]:
-        return lambda: len([s for s in rows(who, t0)
-                            if level is None or _level(s) in level]) >= n
+    def heard(who: str, t0: float, n: int,
+              which: Callable[[DiagnosticStatus], bool] = lambda s: True) -> Callable[[], bool]:
+        return lambda: sum(map(which, rows(who, t0))) >= n
     try:
         with TestGraph(ros_domain) as g:
             diags = _timed(g, '/diagnostics', DiagnosticArray)
@@ -283,27 +328,36 @@ def test_diagnostics_change_level_when_the_odometry_goes_stale(ros_domain: int) 
             assert wait_for(lambda: heard('/smc_controller', t_track, 2)()
                             and heard('/sim_robot', t_track, 1)(), HANG, g.spin_once)
             robot.send_signal(signal.SIGSTOP)
-            t_stop = time.monotonic()    # stale: until two ERROR rows were heard
-            assert wait_for(heard('/smc_controller', t_stop, 2, (ERROR,)), HANG, g.spin_once)
+            t_stop = time.monotonic()    # stale: until two stale rows were heard
+            assert wait_for(heard('/smc_controller', t_stop, 2, _stale), HANG, g.spin_once)
             robot.send_signal(signal.SIGCONT)
-            t_cont = time.monotonic()    # back: until an OK or WARN row
-            assert wait_for(heard('/smc_controller', t_cont, 1, (OK, WARN)), HANG, g.spin_once)
+            t_cont = time.monotonic()    # back: until a tracking row
+            assert wait_for(heard('/smc_controller', t_cont, 1,
+                                  lambda s: s.message.startswith('tracking')), HANG,
+                            g.spin_once)
     finally:
         outs = stop_all(procs)
     assert all(p.returncode == 0 for p in procs), outs
     ctl_idle = rows('/smc_controller', 0.0, t_robot)
     ctl_track = rows('/smc_controller', t_track, t_stop)
     after_stop = rows('/smc_controller', t_stop, t_cont)
-    first = next(i for i, s in enumerate(after_stop) if _level(s) == ERROR)
+    first = next(i for i, s in enumerate(after_stop) if _stale(s))
     ctl_stale = after_stop[first:]   # in order: once stale, stale until the robot is back
     ctl_back = rows('/smc_controller', t_cont)
     robot_rows = rows('/sim_robot', t_track, t_stop)
     assert ctl_idle and ctl_track and ctl_stale and ctl_back and robot_rows
-    assert _level(ctl_idle[-1]) == STALE, ctl_idle[-1].message
-    assert all(_level(s) in (OK, WARN) for s in ctl_track), [s.message for s in ctl_track]
-    assert all(_level(s) == ERROR and 'odom stale' in s.message
-               for s in ctl_stale), [s.message for s in ctl_stale]
-    assert any(_level(s) in (OK, WARN) for s in ctl_back), [s.message for s in ctl_back]
+    assert _level(ctl_idle[-1]) == STALE and 'no odom' in ctl_idle[-1].message, (
+        ctl_idle[-1].message)
+    # tracking: no input stale nor missing (the rows before the pause)
+    assert all(s.message.startswith('tracking') and _level(s) != STALE and 'stale' not in
+               s.message for s in ctl_track), [s.message for s in ctl_track]
+    # the ladder's order: no row before the first stale one says stale; from it on,
+    # ERROR 'odom stale' until the robot is back
+    assert not any(_stale(s) for s in ctl_track + after_stop[:first])
+    assert all(_level(s) == ERROR and _stale(s) for s in ctl_stale), [
+        s.message for s in ctl_stale]
+    assert any(s.message.startswith('tracking') for s in ctl_back), [
+        s.message for s in ctl_back]
     keys = {kv.key for kv in ctl_track[-1].values}
     assert {'status', 'odom age', 'tracking error', 'saturation', 'rate'} <= keys, keys
     assert ctl_track[-1].hardware_id
