@@ -113,15 +113,16 @@ def test_odometry_stopped_commands_a_stop_then_tracking_resumes(ros_domain: int)
     stops = [m for m in cmds if decode.command_brake(m)]
     assert stops, 'no stop command while the odometry was stopped'
     assert all(m.data[0] == 0.0 and m.data[1] == 0.0 for m in stops)
-    # resumed: tracking again (the wait above), from the error grown while the robot stood
-    # (how it converges on the wall clock is a measurement; on simulated time the
-    # convergence is that of every lockstep run)
+    # resumed: tracking again (the wait above: 100 tracking rows after SIGCONT). The error
+    # it resumes from is not judged: after the gap the trajectory is re-timed (the reference
+    # waits where the robot was: test/unit/ros/test_input_guards.py), and how far the robot
+    # had converged before the pause depends on when the 200 rows were heard.
     after = [_state(m) for m, t in zip(states, states.t)
              if t > t_cont and _state(m)['status'] == 0]
-    err = [math.hypot(s['xe'], s['ye']) for s in after]
-    assert max(err[:50]) > 1.0                  # the reference ran on while the robot stood
+    assert all(math.isfinite(s['xe']) and math.isfinite(s['ye']) for s in after)
+    err = max(math.hypot(s['xe'], s['ye']) for s in after[:50])
     print(f'stop {delay * 1e3:.0f} ms after the last odometry (timeout {timeout * 1e3:.0f} ms); '
-          f'error {max(err[:50]):.2f} m after the resume')
+          f'error {err:.2f} m after the resume; re-timed: {"re-timed by" in outs[0]}')
 
 
 @pytest.mark.load_tolerant   # the robot's sim-time stamps: one-sided causal bounds

@@ -276,10 +276,12 @@ def test_a_stalled_controller_retimes_the_trajectory_and_does_not_sprint(
     assert res['returncode'] == 0, res['log']
     assert res['done'], _summary(res)
     _bounded(res)
-    # announced again, its start moved by at least the stall (2 s; one-sided: a loaded
-    # machine may stall the controller again, each further gap re-times it once more)
+    # announced again, its start moved by at least the stall (2 s) in all (one-sided: a
+    # loaded machine may stall the controller again, each further gap re-times it once
+    # more; a probe starved in the stall splits it: the odometry the controller takes on
+    # resuming has gaps of its own)
     starts = res['active']
-    assert len(starts) >= 2 and max(b - a for a, b in zip(starts, starts[1:])) >= 1.5 * NS, starts
+    assert len(starts) >= 2 and starts[-1] - starts[0] >= 1.5 * NS, starts
     assert all(b > a for a, b in zip(starts, starts[1:])), starts
     # one line per re-timing; the latched announcement keeps the last, so a re-timing close
     # behind another may not be heard

@@ -354,8 +354,8 @@ def test_diagnostics_change_level_when_the_odometry_goes_stale(ros_domain: int) 
     # the ladder's order: no row before the first stale one says stale; from it on,
     # ERROR 'odom stale' until the robot is back
     assert not any(_stale(s) for s in ctl_track + after_stop[:first])
-    assert all(_level(s) == ERROR and _stale(s) for s in ctl_stale), [
-        s.message for s in ctl_stale]
+    assert all(_level(s) == ERROR and _stale(s) and s.message.startswith('odometry stale')
+               for s in ctl_stale), [s.message for s in ctl_stale]   # the status, the age
     assert any(s.message.startswith('tracking') for s in ctl_back), [
         s.message for s in ctl_back]
     keys = {kv.key for kv in ctl_track[-1].values}
