@@ -198,18 +198,23 @@ def test_best_effort_odometry_needs_the_documented_override(ros_domain: int, tmp
 @pytest.mark.parametrize('at_end', ['hold', 'stop'])
 def test_at_end_stop_goes_silent_once_held_at_the_end(ros_domain: int, at_end: str) -> None:
     from smc_tracker.core.references import Circle
-    end = Circle().sample(0.5)        # a 0.5 s trajectory; the robot stands at its end
+    duration = 1.5   # [s] of trajectory; the robot stands at its end
+    end = Circle().sample(duration)
     repeats = 2
     procs = [start_node(CONTROLLER, CONFIG, ros_domain,
                         extra_params={'at_end': at_end, 'stop_repeats': repeats,
                                       'odom_timeout': 0.0}),
              start_node(REFERENCE, CONFIG, ros_domain,
-                        extra_params={'trajectory': 'circle', 'duration': 0.5})]
+                        extra_params={'trajectory': 'circle', 'duration': duration})]
     try:
         with TestGraph(ros_domain) as g:
             states = _timed(g, 'controller_state', Float64MultiArray)
             cmds = _timed(g, 'wheel_torques', Float64MultiArray)
             assert wait_for_controller(g, HANG)
+            # the controller is silent until it tracks: its command writer matched from the
+            # reader's side before the odometry starts (the stops come `duration` later)
+            assert wait_for(lambda: g.subscriptions['wheel_torques'].get_publisher_count() > 0,
+                            HANG, g.spin_once)
             odom = _FakeOdometry(g, ReliabilityPolicy.RELIABLE, (end.x, end.y, end.theta,
                                                                  0.0, 0.0))
             odom.start()
