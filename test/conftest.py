@@ -103,28 +103,3 @@ def _realtime(item: pytest.Item) -> bool:
     """Say whether ``item`` is a ``ros`` test whose checks depend on the CPU's latency."""
     return (item.get_closest_marker('ros') is not None
             and item.get_closest_marker('load_tolerant') is None)
-
-
-# ---- the real-time group at a raised priority: its graphs must keep their rate ----
-_RAISE = hasattr(os, 'setpriority') and os.geteuid() == 0   # raising needs root
-_REALTIME_NICE = -10
-
-
-@pytest.fixture(autouse=True)
-def _realtime_tests_keep_their_rate(request: pytest.FixtureRequest) -> Iterator[None]:
-    """
-    Run a test of the ``ros`` group (not ``load_tolerant``) at nice -10, as root.
-
-    Its graph runs on the wall clock at 100 Hz, as a robot's control loop would
-    with a raised priority; the nodes it starts inherit the value. Every other
-    test, and any other process, keeps its own. Without root nothing changes.
-    """
-    if not (_RAISE and _realtime(request.node)):
-        yield
-        return
-    before = os.getpriority(os.PRIO_PROCESS, 0)
-    os.setpriority(os.PRIO_PROCESS, 0, _REALTIME_NICE)
-    try:
-        yield
-    finally:
-        os.setpriority(os.PRIO_PROCESS, 0, before)
