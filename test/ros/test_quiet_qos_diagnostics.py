@@ -383,3 +383,48 @@ def test_an_invalid_qos_override_stops_the_node_with_a_message(ros_domain: int,
     assert proc.returncode == 2, out[-2000:]
     assert 'invalid parameters' in out and 'depth must be >= 1' in out and topic in out
     assert 'Traceback' not in out
+
+
+@pytest.mark.load_tolerant   # in-process: injected stamps and clock, no DDS
+def test_a_robot_not_following_its_cmd_vel_is_a_warn_on_diagnostics() -> None:
+    """ControllerHealth over a real ControllerLoop whose robot is blocked, then freed."""
+    from types import SimpleNamespace
+
+    from smc_tracker.core.references import Circle
+    from smc_tracker.core.trajectory import from_reference
+    from smc_tracker.params import controller_params_from, defaults
+    from smc_tracker.ros.controller_health import ControllerHealth
+    from smc_tracker.ros.controller_loop import ControllerLoop, LoopConfig
+    ns, period = 1_000_000_000, 10_000_000   # [ns] odometry every 10 ms
+    loop = ControllerLoop(controller_params_from(defaults('smc_controller')).with_(dt=0.01),
+                          LoopConfig(dt=0.01, cmd_vel_mode=True))
+    loop.on_trajectory(0, 'odom', from_reference(Circle(duration=60.0), 60.0, 0.05))
+    health = ControllerHealth()
+    node = SimpleNamespace(
+        loop=loop, gate=SimpleNamespace(tracking_since_stop=True, sent=0),
+        progress=SimpleNamespace(failed=False), goal=SimpleNamespace(reached=False),
+        feedback=None, get_fully_qualified_name=lambda: '/smc_controller',
+        get_namespace=lambda: '/')
+    s = [2.0, 0.0, math.pi / 2, 0.0, 0.0]   # on the circle's start, then blocked: v = w = 0
+
+    def levels(k0: int, n: int, blocked: bool) -> list[tuple[int, str]]:
+        out = []
+        for k in range(k0, k0 + n):
+            now = 1_700_000_000 * ns + k * period
+            loop.on_odometry(now, tuple(s), 'odom', now / ns, now)
+            step = loop.tick(now, now / ns)
+            if not blocked:   # the ideal robot does what it is told over one period
+                th = s[2]
+                s[:] = [s[0] + step.v * 0.01 * math.cos(th), s[1] + step.v * 0.01 * math.sin(th),
+                        th + step.w * 0.01, step.v, step.w]
+            assert step.cmd is not None
+            health.note(step.cmd, now / ns)
+            st = health.status(node, now / ns)
+            out.append((_level(st), st.message))
+        return out
+    tracking = levels(0, 100, blocked=False)
+    blocked = levels(100, 200, blocked=True)
+    assert not any('not following' in m for _, m in tracking), tracking[-1]
+    warned = [(lv, m) for lv, m in blocked if 'robot not following' in m]
+    assert warned and all(lv == WARN for lv, _ in warned), blocked[-1]
+    assert blocked[-1] == warned[-1]   # once reported, it stays until the robot follows again
