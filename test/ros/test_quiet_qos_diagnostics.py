@@ -387,7 +387,7 @@ def test_an_invalid_qos_override_stops_the_node_with_a_message(ros_domain: int,
 
 @pytest.mark.load_tolerant   # in-process: injected stamps and clock, no DDS
 def test_a_robot_not_following_its_cmd_vel_is_a_warn_on_diagnostics() -> None:
-    """ControllerHealth over a real ControllerLoop whose robot is blocked, then freed."""
+    """The health of a real ControllerLoop whose robot is blocked, then freed."""
     from types import SimpleNamespace
 
     from smc_tracker.core.references import Circle
