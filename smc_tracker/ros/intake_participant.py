@@ -22,7 +22,6 @@ handlers (the incompatible-QoS warning); its messages are taken by
 
 from __future__ import annotations
 
-import os
 import queue
 import threading
 from typing import Any, Callable, Sequence
@@ -43,49 +42,6 @@ __all__ = ['Intake', 'acquire']
 _LOCK = threading.Lock()
 _INTAKE: Intake | None = None
 _SPIN = 0.1   # [s] wall: the event thread's wait (the latency of a shutdown)
-_REALTIME = tuple(getattr(os, name) for name in ('SCHED_FIFO', 'SCHED_RR') if hasattr(os, name))
-
-
-def realtime() -> bool:
-    """Say whether the calling thread runs under a real-time policy (FIFO or round-robin)."""
-    return bool(_REALTIME) and os.sched_getscheduler(0) in _REALTIME
-
-
-def _participant(name: str, namespace: str, domain_id: int) -> tuple[Context, Node]:
-    """
-    Start a context on ``domain_id`` and its node ``namespace``/``name``: the participant.
-
-    The participant's receive threads (which reassemble a large message)
-    inherit the scheduling policy of the thread that makes the node. Made from a
-    real-time thread (``SCHED_FIFO``: the launcher's ``--rt-priority``), it is
-    made on a thread of normal scheduling, so that the control thread preempts
-    the reassembly instead of sharing the cores with it. Only these threads
-    (C++, no interpreter lock) leave the policy: a Python thread under normal
-    scheduling could hold the lock the real-time control thread waits for.
-    """
-    def make() -> tuple[Context, Node]:
-        context = Context()
-        rclpy.init(args=[], context=context, domain_id=domain_id,
-                   signal_handler_options=SignalHandlerOptions.NO)
-        return context, Node(name, namespace=namespace, context=context,
-                             start_parameter_services=False, enable_rosout=False)
-    if not realtime():
-        return make()
-    out: list[tuple[Context, Node]] = []
-    err: list[BaseException] = []
-
-    def run() -> None:
-        try:
-            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
-            out.append(make())
-        except BaseException as exc:  # noqa: BLE001 (raised again on the caller's thread)
-            err.append(exc)
-    t = threading.Thread(target=run, name='intake_start')
-    t.start()
-    t.join()
-    if err:
-        raise err[0]
-    return out[0]
 
 
 class Intake:
@@ -94,7 +50,11 @@ class Intake:
     def __init__(self, name: str, namespace: str, domain_id: int) -> None:
         """Start the context on ``domain_id`` and the node ``namespace``/``name``."""
         self.users = 0
-        self.context, self.node = _participant(name, namespace, domain_id)
+        self.context = Context()
+        rclpy.init(args=[], context=self.context, domain_id=domain_id,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        self.node = Node(name, namespace=namespace, context=self.context,
+                         start_parameter_services=False, enable_rosout=False)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.stopping = threading.Event()
@@ -186,8 +146,7 @@ def acquire(owner: Node) -> Intake:
     global _INTAKE
     with _LOCK:
         if _INTAKE is None or not _INTAKE.context.ok():
-            name, ns = f'{owner.get_name()}_intake', owner.get_namespace()
-            domain = owner.context.get_domain_id()
-            _INTAKE = Intake(name, ns, domain)
+            _INTAKE = Intake(f'{owner.get_name()}_intake', owner.get_namespace(),
+                             owner.context.get_domain_id())
         _INTAKE.users += 1
         return _INTAKE

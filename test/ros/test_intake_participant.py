@@ -2,10 +2,7 @@
 
 from __future__ import annotations
 
-import os
-import threading
 import time
-from typing import Any, Callable
 
 import pytest
 import rclpy
@@ -108,60 +105,3 @@ def test_two_controllers_share_one_intake_and_it_can_be_switched_off(ros_domain:
         c.destroy_node()
         rclpy.shutdown(context=ctx)
     assert not host.context.ok()
-
-
-def _policy(tid: int) -> int:
-    return os.sched_getscheduler(tid)
-
-
-def _in_fifo_thread(work: Callable[[], Any]) -> tuple[Any, int, set[int]]:
-    """Run ``work`` on a SCHED_FIFO thread: its result, that thread's policy after, new threads."""
-    out: list[Any] = []
-    err: list[BaseException] = []
-
-    def run() -> None:
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
-        except PermissionError as exc:
-            err.append(exc)
-            return
-        before = {int(t) for t in os.listdir('/proc/self/task')}
-        try:
-            out.append(work())
-            out.append(_policy(0))
-            out.append({int(t) for t in os.listdir('/proc/self/task')} - before)
-        except BaseException as exc:  # noqa: BLE001 (raised again below)
-            err.append(exc)
-    t = threading.Thread(target=run)
-    t.start()
-    t.join()
-    if err and isinstance(err[0], PermissionError):
-        pytest.skip(f'SCHED_FIFO refused here: {err[0]}')
-    if err:
-        raise err[0]
-    return out[0], out[1], out[2]
-
-
-@pytest.mark.skipif(not hasattr(os, 'SCHED_FIFO'), reason='no SCHED_FIFO on this system')
-def test_under_fifo_the_intake_threads_keep_normal_scheduling(ros_domain: int) -> None:
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=ros_domain)
-    owner = rclpy.create_node('intake_owner', context=ctx, enable_rosout=False)
-    try:
-        # the intake participant made from a real-time thread: its receive threads under
-        # normal scheduling; its event thread (Python: it takes the interpreter lock) and the
-        # caller real-time
-        host, caller, new = _in_fifo_thread(lambda: intake_participant.acquire(owner))
-        try:
-            assert caller == os.SCHED_FIFO
-            live = {t for t in new if os.path.exists(f'/proc/self/task/{t}')}
-            events = host.thread.native_id
-            assert events in live and len(live) >= 2, live
-            policies = {t: _policy(t) for t in live - {events}}
-            assert all(p == os.SCHED_OTHER for p in policies.values()), policies
-            assert _policy(events) == os.SCHED_FIFO
-        finally:
-            host.release()
-    finally:
-        owner.destroy_node()
-        rclpy.shutdown(context=ctx)
