@@ -93,8 +93,9 @@ def _sdot_errors(traj: Any, prm: ControllerParams, dt: float,
     the accelerations are so large that the O(dt) term swamps the comparison), a
     sign change of s1 or s2 within the step, and 2 pi wraps of theta_ca.
     """
+    # six runs: on the float backend (the numbers of the numpy batch, half its CPU)
     res = simulate(traj, [RunSpec(prm, initial_pose=p, disturbance=NO_DIST) for p in FD_POSES],
-                   duration, dt=dt)
+                   duration, dt=dt, backend='scalar')
     s1, s2 = res.signals['s1'], res.signals['s2']
     d1, _ = reaching_law(NUMPY, s1, prm.k1, prm.l1, prm)
     d2, _ = reaching_law(NUMPY, s2, prm.k2, prm.l2, prm)

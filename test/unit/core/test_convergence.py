@@ -2,7 +2,9 @@
 Closed-loop properties of section 4 and the random-start study.
 
 The study itself is ``docs/scripts/convergence.py`` (``python docs/scripts/convergence.py``
-writes ``docs/convergence.md``); these tests run small samples of it.
+writes ``docs/convergence.md``); these tests run small samples of it. A single run goes
+on the float backend (the numbers of a numpy batch of one, about 10x faster:
+``test_simulate_backend.py``); many runs in one numpy batch.
 """
 
 from __future__ import annotations
@@ -38,7 +40,8 @@ def _pos_err(res: SimResult) -> np.ndarray:
 def test_condition1_proposed_reaches_the_pose(dist: str) -> None:
     """From the origin the proposed law reaches [5, 3, pi/4]: < 1 cm, < 0.02 rad by 10 s."""
     d = NO_DIST if dist == 'none' else DisturbanceParams(seed=0)
-    res = simulate(condition1(), [RunSpec(ControllerParams(law='proposed'), disturbance=d)], 10.0)
+    res = simulate(condition1(), [RunSpec(ControllerParams(law='proposed'), disturbance=d)], 10.0,
+                   backend='scalar')
     assert np.isnan(res.diverged_at[0])
     pe = _pos_err(res)[0]
     he = np.abs(res.signals['the'][0])
@@ -52,7 +55,7 @@ def test_condition1_proposed_reaches_the_pose(dist: str) -> None:
 def test_atan_surface_cannot_converge_ye_at_rest() -> None:
     """Surface (12) th_e + atan(v_r y_e): with v_r = 0 it loses y_e (x_e, th_e converge)."""
     res = simulate(condition1(), [RunSpec(ControllerParams(controller='smc-atan'),
-                                          disturbance=NO_DIST)], 10.0)
+                                          disturbance=NO_DIST)], 10.0, backend='scalar')
     assert np.isnan(res.diverged_at[0])
     late = res.t[:-1] >= 5.0
     ye = res.signals['ye'][0][late]
@@ -62,7 +65,8 @@ def test_atan_surface_cannot_converge_ye_at_rest() -> None:
     assert np.abs(res.signals['xe'][0][late][-1]) < 0.01
     assert np.abs(res.signals['the'][0][late][-1]) < 0.02
     # while the proposed approach-angle law converges y_e from the same start
-    res = simulate(condition1(), [RunSpec(ControllerParams(), disturbance=NO_DIST)], 10.0)
+    res = simulate(condition1(), [RunSpec(ControllerParams(), disturbance=NO_DIST)], 10.0,
+                   backend='scalar')
     assert abs(res.signals['ye'][0][-1]) < 0.01
 
 

@@ -224,7 +224,7 @@ def test_compute_metrics_divergence() -> None:
 def _c2(law: str, dt: float) -> dict:
     p = ControllerParams(law=law, limits=LimitParams.off(), dt=dt)
     run = simulate(condition2(), [RunSpec(p, disturbance=DisturbanceParams(enabled=False))],
-                   17.0, dt).run(0)
+                   17.0, dt, backend='scalar').run(0)
     return metrics_of_run(run, p)
 
 
@@ -280,7 +280,7 @@ def test_proposed_law_chattering_is_its_switching_amplitude(dt: float) -> None:
     """
     p = ControllerParams(law='proposed', limits=LimitParams.off(), dt=dt)
     run = simulate(condition2(), [RunSpec(p, disturbance=DisturbanceParams(enabled=False))],
-                   17.0, dt).run(0)
+                   17.0, dt, backend='scalar').run(0)
     t = run.t[:-1]
     s1, u1, r1 = run.signal('s1'), run.signal('u1'), run.signal('r1')
     mask = (t > 4.0) & (t < 7.0)              # inside the second segment, on the surface

@@ -162,7 +162,7 @@ def test_hold_does_not_chatter() -> None:
     """Held without disturbance: velocities die out and the torque does not switch sign."""
     spec = RunSpec(ControllerParams(), initial_pose=(0.2, 0.05, 0.3),
                    disturbance=DisturbanceParams(enabled=False))
-    res = simulate(condition1((0.0, 0.0, 0.0), 10.0), [spec], 5.0)
+    res = simulate(condition1((0.0, 0.0, 0.0), 10.0), [spec], 5.0, backend='scalar')
     mode = res.signals['mode'][0]
     held = np.nonzero(mode == MODE_HELD)[0]
     assert held.size > 1000 and held[0] < 3500
@@ -217,7 +217,7 @@ def test_parking_reference_tracked_backwards_at_100hz() -> None:
     """The same manoeuvre at a 100 Hz control period (a robot's rate) stays on track."""
     traj = parking()
     spec = RunSpec(ControllerParams(dt=0.01), disturbance=DisturbanceParams(seed=3))
-    res = simulate(traj, [spec], traj.duration + 1.0, 0.01)
+    res = simulate(traj, [spec], traj.duration + 1.0, 0.01, backend='scalar')
     err = np.hypot(res.state[0, :, 0] - res.ref[:, 1], res.state[0, :, 1] - res.ref[:, 2])
     assert np.sqrt(np.mean(err ** 2)) < 0.01
     assert (res.signals['direction'][0] < 0).any()

@@ -2,8 +2,14 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
-from smc_tracker.core.references import condition2
+
+from smc_tracker.core.controllers import ControllerParams
+from smc_tracker.core.disturbance import DisturbanceParams
+from smc_tracker.core.limits import LimitParams
+from smc_tracker.core.references import Circle, condition1, condition2, parking
+from smc_tracker.core.rest import MODE_HELD, MODE_PARK
 from smc_tracker.core.simulate import RunSpec, simulate
 
 
@@ -21,3 +27,44 @@ def test_numpy_and_scalar_backends_give_one_law() -> None:
     for i in range(len(runs)):
         b = simulate(condition2(), [runs[i]], 0.3, backend='scalar')
         assert a.state[i] == pytest.approx(b.state[0], abs=1e-12, rel=0.0)
+
+
+ND = DisturbanceParams(enabled=False)
+SIX = [(0.0, 0.0, 0.0), (-1.0, 1.0, 1.0), (1.0, -2.0, 2.5), (3.0, 3.0, -2.0), (4.0, 0.0, 1.0),
+       (2.5, 1.0, -0.3)]
+# the runs the closed-loop unit tests put on the float backend: the first steps of each, up
+# to the hold (held from 1.31 s) and the reversing (from 7.01 s)
+CASES = {
+    'proposed-gaussian': (condition1(), [RunSpec(disturbance=DisturbanceParams(seed=0))], 0.2),
+    'atan': (condition1(), [RunSpec(ControllerParams(controller='smc-atan'), disturbance=ND)],
+             0.2),
+    'power-limits-off': (condition2(), [RunSpec(ControllerParams(law='power',
+                                                                 limits=LimitParams.off()),
+                                                disturbance=ND)], 0.2),
+    'held-at-rest': (condition1((0.0, 0.0, 0.0), 10.0),
+                     [RunSpec(initial_pose=(0.2, 0.05, 0.3), disturbance=ND)], 1.4),
+    'reversing-100hz': (parking(), [RunSpec(ControllerParams(dt=0.01),
+                                            disturbance=DisturbanceParams(seed=3))], 7.2),
+    'six-paper-1e-4': (Circle(), [RunSpec(ControllerParams(controller='smc-paper', dt=1e-4,
+                                                           limits=LimitParams.off()),
+                                          initial_pose=p, disturbance=ND) for p in SIX], 0.02),
+}
+
+
+@pytest.mark.parametrize('case', sorted(CASES))
+def test_float_backend_gives_the_batch_numbers(case: str) -> None:
+    """Each case on both backends: every state and recorded signal equal (to 1e-12)."""
+    traj, runs, duration = CASES[case]
+    with np.errstate(all='ignore'):
+        a = simulate(traj, runs, duration, backend='numpy')
+        b = simulate(traj, runs, duration, backend='scalar')
+    assert a.state == pytest.approx(b.state, abs=1e-12, rel=0.0, nan_ok=True)
+    for name in a.signals:
+        assert np.array_equal(np.isnan(a.signals[name]), np.isnan(b.signals[name])), name
+        assert a.signals[name] == pytest.approx(b.signals[name], abs=1e-12, rel=0.0,
+                                                nan_ok=True), name
+    modes = set(np.unique(a.signals['mode']).astype(int))
+    if case == 'held-at-rest':      # the parking and hold laws ran, not only tracking
+        assert modes >= {MODE_PARK, MODE_HELD}, modes
+    if case == 'reversing-100hz':   # the mirrored frame ran
+        assert (a.signals['direction'] < 0).any()
