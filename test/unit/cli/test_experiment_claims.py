@@ -11,7 +11,7 @@ import pytest
 from smc_tracker.cli.main import main
 from smc_tracker.core.limits import LimitParams
 from smc_tracker.core.references import condition2
-from smc_tracker.experiment import measure as ex
+from smc_tracker.experiment import measure as ex, offline
 
 pytestmark = pytest.mark.slow  # every test here takes more than a few seconds
 
@@ -52,8 +52,12 @@ def _claims_rows(text: str) -> list[str]:
     return [ln for ln in part.splitlines() if re.match(r'\| \d \|', ln)]
 
 
-def test_report_verdicts_agree_with_their_numbers(tmp_path: Path) -> None:
+def test_report_verdicts_agree_with_their_numbers(tmp_path: Path,
+                                                monkeypatch: pytest.MonkeyPatch) -> None:
     out = tmp_path / 'exp'
+    # the verdicts come from the runs' numbers alone: the figures (two thirds of the CPU
+    # of this run) are left out; test_cli_offline.py checks that the command draws them
+    monkeypatch.setattr(offline, 'offline_figures', lambda _out, _results: [])
     # a short run at 5 ms: the rule that a verdict follows from its numbers holds at any size
     assert main(['experiment', '--out', str(out), '--seeds', '2', '--dt', '0.005',
                  '--test-duration', '4.0']) == 0
