@@ -51,7 +51,8 @@ from smc_tracker.core.model import posture_error_cs, RobotParams
 from smc_tracker.core.ops import all_true, any_true, NUMPY, SCALAR, wrap_angle
 from smc_tracker.core.ranges import in_range, PARAM_RANGES, range_text
 from smc_tracker.core.rest import (hold_law, MODE_ALIGN, MODE_HELD, MODE_TRACK, park_angles,
-                                   park_law, rest_enabled, select_mode, travel_direction)
+                                   park_law, reference_at_rest, rest_enabled, select_mode,
+                                   travel_direction)
 from smc_tracker.errors import BadConfigError
 
 __all__ = [
@@ -299,10 +300,11 @@ def _surfaces_approach(ops: Any, e: tuple[Any, ...], robot: tuple[Any, ...], ref
     a21 = ops.div(yp, rho2)
     # arrival: theta_a := theta_r (13) -> theta_ca = theta_e, row 2 becomes (0, -1)
     arrived = rho2 <= r_arr * r_arr  # r_arr = 0 (smc-paper): exactly on the point, (13)
-    tca = ops.where(arrived, the, tca)
-    tca_d = ops.where(arrived, the_d, tca_d)
-    c2 = ops.where(arrived, alr + prm.lambda2 * the_d, c2)
-    a21 = ops.where(arrived, 0.0, a21)
+    if any_true(ops, arrived):
+        tca = ops.where(arrived, the, tca)
+        tca_d = ops.where(arrived, the_d, tca_d)
+        c2 = ops.where(arrived, alr + prm.lambda2 * the_d, c2)
+        a21 = ops.where(arrived, 0.0, a21)
     s1 = xe_d + prm.lambda1 * xe
     s2 = tca_d + prm.lambda2 * tca
     c1 = xe_dd0 + prm.lambda1 * xe_d   # ye_d w + ar ce - vr se the_d + lambda1 xe_d
@@ -415,9 +417,11 @@ def control(robot: tuple[Any, ...], ref: Any, memory: Any, prm: Any,
     e = posture_error_cs(ops, xc, yc, thc, ref.x, ref.y, ref.theta)
     xe, ye, the = e[0], e[1], e[2]
     rest_on = rest_enabled(prm)
-    if any_true(ops, rest_on):
+    if any_true(ops, rest_on & reference_at_rest(ops, ref)):
         ang = park_angles(ops, robot, ref)
         mode, dirn = select_mode(ops, mem, e, ang, ref, prm)
+    elif any_true(ops, rest_on):   # select_mode's answer while no reference rests
+        mode, dirn = MODE_TRACK + 0 * mem.mode, travel_direction(ops, ref, mem.direction)
     else:
         mode, dirn = MODE_TRACK + 0 * mem.mode, 1 + 0 * mem.mode
     tracking = mode == MODE_TRACK

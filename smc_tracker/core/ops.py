@@ -114,7 +114,8 @@ class _Numpy:
     sign = staticmethod(np.sign)
     abs = staticmethod(np.abs)  # noqa: A003
     where = staticmethod(np.where)
-    clip = staticmethod(np.clip)
+    # the ufunc np.clip calls for float arrays, without its Python wrapper (same kernel)
+    clip = staticmethod(np._core.umath.clip)
     minimum = staticmethod(np.minimum)
     maximum = staticmethod(np.maximum)
     isfinite = staticmethod(np.isfinite)
@@ -143,15 +144,19 @@ def _floor(ops: Any, x: Num) -> Num:
     return np.floor(x)
 
 
+# a single value (a batch's parameter shared by every run): its truth is np.any's
+_ONE_VALUE = (bool, int, float, np.generic)
+
+
 def any_true(ops: Any, cond: Any) -> bool:
     """Whether ``cond`` holds anywhere (a float backend's bool, or any element of a batch)."""
-    if ops is SCALAR:
+    if ops is SCALAR or isinstance(cond, _ONE_VALUE):
         return bool(cond)
     return bool(cond.any()) if isinstance(cond, np.ndarray) else bool(np.any(cond))
 
 
 def all_true(ops: Any, cond: Any) -> bool:
     """Whether ``cond`` holds everywhere."""
-    if ops is SCALAR:
+    if ops is SCALAR or isinstance(cond, _ONE_VALUE):
         return bool(cond)
     return bool(cond.all()) if isinstance(cond, np.ndarray) else bool(np.all(cond))
