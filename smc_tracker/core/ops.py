@@ -99,6 +99,9 @@ class _Scalar:
         return float(x)
 
 
+_NP_CORE = getattr(np, '_core', None) or getattr(np, 'core', None)   # numpy 2.x, 1.x
+
+
 class _Numpy:
     """Elementwise math on float64 arrays; warnings on inf/nan are silenced."""
 
@@ -115,7 +118,7 @@ class _Numpy:
     abs = staticmethod(np.abs)  # noqa: A003
     where = staticmethod(np.where)
     # the ufunc np.clip calls for float arrays, without its Python wrapper (same kernel)
-    clip = staticmethod(np._core.umath.clip)
+    clip = staticmethod(getattr(getattr(_NP_CORE, 'umath', None), 'clip', np.clip))
     minimum = staticmethod(np.minimum)
     maximum = staticmethod(np.maximum)
     isfinite = staticmethod(np.isfinite)
