@@ -53,7 +53,7 @@ def _claims_rows(text: str) -> list[str]:
 
 
 def test_report_verdicts_agree_with_their_numbers(tmp_path: Path,
-                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+                                                  monkeypatch: pytest.MonkeyPatch) -> None:
     out = tmp_path / 'exp'
     # the verdicts come from the runs' numbers alone: the figures (two thirds of the CPU
     # of this run) are left out; test_cli_offline.py checks that the command draws them
