@@ -430,8 +430,15 @@ def control(robot: tuple[Any, ...], ref: Any, memory: Any, prm: Any,
         rob_w, ref_w, e_w = robot, ref, e
     else:
         rob_w, ref_w, e_w = _mirror(ops, robot, ref, e, dirn)
-    vdot_w, wdot_c, s1, s2, tca, r1, r2, det, d_d, sat0 = _track(ops, e_w, rob_w, ref_w,
-                                                                 mem.d, prm)
+    if prm.controller == 'smc' and not any_true(ops, tracking):
+        # no run tracks: every output of the tracking law is replaced below by the
+        # parking or hold law's; only its aim-point filter runs (_surfaces_approach's d_d)
+        d_d = (approach_options(prm)[0] * ops.abs(ref_w.v) - mem.d) / prm.lookahead_filter
+        vdot_w = wdot_c = s1 = s2 = tca = r1 = r2 = det = 0.0 * d_d
+        sat0 = 0
+    else:
+        vdot_w, wdot_c, s1, s2, tca, r1, r2, det, d_d, sat0 = _track(ops, e_w, rob_w, ref_w,
+                                                                     mem.d, prm)
     vdot_c = dirn * vdot_w
     if not all_true(ops, tracking):
         p_vd, p_wd, p_s1, p_s2, p_a = park_law(ops, robot, ang, dirn, prm)

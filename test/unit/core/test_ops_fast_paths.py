@@ -6,11 +6,12 @@ import math
 
 import numpy as np
 
-from smc_tracker.core.controllers import ControllerParams, Memory
+from smc_tracker.core.controllers import _mirror, _surfaces_approach, control, ControllerParams, \
+    Memory
 from smc_tracker.core.model import posture_error_cs
 from smc_tracker.core.ops import all_true, any_true, NUMPY
 from smc_tracker.core.references import Reference
-from smc_tracker.core.rest import MODE_PARK, MODE_TRACK, park_angles, select_mode, \
+from smc_tracker.core.rest import MODE_HELD, MODE_PARK, MODE_TRACK, park_angles, select_mode, \
     travel_direction
 
 
@@ -49,3 +50,23 @@ def test_select_mode_of_moving_references_is_tracking_in_their_direction() -> No
     assert np.array_equal(mode, MODE_TRACK + 0 * mem.mode)
     assert np.array_equal(dirn, travel_direction(NUMPY, ref, mem.direction))
     assert set(np.unique(dirn)) == {-1, 1}
+
+
+def test_with_no_run_tracking_the_aim_point_filter_is_the_tracking_law_s() -> None:
+    """Every run parked or held: control skips the tracking law; its d_dot is still (16)'s."""
+    rng = np.random.default_rng(5)
+    n = 48
+    ref = Reference(0.0, rng.uniform(-1, 1, n), rng.uniform(-1, 1, n), rng.uniform(-3, 3, n),
+                    np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n))
+    robot = (ref.x + rng.uniform(-0.3, 0.3, n), ref.y + rng.uniform(-0.3, 0.3, n),
+             rng.uniform(-3, 3, n), rng.uniform(-1, 1, n), rng.uniform(-1, 1, n))
+    mem = Memory(rng.uniform(0.0, 0.5, n), rng.choice([MODE_PARK, MODE_HELD], n),
+                 rng.choice([-1, 1], n))
+    prm = ControllerParams()
+    cmd = control(robot, ref, mem, prm, NUMPY)
+    assert not np.any(cmd.mode == MODE_TRACK) and set(np.unique(cmd.direction)) == {-1, 1}
+    e = posture_error_cs(NUMPY, robot[0], robot[1], robot[2], ref.x, ref.y, ref.theta)
+    _, ref_w, e_w = _mirror(NUMPY, robot, ref, e, cmd.direction)
+    want = _surfaces_approach(NUMPY, e_w, robot, ref_w, mem.d, prm)[7]
+    assert want.tobytes() == np.asarray(cmd.d_dot).tobytes()
+    assert np.all(cmd.r1 == 0.0) and np.all(cmd.det == 1.0)
