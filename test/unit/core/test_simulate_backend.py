@@ -53,16 +53,25 @@ CASES = {
 
 @pytest.mark.parametrize('case', sorted(CASES))
 def test_float_backend_gives_the_batch_numbers(case: str) -> None:
-    """Each case on both backends: every state and recorded signal equal (to 1e-12)."""
+    """
+    Each case on both backends: every state and recorded signal equal (to 1e-12).
+
+    Up to a divergence, if a run diverges (the float backend stops there, the batch
+    goes on): the two backends of one law, whatever the law does.
+    """
     traj, runs, duration = CASES[case]
     with np.errstate(all='ignore'):
         a = simulate(traj, runs, duration, backend='numpy')
         b = simulate(traj, runs, duration, backend='scalar')
-    assert a.state == pytest.approx(b.state, abs=1e-12, rel=0.0, nan_ok=True)
-    for name in a.signals:
-        assert np.array_equal(np.isnan(a.signals[name]), np.isnan(b.signals[name])), name
-        assert a.signals[name] == pytest.approx(b.signals[name], abs=1e-12, rel=0.0,
-                                                nan_ok=True), name
+    assert a.diverged_at == pytest.approx(b.diverged_at, abs=1e-12, nan_ok=True)
+    dt = runs[0].params.dt
+    for i in range(len(runs)):
+        k = len(a.t) - 1 if np.isnan(a.diverged_at[i]) else round(a.diverged_at[i] / dt)
+        assert a.state[i, :k + 1] == pytest.approx(b.state[i, :k + 1], abs=1e-12, rel=0.0)
+        for name in a.signals:
+            x, y = a.signals[name][i, :k], b.signals[name][i, :k]
+            assert np.array_equal(np.isnan(x), np.isnan(y)), name
+            assert x == pytest.approx(y, abs=1e-12, rel=0.0, nan_ok=True), name
     modes = set(np.unique(a.signals['mode']).astype(int))
     if case == 'held-at-rest':      # the parking and hold laws ran, not only tracking
         assert modes >= {MODE_PARK, MODE_HELD}, modes
