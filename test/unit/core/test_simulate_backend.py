@@ -9,7 +9,7 @@ from smc_tracker.core.controllers import ControllerParams
 from smc_tracker.core.disturbance import DisturbanceParams
 from smc_tracker.core.limits import LimitParams
 from smc_tracker.core.references import Circle, condition1, condition2, parking
-from smc_tracker.core.rest import MODE_HELD, MODE_PARK
+from smc_tracker.core.rest import MODE_ALIGN, MODE_HELD, MODE_PARK
 from smc_tracker.core.simulate import RunSpec, simulate
 
 
@@ -33,7 +33,7 @@ ND = DisturbanceParams(enabled=False)
 SIX = [(0.0, 0.0, 0.0), (-1.0, 1.0, 1.0), (1.0, -2.0, 2.5), (3.0, 3.0, -2.0), (4.0, 0.0, 1.0),
        (2.5, 1.0, -0.3)]
 # the runs the closed-loop unit tests put on the float backend: the first steps of each, up
-# to the hold (held from 1.31 s) and the reversing (from 7.01 s)
+# to the hold (aligned from 0.478 s, held from 0.515 s) and the reversing (from 7.01 s)
 CASES = {
     'proposed-gaussian': (condition1(), [RunSpec(disturbance=DisturbanceParams(seed=0))], 0.2),
     'atan': (condition1(), [RunSpec(ControllerParams(controller='smc-atan'), disturbance=ND)],
@@ -42,7 +42,7 @@ CASES = {
                                                                  limits=LimitParams.off()),
                                                 disturbance=ND)], 0.2),
     'held-at-rest': (condition1((0.0, 0.0, 0.0), 10.0),
-                     [RunSpec(initial_pose=(0.2, 0.05, 0.3), disturbance=ND)], 1.4),
+                     [RunSpec(initial_pose=(0.02, 0.0, 0.05), disturbance=ND)], 0.6),
     'reversing-100hz': (parking(), [RunSpec(ControllerParams(dt=0.01),
                                             disturbance=DisturbanceParams(seed=3))], 7.2),
     'six-paper-1e-4': (Circle(), [RunSpec(ControllerParams(controller='smc-paper', dt=1e-4,
@@ -74,6 +74,6 @@ def test_float_backend_gives_the_batch_numbers(case: str) -> None:
             assert x == pytest.approx(y, abs=1e-12, rel=0.0, nan_ok=True), name
     modes = set(np.unique(a.signals['mode']).astype(int))
     if case == 'held-at-rest':      # the parking and hold laws ran, not only tracking
-        assert modes >= {MODE_PARK, MODE_HELD}, modes
+        assert modes >= {MODE_PARK, MODE_ALIGN, MODE_HELD}, modes
     if case == 'reversing-100hz':   # the mirrored frame ran
         assert (a.signals['direction'] < 0).any()
