@@ -223,13 +223,14 @@ def _grid(ref0: Reference) -> list[tuple[float, float, float]]:
     return out
 
 
-def _grid_runs(traj: Any, prm: ControllerParams, dt: float, duration: float) -> Any:
+def _grid_runs(traj: Any, prm: ControllerParams, dt: float, duration: float,
+               signals: tuple[str, ...]) -> Any:
     poses = _grid(traj.sample(0.0))
     assert len(poses) >= 100
     e0 = [(0.0, 0.0, 0.0), (0.0, 2.0, math.pi), (0.0, -2.0, 0.0)]
     assert all(any(np.allclose(_err(traj, p), e) for p in poses) for e in e0)
     res = simulate(traj, [RunSpec(prm, initial_pose=p, disturbance=NO_DIST) for p in poses],
-                   duration, dt=dt)
+                   duration, dt=dt, signals=signals)   # the signals the test reads
     return poses, res
 
 
@@ -251,7 +252,7 @@ def test_lyapunov_vdot_negative_along_runs(traj_name: str, law: str) -> None:
     # the tracking law alone: rest_radius = 0 keeps the parking law of a resting
     # reference out (it has its own Lyapunov test in test_rest.py)
     prm = ControllerParams(law=law, limits=OFF, dt=dt, rest_radius=0.0)
-    poses, res = _grid_runs(traj, prm, dt, 1.0)
+    poses, res = _grid_runs(traj, prm, dt, 1.0, ('d_dot',))
     h = 1e-6  # [s]
     checked = floored = 0
     worst = -math.inf
@@ -311,7 +312,7 @@ def test_lyapunov_discrete_decrease_with_default_limits(traj_name: str, law: str
     traj = condition1() if traj_name == 'condition1' else Circle()
     dt = 1e-3
     prm = ControllerParams(law=law, dt=dt, rest_radius=0.0)  # the tracking law alone
-    poses, res = _grid_runs(traj, prm, dt, 3.0)
+    poses, res = _grid_runs(traj, prm, dt, 3.0, ('s1', 's2', 'saturation', 'theta_ca'))
     s1, s2 = res.signals['s1'], res.signals['s2']
     v = 0.5 * (s1 * s1 + s2 * s2)
     _, r1 = reaching_law(NUMPY, s1, prm.k1, prm.l1, prm)

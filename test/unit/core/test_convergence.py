@@ -70,12 +70,15 @@ def test_atan_surface_cannot_converge_ye_at_rest() -> None:
     assert abs(res.signals['ye'][0][-1]) < 0.01
 
 
+C2_SIGNALS = ('vdot', 'wdot', 'tau_r', 'tau_l', 's1', 's2', 'xe', 'ye')
+
+
 @lru_cache(maxsize=None)
 def _condition2_runs() -> SimResult:
-    """Every law x 20 disturbance seeds on Condition 2, one batched call."""
+    """Every law x 20 disturbance seeds on Condition 2, one batched call (the signals read)."""
     runs = [RunSpec(ControllerParams(law=law), disturbance=DisturbanceParams(seed=s))
             for law in LAWS for s in range(N_SEEDS)]
-    return simulate(condition2(), runs, C2_END)
+    return simulate(condition2(), runs, C2_END, signals=C2_SIGNALS)
 
 
 def test_condition2_finite_for_every_law_and_seed() -> None:
@@ -83,7 +86,7 @@ def test_condition2_finite_for_every_law_and_seed() -> None:
     for i, spec in enumerate(res.runs):
         assert np.isnan(res.diverged_at[i]), (spec.params.law, spec.disturbance.seed)
         assert np.all(np.isfinite(res.state[i]))
-        for name in ('vdot', 'wdot', 'tau_r', 'tau_l', 's1', 's2'):
+        for name in C2_SIGNALS[:6]:
             assert np.all(np.isfinite(res.signals[name][i])), (name, spec.params.law)
 
 

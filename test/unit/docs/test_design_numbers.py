@@ -20,7 +20,7 @@ from typing import Any
 import pytest
 
 # every test here takes more than a few seconds; both read the one computation of
-# _numbers() (about 40 s of CPU): one xdist group keeps them in one worker (--dist
+# _numbers() (about 36 s of CPU): one xdist group keeps them in one worker (--dist
 # loadgroup), where the cache serves the second
 pytestmark = [pytest.mark.slow, pytest.mark.xdist_group('design_numbers')]
 
