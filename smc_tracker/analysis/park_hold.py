@@ -122,11 +122,12 @@ def _wrap(a: np.ndarray) -> np.ndarray:
 
 def hold_check(name: str, dt: float, distributions: Sequence[str], seeds: Sequence[int],
                params: ControllerParams | None = None,
-               plant: RobotParams | None = None) -> HoldResult:
+               plant: RobotParams | None = None, backend: str = 'numpy') -> HoldResult:
     """
     Run ``name`` for every distribution and seed (one batch); measure the hold (module text).
 
-    ``plant``: the simulated robot when it differs from the controller's model.
+    ``plant``: the simulated robot when it differs from the controller's model;
+    ``backend``: :func:`~smc_tracker.core.simulate.simulate`'s (the same values).
     """
     traj = track(name)
     prm = (params or ControllerParams()).with_(dt=dt)
@@ -137,7 +138,8 @@ def hold_check(name: str, dt: float, distributions: Sequence[str], seeds: Sequen
             for d, s in pairs]
     t_end = traj.duration
     with np.errstate(divide='ignore', invalid='ignore'):
-        res = simulate(traj, runs, t_end + HOLD_FROM + HOLD_FOR + dt, signals=('mode',))
+        res = simulate(traj, runs, t_end + HOLD_FROM + HOLD_FOR + dt, signals=('mode',),
+                       backend=backend)
     fin = traj.sample(t_end + 1e3)
     st, t = res.state, res.t
     pos = np.hypot(st[:, :, 0] - fin.x, st[:, :, 1] - fin.y)

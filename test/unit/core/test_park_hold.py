@@ -78,11 +78,14 @@ def _assert_all_pass(res: HoldResult) -> None:
                      f'(distribution, seed, pos max, head max, swing max): {bad[:5]}')
 
 
-@pytest.mark.parametrize('dt, seeds', [(0.001, range(3)), (0.01, range(10))])
-def test_bay_hold_sample_of_seeds(dt: float, seeds: range) -> None:
-    _assert_all_pass(hold_check('bay', dt, DISTRIBUTIONS, seeds))
+# a few runs: the float backend, many: the numpy batch (the same values, test_simulate_backend;
+# less CPU each way)
+@pytest.mark.parametrize('dt, seeds, backend', [(0.001, range(3), 'scalar'),
+                                                (0.01, range(10), 'numpy')])
+def test_bay_hold_sample_of_seeds(dt: float, seeds: range, backend: str) -> None:
+    _assert_all_pass(hold_check('bay', dt, DISTRIBUTIONS, seeds, backend=backend))
 
 
 @pytest.mark.parametrize('name', [t for t in TRACKS if t != 'bay'])
 def test_hold_sample_of_seeds_on_every_track(name: str) -> None:
-    _assert_all_pass(hold_check(name, 0.01, DISTRIBUTIONS, range(2)))
+    _assert_all_pass(hold_check(name, 0.01, DISTRIBUTIONS, range(2), backend='scalar'))
