@@ -88,26 +88,35 @@ def _window_rows(s: Series, r: float, b: float, delay: float, window: float,
     v, w = s.v[:len(t)], s.w[:len(t)]
     phi = np.stack([(v + b * w) / r, (v - b * w) / r], axis=1)     # [rad/s]
     m = max(2, int(round(window / per)))
-    rows, ys, centres = [], [], []
-    for i in range(0, len(t) - m, m):
-        j = i + m
-        t0, t1 = t[i] - delay, t[j] - delay
-        if t0 < knots[0] or t1 > knots[-1]:
-            continue
-        seg = phi[i:j + 1]
-        if np.min(np.abs(seg)) < min_speed:
-            continue   # a wheel near rest: Coulomb friction sticks, the model does not hold
-        tt = t[i:j + 1]
-        integ = np.trapezoid(seg, tt, axis=0)                       # [rad]
-        sgn = np.trapezoid(np.sign(seg), tt, axis=0)                # [s]
-        itau = np.array([np.interp(t1, knots, cum[:, k]) - np.interp(t0, knots, cum[:, k])
-                         for k in range(2)])                        # [N m s]
-        dv, dw = v[j] - v[i], w[j] - w[i]
-        for k, side in ((0, 1.0), (1, -1.0)):
-            rows.append((0.5 * r * dv, side * 0.5 * r / b * dw, integ[k], sgn[k]))
-            ys.append(itau[k])
-        centres.append(0.5 * (t[i] + t[j]))
-    return np.array(rows).reshape(-1, 4), np.array(ys), np.array(centres)
+    i = np.arange(0, len(t) - m, m)          # the windows [t_i, t_j], j = i + m
+    j = i + m
+    if len(i) == 0:
+        return np.zeros((0, 4)), np.zeros(0), np.zeros(0)
+    t0, t1 = t[i] - delay, t[j] - delay
+    # a wheel near rest in a window: Coulomb friction sticks, the model does not hold
+    slow = np.minimum(np.minimum.reduceat(np.abs(phi[:j[-1]]), i, axis=0), np.abs(phi[j]))
+    keep = (t0 >= knots[0]) & (t1 <= knots[-1]) & (np.min(slow, axis=1) >= min_speed)
+    i, j, t0, t1 = i[keep], j[keep], t0[keep], t1[keep]
+    dt = np.diff(t)[:, None]
+    # the trapezoid integrals of phi [rad] and of sign(phi) [s] over each window
+    integ = _cumulative_trapezoid(phi, dt)
+    sgn = _cumulative_trapezoid(np.sign(phi), dt)
+    integ, sgn = integ[j] - integ[i], sgn[j] - sgn[i]
+    itau = np.stack([np.interp(t1, knots, cum[:, k]) - np.interp(t0, knots, cum[:, k])
+                     for k in range(2)], axis=1)                   # [N m s]
+    dv, dw = v[j] - v[i], w[j] - w[i]
+    rows = np.empty((len(i), 2, 4))
+    for k, side in ((0, 1.0), (1, -1.0)):
+        rows[:, k] = np.stack([0.5 * r * dv, side * 0.5 * r / b * dw, integ[:, k], sgn[:, k]],
+                              axis=1)
+    return rows.reshape(-1, 4), itau.reshape(-1), 0.5 * (t[i] + t[j])
+
+
+def _cumulative_trapezoid(f: np.ndarray, dt: np.ndarray) -> np.ndarray:
+    """Return the trapezoid integral of ``f`` (N, 2) from its first sample to each (N, 2)."""
+    out = np.zeros_like(f, dtype=float)
+    np.cumsum(0.5 * (f[1:] + f[:-1]) * dt, axis=0, out=out[1:])
+    return out
 
 
 def _fit(runs: Sequence[Series], r: float, b: float, delay: float, window: float,

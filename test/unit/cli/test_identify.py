@@ -135,3 +135,32 @@ def test_a_negative_friction_estimate_is_written_as_zero(tmp_path: Path) -> None
     assert robot.friction_viscous == 0.0     # the range of the parameter: >= 0
     assert robot.friction_coulomb == 0.03
     assert (robot.mass, robot.inertia) == (11.0, 0.33)
+
+
+def test_window_rows_are_the_integrals_of_each_window() -> None:
+    """Each row against np.trapezoid over its own window and the held torque's integral."""
+    from smc_tracker.analysis.identify import _window_rows, Series
+    rng = np.random.default_rng(3)
+    t = np.cumsum(rng.uniform(0.009, 0.011, 400))               # [s] jittered stamps
+    v, w = 1.0 + 0.5 * np.sin(t), 0.4 * np.cos(2.0 * t)           # [m/s], [rad/s]
+    tau = rng.standard_normal((400, 2))                          # [N m] held until the next
+    r, b, delay, m = 0.05, 0.2, 0.004, 20                        # 0.2 s windows of 20 stamps
+    x, y, c = _window_rows(Series(t, v, w, tau), r, b, delay, 0.2, 1.0)
+    phi = np.stack([(v + b * w) / r, (v - b * w) / r], axis=1)
+    knots = np.append(t, t[-1] + float(np.median(np.diff(t))))
+    fine = np.linspace(knots[0], knots[-1], 400_001)             # the held torque, sampled
+    held = tau[np.clip(np.searchsorted(knots, fine, side='right') - 1, 0, 399)]
+    want_x, want_y = [], []
+    for i in range(0, 400 - m, m):
+        j = i + m
+        if t[i] - delay < knots[0]:
+            continue
+        for k, side in ((0, 1.0), (1, -1.0)):
+            want_x.append((0.5 * r * (v[j] - v[i]), side * 0.5 * r / b * (w[j] - w[i]),
+                           np.trapezoid(phi[i:j + 1, k], t[i:j + 1]),
+                           np.trapezoid(np.sign(phi[i:j + 1, k]), t[i:j + 1])))
+            sel = (fine >= t[i] - delay) & (fine < t[j] - delay)
+            want_y.append(held[sel, k].sum() * (fine[1] - fine[0]))
+    assert x.shape == (len(want_x), 4) and len(c) == len(want_x) // 2
+    assert np.allclose(x, np.array(want_x), rtol=1e-12, atol=1e-12)
+    assert np.allclose(y, np.array(want_y), rtol=0.0, atol=2e-4)  # the sampled integral's error
