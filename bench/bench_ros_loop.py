@@ -16,7 +16,9 @@ Then, at 100 Hz and at the goal rate, the same loop with ``trigger: timer``
 (a control step on every tick of a ``dt`` timer: the baseline, measured in
 the same run), and a cProfile of the controller and the robot.
 
-Run: ``python bench/bench_ros_loop.py [--quick] [--out-dir DIR]``.
+Run: ``python bench/bench_ros_loop.py [--quick | --smoke] [--out-dir DIR]``
+(``--smoke``: one graph, the profiled 100 Hz run, a 0.2 s warm-up, a 60 s
+circle: the script runs and writes its file).
 """
 
 from __future__ import annotations
@@ -44,13 +46,18 @@ VARIANTS = {   # name -> extra parameters of the controller
     'node, trigger timer': {'trigger': 'timer'},
 }
 BASELINE = 'node, trigger odom'   # the configured default
+REFERENCE_S = 1000.0   # [s] of the reference's circle: it outlasts every run
 COMPARE = 'node, trigger timer'
 
 
 def run_loop(rate_hz: float, seconds: float, log_dir: Path, variant: str = BASELINE,
-             warmup: float = 1.0, profile: bool = False, domain: int | None = None
-             ) -> dict[str, Any]:
-    """Run the three nodes at ``rate_hz`` and measure ``seconds`` of the loop."""
+             warmup: float = 1.0, profile: bool = False, domain: int | None = None,
+             reference_s: float = REFERENCE_S) -> dict[str, Any]:
+    """
+    Run the three nodes at ``rate_hz`` and measure ``seconds`` of the loop.
+
+    ``reference_s``: the circle's duration (longer than the run).
+    """
     domain = DOMAIN if domain is None else domain
     from nav_msgs.msg import Odometry
     from std_msgs.msg import Float64MultiArray
@@ -65,7 +72,7 @@ def run_loop(rate_hz: float, seconds: float, log_dir: Path, variant: str = BASEL
         procs.start('smc_controller', CONTROLLER, {'dt': dt, **extra},
                     profile_to=prof['smc_controller'])
         procs.start('reference_publisher', 'smc_tracker.ros.reference_node',
-                    {'dt': dt, 'duration': 1000.0, 'trajectory': 'circle'})
+                    {'dt': dt, 'duration': reference_s, 'trajectory': 'circle'})
         procs.start('sim_robot', 'smc_tracker.ros.robot_node', {'dt': dt},
                     profile_to=prof['sim_robot'])
         started = probe.spin_until(lambda: len(cmds) >= 20 or bool(procs.dead()), 60.0)
@@ -227,15 +234,29 @@ HEADERS = ['controller', 'rate Hz', 'cmd/s', 'odom/s', 'missed %', 'gaps>1.5dt %
            'robot CPU us/period', 'graph CPU cores', 'held', 'load 1 min before/after']
 
 
+SMOKE_WARMUP_S = 0.2        # [s] of the --smoke run's warm-up
+SMOKE_REFERENCE_S = 60.0    # [s] of its circle: its trajectory message a sixteenth as long
+
+
 def run(quick: bool = False, out_dir: Path | None = None, seconds: float | None = None,
-        rates: tuple[float, ...] | None = None) -> dict[str, Any]:
-    """Sweep the rates, then ``trigger: timer`` at 100 Hz and at the goal rate, a profile."""
+        rates: tuple[float, ...] | None = None, smoke: bool = False) -> dict[str, Any]:
+    """
+    Sweep the rates, then ``trigger: timer`` at 100 Hz and at the goal rate, a profile.
+
+    ``smoke``: the quick run in one graph (the sweep's run is the profiled one).
+    """
+    quick = quick or smoke
     secs = seconds if seconds is not None else (1.5 if quick else 3.0)
     rates = rates if rates is not None else ((100.0,) if quick else RATES)
+    if smoke and rates != (100.0,):
+        msg = f'--smoke runs at 100 Hz alone, got rates {list(rates)}'
+        raise ValueError(msg)
     tmp = Path(tempfile.mkdtemp(prefix='bench_ros_loop_'))
     sweep = []
     for rate in rates:
-        r = run_loop(rate, secs, tmp / f'sweep_{int(rate)}')
+        r = run_loop(rate, secs, tmp / f'sweep_{int(rate)}', profile=smoke,
+                     warmup=SMOKE_WARMUP_S if smoke else 1.0,
+                     reference_s=SMOKE_REFERENCE_S if smoke else REFERENCE_S)
         sweep.append(r)
         print(common.table(HEADERS, [_row(r)]), flush=True)
     held = [r['rate_hz'] for r in sweep if r['held']]
@@ -250,7 +271,8 @@ def run(quick: bool = False, out_dir: Path | None = None, seconds: float | None 
     print(common.table(['piece of a control period', 'CPU us per call'],
                        [[h['what'], h['cpu_us']] for h in hot]), flush=True)
     prof_rate = 100.0 if quick else float(max_held or 100.0)
-    prof = run_loop(prof_rate, secs, tmp / 'profile', BASELINE, profile=True)
+    prof = sweep[0] if smoke else run_loop(prof_rate, secs, tmp / 'profile', BASELINE,
+                                           profile=True)
     at_max = next((r for r in sweep if r['rate_hz'] == max_held), None)
     p99_max = at_max['latency_ms']['p99'] if at_max else float('nan')
     timer_held = [r['rate_hz'] for r in compare_rows if r['held']]
@@ -265,7 +287,8 @@ def run(quick: bool = False, out_dir: Path | None = None, seconds: float | None 
             'timer_max_rate_held_hz': max(timer_held) if timer_held else None}
     goal['met'] = goal['rate_met'] and goal['latency_met']
     data = {'goal': goal,
-            'settings': {'rates_hz': list(rates), 'seconds_per_run': secs, 'warmup_s': 1.0,
+            'settings': {'rates_hz': list(rates), 'seconds_per_run': secs,
+                         'warmup_s': SMOKE_WARMUP_S if smoke else 1.0,
                          'missed_limit': MISSED_LIMIT, 'domain_id': DOMAIN, 'quick': quick,
                          'trajectory': 'circle', 'controller': 'smc/proposed (config)',
                          'latency': 'command middleware receive time - answered odom stamp'},
@@ -273,6 +296,8 @@ def run(quick: bool = False, out_dir: Path | None = None, seconds: float | None 
             'profile': {'rate_hz': prof_rate, 'run': {k: v for k, v in prof.items()
                                                       if k != 'profile'},
                         'top': prof.get('profile', {})}}
+    if smoke:
+        data['settings'].update(smoke=True, reference_s=SMOKE_REFERENCE_S)
     path = common.write_json('ros_loop', data, out_dir)
     print('\n## ROS control loop (all runs)')
     print(common.table(HEADERS, [_row(r) for r in sweep + compare_rows]))
@@ -289,14 +314,16 @@ def run(quick: bool = False, out_dir: Path | None = None, seconds: float | None 
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Command line: ``--quick``, ``--out-dir``, ``--seconds``, ``--rates``."""
+    """Command line: ``--quick``, ``--smoke``, ``--out-dir``, ``--seconds``, ``--rates``."""
     ap = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     ap.add_argument('--quick', action='store_true', help='one short run at 100 Hz')
+    ap.add_argument('--smoke', action='store_true',
+                    help='the quick run in one graph, profiled, short warm-up')
     ap.add_argument('--out-dir', type=Path, default=None, help='JSON directory')
     ap.add_argument('--seconds', type=float, default=None, help='measured seconds per run')
     ap.add_argument('--rates', type=float, nargs='*', default=None, help='rates to sweep [Hz]')
     a = ap.parse_args(argv)
-    run(a.quick, a.out_dir, a.seconds, tuple(a.rates) if a.rates else None)
+    run(a.quick, a.out_dir, a.seconds, tuple(a.rates) if a.rates else None, a.smoke)
     return 0
 
 

@@ -9,7 +9,9 @@ periods and the odometry-to-command latency (as ``bench_ros_loop.py``). The
 CPU time of all node processes over the window shows how much of the 2 cores
 the graph needs.
 
-Run: ``python bench/bench_scale.py [--quick] [--out-dir DIR] [--robots 1 4 16] [--timer]``.
+Run: ``python bench/bench_scale.py [--quick] [--out-dir DIR] [--robots 1 4 16] [--timer]``
+(``--warmup S``: seconds of running before the window, 1 s by default;
+``--reference-seconds S``: the circle's duration, 1000 s by default).
 """
 
 from __future__ import annotations
@@ -32,8 +34,13 @@ RATE_HZ = 100.0
 ROBOTS = (1, 4, 16)
 
 
+WARMUP_S = 1.0   # [s] between the start-up and the measured window
+
+
 def run_scale(n: int, seconds: float, work: Path, variant: str = bench_ros_loop.BASELINE,
-              rate_hz: float = RATE_HZ, domain: int | None = None) -> dict[str, Any]:
+              rate_hz: float = RATE_HZ, domain: int | None = None,
+              warmup: float = WARMUP_S, reference_s: float = bench_ros_loop.REFERENCE_S
+              ) -> dict[str, Any]:
     """Run ``n`` namespaced robots at ``rate_hz``; per-robot loop statistics."""
     domain = DOMAIN if domain is None else domain
     from nav_msgs.msg import Odometry
@@ -55,7 +62,7 @@ def run_scale(n: int, seconds: float, work: Path, variant: str = bench_ros_loop.
             procs.start(f'{ns}_smc_controller', bench_ros_loop.CONTROLLER,
                         {'dt': dt, **extra}, ns=ns)
             procs.start(f'{ns}_reference_publisher', 'smc_tracker.ros.reference_node',
-                        {'dt': dt, 'duration': 1000.0, 'trajectory': 'circle'}, ns=ns)
+                        {'dt': dt, 'duration': reference_s, 'trajectory': 'circle'}, ns=ns)
             procs.start(f'{ns}_sim_robot', 'smc_tracker.ros.robot_node', {'dt': dt}, ns=ns)
         ok = probe.spin_until(lambda: all(len(c) >= 20 for _o, c in boxes.values())
                               or bool(procs.dead()), 120.0 + 5.0 * n)
@@ -65,7 +72,7 @@ def run_scale(n: int, seconds: float, work: Path, variant: str = bench_ros_loop.
                    f'{procs.dead()}')
             raise RuntimeError(msg)
         startup_s = time.monotonic() - t_start
-        probe.spin_for(1.0)
+        probe.spin_for(warmup)
         (t0, t1), cpu0, cpu1 = procs.measure_window(probe, seconds)
         procs.stop(names=[name for name, _ in procs.procs if name.endswith('sim_robot')])
         codes = procs.stop()
@@ -119,19 +126,25 @@ def _robot_rows(r: dict[str, Any]) -> list[list[Any]]:
 
 
 def run(quick: bool = False, out_dir: Path | None = None, seconds: float | None = None,
-        robots: tuple[int, ...] | None = None, timer: bool = False) -> dict[str, Any]:
-    """Run each N; with ``timer``, the largest N again with ``trigger: timer``."""
+        robots: tuple[int, ...] | None = None, timer: bool = False,
+        warmup: float = WARMUP_S, reference_s: float = bench_ros_loop.REFERENCE_S
+        ) -> dict[str, Any]:
+    """
+    Run each N; with ``timer``, the largest N again with ``trigger: timer``.
+
+    ``warmup`` [s] before each window; ``reference_s``: the circle's duration.
+    """
     secs = seconds if seconds is not None else (1.5 if quick else 3.0)
     robots = robots if robots is not None else ((1, 2) if quick else ROBOTS)
     work = Path(tempfile.mkdtemp(prefix='bench_scale_'))
     rows = []
     for n in robots:
-        r = run_scale(n, secs, work / f'n{n}')
+        r = run_scale(n, secs, work / f'n{n}', warmup=warmup, reference_s=reference_s)
         rows.append(r)
         print(common.table(SUMMARY, [_summary_row(r)]), flush=True)
     if timer and not quick:
         r = run_scale(max(robots), secs, work / f'n{max(robots)}_timer',
-                      bench_ros_loop.COMPARE)
+                      bench_ros_loop.COMPARE, warmup=warmup, reference_s=reference_s)
         rows.append(r)
         print(common.table(SUMMARY, [_summary_row(r)]), flush=True)
     goal = {'rate_hz': RATE_HZ,
@@ -142,6 +155,8 @@ def run(quick: bool = False, out_dir: Path | None = None, seconds: float | None 
                                        'seconds_per_run': secs, 'domain_id': DOMAIN,
                                        'trajectory': 'circle', 'quick': quick},
             'rows': rows}
+    if warmup != WARMUP_S or reference_s != bench_ros_loop.REFERENCE_S:
+        data['settings'].update(warmup_s=warmup, reference_s=reference_s)
     path = common.write_json('scale', data, out_dir)
     print('\n## Scale out at 100 Hz')
     print(common.table(SUMMARY, [_summary_row(r) for r in rows]))
@@ -152,7 +167,7 @@ def run(quick: bool = False, out_dir: Path | None = None, seconds: float | None 
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Command line: ``--quick``, ``--out-dir``, ``--seconds``, ``--robots``, ``--timer``."""
+    """Command line: the quick run, the output folder, the sizes of the runs, the variant."""
     ap = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     ap.add_argument('--quick', action='store_true', help='1 and 2 robots, short runs')
     ap.add_argument('--out-dir', type=Path, default=None, help='JSON directory')
@@ -160,8 +175,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--robots', type=int, nargs='*', default=None, help='robot counts')
     ap.add_argument('--timer', action='store_true',
                     help='run the largest N again with the controller on trigger: timer')
+    ap.add_argument('--warmup', type=float, default=WARMUP_S,
+                    help='seconds between the start-up and the measured window')
+    ap.add_argument('--reference-seconds', type=float, default=bench_ros_loop.REFERENCE_S,
+                    help="the reference circle's duration (longer than the run)")
     a = ap.parse_args(argv)
-    run(a.quick, a.out_dir, a.seconds, tuple(a.robots) if a.robots else None, a.timer)
+    run(a.quick, a.out_dir, a.seconds, tuple(a.robots) if a.robots else None, a.timer,
+        a.warmup, a.reference_seconds)
     return 0
 
 

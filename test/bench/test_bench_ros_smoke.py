@@ -5,7 +5,9 @@ No timing limits: the loaded shared machine decides the numbers. The tests
 check that each benchmark runs, that its JSON holds the fields the docs
 quote, and that the counts are consistent (commands were received and
 answer odometry, the recorder's bag holds what was sent at a low rate).
-Domains 165-167 of this work's range 160-179.
+Domains 165-167 of this work's range 160-179. The benchmarks' node processes
+are forked from the test worker's zygote (test/support/zygote.py), their
+publisher processes are fresh interpreters.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from typing import Any
 from bench_json import load_result
 import pytest
 from ros_helpers import claim_domain
+import zygote
 
 # every test here talks over rclpy/DDS; the checks are of what the benchmarks write
 # (their figures are not asserted) and of reliable message counts: they hold under load
@@ -33,6 +36,13 @@ bench_scale = importlib.import_module('bench_scale')
 BENCH_DOMAINS = (160, 179)  # the benchmarks' own domain range (ros_common.ros_env)
 
 pytest.importorskip('rclpy')
+
+
+@pytest.fixture(autouse=True)
+def _forked_nodes(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Fork the nodes the benchmarks start through ros_common (``SMC_TEST_FORK=0``: do not)."""
+    if zygote.enabled():
+        monkeypatch.setattr(ros_common, 'start_node_process', zygote.start_node_process)
 
 
 def _finite(x: Any) -> bool:
@@ -96,9 +106,9 @@ def test_domains_are_in_range() -> None:
 
 
 def test_ros_loop_quick(tmp_path: Path) -> None:
-    """One short 100 Hz run and the profile run: fields present, stamps answered."""
+    """One short profiled 100 Hz run (``--smoke``): fields present, stamps answered."""
     with claim_domain(span=BENCH_DOMAINS) as bench_ros_loop.DOMAIN:
-        bench_ros_loop.run(quick=True, out_dir=tmp_path, seconds=1.0)
+        bench_ros_loop.run(smoke=True, out_dir=tmp_path, seconds=0.5)
     data = _load(tmp_path, 'ros_loop')
     assert len(data['sweep']) == 1
     _check_loop(data['sweep'][0], 100.0)
@@ -123,7 +133,8 @@ def test_recorder_quick(tmp_path: Path) -> None:
 def test_scale_quick(tmp_path: Path) -> None:
     """Two namespaced robots (one graph: the namespaces, a row per robot), each with commands."""
     with claim_domain(span=BENCH_DOMAINS) as bench_scale.DOMAIN:
-        bench_scale.run(quick=True, out_dir=tmp_path, seconds=1.0, robots=(2,))
+        bench_scale.run(quick=True, out_dir=tmp_path, seconds=0.5, robots=(2,), warmup=0.2,
+                        reference_s=60.0)
     data = _load(tmp_path, 'scale')
     assert [r['robots'] for r in data['rows']] == [2]
     for row in data['rows']:

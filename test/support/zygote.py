@@ -14,7 +14,10 @@ and the CLI, and the benchmarks.
 
 :class:`ForkedNode` answers the part of :class:`subprocess.Popen` the tests use
 (``pid``, ``poll``, ``wait``, ``send_signal``, ``kill``, ``terminate``,
-``returncode``, ``communicate``).
+``returncode``, ``communicate``). :func:`start_node_process` takes the place of
+``smc_tracker.launcher.processes.start_node_process`` (a test patches it into
+the launcher or the benchmarks, run in the test's process): the command line
+``node_command`` builds is forked, ``python -m cProfile -o FILE`` included.
 """
 
 from __future__ import annotations
@@ -26,9 +29,9 @@ import signal
 import subprocess
 import sys
 import tempfile
-from typing import Any, Sequence
+from typing import Any, Mapping, Sequence
 
-__all__ = ['ForkedNode', 'enabled']
+__all__ = ['ForkedNode', 'enabled', 'start_node_process']
 
 # imported once by the fork server; a child imports anything else itself
 PRELOAD = ['rclpy', 'rclpy.executors', 'rclpy.experimental', 'nav_msgs.msg', 'geometry_msgs.msg',
@@ -50,10 +53,8 @@ def _context() -> Any:
 
 
 def _child(target: str, is_path: bool, argv: list[str], env: dict[str, str], cwd: str,
-           log_path: str, nice: int) -> None:
+           log_path: str, nice: int, append: bool = False, profile_to: str | None = None) -> None:
     """Run in the forked process: its own session, environment, output, argv; then the node."""
-    import importlib
-    import runpy
     os.setsid()
     # the caller's priority, as a Popen child inherits it (the server's is the one it had
     # when it started): a test run at a nice value starts its nodes at that value
@@ -62,7 +63,8 @@ def _child(target: str, is_path: bool, argv: list[str], env: dict[str, str], cwd
             os.setpriority(os.PRIO_PROCESS, 0, nice)
         except PermissionError:   # lowering it needs root: the node keeps the server's
             pass
-    fd = os.open(log_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+    fd = os.open(log_path, os.O_WRONLY | os.O_CREAT | (os.O_APPEND if append else os.O_TRUNC),
+                 0o644)
     os.dup2(fd, 1)
     os.dup2(fd, 2)
     os.close(fd)
@@ -73,6 +75,22 @@ def _child(target: str, is_path: bool, argv: list[str], env: dict[str, str], cwd
     os.chdir(cwd)
     signal.signal(signal.SIGINT, signal.default_int_handler)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if profile_to is not None:   # as `python -m cProfile -o FILE`: the stats at any exit
+        import cProfile
+        prof = cProfile.Profile()
+        try:
+            prof.runcall(_run, target, is_path, argv)
+        except SystemExit:
+            pass
+        finally:
+            prof.dump_stats(profile_to)
+        return
+    _run(target, is_path, argv)
+
+
+def _run(target: str, is_path: bool, argv: list[str]) -> None:
+    import importlib
+    import runpy
     if is_path:
         sys.argv = [target, *argv]
         runpy.run_path(target, run_name='__main__')
@@ -88,12 +106,15 @@ class ForkedNode:
     """A forked node process with the part of the ``subprocess.Popen`` interface the tests use."""
 
     def __init__(self, target: str, argv: Sequence[str], env: dict[str, str], cwd: str | Path,
-                 log_path: str | os.PathLike[str] | None = None, is_path: bool = False) -> None:
+                 log_path: str | os.PathLike[str] | None = None, is_path: bool = False,
+                 append: bool = False, profile_to: str | None = None) -> None:
         """
         Fork ``target`` with ``argv`` (see the module's docstring).
 
         ``target`` is a module with a ``main()`` that reads ``sys.argv`` (the nodes,
         ``independent_unicycle``), or with ``is_path`` a script run as ``__main__``.
+        ``append``: the output goes after what ``log_path`` holds; ``profile_to``:
+        a cProfile of the run is written there at its exit.
         """
         self._capture = log_path is None
         if log_path is None:
@@ -104,7 +125,8 @@ class ForkedNode:
         self.args = [target, *argv]
         self._proc = _context().Process(
             target=_child, args=(target, is_path, list(argv), dict(env), str(cwd),
-                                 self.log_path, os.getpriority(os.PRIO_PROCESS, 0)),
+                                 self.log_path, os.getpriority(os.PRIO_PROCESS, 0), append,
+                                 profile_to),
             daemon=True)
         self._proc.start()
         self.pid: int = int(self._proc.pid)
@@ -157,3 +179,31 @@ class ForkedNode:
 def enabled() -> bool:
     """Return False when ``SMC_TEST_FORK=0`` asks for a fresh interpreter per node."""
     return os.environ.get('SMC_TEST_FORK', '1') != '0'
+
+
+def start_node_process(name: str, cmd: Sequence[str], env: Mapping[str, str], log: Path,
+                       preexec: Any = None, cwd: Path | str | None = None) -> Any:
+    """
+    Fork the node of ``cmd`` (as the launcher's ``start_node_process`` runs it); its NodeProcess.
+
+    ``cmd`` is ``[python, (-m cProfile -o FILE), -m module | script.py, args...]``
+    (``node_command``); the log starts with the command line, as the
+    launcher's does. A ``preexec`` function or another interpreter is run by
+    the launcher's own ``start_node_process`` (a fresh interpreter).
+    """
+    from smc_tracker.launcher import processes
+    args = list(cmd[1:])
+    profile_to = None
+    if args[:3] == ['-m', 'cProfile', '-o']:
+        profile_to, args = args[3], args[4:]
+    if preexec is not None or cmd[0] != sys.executable or not args:
+        return processes.start_node_process(name, cmd, env, log, preexec, cwd)
+    if args[0] == '-m':
+        target, is_path, argv = args[1], False, args[2:]
+    else:
+        target, is_path, argv = args[0], True, args[1:]
+    with open(log, 'w') as out:
+        out.write(' '.join(cmd) + '\n')
+    node = ForkedNode(target, argv, dict(env), os.getcwd() if cwd is None else cwd, log,
+                      is_path=is_path, append=True, profile_to=profile_to)
+    return processes.NodeProcess(name, node, Path(log))  # type: ignore[arg-type]
