@@ -13,7 +13,9 @@ then, at 5,000 and 10,000 msg/s, the same node spun by a SingleThreadedExecutor
 (``bench/proto_recorder.py``, the recorder's executor before the change),
 as a baseline measured in the same run.
 
-Run: ``python bench/bench_recorder.py [--quick] [--out-dir DIR]``.
+Run: ``python bench/bench_recorder.py [--quick | --smoke] [--out-dir DIR]``
+(``--smoke``: the quick runs, the mcap one profiled: the script runs and
+writes its file).
 """
 
 from __future__ import annotations
@@ -187,15 +189,23 @@ def _row(r: dict[str, Any]) -> list[Any]:
 
 
 def run(quick: bool = False, out_dir: Path | None = None, seconds: float | None = None,
-        rates: tuple[float, ...] | None = None) -> dict[str, Any]:
-    """Sweep the rates for both storages; the best drop-free rate per storage."""
+        rates: tuple[float, ...] | None = None, smoke: bool = False) -> dict[str, Any]:
+    """
+    Sweep the rates for both storages; the best drop-free rate per storage.
+
+    ``smoke``: the quick run with one rate, its mcap run the profiled one.
+    """
+    quick = quick or smoke
     secs = seconds if seconds is not None else (0.5 if quick else 2.0)
     rates = rates if rates is not None else ((1000.0,) if quick else RATES)
+    if smoke and len(rates) != 1:
+        msg = f'--smoke runs one rate, got rates {list(rates)}'
+        raise ValueError(msg)
     work = Path(tempfile.mkdtemp(prefix='bench_recorder_'))
     rows = []
     for storage in STORAGES:
         for rate in rates:
-            r = run_one(storage, rate, secs, work)
+            r = run_one(storage, rate, secs, work, profile=smoke and storage == 'mcap')
             rows.append(r)
             print(common.table(HEADERS, [_row(r)]), flush=True)
     proto_rows = []   # the previous executor, measured in the same run
@@ -205,7 +215,10 @@ def run(quick: bool = False, out_dir: Path | None = None, seconds: float | None 
         r = run_one(storage, rate, secs, work, variant=variant)
         proto_rows.append(r)
         print(common.table(HEADERS, [_row(r)]), flush=True)
-    prof = run_one('mcap', rates[-1], secs, work, profile=True)
+    if smoke:
+        prof = rows[STORAGES.index('mcap')]
+    else:
+        prof = run_one('mcap', rates[-1], secs, work, profile=True)
     best, best_proto = {}, {}
     for storage in STORAGES:
         ok = [r for r in rows if r['storage'] == storage and r['no_drop']]
@@ -220,7 +233,8 @@ def run(quick: bool = False, out_dir: Path | None = None, seconds: float | None 
     data = {'goal': goal, 'settings': {'rates': list(rates), 'seconds_per_run': secs,
                                        'publisher_qos': 'reliable, keep last 1000',
                                        'recorder_queue_depth': 1000, 'flush_interval_s': 1.0,
-                                       'domain_id': DOMAIN, 'quick': quick},
+                                       'domain_id': DOMAIN, 'quick': quick,
+                                       **({'smoke': True} if smoke else {})},
             'rows': rows, 'single_threaded': proto_rows,
             'profile': {'storage': 'mcap', 'target_rate': prof['target_rate'],
                         'dropped': prof['dropped'], 'top': prof.get('profile', [])}}
@@ -244,6 +258,7 @@ def main(argv: list[str] | None = None) -> int:
     """Command line (``--publisher`` is the helper process)."""
     ap = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     ap.add_argument('--quick', action='store_true', help='one short run per storage')
+    ap.add_argument('--smoke', action='store_true', help='the quick runs, the mcap one profiled')
     ap.add_argument('--out-dir', type=Path, default=None, help='JSON directory')
     ap.add_argument('--seconds', type=float, default=None, help='seconds of sending per run')
     ap.add_argument('--rates', type=float, nargs='*', default=None, help='rates [msg/s]')
@@ -255,7 +270,7 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     if a.publisher:
         return publisher_main(a.domain, a.rate, a.count, a.depth)
-    run(a.quick, a.out_dir, a.seconds, tuple(a.rates) if a.rates else None)
+    run(a.quick, a.out_dir, a.seconds, tuple(a.rates) if a.rates else None, a.smoke)
     return 0
 
 

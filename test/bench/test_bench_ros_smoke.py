@@ -118,9 +118,9 @@ def test_ros_loop_quick(tmp_path: Path) -> None:
 
 
 def test_recorder_quick(tmp_path: Path) -> None:
-    """A low-rate run per storage: the bag holds every message sent."""
+    """A low-rate run per storage (``--smoke``): the bag holds every message sent."""
     with claim_domain(span=BENCH_DOMAINS) as bench_recorder.DOMAIN:
-        bench_recorder.run(quick=True, out_dir=tmp_path, seconds=0.3, rates=(200.0,))
+        bench_recorder.run(smoke=True, out_dir=tmp_path, seconds=0.3, rates=(200.0,))
     data = _load(tmp_path, 'recorder')
     assert {r['storage'] for r in data['rows']} == {'mcap', 'sqlite3'}
     for r in data['rows']:
