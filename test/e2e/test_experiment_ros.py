@@ -3,7 +3,8 @@
 
 One case (``smc``, law (21)), Condition 2 cut to 2 s, one seed: one lockstep
 ROS run of the four nodes over DDS (localhost), recorded to a bag, measured
-by the analyze code. The test reads the report's metric table back and checks
+by the analyze code (the command runs in the test's process, its nodes forked
+from the zygote: ``zygote.run_cli``). The test reads the report's metric table back and checks
 each bag value against an offline simulation the test runs itself (the
 package config with the experiment's limits, Condition 2, 2 s, ``backend='scalar',
 yaw_through_quaternion=True``), and the report's own offline and difference
@@ -15,8 +16,6 @@ from __future__ import annotations
 import math
 import os
 from pathlib import Path
-import subprocess
-import sys
 from typing import Any
 
 import pytest
@@ -25,6 +24,7 @@ from smc_tracker.core.limits import LimitParams
 from smc_tracker.core.metrics import METRIC_KEYS, metrics_of_run
 from smc_tracker.core.simulate import RunSpec, simulate
 from smc_tracker.params import load_config
+import zygote
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / 'config' / 'smc_tracker.yaml'
@@ -79,13 +79,11 @@ def test_experiment_ros_tiny(tmp_path: Path, ros_domain: int) -> None:
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env['ROS_DOMAIN_ID'] = str(ros_domain)
     env['PYTHONPATH'] = str(ROOT) + os.pathsep + env.get('PYTHONPATH', '')
-    cmd = [sys.executable, '-m', 'smc_tracker.cli', 'experiment', '--ros', '--out',
-           str(out), '--cases', 'smc-proposed', '--conditions', 'condition2',
-           '--test-duration', str(DURATION), '--domain-id', str(ros_domain),
-           '--bags', str(tmp_path / 'bags')]
-    proc = subprocess.run(cmd, env=env, cwd=tmp_path, capture_output=True, text=True,
-                          timeout=240)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
+    code, text = zygote.run_cli(
+        ['experiment', '--ros', '--out', str(out), '--cases', 'smc-proposed', '--conditions',
+         'condition2', '--test-duration', str(DURATION), '--domain-id', str(ros_domain),
+         '--bags', str(tmp_path / 'bags')], tmp_path, env)
+    assert code == 0, text
     report = (out / 'ros_reproduction.md').read_text()
     assert '--ros' in report and f'`ROS_DOMAIN_ID` {ros_domain})' in report
     for kind in ('xy', 'errors', 'surfaces', 'controls'):

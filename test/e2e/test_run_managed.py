@@ -1,52 +1,43 @@
-"""smc-tracker run --managed: the lifecycle controller, configured and activated by the run."""
+"""
+smc-tracker run --managed: the lifecycle controller, configured and activated by the run.
+
+The runs are ``smc-tracker run`` in the test's process, their nodes forked
+from the zygote (``zygote.run_cli``).
+"""
 
 from __future__ import annotations
 
 import json
 import os
 from pathlib import Path
-import subprocess
-import sys
 
 import pytest
 from ros_helpers import claim_domain, ros_env
 from smc_tracker.cli import run as run_graph
 from smc_tracker.errors import BadInputError
 from smc_tracker.launcher.params import node_overrides
+import zygote
 
 pytestmark = pytest.mark.ros
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def _start(tmp_path: Path, name: str, domain: int, extra: list[str]) -> subprocess.Popen:
+def _run(tmp_path: Path, name: str, domain: int, extra: list[str]) -> dict[str, object]:
     out = tmp_path / f'{name}.json'
-    return subprocess.Popen(
-        [sys.executable, '-m', 'smc_tracker.cli', 'run', '--lockstep', '--duration',
-         '0.5', '--domain-id', str(domain), '--bag', str(tmp_path / name), '--json', str(out),
-         '--quiet', *extra],
-        cwd=ROOT, env={**os.environ, **ros_env(domain)}, stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT, text=True)
-
-
-def _result(tmp_path: Path, name: str, proc: subprocess.Popen) -> dict[str, object]:
-    out, _ = proc.communicate(timeout=240)   # a hang
-    assert proc.returncode == 0, out[-4000:]
-    return dict(json.loads((tmp_path / f'{name}.json').read_text()))
+    code, text = zygote.run_cli(
+        ['run', '--lockstep', '--duration', '0.5', '--domain-id', str(domain), '--bag',
+         str(tmp_path / name), '--json', str(out), '--quiet', *extra],
+        ROOT, {**os.environ, **ros_env(domain)})
+    assert code == 0, text[-4000:]
+    return dict(json.loads(out.read_text()))
 
 
 @pytest.mark.load_tolerant   # two lockstep runs
 def test_run_managed_equals_the_plain_run(tmp_path: Path) -> None:
-    # side by side, each on its own domain (their start-ups are mostly waits)
-    with claim_domain() as d1, claim_domain() as d2:
-        procs = {'plain': _start(tmp_path, 'plain', d1, []),
-                 'managed': _start(tmp_path, 'managed', d2, ['--managed'])}
-        try:
-            plain, managed = (_result(tmp_path, n, p) for n, p in procs.items())
-        finally:
-            for p in procs.values():
-                if p.poll() is None:
-                    p.kill()
+    with claim_domain() as domain:
+        plain = _run(tmp_path, 'plain', domain, [])
+        managed = _run(tmp_path, 'managed', domain, ['--managed'])
     assert managed == plain      # lockstep: the same run, step for step
     log = tmp_path / 'managed_logs' / 'smc_controller.log'
     assert 'managed: active' in log.read_text()

@@ -4,7 +4,8 @@
 What is compared: the package's ``config/smc_tracker.yaml`` (Condition 2,
 law (21), seeded disturbance, dt = 0.01 s) is run for 4.5 s by
 ``smc-tracker run --lockstep`` (four node processes over DDS on localhost,
-recorded to an MCAP bag); ``smc-tracker analyze BAG --duration 4.5 --json``
+recorded to an MCAP bag; the command runs in the test's process, its nodes
+forked from the zygote); ``smc-tracker analyze BAG --duration 4.5 --json``
 measures the bag. The offline twin is ``core.simulate.simulate`` of the same
 config with ``backend='scalar', yaw_through_quaternion=True`` (the nodes'
 float arithmetic, headings through the messages' quaternions), measured by
@@ -24,8 +25,6 @@ import json
 import math
 import os
 from pathlib import Path
-import subprocess
-import sys
 from typing import Any
 
 import numpy as np
@@ -35,6 +34,7 @@ from smc_tracker.core.disturbance import DisturbanceParams
 from smc_tracker.core.metrics import METRIC_KEYS, metrics_of_run, SEGMENT_KEYS
 from smc_tracker.core.simulate import RunSpec, simulate
 from smc_tracker.params import load_config
+import zygote
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / 'config' / 'smc_tracker.yaml'
@@ -42,15 +42,15 @@ DURATION = 4.5   # [s] of Condition 2: 450 control steps at dt = 0.01 s
 REL_TOL = 1e-9
 
 
-def _cli(tmp_path: Path, domain: int, *args: str) -> subprocess.CompletedProcess:
+def _cli(tmp_path: Path, domain: int, *args: str) -> str:
+    """Run ``smc-tracker ARGS`` (in this process, its nodes forked: zygote.run_cli); output."""
     env = dict(os.environ)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env['ROS_DOMAIN_ID'] = str(domain)
     env['PYTHONPATH'] = str(ROOT) + os.pathsep + env.get('PYTHONPATH', '')
-    proc = subprocess.run([sys.executable, '-m', 'smc_tracker.cli', *args], env=env,
-                          cwd=tmp_path, capture_output=True, text=True, timeout=240)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    return proc
+    code, out = zygote.run_cli(args, tmp_path, env)
+    assert code == 0, out
+    return out
 
 
 def _offline(seed: int | None = None) -> dict[str, Any]:
@@ -81,10 +81,10 @@ def test_analyze_lockstep_equals_offline(tmp_path: Path, ros_domain: int) -> Non
     _cli(tmp_path, ros_domain, 'run', '--lockstep', '--duration', str(DURATION), '--bag', str(bag),
          '--domain-id', str(ros_domain), '--quiet')
     out_json = tmp_path / 'analyze.json'
-    proc = _cli(tmp_path, ros_domain, 'analyze', str(bag), '--duration', str(DURATION),
-                '--json', str(out_json))
+    out = _cli(tmp_path, ros_domain, 'analyze', str(bag), '--duration', str(DURATION),
+               '--json', str(out_json))
     ros = json.loads(out_json.read_text())
-    assert set(ros) == set(METRIC_KEYS + SEGMENT_KEYS), proc.stdout
+    assert set(ros) == set(METRIC_KEYS + SEGMENT_KEYS), out
 
     off_run = _offline()
     off = metrics_of_run(off_run)

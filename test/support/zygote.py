@@ -18,6 +18,8 @@ and the CLI, and the benchmarks.
 ``smc_tracker.launcher.processes.start_node_process`` (a test patches it into
 the launcher or the benchmarks, run in the test's process): the command line
 ``node_command`` builds is forked, ``python -m cProfile -o FILE`` included.
+:func:`run_cli` runs ``smc-tracker`` in the test's process that way (its
+nodes forked): what the command does, without its interpreter's start-up.
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ import sys
 import tempfile
 from typing import Any, Mapping, Sequence
 
-__all__ = ['ForkedNode', 'enabled', 'start_node_process']
+__all__ = ['ForkedNode', 'enabled', 'start_node_process', 'run_cli']
 
 # imported once by the fork server; a child imports anything else itself
 PRELOAD = ['rclpy', 'rclpy.executors', 'rclpy.experimental', 'nav_msgs.msg', 'geometry_msgs.msg',
@@ -207,3 +209,37 @@ def start_node_process(name: str, cmd: Sequence[str], env: Mapping[str, str], lo
     node = ForkedNode(target, argv, dict(env), os.getcwd() if cwd is None else cwd, log,
                       is_path=is_path, append=True, profile_to=profile_to)
     return processes.NodeProcess(name, node, Path(log))  # type: ignore[arg-type]
+
+
+def run_cli(argv: Sequence[str], cwd: str | Path, env: Mapping[str, str] | None = None
+            ) -> tuple[int, str]:
+    """
+    Run ``smc-tracker ARGV`` in this process from ``cwd``, its nodes forked; (exit code, output).
+
+    The output is what the command prints (its stdout, then its stderr). With
+    ``SMC_TEST_FORK=0`` the command runs as ``python -m smc_tracker.cli``
+    (environment ``env``) with its nodes in fresh interpreters.
+    """
+    import contextlib
+    import io
+    if not enabled():
+        proc = subprocess.run([sys.executable, '-m', 'smc_tracker.cli', *argv], cwd=cwd,
+                              env=None if env is None else dict(env), capture_output=True,
+                              text=True, timeout=240, check=False)
+        return proc.returncode, proc.stdout + proc.stderr
+    from smc_tracker.cli.main import main
+    from smc_tracker.launcher import graph
+    out, err = io.StringIO(), io.StringIO()
+    before, here = graph.start_node_process, os.getcwd()
+    graph.start_node_process = start_node_process
+    try:
+        os.chdir(cwd)
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                code = int(main(list(argv)) or 0)
+            except SystemExit as exc:   # argparse's own exit
+                code = exc.code if isinstance(exc.code, int) else 1
+    finally:
+        graph.start_node_process = before
+        os.chdir(here)
+    return code, out.getvalue() + err.getvalue()
