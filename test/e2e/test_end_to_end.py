@@ -2,8 +2,10 @@
 End to end: ``smc-tracker run`` (four node processes over DDS) against the offline simulation.
 
 Condition 2 with the proposed law, from the package's ``config/smc_tracker.yaml``.
-Each test runs the real command as a subprocess on its own DDS domain with
-localhost discovery, then reads the bag back with ``rosbags``.
+Each test runs the command on its own DDS domain with localhost discovery,
+then reads the bag back with ``rosbags``: the lockstep run in the test's
+process with its nodes forked from the zygote (``zygote.run_cli``), the
+real-time run as the real command, a subprocess with a fresh interpreter per node.
 
 - ``test_run_lockstep``: deterministic run on simulation time (its first
   2 s): every stream is gap-free (no gap longer than two control periods),
@@ -34,6 +36,7 @@ from smc_tracker.core.simulate import RunSpec, simulate
 from smc_tracker.interface import CONTROLLER_STATE_FIELDS
 from smc_tracker.launcher.bag import read_bag_run
 from smc_tracker.params import load_config
+import zygote
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / 'config' / 'smc_tracker.yaml'
@@ -41,19 +44,17 @@ DURATION = 2.0  # [s] of the lockstep run: the transient, where the error change
 
 
 def run_cli(tmp_path: Path, domain_id: int, *extra: str) -> tuple[Path, dict[str, Any], str]:
-    """Run ``smc-tracker run`` to a bag in ``tmp_path``; return bag, metrics JSON, output."""
+    """Run ``smc-tracker run`` to a bag in ``tmp_path`` (zygote.run_cli); bag, metrics, output."""
     bag = tmp_path / 'bag'
     out_json = tmp_path / 'metrics.json'
     env = dict(os.environ)
     env.pop('ROS_DOMAIN_ID', None)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env['PYTHONPATH'] = str(ROOT) + os.pathsep + env.get('PYTHONPATH', '')
-    cmd = [sys.executable, '-m', 'smc_tracker.cli', 'run', '--bag', str(bag),
-           '--json', str(out_json), '--domain-id', str(domain_id), '--quiet', *extra]
-    proc = subprocess.run(cmd, env=env, cwd=tmp_path, capture_output=True, text=True,
-                          timeout=240)
-    output = proc.stdout + proc.stderr
-    assert proc.returncode == 0, output
+    code, output = zygote.run_cli(['run', '--bag', str(bag), '--json', str(out_json),
+                                   '--domain-id', str(domain_id), '--quiet', *extra],
+                                  tmp_path, env)
+    assert code == 0, output
     return bag, json.loads(out_json.read_text()), output
 
 
