@@ -9,6 +9,9 @@ Many robots in one process (``fleet``, ``smc-tracker run --robots N``), issue 12
 - each robot's parameters are its own: read and set through each node's
   parameter service, a ``/robot2/...`` section reaches only robot2;
 - bad fleet options are refused naming the option and the value.
+
+The ``smc-tracker run`` runs in the test's process and the ``fleet``
+processes are forked from the zygote (``zygote.run_cli``, ``ForkedNode``).
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ from smc_tracker.launcher.params import namespaced_params_file
 from smc_tracker.params import load_config
 from smc_tracker.ros import fleet
 from std_msgs.msg import Float64MultiArray
+import zygote
 
 # needs the ROS 2 Python packages (rclpy, messages); DDS only on localhost
 pytestmark = [pytest.mark.ros, pytest.mark.load_tolerant]   # topics, identities, counts
@@ -39,19 +43,25 @@ pytestmark = [pytest.mark.ros, pytest.mark.load_tolerant]   # topics, identities
 DURATION = 5.0  # [s] the two trajectories' ends 24 m apart
 
 
+def _fleet(argv: list[str], env: dict[str, str]) -> subprocess.Popen | zygote.ForkedNode:
+    """Start ``python -m smc_tracker.ros.fleet ARGV`` (forked; ``SMC_TEST_FORK=0``: not)."""
+    if zygote.enabled():
+        return zygote.ForkedNode('smc_tracker.ros.fleet', argv, env, REPO)
+    return subprocess.Popen([sys.executable, '-m', 'smc_tracker.ros.fleet', *argv], env=env,
+                            cwd=str(REPO), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, start_new_session=True)
+
+
 @pytest.mark.ros
 def test_two_robots_in_one_process_track_without_crosstalk(tmp_path: Path) -> None:
     bag = tmp_path / 'bag'
     with claim_domain() as domain:
-        env = ros_env(domain)
-        cmd = [sys.executable, '-m', 'smc_tracker.cli', 'run', '--robots', '2',
-               '--trajectories', 'condition2,circle', '--domain-id', str(domain),
-               '--duration', str(DURATION), '--quiet', '--bag', str(bag),
-               '--json', str(tmp_path / 'm.json')]
-        proc = subprocess.run(cmd, env=env, cwd=tmp_path, stdout=subprocess.PIPE,
-                              stderr=subprocess.STDOUT, text=True, timeout=240)
-    assert proc.returncode == 0, proc.stdout[-3000:]
-    assert 'nodes stopped: bag_recorder 0, fleet 0' in proc.stdout, proc.stdout[-2000:]
+        code, out = zygote.run_cli(
+            ['run', '--robots', '2', '--trajectories', 'condition2,circle', '--domain-id',
+             str(domain), '--duration', str(DURATION), '--quiet', '--bag', str(bag), '--json',
+             str(tmp_path / 'm.json')], tmp_path, ros_env(domain))
+    assert code == 0, out[-3000:]
+    assert 'nodes stopped: bag_recorder 0, fleet 0' in out, out[-2000:]
     logs = sorted(p.name for p in (tmp_path / 'bag_logs').glob('*.log'))
     assert logs == ['bag_recorder.log', 'fleet.log'], logs      # one process for the robots
     with Reader(bag) as reader:
@@ -88,11 +98,8 @@ def test_each_robot_of_the_fleet_has_its_own_parameters(tmp_path: Path) -> None:
     own.write_text('/robot2/reference_publisher:\n  ros__parameters:\n    trajectory: circle\n'
                    '/**:\n  ros__parameters:\n    wheel_separation: 0.5\n')   # a foreign key
     with claim_domain() as domain:
-        cmd = [sys.executable, '-m', 'smc_tracker.ros.fleet', '--robots', '2', '--ros-args',
-               '--params-file', str(params), '--params-file', str(own)]
-        proc = subprocess.Popen(cmd, env=ros_env(domain), cwd=str(REPO),
-                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                                start_new_session=True)
+        proc = _fleet(['--robots', '2', '--ros-args', '--params-file', str(params),
+                       '--params-file', str(own)], ros_env(domain))
         try:
             with TestGraph(domain) as g:
                 rows = {ns: g.subscribe(f'/{ns}/controller_state', Float64MultiArray)
@@ -137,7 +144,6 @@ def test_bad_fleet_options_are_refused_by_name(argv: list[str], words: str) -> N
 def test_fleet_refuses_a_namespace_remap(tmp_path: Path) -> None:
     env = dict(os.environ)
     env['PYTHONPATH'] = str(REPO)
-    proc = subprocess.run([sys.executable, '-m', 'smc_tracker.ros.fleet', '--robots', '2',
-                           '--ros-args', '-r', '__ns:=/x'], env=env, capture_output=True,
-                          text=True, timeout=60)
-    assert proc.returncode == 2 and '__ns:=' in proc.stderr and '--namespaces' in proc.stderr
+    proc = _fleet(['--robots', '2', '--ros-args', '-r', '__ns:=/x'], env)
+    out, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 2 and '__ns:=' in out and '--namespaces' in out, out
