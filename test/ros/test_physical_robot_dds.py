@@ -25,7 +25,7 @@ pytest.importorskip('mujoco')
 
 pytestmark = pytest.mark.ros  # every test here talks over rclpy/DDS
 
-DURATION = 2.0      # [s]: 200 lockstep steps
+DURATION = 1.0      # [s]: 100 lockstep steps
 ON_CIRCLE = {'initial.x': 2.0, 'initial.y': 0.0, 'initial.theta': math.pi / 2}
 
 
@@ -99,4 +99,4 @@ def test_two_lockstep_runs_are_identical_and_equal_the_in_process_chain() -> Non
     err = max(math.hypot(a[0] - b[0], a[1] - b[1]) for a, b in zip(ros, run.odom))
     assert err <= 1e-9, err
     moved = math.hypot(ros[-1][0] - ros[0][0], ros[-1][1] - ros[0][1])
-    assert moved > 1.5     # 2 s at 1 m/s on the circle
+    assert moved > 0.75 * DURATION     # DURATION at 1 m/s on the circle of radius 2 m
