@@ -9,6 +9,9 @@ Parameter files under any namespace, and shared (bringup) files (issue 12).
   the keys changed);
 - a bringup file with a ``/**`` section of foreign keys starts every node; an
   unknown name in a node's own section stops it (exit 2) naming it.
+
+The nodes are forked from the zygote (test/support/zygote.py; ``SMC_TEST_FORK=0``:
+the console scripts, fresh interpreters).
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ from ros_helpers import claim_domain, CONFIG, REPO, ros_env, stop_node, TestGrap
 from smc_tracker.params import defaults, load_config
 from smc_tracker.ros.params import (is_wildcard_section, override_sources, params_files,
                                     section_matches)
+import zygote
 
 # needs the ROS 2 Python packages (rclpy, messages); DDS only on localhost; parameter values
 # read through the services and exit codes only, hang time-outs: load-tolerant
@@ -99,21 +103,26 @@ def test_load_config_reads_wildcard_sections(tmp_path: Path) -> None:
 
 
 def _start(module: str, domain: int, params_file: Path, ns: str = 'robot1',
-           *extra: str) -> subprocess.Popen:
+           *extra: str) -> subprocess.Popen | zygote.ForkedNode:
+    args = ['--ros-args', '-r', f'__ns:=/{ns}', '--params-file', str(params_file), *extra]
+    if zygote.enabled():   # its output to a file of its own (read by _output)
+        return zygote.ForkedNode(module, args, ros_env(domain), REPO)
     script = Path(sys.executable).parent / {v: k for k, v in NODES.items()}[module]
     cmd = ([str(script)] if script.exists() else [sys.executable, '-m', module])
-    cmd += ['--ros-args', '-r', f'__ns:=/{ns}', '--params-file', str(params_file), *extra]
     # output to a file, not a pipe: a node logging at debug level fills a pipe that is
     # read only at the end, blocks on its next write and stops answering services
     log = tempfile.TemporaryFile(mode='w+')
-    proc = subprocess.Popen(cmd, env=ros_env(domain), stdout=log, stderr=subprocess.STDOUT,
-                            text=True, cwd=str(REPO), start_new_session=True)
+    proc = subprocess.Popen([*cmd, *args], env=ros_env(domain), stdout=log,
+                            stderr=subprocess.STDOUT, text=True, cwd=str(REPO),
+                            start_new_session=True)
     proc.log_file = log  # type: ignore[attr-defined]
     return proc
 
 
-def _output(proc: subprocess.Popen, timeout: float | None = None) -> str:
+def _output(proc: subprocess.Popen | zygote.ForkedNode, timeout: float | None = None) -> str:
     """Wait for ``proc`` and return everything it wrote."""
+    if isinstance(proc, zygote.ForkedNode):
+        return proc.communicate(timeout)[0]
     proc.wait(timeout=timeout)
     log = proc.log_file  # type: ignore[attr-defined]
     log.seek(0)
