@@ -58,7 +58,9 @@ change of the command from one period to the next over the second half
 Simulated time: the numbers are deterministic (no machine dependence; the
 machine is recorded with the wall time of each case).
 
-Run: ``python bench/bench_physical.py [--quick] [--out-dir DIR]``.
+Run: ``python bench/bench_physical.py [--quick | --smoke] [--out-dir DIR]``
+(``--smoke``: the quick runs with a 2 s circle and 10 s of identification
+data: the script runs and writes its file).
 """
 
 from __future__ import annotations
@@ -311,15 +313,16 @@ def _truth(holds: list[dict[str, Any]], name: str, mode: str) -> float:
                 math.inf)
 
 
-def run(quick: bool = False, out_dir: Path | None = None) -> Path:
-    """Run every case; write ``physical.json``; return its path."""
+def run(quick: bool = False, out_dir: Path | None = None, smoke: bool = False) -> Path:
+    """Run every case; write ``physical.json``; return its path (``smoke``: shorter quick runs)."""
+    quick = quick or smoke
     cfg = load_config(CONFIG)
     base = cfg.controller
-    circle_t = 4.0 if quick else 20.0
+    circle_t = 2.0 if smoke else 4.0 if quick else 20.0
     circle = Circle(duration=circle_t)
     total = circle_t + REST
     nominal = dataclasses.replace(base, limits=robot_limits(base.limits))
-    ident_s = 20.0 if quick else 60.0
+    ident_s = 10.0 if smoke else 20.0 if quick else 60.0
     ident = identify_model(nominal, ident_s)
     fitted = fitted_model(nominal, ident['values'])
     observed = dataclasses.replace(fitted, observer_bandwidth=OBSERVER)
@@ -452,7 +455,8 @@ def run(quick: bool = False, out_dir: Path | None = None) -> Path:
         'settings': {'quick': quick, 'trajectory': 'circle radius 2 m, 1 m/s',
                      'circle_s': circle_t, 'rest_after_s': REST, 'dt': base.dt,
                      'robot': 'physical_robot defaults (MuJoCo)', 'lockstep': True,
-                     'robot_limits': dataclasses.asdict(robot_limits(base.limits))},
+                     'robot_limits': dataclasses.asdict(robot_limits(base.limits)),
+                     **({'smoke': True, 'identification_s': ident_s} if smoke else {})},
         'identification': ident,
         'rows': rows,
         'boundary_sweep': sweep,
@@ -473,10 +477,11 @@ def run(quick: bool = False, out_dir: Path | None = None) -> Path:
 def main(argv: list[str] | None = None) -> int:
     """Entry point."""
     ap = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
-    ap.add_argument('--quick', action='store_true', help='short runs (smoke test)')
+    ap.add_argument('--quick', action='store_true', help='short runs')
+    ap.add_argument('--smoke', action='store_true', help='shorter runs (the smoke test)')
     ap.add_argument('--out-dir', type=Path, default=None, help='JSON directory')
     a = ap.parse_args(argv)
-    run(a.quick, a.out_dir)
+    run(a.quick, a.out_dir, a.smoke)
     return 0
 
 

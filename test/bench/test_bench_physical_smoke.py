@@ -1,4 +1,4 @@
-"""Smoke test of bench/bench_physical.py: short runs, the JSON's shape (no timing limits)."""
+"""Smoke test of bench/bench_physical.py: its shortest runs (``--smoke``), the JSON's shape."""
 
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ bench_physical = importlib.import_module('bench_physical')
 
 
 def test_physical_quick(tmp_path: Path) -> None:
-    bench_physical.run(quick=True, out_dir=tmp_path)
+    bench_physical.run(smoke=True, out_dir=tmp_path)
     data = load_result(tmp_path, 'physical')
     assert data['machine']['cpu_model'] and data['settings']['lockstep']
     cases = [r['case'] for r in data['rows']]
