@@ -6,15 +6,17 @@ check that each benchmark runs, that its JSON holds the fields the docs
 quote, and that the counts are consistent (commands were received and
 answer odometry, the recorder's bag holds what was sent at a low rate).
 Domains 165-167 of this work's range 160-179. The benchmarks' node processes
-are forked from the test worker's zygote (test/support/zygote.py), their
-publisher processes are fresh interpreters.
+and the recorder benchmark's publisher process are forked from the test
+worker's zygote (test/support/zygote.py).
 """
 
 from __future__ import annotations
 
 import importlib
 import math
+import os
 from pathlib import Path
+import subprocess
 import sys
 from typing import Any
 
@@ -38,11 +40,32 @@ BENCH_DOMAINS = (160, 179)  # the benchmarks' own domain range (ros_common.ros_e
 pytest.importorskip('rclpy')
 
 
+class _ForkedPublisher:
+    """``subprocess`` as bench_recorder sees it: its ``--publisher`` process forked."""
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(subprocess, name)
+
+    @staticmethod
+    def run(cmd: list[str], env: dict[str, str] | None = None, timeout: float | None = None,
+            **kw: Any) -> subprocess.CompletedProcess:
+        if cmd[:3] != [sys.executable, bench_recorder.__file__, '--publisher']:
+            return subprocess.run(cmd, env=env, timeout=timeout, **kw)
+        proc = zygote.ForkedNode(cmd[1], cmd[2:], dict(os.environ if env is None else env),
+                                 os.getcwd(), is_path=True)
+        out, _ = proc.communicate(timeout)   # one stream: the JSON line is its stdout
+        lines = out.splitlines()
+        return subprocess.CompletedProcess(
+            cmd, proc.returncode, ''.join(f'{ln}\n' for ln in lines if ln.startswith('{')),
+            ''.join(f'{ln}\n' for ln in lines if not ln.startswith('{')))
+
+
 @pytest.fixture(autouse=True)
 def _forked_nodes(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Fork the nodes the benchmarks start through ros_common (``SMC_TEST_FORK=0``: do not)."""
+    """Fork the processes the benchmarks start (``SMC_TEST_FORK=0``: do not)."""
     if zygote.enabled():
         monkeypatch.setattr(ros_common, 'start_node_process', zygote.start_node_process)
+        monkeypatch.setattr(bench_recorder, 'subprocess', _ForkedPublisher())
 
 
 def _finite(x: Any) -> bool:
