@@ -10,8 +10,8 @@ Many robots in one process (``fleet``, ``smc-tracker run --robots N``), issue 12
   parameter service, a ``/robot2/...`` section reaches only robot2;
 - bad fleet options are refused naming the option and the value.
 
-The ``smc-tracker run`` runs in the test's process and the ``fleet``
-processes are forked from the zygote (``zygote.run_cli``, ``ForkedNode``).
+The ``fleet`` processes the tests start themselves are forked from the
+zygote (``ForkedNode``); ``smc-tracker run`` is a subprocess.
 """
 
 from __future__ import annotations
@@ -56,12 +56,15 @@ def _fleet(argv: list[str], env: dict[str, str]) -> subprocess.Popen | zygote.Fo
 def test_two_robots_in_one_process_track_without_crosstalk(tmp_path: Path) -> None:
     bag = tmp_path / 'bag'
     with claim_domain() as domain:
-        code, out = zygote.run_cli(
-            ['run', '--robots', '2', '--trajectories', 'condition2,circle', '--domain-id',
-             str(domain), '--duration', str(DURATION), '--quiet', '--bag', str(bag), '--json',
-             str(tmp_path / 'm.json')], tmp_path, ros_env(domain))
-    assert code == 0, out[-3000:]
-    assert 'nodes stopped: bag_recorder 0, fleet 0' in out, out[-2000:]
+        env = ros_env(domain)
+        cmd = [sys.executable, '-m', 'smc_tracker.cli', 'run', '--robots', '2',
+               '--trajectories', 'condition2,circle', '--domain-id', str(domain),
+               '--duration', str(DURATION), '--quiet', '--bag', str(bag),
+               '--json', str(tmp_path / 'm.json')]
+        proc = subprocess.run(cmd, env=env, cwd=tmp_path, stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT, text=True, timeout=240)
+    assert proc.returncode == 0, proc.stdout[-3000:]
+    assert 'nodes stopped: bag_recorder 0, fleet 0' in proc.stdout, proc.stdout[-2000:]
     logs = sorted(p.name for p in (tmp_path / 'bag_logs').glob('*.log'))
     assert logs == ['bag_recorder.log', 'fleet.log'], logs      # one process for the robots
     with Reader(bag) as reader:
