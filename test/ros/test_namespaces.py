@@ -9,8 +9,6 @@ topics, its reference must be its own trajectory, and its robot must end
 nearer its own trajectory's end than the other's (24 m apart after 5 s). The
 graphs run on the wall clock (two lockstep graphs on one domain would share
 ``/clock``): how closely each tracks is a measurement, not checked here.
-``robot1``'s command is a subprocess; ``robot2``'s runs meanwhile in the
-test's process, its nodes forked from the zygote (``zygote.run_cli``).
 """
 
 from __future__ import annotations
@@ -28,44 +26,39 @@ from smc_tracker.analysis.align import aligned_series
 from smc_tracker.core.references import Circle
 from smc_tracker.launcher.bag import read_bag_run
 from smc_tracker.params import load_config
-import zygote
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / 'config' / 'smc_tracker.yaml'
 DURATION = 5.0  # [s] the two trajectories' ends 24 m apart
 
 
-def _env() -> dict[str, str]:
+def start_run(tmp_path: Path, domain: int, ns: str, *extra: str) -> subprocess.Popen:
     env = dict(os.environ)
     env.pop('ROS_DOMAIN_ID', None)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env['PYTHONPATH'] = str(ROOT) + os.pathsep + env.get('PYTHONPATH', '')
-    return env
-
-
-def _args(tmp_path: Path, domain: int, ns: str, *extra: str) -> list[str]:
-    return ['run', '--namespace', ns, '--domain-id', str(domain), '--duration', str(DURATION),
-            '--quiet', '--bag', str(tmp_path / ns), '--json', str(tmp_path / f'{ns}.json'),
-            *extra]
+    cmd = [sys.executable, '-m', 'smc_tracker.cli', 'run', '--namespace', ns,
+           '--domain-id', str(domain), '--duration', str(DURATION), '--quiet',
+           '--bag', str(tmp_path / ns), '--json', str(tmp_path / f'{ns}.json'), *extra]
+    return subprocess.Popen(cmd, env=env, cwd=tmp_path, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
 
 
 @pytest.mark.ros
 @pytest.mark.load_tolerant   # topics, identities, which end each robot is near
 def test_two_robots_no_crosstalk(tmp_path: Path, ros_domain: int) -> None:
-    codes, outputs = {}, {}
-    robot1 = subprocess.Popen(
-        [sys.executable, '-m', 'smc_tracker.cli', *_args(tmp_path, ros_domain, 'robot1')],
-        env=_env(), cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    try:   # both graphs on the domain at once: robot2's runs while robot1's does
-        codes['robot2'], outputs['robot2'] = zygote.run_cli(
-            _args(tmp_path, ros_domain, 'robot2', '--trajectory', 'circle'), tmp_path, _env())
-        outputs['robot1'], _ = robot1.communicate(timeout=240)
-        codes['robot1'] = robot1.returncode
+    procs = {'robot1': start_run(tmp_path, ros_domain, 'robot1'),
+             'robot2': start_run(tmp_path, ros_domain, 'robot2', '--trajectory', 'circle')}
+    outputs = {}
+    try:
+        for ns, p in procs.items():
+            outputs[ns], _ = p.communicate(timeout=240)
     finally:
-        if robot1.poll() is None:
-            robot1.kill()
-    for ns, code in codes.items():
-        assert code == 0, outputs[ns]
+        for p in procs.values():
+            if p.poll() is None:
+                p.kill()
+    for ns, p in procs.items():
+        assert p.returncode == 0, outputs[ns]
 
     cfg = load_config(CONFIG)
     trajectories = {'robot1': cfg.trajectory, 'robot2': Circle()}
