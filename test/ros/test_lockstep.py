@@ -121,19 +121,19 @@ def test_lockstep_equals_offline_condition2() -> None:
 
 
 @pytest.mark.load_tolerant   # message counts of a lockstep run
-@pytest.mark.parametrize('history', [{'depth': 400}, {'history': 'keep_all', 'depth': 10}],
-                         ids=['keep_last_400', 'keep_all'])
+@pytest.mark.parametrize('history', [{'depth': 1000}, {'history': 'keep_all', 'depth': 10}],
+                         ids=['keep_last_1000', 'keep_all'])
 def test_points_answered_before_the_reader_matched_all_reach_it(history: dict) -> None:
     # the recorder's reader of /reference can match after the loop started (one CI run:
     # "no publisher after 5 s"); the points answered meanwhile wait in the publisher's
     # outbox. Sent at once, a backlog longer than the writer's history lost its oldest
     # points (that run recorded 1081 of 2000); sent in acknowledged bursts, none. The
-    # history is set to 400 here (bursts of 200), so the backlog of 1000 is 2.5 histories; a
-    # burst waits for the readers' acknowledgement. With a KEEP_ALL history (it overwrites
-    # nothing, whatever its depth) it goes out at once
+    # history is set to 1000 here (bursts of 500), so the backlog is 2.5 histories; a
+    # burst waits for the readers' acknowledgement, which came about 2.7 s after it.
+    # With a KEEP_ALL history (it overwrites nothing, whatever its depth) it goes out at once
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from trajectory_msgs.msg import MultiDOFJointTrajectory
-    n = 1000      # odometry stamps answered before any reader
+    n = 2500      # odometry stamps answered before any reader
     dt_ns = 10_000_000   # [ns] the config's dt
     with claim_domain() as domain:
         proc = start_node('smc_tracker.ros.reference_node', CONFIG, domain,
