@@ -5,20 +5,25 @@ No timing limits: the loaded shared machine decides the numbers. The tests
 check that each benchmark runs, that its JSON holds the fields the docs
 quote, and that the counts are consistent (commands were received and
 answer odometry, the recorder's bag holds what was sent at a low rate).
-Domains 165-167 of this work's range 160-179.
+Domains 165-167 of this work's range 160-179. The benchmarks' node processes
+and the recorder benchmark's publisher process are forked from the test
+worker's zygote (test/support/zygote.py).
 """
 
 from __future__ import annotations
 
 import importlib
 import math
+import os
 from pathlib import Path
+import subprocess
 import sys
 from typing import Any
 
 from bench_json import load_result
 import pytest
 from ros_helpers import claim_domain
+import zygote
 
 # every test here talks over rclpy/DDS; the checks are of what the benchmarks write
 # (their figures are not asserted) and of reliable message counts: they hold under load
@@ -33,6 +38,34 @@ bench_scale = importlib.import_module('bench_scale')
 BENCH_DOMAINS = (160, 179)  # the benchmarks' own domain range (ros_common.ros_env)
 
 pytest.importorskip('rclpy')
+
+
+class _ForkedPublisher:
+    """``subprocess`` as bench_recorder sees it: its ``--publisher`` process forked."""
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(subprocess, name)
+
+    @staticmethod
+    def run(cmd: list[str], env: dict[str, str] | None = None, timeout: float | None = None,
+            **kw: Any) -> subprocess.CompletedProcess:
+        if cmd[:3] != [sys.executable, bench_recorder.__file__, '--publisher']:
+            return subprocess.run(cmd, env=env, timeout=timeout, **kw)
+        proc = zygote.ForkedNode(cmd[1], cmd[2:], dict(os.environ if env is None else env),
+                                 os.getcwd(), is_path=True)
+        out, _ = proc.communicate(timeout)   # one stream: the JSON line is its stdout
+        lines = out.splitlines()
+        return subprocess.CompletedProcess(
+            cmd, proc.returncode, ''.join(f'{ln}\n' for ln in lines if ln.startswith('{')),
+            ''.join(f'{ln}\n' for ln in lines if not ln.startswith('{')))
+
+
+@pytest.fixture(autouse=True)
+def _forked_nodes(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Fork the processes the benchmarks start (``SMC_TEST_FORK=0``: do not)."""
+    if zygote.enabled():
+        monkeypatch.setattr(ros_common, 'start_node_process', zygote.start_node_process)
+        monkeypatch.setattr(bench_recorder, 'subprocess', _ForkedPublisher())
 
 
 def _finite(x: Any) -> bool:
@@ -96,9 +129,9 @@ def test_domains_are_in_range() -> None:
 
 
 def test_ros_loop_quick(tmp_path: Path) -> None:
-    """One short 100 Hz run and the profile run: fields present, stamps answered."""
+    """One short profiled 100 Hz run (``--smoke``): fields present, stamps answered."""
     with claim_domain(span=BENCH_DOMAINS) as bench_ros_loop.DOMAIN:
-        bench_ros_loop.run(quick=True, out_dir=tmp_path, seconds=1.0)
+        bench_ros_loop.run(smoke=True, out_dir=tmp_path, seconds=0.5)
     data = _load(tmp_path, 'ros_loop')
     assert len(data['sweep']) == 1
     _check_loop(data['sweep'][0], 100.0)
@@ -108,9 +141,9 @@ def test_ros_loop_quick(tmp_path: Path) -> None:
 
 
 def test_recorder_quick(tmp_path: Path) -> None:
-    """A low-rate run per storage: the bag holds every message sent."""
+    """A low-rate run per storage (``--smoke``): the bag holds every message sent."""
     with claim_domain(span=BENCH_DOMAINS) as bench_recorder.DOMAIN:
-        bench_recorder.run(quick=True, out_dir=tmp_path, seconds=0.3, rates=(200.0,))
+        bench_recorder.run(smoke=True, out_dir=tmp_path, seconds=0.3, rates=(200.0,))
     data = _load(tmp_path, 'recorder')
     assert {r['storage'] for r in data['rows']} == {'mcap', 'sqlite3'}
     for r in data['rows']:
@@ -123,7 +156,8 @@ def test_recorder_quick(tmp_path: Path) -> None:
 def test_scale_quick(tmp_path: Path) -> None:
     """Two namespaced robots (one graph: the namespaces, a row per robot), each with commands."""
     with claim_domain(span=BENCH_DOMAINS) as bench_scale.DOMAIN:
-        bench_scale.run(quick=True, out_dir=tmp_path, seconds=1.0, robots=(2,))
+        bench_scale.run(quick=True, out_dir=tmp_path, seconds=0.5, robots=(2,), warmup=0.2,
+                        reference_s=60.0)
     data = _load(tmp_path, 'scale')
     assert [r['robots'] for r in data['rows']] == [2]
     for row in data['rows']:
