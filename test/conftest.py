@@ -86,13 +86,17 @@ def pytest_ignore_collect(collection_path: pathlib.Path,
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """
-    Put every ``ros`` test not marked ``load_tolerant`` in one xdist group.
+    Run the ``slow`` tests first; put every ``ros`` test not ``load_tolerant`` in one group.
 
-    Such a test (its checks would depend on the CPU's latency) then runs one
+    The longest tests first: the xdist workers then share out the short ones
+    as they finish, instead of one long test starting last and running on
+    alone (the order within each kind is kept). A test not marked
+    ``load_tolerant`` (its checks would depend on the CPU's latency) runs one
     after the other with the others of its kind, in one worker. Every test of
     the suite is ``load_tolerant`` (docs/testing.md, the rule); the group is
     the fallback for a new test that is not.
     """
+    items.sort(key=lambda item: item.get_closest_marker('slow') is None)
     group = pytest.mark.xdist_group('ros')
     for item in items:
         if _realtime(item):

@@ -117,7 +117,8 @@ def create_subscription(node: Node, msg_type: Any, topic: str, callback: Callabl
                         qos: QoSProfile | QosSpec, *, entity_id: str | None = None,
                         policies: Sequence[QoSPolicyKind] = POLICIES,
                         event_callbacks: SubscriptionEventCallbacks | None = None,
-                        tolerated: Sequence[str] = (), **kwargs: Any) -> Subscription:
+                        tolerated: Sequence[str] = (), events: bool = True,
+                        **kwargs: Any) -> Subscription:
     """
     ``node.create_subscription`` with QoS overrides and an incompatible-QoS warning.
 
@@ -125,16 +126,25 @@ def create_subscription(node: Node, msg_type: Any, topic: str, callback: Callabl
     rclpy (``raw=True``, ``callback_group``). Given ``event_callbacks`` keep
     their own ``incompatible_qos`` handler if they have one. ``tolerated``:
     policy names (``'DURABILITY'``) whose incompatibility is not warned of
-    (another subscription of the node reads such publishers).
+    (another subscription of the node reads such publishers). ``events``
+    False: no event handler at all (not even rclpy's defaults), for a
+    subscription the node destroys while it spins: the events executor could
+    otherwise take a QoS event queued for a handler already destroyed
+    (``InvalidHandle``, and the node exits 1).
     """
-    events = event_callbacks or SubscriptionEventCallbacks()
-    if events.incompatible_qos is None:
-        events.incompatible_qos = _incompatible_logger(node, topic, 'subscription', entity_id,
-                                                       tolerated)
+    if not events:
+        return node.create_subscription(
+            msg_type, topic, callback, _copy(qos),
+            qos_overriding_options=overriding_options(entity_id, policies),
+            event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False), **kwargs)
+    events_ = event_callbacks or SubscriptionEventCallbacks()
+    if events_.incompatible_qos is None:
+        events_.incompatible_qos = _incompatible_logger(node, topic, 'subscription', entity_id,
+                                                        tolerated)
     return node.create_subscription(
         msg_type, topic, callback, _copy(qos),
         qos_overriding_options=overriding_options(entity_id, policies),
-        event_callbacks=events, **kwargs)
+        event_callbacks=events_, **kwargs)
 
 
 def create_publisher(node: Node, msg_type: Any, topic: str, qos: QoSProfile | QosSpec, *,

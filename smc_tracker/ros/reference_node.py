@@ -94,9 +94,12 @@ class ReferencePublisher(Node):
             self.traj_pub = rq.create_publisher(self, MultiDOFJointTrajectory, ifc.TRAJECTORY,
                                                 latched)
             # raw: only its bytes are read (wire.received.odom_from_cdr); after the start (not
-            # lockstep) an odometry changes nothing here and the subscription goes (_tick)
+            # lockstep) an odometry changes nothing here and the subscription goes (_tick),
+            # so it has no QoS event handler (rq.create_subscription, events): an odometry of
+            # an incompatible QoS is reported by the controller, which reads the same topic
             self.odom_sub: Any = rq.create_subscription(self, Odometry, ifc.ODOM,
-                                                        self._on_odom, deep, raw=True)
+                                                        self._on_odom, deep, raw=True,
+                                                        events=False)
             # the start the controller tracks this trajectory from: the one every form follows
             self.active_sub = rq.create_subscription(self, MultiDOFJointTrajectory,
                                                      ifc.ACTIVE_TRAJECTORY, self._on_active,
@@ -255,10 +258,7 @@ class ReferencePublisher(Node):
             # started (or a start that needs no odometry): an odometry message can change
             # nothing any more, so the subscription goes; each message would cost its
             # delivery and a callback (a tenth of a fleet robot's step). Here, not in
-            # _on_odom: a subscription is not destroyed inside its own callback; nor in the
-            # tick that sends the trajectory (start_mode immediate): its QoS event handler,
-            # ready in the same executor pass, would be taken after its destruction
-            # (rclpy InvalidHandle)
+            # _on_odom: a subscription is not destroyed inside its own callback
             self.destroy_subscription(self.odom_sub)
             self.odom_sub = None
         self._send(out)

@@ -111,6 +111,27 @@ def test_reference_publisher_publishes_path_reference_and_finished(ros_domain: i
         assert m.header.frame_id == 'map'
 
 
+@pytest.mark.load_tolerant   # in-process: what the node made, no timing
+def test_the_odometry_subscription_it_destroys_has_no_event_handler(ros_domain: int) -> None:
+    """
+    No QoS event of it can be queued in the events executor when it goes (InvalidHandle).
+
+    Its other subscriptions keep the incompatible-QoS warning.
+    """
+    import rclpy
+    from rclpy.context import Context
+    from smc_tracker.ros.reference_node import ReferencePublisher
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=ros_domain)
+    node = ReferencePublisher(context=ctx)
+    try:
+        assert node.odom_sub is not None and node.odom_sub.event_handlers == []
+        assert all(sub.event_handlers for sub in node.subscriptions if sub is not node.odom_sub)
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+
+
 @pytest.mark.load_tolerant   # causal bounds: the start between the odometry sent and heard
 def test_reference_publisher_drops_its_odometry_subscription_once_started(ros_domain: int) -> None:
     """Started by the first odometry, the node no longer reads /odom (nor matches it)."""
@@ -153,8 +174,9 @@ def test_robot_publishes_odom_and_clock_and_stops_without_commands(ros_domain: i
                 ROBOT, CONFIG, ros_domain,
                 extra_params={'publish_clock': True, 'frame_id': 'world',
                               'child_frame_id': 'chassis', 'initial.v': 1.0,
-                              'command_timeout': 0.2, 'velocity.vdot_max': 1.0}))
-            # at rest (1 s of braking) and some clock heard
+                              'command_timeout': 0.2, 'velocity.vdot_max': 0.25}))
+            # at rest (4 s of braking: a reader that matched late still hears some) and some
+            # clock heard
             assert wait_for(lambda: len(odom) > 10 and odom[-1].twist.twist.linear.x == 0.0
                             and len(clock) > 0, HANG, g.spin_once), len(odom)
     finally:
@@ -163,11 +185,11 @@ def test_robot_publishes_odom_and_clock_and_stops_without_commands(ros_domain: i
     assert m.header.frame_id == 'world' and m.child_frame_id == 'chassis'
     assert m.pose.covariance[0] == pytest.approx(1e-6) and m.pose.covariance[14] == 1e6
     assert m.twist.covariance[35] == pytest.approx(1e-6)
-    # no command at all: the robot brakes from 1 m/s to rest at 1 m/s^2 (1 s)
+    # no command at all: the robot brakes from 1 m/s to rest at 0.25 m/s^2 (4 s)
     v = [o.twist.twist.linear.x for o in odom]
     t = [decode.time_to_ns(o.header.stamp) * 1e-9 for o in odom]
     moving = [(ti, vi) for ti, vi in zip(t, v) if vi > 0.0]
-    assert moving and all(vi == pytest.approx(1.0 - 1.0 * ti, abs=1e-9) for ti, vi in moving)
+    assert moving and all(vi == pytest.approx(1.0 - 0.25 * ti, abs=1e-9) for ti, vi in moving)
     assert all(b <= a for a, b in zip(v, v[1:])) and v[-1] == 0.0
     # stamps are the simulation time k dt of /clock (the probe may miss some: no gap check)
     stamps = [decode.time_to_ns(o.header.stamp) for o in odom]
