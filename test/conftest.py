@@ -5,10 +5,15 @@ from __future__ import annotations
 import os
 import pathlib
 import re
+import signal
 import sys
 from typing import Iterator
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+# a suite started in the background of a shell without job control inherits SIGINT ignored,
+# and so would every process it starts: the Ctrl-C tests then see no Ctrl-C
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 # make ``import smc_tracker`` work from a source checkout without installing
 _ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
