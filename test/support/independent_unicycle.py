@@ -97,7 +97,10 @@ class UnicycleRobot:
         self.k = -1                                  # lockstep: index of the odometry out
         self.sent_wall = 0.0                         # [s] monotonic send of odometry k
         self.resent = 0                              # lockstep: odometry messages resent
-        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        # lockstep: every step's odometry kept until each reader acknowledged it (a slow
+        # probe misses none; on the wall clock 10 is plenty)
+        depth = (steps + 1 if steps else 1000) if lockstep else 10
+        qos = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
         self.pub = self.node.create_publisher(Odometry, 'odom', qos)
         self.clock_pub = (self.node.create_publisher(ClockMsg, '/clock', qos)
                           if lockstep else None)
