@@ -294,11 +294,18 @@ def test_fuzzed_messages_never_crash_a_node_nor_leave_it_non_finite(
 def test_fuzz_summary_the_controller_counted_rejections(fuzz_graph: dict[str, Any]) -> None:
     g, heard = fuzz_graph['g'], fuzz_graph['heard']
     bad = Odometry()   # zero quaternion: always rejected
+
+    def counted() -> float:
+        return max((_state(m)['rejected'] for m in heard['controller_state']), default=0.0)
+    # one at a time, each until counted: beside the robot's 100 Hz odometry a controller
+    # starved of CPU can lose one from its reader's history of 10 before taking it
+    end = time.monotonic() + HANG
     for _ in range(5):
-        fuzz_graph['pubs']['odom'].publish(bad)
-    before = max((_state(m)['rejected'] for m in heard['controller_state']), default=0.0)
-    assert wait_for(lambda: _state(heard['controller_state'][-1])['rejected'] >= before + 5,
-                    HANG, g.spin_once)
+        before = counted()
+        while counted() < before + 1 and time.monotonic() < end:
+            fuzz_graph['pubs']['odom'].publish(bad)
+            wait_for(lambda: counted() >= before + 1, 1.0, g.spin_once)
+        assert counted() >= before + 1, 'a rejected odometry was not counted'
     assert all(p.poll() is None for p in fuzz_graph['procs'])
     states = [_state(m) for m in heard['controller_state']]
     assert any(s['status'] == ifc.STATUS_INPUT_REJECTED for s in states)
