@@ -45,3 +45,28 @@ def test_fast_tier_collects_without_ros(tmp_path: Path) -> None:
     last = tail.splitlines()[-1]
     assert ' tests collected' in last and 'error' not in last, tail
     assert int(last.split('/')[0].split()[0]) > 300, last   # the fast tier, not a remnant
+
+
+def test_the_policy_modules_import_no_ros() -> None:
+    """The output policy and the loop import without rclpy or a message package."""
+    blocker = (
+        'import sys\n'
+        "ROS = ('rclpy', 'rcl_interfaces', 'builtin_interfaces', 'nav_msgs', 'geometry_msgs',\n"
+        "       'std_msgs', 'trajectory_msgs', 'rosgraph_msgs', 'diagnostic_msgs')\n"
+        'class Blocker:\n'
+        '    def find_spec(self, name, path=None, target=None):\n'
+        "        if name.split('.')[0] in ROS:\n"
+        "            raise ModuleNotFoundError(f'blocked: {name}')\n"
+        'sys.meta_path.insert(0, Blocker())\n'
+        'import smc_tracker.ros.command_gate, smc_tracker.ros.watchdog\n'
+        'import smc_tracker.ros.controller_loop, smc_tracker.ros.loop_reference\n'
+        'import smc_tracker.ros.bag_topics, smc_tracker.ros.speed_limit\n'
+        'import smc_tracker.ros.topic_watch\n'
+        "print('imported', flush=True)\n"
+        'import rclpy\n')
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get('PYTHONPATH', ''))
+    proc = subprocess.run([sys.executable, '-c', blocker], env=env, capture_output=True,
+                          text=True, timeout=120)
+    # everything imported; the blocker works (the last import, of rclpy itself, is refused)
+    assert proc.stdout == 'imported\n', proc.stderr
+    assert proc.returncode == 1 and 'blocked: rclpy' in proc.stderr, proc.stderr

@@ -42,7 +42,7 @@ def _loop(**kw: object) -> ControllerLoop:
 
 
 class Controller:
-    """The node's output path without rclpy: loop steps -> at_end -> gate -> 'published'."""
+    """The node's output path on plain classes: loop steps -> at_end -> gate -> 'published'."""
 
     def __init__(self, repeats: int, at_end: str = 'hold', lockstep: bool = False) -> None:
         self.clock = FakeClock()
@@ -197,33 +197,3 @@ def test_the_lockstep_reader_gate_opens_once_both_topics_have_their_readers() ->
     assert ReaderGate(1, 0).check(lambda: (1, 0))
     with pytest.raises(ValueError, match='lockstep_state_subscribers must be an integer >= 0'):
         ReaderGate(1, -1)
-
-
-def test_the_policy_modules_import_no_ros() -> None:
-    """The output policy and the loop import without rclpy or a message package."""
-    import os
-    from pathlib import Path
-    import subprocess
-    import sys
-    blocker = (
-        'import sys\n'
-        "ROS = ('rclpy', 'rcl_interfaces', 'builtin_interfaces', 'nav_msgs', 'geometry_msgs',\n"
-        "       'std_msgs', 'trajectory_msgs', 'rosgraph_msgs', 'diagnostic_msgs')\n"
-        'class Blocker:\n'
-        '    def find_spec(self, name, path=None, target=None):\n'
-        "        if name.split('.')[0] in ROS:\n"
-        "            raise ModuleNotFoundError(f'blocked: {name}')\n"
-        'sys.meta_path.insert(0, Blocker())\n'
-        'import smc_tracker.ros.command_gate, smc_tracker.ros.watchdog\n'
-        'import smc_tracker.ros.controller_loop, smc_tracker.ros.loop_reference\n'
-        'import smc_tracker.ros.bag_topics, smc_tracker.ros.speed_limit\n'
-        'import smc_tracker.ros.topic_watch\n'
-        "print('imported', flush=True)\n"
-        'import rclpy\n')
-    root = Path(__file__).resolve().parents[3]
-    env = dict(os.environ, PYTHONPATH=str(root) + os.pathsep + os.environ.get('PYTHONPATH', ''))
-    proc = subprocess.run([sys.executable, '-c', blocker], env=env, capture_output=True,
-                          text=True, timeout=120)
-    # everything imported; the blocker works (the last import, of rclpy itself, is refused)
-    assert proc.stdout == 'imported\n', proc.stderr
-    assert proc.returncode == 1 and 'blocked: rclpy' in proc.stderr, proc.stderr
