@@ -133,18 +133,16 @@ def create_subscription(node: Node, msg_type: Any, topic: str, callback: Callabl
     (``InvalidHandle``, and the node exits 1).
     """
     if not events:
-        return node.create_subscription(
-            msg_type, topic, callback, _copy(qos),
-            qos_overriding_options=overriding_options(entity_id, policies),
-            event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False), **kwargs)
-    events_ = event_callbacks or SubscriptionEventCallbacks()
-    if events_.incompatible_qos is None:
-        events_.incompatible_qos = _incompatible_logger(node, topic, 'subscription', entity_id,
-                                                        tolerated)
+        callbacks = SubscriptionEventCallbacks(use_default_callbacks=False)
+    else:
+        callbacks = event_callbacks or SubscriptionEventCallbacks()
+        if callbacks.incompatible_qos is None:
+            callbacks.incompatible_qos = _incompatible_logger(node, topic, 'subscription',
+                                                              entity_id, tolerated)
     return node.create_subscription(
         msg_type, topic, callback, _copy(qos),
         qos_overriding_options=overriding_options(entity_id, policies),
-        event_callbacks=events_, **kwargs)
+        event_callbacks=callbacks, **kwargs)
 
 
 def create_publisher(node: Node, msg_type: Any, topic: str, qos: QoSProfile | QosSpec, *,
